@@ -1,0 +1,176 @@
+//! Light transport from every cell to one surface point, for both reference frames at once.
+//!
+//! For a Lambertian point `p` with normal `n` and albedo `ρ`, the frames are `O_i(p) = ρ·T°_i(p)` and
+//! `S_i(p) = ρ·Tˢ_i(p)` with the scalar transport
+//!
+//! ```text
+//! T_i(p) = (1/π) ∫_cell_i V(p, ω) max(0, n·ω) dω
+//! ```
+//!
+//! (`V` with the object for `T°`, without it for `Tˢ`). It is estimated as `(1/π)·E_i(n)·v_i`:
+//! `E_i(n) = ∫_cell max(0, n·ω) dω` exactly ([`CellBounds::clipped_cosine_integral`]) times the
+//! cosine-weighted visible fraction `v_i = Σ_j V(ω_j) c_j / Σ_j c_j` over `k×k` jittered strata of the
+//! cell's equal-area parametrization, `c_j = max(0, n·ω_j)`. Where no occluder can reach the cell
+//! (outside every [`Cone`](crate::scene::Cone)), `v_i = 1` and nothing is traced: unoccluded light is
+//! exact, and one pass over a pixel fills all `n` cells.
+
+use crate::dome::{CellBounds, Dome};
+use crate::rng::{hash4, unit_pair};
+use crate::scene::{OccluderCones, Scene, SurfaceKind, SurfacePoint};
+use glam::{DVec3, Vec3};
+use std::f64::consts::FRAC_1_PI;
+
+/// Transport of one point for every cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointTransport {
+    /// `T°_i`, with the object.
+    pub with_object: Vec<f32>,
+    /// `Tˢ_i`, without it.
+    pub without_object: Vec<f32>,
+    /// Whether some shadow ray was blocked by the object but not by the real scene, i.e.
+    /// `T°_i ≠ Tˢ_i` for some cell.
+    pub influenced: bool,
+    /// Shadow rays traced.
+    pub rays: u64,
+}
+
+/// Cells whose directions an occluder may reach, as a mask over the dome: (any occluder, object only).
+pub fn cells_to_trace(dome: &Dome, cones: &OccluderCones) -> (Vec<bool>, Vec<bool>) {
+    let n = dome.len();
+    let (mut any, mut object) = (vec![false; n], vec![false; n]);
+    let p = dome.partition();
+    for c in &cones.object {
+        p.for_each_cell_in_cone(c.axis, c.half_angle, |i| {
+            any[i as usize] = true;
+            object[i as usize] = true;
+        });
+    }
+    for c in &cones.real {
+        p.for_each_cell_in_cone(c.axis, c.half_angle, |i| any[i as usize] = true);
+    }
+    if cones.ground_below {
+        for (i, cell) in dome.cells().iter().enumerate() {
+            if cell.bounds.z_bottom < 0.0 {
+                any[i] = true;
+            }
+        }
+    }
+    (any, object)
+}
+
+/// Unoccluded `E_i(n)` for every cell.
+pub fn cosine_integrals(dome: &Dome, n: DVec3) -> Vec<f64> {
+    dome.cells()
+        .iter()
+        .map(|c| c.bounds.clipped_cosine_integral(n))
+        .collect()
+}
+
+/// Estimate the transport of `point` for every cell of `dome`.
+///
+/// `ground_integrals` are the `E_i` of the ground's normal (+z), computed once per bake; `strata` is
+/// `k` (`k²` samples per traced cell); `seed` and `pixel` select the jitter deterministically.
+pub fn point_transport(
+    scene: &Scene,
+    dome: &Dome,
+    ground_integrals: &[f64],
+    point: &SurfacePoint,
+    strata: u32,
+    seed: u64,
+    pixel: u64,
+) -> PointTransport {
+    let n = point.normal.as_dvec3();
+    let local;
+    let integrals = if point.kind == SurfaceKind::Ground {
+        ground_integrals
+    } else {
+        local = cosine_integrals(dome, n);
+        &local
+    };
+    let cones = scene.occluder_cones(point);
+    let (trace, object_cells) = cells_to_trace(dome, &cones);
+    let origin = point.ray_origin();
+    let mut out = PointTransport {
+        with_object: vec![0.0; dome.len()],
+        without_object: vec![0.0; dome.len()],
+        influenced: false,
+        rays: 0,
+    };
+    for (i, cell) in dome.cells().iter().enumerate() {
+        let e = integrals[i];
+        if e <= 0.0 {
+            continue;
+        }
+        let (vis_o, vis_s) = if trace[i] {
+            let v = visible_fraction(
+                scene,
+                &cell.bounds,
+                origin,
+                n,
+                strata,
+                [seed, pixel, i as u64],
+                object_cells[i],
+            );
+            out.rays += v.rays;
+            out.influenced |= v.object_blocked;
+            (v.with_object, v.without_object)
+        } else {
+            (1.0, 1.0)
+        };
+        out.with_object[i] = (FRAC_1_PI * e * vis_o) as f32;
+        out.without_object[i] = (FRAC_1_PI * e * vis_s) as f32;
+    }
+    out
+}
+
+struct Visibility {
+    with_object: f64,
+    without_object: f64,
+    object_blocked: bool,
+    rays: u64,
+}
+
+fn visible_fraction(
+    scene: &Scene,
+    bounds: &CellBounds,
+    origin: Vec3,
+    n: DVec3,
+    strata: u32,
+    key: [u64; 3],
+    object_may_block: bool,
+) -> Visibility {
+    let k = f64::from(strata.max(1));
+    let (mut sum_c, mut sum_o, mut sum_s) = (0.0, 0.0, 0.0);
+    let mut v = Visibility {
+        with_object: 1.0,
+        without_object: 1.0,
+        object_blocked: false,
+        rays: 0,
+    };
+    for j in 0..strata.max(1) * strata.max(1) {
+        let (a, b) = (f64::from(j / strata.max(1)), f64::from(j % strata.max(1)));
+        let (ju, jv) = unit_pair(hash4(key[0], key[1], key[2], u64::from(j)));
+        let d = bounds.direction((a + ju) / k, (b + jv) / k);
+        let c = n.dot(d);
+        if c <= 0.0 {
+            continue;
+        }
+        let df = d.as_vec3();
+        v.rays += 1;
+        sum_c += c;
+        if scene.blocked_by_real(origin, df) {
+            continue;
+        }
+        sum_s += c;
+        if object_may_block && scene.blocked_by_object(origin, df) {
+            v.object_blocked = true;
+            continue;
+        }
+        sum_o += c;
+    }
+    if sum_c > 0.0 {
+        v.with_object = sum_o / sum_c;
+        v.without_object = sum_s / sum_c;
+    }
+    v
+}

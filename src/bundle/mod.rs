@@ -1,0 +1,126 @@
+//! The reference-frame bundle: the on-disk form of the baked frames (see `docs/bundle.md`).
+//!
+//! A bundle is a 128-byte header, JSON metadata, the class map (the region), the albedo plane of the
+//! O set, per-(tile, cell) scales, and the transport planes. Planes are tiled and source-major inside a
+//! tile — all of cell 0's values for the tile's pixels, then cell 1's, … — so a blend streams each
+//! kept cell's values for one tile in one contiguous read and accumulates into a cache-sized tile.
+//! The file is memory-mapped and checked on open (sizes, checksums), so a damaged file is an error
+//! and never an out-of-bounds read.
+
+mod header;
+mod reader;
+mod writer;
+
+pub use header::{
+    ALIGN, BAKE_SECONDS_AT, HEADER_BYTES, HEADER_CRC_END, Header, Layout, MAGIC, VERSION,
+};
+pub use reader::{Bundle, Plane};
+pub use writer::{F16_TARGET, write_bundle};
+
+use crate::bake::BakeSpec;
+use crate::dome::DomeSpec;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+#[cfg(target_endian = "big")]
+compile_error!(
+    "relight bundles are little-endian and read in place; big-endian hosts are not supported"
+);
+
+/// The JSON metadata stored in a bundle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Meta {
+    /// The dome the frames were baked for.
+    pub dome: DomeSpec,
+    /// Cells per ring, zenith first: a check that the reader rebuilds the same dome.
+    pub rings: Vec<u32>,
+    /// Bake settings.
+    pub bake: BakeSpec,
+    /// Shadow rays traced.
+    pub rays: u64,
+    /// The program that wrote it.
+    pub writer: String,
+    /// The pipeline file's camera, as given (for reference).
+    pub camera: serde_json::Value,
+}
+
+/// Errors reading or writing a bundle. Every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum BundleError {
+    /// The file cannot be read or written.
+    #[error("bundle {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Not a bundle.
+    #[error(
+        "{path} is not a relight bundle: it starts with {found:?}, expected {:?}",
+        MAGIC
+    )]
+    BadMagic {
+        /// The file.
+        path: PathBuf,
+        /// Its first bytes.
+        found: Vec<u8>,
+    },
+    /// A format version this build does not read.
+    #[error(
+        "bundle {path} has format version {found}; this relight reads version {supported} (re-bake it)"
+    )]
+    Version {
+        /// The file.
+        path: PathBuf,
+        /// The file's version.
+        found: u32,
+        /// What this build reads.
+        supported: u32,
+    },
+    /// The header's checksum does not match.
+    #[error(
+        "bundle {path}: header checksum is {actual:#010x}, expected {expected:#010x} (the file is damaged)"
+    )]
+    HeaderChecksum {
+        /// The file.
+        path: PathBuf,
+        /// Stored.
+        expected: u32,
+        /// Computed.
+        actual: u32,
+    },
+    /// The payload's checksum does not match.
+    #[error(
+        "bundle {path}: payload checksum is {actual:#010x}, expected {expected:#010x} (the file is damaged)"
+    )]
+    PayloadChecksum {
+        /// The file.
+        path: PathBuf,
+        /// Stored.
+        expected: u32,
+        /// Computed.
+        actual: u32,
+    },
+    /// The file is shorter (or longer) than its header says.
+    #[error(
+        "bundle {path} is {actual} bytes, its header describes {expected} (truncated or damaged)"
+    )]
+    Truncated {
+        /// The file.
+        path: PathBuf,
+        /// Size from the header.
+        expected: u64,
+        /// Size on disk.
+        actual: u64,
+    },
+    /// Fields that contradict each other.
+    #[error("bundle {path}: {why}")]
+    Inconsistent {
+        /// The file.
+        path: PathBuf,
+        /// What does not add up.
+        why: String,
+    },
+}

@@ -1,0 +1,212 @@
+//! Calibration files: lens intrinsics (ours in TOML, or OpenCV's `FileStorage` YAML/JSON) and the
+//! orientation of a light probe in the scene frame.
+//!
+//! A probe calibration (`calib/demo-probe.toml`):
+//!
+//! ```toml
+//! [lens]
+//! model = "equidistant"      # or equisolid, kannala-brandt, pinhole, equirectangular
+//! width = 512
+//! height = 512
+//! fx = 162.97
+//! fy = 162.97
+//! cx = 256.0
+//! cy = 256.0
+//! fov_deg = 180.0
+//! # opencv = "probe.yml"     # read size, K and D from OpenCV's calibration output instead
+//!
+//! [orientation]              # which scene directions the probe's optical axis and image "up" face
+//! optical_axis = [0.0, 0.0, 1.0]
+//! image_up = [0.0, 1.0, 0.0]
+//! ```
+
+mod opencv;
+
+pub use opencv::{FsValue, OpenCvIntrinsics, read_file_storage, read_intrinsics};
+
+use crate::lens::{Lens, LensError, LensKind, LensSpec};
+use glam::{DMat3, DVec3};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Errors reading calibration.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibError {
+    /// The file could not be read.
+    #[error("cannot read calibration file {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML/YAML/JSON.
+    #[error("cannot parse calibration file {path}: {why}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message.
+        why: String,
+    },
+    /// A required key is absent.
+    #[error("calibration file {path} has no {what} (looked for: {tried})")]
+    MissingKey {
+        /// The file.
+        path: PathBuf,
+        /// What was looked for.
+        what: String,
+        /// The key names tried.
+        tried: String,
+    },
+    /// A key has the wrong shape or value.
+    #[error("calibration file {path}: {key}: {why}")]
+    BadValue {
+        /// The file.
+        path: PathBuf,
+        /// The key.
+        key: String,
+        /// What is wrong and what was expected.
+        why: String,
+    },
+    /// The lens description is inconsistent.
+    #[error("calibration {path}: {source}")]
+    Lens {
+        /// The file (or pipeline file) that described the lens.
+        path: PathBuf,
+        /// What is wrong.
+        source: LensError,
+    },
+}
+
+/// Orientation of a camera in the scene frame, given by two scene directions.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Orientation {
+    /// Scene direction of the optical axis (camera +z).
+    pub optical_axis: [f64; 3],
+    /// Scene direction that appears "up" in the image (camera −y); need not be exactly
+    /// perpendicular to the axis.
+    pub image_up: [f64; 3],
+}
+
+impl Orientation {
+    /// Rotation taking camera-frame vectors to the scene frame, or `None` for degenerate input.
+    pub fn camera_to_scene(&self) -> Option<DMat3> {
+        camera_to_scene(DVec3::from(self.optical_axis), DVec3::from(self.image_up))
+    }
+}
+
+/// Rotation whose columns are the camera's x (right), y (down) and z (forward) axes in the scene frame,
+/// for a camera looking along `forward` with `up` appearing up in the image.
+pub fn camera_to_scene(forward: DVec3, up: DVec3) -> Option<DMat3> {
+    let z = forward.try_normalize()?;
+    let x = z.cross(up).try_normalize()?;
+    let y = z.cross(x);
+    Some(DMat3::from_cols(x, y, z))
+}
+
+/// A probe calibration file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeCalibFile {
+    /// The probe's lens.
+    pub lens: LensSpec,
+    /// Its orientation in the scene frame.
+    pub orientation: Orientation,
+}
+
+/// A loaded probe calibration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProbeCalib {
+    /// The lens.
+    pub lens: Lens,
+    /// Camera frame → scene frame.
+    pub to_scene: DMat3,
+}
+
+/// Fill a lens description from the OpenCV file it names, if it names one, and build it.
+///
+/// # Errors
+/// [`CalibError`] naming `origin` (the file the spec came from) or the OpenCV file.
+pub fn resolve_lens(spec: &LensSpec, origin: &Path) -> Result<Lens, CalibError> {
+    let mut spec = spec.clone();
+    if let Some(file) = spec.opencv.take() {
+        let path = origin.parent().unwrap_or(Path::new(".")).join(file);
+        let cv = read_intrinsics(&path)?;
+        if spec.fx != 0.0 || spec.fy != 0.0 || !spec.distortion.is_empty() {
+            return Err(CalibError::BadValue {
+                path: origin.to_path_buf(),
+                key: "lens".into(),
+                why: "give either `opencv = ...` or fx/fy/cx/cy/distortion, not both".into(),
+            });
+        }
+        let k = cv.camera_matrix;
+        spec.width = cv.width;
+        spec.height = cv.height;
+        (spec.fx, spec.cx, spec.fy, spec.cy) = (k[0], k[2], k[4], k[5]);
+        spec.distortion = cv.distortion;
+        // OpenCV writes 1x5 or 1x14 radial-tangential sets; keep what our pinhole model supports.
+        if spec.model == LensKind::Pinhole && spec.distortion.len() > 8 {
+            if spec.distortion[8..].iter().any(|&v| v != 0.0) {
+                return Err(CalibError::BadValue {
+                    path,
+                    key: "distortion".into(),
+                    why: "thin-prism/tilt terms (coefficients 9..14) are not supported".into(),
+                });
+            }
+            spec.distortion.truncate(8);
+        }
+    }
+    spec.build().map_err(|source| CalibError::Lens {
+        path: origin.to_path_buf(),
+        source,
+    })
+}
+
+/// Load a probe calibration: our TOML, or an OpenCV file (then the probe is assumed to be a
+/// Kannala–Brandt fisheye looking straight up, image "up" towards scene +y).
+///
+/// # Errors
+/// [`CalibError`] naming the file and what is wrong.
+pub fn load_probe(path: &Path) -> Result<ProbeCalib, CalibError> {
+    let is_toml = path.extension().is_some_and(|e| e == "toml");
+    let file: ProbeCalibFile = if is_toml {
+        let text = std::fs::read_to_string(path).map_err(|source| CalibError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        toml::from_str(&text).map_err(|e| CalibError::Parse {
+            path: path.to_path_buf(),
+            why: e.to_string(),
+        })?
+    } else {
+        ProbeCalibFile {
+            lens: LensSpec {
+                model: LensKind::KannalaBrandt,
+                opencv: Some(PathBuf::from(path.file_name().unwrap_or_default())),
+                width: 0,
+                height: 0,
+                fx: 0.0,
+                fy: 0.0,
+                cx: 0.0,
+                cy: 0.0,
+                distortion: Vec::new(),
+                fov_deg: None,
+            },
+            orientation: Orientation {
+                optical_axis: [0.0, 0.0, 1.0],
+                image_up: [0.0, 1.0, 0.0],
+            },
+        }
+    };
+    let lens = resolve_lens(&file.lens, path)?;
+    let to_scene = file
+        .orientation
+        .camera_to_scene()
+        .ok_or_else(|| CalibError::BadValue {
+            path: path.to_path_buf(),
+            key: "orientation".into(),
+            why: "optical_axis and image_up must be non-zero and not parallel".into(),
+        })?;
+    Ok(ProbeCalib { lens, to_scene })
+}

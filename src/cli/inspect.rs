@@ -1,0 +1,51 @@
+//! `relight inspect`.
+
+use relight::bundle::Bundle;
+use serde_json::json;
+use std::path::Path;
+
+/// The description `inspect` prints.
+pub fn describe(b: &Bundle) -> serde_json::Value {
+    let h = b.header();
+    let (w, ht) = (u64::from(h.width), u64::from(h.height));
+    let cells = u64::from(h.cells);
+    // Dense f32 RGB full frames of O and S, the paper's storage.
+    let dense = 2 * cells * w * ht * 3 * 4;
+    let spread = b.dome().spread();
+    json!({
+        "path": b.path().display().to_string(),
+        "sources": h.cells,
+        "width": h.width,
+        "height": h.height,
+        "region_pixels": h.object_pixels + h.influence_pixels,
+        "object_pixels": h.object_pixels,
+        "influence_pixels": h.influence_pixels,
+        "region_fraction": f64::from(h.object_pixels + h.influence_pixels) / (w * ht) as f64,
+        "bytes": b.bytes(),
+        "dense_f32_rgb_bytes": dense,
+        "dense_over_bundle": dense as f64 / b.bytes() as f64,
+        "precision": b.meta().bake.precision,
+        "tile_pixels": h.tile_pixels,
+        "strata": b.meta().bake.strata,
+        "seed": b.meta().bake.seed,
+        "rays": b.meta().rays,
+        "bake_seconds": h.bake_seconds,
+        "scene_hash": format!("{:016x}", h.scene_hash),
+        "dome": {
+            "domain": b.dome().spec().domain,
+            "rings": b.meta().rings,
+            "cell_sr_min": spread.min_sr,
+            "cell_sr_max": spread.max_sr,
+            "total_sr": spread.total_sr,
+            "max_aspect": spread.max_aspect,
+        },
+        "writer": b.meta().writer,
+    })
+}
+
+/// Print the bundle's description.
+pub fn run(path: &Path) -> anyhow::Result<()> {
+    let b = Bundle::open(path)?;
+    println!("{}", serde_json::to_string_pretty(&describe(&b))?);
+    Ok(())
+}

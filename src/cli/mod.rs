@@ -1,0 +1,106 @@
+//! Subcommands of the `relight` binary.
+
+mod bake;
+mod demo;
+mod inspect;
+mod progress;
+mod scene_export;
+mod truth;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+/// Virtual objects in video, lit and shadowed by the real, changing light.
+///
+/// Offline, `bake` renders the scene model under each of the dome's area lights into a bundle of
+/// reference frames. `inspect` describes a bundle; `truth` renders ground truth under a continuous
+/// sky; `scene export` writes the scene for checking in another 3D tool; `demo` runs it all on the
+/// embedded synthetic scene. Set RUST_LOG=info for timings of each stage.
+#[derive(Debug, Parser)]
+#[command(name = "relight", version, about, long_about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Bake the reference frames of a pipeline's scene into a bundle.
+    Bake {
+        /// The pipeline file (see pipelines/demo.toml).
+        pipeline: PathBuf,
+        /// Output bundle. Default: the pipeline's name with `.bundle`, in the current directory.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// Print a bundle's description as one JSON object.
+    Inspect {
+        /// The bundle.
+        bundle: PathBuf,
+    },
+    /// Render ground-truth images (with and without the object) under a continuous environment.
+    Truth {
+        /// The pipeline file.
+        pipeline: PathBuf,
+        /// A procedural sky (sunny[:ELEV[:AZ]], sunset[:AZ], overcast) or a lat-long .exr file.
+        #[arg(long)]
+        env: String,
+        /// Output EXR with layers `with_object` and `without_object` (linear radiance).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Quadrature cells over the dome's domain (more: finer shadows, slower).
+        #[arg(long, default_value_t = relight::truth::DEFAULT_QUADRATURE_CELLS)]
+        cells: u32,
+        /// Also write an sRGB PNG of each layer beside the EXR.
+        #[arg(long)]
+        png: bool,
+    },
+    /// Scene utilities.
+    Scene {
+        #[command(subcommand)]
+        command: SceneCommand,
+    },
+    /// Bake the embedded demo scene (cached) and show what it holds: no camera needed.
+    Demo {
+        /// Output directory.
+        #[arg(long, default_value = "out/demo")]
+        out: PathBuf,
+        /// Sky for the preview images.
+        #[arg(long, default_value = "sunny")]
+        sky: String,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum SceneCommand {
+    /// Write the scene's meshes (procedural ones too) as OBJ and the camera as JSON.
+    Export {
+        /// The pipeline file.
+        pipeline: PathBuf,
+        /// Output directory.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+}
+
+/// Run one subcommand.
+///
+/// # Errors
+/// Whatever the subcommand reports, with the file and value at fault.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Bake { pipeline, output } => bake::run(&pipeline, output),
+        Command::Inspect { bundle } => inspect::run(&bundle),
+        Command::Truth {
+            pipeline,
+            env,
+            output,
+            cells,
+            png,
+        } => truth::run(&pipeline, &env, &output, cells, png),
+        Command::Scene {
+            command: SceneCommand::Export { pipeline, output },
+        } => scene_export::run(&pipeline, &output),
+        Command::Demo { out, sky } => demo::run(&out, &sky),
+    }
+}

@@ -1,0 +1,76 @@
+//! Continuous distant illumination: what the truth renderer (and, later, the synthetic probe) sees.
+//!
+//! An environment gives linear RGB radiance for every direction of the scene frame (z up). The truth
+//! renderer integrates it on a fine quadrature grid after averaging it over each grid cell
+//! ([`Environment::cell_means`]), so small bright sources (a sun) keep their energy exactly.
+
+mod cells;
+mod latlong;
+mod sky;
+
+pub use cells::CellsEnv;
+pub use latlong::{LatLongEnv, LatLongError};
+pub use sky::{ProceduralSky, SkyError};
+
+use crate::dome::RingPartition;
+use glam::DVec3;
+
+/// Distant light as a function of direction.
+pub trait Environment: Sync {
+    /// Radiance arriving from unit direction `d` (scene frame), linear RGB.
+    fn radiance(&self, d: DVec3) -> DVec3;
+
+    /// Mean radiance over each cell of `grid`. The default averages an 8×8 grid of samples per cell;
+    /// environments with features smaller than that override it.
+    fn cell_means(&self, grid: &RingPartition) -> Vec<DVec3> {
+        supersampled_means(self, grid, 8)
+    }
+}
+
+/// Average `env` over each cell of `grid` on a `k × k` grid of cell-centred samples.
+pub fn supersampled_means<E: Environment + ?Sized>(
+    env: &E,
+    grid: &RingPartition,
+    k: u32,
+) -> Vec<DVec3> {
+    use rayon::prelude::*;
+    let kf = f64::from(k);
+    (0..grid.len() as u32)
+        .into_par_iter()
+        .map(|i| {
+            let b = grid.bounds(i);
+            let mut sum = DVec3::ZERO;
+            for a in 0..k {
+                for c in 0..k {
+                    sum += env.radiance(
+                        b.direction((f64::from(a) + 0.5) / kf, (f64::from(c) + 0.5) / kf),
+                    );
+                }
+            }
+            sum / (kf * kf)
+        })
+        .collect()
+}
+
+/// Errors naming an environment.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    /// A procedural sky name or parameter is wrong.
+    #[error(transparent)]
+    Sky(#[from] SkyError),
+    /// An EXR file is unusable.
+    #[error(transparent)]
+    LatLong(#[from] LatLongError),
+}
+
+/// Open `--env` / `--sky`: a procedural sky name (see [`ProceduralSky::parse`]) or a lat-long `.exr`.
+///
+/// # Errors
+/// [`EnvError`] naming what is wrong.
+pub fn open_environment(name: &str) -> Result<Box<dyn Environment>, EnvError> {
+    if name.to_ascii_lowercase().ends_with(".exr") {
+        Ok(Box::new(LatLongEnv::open(std::path::Path::new(name))?))
+    } else {
+        Ok(Box::new(ProceduralSky::parse(name)?))
+    }
+}

@@ -1,0 +1,100 @@
+//! Writing images: linear RGB to sRGB PNG, and linear RGB layers to OpenEXR.
+
+use crate::scene::linear_to_srgb;
+use std::path::{Path, PathBuf};
+
+/// Errors writing an image.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write image {path}: {why}")]
+pub struct ImageWriteError {
+    /// The file.
+    pub path: PathBuf,
+    /// Why.
+    pub why: String,
+}
+
+/// Write linear RGB pixels (`exposure` multiplies them first) as an 8-bit sRGB PNG.
+/// NaN and negative values write as black, values above 1 as white.
+///
+/// # Errors
+/// [`ImageWriteError`] naming the file.
+///
+/// # Panics
+/// If `pixels.len() != width * height`.
+pub fn write_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    pixels: &[[f32; 3]],
+    exposure: f32,
+) -> Result<(), ImageWriteError> {
+    assert_eq!(pixels.len(), (width * height) as usize);
+    let bytes: Vec<u8> = pixels
+        .iter()
+        .flat_map(|p| p.map(|c| (linear_to_srgb(c * exposure) * 255.0 + 0.5) as u8))
+        .collect();
+    write_png_bytes(path, width, height, bytes)
+}
+
+/// Write 8-bit RGB bytes as a PNG.
+///
+/// # Errors
+/// [`ImageWriteError`] naming the file.
+pub fn write_png_bytes(
+    path: &Path,
+    width: u32,
+    height: u32,
+    rgb: Vec<u8>,
+) -> Result<(), ImageWriteError> {
+    let err = |why: String| ImageWriteError {
+        path: path.to_path_buf(),
+        why,
+    };
+    let img = image::RgbImage::from_raw(width, height, rgb)
+        .ok_or_else(|| err("pixel count does not match the size".into()))?;
+    img.save(path).map_err(|e| err(e.to_string()))
+}
+
+/// Write named linear RGB layers (all `width × height`) into one OpenEXR file.
+///
+/// # Errors
+/// [`ImageWriteError`] naming the file.
+pub fn write_exr_layers(
+    path: &Path,
+    width: u32,
+    height: u32,
+    layers: &[(&str, &[[f32; 3]])],
+) -> Result<(), ImageWriteError> {
+    use exr::prelude::*;
+    let err = |why: String| ImageWriteError {
+        path: path.to_path_buf(),
+        why,
+    };
+    let size = Vec2(width as usize, height as usize);
+    let mut list = Vec::new();
+    for (name, pixels) in layers {
+        if pixels.len() != size.area() {
+            return Err(err(format!(
+                "layer {name} has {} pixels, expected {}",
+                pixels.len(),
+                size.area()
+            )));
+        }
+        let px = *pixels;
+        let channels = SpecificChannels::rgb(move |p: Vec2<usize>| {
+            let c = px[p.y() * size.width() + p.x()];
+            (c[0], c[1], c[2])
+        });
+        list.push(Layer::new(
+            size,
+            LayerAttributes::named(*name),
+            Encoding::FAST_LOSSLESS,
+            channels,
+        ));
+    }
+    let image = Image::from_layers(
+        ImageAttributes::new(IntegerBounds::from_dimensions(size)),
+        list,
+    );
+    image.write().to_file(path).map_err(|e| err(e.to_string()))
+}

@@ -1,0 +1,202 @@
+//! Ray casting against the scene: the ground plane (analytic) and two triangle sets, each in its own
+//! compressed wide BVH (`obvhs`): the virtual object and the proxies of real occluders.
+
+use super::Mesh;
+use glam::{Vec3, Vec3A};
+use obvhs::{
+    BvhBuildParams,
+    cwbvh::{CwBvh, builder::build_cwbvh_from_tris},
+    ray::{Ray, RayHit},
+    triangle::Triangle,
+};
+use std::time::Duration;
+
+/// Offset along the geometric normal for rays leaving a surface, metres. Set by the f32 precision of
+/// hit points a few metres from the origin (≈ 1e-6 m) with a wide margin; small against any feature
+/// of a room-scale scene.
+pub const RAY_EPSILON: f32 = 1e-4;
+
+/// A bounding sphere.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sphere {
+    /// Centre.
+    pub centre: Vec3,
+    /// Radius.
+    pub radius: f32,
+}
+
+impl Sphere {
+    /// Smallest-ish sphere around `points` (centre of the bounding box).
+    pub fn around(points: &[Vec3]) -> Self {
+        let (lo, hi) = points.iter().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let centre = 0.5 * (lo + hi);
+        let radius = points
+            .iter()
+            .map(|p| p.distance(centre))
+            .fold(0.0f32, f32::max);
+        Self { centre, radius }
+    }
+}
+
+/// A set of triangle meshes with a BVH, per-triangle part index and per-vertex normals.
+pub struct TriangleSet {
+    mesh: Mesh,
+    triangles: Vec<Triangle>,
+    part_of_triangle: Vec<u32>,
+    bvh: Option<CwBvh>,
+    bounds: Vec<Sphere>,
+}
+
+impl std::fmt::Debug for TriangleSet {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TriangleSet")
+            .field("triangles", &self.triangles.len())
+            .field("parts", &self.bounds.len())
+            .finish()
+    }
+}
+
+/// Where a ray hit a triangle set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SetHit {
+    /// Ray parameter.
+    pub t: f32,
+    /// Which part (mesh entry in the pipeline file).
+    pub part: u32,
+    /// Interpolated unit normal.
+    pub shading_normal: Vec3,
+    /// Unit normal of the triangle's plane.
+    pub geometric_normal: Vec3,
+}
+
+impl TriangleSet {
+    /// Build from parts (one per mesh entry).
+    pub fn new(parts: &[Mesh]) -> Self {
+        let mut mesh = Mesh::default();
+        let mut part_of_triangle = Vec::new();
+        let mut bounds = Vec::new();
+        for (i, part) in parts.iter().enumerate() {
+            mesh.append(part);
+            part_of_triangle.extend(std::iter::repeat_n(i as u32, part.triangles.len()));
+            bounds.push(Sphere::around(&part.positions));
+        }
+        let triangles: Vec<Triangle> = mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| Vec3A::from(mesh.positions[i as usize]));
+                Triangle {
+                    v0: a,
+                    v1: b,
+                    v2: c,
+                }
+            })
+            .collect();
+        let bvh = (!triangles.is_empty()).then(|| {
+            build_cwbvh_from_tris(
+                &triangles,
+                BvhBuildParams::medium_build(),
+                &mut Duration::default(),
+            )
+        });
+        Self {
+            mesh,
+            triangles,
+            part_of_triangle,
+            bvh,
+            bounds,
+        }
+    }
+
+    /// Bounding spheres, one per part.
+    pub fn bounds(&self) -> &[Sphere] {
+        &self.bounds
+    }
+
+    /// The merged mesh.
+    pub fn mesh(&self) -> &Mesh {
+        &self.mesh
+    }
+
+    /// Whether the set has no triangles.
+    pub fn is_empty(&self) -> bool {
+        self.triangles.is_empty()
+    }
+
+    /// Closest hit along `origin + t·dir`, `t ∈ (0, t_max)`.
+    pub fn closest(&self, origin: Vec3, dir: Vec3, t_max: f32) -> Option<SetHit> {
+        let bvh = self.bvh.as_ref()?;
+        let ray = Ray::new(origin.into(), dir.into(), 0.0, t_max);
+        let mut hit = RayHit::none();
+        if !bvh.ray_traverse(ray, &mut hit, |r, id| {
+            self.triangles[bvh.primitive_indices[id] as usize].intersect(r)
+        }) {
+            return None;
+        }
+        let tri = bvh.primitive_indices[hit.primitive_id as usize] as usize;
+        let t = &self.triangles[tri];
+        let [i0, i1, i2] = self.mesh.triangles[tri].map(|i| i as usize);
+        let n = &self.mesh.normals;
+        let (u, v) = barycentric(t, origin + dir * hit.t);
+        let shading = (n[i0] * (1.0 - u - v) + n[i1] * u + n[i2] * v).normalize_or_zero();
+        let geometric = Vec3::from(t.compute_normal());
+        Some(SetHit {
+            t: hit.t,
+            part: self.part_of_triangle[tri],
+            shading_normal: if shading == Vec3::ZERO {
+                geometric
+            } else {
+                shading
+            },
+            geometric_normal: geometric,
+        })
+    }
+
+    /// Whether anything lies along `origin + t·dir`, `t ∈ (0, t_max)`.
+    pub fn occludes(&self, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
+        let Some(bvh) = self.bvh.as_ref() else {
+            return false;
+        };
+        let ray = Ray::new(origin.into(), dir.into(), 0.0, t_max);
+        !bvh.ray_traverse_miss(ray, |r, id| {
+            self.triangles[bvh.primitive_indices[id] as usize].intersect(r)
+        })
+    }
+}
+
+/// Barycentric weights `(u, v)` of `p` on `v1` and `v2` of triangle `t` (`v0` gets `1 − u − v`).
+fn barycentric(t: &Triangle, p: Vec3) -> (f32, f32) {
+    let (a, b, c) = (Vec3::from(t.v0), Vec3::from(t.v1), Vec3::from(t.v2));
+    let (e0, e1, e2) = (b - a, c - a, p - a);
+    let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
+    let (d20, d21) = (e2.dot(e0), e2.dot(e1));
+    let den = d00 * d11 - d01 * d01;
+    if den.abs() < f32::MIN_POSITIVE {
+        return (0.0, 0.0);
+    }
+    ((d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den)
+}
+
+/// Whether the ray `origin + t·dir` (unit `dir`) can come within `s` at all: a cheap reject.
+pub fn ray_may_hit_sphere(origin: Vec3, dir: Vec3, s: &Sphere) -> bool {
+    let oc = s.centre - origin;
+    let along = oc.dot(dir);
+    let r2 = s.radius * s.radius;
+    let d2 = oc.length_squared();
+    if d2 <= r2 {
+        return true;
+    }
+    along > 0.0 && d2 - along * along <= r2
+}
+
+/// Ray parameter where `origin + t·dir` meets the plane `z = height`, if ahead of the origin.
+pub fn plane_hit(origin: Vec3, dir: Vec3, height: f32) -> Option<f32> {
+    if dir.z == 0.0 {
+        return None;
+    }
+    let t = (height - origin.z) / dir.z;
+    (t > 0.0 && t.is_finite()).then_some(t)
+}

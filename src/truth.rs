@@ -1,0 +1,183 @@
+//! The truth renderer: the same scene and camera lit by a continuous environment instead of the dome.
+//!
+//! For a Lambertian point with normal `n` and albedo `ρ`,
+//!
+//! ```text
+//! L_out = (ρ/π) ∫ L(ω) V(ω) max(0, n·ω) dω ≈ (ρ/π) Σ_k L̄_k V(ω_k) max(0, n·ω_k) ΔΩ
+//! ```
+//!
+//! on a fine equal-area quadrature grid (default 65 536 cells over the dome's domain, ≈ 0.56° apart —
+//! not the 400-cell dome, so comparing against it is not circular), with `L̄_k` the environment's mean
+//! over grid cell `k` and `ω_k` the cell's centre. The unoccluded sum is computed once per normal; only
+//! grid cells inside an occluder's cone are ray-traced.
+
+use crate::bake::cells_to_trace;
+use crate::dome::{Domain, Dome, DomeSpec};
+use crate::env::Environment;
+use crate::scene::{Camera, Scene, SurfaceKind, SurfacePoint};
+use glam::{DVec2, DVec3, Vec3};
+use rayon::prelude::*;
+use std::f64::consts::FRAC_1_PI;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Default number of quadrature cells.
+pub const DEFAULT_QUADRATURE_CELLS: u32 = 65_536;
+
+/// Ground-truth images, linear RGB, row-major. Pixels that see nothing are zero.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TruthImages {
+    /// Width.
+    pub width: u32,
+    /// Height.
+    pub height: u32,
+    /// With the virtual object.
+    pub with_object: Vec<[f32; 3]>,
+    /// Without it (the real scene's proxy alone).
+    pub without_object: Vec<[f32; 3]>,
+}
+
+/// The environment prepared on a quadrature grid.
+pub struct Quadrature {
+    grid: Dome,
+    means: Vec<DVec3>,
+    directions: Vec<DVec3>,
+    ground_unoccluded: DVec3,
+}
+
+impl Quadrature {
+    /// Average `env` over a grid of `cells` cells on `domain`.
+    ///
+    /// # Errors
+    /// A [`crate::dome::DomeError`] if `cells` is 0.
+    pub fn new(
+        env: &dyn Environment,
+        domain: Domain,
+        cells: u32,
+    ) -> Result<Self, crate::dome::DomeError> {
+        let grid = Dome::new(DomeSpec { cells, domain })?;
+        let means = env.cell_means(grid.partition());
+        let directions: Vec<DVec3> = grid.cells().iter().map(|c| c.bounds.centre()).collect();
+        let mut q = Self {
+            grid,
+            means,
+            directions,
+            ground_unoccluded: DVec3::ZERO,
+        };
+        q.ground_unoccluded = q.unoccluded(DVec3::Z);
+        Ok(q)
+    }
+
+    /// `Σ_k L̄_k max(0, n·ω_k) ΔΩ`.
+    fn unoccluded(&self, n: DVec3) -> DVec3 {
+        let d_omega = self.grid.partition().cell_solid_angle();
+        let mut sum = DVec3::ZERO;
+        for (l, d) in self.means.iter().zip(&self.directions) {
+            let c = n.dot(*d);
+            if c > 0.0 {
+                sum += *l * c;
+            }
+        }
+        sum * d_omega
+    }
+
+    /// Irradiance / π at `p` (multiply by albedo for radiance), with or without the object as occluder.
+    pub fn shade(&self, scene: &Scene, p: &SurfacePoint, with_object: bool) -> DVec3 {
+        let n = p.normal.as_dvec3();
+        let total = if p.kind == SurfaceKind::Ground {
+            self.ground_unoccluded
+        } else {
+            self.unoccluded(n)
+        };
+        let mut cones = scene.occluder_cones(p);
+        if !with_object {
+            cones.object.clear();
+        }
+        let (trace, object_cells) = cells_to_trace(&self.grid, &cones);
+        let origin = p.ray_origin();
+        let d_omega = self.grid.partition().cell_solid_angle();
+        let mut blocked = DVec3::ZERO;
+        for (k, d) in self.directions.iter().enumerate() {
+            if !trace[k] {
+                continue;
+            }
+            let c = n.dot(*d);
+            if c <= 0.0 {
+                continue;
+            }
+            let df: Vec3 = d.as_vec3();
+            let hidden = scene.blocked_by_real(origin, df)
+                || (with_object && object_cells[k] && scene.blocked_by_object(origin, df));
+            if hidden {
+                blocked += self.means[k] * c;
+            }
+        }
+        (total - blocked * d_omega).max(DVec3::ZERO) * FRAC_1_PI
+    }
+}
+
+/// Render the truth images of `scene` through `camera` under `env`, integrated over `domain` on
+/// `cells` quadrature cells. `progress` gets the rows finished so far.
+///
+/// # Errors
+/// A [`crate::dome::DomeError`] if `cells` is 0.
+pub fn render_truth(
+    camera: &Camera,
+    scene: &Scene,
+    env: &dyn Environment,
+    domain: Domain,
+    cells: u32,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<TruthImages, crate::dome::DomeError> {
+    let _span = tracing::info_span!("truth", cells).entered();
+    let q = Quadrature::new(env, domain, cells)?;
+    Ok(render_with(camera, scene, &q, progress))
+}
+
+/// [`render_truth`] with a prepared quadrature (reuse it across frames under one environment).
+pub fn render_with(
+    camera: &Camera,
+    scene: &Scene,
+    q: &Quadrature,
+    progress: &(dyn Fn(u64) + Sync),
+) -> TruthImages {
+    let (w, h) = camera.size();
+    let origin = camera.position.as_vec3();
+    let done = AtomicU64::new(0);
+    type Rows = (Vec<[f32; 3]>, Vec<[f32; 3]>);
+    let rows: Vec<Rows> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let mut with = vec![[0.0; 3]; w as usize];
+            let mut without = vec![[0.0; 3]; w as usize];
+            for x in 0..w {
+                let px = DVec2::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
+                let Some(dir) = camera.ray(px) else { continue };
+                let radiance = |p: &SurfacePoint, obj: bool| {
+                    let e = q.shade(scene, p, obj);
+                    (p.albedo.as_dvec3() * e).as_vec3().to_array()
+                };
+                let hit_o = scene.intersect(origin, dir, true);
+                let hit_s = scene.intersect(origin, dir, false);
+                if let Some(p) = &hit_o {
+                    with[x as usize] = radiance(p, true);
+                }
+                if let Some(p) = &hit_s {
+                    without[x as usize] = radiance(p, false);
+                }
+            }
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1);
+            (with, without)
+        })
+        .collect();
+    let mut out = TruthImages {
+        width: w,
+        height: h,
+        with_object: Vec::with_capacity((w * h) as usize),
+        without_object: Vec::with_capacity((w * h) as usize),
+    };
+    for (a, b) in rows {
+        out.with_object.extend(a);
+        out.without_object.extend(b);
+    }
+    out
+}
