@@ -43,9 +43,9 @@ pub struct BakeSpec {
     /// Seed of the jitter.
     #[serde(default)]
     pub seed: u64,
-    /// Pixels per storage tile. Default 2048.
+    /// Width and height of the image block each storage tile covers, pixels. Default 64 × 32.
     #[serde(default = "BakeSpec::default_tile")]
-    pub tile_pixels: u32,
+    pub tile: [u32; 2],
     /// Storage precision. Default f16.
     #[serde(default)]
     pub precision: Precision,
@@ -55,8 +55,8 @@ impl BakeSpec {
     fn default_strata() -> u32 {
         4
     }
-    fn default_tile() -> u32 {
-        2048
+    fn default_tile() -> [u32; 2] {
+        [64, 32]
     }
 }
 
@@ -65,7 +65,7 @@ impl Default for BakeSpec {
         Self {
             strata: Self::default_strata(),
             seed: 0,
-            tile_pixels: Self::default_tile(),
+            tile: Self::default_tile(),
             precision: Precision::F16,
         }
     }
@@ -104,7 +104,8 @@ pub enum PixelClass {
     Object = 2,
 }
 
-/// The baked frames, in memory, pixel-major (`o[k·n + i]` is `T°_i` of O-set pixel `k`).
+/// The baked frames, in memory. Sets are in row-major pixel order here (the bundle writer reorders
+/// them into tiles); per-cell arrays are pixel-major (`object_t[k·cells + i]`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BakedFrames {
     /// Image width.
@@ -115,27 +116,25 @@ pub struct BakedFrames {
     pub cells: usize,
     /// Per pixel, a [`PixelClass`] as u8, row-major.
     pub class_map: Vec<u8>,
-    /// Pixel indices (`y·width + x`) of the O set: object pixels in row order, then influence pixels.
-    pub o_pixels: Vec<u32>,
-    /// How many of `o_pixels` are object pixels (they come first).
-    pub object_pixels: usize,
-    /// Linear albedo of each O-set pixel.
-    pub albedo: Vec<[f32; 3]>,
-    /// `T°`, O-set pixel-major.
-    pub o: Vec<f32>,
-    /// `Tˢ` of the influence pixels (the O set's tail), pixel-major.
-    pub s: Vec<f32>,
+    /// Object pixels (`y·width + x`), row-major.
+    pub object_pixels: Vec<u32>,
+    /// Their linear albedo.
+    pub object_albedo: Vec<[f32; 3]>,
+    /// `T°` of object pixels.
+    pub object_t: Vec<f32>,
+    /// Influence pixels, row-major.
+    pub influence_pixels: Vec<u32>,
+    /// Their linear albedo.
+    pub influence_albedo: Vec<[f32; 3]>,
+    /// `Tˢ` of influence pixels: the real scene without the object.
+    pub influence_s: Vec<f32>,
+    /// `D = Tˢ − T° ≥ 0` of influence pixels: the light the object takes away. Zero wherever the
+    /// object blocks nothing, which is most (pixel, cell) pairs.
+    pub influence_d: Vec<f32>,
     /// Shadow rays traced.
     pub rays: u64,
     /// Wall-clock seconds of the bake.
     pub seconds: f64,
-}
-
-impl BakedFrames {
-    /// Influence pixels (the S set).
-    pub fn influence_pixels(&self) -> usize {
-        self.o_pixels.len() - self.object_pixels
-    }
 }
 
 struct PixelResult {
@@ -164,8 +163,11 @@ pub fn bake(
             spec.strata
         )));
     }
-    if spec.tile_pixels == 0 {
-        return Err(BakeError::Settings("tile_pixels must be positive".into()));
+    if spec.tile[0] == 0 || spec.tile[1] == 0 {
+        return Err(BakeError::Settings(format!(
+            "tile sides must be positive, got {:?}",
+            spec.tile
+        )));
     }
     let start = Instant::now();
     let (w, h) = camera.size();
@@ -212,43 +214,51 @@ pub fn bake(
         .collect();
     let all: Vec<PixelResult> = rows.into_iter().flatten().collect();
     let n = dome.len();
-    let mut class_map = vec![PixelClass::Outside as u8; (w * h) as usize];
-    let (objects, influence): (Vec<&PixelResult>, Vec<&PixelResult>) =
-        all.iter().partition(|p| p.class == PixelClass::Object);
-    if objects.is_empty() {
+    let mut out = BakedFrames {
+        width: w,
+        height: h,
+        cells: n,
+        class_map: vec![PixelClass::Outside as u8; (w * h) as usize],
+        object_pixels: Vec::new(),
+        object_albedo: Vec::new(),
+        object_t: Vec::new(),
+        influence_pixels: Vec::new(),
+        influence_albedo: Vec::new(),
+        influence_s: Vec::new(),
+        influence_d: Vec::new(),
+        rays: all.iter().map(|p| p.transport.rays).sum(),
+        seconds: 0.0,
+    };
+    for p in &all {
+        out.class_map[p.index as usize] = p.class as u8;
+        let t = &p.transport;
+        if p.class == PixelClass::Object {
+            out.object_pixels.push(p.index);
+            out.object_albedo.push(p.albedo);
+            out.object_t.extend_from_slice(&t.with_object);
+        } else {
+            out.influence_pixels.push(p.index);
+            out.influence_albedo.push(p.albedo);
+            out.influence_s.extend_from_slice(&t.without_object);
+            out.influence_d.extend(
+                t.without_object
+                    .iter()
+                    .zip(&t.with_object)
+                    .map(|(s, o)| (s - o).max(0.0)),
+            );
+        }
+    }
+    if out.object_pixels.is_empty() {
         return Err(BakeError::ObjectNotVisible {
             width: w,
             height: h,
             position: camera.position.to_array(),
         });
     }
-    let mut out = BakedFrames {
-        width: w,
-        height: h,
-        cells: n,
-        class_map: Vec::new(),
-        o_pixels: Vec::with_capacity(all.len()),
-        object_pixels: objects.len(),
-        albedo: Vec::with_capacity(all.len()),
-        o: Vec::with_capacity(all.len() * n),
-        s: Vec::with_capacity(influence.len() * n),
-        rays: all.iter().map(|p| p.transport.rays).sum(),
-        seconds: 0.0,
-    };
-    for p in objects.iter().chain(influence.iter()) {
-        class_map[p.index as usize] = p.class as u8;
-        out.o_pixels.push(p.index);
-        out.albedo.push(p.albedo);
-        out.o.extend_from_slice(&p.transport.with_object);
-    }
-    for p in &influence {
-        out.s.extend_from_slice(&p.transport.without_object);
-    }
-    out.class_map = class_map;
     out.seconds = start.elapsed().as_secs_f64();
     tracing::info!(
-        object = out.object_pixels,
-        influence = out.influence_pixels(),
+        object = out.object_pixels.len(),
+        influence = out.influence_pixels.len(),
         rays = out.rays,
         seconds = out.seconds,
         "bake done"

@@ -1,58 +1,62 @@
 //! The reference blend: one pixel, one cell at a time, in f64. Slow and obviously right.
 
-use crate::bundle::Bundle;
+use crate::bundle::{Bundle, PlaneSet};
 use glam::{DVec3, Vec3};
 
-/// The blended frames over the bundle's region, linear RGB.
+/// The blended frames over the bundle's region, linear RGB, in the bundle's storage order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Blended {
-    /// `I_o` for each O-set pixel (albedo applied).
-    pub with_object: Vec<[f32; 3]>,
-    /// `I_s` for each S-set pixel (albedo applied).
-    pub without_object: Vec<[f32; 3]>,
+    /// `I_o` on object pixels.
+    pub object: Vec<[f32; 3]>,
+    /// `I_o` on influence pixels (the real scene with the object's shadows).
+    pub influence_with: Vec<[f32; 3]>,
+    /// `I_s` on influence pixels (the real scene alone).
+    pub influence_without: Vec<[f32; 3]>,
 }
 
-/// `I_o(p) = ρ(p) Σ_i r_i T°_i(p)` over the O set and `I_s(p) = ρ(p) Σ_i r_i Tˢ_i(p)` over the S set.
+/// `Σ_i r_i · plane_i(pixel)` for every pixel of `set`, storage order.
+pub fn weighted_sum(bundle: &Bundle, set: PlaneSet, weights: &[Vec3]) -> Vec<DVec3> {
+    let layout = bundle.set_layout(set);
+    let mut out = vec![DVec3::ZERO; layout.len()];
+    for (t, tile) in layout.tiles.iter().enumerate() {
+        for (j, k) in tile.clone().enumerate() {
+            for (i, r) in weights.iter().enumerate() {
+                out[k] += r.as_dvec3() * f64::from(bundle.plane(set, t, i).get(j));
+            }
+        }
+    }
+    out
+}
+
+/// `I_o = ρ Σ r_i T°_i` on object pixels; on influence pixels `I_s = ρ Σ r_i Tˢ_i` and
+/// `I_o = I_s − ρ Σ r_i D_i`.
 ///
 /// # Panics
 /// If `weights.len()` differs from the bundle's cell count.
 pub fn blend(bundle: &Bundle, weights: &[Vec3]) -> Blended {
-    let cells = bundle.dome().len();
-    assert_eq!(weights.len(), cells, "one weight per cell");
-    let o_len = bundle.o_pixels().len();
-    let s_len = bundle.s_pixels().len();
-    let objects = bundle.object_pixels();
-    let mut with_object = Vec::with_capacity(o_len);
-    for k in 0..o_len {
-        let (t, j) = locate(bundle, k);
-        let mut sum = DVec3::ZERO;
-        for (i, r) in weights.iter().enumerate() {
-            sum += r.as_dvec3() * f64::from(bundle.o_plane(t, i).get(j));
-        }
-        with_object.push(
-            (sum * Vec3::from(bundle.albedo(k)).as_dvec3())
-                .as_vec3()
-                .to_array(),
-        );
-    }
-    let mut without_object = Vec::with_capacity(s_len);
-    for k in 0..s_len {
-        let (t, j) = locate(bundle, k);
-        let mut sum = DVec3::ZERO;
-        for (i, r) in weights.iter().enumerate() {
-            sum += r.as_dvec3() * f64::from(bundle.s_plane(t, i).get(j));
-        }
-        let albedo = Vec3::from(bundle.albedo(objects + k)).as_dvec3();
-        without_object.push((sum * albedo).as_vec3().to_array());
-    }
+    assert_eq!(weights.len(), bundle.dome().len(), "one weight per cell");
+    let rgb = |v: DVec3, albedo: [f32; 3]| (v * Vec3::from(albedo).as_dvec3()).as_vec3().to_array();
+    let object = weighted_sum(bundle, PlaneSet::Object, weights)
+        .into_iter()
+        .enumerate()
+        .map(|(k, v)| rgb(v, bundle.albedo(false, k)))
+        .collect();
+    let s = weighted_sum(bundle, PlaneSet::Unshadowed, weights);
+    let d = weighted_sum(bundle, PlaneSet::Shadow, weights);
+    let influence_without = s
+        .iter()
+        .enumerate()
+        .map(|(k, v)| rgb(*v, bundle.albedo(true, k)))
+        .collect();
+    let influence_with = s
+        .iter()
+        .zip(&d)
+        .enumerate()
+        .map(|(k, (s, d))| rgb((*s - *d).max(DVec3::ZERO), bundle.albedo(true, k)))
+        .collect();
     Blended {
-        with_object,
-        without_object,
+        object,
+        influence_with,
+        influence_without,
     }
-}
-
-/// Tile and index within the tile of set pixel `k`.
-fn locate(bundle: &Bundle, k: usize) -> (usize, usize) {
-    let size = bundle.header().tile_pixels as usize;
-    (k / size, k % size)
 }

@@ -13,10 +13,12 @@ pub const VERSION: u32 = 1;
 pub const HEADER_BYTES: usize = 128;
 /// Every section starts at a multiple of this (a cache line), so planes can be read in place.
 pub const ALIGN: usize = 64;
-/// Bytes `[0, HEADER_CRC_END)` are covered by the header checksum.
-pub const HEADER_CRC_END: usize = 84;
+/// Bytes `[0, HEADER_CRC_END)` are covered by the header checksum (stored right after them).
+pub const HEADER_CRC_END: usize = 100;
 /// Offset of `bake_seconds`, the one field outside every checksum (a timing, not content).
-pub const BAKE_SECONDS_AT: usize = 88;
+pub const BAKE_SECONDS_AT: usize = 104;
+/// Bytes per entry of the plane table.
+pub const PLANE_ENTRY_BYTES: usize = 16;
 /// Largest image the format accepts (pixels), so sizes can never overflow.
 pub const MAX_PIXELS: u64 = 1 << 28;
 /// Largest dome the format accepts.
@@ -33,8 +35,10 @@ pub struct Header {
     pub cells: u32,
     /// Storage precision.
     pub precision: Precision,
-    /// Pixels per tile.
-    pub tile_pixels: u32,
+    /// Width of a tile's image block, pixels.
+    pub block_width: u32,
+    /// Height of a tile's image block, pixels.
+    pub block_height: u32,
     /// Object pixels.
     pub object_pixels: u32,
     /// Influence pixels.
@@ -43,6 +47,8 @@ pub struct Header {
     pub scene_hash: u64,
     /// Length of the JSON metadata, bytes.
     pub meta_len: u64,
+    /// Values stored densely for each plane set: object `T°`, influence `Tˢ`, influence `D`.
+    pub stored_values: [u64; 3],
     /// Bytes after the header.
     pub payload_len: u64,
     /// CRC-32 of the payload.
@@ -51,23 +57,21 @@ pub struct Header {
     pub bake_seconds: f64,
 }
 
-/// Byte ranges of the sections, derived from the header alone.
+/// Byte ranges of the sections. The first two follow from the header; the rest also need the number
+/// of tiles of each set, which follows from the class map.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Layout {
     /// JSON metadata.
     pub meta: std::ops::Range<usize>,
     /// Class map, one byte per pixel.
     pub class_map: std::ops::Range<usize>,
-    /// Albedo of O-set pixels, 3 × f32 each.
+    /// Albedo of object pixels then influence pixels (storage order), 3 × f32 each.
     pub albedo: std::ops::Range<usize>,
-    /// Per (tile, cell) scales of the O planes, f32.
-    pub o_scales: std::ops::Range<usize>,
-    /// Per (tile, cell) scales of the S planes, f32.
-    pub s_scales: std::ops::Range<usize>,
-    /// O planes, tile-major then cell-major.
-    pub o_planes: std::ops::Range<usize>,
-    /// S planes.
-    pub s_planes: std::ops::Range<usize>,
+    /// Plane table: for each set (object `T°`, influence `Tˢ`, influence `D`), tile-major then
+    /// cell-major, one 16-byte entry per (tile, cell).
+    pub planes: std::ops::Range<usize>,
+    /// Dense values of each set.
+    pub values: [std::ops::Range<usize>; 3],
 }
 
 fn align(x: usize) -> usize {
@@ -92,41 +96,36 @@ impl Precision {
 }
 
 impl Header {
-    /// Pixels in the O set.
-    pub fn o_set(&self) -> usize {
-        self.object_pixels as usize + self.influence_pixels as usize
+    /// Byte range of the class map (it follows the metadata).
+    pub fn class_map_range(&self) -> std::ops::Range<usize> {
+        let start = align(HEADER_BYTES + self.meta_len as usize);
+        start..start + (self.width as usize) * (self.height as usize)
     }
 
-    /// Tiles covering `pixels` pixels.
-    pub fn tiles(&self, pixels: usize) -> usize {
-        pixels.div_ceil(self.tile_pixels as usize)
-    }
-
-    /// Where each section lives. Sizes cannot overflow: [`Header::parse`] bounds every count.
-    pub fn layout(&self) -> Layout {
+    /// Where each section lives, given the number of tiles of the object and influence sets. Sizes
+    /// cannot overflow: [`Header::parse`] bounds every count.
+    pub fn layout(&self, object_tiles: usize, influence_tiles: usize) -> Layout {
         let cells = self.cells as usize;
-        let o = self.o_set();
-        let s = self.influence_pixels as usize;
         let meta = HEADER_BYTES..HEADER_BYTES + self.meta_len as usize;
         let next = |prev: &std::ops::Range<usize>, len: usize| {
             let start = align(prev.end);
             start..start + len
         };
-        let class_map = next(&meta, (self.width as usize) * (self.height as usize));
-        let albedo = next(&class_map, o * 12);
-        let o_scales = next(&albedo, self.tiles(o) * cells * 4);
-        let s_scales = next(&o_scales, self.tiles(s) * cells * 4);
+        let class_map = self.class_map_range();
+        let pixels = self.object_pixels as usize + self.influence_pixels as usize;
+        let albedo = next(&class_map, pixels * 12);
+        let entries = (object_tiles + 2 * influence_tiles) * cells;
+        let planes = next(&albedo, entries * PLANE_ENTRY_BYTES);
         let b = self.precision.bytes();
-        let o_planes = next(&s_scales, o * cells * b);
-        let s_planes = next(&o_planes, s * cells * b);
+        let v0 = next(&planes, self.stored_values[0] as usize * b);
+        let v1 = next(&v0, self.stored_values[1] as usize * b);
+        let v2 = next(&v1, self.stored_values[2] as usize * b);
         Layout {
             meta,
             class_map,
             albedo,
-            o_scales,
-            s_scales,
-            o_planes,
-            s_planes,
+            planes,
+            values: [v0, v1, v2],
         }
     }
 
@@ -141,20 +140,28 @@ impl Header {
             (20, self.height),
             (24, self.cells),
             (28, self.precision.code()),
-            (32, self.tile_pixels),
-            (36, self.object_pixels),
-            (40, self.influence_pixels),
+            (32, self.block_width),
+            (36, self.block_height),
+            (40, self.object_pixels),
+            (44, self.influence_pixels),
+            (96, self.payload_crc),
         ];
         for (at, v) in u32s {
             b[at..at + 4].copy_from_slice(&v.to_le_bytes());
         }
-        b[48..56].copy_from_slice(&self.scene_hash.to_le_bytes());
-        b[56..64].copy_from_slice(&(HEADER_BYTES as u64).to_le_bytes());
-        b[64..72].copy_from_slice(&self.meta_len.to_le_bytes());
-        b[72..80].copy_from_slice(&self.payload_len.to_le_bytes());
-        b[80..84].copy_from_slice(&self.payload_crc.to_le_bytes());
+        let u64s = [
+            (48, self.scene_hash),
+            (56, self.meta_len),
+            (64, self.stored_values[0]),
+            (72, self.stored_values[1]),
+            (80, self.stored_values[2]),
+            (88, self.payload_len),
+        ];
+        for (at, v) in u64s {
+            b[at..at + 8].copy_from_slice(&v.to_le_bytes());
+        }
         let crc = crc32fast::hash(&b[..HEADER_CRC_END]);
-        b[84..88].copy_from_slice(&crc.to_le_bytes());
+        b[HEADER_CRC_END..HEADER_CRC_END + 4].copy_from_slice(&crc.to_le_bytes());
         b[BAKE_SECONDS_AT..BAKE_SECONDS_AT + 8].copy_from_slice(&self.bake_seconds.to_le_bytes());
         b
     }
@@ -166,17 +173,17 @@ impl Header {
     /// not add up to the file's length.
     pub fn parse(b: &[u8], file_len: u64, path: &Path) -> Result<Self, BundleError> {
         let p = || path.to_path_buf();
+        if b.len() >= MAGIC.len() && b[..MAGIC.len()] != MAGIC {
+            return Err(BundleError::BadMagic {
+                path: p(),
+                found: b[..MAGIC.len()].to_vec(),
+            });
+        }
         if b.len() < HEADER_BYTES {
             return Err(BundleError::Truncated {
                 path: p(),
                 expected: HEADER_BYTES as u64,
                 actual: b.len() as u64,
-            });
-        }
-        if b[0..8] != MAGIC {
-            return Err(BundleError::BadMagic {
-                path: p(),
-                found: b[0..8].to_vec(),
             });
         }
         let u32_at = |at: usize| u32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]]);
@@ -185,6 +192,7 @@ impl Header {
             x.copy_from_slice(&b[at..at + 8]);
             u64::from_le_bytes(x)
         };
+        let stored_crc_payload = |b: &[u8]| u32::from_le_bytes([b[96], b[97], b[98], b[99]]);
         let version = u32_at(8);
         if version != VERSION {
             return Err(BundleError::Version {
@@ -193,7 +201,7 @@ impl Header {
                 supported: VERSION,
             });
         }
-        let stored_crc = u32_at(84);
+        let stored_crc = u32_at(HEADER_CRC_END);
         let crc = crc32fast::hash(&b[..HEADER_CRC_END]);
         if crc != stored_crc {
             return Err(BundleError::HeaderChecksum {
@@ -203,11 +211,10 @@ impl Header {
             });
         }
         let bad = |why: String| BundleError::Inconsistent { path: p(), why };
-        if u32_at(12) as usize != HEADER_BYTES || u64_at(56) != HEADER_BYTES as u64 {
+        if u32_at(12) as usize != HEADER_BYTES {
             return Err(bad(format!(
-                "header size {} / metadata offset {}, expected {HEADER_BYTES}",
-                u32_at(12),
-                u64_at(56)
+                "header size {}, expected {HEADER_BYTES}",
+                u32_at(12)
             )));
         }
         let precision = match u32_at(28) {
@@ -224,13 +231,15 @@ impl Header {
             height: u32_at(20),
             cells: u32_at(24),
             precision,
-            tile_pixels: u32_at(32),
-            object_pixels: u32_at(36),
-            influence_pixels: u32_at(40),
+            block_width: u32_at(32),
+            block_height: u32_at(36),
+            object_pixels: u32_at(40),
+            influence_pixels: u32_at(44),
             scene_hash: u64_at(48),
-            meta_len: u64_at(64),
-            payload_len: u64_at(72),
-            payload_crc: u32_at(80),
+            meta_len: u64_at(56),
+            stored_values: [u64_at(64), u64_at(72), u64_at(80)],
+            payload_len: u64_at(88),
+            payload_crc: stored_crc_payload(b),
             bake_seconds: f64::from_le_bytes(
                 b[BAKE_SECONDS_AT..BAKE_SECONDS_AT + 8]
                     .try_into()
@@ -247,26 +256,43 @@ impl Header {
         if h.cells == 0 || h.cells > MAX_CELLS {
             return Err(bad(format!("{} cells, expected 1..={MAX_CELLS}", h.cells)));
         }
-        if h.tile_pixels == 0 {
-            return Err(bad("tile size 0".into()));
+        if h.block_width == 0 || h.block_height == 0 {
+            return Err(bad(format!(
+                "tile block {}x{}, expected positive sides",
+                h.block_width, h.block_height
+            )));
         }
-        if u64::from(h.object_pixels) + u64::from(h.influence_pixels) > pixels {
+        let region = u64::from(h.object_pixels) + u64::from(h.influence_pixels);
+        if region > pixels {
             return Err(bad(format!(
                 "{} object + {} influence pixels exceed the {pixels}-pixel image",
                 h.object_pixels, h.influence_pixels
             )));
         }
-        if h.meta_len > file_len {
-            return Err(bad(format!(
-                "metadata of {} bytes in a {file_len}-byte file",
-                h.meta_len
-            )));
+        let limits = [
+            u64::from(h.object_pixels),
+            u64::from(h.influence_pixels),
+            u64::from(h.influence_pixels),
+        ];
+        for (set, (&stored, &most)) in h.stored_values.iter().zip(&limits).enumerate() {
+            if stored > most * u64::from(h.cells) {
+                return Err(bad(format!(
+                    "plane set {set} stores {stored} values, more than its {most} pixels x {} cells",
+                    h.cells
+                )));
+            }
         }
-        let end = h.layout().s_planes.end as u64;
-        if h.payload_len != file_len.saturating_sub(HEADER_BYTES as u64) || end != file_len {
+        if h.meta_len > file_len || h.payload_len != file_len.saturating_sub(HEADER_BYTES as u64) {
             return Err(BundleError::Truncated {
                 path: p(),
-                expected: end,
+                expected: HEADER_BYTES as u64 + h.payload_len,
+                actual: file_len,
+            });
+        }
+        if h.class_map_range().end as u64 > file_len {
+            return Err(BundleError::Truncated {
+                path: p(),
+                expected: h.class_map_range().end as u64,
                 actual: file_len,
             });
         }

@@ -9,13 +9,16 @@
 
 mod header;
 mod reader;
+mod region;
 mod writer;
 
 pub use header::{
-    ALIGN, BAKE_SECONDS_AT, HEADER_BYTES, HEADER_CRC_END, Header, Layout, MAGIC, VERSION,
+    ALIGN, BAKE_SECONDS_AT, HEADER_BYTES, HEADER_CRC_END, Header, Layout, MAGIC, PLANE_ENTRY_BYTES,
+    VERSION,
 };
-pub use reader::{Bundle, Plane};
-pub use writer::{F16_TARGET, write_bundle};
+pub use reader::{Bundle, Plane, PlaneSet};
+pub use region::{Region, SetLayout};
+pub use writer::{F16_TARGET, PlaneKind, write_bundle};
 
 use crate::bake::BakeSpec;
 use crate::dome::DomeSpec;

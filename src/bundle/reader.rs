@@ -1,52 +1,64 @@
 //! Opening a bundle: memory-map, validate everything, then hand out planes without copying.
 
-use super::header::{HEADER_BYTES, Header, Layout};
+use super::header::{HEADER_BYTES, Header, Layout, PLANE_ENTRY_BYTES};
+use super::region::{Region, SetLayout};
 use super::{BundleError, Meta};
 use crate::bake::{PixelClass, Precision};
 use crate::dome::Dome;
 use half::f16;
 use memmap2::Mmap;
-use std::ops::Range;
 use std::path::{Path, PathBuf};
 
-/// One stored plane: the values of one cell over one tile's pixels, and the factor that turns them
-/// into transport (`T = value · scale`).
+/// The three plane sets of a bundle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlaneSet {
+    /// `T°` on object pixels.
+    Object = 0,
+    /// `Tˢ` on influence pixels (the real scene, without the object).
+    Unshadowed = 1,
+    /// `D = Tˢ − T°` on influence pixels (the light the object takes away).
+    Shadow = 2,
+}
+
+/// One stored plane: the values of one cell over one tile's pixels, as transport.
 #[derive(Debug, Clone, Copy)]
 pub enum Plane<'a> {
-    /// Half floats.
+    /// All zero.
+    Zero,
+    /// All the same value.
+    Constant(f32),
+    /// Half floats times a scale.
     F16(&'a [f16], f32),
-    /// Single floats.
+    /// Single floats times a scale.
     F32(&'a [f32], f32),
 }
 
 impl Plane<'_> {
-    /// The scale of the plane.
-    pub fn scale(&self) -> f32 {
-        match self {
-            Plane::F16(_, s) | Plane::F32(_, s) => *s,
-        }
-    }
-
-    /// Number of values.
-    pub fn len(&self) -> usize {
-        match self {
-            Plane::F16(v, _) => v.len(),
-            Plane::F32(v, _) => v.len(),
-        }
-    }
-
-    /// Whether the plane has no values.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// Value `k` as transport (scale applied).
+    /// Value `k` of the plane as transport (scale applied).
     pub fn get(&self, k: usize) -> f32 {
         match self {
+            Plane::Zero => 0.0,
+            Plane::Constant(c) => *c,
             Plane::F16(v, s) => v[k].to_f32() * s,
             Plane::F32(v, s) => v[k] * s,
         }
     }
+
+    /// Bytes a blend reads for this plane.
+    pub fn bytes(&self) -> usize {
+        match self {
+            Plane::Zero | Plane::Constant(_) => 0,
+            Plane::F16(v, _) => v.len() * 2,
+            Plane::F32(v, _) => v.len() * 4,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Entry {
+    kind: u32,
+    scale: f32,
+    offset: usize,
 }
 
 /// An open, validated bundle.
@@ -58,11 +70,13 @@ pub struct Bundle {
     layout: Layout,
     meta: Meta,
     dome: Dome,
-    o_pixels: Vec<u32>,
+    region: Region,
+    entries: [Vec<Entry>; 3],
 }
 
 impl Bundle {
-    /// Open and validate `path`: sizes, magic, version, both checksums, the dome and the class map.
+    /// Open and validate `path`: sizes, magic, version, both checksums, the dome, the class map and
+    /// every plane-table entry.
     ///
     /// # Errors
     /// [`BundleError`] naming the file and what is wrong.
@@ -72,6 +86,13 @@ impl Bundle {
         let io = |source| BundleError::Io { path: p(), source };
         let file = std::fs::File::open(path).map_err(io)?;
         let len = file.metadata().map_err(io)?.len();
+        if len == 0 {
+            return Err(BundleError::Truncated {
+                path: p(),
+                expected: HEADER_BYTES as u64,
+                actual: 0,
+            });
+        }
         // SAFETY: the mapping is read-only and private to this process. relight never writes bundles in
         // place (the writer renames a new file over the old), so the bytes do not change under us unless
         // another program truncates or rewrites the file while it is open, which is outside our control
@@ -86,10 +107,10 @@ impl Bundle {
                 actual: crc,
             });
         }
-        let layout = header.layout();
         let bad = |why: String| BundleError::Inconsistent { path: p(), why };
-        let meta: Meta = serde_json::from_slice(&map[layout.meta.clone()])
-            .map_err(|e| bad(format!("metadata: {e}")))?;
+        let meta: Meta =
+            serde_json::from_slice(&map[HEADER_BYTES..HEADER_BYTES + header.meta_len as usize])
+                .map_err(|e| bad(format!("metadata: {e}")))?;
         let dome = Dome::new(meta.dome).map_err(|e| bad(e.to_string()))?;
         let rings: Vec<u32> = dome.partition().rings().iter().map(|r| r.count).collect();
         if dome.len() != header.cells as usize || rings != meta.rings {
@@ -101,64 +122,95 @@ impl Bundle {
                 meta.rings
             )));
         }
-        let class_map = &map[layout.class_map.clone()];
-        let mut objects = Vec::new();
-        let mut influence = Vec::new();
-        for (i, &c) in class_map.iter().enumerate() {
-            match c {
-                x if x == PixelClass::Outside as u8 => {}
-                x if x == PixelClass::Influence as u8 => influence.push(i as u32),
-                x if x == PixelClass::Object as u8 => objects.push(i as u32),
-                other => {
-                    return Err(bad(format!(
-                        "class map holds {other} at pixel {i}, expected 0, 1 or 2"
-                    )));
-                }
-            }
+        let class_map = &map[header.class_map_range()];
+        if let Some((i, &c)) = class_map
+            .iter()
+            .enumerate()
+            .find(|(_, c)| **c > PixelClass::Object as u8)
+        {
+            return Err(bad(format!(
+                "class map holds {c} at pixel {i}, expected 0, 1 or 2"
+            )));
         }
-        if objects.len() != header.object_pixels as usize
-            || influence.len() != header.influence_pixels as usize
+        let region = Region::from_class_map(
+            class_map,
+            header.width,
+            header.height,
+            (header.block_width, header.block_height),
+        );
+        if region.object.len() != header.object_pixels as usize
+            || region.influence.len() != header.influence_pixels as usize
         {
             return Err(bad(format!(
                 "class map has {} object and {} influence pixels, header says {} and {}",
-                objects.len(),
-                influence.len(),
+                region.object.len(),
+                region.influence.len(),
                 header.object_pixels,
                 header.influence_pixels
             )));
         }
-        objects.extend(influence);
-        let b = Self {
+        let layout = header.layout(region.object.tiles.len(), region.influence.tiles.len());
+        if layout.values[2].end as u64 != len {
+            return Err(BundleError::Truncated {
+                path: p(),
+                expected: layout.values[2].end as u64,
+                actual: len,
+            });
+        }
+        let mut b = Self {
             path: p(),
             map,
             header,
             layout,
             meta,
             dome,
-            o_pixels: objects,
+            region,
+            entries: [Vec::new(), Vec::new(), Vec::new()],
         };
-        // Check once that every typed view is aligned, so accessors cannot fail later.
-        b.floats(b.layout.albedo.clone())?;
-        b.floats(b.layout.o_scales.clone())?;
-        b.floats(b.layout.s_scales.clone())?;
-        if b.header.precision == Precision::F16 {
-            b.halves(b.layout.o_planes.clone())?;
-        }
+        b.entries = b.read_entries()?;
         Ok(b)
     }
 
-    fn floats(&self, r: Range<usize>) -> Result<&[f32], BundleError> {
-        bytemuck::try_cast_slice(&self.map[r]).map_err(|e| BundleError::Inconsistent {
-            path: self.path.clone(),
-            why: format!("misaligned section: {e}"),
-        })
-    }
-
-    fn halves(&self, r: Range<usize>) -> Result<&[f16], BundleError> {
-        bytemuck::try_cast_slice(&self.map[r]).map_err(|e| BundleError::Inconsistent {
-            path: self.path.clone(),
-            why: format!("misaligned section: {e}"),
-        })
+    /// Parse and check the plane table: known kinds, finite scales, dense planes inside their section.
+    fn read_entries(&self) -> Result<[Vec<Entry>; 3], BundleError> {
+        let cells = self.header.cells as usize;
+        let table = &self.map[self.layout.planes.clone()];
+        let mut at = 0;
+        let mut out: [Vec<Entry>; 3] = Default::default();
+        for set in [PlaneSet::Object, PlaneSet::Unshadowed, PlaneSet::Shadow] {
+            let layout = self.set_layout(set);
+            let stored = self.header.stored_values[set as usize] as usize;
+            for (t, tile) in layout.tiles.iter().enumerate() {
+                for i in 0..cells {
+                    let e = &table[at..at + PLANE_ENTRY_BYTES];
+                    at += PLANE_ENTRY_BYTES;
+                    let kind = u32::from_le_bytes([e[0], e[1], e[2], e[3]]);
+                    let scale = f32::from_le_bytes([e[4], e[5], e[6], e[7]]);
+                    let mut o = [0u8; 8];
+                    o.copy_from_slice(&e[8..16]);
+                    let offset = u64::from_le_bytes(o);
+                    let bad = |why: &str| BundleError::Inconsistent {
+                        path: self.path.clone(),
+                        why: format!("plane {set:?} tile {t} cell {i}: {why}"),
+                    };
+                    if kind > 2 {
+                        return Err(bad(&format!("kind {kind}, expected 0, 1 or 2")));
+                    }
+                    if !scale.is_finite() {
+                        return Err(bad("scale is not finite"));
+                    }
+                    if kind == 2 && offset.saturating_add(tile.len() as u64) > stored as u64 {
+                        return Err(bad("dense values run past the end of their section"));
+                    }
+                    out[set as usize].push(Entry {
+                        kind,
+                        scale,
+                        offset: offset as usize,
+                    });
+                }
+            }
+        }
+        Ok(out)
     }
 
     /// The file.
@@ -186,19 +238,17 @@ impl Bundle {
         self.map.len() as u64
     }
 
-    /// Pixel indices of the O set (object pixels first, then influence pixels, each in row order).
-    pub fn o_pixels(&self) -> &[u32] {
-        &self.o_pixels
+    /// The region and its storage order.
+    pub fn region(&self) -> &Region {
+        &self.region
     }
 
-    /// Pixel indices of the S set (the influence pixels).
-    pub fn s_pixels(&self) -> &[u32] {
-        &self.o_pixels[self.header.object_pixels as usize..]
-    }
-
-    /// Number of object pixels (the first entries of [`Self::o_pixels`]).
-    pub fn object_pixels(&self) -> usize {
-        self.header.object_pixels as usize
+    /// The pixels and tiles a plane set covers.
+    pub fn set_layout(&self, set: PlaneSet) -> &SetLayout {
+        match set {
+            PlaneSet::Object => &self.region.object,
+            PlaneSet::Unshadowed | PlaneSet::Shadow => &self.region.influence,
+        }
     }
 
     /// The class map, one [`PixelClass`] byte per pixel, row-major.
@@ -206,76 +256,49 @@ impl Bundle {
         &self.map[self.layout.class_map.clone()]
     }
 
-    /// Linear albedo of O-set pixel `k`.
-    pub fn albedo(&self, k: usize) -> [f32; 3] {
-        let a = self.floats(self.layout.albedo.clone()).unwrap_or(&[]);
-        [a[3 * k], a[3 * k + 1], a[3 * k + 2]]
+    /// Linear albedo of pixel `k` (storage order) of the object set, or of the influence set.
+    pub fn albedo(&self, influence: bool, k: usize) -> [f32; 3] {
+        let k = if influence {
+            self.region.object.len() + k
+        } else {
+            k
+        };
+        let at = self.layout.albedo.start + 12 * k;
+        let f = |i: usize| {
+            let b = &self.map[at + 4 * i..at + 4 * i + 4];
+            f32::from_le_bytes([b[0], b[1], b[2], b[3]])
+        };
+        [f(0), f(1), f(2)]
     }
 
-    /// Pixel range of tile `t` in a set of `pixels` pixels.
-    pub fn tile_range(&self, t: usize, pixels: usize) -> Range<usize> {
-        let size = self.header.tile_pixels as usize;
-        (t * size).min(pixels)..((t + 1) * size).min(pixels)
-    }
-
-    /// Number of tiles of the O set.
-    pub fn o_tiles(&self) -> usize {
-        self.header.tiles(self.o_pixels.len())
-    }
-
-    /// Number of tiles of the S set.
-    pub fn s_tiles(&self) -> usize {
-        self.header.tiles(self.s_pixels().len())
-    }
-
-    fn plane(
-        &self,
-        planes: &Range<usize>,
-        scales: &Range<usize>,
-        pixels: usize,
-        t: usize,
-        cell: usize,
-    ) -> Plane<'_> {
+    /// Plane of `cell` over tile `t` of `set`.
+    ///
+    /// # Panics
+    /// If `t` or `cell` is out of range.
+    pub fn plane(&self, set: PlaneSet, t: usize, cell: usize) -> Plane<'_> {
         let cells = self.header.cells as usize;
-        let r = self.tile_range(t, pixels);
-        let b = self.header.precision.bytes();
-        // Tile t starts after t full tiles of `cells` planes each.
-        let start = planes.start + (r.start * cells + cell * r.len()) * b;
-        let bytes = start..start + r.len() * b;
-        let scale = self.floats(scales.clone()).unwrap_or(&[])[t * cells + cell];
-        match self.header.precision {
-            Precision::F16 => Plane::F16(bytemuck::cast_slice(&self.map[bytes]), scale),
-            Precision::F32 => Plane::F32(bytemuck::cast_slice(&self.map[bytes]), scale),
+        assert!(cell < cells, "cell {cell} of {cells}");
+        let tile = self.set_layout(set).tiles[t].clone();
+        let e = self.entries[set as usize][t * cells + cell];
+        match e.kind {
+            0 => Plane::Zero,
+            1 => Plane::Constant(e.scale),
+            _ => {
+                let b = self.header.precision.bytes();
+                let start = self.layout.values[set as usize].start + e.offset * b;
+                let bytes = &self.map[start..start + tile.len() * b];
+                // Sections start on 64-byte boundaries of a page-aligned map and hold whole values,
+                // so these casts are aligned (bytemuck checks it).
+                match self.header.precision {
+                    Precision::F16 => Plane::F16(bytemuck::cast_slice(bytes), e.scale),
+                    Precision::F32 => Plane::F32(bytemuck::cast_slice(bytes), e.scale),
+                }
+            }
         }
     }
 
-    /// `T°` of `cell` over O-set tile `t`.
-    ///
-    /// # Panics
-    /// If `t` or `cell` is out of range.
-    pub fn o_plane(&self, t: usize, cell: usize) -> Plane<'_> {
-        assert!(t < self.o_tiles() && cell < self.header.cells as usize);
-        self.plane(
-            &self.layout.o_planes,
-            &self.layout.o_scales,
-            self.o_pixels.len(),
-            t,
-            cell,
-        )
-    }
-
-    /// `Tˢ` of `cell` over S-set tile `t`.
-    ///
-    /// # Panics
-    /// If `t` or `cell` is out of range.
-    pub fn s_plane(&self, t: usize, cell: usize) -> Plane<'_> {
-        assert!(t < self.s_tiles() && cell < self.header.cells as usize);
-        self.plane(
-            &self.layout.s_planes,
-            &self.layout.s_scales,
-            self.s_pixels().len(),
-            t,
-            cell,
-        )
+    /// Bytes stored densely for a plane set (what a blend of every cell reads).
+    pub fn stored_bytes(&self, set: PlaneSet) -> u64 {
+        self.header.stored_values[set as usize] * self.header.precision.bytes() as u64
     }
 }

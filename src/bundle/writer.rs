@@ -1,6 +1,7 @@
 //! Writing a bundle: quantize, tile, checksum, and replace the target atomically.
 
 use super::header::{HEADER_BYTES, Header};
+use super::region::{Region, SetLayout};
 use super::{BundleError, Meta};
 use crate::bake::{BakeSpec, BakedFrames, Precision};
 use crate::dome::Dome;
@@ -33,41 +34,94 @@ impl<W: Write> CrcWriter<W> {
     }
 }
 
-/// Scale for one (tile, cell) of values.
-fn scale_of(values: impl Iterator<Item = f32>, precision: Precision) -> f32 {
-    match precision {
-        Precision::F32 => 1.0,
-        Precision::F16 => {
-            let max = values.fold(0.0f32, |m, v| m.max(v.abs()));
-            if max > 0.0 { max / F16_TARGET } else { 0.0 }
+/// How one (tile, cell) plane is stored.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PlaneKind {
+    /// Every value is zero: nothing stored, nothing blended.
+    Zero,
+    /// Every value is the same: only the value is stored, and the blend adds it once per tile.
+    Constant,
+    /// Values stored, times a scale.
+    Dense,
+}
+
+impl PlaneKind {
+    /// Code in the plane table.
+    pub fn code(self) -> u32 {
+        match self {
+            PlaneKind::Zero => 0,
+            PlaneKind::Constant => 1,
+            PlaneKind::Dense => 2,
         }
     }
 }
 
-/// Write `planes` (pixel-major, `cells` values per pixel) tiled, returning the per-(tile, cell) scales
-/// and the bytes.
-fn tiled(planes: &[f32], cells: usize, tile: usize, precision: Precision) -> (Vec<f32>, Vec<u8>) {
-    let pixels = planes.len() / cells.max(1);
-    let mut scales = Vec::new();
-    let mut bytes = Vec::with_capacity(pixels * cells * precision.bytes());
-    for start in (0..pixels).step_by(tile.max(1)) {
-        let end = (start + tile).min(pixels);
+/// One plane-table entry: kind, scale (the constant for constant planes) and where dense values start
+/// (in values, within the set's value section).
+fn entry_bytes(kind: PlaneKind, scale: f32, offset: u64) -> [u8; 16] {
+    let mut b = [0u8; 16];
+    b[0..4].copy_from_slice(&kind.code().to_le_bytes());
+    b[4..8].copy_from_slice(&scale.to_le_bytes());
+    b[8..16].copy_from_slice(&offset.to_le_bytes());
+    b
+}
+
+/// Encode one set: `values` pixel-major (`cells` per pixel, row-major pixel order), `row_index[p]` the
+/// row-major position of pixel `p`, tiles from the region. Returns (plane table bytes, value bytes,
+/// values stored).
+fn encode_set(
+    values: &[f32],
+    cells: usize,
+    set: &SetLayout,
+    row_index: &[u32],
+    precision: Precision,
+) -> (Vec<u8>, Vec<u8>, u64) {
+    let mut table = Vec::with_capacity(set.tiles.len() * cells * 16);
+    let mut data = Vec::new();
+    let mut stored = 0u64;
+    let mut column = Vec::new();
+    for tile in &set.tiles {
         for i in 0..cells {
-            let column = (start..end).map(|k| planes[k * cells + i]);
-            let scale = scale_of(column.clone(), precision);
-            scales.push(scale);
+            column.clear();
+            column.extend(
+                set.pixels[tile.clone()]
+                    .iter()
+                    .map(|&p| values[row_index[p as usize] as usize * cells + i]),
+            );
+            let first = column[0];
+            if column.iter().all(|v| v.to_bits() == first.to_bits()) {
+                let kind = if first == 0.0 {
+                    PlaneKind::Zero
+                } else {
+                    PlaneKind::Constant
+                };
+                table.extend_from_slice(&entry_bytes(
+                    kind,
+                    if first == 0.0 { 0.0 } else { first },
+                    0,
+                ));
+                continue;
+            }
+            let scale = match precision {
+                Precision::F32 => 1.0,
+                Precision::F16 => column.iter().fold(0.0f32, |m, v| m.max(v.abs())) / F16_TARGET,
+            };
+            table.extend_from_slice(&entry_bytes(PlaneKind::Dense, scale, stored));
+            stored += column.len() as u64;
             match precision {
-                Precision::F32 => column.for_each(|v| bytes.extend_from_slice(&v.to_le_bytes())),
+                Precision::F32 => column
+                    .iter()
+                    .for_each(|v| data.extend_from_slice(&v.to_le_bytes())),
                 Precision::F16 => {
-                    let inv = if scale > 0.0 { 1.0 / scale } else { 0.0 };
-                    column.for_each(|v| {
-                        bytes.extend_from_slice(&f16::from_f32(v * inv).to_le_bytes());
+                    let inv = 1.0 / scale;
+                    column.iter().for_each(|v| {
+                        data.extend_from_slice(&f16::from_f32(v * inv).to_le_bytes())
                     });
                 }
             }
         }
     }
-    (scales, bytes)
+    (table, data, stored)
 }
 
 /// Write the baked frames to `path` (through a temporary file renamed into place, so a failed write
@@ -97,24 +151,66 @@ pub fn write_bundle(
         camera,
     };
     let meta_json = serde_json::to_vec(&meta).map_err(|e| io(std::io::Error::other(e)))?;
-    let tile = bake.tile_pixels as usize;
-    let (o_scales, o_bytes) = tiled(&frames.o, frames.cells, tile, bake.precision);
-    let (s_scales, s_bytes) = tiled(&frames.s, frames.cells, tile, bake.precision);
+    let (w, h) = (frames.width, frames.height);
+    let region = Region::from_class_map(&frames.class_map, w, h, (bake.tile[0], bake.tile[1]));
+    let mut row_index = vec![0u32; (w * h) as usize];
+    for set in [&frames.object_pixels, &frames.influence_pixels] {
+        for (k, &p) in set.iter().enumerate() {
+            row_index[p as usize] = k as u32;
+        }
+    }
+    let cells = frames.cells;
+    let sets = [
+        encode_set(
+            &frames.object_t,
+            cells,
+            &region.object,
+            &row_index,
+            bake.precision,
+        ),
+        encode_set(
+            &frames.influence_s,
+            cells,
+            &region.influence,
+            &row_index,
+            bake.precision,
+        ),
+        encode_set(
+            &frames.influence_d,
+            cells,
+            &region.influence,
+            &row_index,
+            bake.precision,
+        ),
+    ];
+    let mut albedo = Vec::new();
+    for (set, source) in [
+        (&region.object, &frames.object_albedo),
+        (&region.influence, &frames.influence_albedo),
+    ] {
+        for &p in &set.pixels {
+            for v in source[row_index[p as usize] as usize] {
+                albedo.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
     let mut header = Header {
-        width: frames.width,
-        height: frames.height,
-        cells: frames.cells as u32,
+        width: w,
+        height: h,
+        cells: cells as u32,
         precision: bake.precision,
-        tile_pixels: bake.tile_pixels,
-        object_pixels: frames.object_pixels as u32,
-        influence_pixels: frames.influence_pixels() as u32,
+        block_width: bake.tile[0],
+        block_height: bake.tile[1],
+        object_pixels: frames.object_pixels.len() as u32,
+        influence_pixels: frames.influence_pixels.len() as u32,
         scene_hash,
         meta_len: meta_json.len() as u64,
+        stored_values: [sets[0].2, sets[1].2, sets[2].2],
         payload_len: 0,
         payload_crc: 0,
         bake_seconds: frames.seconds,
     };
-    let layout = header.layout();
+    let layout = header.layout(region.object.tiles.len(), region.influence.tiles.len());
     let tmp = path.with_extension(format!("partial-{}", std::process::id()));
     let file = std::fs::File::create(&tmp).map_err(io)?;
     let mut w = CrcWriter {
@@ -128,22 +224,15 @@ pub fn write_bundle(
         w.pad_to(layout.class_map.start)?;
         w.put(&frames.class_map)?;
         w.pad_to(layout.albedo.start)?;
-        let albedo: Vec<u8> = frames
-            .albedo
-            .iter()
-            .flatten()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
         w.put(&albedo)?;
-        for (range, scales) in [(&layout.o_scales, &o_scales), (&layout.s_scales, &s_scales)] {
-            w.pad_to(range.start)?;
-            let bytes: Vec<u8> = scales.iter().flat_map(|v| v.to_le_bytes()).collect();
-            w.put(&bytes)?;
+        w.pad_to(layout.planes.start)?;
+        for (table, _, _) in &sets {
+            w.put(table)?;
         }
-        w.pad_to(layout.o_planes.start)?;
-        w.put(&o_bytes)?;
-        w.pad_to(layout.s_planes.start)?;
-        w.put(&s_bytes)?;
+        for ((_, data, _), range) in sets.iter().zip(&layout.values) {
+            w.pad_to(range.start)?;
+            w.put(data)?;
+        }
         header.payload_len = w.written;
         header.payload_crc = w.crc.clone().finalize();
         let mut file = w.inner.into_inner().map_err(|e| e.into_error())?;

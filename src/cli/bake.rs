@@ -17,8 +17,8 @@ pub fn run(pipeline: &Path, output: Option<PathBuf>) -> anyhow::Result<()> {
     eprintln!(
         "baked {} cells over {} object + {} influence pixels in {:.1} s -> {} ({:.1} MB)",
         frames.cells,
-        frames.object_pixels,
-        frames.influence_pixels(),
+        frames.object_pixels.len(),
+        frames.influence_pixels.len(),
         frames.seconds,
         output.display(),
         bytes as f64 / 1e6

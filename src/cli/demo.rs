@@ -72,8 +72,12 @@ pub fn run(out: &Path, sky: &str) -> anyhow::Result<()> {
         .collect();
     let blended = blend(&bundle, &weights);
     let mut relit = truth.without_object.clone();
-    for (k, &px) in bundle.o_pixels().iter().enumerate() {
-        relit[px as usize] = blended.with_object[k];
+    let region = bundle.region();
+    for (k, &px) in region.object.pixels.iter().enumerate() {
+        relit[px as usize] = blended.object[k];
+    }
+    for (k, &px) in region.influence.pixels.iter().enumerate() {
+        relit[px as usize] = blended.influence_with[k];
     }
     let exposure = 0.75 / percentile_luma(&truth.without_object, 0.99).max(1e-6);
     let region: Vec<u8> = bundle

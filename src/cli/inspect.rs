@@ -1,6 +1,6 @@
 //! `relight inspect`.
 
-use relight::bundle::Bundle;
+use relight::bundle::{Bundle, Plane, PlaneSet};
 use serde_json::json;
 use std::path::Path;
 
@@ -12,12 +12,44 @@ pub fn describe(b: &Bundle) -> serde_json::Value {
     // Dense f32 RGB full frames of O and S, the paper's storage.
     let dense = 2 * cells * w * ht * 3 * 4;
     let spread = b.dome().spread();
+    let sets = [
+        ("object", PlaneSet::Object),
+        ("unshadowed", PlaneSet::Unshadowed),
+        ("shadow", PlaneSet::Shadow),
+    ];
+    let planes: serde_json::Map<String, serde_json::Value> = sets
+        .iter()
+        .map(|(name, set)| {
+            let tiles = b.set_layout(*set).tiles.len();
+            let (mut zero, mut constant, mut dense) = (0u64, 0u64, 0u64);
+            for t in 0..tiles {
+                for i in 0..cells as usize {
+                    match b.plane(*set, t, i) {
+                        Plane::Zero => zero += 1,
+                        Plane::Constant(_) => constant += 1,
+                        _ => dense += 1,
+                    }
+                }
+            }
+            let v = json!({
+                "tiles": tiles,
+                "zero": zero,
+                "constant": constant,
+                "dense": dense,
+                "stored_bytes": b.stored_bytes(*set),
+            });
+            (name.to_string(), v)
+        })
+        .collect();
     json!({
         "path": b.path().display().to_string(),
         "sources": h.cells,
         "width": h.width,
         "height": h.height,
         "region_pixels": h.object_pixels + h.influence_pixels,
+        "blend_bytes_all_cells": b.stored_bytes(PlaneSet::Object)
+            + b.stored_bytes(PlaneSet::Unshadowed)
+            + b.stored_bytes(PlaneSet::Shadow),
         "object_pixels": h.object_pixels,
         "influence_pixels": h.influence_pixels,
         "region_fraction": f64::from(h.object_pixels + h.influence_pixels) / (w * ht) as f64,
@@ -25,7 +57,8 @@ pub fn describe(b: &Bundle) -> serde_json::Value {
         "dense_f32_rgb_bytes": dense,
         "dense_over_bundle": dense as f64 / b.bytes() as f64,
         "precision": b.meta().bake.precision,
-        "tile_pixels": h.tile_pixels,
+        "tile": [h.block_width, h.block_height],
+        "planes": planes,
         "strata": b.meta().bake.strata,
         "seed": b.meta().bake.seed,
         "rays": b.meta().rays,

@@ -1,0 +1,30 @@
+//! Shared test helpers: a reduced demo scene and temporary files.
+
+#![allow(dead_code)]
+
+use relight::config::{DEMO_PIPELINE, Pipeline};
+use std::path::{Path, PathBuf};
+
+/// The demo pipeline at 160×120 (same scene, same field of view): the same math as 640×480 at 1/16
+/// of the cost.
+pub fn small_demo_text() -> String {
+    DEMO_PIPELINE
+        .replace("width = 640", "width = 160")
+        .replace("height = 480", "height = 120")
+        .replace("fx = 540.0", "fx = 135.0")
+        .replace("fy = 540.0", "fy = 135.0")
+        .replace("cx = 321.5", "cx = 80.375")
+        .replace("cy = 239.0", "cy = 59.75")
+}
+
+/// Write `text` as `name` into `dir` and return its path.
+pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("write fixture");
+    p
+}
+
+/// The small demo, loaded.
+pub fn small_demo() -> Pipeline {
+    Pipeline::from_str(&small_demo_text(), Path::new("tests/small-demo.toml")).expect("small demo")
+}

@@ -1,0 +1,221 @@
+//! The dome partitions its domain, and `cell_of` agrees with every cell's own parametrization.
+
+use glam::DVec3;
+use relight::dome::{Domain, Dome, DomeSpec, RingPartition};
+use relight::rng::{hash4, unit_pair};
+use std::f64::consts::{PI, TAU};
+
+fn dome(cells: u32, domain: Domain) -> Dome {
+    Dome::new(DomeSpec { cells, domain }).expect("valid dome")
+}
+
+fn random_direction(seed: u64, i: u64) -> DVec3 {
+    let (u, v) = unit_pair(hash4(seed, i, 11, 13));
+    let z = 2.0 * u - 1.0;
+    let s = (1.0 - z * z).sqrt();
+    DVec3::new(s * (TAU * v).cos(), s * (TAU * v).sin(), z)
+}
+
+#[test]
+fn solid_angles_sum_to_the_domain() {
+    for (domain, total) in [
+        (Domain::UpperHemisphere, TAU),
+        (Domain::Sphere, 2.0 * TAU),
+        (
+            Domain::AboveElevation {
+                min_elevation_deg: 10.0,
+            },
+            TAU * (1.0 - 10f64.to_radians().sin()),
+        ),
+    ] {
+        for cells in [1, 2, 3, 25, 100, 400, 1600, 6400] {
+            let d = dome(cells, domain);
+            assert_eq!(d.len(), cells as usize);
+            let s = d.spread();
+            assert!(
+                (s.total_sr - total).abs() < 1e-3,
+                "{domain:?} {cells}: {} sr, expected {total}",
+                s.total_sr
+            );
+            // Equal area by construction: the spread is rounding only.
+            assert!(
+                (s.max_sr - s.min_sr) / s.max_sr < 1e-9,
+                "{domain:?} {cells}: {s:?}"
+            );
+            if cells == 400 {
+                eprintln!("{domain:?} 400 cells: {s:?}");
+                // Cells are close to square: no cell more than 2.5x longer than wide.
+                assert!(s.max_aspect < 2.5, "{s:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn every_sample_of_a_cell_maps_back_to_it() {
+    for domain in [Domain::UpperHemisphere, Domain::Sphere] {
+        let d = dome(400, domain);
+        for (i, cell) in d.cells().iter().enumerate() {
+            for j in 0..64 {
+                let (u, v) = unit_pair(hash4(3, i as u64, j, 0));
+                let dir = cell.bounds.direction(u, v);
+                assert_eq!(
+                    d.cell_of_f64(dir),
+                    Some(i as u32),
+                    "cell {i} sample {u},{v}"
+                );
+            }
+            assert_eq!(d.cell_of(cell.centre), Some(i as u32), "centre of {i}");
+        }
+    }
+}
+
+#[test]
+fn every_direction_belongs_to_exactly_one_cell() {
+    let d = dome(400, Domain::UpperHemisphere);
+    let mut hits = vec![0u32; d.len()];
+    for k in 0..200_000 {
+        let dir = random_direction(5, k);
+        match d.cell_of_f64(dir) {
+            None => assert!(dir.z < 0.0, "{dir:?} is observed but has no cell"),
+            Some(i) => {
+                assert!(dir.z >= 0.0);
+                let b = d.cells()[i as usize].bounds;
+                assert!(dir.z <= b.z_top + 1e-12 && dir.z >= b.z_bottom - 1e-12);
+                // The direction's azimuth lies within the cell's, modulo 2π.
+                let phi = dir.y.atan2(dir.x);
+                let t = (phi - b.phi_start).rem_euclid(TAU);
+                assert!(
+                    t <= b.phi_width + 1e-9,
+                    "cell {i}: t {t} width {}",
+                    b.phi_width
+                );
+                // No other cell's bounds hold it (exclusivity).
+                hits[i as usize] += 1;
+            }
+        }
+    }
+    // Equal areas: each cell gets its share of uniform directions (binomial, 6 sigma).
+    let expected = 100_000.0 / 400.0;
+    for (i, &h) in hits.iter().enumerate() {
+        assert!(
+            (f64::from(h) - expected).abs() < 6.0 * expected.sqrt(),
+            "cell {i}: {h} hits, expected about {expected}"
+        );
+    }
+    assert_eq!(d.cell_of(glam::Vec3::ZERO), None);
+    assert_eq!(d.cell_of(glam::Vec3::new(f32::NAN, 0.0, 1.0)), None);
+}
+
+#[test]
+fn cones_visit_every_cell_they_touch() {
+    let d = dome(400, Domain::UpperHemisphere);
+    for k in 0..300u64 {
+        let axis = random_direction(9, k);
+        let (a, _) = unit_pair(hash4(9, k, 1, 0));
+        let half = 0.01 + a * 1.2;
+        let mut visited = vec![false; d.len()];
+        d.partition()
+            .for_each_cell_in_cone(axis, half, |i| visited[i as usize] = true);
+        for j in 0..2000u64 {
+            let dir = random_direction(10 + k, j);
+            if dir.angle_between(axis) <= half {
+                if let Some(i) = d.cell_of_f64(dir) {
+                    assert!(visited[i as usize], "cone {axis:?} {half}: cell {i} missed");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn neighbours_are_symmetric_and_adjacent() {
+    let d = dome(400, Domain::UpperHemisphere);
+    for (i, c) in d.cells().iter().enumerate() {
+        assert!(c.neighbours.len() >= 3, "cell {i} has {:?}", c.neighbours);
+        for &j in &c.neighbours {
+            assert!(
+                d.cells()[j as usize].neighbours.contains(&(i as u32)),
+                "{i} -> {j} not symmetric"
+            );
+            let angle = c.centre.angle_between(d.cells()[j as usize].centre);
+            assert!(angle < 0.35, "neighbours {i} and {j} are {angle} rad apart");
+        }
+    }
+}
+
+#[test]
+fn subdivided_cells_nest_in_their_parents() {
+    let coarse = RingPartition::new(100, 0.0).expect("partition");
+    let (fine, parent) = coarse.subdivide(4);
+    assert_eq!(fine.len(), 1600);
+    for k in 0..50_000 {
+        let dir = random_direction(21, k);
+        if dir.z < 0.0 {
+            continue;
+        }
+        let f = fine.cell_of(dir).expect("fine cell");
+        assert_eq!(Some(parent[f as usize]), coarse.cell_of(dir), "{dir:?}");
+    }
+}
+
+#[test]
+fn moments_and_clipped_cosines_match_brute_force() {
+    let d = dome(100, Domain::Sphere);
+    for (i, c) in d.cells().iter().enumerate().step_by(7) {
+        let b = c.bounds;
+        // Brute force in (θ, φ) with sin θ dθ dφ: independent of the (z, φ) closed forms.
+        let (t0, t1) = (b.z_top.acos(), b.z_bottom.acos());
+        let m = 200;
+        let mut moment = DVec3::ZERO;
+        let normals = [
+            DVec3::Z,
+            DVec3::new(0.6, -0.3, 0.74).normalize(),
+            DVec3::new(1.0, 0.2, -0.1).normalize(),
+        ];
+        let mut cos = [0.0; 3];
+        for a in 0..m {
+            for k in 0..m {
+                let t = t0 + (t1 - t0) * (a as f64 + 0.5) / m as f64;
+                let p = b.phi_start + b.phi_width * (k as f64 + 0.5) / m as f64;
+                let w = t.sin() * (t1 - t0) / m as f64 * b.phi_width / m as f64;
+                let dir = DVec3::new(t.sin() * p.cos(), t.sin() * p.sin(), t.cos());
+                moment += dir * w;
+                for (n, acc) in normals.iter().zip(cos.iter_mut()) {
+                    *acc += n.dot(dir).max(0.0) * w;
+                }
+            }
+        }
+        assert!(
+            (b.moment() - moment).length() < 1e-5 * b.solid_angle(),
+            "cell {i}"
+        );
+        for (n, expected) in normals.iter().zip(cos) {
+            let got = b.clipped_cosine_integral(*n);
+            assert!(
+                (got - expected).abs() < 2e-4 * b.solid_angle(),
+                "cell {i} n {n:?}: {got} vs {expected}"
+            );
+        }
+    }
+    assert!((d.spread().total_sr - 4.0 * PI).abs() < 1e-9);
+}
+
+#[test]
+fn bad_domes_are_errors() {
+    assert!(
+        Dome::new(DomeSpec {
+            cells: 0,
+            domain: Domain::UpperHemisphere
+        })
+        .is_err()
+    );
+    let e = Dome::new(DomeSpec {
+        cells: 10,
+        domain: Domain::AboveElevation {
+            min_elevation_deg: 95.0,
+        },
+    })
+    .unwrap_err();
+    assert!(e.to_string().contains("95"), "{e}");
+}

@@ -1,0 +1,192 @@
+//! Bad input gets an error that names the file and what is wrong: never a panic, never an
+//! out-of-bounds read.
+
+mod common;
+
+use relight::bake::bake;
+use relight::bundle::{Bundle, HEADER_BYTES, write_bundle};
+use relight::config::Pipeline;
+use std::path::{Path, PathBuf};
+
+/// A small valid bundle (dome of 25 cells, 80×60) to damage.
+fn small_bundle(dir: &Path) -> PathBuf {
+    let text = common::small_demo_text()
+        .replace("cells = 400", "cells = 25")
+        .replace("width = 160", "width = 80")
+        .replace("height = 120", "height = 60")
+        .replace("fx = 135.0", "fx = 67.5")
+        .replace("fy = 135.0", "fy = 67.5")
+        .replace("cx = 80.375", "cx = 40.19")
+        .replace("cy = 59.75", "cy = 29.9")
+        .replace("strata = 4", "strata = 1");
+    let p = Pipeline::from_str(&text, Path::new("small.toml")).unwrap();
+    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).unwrap();
+    let path = dir.join("good.bundle");
+    write_bundle(
+        &path,
+        &frames,
+        &p.dome,
+        &p.file.bake,
+        serde_json::Value::Null,
+        1,
+    )
+    .unwrap();
+    path
+}
+
+fn open_err(path: &Path) -> String {
+    Bundle::open(path).expect_err("must be refused").to_string()
+}
+
+#[test]
+fn damaged_bundles_are_refused_with_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = small_bundle(dir.path());
+    let bytes = std::fs::read(&good).unwrap();
+    assert!(Bundle::open(&good).is_ok());
+    let put = |name: &str, b: &[u8]| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, b).unwrap();
+        p
+    };
+
+    // Truncated anywhere: in the header, in the planes, by one byte.
+    for cut in [
+        0,
+        10,
+        HEADER_BYTES - 1,
+        HEADER_BYTES + 5,
+        bytes.len() / 2,
+        bytes.len() - 1,
+    ] {
+        let p = put("cut.bundle", &bytes[..cut]);
+        let e = open_err(&p);
+        assert!(
+            e.contains("cut.bundle") && (e.contains("truncated") || e.contains("bytes")),
+            "cut {cut}: {e}"
+        );
+    }
+    // One byte flipped in the payload, in the metadata, in the header.
+    for at in [bytes.len() - 3, HEADER_BYTES + 2, bytes.len() / 3, 20] {
+        let mut b = bytes.clone();
+        b[at] ^= 0x40;
+        let p = put("flip.bundle", &b);
+        let e = open_err(&p);
+        assert!(
+            e.contains("flip.bundle") && e.contains("checksum"),
+            "byte {at}: {e}"
+        );
+    }
+    // A newer format version.
+    let mut b = bytes.clone();
+    b[8] = 9;
+    let e = open_err(&put("v9.bundle", &b));
+    assert!(
+        e.contains("v9.bundle") && e.contains("version 9") && e.contains("version 1"),
+        "{e}"
+    );
+    // Not a bundle at all.
+    let e = open_err(&put("not.bundle", b"P6\n80 60\n255\n0000000000000000"));
+    assert!(e.contains("not a relight bundle"), "{e}");
+    let e = open_err(&put("empty.bundle", b""));
+    assert!(e.contains("empty.bundle"), "{e}");
+    // Missing file.
+    let e = open_err(&dir.path().join("absent.bundle"));
+    assert!(e.contains("absent.bundle"), "{e}");
+}
+
+fn pipeline_err(dir: &Path, text: &str) -> String {
+    let p = common::write(dir, "bad.toml", text);
+    let err = match Pipeline::load(&p) {
+        Err(e) => e.to_string(),
+        Ok(p) => bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {})
+            .expect_err("must fail")
+            .to_string(),
+    };
+    assert!(err.contains("bad.toml") || err.contains("camera"), "{err}");
+    err
+}
+
+#[test]
+fn bad_pipelines_are_refused_with_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = common::small_demo_text();
+    // An unknown key names the key.
+    let e = pipeline_err(
+        dir.path(),
+        &base.replace("strata = 4", "strata = 4\nstrato = 3"),
+    );
+    assert!(e.contains("strato"), "{e}");
+    // A mesh with NaN vertices.
+    let nan = common::write(
+        dir.path(),
+        "nan.obj",
+        "v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n",
+    );
+    let with_mesh = |file: &Path| {
+        base.replace(
+            "shape = { sphere = { radius = 0.13 } }",
+            &format!(
+                "shape = {{ obj = {{ path = {:?} }} }}",
+                file.display().to_string()
+            ),
+        )
+    };
+    let e = pipeline_err(dir.path(), &with_mesh(&nan));
+    assert!(e.contains("ball") && e.contains("not finite"), "{e}");
+    // A mesh with no faces.
+    let empty = common::write(dir.path(), "empty.obj", "v 0 0 0\nv 1 0 0\n");
+    let e = pipeline_err(dir.path(), &with_mesh(&empty));
+    assert!(e.contains("ball") && e.contains("no faces"), "{e}");
+    // A missing mesh file.
+    let e = pipeline_err(dir.path(), &with_mesh(&dir.path().join("nowhere.obj")));
+    assert!(e.contains("nowhere.obj"), "{e}");
+    // A camera that does not see the object.
+    let e = pipeline_err(
+        dir.path(),
+        &base.replace(
+            "look_at = [0.05, 0.0, 0.22]",
+            "look_at = [0.35, -5.0, 1.35]",
+        ),
+    );
+    assert!(e.contains("does not see the virtual object"), "{e}");
+    // Degenerate pose, bad distortion, bad albedo, zero cells.
+    let e = pipeline_err(
+        dir.path(),
+        &base.replace(
+            "look_at = [0.05, 0.0, 0.22]",
+            "look_at = [0.35, -2.05, 1.35]",
+        ),
+    );
+    assert!(e.contains("look_at"), "{e}");
+    let e = pipeline_err(
+        dir.path(),
+        &base.replace("0.0005, -0.0003, 0.0]", "0.0005]"),
+    );
+    assert!(e.contains("distortion") && e.contains("got 3"), "{e}");
+    let e = pipeline_err(
+        dir.path(),
+        &base.replace("[0.78, 0.78, 0.74]", "[1.5, 0.78, 0.74]"),
+    );
+    assert!(e.contains("ball") && e.contains("1.5"), "{e}");
+    let e = pipeline_err(dir.path(), &base.replace("cells = 400", "cells = 0"));
+    assert!(e.contains("at least 1 cell"), "{e}");
+    // A missing pipeline file.
+    let e = Pipeline::load(&dir.path().join("none.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("none.toml"), "{e}");
+}
+
+#[test]
+fn the_embedded_demo_pipeline_is_valid() {
+    let p = Pipeline::demo().expect("demo pipeline");
+    assert_eq!(p.camera.size(), (640, 480));
+    assert_eq!(p.dome.len(), 400);
+    assert_eq!(
+        p.file,
+        Pipeline::load(Path::new("pipelines/demo.toml"))
+            .unwrap()
+            .file
+    );
+}
