@@ -1,5 +1,19 @@
 //! Blending reference frames with light weights: `I_o = Σ r_i O_i`, `I_s = Σ r_i S_i`.
 //!
-//! [`reference`] is the plain loop, the oracle every fast path is tested against.
+//! [`reference`] is the plain loop, the oracle every fast path is tested against; [`tiled`] is the
+//! CPU fast path.
 
 pub mod reference;
+pub mod tiled;
+
+/// Weighted sums of transport (albedo not applied) over a bundle's three plane sets, in storage order:
+/// `Σ r_i T°_i` on object pixels, `Σ r_i Tˢ_i` and `Σ r_i D_i` on influence pixels.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BlendSums {
+    /// `Σ r_i T°_i`, object pixels.
+    pub object: Vec<[f32; 3]>,
+    /// `Σ r_i Tˢ_i`, influence pixels.
+    pub unshadowed: Vec<[f32; 3]>,
+    /// `Σ r_i D_i`, influence pixels.
+    pub shadow: Vec<[f32; 3]>,
+}

@@ -113,6 +113,41 @@ pub struct ProbeCalibFile {
     pub lens: LensSpec,
     /// Its orientation in the scene frame.
     pub orientation: Orientation,
+    /// How its pixel values relate to the scene camera's linear units.
+    #[serde(default)]
+    pub radiometry: Radiometry,
+}
+
+/// Probe pixel values → radiance in the scene camera's linear units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Radiometry {
+    /// Per-channel factor from the probe's linearized values to the camera's (colour balance and
+    /// exposure ratio between the two cameras). Default `[1, 1, 1]`.
+    #[serde(default = "Radiometry::unit")]
+    pub scale: [f32; 3],
+    /// 8-bit values at or above this are saturated: the true radiance is at least what they say.
+    /// Default 255.
+    #[serde(default = "Radiometry::full")]
+    pub saturation_level: u8,
+}
+
+impl Radiometry {
+    fn unit() -> [f32; 3] {
+        [1.0; 3]
+    }
+    fn full() -> u8 {
+        255
+    }
+}
+
+impl Default for Radiometry {
+    fn default() -> Self {
+        Self {
+            scale: Self::unit(),
+            saturation_level: Self::full(),
+        }
+    }
 }
 
 /// A loaded probe calibration.
@@ -122,6 +157,8 @@ pub struct ProbeCalib {
     pub lens: Lens,
     /// Camera frame → scene frame.
     pub to_scene: DMat3,
+    /// Radiometric calibration.
+    pub radiometry: Radiometry,
 }
 
 /// Fill a lens description from the OpenCV file it names, if it names one, and build it.
@@ -197,6 +234,7 @@ pub fn load_probe(path: &Path) -> Result<ProbeCalib, CalibError> {
                 optical_axis: [0.0, 0.0, 1.0],
                 image_up: [0.0, 1.0, 0.0],
             },
+            radiometry: Radiometry::default(),
         }
     };
     let lens = resolve_lens(&file.lens, path)?;
@@ -208,5 +246,24 @@ pub fn load_probe(path: &Path) -> Result<ProbeCalib, CalibError> {
             key: "orientation".into(),
             why: "optical_axis and image_up must be non-zero and not parallel".into(),
         })?;
-    Ok(ProbeCalib { lens, to_scene })
+    if !file
+        .radiometry
+        .scale
+        .iter()
+        .all(|s| s.is_finite() && *s > 0.0)
+    {
+        return Err(CalibError::BadValue {
+            path: path.to_path_buf(),
+            key: "radiometry.scale".into(),
+            why: format!(
+                "must be positive and finite, got {:?}",
+                file.radiometry.scale
+            ),
+        });
+    }
+    Ok(ProbeCalib {
+        lens,
+        to_scene,
+        radiometry: file.radiometry,
+    })
 }

@@ -10,7 +10,7 @@ mod sky;
 
 pub use cells::CellsEnv;
 pub use latlong::{LatLongEnv, LatLongError};
-pub use sky::{ProceduralSky, SkyError};
+pub use sky::{ProceduralSky, SkyError, Sun};
 
 use crate::dome::RingPartition;
 use glam::DVec3;
@@ -24,6 +24,17 @@ pub trait Environment: Sync {
     /// environments with features smaller than that override it.
     fn cell_means(&self, grid: &RingPartition) -> Vec<DVec3> {
         supersampled_means(self, grid, 8)
+    }
+
+    /// A sun disk that [`Self::radiance`] includes, if any, so that renderers can integrate it
+    /// exactly instead of hoping a sample lands on it.
+    fn sun(&self) -> Option<Sun> {
+        None
+    }
+
+    /// Radiance without the disk of [`Self::sun`].
+    fn radiance_without_sun(&self, d: DVec3) -> DVec3 {
+        self.radiance(d)
     }
 }
 

@@ -198,6 +198,14 @@ impl Environment for ProceduralSky {
         }
     }
 
+    fn sun(&self) -> Option<Sun> {
+        self.sun
+    }
+
+    fn radiance_without_sun(&self, d: DVec3) -> DVec3 {
+        self.sky_radiance(d)
+    }
+
     /// Sky averaged on 4×4 samples per cell, plus the sun disk spread exactly over the cells it
     /// covers (its energy, radiance × solid angle, is kept to rounding).
     fn cell_means(&self, grid: &RingPartition) -> Vec<DVec3> {

@@ -1,0 +1,128 @@
+//! The composite: a camera frame plus the blended frames → the augmented frame.
+//!
+//! Per pixel `p` of an 8-bit sRGB camera frame `C`:
+//!
+//! ```text
+//! object pixel:     out = encode(ρ(p) ⊙ Σ r_i T°_i(p))                      (= I_o)
+//! influence pixel:  out = encode(decode(C(p)) ⊙ (1 − Σ r_i D_i / Σ r_i Tˢ_i))  (= C · I_o / I_s)
+//! any other pixel:  out = C(p), bit for bit
+//! ```
+//!
+//! The ratio is computed as `1 − D/S` (the albedo cancels) and clamped to `[0, 1]`: the object only
+//! takes light away (no interreflection yet), and rounding cannot make it brighten or flip sign.
+//! Where `Σ r_i Tˢ_i ≤` [`MIN_UNSHADOWED`] the model sees no light reaching the real surface, the ratio
+//! is undefined and the camera pixel is kept (ratio 1). Non-finite blends (which a sanitized probe
+//! never produces) give ratio 1 on influence pixels and black on object pixels: no NaN reaches an
+//! output pixel.
+
+use crate::blend::BlendSums;
+use crate::bundle::Bundle;
+use crate::probe::srgb8_to_linear_table;
+use crate::scene::linear_to_srgb;
+
+/// Below this unshadowed sum a pixel counts as unlit and keeps the camera's value. It only has to
+/// keep `D/S` away from 0/0: any positive sum has a well-defined ratio in f32.
+pub const MIN_UNSHADOWED: f32 = 1e-30;
+
+/// A camera frame that does not fit the bundle.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum CompositeError {
+    /// Wrong size.
+    #[error(
+        "camera frame is {got_width}x{got_height} ({got_bytes} bytes) but the bundle is {width}x{height} (RGB8 needs {expected} bytes)"
+    )]
+    WrongSize {
+        /// Bundle width.
+        width: u32,
+        /// Bundle height.
+        height: u32,
+        /// Frame width.
+        got_width: u32,
+        /// Frame height.
+        got_height: u32,
+        /// Frame bytes.
+        got_bytes: usize,
+        /// Bytes needed.
+        expected: usize,
+    },
+}
+
+/// Composites frames for one bundle; holds the decode table.
+#[derive(Debug, Clone)]
+pub struct Compositor {
+    decode: [f32; 256],
+}
+
+impl Default for Compositor {
+    fn default() -> Self {
+        Self {
+            decode: srgb8_to_linear_table(),
+        }
+    }
+}
+
+fn encode(v: f32) -> u8 {
+    (linear_to_srgb(v) * 255.0 + 0.5) as u8
+}
+
+/// The shadow ratio `1 − d/s`, guarded and clamped as the module docs say.
+#[inline]
+pub fn shadow_ratio(d: f32, s: f32) -> f32 {
+    if s.is_nan() || s <= MIN_UNSHADOWED || !d.is_finite() || !s.is_finite() {
+        return 1.0;
+    }
+    (1.0 - d / s).clamp(0.0, 1.0)
+}
+
+impl Compositor {
+    /// Composite `camera` (RGB8, `width × height`) with `sums` into `out` (same size).
+    ///
+    /// # Errors
+    /// [`CompositeError`] when the frame's size differs from the bundle's.
+    pub fn composite(
+        &self,
+        bundle: &Bundle,
+        sums: &BlendSums,
+        camera: &[u8],
+        width: u32,
+        height: u32,
+        out: &mut Vec<u8>,
+    ) -> Result<(), CompositeError> {
+        let _span = tracing::debug_span!("composite").entered();
+        let h = bundle.header();
+        let expected = 3 * h.width as usize * h.height as usize;
+        if (width, height) != (h.width, h.height) || camera.len() != expected {
+            return Err(CompositeError::WrongSize {
+                width: h.width,
+                height: h.height,
+                got_width: width,
+                got_height: height,
+                got_bytes: camera.len(),
+                expected,
+            });
+        }
+        out.clear();
+        out.extend_from_slice(camera);
+        let region = bundle.region();
+        for (k, &p) in region.object.pixels.iter().enumerate() {
+            let a = bundle.albedo(false, k);
+            let s = sums.object[k];
+            let o = 3 * p as usize;
+            for c in 0..3 {
+                let v = a[c] * s[c];
+                out[o + c] = if v.is_finite() { encode(v) } else { 0 };
+            }
+        }
+        for (k, &p) in region.influence.pixels.iter().enumerate() {
+            let (d, s) = (sums.shadow[k], sums.unshadowed[k]);
+            let o = 3 * p as usize;
+            for c in 0..3 {
+                let ratio = shadow_ratio(d[c], s[c]);
+                if ratio < 1.0 {
+                    out[o + c] = encode(self.decode[camera[o + c] as usize] * ratio);
+                }
+            }
+        }
+        Ok(())
+    }
+}

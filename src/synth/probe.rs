@@ -1,0 +1,81 @@
+//! Rendering a probe frame: what the calibrated fisheye sees of an environment.
+//!
+//! Each pixel's value is the mean radiance over its footprint: the smooth part of the environment
+//! on a `k × k` grid of sub-pixel directions, plus the sun disk spread exactly over the pixels it
+//! covers (its energy is kept however small it is against a pixel).
+
+use crate::calib::ProbeCalib;
+use crate::env::Environment;
+use glam::{DVec2, DVec3};
+use rayon::prelude::*;
+
+/// Samples spread over the sun disk.
+const SUN_SAMPLES: u32 = 4096;
+
+/// Linear RGB probe frame (row-major, interleaved), `supersample²` directions per pixel.
+pub fn render_probe(env: &dyn Environment, calib: &ProbeCalib, supersample: u32) -> Vec<f32> {
+    let lens = &calib.lens;
+    let (w, h) = (lens.width as usize, lens.height as usize);
+    let k = supersample.max(1);
+    let to_probe = calib.to_scene.transpose();
+    let mut out: Vec<f32> = (0..h)
+        .into_par_iter()
+        .flat_map_iter(|y| {
+            (0..w).flat_map(move |x| {
+                let mut sum = DVec3::ZERO;
+                let mut n = 0.0;
+                for a in 0..k {
+                    for b in 0..k {
+                        let px = DVec2::new(
+                            x as f64 + (f64::from(b) + 0.5) / f64::from(k),
+                            y as f64 + (f64::from(a) + 0.5) / f64::from(k),
+                        );
+                        if let Some(d) = lens.unproject(px) {
+                            sum += env.radiance_without_sun(calib.to_scene * d);
+                            n += 1.0;
+                        }
+                    }
+                }
+                let v = if n > 0.0 { sum / n } else { DVec3::ZERO };
+                [v.x as f32, v.y as f32, v.z as f32]
+            })
+        })
+        .collect();
+    if let Some(sun) = env.sun() {
+        let up = if sun.direction.z.abs() < 0.9 {
+            DVec3::Z
+        } else {
+            DVec3::X
+        };
+        let t1 = sun.direction.cross(up).normalize();
+        let t2 = sun.direction.cross(t1);
+        let side = f64::from(SUN_SAMPLES).sqrt() as u32;
+        let cos_r = sun.radius.cos();
+        let energy = sun.radiance * (sun.solid_angle() / f64::from(side * side));
+        for a in 0..side {
+            for b in 0..side {
+                let cos_t = 1.0 - (f64::from(a) + 0.5) / f64::from(side) * (1.0 - cos_r);
+                let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+                let phi = std::f64::consts::TAU * (f64::from(b) + 0.5) / f64::from(side);
+                let d = sun.direction * cos_t + (t1 * phi.cos() + t2 * phi.sin()) * sin_t;
+                let Some(px) = lens.project(to_probe * d) else {
+                    continue;
+                };
+                let (x, y) = (px.x.floor(), px.y.floor());
+                if x < 0.0 || y < 0.0 || x >= w as f64 || y >= h as f64 {
+                    continue;
+                }
+                let omega = lens.pixel_solid_angle(x as u32, y as u32);
+                if omega <= 0.0 {
+                    continue;
+                }
+                let i = 3 * (y as usize * w + x as usize);
+                let add = energy / omega;
+                out[i] += add.x as f32;
+                out[i + 1] += add.y as f32;
+                out[i + 2] += add.z as f32;
+            }
+        }
+    }
+    out
+}

@@ -1,0 +1,146 @@
+//! The fast blend against the reference on random weights and random kept sets, in f16 and f32; and
+//! pruning's reports.
+
+mod common;
+
+use glam::Vec3;
+use relight::bake::bake;
+use relight::blend::{BlendSums, reference::weighted_sum, tiled::blend_into};
+use relight::bundle::{Bundle, PlaneSet, write_bundle};
+use relight::config::Pipeline;
+use relight::prune::{Pruning, cell_energy, luminance};
+use relight::rng::{hash4, unit_pair};
+use std::path::Path;
+
+fn small_bundle(dir: &Path, precision: &str) -> Bundle {
+    let text = common::small_demo_text().replace(
+        "precision = \"f16\"",
+        &format!("precision = \"{precision}\""),
+    );
+    let p = Pipeline::from_str(&text, Path::new("small.toml")).unwrap();
+    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).unwrap();
+    let path = dir.join(format!("{precision}.bundle"));
+    write_bundle(
+        &path,
+        &frames,
+        &p.dome,
+        &p.file.bake,
+        serde_json::Value::Null,
+        0,
+    )
+    .unwrap();
+    Bundle::open(&path).unwrap()
+}
+
+fn random_weights(seed: u64, n: usize) -> Vec<Vec3> {
+    (0..n)
+        .map(|i| {
+            let (a, b) = unit_pair(hash4(seed, i as u64, 1, 0));
+            // Heavy-tailed: a few cells much brighter than the rest, like a sky with a sun.
+            let s = (8.0 * a).exp() as f32 * 1e-3;
+            Vec3::new(s, s * (0.5 + b as f32), s * 0.7)
+        })
+        .collect()
+}
+
+#[test]
+fn tiled_blend_matches_the_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    for precision in ["f16", "f32"] {
+        let b = small_bundle(dir.path(), precision);
+        let mut sums = BlendSums::default();
+        for seed in 0..4u64 {
+            let r = random_weights(seed, b.dome().len());
+            // Keep all cells, or a random half.
+            let kept: Vec<u32> = (0..b.dome().len() as u32)
+                .filter(|&i| seed == 0 || unit_pair(hash4(seed, u64::from(i), 2, 0)).0 < 0.5)
+                .collect();
+            let mut masked = vec![Vec3::ZERO; r.len()];
+            for &i in &kept {
+                masked[i as usize] = r[i as usize];
+            }
+            blend_into(&b, &r, &kept, &mut sums);
+            for (set, fast) in [
+                (PlaneSet::Object, &sums.object),
+                (PlaneSet::Unshadowed, &sums.unshadowed),
+                (PlaneSet::Shadow, &sums.shadow),
+            ] {
+                let oracle = weighted_sum(&b, set, &masked);
+                assert_eq!(oracle.len(), fast.len());
+                let scale = oracle
+                    .iter()
+                    .map(|v| v.max_element())
+                    .fold(0.0, f64::max)
+                    .max(1e-30);
+                for (k, (o, f)) in oracle.iter().zip(fast).enumerate() {
+                    for c in 0..3 {
+                        // f32 accumulation of ≤ 400 terms vs f64: a few ulps of the largest value.
+                        let err = (o[c] - f64::from(f[c])).abs() / scale;
+                        assert!(
+                            err < 1e-5,
+                            "{precision} {set:?} pixel {k} channel {c}: {} vs {}",
+                            o[c],
+                            f[c]
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn pruning_reports_what_it_dropped() {
+    let dir = tempfile::tempdir().unwrap();
+    let b = small_bundle(dir.path(), "f16");
+    let energy = cell_energy(&b);
+    let r = random_weights(9, b.dome().len());
+    let all = Pruning::None.apply(&r, &energy);
+    assert_eq!((all.kept.len(), all.dropped), (400, 0));
+    assert_eq!(all.dropped_energy_fraction, 0.0);
+    for budget in [0.001, 0.01, 0.05, 0.2] {
+        let rep = Pruning::ErrorBudget { max_error: budget }.apply(&r, &energy);
+        assert!(rep.dropped_energy_fraction <= budget, "{budget}: {rep:?}");
+        // Fewest cells: putting back the weakest kept cell's neighbour in rank would not be needed,
+        // i.e. dropping one more kept cell exceeds the budget.
+        let fewer = Pruning::Count {
+            k: rep.kept.len() - 1,
+        }
+        .apply(&r, &energy);
+        assert!(
+            fewer.dropped_energy_fraction > budget,
+            "{budget}: {} cells are not the fewest",
+            rep.kept.len()
+        );
+        // The estimate is the real relative L1 error of the blend (all frames are non-negative).
+        let mut kept_r = vec![Vec3::ZERO; r.len()];
+        for &i in &rep.kept {
+            kept_r[i as usize] = r[i as usize];
+        }
+        let lum = |v: &[glam::DVec3]| v.iter().map(|x| luminance(x.as_vec3()) as f64).sum::<f64>();
+        let full = lum(&weighted_sum(&b, PlaneSet::Object, &r))
+            + lum(&weighted_sum(&b, PlaneSet::Unshadowed, &r));
+        let part = lum(&weighted_sum(&b, PlaneSet::Object, &kept_r))
+            + lum(&weighted_sum(&b, PlaneSet::Unshadowed, &kept_r));
+        let real = (full - part) / full;
+        assert!(
+            (real - rep.dropped_energy_fraction).abs() < 1e-4 + 1e-3 * real,
+            "{budget}: estimated {} real {real}",
+            rep.dropped_energy_fraction
+        );
+    }
+    let rep = Pruning::Threshold {
+        absolute: 0.0,
+        relative: 0.1,
+    }
+    .apply(&r, &energy);
+    let max = r.iter().map(|c| luminance(*c)).fold(0.0f32, f32::max);
+    for (i, c) in r.iter().enumerate() {
+        assert_eq!(
+            rep.kept.contains(&(i as u32)),
+            luminance(*c) >= 0.1 * max,
+            "cell {i}"
+        );
+    }
+    assert_eq!(rep.kept.len() + rep.dropped, 400);
+}
