@@ -11,7 +11,6 @@
 //! over grid cell `k` and `ω_k` the cell's centre. The unoccluded sum is computed once per normal; only
 //! grid cells inside an occluder's cone are ray-traced.
 
-use crate::bake::cells_to_trace;
 use crate::dome::{Domain, Dome, DomeSpec};
 use crate::env::Environment;
 use crate::scene::{Camera, Scene, SurfaceKind, SurfacePoint};
@@ -92,23 +91,35 @@ impl Quadrature {
         if !with_object {
             cones.object.clear();
         }
-        let (trace, object_cells) = cells_to_trace(&self.grid, &cones);
-        let origin = p.ray_origin();
-        let d_omega = self.grid.partition().cell_solid_angle();
-        let mut blocked = DVec3::ZERO;
-        for (k, d) in self.directions.iter().enumerate() {
-            if !trace[k] {
-                continue;
+        // Only grid cells inside a cone can be occluded: gather them (a cell may be in several cones).
+        let mut cells: Vec<u32> = Vec::new();
+        let partition = self.grid.partition();
+        for c in cones.object.iter().chain(&cones.real) {
+            partition.for_each_cell_in_cone(c.axis, c.half_angle, |i| cells.push(i));
+        }
+        if cones.ground_below {
+            for (i, cell) in self.grid.cells().iter().enumerate() {
+                if cell.bounds.z_bottom < 0.0 {
+                    cells.push(i as u32);
+                }
             }
-            let c = n.dot(*d);
+        }
+        cells.sort_unstable();
+        cells.dedup();
+        let origin = p.ray_origin();
+        let d_omega = partition.cell_solid_angle();
+        let mut blocked = DVec3::ZERO;
+        for &k in &cells {
+            let d = self.directions[k as usize];
+            let c = n.dot(d);
             if c <= 0.0 {
                 continue;
             }
             let df: Vec3 = d.as_vec3();
             let hidden = scene.blocked_by_real(origin, df)
-                || (with_object && object_cells[k] && scene.blocked_by_object(origin, df));
+                || (with_object && scene.blocked_by_object(origin, df));
             if hidden {
-                blocked += self.means[k] * c;
+                blocked += self.means[k as usize] * c;
             }
         }
         (total - blocked * d_omega).max(DVec3::ZERO) * FRAC_1_PI
@@ -140,6 +151,22 @@ pub fn render_with(
     q: &Quadrature,
     progress: &(dyn Fn(u64) + Sync),
 ) -> TruthImages {
+    render_layers(camera, scene, q, true, progress)
+}
+
+/// The image without the object only: what the real camera sees of the modelled scene. Cheap where
+/// nothing real occludes (the unoccluded sum is computed once per normal).
+pub fn render_without_object(camera: &Camera, scene: &Scene, q: &Quadrature) -> Vec<[f32; 3]> {
+    render_layers(camera, scene, q, false, &|_| {}).without_object
+}
+
+fn render_layers(
+    camera: &Camera,
+    scene: &Scene,
+    q: &Quadrature,
+    with_layer: bool,
+    progress: &(dyn Fn(u64) + Sync),
+) -> TruthImages {
     let (w, h) = camera.size();
     let origin = camera.position.as_vec3();
     let done = AtomicU64::new(0);
@@ -147,7 +174,7 @@ pub fn render_with(
     let rows: Vec<Rows> = (0..h)
         .into_par_iter()
         .map(|y| {
-            let mut with = vec![[0.0; 3]; w as usize];
+            let mut with = vec![[0.0; 3]; if with_layer { w as usize } else { 0 }];
             let mut without = vec![[0.0; 3]; w as usize];
             for x in 0..w {
                 let px = DVec2::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
@@ -156,13 +183,13 @@ pub fn render_with(
                     let e = q.shade(scene, p, obj);
                     (p.albedo.as_dvec3() * e).as_vec3().to_array()
                 };
-                let hit_o = scene.intersect(origin, dir, true);
-                let hit_s = scene.intersect(origin, dir, false);
-                if let Some(p) = &hit_o {
-                    with[x as usize] = radiance(p, true);
+                if with_layer {
+                    if let Some(p) = scene.intersect(origin, dir, true) {
+                        with[x as usize] = radiance(&p, true);
+                    }
                 }
-                if let Some(p) = &hit_s {
-                    without[x as usize] = radiance(p, false);
+                if let Some(p) = scene.intersect(origin, dir, false) {
+                    without[x as usize] = radiance(&p, false);
                 }
             }
             progress(done.fetch_add(1, Ordering::Relaxed) + 1);
@@ -172,7 +199,7 @@ pub fn render_with(
     let mut out = TruthImages {
         width: w,
         height: h,
-        with_object: Vec::with_capacity((w * h) as usize),
+        with_object: Vec::new(),
         without_object: Vec::with_capacity((w * h) as usize),
     };
     for (a, b) in rows {

@@ -207,17 +207,14 @@ pub fn resolve_lens(spec: &LensSpec, origin: &Path) -> Result<Lens, CalibError> 
 /// [`CalibError`] naming the file and what is wrong.
 pub fn load_probe(path: &Path) -> Result<ProbeCalib, CalibError> {
     let is_toml = path.extension().is_some_and(|e| e == "toml");
-    let file: ProbeCalibFile = if is_toml {
+    if is_toml {
         let text = std::fs::read_to_string(path).map_err(|source| CalibError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        toml::from_str(&text).map_err(|e| CalibError::Parse {
-            path: path.to_path_buf(),
-            why: e.to_string(),
-        })?
+        parse_probe(&text, path)
     } else {
-        ProbeCalibFile {
+        let file = ProbeCalibFile {
             lens: LensSpec {
                 model: LensKind::KannalaBrandt,
                 opencv: Some(PathBuf::from(path.file_name().unwrap_or_default())),
@@ -235,8 +232,27 @@ pub fn load_probe(path: &Path) -> Result<ProbeCalib, CalibError> {
                 image_up: [0.0, 1.0, 0.0],
             },
             radiometry: Radiometry::default(),
-        }
-    };
+        };
+        build_probe(file, path)
+    }
+}
+
+/// The embedded demo probe calibration (`calib/demo-probe.toml`).
+pub const DEMO_PROBE: &str = include_str!("../../calib/demo-probe.toml");
+
+/// Parse a probe calibration in our TOML format, as if read from `path`.
+///
+/// # Errors
+/// [`CalibError`] naming `path` and what is wrong.
+pub fn parse_probe(text: &str, path: &Path) -> Result<ProbeCalib, CalibError> {
+    let file: ProbeCalibFile = toml::from_str(text).map_err(|e| CalibError::Parse {
+        path: path.to_path_buf(),
+        why: e.to_string(),
+    })?;
+    build_probe(file, path)
+}
+
+fn build_probe(file: ProbeCalibFile, path: &Path) -> Result<ProbeCalib, CalibError> {
     let lens = resolve_lens(&file.lens, path)?;
     let to_scene = file
         .orientation

@@ -60,14 +60,32 @@ enum Command {
         #[command(subcommand)]
         command: SceneCommand,
     },
-    /// Bake the embedded demo scene (cached) and show what it holds: no camera needed.
+    /// The whole method on the embedded synthetic scene, scored against ground truth: no camera
+    /// needed. Bakes the demo bundle on first use (cached), runs the frames, writes composites, a
+    /// contact sheet (camera | composite | truth) and report.json.
     Demo {
         /// Output directory.
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
-        /// Sky for the preview images.
-        #[arg(long, default_value = "sunny")]
+        /// Frames to run.
+        #[arg(long, default_value_t = 24)]
+        frames: usize,
+        /// `day` (sun moving, a cloud, then overcast), a procedural sky (sunny[:ELEV[:AZ]],
+        /// sunset[:AZ], overcast) or a lat-long .exr file.
+        #[arg(long, default_value = "day")]
         sky: String,
+        /// Degrees a lat-long sky turns per frame.
+        #[arg(long, default_value_t = 0.0)]
+        rotate: f64,
+        /// Frames scored against the truth renderer (the slow part).
+        #[arg(long, default_value_t = 4)]
+        scored: usize,
+        /// Quadrature cells of the truth renderer.
+        #[arg(long, default_value_t = 4096)]
+        truth_cells: u32,
+        /// Also write linear EXR composites.
+        #[arg(long)]
+        exr: bool,
     },
 }
 
@@ -101,6 +119,22 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Scene {
             command: SceneCommand::Export { pipeline, output },
         } => scene_export::run(&pipeline, &output),
-        Command::Demo { out, sky } => demo::run(&out, &sky),
+        Command::Demo {
+            out,
+            frames,
+            sky,
+            rotate,
+            scored,
+            truth_cells,
+            exr,
+        } => demo::run(&demo::DemoArgs {
+            out,
+            frames,
+            sky,
+            rotate,
+            scored,
+            truth_cells,
+            exr,
+        }),
     }
 }

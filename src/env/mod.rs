@@ -5,10 +5,12 @@
 //! ([`Environment::cell_means`]), so small bright sources (a sun) keep their energy exactly.
 
 mod cells;
+mod dynamic;
 mod latlong;
 mod sky;
 
 pub use cells::CellsEnv;
+pub use dynamic::MixedSky;
 pub use latlong::{LatLongEnv, LatLongError};
 pub use sky::{ProceduralSky, SkyError, Sun};
 

@@ -1,0 +1,184 @@
+//! The composite against an independently computed image, and at the extremes.
+
+mod common;
+
+use glam::Vec3;
+use relight::bake::bake;
+use relight::blend::{BlendSums, reference::weighted_sum, tiled::blend_into};
+use relight::bundle::{Bundle, PlaneSet, write_bundle};
+use relight::composite::{CompositeError, Compositor};
+use relight::rng::{hash4, unit_pair};
+use relight::scene::{linear_to_srgb, srgb_to_linear};
+
+fn setup(dir: &std::path::Path) -> Bundle {
+    let p = common::small_demo();
+    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).unwrap();
+    let path = dir.join("c.bundle");
+    write_bundle(
+        &path,
+        &frames,
+        &p.dome,
+        &p.file.bake,
+        serde_json::Value::Null,
+        0,
+    )
+    .unwrap();
+    Bundle::open(&path).unwrap()
+}
+
+/// A camera frame with every byte value, 0 and 255 included.
+fn camera(w: u32, h: u32) -> Vec<u8> {
+    (0..3 * w * h)
+        .map(|i| (hash4(4, u64::from(i), 0, 0) % 256) as u8)
+        .collect()
+}
+
+/// The composite computed independently: f64 sums from the reference blend, the formula written out.
+fn expected(b: &Bundle, r: &[Vec3], cam: &[u8]) -> Vec<u8> {
+    let mut out = cam.to_vec();
+    let enc = |v: f64| (linear_to_srgb(v as f32) * 255.0 + 0.5) as u8;
+    let region = b.region();
+    let o = weighted_sum(b, PlaneSet::Object, r);
+    for (k, &p) in region.object.pixels.iter().enumerate() {
+        let a = b.albedo(false, k);
+        for c in 0..3 {
+            let v = f64::from(a[c]) * o[k][c];
+            out[3 * p as usize + c] = if v.is_finite() { enc(v) } else { 0 };
+        }
+    }
+    let s = weighted_sum(b, PlaneSet::Unshadowed, r);
+    let d = weighted_sum(b, PlaneSet::Shadow, r);
+    for (k, &p) in region.influence.pixels.iter().enumerate() {
+        for c in 0..3 {
+            let i = 3 * p as usize + c;
+            if s[k][c] > 0.0 && s[k][c].is_finite() && d[k][c].is_finite() {
+                let ratio = (1.0 - d[k][c] / s[k][c]).clamp(0.0, 1.0);
+                if ratio < 1.0 {
+                    out[i] = enc(f64::from(srgb_to_linear(f32::from(cam[i]) / 255.0)) * ratio);
+                }
+            }
+        }
+    }
+    out
+}
+
+fn composite(b: &Bundle, r: &[Vec3], cam: &[u8]) -> Vec<u8> {
+    let (w, h) = (b.header().width, b.header().height);
+    let mut sums = BlendSums::default();
+    let kept: Vec<u32> = (0..r.len() as u32).collect();
+    blend_into(b, r, &kept, &mut sums);
+    let mut out = Vec::new();
+    Compositor::default()
+        .composite(b, &sums, cam, w, h, &mut out)
+        .unwrap();
+    out
+}
+
+fn assert_close(got: &[u8], want: &[u8], what: &str) {
+    // One code value: f32 blend against f64 reference, at a rounding boundary.
+    let worst = got
+        .iter()
+        .zip(want)
+        .map(|(a, b)| a.abs_diff(*b))
+        .max()
+        .unwrap_or(0);
+    assert!(worst <= 1, "{what}: differs by {worst} code values");
+}
+
+#[test]
+fn composite_matches_the_formula_and_keeps_the_rest_bit_exact() {
+    let dir = tempfile::tempdir().unwrap();
+    let b = setup(dir.path());
+    let (w, h) = (b.header().width, b.header().height);
+    let cam = camera(w, h);
+    let n = b.dome().len();
+    // A sky: uniform light plus one cell 10^5 times brighter (a tiny, bright source).
+    let mut r = vec![Vec3::splat(1e-3); n];
+    r[57] = Vec3::splat(1e2);
+    let out = composite(&b, &r, &cam);
+    assert_close(&out, &expected(&b, &r, &cam), "sun 1e5 brighter");
+    // Outside the region every byte is the camera's.
+    for (i, &c) in b.class_map().iter().enumerate() {
+        if c == 0 {
+            assert_eq!(out[3 * i..3 * i + 3], cam[3 * i..3 * i + 3], "pixel {i}");
+        }
+    }
+    // Random coloured light.
+    let r: Vec<Vec3> = (0..n)
+        .map(|i| {
+            let (a, c) = unit_pair(hash4(8, i as u64, 0, 0));
+            Vec3::new(a as f32, c as f32, 0.5)
+        })
+        .collect();
+    assert_close(
+        &composite(&b, &r, &cam),
+        &expected(&b, &r, &cam),
+        "random light",
+    );
+    // Camera pixels at 0 stay 0; at 255 they can only get darker.
+    let black = vec![0u8; cam.len()];
+    assert!(
+        composite(&b, &r, &black)
+            .iter()
+            .zip(b.class_map().iter().flat_map(|c| [*c; 3]))
+            .all(|(v, c)| c == 2 || *v == 0)
+    );
+    let white = vec![255u8; cam.len()];
+    let out = composite(&b, &r, &white);
+    assert!(
+        out.iter()
+            .zip(b.class_map().iter().flat_map(|c| [*c; 3]))
+            .any(|(v, c)| c == 1 && *v < 255)
+    );
+}
+
+#[test]
+fn black_light_broken_light_and_wrong_frames_have_defined_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let b = setup(dir.path());
+    let (w, h) = (b.header().width, b.header().height);
+    let cam = camera(w, h);
+    let n = b.dome().len();
+    let region = b.region();
+    // All-black light: I_s = 0 everywhere, so influence pixels keep the camera's value and the
+    // object is black.
+    let out = composite(&b, &vec![Vec3::ZERO; n], &cam);
+    for &p in &region.influence.pixels {
+        let i = 3 * p as usize;
+        assert_eq!(out[i..i + 3], cam[i..i + 3]);
+    }
+    for &p in &region.object.pixels {
+        let i = 3 * p as usize;
+        assert_eq!(out[i..i + 3], [0, 0, 0]);
+    }
+    // Broken light, a NaN and an Inf weight: non-finite sums give the defined fallbacks (black
+    // object channels, camera values on influence pixels), never garbage.
+    let mut r = vec![Vec3::splat(0.1); n];
+    r[3] = Vec3::new(f32::NAN, f32::INFINITY, 0.1);
+    let out = composite(&b, &r, &cam);
+    for &p in &region.object.pixels {
+        let i = 3 * p as usize;
+        assert_eq!(
+            out[i..i + 2],
+            [0, 0],
+            "non-finite object channels are black"
+        );
+    }
+    // A frame of the wrong size.
+    let mut sums = BlendSums::default();
+    blend_into(
+        &b,
+        &vec![Vec3::ONE; n],
+        &(0..n as u32).collect::<Vec<_>>(),
+        &mut sums,
+    );
+    let mut o = Vec::new();
+    let e = Compositor::default()
+        .composite(&b, &sums, &cam[..cam.len() - 3], w, h, &mut o)
+        .unwrap_err();
+    assert!(matches!(e, CompositeError::WrongSize { .. }));
+    let e = Compositor::default()
+        .composite(&b, &sums, &cam, w + 1, h, &mut o)
+        .unwrap_err();
+    assert!(e.to_string().contains(&format!("{w}x{h}")), "{e}");
+}
