@@ -27,3 +27,4 @@ pub mod rng;
 pub mod scene;
 pub mod synth;
 pub mod truth;
+pub mod world;

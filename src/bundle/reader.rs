@@ -72,6 +72,9 @@ pub struct Bundle {
     dome: Dome,
     region: Region,
     entries: [Vec<Entry>; 3],
+    /// Per set, the cells whose plane is not zero in each tile: `cells[offsets[t]..offsets[t+1]]`,
+    /// increasing. Lets a blend skip zero planes without looking at them.
+    nonzero: [(Vec<u32>, Vec<u32>); 3],
 }
 
 impl Bundle {
@@ -166,8 +169,23 @@ impl Bundle {
             dome,
             region,
             entries: [Vec::new(), Vec::new(), Vec::new()],
+            nonzero: Default::default(),
         };
         b.entries = b.read_entries()?;
+        let cells = b.header.cells as usize;
+        for set in 0..3 {
+            let (mut ids, mut offsets) = (Vec::new(), vec![0u32]);
+            for tile in b.entries[set].chunks(cells) {
+                ids.extend(
+                    tile.iter()
+                        .enumerate()
+                        .filter(|(_, e)| e.kind != 0)
+                        .map(|(i, _)| i as u32),
+                );
+                offsets.push(ids.len() as u32);
+            }
+            b.nonzero[set] = (ids, offsets);
+        }
         Ok(b)
     }
 
@@ -295,6 +313,12 @@ impl Bundle {
                 }
             }
         }
+    }
+
+    /// Cells whose plane in tile `t` of `set` is not zero, in increasing order.
+    pub fn nonzero_cells(&self, set: PlaneSet, t: usize) -> &[u32] {
+        let (ids, offsets) = &self.nonzero[set as usize];
+        &ids[offsets[t] as usize..offsets[t + 1] as usize]
     }
 
     /// Bytes stored densely for a plane set (what a blend of every cell reads).

@@ -11,21 +11,16 @@
 
 use super::{bake::bake_to, inspect::describe, progress};
 use anyhow::Context;
-use relight::blend::{BlendSums, tiled::blend_into};
 use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, parse_probe};
-use relight::composite::Compositor;
 use relight::config::Pipeline;
 use relight::env::{Environment, LatLongEnv, MixedSky, open_environment};
 use relight::image_io::{write_exr_layers, write_png_bytes};
-use relight::probe::{ProbeFrame, ProbeSampler};
-use relight::prune::{Pruning, cell_energy};
+use relight::prune::Pruning;
 use relight::scene::srgb_to_linear;
-use relight::synth::{Sensor, expose_to_srgb8, render_probe};
-use relight::truth::{Quadrature, render_with, render_without_object};
+use relight::world::{World, percentile_green};
 use serde_json::json;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// The demo's default pruning: drop cells carrying at most 1 % of the blend's energy.
 pub const DEFAULT_PRUNING: Pruning = Pruning::ErrorBudget { max_error: 0.01 };
@@ -88,13 +83,8 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let bundle = cached_bundle(&p, &out.join("demo.bundle"))?;
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
-    let sampler = ProbeSampler::new(&calib, &p.dome);
-    let energy = cell_energy(&bundle);
     let (w, h) = p.camera.size();
     let n = bundle.dome().len();
-    let all: Vec<u32> = (0..n as u32).collect();
-    let compositor = Compositor::default();
-    let domain = p.dome.spec().domain;
     let frames = args.frames.max(1);
     let scored: Vec<usize> = if args.sky == "day" {
         // Two sunny frames (one under the passing cloud) and two overcast ones, then more evenly.
@@ -111,8 +101,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             .collect()
     };
 
-    let mut sums = BlendSums::default();
-    let mut composite = Vec::new();
+    let mut world = World::new(&p, &bundle, &calib, args.truth_cells);
     let (mut blend_ms, mut composite_ms, mut kept_counts) = (Vec::new(), Vec::new(), Vec::new());
     let mut accuracy: Vec<(String, String, usize, f64)> = Vec::new();
     let mut sheet_rows: Vec<[Vec<u8>; 3]> = Vec::new();
@@ -125,78 +114,52 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             0.0
         };
         let (env, segment) = sky_at(args, t, f)?;
-        let probe = render_probe(env.as_ref(), &calib, 2);
-        let weights = sampler.sample(&ProbeFrame::Linear {
-            width: calib.lens.width,
-            height: calib.lens.height,
-            data: &probe,
-        })?;
-        let r = &weights.radiance;
-        let is_scored = scored.contains(&f);
-        let q = Quadrature::new(env.as_ref(), domain, args.truth_cells)?;
-        let camera_linear = render_without_object(&p.camera, &p.scene, &q);
-        // One exposure for the whole run, from the first frame (as a camera with fixed exposure).
-        let white = *white.get_or_insert_with(|| 1.1 * percentile(&camera_linear, 0.99).max(1e-6));
-        let flat: Vec<f32> = camera_linear.iter().flatten().copied().collect();
-        let camera = expose_to_srgb8(
-            &flat,
-            &Sensor {
-                white,
-                noise: 0.004,
-                seed: f as u64,
-            },
-        );
-        let pruned = DEFAULT_PRUNING.apply(r, &energy);
-        kept_counts.push(pruned.kept.len() as f64);
-        // Blend weights are in camera units: the probe's radiance scaled like the camera's exposure.
-        let scale =
-            |r: &[glam::Vec3]| -> Vec<glam::Vec3> { r.iter().map(|v| *v / white).collect() };
-        let rw = scale(r);
-        let truth = is_scored.then(|| render_with(&p.camera, &p.scene, &q, &|_| {}));
-        for (method, kept) in [("full", &all), ("pruned", &pruned.kept)] {
-            let t0 = Instant::now();
-            blend_into(&bundle, &rw, kept, &mut sums);
-            let t1 = Instant::now();
-            compositor.composite(&bundle, &sums, &camera, w, h, &mut composite)?;
-            let t2 = Instant::now();
-            if method == "pruned" {
-                blend_ms.push((t1 - t0).as_secs_f64() * 1e3);
-                composite_ms.push((t2 - t1).as_secs_f64() * 1e3);
-                write_png_bytes(
-                    &out.join(format!("frame_{f:04}.png")),
-                    w,
-                    h,
-                    composite.clone(),
-                )?;
-                if args.exr {
-                    let lin: Vec<[f32; 3]> = composite
-                        .chunks_exact(3)
-                        .map(|c| [0, 1, 2].map(|k| srgb_to_linear(f32::from(c[k]) / 255.0) * white))
-                        .collect();
-                    write_exr_layers(
-                        &out.join(format!("frame_{f:04}.exr")),
-                        w,
-                        h,
-                        &[("composite", &lin)],
-                    )?;
-                }
+        // One exposure for the whole run, from the first frame (a camera with fixed exposure).
+        let white = match white {
+            Some(w) => w,
+            None => {
+                let (_, first) = world.camera_linear(env.as_ref())?;
+                *white.insert(1.1 * percentile_green(&first, 0.99).max(1e-6))
             }
-            if let Some(truth) = &truth {
-                let e = region_error(&bundle, &composite, &truth.with_object, white);
-                accuracy.push((segment.clone(), method.to_string(), kept.len(), e));
-                if method == "pruned" {
-                    let tflat: Vec<f32> = truth.with_object.iter().flatten().copied().collect();
-                    let t8 = expose_to_srgb8(
-                        &tflat,
-                        &Sensor {
-                            white,
-                            noise: 0.0,
-                            seed: 0,
-                        },
-                    );
-                    sheet_rows.push([camera.clone(), composite.clone(), t8]);
-                }
-            }
+        };
+        let frame = world.frame(
+            env.as_ref(),
+            DEFAULT_PRUNING,
+            white,
+            f as u64,
+            scored.contains(&f),
+        )?;
+        kept_counts.push(frame.pruning.kept.len() as f64);
+        blend_ms.push(frame.blend_ms);
+        composite_ms.push(frame.composite_ms);
+        write_png_bytes(
+            &out.join(format!("frame_{f:04}.png")),
+            w,
+            h,
+            frame.composite.clone(),
+        )?;
+        if args.exr {
+            let lin: Vec<[f32; 3]> = frame
+                .composite
+                .chunks_exact(3)
+                .map(|c| [0, 1, 2].map(|k| srgb_to_linear(f32::from(c[k]) / 255.0) * white))
+                .collect();
+            write_exr_layers(
+                &out.join(format!("frame_{f:04}.exr")),
+                w,
+                h,
+                &[("composite", &lin)],
+            )?;
+        }
+        if let Some(s) = frame.score {
+            accuracy.push((segment.clone(), "full".into(), n, s.full));
+            accuracy.push((
+                segment.clone(),
+                "pruned".into(),
+                frame.pruning.kept.len(),
+                s.pruned,
+            ));
+            sheet_rows.push([frame.camera, frame.composite, s.truth]);
         }
         bar.set_position(f as u64 + 1);
     }
@@ -242,34 +205,6 @@ fn cached_bundle(p: &Pipeline, path: &Path) -> anyhow::Result<Bundle> {
         serde_json::to_string_pretty(&describe(&b))?,
     )?;
     Ok(b)
-}
-
-/// Relative RMSE over the region (object and influence pixels, all channels) of the 8-bit composite
-/// against the truth radiance, both in the camera's linear units (`truth / white`, clipped to the
-/// sensor's range like the camera would).
-fn region_error(bundle: &Bundle, composite: &[u8], truth: &[[f32; 3]], white: f32) -> f64 {
-    let region = bundle.region();
-    let (mut num, mut den) = (0.0f64, 0.0f64);
-    for &p in region.object.pixels.iter().chain(&region.influence.pixels) {
-        for c in 0..3 {
-            let a = f64::from(srgb_to_linear(
-                f32::from(composite[3 * p as usize + c]) / 255.0,
-            ));
-            let b = f64::from((truth[p as usize][c] / white).clamp(0.0, 1.0));
-            num += (a - b).powi(2);
-            den += b * b;
-        }
-    }
-    (num / den.max(1e-30)).sqrt()
-}
-
-fn percentile(px: &[[f32; 3]], q: f64) -> f32 {
-    let mut g: Vec<f32> = px.iter().map(|p| p[1]).filter(|v| *v > 0.0).collect();
-    if g.is_empty() {
-        return 1.0;
-    }
-    g.sort_by(f32::total_cmp);
-    g[((g.len() - 1) as f64 * q) as usize]
 }
 
 fn write_sheet(path: &Path, w: u32, h: u32, rows: &[[Vec<u8>; 3]]) -> anyhow::Result<()> {

@@ -1,0 +1,210 @@
+//! One frame of the method on a synthetic world: sky → probe frame → weights → pruning → blend →
+//! composite onto a camera frame, with an optional score against the truth renderer. The demo runs
+//! it frame after frame; the accuracy tests run it on single skies.
+
+use crate::blend::{BlendSums, tiled::blend_into};
+use crate::bundle::Bundle;
+use crate::calib::ProbeCalib;
+use crate::composite::Compositor;
+use crate::config::Pipeline;
+use crate::env::Environment;
+use crate::probe::{ProbeFrame, ProbeSampler, ProbeWeights};
+use crate::prune::{PruneReport, Pruning, cell_energy};
+use crate::scene::srgb_to_linear;
+use crate::synth::{Sensor, expose_to_srgb8, render_probe};
+use crate::truth::{Quadrature, render_with, render_without_object};
+use glam::Vec3;
+use std::time::Instant;
+
+/// Everything that stays the same from frame to frame.
+pub struct World<'a> {
+    /// The pipeline (camera, scene, dome).
+    pub pipeline: &'a Pipeline,
+    /// The baked frames.
+    pub bundle: &'a Bundle,
+    /// The probe's calibration.
+    pub probe: &'a ProbeCalib,
+    sampler: ProbeSampler,
+    energy: Vec<f64>,
+    compositor: Compositor,
+    sums: BlendSums,
+    /// Quadrature cells of the truth renderer.
+    pub truth_cells: u32,
+}
+
+/// What one frame produced.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// The camera frame (the scene without the object, 8-bit sRGB).
+    pub camera: Vec<u8>,
+    /// The weights measured from the probe.
+    pub weights: ProbeWeights,
+    /// What the pruning kept.
+    pub pruning: PruneReport,
+    /// The composite with the pruned cells, 8-bit sRGB.
+    pub composite: Vec<u8>,
+    /// Blend time, milliseconds.
+    pub blend_ms: f64,
+    /// Composite time, milliseconds.
+    pub composite_ms: f64,
+    /// Bytes of plane data the blend read.
+    pub blend_bytes: u64,
+    /// With truth: the truth image with the object (8-bit), and the relative RMSE over the region of
+    /// the composite with every cell and with the pruned cells.
+    pub score: Option<Score>,
+}
+
+/// A frame's score against the truth renderer.
+#[derive(Debug, Clone)]
+pub struct Score {
+    /// The truth image with the object, 8-bit sRGB at the camera's exposure.
+    pub truth: Vec<u8>,
+    /// Relative RMSE over the region, all cells blended.
+    pub full: f64,
+    /// Relative RMSE over the region, pruned cells.
+    pub pruned: f64,
+}
+
+impl<'a> World<'a> {
+    /// Prepare the per-calibration tables.
+    pub fn new(
+        pipeline: &'a Pipeline,
+        bundle: &'a Bundle,
+        probe: &'a ProbeCalib,
+        truth_cells: u32,
+    ) -> Self {
+        Self {
+            pipeline,
+            bundle,
+            probe,
+            sampler: ProbeSampler::new(probe, &pipeline.dome),
+            energy: cell_energy(bundle),
+            compositor: Compositor::default(),
+            sums: BlendSums::default(),
+            truth_cells,
+        }
+    }
+
+    /// The camera frame of `env` in linear units (without the object).
+    ///
+    /// # Errors
+    /// If the quadrature cannot be built (0 cells).
+    pub fn camera_linear(
+        &self,
+        env: &dyn Environment,
+    ) -> anyhow::Result<(Quadrature, Vec<[f32; 3]>)> {
+        let q = Quadrature::new(env, self.pipeline.dome.spec().domain, self.truth_cells)?;
+        let img = render_without_object(&self.pipeline.camera, &self.pipeline.scene, &q);
+        Ok((q, img))
+    }
+
+    /// Run one frame under `env`. `white` is the camera's full-scale linear value (its exposure),
+    /// `seed` the sensor noise's; with `score`, the truth renderer draws the scene with the object too.
+    ///
+    /// # Errors
+    /// Any stage's error (wrong sizes cannot happen here; quadrature errors can).
+    pub fn frame(
+        &mut self,
+        env: &dyn Environment,
+        pruning: Pruning,
+        white: f32,
+        seed: u64,
+        score: bool,
+    ) -> anyhow::Result<Frame> {
+        let p = self.pipeline;
+        let (w, h) = p.camera.size();
+        let probe = render_probe(env, self.probe, 2);
+        let weights = self.sampler.sample(&ProbeFrame::Linear {
+            width: self.probe.lens.width,
+            height: self.probe.lens.height,
+            data: &probe,
+        })?;
+        let (q, camera_linear) = self.camera_linear(env)?;
+        let flat: Vec<f32> = camera_linear.iter().flatten().copied().collect();
+        let camera = expose_to_srgb8(
+            &flat,
+            &Sensor {
+                white,
+                noise: 0.004,
+                seed,
+            },
+        );
+        // Blend weights in camera units: probe radiance divided by the camera's full scale.
+        let r: Vec<Vec3> = weights.radiance.iter().map(|v| *v / white).collect();
+        let pruned = pruning.apply(&weights.radiance, &self.energy);
+        let truth = score.then(|| render_with(&p.camera, &p.scene, &q, &|_| {}).with_object);
+        let mut composite = Vec::new();
+        let mut full_error = None;
+        if let Some(truth) = &truth {
+            let all: Vec<u32> = (0..r.len() as u32).collect();
+            blend_into(self.bundle, &r, &all, &mut self.sums);
+            self.compositor
+                .composite(self.bundle, &self.sums, &camera, w, h, &mut composite)?;
+            full_error = Some(region_error(self.bundle, &composite, truth, white));
+        }
+        let t0 = Instant::now();
+        let blend_bytes = blend_into(self.bundle, &r, &pruned.kept, &mut self.sums);
+        let t1 = Instant::now();
+        self.compositor
+            .composite(self.bundle, &self.sums, &camera, w, h, &mut composite)?;
+        let t2 = Instant::now();
+        let score = match (truth, full_error) {
+            (Some(t), Some(full)) => {
+                let pruned_error = region_error(self.bundle, &composite, &t, white);
+                let tflat: Vec<f32> = t.iter().flatten().copied().collect();
+                Some(Score {
+                    truth: expose_to_srgb8(
+                        &tflat,
+                        &Sensor {
+                            white,
+                            noise: 0.0,
+                            seed: 0,
+                        },
+                    ),
+                    full,
+                    pruned: pruned_error,
+                })
+            }
+            _ => None,
+        };
+        Ok(Frame {
+            camera,
+            weights,
+            pruning: pruned,
+            composite,
+            blend_ms: (t1 - t0).as_secs_f64() * 1e3,
+            composite_ms: (t2 - t1).as_secs_f64() * 1e3,
+            blend_bytes,
+            score,
+        })
+    }
+}
+
+/// Relative RMSE over the region (object and influence pixels, all channels) of an 8-bit composite
+/// against truth radiance, both in the camera's linear units (`truth / white`, clipped to the sensor's
+/// range as the camera would clip it).
+pub fn region_error(bundle: &Bundle, composite: &[u8], truth: &[[f32; 3]], white: f32) -> f64 {
+    let region = bundle.region();
+    let (mut num, mut den) = (0.0f64, 0.0f64);
+    for &p in region.object.pixels.iter().chain(&region.influence.pixels) {
+        for c in 0..3 {
+            let a = f64::from(srgb_to_linear(
+                f32::from(composite[3 * p as usize + c]) / 255.0,
+            ));
+            let b = f64::from((truth[p as usize][c] / white).clamp(0.0, 1.0));
+            num += (a - b).powi(2);
+            den += b * b;
+        }
+    }
+    (num / den.max(1e-30)).sqrt()
+}
+
+/// The `q` quantile of the green channel of linear pixels (for choosing an exposure).
+pub fn percentile_green(px: &[[f32; 3]], q: f64) -> f32 {
+    let mut g: Vec<f32> = px.iter().map(|p| p[1]).filter(|v| *v > 0.0).collect();
+    if g.is_empty() {
+        return 1.0;
+    }
+    g.sort_by(f32::total_cmp);
+    g[((g.len() - 1) as f64 * q) as usize]
+}

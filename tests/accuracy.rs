@@ -1,0 +1,62 @@
+//! The whole method against the truth renderer under continuous skies (small demo scene).
+
+mod common;
+
+use relight::bake::bake;
+use relight::bundle::{Bundle, write_bundle};
+use relight::calib::{DEMO_PROBE, parse_probe};
+use relight::env::ProceduralSky;
+use relight::prune::Pruning;
+use relight::world::{World, percentile_green};
+use std::path::Path;
+
+#[test]
+fn composites_match_the_truth_renderer() {
+    let p = common::small_demo();
+    let dir = tempfile::tempdir().unwrap();
+    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).unwrap();
+    let path = dir.path().join("a.bundle");
+    write_bundle(
+        &path,
+        &frames,
+        &p.dome,
+        &p.file.bake,
+        serde_json::Value::Null,
+        0,
+    )
+    .unwrap();
+    let bundle = Bundle::open(&path).unwrap();
+    let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).unwrap();
+    let mut world = World::new(&p, &bundle, &probe, 16_384);
+    for (sky, bound) in [("overcast", 0.03), ("sunny:40:60", 0.10)] {
+        let env = ProceduralSky::parse(sky).unwrap();
+        let (_, first) = world.camera_linear(&env).unwrap();
+        let white = 1.1 * percentile_green(&first, 0.99);
+        let f = world
+            .frame(
+                &env,
+                Pruning::ErrorBudget { max_error: 0.01 },
+                white,
+                1,
+                true,
+            )
+            .unwrap();
+        let s = f.score.unwrap();
+        eprintln!(
+            "{sky}: relative RMSE over the region, 400 cells {:.2} %, pruned to {} cells {:.2} %",
+            100.0 * s.full,
+            f.pruning.kept.len(),
+            100.0 * s.pruned
+        );
+        // Overcast: the bound. Sunny: a sun is far smaller than a cell, so its shadow blurs
+        // over ≈ 8°; the bound only catches a broken pipeline (measured ≈ 5 %).
+        assert!(s.full <= bound, "{sky}: {}", s.full);
+        // A 1 % energy budget may add about that much error, not more.
+        assert!(
+            s.pruned <= s.full + 0.015,
+            "{sky}: pruned {} vs full {}",
+            s.pruned,
+            s.full
+        );
+    }
+}
