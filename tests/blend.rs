@@ -144,3 +144,43 @@ fn pruning_reports_what_it_dropped() {
     }
     assert_eq!(rep.kept.len() + rep.dropped, 400);
 }
+
+#[test]
+fn every_kernel_matches_the_portable_one() {
+    use half::f16;
+    use relight::blend::kernel::{GROUP, Kernel, portable};
+    for n in [0usize, 1, 7, 8, 9, 63, 2048] {
+        for count in 0..=GROUP {
+            let planes: Vec<Vec<f16>> = (0..count)
+                .map(|g| {
+                    (0..n)
+                        .map(|j| {
+                            f16::from_f32(
+                                unit_pair(hash4(g as u64, j as u64, n as u64, 5)).0 as f32 * 100.0,
+                            )
+                        })
+                        .collect()
+                })
+                .collect();
+            let refs: Vec<&[f16]> = planes.iter().map(|p| p.as_slice()).collect();
+            let weights: Vec<[f32; 3]> = (0..count).map(|g| [0.5 + g as f32, 1e-3, 7.0]).collect();
+            let start: [Vec<f32>; 3] =
+                std::array::from_fn(|c| (0..n).map(|j| (j * (c + 1)) as f32).collect());
+            let mut want = start.clone();
+            portable(&mut want, &refs, &weights);
+            let mut got = start.clone();
+            Kernel::detect().accumulate_f16(&mut got, &refs, &weights);
+            for c in 0..3 {
+                for j in 0..n {
+                    // FMA rounds once where the portable kernel rounds twice: a few ulps.
+                    let tol = 1e-6 * want[c][j].abs().max(1.0);
+                    assert!(
+                        (got[c][j] - want[c][j]).abs() <= tol,
+                        "{:?} n {n} count {count} c {c} j {j}",
+                        Kernel::detect()
+                    );
+                }
+            }
+        }
+    }
+}
