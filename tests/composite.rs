@@ -182,3 +182,17 @@ fn black_light_broken_light_and_wrong_frames_have_defined_results() {
         .unwrap_err();
     assert!(e.to_string().contains(&format!("{w}x{h}")), "{e}");
 }
+
+#[test]
+fn the_encoder_table_is_exact() {
+    let e = relight::composite::Srgb8Encoder::default();
+    for i in 0..=2_000_000u32 {
+        let v = i as f32 / 2_000_000.0;
+        let slow = (linear_to_srgb(v) * 255.0 + 0.5) as u8;
+        assert_eq!(e.encode(v), slow, "linear {v}");
+    }
+    assert_eq!(e.encode(f32::NAN), 0);
+    assert_eq!(e.encode(-1.0), 0);
+    assert_eq!(e.encode(7.0), 255);
+    assert_eq!(e.encode(f32::INFINITY), 255);
+}
