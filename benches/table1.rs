@@ -1,7 +1,7 @@
 //! The paper's Table 1 on the demo scene, and the blend's read bandwidth against this machine's.
 //!
-//! `cargo bench --bench table1` — prints two tables. Uses `out/demo/demo.bundle` when it matches the
-//! demo scene (as `relight demo` leaves it), else bakes it first (≈ 35 s).
+//! `cargo bench --bench table1` — prints two tables. Uses the cached demo bundle in `out/bundles/`
+//! (as `relight demo` leaves it), else bakes it first (≈ 35 s).
 //!
 //! Table 1: cells kept {6, 25, 90, 190, 400} (the largest contributions under a sunny sky, as the
 //! paper's threshold keeps the brightest) → median blend time over 21 runs and the relative RMSE of
@@ -41,14 +41,15 @@ fn median_ms(mut f: impl FnMut()) -> f64 {
 }
 
 fn demo_bundle(p: &Pipeline) -> Bundle {
-    let path = Path::new("out/demo/demo.bundle");
+    let path_buf = p.cache_path();
+    let path = path_buf.as_path();
     if let Ok(b) = Bundle::open(path) {
         if b.header().scene_hash == p.scene_hash() {
             return b;
         }
     }
     eprintln!("baking the demo bundle into {} ...", path.display());
-    std::fs::create_dir_all("out/demo").expect("out/demo");
+    std::fs::create_dir_all(path.parent().expect("cache dir")).expect("cache dir");
     let frames =
         relight::bake::bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).expect("bake");
     let camera = serde_json::to_value(&p.file.camera).expect("camera");

@@ -27,6 +27,9 @@ pub struct PipelineFile {
     pub bake: BakeSpec,
     /// The scene model.
     pub scene: SceneSpec,
+    /// The live pipeline: sources, sink, policy (`relight run`).
+    #[serde(default)]
+    pub run: crate::pipeline::RunSpec,
 }
 
 /// Errors loading a pipeline file.
@@ -105,10 +108,12 @@ impl Pipeline {
     /// # Errors
     /// [`ConfigError`] naming `path`.
     pub fn from_str(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        let file: PipelineFile = toml::from_str(text).map_err(|e| ConfigError::Parse {
-            path: path.to_path_buf(),
-            why: e.to_string(),
-        })?;
+        let table = resolve_extends(text, path, 0)?;
+        let file: PipelineFile =
+            PipelineFile::deserialize(table).map_err(|e| ConfigError::Parse {
+                path: path.to_path_buf(),
+                why: e.to_string(),
+            })?;
         let camera = file.camera.build(path)?;
         let scene = Scene::build(&file.scene, path)?;
         let dome = Dome::new(file.dome).map_err(|source| ConfigError::Dome {
@@ -124,10 +129,19 @@ impl Pipeline {
         })
     }
 
+    /// Where `relight demo`, `relight run` and the benches cache this scene's bundle:
+    /// `out/bundles/<scene hash>.bundle`.
+    pub fn cache_path(&self) -> PathBuf {
+        Path::new("out")
+            .join("bundles")
+            .join(format!("{:016x}.bundle", self.scene_hash()))
+    }
+
     /// A stable 64-bit hash of everything that determines the baked frames: the parsed camera, dome,
     /// bake settings, scene description, and the scene's triangles (so an edited OBJ changes it).
     pub fn scene_hash(&self) -> u64 {
         let mut h = Fnv1a::default();
+        // The [run] section changes nothing that is baked.
         let described = serde_json::to_vec(&(
             &self.file.camera,
             &self.file.dome,
@@ -144,6 +158,59 @@ impl Pipeline {
             }
         }
         h.0
+    }
+}
+
+/// How deep `extends` chains may go (a guard against cycles).
+const MAX_EXTENDS: usize = 8;
+
+/// Parse `text` and, if it says `extends = "base.toml"`, lay it over that file (relative to `path`;
+/// `demo.toml` falls back to the embedded demo), tables merged key by key, the extending file winning.
+fn resolve_extends(text: &str, path: &Path, depth: usize) -> Result<toml::Table, ConfigError> {
+    let parse_err = |why: String| ConfigError::Parse {
+        path: path.to_path_buf(),
+        why,
+    };
+    let mut table: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| parse_err(e.to_string()))?;
+    let Some(base) = table.remove("extends") else {
+        return Ok(table);
+    };
+    let base = base
+        .as_str()
+        .ok_or_else(|| parse_err("`extends` must be a file name".into()))?;
+    if depth >= MAX_EXTENDS {
+        return Err(parse_err(format!(
+            "`extends` chain deeper than {MAX_EXTENDS} (a cycle?)"
+        )));
+    }
+    let base_path = path.parent().unwrap_or(Path::new(".")).join(base);
+    let base_text = if base_path.ends_with("demo.toml") && !base_path.exists() {
+        DEMO_PIPELINE.to_string()
+    } else {
+        std::fs::read_to_string(&base_path).map_err(|source| ConfigError::Io {
+            path: base_path.clone(),
+            source,
+        })?
+    };
+    let mut merged = resolve_extends(&base_text, &base_path, depth + 1)?;
+    merge(&mut merged, table);
+    Ok(merged)
+}
+
+/// Merge `from` over `into`. A table with a `kind` key is one choice of a tagged enum (a source,
+/// a sink, a domain): it replaces the base's choice whole instead of mixing fields of both.
+fn merge(into: &mut toml::Table, from: toml::Table) {
+    for (k, v) in from {
+        match (into.get_mut(&k), v) {
+            (Some(toml::Value::Table(a)), toml::Value::Table(b)) if !b.contains_key("kind") => {
+                merge(a, b)
+            }
+            (_, v) => {
+                into.insert(k, v);
+            }
+        }
     }
 }
 

@@ -49,3 +49,30 @@ pub fn bake_to(p: &Pipeline, output: &Path) -> anyhow::Result<(BakedFrames, u64)
     )?;
     Ok((frames, bytes))
 }
+
+/// The bundle at `path` if it was baked from this scene, else bake it there (with `inspect` output
+/// beside it).
+pub fn cached_bundle(p: &Pipeline, path: &Path) -> anyhow::Result<relight::bundle::Bundle> {
+    use relight::bundle::Bundle;
+    if let Some(b) = Bundle::open(path)
+        .ok()
+        .filter(|b| b.header().scene_hash == p.scene_hash())
+    {
+        eprintln!("using cached {}", path.display());
+        return Ok(b);
+    }
+    let (frames, bytes) = bake_to(p, path)?;
+    eprintln!(
+        "baked {} cells in {:.1} s -> {} ({:.1} MB)",
+        frames.cells,
+        frames.seconds,
+        path.display(),
+        bytes as f64 / 1e6
+    );
+    let b = Bundle::open(path)?;
+    std::fs::write(
+        path.with_extension("inspect.json"),
+        serde_json::to_string_pretty(&super::inspect::describe(&b))?,
+    )?;
+    Ok(b)
+}

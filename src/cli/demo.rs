@@ -6,10 +6,10 @@
 //! by the truth renderer, exposed to 8-bit sRGB with sensor noise). On a few frames the truth
 //! renderer also draws the scene *with* the object, and the composite is scored against it.
 //!
-//! Writes into `--out`: `demo.bundle` (cached while the scene is unchanged), `frame_NNNN.png`
+//! The bundle is cached in `out/bundles/` while the scene is unchanged. Writes into `--out`: `frame_NNNN.png`
 //! (composites), `sheet.png` (camera | composite | truth, one row per scored frame), `report.json`.
 
-use super::{bake::bake_to, inspect::describe, progress};
+use super::{bake::cached_bundle, progress};
 use anyhow::Context;
 use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, parse_probe};
@@ -81,7 +81,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let p = Pipeline::demo()?;
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let bundle = cached_bundle(&p, &out.join("demo.bundle"))?;
+    let bundle = cached_bundle(&p, &p.cache_path())?;
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
     let (w, h) = p.camera.size();
     let n = bundle.dome().len();
@@ -181,30 +181,6 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     )?;
     print_summary(&report, out);
     Ok(())
-}
-
-fn cached_bundle(p: &Pipeline, path: &Path) -> anyhow::Result<Bundle> {
-    if let Some(b) = Bundle::open(path)
-        .ok()
-        .filter(|b| b.header().scene_hash == p.scene_hash())
-    {
-        eprintln!("using cached {}", path.display());
-        return Ok(b);
-    }
-    let (frames, bytes) = bake_to(p, path)?;
-    eprintln!(
-        "baked {} cells in {:.1} s -> {} ({:.1} MB)",
-        frames.cells,
-        frames.seconds,
-        path.display(),
-        bytes as f64 / 1e6
-    );
-    let b = Bundle::open(path)?;
-    std::fs::write(
-        path.with_extension("inspect.json"),
-        serde_json::to_string_pretty(&describe(&b))?,
-    )?;
-    Ok(b)
 }
 
 fn write_sheet(path: &Path, w: u32, h: u32, rows: &[[Vec<u8>; 3]]) -> anyhow::Result<()> {

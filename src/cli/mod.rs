@@ -4,6 +4,7 @@ mod bake;
 mod demo;
 mod inspect;
 mod progress;
+mod run;
 mod scene_export;
 mod truth;
 
@@ -55,6 +56,39 @@ enum Command {
         #[arg(long)]
         png: bool,
     },
+    /// Run the streaming pipeline of a pipeline file ([run] section: sources, sink, policy) and
+    /// report rates, drops and latency.
+    Run {
+        /// The pipeline file (pipelines/demo.toml: synthetic 640x480 at 30 fps).
+        pipeline: PathBuf,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Stop after this many camera frames.
+        #[arg(long)]
+        frames: Option<u64>,
+        /// Write the report as JSON.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Override the file's policy.
+        #[arg(long, value_enum)]
+        policy: Option<PolicyArg>,
+    },
+    /// Record the camera and probe streams of a pipeline file, with timestamps, for replay.
+    /// Ctrl-C stops and keeps every complete frame.
+    Record {
+        /// The pipeline file.
+        pipeline: PathBuf,
+        /// Output directory.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Stop after this many camera frames.
+        #[arg(long)]
+        frames: Option<u64>,
+    },
     /// Scene utilities.
     Scene {
         #[command(subcommand)]
@@ -89,6 +123,15 @@ enum Command {
     },
 }
 
+/// Pipeline policies as the command line names them.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum PolicyArg {
+    /// Bounded latency, drops counted.
+    Live,
+    /// Every frame in order, deterministic.
+    Lossless,
+}
+
 #[derive(Debug, Subcommand)]
 enum SceneCommand {
     /// Write the scene's meshes (procedural ones too) as OBJ and the camera as JSON.
@@ -119,6 +162,29 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Scene {
             command: SceneCommand::Export { pipeline, output },
         } => scene_export::run(&pipeline, &output),
+        Command::Run {
+            pipeline,
+            duration,
+            frames,
+            report,
+            policy,
+        } => run::run_pipeline(&run::RunArgs {
+            pipeline,
+            duration,
+            frames,
+            report,
+            policy: policy.map(|p| match p {
+                PolicyArg::Live => relight::pipeline::Policy::Live,
+                PolicyArg::Lossless => relight::pipeline::Policy::Lossless,
+            }),
+        })
+        .map(|_| ()),
+        Command::Record {
+            pipeline,
+            output,
+            duration,
+            frames,
+        } => run::record(&pipeline, &output, duration, frames),
         Command::Demo {
             out,
             frames,

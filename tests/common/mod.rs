@@ -2,6 +2,8 @@
 
 #![allow(dead_code)]
 
+pub mod stream;
+
 use relight::config::{DEMO_PIPELINE, Pipeline};
 use std::path::{Path, PathBuf};
 

@@ -1,0 +1,162 @@
+//! A V4L2 camera (cargo feature `v4l`), on the `v4l` crate's mmap stream.
+//!
+//! Each dequeued buffer is converted (YUYV or MJPEG → RGB8) straight into the pipeline's pooled
+//! frame, so no view of a driver buffer outlives the `next()` call that returned it (STYLE 6).
+//! Known pitfalls of `v4l` 0.14's mmap stream, and how this source avoids them:
+//! - after a dequeue *timeout* the next call re-queues a buffer the kernel still owns (EINVAL): no
+//!   timeout is ever set; `next()` blocks, on the camera's own thread;
+//! - calling `start()` by hand leaves a single buffer queued (low frame rate): it is never called;
+//!   the first `next()` queues every buffer and starts the stream;
+//! - `next()` always blocks for a new frame: the pipeline's live policy drops stale frames
+//!   downstream instead of polling here.
+//!
+//! A device that disappears (unplugged) is reopened with exponential backoff, up to
+//! [`REOPEN_ATTEMPTS`] times; meanwhile the compositor carries on with the last lighting.
+
+use super::{PixelFormat, mjpeg_to_rgb, yuyv_to_rgb};
+use crate::pipeline::{CameraSource, SourceError, VideoFrame};
+use std::time::{Duration, Instant};
+use v4l::buffer::Type;
+use v4l::io::mmap::Stream;
+use v4l::io::traits::CaptureStream;
+use v4l::video::Capture;
+use v4l::{Device, FourCC};
+
+/// Attempts to reopen a device that went away.
+pub const REOPEN_ATTEMPTS: u32 = 8;
+/// Driver buffers.
+const BUFFERS: u32 = 4;
+
+/// A V4L2 capture device.
+pub struct V4l2Camera {
+    device: String,
+    format: PixelFormat,
+    size: (u32, u32),
+    fps: f64,
+    stream: Option<Stream<'static>>,
+    seq: u64,
+    start: Instant,
+    scratch: Vec<u8>,
+    /// Frames that failed to convert (a truncated MJPEG, say): dropped and counted.
+    pub bad_frames: u64,
+}
+
+fn device_err(device: &str, why: impl std::fmt::Display) -> SourceError {
+    SourceError::Device {
+        device: device.to_string(),
+        why: why.to_string(),
+    }
+}
+
+impl V4l2Camera {
+    /// Open `device` and negotiate the format, size and frame rate.
+    ///
+    /// # Errors
+    /// [`SourceError::Device`] naming the device: missing, not a capture device, or refusing the format.
+    pub fn open(
+        device: &str,
+        format: PixelFormat,
+        width: u32,
+        height: u32,
+        fps: f64,
+    ) -> Result<Self, SourceError> {
+        let mut cam = Self {
+            device: device.to_string(),
+            format,
+            size: (width, height),
+            fps,
+            stream: None,
+            seq: 0,
+            start: Instant::now(),
+            scratch: Vec::new(),
+            bad_frames: 0,
+        };
+        cam.stream = Some(cam.connect()?);
+        Ok(cam)
+    }
+
+    fn connect(&mut self) -> Result<Stream<'static>, SourceError> {
+        let d = &self.device;
+        let dev = Device::with_path(d).map_err(|e| device_err(d, format!("cannot open: {e}")))?;
+        let mut fmt = dev
+            .format()
+            .map_err(|e| device_err(d, format!("not a capture device: {e}")))?;
+        fmt.width = self.size.0;
+        fmt.height = self.size.1;
+        fmt.fourcc = FourCC::new(match self.format {
+            PixelFormat::Yuyv => b"YUYV",
+            PixelFormat::Mjpeg => b"MJPG",
+        });
+        let got = dev
+            .set_format(&fmt)
+            .map_err(|e| device_err(d, format!("set format: {e}")))?;
+        if got.fourcc != fmt.fourcc {
+            return Err(device_err(
+                d,
+                format!("does not offer {:?}, offers {}", self.format, got.fourcc),
+            ));
+        }
+        self.size = (got.width, got.height);
+        let params = v4l::video::capture::Parameters::with_fps(self.fps.round().max(1.0) as u32);
+        let _ = dev.set_params(&params);
+        Stream::with_buffers(&dev, Type::VideoCapture, BUFFERS)
+            .map_err(|e| device_err(d, format!("mmap stream: {e}")))
+    }
+
+    fn reconnect(&mut self) -> Result<(), SourceError> {
+        let mut wait = Duration::from_millis(100);
+        let mut last = None;
+        for _ in 0..REOPEN_ATTEMPTS {
+            std::thread::sleep(wait);
+            match self.connect() {
+                Ok(s) => {
+                    self.stream = Some(s);
+                    return Ok(());
+                }
+                Err(e) => last = Some(e),
+            }
+            wait = (wait * 2).min(Duration::from_secs(5));
+        }
+        Err(last.unwrap_or_else(|| device_err(&self.device, "gone")))
+    }
+}
+
+impl CameraSource for V4l2Camera {
+    fn size(&self) -> (u32, u32) {
+        self.size
+    }
+
+    fn next(&mut self, frame: &mut VideoFrame) -> Result<bool, SourceError> {
+        loop {
+            let Some(stream) = self.stream.as_mut() else {
+                self.reconnect()?;
+                continue;
+            };
+            let (buf, meta) = match stream.next() {
+                Ok(x) => x,
+                Err(e) => {
+                    tracing::warn!(device = %self.device, error = %e, "camera lost; reopening");
+                    self.stream = None;
+                    continue;
+                }
+            };
+            let used = &buf[..(meta.bytesused as usize).min(buf.len())];
+            let (w, h) = self.size;
+            // Convert before the buffer goes back to the driver (at the next `next()`).
+            let ok = match self.format {
+                PixelFormat::Yuyv => yuyv_to_rgb(used, w, h, &mut self.scratch),
+                PixelFormat::Mjpeg => mjpeg_to_rgb(used, w, h, &mut self.scratch),
+            };
+            if ok.is_err() {
+                self.bad_frames += 1;
+                continue;
+            }
+            frame.data.copy_from_slice(&self.scratch);
+            frame.seq = self.seq;
+            frame.timestamp_ns = self.start.elapsed().as_nanos() as u64;
+            frame.captured = Instant::now();
+            self.seq += 1;
+            return Ok(true);
+        }
+    }
+}

@@ -1,0 +1,92 @@
+//! What a run measured: rates, drops per stage, latency and lighting age.
+
+use hdrhistogram::Histogram;
+use serde::Serialize;
+
+/// Percentiles of a latency, milliseconds.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct Percentiles {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl Percentiles {
+    /// From a histogram of microseconds.
+    pub fn of(h: &Histogram<u64>) -> Self {
+        let ms = |v: u64| v as f64 / 1e3;
+        if h.is_empty() {
+            return Self {
+                p50: 0.0,
+                p99: 0.0,
+                max: 0.0,
+            };
+        }
+        Self {
+            p50: ms(h.value_at_quantile(0.5)),
+            p99: ms(h.value_at_quantile(0.99)),
+            max: ms(h.max()),
+        }
+    }
+}
+
+/// Frames dropped, per stage.
+#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
+pub struct Dropped {
+    /// Camera frames the source could not hand on (no free buffer, ring full).
+    pub camera_source: u64,
+    /// Camera frames the compositor skipped to catch up with the newest.
+    pub compositor: u64,
+    /// Probe frames the source could not hand on.
+    pub probe_source: u64,
+    /// Probe frames the lighting stage skipped for a newer one.
+    pub lighting: u64,
+    /// Composited frames the sink could not take in time.
+    pub sink: u64,
+}
+
+/// The report of `relight run`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct RunReport {
+    /// `live` or `lossless`.
+    pub policy: String,
+    /// Seconds from the first camera frame to the last output.
+    pub seconds: f64,
+    /// Camera frames delivered by the source.
+    pub frames_in: u64,
+    /// Frames written by the sink.
+    pub frames_out: u64,
+    /// `frames_in / seconds`.
+    pub fps_in: f64,
+    /// `frames_out / seconds`.
+    pub fps_out: f64,
+    /// Probe frames turned into lighting.
+    pub lighting_updates: u64,
+    /// Drops per stage.
+    pub dropped: Dropped,
+    /// Capture → written, milliseconds.
+    pub latency_ms: Percentiles,
+    /// Age of the lighting used at composite time (its probe capture → composite), milliseconds.
+    pub lighting_age_ms: Percentiles,
+    /// Lighting update (sample + prune + blend), milliseconds.
+    pub lighting_ms: Percentiles,
+    /// Composite, milliseconds.
+    pub composite_ms: Percentiles,
+    /// Mean cells kept by the pruning.
+    pub kept_mean: f64,
+}
+
+/// A histogram of microseconds up to an hour, 3 significant digits; allocated once.
+pub fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 3_600_000_000, 3)
+        .unwrap_or_else(|_| Histogram::new(3).unwrap_or_else(|_| unreachable!()))
+}
+
+/// Record a duration in microseconds (clamped into the histogram's range).
+pub fn record(h: &mut Histogram<u64>, d: std::time::Duration) {
+    let us = (d.as_micros() as u64).clamp(1, 3_600_000_000);
+    let _ = h.record(us);
+}

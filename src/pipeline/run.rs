@@ -1,0 +1,465 @@
+//! The stages on their threads, and the policies that connect them.
+//!
+//! ```text
+//! camera source ──ring──▶ compositor ──ring──▶ sink
+//! probe source ──ring──▶ lighting (sample, prune, blend) ──latest-value slot──▶ compositor
+//! ```
+//!
+//! *Live*: the compositor takes the newest camera frame (older ones are dropped and counted) and the
+//! newest published lighting, never waiting for a blend; a source with no free buffer reads into its
+//! private spare and drops that frame. Latency stays bounded whatever a stage costs.
+//! *Lossless*: every frame in order; sources wait for free buffers; the compositor applies each probe
+//! frame whose timestamp is not after the camera frame's, itself, in stream order — so two runs give
+//! identical output.
+
+use super::frames::{ProbeImage, VideoFrame};
+use super::link::link;
+use super::report::{Dropped, Percentiles, RunReport, histogram, record};
+use super::{CameraSource, PipelineError, Policy, ProbeSource, Sink};
+use crate::blend::{BlendSums, tiled::blend_into};
+use crate::bundle::Bundle;
+use crate::composite::Compositor;
+use crate::probe::ProbeSampler;
+use crate::prune::Pruning;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+/// How long an idle stage sleeps before looking again.
+const IDLE: Duration = Duration::from_micros(100);
+/// How long the compositor waits for the first lighting before giving up.
+const FIRST_LIGHTING_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// The lighting the compositor uses: blended sums and where they came from.
+#[derive(Debug, Clone, Default)]
+pub struct Lighting {
+    /// The blend.
+    pub sums: BlendSums,
+    /// When its probe frame was captured (none before the first update).
+    pub probe_captured: Option<Instant>,
+    /// Its probe frame's stream timestamp.
+    pub probe_timestamp_ns: u64,
+    /// Cells kept.
+    pub kept: usize,
+}
+
+/// What the per-frame math needs.
+pub struct Method<'a> {
+    /// The baked frames.
+    pub bundle: &'a Bundle,
+    /// The probe's pixel → cell table.
+    pub sampler: &'a ProbeSampler,
+    /// Per-cell energy for pruning.
+    pub energy: &'a [f64],
+    /// The pruning rule.
+    pub pruning: Pruning,
+}
+
+impl Method<'_> {
+    fn update(&self, probe: &ProbeImage, into: &mut Lighting) -> Result<(), PipelineError> {
+        let w = self.sampler.sample(&probe.view())?;
+        let kept = self.pruning.apply(&w.radiance, self.energy).kept;
+        blend_into(self.bundle, &w.radiance, &kept, &mut into.sums);
+        into.probe_captured = Some(probe.captured);
+        into.probe_timestamp_ns = probe.timestamp_ns;
+        into.kept = kept.len();
+        Ok(())
+    }
+}
+
+/// When to stop.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Limits {
+    /// Wall-clock duration.
+    pub duration: Option<Duration>,
+    /// Camera frames.
+    pub frames: Option<u64>,
+}
+
+/// Run the stages until a source ends or a limit is reached.
+///
+/// # Errors
+/// The first error of any stage (a source, the probe sampler, the compositor, the sink).
+pub fn run(
+    method: &Method<'_>,
+    mut camera: Box<dyn CameraSource>,
+    mut probe: Box<dyn ProbeSource>,
+    mut sink: Box<dyn Sink>,
+    policy: Policy,
+    limits: Limits,
+    ring: usize,
+) -> Result<RunReport, PipelineError> {
+    let live = policy == Policy::Live;
+    let (w, h) = camera.size();
+    let (pw, ph) = probe.size();
+    let (mut cam_tx, mut cam_rx) = link(ring, 3, || VideoFrame::new(w, h));
+    let (mut probe_tx, probe_rx) = link(ring, 3, || ProbeImage::new(pw, ph));
+    let (mut out_tx, mut out_rx) = link(ring, 3, || VideoFrame::new(w, h));
+    let (mut light_in, mut light_out) =
+        triple_buffer::TripleBuffer::new(&Lighting::default()).split();
+    let stop = AtomicBool::new(false);
+    let done = AtomicBool::new(false);
+    let error: Mutex<Option<PipelineError>> = Mutex::new(None);
+    let fail = |e: PipelineError| {
+        if let Ok(mut slot) = error.lock() {
+            slot.get_or_insert(e);
+        }
+        stop.store(true, Ordering::Release);
+    };
+    let (frames_in, frames_out, cam_drops, probe_drops, sink_drops, updates) = (
+        AtomicU64::new(0),
+        AtomicU64::new(0),
+        AtomicU64::new(0),
+        AtomicU64::new(0),
+        AtomicU64::new(0),
+        AtomicU64::new(0),
+    );
+    let kept_sum = AtomicU64::new(0);
+    let first_in: Mutex<Option<Instant>> = Mutex::new(None);
+    let started = Instant::now();
+    let mut probe_rx = Some(probe_rx);
+    let lighting_rx = if live { probe_rx.take() } else { None };
+    let compositor_rx = probe_rx.take();
+
+    let (latency, age, lighting_ms, composite_ms, probe_dropped) = std::thread::scope(|s| {
+        // Camera source.
+        s.spawn(|| {
+            let _span = tracing::info_span!("camera_source").entered();
+            let mut spare = cam_tx.take();
+            while !stop.load(Ordering::Acquire) {
+                if limits
+                    .frames
+                    .is_some_and(|n| frames_in.load(Ordering::Relaxed) >= n)
+                {
+                    break;
+                }
+                let (mut f, private) = match cam_tx.take() {
+                    Some(f) => (f, false),
+                    None if live => match spare.take() {
+                        Some(f) => (f, true),
+                        None => break,
+                    },
+                    None => {
+                        std::thread::sleep(IDLE);
+                        continue;
+                    }
+                };
+                match camera.next(&mut f) {
+                    Ok(true) => {}
+                    Ok(false) => break,
+                    Err(e) => {
+                        fail(e.into());
+                        break;
+                    }
+                }
+                if frames_in.fetch_add(1, Ordering::Relaxed) == 0 {
+                    if let Ok(mut t) = first_in.lock() {
+                        *t = Some(f.captured);
+                    }
+                }
+                if private {
+                    cam_drops.fetch_add(1, Ordering::Relaxed);
+                    spare = Some(f);
+                    continue;
+                }
+                let mut item = f;
+                loop {
+                    match cam_tx.send(item) {
+                        Ok(()) => break,
+                        Err(back) if live => {
+                            cam_drops.fetch_add(1, Ordering::Relaxed);
+                            spare = spare.or(Some(back));
+                            break;
+                        }
+                        Err(back) => {
+                            if stop.load(Ordering::Acquire) {
+                                break;
+                            }
+                            item = back;
+                            std::thread::sleep(IDLE);
+                        }
+                    }
+                }
+            }
+            cam_tx.close();
+        });
+
+        // Probe source.
+        s.spawn(|| {
+            let _span = tracing::info_span!("probe_source").entered();
+            while !stop.load(Ordering::Acquire) && !done.load(Ordering::Acquire) {
+                let Some(mut p) = probe_tx.take() else {
+                    std::thread::sleep(IDLE);
+                    continue;
+                };
+                match probe.next(&mut p) {
+                    Ok(true) => {}
+                    Ok(false) => break,
+                    Err(e) => {
+                        fail(e.into());
+                        break;
+                    }
+                }
+                let mut item = p;
+                loop {
+                    match probe_tx.send(item) {
+                        Ok(()) => break,
+                        Err(_) if live => {
+                            probe_drops.fetch_add(1, Ordering::Relaxed);
+                            break;
+                        }
+                        Err(back) => {
+                            if stop.load(Ordering::Acquire) || done.load(Ordering::Acquire) {
+                                break;
+                            }
+                            item = back;
+                            std::thread::sleep(IDLE);
+                        }
+                    }
+                }
+            }
+            probe_tx.close();
+        });
+
+        // Lighting (live only): newest probe frame → newest blend.
+        let light_in = &mut light_in;
+        let (fail, updates, kept_sum, done) = (&fail, &updates, &kept_sum, &done);
+        let lighting = s.spawn(move || {
+            let _span = tracing::info_span!("lighting").entered();
+            let mut hist = histogram();
+            let Some(mut probe_rx) = lighting_rx else {
+                return (hist, 0);
+            };
+            loop {
+                match probe_rx.recv_newest() {
+                    Some(p) => {
+                        let t0 = Instant::now();
+                        if let Err(e) = method.update(&p, light_in.input_buffer_mut()) {
+                            fail(e);
+                            break;
+                        }
+                        kept_sum
+                            .fetch_add(light_in.input_buffer_mut().kept as u64, Ordering::Relaxed);
+                        light_in.publish();
+                        updates.fetch_add(1, Ordering::Relaxed);
+                        record(&mut hist, t0.elapsed());
+                        probe_rx.recycle(p);
+                    }
+                    None if probe_rx.finished() || done.load(Ordering::Acquire) => break,
+                    None => std::thread::sleep(IDLE),
+                }
+            }
+            (hist, probe_rx.dropped())
+        });
+
+        // Compositor.
+        let compositor = s.spawn(|| {
+            let _span = tracing::info_span!("compositor").entered();
+            let (mut age_h, mut comp_h, mut light_h) = (histogram(), histogram(), histogram());
+            let mut probe_rx = compositor_rx;
+            let compositor = Compositor::default();
+            let mut own = Lighting::default();
+            let mut pending: Option<ProbeImage> = None;
+            let mut spare_out: Option<VideoFrame> = None;
+            if live {
+                let t0 = Instant::now();
+                while !light_out.updated() {
+                    if stop.load(Ordering::Acquire) || t0.elapsed() > FIRST_LIGHTING_TIMEOUT {
+                        break;
+                    }
+                    std::thread::sleep(IDLE);
+                }
+            }
+            loop {
+                let frame = if live {
+                    cam_rx.recv_newest()
+                } else {
+                    cam_rx.recv()
+                };
+                let Some(frame) = frame else {
+                    if cam_rx.finished() {
+                        break;
+                    }
+                    std::thread::sleep(IDLE);
+                    continue;
+                };
+                if !live {
+                    // Apply every probe frame up to this camera frame's time, in order.
+                    while let Some(probe_rx) = probe_rx.as_mut() {
+                        if pending.is_none() {
+                            pending = probe_rx.recv();
+                            if pending.is_none() {
+                                if probe_rx.finished() || stop.load(Ordering::Acquire) {
+                                    break;
+                                }
+                                std::thread::sleep(IDLE);
+                                continue;
+                            }
+                        }
+                        match pending.take() {
+                            Some(p)
+                                if p.timestamp_ns <= frame.timestamp_ns
+                                    || own.probe_captured.is_none() =>
+                            {
+                                let t0 = Instant::now();
+                                if let Err(e) = method.update(&p, &mut own) {
+                                    fail(e);
+                                }
+                                updates.fetch_add(1, Ordering::Relaxed);
+                                kept_sum.fetch_add(own.kept as u64, Ordering::Relaxed);
+                                record(&mut light_h, t0.elapsed());
+                                probe_rx.recycle(p);
+                            }
+                            other => {
+                                pending = other;
+                                break;
+                            }
+                        }
+                    }
+                }
+                let lighting: &Lighting = if live { light_out.read() } else { &own };
+                let out = match spare_out.take().or_else(|| out_tx.take()) {
+                    Some(o) => Some(o),
+                    None if live => None,
+                    None => loop {
+                        if let Some(o) = out_tx.take() {
+                            break Some(o);
+                        }
+                        if stop.load(Ordering::Acquire) {
+                            break None;
+                        }
+                        std::thread::sleep(IDLE);
+                    },
+                };
+                let Some(mut out) = out else {
+                    sink_drops.fetch_add(1, Ordering::Relaxed);
+                    cam_rx.recycle(frame);
+                    continue;
+                };
+                let t0 = Instant::now();
+                if let Err(e) = compositor.composite(
+                    method.bundle,
+                    &lighting.sums,
+                    &frame.data,
+                    w,
+                    h,
+                    &mut out.data,
+                ) {
+                    fail(e.into());
+                    break;
+                }
+                let t1 = Instant::now();
+                record(&mut comp_h, t1 - t0);
+                let age = if live {
+                    lighting
+                        .probe_captured
+                        .map(|c| t1.saturating_duration_since(c))
+                } else {
+                    Some(Duration::from_nanos(
+                        frame
+                            .timestamp_ns
+                            .saturating_sub(lighting.probe_timestamp_ns),
+                    ))
+                };
+                if let Some(a) = age {
+                    record(&mut age_h, a);
+                }
+                (out.seq, out.timestamp_ns, out.captured) =
+                    (frame.seq, frame.timestamp_ns, frame.captured);
+                cam_rx.recycle(frame);
+                let mut item = out;
+                loop {
+                    match out_tx.send(item) {
+                        Ok(()) => break,
+                        Err(back) if live => {
+                            sink_drops.fetch_add(1, Ordering::Relaxed);
+                            spare_out = Some(back);
+                            break;
+                        }
+                        Err(back) => {
+                            if stop.load(Ordering::Acquire) {
+                                break;
+                            }
+                            item = back;
+                            std::thread::sleep(IDLE);
+                        }
+                    }
+                }
+            }
+            out_tx.close();
+            let dropped = probe_rx.map_or(0, |r| r.dropped());
+            (age_h, comp_h, light_h, dropped)
+        });
+
+        // Sink.
+        let sinker = s.spawn(|| {
+            let _span = tracing::info_span!("sink").entered();
+            let mut lat = histogram();
+            loop {
+                match out_rx.recv() {
+                    Some(f) => {
+                        if let Err(e) = sink.write(&f) {
+                            fail(e.into());
+                            break;
+                        }
+                        frames_out.fetch_add(1, Ordering::Relaxed);
+                        record(&mut lat, f.captured.elapsed());
+                        out_rx.recycle(f);
+                    }
+                    None if out_rx.finished() => break,
+                    None => std::thread::sleep(IDLE),
+                }
+            }
+            done.store(true, Ordering::Release);
+            lat
+        });
+
+        // Timer.
+        while !done.load(Ordering::Acquire) {
+            if limits.duration.is_some_and(|d| started.elapsed() >= d) {
+                stop.store(true, Ordering::Release);
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let (light_live, dropped_live) = lighting.join().unwrap_or_else(|_| (histogram(), 0));
+        let (age_h, comp_h, light_h, dropped_lossless) = compositor
+            .join()
+            .unwrap_or_else(|_| (histogram(), histogram(), histogram(), 0));
+        let lat = sinker.join().unwrap_or_else(|_| histogram());
+        let light = if live { light_live } else { light_h };
+        (lat, age_h, light, comp_h, dropped_live + dropped_lossless)
+    });
+
+    if let Some(e) = error.into_inner().ok().flatten() {
+        return Err(e);
+    }
+    let t_first = first_in.into_inner().ok().flatten().unwrap_or(started);
+    let seconds = t_first.elapsed().as_secs_f64().max(1e-9);
+    let (lat, age, light, comp) = (latency, age, lighting_ms, composite_ms);
+    let (fin, fout, upd) = (
+        frames_in.into_inner(),
+        frames_out.into_inner(),
+        updates.into_inner(),
+    );
+    Ok(RunReport {
+        policy: if live { "live" } else { "lossless" }.into(),
+        seconds,
+        frames_in: fin,
+        frames_out: fout,
+        fps_in: fin as f64 / seconds,
+        fps_out: fout as f64 / seconds,
+        lighting_updates: upd,
+        dropped: Dropped {
+            camera_source: cam_drops.into_inner(),
+            compositor: cam_rx.dropped(),
+            probe_source: probe_drops.into_inner(),
+            lighting: probe_dropped,
+            sink: sink_drops.into_inner(),
+        },
+        latency_ms: Percentiles::of(&lat),
+        lighting_age_ms: Percentiles::of(&age),
+        lighting_ms: Percentiles::of(&light),
+        composite_ms: Percentiles::of(&comp),
+        kept_mean: kept_sum.into_inner() as f64 / upd.max(1) as f64,
+    })
+}

@@ -1,0 +1,82 @@
+//! Sinks: where composited frames go.
+
+use super::SourceError;
+use super::frames::VideoFrame;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// A consumer of composited frames.
+pub trait Sink: Send {
+    /// Take one frame.
+    ///
+    /// # Errors
+    /// An I/O error naming the destination.
+    fn write(&mut self, frame: &VideoFrame) -> Result<(), SourceError>;
+}
+
+/// Discards frames (for benchmarks).
+pub struct NullSink;
+
+impl Sink for NullSink {
+    fn write(&mut self, _: &VideoFrame) -> Result<(), SourceError> {
+        Ok(())
+    }
+}
+
+/// A numbered PNG sequence in a directory.
+pub struct PngSink {
+    dir: PathBuf,
+}
+
+impl PngSink {
+    /// Write into `dir` (created if missing).
+    ///
+    /// # Errors
+    /// [`SourceError::Io`] if the directory cannot be made.
+    pub fn new(dir: &Path) -> Result<Self, SourceError> {
+        std::fs::create_dir_all(dir).map_err(|e| SourceError::Io {
+            path: dir.to_path_buf(),
+            source: e,
+        })?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+        })
+    }
+}
+
+impl Sink for PngSink {
+    fn write(&mut self, f: &VideoFrame) -> Result<(), SourceError> {
+        let path = self.dir.join(format!("frame_{:06}.png", f.seq));
+        crate::image_io::write_png_bytes(&path, f.width, f.height, f.data.clone()).map_err(|e| {
+            SourceError::Io {
+                path,
+                source: std::io::Error::other(e.why),
+            }
+        })
+    }
+}
+
+/// Raw RGB24 frames on standard output, for `ffplay -f rawvideo -pixel_format rgb24 -video_size WxH -`.
+pub struct RawStdoutSink {
+    out: std::io::BufWriter<std::io::Stdout>,
+}
+
+impl Default for RawStdoutSink {
+    fn default() -> Self {
+        Self {
+            out: std::io::BufWriter::with_capacity(1 << 20, std::io::stdout()),
+        }
+    }
+}
+
+impl Sink for RawStdoutSink {
+    fn write(&mut self, f: &VideoFrame) -> Result<(), SourceError> {
+        self.out
+            .write_all(&f.data)
+            .and_then(|_| self.out.flush())
+            .map_err(|e| SourceError::Io {
+                path: PathBuf::from("<stdout>"),
+                source: e,
+            })
+    }
+}

@@ -1,0 +1,183 @@
+//! Synthetic camera and probe sources: the demo's day, precomputed as keyframes and interpolated in
+//! linear light, paced at a frame rate.
+
+use super::frames::{ProbeData, ProbeImage, VideoFrame};
+use super::{CameraSource, ProbeSource, SourceError};
+use crate::calib::ProbeCalib;
+use crate::composite::Srgb8Encoder;
+use crate::config::Pipeline;
+use crate::env::MixedSky;
+use crate::synth::render_probe;
+use crate::truth::{Quadrature, render_without_object};
+use crate::world::percentile_green;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// The day, precomputed: camera frames (scaled so that 1 is the camera's full scale) and probe frames
+/// (in the same units) at evenly spaced times over one period.
+#[derive(Debug)]
+pub struct SyntheticDay {
+    /// Seconds for one day; the sequence loops.
+    pub period_s: f64,
+    camera: Vec<Vec<f32>>,
+    probe: Vec<Vec<f32>>,
+    /// Camera size.
+    pub camera_size: (u32, u32),
+    /// Probe size.
+    pub probe_size: (u32, u32),
+    /// Linear value of the camera's full scale; probe frames are divided by it too.
+    pub white: f32,
+    encoder: Srgb8Encoder,
+}
+
+impl SyntheticDay {
+    /// Render `keyframes` keyframes of the demo's day for `pipeline` and `probe`.
+    ///
+    /// # Errors
+    /// If the truth renderer's quadrature cannot be built.
+    pub fn new(
+        pipeline: &Pipeline,
+        probe: &ProbeCalib,
+        keyframes: usize,
+        period_s: f64,
+    ) -> anyhow::Result<Self> {
+        let keyframes = keyframes.max(2);
+        let domain = pipeline.dome.spec().domain;
+        let mut camera = Vec::new();
+        let mut probes = Vec::new();
+        let mut white = None;
+        for k in 0..keyframes {
+            let sky = MixedSky::day(k as f64 / keyframes as f64);
+            let q = Quadrature::new(&sky, domain, 4096)?;
+            let img = render_without_object(&pipeline.camera, &pipeline.scene, &q);
+            let w = *white.get_or_insert_with(|| 1.1 * percentile_green(&img, 0.99).max(1e-6));
+            camera.push(img.iter().flatten().map(|v| v / w).collect());
+            probes.push(render_probe(&sky, probe, 1).iter().map(|v| v / w).collect());
+        }
+        Ok(Self {
+            period_s,
+            camera,
+            probe: probes,
+            camera_size: pipeline.camera.size(),
+            probe_size: (probe.lens.width, probe.lens.height),
+            white: white.unwrap_or(1.0),
+            encoder: Srgb8Encoder::default(),
+        })
+    }
+
+    /// Keyframes around time `t` seconds and the interpolation weight.
+    fn keys(&self, t: f64) -> (usize, usize, f32) {
+        let n = self.camera.len();
+        let x = (t / self.period_s).rem_euclid(1.0) * n as f64;
+        let a = (x as usize).min(n - 1);
+        (a, (a + 1) % n, (x - a as f64) as f32)
+    }
+
+    fn camera_at(&self, t: f64, out: &mut [u8]) {
+        let (a, b, f) = self.keys(t);
+        for ((o, x), y) in out.iter_mut().zip(&self.camera[a]).zip(&self.camera[b]) {
+            *o = self.encoder.encode(x + f * (y - x));
+        }
+    }
+
+    fn probe_at(&self, t: f64, out: &mut [f32]) {
+        let (a, b, f) = self.keys(t);
+        for ((o, x), y) in out.iter_mut().zip(&self.probe[a]).zip(&self.probe[b]) {
+            *o = x + f * (y - x);
+        }
+    }
+}
+
+/// Sleep until `deadline` (coarse sleep, then a short spin for the last few hundred microseconds).
+pub fn sleep_until(deadline: Instant) {
+    const SPIN: Duration = Duration::from_micros(300);
+    let now = Instant::now();
+    if deadline > now + SPIN {
+        std::thread::sleep(deadline - now - SPIN);
+    }
+    while Instant::now() < deadline {
+        std::hint::spin_loop();
+    }
+}
+
+/// Paced camera frames of a [`SyntheticDay`].
+pub struct SyntheticCamera {
+    day: Arc<SyntheticDay>,
+    fps: f64,
+    start: Option<Instant>,
+    seq: u64,
+}
+
+impl SyntheticCamera {
+    /// Frames at `fps`.
+    pub fn new(day: Arc<SyntheticDay>, fps: f64) -> Self {
+        Self {
+            day,
+            fps,
+            start: None,
+            seq: 0,
+        }
+    }
+}
+
+impl CameraSource for SyntheticCamera {
+    fn size(&self) -> (u32, u32) {
+        self.day.camera_size
+    }
+
+    fn next(&mut self, frame: &mut VideoFrame) -> Result<bool, SourceError> {
+        let start = *self.start.get_or_insert_with(Instant::now);
+        let t = self.seq as f64 / self.fps;
+        sleep_until(start + Duration::from_secs_f64(t));
+        self.day.camera_at(t, &mut frame.data);
+        frame.seq = self.seq;
+        frame.timestamp_ns = (t * 1e9) as u64;
+        frame.captured = Instant::now();
+        self.seq += 1;
+        Ok(true)
+    }
+}
+
+/// Paced probe frames of a [`SyntheticDay`].
+pub struct SyntheticProbe {
+    day: Arc<SyntheticDay>,
+    fps: f64,
+    start: Option<Instant>,
+    seq: u64,
+}
+
+impl SyntheticProbe {
+    /// Frames at `fps`.
+    pub fn new(day: Arc<SyntheticDay>, fps: f64) -> Self {
+        Self {
+            day,
+            fps,
+            start: None,
+            seq: 0,
+        }
+    }
+}
+
+impl ProbeSource for SyntheticProbe {
+    fn size(&self) -> (u32, u32) {
+        self.day.probe_size
+    }
+
+    fn next(&mut self, img: &mut ProbeImage) -> Result<bool, SourceError> {
+        let start = *self.start.get_or_insert_with(Instant::now);
+        let t = self.seq as f64 / self.fps;
+        sleep_until(start + Duration::from_secs_f64(t));
+        let n = 3 * img.width as usize * img.height as usize;
+        if !matches!(&img.data, ProbeData::Linear(v) if v.len() == n) {
+            img.data = ProbeData::Linear(vec![0.0; n]);
+        }
+        if let ProbeData::Linear(v) = &mut img.data {
+            self.day.probe_at(t, v);
+        }
+        img.seq = self.seq;
+        img.timestamp_ns = (t * 1e9) as u64;
+        img.captured = Instant::now();
+        self.seq += 1;
+        Ok(true)
+    }
+}

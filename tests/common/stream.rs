@@ -1,0 +1,80 @@
+//! Shared setup of the streaming-pipeline tests: the small demo scene baked, its probe sampler, and
+//! a short synthetic day.
+
+use relight::bake::bake;
+use relight::bundle::{Bundle, write_bundle};
+use relight::calib::{DEMO_PROBE, parse_probe};
+use relight::config::Pipeline;
+use relight::pipeline::{
+    CameraSource, Method, ProbeImage, ProbeSource, Recorder, SyntheticCamera, SyntheticDay,
+    SyntheticProbe, VideoFrame,
+};
+use relight::probe::ProbeSampler;
+use relight::prune::{Pruning, cell_energy};
+use std::path::Path;
+use std::sync::Arc;
+
+pub struct Setup {
+    pub pipeline: Pipeline,
+    pub bundle: Bundle,
+    pub sampler: ProbeSampler,
+    pub energy: Vec<f64>,
+    pub day: Arc<SyntheticDay>,
+    _dir: tempfile::TempDir,
+}
+
+pub fn setup() -> Setup {
+    let pipeline = super::small_demo();
+    let dir = tempfile::tempdir().unwrap();
+    let p = &pipeline;
+    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).unwrap();
+    let path = dir.path().join("b.bundle");
+    write_bundle(
+        &path,
+        &frames,
+        &p.dome,
+        &p.file.bake,
+        serde_json::Value::Null,
+        0,
+    )
+    .unwrap();
+    let bundle = Bundle::open(&path).unwrap();
+    let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).unwrap();
+    let sampler = ProbeSampler::new(&calib, &p.dome);
+    let energy = cell_energy(&bundle);
+    let day = Arc::new(SyntheticDay::new(p, &calib, 4, 2.0).unwrap());
+    Setup {
+        pipeline,
+        bundle,
+        sampler,
+        energy,
+        day,
+        _dir: dir,
+    }
+}
+
+pub fn record(s: &Setup, dir: &Path, frames: u64) {
+    let mut cam = SyntheticCamera::new(s.day.clone(), 300.0);
+    let mut probe = SyntheticProbe::new(s.day.clone(), 100.0);
+    let mut rec = Recorder::create(dir, cam.size(), probe.size()).unwrap();
+    let (w, h) = cam.size();
+    let mut f = VideoFrame::new(w, h);
+    let mut img = ProbeImage::new(probe.size().0, probe.size().1);
+    for k in 0..frames {
+        assert!(cam.next(&mut f).unwrap());
+        rec.camera(&f).unwrap();
+        if k % 3 == 0 {
+            assert!(probe.next(&mut img).unwrap());
+            rec.probe(&img).unwrap();
+        }
+    }
+}
+
+pub fn method(s: &Setup) -> Method<'_> {
+    Method {
+        bundle: &s.bundle,
+        sampler: &s.sampler,
+        energy: &s.energy,
+        pruning: Pruning::ErrorBudget { max_error: 0.01 },
+    }
+}

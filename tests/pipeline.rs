@@ -1,0 +1,229 @@
+//! The streaming pipeline: replay determinism, record → replay round trips, bounded latency under a
+//! slow sink, no allocation per camera frame, and the V4L2 source without a camera.
+
+mod common;
+
+use common::stream::{Setup, method, record, setup};
+
+use relight::pipeline::{
+    CameraSource, Limits, Pace, Policy, ProbeImage, ProbeSource, ReplayCamera, ReplayProbe, Sink,
+    SourceError, StreamReader, SyntheticCamera, SyntheticProbe, VideoFrame, run,
+};
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// Keeps a hash of every frame it is given.
+#[derive(Clone, Default)]
+struct Collect(Arc<Mutex<Vec<(u64, u64, u64)>>>);
+impl Sink for Collect {
+    fn write(&mut self, f: &VideoFrame) -> Result<(), SourceError> {
+        let h = f.data.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3)
+        });
+        self.0.lock().unwrap().push((f.seq, f.timestamp_ns, h));
+        Ok(())
+    }
+}
+
+/// Sleeps on every frame.
+struct Slow(Duration);
+impl Sink for Slow {
+    fn write(&mut self, _: &VideoFrame) -> Result<(), SourceError> {
+        std::thread::sleep(self.0);
+        Ok(())
+    }
+}
+
+fn replay(s: &Setup, dir: &Path, sink: Box<dyn Sink>) -> relight::pipeline::RunReport {
+    run(
+        &method(s),
+        Box::new(ReplayCamera::open(dir, Pace::Fast, false).unwrap()),
+        Box::new(ReplayProbe::open(dir, Pace::Fast, false).unwrap()),
+        sink,
+        Policy::Lossless,
+        Limits::default(),
+        2,
+    )
+    .unwrap()
+}
+
+#[test]
+fn lossless_replay_is_deterministic_and_keeps_every_frame() {
+    let s = setup();
+    let dir = tempfile::tempdir().unwrap();
+    record(&s, dir.path(), 30);
+    let (a, b) = (Collect::default(), Collect::default());
+    let ra = replay(&s, dir.path(), Box::new(a.clone()));
+    let rb = replay(&s, dir.path(), Box::new(b.clone()));
+    let (a, b) = (a.0.lock().unwrap().clone(), b.0.lock().unwrap().clone());
+    assert_eq!(a.len(), 30);
+    assert_eq!(ra.frames_out, 30);
+    assert_eq!(ra.dropped, relight::pipeline::Dropped::default());
+    assert_eq!(a, b, "two replays differ");
+    assert_eq!(rb.lighting_updates, 10);
+    assert!(a.windows(2).all(|w| w[0].0 < w[1].0), "frames out of order");
+    // The object is there: composites differ from the recorded camera frames.
+    let mut reader = StreamReader::open(&dir.path().join("camera.rlr")).unwrap();
+    let mut buf = Vec::new();
+    reader.next(&mut buf).unwrap();
+    let h0 = buf.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3)
+    });
+    assert_ne!(h0, a[0].2);
+}
+
+#[test]
+fn record_then_replay_round_trips_frames_and_timestamps() {
+    let s = setup();
+    let dir = tempfile::tempdir().unwrap();
+    record(&s, dir.path(), 12);
+    // The recording against a fresh render of the same frames.
+    let mut cam = SyntheticCamera::new(s.day.clone(), 300.0);
+    let mut replay = ReplayCamera::open(dir.path(), Pace::Fast, false).unwrap();
+    let (w, h) = cam.size();
+    let (mut a, mut b) = (VideoFrame::new(w, h), VideoFrame::new(w, h));
+    for _ in 0..12 {
+        assert!(cam.next(&mut a).unwrap());
+        assert!(replay.next(&mut b).unwrap());
+        assert_eq!((a.timestamp_ns, &a.data), (b.timestamp_ns, &b.data));
+    }
+    assert!(
+        !replay.next(&mut b).unwrap(),
+        "the replay ends with the recording"
+    );
+    let mut probe = ReplayProbe::open(dir.path(), Pace::Fast, false).unwrap();
+    let mut img = ProbeImage::new(probe.size().0, probe.size().1);
+    let mut n = 0;
+    while probe.next(&mut img).unwrap() {
+        // Probe frames were made at 100 fps.
+        assert_eq!(img.timestamp_ns, n as u64 * 10_000_000);
+        n += 1;
+    }
+    assert_eq!(n, 4);
+    // A recording cut mid-record (Ctrl-C, power loss) keeps every complete frame.
+    let cam_file = dir.path().join("camera.rlr");
+    let len = std::fs::metadata(&cam_file).unwrap().len();
+    let f = std::fs::OpenOptions::new()
+        .write(true)
+        .open(&cam_file)
+        .unwrap();
+    f.set_len(len - 100).unwrap();
+    let mut r = StreamReader::open(&cam_file).unwrap();
+    let mut buf = Vec::new();
+    let mut k = 0;
+    while r.next(&mut buf).unwrap().is_some() {
+        k += 1;
+    }
+    assert_eq!(k, 11);
+    assert!(r.truncated);
+    // Not a recording at all.
+    std::fs::write(
+        dir.path().join("junk.rlr"),
+        b"hello there, not a recording at all",
+    )
+    .unwrap();
+    let e = StreamReader::open(&dir.path().join("junk.rlr"))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("junk.rlr"), "{e}");
+}
+
+#[test]
+fn a_slow_sink_costs_frames_not_latency_or_memory() {
+    let s = setup();
+    let r = run(
+        &method(&s),
+        Box::new(SyntheticCamera::new(s.day.clone(), 60.0)),
+        Box::new(SyntheticProbe::new(s.day.clone(), 10.0)),
+        Box::new(Slow(Duration::from_millis(40))),
+        Policy::Live,
+        Limits {
+            duration: Some(Duration::from_secs(2)),
+            frames: None,
+        },
+        2,
+    )
+    .unwrap();
+    eprintln!("slow sink: {r:?}");
+    assert!(r.frames_in >= 100, "{}", r.frames_in);
+    assert!(
+        r.frames_out < r.frames_in / 2,
+        "the sink cannot keep up: {} of {}",
+        r.frames_out,
+        r.frames_in
+    );
+    let d = r.dropped;
+    let dropped = d.camera_source + d.compositor + d.sink;
+    assert!(dropped > 0, "drops are counted: {d:?}");
+    // Every frame is written, dropped and counted, or was still in one of the bounded pools at the
+    // stop (3 links of 2 + 3 buffers).
+    let unaccounted = r.frames_in - r.frames_out - dropped;
+    assert!(
+        unaccounted <= 15,
+        "{unaccounted} frames neither written nor counted as dropped"
+    );
+    // Latency stays bounded by the rings (a couple of sink periods), not by the run's length.
+    assert!(r.latency_ms.max < 400.0, "{:?}", r.latency_ms);
+}
+
+#[test]
+fn v4l2_without_a_camera_names_the_device() {
+    let e = match relight::io::open_v4l2(
+        "/dev/video-relight-absent",
+        relight::io::PixelFormat::Yuyv,
+        640,
+        480,
+        30.0,
+    ) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("opened a device that does not exist"),
+    };
+    assert!(e.contains("/dev/video-relight-absent"), "{e}");
+}
+
+#[test]
+fn yuyv_and_mjpeg_convert_and_truncated_frames_are_errors() {
+    use relight::io::{ConvertError, mjpeg_to_rgb, yuyv_to_rgb};
+    // Two pixels: black and white with neutral chroma; then pure red-ish chroma.
+    let yuyv = [16u8, 128, 235, 128, 81, 90, 81, 240];
+    let mut out = Vec::new();
+    yuyv_to_rgb(&yuyv, 4, 1, &mut out).unwrap();
+    assert_eq!(&out[..6], &[0, 0, 0, 255, 255, 255]);
+    assert!(
+        out[6] > 200 && out[7] < 40 && out[8] < 40,
+        "BT.601 red: {:?}",
+        &out[6..9]
+    );
+    assert!(matches!(
+        yuyv_to_rgb(&yuyv[..6], 4, 1, &mut out),
+        Err(ConvertError::Size { .. })
+    ));
+    // A JPEG made here, decoded back close to its source.
+    let (w, h) = (32u32, 16u32);
+    let src: Vec<u8> = (0..w * h)
+        .flat_map(|i| [(i % 32 * 8) as u8, 128, (i / 32 * 16) as u8])
+        .collect();
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 95)
+        .encode(&src, w, h, image::ExtendedColorType::Rgb8)
+        .unwrap();
+    mjpeg_to_rgb(&jpeg, w, h, &mut out).unwrap();
+    let worst = out
+        .iter()
+        .zip(&src)
+        .map(|(a, b)| a.abs_diff(*b))
+        .max()
+        .unwrap();
+    assert!(worst < 24, "JPEG round trip off by {worst}");
+    // Truncated: an error (the V4L2 source drops and counts it), never a panic.
+    assert!(matches!(
+        mjpeg_to_rgb(&jpeg[..jpeg.len() / 2], w, h, &mut out),
+        Err(ConvertError::Jpeg(_))
+    ));
+    assert!(matches!(
+        mjpeg_to_rgb(&jpeg, w + 1, h, &mut out),
+        Err(ConvertError::Jpeg(_))
+    ));
+}
