@@ -20,6 +20,9 @@ use std::path::PathBuf;
 #[derive(Debug, Parser)]
 #[command(name = "relight", version, about, long_about)]
 pub struct Cli {
+    /// Write every stage's tracing spans to FILE as a Chrome trace (open in ui.perfetto.dev).
+    #[arg(long, global = true, value_name = "FILE")]
+    pub trace: Option<PathBuf>,
     #[command(subcommand)]
     command: Command,
 }

@@ -5,7 +5,7 @@ use super::progress;
 use anyhow::Context;
 use relight::calib::{DEMO_PROBE, ProbeCalib, load_probe, parse_probe};
 use relight::config::Pipeline;
-use relight::io::open_v4l2;
+use relight::io::{open_v4l2, open_v4l2_output, open_v4l2_probe};
 use relight::pipeline::{
     CameraSource, CameraSpec, Limits, Method, NullSink, PngSink, Policy, ProbeImage, ProbeSource,
     ProbeSpec, RawStdoutSink, Recorder, ReplayCamera, ReplayProbe, RunReport, Sink, SinkSpec,
@@ -73,6 +73,14 @@ fn sources(
         ProbeSpec::Replay { path, pace, looped } => {
             Box::new(ReplayProbe::open(&relative(p, path), *pace, *looped)?)
         }
+        ProbeSpec::V4l2 {
+            device,
+            format,
+            width,
+            height,
+            fps,
+            exposure_100us,
+        } => open_v4l2_probe(device, *format, *width, *height, *fps, *exposure_100us)?,
     };
     let (cw, ch) = camera.size();
     if (cw, ch) != p.camera.size() {
@@ -86,11 +94,12 @@ fn sources(
     Ok((camera, probe))
 }
 
-fn sink(spec: &SinkSpec) -> anyhow::Result<Box<dyn Sink>> {
+fn sink(spec: &SinkSpec, size: (u32, u32)) -> anyhow::Result<Box<dyn Sink>> {
     Ok(match spec {
         SinkSpec::Null => Box::new(NullSink),
         SinkSpec::Png { dir } => Box::new(PngSink::new(dir)?),
         SinkSpec::RawStdout => Box::new(RawStdoutSink::default()),
+        SinkSpec::V4l2 { device } => open_v4l2_output(device, size.0, size.1)?,
     })
 }
 
@@ -138,7 +147,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         &method,
         camera,
         probe,
-        sink(&p.file.run.sink)?,
+        sink(&p.file.run.sink, p.camera.size())?,
         policy,
         limits,
         p.file.run.ring,

@@ -6,7 +6,7 @@ mod v4l2;
 
 pub use convert::{ConvertError, PixelFormat, mjpeg_to_rgb, yuyv_to_rgb};
 #[cfg(feature = "v4l")]
-pub use v4l2::V4l2Camera;
+pub use v4l2::{V4l2Camera, V4l2Output, V4l2Probe};
 
 /// Open a V4L2 camera.
 ///
@@ -29,11 +29,64 @@ pub fn open_v4l2(
     #[cfg(not(feature = "v4l"))]
     {
         let _ = (format, width, height, fps);
-        Err(crate::pipeline::SourceError::Device {
-            device: device.to_string(),
-            why: "this relight was built without V4L2 support; rebuild with `--features v4l` \
-                  (needs libclang-dev)"
-                .into(),
-        })
+        Err(no_v4l(device))
+    }
+}
+
+/// Open a V4L2 light probe at a fixed exposure (units of 100 µs).
+///
+/// # Errors
+/// As [`open_v4l2`].
+pub fn open_v4l2_probe(
+    device: &str,
+    format: PixelFormat,
+    width: u32,
+    height: u32,
+    fps: f64,
+    exposure_100us: Option<i64>,
+) -> Result<Box<dyn crate::pipeline::ProbeSource>, crate::pipeline::SourceError> {
+    #[cfg(feature = "v4l")]
+    {
+        Ok(Box::new(V4l2Probe::open(
+            device,
+            format,
+            width,
+            height,
+            fps,
+            exposure_100us,
+        )?))
+    }
+    #[cfg(not(feature = "v4l"))]
+    {
+        let _ = (format, width, height, fps, exposure_100us);
+        Err(no_v4l(device))
+    }
+}
+
+/// Open a V4L2 output device (v4l2loopback) for `width × height` RGB24 frames.
+///
+/// # Errors
+/// As [`open_v4l2`].
+pub fn open_v4l2_output(
+    device: &str,
+    width: u32,
+    height: u32,
+) -> Result<Box<dyn crate::pipeline::Sink>, crate::pipeline::SourceError> {
+    #[cfg(feature = "v4l")]
+    {
+        Ok(Box::new(V4l2Output::open(device, width, height)?))
+    }
+    #[cfg(not(feature = "v4l"))]
+    {
+        let _ = (width, height);
+        Err(no_v4l(device))
+    }
+}
+
+#[cfg(not(feature = "v4l"))]
+fn no_v4l(device: &str) -> crate::pipeline::SourceError {
+    crate::pipeline::SourceError::Device {
+        device: device.to_string(),
+        why: "this relight was built without V4L2 support; rebuild with `--features v4l` (needs libclang-dev)".into(),
     }
 }

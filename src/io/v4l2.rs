@@ -22,6 +22,13 @@ use v4l::io::traits::CaptureStream;
 use v4l::video::Capture;
 use v4l::{Device, FourCC};
 
+/// `V4L2_CID_EXPOSURE_AUTO` (camera class base + 1).
+const CID_EXPOSURE_AUTO: u32 = 0x009a_0901;
+/// `V4L2_CID_EXPOSURE_ABSOLUTE` (camera class base + 2), in units of 100 µs.
+const CID_EXPOSURE_ABSOLUTE: u32 = 0x009a_0902;
+/// `V4L2_EXPOSURE_MANUAL`.
+const EXPOSURE_MANUAL: i64 = 1;
+
 /// Attempts to reopen a device that went away.
 pub const REOPEN_ATTEMPTS: u32 = 8;
 /// Driver buffers.
@@ -33,6 +40,7 @@ pub struct V4l2Camera {
     format: PixelFormat,
     size: (u32, u32),
     fps: f64,
+    exposure_100us: Option<i64>,
     stream: Option<Stream<'static>>,
     seq: u64,
     start: Instant,
@@ -60,11 +68,28 @@ impl V4l2Camera {
         height: u32,
         fps: f64,
     ) -> Result<Self, SourceError> {
+        Self::open_with_exposure(device, format, width, height, fps, None)
+    }
+
+    /// [`Self::open`] with a fixed manual exposure (units of 100 µs), as a light probe needs: auto
+    /// exposure would change the radiometric scale from frame to frame.
+    ///
+    /// # Errors
+    /// As [`Self::open`], and when the device refuses manual exposure.
+    pub fn open_with_exposure(
+        device: &str,
+        format: PixelFormat,
+        width: u32,
+        height: u32,
+        fps: f64,
+        exposure_100us: Option<i64>,
+    ) -> Result<Self, SourceError> {
         let mut cam = Self {
             device: device.to_string(),
             format,
             size: (width, height),
             fps,
+            exposure_100us,
             stream: None,
             seq: 0,
             start: Instant::now(),
@@ -99,6 +124,19 @@ impl V4l2Camera {
         self.size = (got.width, got.height);
         let params = v4l::video::capture::Parameters::with_fps(self.fps.round().max(1.0) as u32);
         let _ = dev.set_params(&params);
+        if let Some(e) = self.exposure_100us {
+            let set = |id, v| {
+                dev.set_control(v4l::control::Control {
+                    id,
+                    value: v4l::control::Value::Integer(v),
+                })
+            };
+            set(CID_EXPOSURE_AUTO, EXPOSURE_MANUAL)
+                .and_then(|_| set(CID_EXPOSURE_ABSOLUTE, e))
+                .map_err(|err| {
+                    device_err(d, format!("cannot fix the exposure at {e} x 100 us: {err}"))
+                })?;
+        }
         Stream::with_buffers(&dev, Type::VideoCapture, BUFFERS)
             .map_err(|e| device_err(d, format!("mmap stream: {e}")))
     }
@@ -158,5 +196,100 @@ impl CameraSource for V4l2Camera {
             self.seq += 1;
             return Ok(true);
         }
+    }
+}
+
+/// A V4L2 device as a light probe: 8-bit sRGB frames at a fixed exposure.
+pub struct V4l2Probe {
+    camera: V4l2Camera,
+    frame: VideoFrame,
+}
+
+impl V4l2Probe {
+    /// Open the probe camera.
+    ///
+    /// # Errors
+    /// As [`V4l2Camera::open_with_exposure`].
+    pub fn open(
+        device: &str,
+        format: PixelFormat,
+        width: u32,
+        height: u32,
+        fps: f64,
+        exposure_100us: Option<i64>,
+    ) -> Result<Self, SourceError> {
+        let camera =
+            V4l2Camera::open_with_exposure(device, format, width, height, fps, exposure_100us)?;
+        let (w, h) = camera.size;
+        Ok(Self {
+            camera,
+            frame: VideoFrame::new(w, h),
+        })
+    }
+}
+
+impl crate::pipeline::ProbeSource for V4l2Probe {
+    fn size(&self) -> (u32, u32) {
+        self.camera.size
+    }
+
+    fn next(&mut self, img: &mut crate::pipeline::ProbeImage) -> Result<bool, SourceError> {
+        if !self.camera.next(&mut self.frame)? {
+            return Ok(false);
+        }
+        let mut bytes =
+            match std::mem::replace(&mut img.data, crate::pipeline::ProbeData::Srgb8(Vec::new())) {
+                crate::pipeline::ProbeData::Srgb8(v) => v,
+                crate::pipeline::ProbeData::Linear(_) => Vec::new(),
+            };
+        bytes.clear();
+        bytes.extend_from_slice(&self.frame.data);
+        img.data = crate::pipeline::ProbeData::Srgb8(bytes);
+        (img.seq, img.timestamp_ns, img.captured) =
+            (self.frame.seq, self.frame.timestamp_ns, self.frame.captured);
+        Ok(true)
+    }
+}
+
+/// A V4L2 output device (v4l2loopback): composited frames become a camera other programs can open.
+/// Frames are written as RGB24 with `write()`, which v4l2loopback accepts.
+pub struct V4l2Output {
+    device: String,
+    file: std::fs::File,
+}
+
+impl V4l2Output {
+    /// Open `device` and set its format to `width × height` RGB24.
+    ///
+    /// # Errors
+    /// [`SourceError::Device`] naming the device.
+    pub fn open(device: &str, width: u32, height: u32) -> Result<Self, SourceError> {
+        use v4l::video::Output;
+        let dev = Device::with_path(device)
+            .map_err(|e| device_err(device, format!("cannot open: {e}")))?;
+        let mut fmt = Output::format(&dev)
+            .map_err(|e| device_err(device, format!("not an output device: {e}")))?;
+        fmt.width = width;
+        fmt.height = height;
+        fmt.fourcc = FourCC::new(b"RGB3");
+        Output::set_format(&dev, &fmt)
+            .map_err(|e| device_err(device, format!("set format: {e}")))?;
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .open(device)
+            .map_err(|e| device_err(device, format!("cannot open for writing: {e}")))?;
+        Ok(Self {
+            device: device.to_string(),
+            file,
+        })
+    }
+}
+
+impl crate::pipeline::Sink for V4l2Output {
+    fn write(&mut self, f: &VideoFrame) -> Result<(), SourceError> {
+        use std::io::Write;
+        self.file
+            .write_all(&f.data)
+            .map_err(|e| device_err(&self.device, format!("write: {e}")))
     }
 }

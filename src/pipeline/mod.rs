@@ -175,6 +175,24 @@ pub enum ProbeSpec {
         #[serde(default, rename = "loop")]
         looped: bool,
     },
+    /// A V4L2 fisheye camera (cargo feature `v4l`) at a fixed exposure.
+    V4l2 {
+        /// The device, e.g. `/dev/video2`.
+        device: String,
+        /// `yuyv` or `mjpeg`.
+        #[serde(default)]
+        format: crate::io::PixelFormat,
+        /// Width asked for (must match the probe calibration).
+        width: u32,
+        /// Height asked for.
+        height: u32,
+        /// Frame rate asked for.
+        #[serde(default = "default_probe_fps")]
+        fps: f64,
+        /// Manual exposure, units of 100 µs; absent leaves the camera's setting.
+        #[serde(default)]
+        exposure_100us: Option<i64>,
+    },
 }
 
 fn default_probe_fps() -> f64 {
@@ -203,6 +221,11 @@ pub enum SinkSpec {
     },
     /// Raw RGB24 on standard output.
     RawStdout,
+    /// A V4L2 output device such as v4l2loopback (cargo feature `v4l`).
+    V4l2 {
+        /// The device, e.g. `/dev/video10`.
+        device: String,
+    },
 }
 
 /// The `[run]` section of a pipeline file.

@@ -59,9 +59,9 @@ pub struct RunReport {
     pub frames_in: u64,
     /// Frames written by the sink.
     pub frames_out: u64,
-    /// `frames_in / seconds`.
+    /// Camera frame rate: `(frames_in − 1)` over the time from the first frame to the last.
     pub fps_in: f64,
-    /// `frames_out / seconds`.
+    /// Output frame rate, likewise between the first and the last frame written.
     pub fps_out: f64,
     /// Probe frames turned into lighting.
     pub lighting_updates: u64,

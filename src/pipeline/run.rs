@@ -115,6 +115,12 @@ pub fn run(
         AtomicU64::new(0),
     );
     let kept_sum = AtomicU64::new(0);
+    // Nanoseconds since `started` of the first and last camera frame and sink write (for rates).
+    let (last_in, first_out, last_out) = (
+        AtomicU64::new(0),
+        AtomicU64::new(u64::MAX),
+        AtomicU64::new(0),
+    );
     let first_in: Mutex<Option<Instant>> = Mutex::new(None);
     let started = Instant::now();
     let mut probe_rx = Some(probe_rx);
@@ -152,6 +158,10 @@ pub fn run(
                         break;
                     }
                 }
+                last_in.store(
+                    f.captured.duration_since(started).as_nanos() as u64,
+                    Ordering::Relaxed,
+                );
                 if frames_in.fetch_add(1, Ordering::Relaxed) == 0 {
                     if let Ok(mut t) = first_in.lock() {
                         *t = Some(f.captured);
@@ -403,6 +413,9 @@ pub fn run(
                             break;
                         }
                         frames_out.fetch_add(1, Ordering::Relaxed);
+                        let t = started.elapsed().as_nanos() as u64;
+                        first_out.fetch_min(t, Ordering::Relaxed);
+                        last_out.store(t, Ordering::Relaxed);
                         record(&mut lat, f.captured.elapsed());
                         out_rx.recycle(f);
                     }
@@ -435,6 +448,15 @@ pub fn run(
     }
     let t_first = first_in.into_inner().ok().flatten().unwrap_or(started);
     let seconds = t_first.elapsed().as_secs_f64().max(1e-9);
+    // Rates over the frames' own span: (n − 1) intervals between the first and the last.
+    let rate = |n: u64, first_ns: u64, last_ns: u64| {
+        if n < 2 || last_ns <= first_ns {
+            0.0
+        } else {
+            (n - 1) as f64 / ((last_ns - first_ns) as f64 * 1e-9)
+        }
+    };
+    let first_in_ns = t_first.duration_since(started).as_nanos() as u64;
     let (lat, age, light, comp) = (latency, age, lighting_ms, composite_ms);
     let (fin, fout, upd) = (
         frames_in.into_inner(),
@@ -446,8 +468,8 @@ pub fn run(
         seconds,
         frames_in: fin,
         frames_out: fout,
-        fps_in: fin as f64 / seconds,
-        fps_out: fout as f64 / seconds,
+        fps_in: rate(fin, first_in_ns, last_in.into_inner()),
+        fps_out: rate(fout, first_out.into_inner(), last_out.into_inner()),
         lighting_updates: upd,
         dropped: Dropped {
             camera_source: cam_drops.into_inner(),
