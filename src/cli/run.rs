@@ -201,7 +201,7 @@ pub fn record(
     let (pw, ph) = probe.size();
     let bar = progress::rows("record", frames.unwrap_or(0));
     std::thread::scope(|sc| -> anyhow::Result<()> {
-        let (tx, rx) = std::sync::mpsc::sync_channel::<ProbeImage>(4);
+        let (tx, rx) = crossbeam::channel::bounded::<ProbeImage>(4);
         let over = &over;
         let probe_thread = sc.spawn(move || -> anyhow::Result<u64> {
             let mut n = 0;

@@ -5,18 +5,20 @@
 //! one stage — so at most `capacity + spare` buffers ever exist. `closed` is set once by the sender
 //! when it will send no more; the receiver ends after it has drained the forward ring.
 
+use crossbeam::utils::CachePadded;
 use ringbuf::traits::{Consumer, Observer, Producer, Split};
 use ringbuf::{HeapCons, HeapProd, HeapRb};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
-/// Shared state of a link.
+/// Shared state of a link. Each field sits on its own cache line: `closed` is read by the receiver
+/// on every idle poll and must not share a line with the counter it bumps.
 #[derive(Debug, Default)]
 struct Shared {
     /// Set (Release) by the sender when it stops; read (Acquire) by the receiver.
-    closed: AtomicBool,
-    /// Frames the receiver dropped to catch up (live policy).
-    dropped: AtomicU64,
+    closed: CachePadded<AtomicBool>,
+    /// Frames the receiver dropped to catch up (live policy); written by the receiver only.
+    dropped: CachePadded<AtomicU64>,
 }
 
 /// The sending end: takes empty buffers, sends full ones.
