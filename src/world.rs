@@ -11,7 +11,7 @@ use crate::env::Environment;
 use crate::probe::{ProbeFrame, ProbeSampler, ProbeWeights};
 use crate::prune::{PruneReport, Pruning, cell_energy};
 use crate::scene::srgb_to_linear;
-use crate::synth::{Sensor, expose_to_srgb8, render_probe};
+use crate::synth::{Sensor, bracketed_hdr, expose_to_srgb8, render_probe};
 use crate::truth::{Quadrature, render_with, render_without_object};
 use glam::Vec3;
 use std::time::Instant;
@@ -113,7 +113,10 @@ impl<'a> World<'a> {
     ) -> anyhow::Result<Frame> {
         let p = self.pipeline;
         let (w, h) = p.camera.size();
-        let probe = render_probe(env, self.probe, 2);
+        // The probe as a rig sees it: bracketed 8-bit exposures merged to HDR (sensor noise,
+        // quantization and saturation included), full scale of the longest exposure at the
+        // camera's white.
+        let probe = bracketed_hdr(&render_probe(env, self.probe, 2), white, 0.004, seed);
         let weights = self.sampler.sample(&ProbeFrame::Linear {
             width: self.probe.lens.width,
             height: self.probe.lens.height,

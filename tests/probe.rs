@@ -174,3 +174,53 @@ fn black_saturated_broken_and_wrong_size_probes() {
         .unwrap_err();
     assert!(matches!(e, ProbeError::BadBuffer { .. }), "{e}");
 }
+
+#[test]
+fn a_bracketed_8bit_probe_recovers_the_sun() {
+    use relight::synth::bracketed_hdr;
+    let (calib, dome, sampler) = setup();
+    let env = ProceduralSky::parse("sunny:35:120").unwrap();
+    let hdr = bracketed_hdr(&render_probe(&env, &calib, 2), 1.5, 0.004, 7);
+    let w = sampler
+        .sample(&ProbeFrame::Linear {
+            width: 512,
+            height: 512,
+            data: &hdr,
+        })
+        .unwrap();
+    let exact = env.cell_means(dome.partition());
+    let sun = (0..400)
+        .max_by(|&a, &b| exact[a].y.total_cmp(&exact[b].y))
+        .unwrap();
+    let got = f64::from(w.radiance[sun].y);
+    // 8-bit quantization of the shortest exposure that holds the sun, plus noise: a few %.
+    assert!(
+        (got - exact[sun].y).abs() / exact[sun].y < 0.05,
+        "sun cell {got} vs {}",
+        exact[sun].y
+    );
+    let e_probe: f64 = w.radiance.iter().map(|r| f64::from(r.y)).sum();
+    let e_exact: f64 = exact.iter().map(|m| m.y).sum();
+    assert!(
+        (e_probe - e_exact).abs() / e_exact < 0.02,
+        "{e_probe} vs {e_exact}"
+    );
+    // A single 8-bit exposure loses it: the sun saturates.
+    let one = expose_to_srgb8(
+        &render_probe(&env, &calib, 2),
+        &Sensor {
+            white: 1.5,
+            noise: 0.0,
+            seed: 0,
+        },
+    );
+    let w1 = sampler
+        .sample(&ProbeFrame::Srgb8 {
+            width: 512,
+            height: 512,
+            data: &one,
+        })
+        .unwrap();
+    assert!(f64::from(w1.radiance[sun].y) < 0.1 * exact[sun].y);
+    assert!(w1.saturated[sun] > 0.0);
+}

@@ -25,15 +25,34 @@ pub fn blend_into(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums
         kept.iter().all(|&i| (i as usize) < r.len()),
         "kept cell out of range"
     );
-    let mut bytes = 0;
+    let mut keep = vec![false; r.len()];
+    for &i in kept {
+        keep[i as usize] = true;
+    }
+    // One job per (set, tile), all three sets in one parallel pass (one barrier, better balance);
+    // each job owns its tile's slice of the output.
+    let mut jobs = Vec::new();
     for (set, buf) in [
         (PlaneSet::Object, &mut out.object),
         (PlaneSet::Unshadowed, &mut out.unshadowed),
         (PlaneSet::Shadow, &mut out.shadow),
     ] {
-        bytes += blend_set(bundle, set, r, kept, buf);
+        let layout = bundle.set_layout(set);
+        // Every element is overwritten (the tiles cover the set), so only the length matters.
+        buf.resize(layout.len(), [0.0; 3]);
+        let mut rest: &mut [[f32; 3]] = buf;
+        for (t, tile) in layout.tiles.iter().enumerate() {
+            let (head, tail) = rest.split_at_mut(tile.len());
+            jobs.push((set, t, head));
+            rest = tail;
+        }
     }
-    bytes
+    let kernel = Kernel::get();
+    jobs.into_par_iter()
+        .map_init(Scratch::default, |scratch, (set, t, out)| {
+            blend_tile(bundle, set, t, r, &keep, kernel, scratch, out)
+        })
+        .sum()
 }
 
 /// Per-thread buffers: the tile's accumulators, one array per channel.
@@ -42,84 +61,67 @@ struct Scratch {
     acc: [Vec<f32>; 3],
 }
 
-fn blend_set(
+/// Blend one tile of one set into `out`; returns the plane bytes read.
+#[allow(clippy::too_many_arguments)]
+fn blend_tile(
     bundle: &Bundle,
     set: PlaneSet,
+    t: usize,
     r: &[Vec3],
-    kept: &[u32],
-    out: &mut Vec<[f32; 3]>,
+    keep: &[bool],
+    kernel: Kernel,
+    scratch: &mut Scratch,
+    out: &mut [[f32; 3]],
 ) -> u64 {
-    let layout = bundle.set_layout(set);
-    let kernel = Kernel::get();
-    let mut keep = vec![false; r.len()];
-    for &i in kept {
-        keep[i as usize] = true;
+    let n = out.len();
+    let acc = &mut scratch.acc;
+    for a in acc.iter_mut() {
+        a.clear();
+        a.resize(n, 0.0);
     }
-    // Every element is overwritten below (the tiles cover the set), so only the length matters.
-    out.resize(layout.len(), [0.0; 3]);
-    // Split the output at tile boundaries so each tile owns its slice.
-    let mut slices = Vec::with_capacity(layout.tiles.len());
-    let mut rest: &mut [[f32; 3]] = out;
-    for tile in &layout.tiles {
-        let (head, tail) = rest.split_at_mut(tile.len());
-        slices.push(head);
-        rest = tail;
-    }
-    slices
-        .into_par_iter()
-        .enumerate()
-        .map_init(Scratch::default, |scratch, (t, out)| {
-            let n = out.len();
-            let acc = &mut scratch.acc;
-            for a in acc.iter_mut() {
-                a.clear();
-                a.resize(n, 0.0);
-            }
-            let mut constant = Vec3::ZERO;
-            let mut bytes = 0u64;
-            // Dense f16 planes go to the kernel GROUP at a time, read in place: each pass over the
-            // accumulators serves GROUP planes.
-            let mut group: [&[f16]; GROUP] = [&[]; GROUP];
-            let mut weights = [[0.0f32; 3]; GROUP];
-            let mut pending = 0usize;
-            for &i in bundle.nonzero_cells(set, t) {
-                if !keep[i as usize] {
-                    continue;
+    let mut constant = Vec3::ZERO;
+    let mut bytes = 0u64;
+    // Dense f16 planes go to the kernel GROUP at a time, read in place: each pass over the
+    // accumulators serves GROUP planes.
+    let mut group: [&[f16]; GROUP] = [&[]; GROUP];
+    let mut weights = [[0.0f32; 3]; GROUP];
+    let mut pending = 0usize;
+    for &i in bundle.nonzero_cells(set, t) {
+        if !keep[i as usize] {
+            continue;
+        }
+        let w = r[i as usize];
+        let plane = bundle.plane(set, t, i as usize);
+        bytes += plane.bytes() as u64;
+        match plane {
+            Plane::Zero => {}
+            Plane::Constant(c) => constant += w * c,
+            Plane::F16(v, s) => {
+                group[pending] = v;
+                weights[pending] = (w * s).to_array();
+                pending += 1;
+                if pending == GROUP {
+                    kernel.accumulate_f16(acc, &group, &weights);
+                    pending = 0;
                 }
-                let w = r[i as usize];
-                let plane = bundle.plane(set, t, i as usize);
-                bytes += plane.bytes() as u64;
-                match plane {
-                    Plane::Zero => {}
-                    Plane::Constant(c) => constant += w * c,
-                    Plane::F16(v, s) => {
-                        group[pending] = v;
-                        weights[pending] = (w * s).to_array();
-                        pending += 1;
-                        if pending == GROUP {
-                            kernel.accumulate_f16(acc, &group, &weights);
-                            pending = 0;
-                        }
-                    }
-                    Plane::F32(v, s) => {
-                        let ws = w * s;
-                        for (c, weight) in [ws.x, ws.y, ws.z].into_iter().enumerate() {
-                            for (a, &x) in acc[c].iter_mut().zip(v) {
-                                *a += weight * x;
-                            }
-                        }
+            }
+            Plane::F32(v, s) => {
+                let ws = w * s;
+                for (c, weight) in [ws.x, ws.y, ws.z].into_iter().enumerate() {
+                    for (a, &x) in acc[c].iter_mut().zip(v) {
+                        *a += weight * x;
                     }
                 }
             }
-            kernel.accumulate_f16(acc, &group[..pending], &weights[..pending]);
-            for (j, o) in out.iter_mut().enumerate() {
-                *o = [
-                    acc[0][j] + constant.x,
-                    acc[1][j] + constant.y,
-                    acc[2][j] + constant.z,
-                ];
-            }
-            bytes
-        })
-        .sum()
+        }
+    }
+    kernel.accumulate_f16(acc, &group[..pending], &weights[..pending]);
+    for (j, o) in out.iter_mut().enumerate() {
+        *o = [
+            acc[0][j] + constant.x,
+            acc[1][j] + constant.y,
+            acc[2][j] + constant.z,
+        ];
+    }
+    bytes
 }

@@ -98,6 +98,7 @@ fn sink(spec: &SinkSpec, size: (u32, u32)) -> anyhow::Result<Box<dyn Sink>> {
     Ok(match spec {
         SinkSpec::Null => Box::new(NullSink),
         SinkSpec::Png { dir } => Box::new(PngSink::new(dir)?),
+        SinkSpec::Exr { dir } => Box::new(relight::pipeline::ExrSink::new(dir)?),
         SinkSpec::RawStdout => Box::new(RawStdoutSink::default()),
         SinkSpec::V4l2 { device } => open_v4l2_output(device, size.0, size.1)?,
     })

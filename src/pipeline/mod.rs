@@ -16,7 +16,7 @@ pub use recording::{
 };
 pub use report::{Dropped, Percentiles, RunReport};
 pub use run::{Lighting, Limits, Method, run};
-pub use sinks::{NullSink, PngSink, RawStdoutSink, Sink};
+pub use sinks::{ExrSink, NullSink, PngSink, RawStdoutSink, Sink};
 pub use synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe, sleep_until};
 
 use serde::{Deserialize, Serialize};
@@ -216,6 +216,11 @@ pub enum SinkSpec {
     Null,
     /// A PNG sequence.
     Png {
+        /// Directory (relative to the current directory).
+        dir: PathBuf,
+    },
+    /// A linear OpenEXR sequence.
+    Exr {
         /// Directory (relative to the current directory).
         dir: PathBuf,
     },

@@ -56,6 +56,50 @@ impl Sink for PngSink {
     }
 }
 
+/// A numbered OpenEXR sequence of the composites in linear light (sRGB decoded), for compositing
+/// tools that want linear input.
+pub struct ExrSink {
+    dir: PathBuf,
+    decode: [f32; 256],
+    linear: Vec<[f32; 3]>,
+}
+
+impl ExrSink {
+    /// Write into `dir` (created if missing).
+    ///
+    /// # Errors
+    /// [`SourceError::Io`] if the directory cannot be made.
+    pub fn new(dir: &Path) -> Result<Self, SourceError> {
+        std::fs::create_dir_all(dir).map_err(|e| SourceError::Io {
+            path: dir.to_path_buf(),
+            source: e,
+        })?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            decode: crate::probe::srgb8_to_linear_table(),
+            linear: Vec::new(),
+        })
+    }
+}
+
+impl Sink for ExrSink {
+    fn write(&mut self, f: &VideoFrame) -> Result<(), SourceError> {
+        let path = self.dir.join(format!("frame_{:06}.exr", f.seq));
+        self.linear.clear();
+        let d = &self.decode;
+        self.linear.extend(
+            f.data
+                .chunks_exact(3)
+                .map(|c| [d[c[0] as usize], d[c[1] as usize], d[c[2] as usize]]),
+        );
+        crate::image_io::write_exr_layers(&path, f.width, f.height, &[("composite", &self.linear)])
+            .map_err(|e| SourceError::Io {
+                path,
+                source: std::io::Error::other(e.why),
+            })
+    }
+}
+
 /// Raw RGB24 frames on standard output, for `ffplay -f rawvideo -pixel_format rgb24 -video_size WxH -`.
 pub struct RawStdoutSink {
     out: std::io::BufWriter<std::io::Stdout>,

@@ -1,5 +1,5 @@
 //! Synthetic camera and probe sources: the demo's day, precomputed as keyframes and interpolated in
-//! linear light, paced at a frame rate.
+//! linear light, paced at a frame rate. Probe keyframes are bracketed 8-bit exposures merged to HDR.
 
 use super::frames::{ProbeData, ProbeImage, VideoFrame};
 use super::{CameraSource, ProbeSource, SourceError};
@@ -7,7 +7,7 @@ use crate::calib::ProbeCalib;
 use crate::composite::Srgb8Encoder;
 use crate::config::Pipeline;
 use crate::env::MixedSky;
-use crate::synth::render_probe;
+use crate::synth::{bracketed_hdr, render_probe};
 use crate::truth::{Quadrature, render_without_object};
 use crate::world::percentile_green;
 use std::sync::Arc;
@@ -52,7 +52,8 @@ impl SyntheticDay {
             let img = render_without_object(&pipeline.camera, &pipeline.scene, &q);
             let w = *white.get_or_insert_with(|| 1.1 * percentile_green(&img, 0.99).max(1e-6));
             camera.push(img.iter().flatten().map(|v| v / w).collect());
-            probes.push(render_probe(&sky, probe, 1).iter().map(|v| v / w).collect());
+            let hdr = bracketed_hdr(&render_probe(&sky, probe, 1), w, 0.004, k as u64);
+            probes.push(hdr.iter().map(|v| v / w).collect());
         }
         Ok(Self {
             period_s,

@@ -29,3 +29,39 @@ pub fn expose_to_srgb8(linear: &[f32], sensor: &Sensor) -> Vec<u8> {
         })
         .collect()
 }
+
+/// Exposure ratios of the bracketed probe: 16× apart, 2¹⁶ overall (the sun is ~10⁵ times the sky).
+pub const BRACKET: [f32; 5] = [1.0, 1.0 / 16.0, 1.0 / 256.0, 1.0 / 4096.0, 1.0 / 65536.0];
+
+/// An HDR probe frame as a real rig makes one (the paper's §2.1): the scene shot at the
+/// [`BRACKET`] exposures, each through [`expose_to_srgb8`] (noise, 8-bit quantization, saturation),
+/// then merged — each pixel from the longest exposure that is not saturated, linearized and scaled
+/// back by its exposure. `white` is the longest exposure's full scale.
+pub fn bracketed_hdr(linear: &[f32], white: f32, noise: f32, seed: u64) -> Vec<f32> {
+    const SATURATED: u8 = 250;
+    let lut = crate::probe::srgb8_to_linear_table();
+    let shots: Vec<Vec<u8>> = BRACKET
+        .iter()
+        .enumerate()
+        .map(|(k, e)| {
+            expose_to_srgb8(
+                linear,
+                &Sensor {
+                    white: white / e,
+                    noise,
+                    seed: seed.wrapping_mul(31).wrapping_add(k as u64),
+                },
+            )
+        })
+        .collect();
+    (0..linear.len() / 3)
+        .flat_map(|p| {
+            let i = 3 * p;
+            let k = (0..BRACKET.len())
+                .find(|&k| shots[k][i..i + 3].iter().all(|&b| b < SATURATED))
+                .unwrap_or(BRACKET.len() - 1);
+            let scale = white / BRACKET[k];
+            [0, 1, 2].map(|c| lut[shots[k][i + c] as usize] * scale)
+        })
+        .collect()
+}
