@@ -5,6 +5,7 @@
 
 pub mod kernel;
 pub mod reference;
+pub mod temporal;
 pub mod tiled;
 
 /// Weighted sums of transport (albedo not applied) over a bundle's three plane sets, in storage order:

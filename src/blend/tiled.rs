@@ -19,7 +19,30 @@ use rayon::prelude::*;
 /// # Panics
 /// If `r.len()` differs from the bundle's cell count or a kept index is out of range.
 pub fn blend_into(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums) -> u64 {
-    let _span = tracing::debug_span!("blend", kept = kept.len()).entered();
+    blend_impl(bundle, r, kept, out, false)
+}
+
+/// `out += Σ_{i ∈ kept} r_i T_i`: add the kept cells' frames, weighted, to blends already in `out`
+/// (which must come from this bundle). The incremental update of [`super::temporal`].
+///
+/// # Panics
+/// As [`blend_into`], and if `out` does not have the bundle's set sizes.
+pub fn blend_add(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums) -> u64 {
+    assert_eq!(
+        out.object.len(),
+        bundle.set_layout(PlaneSet::Object).len(),
+        "blend_add needs a blend of this bundle"
+    );
+    assert_eq!(
+        out.unshadowed.len(),
+        bundle.set_layout(PlaneSet::Unshadowed).len()
+    );
+    assert_eq!(out.shadow.len(), bundle.set_layout(PlaneSet::Shadow).len());
+    blend_impl(bundle, r, kept, out, true)
+}
+
+fn blend_impl(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums, add: bool) -> u64 {
+    let _span = tracing::debug_span!("blend", kept = kept.len(), add).entered();
     assert_eq!(r.len(), bundle.dome().len(), "one weight per cell");
     assert!(
         kept.iter().all(|&i| (i as usize) < r.len()),
@@ -50,7 +73,7 @@ pub fn blend_into(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums
     let kernel = Kernel::get();
     jobs.into_par_iter()
         .map_init(Scratch::default, |scratch, (set, t, out)| {
-            blend_tile(bundle, set, t, r, &keep, kernel, scratch, out)
+            blend_tile(bundle, set, t, r, &keep, kernel, scratch, out, add)
         })
         .sum()
 }
@@ -72,12 +95,17 @@ fn blend_tile(
     kernel: Kernel,
     scratch: &mut Scratch,
     out: &mut [[f32; 3]],
+    add: bool,
 ) -> u64 {
     let n = out.len();
     let acc = &mut scratch.acc;
-    for a in acc.iter_mut() {
+    for (c, a) in acc.iter_mut().enumerate() {
         a.clear();
-        a.resize(n, 0.0);
+        if add {
+            a.extend(out.iter().map(|o| o[c]));
+        } else {
+            a.resize(n, 0.0);
+        }
     }
     let mut constant = Vec3::ZERO;
     let mut bytes = 0u64;
