@@ -5,8 +5,8 @@
 //!
 //! Table 1: cells kept {6, 25, 90, 190, 400} (the largest contributions under a sunny sky, as the
 //! paper's threshold keeps the brightest) → median blend time over 21 runs and the relative RMSE of
-//! `I_o` over the region against the unpruned blend, with the paper's times (6-CPU SGI Onyx2, dense
-//! 400 full frames) beside ours.
+//! `I_o` over the region against the unpruned blend — dropping the rest, and with ambient fill —
+//! with the paper's times (6-CPU SGI Onyx2, dense 400 full frames) beside ours.
 //!
 //! Bandwidth: bytes of plane data the blend reads per second, against a plain parallel sum over a
 //! 1 GiB buffer measured in the same run (the machine's read bandwidth).
@@ -106,9 +106,11 @@ fn main() {
         b.region().object.len() + b.region().influence.len(),
         rayon::current_num_threads()
     );
+    let fill = relight::blend::ambient::AmbientFill::new(&b);
+    let mut filled = BlendSums::default();
     println!(
-        "{:>6} {:>12} {:>12} {:>14} {:>16}",
-        "cells", "blend ms", "MB read", "rel RMSE I_o", "paper s (Onyx2)"
+        "{:>6} {:>12} {:>12} {:>14} {:>16} {:>16}",
+        "cells", "blend ms", "MB read", "rel RMSE I_o", "+ ambient fill", "paper s (Onyx2)"
     );
     let mut rows = Vec::new();
     for (k, paper) in PAPER {
@@ -116,8 +118,10 @@ fn main() {
         let mut bytes = 0;
         let ms = median_ms(|| bytes = blend_into(&b, &r, &kept, &mut sums));
         let err = rel_rmse(&image(&sums), &reference);
+        fill.blend(&b, &r, &energy, &kept, &mut filled);
+        let err_fill = rel_rmse(&image(&filled), &reference);
         println!(
-            "{k:>6} {ms:>12.2} {:>12.1} {err:>14.2e} {paper:>16.2}",
+            "{k:>6} {ms:>12.2} {:>12.1} {err:>14.2e} {err_fill:>16.2e} {paper:>16.2}",
             bytes as f64 / 1e6
         );
         rows.push((k, ms, bytes));

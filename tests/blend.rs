@@ -184,3 +184,56 @@ fn every_kernel_matches_the_portable_one() {
         }
     }
 }
+
+#[test]
+fn ambient_fill_beats_dropping_and_is_exact_for_uniform_dropped_light() {
+    use relight::blend::ambient::AmbientFill;
+    let dir = tempfile::tempdir().unwrap();
+    let b = small_bundle(dir.path(), "f32");
+    let energy = cell_energy(&b);
+    let fill = AmbientFill::new(&b);
+    let n = b.dome().len();
+    let all: Vec<u32> = (0..n as u32).collect();
+    let lum_err = |a: &BlendSums, f: &BlendSums| {
+        let (mut num, mut den) = (0.0f64, 0.0f64);
+        for (x, y) in [(&a.object, &f.object), (&a.unshadowed, &f.unshadowed)] {
+            for (p, q) in x.iter().zip(y.iter()) {
+                for c in 0..3 {
+                    num += f64::from(p[c] - q[c]).powi(2);
+                    den += f64::from(q[c]).powi(2);
+                }
+            }
+        }
+        (num / den).sqrt()
+    };
+    let (mut full, mut pruned, mut filled) = (
+        BlendSums::default(),
+        BlendSums::default(),
+        BlendSums::default(),
+    );
+    for seed in 0..5u64 {
+        let r = random_weights(seed, n);
+        blend_into(&b, &r, &all, &mut full);
+        let kept = Pruning::Count { k: 40 }.apply(&r, &energy).kept;
+        blend_into(&b, &r, &kept, &mut pruned);
+        fill.blend(&b, &r, &energy, &kept, &mut filled);
+        let (e_drop, e_fill) = (lum_err(&pruned, &full), lum_err(&filled, &full));
+        assert!(
+            e_fill < e_drop,
+            "seed {seed}: fill {e_fill} vs drop {e_drop}"
+        );
+    }
+    // Dropped cells all at one radiance: the fill is exact (to f32 rounding).
+    let mut r = vec![Vec3::splat(0.2); n];
+    for i in (0..n).step_by(9) {
+        r[i] = Vec3::new(3.0, 2.0, 1.0) * (1.0 + i as f32 / 100.0);
+    }
+    let kept: Vec<u32> = (0..n as u32).step_by(9).collect();
+    blend_into(&b, &r, &all, &mut full);
+    fill.blend(&b, &r, &energy, &kept, &mut filled);
+    assert!(
+        lum_err(&filled, &full) < 1e-5,
+        "{}",
+        lum_err(&filled, &full)
+    );
+}

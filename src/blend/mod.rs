@@ -3,6 +3,7 @@
 //! [`reference`] is the plain loop, the oracle every fast path is tested against; [`tiled`] is the
 //! CPU fast path.
 
+pub mod ambient;
 pub mod kernel;
 pub mod reference;
 pub mod temporal;
