@@ -219,3 +219,35 @@ fn bad_domes_are_errors() {
     .unwrap_err();
     assert!(e.to_string().contains("95"), "{e}");
 }
+
+#[test]
+fn nested_domes_agree_at_both_levels() {
+    use relight::dome::NestedDome;
+    for domain in [Domain::UpperHemisphere, Domain::Sphere] {
+        let nested = NestedDome::new(DomeSpec { cells: 400, domain }, 4).unwrap();
+        let (coarse, fine) = (nested.coarse(), nested.fine());
+        assert_eq!(fine.len(), 6400);
+        // Every coarse cell has 16 children that tile it: equal areas summing to the parent's.
+        for c in 0..coarse.len() as u32 {
+            let kids = nested.children(c);
+            assert_eq!(kids.len(), 16);
+            let area: f64 = kids
+                .iter()
+                .map(|&f| fine.cells()[f as usize].solid_angle)
+                .sum();
+            assert!((area - coarse.cells()[c as usize].solid_angle).abs() < 1e-12);
+            assert!(kids.iter().all(|&f| nested.parent(f) == c));
+        }
+        // The one cell function of each level refines the other's.
+        for k in 0..100_000 {
+            let d = random_direction(31, k);
+            match (coarse.cell_of_f64(d), fine.cell_of_f64(d)) {
+                (Some(c), Some(f)) => assert_eq!(nested.parent(f), c, "{d:?}"),
+                (None, None) => {}
+                other => panic!("levels disagree on whether {d:?} is observed: {other:?}"),
+            }
+        }
+        // The fine level is a dome like any other: its cells partition the domain.
+        assert!((fine.spread().total_sr - domain.solid_angle()).abs() < 1e-9);
+    }
+}

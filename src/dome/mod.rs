@@ -4,8 +4,10 @@
 //! probe observes, in the scene frame (z up). There is exactly one [`Dome::cell_of`]: the bake, the probe
 //! sampler and the truth renderer's environment all call it.
 
+mod nested;
 mod partition;
 
+pub use nested::NestedDome;
 pub use partition::{CellBounds, PartitionError, Ring, RingPartition};
 
 use glam::{DVec3, Vec3};
@@ -128,6 +130,12 @@ impl Dome {
             }
         }
         let partition = RingPartition::new(spec.cells, spec.domain.z_lo())?;
+        Ok(Self::from_partition(spec, partition))
+    }
+
+    /// A dome over an already-built partition (`spec.cells` is taken from it).
+    fn from_partition(mut spec: DomeSpec, partition: RingPartition) -> Self {
+        spec.cells = partition.len() as u32;
         let cells = (0..spec.cells)
             .map(|i| {
                 let bounds = partition.bounds(i);
@@ -139,11 +147,11 @@ impl Dome {
                 }
             })
             .collect();
-        Ok(Self {
+        Self {
             spec,
             partition,
             cells,
-        })
+        }
     }
 
     /// The default: 400 cells over the upper hemisphere.
@@ -152,7 +160,8 @@ impl Dome {
         Self::new(DomeSpec::default()).unwrap_or_else(|_| unreachable!())
     }
 
-    /// What this dome was built from.
+    /// What this dome was built from. (The fine level of a [`NestedDome`] is not rebuilt by
+    /// `Dome::new` of its spec: rebuild it through `NestedDome::new`.)
     pub fn spec(&self) -> DomeSpec {
         self.spec
     }

@@ -1,0 +1,73 @@
+//! Nested domes: a coarse level whose every cell is split into `k × k` equal-area fine cells.
+//!
+//! The fine level is [`RingPartition::subdivide`] of the coarse one, so a direction's fine cell lies
+//! inside its coarse cell by construction: `parent(fine.cell_of(d)) == coarse.cell_of(d)` for every
+//! direction. Each level is a [`Dome`] with its own single `cell_of`, so the coarse level is a valid
+//! flat dome for everything that exists (sampler, bake, blend), and the fine level too.
+
+use super::{Dome, DomeError, DomeSpec};
+
+/// Two levels of cells, fine inside coarse.
+#[derive(Debug, Clone)]
+pub struct NestedDome {
+    coarse: Dome,
+    fine: Dome,
+    split: u32,
+    parent: Vec<u32>,
+    children: Vec<Vec<u32>>,
+}
+
+impl NestedDome {
+    /// Split every cell of the `coarse` dome into `split × split` children (e.g. 400 × 4² = 6400).
+    ///
+    /// # Errors
+    /// [`DomeError`] when the coarse dome cannot be built.
+    pub fn new(coarse: DomeSpec, split: u32) -> Result<Self, DomeError> {
+        let coarse = Dome::new(coarse)?;
+        let split = split.max(1);
+        let (partition, parent) = coarse.partition().subdivide(split);
+        let fine = Dome::from_partition(coarse.spec(), partition);
+        let mut children = vec![Vec::new(); coarse.len()];
+        for (f, &p) in parent.iter().enumerate() {
+            children[p as usize].push(f as u32);
+        }
+        Ok(Self {
+            coarse,
+            fine,
+            split,
+            parent,
+            children,
+        })
+    }
+
+    /// The coarse level.
+    pub fn coarse(&self) -> &Dome {
+        &self.coarse
+    }
+
+    /// The fine level.
+    pub fn fine(&self) -> &Dome {
+        &self.fine
+    }
+
+    /// Children per side of a coarse cell.
+    pub fn split(&self) -> u32 {
+        self.split
+    }
+
+    /// The coarse cell holding fine cell `f`.
+    ///
+    /// # Panics
+    /// If `f` is not a fine cell.
+    pub fn parent(&self, f: u32) -> u32 {
+        self.parent[f as usize]
+    }
+
+    /// The fine cells of coarse cell `c` (`split²` of them).
+    ///
+    /// # Panics
+    /// If `c` is not a coarse cell.
+    pub fn children(&self, c: u32) -> &[u32] {
+        &self.children[c as usize]
+    }
+}
