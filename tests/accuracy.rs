@@ -2,8 +2,6 @@
 
 mod common;
 
-use relight::bake::bake;
-use relight::bundle::{Bundle, write_bundle};
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::env::ProceduralSky;
 use relight::prune::Pruning;
@@ -14,18 +12,7 @@ use std::path::Path;
 fn composites_match_the_truth_renderer() {
     let p = common::small_demo();
     let dir = tempfile::tempdir().unwrap();
-    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).unwrap();
-    let path = dir.path().join("a.bundle");
-    write_bundle(
-        &path,
-        &frames,
-        &p.dome,
-        &p.file.bake,
-        serde_json::Value::Null,
-        0,
-    )
-    .unwrap();
-    let bundle = Bundle::open(&path).unwrap();
+    let bundle = common::baked(&p, dir.path(), "a.bundle");
     let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).unwrap();
     let mut world = World::new(&p, &bundle, &probe, 16_384);
     for (sky, bound) in [("overcast", 0.03), ("sunny:40:60", 0.10)] {

@@ -3,27 +3,15 @@
 mod common;
 
 use glam::Vec3;
-use relight::bake::bake;
 use relight::blend::{BlendSums, reference::weighted_sum, tiled::blend_into};
-use relight::bundle::{Bundle, PlaneSet, write_bundle};
+use relight::bundle::{Bundle, PlaneSet};
 use relight::composite::{CompositeError, Compositor};
 use relight::rng::{hash4, unit_pair};
 use relight::scene::{linear_to_srgb, srgb_to_linear};
 
 fn setup(dir: &std::path::Path) -> Bundle {
     let p = common::small_demo();
-    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).unwrap();
-    let path = dir.join("c.bundle");
-    write_bundle(
-        &path,
-        &frames,
-        &p.dome,
-        &p.file.bake,
-        serde_json::Value::Null,
-        0,
-    )
-    .unwrap();
-    Bundle::open(&path).unwrap()
+    common::baked(&p, dir, "c.bundle")
 }
 
 /// A camera frame with every byte value, 0 and 255 included.

@@ -4,10 +4,8 @@
 mod common;
 
 use glam::Vec3;
-use relight::bake::bake;
 use relight::blend::temporal::{TemporalBlend, TemporalSettings};
 use relight::blend::{BlendSums, tiled::blend_into};
-use relight::bundle::{Bundle, write_bundle};
 use relight::composite::Compositor;
 use relight::rng::{hash4, unit_pair};
 
@@ -15,18 +13,7 @@ use relight::rng::{hash4, unit_pair};
 fn a_hundred_thousand_updates_stay_within_the_drift_bound() {
     let p = common::small_demo();
     let dir = tempfile::tempdir().unwrap();
-    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).unwrap();
-    let path = dir.path().join("t.bundle");
-    write_bundle(
-        &path,
-        &frames,
-        &p.dome,
-        &p.file.bake,
-        serde_json::Value::Null,
-        0,
-    )
-    .unwrap();
-    let b = Bundle::open(&path).unwrap();
+    let b = common::baked(&p, dir.path(), "t.bundle");
     let n = b.dome().len();
     let all: Vec<u32> = (0..n as u32).collect();
     let settings = TemporalSettings {

@@ -36,6 +36,27 @@ impl Sun {
     pub fn solid_angle(&self) -> f64 {
         std::f64::consts::TAU * (1.0 - self.radius.cos())
     }
+
+    /// `side²` directions spread uniformly (in solid angle) over the disk: a stratified grid in
+    /// `(cos θ, φ)` around its centre. Each stands for `solid_angle() / side²` of it.
+    pub fn disk_samples(&self, side: u32) -> impl Iterator<Item = DVec3> + '_ {
+        let up = if self.direction.z.abs() < 0.9 {
+            DVec3::Z
+        } else {
+            DVec3::X
+        };
+        let t1 = self.direction.cross(up).normalize();
+        let t2 = self.direction.cross(t1);
+        let cos_r = self.radius.cos();
+        let s = f64::from(side);
+        (0..side * side).map(move |k| {
+            let (a, b) = (f64::from(k / side), f64::from(k % side));
+            let cos_t = 1.0 - (a + 0.5) / s * (1.0 - cos_r);
+            let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+            let phi = std::f64::consts::TAU * (b + 0.5) / s;
+            self.direction * cos_t + (t1 * phi.cos() + t2 * phi.sin()) * sin_t
+        })
+    }
 }
 
 /// A procedural sky. See the module docs.
@@ -217,30 +238,12 @@ impl Environment for ProceduralSky {
         }
         let mut means = supersampled_means(&SkyOnly(self), grid, 4);
         if let Some(sun) = self.sun {
-            let area = grid.cell_solid_angle();
-            let per_sample = sun.radiance * (sun.solid_angle() / f64::from(SUN_SAMPLES)) / area;
-            // Uniform samples on the disk cap around the sun's direction (stratified rings × sectors).
-            let up = if sun.direction.z.abs() < 0.9 {
-                DVec3::Z
-            } else {
-                DVec3::X
-            };
-            let t1 = sun.direction.cross(up).normalize();
-            let t2 = sun.direction.cross(t1);
             let side = f64::from(SUN_SAMPLES).sqrt() as u32;
-            let cos_r = sun.radius.cos();
-            for a in 0..side {
-                for b in 0..side {
-                    let u = (f64::from(a) + 0.5) / f64::from(side);
-                    let v = (f64::from(b) + 0.5) / f64::from(side);
-                    let cos_t = 1.0 - u * (1.0 - cos_r);
-                    let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
-                    let phi = std::f64::consts::TAU * v;
-                    let d = sun.direction * cos_t + (t1 * phi.cos() + t2 * phi.sin()) * sin_t;
-                    if let Some(i) = grid.cell_of(d) {
-                        means[i as usize] +=
-                            per_sample * (f64::from(SUN_SAMPLES) / f64::from(side * side));
-                    }
+            let per_sample = sun.radiance * (sun.solid_angle() / f64::from(side * side))
+                / grid.cell_solid_angle();
+            for d in sun.disk_samples(side) {
+                if let Some(i) = grid.cell_of(d) {
+                    means[i as usize] += per_sample;
                 }
             }
         }

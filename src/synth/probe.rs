@@ -42,39 +42,25 @@ pub fn render_probe(env: &dyn Environment, calib: &ProbeCalib, supersample: u32)
         })
         .collect();
     if let Some(sun) = env.sun() {
-        let up = if sun.direction.z.abs() < 0.9 {
-            DVec3::Z
-        } else {
-            DVec3::X
-        };
-        let t1 = sun.direction.cross(up).normalize();
-        let t2 = sun.direction.cross(t1);
         let side = f64::from(SUN_SAMPLES).sqrt() as u32;
-        let cos_r = sun.radius.cos();
         let energy = sun.radiance * (sun.solid_angle() / f64::from(side * side));
-        for a in 0..side {
-            for b in 0..side {
-                let cos_t = 1.0 - (f64::from(a) + 0.5) / f64::from(side) * (1.0 - cos_r);
-                let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
-                let phi = std::f64::consts::TAU * (f64::from(b) + 0.5) / f64::from(side);
-                let d = sun.direction * cos_t + (t1 * phi.cos() + t2 * phi.sin()) * sin_t;
-                let Some(px) = lens.project(to_probe * d) else {
-                    continue;
-                };
-                let (x, y) = (px.x.floor(), px.y.floor());
-                if x < 0.0 || y < 0.0 || x >= w as f64 || y >= h as f64 {
-                    continue;
-                }
-                let omega = lens.pixel_solid_angle(x as u32, y as u32);
-                if omega <= 0.0 {
-                    continue;
-                }
-                let i = 3 * (y as usize * w + x as usize);
-                let add = energy / omega;
-                out[i] += add.x as f32;
-                out[i + 1] += add.y as f32;
-                out[i + 2] += add.z as f32;
+        for d in sun.disk_samples(side) {
+            let Some(px) = lens.project(to_probe * d) else {
+                continue;
+            };
+            let (x, y) = (px.x.floor(), px.y.floor());
+            if x < 0.0 || y < 0.0 || x >= w as f64 || y >= h as f64 {
+                continue;
             }
+            let omega = lens.pixel_solid_angle(x as u32, y as u32);
+            if omega <= 0.0 {
+                continue;
+            }
+            let i = 3 * (y as usize * w + x as usize);
+            let add = energy / omega;
+            out[i] += add.x as f32;
+            out[i + 1] += add.y as f32;
+            out[i + 2] += add.z as f32;
         }
     }
     out

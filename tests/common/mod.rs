@@ -30,3 +30,20 @@ pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
 pub fn small_demo() -> Pipeline {
     Pipeline::from_str(&small_demo_text(), Path::new("tests/small-demo.toml")).expect("small demo")
 }
+
+/// Bake `p` into `dir/name` and open the bundle.
+pub fn baked(p: &Pipeline, dir: &Path, name: &str) -> relight::bundle::Bundle {
+    let frames =
+        relight::bake::bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).expect("bake");
+    let path = dir.join(name);
+    relight::bundle::write_bundle(
+        &path,
+        &frames,
+        &p.dome,
+        &p.file.bake,
+        serde_json::Value::Null,
+        0,
+    )
+    .expect("write");
+    relight::bundle::Bundle::open(&path).expect("open")
+}

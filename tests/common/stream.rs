@@ -1,8 +1,7 @@
 //! Shared setup of the streaming-pipeline tests: the small demo scene baked, its probe sampler, and
 //! a short synthetic day.
 
-use relight::bake::bake;
-use relight::bundle::{Bundle, write_bundle};
+use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::config::Pipeline;
 use relight::pipeline::{
@@ -27,18 +26,7 @@ pub fn setup() -> Setup {
     let pipeline = super::small_demo();
     let dir = tempfile::tempdir().unwrap();
     let p = &pipeline;
-    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).unwrap();
-    let path = dir.path().join("b.bundle");
-    write_bundle(
-        &path,
-        &frames,
-        &p.dome,
-        &p.file.bake,
-        serde_json::Value::Null,
-        0,
-    )
-    .unwrap();
-    let bundle = Bundle::open(&path).unwrap();
+    let bundle = super::baked(p, dir.path(), "b.bundle");
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).unwrap();
     let sampler = ProbeSampler::new(&calib, &p.dome);
     let energy = cell_energy(&bundle);
