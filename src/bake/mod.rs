@@ -14,6 +14,7 @@ mod transport;
 
 pub use transport::{PointTransport, cells_to_trace, cosine_integrals, point_transport};
 
+use crate::bundle::EncodedSet;
 use crate::dome::Dome;
 use crate::scene::{Camera, Scene, SurfaceKind};
 use glam::{DVec2, DVec3};
@@ -104,8 +105,8 @@ pub enum PixelClass {
     Object = 2,
 }
 
-/// The baked frames, in memory. Sets are in row-major pixel order here (the bundle writer reorders
-/// them into tiles); per-cell arrays are pixel-major (`object_t[k·cells + i]`).
+/// The baked frames, encoded tile by tile as the bundle stores them (see `docs/bundle.md`): the
+/// bake never holds every cell's frame for every pixel at once.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BakedFrames {
     /// Image width.
@@ -116,36 +117,56 @@ pub struct BakedFrames {
     pub cells: usize,
     /// Per pixel, a [`PixelClass`] as u8, row-major.
     pub class_map: Vec<u8>,
-    /// Object pixels (`y·width + x`), row-major.
-    pub object_pixels: Vec<u32>,
-    /// Their linear albedo.
+    /// Linear albedo of the object pixels, in storage order (tiles of the region).
     pub object_albedo: Vec<[f32; 3]>,
-    /// `T°` of object pixels.
-    pub object_t: Vec<f32>,
-    /// Influence pixels, row-major.
-    pub influence_pixels: Vec<u32>,
-    /// Their linear albedo.
+    /// Linear albedo of the influence pixels, in storage order.
     pub influence_albedo: Vec<[f32; 3]>,
-    /// `Tˢ` of influence pixels: the real scene without the object.
-    pub influence_s: Vec<f32>,
-    /// `D = Tˢ − T° ≥ 0` of influence pixels: the light the object takes away. Zero wherever the
-    /// object blocks nothing, which is most (pixel, cell) pairs.
-    pub influence_d: Vec<f32>,
+    /// The three plane sets: object `T°`, influence `Tˢ`, influence `D = Tˢ − T° ≥ 0` (zero wherever
+    /// the object blocks nothing, which is most (pixel, cell) pairs).
+    pub sets: [EncodedSet; 3],
     /// Shadow rays traced.
     pub rays: u64,
     /// Wall-clock seconds of the bake.
     pub seconds: f64,
 }
 
+impl BakedFrames {
+    /// Object pixels.
+    pub fn object_pixels(&self) -> usize {
+        self.object_albedo.len()
+    }
+
+    /// Influence pixels.
+    pub fn influence_pixels(&self) -> usize {
+        self.influence_albedo.len()
+    }
+}
+
+/// Image blocks (tiles) of a bake, in storage order.
+pub fn blocks(width: u32, height: u32, tile: [u32; 2]) -> Vec<(u32, u32)> {
+    let (bw, bh) = (tile[0].max(1), tile[1].max(1));
+    (0..height)
+        .step_by(bh as usize)
+        .flat_map(|y| (0..width).step_by(bw as usize).map(move |x| (x, y)))
+        .collect()
+}
+
+/// One block's pixels and encoded planes.
+struct BlockResult {
+    pixels: Vec<(u32, PixelClass)>,
+    object_albedo: Vec<[f32; 3]>,
+    influence_albedo: Vec<[f32; 3]>,
+    sets: [EncodedSet; 3],
+    rays: u64,
+}
+
 struct PixelResult {
-    index: u32,
-    class: PixelClass,
     albedo: [f32; 3],
     transport: PointTransport,
 }
 
 /// Bake `scene` seen by `camera` under every cell of `dome`. `progress` is called with the number of
-/// rows finished so far (from any thread).
+/// image blocks (see [`blocks`]) finished so far, from any thread.
 ///
 /// # Errors
 /// [`BakeError`] when the camera sees no part of the object or the settings are unusable.
@@ -174,81 +195,112 @@ pub fn bake(
     let ground = cosine_integrals(dome, DVec3::Z);
     let origin = camera.position.as_vec3();
     let done = AtomicU64::new(0);
-    let rows: Vec<Vec<PixelResult>> = (0..h)
+    let n = dome.len();
+    let [bw, bh] = spec.tile;
+    // Blocks in parallel; each block's pixels in row order, classified, then encoded right away.
+    let results: Vec<BlockResult> = blocks(w, h, spec.tile)
         .into_par_iter()
-        .map(|y| {
-            let mut row = Vec::new();
-            for x in 0..w {
-                let index = y * w + x;
-                let centre = DVec2::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
-                let Some(dir) = camera.ray(centre) else {
-                    continue;
-                };
-                let Some(hit) = scene.intersect(origin, dir, true) else {
-                    continue;
-                };
-                let t = point_transport(
-                    scene,
-                    dome,
-                    &ground,
-                    &hit,
-                    spec.strata,
-                    spec.seed,
-                    u64::from(index),
+        .map(|(bx, by)| {
+            let mut pixels = Vec::new();
+            let (mut object, mut influence): (Vec<PixelResult>, Vec<PixelResult>) =
+                (Vec::new(), Vec::new());
+            let mut rays = 0;
+            for y in by..(by + bh).min(h) {
+                for x in bx..(bx + bw).min(w) {
+                    let index = y * w + x;
+                    let centre = DVec2::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
+                    let Some(dir) = camera.ray(centre) else {
+                        continue;
+                    };
+                    let Some(hit) = scene.intersect(origin, dir, true) else {
+                        continue;
+                    };
+                    let t = point_transport(
+                        scene,
+                        dome,
+                        &ground,
+                        &hit,
+                        spec.strata,
+                        spec.seed,
+                        u64::from(index),
+                    );
+                    rays += t.rays;
+                    let class = match hit.kind {
+                        SurfaceKind::Object(_) => PixelClass::Object,
+                        _ if t.influenced => PixelClass::Influence,
+                        _ => continue,
+                    };
+                    pixels.push((index, class));
+                    let r = PixelResult {
+                        albedo: hit.albedo.to_array(),
+                        transport: t,
+                    };
+                    if class == PixelClass::Object {
+                        object.push(r)
+                    } else {
+                        influence.push(r)
+                    }
+                }
+            }
+            let mut sets: [EncodedSet; 3] = Default::default();
+            let flat = |px: &[PixelResult], f: &dyn Fn(&PointTransport) -> Vec<f32>| -> Vec<f32> {
+                px.iter().flat_map(|p| f(&p.transport)).collect()
+            };
+            if !object.is_empty() {
+                sets[0].push_tile(
+                    &flat(&object, &|t| t.with_object.clone()),
+                    n,
+                    spec.precision,
                 );
-                let class = match hit.kind {
-                    SurfaceKind::Object(_) => PixelClass::Object,
-                    _ if t.influenced => PixelClass::Influence,
-                    _ => continue,
+            }
+            if !influence.is_empty() {
+                sets[1].push_tile(
+                    &flat(&influence, &|t| t.without_object.clone()),
+                    n,
+                    spec.precision,
+                );
+                let d = |t: &PointTransport| -> Vec<f32> {
+                    t.without_object
+                        .iter()
+                        .zip(&t.with_object)
+                        .map(|(s, o)| (s - o).max(0.0))
+                        .collect()
                 };
-                row.push(PixelResult {
-                    index,
-                    class,
-                    albedo: hit.albedo.to_array(),
-                    transport: t,
-                });
+                sets[2].push_tile(&flat(&influence, &d), n, spec.precision);
             }
             progress(done.fetch_add(1, Ordering::Relaxed) + 1);
-            row
+            BlockResult {
+                pixels,
+                object_albedo: object.iter().map(|p| p.albedo).collect(),
+                influence_albedo: influence.iter().map(|p| p.albedo).collect(),
+                sets,
+                rays,
+            }
         })
         .collect();
-    let all: Vec<PixelResult> = rows.into_iter().flatten().collect();
-    let n = dome.len();
     let mut out = BakedFrames {
         width: w,
         height: h,
         cells: n,
         class_map: vec![PixelClass::Outside as u8; (w * h) as usize],
-        object_pixels: Vec::new(),
         object_albedo: Vec::new(),
-        object_t: Vec::new(),
-        influence_pixels: Vec::new(),
         influence_albedo: Vec::new(),
-        influence_s: Vec::new(),
-        influence_d: Vec::new(),
-        rays: all.iter().map(|p| p.transport.rays).sum(),
+        sets: Default::default(),
+        rays: 0,
         seconds: 0.0,
     };
-    for p in &all {
-        out.class_map[p.index as usize] = p.class as u8;
-        let t = &p.transport;
-        if p.class == PixelClass::Object {
-            out.object_pixels.push(p.index);
-            out.object_albedo.push(p.albedo);
-            out.object_t.extend_from_slice(&t.with_object);
-        } else {
-            out.influence_pixels.push(p.index);
-            out.influence_albedo.push(p.albedo);
-            out.influence_s.extend_from_slice(&t.without_object);
-            out.influence_d.extend(
-                t.without_object
-                    .iter()
-                    .zip(&t.with_object)
-                    .map(|(s, o)| (s - o).max(0.0)),
-            );
+    for r in results {
+        for (index, class) in r.pixels {
+            out.class_map[index as usize] = class as u8;
         }
+        out.object_albedo.extend(r.object_albedo);
+        out.influence_albedo.extend(r.influence_albedo);
+        for (set, part) in out.sets.iter_mut().zip(r.sets) {
+            set.append(part);
+        }
+        out.rays += r.rays;
     }
-    if out.object_pixels.is_empty() {
+    if out.object_albedo.is_empty() {
         return Err(BakeError::ObjectNotVisible {
             width: w,
             height: h,
@@ -257,8 +309,8 @@ pub fn bake(
     }
     out.seconds = start.elapsed().as_secs_f64();
     tracing::info!(
-        object = out.object_pixels.len(),
-        influence = out.influence_pixels.len(),
+        object = out.object_pixels(),
+        influence = out.influence_pixels(),
         rays = out.rays,
         seconds = out.seconds,
         "bake done"

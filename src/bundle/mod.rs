@@ -7,11 +7,13 @@
 //! The file is memory-mapped and checked on open (sizes, checksums), so a damaged file is an error
 //! and never an out-of-bounds read.
 
+mod encode;
 mod header;
 mod reader;
 mod region;
 mod writer;
 
+pub use encode::{EncodedSet, PlaneEntry};
 pub use header::{
     ALIGN, BAKE_SECONDS_AT, HEADER_BYTES, HEADER_CRC_END, Header, Layout, MAGIC, PLANE_ENTRY_BYTES,
     VERSION,

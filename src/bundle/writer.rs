@@ -1,11 +1,10 @@
 //! Writing a bundle: quantize, tile, checksum, and replace the target atomically.
 
 use super::header::{HEADER_BYTES, Header};
-use super::region::{Region, SetLayout};
+use super::region::Region;
 use super::{BundleError, Meta};
-use crate::bake::{BakeSpec, BakedFrames, Precision};
+use crate::bake::{BakeSpec, BakedFrames};
 use crate::dome::Dome;
-use half::f16;
 use std::io::{Seek, SeekFrom, Write};
 use std::path::Path;
 
@@ -56,74 +55,6 @@ impl PlaneKind {
     }
 }
 
-/// One plane-table entry: kind, scale (the constant for constant planes) and where dense values start
-/// (in values, within the set's value section).
-fn entry_bytes(kind: PlaneKind, scale: f32, offset: u64) -> [u8; 16] {
-    let mut b = [0u8; 16];
-    b[0..4].copy_from_slice(&kind.code().to_le_bytes());
-    b[4..8].copy_from_slice(&scale.to_le_bytes());
-    b[8..16].copy_from_slice(&offset.to_le_bytes());
-    b
-}
-
-/// Encode one set: `values` pixel-major (`cells` per pixel, row-major pixel order), `row_index[p]` the
-/// row-major position of pixel `p`, tiles from the region. Returns (plane table bytes, value bytes,
-/// values stored).
-fn encode_set(
-    values: &[f32],
-    cells: usize,
-    set: &SetLayout,
-    row_index: &[u32],
-    precision: Precision,
-) -> (Vec<u8>, Vec<u8>, u64) {
-    let mut table = Vec::with_capacity(set.tiles.len() * cells * 16);
-    let mut data = Vec::new();
-    let mut stored = 0u64;
-    let mut column = Vec::new();
-    for tile in &set.tiles {
-        for i in 0..cells {
-            column.clear();
-            column.extend(
-                set.pixels[tile.clone()]
-                    .iter()
-                    .map(|&p| values[row_index[p as usize] as usize * cells + i]),
-            );
-            let first = column[0];
-            if column.iter().all(|v| v.to_bits() == first.to_bits()) {
-                let kind = if first == 0.0 {
-                    PlaneKind::Zero
-                } else {
-                    PlaneKind::Constant
-                };
-                table.extend_from_slice(&entry_bytes(
-                    kind,
-                    if first == 0.0 { 0.0 } else { first },
-                    0,
-                ));
-                continue;
-            }
-            let scale = match precision {
-                Precision::F32 => 1.0,
-                Precision::F16 => column.iter().fold(0.0f32, |m, v| m.max(v.abs())) / F16_TARGET,
-            };
-            table.extend_from_slice(&entry_bytes(PlaneKind::Dense, scale, stored));
-            stored += column.len() as u64;
-            match precision {
-                Precision::F32 => column
-                    .iter()
-                    .for_each(|v| data.extend_from_slice(&v.to_le_bytes())),
-                Precision::F16 => {
-                    let inv = 1.0 / scale;
-                    column.iter().for_each(|v| {
-                        data.extend_from_slice(&f16::from_f32(v * inv).to_le_bytes())
-                    });
-                }
-            }
-        }
-    }
-    (table, data, stored)
-}
-
 /// Write the baked frames to `path` (through a temporary file renamed into place, so a failed write
 /// never leaves a half bundle under the final name). Returns the file's size in bytes.
 ///
@@ -153,45 +84,13 @@ pub fn write_bundle(
     let meta_json = serde_json::to_vec(&meta).map_err(|e| io(std::io::Error::other(e)))?;
     let (w, h) = (frames.width, frames.height);
     let region = Region::from_class_map(&frames.class_map, w, h, (bake.tile[0], bake.tile[1]));
-    let mut row_index = vec![0u32; (w * h) as usize];
-    for set in [&frames.object_pixels, &frames.influence_pixels] {
-        for (k, &p) in set.iter().enumerate() {
-            row_index[p as usize] = k as u32;
-        }
-    }
     let cells = frames.cells;
-    let sets = [
-        encode_set(
-            &frames.object_t,
-            cells,
-            &region.object,
-            &row_index,
-            bake.precision,
-        ),
-        encode_set(
-            &frames.influence_s,
-            cells,
-            &region.influence,
-            &row_index,
-            bake.precision,
-        ),
-        encode_set(
-            &frames.influence_d,
-            cells,
-            &region.influence,
-            &row_index,
-            bake.precision,
-        ),
-    ];
-    let mut albedo = Vec::new();
-    for (set, source) in [
-        (&region.object, &frames.object_albedo),
-        (&region.influence, &frames.influence_albedo),
-    ] {
-        for &p in &set.pixels {
-            for v in source[row_index[p as usize] as usize] {
-                albedo.extend_from_slice(&v.to_le_bytes());
-            }
+    let sets = &frames.sets;
+    let mut albedo =
+        Vec::with_capacity(12 * (frames.object_albedo.len() + frames.influence_albedo.len()));
+    for a in frames.object_albedo.iter().chain(&frames.influence_albedo) {
+        for v in a {
+            albedo.extend_from_slice(&v.to_le_bytes());
         }
     }
     let mut header = Header {
@@ -201,11 +100,11 @@ pub fn write_bundle(
         precision: bake.precision,
         block_width: bake.tile[0],
         block_height: bake.tile[1],
-        object_pixels: frames.object_pixels.len() as u32,
-        influence_pixels: frames.influence_pixels.len() as u32,
+        object_pixels: frames.object_albedo.len() as u32,
+        influence_pixels: frames.influence_albedo.len() as u32,
         scene_hash,
         meta_len: meta_json.len() as u64,
-        stored_values: [sets[0].2, sets[1].2, sets[2].2],
+        stored_values: [sets[0].values, sets[1].values, sets[2].values],
         payload_len: 0,
         payload_crc: 0,
         bake_seconds: frames.seconds,
@@ -226,12 +125,12 @@ pub fn write_bundle(
         w.pad_to(layout.albedo.start)?;
         w.put(&albedo)?;
         w.pad_to(layout.planes.start)?;
-        for (table, _, _) in &sets {
-            w.put(table)?;
+        for set in sets {
+            w.put(&set.table_bytes())?;
         }
-        for ((_, data, _), range) in sets.iter().zip(&layout.values) {
+        for (set, range) in sets.iter().zip(&layout.values) {
             w.pad_to(range.start)?;
-            w.put(data)?;
+            w.put(&set.data)?;
         }
         header.payload_len = w.written;
         header.payload_crc = w.crc.clone().finalize();

@@ -17,8 +17,8 @@ pub fn run(pipeline: &Path, output: Option<PathBuf>) -> anyhow::Result<()> {
     eprintln!(
         "baked {} cells over {} object + {} influence pixels in {:.1} s -> {} ({:.1} MB)",
         frames.cells,
-        frames.object_pixels.len(),
-        frames.influence_pixels.len(),
+        frames.object_pixels(),
+        frames.influence_pixels(),
         frames.seconds,
         output.display(),
         bytes as f64 / 1e6
@@ -28,8 +28,12 @@ pub fn run(pipeline: &Path, output: Option<PathBuf>) -> anyhow::Result<()> {
 
 /// Bake a loaded pipeline into `output` with a progress bar; returns the frames and the file size.
 pub fn bake_to(p: &Pipeline, output: &Path) -> anyhow::Result<(BakedFrames, u64)> {
-    let (_, h) = p.camera.size();
-    let bar = progress::rows("bake", u64::from(h));
+    let (w, h) = p.camera.size();
+    let bar = progress::count(
+        "bake",
+        relight::bake::blocks(w, h, p.file.bake.tile).len() as u64,
+        "tiles",
+    );
     let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|n| {
         bar.set_position(n)
     })

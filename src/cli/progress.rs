@@ -13,3 +13,17 @@ pub fn rows(label: &str, rows: u64) -> ProgressBar {
     bar.set_message(label.to_string());
     bar
 }
+
+/// A bar over `total` units named `unit`.
+pub fn count(label: &str, total: u64, unit: &str) -> ProgressBar {
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{msg:>8}} [{{bar:40}}] {{pos}}/{{len}} {unit}, {{elapsed}} (eta {{eta}})"
+        ))
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_message(label.to_string());
+    bar
+}

@@ -1,0 +1,101 @@
+//! Encoding planes: one tile's values of every cell → plane-table entries and dense values.
+//! The bake calls it block by block, so no full set of frames is ever held in memory.
+
+use super::writer::{F16_TARGET, PlaneKind};
+use crate::bake::Precision;
+use half::f16;
+
+/// One plane-table entry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlaneEntry {
+    /// How the plane is stored.
+    pub kind: PlaneKind,
+    /// The scale of dense values, or the value of a constant plane.
+    pub scale: f32,
+    /// First dense value, counted in values from the start of the set's value section.
+    pub offset: u64,
+}
+
+/// A plane set being encoded: entries tile-major then cell-major, and the dense values' bytes.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EncodedSet {
+    /// Plane-table entries.
+    pub entries: Vec<PlaneEntry>,
+    /// Dense values, little-endian f16 or f32.
+    pub data: Vec<u8>,
+    /// Dense values stored.
+    pub values: u64,
+}
+
+impl EncodedSet {
+    /// Encode one tile: `values` holds `cells` values per pixel, pixel-major, for the tile's pixels
+    /// in storage order.
+    pub fn push_tile(&mut self, values: &[f32], cells: usize, precision: Precision) {
+        let pixels = values.len() / cells.max(1);
+        let mut column = Vec::with_capacity(pixels);
+        for i in 0..cells {
+            column.clear();
+            column.extend((0..pixels).map(|k| values[k * cells + i]));
+            let first = column[0];
+            if column.iter().all(|v| v.to_bits() == first.to_bits()) {
+                let kind = if first == 0.0 {
+                    PlaneKind::Zero
+                } else {
+                    PlaneKind::Constant
+                };
+                self.entries.push(PlaneEntry {
+                    kind,
+                    scale: if first == 0.0 { 0.0 } else { first },
+                    offset: 0,
+                });
+                continue;
+            }
+            let scale = match precision {
+                Precision::F32 => 1.0,
+                Precision::F16 => column.iter().fold(0.0f32, |m, v| m.max(v.abs())) / F16_TARGET,
+            };
+            self.entries.push(PlaneEntry {
+                kind: PlaneKind::Dense,
+                scale,
+                offset: self.values,
+            });
+            self.values += column.len() as u64;
+            match precision {
+                Precision::F32 => column
+                    .iter()
+                    .for_each(|v| self.data.extend_from_slice(&v.to_le_bytes())),
+                Precision::F16 => {
+                    let inv = 1.0 / scale;
+                    column.iter().for_each(|v| {
+                        self.data
+                            .extend_from_slice(&f16::from_f32(v * inv).to_le_bytes())
+                    });
+                }
+            }
+        }
+    }
+
+    /// Append another set's tiles after this one's (offsets shifted).
+    pub fn append(&mut self, other: EncodedSet) {
+        let base = self.values;
+        self.entries.extend(other.entries.into_iter().map(|mut e| {
+            if e.kind == PlaneKind::Dense {
+                e.offset += base;
+            }
+            e
+        }));
+        self.data.extend_from_slice(&other.data);
+        self.values += other.values;
+    }
+
+    /// The plane table's bytes (16 per entry: kind u32, scale f32, offset u64).
+    pub fn table_bytes(&self) -> Vec<u8> {
+        let mut b = Vec::with_capacity(self.entries.len() * 16);
+        for e in &self.entries {
+            b.extend_from_slice(&e.kind.code().to_le_bytes());
+            b.extend_from_slice(&e.scale.to_le_bytes());
+            b.extend_from_slice(&e.offset.to_le_bytes());
+        }
+        b
+    }
+}
