@@ -227,3 +227,47 @@ fn yuyv_and_mjpeg_convert_and_truncated_frames_are_errors() {
         Err(ConvertError::Jpeg(_))
     ));
 }
+
+/// A probe source that takes `delay` per frame: lighting that updates slowly.
+struct SlowProbe(SyntheticProbe, Duration);
+impl ProbeSource for SlowProbe {
+    fn size(&self) -> (u32, u32) {
+        self.0.size()
+    }
+    fn next(&mut self, img: &mut ProbeImage) -> Result<bool, SourceError> {
+        std::thread::sleep(self.1);
+        self.0.next(img)
+    }
+}
+
+#[test]
+fn slow_lighting_never_holds_video_back() {
+    let s = setup();
+    let r = run(
+        &method(&s),
+        Box::new(SyntheticCamera::new(s.day.clone(), 60.0)),
+        Box::new(SlowProbe(
+            SyntheticProbe::new(s.day.clone(), 1000.0),
+            Duration::from_millis(300),
+        )),
+        Box::new(relight::pipeline::NullSink),
+        Policy::Live,
+        Limits {
+            duration: Some(Duration::from_secs(2)),
+            frames: None,
+        },
+        2,
+    )
+    .unwrap();
+    eprintln!("slow lighting: {r:?}");
+    // Video keeps its rate; the compositor uses the newest lighting, which is as old as a probe
+    // period at most (plus the first wait).
+    assert!(r.fps_out > 55.0, "{}", r.fps_out);
+    assert!(r.latency_ms.p99 < 50.0, "{:?}", r.latency_ms);
+    assert!(r.lighting_age_ms.max < 1000.0, "{:?}", r.lighting_age_ms);
+    assert!(
+        r.lighting_updates >= 3 && r.lighting_updates <= 8,
+        "{}",
+        r.lighting_updates
+    );
+}
