@@ -17,6 +17,7 @@ pub mod bundle;
 pub mod calib;
 pub mod composite;
 pub mod config;
+pub mod cut;
 pub mod dome;
 pub mod env;
 pub mod image_io;

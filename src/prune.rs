@@ -58,10 +58,10 @@ pub struct PruneReport {
     pub dropped_energy_fraction: f64,
 }
 
-/// `E_i = Σ_{object} T°_i + Σ_{influence} Tˢ_i` for every cell: the energy each cell's frames put into
-/// the region under unit radiance. Computed once per bundle.
+/// `E_i = Σ_{object} T°_i + Σ_{influence} Tˢ_i` for every source (cell): the energy each source's
+/// frames put into the region under unit radiance. Computed once per bundle.
 pub fn cell_energy(bundle: &Bundle) -> Vec<f64> {
-    let cells = bundle.dome().len();
+    let cells = bundle.sources();
     let mut e = vec![0.0f64; cells];
     for set in [PlaneSet::Object, PlaneSet::Unshadowed] {
         let layout = bundle.set_layout(set);

@@ -15,7 +15,7 @@ mod transport;
 pub use transport::{PointTransport, cells_to_trace, cosine_integrals, point_transport};
 
 use crate::bundle::EncodedSet;
-use crate::dome::Dome;
+use crate::dome::{Dome, NestedDome};
 use crate::scene::{Camera, Scene, SurfaceKind};
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
@@ -50,6 +50,11 @@ pub struct BakeSpec {
     /// Storage precision. Default f16.
     #[serde(default)]
     pub precision: Precision,
+    /// Also bake a fine level: every dome cell split `k × k` (e.g. 100 cells × 8² = 6400). Sources
+    /// are then the coarse cells (exact sums of their children) followed by the fine cells; `strata`
+    /// applies per fine cell.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fine_split: Option<u32>,
 }
 
 impl BakeSpec {
@@ -68,6 +73,7 @@ impl Default for BakeSpec {
             seed: 0,
             tile: Self::default_tile(),
             precision: Precision::F16,
+            fine_split: None,
         }
     }
 }
@@ -142,6 +148,24 @@ impl BakedFrames {
     }
 }
 
+/// Prefix the fine transport with each coarse cell's, the exact sum of its children's (linearity).
+fn with_coarse_sums(nd: &NestedDome, t: PointTransport) -> PointTransport {
+    let expand = |fine: &[f32]| -> Vec<f32> {
+        let coarse = (0..nd.coarse().len() as u32).map(|c| {
+            nd.children(c)
+                .iter()
+                .map(|&f| fine[f as usize])
+                .sum::<f32>()
+        });
+        coarse.chain(fine.iter().copied()).collect()
+    };
+    PointTransport {
+        with_object: expand(&t.with_object),
+        without_object: expand(&t.without_object),
+        ..t
+    }
+}
+
 /// Image blocks (tiles) of a bake, in storage order.
 pub fn blocks(width: u32, height: u32, tile: [u32; 2]) -> Vec<(u32, u32)> {
     let (bw, bh) = (tile[0].max(1), tile[1].max(1));
@@ -190,12 +214,25 @@ pub fn bake(
             spec.tile
         )));
     }
+    let nested = match spec.fine_split {
+        Some(k) if (1..=64).contains(&k) => {
+            Some(NestedDome::new(dome.spec(), k).map_err(|e| BakeError::Settings(e.to_string()))?)
+        }
+        Some(k) => {
+            return Err(BakeError::Settings(format!(
+                "fine_split must be in 1..=64, got {k}"
+            )));
+        }
+        None => None,
+    };
+    // Transport is computed on the finest level; coarse frames of a nested bake are its exact sums.
+    let traced = nested.as_ref().map_or(dome, |n| n.fine());
     let start = Instant::now();
     let (w, h) = camera.size();
-    let ground = cosine_integrals(dome, DVec3::Z);
+    let ground = cosine_integrals(traced, DVec3::Z);
     let origin = camera.position.as_vec3();
     let done = AtomicU64::new(0);
-    let n = dome.len();
+    let n = dome.len() + nested.as_ref().map_or(0, |nd| nd.fine().len());
     let [bw, bh] = spec.tile;
     // Blocks in parallel; each block's pixels in row order, classified, then encoded right away.
     let results: Vec<BlockResult> = blocks(w, h, spec.tile)
@@ -217,13 +254,17 @@ pub fn bake(
                     };
                     let t = point_transport(
                         scene,
-                        dome,
+                        traced,
                         &ground,
                         &hit,
                         spec.strata,
                         spec.seed,
                         u64::from(index),
                     );
+                    let t = match &nested {
+                        Some(nd) => with_coarse_sums(nd, t),
+                        None => t,
+                    };
                     rays += t.rays;
                     let class = match hit.kind {
                         SurfaceKind::Object(_) => PixelClass::Object,

@@ -25,7 +25,7 @@ pub struct AmbientFill {
 impl AmbientFill {
     /// Blend every cell at unit radiance, once.
     pub fn new(bundle: &Bundle) -> Self {
-        let n = bundle.dome().len();
+        let n = bundle.sources();
         let mut unit = BlendSums::default();
         blend_into(
             bundle,

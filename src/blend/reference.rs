@@ -34,7 +34,7 @@ pub fn weighted_sum(bundle: &Bundle, set: PlaneSet, weights: &[Vec3]) -> Vec<DVe
 /// # Panics
 /// If `weights.len()` differs from the bundle's cell count.
 pub fn blend(bundle: &Bundle, weights: &[Vec3]) -> Blended {
-    assert_eq!(weights.len(), bundle.dome().len(), "one weight per cell");
+    assert_eq!(weights.len(), bundle.sources(), "one weight per source");
     let rgb = |v: DVec3, albedo: [f32; 3]| (v * Vec3::from(albedo).as_dvec3()).as_vec3().to_array();
     let object = weighted_sum(bundle, PlaneSet::Object, weights)
         .into_iter()

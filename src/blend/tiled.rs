@@ -43,7 +43,7 @@ pub fn blend_add(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums)
 
 fn blend_impl(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums, add: bool) -> u64 {
     let _span = tracing::debug_span!("blend", kept = kept.len(), add).entered();
-    assert_eq!(r.len(), bundle.dome().len(), "one weight per cell");
+    assert_eq!(r.len(), bundle.sources(), "one weight per source");
     assert!(
         kept.iter().all(|&i| (i as usize) < r.len()),
         "kept cell out of range"

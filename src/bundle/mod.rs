@@ -14,6 +14,7 @@ mod region;
 mod writer;
 
 pub use encode::{EncodedSet, PlaneEntry};
+
 pub use header::{
     ALIGN, BAKE_SECONDS_AT, HEADER_BYTES, HEADER_CRC_END, Header, Layout, MAGIC, PLANE_ENTRY_BYTES,
     VERSION,
@@ -48,6 +49,18 @@ pub struct Meta {
     pub writer: String,
     /// The pipeline file's camera, as given (for reference).
     pub camera: serde_json::Value,
+    /// With a fine level: each coarse cell of `dome` split `split × split`. Sources are then the
+    /// coarse cells (frames that are exact sums of their children) followed by the fine cells.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nested: Option<NestedMeta>,
+}
+
+/// The fine level of a nested bundle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NestedMeta {
+    /// Children per side of a coarse cell.
+    pub split: u32,
 }
 
 /// Errors reading or writing a bundle. Every variant names the file.

@@ -4,7 +4,7 @@ use super::header::{HEADER_BYTES, Header, Layout, PLANE_ENTRY_BYTES};
 use super::region::{Region, SetLayout};
 use super::{BundleError, Meta};
 use crate::bake::{PixelClass, Precision};
-use crate::dome::Dome;
+use crate::dome::{Dome, NestedDome};
 use half::f16;
 use memmap2::Mmap;
 use std::path::{Path, PathBuf};
@@ -70,6 +70,7 @@ pub struct Bundle {
     layout: Layout,
     meta: Meta,
     dome: Dome,
+    nested: Option<NestedDome>,
     region: Region,
     entries: [Vec<Entry>; 3],
     /// Per set, the cells whose plane is not zero in each tile: `cells[offsets[t]..offsets[t+1]]`,
@@ -116,13 +117,18 @@ impl Bundle {
                 .map_err(|e| bad(format!("metadata: {e}")))?;
         let dome = Dome::new(meta.dome).map_err(|e| bad(e.to_string()))?;
         let rings: Vec<u32> = dome.partition().rings().iter().map(|r| r.count).collect();
-        if dome.len() != header.cells as usize || rings != meta.rings {
+        let nested = match meta.nested {
+            Some(n) if (1..=64).contains(&n.split) => {
+                Some(NestedDome::new(meta.dome, n.split).map_err(|e| bad(e.to_string()))?)
+            }
+            Some(n) => return Err(bad(format!("fine split {}, expected 1..=64", n.split))),
+            None => None,
+        };
+        let sources = dome.len() + nested.as_ref().map_or(0, |n| n.fine().len());
+        if sources != header.cells as usize || rings != meta.rings {
             return Err(bad(format!(
-                "dome in metadata has {} cells in rings {:?}, header says {} cells and rings {:?}",
-                dome.len(),
-                rings,
-                header.cells,
-                meta.rings
+                "dome in metadata has {} sources in rings {:?}, header says {} and rings {:?}",
+                sources, rings, header.cells, meta.rings
             )));
         }
         let class_map = &map[header.class_map_range()];
@@ -167,6 +173,7 @@ impl Bundle {
             layout,
             meta,
             dome,
+            nested,
             region,
             entries: [Vec::new(), Vec::new(), Vec::new()],
             nonzero: Default::default(),
@@ -246,9 +253,20 @@ impl Bundle {
         &self.meta
     }
 
-    /// The dome the frames belong to.
+    /// The dome the frames belong to (the coarse level of a nested bundle).
     pub fn dome(&self) -> &Dome {
         &self.dome
+    }
+
+    /// The nested dome of a bundle with a fine level.
+    pub fn nested(&self) -> Option<&NestedDome> {
+        self.nested.as_ref()
+    }
+
+    /// Number of sources (frames per plane set): the dome's cells, plus the fine cells of a nested
+    /// bundle (coarse first, then fine).
+    pub fn sources(&self) -> usize {
+        self.header.cells as usize
     }
 
     /// Size of the file, bytes.

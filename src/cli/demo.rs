@@ -235,7 +235,7 @@ fn report_json(
     }
     json!({
         "frames": frames,
-        "sources": bundle.dome().len(),
+        "sources": bundle.sources(),
         "sky": args.sky,
         "pruning": format!("{DEFAULT_PRUNING:?}"),
         "kept_mean": kept.iter().sum::<f64>() / kept.len().max(1) as f64,
