@@ -16,6 +16,20 @@ use crate::truth::{Quadrature, render_with, render_without_object};
 use glam::Vec3;
 use std::time::Instant;
 
+/// Errors of a synthetic frame.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    /// The truth renderer's quadrature could not be built.
+    #[error(transparent)]
+    Dome(#[from] crate::dome::DomeError),
+    /// A probe frame did not fit its calibration.
+    #[error(transparent)]
+    Probe(#[from] crate::probe::ProbeError),
+    /// A camera frame did not fit the bundle.
+    #[error(transparent)]
+    Composite(#[from] crate::composite::CompositeError),
+}
+
 /// Everything that stays the same from frame to frame.
 pub struct World<'a> {
     /// The pipeline (camera, scene, dome).
@@ -88,11 +102,11 @@ impl<'a> World<'a> {
     /// The camera frame of `env` in linear units (without the object).
     ///
     /// # Errors
-    /// If the quadrature cannot be built (0 cells).
+    /// [`WorldError::Dome`] if the quadrature cannot be built (0 cells).
     pub fn camera_linear(
         &self,
         env: &dyn Environment,
-    ) -> anyhow::Result<(Quadrature, Vec<[f32; 3]>)> {
+    ) -> Result<(Quadrature, Vec<[f32; 3]>), WorldError> {
         let q = Quadrature::new(env, self.pipeline.dome.spec().domain, self.truth_cells)?;
         let img = render_without_object(&self.pipeline.camera, &self.pipeline.scene, &q);
         Ok((q, img))
@@ -102,7 +116,7 @@ impl<'a> World<'a> {
     /// `seed` the sensor noise's; with `score`, the truth renderer draws the scene with the object too.
     ///
     /// # Errors
-    /// Any stage's error (wrong sizes cannot happen here; quadrature errors can).
+    /// [`WorldError`] from any stage (wrong sizes cannot happen here; quadrature errors can).
     pub fn frame(
         &mut self,
         env: &dyn Environment,
@@ -110,7 +124,7 @@ impl<'a> World<'a> {
         white: f32,
         seed: u64,
         score: bool,
-    ) -> anyhow::Result<Frame> {
+    ) -> Result<Frame, WorldError> {
         let p = self.pipeline;
         let (w, h) = p.camera.size();
         // The probe as a rig sees it: bracketed 8-bit exposures merged to HDR (sensor noise,

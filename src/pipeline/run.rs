@@ -9,8 +9,8 @@
 //! newest published lighting, never waiting for a blend; a source with no free buffer reads into its
 //! private spare and drops that frame. Latency stays bounded whatever a stage costs.
 //! *Lossless*: every frame in order; sources wait for free buffers; the compositor applies each probe
-//! frame whose timestamp is not after the camera frame's, itself, in stream order — so two runs give
-//! identical output.
+//! frame whose timestamp is not after the camera frame's (and the first probe frame in any case, so
+//! the first camera frames are lit), itself, in stream order — so two runs give identical output.
 
 use super::frames::{ProbeImage, VideoFrame};
 use super::link::link;

@@ -40,7 +40,7 @@ impl SyntheticDay {
         probe: &ProbeCalib,
         keyframes: usize,
         period_s: f64,
-    ) -> anyhow::Result<Self> {
+    ) -> Result<Self, crate::dome::DomeError> {
         let keyframes = keyframes.max(2);
         let domain = pipeline.dome.spec().domain;
         let mut camera = Vec::new();
