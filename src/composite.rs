@@ -27,6 +27,20 @@ pub const MIN_UNSHADOWED: f32 = 1e-30;
 /// A camera frame that does not fit the bundle.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum CompositeError {
+    /// Blended sums that do not belong to this bundle.
+    #[error(
+        "blend has {got} object / {got_influence} influence pixels, the bundle {expected} / {expected_influence}"
+    )]
+    WrongBlend {
+        /// Object pixels in the blend.
+        got: usize,
+        /// Influence pixels in the blend.
+        got_influence: usize,
+        /// Object pixels in the bundle.
+        expected: usize,
+        /// Influence pixels in the bundle.
+        expected_influence: usize,
+    },
     /// Wrong size.
     #[error(
         "camera frame is {got_width}x{got_height} ({got_bytes} bytes) but the bundle is {width}x{height} (RGB8 needs {expected} bytes)"
@@ -130,7 +144,8 @@ impl Compositor {
     /// Composite `camera` (RGB8, `width × height`) with `sums` into `out` (same size).
     ///
     /// # Errors
-    /// [`CompositeError`] when the frame's size differs from the bundle's.
+    /// [`CompositeError`] when the frame's size differs from the bundle's, or `sums` is not a blend of
+    /// this bundle.
     pub fn composite(
         &self,
         bundle: &Bundle,
@@ -153,9 +168,18 @@ impl Compositor {
                 expected,
             });
         }
+        let region = bundle.region();
+        let (no, ni) = (region.object.len(), region.influence.len());
+        if sums.object.len() != no || sums.unshadowed.len() != ni || sums.shadow.len() != ni {
+            return Err(CompositeError::WrongBlend {
+                got: sums.object.len(),
+                got_influence: sums.unshadowed.len().min(sums.shadow.len()),
+                expected: no,
+                expected_influence: ni,
+            });
+        }
         out.clear();
         out.extend_from_slice(camera);
-        let region = bundle.region();
         for (k, &p) in region.object.pixels.iter().enumerate() {
             let a = bundle.albedo(false, k);
             let s = sums.object[k];

@@ -184,3 +184,15 @@ fn the_encoder_table_is_exact() {
     assert_eq!(e.encode(7.0), 255);
     assert_eq!(e.encode(f32::INFINITY), 255);
 }
+
+#[test]
+fn a_blend_of_another_bundle_is_an_error_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let b = setup(dir.path());
+    let (w, h) = (b.header().width, b.header().height);
+    let mut o = Vec::new();
+    let e = Compositor::default()
+        .composite(&b, &BlendSums::default(), &camera(w, h), w, h, &mut o)
+        .unwrap_err();
+    assert!(matches!(e, CompositeError::WrongBlend { .. }), "{e}");
+}

@@ -81,6 +81,21 @@ impl<T> Sender<T> {
     pub fn close(&self) {
         self.shared.closed.store(true, Ordering::Release);
     }
+
+    /// A guard that closes the link when dropped, also when the stage holding it panics, so that
+    /// the stages downstream finish instead of waiting forever.
+    pub fn closer(&self) -> Closer {
+        Closer(self.shared.clone())
+    }
+}
+
+/// Closes a link on drop; see [`Sender::closer`].
+pub struct Closer(Arc<Shared>);
+
+impl Drop for Closer {
+    fn drop(&mut self) {
+        self.0.closed.store(true, Ordering::Release);
+    }
 }
 
 impl<T> Drop for Sender<T> {

@@ -30,6 +30,15 @@ const IDLE: Duration = Duration::from_micros(100);
 /// How long the compositor waits for the first lighting before giving up.
 const FIRST_LIGHTING_TIMEOUT: Duration = Duration::from_secs(30);
 
+/// Runs a closure when dropped (also during a panic's unwinding).
+struct OnDrop<F: FnMut()>(F);
+
+impl<F: FnMut()> Drop for OnDrop<F> {
+    fn drop(&mut self) {
+        (self.0)();
+    }
+}
+
 /// The lighting the compositor uses: blended sums and where they came from.
 #[derive(Debug, Clone, Default)]
 pub struct Lighting {
@@ -131,6 +140,7 @@ pub fn run(
         // Camera source.
         s.spawn(|| {
             let _span = tracing::info_span!("camera_source").entered();
+            let _closer = cam_tx.closer();
             let mut spare = cam_tx.take();
             while !stop.load(Ordering::Acquire) {
                 if limits
@@ -197,6 +207,7 @@ pub fn run(
         // Probe source.
         s.spawn(|| {
             let _span = tracing::info_span!("probe_source").entered();
+            let _closer = probe_tx.closer();
             while !stop.load(Ordering::Acquire) && !done.load(Ordering::Acquire) {
                 let Some(mut p) = probe_tx.take() else {
                     std::thread::sleep(IDLE);
@@ -265,6 +276,7 @@ pub fn run(
         // Compositor.
         let compositor = s.spawn(|| {
             let _span = tracing::info_span!("compositor").entered();
+            let _closer = out_tx.closer();
             let (mut age_h, mut comp_h, mut light_h) = (histogram(), histogram(), histogram());
             let mut probe_rx = compositor_rx;
             let compositor = Compositor::default();
@@ -328,6 +340,7 @@ pub fn run(
                     }
                 }
                 let lighting: &Lighting = if live { light_out.read() } else { &own };
+                let lit = lighting.probe_captured.is_some();
                 let out = match spare_out.take().or_else(|| out_tx.take()) {
                     Some(o) => Some(o),
                     None if live => None,
@@ -347,7 +360,12 @@ pub fn run(
                     continue;
                 };
                 let t0 = Instant::now();
-                if let Err(e) = compositor.composite(
+                if !lit {
+                    // No lighting yet (the probe delivered nothing before the run stopped): the frame
+                    // goes out as the camera saw it.
+                    out.data.clear();
+                    out.data.extend_from_slice(&frame.data);
+                } else if let Err(e) = compositor.composite(
                     method.bundle,
                     &lighting.sums,
                     &frame.data,
@@ -404,6 +422,8 @@ pub fn run(
         // Sink.
         let sinker = s.spawn(|| {
             let _span = tracing::info_span!("sink").entered();
+            // Ends the timer loop however this stage ends (a panic included).
+            let _done = OnDrop(|| done.store(true, Ordering::Release));
             let mut lat = histogram();
             loop {
                 match out_rx.recv() {
