@@ -11,6 +11,9 @@ use ringbuf::{HeapCons, HeapProd, HeapRb};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
+/// How long a stage waiting on a full or empty ring sleeps before looking again.
+pub const IDLE: std::time::Duration = std::time::Duration::from_micros(100);
+
 /// Shared state of a link. Each field sits on its own cache line: `closed` is read by the receiver
 /// on every idle poll and must not share a line with the counter it bumps.
 #[derive(Debug, Default)]
@@ -75,6 +78,29 @@ impl<T> Sender<T> {
     /// The buffer itself, when the ring is full.
     pub fn send(&mut self, item: T) -> Result<(), T> {
         self.full.try_push(item)
+    }
+
+    /// Send `item`. When the ring is full: with `wait` false (the live policy) give it back at once;
+    /// with `wait` true (lossless) wait for room, unless `give_up()` says the run is ending.
+    ///
+    /// # Errors
+    /// The item itself, when it was not sent.
+    pub fn send_or_wait(
+        &mut self,
+        mut item: T,
+        wait: bool,
+        give_up: impl Fn() -> bool,
+    ) -> Result<(), T> {
+        loop {
+            match self.send(item) {
+                Ok(()) => return Ok(()),
+                Err(back) if !wait || give_up() => return Err(back),
+                Err(back) => {
+                    item = back;
+                    std::thread::sleep(IDLE);
+                }
+            }
+        }
     }
 
     /// Tell the receiver that nothing more will come.

@@ -13,7 +13,7 @@
 //! the first camera frames are lit), itself, in stream order — so two runs give identical output.
 
 use super::frames::{ProbeImage, VideoFrame};
-use super::link::link;
+use super::link::{IDLE, link};
 use super::report::{Dropped, Percentiles, RunReport, histogram, record};
 use super::{CameraSource, PipelineError, Policy, ProbeSource, Sink};
 use crate::blend::{BlendSums, tiled::blend_into};
@@ -25,8 +25,6 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-/// How long an idle stage sleeps before looking again.
-const IDLE: Duration = Duration::from_micros(100);
 /// How long the compositor waits for the first lighting before giving up.
 const FIRST_LIGHTING_TIMEOUT: Duration = Duration::from_secs(30);
 
@@ -182,22 +180,10 @@ pub fn run(
                     spare = Some(f);
                     continue;
                 }
-                let mut item = f;
-                loop {
-                    match cam_tx.send(item) {
-                        Ok(()) => break,
-                        Err(back) if live => {
-                            cam_drops.fetch_add(1, Ordering::Relaxed);
-                            spare = spare.or(Some(back));
-                            break;
-                        }
-                        Err(back) => {
-                            if stop.load(Ordering::Acquire) {
-                                break;
-                            }
-                            item = back;
-                            std::thread::sleep(IDLE);
-                        }
+                if let Err(back) = cam_tx.send_or_wait(f, !live, || stop.load(Ordering::Acquire)) {
+                    if live {
+                        cam_drops.fetch_add(1, Ordering::Relaxed);
+                        spare = spare.or(Some(back));
                     }
                 }
             }
@@ -221,22 +207,9 @@ pub fn run(
                         break;
                     }
                 }
-                let mut item = p;
-                loop {
-                    match probe_tx.send(item) {
-                        Ok(()) => break,
-                        Err(_) if live => {
-                            probe_drops.fetch_add(1, Ordering::Relaxed);
-                            break;
-                        }
-                        Err(back) => {
-                            if stop.load(Ordering::Acquire) || done.load(Ordering::Acquire) {
-                                break;
-                            }
-                            item = back;
-                            std::thread::sleep(IDLE);
-                        }
-                    }
+                let give_up = || stop.load(Ordering::Acquire) || done.load(Ordering::Acquire);
+                if probe_tx.send_or_wait(p, !live, give_up).is_err() && live {
+                    probe_drops.fetch_add(1, Ordering::Relaxed);
                 }
             }
             probe_tx.close();
@@ -395,22 +368,11 @@ pub fn run(
                 (out.seq, out.timestamp_ns, out.captured) =
                     (frame.seq, frame.timestamp_ns, frame.captured);
                 cam_rx.recycle(frame);
-                let mut item = out;
-                loop {
-                    match out_tx.send(item) {
-                        Ok(()) => break,
-                        Err(back) if live => {
-                            sink_drops.fetch_add(1, Ordering::Relaxed);
-                            spare_out = Some(back);
-                            break;
-                        }
-                        Err(back) => {
-                            if stop.load(Ordering::Acquire) {
-                                break;
-                            }
-                            item = back;
-                            std::thread::sleep(IDLE);
-                        }
+                if let Err(back) = out_tx.send_or_wait(out, !live, || stop.load(Ordering::Acquire))
+                {
+                    if live {
+                        sink_drops.fetch_add(1, Ordering::Relaxed);
+                        spare_out = Some(back);
                     }
                 }
             }
