@@ -131,3 +131,67 @@ fn a_400_frame_cut_reaches_its_fine_ceiling_and_beats_uniform_400() {
     assert!(ecut < 1.5 * e6400, "cut {ecut} vs uniform 6400 {e6400}");
     assert!(c.estimated_error < 0.05);
 }
+
+#[test]
+fn the_cut_never_exceeds_its_estimated_error_on_random_skies() {
+    use relight::rng::{hash4, unit_pair};
+    let dir = tempfile::tempdir().unwrap();
+    let nested = pipeline(100, 1, Some(4));
+    let b = common::baked(&nested, dir.path(), "cut.bundle");
+    let nd = b.nested().unwrap();
+    let (nc, nf) = (nd.coarse().len(), nd.fine().len());
+    let energy = cell_energy(&b);
+    let lum = |v: &[f32; 3]| {
+        0.2126 * f64::from(v[0]) + 0.7152 * f64::from(v[1]) + 0.0722 * f64::from(v[2])
+    };
+    // Luminance of I over the region: object pixels, and influence pixels with and without the object.
+    let image = |s: &BlendSums| -> Vec<f64> {
+        let mut v: Vec<f64> = s.object.iter().map(lum).collect();
+        v.extend(s.unshadowed.iter().map(lum));
+        v.extend(
+            s.unshadowed
+                .iter()
+                .zip(&s.shadow)
+                .map(|(a, d)| lum(a) - lum(d)),
+        );
+        v
+    };
+    let (mut exact, mut approx) = (BlendSums::default(), BlendSums::default());
+    for seed in 0..6u64 {
+        // Heavy-tailed random fine radiance: a few very bright cells (suns, lamps) over a dim sky.
+        let fine: Vec<Vec3> = (0..nf)
+            .map(|f| {
+                let (a, c) = unit_pair(hash4(seed, f as u64, 9, 0));
+                let s = (10.0 * a * a * a).exp() as f32 * 1e-3;
+                Vec3::new(s, s * (0.6 + 0.4 * c as f32), s * 0.8)
+            })
+            .collect();
+        let mut w = vec![Vec3::ZERO; nc + nf];
+        w[nc..].copy_from_slice(&fine);
+        blend_into(
+            &b,
+            &w,
+            &(nc as u32..(nc + nf) as u32).collect::<Vec<_>>(),
+            &mut exact,
+        );
+        for frames in [nc, nc + 20, nc + 100, nc + 400] {
+            let c = cut(nd, &fine, &energy, frames);
+            blend_into(&b, &c.weights, &c.kept, &mut approx);
+            let (e, a) = (image(&exact), image(&approx));
+            let err = e.iter().zip(&a).map(|(x, y)| (x - y).abs()).sum::<f64>()
+                / e.iter().map(|x| x.abs()).sum::<f64>();
+            if seed == 0 {
+                eprintln!(
+                    "{frames} frames: relative L1 error {err:.4}, estimated bound {:.4}",
+                    c.estimated_error
+                );
+            }
+            // f16 storage rounds coarse frames and their children separately (2^-12 each).
+            assert!(
+                err <= c.estimated_error + 1e-3,
+                "seed {seed}, {frames} frames: error {err} > estimate {}",
+                c.estimated_error
+            );
+        }
+    }
+}
