@@ -33,7 +33,7 @@ pub fn write_png(
         .iter()
         .flat_map(|p| p.map(|c| (linear_to_srgb(c * exposure) * 255.0 + 0.5) as u8))
         .collect();
-    write_png_bytes(path, width, height, bytes)
+    write_png_bytes(path, width, height, &bytes)
 }
 
 /// Write 8-bit RGB bytes as a PNG.
@@ -44,15 +44,20 @@ pub fn write_png_bytes(
     path: &Path,
     width: u32,
     height: u32,
-    rgb: Vec<u8>,
+    rgb: &[u8],
 ) -> Result<(), ImageWriteError> {
     let err = |why: String| ImageWriteError {
         path: path.to_path_buf(),
         why,
     };
-    let img = image::RgbImage::from_raw(width, height, rgb)
-        .ok_or_else(|| err("pixel count does not match the size".into()))?;
-    img.save(path).map_err(|e| err(e.to_string()))
+    if rgb.len() != 3 * width as usize * height as usize {
+        return Err(err(format!(
+            "{} bytes do not make a {width}x{height} RGB image",
+            rgb.len()
+        )));
+    }
+    image::save_buffer(path, rgb, width, height, image::ExtendedColorType::Rgb8)
+        .map_err(|e| err(e.to_string()))
 }
 
 /// Write named linear RGB layers (all `width × height`) into one OpenEXR file.

@@ -136,7 +136,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             &out.join(format!("frame_{f:04}.png")),
             w,
             h,
-            frame.composite.clone(),
+            &frame.composite,
         )?;
         if args.exr {
             let lin: Vec<[f32; 3]> = frame
@@ -198,7 +198,7 @@ fn write_sheet(path: &Path, w: u32, h: u32, rows: &[[Vec<u8>; 3]]) -> anyhow::Re
             }
         }
     }
-    write_png_bytes(path, (3 * w) as u32, (h * rows.len()) as u32, sheet)?;
+    write_png_bytes(path, (3 * w) as u32, (h * rows.len()) as u32, &sheet)?;
     Ok(())
 }
 

@@ -23,6 +23,15 @@ impl Sink for NullSink {
     }
 }
 
+/// Create `dir` if missing and return it.
+fn output_dir(dir: &Path) -> Result<PathBuf, SourceError> {
+    std::fs::create_dir_all(dir).map_err(|e| SourceError::Io {
+        path: dir.to_path_buf(),
+        source: e,
+    })?;
+    Ok(dir.to_path_buf())
+}
+
 /// A numbered PNG sequence in a directory.
 pub struct PngSink {
     dir: PathBuf,
@@ -34,12 +43,8 @@ impl PngSink {
     /// # Errors
     /// [`SourceError::Io`] if the directory cannot be made.
     pub fn new(dir: &Path) -> Result<Self, SourceError> {
-        std::fs::create_dir_all(dir).map_err(|e| SourceError::Io {
-            path: dir.to_path_buf(),
-            source: e,
-        })?;
         Ok(Self {
-            dir: dir.to_path_buf(),
+            dir: output_dir(dir)?,
         })
     }
 }
@@ -47,7 +52,7 @@ impl PngSink {
 impl Sink for PngSink {
     fn write(&mut self, f: &VideoFrame) -> Result<(), SourceError> {
         let path = self.dir.join(format!("frame_{:06}.png", f.seq));
-        crate::image_io::write_png_bytes(&path, f.width, f.height, f.data.clone()).map_err(|e| {
+        crate::image_io::write_png_bytes(&path, f.width, f.height, &f.data).map_err(|e| {
             SourceError::Io {
                 path,
                 source: std::io::Error::other(e.why),
@@ -70,12 +75,8 @@ impl ExrSink {
     /// # Errors
     /// [`SourceError::Io`] if the directory cannot be made.
     pub fn new(dir: &Path) -> Result<Self, SourceError> {
-        std::fs::create_dir_all(dir).map_err(|e| SourceError::Io {
-            path: dir.to_path_buf(),
-            source: e,
-        })?;
         Ok(Self {
-            dir: dir.to_path_buf(),
+            dir: output_dir(dir)?,
             decode: crate::probe::srgb8_to_linear_table(),
             linear: Vec::new(),
         })

@@ -101,12 +101,37 @@ pub fn sleep_until(deadline: Instant) {
     }
 }
 
-/// Paced camera frames of a [`SyntheticDay`].
-pub struct SyntheticCamera {
-    day: Arc<SyntheticDay>,
+/// Frame `seq` is due at `seq / fps` seconds after the first call; [`Pacer::wait`] sleeps until then.
+#[derive(Debug, Clone)]
+struct Pacer {
     fps: f64,
     start: Option<Instant>,
     seq: u64,
+}
+
+impl Pacer {
+    fn new(fps: f64) -> Self {
+        Self {
+            fps,
+            start: None,
+            seq: 0,
+        }
+    }
+
+    /// Wait for the next frame's time; returns its sequence number and stream time in seconds.
+    fn wait(&mut self) -> (u64, f64) {
+        let start = *self.start.get_or_insert_with(Instant::now);
+        let (seq, t) = (self.seq, self.seq as f64 / self.fps);
+        sleep_until(start + Duration::from_secs_f64(t));
+        self.seq += 1;
+        (seq, t)
+    }
+}
+
+/// Paced camera frames of a [`SyntheticDay`].
+pub struct SyntheticCamera {
+    day: Arc<SyntheticDay>,
+    pacer: Pacer,
 }
 
 impl SyntheticCamera {
@@ -114,9 +139,7 @@ impl SyntheticCamera {
     pub fn new(day: Arc<SyntheticDay>, fps: f64) -> Self {
         Self {
             day,
-            fps,
-            start: None,
-            seq: 0,
+            pacer: Pacer::new(fps),
         }
     }
 }
@@ -127,14 +150,11 @@ impl CameraSource for SyntheticCamera {
     }
 
     fn next(&mut self, frame: &mut VideoFrame) -> Result<bool, SourceError> {
-        let start = *self.start.get_or_insert_with(Instant::now);
-        let t = self.seq as f64 / self.fps;
-        sleep_until(start + Duration::from_secs_f64(t));
+        let (seq, t) = self.pacer.wait();
         self.day.camera_at(t, &mut frame.data);
-        frame.seq = self.seq;
+        frame.seq = seq;
         frame.timestamp_ns = (t * 1e9) as u64;
         frame.captured = Instant::now();
-        self.seq += 1;
         Ok(true)
     }
 }
@@ -142,9 +162,7 @@ impl CameraSource for SyntheticCamera {
 /// Paced probe frames of a [`SyntheticDay`].
 pub struct SyntheticProbe {
     day: Arc<SyntheticDay>,
-    fps: f64,
-    start: Option<Instant>,
-    seq: u64,
+    pacer: Pacer,
 }
 
 impl SyntheticProbe {
@@ -152,9 +170,7 @@ impl SyntheticProbe {
     pub fn new(day: Arc<SyntheticDay>, fps: f64) -> Self {
         Self {
             day,
-            fps,
-            start: None,
-            seq: 0,
+            pacer: Pacer::new(fps),
         }
     }
 }
@@ -165,9 +181,7 @@ impl ProbeSource for SyntheticProbe {
     }
 
     fn next(&mut self, img: &mut ProbeImage) -> Result<bool, SourceError> {
-        let start = *self.start.get_or_insert_with(Instant::now);
-        let t = self.seq as f64 / self.fps;
-        sleep_until(start + Duration::from_secs_f64(t));
+        let (seq, t) = self.pacer.wait();
         let n = 3 * img.width as usize * img.height as usize;
         if !matches!(&img.data, ProbeData::Linear(v) if v.len() == n) {
             img.data = ProbeData::Linear(vec![0.0; n]);
@@ -175,10 +189,9 @@ impl ProbeSource for SyntheticProbe {
         if let ProbeData::Linear(v) = &mut img.data {
             self.day.probe_at(t, v);
         }
-        img.seq = self.seq;
+        img.seq = seq;
         img.timestamp_ns = (t * 1e9) as u64;
         img.captured = Instant::now();
-        self.seq += 1;
         Ok(true)
     }
 }
