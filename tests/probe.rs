@@ -180,31 +180,35 @@ fn a_bracketed_8bit_probe_recovers_the_sun() {
     use relight::synth::bracketed_hdr;
     let (calib, dome, sampler) = setup();
     let env = ProceduralSky::parse("sunny:35:120").unwrap();
-    let hdr = bracketed_hdr(&render_probe(&env, &calib, 2), 1.5, 0.004, 7);
-    let w = sampler
-        .sample(&ProbeFrame::Linear {
-            width: 512,
-            height: 512,
-            data: &hdr,
-        })
-        .unwrap();
     let exact = env.cell_means(dome.partition());
     let sun = (0..400)
         .max_by(|&a, &b| exact[a].y.total_cmp(&exact[b].y))
         .unwrap();
-    let got = f64::from(w.radiance[sun].y);
-    // 8-bit quantization of the shortest exposure that holds the sun, plus noise: a few %.
-    assert!(
-        (got - exact[sun].y).abs() / exact[sun].y < 0.05,
-        "sun cell {got} vs {}",
-        exact[sun].y
-    );
-    let e_probe: f64 = w.radiance.iter().map(|r| f64::from(r.y)).sum();
-    let e_exact: f64 = exact.iter().map(|m| m.y).sum();
-    assert!(
-        (e_probe - e_exact).abs() / e_exact < 0.02,
-        "{e_probe} vs {e_exact}"
-    );
+    // White 0.5 is a dim camera exposure (the small demo's is 0.65): the sun's pixels then sit
+    // ~2·10⁵ above it, which a 2¹⁶ bracket clipped (13 % of the sun lost).
+    for white in [1.5, 0.5] {
+        let hdr = bracketed_hdr(&render_probe(&env, &calib, 2), white, 0.004, 7);
+        let w = sampler
+            .sample(&ProbeFrame::Linear {
+                width: 512,
+                height: 512,
+                data: &hdr,
+            })
+            .unwrap();
+        let got = f64::from(w.radiance[sun].y);
+        // 8-bit quantization of the shortest exposure that holds the sun, plus noise: a few %.
+        assert!(
+            (got - exact[sun].y).abs() / exact[sun].y < 0.03,
+            "white {white}: sun cell {got} vs {}",
+            exact[sun].y
+        );
+        let e_probe: f64 = w.radiance.iter().map(|r| f64::from(r.y)).sum();
+        let e_exact: f64 = exact.iter().map(|m| m.y).sum();
+        assert!(
+            (e_probe - e_exact).abs() / e_exact < 0.02,
+            "white {white}: {e_probe} vs {e_exact}"
+        );
+    }
     // A single 8-bit exposure loses it: the sun saturates.
     let one = expose_to_srgb8(
         &render_probe(&env, &calib, 2),

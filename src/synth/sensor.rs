@@ -30,8 +30,17 @@ pub fn expose_to_srgb8(linear: &[f32], sensor: &Sensor) -> Vec<u8> {
         .collect()
 }
 
-/// Exposure ratios of the bracketed probe: 16× apart, 2¹⁶ overall (the sun is ~10⁵ times the sky).
-pub const BRACKET: [f32; 5] = [1.0, 1.0 / 16.0, 1.0 / 256.0, 1.0 / 4096.0, 1.0 / 65536.0];
+/// Exposure ratios of the bracketed probe: 16× apart, 2²⁰ overall. The sun is ~10⁵ times the sky,
+/// and a probe pixel the disk fills sits ~2·10⁵ above the camera's white: at 2¹⁶ it still clipped
+/// and the merged probe lost 13 % of the sun's energy (measured on `sunny:40:60`).
+pub const BRACKET: [f32; 6] = [
+    1.0,
+    1.0 / 16.0,
+    1.0 / 256.0,
+    1.0 / 4096.0,
+    1.0 / 65536.0,
+    1.0 / 1_048_576.0,
+];
 
 /// An HDR probe frame as a real rig makes one (the paper's §2.1): the scene shot at the
 /// [`BRACKET`] exposures, each through [`expose_to_srgb8`] (noise, 8-bit quantization, saturation),
