@@ -13,6 +13,18 @@ use std::path::{Path, PathBuf};
 /// The embedded demo pipeline (`pipelines/demo.toml`), so `relight demo` needs no files.
 pub const DEMO_PIPELINE: &str = include_str!("../pipelines/demo.toml");
 
+/// The demo pipeline at 160×120 (same scene, same field of view): the same math as 640×480 at 1/16
+/// of the cost, for the tests and `relight bench trade --quick`.
+pub fn small_demo_text() -> String {
+    DEMO_PIPELINE
+        .replace("width = 640", "width = 160")
+        .replace("height = 480", "height = 120")
+        .replace("fx = 540.0", "fx = 135.0")
+        .replace("fy = 540.0", "fy = 135.0")
+        .replace("cx = 321.5", "cx = 80.375")
+        .replace("cy = 239.0", "cy = 59.75")
+}
+
 /// A pipeline file as written.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

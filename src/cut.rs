@@ -4,7 +4,9 @@
 //! With fine weights `r_f` (the probe sampled on the fine level), fine cells are ranked by how far
 //! they are from their parent's mean, `lum|r_f − mean_P r| · E_f` (`E_f` the energy of the fine frames
 //! over the region), and kept until the frame budget is spent. Each coarse cell then carries the rest
-//! of its children at their energy-weighted mean radiance `r̄_P`:
+//! of its children at their mean radiance `r̄_P` (the plain mean: children have equal solid angles,
+//! and it is what the coarse frame stands for — an energy-weighted mean would favour the directions
+//! the ground sees over those the object's sides see):
 //!
 //! ```text
 //! I = Σ_P r̄_P T_P + Σ_{f ∈ kept} (r_f − r̄_P) T_f  =  Σ_kept r_f T_f + Σ_P r̄_P Σ_{f ∈ P, not kept} T_f
@@ -58,29 +60,30 @@ pub fn cut(nested: &NestedDome, fine: &[Vec3], energy: &[f64], frames: usize) ->
         .map(|f| f64::from(luminance(fine[f]).max(0.0)) * energy[nc + f])
         .sum();
     let mut order: Vec<usize> = (0..nf).collect();
-    order.sort_by(|&a, &b| gain[b].total_cmp(&gain[a]).then(a.cmp(&b)));
     let budget = frames.saturating_sub(nc).min(nf);
+    // Only the `budget` largest gains are needed, in any order: a selection, not a sort.
+    let by_gain = |a: &usize, b: &usize| gain[*b].total_cmp(&gain[*a]).then(a.cmp(b));
+    if budget > 0 && budget < nf {
+        order.select_nth_unstable_by(budget - 1, by_gain);
+    }
     let mut is_kept = vec![false; nf];
     for &f in order.iter().take(budget) {
-        if gain[f] <= 0.0 {
-            break;
-        }
-        is_kept[f] = true;
+        // A child at its parent's mean gains nothing as a source of its own.
+        is_kept[f] = gain[f] > 0.0;
     }
-    // Each parent carries the rest of its children at their energy-weighted mean radiance, r̄_P;
-    // kept children add their difference from it (the residual of the coarse frame).
+    // Each parent carries the rest of its children at their mean radiance, r̄_P; kept children add
+    // their difference from it (the residual of the coarse frame).
     let rest_mean: Vec<Vec3> = (0..nc as u32)
         .map(|c| {
-            let (mut sum, mut weight) = (glam::DVec3::ZERO, 0.0f64);
+            let (mut sum, mut count) = (glam::DVec3::ZERO, 0u32);
             for &f in nested.children(c) {
                 if !is_kept[f as usize] {
-                    let e = energy[nc + f as usize].max(1e-30);
-                    sum += fine[f as usize].as_dvec3() * e;
-                    weight += e;
+                    sum += fine[f as usize].as_dvec3();
+                    count += 1;
                 }
             }
-            if weight > 0.0 {
-                (sum / weight).as_vec3()
+            if count > 0 {
+                (sum / f64::from(count)).as_vec3()
             } else {
                 Vec3::ZERO
             }
@@ -108,5 +111,38 @@ pub fn cut(nested: &NestedDome, fine: &[Vec3], energy: &[f64], frames: usize) ->
         } else {
             0.0
         },
+    }
+}
+
+/// The cut with the fewest frames whose [`Cut::estimated_error`] is at most `max_error`: a budget
+/// in error instead of frames (every fine cell kept, the estimate is 0, so one always exists).
+///
+/// # Panics
+/// As [`cut`].
+pub fn cut_within_error(nested: &NestedDome, fine: &[Vec3], energy: &[f64], max_error: f64) -> Cut {
+    let (nc, nf) = (nested.coarse().len(), nested.fine().len());
+    let fits = |c: &Cut| c.estimated_error <= max_error;
+    let first = cut(nested, fine, energy, nc);
+    if fits(&first) {
+        return first;
+    }
+    // The estimate falls as frames are added (not strictly: a kept child moves its parent's mean),
+    // so bisect on it, then step up until the found cut really fits.
+    let (mut lo, mut hi) = (nc, nc + nf);
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        if fits(&cut(nested, fine, energy, mid)) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    let mut frames = hi;
+    loop {
+        let c = cut(nested, fine, energy, frames);
+        if fits(&c) || frames >= nc + nf {
+            return c;
+        }
+        frames = (frames + (frames - nc) / 8 + 1).min(nc + nf);
     }
 }

@@ -11,6 +11,7 @@
 
 #![warn(missing_docs)]
 
+pub mod accuracy;
 pub mod bake;
 pub mod blend;
 pub mod bundle;
@@ -29,5 +30,6 @@ pub mod prune;
 pub mod rng;
 pub mod scene;
 pub mod synth;
+pub mod trade;
 pub mod truth;
 pub mod world;

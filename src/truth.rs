@@ -10,6 +10,11 @@
 //! not the 400-cell dome, so comparing against it is not circular), with `L̄_k` the environment's mean
 //! over grid cell `k` and `ω_k` the cell's centre. The unoccluded sum is computed once per normal; only
 //! grid cells inside an occluder's cone are ray-traced.
+//!
+//! Small bright disks ([`Environment::disks`]: the sun, lamps) are not put on the grid — a grid cell
+//! would turn a 0.53° sun into a point light at the cell's centre, moved by up to half a cell. Each
+//! disk is integrated on its own, on [`DISK_SAMPLES`] stratified directions over the disk, each
+//! standing for `L_disk ΔΩ_disk / DISK_SAMPLES`, so shadows get the disk's true penumbra.
 
 use crate::dome::{Domain, Dome, DomeSpec};
 use crate::env::Environment;
@@ -21,6 +26,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Default number of quadrature cells.
 pub const DEFAULT_QUADRATURE_CELLS: u32 = 65_536;
+
+/// Directions per disk (an 8 × 8 stratified grid): a sun's 0.53° penumbra in 8 steps.
+pub const DISK_SAMPLES: u32 = 64;
 
 /// Ground-truth images, linear RGB, row-major. Pixels that see nothing are zero.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,6 +48,9 @@ pub struct Quadrature {
     grid: Dome,
     means: Vec<DVec3>,
     directions: Vec<DVec3>,
+    /// Directions over the disks, and the radiance × solid angle each stands for.
+    disk_directions: Vec<DVec3>,
+    disk_weights: Vec<DVec3>,
     ground_unoccluded: DVec3,
 }
 
@@ -54,12 +65,37 @@ impl Quadrature {
         cells: u32,
     ) -> Result<Self, crate::dome::DomeError> {
         let grid = Dome::new(DomeSpec { cells, domain })?;
-        let means = env.cell_means(grid.partition());
+        let disks = env.disks();
+        let means = if disks.is_empty() {
+            env.cell_means(grid.partition())
+        } else {
+            struct WithoutDisks<'a>(&'a dyn Environment);
+            impl Environment for WithoutDisks<'_> {
+                fn radiance(&self, d: DVec3) -> DVec3 {
+                    self.0.radiance_without_disks(d)
+                }
+            }
+            crate::env::supersampled_means(&WithoutDisks(env), grid.partition(), 4)
+        };
         let directions: Vec<DVec3> = grid.cells().iter().map(|c| c.bounds.centre()).collect();
+        let side = f64::from(DISK_SAMPLES).sqrt() as u32;
+        let (mut disk_directions, mut disk_weights) = (Vec::new(), Vec::new());
+        for disk in &disks {
+            let w = disk.radiance * (disk.solid_angle() / f64::from(side * side));
+            // Only the part of a disk inside the domain counts, as for the grid.
+            for d in disk.disk_samples(side) {
+                if grid.partition().cell_of(d).is_some() {
+                    disk_directions.push(d);
+                    disk_weights.push(w);
+                }
+            }
+        }
         let mut q = Self {
             grid,
             means,
             directions,
+            disk_directions,
+            disk_weights,
             ground_unoccluded: DVec3::ZERO,
         };
         q.ground_unoccluded = q.unoccluded(DVec3::Z);
@@ -76,7 +112,11 @@ impl Quadrature {
                 sum += *l * c;
             }
         }
-        sum * d_omega
+        let mut disks = DVec3::ZERO;
+        for (w, d) in self.disk_weights.iter().zip(&self.disk_directions) {
+            disks += *w * n.dot(*d).max(0.0);
+        }
+        sum * d_omega + disks
     }
 
     /// Irradiance / π at `p` (multiply by albedo for radiance), with or without the object as occluder.
@@ -122,7 +162,29 @@ impl Quadrature {
                 blocked += self.means[k as usize] * c;
             }
         }
-        (total - blocked * d_omega).max(DVec3::ZERO) * FRAC_1_PI
+        blocked *= d_omega;
+        // The disks, direction by direction, traced where a cone reaches them.
+        let inside = |d: DVec3| {
+            cones
+                .object
+                .iter()
+                .chain(&cones.real)
+                .any(|c| d.dot(c.axis) >= c.half_angle.cos())
+                || (cones.ground_below && d.z < 0.0)
+        };
+        for (w, &d) in self.disk_weights.iter().zip(&self.disk_directions) {
+            let c = n.dot(d);
+            if c <= 0.0 || !inside(d) {
+                continue;
+            }
+            let df: Vec3 = d.as_vec3();
+            if scene.blocked_by_real(origin, df)
+                || (with_object && scene.blocked_by_object(origin, df))
+            {
+                blocked += *w * c;
+            }
+        }
+        (total - blocked).max(DVec3::ZERO) * FRAC_1_PI
     }
 }
 

@@ -50,6 +50,7 @@ fn cell_means_keep_the_energy_of_small_suns() {
     for env in [
         ProceduralSky::parse("sunny:30:20").unwrap(),
         ProceduralSky::overcast(),
+        ProceduralSky::parse("room:40").unwrap(),
     ] {
         let means = env.cell_means(grid.partition());
         let area = grid.partition().cell_solid_angle();
@@ -64,9 +65,13 @@ fn cell_means_keep_the_energy_of_small_suns() {
         let sky: f64 = fine
             .cells()
             .iter()
-            .map(|c| env.radiance_without_sun(c.bounds.centre()).y * fa)
+            .map(|c| env.radiance_without_disks(c.bounds.centre()).y * fa)
             .sum();
-        let sun = env.sun().map_or(0.0, |s| s.radiance.y * s.solid_angle());
+        let sun: f64 = env
+            .disks()
+            .iter()
+            .map(|s| s.radiance.y * s.solid_angle())
+            .sum();
         let expected = sky + sun;
         assert!(
             (energy - expected).abs() / expected < 2e-3,
@@ -75,7 +80,7 @@ fn cell_means_keep_the_energy_of_small_suns() {
         );
     }
     // The day's sky changes: overcast at the end, with no sun left.
-    assert!(MixedSky::day(0.1).sun().unwrap().radiance.y > 1e3);
+    assert!(MixedSky::day(0.1).disks()[0].radiance.y > 1e3);
     assert_eq!(MixedSky::day(1.0).segment(), "overcast");
-    assert!(MixedSky::day(1.0).sun().unwrap().radiance.y == 0.0);
+    assert!(MixedSky::day(1.0).disks()[0].radiance.y == 0.0);
 }

@@ -71,14 +71,18 @@ impl Environment for MixedSky {
             .collect()
     }
 
-    fn sun(&self) -> Option<Sun> {
-        self.clear.sun.map(|mut s| {
-            s.radiance *= 1.0 - self.overcast_fraction;
-            s
-        })
+    fn disks(&self) -> Vec<Sun> {
+        self.clear
+            .sun
+            .map(|mut s| {
+                s.radiance *= 1.0 - self.overcast_fraction;
+                s
+            })
+            .into_iter()
+            .collect()
     }
 
-    fn radiance_without_sun(&self, d: DVec3) -> DVec3 {
+    fn radiance_without_disks(&self, d: DVec3) -> DVec3 {
         let o = self.overcast_fraction;
         self.clear.sky_radiance(d) * (1.0 - o) + self.overcast.sky_radiance(d) * o
     }

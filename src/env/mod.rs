@@ -28,14 +28,14 @@ pub trait Environment: Sync {
         supersampled_means(self, grid, 8)
     }
 
-    /// A sun disk that [`Self::radiance`] includes, if any, so that renderers can integrate it
-    /// exactly instead of hoping a sample lands on it.
-    fn sun(&self) -> Option<Sun> {
-        None
+    /// Small bright disks (the sun, lamps) that [`Self::radiance`] includes, so that renderers can
+    /// integrate them exactly instead of hoping a sample lands on them.
+    fn disks(&self) -> Vec<Sun> {
+        Vec::new()
     }
 
-    /// Radiance without the disk of [`Self::sun`].
-    fn radiance_without_sun(&self, d: DVec3) -> DVec3 {
+    /// Radiance without the disks of [`Self::disks`].
+    fn radiance_without_disks(&self, d: DVec3) -> DVec3 {
         self.radiance(d)
     }
 }

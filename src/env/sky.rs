@@ -1,10 +1,13 @@
-//! Procedural skies: a clear sky with a sun disk, a low sun, and a CIE overcast sky.
+//! Procedural skies: a clear sky with a sun disk, a low sun, a CIE overcast sky, and a lamp-lit room.
 //!
 //! Names (for `--env` / `--sky`):
 //! - `sunny[:ELEV[:AZ]]` — clear sky, sun at elevation `ELEV`° (default 50) and azimuth `AZ`°
 //!   (default 30, counter-clockwise from +x);
 //! - `sunset[:AZ]` — the sun 8° above the horizon, warmer light;
-//! - `overcast` — CIE standard overcast sky, `L(θ) = L_z (1 + 2 cos θ)/3`, no sun.
+//! - `overcast` — CIE standard overcast sky, `L(θ) = L_z (1 + 2 cos θ)/3`, no sun;
+//! - `room[:AZ]` — dim walls and ceiling lit by two warm lamps: a ceiling pendant 6° across at 65°
+//!   elevation and a floor lamp 3° across at 30°, turned by `AZ`° (default 0). The lamps give
+//!   about 10× the walls' irradiance on the floor, so they throw clear shadows.
 //!
 //! Units are relative linear radiance: the clear sky is about 0.3–1 and the sun disk (0.53° across)
 //! is bright enough that the sun gives about 4× the sky's irradiance on the ground at 50° elevation,
@@ -20,7 +23,7 @@ pub const SUN_ANGULAR_RADIUS: f64 = 0.004_625;
 /// Samples spread over the sun disk when averaging it into grid cells.
 const SUN_SAMPLES: u32 = 4096;
 
-/// The sun: a uniform disk.
+/// A bright uniform disk: the sun, or a lamp seen from afar.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sun {
     /// Unit direction of its centre.
@@ -66,6 +69,8 @@ pub struct ProceduralSky {
     pub name: String,
     /// The sun, if any.
     pub sun: Option<Sun>,
+    /// Lamps: small bright disks besides the sun.
+    pub lamps: Vec<Sun>,
     /// Sky radiance at the zenith.
     pub zenith: DVec3,
     /// Sky radiance at the horizon.
@@ -79,7 +84,7 @@ pub struct ProceduralSky {
 pub enum SkyError {
     /// Unknown name.
     #[error(
-        "unknown sky {0:?}: expected sunny[:ELEV[:AZ]], sunset[:AZ], overcast, or a lat-long .exr file"
+        "unknown sky {0:?}: expected sunny[:ELEV[:AZ]], sunset[:AZ], overcast, room[:AZ], or a lat-long .exr file"
     )]
     Unknown(String),
     /// A bad number.
@@ -112,6 +117,7 @@ impl ProceduralSky {
                 radius: SUN_ANGULAR_RADIUS,
                 radiance: sun_color * (6.0 / omega) * (1.0 - 0.5 * low),
             }),
+            lamps: Vec::new(),
             zenith: DVec3::new(0.18, 0.32, 0.7),
             horizon: DVec3::new(0.55, 0.6, 0.7)
                 * (1.0 + 0.6 * low)
@@ -125,9 +131,33 @@ impl ProceduralSky {
         Self {
             name: "overcast".into(),
             sun: None,
+            lamps: Vec::new(),
             zenith: DVec3::new(0.95, 0.97, 1.0),
             horizon: DVec3::new(0.95, 0.97, 1.0) / 3.0,
             overcast: true,
+        }
+    }
+
+    /// A room lit by two lamps, turned by `az` degrees about the vertical. See the module docs.
+    pub fn room(az: f64) -> Self {
+        let warm = DVec3::new(1.0, 0.78, 0.52);
+        // A lamp of angular radius `r`° whose normal irradiance is `e`: radiance e / Ω.
+        let lamp = |elev: f64, a: f64, r: f64, e: f64| {
+            let radius = r.to_radians();
+            let omega = std::f64::consts::TAU * (1.0 - radius.cos());
+            Sun {
+                direction: direction_from_degrees(elev, a + az),
+                radius,
+                radiance: warm * (e / omega),
+            }
+        };
+        Self {
+            name: format!("room:{az}"),
+            sun: None,
+            lamps: vec![lamp(65.0, 100.0, 3.0, 1.2), lamp(30.0, 230.0, 1.5, 0.8)],
+            zenith: DVec3::new(0.055, 0.05, 0.045),
+            horizon: DVec3::new(0.075, 0.065, 0.05),
+            overcast: false,
         }
     }
 
@@ -184,11 +214,20 @@ impl ProceduralSky {
                 too_many(0)?;
                 Ok(Self::overcast())
             }
+            "room" => {
+                too_many(1)?;
+                Ok(Self::room(num(0, 0.0)?))
+            }
             _ => Err(SkyError::Unknown(name.into())),
         }
     }
 
-    /// Radiance of the sky alone, without the sun disk.
+    /// The sun and the lamps.
+    pub fn all_disks(&self) -> impl Iterator<Item = &Sun> {
+        self.sun.iter().chain(&self.lamps)
+    }
+
+    /// Radiance of the sky alone, without the sun disk or the lamps.
     pub fn sky_radiance(&self, d: DVec3) -> DVec3 {
         let z = d.z;
         if z < 0.0 {
@@ -212,23 +251,26 @@ impl ProceduralSky {
 
 impl Environment for ProceduralSky {
     fn radiance(&self, d: DVec3) -> DVec3 {
-        let sky = self.sky_radiance(d);
-        match self.sun {
-            Some(sun) if d.normalize().dot(sun.direction) >= sun.radius.cos() => sky + sun.radiance,
-            _ => sky,
+        let d = d.normalize();
+        let mut l = self.sky_radiance(d);
+        for disk in self.all_disks() {
+            if d.dot(disk.direction) >= disk.radius.cos() {
+                l += disk.radiance;
+            }
         }
+        l
     }
 
-    fn sun(&self) -> Option<Sun> {
-        self.sun
+    fn disks(&self) -> Vec<Sun> {
+        self.all_disks().copied().collect()
     }
 
-    fn radiance_without_sun(&self, d: DVec3) -> DVec3 {
+    fn radiance_without_disks(&self, d: DVec3) -> DVec3 {
         self.sky_radiance(d)
     }
 
-    /// Sky averaged on 4×4 samples per cell, plus the sun disk spread exactly over the cells it
-    /// covers (its energy, radiance × solid angle, is kept to rounding).
+    /// Sky averaged on 4×4 samples per cell, plus the sun and lamp disks spread exactly over the
+    /// cells they cover (their energy, radiance × solid angle, is kept to rounding).
     fn cell_means(&self, grid: &RingPartition) -> Vec<DVec3> {
         struct SkyOnly<'a>(&'a ProceduralSky);
         impl Environment for SkyOnly<'_> {
@@ -237,7 +279,7 @@ impl Environment for ProceduralSky {
             }
         }
         let mut means = supersampled_means(&SkyOnly(self), grid, 4);
-        if let Some(sun) = self.sun {
+        for sun in self.all_disks() {
             let side = f64::from(SUN_SAMPLES).sqrt() as u32;
             let per_sample = sun.radiance * (sun.solid_angle() / f64::from(side * side))
                 / grid.cell_solid_angle();

@@ -1,8 +1,8 @@
 //! Rendering a probe frame: what the calibrated fisheye sees of an environment.
 //!
 //! Each pixel's value is the mean radiance over its footprint: the smooth part of the environment
-//! on a `k × k` grid of sub-pixel directions, plus the sun disk spread exactly over the pixels it
-//! covers (its energy is kept however small it is against a pixel).
+//! on a `k × k` grid of sub-pixel directions, plus the sun and lamp disks spread exactly over the
+//! pixels they cover (their energy is kept however small they are against a pixel).
 
 use crate::calib::ProbeCalib;
 use crate::env::Environment;
@@ -31,7 +31,7 @@ pub fn render_probe(env: &dyn Environment, calib: &ProbeCalib, supersample: u32)
                             y as f64 + (f64::from(a) + 0.5) / f64::from(k),
                         );
                         if let Some(d) = lens.unproject(px) {
-                            sum += env.radiance_without_sun(calib.to_scene * d);
+                            sum += env.radiance_without_disks(calib.to_scene * d);
                             n += 1.0;
                         }
                     }
@@ -41,7 +41,7 @@ pub fn render_probe(env: &dyn Environment, calib: &ProbeCalib, supersample: u32)
             })
         })
         .collect();
-    if let Some(sun) = env.sun() {
+    for sun in env.disks() {
         let side = f64::from(SUN_SAMPLES).sqrt() as u32;
         let energy = sun.radiance * (sun.solid_angle() / f64::from(side * side));
         for d in sun.disk_samples(side) {

@@ -4,19 +4,13 @@
 
 pub mod stream;
 
-use relight::config::{DEMO_PIPELINE, Pipeline};
+use relight::config::Pipeline;
 use std::path::{Path, PathBuf};
 
 /// The demo pipeline at 160×120 (same scene, same field of view): the same math as 640×480 at 1/16
 /// of the cost.
 pub fn small_demo_text() -> String {
-    DEMO_PIPELINE
-        .replace("width = 640", "width = 160")
-        .replace("height = 480", "height = 120")
-        .replace("fx = 540.0", "fx = 135.0")
-        .replace("fy = 540.0", "fy = 135.0")
-        .replace("cx = 321.5", "cx = 80.375")
-        .replace("cy = 239.0", "cy = 59.75")
+    relight::config::small_demo_text()
 }
 
 /// Write `text` as `name` into `dir` and return its path.

@@ -1,0 +1,293 @@
+//! `relight bench trade`: the speed/accuracy table of light models on one run.
+
+use super::bake::cached_bundle;
+use super::progress;
+use anyhow::Context;
+use relight::calib::{DEMO_PROBE, parse_probe};
+use relight::config::{DEMO_PIPELINE, Pipeline, small_demo_text};
+use relight::dome::Dome;
+use relight::env::{Environment, open_environment};
+use relight::synth::{bracketed_hdr, render_probe};
+use relight::trade::{Bundles, Method, PRUNED_CELLS, Row, Sky, Trade, plot, write_csv};
+use relight::truth::{Quadrature, render_with};
+use std::path::{Path, PathBuf};
+
+/// What `relight bench trade` was asked.
+#[derive(Debug)]
+pub struct TradeArgs {
+    /// The pipeline (default: the embedded demo; `--quick`: the demo at 160×120).
+    pub pipeline: Option<PathBuf>,
+    /// Skies (procedural names or .exr files).
+    pub skies: Vec<String>,
+    /// A directory of lat-long HDR .exr files to add.
+    pub env_dir: Option<PathBuf>,
+    /// Output directory (CSV, SVG).
+    pub out: PathBuf,
+    /// Also write the rows as JSON here.
+    pub json: Option<PathBuf>,
+    /// The reduced set.
+    pub quick: bool,
+    /// Timing repeats (median).
+    pub repeats: usize,
+    /// Quadrature cells of the truth renderer's sky (disks are integrated apart).
+    pub truth_cells: u32,
+}
+
+/// Shadow-ray strata for a uniform dome of `cells`: the ray density of the base pipeline's dome at
+/// least, and never fewer than 2 × 2 per cell (1 × 1 leaves visible noise in fine cells).
+fn strata_for(base_strata: u32, base_cells: u32, cells: u32) -> u32 {
+    let s = f64::from(base_strata) * (f64::from(base_cells) / f64::from(cells)).sqrt();
+    (s.round() as u32).max(2)
+}
+
+/// The base pipeline with another dome and bake settings.
+fn variant(
+    text: &str,
+    path: &Path,
+    cells: u32,
+    strata: u32,
+    fine_split: Option<u32>,
+) -> anyhow::Result<Pipeline> {
+    let mut p = Pipeline::from_str(text, path)?;
+    p.file.dome.cells = cells;
+    p.dome = Dome::new(p.file.dome).with_context(|| format!("a dome of {cells} cells"))?;
+    p.file.bake.strata = strata;
+    p.file.bake.fine_split = fine_split;
+    Ok(p)
+}
+
+/// The skies to run: the named ones, then every .exr in `env_dir` (sorted by name).
+fn skies(args: &TradeArgs) -> anyhow::Result<Vec<(String, Box<dyn Environment>)>> {
+    let mut out = Vec::new();
+    for name in &args.skies {
+        out.push((name.clone(), open_environment(name)?));
+    }
+    if let Some(dir) = &args.env_dir {
+        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+            .with_context(|| format!("reading --env directory {}", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("exr")))
+            .collect();
+        files.sort();
+        if files.is_empty() {
+            anyhow::bail!(
+                "--env {}: no .exr files there (expected lat-long HDR environment maps)",
+                dir.display()
+            );
+        }
+        for f in files {
+            let name = f
+                .file_stem()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned();
+            let env = open_environment(&f.display().to_string())?;
+            out.push((name, env));
+        }
+    }
+    if out.is_empty() {
+        anyhow::bail!("no skies to run: give --sky NAME or --env DIR");
+    }
+    Ok(out)
+}
+
+/// Run the bench.
+pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
+    let (text, path) = match &args.pipeline {
+        Some(p) => (
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+            p.clone(),
+        ),
+        None if args.quick => (small_demo_text(), PathBuf::from("pipelines/demo.toml")),
+        None => (
+            DEMO_PIPELINE.to_string(),
+            PathBuf::from("pipelines/demo.toml"),
+        ),
+    };
+    let base = Pipeline::from_str(&text, &path)?;
+    let (base_cells, base_strata) = (base.file.dome.cells, base.file.bake.strata);
+    let methods = if args.quick {
+        Method::quick_set()
+    } else {
+        Method::full_set()
+    };
+    // Bundles: every uniform dome the methods name, and the nested one (100 coarse cells split
+    // 8 × 8 = 6400 fine; 4 × 4 = 1600 for --quick).
+    let mut cells: Vec<u32> = methods
+        .iter()
+        .filter_map(|m| match m {
+            Method::Uniform(n) => Some(*n),
+            Method::Threshold(_) | Method::ErrorBudget(_) | Method::Ambient(_) => {
+                Some(PRUNED_CELLS)
+            }
+            _ => None,
+        })
+        .collect();
+    cells.sort_unstable();
+    cells.dedup();
+    let mut uniform = Vec::new();
+    for &n in &cells {
+        let p = variant(
+            &text,
+            &path,
+            n,
+            strata_for(base_strata, base_cells, n),
+            None,
+        )?;
+        eprintln!("uniform dome of {n} cells:");
+        uniform.push((n, cached_bundle(&p, &p.cache_path())?));
+    }
+    let split = if args.quick { 4 } else { 8 };
+    let fine = 100 * split * split;
+    let nested_p = variant(
+        &text,
+        &path,
+        100,
+        strata_for(base_strata, base_cells, fine),
+        Some(split),
+    )?;
+    eprintln!("nested dome of 100 coarse cells, {fine} fine:");
+    let nested = cached_bundle(&nested_p, &nested_p.cache_path())?;
+    let bundles = Bundles { uniform, nested };
+    let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
+    let trade = Trade::new(&bundles, &probe, args.repeats);
+    let mut rows = Vec::new();
+    for (k, (name, env)) in skies(args)?.into_iter().enumerate() {
+        let q = Quadrature::new(env.as_ref(), base.dome.spec().domain, args.truth_cells)?;
+        let bar = progress::rows(&format!("truth {name}"), u64::from(base.camera.size().1));
+        let truth = render_with(&base.camera, &base.scene, &q, &|n| bar.set_position(n));
+        bar.finish_and_clear();
+        // The probe's longest exposure saturates at the camera's white, as in the demo.
+        let white = 1.1 * relight::world::percentile_green(&truth.without_object, 0.99);
+        let hdr = bracketed_hdr(
+            &render_probe(env.as_ref(), &probe, 2),
+            white,
+            0.004,
+            k as u64,
+        );
+        let sky = Sky {
+            name: name.clone(),
+            truth,
+            probe: hdr,
+        };
+        let bar = progress::count(&name, methods.len() as u64, "methods");
+        let sky_rows = trade.run(&sky, &methods, |_| bar.inc(1))?;
+        bar.finish_and_clear();
+        print_table(&sky_rows);
+        rows.extend(sky_rows);
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let csv_path = args.out.join("trade.csv");
+    let file = std::fs::File::create(&csv_path)
+        .with_context(|| format!("creating {}", csv_path.display()))?;
+    write_csv(file, &rows).with_context(|| format!("writing {}", csv_path.display()))?;
+    let svg_path = args.out.join("trade.svg");
+    plot::write_svg(&svg_path, &rows)?;
+    if let Some(j) = &args.json {
+        if let Some(dir) = j.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        std::fs::write(j, serde_json::to_string_pretty(&rows)?)
+            .with_context(|| format!("writing {}", j.display()))?;
+    }
+    print_summary(&rows);
+    eprintln!(
+        "wrote {} and {}{}",
+        csv_path.display(),
+        svg_path.display(),
+        args.json
+            .as_ref()
+            .map(|j| format!(" and {}", j.display()))
+            .unwrap_or_default()
+    );
+    Ok(rows)
+}
+
+fn print_table(rows: &[Row]) {
+    println!(
+        "{:<14} {:<13} {:>8} {:>7} {:>9} {:>10} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "sky",
+        "method",
+        "param",
+        "frames",
+        "ms",
+        "MB read",
+        "object %",
+        "shadow %",
+        "max err",
+        "bound %",
+        "L1 %"
+    );
+    let pct = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.3}", 100.0 * x));
+    for r in rows {
+        println!(
+            "{:<14} {:<13} {:>8} {:>7} {:>9.3} {:>10.2} {:>9.3} {:>9.3} {:>9.3} {:>9} {:>9}",
+            r.sky,
+            r.method,
+            format!("{}", r.parameter),
+            r.frames,
+            r.ms,
+            r.bytes as f64 / 1e6,
+            100.0 * r.rel_rmse_object,
+            100.0 * r.rel_rmse_shadow,
+            r.max_shadow_error,
+            pct(r.declared_error),
+            pct(r.measured_l1),
+        );
+    }
+    println!();
+}
+
+/// The figures the adaptive cut is judged by, per sky: the 400-frame cut against uniform 400 and
+/// uniform 6400 (error), and against uniform 400 (time), all from this run.
+fn print_summary(rows: &[Row]) {
+    let mut skies: Vec<&str> = Vec::new();
+    for r in rows {
+        if !skies.contains(&r.sky.as_str()) {
+            skies.push(&r.sky);
+        }
+    }
+    let find = |sky: &str, method: &str, p: f64| {
+        rows.iter()
+            .find(|r| r.sky == sky && r.method == method && r.parameter == p)
+    };
+    for sky in skies {
+        let (Some(c), Some(u4)) = (find(sky, "cut", 400.0), find(sky, "uniform", 400.0)) else {
+            continue;
+        };
+        let fine = find(sky, "uniform", 6400.0);
+        println!(
+            "{sky}: cut@400 shadow {:.2} % vs uniform 400 {:.2} % ({:.2}x better){}; object {:.2} % vs {:.2} %{}; time {:.2}x uniform 400",
+            100.0 * c.rel_rmse_shadow,
+            100.0 * u4.rel_rmse_shadow,
+            u4.rel_rmse_shadow / c.rel_rmse_shadow.max(1e-12),
+            fine.map(|f| format!(
+                ", uniform 6400 {:.2} % (cut/6400 = {:.2})",
+                100.0 * f.rel_rmse_shadow,
+                c.rel_rmse_shadow / f.rel_rmse_shadow.max(1e-12)
+            ))
+            .unwrap_or_default(),
+            100.0 * c.rel_rmse_object,
+            100.0 * u4.rel_rmse_object,
+            fine.map(|f| format!(", 6400 {:.2} %", 100.0 * f.rel_rmse_object))
+                .unwrap_or_default(),
+            c.ms / u4.ms.max(1e-12),
+        );
+    }
+    let broken: Vec<&Row> = rows.iter().filter(|r| !r.bound_held(1e-3)).collect();
+    if broken.is_empty() {
+        println!("every declared error bound held (measured relative L1 <= declared + 1e-3)");
+    } else {
+        for r in broken {
+            println!(
+                "BOUND EXCEEDED: {} {} {}: measured {:.4} > declared {:.4}",
+                r.sky,
+                r.method,
+                r.parameter,
+                r.measured_l1.unwrap_or(0.0),
+                r.declared_error.unwrap_or(0.0)
+            );
+        }
+    }
+}

@@ -1,0 +1,376 @@
+//! The speed/accuracy trade of light models, measured on one run (`relight bench trade`).
+//!
+//! For one sky: the probe frame is rendered and merged from bracketed exposures once; each method
+//! then turns it into a blend, timed (median of repeats: choosing the sources + the blend, the part
+//! that differs between methods; sampling the probe is the same for all), and the blend is scored
+//! against the truth renderer ([`crate::accuracy`]) and against the exact blend of its own bundle
+//! (relative L1, the quantity pruning and the cut declare a bound for).
+//!
+//! Methods:
+//! - `uniform` — every cell of a flat dome (100 … 6400 cells);
+//! - `threshold` — the paper's rule on the 400-cell dome, cells under a fraction of the brightest dropped;
+//! - `error-budget` — the fewest 400-dome cells whose dropped contribution is under a budget;
+//! - `ambient` — error-budget pruning plus the ambient fill of the dropped cells;
+//! - `cut` — the adaptive cut of a nested dome (coarse cells + the fine cells that matter) under a
+//!   budget in frames;
+//! - `cut-error` — the same under a budget in estimated error.
+
+pub mod plot;
+
+use crate::accuracy::{Accuracy, accuracy, relative_l1};
+use crate::blend::{BlendSums, ambient::AmbientFill, tiled::blend_into};
+use crate::bundle::Bundle;
+use crate::calib::ProbeCalib;
+use crate::cut::{Cut, cut, cut_within_error};
+use crate::probe::{ProbeFrame, ProbeSampler};
+use crate::prune::{Pruning, cell_energy, luminance};
+use crate::truth::TruthImages;
+use glam::Vec3;
+use serde::Serialize;
+use std::time::Instant;
+
+/// One way of modelling the light, with its parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Method {
+    /// Every cell of the uniform dome of this many cells.
+    Uniform(u32),
+    /// The paper's threshold, relative to the brightest cell, on the 400-cell dome.
+    Threshold(f64),
+    /// Error-budget pruning on the 400-cell dome.
+    ErrorBudget(f64),
+    /// Error-budget pruning plus ambient fill on the 400-cell dome.
+    Ambient(f64),
+    /// The adaptive cut under a budget of this many frames.
+    Cut(usize),
+    /// The adaptive cut under a budget in estimated error.
+    CutError(f64),
+}
+
+impl Method {
+    /// The method's family name, as the CSV, JSON and plot name it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Uniform(_) => "uniform",
+            Method::Threshold(_) => "threshold",
+            Method::ErrorBudget(_) => "error-budget",
+            Method::Ambient(_) => "ambient",
+            Method::Cut(_) => "cut",
+            Method::CutError(_) => "cut-error",
+        }
+    }
+
+    /// The parameter as a number (cells, threshold, budget or frames).
+    pub fn parameter(&self) -> f64 {
+        match *self {
+            Method::Uniform(n) => f64::from(n),
+            Method::Threshold(t) => t,
+            Method::ErrorBudget(e) | Method::Ambient(e) | Method::CutError(e) => e,
+            Method::Cut(f) => f as f64,
+        }
+    }
+
+    /// Every method the full bench runs: uniform domes of 100–6400 cells, pruning of the 400-cell
+    /// dome, and the cut at 100–800 frames and at two error budgets.
+    pub fn full_set() -> Vec<Method> {
+        let mut m: Vec<Method> = UNIFORM_CELLS.iter().map(|&n| Method::Uniform(n)).collect();
+        m.extend([0.0005, 0.002, 0.01].map(Method::Threshold));
+        m.extend([0.005, 0.02, 0.05].map(Method::ErrorBudget));
+        m.extend([0.02, 0.05, 0.2].map(Method::Ambient));
+        m.extend([100, 150, 200, 300, 400, 600, 800].map(Method::Cut));
+        m.extend([0.01, 0.03].map(Method::CutError));
+        m
+    }
+
+    /// The reduced set of `--quick`: no 6400-cell uniform dome, fewer budgets.
+    pub fn quick_set() -> Vec<Method> {
+        vec![
+            Method::Uniform(100),
+            Method::Uniform(400),
+            Method::Uniform(1600),
+            Method::Threshold(0.002),
+            Method::ErrorBudget(0.02),
+            Method::Ambient(0.05),
+            Method::Cut(100),
+            Method::Cut(200),
+            Method::Cut(400),
+            Method::CutError(0.02),
+        ]
+    }
+}
+
+/// Cells of the uniform domes the full bench compares.
+pub const UNIFORM_CELLS: [u32; 4] = [100, 400, 1600, 6400];
+
+/// The dome the pruning methods prune.
+pub const PRUNED_CELLS: u32 = 400;
+
+/// One measured row.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Row {
+    /// The sky's name.
+    pub sky: String,
+    /// The method's family ([`Method::name`]).
+    pub method: String,
+    /// Its parameter ([`Method::parameter`]).
+    pub parameter: f64,
+    /// Sources of the bundle it blends from (a nested bundle: coarse + fine).
+    pub sources: usize,
+    /// Frames blended.
+    pub frames: usize,
+    /// Median milliseconds per lighting update (choosing the sources + blending them).
+    pub ms: f64,
+    /// Plane bytes read per update.
+    pub bytes: u64,
+    /// Relative RMSE of object radiance against the truth.
+    pub rel_rmse_object: f64,
+    /// Relative RMSE of the shadow ratio over the shadowed ground against the truth.
+    pub rel_rmse_shadow: f64,
+    /// Largest shadow-ratio error.
+    pub max_shadow_error: f64,
+    /// The error bound the method declares (pruning's dropped fraction, the cut's estimate).
+    pub declared_error: Option<f64>,
+    /// Relative L1 error against the exact blend of the same bundle (what the bound bounds).
+    pub measured_l1: Option<f64>,
+}
+
+impl Row {
+    /// Whether the measured error is within the declared bound (true when nothing is declared).
+    /// `slack` covers the f16 rounding of stored frames.
+    pub fn bound_held(&self, slack: f64) -> bool {
+        match (self.declared_error, self.measured_l1) {
+            (Some(d), Some(m)) => m <= d + slack,
+            _ => true,
+        }
+    }
+}
+
+/// The bundles one run compares: uniform domes by cell count, and one nested bundle.
+pub struct Bundles {
+    /// `(cells, bundle)` for each uniform dome.
+    pub uniform: Vec<(u32, Bundle)>,
+    /// The nested bundle of the cut (coarse cells, then fine cells).
+    pub nested: Bundle,
+}
+
+/// A sky prepared for scoring: its truth images and its probe frame (linear HDR).
+pub struct Sky {
+    /// Name.
+    pub name: String,
+    /// Truth images with and without the object.
+    pub truth: TruthImages,
+    /// The probe frame, linear RGB, merged from bracketed 8-bit exposures.
+    pub probe: Vec<f32>,
+}
+
+/// Per-bundle tables that stay the same across skies.
+struct Prepared<'a> {
+    bundle: &'a Bundle,
+    energy: Vec<f64>,
+    sampler: ProbeSampler,
+    fill: Option<AmbientFill>,
+}
+
+/// Runs methods on skies, reusing the per-bundle tables.
+pub struct Trade<'a> {
+    probe: &'a ProbeCalib,
+    uniform: Vec<(u32, Prepared<'a>)>,
+    nested: Prepared<'a>,
+    repeats: usize,
+}
+
+impl<'a> Trade<'a> {
+    /// Prepare the tables of `bundles` for probes calibrated by `probe`; each timing is the median
+    /// of `repeats` runs.
+    ///
+    /// # Panics
+    /// If the nested bundle is not nested.
+    pub fn new(bundles: &'a Bundles, probe: &'a ProbeCalib, repeats: usize) -> Self {
+        let prep = |b: &'a Bundle, dome: &crate::dome::Dome, fill: bool| Prepared {
+            bundle: b,
+            energy: cell_energy(b),
+            sampler: ProbeSampler::new(probe, dome),
+            fill: fill.then(|| AmbientFill::new(b)),
+        };
+        let nd = bundles.nested.nested().expect("a nested bundle");
+        Self {
+            probe,
+            uniform: bundles
+                .uniform
+                .iter()
+                .map(|(n, b)| (*n, prep(b, b.dome(), *n == PRUNED_CELLS)))
+                .collect(),
+            nested: prep(&bundles.nested, nd.fine(), false),
+            repeats: repeats.max(1),
+        }
+    }
+
+    /// Run `methods` on `sky`; methods whose bundle is missing are skipped.
+    ///
+    /// # Errors
+    /// A [`crate::probe::ProbeError`] if the probe frame does not fit the calibration.
+    pub fn run(
+        &self,
+        sky: &Sky,
+        methods: &[Method],
+        mut progress: impl FnMut(&Row),
+    ) -> Result<Vec<Row>, crate::probe::ProbeError> {
+        let frame = ProbeFrame::Linear {
+            width: self.probe.lens.width,
+            height: self.probe.lens.height,
+            data: &sky.probe,
+        };
+        let mut rows = Vec::new();
+        for &m in methods {
+            let prep = match m {
+                Method::Uniform(n) => self.uniform_of(n),
+                Method::Threshold(_) | Method::ErrorBudget(_) | Method::Ambient(_) => {
+                    self.uniform_of(PRUNED_CELLS)
+                }
+                Method::Cut(_) | Method::CutError(_) => Some(&self.nested),
+            };
+            let Some(prep) = prep else { continue };
+            let r = prep.sampler.sample(&frame)?.radiance;
+            let row = self.measure(sky, prep, m, &r);
+            progress(&row);
+            rows.push(row);
+        }
+        Ok(rows)
+    }
+
+    fn uniform_of(&self, cells: u32) -> Option<&Prepared<'a>> {
+        self.uniform
+            .iter()
+            .find(|(n, _)| *n == cells)
+            .map(|(_, p)| p)
+    }
+
+    fn measure(&self, sky: &Sky, prep: &Prepared<'_>, m: Method, r: &[Vec3]) -> Row {
+        let b = prep.bundle;
+        let mut sums = BlendSums::default();
+        let mut exact = BlendSums::default();
+        let mut times = Vec::with_capacity(self.repeats);
+        let mut last = None;
+        for _ in 0..self.repeats {
+            let t0 = Instant::now();
+            let out = self.update(prep, m, r, &mut sums);
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+            last = Some(out);
+        }
+        let (frames, bytes, declared) = last.expect("at least one repeat");
+        // The exact blend of this bundle: every source of its finest level.
+        let (exact_w, exact_kept) = match b.nested() {
+            Some(nd) => {
+                let nc = nd.coarse().len();
+                let mut w = vec![Vec3::ZERO; b.sources()];
+                w[nc..].copy_from_slice(r);
+                (w, (nc as u32..b.sources() as u32).collect::<Vec<_>>())
+            }
+            None => (r.to_vec(), (0..b.sources() as u32).collect()),
+        };
+        blend_into(b, &exact_w, &exact_kept, &mut exact);
+        let Accuracy {
+            rel_rmse_object,
+            rel_rmse_shadow,
+            max_shadow_error,
+            ..
+        } = accuracy(b, &sums, &sky.truth);
+        times.sort_by(f64::total_cmp);
+        Row {
+            sky: sky.name.clone(),
+            method: m.name().into(),
+            parameter: m.parameter(),
+            sources: b.sources(),
+            frames,
+            ms: times[times.len() / 2],
+            bytes,
+            rel_rmse_object,
+            rel_rmse_shadow,
+            max_shadow_error,
+            declared_error: declared,
+            measured_l1: declared.map(|_| relative_l1(&exact, &sums)),
+        }
+    }
+
+    /// One lighting update: choose the sources and blend them. Returns frames, bytes, declared bound.
+    fn update(
+        &self,
+        prep: &Prepared<'_>,
+        m: Method,
+        r: &[Vec3],
+        sums: &mut BlendSums,
+    ) -> (usize, u64, Option<f64>) {
+        let b = prep.bundle;
+        match m {
+            Method::Uniform(_) => {
+                let all: Vec<u32> = (0..r.len() as u32).collect();
+                (r.len(), blend_into(b, r, &all, sums), None)
+            }
+            Method::Threshold(t) => {
+                let p = Pruning::Threshold {
+                    absolute: 0.0,
+                    relative: t as f32,
+                }
+                .apply(r, &prep.energy);
+                let bytes = blend_into(b, r, &p.kept, sums);
+                (p.kept.len(), bytes, Some(p.dropped_energy_fraction))
+            }
+            Method::ErrorBudget(e) => {
+                let p = Pruning::ErrorBudget { max_error: e }.apply(r, &prep.energy);
+                let bytes = blend_into(b, r, &p.kept, sums);
+                (p.kept.len(), bytes, Some(p.dropped_energy_fraction))
+            }
+            Method::Ambient(e) => {
+                let p = Pruning::ErrorBudget { max_error: e }.apply(r, &prep.energy);
+                let fill = prep
+                    .fill
+                    .as_ref()
+                    .expect("fill prepared for the pruned dome");
+                let (bytes, mean) = fill.blend(b, r, &prep.energy, &p.kept, sums);
+                // Its bound: the dropped cells' spread about their mean, Σ_D lum|r_i − r̄| E_i / Σ lum(r_i) E_i.
+                let mut kept = vec![false; r.len()];
+                for &k in &p.kept {
+                    kept[k as usize] = true;
+                }
+                let (mut left, mut total) = (0.0f64, 0.0f64);
+                for (i, (ri, e)) in r.iter().zip(&prep.energy).enumerate() {
+                    total += f64::from(luminance(*ri).max(0.0)) * e;
+                    if !kept[i] {
+                        left += f64::from(luminance((*ri - mean).abs())) * e;
+                    }
+                }
+                let unit_bytes = 12 * (b.region().object.len() + 2 * b.region().influence.len());
+                (
+                    p.kept.len() + 1,
+                    bytes + unit_bytes as u64,
+                    Some(if total > 0.0 { left / total } else { 0.0 }),
+                )
+            }
+            Method::Cut(frames) => {
+                let nd = b.nested().expect("nested");
+                blend_cut(b, &cut(nd, r, &prep.energy, frames), sums)
+            }
+            Method::CutError(e) => {
+                let nd = b.nested().expect("nested");
+                blend_cut(b, &cut_within_error(nd, r, &prep.energy, e), sums)
+            }
+        }
+    }
+}
+
+fn blend_cut(b: &Bundle, c: &Cut, sums: &mut BlendSums) -> (usize, u64, Option<f64>) {
+    let bytes = blend_into(b, &c.weights, &c.kept, sums);
+    (c.frames, bytes, Some(c.estimated_error))
+}
+
+/// Write `rows` as CSV (one header line, one line per row).
+///
+/// # Errors
+/// The writer's I/O or encoding error.
+pub fn write_csv<W: std::io::Write>(out: W, rows: &[Row]) -> Result<(), csv::Error> {
+    let mut w = csv::Writer::from_writer(out);
+    for r in rows {
+        w.serialize(r)?;
+    }
+    w.flush()?;
+    Ok(())
+}
