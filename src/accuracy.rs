@@ -95,24 +95,23 @@ pub fn accuracy(bundle: &Bundle, sums: &BlendSums, truth: &TruthImages) -> Accur
     }
 }
 
-/// Relative L1 error of the luminance of `approx` against `exact` over the region — object pixels
-/// (`Σ r T°`), and influence pixels without (`Σ r Tˢ`) and with the object (`Σ r (Tˢ − D)`): the
-/// quantity whose bound pruning ([`crate::prune::PruneReport::dropped_energy_fraction`]) and the
-/// cut ([`crate::cut::Cut::estimated_error`]) declare.
+/// Relative L1 error of the luminance of `approx` against `exact` over the region — object pixels'
+/// `Σ r T°` and influence pixels' `Σ r Tˢ`, the two sums a source's energy `E_i` weighs
+/// ([`crate::prune::cell_energy`]) — the quantity whose bound pruning
+/// ([`crate::prune::PruneReport::dropped_energy_fraction`]) and the cut
+/// ([`crate::cut::Cut::estimated_error`]) declare.
 pub fn relative_l1(exact: &BlendSums, approx: &BlendSums) -> f64 {
     let lum = |v: &[f32; 3]| f64::from(luminance(Vec3::from(*v)));
     let (mut num, mut den) = (0.0f64, 0.0f64);
-    let mut add = |e: f64, a: f64| {
+    for (e, a) in exact
+        .object
+        .iter()
+        .zip(&approx.object)
+        .chain(exact.unshadowed.iter().zip(&approx.unshadowed))
+    {
+        let (e, a) = (lum(e), lum(a));
         num += (e - a).abs();
         den += e.abs();
-    };
-    for (e, a) in exact.object.iter().zip(&approx.object) {
-        add(lum(e), lum(a));
-    }
-    for k in 0..exact.unshadowed.len() {
-        let (es, as_) = (lum(&exact.unshadowed[k]), lum(&approx.unshadowed[k]));
-        add(es, as_);
-        add(es - lum(&exact.shadow[k]), as_ - lum(&approx.shadow[k]));
     }
     if den > 0.0 { num / den } else { 0.0 }
 }

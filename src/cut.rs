@@ -126,8 +126,10 @@ pub fn cut_within_error(nested: &NestedDome, fine: &[Vec3], energy: &[f64], max_
     if fits(&first) {
         return first;
     }
-    // The estimate falls as frames are added (not strictly: a kept child moves its parent's mean),
-    // so bisect on it, then step up until the found cut really fits.
+    // Bisect on the frame count, keeping `cut(lo)` over the budget and `cut(hi)` within it (all
+    // fine cells kept, the estimate is 0). The estimate is not strictly monotone in the frames (a
+    // kept child moves its parent's mean), so this finds a smallest count whose one-less misses
+    // the budget, not always the global smallest.
     let (mut lo, mut hi) = (nc, nc + nf);
     while hi - lo > 1 {
         let mid = lo + (hi - lo) / 2;
@@ -137,12 +139,5 @@ pub fn cut_within_error(nested: &NestedDome, fine: &[Vec3], energy: &[f64], max_
             lo = mid;
         }
     }
-    let mut frames = hi;
-    loop {
-        let c = cut(nested, fine, energy, frames);
-        if fits(&c) || frames >= nc + nf {
-            return c;
-        }
-        frames = (frames + (frames - nc) / 8 + 1).min(nc + nf);
-    }
+    cut(nested, fine, energy, hi)
 }

@@ -3,18 +3,17 @@
 mod common;
 
 use glam::Vec3;
+use relight::accuracy::accuracy;
 use relight::blend::{BlendSums, tiled::blend_into};
 use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, ProbeCalib, parse_probe};
-use relight::composite::Compositor;
 use relight::config::Pipeline;
-use relight::cut::cut;
+use relight::cut::{cut, cut_within_error};
 use relight::dome::Dome;
 use relight::env::{Environment, ProceduralSky};
 use relight::probe::{ProbeFrame, ProbeSampler};
 use relight::prune::cell_energy;
-use relight::scene::srgb_to_linear;
-use relight::synth::{Sensor, bracketed_hdr, expose_to_srgb8, render_probe};
+use relight::synth::{bracketed_hdr, render_probe};
 use relight::truth::{Quadrature, render_with};
 use std::path::Path;
 
@@ -33,36 +32,21 @@ fn pipeline(cells: u32, strata: u32, fine: Option<u32>) -> Pipeline {
 
 fn weights(probe: &ProbeCalib, dome: &Dome, env: &dyn Environment, white: f32) -> Vec<Vec3> {
     let hdr = bracketed_hdr(&render_probe(env, probe, 2), white, 0.004, 3);
-    let w = ProbeSampler::new(probe, dome)
+    ProbeSampler::new(probe, dome)
         .sample(&ProbeFrame::Linear {
             width: 512,
             height: 512,
             data: &hdr,
         })
-        .unwrap();
-    w.radiance.iter().map(|v| *v / white).collect()
-}
-
-fn error(composite: &[u8], truth: &[[f32; 3]], white: f32, region: &[u8]) -> f64 {
-    let (mut num, mut den) = (0.0f64, 0.0f64);
-    for (p, &c) in region.iter().enumerate() {
-        if c == 0 {
-            continue;
-        }
-        for k in 0..3 {
-            let a = f64::from(srgb_to_linear(f32::from(composite[3 * p + k]) / 255.0));
-            let b = f64::from((truth[p][k] / white).clamp(0.0, 1.0));
-            num += (a - b).powi(2);
-            den += b * b;
-        }
-    }
-    (num / den).sqrt()
+        .unwrap()
+        .radiance
 }
 
 #[test]
-fn a_400_frame_cut_reaches_its_fine_ceiling_and_beats_uniform_400() {
+fn a_400_frame_cut_is_as_sharp_as_6400_cells_under_a_sun_and_lamps() {
     let dir = tempfile::tempdir().unwrap();
     let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).unwrap();
+    // Strata as `relight bench trade` picks them: 4×4 at 400 cells, 2×2 per fine cell.
     let uniform400 = pipeline(400, 4, None);
     let uniform6400 = pipeline(6400, 2, None);
     let nested = pipeline(100, 2, Some(8));
@@ -71,65 +55,59 @@ fn a_400_frame_cut_reaches_its_fine_ceiling_and_beats_uniform_400() {
     let bcut = common::baked(&nested, dir.path(), "cut.bundle");
     let nd = bcut.nested().expect("a nested bundle");
     assert_eq!(bcut.sources(), 100 + 6400);
+    let energy = cell_energy(&bcut);
     let p = &uniform400;
-    let (w, h) = p.camera.size();
-    let env = ProceduralSky::parse("sunny:40:60").unwrap();
-    let q = Quadrature::new(&env, p.dome.spec().domain, 16_384).unwrap();
-    let truth = render_with(&p.camera, &p.scene, &q, &|_| {});
-    let white = 1.1 * relight::world::percentile_green(&truth.without_object, 0.99);
-    let flat: Vec<f32> = truth.without_object.iter().flatten().copied().collect();
-    let camera = expose_to_srgb8(
-        &flat,
-        &Sensor {
-            white,
-            noise: 0.0,
-            seed: 0,
-        },
-    );
-    let region = b400.class_map().to_vec();
-    let compositor = Compositor::default();
-    let score = |b: &Bundle, r: &[Vec3], kept: &[u32]| {
+    let score = |b: &Bundle, r: &[Vec3], kept: &[u32], truth: &relight::truth::TruthImages| {
         let mut sums = BlendSums::default();
         blend_into(b, r, kept, &mut sums);
-        let mut out = Vec::new();
-        compositor
-            .composite(b, &sums, &camera, w, h, &mut out)
-            .unwrap();
-        error(&out, &truth.with_object, white, &region)
+        accuracy(b, &sums, truth)
     };
     let all = |n: usize| (0..n as u32).collect::<Vec<_>>();
-    let e400 = score(&b400, &weights(&probe, b400.dome(), &env, white), &all(400));
-    let e6400 = score(
-        &b6400,
-        &weights(&probe, b6400.dome(), &env, white),
-        &all(6400),
-    );
-    let fine = weights(&probe, nd.fine(), &env, white);
-    let energy = cell_energy(&bcut);
-    let c = cut(nd, &fine, &energy, 400);
-    assert_eq!(c.frames, 400);
-    let ecut = score(&bcut, &c.weights, &c.kept);
-    // Every fine cell as its own source (the cut's ceiling): the same as uniform 6400.
-    let full_fine = cut(nd, &fine, &energy, 6500);
-    let eall = score(&bcut, &full_fine.weights, &full_fine.kept);
-    eprintln!(
-        "sunny: uniform 400 {:.2} %, uniform 6400 {:.2} %, cut at 400 frames {:.2} % (estimated {:.3}), all fine {:.2} %",
-        100.0 * e400,
-        100.0 * e6400,
-        100.0 * ecut,
-        c.estimated_error,
-        100.0 * eall
-    );
-    // What this version shows (issue 5's targets — within 1.2x of uniform 6400 and 2x better than
-    // uniform 400 — are not met yet on this metric; see the issue's notes): the 400-frame cut reaches
-    // the ceiling of its own fine level (every fine cell a source) and clearly beats uniform 400.
-    assert!(
-        (ecut - eall).abs() <= 0.02 * eall,
-        "cut {ecut} vs all fine cells {eall}"
-    );
-    assert!(ecut < 0.85 * e400, "cut {ecut} vs uniform 400 {e400}");
-    assert!(ecut < 1.5 * e6400, "cut {ecut} vs uniform 6400 {e6400}");
-    assert!(c.estimated_error < 0.05);
+    for sky in ["sunny:40:60", "room"] {
+        let env = ProceduralSky::parse(sky).unwrap();
+        let q = Quadrature::new(&env, p.dome.spec().domain, 16_384).unwrap();
+        let truth = render_with(&p.camera, &p.scene, &q, &|_| {});
+        let white = 1.1 * relight::world::percentile_green(&truth.without_object, 0.99);
+        let e400 = score(
+            &b400,
+            &weights(&probe, b400.dome(), &env, white),
+            &all(400),
+            &truth,
+        );
+        let e6400 = score(
+            &b6400,
+            &weights(&probe, b6400.dome(), &env, white),
+            &all(6400),
+            &truth,
+        );
+        let fine = weights(&probe, nd.fine(), &env, white);
+        let c = cut(nd, &fine, &energy, 400);
+        assert_eq!(c.frames, 400);
+        let ecut = score(&bcut, &c.weights, &c.kept, &truth);
+        eprintln!(
+            "{sky}: shadow ratio rel. RMSE: uniform 400 {:.2} %, uniform 6400 {:.2} %, cut at 400 frames {:.2} %; \
+             object: {:.2} %, {:.2} %, {:.2} %",
+            100.0 * e400.rel_rmse_shadow,
+            100.0 * e6400.rel_rmse_shadow,
+            100.0 * ecut.rel_rmse_shadow,
+            100.0 * e400.rel_rmse_object,
+            100.0 * e6400.rel_rmse_object,
+            100.0 * ecut.rel_rmse_object,
+        );
+        // Issue 5's targets on the shadows: within 1.2x of uniform 6400 and 2x better than uniform
+        // 400. Bake and probe noise are seeded, so these numbers are the same on every run: 1.06x
+        // and 2.12x under the sun, 1.08x and 5.9x under the lamps (`relight bench trade` at
+        // 640x480: 1.17x / 2.02x and 1.05x / 6.1x).
+        assert!(
+            ecut.rel_rmse_shadow <= 1.2 * e6400.rel_rmse_shadow,
+            "{sky}: cut {ecut:?} vs uniform 6400 {e6400:?}"
+        );
+        assert!(
+            ecut.rel_rmse_shadow <= 0.5 * e400.rel_rmse_shadow,
+            "{sky}: cut {ecut:?} vs uniform 400 {e400:?}"
+        );
+        assert!(ecut.rel_rmse_object < e400.rel_rmse_object, "{sky}");
+    }
 }
 
 #[test]
@@ -192,6 +170,32 @@ fn the_cut_never_exceeds_its_estimated_error_on_random_skies() {
                 "seed {seed}, {frames} frames: error {err} > estimate {}",
                 c.estimated_error
             );
+        }
+        // A budget in error: the cut found meets it, and so does the blend.
+        for budget in [0.3, 0.1, 0.03] {
+            let c = cut_within_error(nd, &fine, &energy, budget);
+            assert!(
+                c.estimated_error <= budget,
+                "{budget}: {}",
+                c.estimated_error
+            );
+            blend_into(&b, &c.weights, &c.kept, &mut approx);
+            let (e, a) = (image(&exact), image(&approx));
+            let err = e.iter().zip(&a).map(|(x, y)| (x - y).abs()).sum::<f64>()
+                / e.iter().map(|x| x.abs()).sum::<f64>();
+            assert!(
+                err <= budget + 1e-3,
+                "seed {seed}, budget {budget}: error {err}"
+            );
+            // Fewer frames would not have met it (the estimate is not strictly monotone, so one
+            // frame less is the check, not every smaller cut).
+            if c.frames > nc {
+                let less = cut(nd, &fine, &energy, c.frames - 1);
+                assert!(
+                    less.estimated_error > budget,
+                    "seed {seed}, budget {budget}"
+                );
+            }
         }
     }
 }

@@ -129,6 +129,16 @@ fn blended_bundle_equals_truth_under_piecewise_constant_light() {
     eprintln!("relative RMSE over the region: with object {o:.2e}, without {s:.2e}");
     assert!(o <= 2e-3, "Σ r_i O_i vs truth: {o}");
     assert!(s <= 2e-3, "Σ r_i S_i vs truth: {s}");
+    // The trade bench's metrics (object radiance; shadow ratio over the shadowed ground) agree
+    // to the same order: the same sums, scored another way.
+    let mut sums = relight::blend::BlendSums::default();
+    let all: Vec<u32> = (0..b.dome().len() as u32).collect();
+    relight::blend::tiled::blend_into(&b, &weights, &all, &mut sums);
+    let a = relight::accuracy::accuracy(&b, &sums, &truth);
+    eprintln!("{a:?}");
+    assert!(a.shadow_pixels > 1000, "{a:?}");
+    assert!(a.rel_rmse_object <= 2e-3, "{a:?}");
+    assert!(a.rel_rmse_shadow <= 2e-3, "{a:?}");
 }
 
 #[test]

@@ -51,10 +51,15 @@ fn tiled_blend_matches_the_reference() {
         let mut sums = BlendSums::default();
         for seed in 0..4u64 {
             let r = random_weights(seed, b.dome().len());
-            // Keep all cells, or a random half.
-            let kept: Vec<u32> = (0..b.dome().len() as u32)
-                .filter(|&i| seed == 0 || unit_pair(hash4(seed, u64::from(i), 2, 0)).0 < 0.5)
+            // Keep all cells, a random half, or a random tenth (fewer kept cells than a tile's
+            // non-zero planes: the blend walks the kept list instead), once in reverse order.
+            let share = if seed == 3 { 0.1 } else { 0.5 };
+            let mut kept: Vec<u32> = (0..b.dome().len() as u32)
+                .filter(|&i| seed == 0 || unit_pair(hash4(seed, u64::from(i), 2, 0)).0 < share)
                 .collect();
+            if seed == 2 {
+                kept.reverse();
+            }
             let mut masked = vec![Vec3::ZERO; r.len()];
             for &i in &kept {
                 masked[i as usize] = r[i as usize];

@@ -52,6 +52,10 @@ fn blend_impl(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums, ad
     for &i in kept {
         keep[i as usize] = true;
     }
+    // Ascending, like the tiles' non-zero lists, so both walks sum in the same order.
+    let mut sorted = kept.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
     // One job per (set, tile), all three sets in one parallel pass (one barrier, better balance);
     // each job owns its tile's slice of the output.
     let mut jobs = Vec::new();
@@ -73,9 +77,20 @@ fn blend_impl(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums, ad
     let kernel = Kernel::get();
     jobs.into_par_iter()
         .map_init(Scratch::default, |scratch, (set, t, out)| {
-            blend_tile(bundle, set, t, r, &keep, kernel, scratch, out, add)
+            let cells = Cells {
+                keep: &keep,
+                kept: &sorted,
+            };
+            blend_tile(bundle, set, t, r, cells, kernel, scratch, out, add)
         })
         .sum()
+}
+
+/// The kept cells, as a mask and as an ascending list.
+#[derive(Clone, Copy)]
+struct Cells<'a> {
+    keep: &'a [bool],
+    kept: &'a [u32],
 }
 
 /// Per-thread buffers: the tile's accumulators, one array per channel.
@@ -91,7 +106,7 @@ fn blend_tile(
     set: PlaneSet,
     t: usize,
     r: &[Vec3],
-    keep: &[bool],
+    cells: Cells<'_>,
     kernel: Kernel,
     scratch: &mut Scratch,
     out: &mut [[f32; 3]],
@@ -114,10 +129,16 @@ fn blend_tile(
     let mut group: [&[f16]; GROUP] = [&[]; GROUP];
     let mut weights = [[0.0f32; 3]; GROUP];
     let mut pending = 0usize;
-    for &i in bundle.nonzero_cells(set, t) {
-        if !keep[i as usize] {
-            continue;
-        }
+    // Walk the shorter list: the tile's non-zero planes filtered by the mask, or the kept cells
+    // (a few hundred frames of a 6500-source nested bundle, whose unoccluded ground makes nearly
+    // every plane of a tile non-zero). Both are ascending: the same sum either way.
+    let nonzero = bundle.nonzero_cells(set, t);
+    let walk: &mut dyn Iterator<Item = u32> = if cells.kept.len() < nonzero.len() {
+        &mut cells.kept.iter().copied()
+    } else {
+        &mut nonzero.iter().copied().filter(|&i| cells.keep[i as usize])
+    };
+    for i in walk {
         let w = r[i as usize];
         let plane = bundle.plane(set, t, i as usize);
         bytes += plane.bytes() as u64;

@@ -41,8 +41,33 @@ pub fn describe(b: &Bundle) -> serde_json::Value {
             (name.to_string(), v)
         })
         .collect();
+    // A nested bundle: both levels, and the plane bytes each stores.
+    let levels = b.nested().map(|nd| {
+        let nc = nd.coarse().len();
+        let (mut coarse, mut fine) = (0u64, 0u64);
+        for (_, set) in &sets {
+            for t in 0..b.set_layout(*set).tiles.len() {
+                for i in 0..b.sources() {
+                    let bytes = b.plane(*set, t, i).bytes() as u64;
+                    if i < nc {
+                        coarse += bytes;
+                    } else {
+                        fine += bytes;
+                    }
+                }
+            }
+        }
+        json!({
+            "coarse_cells": nc,
+            "fine_cells": nd.fine().len(),
+            "split": nd.split(),
+            "coarse_plane_bytes": coarse,
+            "fine_plane_bytes": fine,
+        })
+    });
     json!({
         "path": b.path().display().to_string(),
+        "levels": levels,
         "sources": h.cells,
         "width": h.width,
         "height": h.height,

@@ -93,12 +93,28 @@ pub fn write_svg(path: &std::path::Path, rows: &[Row]) -> Result<(), PlotError> 
     Ok(())
 }
 
+/// A tick label: two significant digits.
+fn short(v: f64) -> String {
+    if v >= 10.0 {
+        format!("{v:.0}")
+    } else if v >= 1.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.2}")
+    }
+}
+
 fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = v
         .filter(|x| x.is_finite() && *x > 0.0)
         .fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
     if lo.is_finite() && hi > 0.0 {
-        (lo / 1.4, hi * 1.4)
+        // Whole decades, so that a log axis always carries at least two labelled powers of ten.
+        let decade = |x: f64, up: bool| {
+            let e = x.log10();
+            10f64.powf(if up { e.ceil() } else { e.floor() })
+        };
+        (decade(lo / 1.1, false), decade(hi * 1.1, true))
     } else {
         (0.1, 10.0)
     }
@@ -135,8 +151,11 @@ fn panel<DB: DrawingBackend>(
         .x_desc("ms per lighting update (median, log scale)")
         .y_desc(metric.label())
         .axis_desc_style(("sans-serif", 14))
-        .x_label_formatter(&|v| format!("{v:.2}"))
-        .y_label_formatter(&|v| format!("{v:.2}"))
+        .x_labels(6)
+        .y_labels(10)
+        .max_light_lines(3)
+        .x_label_formatter(&|v| short(*v))
+        .y_label_formatter(&|v| short(*v))
         .draw()
         .map_err(e)?;
     for (name, colour) in FAMILIES {

@@ -1,0 +1,137 @@
+//! `relight bench trade --quick` as a user runs it: the table, CSV, JSON and plot, and what the
+//! numbers must say.
+
+use assert_cmd::Command;
+use relight::image_io::write_exr_layers;
+
+type Rows = Vec<serde_json::Value>;
+
+fn find<'a>(rows: &'a Rows, sky: &str, method: &str, parameter: f64) -> &'a serde_json::Value {
+    rows.iter()
+        .find(|r| r["sky"] == sky && r["method"] == method && r["parameter"] == parameter)
+        .unwrap_or_else(|| panic!("no row {sky} {method} {parameter}"))
+}
+
+fn shadow(r: &serde_json::Value) -> f64 {
+    r["rel_rmse_shadow"].as_f64().unwrap()
+}
+
+#[test]
+fn the_quick_trade_writes_every_output_and_the_cut_beats_uniform_400() {
+    let dir = tempfile::tempdir().unwrap();
+    // A lat-long HDR for --env: a dim sky with a bright 2x2-texel "sun" at 34° elevation.
+    let envs = dir.path().join("envs");
+    std::fs::create_dir(&envs).unwrap();
+    let (w, h) = (128usize, 64usize);
+    let mut px = vec![[0.3f32, 0.35, 0.45]; w * h];
+    for (y, x) in [(20, 40), (20, 41), (21, 40), (21, 41)] {
+        px[y * w + x] = [900.0, 850.0, 800.0];
+    }
+    write_exr_layers(&envs.join("blob.exr"), w as u32, h as u32, &[("rgb", &px)]).unwrap();
+    // Bundles bake into the temporary directory's out/bundles: a fresh machine's first run.
+    let out = Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args([
+            "bench",
+            "trade",
+            "--quick",
+            "--repeats",
+            "3",
+            "--json",
+            "rows.json",
+        ])
+        .args(["--env", envs.to_str().unwrap()])
+        .assert()
+        .success();
+    let stdout = String::from_utf8_lossy(&out.get_output().stdout).into_owned();
+    eprintln!("{stdout}");
+    assert!(
+        stdout.contains("shadow %") && stdout.contains("object %"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("every declared error bound held"),
+        "{stdout}"
+    );
+
+    let rows: Rows =
+        serde_json::from_slice(&std::fs::read(dir.path().join("rows.json")).unwrap()).unwrap();
+    let skies = ["sunny:40:60", "overcast", "room", "blob"];
+    for key in [
+        "sky",
+        "method",
+        "frames",
+        "ms",
+        "bytes",
+        "rel_rmse_object",
+        "rel_rmse_shadow",
+    ] {
+        assert!(rows.iter().all(|r| !r[key].is_null()), "{key} missing");
+    }
+    for sky in skies {
+        let n = rows.iter().filter(|r| r["sky"] == sky).count();
+        assert_eq!(n, 10, "{sky}: one row per quick method");
+    }
+    for family in [
+        "uniform",
+        "threshold",
+        "error-budget",
+        "ambient",
+        "cut",
+        "cut-error",
+    ] {
+        assert!(rows.iter().any(|r| r["method"] == family), "{family}");
+    }
+    // Every declared bound held (f16 storage: 1e-3 slack).
+    for r in &rows {
+        if let (Some(d), Some(m)) = (r["declared_error"].as_f64(), r["measured_l1"].as_f64()) {
+            assert!(m <= d + 1e-3, "{r}");
+        }
+        assert!(r["ms"].as_f64().unwrap() > 0.0 && r["bytes"].as_u64().unwrap() > 0);
+    }
+
+    let csv = std::fs::read_to_string(dir.path().join("out/trade/trade.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    for col in [
+        "sky",
+        "method",
+        "frames",
+        "ms",
+        "bytes",
+        "rel_rmse_object",
+        "rel_rmse_shadow",
+    ] {
+        assert!(header.split(',').any(|c| c == col), "{header}");
+    }
+    assert_eq!(csv.lines().count(), rows.len() + 1);
+    let svg = std::fs::read_to_string(dir.path().join("out/trade/trade.svg")).unwrap();
+    for text in [
+        "ms per lighting update",
+        "relative RMSE (%)",
+        "Pareto front",
+        "error-budget",
+        "sky room",
+    ] {
+        assert!(svg.contains(text), "plot lacks {text:?}");
+    }
+
+    // Under small bright sources, finer domes throw sharper shadows, and the cut at 400 frames
+    // (100 coarse + 300 of 1600 fine cells here) clearly beats uniform 400 — measured 0.43x (room)
+    // and 0.71x (sunny) of its error; the bounds below leave room for bake noise.
+    for sky in ["sunny:40:60", "room"] {
+        let (u100, u400, u1600) = (
+            shadow(find(&rows, sky, "uniform", 100.0)),
+            shadow(find(&rows, sky, "uniform", 400.0)),
+            shadow(find(&rows, sky, "uniform", 1600.0)),
+        );
+        assert!(u100 > u400 && u400 > u1600, "{sky}: {u100} {u400} {u1600}");
+        let c = shadow(find(&rows, sky, "cut", 400.0));
+        assert!(c < 0.85 * u400, "{sky}: cut {c} vs uniform 400 {u400}");
+        assert!(c < 1.2 * u1600, "{sky}: cut {c} vs its fine level {u1600}");
+    }
+    // Overcast has no edges to sharpen: every uniform dome is within a fraction of a percent.
+    for n in [100.0, 400.0, 1600.0] {
+        assert!(shadow(find(&rows, "overcast", "uniform", n)) < 0.005);
+    }
+}

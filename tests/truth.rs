@@ -1,0 +1,87 @@
+//! The truth renderer's disks (sun, lamps): integrated apart from the sky grid, exactly enough to
+//! score the fine light models against.
+
+mod common;
+
+use glam::{DVec3, Vec3};
+use relight::dome::{Domain, Dome, DomeSpec};
+use relight::env::{Environment, ProceduralSky};
+use relight::scene::{SurfaceKind, SurfacePoint};
+use relight::truth::Quadrature;
+use std::f64::consts::FRAC_1_PI;
+
+fn ground_point(x: f32, y: f32) -> SurfacePoint {
+    SurfacePoint {
+        position: Vec3::new(x, y, 0.0),
+        normal: Vec3::Z,
+        geometric_normal: Vec3::Z,
+        albedo: Vec3::ONE,
+        kind: SurfaceKind::Ground,
+        t: 1.0,
+    }
+}
+
+/// `∫_disk L max(0, n·ω) dω` for a disk wholly above the plane: the mean direction over a spherical
+/// cap of radius `r` is its axis times `(1 + cos r)/2`.
+fn disk_irradiance(d: &relight::env::Sun, n: DVec3) -> DVec3 {
+    d.radiance * d.solid_angle() * (1.0 + d.radius.cos()) / 2.0 * n.dot(d.direction)
+}
+
+#[test]
+fn lamps_light_the_open_floor_as_their_closed_form() {
+    let p = common::small_demo();
+    let env = ProceduralSky::parse("room:20").unwrap();
+    let q = Quadrature::new(&env, Domain::UpperHemisphere, 16_384).unwrap();
+    // Far from the stool nothing occludes: sky by a finer independent quadrature, lamps in closed form.
+    let got = q.shade(&p.scene, &ground_point(40.0, -30.0), true);
+    let fine = Dome::new(DomeSpec {
+        cells: 1 << 18,
+        domain: Domain::UpperHemisphere,
+    })
+    .unwrap();
+    let omega = fine.partition().cell_solid_angle();
+    let sky: DVec3 = fine
+        .cells()
+        .iter()
+        .map(|c| {
+            let d = c.bounds.centre();
+            env.radiance_without_disks(d) * d.z * omega
+        })
+        .sum();
+    let lamps: DVec3 = env
+        .disks()
+        .iter()
+        .map(|d| disk_irradiance(d, DVec3::Z))
+        .sum();
+    let expected = (sky + lamps) * FRAC_1_PI;
+    let rel = (got - expected).abs() / expected;
+    assert!(
+        rel.max_element() < 1e-3,
+        "{got} vs {expected} (lamps {lamps})"
+    );
+    // The lamps dominate, as the room sky promises (about 10x the walls).
+    assert!(lamps.y > 5.0 * sky.y, "lamps {lamps} vs walls {sky}");
+}
+
+#[test]
+fn an_object_between_a_point_and_a_lamp_takes_the_whole_lamp() {
+    let p = common::small_demo();
+    let env = ProceduralSky::parse("room").unwrap();
+    let q = Quadrature::new(&env, Domain::UpperHemisphere, 16_384).unwrap();
+    let floor_lamp = env.disks()[1];
+    // The point from which the ball's centre lies exactly towards the floor lamp (30° up): the
+    // ball (radius 0.13 m, 1.1 m away: 6.7° across) covers the whole 3° lamp.
+    let ball = DVec3::new(0.06, 0.03, 0.555);
+    let t = ball.z / floor_lamp.direction.z;
+    let at = ball - floor_lamp.direction * t;
+    let pt = ground_point(at.x as f32, at.y as f32);
+    let without = q.shade(&p.scene, &pt, false);
+    let with = q.shade(&p.scene, &pt, true);
+    let lamp = disk_irradiance(&floor_lamp, DVec3::Z) * FRAC_1_PI;
+    let lost = without - with;
+    // It loses the lamp, plus the little sky the object hides (walls ~0.06 over < 0.2 sr).
+    assert!(
+        lost.y >= 0.999 * lamp.y && lost.y <= lamp.y + 0.01 * FRAC_1_PI,
+        "lost {lost} vs lamp {lamp}"
+    );
+}
