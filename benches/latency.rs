@@ -73,6 +73,7 @@ fn main() {
             sampler: &sampler,
             energy: &energy,
             pruning,
+            cut: Default::default(),
         };
         let r = run(
             &method,

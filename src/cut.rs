@@ -15,6 +15,10 @@
 //! (`T_P = Σ_{f ∈ P} T_f` exactly) — exact for kept fine cells, the rest folded into their parents'
 //! weights, one frame per source. The estimated error `Σ_{f ∉ kept} lum|r_f − r̄_P| E_f / Σ_f lum(r_f) E_f`
 //! bounds the relative L1 error of `I`'s luminance over the region (frames are non-negative).
+//!
+//! Where the bake kept no fine level (`[bake] fine_where`), a parent's children have no frames:
+//! none is ranked, the parent carries them all at `r̄_P`, and their share of the estimate uses
+//! `E_P / k²` for each child's energy — an estimate there, not a bound.
 
 use crate::dome::NestedDome;
 use crate::prune::luminance;
@@ -50,14 +54,28 @@ pub fn cut(nested: &NestedDome, fine: &[Vec3], energy: &[f64], frames: usize) ->
             kids.iter().map(|&f| fine[f as usize]).sum::<Vec3>() / kids.len() as f32
         })
         .collect();
+    // A child's energy: its frames', or an equal share of its parent's where it has none.
+    let children = (nf / nc.max(1)).max(1) as f64;
+    let child_energy = |f: usize| {
+        let p = nested.parent(f as u32);
+        if nested.is_refined(p) {
+            energy[nc + f]
+        } else {
+            energy[p as usize] / children
+        }
+    };
     let gain: Vec<f64> = (0..nf)
         .map(|f| {
-            let d = fine[f] - parent_mean[nested.parent(f as u32) as usize];
+            let p = nested.parent(f as u32);
+            if !nested.is_refined(p) {
+                return 0.0;
+            }
+            let d = fine[f] - parent_mean[p as usize];
             f64::from(luminance(d.abs())) * energy[nc + f]
         })
         .collect();
     let total: f64 = (0..nf)
-        .map(|f| f64::from(luminance(fine[f]).max(0.0)) * energy[nc + f])
+        .map(|f| f64::from(luminance(fine[f]).max(0.0)) * child_energy(f))
         .sum();
     let mut order: Vec<usize> = (0..nf).collect();
     let budget = frames.saturating_sub(nc).min(nf);
@@ -99,7 +117,7 @@ pub fn cut(nested: &NestedDome, fine: &[Vec3], energy: &[f64], frames: usize) ->
             weights[nc + f] = fine[f] - p;
             kept.push((nc + f) as u32);
         } else {
-            left += f64::from(luminance((fine[f] - p).abs())) * energy[nc + f];
+            left += f64::from(luminance((fine[f] - p).abs())) * child_energy(f);
         }
     }
     Cut {

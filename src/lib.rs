@@ -24,6 +24,7 @@ pub mod env;
 pub mod image_io;
 pub mod io;
 pub mod lens;
+pub mod light;
 pub mod pipeline;
 pub mod probe;
 pub mod prune;

@@ -8,6 +8,7 @@ use crate::calib::ProbeCalib;
 use crate::composite::Compositor;
 use crate::config::Pipeline;
 use crate::env::Environment;
+use crate::light::{CutBudget, choose, sampling_dome};
 use crate::probe::{ProbeFrame, ProbeSampler, ProbeWeights};
 use crate::prune::{PruneReport, Pruning, cell_energy};
 use crate::scene::srgb_to_linear;
@@ -44,6 +45,8 @@ pub struct World<'a> {
     sums: BlendSums,
     /// Quadrature cells of the truth renderer.
     pub truth_cells: u32,
+    /// The cut's budget when the bundle is nested ([`crate::light`]).
+    pub cut: CutBudget,
 }
 
 /// What one frame produced.
@@ -91,11 +94,12 @@ impl<'a> World<'a> {
             pipeline,
             bundle,
             probe,
-            sampler: ProbeSampler::new(probe, &pipeline.dome),
+            sampler: ProbeSampler::new(probe, sampling_dome(bundle)),
             energy: cell_energy(bundle),
             compositor: Compositor::default(),
             sums: BlendSums::default(),
             truth_cells,
+            cut: CutBudget::default(),
         }
     }
 
@@ -148,19 +152,34 @@ impl<'a> World<'a> {
         );
         // Blend weights in camera units: probe radiance divided by the camera's full scale.
         let r: Vec<Vec3> = weights.radiance.iter().map(|v| *v / white).collect();
-        let pruned = pruning.apply(&weights.radiance, &self.energy);
+        // Rules see the probe's own units (absolute thresholds are in them); weights are linear in r.
+        let mut chosen = choose(
+            self.bundle,
+            &self.energy,
+            pruning,
+            self.cut,
+            &weights.radiance,
+        );
+        for v in &mut chosen.weights {
+            *v /= white;
+        }
+        let pruned = chosen.report;
         let truth = score.then(|| render_with(&p.camera, &p.scene, &q, &|_| {}).with_object);
         let mut composite = Vec::new();
         let mut full_error = None;
         if let Some(truth) = &truth {
-            let all: Vec<u32> = (0..r.len() as u32).collect();
-            blend_into(self.bundle, &r, &all, &mut self.sums);
+            // Every cell of the finest level (a nested bundle's coarse frames are their sums).
+            let first = self.bundle.sources() - r.len();
+            let mut every = vec![Vec3::ZERO; first];
+            every.extend_from_slice(&r);
+            let all: Vec<u32> = (first as u32..self.bundle.sources() as u32).collect();
+            blend_into(self.bundle, &every, &all, &mut self.sums);
             self.compositor
                 .composite(self.bundle, &self.sums, &camera, w, h, &mut composite)?;
             full_error = Some(region_error(self.bundle, &composite, truth, white));
         }
         let t0 = Instant::now();
-        let blend_bytes = blend_into(self.bundle, &r, &pruned.kept, &mut self.sums);
+        let blend_bytes = blend_into(self.bundle, &chosen.weights, &pruned.kept, &mut self.sums);
         let t1 = Instant::now();
         self.compositor
             .composite(self.bundle, &self.sums, &camera, w, h, &mut composite)?;

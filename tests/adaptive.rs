@@ -199,3 +199,95 @@ fn the_cut_never_exceeds_its_estimated_error_on_random_skies() {
         }
     }
 }
+
+#[test]
+fn sun_path_regions_measure_declination() {
+    use relight::bake::FineRegion;
+    let path = FineRegion::SunPath {
+        latitude_deg: 48.0,
+        north_azimuth_deg: 90.0,
+        declination_deg: [-23.44, 23.44],
+    };
+    // Equinox noon at 48° N: the sun 42° up, due south (−y here): on the path.
+    let noon = glam::DVec3::new(0.0, -(42f64.to_radians().cos()), 42f64.to_radians().sin());
+    assert!(path.distance(noon) < 1e-12);
+    // The zenith is at declination 48°: 24.56° beyond the summer solstice's.
+    let d = path.distance(glam::DVec3::Z).to_degrees();
+    assert!((d - (48.0 - 23.44)).abs() < 1e-9, "{d}");
+    let lamp = FineRegion::Toward {
+        direction: [0.0, 0.0, 2.0],
+        within_deg: 5.0,
+    };
+    let tilted = glam::DVec3::new(8f64.to_radians().sin(), 0.0, 8f64.to_radians().cos());
+    assert!((lamp.distance(tilted).to_degrees() - 3.0).abs() < 1e-9);
+    // Nonsense is refused with the value named.
+    let bad = FineRegion::SunPath {
+        latitude_deg: 100.0,
+        north_azimuth_deg: 0.0,
+        declination_deg: [0.0, 1.0],
+    };
+    assert!(bad.check().unwrap_err().contains("100"));
+}
+
+#[test]
+fn a_fine_level_kept_only_around_the_sun_gives_the_same_cut_for_less() {
+    use relight::bake::FineRegion;
+    use relight::bundle::{Plane, PlaneSet};
+    let dir = tempfile::tempdir().unwrap();
+    let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).unwrap();
+    let sky = "sunny:40:60";
+    let env = ProceduralSky::parse(sky).unwrap();
+    let full = pipeline(100, 2, Some(4));
+    let mut part = pipeline(100, 2, Some(4));
+    part.file.bake.fine_where = vec![FineRegion::Toward {
+        direction: env.sun.unwrap().direction.to_array(),
+        within_deg: 3.0,
+    }];
+    let bf = common::baked(&full, dir.path(), "full.bundle");
+    let bp = common::baked(&part, dir.path(), "part.bundle");
+    let (nf, np) = (bf.nested().unwrap(), bp.nested().unwrap());
+    assert_eq!(nf.refined_count(), 100);
+    let refined = np.refined_count();
+    assert!((1..=6).contains(&refined), "{refined} coarse cells refined");
+    eprintln!(
+        "fine level around the sun only: {refined} of 100 coarse cells, {:.1} MB vs {:.1} MB, {} vs {} rays",
+        bp.bytes() as f64 / 1e6,
+        bf.bytes() as f64 / 1e6,
+        bp.meta().rays,
+        bf.meta().rays
+    );
+    assert!(bp.bytes() < bf.bytes() / 2);
+    assert!(bp.meta().rays < bf.meta().rays);
+    // Children of unrefined cells store nothing.
+    let nc = np.coarse().len();
+    for set in [PlaneSet::Object, PlaneSet::Unshadowed, PlaneSet::Shadow] {
+        for t in 0..bp.set_layout(set).tiles.len() {
+            for f in 0..np.fine().len() as u32 {
+                if !np.is_refined(np.parent(f)) {
+                    assert!(matches!(bp.plane(set, t, nc + f as usize), Plane::Zero));
+                }
+            }
+        }
+    }
+    // The cut under that sun: the same shadows as with the fine level everywhere.
+    let p = &full;
+    let q = Quadrature::new(&env, p.dome.spec().domain, 16_384).unwrap();
+    let truth = render_with(&p.camera, &p.scene, &q, &|_| {});
+    let white = 1.1 * relight::world::percentile_green(&truth.without_object, 0.99);
+    let fine = weights(&probe, nf.fine(), &env, white);
+    let score = |b: &Bundle| {
+        let nd = b.nested().unwrap();
+        let c = cut(nd, &fine, &cell_energy(b), 150);
+        let mut sums = BlendSums::default();
+        blend_into(b, &c.weights, &c.kept, &mut sums);
+        accuracy(b, &sums, &truth)
+    };
+    let (a_full, a_part) = (score(&bf), score(&bp));
+    eprintln!("cut at 150 frames: everywhere {a_full:?}, around the sun {a_part:?}");
+    // The shadows come from the sun's cells, refined in both; the rest of the sky's frames are
+    // traced with a quarter of the rays (noise in the sky's soft shadow only).
+    assert!(
+        a_part.rel_rmse_shadow <= 1.05 * a_full.rel_rmse_shadow,
+        "{a_part:?} vs {a_full:?}"
+    );
+}

@@ -273,3 +273,60 @@ fn slow_lighting_never_holds_video_back() {
         r.lighting_updates
     );
 }
+
+#[test]
+fn a_nested_bundle_streams_through_its_cut() {
+    use relight::light::{CutBudget, sampling_dome};
+    let s = setup();
+    let dir = tempfile::tempdir().unwrap();
+    record(&s, dir.path(), 12);
+    // The small demo with 100 coarse cells split 4x4, as pipelines/demo-adaptive.toml does at 8x8.
+    let text = common::small_demo_text()
+        .replace("cells = 400", "cells = 100")
+        .replace("strata = 4", "strata = 2")
+        .replace("precision = \"f16\"", "precision = \"f16\"\nfine_split = 4");
+    let p = relight::config::Pipeline::from_str(&text, Path::new("tests/adaptive.toml")).unwrap();
+    let bundles = tempfile::tempdir().unwrap();
+    let nested = common::baked(&p, bundles.path(), "nested.bundle");
+    let calib = relight::calib::parse_probe(
+        relight::calib::DEMO_PROBE,
+        Path::new("calib/demo-probe.toml"),
+    )
+    .unwrap();
+    let sampler = relight::probe::ProbeSampler::new(&calib, sampling_dome(&nested));
+    let energy = relight::prune::cell_energy(&nested);
+    let m = relight::pipeline::Method {
+        bundle: &nested,
+        sampler: &sampler,
+        energy: &energy,
+        pruning: relight::prune::Pruning::None,
+        cut: CutBudget::Frames(150),
+    };
+    let out = Collect::default();
+    let r = run(
+        &m,
+        Box::new(ReplayCamera::open(dir.path(), Pace::Fast, false).unwrap()),
+        Box::new(ReplayProbe::open(dir.path(), Pace::Fast, false).unwrap()),
+        Box::new(out.clone()),
+        Policy::Lossless,
+        Limits::default(),
+        2,
+    )
+    .unwrap();
+    assert_eq!(r.frames_out, 12);
+    assert_eq!(r.lighting_updates, 4);
+    // Every update blends the 100 coarse frames plus 50 fine ones.
+    assert_eq!(r.kept_mean, 150.0);
+    // The composites are the cut's own, not the 400-cell blend's.
+    let flat = Collect::default();
+    replay(&s, dir.path(), Box::new(flat.clone()));
+    let (a, b) = (
+        out.0.lock().unwrap().clone(),
+        flat.0.lock().unwrap().clone(),
+    );
+    assert_eq!(a.len(), b.len());
+    assert_ne!(
+        a[0].2, b[0].2,
+        "the cut and the 400-cell blend give the same bytes"
+    );
+}

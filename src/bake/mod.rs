@@ -10,8 +10,10 @@
 //! Frames are stored as scalar transport `T_i` plus one albedo plane (`O_i = ρ·T°_i`), which is exact
 //! for Lambertian direct light with white cells and reads a third of the bytes of RGB frames.
 
+pub mod fine_where;
 mod transport;
 
+pub use fine_where::{FineRegion, refined_cells};
 pub use transport::{PointTransport, cells_to_trace, cosine_integrals, point_transport};
 
 use crate::bundle::EncodedSet;
@@ -55,6 +57,12 @@ pub struct BakeSpec {
     /// applies per fine cell.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fine_split: Option<u32>,
+    /// With `fine_split`: keep the fine level only where a small bright source can be (a sun's
+    /// path, lamps; see [`fine_where`]). Elsewhere a coarse cell is traced on its own, with half the
+    /// fine level's strata per side (a quarter of its rays), and its children have no frames.
+    /// Default: everywhere.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fine_where: Vec<FineRegion>,
 }
 
 impl BakeSpec {
@@ -74,6 +82,7 @@ impl Default for BakeSpec {
             tile: Self::default_tile(),
             precision: Precision::F16,
             fine_split: None,
+            fine_where: Vec::new(),
         }
     }
 }
@@ -134,6 +143,8 @@ pub struct BakedFrames {
     pub rays: u64,
     /// Wall-clock seconds of the bake.
     pub seconds: f64,
+    /// A nested bake with `fine_where`: the coarse cells that keep their fine level.
+    pub refined: Option<Vec<u32>>,
 }
 
 impl BakedFrames {
@@ -149,20 +160,38 @@ impl BakedFrames {
 }
 
 /// Prefix the fine transport with each coarse cell's, the exact sum of its children's (linearity).
-fn with_coarse_sums(nd: &NestedDome, t: PointTransport) -> PointTransport {
-    let expand = |fine: &[f32]| -> Vec<f32> {
-        let coarse = (0..nd.coarse().len() as u32).map(|c| {
-            nd.children(c)
+/// Seed offset of the coarse cells traced on their own, so their jitter differs from the children's.
+const COARSE_SEED: u64 = 0x9e37_79b9_7f4a_7c15;
+
+/// A nested point's sources: coarse cells (sums of their children, or `own` transport where the
+/// fine level is not kept), then the fine cells.
+fn with_coarse_sums(
+    nd: &NestedDome,
+    t: PointTransport,
+    own: Option<PointTransport>,
+) -> PointTransport {
+    let expand = |fine: &[f32], own: Option<&[f32]>| -> Vec<f32> {
+        let coarse = (0..nd.coarse().len() as u32).map(|c| match own {
+            Some(o) if !nd.is_refined(c) => o[c as usize],
+            _ => nd
+                .children(c)
                 .iter()
                 .map(|&f| fine[f as usize])
-                .sum::<f32>()
+                .sum::<f32>(),
         });
         coarse.chain(fine.iter().copied()).collect()
     };
     PointTransport {
-        with_object: expand(&t.with_object),
-        without_object: expand(&t.without_object),
-        ..t
+        with_object: expand(
+            &t.with_object,
+            own.as_ref().map(|o| o.with_object.as_slice()),
+        ),
+        without_object: expand(
+            &t.without_object,
+            own.as_ref().map(|o| o.without_object.as_slice()),
+        ),
+        influenced: t.influenced || own.as_ref().is_some_and(|o| o.influenced),
+        rays: t.rays + own.as_ref().map_or(0, |o| o.rays),
     }
 }
 
@@ -225,11 +254,35 @@ pub fn bake(
         }
         None => None,
     };
+    for r in &spec.fine_where {
+        r.check()
+            .map_err(|why| BakeError::Settings(format!("fine_where: {why}")))?;
+    }
+    let nested = nested.map(|nd| {
+        let refined = refined_cells(&nd, &spec.fine_where);
+        nd.with_refined(refined)
+    });
     // Transport is computed on the finest level; coarse frames of a nested bake are its exact sums.
+    // Where the fine level is not kept, the coarse cell is traced on its own (half the strata per
+    // side of its children's together: a quarter of the rays).
     let traced = nested.as_ref().map_or(dome, |n| n.fine());
+    let masks = nested
+        .as_ref()
+        .filter(|nd| nd.refined_count() < nd.coarse().len())
+        .map(|nd| {
+            let fine: Vec<bool> = (0..nd.fine().len() as u32)
+                .map(|f| nd.is_refined(nd.parent(f)))
+                .collect();
+            let coarse: Vec<bool> = (0..nd.coarse().len() as u32)
+                .map(|c| !nd.is_refined(c))
+                .collect();
+            let coarse_strata = (spec.strata * nd.split()).div_ceil(2).max(1);
+            (fine, coarse, coarse_strata)
+        });
     let start = Instant::now();
     let (w, h) = camera.size();
     let ground = cosine_integrals(traced, DVec3::Z);
+    let coarse_ground = cosine_integrals(dome, DVec3::Z);
     let origin = camera.position.as_vec3();
     let done = AtomicU64::new(0);
     let n = dome.len() + nested.as_ref().map_or(0, |nd| nd.fine().len());
@@ -260,9 +313,22 @@ pub fn bake(
                         spec.strata,
                         spec.seed,
                         u64::from(index),
+                        masks.as_ref().map(|m| m.0.as_slice()),
                     );
+                    let own = masks.as_ref().map(|(_, coarse, strata)| {
+                        point_transport(
+                            scene,
+                            dome,
+                            &coarse_ground,
+                            &hit,
+                            *strata,
+                            spec.seed ^ COARSE_SEED,
+                            u64::from(index),
+                            Some(coarse),
+                        )
+                    });
                     let t = match &nested {
-                        Some(nd) => with_coarse_sums(nd, t),
+                        Some(nd) => with_coarse_sums(nd, t, own),
                         None => t,
                     };
                     rays += t.rays;
@@ -329,6 +395,14 @@ pub fn bake(
         sets: Default::default(),
         rays: 0,
         seconds: 0.0,
+        refined: nested
+            .as_ref()
+            .filter(|nd| nd.refined_count() < nd.coarse().len())
+            .map(|nd| {
+                (0..nd.coarse().len() as u32)
+                    .filter(|&c| nd.is_refined(c))
+                    .collect()
+            }),
     };
     for r in results {
         for (index, class) in r.pixels {

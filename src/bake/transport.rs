@@ -69,7 +69,9 @@ pub fn cosine_integrals(dome: &Dome, n: DVec3) -> Vec<f64> {
 /// Estimate the transport of `point` for every cell of `dome`.
 ///
 /// `ground_integrals` are the `E_i` of the ground's normal (+z), computed once per bake; `strata` is
-/// `k` (`k²` samples per traced cell); `seed` and `pixel` select the jitter deterministically.
+/// `k` (`k²` samples per traced cell); `seed` and `pixel` select the jitter deterministically. With
+/// `only`, cells not marked are skipped (their transport is 0).
+#[allow(clippy::too_many_arguments)]
 pub fn point_transport(
     scene: &Scene,
     dome: &Dome,
@@ -78,6 +80,7 @@ pub fn point_transport(
     strata: u32,
     seed: u64,
     pixel: u64,
+    only: Option<&[bool]>,
 ) -> PointTransport {
     let n = point.normal.as_dvec3();
     let local;
@@ -98,7 +101,7 @@ pub fn point_transport(
     };
     for (i, cell) in dome.cells().iter().enumerate() {
         let e = integrals[i];
-        if e <= 0.0 {
+        if e <= 0.0 || only.is_some_and(|m| !m[i]) {
             continue;
         }
         let (vis_o, vis_s) = if trace[i] {

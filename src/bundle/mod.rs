@@ -56,11 +56,14 @@ pub struct Meta {
 }
 
 /// The fine level of a nested bundle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NestedMeta {
     /// Children per side of a coarse cell.
     pub split: u32,
+    /// The coarse cells that keep their fine level (`[bake] fine_where`); absent: all of them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refined: Option<Vec<u32>>,
 }
 
 /// Errors reading or writing a bundle. Every variant names the file.

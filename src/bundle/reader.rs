@@ -117,9 +117,24 @@ impl Bundle {
                 .map_err(|e| bad(format!("metadata: {e}")))?;
         let dome = Dome::new(meta.dome).map_err(|e| bad(e.to_string()))?;
         let rings: Vec<u32> = dome.partition().rings().iter().map(|r| r.count).collect();
-        let nested = match meta.nested {
+        let nested = match &meta.nested {
             Some(n) if (1..=64).contains(&n.split) => {
-                Some(NestedDome::new(meta.dome, n.split).map_err(|e| bad(e.to_string()))?)
+                let nd = NestedDome::new(meta.dome, n.split).map_err(|e| bad(e.to_string()))?;
+                match &n.refined {
+                    None => Some(nd),
+                    Some(list) => {
+                        let mut mask = vec![false; nd.coarse().len()];
+                        for &c in list {
+                            *mask.get_mut(c as usize).ok_or_else(|| {
+                                bad(format!(
+                                    "refined coarse cell {c}, expected < {}",
+                                    nd.coarse().len()
+                                ))
+                            })? = true;
+                        }
+                        Some(nd.with_refined(mask))
+                    }
+                }
             }
             Some(n) => return Err(bad(format!("fine split {}, expected 1..=64", n.split))),
             None => None,

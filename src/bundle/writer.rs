@@ -80,7 +80,10 @@ pub fn write_bundle(
         rays: frames.rays,
         writer: format!("relight {}", env!("CARGO_PKG_VERSION")),
         camera,
-        nested: bake.fine_split.map(|split| super::NestedMeta { split }),
+        nested: bake.fine_split.map(|split| super::NestedMeta {
+            split,
+            refined: frames.refined.clone(),
+        }),
     };
     let meta_json = serde_json::to_vec(&meta).map_err(|e| io(std::io::Error::other(e)))?;
     let (w, h) = (frames.width, frames.height);

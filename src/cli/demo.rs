@@ -28,6 +28,8 @@ pub const DEFAULT_PRUNING: Pruning = Pruning::ErrorBudget { max_error: 0.01 };
 /// Demo settings from the command line.
 #[derive(Debug, Clone)]
 pub struct DemoArgs {
+    /// A pipeline file instead of the embedded demo (e.g. pipelines/demo-adaptive.toml).
+    pub pipeline: Option<PathBuf>,
     /// Output directory.
     pub out: PathBuf,
     /// Frames to run.
@@ -78,13 +80,17 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Run the demo.
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
-    let p = Pipeline::demo()?;
+    let p = match &args.pipeline {
+        Some(file) => Pipeline::load(file)?,
+        None => Pipeline::demo()?,
+    };
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let bundle = cached_bundle(&p, &p.cache_path())?;
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
     let (w, h) = p.camera.size();
-    let n = bundle.dome().len();
+    // Cells of the finest level: the "full" blend uses every one of them.
+    let n = relight::light::sampling_dome(&bundle).len();
     let frames = args.frames.max(1);
     let scored: Vec<usize> = if args.sky == "day" {
         // Two sunny frames (one under the passing cloud) and two overcast ones, then more evenly.
@@ -102,6 +108,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     };
 
     let mut world = World::new(&p, &bundle, &calib, args.truth_cells);
+    world.cut = p.file.run.cut;
     let (mut blend_ms, mut composite_ms, mut kept_counts) = (Vec::new(), Vec::new(), Vec::new());
     let mut accuracy: Vec<(String, String, usize, f64)> = Vec::new();
     let mut sheet_rows: Vec<[Vec<u8>; 3]> = Vec::new();
@@ -155,7 +162,12 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             accuracy.push((segment.clone(), "full".into(), n, s.full));
             accuracy.push((
                 segment.clone(),
-                "pruned".into(),
+                if bundle.nested().is_some() {
+                    "cut"
+                } else {
+                    "pruned"
+                }
+                .into(),
                 frame.pruning.kept.len(),
                 s.pruned,
             ));
@@ -166,7 +178,16 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     write_sheet(&out.join("sheet.png"), w, h, &sheet_rows)?;
 
-    let report = report_json(
+    let light = match bundle.nested() {
+        Some(nd) => format!(
+            "cut of {} coarse + {} fine cells, {:?}",
+            nd.coarse().len(),
+            nd.fine().len(),
+            world.cut
+        ),
+        None => format!("{} cells, pruned by {DEFAULT_PRUNING:?}", bundle.sources()),
+    };
+    let mut report = report_json(
         &bundle,
         frames,
         &kept_counts,
@@ -175,6 +196,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         &accuracy,
         args,
     );
+    report["light"] = serde_json::Value::String(light);
     std::fs::write(
         out.join("report.json"),
         serde_json::to_string_pretty(&report)?,
@@ -214,7 +236,7 @@ fn report_json(
     // Mean error per (segment, method) over the scored frames.
     let mut rows = Vec::new();
     for segment in ["sunny", "overcast"] {
-        for method in ["full", "pruned"] {
+        for method in ["full", "pruned", "cut"] {
             let hits: Vec<&(String, String, usize, f64)> = accuracy
                 .iter()
                 .filter(|a| a.0 == segment && a.1 == method)
@@ -260,7 +282,7 @@ fn print_summary(report: &serde_json::Value, out: &Path) {
     if let Some(rows) = report["accuracy"].as_array() {
         for r in rows {
             println!(
-                "  {:<9} {:<7} {:>5.0} cells: relative RMSE vs truth {:.2} %",
+                "  {:<9} {:<7} {:>5.0} frames: relative RMSE vs truth {:.2} %",
                 r["segment"].as_str().unwrap_or(""),
                 r["method"].as_str().unwrap_or(""),
                 r["kept"].as_f64().unwrap_or(0.0),

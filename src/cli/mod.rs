@@ -107,6 +107,10 @@ enum Command {
     /// needed. Bakes the demo bundle on first use (cached), runs the frames, writes composites, a
     /// contact sheet (camera | composite | truth) and report.json.
     Demo {
+        /// A pipeline file instead of the embedded demo: pipelines/demo-adaptive.toml runs the
+        /// adaptive cut (nested cells; its bake takes minutes once).
+        #[arg(long)]
+        pipeline: Option<PathBuf>,
         /// Output directory.
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
@@ -255,6 +259,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             frames,
         } => run::record(&pipeline, &output, duration, frames),
         Command::Demo {
+            pipeline,
             out,
             frames,
             sky,
@@ -263,6 +268,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             truth_cells,
             exr,
         } => demo::run(&demo::DemoArgs {
+            pipeline,
             out,
             frames,
             sky,

@@ -130,7 +130,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
     let bundle = cached_bundle(&p, &p.cache_path())
         .with_context(|| format!("preparing the bundle for {stem}"))?;
     let calib = probe_calib(&p)?;
-    let sampler = ProbeSampler::new(&calib, &p.dome);
+    let sampler = ProbeSampler::new(&calib, relight::light::sampling_dome(&bundle));
     let energy = cell_energy(&bundle);
     let (camera, probe) = sources(&p, &calib)?;
     let method = Method {
@@ -138,6 +138,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         sampler: &sampler,
         energy: &energy,
         pruning: p.file.run.pruning,
+        cut: p.file.run.cut,
     };
     let limits = Limits {
         duration: args.duration.map(Duration::from_secs_f64),

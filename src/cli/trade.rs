@@ -3,10 +3,12 @@
 use super::bake::cached_bundle;
 use super::progress;
 use anyhow::Context;
+use relight::bake::FineRegion;
+use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::config::{DEMO_PIPELINE, Pipeline, small_demo_text};
 use relight::dome::Dome;
-use relight::env::{Environment, open_environment};
+use relight::env::{Environment, ProceduralSky, open_environment};
 use relight::synth::{bracketed_hdr, render_probe};
 use relight::trade::{Bundles, Method, PRUNED_CELLS, Row, Sky, Trade, plot, write_csv};
 use relight::truth::{Quadrature, render_with};
@@ -148,7 +150,26 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
     )?;
     eprintln!("nested dome of 100 coarse cells, {fine} fine:");
     let nested = cached_bundle(&nested_p, &nested_p.cache_path())?;
-    let bundles = Bundles { uniform, nested };
+    let regions = if methods.iter().any(|m| matches!(m, Method::CutRegions(_))) {
+        let mut p = variant(
+            &text,
+            &path,
+            100,
+            strata_for(base_strata, base_cells, fine),
+            Some(split),
+        )?;
+        p.file.bake.fine_where = bench_regions();
+        eprintln!("nested dome, fine level only on the sun's path and toward the room's lamps:");
+        Some(cached_bundle(&p, &p.cache_path())?)
+    } else {
+        None
+    };
+    print_bundles(&nested, regions.as_ref());
+    let bundles = Bundles {
+        uniform,
+        nested,
+        regions,
+    };
     let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
     let trade = Trade::new(&bundles, &probe, args.repeats);
     let mut rows = Vec::new();
@@ -202,6 +223,49 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
             .unwrap_or_default()
     );
     Ok(rows)
+}
+
+/// Where the `cut-regions` bundle keeps its fine level: the band a sun crosses over a year at
+/// latitude 48° (north at −y, so the bench's sun at azimuth 60° is on it), and 4° around each lamp
+/// of the `room` sky.
+fn bench_regions() -> Vec<FineRegion> {
+    let mut r = vec![FineRegion::SunPath {
+        latitude_deg: 48.0,
+        north_azimuth_deg: 270.0,
+        declination_deg: [-23.44, 23.44],
+    }];
+    for lamp in ProceduralSky::room(0.0).lamps {
+        r.push(FineRegion::Toward {
+            direction: lamp.direction.to_array(),
+            within_deg: 4.0,
+        });
+    }
+    r
+}
+
+/// What keeping the fine level only where it can matter saves: bytes and bake time.
+fn print_bundles(full: &Bundle, regions: Option<&Bundle>) {
+    let row = |name: &str, b: &Bundle| {
+        let nd = b.nested().expect("nested");
+        println!(
+            "{name:<32} {:>4} of {:>3} coarse cells refined, {:>8.1} MB, bake {:>6.1} s, {:>12} shadow rays",
+            nd.refined_count(),
+            nd.coarse().len(),
+            b.bytes() as f64 / 1e6,
+            b.header().bake_seconds,
+            b.meta().rays
+        );
+    };
+    row("nested, fine level everywhere:", full);
+    if let Some(r) = regions {
+        row("nested, fine level on sun path + lamps:", r);
+        println!(
+            "fine level only where it can matter: {:.1}x fewer bytes, {:.1}x faster bake",
+            full.bytes() as f64 / r.bytes() as f64,
+            full.header().bake_seconds / r.header().bake_seconds.max(1e-9)
+        );
+    }
+    println!();
 }
 
 fn print_table(rows: &[Row]) {

@@ -15,6 +15,7 @@ pub struct NestedDome {
     split: u32,
     parent: Vec<u32>,
     children: Vec<Vec<u32>>,
+    refined: Vec<bool>,
 }
 
 impl NestedDome {
@@ -31,13 +32,40 @@ impl NestedDome {
         for (f, &p) in parent.iter().enumerate() {
             children[p as usize].push(f as u32);
         }
+        let refined = vec![true; coarse.len()];
         Ok(Self {
             coarse,
             fine,
             split,
             parent,
             children,
+            refined,
         })
+    }
+
+    /// Keep the fine level only under the coarse cells marked in `refined` (one flag per coarse
+    /// cell; see [`crate::bake::fine_where`]): the others' children have no frames of their own.
+    ///
+    /// # Panics
+    /// If `refined` does not have one flag per coarse cell.
+    pub fn with_refined(mut self, refined: Vec<bool>) -> Self {
+        assert_eq!(refined.len(), self.coarse.len(), "one flag per coarse cell");
+        self.refined = refined;
+        self
+    }
+
+    /// Whether coarse cell `c` keeps its fine level (every cell does unless
+    /// [`Self::with_refined`] said otherwise).
+    ///
+    /// # Panics
+    /// If `c` is not a coarse cell.
+    pub fn is_refined(&self, c: u32) -> bool {
+        self.refined[c as usize]
+    }
+
+    /// Coarse cells that keep their fine level.
+    pub fn refined_count(&self) -> usize {
+        self.refined.iter().filter(|r| **r).count()
     }
 
     /// The coarse level.

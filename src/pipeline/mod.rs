@@ -252,9 +252,13 @@ pub struct RunSpec {
     /// Probe calibration file (relative to the pipeline file); default the demo probe.
     #[serde(default)]
     pub probe_calib: Option<PathBuf>,
-    /// Pruning rule; default an error budget of 1 %.
+    /// Pruning rule of a flat bundle; default an error budget of 1 %.
     #[serde(default = "default_pruning")]
     pub pruning: crate::prune::Pruning,
+    /// Budget of the cut of a nested bundle (`[bake] fine_split`): `{ frames = 400 }` (default) or
+    /// `{ max-error = 0.01 }`.
+    #[serde(default)]
+    pub cut: crate::light::CutBudget,
     /// Frames in flight per ring.
     #[serde(default = "default_ring")]
     pub ring: usize,
@@ -282,6 +286,7 @@ impl Default for RunSpec {
             sink: SinkSpec::default(),
             probe_calib: None,
             pruning: default_pruning(),
+            cut: crate::light::CutBudget::default(),
             ring: default_ring(),
             day_period_s: default_period(),
         }

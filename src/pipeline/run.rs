@@ -19,6 +19,7 @@ use super::{CameraSource, PipelineError, Policy, ProbeSource, Sink};
 use crate::blend::{BlendSums, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::composite::Compositor;
+use crate::light::{CutBudget, choose};
 use crate::probe::ProbeSampler;
 use crate::prune::Pruning;
 use std::sync::Mutex;
@@ -56,20 +57,28 @@ pub struct Method<'a> {
     pub bundle: &'a Bundle,
     /// The probe's pixel → cell table.
     pub sampler: &'a ProbeSampler,
-    /// Per-cell energy for pruning.
+    /// Per-source energy, for pruning and the cut.
     pub energy: &'a [f64],
-    /// The pruning rule.
+    /// The pruning rule of a flat bundle.
     pub pruning: Pruning,
+    /// The cut's budget for a nested bundle (see [`crate::light`]).
+    pub cut: CutBudget,
 }
 
 impl Method<'_> {
     fn update(&self, probe: &ProbeImage, into: &mut Lighting) -> Result<(), PipelineError> {
         let w = self.sampler.sample(&probe.view())?;
-        let kept = self.pruning.apply(&w.radiance, self.energy).kept;
-        blend_into(self.bundle, &w.radiance, &kept, &mut into.sums);
+        let c = choose(
+            self.bundle,
+            self.energy,
+            self.pruning,
+            self.cut,
+            &w.radiance,
+        );
+        blend_into(self.bundle, &c.weights, &c.report.kept, &mut into.sums);
         into.probe_captured = Some(probe.captured);
         into.probe_timestamp_ns = probe.timestamp_ns;
-        into.kept = kept.len();
+        into.kept = c.report.kept.len();
         Ok(())
     }
 }

@@ -13,7 +13,9 @@
 //! - `ambient` — error-budget pruning plus the ambient fill of the dropped cells;
 //! - `cut` — the adaptive cut of a nested dome (coarse cells + the fine cells that matter) under a
 //!   budget in frames;
-//! - `cut-error` — the same under a budget in estimated error.
+//! - `cut-error` — the same under a budget in estimated error;
+//! - `cut-regions` — the cut of a nested bundle whose fine level was baked only where a sun or a
+//!   lamp can be (`[bake] fine_where`: a year's sun path, the room's lamps), under a frame budget.
 
 pub mod plot;
 
@@ -44,6 +46,8 @@ pub enum Method {
     Cut(usize),
     /// The adaptive cut under a budget in estimated error.
     CutError(f64),
+    /// The cut of the bundle whose fine level is kept only in some regions, under a frame budget.
+    CutRegions(usize),
 }
 
 impl Method {
@@ -56,6 +60,7 @@ impl Method {
             Method::Ambient(_) => "ambient",
             Method::Cut(_) => "cut",
             Method::CutError(_) => "cut-error",
+            Method::CutRegions(_) => "cut-regions",
         }
     }
 
@@ -65,7 +70,7 @@ impl Method {
             Method::Uniform(n) => f64::from(n),
             Method::Threshold(t) => t,
             Method::ErrorBudget(e) | Method::Ambient(e) | Method::CutError(e) => e,
-            Method::Cut(f) => f as f64,
+            Method::Cut(f) | Method::CutRegions(f) => f as f64,
         }
     }
 
@@ -78,6 +83,7 @@ impl Method {
         m.extend([0.02, 0.05, 0.2].map(Method::Ambient));
         m.extend([100, 150, 200, 300, 400, 600, 800].map(Method::Cut));
         m.extend([0.01, 0.03].map(Method::CutError));
+        m.extend([200, 400].map(Method::CutRegions));
         m
     }
 
@@ -94,6 +100,7 @@ impl Method {
             Method::Cut(200),
             Method::Cut(400),
             Method::CutError(0.02),
+            Method::CutRegions(400),
         ]
     }
 }
@@ -150,6 +157,8 @@ pub struct Bundles {
     pub uniform: Vec<(u32, Bundle)>,
     /// The nested bundle of the cut (coarse cells, then fine cells).
     pub nested: Bundle,
+    /// The same with the fine level kept only in some regions (`[bake] fine_where`), if baked.
+    pub regions: Option<Bundle>,
 }
 
 /// A sky prepared for scoring: its truth images and its probe frame (linear HDR).
@@ -175,6 +184,7 @@ pub struct Trade<'a> {
     probe: &'a ProbeCalib,
     uniform: Vec<(u32, Prepared<'a>)>,
     nested: Prepared<'a>,
+    regions: Option<Prepared<'a>>,
     repeats: usize,
 }
 
@@ -200,6 +210,10 @@ impl<'a> Trade<'a> {
                 .map(|(n, b)| (*n, prep(b, b.dome(), *n == PRUNED_CELLS)))
                 .collect(),
             nested: prep(&bundles.nested, nd.fine(), false),
+            regions: bundles.regions.as_ref().map(|b| {
+                let nd = b.nested().expect("a nested bundle");
+                prep(b, nd.fine(), false)
+            }),
             repeats: repeats.max(1),
         }
     }
@@ -227,6 +241,7 @@ impl<'a> Trade<'a> {
                     self.uniform_of(PRUNED_CELLS)
                 }
                 Method::Cut(_) | Method::CutError(_) => Some(&self.nested),
+                Method::CutRegions(_) => self.regions.as_ref(),
             };
             let Some(prep) = prep else { continue };
             let r = prep.sampler.sample(&frame)?.radiance;
@@ -259,11 +274,25 @@ impl<'a> Trade<'a> {
         let (frames, bytes, declared) = last.expect("at least one repeat");
         // The exact blend of this bundle: every source of its finest level.
         let (exact_w, exact_kept) = match b.nested() {
+            // Every fine cell at its own weight; a parent without a fine level at its children's
+            // mean (its frame is all there is).
             Some(nd) => {
                 let nc = nd.coarse().len();
                 let mut w = vec![Vec3::ZERO; b.sources()];
                 w[nc..].copy_from_slice(r);
-                (w, (nc as u32..b.sources() as u32).collect::<Vec<_>>())
+                let mut kept: Vec<u32> = Vec::new();
+                for c in 0..nc as u32 {
+                    let kids = nd.children(c);
+                    if nd.is_refined(c) {
+                        kept.extend(kids.iter().map(|&f| nc as u32 + f));
+                    } else {
+                        w[c as usize] =
+                            kids.iter().map(|&f| r[f as usize]).sum::<Vec3>() / kids.len() as f32;
+                        kept.push(c);
+                    }
+                }
+                kept.sort_unstable();
+                (w, kept)
             }
             None => (r.to_vec(), (0..b.sources() as u32).collect()),
         };
@@ -345,7 +374,7 @@ impl<'a> Trade<'a> {
                     Some(if total > 0.0 { left / total } else { 0.0 }),
                 )
             }
-            Method::Cut(frames) => {
+            Method::Cut(frames) | Method::CutRegions(frames) => {
                 let nd = b.nested().expect("nested");
                 blend_cut(b, &cut(nd, r, &prep.energy, frames), sums)
             }

@@ -6,13 +6,14 @@ use super::Row;
 use plotters::prelude::*;
 
 /// Colours and names of the method families, in legend order.
-const FAMILIES: [(&str, RGBColor); 6] = [
+const FAMILIES: [(&str, RGBColor); 7] = [
     ("uniform", RGBColor(31, 119, 180)),
     ("threshold", RGBColor(255, 127, 14)),
     ("error-budget", RGBColor(44, 160, 44)),
     ("ambient", RGBColor(148, 103, 189)),
     ("cut", RGBColor(214, 39, 40)),
     ("cut-error", RGBColor(140, 86, 75)),
+    ("cut-regions", RGBColor(23, 190, 207)),
 ];
 
 /// The plot could not be drawn or written.

@@ -64,5 +64,6 @@ pub fn method(s: &Setup) -> Method<'_> {
         sampler: &s.sampler,
         energy: &s.energy,
         pruning: Pruning::ErrorBudget { max_error: 0.01 },
+        cut: Default::default(),
     }
 }
