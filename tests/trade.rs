@@ -71,7 +71,11 @@ fn the_quick_trade_writes_every_output_and_the_cut_beats_uniform_400() {
     }
     for sky in skies {
         let n = rows.iter().filter(|r| r["sky"] == sky).count();
-        assert_eq!(n, 10, "{sky}: one row per quick method");
+        assert_eq!(
+            n,
+            relight::trade::Method::quick_set().len(),
+            "{sky}: one row per quick method"
+        );
     }
     for family in [
         "uniform",
@@ -80,6 +84,7 @@ fn the_quick_trade_writes_every_output_and_the_cut_beats_uniform_400() {
         "ambient",
         "cut",
         "cut-error",
+        "cut-regions",
     ] {
         assert!(rows.iter().any(|r| r["method"] == family), "{family}");
     }
@@ -111,6 +116,7 @@ fn the_quick_trade_writes_every_output_and_the_cut_beats_uniform_400() {
         "relative RMSE (%)",
         "Pareto front",
         "error-budget",
+        "cut-regions",
         "sky room",
     ] {
         assert!(svg.contains(text), "plot lacks {text:?}");
