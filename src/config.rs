@@ -13,6 +13,9 @@ use std::path::{Path, PathBuf};
 /// The embedded demo pipeline (`pipelines/demo.toml`), so `relight demo` needs no files.
 pub const DEMO_PIPELINE: &str = include_str!("../pipelines/demo.toml");
 
+/// The demo with adaptive lighting (`pipelines/demo-adaptive.toml`): what `relight demo` runs.
+pub const DEMO_ADAPTIVE_PIPELINE: &str = include_str!("../pipelines/demo-adaptive.toml");
+
 /// The demo pipeline at 160×120 (same scene, same field of view): the same math as 640×480 at 1/16
 /// of the cost, for the tests and `relight bench trade --quick`.
 pub fn small_demo_text() -> String {
@@ -105,6 +108,17 @@ impl Pipeline {
             source,
         })?;
         Self::from_str(&text, path)
+    }
+
+    /// The embedded adaptive demo: the demo scene with 100 coarse cells split 8 × 8 and the cut.
+    ///
+    /// # Errors
+    /// Only if the embedded file were broken (a test guards it).
+    pub fn demo_adaptive() -> Result<Self, ConfigError> {
+        Self::from_str(
+            DEMO_ADAPTIVE_PIPELINE,
+            Path::new("pipelines/demo-adaptive.toml"),
+        )
     }
 
     /// The embedded demo pipeline. Its relative paths resolve against `pipelines/`.

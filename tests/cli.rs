@@ -115,6 +115,18 @@ fn scene_export_writes_obj_and_camera() {
     assert!(obj.contains("o object") && obj.contains("o ground"));
     // The object parts and a two-triangle ground quad.
     let demo = relight::config::Pipeline::demo().unwrap();
+    // What `relight demo` runs: the same scene and camera, nested cells, the cut.
+    let adaptive = relight::config::Pipeline::demo_adaptive().unwrap();
+    assert_eq!(adaptive.file.scene, demo.file.scene);
+    assert_eq!(adaptive.file.camera, demo.file.camera);
+    assert_eq!(
+        (adaptive.dome.len(), adaptive.file.bake.fine_split),
+        (100, Some(8))
+    );
+    assert_eq!(
+        adaptive.file.run.cut,
+        relight::light::CutBudget::Frames(400)
+    );
     assert_eq!(
         meshes.triangles.len(),
         demo.scene.object().mesh().triangles.len() + 2

@@ -82,7 +82,7 @@ fn median(v: &mut [f64]) -> f64 {
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let p = match &args.pipeline {
         Some(file) => Pipeline::load(file)?,
-        None => Pipeline::demo()?,
+        None => Pipeline::demo_adaptive()?,
     };
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;

@@ -104,11 +104,13 @@ enum Command {
         command: SceneCommand,
     },
     /// The whole method on the embedded synthetic scene, scored against ground truth: no camera
-    /// needed. Bakes the demo bundle on first use (cached), runs the frames, writes composites, a
-    /// contact sheet (camera | composite | truth) and report.json.
+    /// needed. Adaptive lighting by default (the shadows of 6400 cells for the blend of 400).
+    /// Bakes the demo bundle on first use (about 2.5 min on 2 cores, cached), runs the frames,
+    /// writes composites, a contact sheet (camera | composite | truth) and report.json.
     Demo {
-        /// A pipeline file instead of the embedded demo: pipelines/demo-adaptive.toml runs the
-        /// adaptive cut (nested cells; its bake takes minutes once).
+        /// A pipeline file instead of the embedded adaptive demo (pipelines/demo-adaptive.toml:
+        /// 100 coarse cells split 8x8, 400 frames per update); pipelines/demo.toml runs the
+        /// paper's 400 uniform cells.
         #[arg(long)]
         pipeline: Option<PathBuf>,
         /// Output directory.
