@@ -153,3 +153,33 @@ use predicates::str::PredicateStrExt;
 fn predicates_contains(s: &'static str) -> impl predicates::Predicate<[u8]> {
     predicates::str::contains(s).from_utf8()
 }
+
+#[test]
+fn inspect_reports_both_levels_of_a_nested_bundle() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = common::small_demo_text()
+        .replace("cells = 400", "cells = 100")
+        .replace("strata = 4", "strata = 1")
+        .replace("precision = \"f16\"", "precision = \"f16\"\nfine_split = 2");
+    let pipeline = common::write(dir.path(), "nested.toml", &text);
+    let bundle = dir.path().join("nested.bundle");
+    relight()
+        .args(["bake", pipeline.to_str().unwrap(), "-o"])
+        .arg(&bundle)
+        .assert()
+        .success();
+    let out = relight().arg("inspect").arg(&bundle).assert().success();
+    let v: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    let levels = &v["levels"];
+    assert_eq!(v["sources"], 100 + 400);
+    assert_eq!(levels["coarse_cells"], 100);
+    assert_eq!(levels["fine_cells"], 400);
+    assert_eq!(levels["split"], 2);
+    let (c, f) = (
+        levels["coarse_plane_bytes"].as_u64().unwrap(),
+        levels["fine_plane_bytes"].as_u64().unwrap(),
+    );
+    // The fine level stores its cells' shadows apart: more dense planes than the coarse level.
+    assert!(c > 0 && f > c, "coarse {c} B, fine {f} B");
+    assert_eq!(v["blend_bytes_all_cells"].as_u64().unwrap(), c + f);
+}

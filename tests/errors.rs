@@ -171,6 +171,26 @@ fn bad_pipelines_are_refused_with_the_reason() {
     assert!(e.contains("ball") && e.contains("1.5"), "{e}");
     let e = pipeline_err(dir.path(), &base.replace("cells = 400", "cells = 0"));
     assert!(e.contains("at least 1 cell"), "{e}");
+    // fine_where without a fine level, a region out of range, and a misspelt region key.
+    let bake_err = |text: &str| {
+        let p = Pipeline::from_str(text, Path::new("tests/bad.toml")).unwrap();
+        bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {})
+            .expect_err("must fail")
+            .to_string()
+    };
+    let region = "precision = \"f16\"\nfine_where = [{ toward = { direction = [0.0, 0.0, 1.0], within-deg = 400.0 } }]";
+    let e = bake_err(&base.replace("precision = \"f16\"", region));
+    assert!(e.contains("fine_split"), "{e}");
+    let e = bake_err(&base.replace("precision = \"f16\"", &format!("{region}\nfine_split = 2")));
+    assert!(e.contains("within-deg 400"), "{e}");
+    let e = pipeline_err(
+        dir.path(),
+        &base.replace(
+            "precision = \"f16\"",
+            "precision = \"f16\"\nfine_split = 2\nfine_where = [{ toward = { direction = [0.0, 0.0, 1.0], within = 4.0 } }]",
+        ),
+    );
+    assert!(e.contains("within"), "{e}");
     // A missing pipeline file.
     let e = Pipeline::load(&dir.path().join("none.toml"))
         .unwrap_err()

@@ -254,6 +254,12 @@ pub fn bake(
         }
         None => None,
     };
+    if nested.is_none() && !spec.fine_where.is_empty() {
+        return Err(BakeError::Settings(
+            "fine_where says where to keep a fine level, but there is none: set fine_split too"
+                .into(),
+        ));
+    }
     for r in &spec.fine_where {
         r.check()
             .map_err(|why| BakeError::Settings(format!("fine_where: {why}")))?;
