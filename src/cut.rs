@@ -133,22 +133,31 @@ pub fn cut(nested: &NestedDome, fine: &[Vec3], energy: &[f64], frames: usize) ->
 }
 
 /// The cut with the fewest frames whose [`Cut::estimated_error`] is at most `max_error`: a budget
-/// in error instead of frames (every fine cell kept, the estimate is 0, so one always exists).
+/// in error instead of frames. With every fine cell kept the estimate is 0, so such a cut exists —
+/// unless some coarse cells have no fine level (`fine_where`): their share of the estimate stays,
+/// and if it alone exceeds `max_error` the cut with every refined child kept is returned (its
+/// `estimated_error` then says by how much the budget is missed).
 ///
 /// # Panics
 /// As [`cut`].
 pub fn cut_within_error(nested: &NestedDome, fine: &[Vec3], energy: &[f64], max_error: f64) -> Cut {
-    let (nc, nf) = (nested.coarse().len(), nested.fine().len());
+    let nc = nested.coarse().len();
     let fits = |c: &Cut| c.estimated_error <= max_error;
     let first = cut(nested, fine, energy, nc);
     if fits(&first) {
         return first;
     }
-    // Bisect on the frame count, keeping `cut(lo)` over the budget and `cut(hi)` within it (all
-    // fine cells kept, the estimate is 0). The estimate is not strictly monotone in the frames (a
-    // kept child moves its parent's mean), so this finds a smallest count whose one-less misses
-    // the budget, not always the global smallest.
-    let (mut lo, mut hi) = (nc, nc + nf);
+    // Children of coarse cells without a fine level are never kept: more frames than the refined
+    // children cannot change the cut.
+    let most = nc + nested.refined_count() * (nested.split() * nested.split()) as usize;
+    let best = cut(nested, fine, energy, most);
+    if !fits(&best) {
+        return best;
+    }
+    // Bisect on the frame count, keeping `cut(lo)` over the budget and `cut(hi)` within it. The
+    // estimate is not strictly monotone in the frames (a kept child moves its parent's mean), so
+    // this finds a smallest count whose one-less misses the budget, not always the global smallest.
+    let (mut lo, mut hi) = (nc, most);
     while hi - lo > 1 {
         let mid = lo + (hi - lo) / 2;
         if fits(&cut(nested, fine, energy, mid)) {

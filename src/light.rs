@@ -77,3 +77,31 @@ pub fn choose(
         }
     }
 }
+
+/// The exact blend of a bundle's finest level, as (weights, sources): every cell of a flat bundle;
+/// for a nested one every fine cell at its own weight, and each coarse cell without a fine level
+/// (`fine_where`) at its children's mean on its own frame. `r` is sampled on [`sampling_dome`].
+///
+/// # Panics
+/// If `r` does not have one weight per cell of the sampling dome.
+pub fn every_source(bundle: &Bundle, r: &[Vec3]) -> (Vec<Vec3>, Vec<u32>) {
+    let Some(nd) = bundle.nested() else {
+        return (r.to_vec(), (0..r.len() as u32).collect());
+    };
+    let nc = nd.coarse().len();
+    assert_eq!(r.len(), nd.fine().len(), "one weight per fine cell");
+    let mut w = vec![Vec3::ZERO; bundle.sources()];
+    w[nc..].copy_from_slice(r);
+    let mut kept: Vec<u32> = Vec::new();
+    for c in 0..nc as u32 {
+        let kids = nd.children(c);
+        if nd.is_refined(c) {
+            kept.extend(kids.iter().map(|&f| nc as u32 + f));
+        } else {
+            w[c as usize] = kids.iter().map(|&f| r[f as usize]).sum::<Vec3>() / kids.len() as f32;
+            kept.push(c);
+        }
+    }
+    kept.sort_unstable();
+    (w, kept)
+}

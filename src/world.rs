@@ -8,7 +8,7 @@ use crate::calib::ProbeCalib;
 use crate::composite::Compositor;
 use crate::config::Pipeline;
 use crate::env::Environment;
-use crate::light::{CutBudget, choose, sampling_dome};
+use crate::light::{CutBudget, choose, every_source, sampling_dome};
 use crate::probe::{ProbeFrame, ProbeSampler, ProbeWeights};
 use crate::prune::{PruneReport, Pruning, cell_energy};
 use crate::scene::srgb_to_linear;
@@ -168,11 +168,8 @@ impl<'a> World<'a> {
         let mut composite = Vec::new();
         let mut full_error = None;
         if let Some(truth) = &truth {
-            // Every cell of the finest level (a nested bundle's coarse frames are their sums).
-            let first = self.bundle.sources() - r.len();
-            let mut every = vec![Vec3::ZERO; first];
-            every.extend_from_slice(&r);
-            let all: Vec<u32> = (first as u32..self.bundle.sources() as u32).collect();
+            // Every cell of the finest level.
+            let (every, all) = every_source(self.bundle, &r);
             blend_into(self.bundle, &every, &all, &mut self.sums);
             self.compositor
                 .composite(self.bundle, &self.sums, &camera, w, h, &mut composite)?;

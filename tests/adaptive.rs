@@ -282,6 +282,24 @@ fn a_fine_level_kept_only_around_the_sun_gives_the_same_cut_for_less() {
         blend_into(b, &c.weights, &c.kept, &mut sums);
         accuracy(b, &sums, &truth)
     };
+    // The exact blend of each bundle's finest level lights the object alike: the unrefined parents'
+    // frames stand in for their children (a quarter of the rays: within 1 %). (The influence
+    // region differs: with fewer rays the unrefined cells find fewer of the faintest far shadows,
+    // 16879 vs 17979 pixels here.)
+    let total = |b: &Bundle| {
+        let (w, kept) = relight::light::every_source(b, &fine);
+        let mut sums = BlendSums::default();
+        blend_into(b, &w, &kept, &mut sums);
+        sums.object.iter().map(|v| f64::from(v[1])).sum::<f64>()
+    };
+    let (tf, tp) = (total(&bf), total(&bp));
+    assert_eq!(bf.header().object_pixels, bp.header().object_pixels);
+    assert!((tf - tp).abs() <= 0.01 * tf, "{tf} vs {tp}");
+    // An error budget the unrefined cells alone exceed: the best cut there is, flagged by its
+    // estimate, and no more frames than the refined children.
+    let c = cut_within_error(np, &fine, &cell_energy(&bp), 1e-9);
+    assert!(c.estimated_error > 1e-9);
+    assert!(c.frames <= 100 + refined * 16, "{} frames", c.frames);
     let (a_full, a_part) = (score(&bf), score(&bp));
     eprintln!("cut at 150 frames: everywhere {a_full:?}, around the sun {a_part:?}");
     // The shadows come from the sun's cells, refined in both; the rest of the sky's frames are

@@ -72,13 +72,15 @@ impl Environment for MixedSky {
     }
 
     fn disks(&self) -> Vec<Sun> {
+        let o = self.overcast_fraction;
+        let scaled = |d: &Sun, k: f64| Sun {
+            radiance: d.radiance * k,
+            ..*d
+        };
         self.clear
-            .sun
-            .map(|mut s| {
-                s.radiance *= 1.0 - self.overcast_fraction;
-                s
-            })
-            .into_iter()
+            .all_disks()
+            .map(|d| scaled(d, 1.0 - o))
+            .chain(self.overcast.all_disks().map(|d| scaled(d, o)))
             .collect()
     }
 

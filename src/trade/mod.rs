@@ -24,6 +24,7 @@ use crate::blend::{BlendSums, ambient::AmbientFill, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::calib::ProbeCalib;
 use crate::cut::{Cut, cut, cut_within_error};
+use crate::light::every_source;
 use crate::probe::{ProbeFrame, ProbeSampler};
 use crate::prune::{Pruning, cell_energy, luminance};
 use crate::truth::TruthImages;
@@ -273,29 +274,7 @@ impl<'a> Trade<'a> {
         }
         let (frames, bytes, declared) = last.expect("at least one repeat");
         // The exact blend of this bundle: every source of its finest level.
-        let (exact_w, exact_kept) = match b.nested() {
-            // Every fine cell at its own weight; a parent without a fine level at its children's
-            // mean (its frame is all there is).
-            Some(nd) => {
-                let nc = nd.coarse().len();
-                let mut w = vec![Vec3::ZERO; b.sources()];
-                w[nc..].copy_from_slice(r);
-                let mut kept: Vec<u32> = Vec::new();
-                for c in 0..nc as u32 {
-                    let kids = nd.children(c);
-                    if nd.is_refined(c) {
-                        kept.extend(kids.iter().map(|&f| nc as u32 + f));
-                    } else {
-                        w[c as usize] =
-                            kids.iter().map(|&f| r[f as usize]).sum::<Vec3>() / kids.len() as f32;
-                        kept.push(c);
-                    }
-                }
-                kept.sort_unstable();
-                (w, kept)
-            }
-            None => (r.to_vec(), (0..b.sources() as u32).collect()),
-        };
+        let (exact_w, exact_kept) = every_source(b, r);
         blend_into(b, &exact_w, &exact_kept, &mut exact);
         let Accuracy {
             rel_rmse_object,
