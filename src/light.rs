@@ -29,6 +29,29 @@ impl Default for CutBudget {
     }
 }
 
+/// Whether a `[run] cut` setting fits `bundle`: it needs a nested bundle, at least one frame, and an
+/// error budget in `[0, 1]`. Returns the budget to use (the default when none is given).
+///
+/// # Errors
+/// A message naming the value at fault and what was expected.
+pub fn check_cut(bundle: &Bundle, cut: Option<CutBudget>) -> Result<CutBudget, String> {
+    match (cut, bundle.nested()) {
+        (Some(c), None) => Err(format!(
+            "[run] cut = {c:?} needs a nested bundle, but {} has one level of {} cells: set \
+             [bake] fine_split (see pipelines/demo-adaptive.toml) or remove cut",
+            bundle.path().display(),
+            bundle.dome().len()
+        )),
+        (Some(CutBudget::Frames(0)), _) => {
+            Err("[run] cut = { frames = 0 }: expected at least 1 frame".into())
+        }
+        (Some(CutBudget::MaxError(e)), _) if !(0.0..=1.0).contains(&e) => Err(format!(
+            "[run] cut = {{ max-error = {e} }}: expected a fraction within 0..=1"
+        )),
+        (c, _) => Ok(c.unwrap_or_default()),
+    }
+}
+
 /// The sources chosen for one update.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Choice {

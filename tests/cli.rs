@@ -125,7 +125,7 @@ fn scene_export_writes_obj_and_camera() {
     );
     assert_eq!(
         adaptive.file.run.cut,
-        relight::light::CutBudget::Frames(400)
+        Some(relight::light::CutBudget::Frames(400))
     );
     assert_eq!(
         meshes.triangles.len(),
@@ -182,4 +182,23 @@ fn inspect_reports_both_levels_of_a_nested_bundle() {
     // The fine level stores its cells' shadows apart: more dense planes than the coarse level.
     assert!(c > 0 && f > c, "coarse {c} B, fine {f} B");
     assert_eq!(v["blend_bytes_all_cells"].as_u64().unwrap(), c + f);
+}
+
+#[test]
+fn a_cut_budget_on_a_flat_bundle_is_an_error_naming_both() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = common::small_demo_text()
+        .replace("strata = 4", "strata = 1")
+        .replace("ring = 2", "ring = 2\ncut = { frames = 400 }");
+    let pipeline = common::write(dir.path(), "flat.toml", &text);
+    let out = relight()
+        .current_dir(dir.path())
+        .args(["run", pipeline.to_str().unwrap(), "--frames", "1"])
+        .assert()
+        .failure();
+    let err = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
+    assert!(
+        err.contains("flat.toml") && err.contains("fine_split") && err.contains("400 cells"),
+        "{err}"
+    );
 }

@@ -108,7 +108,8 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     };
 
     let mut world = World::new(&p, &bundle, &calib, args.truth_cells);
-    world.cut = p.file.run.cut;
+    world.cut = relight::light::check_cut(&bundle, p.file.run.cut)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", p.path.display()))?;
     let (mut blend_ms, mut composite_ms, mut kept_counts) = (Vec::new(), Vec::new(), Vec::new());
     let mut accuracy: Vec<(String, String, usize, f64)> = Vec::new();
     let mut sheet_rows: Vec<[Vec<u8>; 3]> = Vec::new();

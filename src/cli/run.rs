@@ -130,6 +130,8 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
     let bundle = cached_bundle(&p, &p.cache_path())
         .with_context(|| format!("preparing the bundle for {stem}"))?;
     let calib = probe_calib(&p)?;
+    let cut = relight::light::check_cut(&bundle, p.file.run.cut)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", args.pipeline.display()))?;
     let sampler = ProbeSampler::new(&calib, relight::light::sampling_dome(&bundle));
     let energy = cell_energy(&bundle);
     let (camera, probe) = sources(&p, &calib)?;
@@ -138,7 +140,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         sampler: &sampler,
         energy: &energy,
         pruning: p.file.run.pruning,
-        cut: p.file.run.cut,
+        cut,
     };
     let limits = Limits {
         duration: args.duration.map(Duration::from_secs_f64),

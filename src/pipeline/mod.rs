@@ -255,10 +255,10 @@ pub struct RunSpec {
     /// Pruning rule of a flat bundle; default an error budget of 1 %.
     #[serde(default = "default_pruning")]
     pub pruning: crate::prune::Pruning,
-    /// Budget of the cut of a nested bundle (`[bake] fine_split`): `{ frames = 400 }` (default) or
-    /// `{ max-error = 0.01 }`.
-    #[serde(default)]
-    pub cut: crate::light::CutBudget,
+    /// Budget of the cut of a nested bundle (`[bake] fine_split`): `{ frames = 400 }` (the default
+    /// when absent) or `{ max-error = 0.01 }`. An error with a flat bundle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cut: Option<crate::light::CutBudget>,
     /// Frames in flight per ring.
     #[serde(default = "default_ring")]
     pub ring: usize,
@@ -286,7 +286,7 @@ impl Default for RunSpec {
             sink: SinkSpec::default(),
             probe_calib: None,
             pruning: default_pruning(),
-            cut: crate::light::CutBudget::default(),
+            cut: None,
             ring: default_ring(),
             day_period_s: default_period(),
         }
