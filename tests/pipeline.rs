@@ -315,8 +315,13 @@ fn a_nested_bundle_streams_through_its_cut() {
     .unwrap();
     assert_eq!(r.frames_out, 12);
     assert_eq!(r.lighting_updates, 4);
-    // Every update blends the 100 coarse frames plus 50 fine ones.
+    // Every update blends the 100 coarse frames plus 50 fine ones, and says what that costs.
     assert_eq!(r.kept_mean, 150.0);
+    assert!(
+        r.estimated_error_mean > 0.0 && r.estimated_error_mean < 0.5,
+        "{}",
+        r.estimated_error_mean
+    );
     // The composites are the cut's own, not the 400-cell blend's.
     let flat = Collect::default();
     replay(&s, dir.path(), Box::new(flat.clone()));

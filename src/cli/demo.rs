@@ -111,6 +111,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     world.cut = relight::light::check_cut(&bundle, p.file.run.cut)
         .map_err(|e| anyhow::anyhow!("{}: {e}", p.path.display()))?;
     let (mut blend_ms, mut composite_ms, mut kept_counts) = (Vec::new(), Vec::new(), Vec::new());
+    let mut declared = Vec::new();
     let mut accuracy: Vec<(String, String, usize, f64)> = Vec::new();
     let mut sheet_rows: Vec<[Vec<u8>; 3]> = Vec::new();
     let mut white = None;
@@ -138,6 +139,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             scored.contains(&f),
         )?;
         kept_counts.push(frame.pruning.kept.len() as f64);
+        declared.push(frame.pruning.dropped_energy_fraction);
         blend_ms.push(frame.blend_ms);
         composite_ms.push(frame.composite_ms);
         write_png_bytes(
@@ -198,6 +200,9 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         args,
     );
     report["light"] = serde_json::Value::String(light);
+    // The error bound the light model declared (pruning's dropped fraction, the cut's estimate).
+    report["estimated_error_mean"] =
+        serde_json::json!(declared.iter().sum::<f64>() / declared.len().max(1) as f64);
     std::fs::write(
         out.join("report.json"),
         serde_json::to_string_pretty(&report)?,
@@ -273,10 +278,11 @@ fn report_json(
 
 fn print_summary(report: &serde_json::Value, out: &Path) {
     println!(
-        "{} frames, {} sources, kept {:.0} on average; blend {:.1} ms, composite {:.1} ms (medians)",
+        "{} frames, {} sources, {:.0} blended on average (declared error {:.2} %); blend {:.1} ms, composite {:.1} ms (medians)",
         report["frames"],
         report["sources"],
         report["kept_mean"].as_f64().unwrap_or(0.0),
+        100.0 * report["estimated_error_mean"].as_f64().unwrap_or(0.0),
         report["blend_ms_p50"].as_f64().unwrap_or(0.0),
         report["composite_ms_p50"].as_f64().unwrap_or(0.0)
     );

@@ -162,7 +162,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
     }
     eprintln!(
         "{}: {} frames in, {} out over {:.1} s ({:.1} / {:.1} fps); latency p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms; \
-         lighting age p50 {:.0} ms; {} lighting updates, {:.0} cells kept; dropped {:?}",
+         lighting age p50 {:.0} ms; {} lighting updates, {:.0} sources blended (declared error {:.2} %); dropped {:?}",
         report.policy,
         report.frames_in,
         report.frames_out,
@@ -175,6 +175,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         report.lighting_age_ms.p50,
         report.lighting_updates,
         report.kept_mean,
+        100.0 * report.estimated_error_mean,
         report.dropped
     );
     Ok(report)

@@ -75,8 +75,10 @@ pub struct RunReport {
     pub lighting_ms: Percentiles,
     /// Composite, milliseconds.
     pub composite_ms: Percentiles,
-    /// Mean cells kept by the pruning.
+    /// Mean sources blended per lighting update (cells kept by pruning, frames of a cut).
     pub kept_mean: f64,
+    /// Mean error bound the light model declared per update (relative L1 of the blend).
+    pub estimated_error_mean: f64,
 }
 
 /// A histogram of microseconds up to an hour, 3 significant digits; allocated once.

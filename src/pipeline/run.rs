@@ -49,6 +49,9 @@ pub struct Lighting {
     pub probe_timestamp_ns: u64,
     /// Cells kept.
     pub kept: usize,
+    /// The error bound the light model declared (pruning's dropped energy fraction, the cut's
+    /// estimate).
+    pub estimated_error: f64,
 }
 
 /// What the per-frame math needs.
@@ -79,6 +82,7 @@ impl Method<'_> {
         into.probe_captured = Some(probe.captured);
         into.probe_timestamp_ns = probe.timestamp_ns;
         into.kept = c.report.kept.len();
+        into.estimated_error = c.report.dropped_energy_fraction;
         Ok(())
     }
 }
@@ -131,6 +135,9 @@ pub fn run(
         AtomicU64::new(0),
     );
     let kept_sum = AtomicU64::new(0);
+    // Declared errors summed in parts per billion (a lock-free f64 sum is not needed for a mean).
+    let error_sum = AtomicU64::new(0);
+    let ppb = |e: f64| (e.clamp(0.0, 1e3) * 1e9) as u64;
     // Nanoseconds since `started` of the first and last camera frame and sink write (for rates).
     let (last_in, first_out, last_out) = (
         AtomicU64::new(0),
@@ -226,7 +233,8 @@ pub fn run(
 
         // Lighting (live only): newest probe frame → newest blend.
         let light_in = &mut light_in;
-        let (fail, updates, kept_sum, done) = (&fail, &updates, &kept_sum, &done);
+        let (fail, updates, kept_sum, error_sum, done) =
+            (&fail, &updates, &kept_sum, &error_sum, &done);
         let lighting = s.spawn(move || {
             let _span = tracing::info_span!("lighting").entered();
             let mut hist = histogram();
@@ -241,8 +249,9 @@ pub fn run(
                             fail(e);
                             break;
                         }
-                        kept_sum
-                            .fetch_add(light_in.input_buffer_mut().kept as u64, Ordering::Relaxed);
+                        let l = light_in.input_buffer_mut();
+                        kept_sum.fetch_add(l.kept as u64, Ordering::Relaxed);
+                        error_sum.fetch_add(ppb(l.estimated_error), Ordering::Relaxed);
                         light_in.publish();
                         updates.fetch_add(1, Ordering::Relaxed);
                         record(&mut hist, t0.elapsed());
@@ -311,6 +320,7 @@ pub fn run(
                                 }
                                 updates.fetch_add(1, Ordering::Relaxed);
                                 kept_sum.fetch_add(own.kept as u64, Ordering::Relaxed);
+                                error_sum.fetch_add(ppb(own.estimated_error), Ordering::Relaxed);
                                 record(&mut light_h, t0.elapsed());
                                 probe_rx.recycle(p);
                             }
@@ -474,5 +484,6 @@ pub fn run(
         lighting_ms: Percentiles::of(&light),
         composite_ms: Percentiles::of(&comp),
         kept_mean: kept_sum.into_inner() as f64 / upd.max(1) as f64,
+        estimated_error_mean: error_sum.into_inner() as f64 * 1e-9 / upd.max(1) as f64,
     })
 }
