@@ -150,10 +150,12 @@ enum PolicyArg {
 #[derive(Debug, Subcommand)]
 enum BenchCommand {
     /// Speed against accuracy, on one run: uniform domes of 100–6400 cells, the paper's threshold
-    /// pruning, error-budget pruning, ambient fill, and the adaptive cut at 100–800 frames, each
-    /// timed per lighting update and scored against the truth renderer (object pixels and shadow
-    /// ratio separately). Bakes the bundles it needs on first use (cached in out/bundles; the full
-    /// set takes several minutes once), prints the table, writes OUT/trade.csv and OUT/trade.svg
+    /// pruning, error-budget pruning, ambient fill, the adaptive cut at 100–800 frames and at
+    /// error budgets, and the cut of a bundle whose fine level covers only a year's sun path and
+    /// the room's lamps; each timed per lighting update and scored against the truth renderer
+    /// (object pixels and shadow ratio separately), with each declared error bound checked.
+    /// Bakes the bundles it needs on first use (cached in out/bundles; about 13 min once on 2
+    /// cores, then about 5 min a run), prints the table, writes OUT/trade.csv and OUT/trade.svg
     /// (error against time, one curve per method, the Pareto front dashed).
     Trade {
         /// Pipeline file to measure. Default: the embedded demo (160x120 with --quick).

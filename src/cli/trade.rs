@@ -95,6 +95,8 @@ fn skies(args: &TradeArgs) -> anyhow::Result<Vec<(String, Box<dyn Environment>)>
 
 /// Run the bench.
 pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
+    // Every sky is opened first: a wrong name or file fails before minutes of baking.
+    let skies = skies(args)?;
     let (text, path) = match &args.pipeline {
         Some(p) => (
             std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
@@ -173,7 +175,7 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
     let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
     let trade = Trade::new(&bundles, &probe, args.repeats);
     let mut rows = Vec::new();
-    for (k, (name, env)) in skies(args)?.into_iter().enumerate() {
+    for (k, (name, env)) in skies.into_iter().enumerate() {
         let q = Quadrature::new(env.as_ref(), base.dome.spec().domain, args.truth_cells)?;
         let bar = progress::rows(&format!("truth {name}"), u64::from(base.camera.size().1));
         let truth = render_with(&base.camera, &base.scene, &q, &|n| bar.set_position(n));
