@@ -72,6 +72,7 @@ fn main() {
             bundle: &bundle,
             sampler: &sampler,
             energy: &energy,
+            variation: &[],
             pruning,
             cut: Default::default(),
         };

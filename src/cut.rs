@@ -2,28 +2,86 @@
 //! sources of their own.
 //!
 //! With fine weights `r_f` (the probe sampled on the fine level), fine cells are ranked by how far
-//! they are from their parent's mean, `lum|r_f − mean_P r| · E_f` (`E_f` the energy of the fine frames
-//! over the region), and kept until the frame budget is spent. Each coarse cell then carries the rest
-//! of its children at their mean radiance `r̄_P` (the plain mean: children have equal solid angles,
-//! and it is what the coarse frame stands for — an energy-weighted mean would favour the directions
-//! the ground sees over those the object's sides see):
+//! they are from their parent's mean, weighted by how much their frames differ from an equal share
+//! of the parent's, `lum|r_f − mean_P r| · V_f` with `V_f = Σ_p |T_f(p) − T_P(p)/k²|`
+//! ([`fine_variation`]), and kept until the frame budget is spent. Each coarse cell then carries
+//! the rest of its children at their mean radiance `r̄_P` (the plain mean: children have equal
+//! solid angles, and it is what the coarse frame stands for — an energy-weighted mean would favour
+//! the directions the ground sees over those the object's sides see):
 //!
 //! ```text
 //! I = Σ_P r̄_P T_P + Σ_{f ∈ kept} (r_f − r̄_P) T_f  =  Σ_kept r_f T_f + Σ_P r̄_P Σ_{f ∈ P, not kept} T_f
 //! ```
 //!
 //! (`T_P = Σ_{f ∈ P} T_f` exactly) — exact for kept fine cells, the rest folded into their parents'
-//! weights, one frame per source. The estimated error `Σ_{f ∉ kept} lum|r_f − r̄_P| E_f / Σ_f lum(r_f) E_f`
-//! bounds the relative L1 error of `I`'s luminance over the region (frames are non-negative).
+//! weights, one frame per source. The error at a pixel is `Σ_{f ∉ kept} (r_f − r̄_P) T_f(p)`, and
+//! since the deviations `r_f − r̄_P` of a parent's unkept children sum to zero it equals
+//! `Σ (r_f − r̄_P)(T_f(p) − T_P(p)/k²)`. So the estimated error
+//! `Σ_{f ∉ kept} lum|r_f − r̄_P| V_f / Σ_f lum(r_f) E_f` (`E_f` the frames' energy over the region)
+//! bounds the relative L1 error of `I`'s luminance over the region — and is far tighter than the
+//! same sum with `E_f`, which ignores that a parent's children mostly light the same pixels alike.
 //!
 //! Where the bake kept no fine level (`[bake] fine_where`), a parent's children have no frames:
 //! none is ranked, the parent carries them all at `r̄_P`, and their share of the estimate uses
-//! `E_P / k²` for each child's energy — an estimate there, not a bound.
+//! `E_P / k²` for each child — an estimate there, not a bound.
 
+use crate::bundle::{Bundle, Plane, PlaneSet};
 use crate::dome::NestedDome;
 use crate::prune::luminance;
 use glam::Vec3;
 use serde::Serialize;
+
+/// `V_f = Σ_p |T_f(p) − T_P(p)/k²|` for every fine cell `f` of parent `P` (`k²` children), over the
+/// region's object pixels (`T°`) and influence pixels (`Tˢ`) — the sums [`crate::prune::cell_energy`]
+/// weighs. It measures how much a child's frame differs from an equal share of its parent's: 0 on
+/// ground the parent lights evenly, large along the shadows the child alone casts. Where a parent
+/// has no fine level, 0. Empty for a flat bundle. One pass over the planes, once per bundle.
+pub fn fine_variation(bundle: &Bundle) -> Vec<f64> {
+    use rayon::prelude::*;
+    let Some(nd) = bundle.nested() else {
+        return Vec::new();
+    };
+    let (nc, nf) = (nd.coarse().len(), nd.fine().len());
+    let share = 1.0 / f64::from(nd.split() * nd.split());
+    let per_parent: Vec<Vec<(u32, f64)>> = (0..nc as u32)
+        .into_par_iter()
+        .map(|c| {
+            let kids = nd.children(c);
+            let mut v = vec![0.0f64; kids.len()];
+            if nd.is_refined(c) {
+                for set in [PlaneSet::Object, PlaneSet::Unshadowed] {
+                    let layout = bundle.set_layout(set);
+                    for (t, tile) in layout.tiles.iter().enumerate() {
+                        let parent = bundle.plane(set, t, c as usize);
+                        for (acc, &f) in v.iter_mut().zip(kids) {
+                            let child = bundle.plane(set, t, nc + f as usize);
+                            *acc += plane_distance(&child, &parent, share, tile.len());
+                        }
+                    }
+                }
+            }
+            kids.iter().copied().zip(v).collect()
+        })
+        .collect();
+    let mut out = vec![0.0; nf];
+    for (f, v) in per_parent.into_iter().flatten() {
+        out[f as usize] = v;
+    }
+    out
+}
+
+/// `Σ_j |a_j − s·b_j|` over a tile of `n` pixels.
+fn plane_distance(a: &Plane<'_>, b: &Plane<'_>, s: f64, n: usize) -> f64 {
+    match (a, b) {
+        (Plane::Zero, Plane::Zero) => 0.0,
+        (Plane::Zero | Plane::Constant(_), Plane::Zero | Plane::Constant(_)) => {
+            (f64::from(a.get(0)) - s * f64::from(b.get(0))).abs() * n as f64
+        }
+        _ => (0..n)
+            .map(|j| (f64::from(a.get(j)) - s * f64::from(b.get(j))).abs())
+            .sum(),
+    }
+}
 
 /// A cut: per-source weights and the sources to blend.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -39,14 +97,22 @@ pub struct Cut {
 }
 
 /// Choose the cut for `fine` weights under a budget of `frames` frames (at least the coarse cells).
-/// `energy` is per source, as [`crate::prune::cell_energy`] gives it for a nested bundle.
+/// `energy` is per source, as [`crate::prune::cell_energy`] gives it for a nested bundle;
+/// `variation` per fine cell, as [`fine_variation`] gives it.
 ///
 /// # Panics
-/// If `fine` does not have one weight per fine cell or `energy` one per source.
-pub fn cut(nested: &NestedDome, fine: &[Vec3], energy: &[f64], frames: usize) -> Cut {
+/// If `fine` or `variation` does not have one entry per fine cell, or `energy` one per source.
+pub fn cut(
+    nested: &NestedDome,
+    fine: &[Vec3],
+    energy: &[f64],
+    variation: &[f64],
+    frames: usize,
+) -> Cut {
     let (nc, nf) = (nested.coarse().len(), nested.fine().len());
     assert_eq!(fine.len(), nf, "one weight per fine cell");
     assert_eq!(energy.len(), nc + nf, "one energy per source");
+    assert_eq!(variation.len(), nf, "one variation per fine cell");
     // Rank fine cells by how far they are from their parent's mean: the error keeping them removes.
     let parent_mean: Vec<Vec3> = (0..nc as u32)
         .map(|c| {
@@ -71,7 +137,7 @@ pub fn cut(nested: &NestedDome, fine: &[Vec3], energy: &[f64], frames: usize) ->
                 return 0.0;
             }
             let d = fine[f] - parent_mean[p as usize];
-            f64::from(luminance(d.abs())) * energy[nc + f]
+            f64::from(luminance(d.abs())) * variation[f]
         })
         .collect();
     let total: f64 = (0..nf)
@@ -117,7 +183,14 @@ pub fn cut(nested: &NestedDome, fine: &[Vec3], energy: &[f64], frames: usize) ->
             weights[nc + f] = fine[f] - p;
             kept.push((nc + f) as u32);
         } else {
-            left += f64::from(luminance((fine[f] - p).abs())) * child_energy(f);
+            // Σ_{f ∉ kept} (r_f − r̄_P) = 0 within each parent, so the error at a pixel is
+            // Σ (r_f − r̄_P)(T_f − T_P/k²): bounded by the variation where the child has frames.
+            let weight = if nested.is_refined(nested.parent(f as u32)) {
+                variation[f]
+            } else {
+                child_energy(f)
+            };
+            left += f64::from(luminance((fine[f] - p).abs())) * weight;
         }
     }
     Cut {
@@ -140,17 +213,23 @@ pub fn cut(nested: &NestedDome, fine: &[Vec3], energy: &[f64], frames: usize) ->
 ///
 /// # Panics
 /// As [`cut`].
-pub fn cut_within_error(nested: &NestedDome, fine: &[Vec3], energy: &[f64], max_error: f64) -> Cut {
+pub fn cut_within_error(
+    nested: &NestedDome,
+    fine: &[Vec3],
+    energy: &[f64],
+    variation: &[f64],
+    max_error: f64,
+) -> Cut {
     let nc = nested.coarse().len();
     let fits = |c: &Cut| c.estimated_error <= max_error;
-    let first = cut(nested, fine, energy, nc);
+    let first = cut(nested, fine, energy, variation, nc);
     if fits(&first) {
         return first;
     }
     // Children of coarse cells without a fine level are never kept: more frames than the refined
     // children cannot change the cut.
     let most = nc + nested.refined_count() * (nested.split() * nested.split()) as usize;
-    let best = cut(nested, fine, energy, most);
+    let best = cut(nested, fine, energy, variation, most);
     if !fits(&best) {
         return best;
     }
@@ -160,11 +239,11 @@ pub fn cut_within_error(nested: &NestedDome, fine: &[Vec3], energy: &[f64], max_
     let (mut lo, mut hi) = (nc, most);
     while hi - lo > 1 {
         let mid = lo + (hi - lo) / 2;
-        if fits(&cut(nested, fine, energy, mid)) {
+        if fits(&cut(nested, fine, energy, variation, mid)) {
             hi = mid;
         } else {
             lo = mid;
         }
     }
-    cut(nested, fine, energy, hi)
+    cut(nested, fine, energy, variation, hi)
 }

@@ -67,14 +67,15 @@ pub fn sampling_dome(bundle: &Bundle) -> &Dome {
 }
 
 /// Choose the sources for probe weights `r` (sampled on [`sampling_dome`]); `energy` is
-/// [`crate::prune::cell_energy`] of the bundle. A flat bundle is pruned by `pruning`, a nested one
-/// cut within `cut`.
+/// [`crate::prune::cell_energy`] of the bundle and `variation` [`crate::cut::fine_variation`] (empty
+/// for a flat bundle). A flat bundle is pruned by `pruning`, a nested one cut within `budget`.
 ///
 /// # Panics
 /// If `r` does not have one weight per cell of the sampling dome.
 pub fn choose(
     bundle: &Bundle,
     energy: &[f64],
+    variation: &[f64],
     pruning: Pruning,
     budget: CutBudget,
     r: &[Vec3],
@@ -86,8 +87,8 @@ pub fn choose(
         },
         Some(nd) => {
             let c = match budget {
-                CutBudget::Frames(f) => cut(nd, r, energy, f),
-                CutBudget::MaxError(e) => cut_within_error(nd, r, energy, e),
+                CutBudget::Frames(f) => cut(nd, r, energy, variation, f),
+                CutBudget::MaxError(e) => cut_within_error(nd, r, energy, variation, e),
             };
             Choice {
                 report: PruneReport {

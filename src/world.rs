@@ -7,6 +7,7 @@ use crate::bundle::Bundle;
 use crate::calib::ProbeCalib;
 use crate::composite::Compositor;
 use crate::config::Pipeline;
+use crate::cut::fine_variation;
 use crate::env::Environment;
 use crate::light::{CutBudget, choose, every_source, sampling_dome};
 use crate::probe::{ProbeFrame, ProbeSampler, ProbeWeights};
@@ -41,6 +42,7 @@ pub struct World<'a> {
     pub probe: &'a ProbeCalib,
     sampler: ProbeSampler,
     energy: Vec<f64>,
+    variation: Vec<f64>,
     compositor: Compositor,
     sums: BlendSums,
     /// Quadrature cells of the truth renderer.
@@ -96,6 +98,7 @@ impl<'a> World<'a> {
             probe,
             sampler: ProbeSampler::new(probe, sampling_dome(bundle)),
             energy: cell_energy(bundle),
+            variation: fine_variation(bundle),
             compositor: Compositor::default(),
             sums: BlendSums::default(),
             truth_cells,
@@ -156,6 +159,7 @@ impl<'a> World<'a> {
         let mut chosen = choose(
             self.bundle,
             &self.energy,
+            &self.variation,
             pruning,
             self.cut,
             &weights.radiance,

@@ -8,7 +8,7 @@ use relight::blend::{BlendSums, tiled::blend_into};
 use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, ProbeCalib, parse_probe};
 use relight::config::Pipeline;
-use relight::cut::{cut, cut_within_error};
+use relight::cut::{cut, cut_within_error, fine_variation};
 use relight::dome::Dome;
 use relight::env::{Environment, ProceduralSky};
 use relight::probe::{ProbeFrame, ProbeSampler};
@@ -56,6 +56,7 @@ fn a_400_frame_cut_is_as_sharp_as_6400_cells_under_a_sun_and_lamps() {
     let nd = bcut.nested().expect("a nested bundle");
     assert_eq!(bcut.sources(), 100 + 6400);
     let energy = cell_energy(&bcut);
+    let variation = fine_variation(&bcut);
     let p = &uniform400;
     let score = |b: &Bundle, r: &[Vec3], kept: &[u32], truth: &relight::truth::TruthImages| {
         let mut sums = BlendSums::default();
@@ -81,7 +82,7 @@ fn a_400_frame_cut_is_as_sharp_as_6400_cells_under_a_sun_and_lamps() {
             &truth,
         );
         let fine = weights(&probe, nd.fine(), &env, white);
-        let c = cut(nd, &fine, &energy, 400);
+        let c = cut(nd, &fine, &energy, &variation, 400);
         assert_eq!(c.frames, 400);
         let ecut = score(&bcut, &c.weights, &c.kept, &truth);
         eprintln!(
@@ -119,6 +120,7 @@ fn the_cut_never_exceeds_its_estimated_error_on_random_skies() {
     let nd = b.nested().unwrap();
     let (nc, nf) = (nd.coarse().len(), nd.fine().len());
     let energy = cell_energy(&b);
+    let variation = fine_variation(&b);
     let lum = |v: &[f32; 3]| {
         0.2126 * f64::from(v[0]) + 0.7152 * f64::from(v[1]) + 0.0722 * f64::from(v[2])
     };
@@ -153,7 +155,7 @@ fn the_cut_never_exceeds_its_estimated_error_on_random_skies() {
             &mut exact,
         );
         for frames in [nc, nc + 20, nc + 100, nc + 400] {
-            let c = cut(nd, &fine, &energy, frames);
+            let c = cut(nd, &fine, &energy, &variation, frames);
             blend_into(&b, &c.weights, &c.kept, &mut approx);
             let (e, a) = (image(&exact), image(&approx));
             let err = e.iter().zip(&a).map(|(x, y)| (x - y).abs()).sum::<f64>()
@@ -173,7 +175,7 @@ fn the_cut_never_exceeds_its_estimated_error_on_random_skies() {
         }
         // A budget in error: the cut found meets it, and so does the blend.
         for budget in [0.3, 0.1, 0.03] {
-            let c = cut_within_error(nd, &fine, &energy, budget);
+            let c = cut_within_error(nd, &fine, &energy, &variation, budget);
             assert!(
                 c.estimated_error <= budget,
                 "{budget}: {}",
@@ -190,7 +192,7 @@ fn the_cut_never_exceeds_its_estimated_error_on_random_skies() {
             // Fewer frames would not have met it (the estimate is not strictly monotone, so one
             // frame less is the check, not every smaller cut).
             if c.frames > nc {
-                let less = cut(nd, &fine, &energy, c.frames - 1);
+                let less = cut(nd, &fine, &energy, &variation, c.frames - 1);
                 assert!(
                     less.estimated_error > budget,
                     "seed {seed}, budget {budget}"
@@ -277,7 +279,7 @@ fn a_fine_level_kept_only_around_the_sun_gives_the_same_cut_for_less() {
     let fine = weights(&probe, nf.fine(), &env, white);
     let score = |b: &Bundle| {
         let nd = b.nested().unwrap();
-        let c = cut(nd, &fine, &cell_energy(b), 150);
+        let c = cut(nd, &fine, &cell_energy(b), &fine_variation(b), 150);
         let mut sums = BlendSums::default();
         blend_into(b, &c.weights, &c.kept, &mut sums);
         accuracy(b, &sums, &truth)
@@ -297,7 +299,7 @@ fn a_fine_level_kept_only_around_the_sun_gives_the_same_cut_for_less() {
     assert!((tf - tp).abs() <= 0.01 * tf, "{tf} vs {tp}");
     // An error budget the unrefined cells alone exceed: the best cut there is, flagged by its
     // estimate, and no more frames than the refined children.
-    let c = cut_within_error(np, &fine, &cell_energy(&bp), 1e-9);
+    let c = cut_within_error(np, &fine, &cell_energy(&bp), &fine_variation(&bp), 1e-9);
     assert!(c.estimated_error > 1e-9);
     assert!(c.frames <= 100 + refined * 16, "{} frames", c.frames);
     let (a_full, a_part) = (score(&bf), score(&bp));

@@ -295,10 +295,12 @@ fn a_nested_bundle_streams_through_its_cut() {
     .unwrap();
     let sampler = relight::probe::ProbeSampler::new(&calib, sampling_dome(&nested));
     let energy = relight::prune::cell_energy(&nested);
+    let variation = relight::cut::fine_variation(&nested);
     let m = relight::pipeline::Method {
         bundle: &nested,
         sampler: &sampler,
         energy: &energy,
+        variation: &variation,
         pruning: relight::prune::Pruning::None,
         cut: CutBudget::Frames(150),
     };

@@ -134,11 +134,13 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         .map_err(|e| anyhow::anyhow!("{}: {e}", args.pipeline.display()))?;
     let sampler = ProbeSampler::new(&calib, relight::light::sampling_dome(&bundle));
     let energy = cell_energy(&bundle);
+    let variation = relight::cut::fine_variation(&bundle);
     let (camera, probe) = sources(&p, &calib)?;
     let method = Method {
         bundle: &bundle,
         sampler: &sampler,
         energy: &energy,
+        variation: &variation,
         pruning: p.file.run.pruning,
         cut,
     };

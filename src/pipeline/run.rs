@@ -62,6 +62,9 @@ pub struct Method<'a> {
     pub sampler: &'a ProbeSampler,
     /// Per-source energy, for pruning and the cut.
     pub energy: &'a [f64],
+    /// Per fine cell of a nested bundle, for the cut ([`crate::cut::fine_variation`]); empty for a
+    /// flat bundle.
+    pub variation: &'a [f64],
     /// The pruning rule of a flat bundle.
     pub pruning: Pruning,
     /// The cut's budget for a nested bundle (see [`crate::light`]).
@@ -74,6 +77,7 @@ impl Method<'_> {
         let c = choose(
             self.bundle,
             self.energy,
+            self.variation,
             self.pruning,
             self.cut,
             &w.radiance,

@@ -176,6 +176,7 @@ pub struct Sky {
 struct Prepared<'a> {
     bundle: &'a Bundle,
     energy: Vec<f64>,
+    variation: Vec<f64>,
     sampler: ProbeSampler,
     fill: Option<AmbientFill>,
 }
@@ -199,6 +200,7 @@ impl<'a> Trade<'a> {
         let prep = |b: &'a Bundle, dome: &crate::dome::Dome, fill: bool| Prepared {
             bundle: b,
             energy: cell_energy(b),
+            variation: crate::cut::fine_variation(b),
             sampler: ProbeSampler::new(probe, dome),
             fill: fill.then(|| AmbientFill::new(b)),
         };
@@ -355,11 +357,12 @@ impl<'a> Trade<'a> {
             }
             Method::Cut(frames) | Method::CutRegions(frames) => {
                 let nd = b.nested().expect("nested");
-                blend_cut(b, &cut(nd, r, &prep.energy, frames), sums)
+                blend_cut(b, &cut(nd, r, &prep.energy, &prep.variation, frames), sums)
             }
             Method::CutError(e) => {
                 let nd = b.nested().expect("nested");
-                blend_cut(b, &cut_within_error(nd, r, &prep.energy, e), sums)
+                let c = cut_within_error(nd, r, &prep.energy, &prep.variation, e);
+                blend_cut(b, &c, sums)
             }
         }
     }

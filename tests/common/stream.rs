@@ -63,6 +63,7 @@ pub fn method(s: &Setup) -> Method<'_> {
         bundle: &s.bundle,
         sampler: &s.sampler,
         energy: &s.energy,
+        variation: &[],
         pruning: Pruning::ErrorBudget { max_error: 0.01 },
         cut: Default::default(),
     }
