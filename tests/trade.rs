@@ -58,7 +58,8 @@ fn the_quick_trade_writes_every_output_and_the_cut_beats_uniform_400() {
     let rows: Rows =
         serde_json::from_slice(&std::fs::read(dir.path().join("rows.json")).unwrap()).unwrap();
     let skies = ["sunny:40:60", "overcast", "room", "blob"];
-    for key in [
+    // The fields issue 5 names, in the JSON rows and as CSV columns.
+    let required = [
         "sky",
         "method",
         "frames",
@@ -66,7 +67,8 @@ fn the_quick_trade_writes_every_output_and_the_cut_beats_uniform_400() {
         "bytes",
         "rel_rmse_object",
         "rel_rmse_shadow",
-    ] {
+    ];
+    for key in required {
         assert!(rows.iter().all(|r| !r[key].is_null()), "{key} missing");
     }
     for sky in skies {
@@ -98,15 +100,7 @@ fn the_quick_trade_writes_every_output_and_the_cut_beats_uniform_400() {
 
     let csv = std::fs::read_to_string(dir.path().join("out/trade/trade.csv")).unwrap();
     let header = csv.lines().next().unwrap();
-    for col in [
-        "sky",
-        "method",
-        "frames",
-        "ms",
-        "bytes",
-        "rel_rmse_object",
-        "rel_rmse_shadow",
-    ] {
+    for col in required {
         assert!(header.split(',').any(|c| c == col), "{header}");
     }
     assert_eq!(csv.lines().count(), rows.len() + 1);

@@ -143,23 +143,20 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
     }
     let split = if args.quick { 4 } else { 8 };
     let fine = 100 * split * split;
-    let nested_p = variant(
-        &text,
-        &path,
-        100,
-        strata_for(base_strata, base_cells, fine),
-        Some(split),
-    )?;
-    eprintln!("nested dome of 100 coarse cells, {fine} fine:");
-    let nested = cached_bundle(&nested_p, &nested_p.cache_path())?;
-    let regions = if methods.iter().any(|m| matches!(m, Method::CutRegions(_))) {
-        let mut p = variant(
+    let nested_variant = || {
+        variant(
             &text,
             &path,
             100,
             strata_for(base_strata, base_cells, fine),
             Some(split),
-        )?;
+        )
+    };
+    let nested_p = nested_variant()?;
+    eprintln!("nested dome of 100 coarse cells, {fine} fine:");
+    let nested = cached_bundle(&nested_p, &nested_p.cache_path())?;
+    let regions = if methods.iter().any(|m| matches!(m, Method::CutRegions(_))) {
+        let mut p = nested_variant()?;
         p.file.bake.fine_where = bench_regions();
         eprintln!("nested dome, fine level only on the sun's path and toward the room's lamps:");
         Some(cached_bundle(&p, &p.cache_path())?)
