@@ -4,9 +4,9 @@
 //! With fine weights `r_f` (the probe sampled on the fine level), fine cells are ranked by how far
 //! they are from their parent's mean, `lum|r_f − mean_P r|`, times their frames' energy `E_f` (for a
 //! frame budget: cheaper frames for the same accuracy) or times how much their frames differ from
-//! an equal share of the parent's, `V_f = Σ_p |T_f(p) − T_P(p)/k²|` ([`fine_variation`]; for an error
-//! budget: greedy on the bound below), and kept until the budget is spent. Each coarse cell then carries
-//! the rest of its children at their mean radiance `r̄_P` (the plain mean: children have equal
+//! an equal share of the parent's, `V_f = Σ_p |T_f(p) − T_P(p)/k²|` ([`fine_variation`]; for an
+//! error budget: greedy on the bound below), and kept until the budget is spent. Each coarse cell
+//! then carries the rest of its children at their mean radiance `r̄_P` (the plain mean: children have equal
 //! solid angles, and it is what the coarse frame stands for — an energy-weighted mean would favour
 //! the directions the ground sees over those the object's sides see):
 //!
@@ -34,8 +34,9 @@ use serde::Serialize;
 
 /// `V_f = Σ_p |T_f(p) − T_P(p)/k²|` for every fine cell `f` of parent `P` (`k²` children), over the
 /// region's object pixels (`T°`) and influence pixels (`Tˢ`) — the sums [`crate::prune::cell_energy`]
-/// weighs. It measures how much a child's frame differs from an equal share of its parent's: 0 on
-/// ground the parent lights evenly, large along the shadows the child alone casts. Where a parent
+/// weighs. It measures how much a child's frame differs from an equal share of its parent's: small
+/// on open ground (only the cosine's change across the parent), large along the shadows the child
+/// alone casts. Where a parent
 /// has no fine level, 0. Empty for a flat bundle. One pass over the planes, once per bundle.
 pub fn fine_variation(bundle: &Bundle) -> Vec<f64> {
     use rayon::prelude::*;
