@@ -52,6 +52,23 @@ pub fn check_cut(bundle: &Bundle, cut: Option<CutBudget>) -> Result<CutBudget, S
     }
 }
 
+/// One line saying how `bundle` turns light into sources, for the start of a run.
+pub fn describe(bundle: &Bundle, pruning: Pruning, budget: CutBudget) -> String {
+    match bundle.nested() {
+        Some(nd) => format!(
+            "light: the cut of {} coarse + {} fine cells ({} refined), {budget:?} per update \
+             ([run] pruning applies to flat bundles only)",
+            nd.coarse().len(),
+            nd.fine().len(),
+            nd.refined_count()
+        ),
+        None => format!(
+            "light: {} cells pruned by {pruning:?} per update",
+            bundle.dome().len()
+        ),
+    }
+}
+
 /// The sources chosen for one update.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Choice {

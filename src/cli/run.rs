@@ -132,6 +132,10 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
     let calib = probe_calib(&p)?;
     let cut = relight::light::check_cut(&bundle, p.file.run.cut)
         .map_err(|e| anyhow::anyhow!("{}: {e}", args.pipeline.display()))?;
+    eprintln!(
+        "{}",
+        relight::light::describe(&bundle, p.file.run.pruning, cut)
+    );
     let sampler = ProbeSampler::new(&calib, relight::light::sampling_dome(&bundle));
     let energy = cell_energy(&bundle);
     let variation = relight::cut::fine_variation(&bundle);
