@@ -157,33 +157,7 @@ enum BenchCommand {
     /// Bakes the bundles it needs on first use (cached in out/bundles; about 13 min once on 2
     /// cores, then about 5 min a run), prints the table, writes OUT/trade.csv and OUT/trade.svg
     /// (error against time, one curve per method, the Pareto front dashed).
-    Trade {
-        /// Pipeline file to measure. Default: the embedded demo (160x120 with --quick).
-        #[arg(long)]
-        pipeline: Option<PathBuf>,
-        /// Skies: procedural names (sunny[:ELEV[:AZ]], sunset[:AZ], overcast, room[:AZ]) or .exr
-        /// files; repeat the flag for several.
-        #[arg(long = "sky", default_values_t = ["sunny:40:60".to_string(), "overcast".to_string(), "room".to_string()])]
-        skies: Vec<String>,
-        /// Also run every lat-long HDR .exr file in this directory.
-        #[arg(long = "env", value_name = "DIR")]
-        env_dir: Option<PathBuf>,
-        /// Output directory for trade.csv and trade.svg.
-        #[arg(long, default_value = "out/trade")]
-        out: PathBuf,
-        /// Also write the rows as a JSON list of objects.
-        #[arg(long, value_name = "FILE")]
-        json: Option<PathBuf>,
-        /// A reduced set on the 160x120 demo that finishes within a minute.
-        #[arg(long)]
-        quick: bool,
-        /// Timing repeats per method (the median is reported).
-        #[arg(long, default_value_t = 7)]
-        repeats: usize,
-        /// Quadrature cells of the truth renderer's sky (the sun and lamps are integrated apart).
-        #[arg(long, default_value_t = 16_384)]
-        truth_cells: u32,
-    },
+    Trade(trade::TradeArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -214,28 +188,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             png,
         } => truth::run(&pipeline, &env, &output, cells, png),
         Command::Bench {
-            command:
-                BenchCommand::Trade {
-                    pipeline,
-                    skies,
-                    env_dir,
-                    out,
-                    json,
-                    quick,
-                    repeats,
-                    truth_cells,
-                },
-        } => trade::run(&trade::TradeArgs {
-            pipeline,
-            skies,
-            env_dir,
-            out,
-            json,
-            quick,
-            repeats,
-            truth_cells,
-        })
-        .map(|_| ()),
+            command: BenchCommand::Trade(args),
+        } => trade::run(&args).map(|_| ()),
         Command::Scene {
             command: SceneCommand::Export { pipeline, output },
         } => scene_export::run(&pipeline, &output),

@@ -14,24 +14,33 @@ use relight::trade::{Bundles, Method, PRUNED_CELLS, Row, Sky, Trade, plot, write
 use relight::truth::{Quadrature, render_with};
 use std::path::{Path, PathBuf};
 
-/// What `relight bench trade` was asked.
-#[derive(Debug)]
+/// What `relight bench trade` was asked (its command line).
+#[derive(Debug, clap::Args)]
 pub struct TradeArgs {
-    /// The pipeline (default: the embedded demo; `--quick`: the demo at 160×120).
+    /// Pipeline file to measure. Default: the embedded demo (160x120 with --quick).
+    #[arg(long)]
     pub pipeline: Option<PathBuf>,
-    /// Skies (procedural names or .exr files).
+    /// Skies: procedural names (sunny[:ELEV[:AZ]], sunset[:AZ], overcast, room[:AZ]) or .exr
+    /// files; repeat the flag for several.
+    #[arg(long = "sky", default_values_t = ["sunny:40:60".to_string(), "overcast".to_string(), "room".to_string()])]
     pub skies: Vec<String>,
-    /// A directory of lat-long HDR .exr files to add.
+    /// Also run every lat-long HDR .exr file in this directory.
+    #[arg(long = "env", value_name = "DIR")]
     pub env_dir: Option<PathBuf>,
-    /// Output directory (CSV, SVG).
+    /// Output directory for trade.csv and trade.svg.
+    #[arg(long, default_value = "out/trade")]
     pub out: PathBuf,
-    /// Also write the rows as JSON here.
+    /// Also write the rows as a JSON list of objects.
+    #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
-    /// The reduced set.
+    /// A reduced set on the 160x120 demo that finishes within a minute.
+    #[arg(long)]
     pub quick: bool,
-    /// Timing repeats (median).
+    /// Timing repeats per method (the median is reported).
+    #[arg(long, default_value_t = 7)]
     pub repeats: usize,
-    /// Quadrature cells of the truth renderer's sky (disks are integrated apart).
+    /// Quadrature cells of the truth renderer's sky (the sun and lamps are integrated apart).
+    #[arg(long, default_value_t = 16_384)]
     pub truth_cells: u32,
 }
 
