@@ -78,8 +78,8 @@ fn main() {
         };
         let r = run(
             &method,
-            Box::new(SyntheticCamera::new(day.clone(), 30.0)),
-            Box::new(SyntheticProbe::new(day.clone(), 10.0)),
+            Box::new(SyntheticCamera::new(day.clone(), 30.0).unwrap()),
+            Box::new(SyntheticProbe::new(day.clone(), 10.0).unwrap()),
             Box::new(NullSink),
             Policy::Live,
             Limits {

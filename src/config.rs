@@ -4,6 +4,7 @@
 //! pipeline file are relative to the file.
 
 use crate::bake::BakeSpec;
+use crate::bounds::{self, OutOfBounds};
 use crate::calib::CalibError;
 use crate::dome::{Dome, DomeError, DomeSpec};
 use crate::scene::{Camera, CameraSpec, Scene, SceneError, SceneSpec};
@@ -72,6 +73,14 @@ pub enum ConfigError {
     /// The scene is unusable.
     #[error(transparent)]
     Scene(#[from] SceneError),
+    /// A number outside its bounds ([`crate::bounds`]).
+    #[error("pipeline file {path}: {source}")]
+    Bound {
+        /// The file.
+        path: PathBuf,
+        /// The key, the value and the allowed range.
+        source: OutOfBounds,
+    },
     /// The dome is unusable.
     #[error("pipeline file {path}: {source}")]
     Dome {
@@ -103,10 +112,11 @@ impl Pipeline {
     /// # Errors
     /// [`ConfigError`] naming the file and what is wrong.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text =
+            bounds::read_text(path, bounds::MAX_TEXT_FILE).map_err(|source| ConfigError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
         Self::from_str(&text, path)
     }
 
@@ -135,11 +145,22 @@ impl Pipeline {
     /// [`ConfigError`] naming `path`.
     pub fn from_str(text: &str, path: &Path) -> Result<Self, ConfigError> {
         let table = resolve_extends(text, path, 0)?;
-        let file: PipelineFile =
-            PipelineFile::deserialize(table).map_err(|e| ConfigError::Parse {
+        let file: PipelineFile = PipelineFile::deserialize(table).map_err(|e| {
+            // A merged table has no positions; a file without `extends` is parsed again from its text
+            // so that the message names the line.
+            let why = match toml::from_str::<PipelineFile>(text) {
+                Err(spanned) if !text.contains("extends") => spanned.to_string(),
+                _ => format!("{e} (in the file merged with what it `extends`)"),
+            };
+            ConfigError::Parse {
                 path: path.to_path_buf(),
-                why: e.to_string(),
-            })?;
+                why,
+            }
+        })?;
+        check_bounds(&file).map_err(|source| ConfigError::Bound {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let camera = file.camera.build(path)?;
         let scene = Scene::build(&file.scene, path)?;
         let dome = Dome::new(file.dome).map_err(|source| ConfigError::Dome {
@@ -163,10 +184,15 @@ impl Pipeline {
             .join(format!("{:016x}.bundle", self.scene_hash()))
     }
 
-    /// A stable 64-bit hash of everything that determines the baked frames: the parsed camera, dome,
-    /// bake settings, scene description, and the scene's triangles (so an edited OBJ changes it).
+    /// A stable 64-bit hash of everything that determines the baked frames: the camera as resolved
+    /// (the values of an OpenCV file it points to, not its name), the dome, the bake settings, the
+    /// scene description, and the scene's meshes as loaded (vertices, normals, triangles: an edited
+    /// OBJ changes it).
     pub fn scene_hash(&self) -> u64 {
         let mut h = Fnv1a::default();
+        // `Debug` prints every f64 in its shortest round-trip form: the resolved lens and pose, bit
+        // for bit.
+        h.write(format!("{:?}", self.camera).as_bytes());
         // The [run] section changes nothing that is baked.
         let described = serde_json::to_vec(&(
             &self.file.camera,
@@ -177,14 +203,102 @@ impl Pipeline {
         .unwrap_or_default();
         h.write(&described);
         for set in [self.scene.object(), self.scene.proxies()] {
-            for p in &set.mesh().positions {
+            let mesh = set.mesh();
+            for p in mesh.positions.iter().chain(&mesh.normals) {
                 for v in p.to_array() {
                     h.write(&v.to_le_bytes());
+                }
+            }
+            for t in &mesh.triangles {
+                for i in t {
+                    h.write(&i.to_le_bytes());
                 }
             }
         }
         h.0
     }
+}
+
+/// Every number of a pipeline file that sizes an allocation or a wait, against [`crate::bounds`],
+/// before anything is built.
+fn check_bounds(f: &PipelineFile) -> Result<(), OutOfBounds> {
+    use crate::pipeline::{CameraSpec, ProbeSpec};
+    let run = &f.run;
+    bounds::whole("[run] ring", run.ring as u64, 1, bounds::MAX_RING)?;
+    bounds::seconds("[run] day_period_s", run.day_period_s)?;
+    match &run.camera {
+        CameraSpec::Synthetic { fps } => {
+            bounds::fps("[run.camera] fps", *fps)?;
+        }
+        CameraSpec::V4l2 {
+            width, height, fps, ..
+        } => {
+            bounds::fps("[run.camera] fps", *fps)?;
+            bounds::image(
+                "[run.camera] width x height",
+                (*width).into(),
+                (*height).into(),
+            )?;
+        }
+        CameraSpec::Replay { .. } => {}
+    }
+    match &run.probe {
+        ProbeSpec::Synthetic { fps } => {
+            bounds::fps("[run.probe] fps", *fps)?;
+        }
+        ProbeSpec::V4l2 {
+            width, height, fps, ..
+        } => {
+            bounds::fps("[run.probe] fps", *fps)?;
+            bounds::image(
+                "[run.probe] width x height",
+                (*width).into(),
+                (*height).into(),
+            )?;
+        }
+        ProbeSpec::Replay { .. } => {}
+    }
+    bounds::whole("[dome] cells", f.dome.cells.into(), 1, bounds::MAX_CELLS)?;
+    bounds::whole("[bake] strata", f.bake.strata.into(), 1, bounds::MAX_STRATA)?;
+    for (side, v) in ["[bake] tile width", "[bake] tile height"]
+        .iter()
+        .zip(f.bake.tile)
+    {
+        bounds::whole(side, v.into(), 1, bounds::MAX_SIDE)?;
+    }
+    for (what, parts) in [
+        ("[[scene.object]]", &f.scene.object),
+        ("[[scene.proxy]]", &f.scene.proxy),
+    ] {
+        for part in parts.iter() {
+            use crate::scene::ShapeSpec;
+            let segments = match &part.shape {
+                ShapeSpec::Sphere { segments, .. }
+                | ShapeSpec::Cylinder { segments, .. }
+                | ShapeSpec::Torus { segments, .. } => *segments,
+                _ => None,
+            };
+            if let Some(n) = segments {
+                bounds::whole(
+                    &format!("{what} segments"),
+                    n.into(),
+                    1,
+                    bounds::MAX_SEGMENTS,
+                )?;
+            }
+        }
+    }
+    if let Some(k) = f.bake.fine_split {
+        bounds::whole("[bake] fine_split", k.into(), 1, 64)?;
+        let fine = u64::from(f.dome.cells) * u64::from(k) * u64::from(k);
+        bounds::whole(
+            "[dome] cells × [bake] fine_split²",
+            fine,
+            1,
+            bounds::MAX_CELLS,
+        )?;
+    }
+    Ok(())
 }
 
 /// How deep `extends` chains may go (a guard against cycles).
@@ -215,7 +329,7 @@ fn resolve_extends(text: &str, path: &Path, depth: usize) -> Result<toml::Table,
     let base_text = if base_path.ends_with("demo.toml") && !base_path.exists() {
         DEMO_PIPELINE.to_string()
     } else {
-        std::fs::read_to_string(&base_path).map_err(|source| ConfigError::Io {
+        bounds::read_text(&base_path, bounds::MAX_TEXT_FILE).map_err(|source| ConfigError::Io {
             path: base_path.clone(),
             source,
         })?

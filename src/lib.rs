@@ -14,6 +14,7 @@
 pub mod accuracy;
 pub mod bake;
 pub mod blend;
+pub mod bounds;
 pub mod bundle;
 pub mod calib;
 pub mod composite;

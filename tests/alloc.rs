@@ -36,7 +36,7 @@ fn camera_frames_allocate_nothing_in_steady_state() {
         let recorded = ALLOCATIONS.load(Ordering::Relaxed);
         let r = run(
             &method(&s),
-            Box::new(SyntheticCamera::new(s.day.clone(), 2000.0)),
+            Box::new(SyntheticCamera::new(s.day.clone(), 2000.0).unwrap()),
             Box::new(ReplayProbe::open(dir.path(), Pace::Fast, false).unwrap()),
             Box::new(relight::pipeline::NullSink),
             Policy::Lossless,

@@ -173,16 +173,24 @@ fn every_kernel_matches_the_portable_one() {
                 std::array::from_fn(|c| (0..n).map(|j| (j * (c + 1)) as f32).collect());
             let mut want = start.clone();
             portable(&mut want, &refs, &weights);
+            // Both kernels forced, whatever the process would pick: the portable path through the
+            // dispatch must equal the oracle exactly, the AVX2 one (where the CPU has it) within FMA
+            // rounding.
+            let mut forced = start.clone();
+            Kernel::Portable.accumulate_f16(&mut forced, &refs, &weights);
+            assert_eq!(forced, want, "portable dispatch, n {n} count {count}");
+            let Some(fast) = Kernel::avx2() else {
+                continue;
+            };
             let mut got = start.clone();
-            Kernel::detect().accumulate_f16(&mut got, &refs, &weights);
+            fast.accumulate_f16(&mut got, &refs, &weights);
             for c in 0..3 {
                 for j in 0..n {
                     // FMA rounds once where the portable kernel rounds twice: a few ulps.
                     let tol = 1e-6 * want[c][j].abs().max(1.0);
                     assert!(
                         (got[c][j] - want[c][j]).abs() <= tol,
-                        "{:?} n {n} count {count} c {c} j {j}",
-                        Kernel::detect()
+                        "{fast:?} n {n} count {count} c {c} j {j}"
                     );
                 }
             }

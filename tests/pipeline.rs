@@ -79,7 +79,7 @@ fn record_then_replay_round_trips_frames_and_timestamps() {
     let dir = tempfile::tempdir().unwrap();
     record(&s, dir.path(), 12);
     // The recording against a fresh render of the same frames.
-    let mut cam = SyntheticCamera::new(s.day.clone(), 300.0);
+    let mut cam = SyntheticCamera::new(s.day.clone(), 300.0).unwrap();
     let mut replay = ReplayCamera::open(dir.path(), Pace::Fast, false).unwrap();
     let (w, h) = cam.size();
     let (mut a, mut b) = (VideoFrame::new(w, h), VideoFrame::new(w, h));
@@ -135,8 +135,8 @@ fn a_slow_sink_costs_frames_not_latency_or_memory() {
     let s = setup();
     let r = run(
         &method(&s),
-        Box::new(SyntheticCamera::new(s.day.clone(), 60.0)),
-        Box::new(SyntheticProbe::new(s.day.clone(), 10.0)),
+        Box::new(SyntheticCamera::new(s.day.clone(), 60.0).unwrap()),
+        Box::new(SyntheticProbe::new(s.day.clone(), 10.0).unwrap()),
         Box::new(Slow(Duration::from_millis(40))),
         Policy::Live,
         Limits {
@@ -246,9 +246,9 @@ fn slow_lighting_never_holds_video_back() {
     let s = setup();
     let r = run(
         &method(&s),
-        Box::new(SyntheticCamera::new(s.day.clone(), 60.0)),
+        Box::new(SyntheticCamera::new(s.day.clone(), 60.0).unwrap()),
         Box::new(SlowProbe(
-            SyntheticProbe::new(s.day.clone(), 1000.0),
+            SyntheticProbe::new(s.day.clone(), 1000.0).unwrap(),
             Duration::from_millis(300),
         )),
         Box::new(relight::pipeline::NullSink),

@@ -13,13 +13,21 @@ use std::sync::OnceLock;
 pub const GROUP: usize = 8;
 
 /// Which implementation of the kernel runs.
+///
+/// Safe code can name [`Kernel::Portable`] but can only obtain [`Kernel::Avx2`] from
+/// [`Kernel::detect`] or [`Kernel::avx2`], which check the CPU first: its [`CpuChecked`] token has a
+/// private field, so the AVX2 instructions never run on a CPU without them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kernel {
     /// Plain Rust, any CPU.
     Portable,
-    /// x86-64 with AVX2, FMA and F16C.
-    Avx2,
+    /// x86-64 with AVX2, FMA and F16C (confirmed when the token was made).
+    Avx2(CpuChecked),
 }
+
+/// Proof that the CPU was probed and has AVX2, FMA and F16C; only this module can make one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CpuChecked(());
 
 static KERNEL: OnceLock<Kernel> = OnceLock::new();
 
@@ -29,14 +37,19 @@ impl Kernel {
         if std::env::var("RELIGHT_KERNEL").is_ok_and(|v| v == "portable") {
             return Kernel::Portable;
         }
+        Self::avx2().unwrap_or(Kernel::Portable)
+    }
+
+    /// The AVX2 kernel if this CPU has AVX2, FMA and F16C (whatever `RELIGHT_KERNEL` says).
+    pub fn avx2() -> Option<Self> {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2")
             && std::arch::is_x86_feature_detected!("fma")
             && std::arch::is_x86_feature_detected!("f16c")
         {
-            return Kernel::Avx2;
+            return Some(Kernel::Avx2(CpuChecked(())));
         }
-        Kernel::Portable
+        None
     }
 
     /// The kernel chosen for this process (probed on first use).
@@ -57,15 +70,15 @@ impl Kernel {
         }
         match self {
             #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2 => {
+            Kernel::Avx2(CpuChecked(())) => {
                 // Fewer than GROUP planes: repeat the first with zero weight (same cost, still vector).
                 let p: [&[f16]; GROUP] =
                     std::array::from_fn(|g| planes.get(g).copied().unwrap_or(planes[0]));
                 let w: [[f32; 3]; GROUP] =
                     std::array::from_fn(|g| weights.get(g).copied().unwrap_or([0.0; 3]));
                 let [a0, a1, a2] = acc;
-                // SAFETY: `Avx2` is only chosen after `is_x86_feature_detected!` confirmed AVX2, FMA
-                // and F16C; the asserts above guarantee that every slice holds exactly `n` values, which
+                // SAFETY: an `Avx2` value holds a `CpuChecked` token, which only `Kernel::avx2` makes,
+                // after `is_x86_feature_detected!` confirmed AVX2, FMA and F16C; the asserts above guarantee that every slice holds exactly `n` values, which
                 // is all the kernel reads and writes.
                 unsafe { avx2::accumulate(a0, a1, a2, &p, &w) }
             }

@@ -282,7 +282,13 @@ impl Header {
                 )));
             }
         }
-        if h.meta_len > file_len || h.payload_len != file_len.saturating_sub(HEADER_BYTES as u64) {
+        if h.meta_len > h.payload_len {
+            return Err(bad(format!(
+                "metadata of {} bytes, longer than the {}-byte payload",
+                h.meta_len, h.payload_len
+            )));
+        }
+        if h.payload_len != file_len.saturating_sub(HEADER_BYTES as u64) {
             return Err(BundleError::Truncated {
                 path: p(),
                 expected: HEADER_BYTES as u64 + h.payload_len,

@@ -115,6 +115,21 @@ impl Bundle {
         let meta: Meta =
             serde_json::from_slice(&map[HEADER_BYTES..HEADER_BYTES + header.meta_len as usize])
                 .map_err(|e| bad(format!("metadata: {e}")))?;
+        // Compare the counts before building anything: a damaged count must not build a huge dome.
+        let split = meta.nested.as_ref().map_or(0, |n| u64::from(n.split));
+        let described = u64::from(meta.dome.cells) * (1 + split * split);
+        if described != u64::from(header.cells) {
+            return Err(bad(format!(
+                "metadata describes {described} sources ({} cells{}), header says {}",
+                meta.dome.cells,
+                if split > 0 {
+                    format!(", fine split {split}")
+                } else {
+                    String::new()
+                },
+                header.cells
+            )));
+        }
         let dome = Dome::new(meta.dome).map_err(|e| bad(e.to_string()))?;
         let rings: Vec<u32> = dome.partition().rings().iter().map(|r| r.count).collect();
         let nested = match &meta.nested {
@@ -194,6 +209,7 @@ impl Bundle {
             nonzero: Default::default(),
         };
         b.entries = b.read_entries()?;
+        b.check_values()?;
         let cells = b.header.cells as usize;
         for set in 0..3 {
             let (mut ids, mut offsets) = (Vec::new(), vec![0u32]);
@@ -251,6 +267,64 @@ impl Bundle {
             }
         }
         Ok(out)
+    }
+
+    /// Check every stored value: finite everywhere, and not negative where light cannot be (`T°`,
+    /// `Tˢ`, albedo). `D` may be negative: an object that brightens the floor (interreflection)
+    /// gives `Tˢ < T°`. A CRC-valid file can still hold such values (a buggy writer, a hand edit),
+    /// and one NaN in a plane would reach every pixel it touches.
+    fn check_values(&self) -> Result<(), BundleError> {
+        let bad = |why: String| BundleError::Inconsistent {
+            path: self.path.clone(),
+            why,
+        };
+        let cells = self.header.cells as usize;
+        for set in [PlaneSet::Object, PlaneSet::Unshadowed, PlaneSet::Shadow] {
+            let signed = set == PlaneSet::Shadow;
+            for t in 0..self.set_layout(set).tiles.len() {
+                for cell in 0..cells {
+                    let plane = self.plane(set, t, cell);
+                    let first_bad = |v: f32| !v.is_finite() || (!signed && v < 0.0);
+                    let found = match plane {
+                        Plane::Zero => None,
+                        Plane::Constant(c) => first_bad(c).then_some((0, c)),
+                        Plane::F16(v, sc) => v
+                            .iter()
+                            .map(|x| x.to_f32() * sc)
+                            .enumerate()
+                            .find(|(_, x)| first_bad(*x)),
+                        Plane::F32(v, sc) => v
+                            .iter()
+                            .map(|x| x * sc)
+                            .enumerate()
+                            .find(|(_, x)| first_bad(*x)),
+                    };
+                    if let Some((k, v)) = found {
+                        return Err(bad(format!(
+                            "plane {set:?} tile {t} source {cell} value {k} is {v}, expected a \
+                             finite{} number",
+                            if signed { "" } else { ", non-negative" }
+                        )));
+                    }
+                }
+            }
+        }
+        let pixels = self.region.object.len() + self.region.influence.len();
+        for k in 0..pixels {
+            let influence = k >= self.region.object.len();
+            let at = if influence {
+                k - self.region.object.len()
+            } else {
+                k
+            };
+            let a = self.albedo(influence, at);
+            if !a.iter().all(|v| v.is_finite() && *v >= 0.0) {
+                return Err(bad(format!(
+                    "albedo of stored pixel {k} is {a:?}, expected finite, non-negative values"
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// The file.

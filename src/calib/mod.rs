@@ -180,9 +180,12 @@ pub fn resolve_lens(spec: &LensSpec, origin: &Path) -> Result<Lens, CalibError> 
         let k = cv.camera_matrix;
         spec.width = cv.width;
         spec.height = cv.height;
-        (spec.fx, spec.cx, spec.fy, spec.cy) = (k[0], k[2], k[4], k[5]);
+        // OpenCV puts pixel (i, j)'s centre at (i, j); relight at (i + ½, j + ½) (see
+        // `crate::lens`): the same principal point is half a pixel further in relight's frame.
+        (spec.fx, spec.cx, spec.fy, spec.cy) = (k[0], k[2] + 0.5, k[4], k[5] + 0.5);
         spec.distortion = cv.distortion;
-        // OpenCV writes 1x5 or 1x14 radial-tangential sets; keep what our pinhole model supports.
+        // OpenCV writes 5, 8, 12 or 14 radial-tangential terms; keep what our pinhole model
+        // supports (8), and only when the rest (thin prism, tilt) are zero.
         if spec.model == LensKind::Pinhole && spec.distortion.len() > 8 {
             if spec.distortion[8..].iter().any(|&v| v != 0.0) {
                 return Err(CalibError::BadValue {
@@ -200,20 +203,31 @@ pub fn resolve_lens(spec: &LensSpec, origin: &Path) -> Result<Lens, CalibError> 
     })
 }
 
-/// Load a probe calibration: our TOML, or an OpenCV file (then the probe is assumed to be a
-/// Kannala–Brandt fisheye looking straight up, image "up" towards scene +y).
+/// Load a probe calibration: our TOML, or an OpenCV file. An OpenCV file holds no lens model nor
+/// orientation, so the probe is then taken to be a Kannala–Brandt fisheye (`cv2.fisheye`) with a
+/// 180° field of view, looking straight up, image "up" towards scene +y; a warning says so. Anything
+/// else needs our TOML with `opencv = "file"` in its `[lens]` (see `calib/demo-probe.toml`).
 ///
 /// # Errors
 /// [`CalibError`] naming the file and what is wrong.
 pub fn load_probe(path: &Path) -> Result<ProbeCalib, CalibError> {
     let is_toml = path.extension().is_some_and(|e| e == "toml");
     if is_toml {
-        let text = std::fs::read_to_string(path).map_err(|source| CalibError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text =
+            crate::bounds::read_text(path, crate::bounds::MAX_TEXT_FILE).map_err(|source| {
+                CalibError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                }
+            })?;
         parse_probe(&text, path)
     } else {
+        tracing::warn!(
+            "probe calibration {} is a bare OpenCV file: taken as a Kannala-Brandt fisheye with a \
+             180 deg field of view looking straight up (image up = scene +y); write a TOML with \
+             `opencv = ...` in [lens] to say otherwise",
+            path.display()
+        );
         let file = ProbeCalibFile {
             lens: LensSpec {
                 model: LensKind::KannalaBrandt,

@@ -58,9 +58,11 @@ const D_KEYS: &[&str] = &[
 /// # Errors
 /// [`CalibError`] naming the file when it cannot be read or parsed.
 pub fn read_file_storage(path: &Path) -> Result<BTreeMap<String, FsValue>, CalibError> {
-    let text = std::fs::read_to_string(path).map_err(|source| CalibError::Io {
-        path: path.to_path_buf(),
-        source,
+    let text = crate::bounds::read_text(path, crate::bounds::MAX_TEXT_FILE).map_err(|source| {
+        CalibError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
     })?;
     let is_json = path
         .extension()
@@ -106,6 +108,26 @@ pub fn read_intrinsics(path: &Path) -> Result<OpenCvIntrinsics, CalibError> {
         }
         None => return Err(missing("camera matrix", K_KEYS)),
     };
+    // K = [fx, s, cx; 0, fy, cy; 0, 0, 1]. relight's lenses have no skew: refuse one rather than
+    // drop it (cv2.fisheye.calibrate fits it unless CALIB_FIX_SKEW; 0.7–1.8 px at 30–80°).
+    let bad_k = |why: String| CalibError::BadValue {
+        path: path.to_path_buf(),
+        key: "camera matrix".into(),
+        why,
+    };
+    if k[1] != 0.0 {
+        return Err(bad_k(format!(
+            "skew K[0,1] = {} is not supported: calibrate with cv2.fisheye.CALIB_FIX_SKEW \
+             (cv2.calibrateCamera fits no skew)",
+            k[1]
+        )));
+    }
+    if k[3] != 0.0 || k[6] != 0.0 || k[7] != 0.0 || k[8] != 1.0 {
+        return Err(bad_k(format!(
+            "expected [fx, 0, cx; 0, fy, cy; 0, 0, 1], got row 2 = [{}, ..] and row 3 = [{}, {}, {}]",
+            k[3], k[6], k[7], k[8]
+        )));
+    }
     let distortion = match find(D_KEYS) {
         Some(FsValue::Matrix { data, .. }) => data.clone(),
         Some(FsValue::Number(v)) => vec![*v],
@@ -116,8 +138,21 @@ pub fn read_intrinsics(path: &Path) -> Result<OpenCvIntrinsics, CalibError> {
                 why: "expected a list or matrix of numbers".into(),
             });
         }
-        None => Vec::new(),
+        // A misnamed key must not read as a perfect lens.
+        None => return Err(missing("distortion coefficients", D_KEYS)),
     };
+    // OpenCV's own lengths: 4, 5, 8, 12 or 14 (radial-tangential; cv::initUndistortRectifyMap
+    // rejects the others), 4 for its fisheye model. Which one applies is the lens model's call.
+    if ![4, 5, 8, 12, 14].contains(&distortion.len()) {
+        return Err(CalibError::BadValue {
+            path: path.to_path_buf(),
+            key: "distortion".into(),
+            why: format!(
+                "{} coefficients; OpenCV writes 4, 5, 8, 12 or 14",
+                distortion.len()
+            ),
+        });
+    }
     let as_u32 = |v: f64, key: &str| -> Result<u32, CalibError> {
         if v >= 1.0 && v <= f64::from(u32::MAX) && v.fract() == 0.0 {
             Ok(v as u32)

@@ -65,8 +65,8 @@ enum Command {
     Run {
         /// The pipeline file (pipelines/demo.toml: synthetic 640x480 at 30 fps).
         pipeline: PathBuf,
-        /// Stop after this many seconds.
-        #[arg(long)]
+        /// Stop after this many seconds (a number in (0, 1e7]).
+        #[arg(long, value_parser = parse_duration)]
         duration: Option<f64>,
         /// Stop after this many camera frames.
         #[arg(long)]
@@ -86,8 +86,8 @@ enum Command {
         /// Output directory.
         #[arg(short, long)]
         output: PathBuf,
-        /// Stop after this many seconds.
-        #[arg(long)]
+        /// Stop after this many seconds (a number in (0, 1e7]).
+        #[arg(long, value_parser = parse_duration)]
         duration: Option<f64>,
         /// Stop after this many camera frames.
         #[arg(long)]
@@ -236,4 +236,13 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             exr,
         }),
     }
+}
+
+/// `--duration`: finite, positive, at most [`relight::bounds::MAX_DURATION_S`].
+fn parse_duration(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .parse()
+        .map_err(|e| format!("{s:?} is not a number of seconds: {e}"))?;
+    relight::bounds::seconds("--duration", v).map_err(|e| e.to_string())?;
+    Ok(v)
 }

@@ -54,7 +54,7 @@ fn sources(
         CameraSpec::Synthetic { fps } => Box::new(SyntheticCamera::new(
             day.clone().context("synthetic day")?,
             *fps,
-        )),
+        )?),
         CameraSpec::Replay { path, pace, looped } => {
             Box::new(ReplayCamera::open(&relative(p, path), *pace, *looped)?)
         }
@@ -68,7 +68,7 @@ fn sources(
     };
     let probe: Box<dyn ProbeSource> = match &run.probe {
         ProbeSpec::Synthetic { fps } => {
-            Box::new(SyntheticProbe::new(day.context("synthetic day")?, *fps))
+            Box::new(SyntheticProbe::new(day.context("synthetic day")?, *fps)?)
         }
         ProbeSpec::Replay { path, pace, looped } => {
             Box::new(ReplayProbe::open(&relative(p, path), *pace, *looped)?)

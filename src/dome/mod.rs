@@ -82,6 +82,14 @@ pub enum DomeError {
     /// A minimum elevation outside (-90°, 90°).
     #[error("dome: min_elevation_deg must be in (-90, 90), got {0}")]
     BadElevation(f64),
+    /// More cells than [`crate::bounds::MAX_CELLS`] on one level.
+    #[error("dome: {what} = {cells} is out of bounds: expected 1..={max}", max = crate::bounds::MAX_CELLS)]
+    TooManyCells {
+        /// Which level (`cells`, or `cells × fine_split²`).
+        what: &'static str,
+        /// How many were asked for.
+        cells: u64,
+    },
 }
 
 /// One area source.
@@ -122,8 +130,15 @@ impl Dome {
     /// Build the dome described by `spec`.
     ///
     /// # Errors
-    /// [`DomeError`] for zero cells or an elevation outside (-90°, 90°).
+    /// [`DomeError`] for zero cells, more than [`crate::bounds::MAX_CELLS`], or an elevation outside
+    /// (-90°, 90°). Checked before anything is built.
     pub fn new(spec: DomeSpec) -> Result<Self, DomeError> {
+        if u64::from(spec.cells) > crate::bounds::MAX_CELLS {
+            return Err(DomeError::TooManyCells {
+                what: "cells",
+                cells: spec.cells.into(),
+            });
+        }
         if let Domain::AboveElevation { min_elevation_deg } = spec.domain {
             if !(min_elevation_deg > -90.0 && min_elevation_deg < 90.0) {
                 return Err(DomeError::BadElevation(min_elevation_deg));

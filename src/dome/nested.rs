@@ -22,10 +22,18 @@ impl NestedDome {
     /// Split every cell of the `coarse` dome into `split × split` children (e.g. 400 × 4² = 6400).
     ///
     /// # Errors
-    /// [`DomeError`] when the coarse dome cannot be built.
+    /// [`DomeError`] when the coarse dome cannot be built, or the fine level would have more than
+    /// [`crate::bounds::MAX_CELLS`] cells (checked before anything is built).
     pub fn new(coarse: DomeSpec, split: u32) -> Result<Self, DomeError> {
-        let coarse = Dome::new(coarse)?;
         let split = split.max(1);
+        let fine = u64::from(coarse.cells) * u64::from(split) * u64::from(split);
+        if fine > crate::bounds::MAX_CELLS {
+            return Err(DomeError::TooManyCells {
+                what: "cells × fine_split²",
+                cells: fine,
+            });
+        }
+        let coarse = Dome::new(coarse)?;
         let (partition, parent) = coarse.partition().subdivide(split);
         let fine = Dome::from_partition(coarse.spec(), partition);
         let mut children = vec![Vec::new(); coarse.len()];

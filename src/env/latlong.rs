@@ -71,6 +71,24 @@ impl LatLongEnv {
     /// [`LatLongError`] naming the file.
     pub fn open(path: &Path) -> Result<Self, LatLongError> {
         use exr::prelude::*;
+        let read_err = |why: String| LatLongError::Read {
+            path: path.to_path_buf(),
+            why,
+        };
+        // Sizes first, from the header alone: a damaged data window must not allocate its claim.
+        let meta = std::fs::metadata(path).map_err(|e| read_err(e.to_string()))?;
+        if !meta.is_file() {
+            return Err(read_err(
+                "not a regular file (a device, pipe or directory)".into(),
+            ));
+        }
+        let header = exr::meta::MetaData::read_from_file(path, false)
+            .map_err(|e| read_err(e.to_string()))?;
+        for h in &header.headers {
+            let size = h.layer_size;
+            crate::bounds::image("data window", size.width() as u64, size.height() as u64)
+                .map_err(|e| read_err(e.to_string()))?;
+        }
         let image = read_first_rgba_layer_from_file(
             path,
             |res, _| {

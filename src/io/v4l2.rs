@@ -45,8 +45,26 @@ pub struct V4l2Camera {
     seq: u64,
     start: Instant,
     scratch: Vec<u8>,
+    /// The size the first connection negotiated: a reconnect must give the same.
+    negotiated: Option<(u32, u32)>,
     /// Frames that failed to convert (a truncated MJPEG, say): dropped and counted.
     pub bad_frames: u64,
+    /// Frames in a row that failed to convert (reset by a good one).
+    bad_in_a_row: u32,
+}
+
+/// Frames in a row that may fail to convert before the source gives up (10 s at 30 fps): a stream
+/// that never decodes is an error, not a silent loop.
+pub const MAX_BAD_FRAMES_IN_A_ROW: u32 = 300;
+
+fn bad_frames_warning(device: &str, bad: u64) -> Vec<String> {
+    if bad == 0 {
+        Vec::new()
+    } else {
+        vec![format!(
+            "{device}: {bad} bad frames (failed to convert) were skipped"
+        )]
+    }
 }
 
 fn device_err(device: &str, why: impl std::fmt::Display) -> SourceError {
@@ -94,7 +112,9 @@ impl V4l2Camera {
             seq: 0,
             start: Instant::now(),
             scratch: Vec::new(),
+            negotiated: None,
             bad_frames: 0,
+            bad_in_a_row: 0,
         };
         cam.stream = Some(cam.connect()?);
         Ok(cam)
@@ -121,7 +141,19 @@ impl V4l2Camera {
                 format!("does not offer {:?}, offers {}", self.format, got.fourcc),
             ));
         }
+        if let Some(was) = self.negotiated {
+            if (got.width, got.height) != was {
+                return Err(device_err(
+                    d,
+                    format!(
+                        "came back at {}x{} but the stream runs at {}x{}; restart relight for the new size",
+                        got.width, got.height, was.0, was.1
+                    ),
+                ));
+            }
+        }
         self.size = (got.width, got.height);
+        self.negotiated = Some(self.size);
         let params = v4l::video::capture::Parameters::with_fps(self.fps.round().max(1.0) as u32);
         let _ = dev.set_params(&params);
         if let Some(e) = self.exposure_100us {
@@ -164,6 +196,10 @@ impl CameraSource for V4l2Camera {
         self.size
     }
 
+    fn warnings(&self) -> Vec<String> {
+        bad_frames_warning(&self.device, self.bad_frames)
+    }
+
     fn next(&mut self, frame: &mut VideoFrame) -> Result<bool, SourceError> {
         loop {
             let Some(stream) = self.stream.as_mut() else {
@@ -185,9 +221,30 @@ impl CameraSource for V4l2Camera {
                 PixelFormat::Yuyv => yuyv_to_rgb(used, w, h, &mut self.scratch),
                 PixelFormat::Mjpeg => mjpeg_to_rgb(used, w, h, &mut self.scratch),
             };
-            if ok.is_err() {
+            if let Err(e) = ok {
                 self.bad_frames += 1;
+                self.bad_in_a_row += 1;
+                if self.bad_in_a_row >= MAX_BAD_FRAMES_IN_A_ROW {
+                    return Err(device_err(
+                        &self.device,
+                        format!(
+                            "{} frames in a row failed to convert from {:?} (last: {e})",
+                            self.bad_in_a_row, self.format
+                        ),
+                    ));
+                }
                 continue;
+            }
+            self.bad_in_a_row = 0;
+            if frame.data.len() != self.scratch.len() {
+                return Err(device_err(
+                    &self.device,
+                    format!(
+                        "a converted frame of {} bytes does not fit the pipeline's {}",
+                        self.scratch.len(),
+                        frame.data.len()
+                    ),
+                ));
             }
             frame.data.copy_from_slice(&self.scratch);
             frame.seq = self.seq;
@@ -231,6 +288,10 @@ impl V4l2Probe {
 impl crate::pipeline::ProbeSource for V4l2Probe {
     fn size(&self) -> (u32, u32) {
         self.camera.size
+    }
+
+    fn warnings(&self) -> Vec<String> {
+        bad_frames_warning(&self.camera.device, self.camera.bad_frames)
     }
 
     fn next(&mut self, img: &mut crate::pipeline::ProbeImage) -> Result<bool, SourceError> {

@@ -153,8 +153,13 @@ pub enum LensKind {
 /// A lens description that does not make a usable lens.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum LensError {
-    /// Zero image size.
-    #[error("lens image size must be positive, got {width}x{height}")]
+    /// Zero image size, or larger than [`crate::bounds::MAX_SIDE`] a side or
+    /// [`crate::bounds::MAX_PIXELS`] in all.
+    #[error(
+        "lens image size {width}x{height} is out of bounds: expected each side in 1..={max_side} and at most {max_pixels} pixels",
+        max_side = crate::bounds::MAX_SIDE,
+        max_pixels = crate::bounds::MAX_PIXELS
+    )]
     EmptyImage {
         /// Width given.
         width: u32,
@@ -193,7 +198,7 @@ impl LensSpec {
     /// # Errors
     /// [`LensError`] naming the value that is wrong and what was expected.
     pub fn build(&self) -> Result<Lens, LensError> {
-        if self.width == 0 || self.height == 0 {
+        if crate::bounds::image("lens", self.width.into(), self.height.into()).is_err() {
             return Err(LensError::EmptyImage {
                 width: self.width,
                 height: self.height,

@@ -31,6 +31,12 @@ pub trait CameraSource: Send {
     /// # Errors
     /// [`SourceError`] naming the device or file.
     fn next(&mut self, frame: &mut VideoFrame) -> Result<bool, SourceError>;
+
+    /// What went wrong without stopping the stream (a recording that ends in a partial record,
+    /// frames that failed to convert), for the run report's `warnings`. Asked once, after the run.
+    fn warnings(&self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 /// A source of light-probe frames.
@@ -42,6 +48,11 @@ pub trait ProbeSource: Send {
     /// # Errors
     /// [`SourceError`] naming the device or file.
     fn next(&mut self, img: &mut ProbeImage) -> Result<bool, SourceError>;
+
+    /// As [`CameraSource::warnings`].
+    fn warnings(&self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 /// Errors of sources and sinks.
@@ -85,6 +96,14 @@ pub enum PipelineError {
     /// A camera frame did not fit the bundle.
     #[error(transparent)]
     Composite(#[from] crate::composite::CompositeError),
+    /// A stage's thread panicked (a bug): the run stopped.
+    #[error("the {stage} stage panicked: {message}")]
+    StagePanic {
+        /// `camera source`, `probe source`, `lighting`, `compositor` or `sink`.
+        stage: &'static str,
+        /// The panic's message.
+        message: String,
+    },
 }
 
 /// How stages keep up with each other.

@@ -116,10 +116,21 @@ impl Recorder {
 }
 
 /// Reads one stream, record by record.
+///
+/// Every size is checked against the file before anything is allocated (a header cannot claim more
+/// pixels than [`crate::bounds::MAX_PIXELS`], a record cannot claim more bytes than the file has
+/// left), and timestamps must not go backwards nor jump by more than
+/// [`crate::bounds::MAX_TIMESTAMP_GAP_NS`].
 pub struct StreamReader {
     input: BufReader<std::fs::File>,
     path: PathBuf,
     format: u32,
+    file_len: u64,
+    /// Bytes consumed so far (the header included).
+    pos: u64,
+    /// Records read since the start (or the last rewind), and the last one's timestamp.
+    records: u64,
+    last_ts: Option<u64>,
     /// Width.
     pub width: u32,
     /// Height.
@@ -135,6 +146,14 @@ impl StreamReader {
     /// [`SourceError`] naming the file and what is wrong with it.
     pub fn open(path: &Path) -> Result<Self, SourceError> {
         let file = std::fs::File::open(path).map_err(|e| io_err(path, e))?;
+        let meta = file.metadata().map_err(|e| io_err(path, e))?;
+        if !meta.is_file() {
+            return Err(SourceError::Format {
+                path: path.to_path_buf(),
+                why: "not a regular file (a device, pipe or directory)".into(),
+            });
+        }
+        let file_len = meta.len();
         let mut input = BufReader::new(file);
         let mut h = [0u8; 32];
         input.read_exact(&mut h).map_err(|e| io_err(path, e))?;
@@ -156,13 +175,16 @@ impl StreamReader {
                 "pixel format {format}, expected 1 (RGB8) or 2 (RGB f32)"
             )));
         }
-        if width == 0 || height == 0 || u64::from(width) * u64::from(height) > 1 << 28 {
-            return Err(bad(format!("frame size {width}x{height}")));
-        }
+        crate::bounds::image("frame size in the header", width.into(), height.into())
+            .map_err(|e| bad(e.to_string()))?;
         Ok(Self {
             input,
             path: path.to_path_buf(),
             format,
+            file_len,
+            pos: 32,
+            records: 0,
+            last_ts: None,
             width,
             height,
             truncated: false,
@@ -177,7 +199,8 @@ impl StreamReader {
     /// sets [`Self::truncated`]).
     ///
     /// # Errors
-    /// A read error, or a record whose size does not match the header.
+    /// A read error, a record whose size does not match the header, or a timestamp that goes back
+    /// or jumps by more than [`crate::bounds::MAX_TIMESTAMP_GAP_NS`].
     pub fn next(&mut self, buf: &mut Vec<u8>) -> Result<Option<u64>, SourceError> {
         let mut head = [0u8; 16];
         match read_full(&mut self.input, &mut head).map_err(|e| io_err(&self.path, e))? {
@@ -188,19 +211,53 @@ impl StreamReader {
                 return Ok(None);
             }
         }
+        self.pos += 16;
         let ts = u64::from_le_bytes(head[..8].try_into().unwrap_or_default());
         let len = u64::from_le_bytes(head[8..].try_into().unwrap_or_default());
+        let bad = |why: String| SourceError::Format {
+            path: self.path.clone(),
+            why,
+        };
         if len != self.frame_bytes() as u64 {
-            return Err(SourceError::Format {
-                path: self.path.clone(),
-                why: format!("a record of {len} bytes, frames are {}", self.frame_bytes()),
-            });
+            return Err(bad(format!(
+                "record {} is {len} bytes, frames of {}x{} are {}",
+                self.records,
+                self.width,
+                self.height,
+                self.frame_bytes()
+            )));
+        }
+        if let Some(last) = self.last_ts {
+            if ts < last {
+                return Err(bad(format!(
+                    "record {}: timestamp {ts} ns is before the previous record's {last} ns \
+                     (timestamps must not go back)",
+                    self.records
+                )));
+            }
+            if ts - last > crate::bounds::MAX_TIMESTAMP_GAP_NS {
+                return Err(bad(format!(
+                    "record {}: timestamp {ts} ns is {:.1} s after the previous record's, more than \
+                     the {} s allowed",
+                    self.records,
+                    (ts - last) as f64 * 1e-9,
+                    crate::bounds::MAX_TIMESTAMP_GAP_NS / 1_000_000_000
+                )));
+            }
+        }
+        // A record cannot hold more than the file has left: a cut file must not allocate a frame.
+        if self.pos + len > self.file_len {
+            self.truncated = true;
+            return Ok(None);
         }
         buf.resize(len as usize, 0);
         if read_full(&mut self.input, buf).map_err(|e| io_err(&self.path, e))? != buf.len() {
             self.truncated = true;
             return Ok(None);
         }
+        self.pos += len;
+        self.records += 1;
+        self.last_ts = Some(ts);
         Ok(Some(ts))
     }
 
@@ -210,6 +267,9 @@ impl StreamReader {
     /// A seek error.
     pub fn rewind(&mut self) -> Result<(), SourceError> {
         use std::io::Seek;
+        self.pos = 32;
+        self.records = 0;
+        self.last_ts = None;
         self.input
             .seek(std::io::SeekFrom::Start(32))
             .map(|_| ())
@@ -240,6 +300,11 @@ pub enum Pace {
     Fast,
 }
 
+/// The shortest time one pass of a looped stream may take, 1 ms: a stream of one frame, or of
+/// equal timestamps, still moves stream time forward by at least this per loop, so a lossless
+/// run that waits for a later timestamp gets there (at 1 ms a loop, not 1 ns).
+const MIN_LOOP_STEP_NS: u64 = 1_000_000;
+
 struct Replay {
     reader: StreamReader,
     pace: Pace,
@@ -248,7 +313,10 @@ struct Replay {
     seq: u64,
     scratch: Vec<u8>,
     offset_ns: u64,
+    /// The first pass's first and last timestamps and record count, for the loop period.
+    first_ns: Option<u64>,
     last_ns: u64,
+    pass_records: u64,
 }
 
 impl Replay {
@@ -261,8 +329,34 @@ impl Replay {
             seq: 0,
             scratch: Vec::new(),
             offset_ns: 0,
+            first_ns: None,
             last_ns: 0,
+            pass_records: 0,
         })
+    }
+
+    /// Stream time one pass adds when the stream loops: its span plus one mean frame interval (so
+    /// the first frame of the next pass follows the last at the stream's own rate), at least
+    /// [`MIN_LOOP_STEP_NS`] a frame.
+    fn loop_period_ns(&self) -> u64 {
+        let first = self.first_ns.unwrap_or(0);
+        let span = self.last_ns.saturating_sub(first);
+        let n = self.pass_records.max(1);
+        let interval = if n > 1 { span / (n - 1) } else { 0 };
+        (span + interval).max(n * MIN_LOOP_STEP_NS)
+    }
+
+    fn warnings(&self) -> Vec<String> {
+        if self.reader.truncated {
+            vec![format!(
+                "{}: the recording ends in a partial record (cut while it was written?); replayed \
+                 its {} complete frames",
+                self.reader.path.display(),
+                self.reader.records.max(self.pass_records)
+            )]
+        } else {
+            Vec::new()
+        }
     }
 
     /// The next record's (stream) timestamp, paced; `None` at the end.
@@ -271,7 +365,11 @@ impl Replay {
             Some(ts) => ts,
             None if self.looped && self.seq > 0 => {
                 self.reader.rewind()?;
-                self.offset_ns = self.last_ns + 1;
+                if self.pass_records > 0 {
+                    self.offset_ns += self.loop_period_ns();
+                    self.pass_records = 0;
+                    self.first_ns = None;
+                }
                 match self.reader.next(&mut self.scratch)? {
                     Some(ts) => ts,
                     None => return Ok(None),
@@ -279,8 +377,11 @@ impl Replay {
             }
             None => return Ok(None),
         };
-        let ts = ts + self.offset_ns;
+        // First and last timestamps of this pass, in the file's own time.
+        self.first_ns.get_or_insert(ts);
         self.last_ns = ts;
+        self.pass_records += 1;
+        let ts = ts.saturating_add(self.offset_ns);
         if self.pace == Pace::Timestamps {
             let (t0, ts0) = *self.start.get_or_insert((Instant::now(), ts));
             super::synthetic::sleep_until(t0 + Duration::from_nanos(ts.saturating_sub(ts0)));
@@ -315,6 +416,10 @@ impl CameraSource for ReplayCamera {
         (self.0.reader.width, self.0.reader.height)
     }
 
+    fn warnings(&self) -> Vec<String> {
+        self.0.warnings()
+    }
+
     fn next(&mut self, frame: &mut VideoFrame) -> Result<bool, SourceError> {
         let Some(ts) = self.0.advance()? else {
             return Ok(false);
@@ -343,6 +448,10 @@ impl ReplayProbe {
 impl ProbeSource for ReplayProbe {
     fn size(&self) -> (u32, u32) {
         (self.0.reader.width, self.0.reader.height)
+    }
+
+    fn warnings(&self) -> Vec<String> {
+        self.0.warnings()
     }
 
     fn next(&mut self, img: &mut ProbeImage) -> Result<bool, SourceError> {

@@ -51,6 +51,10 @@ pub struct Dropped {
 /// The report of `relight run`.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct RunReport {
+    /// What went wrong without stopping the run, one sentence each: a recording that ends in a
+    /// partial record, frames that went out unlit (no lighting received), stale lighting, bad frames
+    /// a source skipped, non-finite or negative probe pixels replaced. Empty when all was well.
+    pub warnings: Vec<String>,
     /// `live` or `lossless`.
     pub policy: String,
     /// Seconds from the first camera frame to the last output.

@@ -26,8 +26,22 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-/// How long the compositor waits for the first lighting before giving up.
+/// How long the compositor waits for the first lighting before it composites unlit (pass-through)
+/// frames; a probe stream that ends without a frame ends the wait at once.
 const FIRST_LIGHTING_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Live lighting older than this at a composite (p99) is reported as stale: at a 10 Hz probe a
+/// healthy age is ≈ 100–200 ms, so a second means the lighting stage or the probe fell behind.
+const STALE_LIGHTING: Duration = Duration::from_secs(1);
+
+/// The text of a panic's payload.
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "(no message)".into())
+}
 
 /// Runs a closure when dropped (also during a panic's unwinding).
 struct OnDrop<F: FnMut()>(F);
@@ -52,6 +66,8 @@ pub struct Lighting {
     /// The error bound the light model declared (pruning's dropped energy fraction, the cut's
     /// estimate).
     pub estimated_error: f64,
+    /// Probe pixels of this update left out as non-finite or negative.
+    pub invalid_pixels: u64,
 }
 
 /// What the per-frame math needs.
@@ -87,6 +103,7 @@ impl Method<'_> {
         into.probe_timestamp_ns = probe.timestamp_ns;
         into.kept = c.report.kept.len();
         into.estimated_error = c.report.dropped_energy_fraction;
+        into.invalid_pixels = w.invalid_pixels;
         Ok(())
     }
 }
@@ -139,6 +156,12 @@ pub fn run(
         AtomicU64::new(0),
     );
     let kept_sum = AtomicU64::new(0);
+    // Probe pixels left out as non-finite or negative, over every update.
+    let invalid_sum = AtomicU64::new(0);
+    // Frames composited before any lighting arrived (passed through as the camera saw them).
+    let unlit = AtomicU64::new(0);
+    // Set when the live lighting stage has ended (its probe stream finished).
+    let lighting_ended = AtomicBool::new(false);
     // Declared errors summed in parts per billion (a lock-free f64 sum is not needed for a mean).
     let error_sum = AtomicU64::new(0);
     let ppb = |e: f64| (e.clamp(0.0, 1e3) * 1e9) as u64;
@@ -154,10 +177,21 @@ pub fn run(
     let lighting_rx = if live { probe_rx.take() } else { None };
     let compositor_rx = probe_rx.take();
 
+    // Stops the whole run when a stage unwinds, so no other stage waits for it; the panic itself
+    // becomes the run's error at the join below.
+    let stop_on_panic = || {
+        OnDrop(|| {
+            if std::thread::panicking() {
+                stop.store(true, Ordering::Release);
+                done.store(true, Ordering::Release);
+            }
+        })
+    };
     let (latency, age, lighting_ms, composite_ms, probe_dropped) = std::thread::scope(|s| {
         // Camera source.
-        s.spawn(|| {
+        let camera_thread = s.spawn(|| {
             let _span = tracing::info_span!("camera_source").entered();
+            let _stop = stop_on_panic();
             let _closer = cam_tx.closer();
             let mut spare = cam_tx.take();
             while !stop.load(Ordering::Acquire) {
@@ -211,8 +245,9 @@ pub fn run(
         });
 
         // Probe source.
-        s.spawn(|| {
+        let probe_thread = s.spawn(|| {
             let _span = tracing::info_span!("probe_source").entered();
+            let _stop = stop_on_panic();
             let _closer = probe_tx.closer();
             while !stop.load(Ordering::Acquire) && !done.load(Ordering::Acquire) {
                 let Some(mut p) = probe_tx.take() else {
@@ -237,10 +272,18 @@ pub fn run(
 
         // Lighting (live only): newest probe frame → newest blend.
         let light_in = &mut light_in;
-        let (fail, updates, kept_sum, error_sum, done) =
-            (&fail, &updates, &kept_sum, &error_sum, &done);
+        let (fail, updates, kept_sum, error_sum, done, lighting_ended, invalid_sum) = (
+            &fail,
+            &updates,
+            &kept_sum,
+            &error_sum,
+            &done,
+            &lighting_ended,
+            &invalid_sum,
+        );
         let lighting = s.spawn(move || {
             let _span = tracing::info_span!("lighting").entered();
+            let _stop = stop_on_panic();
             let mut hist = histogram();
             let Some(mut probe_rx) = lighting_rx else {
                 return (hist, 0);
@@ -255,6 +298,7 @@ pub fn run(
                         }
                         let l = light_in.input_buffer_mut();
                         kept_sum.fetch_add(l.kept as u64, Ordering::Relaxed);
+                        invalid_sum.fetch_add(l.invalid_pixels, Ordering::Relaxed);
                         error_sum.fetch_add(ppb(l.estimated_error), Ordering::Relaxed);
                         light_in.publish();
                         updates.fetch_add(1, Ordering::Relaxed);
@@ -265,12 +309,14 @@ pub fn run(
                     None => std::thread::sleep(IDLE),
                 }
             }
+            lighting_ended.store(true, Ordering::Release);
             (hist, probe_rx.dropped())
         });
 
         // Compositor.
         let compositor = s.spawn(|| {
             let _span = tracing::info_span!("compositor").entered();
+            let _stop = stop_on_panic();
             let _closer = out_tx.closer();
             let (mut age_h, mut comp_h, mut light_h) = (histogram(), histogram(), histogram());
             let mut probe_rx = compositor_rx;
@@ -281,7 +327,10 @@ pub fn run(
             if live {
                 let t0 = Instant::now();
                 while !light_out.updated() {
-                    if stop.load(Ordering::Acquire) || t0.elapsed() > FIRST_LIGHTING_TIMEOUT {
+                    if stop.load(Ordering::Acquire)
+                        || t0.elapsed() > FIRST_LIGHTING_TIMEOUT
+                        || lighting_ended.load(Ordering::Acquire)
+                    {
                         break;
                     }
                     std::thread::sleep(IDLE);
@@ -324,6 +373,7 @@ pub fn run(
                                 }
                                 updates.fetch_add(1, Ordering::Relaxed);
                                 kept_sum.fetch_add(own.kept as u64, Ordering::Relaxed);
+                                invalid_sum.fetch_add(own.invalid_pixels, Ordering::Relaxed);
                                 error_sum.fetch_add(ppb(own.estimated_error), Ordering::Relaxed);
                                 record(&mut light_h, t0.elapsed());
                                 probe_rx.recycle(p);
@@ -358,7 +408,8 @@ pub fn run(
                 let t0 = Instant::now();
                 if !lit {
                     // No lighting yet (the probe delivered nothing before the run stopped): the frame
-                    // goes out as the camera saw it.
+                    // goes out as the camera saw it, counted for the report's warnings.
+                    unlit.fetch_add(1, Ordering::Relaxed);
                     out.data.clear();
                     out.data.extend_from_slice(&frame.data);
                 } else if let Err(e) = compositor.composite(
@@ -407,6 +458,7 @@ pub fn run(
         // Sink.
         let sinker = s.spawn(|| {
             let _span = tracing::info_span!("sink").entered();
+            let _stop = stop_on_panic();
             // Ends the timer loop however this stage ends (a panic included).
             let _done = OnDrop(|| done.store(true, Ordering::Release));
             let mut lat = histogram();
@@ -439,11 +491,44 @@ pub fn run(
             }
             std::thread::sleep(Duration::from_millis(5));
         }
-        let (light_live, dropped_live) = lighting.join().unwrap_or_else(|_| (histogram(), 0));
-        let (age_h, comp_h, light_h, dropped_lossless) = compositor
-            .join()
-            .unwrap_or_else(|_| (histogram(), histogram(), histogram(), 0));
-        let lat = sinker.join().unwrap_or_else(|_| histogram());
+        // A stage that panicked is the run's error, naming the stage (before any error it caused).
+        let mut panics = Vec::new();
+        let mut joined = |stage: &'static str, r: std::thread::Result<()>| {
+            if let Err(p) = r {
+                panics.push(PipelineError::StagePanic {
+                    stage,
+                    message: panic_message(p.as_ref()),
+                });
+            }
+        };
+        joined("camera source", camera_thread.join());
+        joined("probe source", probe_thread.join());
+        let (light_live, dropped_live) = match lighting.join() {
+            Ok(v) => v,
+            Err(p) => {
+                joined("lighting", Err(p));
+                (histogram(), 0)
+            }
+        };
+        let (age_h, comp_h, light_h, dropped_lossless) = match compositor.join() {
+            Ok(v) => v,
+            Err(p) => {
+                joined("compositor", Err(p));
+                (histogram(), histogram(), histogram(), 0)
+            }
+        };
+        let lat = match sinker.join() {
+            Ok(v) => v,
+            Err(p) => {
+                joined("sink", Err(p));
+                histogram()
+            }
+        };
+        if let Some(first) = panics.into_iter().next() {
+            if let Ok(mut slot) = error.lock() {
+                *slot = Some(first);
+            }
+        }
         let light = if live { light_live } else { light_h };
         (lat, age_h, light, comp_h, dropped_live + dropped_lossless)
     });
@@ -468,7 +553,36 @@ pub fn run(
         frames_out.into_inner(),
         updates.into_inner(),
     );
+    let mut warnings = camera.warnings();
+    warnings.extend(probe.warnings());
+    let n_unlit = unlit.into_inner();
+    if n_unlit > 0 {
+        warnings.push(format!(
+            "no lighting received for {n_unlit} of {fout} frames: they went out as the camera saw them \
+             (the probe delivered {upd} usable frames)"
+        ));
+    }
+    let invalid = invalid_sum.into_inner();
+    if invalid > 0 {
+        warnings.push(format!(
+            "{invalid} probe pixels over {upd} lighting updates were non-finite or negative: left \
+             out of their cells' means (cells with none left took their neighbours' light)"
+        ));
+    }
+    let age_p = Percentiles::of(&age);
+    if live && age_p.p99 > STALE_LIGHTING.as_secs_f64() * 1e3 {
+        warnings.push(format!(
+            "stale lighting: p99 age {:.0} ms at a composite, more than {} ms (the probe or the \
+             lighting stage fell behind)",
+            age_p.p99,
+            STALE_LIGHTING.as_millis()
+        ));
+    }
+    for w in &warnings {
+        tracing::warn!("{w}");
+    }
     Ok(RunReport {
+        warnings,
         policy: if live { "live" } else { "lossless" }.into(),
         seconds,
         frames_in: fin,
@@ -484,7 +598,7 @@ pub fn run(
             sink: sink_drops.into_inner(),
         },
         latency_ms: Percentiles::of(&lat),
-        lighting_age_ms: Percentiles::of(&age),
+        lighting_age_ms: age_p,
         lighting_ms: Percentiles::of(&light),
         composite_ms: Percentiles::of(&comp),
         kept_mean: kept_sum.into_inner() as f64 / upd.max(1) as f64,

@@ -3,6 +3,7 @@
 
 use super::frames::{ProbeData, ProbeImage, VideoFrame};
 use super::{CameraSource, ProbeSource, SourceError};
+use crate::bounds::OutOfBounds;
 use crate::calib::ProbeCalib;
 use crate::composite::Srgb8Encoder;
 use crate::config::Pipeline;
@@ -110,19 +111,21 @@ struct Pacer {
 }
 
 impl Pacer {
-    fn new(fps: f64) -> Self {
-        Self {
-            fps,
+    fn new(key: &str, fps: f64) -> Result<Self, OutOfBounds> {
+        Ok(Self {
+            fps: crate::bounds::fps(key, fps)?,
             start: None,
             seq: 0,
-        }
+        })
     }
 
     /// Wait for the next frame's time; returns its sequence number and stream time in seconds.
     fn wait(&mut self) -> (u64, f64) {
         let start = *self.start.get_or_insert_with(Instant::now);
         let (seq, t) = (self.seq, self.seq as f64 / self.fps);
-        sleep_until(start + Duration::from_secs_f64(t));
+        // `fps` is bounded, so `t` is finite and non-negative; a run of 10^9 frames at the slowest
+        // rate is 10^10 s, well inside a `Duration`.
+        sleep_until(start + Duration::try_from_secs_f64(t).unwrap_or(Duration::MAX / 4));
         self.seq += 1;
         (seq, t)
     }
@@ -136,11 +139,14 @@ pub struct SyntheticCamera {
 
 impl SyntheticCamera {
     /// Frames at `fps`.
-    pub fn new(day: Arc<SyntheticDay>, fps: f64) -> Self {
-        Self {
+    ///
+    /// # Errors
+    /// [`OutOfBounds`] when `fps` is outside [`crate::bounds::MIN_FPS`]`..=`[`crate::bounds::MAX_FPS`].
+    pub fn new(day: Arc<SyntheticDay>, fps: f64) -> Result<Self, OutOfBounds> {
+        Ok(Self {
             day,
-            pacer: Pacer::new(fps),
-        }
+            pacer: Pacer::new("[run.camera] fps", fps)?,
+        })
     }
 }
 
@@ -167,11 +173,14 @@ pub struct SyntheticProbe {
 
 impl SyntheticProbe {
     /// Frames at `fps`.
-    pub fn new(day: Arc<SyntheticDay>, fps: f64) -> Self {
-        Self {
+    ///
+    /// # Errors
+    /// [`OutOfBounds`] when `fps` is outside [`crate::bounds::MIN_FPS`]`..=`[`crate::bounds::MAX_FPS`].
+    pub fn new(day: Arc<SyntheticDay>, fps: f64) -> Result<Self, OutOfBounds> {
+        Ok(Self {
             day,
-            pacer: Pacer::new(fps),
-        }
+            pacer: Pacer::new("[run.probe] fps", fps)?,
+        })
     }
 }
 

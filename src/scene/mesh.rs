@@ -342,6 +342,24 @@ pub fn torus(major: f32, minor: f32, segments: u32) -> Mesh {
 /// # Errors
 /// [`MeshError::Load`] naming the file.
 pub fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
+    // A regular file of bounded size: `/dev/zero` or a pipe must not make the load unbounded.
+    let refuse = |why: String| MeshError::Load {
+        path: path.to_path_buf(),
+        why,
+    };
+    let meta = std::fs::metadata(path).map_err(|e| refuse(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(refuse(
+            "not a regular file (a device, pipe or directory)".into(),
+        ));
+    }
+    if meta.len() > crate::bounds::MAX_MESH_FILE {
+        return Err(refuse(format!(
+            "is {} bytes, more than the {} allowed",
+            meta.len(),
+            crate::bounds::MAX_MESH_FILE
+        )));
+    }
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: true,

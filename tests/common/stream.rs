@@ -42,8 +42,8 @@ pub fn setup() -> Setup {
 }
 
 pub fn record(s: &Setup, dir: &Path, frames: u64) {
-    let mut cam = SyntheticCamera::new(s.day.clone(), 300.0);
-    let mut probe = SyntheticProbe::new(s.day.clone(), 100.0);
+    let mut cam = SyntheticCamera::new(s.day.clone(), 300.0).unwrap();
+    let mut probe = SyntheticProbe::new(s.day.clone(), 100.0).unwrap();
     let mut rec = Recorder::create(dir, cam.size(), probe.size()).unwrap();
     let (w, h) = cam.size();
     let mut f = VideoFrame::new(w, h);
