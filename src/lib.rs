@@ -22,6 +22,7 @@ pub mod config;
 pub mod cut;
 pub mod dome;
 pub mod env;
+pub mod fuzz;
 pub mod image_io;
 pub mod io;
 pub mod lens;

@@ -19,10 +19,11 @@ pub const HEADER_CRC_END: usize = 100;
 pub const BAKE_SECONDS_AT: usize = 104;
 /// Bytes per entry of the plane table.
 pub const PLANE_ENTRY_BYTES: usize = 16;
-/// Largest image the format accepts (pixels), so sizes can never overflow.
-pub const MAX_PIXELS: u64 = 1 << 28;
-/// Largest dome the format accepts.
-pub const MAX_CELLS: u32 = 1 << 20;
+/// Largest image the format accepts (pixels): the program-wide [`crate::bounds::MAX_PIXELS`].
+pub const MAX_PIXELS: u64 = crate::bounds::MAX_PIXELS;
+/// Most sources the format accepts: a coarse and a fine level of at most
+/// [`crate::bounds::MAX_CELLS`] cells each.
+pub const MAX_CELLS: u32 = 2 * crate::bounds::MAX_CELLS as u32;
 
 /// The fixed header.
 #[derive(Debug, Clone, PartialEq)]

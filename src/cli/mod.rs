@@ -66,7 +66,7 @@ enum Command {
         /// The pipeline file (pipelines/demo.toml: synthetic 640x480 at 30 fps).
         pipeline: PathBuf,
         /// Stop after this many seconds (a number in (0, 1e7]).
-        #[arg(long, value_parser = parse_duration)]
+        #[arg(long, value_parser = parse_duration, allow_negative_numbers = true)]
         duration: Option<f64>,
         /// Stop after this many camera frames.
         #[arg(long)]
@@ -87,7 +87,7 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
         /// Stop after this many seconds (a number in (0, 1e7]).
-        #[arg(long, value_parser = parse_duration)]
+        #[arg(long, value_parser = parse_duration, allow_negative_numbers = true)]
         duration: Option<f64>,
         /// Stop after this many camera frames.
         #[arg(long)]

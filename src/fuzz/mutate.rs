@@ -15,7 +15,9 @@ pub struct Rng(u64);
 impl Rng {
     /// The generator of case `case` of stream `stream`.
     pub fn new(stream: u64, case: u64) -> Self {
-        Self(mix64(stream ^ mix64(case.wrapping_add(0x9e37_79b9_7f4a_7c15))))
+        Self(mix64(
+            stream ^ mix64(case.wrapping_add(0x9e37_79b9_7f4a_7c15)),
+        ))
     }
 
     /// The next 64 random bits.
@@ -184,8 +186,8 @@ fn numbers(t: &str) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
     let mut i = 0;
     while i < b.len() {
-        let starts = b[i].is_ascii_digit()
-            || (b[i] == b'-' && b.get(i + 1).is_some_and(u8::is_ascii_digit));
+        let starts =
+            b[i].is_ascii_digit() || (b[i] == b'-' && b.get(i + 1).is_some_and(u8::is_ascii_digit));
         let after_word = i > 0 && (b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_');
         if starts && !after_word {
             let s = i;
@@ -225,7 +227,8 @@ fn text_mutation(t: &mut String, rng: &mut Rng) {
             let n = numbers(t);
             if !n.is_empty() {
                 let (s, e) = *rng.pick(&n);
-                t.replace_range(s..e, rng.pick(EXTREME_TEXT));
+                let v: &str = *rng.pick(EXTREME_TEXT);
+                t.replace_range(s..e, v);
             }
         }
         2 => {
