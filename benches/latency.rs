@@ -85,6 +85,7 @@ fn main() {
             Limits {
                 duration: Some(Duration::from_secs(10)),
                 frames: None,
+                ..Default::default()
             },
             2,
         )

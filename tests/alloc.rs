@@ -43,6 +43,7 @@ fn camera_frames_allocate_nothing_in_steady_state() {
             Limits {
                 duration: None,
                 frames: Some(frames),
+                ..Default::default()
             },
             2,
         )

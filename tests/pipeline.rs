@@ -142,6 +142,7 @@ fn a_slow_sink_costs_frames_not_latency_or_memory() {
         Limits {
             duration: Some(Duration::from_secs(2)),
             frames: None,
+            ..Default::default()
         },
         2,
     )
@@ -256,6 +257,7 @@ fn slow_lighting_never_holds_video_back() {
         Limits {
             duration: Some(Duration::from_secs(2)),
             frames: None,
+            ..Default::default()
         },
         2,
     )

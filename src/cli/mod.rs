@@ -77,6 +77,9 @@ enum Command {
         /// Override the file's policy.
         #[arg(long, value_enum)]
         policy: Option<PolicyArg>,
+        /// Seconds per window of the report's p99 latency per window (a soak's drift check).
+        #[arg(long, default_value_t = 60.0, value_parser = parse_window)]
+        window: f64,
     },
     /// Record the camera and probe streams of a pipeline file, with timestamps, for replay.
     /// Ctrl-C stops and keeps every complete frame.
@@ -199,11 +202,13 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             frames,
             report,
             policy,
+            window,
         } => run::run_pipeline(&run::RunArgs {
             pipeline,
             duration,
             frames,
             report,
+            window,
             policy: policy.map(|p| match p {
                 PolicyArg::Live => relight::pipeline::Policy::Live,
                 PolicyArg::Lossless => relight::pipeline::Policy::Lossless,
@@ -245,4 +250,13 @@ fn parse_duration(s: &str) -> Result<f64, String> {
         .map_err(|e| format!("{s:?} is not a number of seconds: {e}"))?;
     relight::bounds::seconds("--duration", v).map_err(|e| e.to_string())?;
     Ok(v)
+}
+
+/// `--window`: a number of seconds in [1, 1e7].
+fn parse_window(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .parse()
+        .map_err(|e| format!("{s:?} is not a number of seconds: {e}"))?;
+    relight::bounds::real("--window", v, 1.0, relight::bounds::MAX_DURATION_S)
+        .map_err(|e| e.to_string())
 }

@@ -116,6 +116,8 @@ pub struct RunArgs {
     pub report: Option<PathBuf>,
     /// Override the policy.
     pub policy: Option<Policy>,
+    /// Seconds per latency window of the report.
+    pub window: f64,
 }
 
 /// Run a pipeline file.
@@ -151,6 +153,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
     let limits = Limits {
         duration: args.duration.map(Duration::from_secs_f64),
         frames: args.frames,
+        window: Duration::from_secs_f64(args.window),
     };
     let policy = args.policy.unwrap_or(p.file.run.policy);
     let report = run(
@@ -184,6 +187,26 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         100.0 * report.estimated_error_mean,
         report.dropped
     );
+    if let Some(m) = report.memory {
+        let p99: Vec<String> = report
+            .windows
+            .iter()
+            .map(|w| format!("{:.1}", w.latency_p99_ms))
+            .collect();
+        eprintln!(
+            "memory: RSS {:.1} MiB after start-up, {:.1} MiB at the end ({:+.2} MiB), max {:.1} MiB; \
+             p99 latency per {:.0} s window (ms): [{}]",
+            m.rss_start_kib as f64 / 1024.0,
+            m.rss_end_kib as f64 / 1024.0,
+            (m.rss_end_kib as f64 - m.rss_start_kib as f64) / 1024.0,
+            m.rss_max_kib as f64 / 1024.0,
+            args.window,
+            p99.join(", ")
+        );
+    }
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
     Ok(report)
 }
 

@@ -14,7 +14,7 @@ pub use link::{Receiver, Sender, link};
 pub use recording::{
     MAGIC as RECORDING_MAGIC, Pace, Recorder, ReplayCamera, ReplayProbe, StreamReader,
 };
-pub use report::{Dropped, Percentiles, RunReport};
+pub use report::{Dropped, Memory, Percentiles, RunReport, Window, rss_kib};
 pub use run::{Lighting, Limits, Method, run};
 pub use sinks::{ExrSink, NullSink, PngSink, RawStdoutSink, Sink};
 pub use synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe, sleep_until};

@@ -83,6 +83,44 @@ pub struct RunReport {
     pub kept_mean: f64,
     /// Mean error bound the light model declared per update (relative L1 of the blend).
     pub estimated_error_mean: f64,
+    /// Memory over the run (Linux; absent elsewhere).
+    pub memory: Option<Memory>,
+    /// The run cut into windows of [`super::Limits::window`] (a minute by default): the p99
+    /// latency of each, to see whether latency drifts over a long run.
+    pub windows: Vec<Window>,
+}
+
+/// Resident memory over a run, KiB (`VmRSS` of `/proc/self/status`).
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct Memory {
+    /// After start-up: sampled [`STARTUP`] after the first frame was written (rings, pools and
+    /// histograms are allocated by then).
+    pub rss_start_kib: u64,
+    /// At the end of the run, before the stages' buffers are freed.
+    pub rss_end_kib: u64,
+    /// The largest sample (one a second).
+    pub rss_max_kib: u64,
+}
+
+/// Time after the first written frame at which the start-up RSS is taken.
+pub const STARTUP: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// One window of a run.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct Window {
+    /// Seconds from the run's start to the window's end.
+    pub end_s: f64,
+    /// Frames written in the window.
+    pub frames: u64,
+    /// Their p99 latency (capture → written), milliseconds.
+    pub latency_p99_ms: f64,
+}
+
+/// This process's resident set size, KiB, where the OS says (Linux `/proc/self/status`).
+pub fn rss_kib() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 /// A histogram of microseconds up to an hour, 3 significant digits; allocated once.

@@ -14,7 +14,9 @@
 
 use super::frames::{ProbeImage, VideoFrame};
 use super::link::{IDLE, link};
-use super::report::{Dropped, Percentiles, RunReport, histogram, record};
+use super::report::{
+    Dropped, Memory, Percentiles, RunReport, STARTUP, Window, histogram, record, rss_kib,
+};
 use super::{CameraSource, PipelineError, Policy, ProbeSource, Sink};
 use crate::blend::{BlendSums, tiled::blend_into};
 use crate::bundle::Bundle;
@@ -108,13 +110,25 @@ impl Method<'_> {
     }
 }
 
-/// When to stop.
-#[derive(Debug, Clone, Copy, Default)]
+/// When to stop, and how the report cuts the run into windows.
+#[derive(Debug, Clone, Copy)]
 pub struct Limits {
     /// Wall-clock duration.
     pub duration: Option<Duration>,
     /// Camera frames.
     pub frames: Option<u64>,
+    /// Length of the report's latency windows (default a minute).
+    pub window: Duration,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            duration: None,
+            frames: None,
+            window: Duration::from_secs(60),
+        }
+    }
 }
 
 /// Run the stages until a source ends or a limit is reached.
@@ -187,351 +201,414 @@ pub fn run(
             }
         })
     };
-    let (latency, age, lighting_ms, composite_ms, probe_dropped) = std::thread::scope(|s| {
-        // Camera source.
-        let camera_thread = s.spawn(|| {
-            let _span = tracing::info_span!("camera_source").entered();
-            let _stop = stop_on_panic();
-            let _closer = cam_tx.closer();
-            let mut spare = cam_tx.take();
-            while !stop.load(Ordering::Acquire) {
-                if limits
-                    .frames
-                    .is_some_and(|n| frames_in.load(Ordering::Relaxed) >= n)
-                {
-                    break;
-                }
-                let (mut f, private) = match cam_tx.take() {
-                    Some(f) => (f, false),
-                    None if live => match spare.take() {
-                        Some(f) => (f, true),
-                        None => break,
-                    },
-                    None => {
-                        std::thread::sleep(IDLE);
-                        continue;
-                    }
-                };
-                match camera.next(&mut f) {
-                    Ok(true) => {}
-                    Ok(false) => break,
-                    Err(e) => {
-                        fail(e.into());
-                        break;
-                    }
-                }
-                last_in.store(
-                    f.captured.duration_since(started).as_nanos() as u64,
-                    Ordering::Relaxed,
-                );
-                if frames_in.fetch_add(1, Ordering::Relaxed) == 0 {
-                    if let Ok(mut t) = first_in.lock() {
-                        *t = Some(f.captured);
-                    }
-                }
-                if private {
-                    cam_drops.fetch_add(1, Ordering::Relaxed);
-                    spare = Some(f);
-                    continue;
-                }
-                if let Err(back) = cam_tx.send_or_wait(f, !live, || stop.load(Ordering::Acquire)) {
-                    if live {
-                        cam_drops.fetch_add(1, Ordering::Relaxed);
-                        spare = spare.or(Some(back));
-                    }
-                }
-            }
-            cam_tx.close();
-        });
-
-        // Probe source.
-        let probe_thread = s.spawn(|| {
-            let _span = tracing::info_span!("probe_source").entered();
-            let _stop = stop_on_panic();
-            let _closer = probe_tx.closer();
-            while !stop.load(Ordering::Acquire) && !done.load(Ordering::Acquire) {
-                let Some(mut p) = probe_tx.take() else {
-                    std::thread::sleep(IDLE);
-                    continue;
-                };
-                match probe.next(&mut p) {
-                    Ok(true) => {}
-                    Ok(false) => break,
-                    Err(e) => {
-                        fail(e.into());
-                        break;
-                    }
-                }
-                let give_up = || stop.load(Ordering::Acquire) || done.load(Ordering::Acquire);
-                if probe_tx.send_or_wait(p, !live, give_up).is_err() && live {
-                    probe_drops.fetch_add(1, Ordering::Relaxed);
-                }
-            }
-            probe_tx.close();
-        });
-
-        // Lighting (live only): newest probe frame → newest blend.
-        let light_in = &mut light_in;
-        let (fail, updates, kept_sum, error_sum, done, lighting_ended, invalid_sum) = (
-            &fail,
-            &updates,
-            &kept_sum,
-            &error_sum,
-            &done,
-            &lighting_ended,
-            &invalid_sum,
-        );
-        let lighting = s.spawn(move || {
-            let _span = tracing::info_span!("lighting").entered();
-            let _stop = stop_on_panic();
-            let mut hist = histogram();
-            let Some(mut probe_rx) = lighting_rx else {
-                return (hist, 0);
-            };
-            loop {
-                match probe_rx.recv_newest() {
-                    Some(p) => {
-                        let t0 = Instant::now();
-                        if let Err(e) = method.update(&p, light_in.input_buffer_mut()) {
-                            fail(e);
-                            break;
-                        }
-                        let l = light_in.input_buffer_mut();
-                        kept_sum.fetch_add(l.kept as u64, Ordering::Relaxed);
-                        invalid_sum.fetch_add(l.invalid_pixels, Ordering::Relaxed);
-                        error_sum.fetch_add(ppb(l.estimated_error), Ordering::Relaxed);
-                        light_in.publish();
-                        updates.fetch_add(1, Ordering::Relaxed);
-                        record(&mut hist, t0.elapsed());
-                        probe_rx.recycle(p);
-                    }
-                    None if probe_rx.finished() || done.load(Ordering::Acquire) => break,
-                    None => std::thread::sleep(IDLE),
-                }
-            }
-            lighting_ended.store(true, Ordering::Release);
-            (hist, probe_rx.dropped())
-        });
-
-        // Compositor.
-        let compositor = s.spawn(|| {
-            let _span = tracing::info_span!("compositor").entered();
-            let _stop = stop_on_panic();
-            let _closer = out_tx.closer();
-            let (mut age_h, mut comp_h, mut light_h) = (histogram(), histogram(), histogram());
-            let mut probe_rx = compositor_rx;
-            let compositor = Compositor::default();
-            let mut own = Lighting::default();
-            let mut pending: Option<ProbeImage> = None;
-            let mut spare_out: Option<VideoFrame> = None;
-            if live {
-                let t0 = Instant::now();
-                while !light_out.updated() {
-                    if stop.load(Ordering::Acquire)
-                        || t0.elapsed() > FIRST_LIGHTING_TIMEOUT
-                        || lighting_ended.load(Ordering::Acquire)
+    let (latency, age, lighting_ms, composite_ms, probe_dropped, memory, windows) =
+        std::thread::scope(|s| {
+            // Camera source.
+            let camera_thread = s.spawn(|| {
+                let _span = tracing::info_span!("camera_source").entered();
+                let _stop = stop_on_panic();
+                let _closer = cam_tx.closer();
+                let mut spare = cam_tx.take();
+                while !stop.load(Ordering::Acquire) {
+                    if limits
+                        .frames
+                        .is_some_and(|n| frames_in.load(Ordering::Relaxed) >= n)
                     {
                         break;
                     }
-                    std::thread::sleep(IDLE);
-                }
-            }
-            loop {
-                let frame = if live {
-                    cam_rx.recv_newest()
-                } else {
-                    cam_rx.recv()
-                };
-                let Some(frame) = frame else {
-                    if cam_rx.finished() {
-                        break;
-                    }
-                    std::thread::sleep(IDLE);
-                    continue;
-                };
-                if !live {
-                    // Apply every probe frame up to this camera frame's time, in order.
-                    while let Some(probe_rx) = probe_rx.as_mut() {
-                        if pending.is_none() {
-                            pending = probe_rx.recv();
-                            if pending.is_none() {
-                                if probe_rx.finished() || stop.load(Ordering::Acquire) {
-                                    break;
-                                }
-                                std::thread::sleep(IDLE);
-                                continue;
-                            }
+                    let (mut f, private) = match cam_tx.take() {
+                        Some(f) => (f, false),
+                        None if live => match spare.take() {
+                            Some(f) => (f, true),
+                            None => break,
+                        },
+                        None => {
+                            std::thread::sleep(IDLE);
+                            continue;
                         }
-                        match pending.take() {
-                            Some(p)
-                                if p.timestamp_ns <= frame.timestamp_ns
-                                    || own.probe_captured.is_none() =>
-                            {
-                                let t0 = Instant::now();
-                                if let Err(e) = method.update(&p, &mut own) {
-                                    fail(e);
-                                }
-                                updates.fetch_add(1, Ordering::Relaxed);
-                                kept_sum.fetch_add(own.kept as u64, Ordering::Relaxed);
-                                invalid_sum.fetch_add(own.invalid_pixels, Ordering::Relaxed);
-                                error_sum.fetch_add(ppb(own.estimated_error), Ordering::Relaxed);
-                                record(&mut light_h, t0.elapsed());
-                                probe_rx.recycle(p);
-                            }
-                            other => {
-                                pending = other;
-                                break;
-                            }
-                        }
-                    }
-                }
-                let lighting: &Lighting = if live { light_out.read() } else { &own };
-                let lit = lighting.probe_captured.is_some();
-                let out = match spare_out.take().or_else(|| out_tx.take()) {
-                    Some(o) => Some(o),
-                    None if live => None,
-                    None => loop {
-                        if let Some(o) = out_tx.take() {
-                            break Some(o);
-                        }
-                        if stop.load(Ordering::Acquire) {
-                            break None;
-                        }
-                        std::thread::sleep(IDLE);
-                    },
-                };
-                let Some(mut out) = out else {
-                    sink_drops.fetch_add(1, Ordering::Relaxed);
-                    cam_rx.recycle(frame);
-                    continue;
-                };
-                let t0 = Instant::now();
-                if !lit {
-                    // No lighting yet (the probe delivered nothing before the run stopped): the frame
-                    // goes out as the camera saw it, counted for the report's warnings.
-                    unlit.fetch_add(1, Ordering::Relaxed);
-                    out.data.clear();
-                    out.data.extend_from_slice(&frame.data);
-                } else if let Err(e) = compositor.composite(
-                    method.bundle,
-                    &lighting.sums,
-                    &frame.data,
-                    w,
-                    h,
-                    &mut out.data,
-                ) {
-                    fail(e.into());
-                    break;
-                }
-                let t1 = Instant::now();
-                record(&mut comp_h, t1 - t0);
-                let age = if live {
-                    lighting
-                        .probe_captured
-                        .map(|c| t1.saturating_duration_since(c))
-                } else {
-                    Some(Duration::from_nanos(
-                        frame
-                            .timestamp_ns
-                            .saturating_sub(lighting.probe_timestamp_ns),
-                    ))
-                };
-                if let Some(a) = age {
-                    record(&mut age_h, a);
-                }
-                (out.seq, out.timestamp_ns, out.captured) =
-                    (frame.seq, frame.timestamp_ns, frame.captured);
-                cam_rx.recycle(frame);
-                if let Err(back) = out_tx.send_or_wait(out, !live, || stop.load(Ordering::Acquire))
-                {
-                    if live {
-                        sink_drops.fetch_add(1, Ordering::Relaxed);
-                        spare_out = Some(back);
-                    }
-                }
-            }
-            out_tx.close();
-            let dropped = probe_rx.map_or(0, |r| r.dropped());
-            (age_h, comp_h, light_h, dropped)
-        });
-
-        // Sink.
-        let sinker = s.spawn(|| {
-            let _span = tracing::info_span!("sink").entered();
-            let _stop = stop_on_panic();
-            // Ends the timer loop however this stage ends (a panic included).
-            let _done = OnDrop(|| done.store(true, Ordering::Release));
-            let mut lat = histogram();
-            loop {
-                match out_rx.recv() {
-                    Some(f) => {
-                        if let Err(e) = sink.write(&f) {
+                    };
+                    match camera.next(&mut f) {
+                        Ok(true) => {}
+                        Ok(false) => break,
+                        Err(e) => {
                             fail(e.into());
                             break;
                         }
-                        frames_out.fetch_add(1, Ordering::Relaxed);
-                        let t = started.elapsed().as_nanos() as u64;
-                        first_out.fetch_min(t, Ordering::Relaxed);
-                        last_out.store(t, Ordering::Relaxed);
-                        record(&mut lat, f.captured.elapsed());
-                        out_rx.recycle(f);
                     }
-                    None if out_rx.finished() => break,
-                    None => std::thread::sleep(IDLE),
+                    last_in.store(
+                        f.captured.duration_since(started).as_nanos() as u64,
+                        Ordering::Relaxed,
+                    );
+                    if frames_in.fetch_add(1, Ordering::Relaxed) == 0 {
+                        if let Ok(mut t) = first_in.lock() {
+                            *t = Some(f.captured);
+                        }
+                    }
+                    if private {
+                        cam_drops.fetch_add(1, Ordering::Relaxed);
+                        spare = Some(f);
+                        continue;
+                    }
+                    if let Err(back) =
+                        cam_tx.send_or_wait(f, !live, || stop.load(Ordering::Acquire))
+                    {
+                        if live {
+                            cam_drops.fetch_add(1, Ordering::Relaxed);
+                            spare = spare.or(Some(back));
+                        }
+                    }
+                }
+                cam_tx.close();
+            });
+
+            // Probe source.
+            let probe_thread = s.spawn(|| {
+                let _span = tracing::info_span!("probe_source").entered();
+                let _stop = stop_on_panic();
+                let _closer = probe_tx.closer();
+                while !stop.load(Ordering::Acquire) && !done.load(Ordering::Acquire) {
+                    let Some(mut p) = probe_tx.take() else {
+                        std::thread::sleep(IDLE);
+                        continue;
+                    };
+                    match probe.next(&mut p) {
+                        Ok(true) => {}
+                        Ok(false) => break,
+                        Err(e) => {
+                            fail(e.into());
+                            break;
+                        }
+                    }
+                    let give_up = || stop.load(Ordering::Acquire) || done.load(Ordering::Acquire);
+                    if probe_tx.send_or_wait(p, !live, give_up).is_err() && live {
+                        probe_drops.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                probe_tx.close();
+            });
+
+            // Lighting (live only): newest probe frame → newest blend.
+            let light_in = &mut light_in;
+            let (fail, updates, kept_sum, error_sum, done, lighting_ended, invalid_sum) = (
+                &fail,
+                &updates,
+                &kept_sum,
+                &error_sum,
+                &done,
+                &lighting_ended,
+                &invalid_sum,
+            );
+            let lighting = s.spawn(move || {
+                let _span = tracing::info_span!("lighting").entered();
+                let _stop = stop_on_panic();
+                let mut hist = histogram();
+                let Some(mut probe_rx) = lighting_rx else {
+                    return (hist, 0);
+                };
+                loop {
+                    match probe_rx.recv_newest() {
+                        Some(p) => {
+                            let t0 = Instant::now();
+                            if let Err(e) = method.update(&p, light_in.input_buffer_mut()) {
+                                fail(e);
+                                break;
+                            }
+                            let l = light_in.input_buffer_mut();
+                            kept_sum.fetch_add(l.kept as u64, Ordering::Relaxed);
+                            invalid_sum.fetch_add(l.invalid_pixels, Ordering::Relaxed);
+                            error_sum.fetch_add(ppb(l.estimated_error), Ordering::Relaxed);
+                            light_in.publish();
+                            updates.fetch_add(1, Ordering::Relaxed);
+                            record(&mut hist, t0.elapsed());
+                            probe_rx.recycle(p);
+                        }
+                        None if probe_rx.finished() || done.load(Ordering::Acquire) => break,
+                        None => std::thread::sleep(IDLE),
+                    }
+                }
+                lighting_ended.store(true, Ordering::Release);
+                (hist, probe_rx.dropped())
+            });
+
+            // Compositor.
+            let compositor = s.spawn(|| {
+                let _span = tracing::info_span!("compositor").entered();
+                let _stop = stop_on_panic();
+                let _closer = out_tx.closer();
+                let (mut age_h, mut comp_h, mut light_h) = (histogram(), histogram(), histogram());
+                let mut probe_rx = compositor_rx;
+                let compositor = Compositor::default();
+                let mut own = Lighting::default();
+                let mut pending: Option<ProbeImage> = None;
+                let mut spare_out: Option<VideoFrame> = None;
+                if live {
+                    let t0 = Instant::now();
+                    while !light_out.updated() {
+                        if stop.load(Ordering::Acquire)
+                            || t0.elapsed() > FIRST_LIGHTING_TIMEOUT
+                            || lighting_ended.load(Ordering::Acquire)
+                        {
+                            break;
+                        }
+                        std::thread::sleep(IDLE);
+                    }
+                }
+                loop {
+                    let frame = if live {
+                        cam_rx.recv_newest()
+                    } else {
+                        cam_rx.recv()
+                    };
+                    let Some(frame) = frame else {
+                        if cam_rx.finished() {
+                            break;
+                        }
+                        std::thread::sleep(IDLE);
+                        continue;
+                    };
+                    if !live {
+                        // Apply every probe frame up to this camera frame's time, in order.
+                        while let Some(probe_rx) = probe_rx.as_mut() {
+                            if pending.is_none() {
+                                pending = probe_rx.recv();
+                                if pending.is_none() {
+                                    if probe_rx.finished() || stop.load(Ordering::Acquire) {
+                                        break;
+                                    }
+                                    std::thread::sleep(IDLE);
+                                    continue;
+                                }
+                            }
+                            match pending.take() {
+                                Some(p)
+                                    if p.timestamp_ns <= frame.timestamp_ns
+                                        || own.probe_captured.is_none() =>
+                                {
+                                    let t0 = Instant::now();
+                                    if let Err(e) = method.update(&p, &mut own) {
+                                        fail(e);
+                                    }
+                                    updates.fetch_add(1, Ordering::Relaxed);
+                                    kept_sum.fetch_add(own.kept as u64, Ordering::Relaxed);
+                                    invalid_sum.fetch_add(own.invalid_pixels, Ordering::Relaxed);
+                                    error_sum
+                                        .fetch_add(ppb(own.estimated_error), Ordering::Relaxed);
+                                    record(&mut light_h, t0.elapsed());
+                                    probe_rx.recycle(p);
+                                }
+                                other => {
+                                    pending = other;
+                                    break;
+                                }
+                            }
+                        }
+                    }
+                    let lighting: &Lighting = if live { light_out.read() } else { &own };
+                    let lit = lighting.probe_captured.is_some();
+                    let out = match spare_out.take().or_else(|| out_tx.take()) {
+                        Some(o) => Some(o),
+                        None if live => None,
+                        None => loop {
+                            if let Some(o) = out_tx.take() {
+                                break Some(o);
+                            }
+                            if stop.load(Ordering::Acquire) {
+                                break None;
+                            }
+                            std::thread::sleep(IDLE);
+                        },
+                    };
+                    let Some(mut out) = out else {
+                        sink_drops.fetch_add(1, Ordering::Relaxed);
+                        cam_rx.recycle(frame);
+                        continue;
+                    };
+                    let t0 = Instant::now();
+                    if !lit {
+                        // No lighting yet (the probe delivered nothing before the run stopped): the frame
+                        // goes out as the camera saw it, counted for the report's warnings.
+                        unlit.fetch_add(1, Ordering::Relaxed);
+                        out.data.clear();
+                        out.data.extend_from_slice(&frame.data);
+                    } else if let Err(e) = compositor.composite(
+                        method.bundle,
+                        &lighting.sums,
+                        &frame.data,
+                        w,
+                        h,
+                        &mut out.data,
+                    ) {
+                        fail(e.into());
+                        break;
+                    }
+                    let t1 = Instant::now();
+                    record(&mut comp_h, t1 - t0);
+                    let age = if live {
+                        lighting
+                            .probe_captured
+                            .map(|c| t1.saturating_duration_since(c))
+                    } else {
+                        Some(Duration::from_nanos(
+                            frame
+                                .timestamp_ns
+                                .saturating_sub(lighting.probe_timestamp_ns),
+                        ))
+                    };
+                    if let Some(a) = age {
+                        record(&mut age_h, a);
+                    }
+                    (out.seq, out.timestamp_ns, out.captured) =
+                        (frame.seq, frame.timestamp_ns, frame.captured);
+                    cam_rx.recycle(frame);
+                    if let Err(back) =
+                        out_tx.send_or_wait(out, !live, || stop.load(Ordering::Acquire))
+                    {
+                        if live {
+                            sink_drops.fetch_add(1, Ordering::Relaxed);
+                            spare_out = Some(back);
+                        }
+                    }
+                }
+                out_tx.close();
+                let dropped = probe_rx.map_or(0, |r| r.dropped());
+                (age_h, comp_h, light_h, dropped)
+            });
+
+            // Sink.
+            let sinker = s.spawn(|| {
+                let _span = tracing::info_span!("sink").entered();
+                let _stop = stop_on_panic();
+                // Ends the timer loop however this stage ends (a panic included).
+                let _done = OnDrop(|| done.store(true, Ordering::Release));
+                let mut lat = histogram();
+                // The current window's latencies; closed windows are reported (allocated before the
+                // loop: ten hours of minutes).
+                let mut win = histogram();
+                let mut windows: Vec<Window> = Vec::with_capacity(600);
+                let mut window_end = started + limits.window;
+                let close = |win: &mut hdrhistogram::Histogram<u64>, windows: &mut Vec<Window>| {
+                    if !win.is_empty() {
+                        windows.push(Window {
+                            end_s: started.elapsed().as_secs_f64(),
+                            frames: win.len(),
+                            latency_p99_ms: Percentiles::of(win).p99,
+                        });
+                        win.reset();
+                    }
+                };
+                loop {
+                    match out_rx.recv() {
+                        Some(f) => {
+                            if let Err(e) = sink.write(&f) {
+                                fail(e.into());
+                                break;
+                            }
+                            frames_out.fetch_add(1, Ordering::Relaxed);
+                            let t = started.elapsed().as_nanos() as u64;
+                            first_out.fetch_min(t, Ordering::Relaxed);
+                            last_out.store(t, Ordering::Relaxed);
+                            let l = f.captured.elapsed();
+                            record(&mut lat, l);
+                            if Instant::now() >= window_end {
+                                close(&mut win, &mut windows);
+                                window_end += limits.window;
+                            }
+                            record(&mut win, l);
+                            out_rx.recycle(f);
+                        }
+                        None if out_rx.finished() => break,
+                        None => std::thread::sleep(IDLE),
+                    }
+                }
+                close(&mut win, &mut windows);
+                done.store(true, Ordering::Release);
+                (lat, windows)
+            });
+
+            // Timer, and the memory samples (one a second; the start-up level `STARTUP` after the
+            // first written frame).
+            let mut memory: Option<Memory> = None;
+            let mut next_sample = Instant::now();
+            while !done.load(Ordering::Acquire) {
+                if limits.duration.is_some_and(|d| started.elapsed() >= d) {
+                    stop.store(true, Ordering::Release);
+                }
+                let first = first_out.load(Ordering::Relaxed);
+                if first != u64::MAX && Instant::now() >= next_sample {
+                    next_sample += Duration::from_secs(1);
+                    let since_first = started
+                        .elapsed()
+                        .saturating_sub(Duration::from_nanos(first));
+                    match (&mut memory, rss_kib()) {
+                        (None, Some(kib)) if since_first >= STARTUP => {
+                            memory = Some(Memory {
+                                rss_start_kib: kib,
+                                rss_end_kib: kib,
+                                rss_max_kib: kib,
+                            })
+                        }
+                        (Some(m), Some(kib)) => {
+                            m.rss_end_kib = kib;
+                            m.rss_max_kib = m.rss_max_kib.max(kib);
+                        }
+                        _ => {}
+                    }
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            if let (Some(m), Some(kib)) = (&mut memory, rss_kib()) {
+                m.rss_end_kib = kib;
+                m.rss_max_kib = m.rss_max_kib.max(kib);
+            }
+            // A stage that panicked is the run's error, naming the stage (before any error it caused).
+            let mut panics = Vec::new();
+            let mut joined = |stage: &'static str, r: std::thread::Result<()>| {
+                if let Err(p) = r {
+                    panics.push(PipelineError::StagePanic {
+                        stage,
+                        message: panic_message(p.as_ref()),
+                    });
+                }
+            };
+            joined("camera source", camera_thread.join());
+            joined("probe source", probe_thread.join());
+            let (light_live, dropped_live) = match lighting.join() {
+                Ok(v) => v,
+                Err(p) => {
+                    joined("lighting", Err(p));
+                    (histogram(), 0)
+                }
+            };
+            let (age_h, comp_h, light_h, dropped_lossless) = match compositor.join() {
+                Ok(v) => v,
+                Err(p) => {
+                    joined("compositor", Err(p));
+                    (histogram(), histogram(), histogram(), 0)
+                }
+            };
+            let (lat, windows) = match sinker.join() {
+                Ok(v) => v,
+                Err(p) => {
+                    joined("sink", Err(p));
+                    (histogram(), Vec::new())
+                }
+            };
+            if let Some(first) = panics.into_iter().next() {
+                if let Ok(mut slot) = error.lock() {
+                    *slot = Some(first);
                 }
             }
-            done.store(true, Ordering::Release);
-            lat
+            let light = if live { light_live } else { light_h };
+            (
+                lat,
+                age_h,
+                light,
+                comp_h,
+                dropped_live + dropped_lossless,
+                memory,
+                windows,
+            )
         });
-
-        // Timer.
-        while !done.load(Ordering::Acquire) {
-            if limits.duration.is_some_and(|d| started.elapsed() >= d) {
-                stop.store(true, Ordering::Release);
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        // A stage that panicked is the run's error, naming the stage (before any error it caused).
-        let mut panics = Vec::new();
-        let mut joined = |stage: &'static str, r: std::thread::Result<()>| {
-            if let Err(p) = r {
-                panics.push(PipelineError::StagePanic {
-                    stage,
-                    message: panic_message(p.as_ref()),
-                });
-            }
-        };
-        joined("camera source", camera_thread.join());
-        joined("probe source", probe_thread.join());
-        let (light_live, dropped_live) = match lighting.join() {
-            Ok(v) => v,
-            Err(p) => {
-                joined("lighting", Err(p));
-                (histogram(), 0)
-            }
-        };
-        let (age_h, comp_h, light_h, dropped_lossless) = match compositor.join() {
-            Ok(v) => v,
-            Err(p) => {
-                joined("compositor", Err(p));
-                (histogram(), histogram(), histogram(), 0)
-            }
-        };
-        let lat = match sinker.join() {
-            Ok(v) => v,
-            Err(p) => {
-                joined("sink", Err(p));
-                histogram()
-            }
-        };
-        if let Some(first) = panics.into_iter().next() {
-            if let Ok(mut slot) = error.lock() {
-                *slot = Some(first);
-            }
-        }
-        let light = if live { light_live } else { light_h };
-        (lat, age_h, light, comp_h, dropped_live + dropped_lossless)
-    });
 
     if let Some(e) = error.into_inner().ok().flatten() {
         return Err(e);
@@ -603,5 +680,7 @@ pub fn run(
         composite_ms: Percentiles::of(&comp),
         kept_mean: kept_sum.into_inner() as f64 / upd.max(1) as f64,
         estimated_error_mean: error_sum.into_inner() as f64 * 1e-9 / upd.max(1) as f64,
+        memory,
+        windows,
     })
 }
