@@ -84,11 +84,37 @@ fn sources(
     };
     let (cw, ch) = camera.size();
     if (cw, ch) != p.camera.size() {
+        let from = match &run.camera {
+            CameraSpec::Synthetic { .. } => "the synthetic camera".to_string(),
+            CameraSpec::Replay { path, .. } => {
+                relative(p, path).join("camera.rlr").display().to_string()
+            }
+            CameraSpec::V4l2 { device, .. } => device.clone(),
+        };
         anyhow::bail!(
-            "camera delivers {cw}x{ch} but {} is calibrated for {}x{}",
+            "camera {from} delivers {cw}x{ch} but {} is calibrated for {}x{}",
             p.path.display(),
             p.camera.size().0,
             p.camera.size().1
+        );
+    }
+    let (pw, ph) = probe.size();
+    if (pw, ph) != (calib.lens.width, calib.lens.height) {
+        let from = match &run.probe {
+            ProbeSpec::Synthetic { .. } => "the synthetic probe".to_string(),
+            ProbeSpec::Replay { path, .. } => {
+                relative(p, path).join("probe.rlr").display().to_string()
+            }
+            ProbeSpec::V4l2 { device, .. } => device.clone(),
+        };
+        let calib_file = match &run.probe_calib {
+            Some(f) => relative(p, f).display().to_string(),
+            None => "calib/demo-probe.toml (the default)".to_string(),
+        };
+        anyhow::bail!(
+            "probe {from} delivers {pw}x{ph} but its calibration {calib_file} is for {}x{}",
+            calib.lens.width,
+            calib.lens.height
         );
     }
     Ok((camera, probe))

@@ -227,7 +227,7 @@ fn text_mutation(t: &mut String, rng: &mut Rng) {
             let n = numbers(t);
             if !n.is_empty() {
                 let (s, e) = *rng.pick(&n);
-                let v: &str = *rng.pick(EXTREME_TEXT);
+                let v = *rng.pick(EXTREME_TEXT);
                 t.replace_range(s..e, v);
             }
         }
