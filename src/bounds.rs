@@ -16,10 +16,14 @@ pub const MAX_SIDE: u64 = 16_384;
 /// frame in f32 RGB is 100 MB; the bound keeps one frame under 400 MB.
 pub const MAX_PIXELS: u64 = 1 << 25;
 
-/// Most cells a dome level may have (coarse, or fine = coarse × split²). 2^17 = 131 072 is 20 × the
-/// demo's 6400 fine cells; a 640 × 480 f16 bundle of that many full frames would be 240 GB, so a
-/// larger dome is a typo, not a plan. A dome of this size builds in about a second.
+/// Most cells a pipeline file or a bundle may ask for on one dome level (coarse, or fine = coarse ×
+/// split²). 2^17 = 131 072 is 20 × the demo's 6400 fine cells; a 640 × 480 f16 bundle of that many
+/// full frames would be 240 GB, so a larger dome is a typo, not a plan.
 pub const MAX_CELLS: u64 = 1 << 17;
+
+/// Most cells the library builds a dome of ([`crate::dome::Dome::new`]): the truth renderer's
+/// reference quadratures use up to 2^18; 2^20 keeps every index and count far from `u32`'s limit.
+pub const MAX_DOME_CELLS: u64 = 1 << 20;
 
 /// Most frames in flight per ring. Two is the default; past a few dozen a ring only adds latency,
 /// and every slot holds a full frame (a 4K RGB frame is 25 MB).

@@ -9,8 +9,8 @@ fn opencv_yaml_camera_matrix_and_distortion() {
     let cv = read_intrinsics(Path::new("calib/examples/camera-opencv.yml")).expect("yaml");
     assert_eq!((cv.width, cv.height), (640, 480));
     assert_eq!(cv.camera_matrix[0], 540.0);
-    assert_eq!(cv.camera_matrix[2], 321.5);
-    assert_eq!(cv.camera_matrix[5], 239.0);
+    assert_eq!(cv.camera_matrix[2], 321.0);
+    assert_eq!(cv.camera_matrix[5], 238.5);
     assert_eq!(cv.distortion, vec![-0.06, 0.012, 0.0005, -0.0003, 0.0]);
 }
 
@@ -34,6 +34,10 @@ fn our_toml_files_load() {
     // A TOML file that points at an OpenCV file.
     let cam = load_probe(Path::new("calib/demo-camera.toml")).expect("camera");
     assert!(matches!(cam.lens.model, LensModel::Pinhole(_)));
+    // The same camera as pipelines/demo.toml's inline lens, once OpenCV's pixel centres are moved
+    // to relight's (+0.5).
+    let demo = relight::config::Pipeline::demo().unwrap();
+    assert_eq!(cam.lens, demo.camera.lens);
     assert_eq!(cam.lens.width, 640);
 }
 

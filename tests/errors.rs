@@ -170,7 +170,10 @@ fn bad_pipelines_are_refused_with_the_reason() {
     );
     assert!(e.contains("ball") && e.contains("1.5"), "{e}");
     let e = pipeline_err(dir.path(), &base.replace("cells = 400", "cells = 0"));
-    assert!(e.contains("at least 1 cell"), "{e}");
+    assert!(
+        e.contains("[dome] cells = 0") && e.contains("1..=131072"),
+        "{e}"
+    );
     // fine_where without a fine level, a region out of range, and a misspelt region key.
     let bake_err = |text: &str| {
         let p = Pipeline::from_str(text, Path::new("tests/bad.toml")).unwrap();

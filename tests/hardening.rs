@@ -537,7 +537,7 @@ fn the_cache_key_follows_the_calibration_values_not_the_file_name() {
     let before = Pipeline::load(&p).unwrap().scene_hash();
     std::fs::write(
         dir.path().join("cam.yml"),
-        yml.replace("5.4e+02, 0., 3.215e+02", "5.5e+02, 0., 3.215e+02"),
+        yml.replace("5.4e+02, 0., 3.21e+02", "5.5e+02, 0., 3.21e+02"),
     )
     .unwrap();
     let after = Pipeline::load(&p).unwrap().scene_hash();

@@ -12,7 +12,7 @@ camera_matrix: !!opencv-matrix
    rows: 3
    cols: 3
    dt: d
-   data: [ 5.4e+02, 0., 3.215e+02, 0., 5.4e+02, 2.39e+02, 0., 0., 1. ]
+   data: [ 5.4e+02, 0., 3.21e+02, 0., 5.4e+02, 2.385e+02, 0., 0., 1. ]
 distortion_coefficients: !!opencv-matrix
    rows: 5
    cols: 1

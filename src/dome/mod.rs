@@ -82,8 +82,8 @@ pub enum DomeError {
     /// A minimum elevation outside (-90°, 90°).
     #[error("dome: min_elevation_deg must be in (-90, 90), got {0}")]
     BadElevation(f64),
-    /// More cells than [`crate::bounds::MAX_CELLS`] on one level.
-    #[error("dome: {what} = {cells} is out of bounds: expected 1..={max}", max = crate::bounds::MAX_CELLS)]
+    /// More cells than [`crate::bounds::MAX_DOME_CELLS`] on one level.
+    #[error("dome: {what} = {cells} is out of bounds: expected 1..={max}", max = crate::bounds::MAX_DOME_CELLS)]
     TooManyCells {
         /// Which level (`cells`, or `cells × fine_split²`).
         what: &'static str,
@@ -130,10 +130,10 @@ impl Dome {
     /// Build the dome described by `spec`.
     ///
     /// # Errors
-    /// [`DomeError`] for zero cells, more than [`crate::bounds::MAX_CELLS`], or an elevation outside
+    /// [`DomeError`] for zero cells, more than [`crate::bounds::MAX_DOME_CELLS`], or an elevation outside
     /// (-90°, 90°). Checked before anything is built.
     pub fn new(spec: DomeSpec) -> Result<Self, DomeError> {
-        if u64::from(spec.cells) > crate::bounds::MAX_CELLS {
+        if u64::from(spec.cells) > crate::bounds::MAX_DOME_CELLS {
             return Err(DomeError::TooManyCells {
                 what: "cells",
                 cells: spec.cells.into(),

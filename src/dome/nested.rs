@@ -23,11 +23,11 @@ impl NestedDome {
     ///
     /// # Errors
     /// [`DomeError`] when the coarse dome cannot be built, or the fine level would have more than
-    /// [`crate::bounds::MAX_CELLS`] cells (checked before anything is built).
+    /// [`crate::bounds::MAX_DOME_CELLS`] cells (checked before anything is built).
     pub fn new(coarse: DomeSpec, split: u32) -> Result<Self, DomeError> {
         let split = split.max(1);
         let fine = u64::from(coarse.cells) * u64::from(split) * u64::from(split);
-        if fine > crate::bounds::MAX_CELLS {
+        if fine > crate::bounds::MAX_DOME_CELLS {
             return Err(DomeError::TooManyCells {
                 what: "cells × fine_split²",
                 cells: fine,
