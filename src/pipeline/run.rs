@@ -32,8 +32,9 @@ use std::time::{Duration, Instant};
 /// frames; a probe stream that ends without a frame ends the wait at once.
 const FIRST_LIGHTING_TIMEOUT: Duration = Duration::from_secs(30);
 
-/// Live lighting older than this at a composite (p99) is reported as stale: at a 10 Hz probe a
-/// healthy age is ≈ 100–200 ms, so a second means the lighting stage or the probe fell behind.
+/// Live lighting older than this at a composite (p99), or than three mean update intervals if
+/// that is longer, is reported as stale: at a 10 Hz probe a healthy age is ≈ 100–200 ms, so a
+/// second means the lighting stage or the probe fell behind.
 const STALE_LIGHTING: Duration = Duration::from_secs(1);
 
 /// The text of a panic's payload.
@@ -647,12 +648,13 @@ pub fn run(
         ));
     }
     let age_p = Percentiles::of(&age);
-    if live && age_p.p99 > STALE_LIGHTING.as_secs_f64() * 1e3 {
+    // A slow probe is not stale lighting: the bound is a second or three update intervals.
+    let stale_ms = (STALE_LIGHTING.as_secs_f64() * 1e3).max(3e3 * seconds / upd.max(1) as f64);
+    if live && upd > 0 && age_p.p99 > stale_ms {
         warnings.push(format!(
-            "stale lighting: p99 age {:.0} ms at a composite, more than {} ms (the probe or the \
-             lighting stage fell behind)",
-            age_p.p99,
-            STALE_LIGHTING.as_millis()
+            "stale lighting: p99 age {:.0} ms at a composite, more than {stale_ms:.0} ms (a second or \
+             three lighting intervals: the probe or the lighting stage fell behind)",
+            age_p.p99
         ));
     }
     for w in &warnings {
