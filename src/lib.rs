@@ -32,6 +32,7 @@ pub mod probe;
 pub mod prune;
 pub mod rng;
 pub mod scene;
+pub mod stream;
 pub mod synth;
 pub mod trade;
 pub mod truth;

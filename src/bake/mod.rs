@@ -17,6 +17,7 @@ pub use fine_where::{FineRegion, refined_cells};
 pub use transport::{PointTransport, cells_to_trace, cosine_integrals, point_transport};
 
 use crate::bundle::EncodedSet;
+pub use crate::bundle::{BakedFrames, PixelClass, Precision};
 use crate::dome::{Dome, NestedDome};
 use crate::scene::{Camera, Scene, SurfaceKind};
 use glam::{DVec2, DVec3};
@@ -24,17 +25,6 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
-
-/// Storage precision of the reference frames.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Precision {
-    /// IEEE half floats with a scale per (tile, cell), so small values stay in f16's normal range.
-    #[default]
-    F16,
-    /// IEEE single floats.
-    F32,
-}
 
 /// The `[bake]` section of a pipeline file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -74,6 +64,18 @@ impl BakeSpec {
     }
 }
 
+impl crate::bundle::BakeRecord for BakeSpec {
+    fn precision(&self) -> Precision {
+        self.precision
+    }
+    fn tile(&self) -> [u32; 2] {
+        self.tile
+    }
+    fn fine_split(&self) -> Option<u32> {
+        self.fine_split
+    }
+}
+
 impl Default for BakeSpec {
     fn default() -> Self {
         Self {
@@ -106,57 +108,6 @@ pub enum BakeError {
     /// Bad settings.
     #[error("[bake] {0}")]
     Settings(String),
-}
-
-/// Class of a pixel in the region map.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[repr(u8)]
-pub enum PixelClass {
-    /// Not influenced: the composite is the camera frame.
-    Outside = 0,
-    /// Real surface that the object changes (shadows).
-    Influence = 1,
-    /// The virtual object.
-    Object = 2,
-}
-
-/// The baked frames, encoded tile by tile as the bundle stores them (see `docs/bundle.md`): the
-/// bake never holds every cell's frame for every pixel at once.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BakedFrames {
-    /// Image width.
-    pub width: u32,
-    /// Image height.
-    pub height: u32,
-    /// Number of cells.
-    pub cells: usize,
-    /// Per pixel, a [`PixelClass`] as u8, row-major.
-    pub class_map: Vec<u8>,
-    /// Linear albedo of the object pixels, in storage order (tiles of the region).
-    pub object_albedo: Vec<[f32; 3]>,
-    /// Linear albedo of the influence pixels, in storage order.
-    pub influence_albedo: Vec<[f32; 3]>,
-    /// The three plane sets: object `T°`, influence `Tˢ`, influence `D = Tˢ − T° ≥ 0` (zero wherever
-    /// the object blocks nothing, which is most (pixel, cell) pairs).
-    pub sets: [EncodedSet; 3],
-    /// Shadow rays traced.
-    pub rays: u64,
-    /// Wall-clock seconds of the bake.
-    pub seconds: f64,
-    /// A nested bake with `fine_where`: the coarse cells that keep their fine level.
-    pub refined: Option<Vec<u32>>,
-}
-
-impl BakedFrames {
-    /// Object pixels.
-    pub fn object_pixels(&self) -> usize {
-        self.object_albedo.len()
-    }
-
-    /// Influence pixels.
-    pub fn influence_pixels(&self) -> usize {
-        self.influence_albedo.len()
-    }
 }
 
 /// Prefix the fine transport with each coarse cell's, the exact sum of its children's (linearity).

@@ -2,7 +2,7 @@
 //! The bake calls it block by block, so no full set of frames is ever held in memory.
 
 use super::writer::{F16_TARGET, PlaneKind};
-use crate::bake::Precision;
+use super::Precision;
 use half::f16;
 
 /// One plane-table entry.

@@ -2,7 +2,7 @@
 //! The format is described for users in `docs/bundle.md`; this file is its implementation.
 
 use super::BundleError;
-use crate::bake::Precision;
+use super::Precision;
 use std::path::Path;
 
 /// First eight bytes of every bundle.

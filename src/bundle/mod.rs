@@ -8,12 +8,14 @@
 //! and never an out-of-bounds read.
 
 mod encode;
+mod format;
 mod header;
 mod reader;
 mod region;
 mod writer;
 
 pub use encode::{EncodedSet, PlaneEntry};
+pub use format::{BakeRecord, BakedFrames, PixelClass, Precision};
 
 pub use header::{
     ALIGN, BAKE_SECONDS_AT, HEADER_BYTES, HEADER_CRC_END, Header, Layout, MAGIC, PLANE_ENTRY_BYTES,
@@ -23,7 +25,6 @@ pub use reader::{Bundle, Plane, PlaneSet};
 pub use region::{Region, SetLayout};
 pub use writer::{F16_TARGET, PlaneKind, write_bundle};
 
-use crate::bake::BakeSpec;
 use crate::dome::DomeSpec;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -41,8 +42,8 @@ pub struct Meta {
     pub dome: DomeSpec,
     /// Cells per ring, zenith first: a check that the reader rebuilds the same dome.
     pub rings: Vec<u32>,
-    /// Bake settings.
-    pub bake: BakeSpec,
+    /// The bake settings, as the bake wrote them (`relight::bake::BakeSpec` for relight's bake).
+    pub bake: serde_json::Value,
     /// Shadow rays traced.
     pub rays: u64,
     /// The program that wrote it.

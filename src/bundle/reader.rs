@@ -3,7 +3,7 @@
 use super::header::{HEADER_BYTES, Header, Layout, PLANE_ENTRY_BYTES};
 use super::region::{Region, SetLayout};
 use super::{BundleError, Meta};
-use crate::bake::{PixelClass, Precision};
+use super::{PixelClass, Precision};
 use crate::dome::{Dome, NestedDome};
 use half::f16;
 use memmap2::Mmap;

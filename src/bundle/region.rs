@@ -6,7 +6,7 @@
 //! a cell's shadow footprint in few tiles, so most (tile, cell) planes of the object's effect are zero.
 //! Writer and reader both derive the order from the class map here, so they cannot disagree.
 
-use crate::bake::PixelClass;
+use super::PixelClass;
 use std::ops::Range;
 
 /// Pixels of one set in storage order, and the tiles that split them.

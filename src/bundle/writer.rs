@@ -3,7 +3,7 @@
 use super::header::{HEADER_BYTES, Header};
 use super::region::Region;
 use super::{BundleError, Meta};
-use crate::bake::{BakeSpec, BakedFrames};
+use super::{BakeRecord, BakedFrames};
 use crate::dome::Dome;
 use std::io::{Seek, SeekFrom, Write};
 use std::path::Path;
@@ -64,7 +64,7 @@ pub fn write_bundle(
     path: &Path,
     frames: &BakedFrames,
     dome: &Dome,
-    bake: &BakeSpec,
+    bake: &impl BakeRecord,
     camera: serde_json::Value,
     scene_hash: u64,
 ) -> Result<u64, BundleError> {
@@ -76,18 +76,21 @@ pub fn write_bundle(
     let meta = Meta {
         dome: dome.spec(),
         rings: dome.partition().rings().iter().map(|r| r.count).collect(),
-        bake: bake.clone(),
+        bake: serde_json::to_value(bake).map_err(|e| BundleError::Inconsistent {
+            path: path.to_path_buf(),
+            why: format!("bake settings: {e}"),
+        })?,
         rays: frames.rays,
         writer: format!("relight {}", env!("CARGO_PKG_VERSION")),
         camera,
-        nested: bake.fine_split.map(|split| super::NestedMeta {
+        nested: bake.fine_split().map(|split| super::NestedMeta {
             split,
             refined: frames.refined.clone(),
         }),
     };
     let meta_json = serde_json::to_vec(&meta).map_err(|e| io(std::io::Error::other(e)))?;
     let (w, h) = (frames.width, frames.height);
-    let region = Region::from_class_map(&frames.class_map, w, h, (bake.tile[0], bake.tile[1]));
+    let region = Region::from_class_map(&frames.class_map, w, h, (bake.tile()[0], bake.tile()[1]));
     let cells = frames.cells;
     let sets = &frames.sets;
     let mut albedo =
@@ -101,9 +104,9 @@ pub fn write_bundle(
         width: w,
         height: h,
         cells: cells as u32,
-        precision: bake.precision,
-        block_width: bake.tile[0],
-        block_height: bake.tile[1],
+        precision: bake.precision(),
+        block_width: bake.tile()[0],
+        block_height: bake.tile()[1],
         object_pixels: frames.object_albedo.len() as u32,
         influence_pixels: frames.influence_albedo.len() as u32,
         scene_hash,

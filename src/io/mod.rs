@@ -19,7 +19,7 @@ pub fn open_v4l2(
     width: u32,
     height: u32,
     fps: f64,
-) -> Result<Box<dyn crate::pipeline::CameraSource>, crate::pipeline::SourceError> {
+) -> Result<Box<dyn crate::stream::CameraSource>, crate::stream::SourceError> {
     #[cfg(feature = "v4l")]
     {
         Ok(Box::new(V4l2Camera::open(
@@ -44,7 +44,7 @@ pub fn open_v4l2_probe(
     height: u32,
     fps: f64,
     exposure_100us: Option<i64>,
-) -> Result<Box<dyn crate::pipeline::ProbeSource>, crate::pipeline::SourceError> {
+) -> Result<Box<dyn crate::stream::ProbeSource>, crate::stream::SourceError> {
     #[cfg(feature = "v4l")]
     {
         Ok(Box::new(V4l2Probe::open(
@@ -71,7 +71,7 @@ pub fn open_v4l2_output(
     device: &str,
     width: u32,
     height: u32,
-) -> Result<Box<dyn crate::pipeline::Sink>, crate::pipeline::SourceError> {
+) -> Result<Box<dyn crate::stream::Sink>, crate::stream::SourceError> {
     #[cfg(feature = "v4l")]
     {
         Ok(Box::new(V4l2Output::open(device, width, height)?))
@@ -84,8 +84,8 @@ pub fn open_v4l2_output(
 }
 
 #[cfg(not(feature = "v4l"))]
-fn no_v4l(device: &str) -> crate::pipeline::SourceError {
-    crate::pipeline::SourceError::Device {
+fn no_v4l(device: &str) -> crate::stream::SourceError {
+    crate::stream::SourceError::Device {
         device: device.to_string(),
         why: "this relight was built without V4L2 support; rebuild with `--features v4l` (needs libclang-dev)".into(),
     }

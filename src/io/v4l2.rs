@@ -14,7 +14,7 @@
 //! [`REOPEN_ATTEMPTS`] times; meanwhile the compositor carries on with the last lighting.
 
 use super::{PixelFormat, mjpeg_to_rgb, yuyv_to_rgb};
-use crate::pipeline::{CameraSource, SourceError, VideoFrame};
+use crate::stream::{CameraSource, SourceError, VideoFrame};
 use std::time::{Duration, Instant};
 use v4l::buffer::Type;
 use v4l::io::mmap::Stream;
@@ -285,7 +285,7 @@ impl V4l2Probe {
     }
 }
 
-impl crate::pipeline::ProbeSource for V4l2Probe {
+impl crate::stream::ProbeSource for V4l2Probe {
     fn size(&self) -> (u32, u32) {
         self.camera.size
     }
@@ -294,18 +294,18 @@ impl crate::pipeline::ProbeSource for V4l2Probe {
         bad_frames_warning(&self.camera.device, self.camera.bad_frames)
     }
 
-    fn next(&mut self, img: &mut crate::pipeline::ProbeImage) -> Result<bool, SourceError> {
+    fn next(&mut self, img: &mut crate::stream::ProbeImage) -> Result<bool, SourceError> {
         if !self.camera.next(&mut self.frame)? {
             return Ok(false);
         }
         let mut bytes =
-            match std::mem::replace(&mut img.data, crate::pipeline::ProbeData::Srgb8(Vec::new())) {
-                crate::pipeline::ProbeData::Srgb8(v) => v,
-                crate::pipeline::ProbeData::Linear(_) => Vec::new(),
+            match std::mem::replace(&mut img.data, crate::stream::ProbeData::Srgb8(Vec::new())) {
+                crate::stream::ProbeData::Srgb8(v) => v,
+                crate::stream::ProbeData::Linear(_) => Vec::new(),
             };
         bytes.clear();
         bytes.extend_from_slice(&self.frame.data);
-        img.data = crate::pipeline::ProbeData::Srgb8(bytes);
+        img.data = crate::stream::ProbeData::Srgb8(bytes);
         (img.seq, img.timestamp_ns, img.captured) =
             (self.frame.seq, self.frame.timestamp_ns, self.frame.captured);
         Ok(true)
@@ -346,7 +346,7 @@ impl V4l2Output {
     }
 }
 
-impl crate::pipeline::Sink for V4l2Output {
+impl crate::stream::Sink for V4l2Output {
     fn write(&mut self, f: &VideoFrame) -> Result<(), SourceError> {
         use std::io::Write;
         self.file

@@ -1,7 +1,6 @@
 //! The streaming pipeline: sources, stages on threads, sinks, policies, and what a run measured.
 //! See [`run`] for the shape; `docs/pipeline.md` for the pipeline file's `[run]` section.
 
-mod frames;
 mod link;
 mod recording;
 mod report;
@@ -9,80 +8,20 @@ mod run;
 mod sinks;
 mod synthetic;
 
-pub use frames::{ProbeData, ProbeImage, VideoFrame};
+pub use crate::stream::{
+    CameraSource, ProbeData, ProbeImage, ProbeSource, Sink, SourceError, VideoFrame,
+};
 pub use link::{Receiver, Sender, link};
 pub use recording::{
     MAGIC as RECORDING_MAGIC, Pace, Recorder, ReplayCamera, ReplayProbe, StreamReader,
 };
 pub use report::{Dropped, Memory, Percentiles, RunReport, Window, rss_kib};
 pub use run::{Lighting, Limits, Method, run};
-pub use sinks::{ExrSink, NullSink, PngSink, RawStdoutSink, Sink};
+pub use sinks::{ExrSink, NullSink, PngSink, RawStdoutSink};
 pub use synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe, sleep_until};
 
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
-
-/// A source of camera frames.
-pub trait CameraSource: Send {
-    /// Frame size.
-    fn size(&self) -> (u32, u32);
-    /// Fill `frame` (of [`Self::size`]) with the next frame, waiting for it; `Ok(false)` at the end.
-    ///
-    /// # Errors
-    /// [`SourceError`] naming the device or file.
-    fn next(&mut self, frame: &mut VideoFrame) -> Result<bool, SourceError>;
-
-    /// What went wrong without stopping the stream (a recording that ends in a partial record,
-    /// frames that failed to convert), for the run report's `warnings`. Asked once, after the run.
-    fn warnings(&self) -> Vec<String> {
-        Vec::new()
-    }
-}
-
-/// A source of light-probe frames.
-pub trait ProbeSource: Send {
-    /// Frame size.
-    fn size(&self) -> (u32, u32);
-    /// Fill `img` with the next frame; `Ok(false)` at the end.
-    ///
-    /// # Errors
-    /// [`SourceError`] naming the device or file.
-    fn next(&mut self, img: &mut ProbeImage) -> Result<bool, SourceError>;
-
-    /// As [`CameraSource::warnings`].
-    fn warnings(&self) -> Vec<String> {
-        Vec::new()
-    }
-}
-
-/// Errors of sources and sinks.
-#[derive(Debug, thiserror::Error)]
-pub enum SourceError {
-    /// A file or device could not be read or written.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file or device.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// A file is not what it should be.
-    #[error("{path}: {why}")]
-    Format {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        why: String,
-    },
-    /// A device is missing or refused a setting.
-    #[error("camera {device}: {why}")]
-    Device {
-        /// The device.
-        device: String,
-        /// What happened.
-        why: String,
-    },
-}
 
 /// Errors of a run.
 #[derive(Debug, thiserror::Error)]

@@ -7,8 +7,7 @@
 //! appended and flushed one by one, so a recording stopped at any moment holds every complete frame;
 //! a reader ignores (and reports) a trailing partial record.
 
-use super::frames::{ProbeData, ProbeImage, VideoFrame};
-use super::{CameraSource, ProbeSource, SourceError};
+use crate::stream::{CameraSource, ProbeData, ProbeImage, ProbeSource, SourceError, VideoFrame};
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};

@@ -1,18 +1,8 @@
 //! Sinks: where composited frames go.
 
-use super::SourceError;
-use super::frames::VideoFrame;
+use crate::stream::{Sink, SourceError, VideoFrame};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-
-/// A consumer of composited frames.
-pub trait Sink: Send {
-    /// Take one frame.
-    ///
-    /// # Errors
-    /// An I/O error naming the destination.
-    fn write(&mut self, frame: &VideoFrame) -> Result<(), SourceError>;
-}
 
 /// Discards frames (for benchmarks).
 pub struct NullSink;

@@ -1,8 +1,7 @@
 //! Synthetic camera and probe sources: the demo's day, precomputed as keyframes and interpolated in
 //! linear light, paced at a frame rate. Probe keyframes are bracketed 8-bit exposures merged to HDR.
 
-use super::frames::{ProbeData, ProbeImage, VideoFrame};
-use super::{CameraSource, ProbeSource, SourceError};
+use crate::stream::{CameraSource, ProbeData, ProbeImage, ProbeSource, SourceError, VideoFrame};
 use crate::bounds::OutOfBounds;
 use crate::calib::ProbeCalib;
 use crate::composite::Srgb8Encoder;
