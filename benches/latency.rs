@@ -8,9 +8,8 @@
 use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::config::Pipeline;
-use relight::pipeline::{
-    Limits, Method, NullSink, Policy, SyntheticCamera, SyntheticDay, SyntheticProbe, run,
-};
+use relight::eval::synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe};
+use relight::pipeline::{Limits, Method, NullSink, Policy, run};
 use relight::probe::ProbeSampler;
 use relight::prune::{Pruning, cell_energy};
 use std::path::Path;

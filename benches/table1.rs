@@ -18,9 +18,9 @@ use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::config::Pipeline;
 use relight::env::ProceduralSky;
+use relight::eval::synth::render_probe;
 use relight::probe::{ProbeFrame, ProbeSampler};
 use relight::prune::{Pruning, cell_energy};
-use relight::synth::render_probe;
 use std::path::Path;
 use std::time::Instant;
 

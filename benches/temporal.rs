@@ -10,8 +10,8 @@ use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::config::Pipeline;
 use relight::env::MixedSky;
+use relight::eval::synth::{bracketed_hdr, render_probe};
 use relight::probe::{ProbeFrame, ProbeSampler};
-use relight::synth::{bracketed_hdr, render_probe};
 use std::path::Path;
 use std::time::Instant;
 

@@ -11,7 +11,6 @@
 
 #![warn(missing_docs)]
 
-pub mod accuracy;
 pub mod bake;
 pub mod blend;
 pub mod bounds;
@@ -22,6 +21,7 @@ pub mod config;
 pub mod cut;
 pub mod dome;
 pub mod env;
+pub mod eval;
 pub mod fuzz;
 pub mod image_io;
 pub mod io;
@@ -33,7 +33,3 @@ pub mod prune;
 pub mod rng;
 pub mod scene;
 pub mod stream;
-pub mod synth;
-pub mod trade;
-pub mod truth;
-pub mod world;

@@ -4,8 +4,8 @@ mod common;
 
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::env::ProceduralSky;
+use relight::eval::world::{World, percentile_green};
 use relight::prune::Pruning;
-use relight::world::{World, percentile_green};
 use std::path::Path;
 
 #[test]

@@ -3,7 +3,6 @@
 mod common;
 
 use glam::Vec3;
-use relight::accuracy::accuracy;
 use relight::blend::{BlendSums, tiled::blend_into};
 use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, ProbeCalib, parse_probe};
@@ -11,10 +10,11 @@ use relight::config::Pipeline;
 use relight::cut::{cut, cut_within_error, fine_variation};
 use relight::dome::Dome;
 use relight::env::{Environment, ProceduralSky};
+use relight::eval::accuracy::accuracy;
+use relight::eval::synth::{bracketed_hdr, render_probe};
+use relight::eval::truth::{Quadrature, render_with};
 use relight::probe::{ProbeFrame, ProbeSampler};
 use relight::prune::cell_energy;
-use relight::synth::{bracketed_hdr, render_probe};
-use relight::truth::{Quadrature, render_with};
 use std::path::Path;
 
 fn pipeline(cells: u32, strata: u32, fine: Option<u32>) -> Pipeline {
@@ -58,17 +58,18 @@ fn a_400_frame_cut_is_as_sharp_as_6400_cells_under_a_sun_and_lamps() {
     let energy = cell_energy(&bcut);
     let variation = fine_variation(&bcut);
     let p = &uniform400;
-    let score = |b: &Bundle, r: &[Vec3], kept: &[u32], truth: &relight::truth::TruthImages| {
-        let mut sums = BlendSums::default();
-        blend_into(b, r, kept, &mut sums);
-        accuracy(b, &sums, truth)
-    };
+    let score =
+        |b: &Bundle, r: &[Vec3], kept: &[u32], truth: &relight::eval::truth::TruthImages| {
+            let mut sums = BlendSums::default();
+            blend_into(b, r, kept, &mut sums);
+            accuracy(b, &sums, truth)
+        };
     let all = |n: usize| (0..n as u32).collect::<Vec<_>>();
     for sky in ["sunny:40:60", "room"] {
         let env = ProceduralSky::parse(sky).unwrap();
         let q = Quadrature::new(&env, p.dome.spec().domain, 16_384).unwrap();
         let truth = render_with(&p.camera, &p.scene, &q, &|_| {});
-        let white = 1.1 * relight::world::percentile_green(&truth.without_object, 0.99);
+        let white = 1.1 * relight::eval::world::percentile_green(&truth.without_object, 0.99);
         let e400 = score(
             &b400,
             &weights(&probe, b400.dome(), &env, white),
@@ -275,7 +276,7 @@ fn a_fine_level_kept_only_around_the_sun_gives_the_same_cut_for_less() {
     let p = &full;
     let q = Quadrature::new(&env, p.dome.spec().domain, 16_384).unwrap();
     let truth = render_with(&p.camera, &p.scene, &q, &|_| {});
-    let white = 1.1 * relight::world::percentile_green(&truth.without_object, 0.99);
+    let white = 1.1 * relight::eval::world::percentile_green(&truth.without_object, 0.99);
     let fine = weights(&probe, nf.fine(), &env, white);
     let score = |b: &Bundle| {
         let nd = b.nested().unwrap();

@@ -4,7 +4,8 @@
 mod common;
 
 use common::stream::{method, record, setup};
-use relight::pipeline::{Limits, Pace, Policy, ReplayProbe, SyntheticCamera, run};
+use relight::eval::synthetic::SyntheticCamera;
+use relight::pipeline::{Limits, Pace, Policy, ReplayProbe, run};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
 

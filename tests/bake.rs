@@ -9,8 +9,8 @@ use relight::blend::reference::blend;
 use relight::bundle::{BAKE_SECONDS_AT, Bundle, PlaneSet, write_bundle};
 use relight::config::Pipeline;
 use relight::env::CellsEnv;
+use relight::eval::truth::render_truth;
 use relight::rng::{hash4, unit_pair};
-use relight::truth::render_truth;
 use std::f64::consts::FRAC_1_PI;
 use std::path::{Path, PathBuf};
 
@@ -134,7 +134,7 @@ fn blended_bundle_equals_truth_under_piecewise_constant_light() {
     let mut sums = relight::blend::BlendSums::default();
     let all: Vec<u32> = (0..b.dome().len() as u32).collect();
     relight::blend::tiled::blend_into(&b, &weights, &all, &mut sums);
-    let a = relight::accuracy::accuracy(&b, &sums, &truth);
+    let a = relight::eval::accuracy::accuracy(&b, &sums, &truth);
     eprintln!("{a:?}");
     assert!(a.shadow_pixels > 1000, "{a:?}");
     assert!(a.rel_rmse_object <= 2e-3, "{a:?}");

@@ -5,9 +5,10 @@ mod common;
 
 use common::stream::{Setup, method, record, setup};
 
+use relight::eval::synthetic::{SyntheticCamera, SyntheticProbe};
 use relight::pipeline::{
     CameraSource, Limits, Pace, Policy, ProbeImage, ProbeSource, ReplayCamera, ReplayProbe, Sink,
-    SourceError, StreamReader, SyntheticCamera, SyntheticProbe, VideoFrame, run,
+    SourceError, StreamReader, VideoFrame, run,
 };
 use std::path::Path;
 use std::sync::{Arc, Mutex};

@@ -4,8 +4,8 @@ use glam::Vec3;
 use relight::calib::load_probe;
 use relight::dome::Dome;
 use relight::env::{Environment, ProceduralSky};
+use relight::eval::synth::{Sensor, expose_to_srgb8, render_probe};
 use relight::probe::{ProbeError, ProbeFrame, ProbeSampler};
-use relight::synth::{Sensor, expose_to_srgb8, render_probe};
 use std::path::Path;
 
 fn setup() -> (relight::calib::ProbeCalib, Dome, ProbeSampler) {
@@ -177,7 +177,7 @@ fn black_saturated_broken_and_wrong_size_probes() {
 
 #[test]
 fn a_bracketed_8bit_probe_recovers_the_sun() {
-    use relight::synth::bracketed_hdr;
+    use relight::eval::synth::bracketed_hdr;
     let (calib, dome, sampler) = setup();
     let env = ProceduralSky::parse("sunny:35:120").unwrap();
     let exact = env.cell_means(dome.partition());

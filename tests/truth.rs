@@ -6,8 +6,8 @@ mod common;
 use glam::{DVec3, Vec3};
 use relight::dome::{Domain, Dome, DomeSpec};
 use relight::env::{Environment, ProceduralSky};
+use relight::eval::truth::Quadrature;
 use relight::scene::{SurfaceKind, SurfacePoint};
-use relight::truth::Quadrature;
 use std::f64::consts::FRAC_1_PI;
 
 fn ground_point(x: f32, y: f32) -> SurfacePoint {

@@ -1,8 +1,8 @@
 //! Encoding planes: one tile's values of every cell → plane-table entries and dense values.
 //! The bake calls it block by block, so no full set of frames is ever held in memory.
 
-use super::writer::{F16_TARGET, PlaneKind};
 use super::Precision;
+use super::writer::{F16_TARGET, PlaneKind};
 use half::f16;
 
 /// One plane-table entry.

@@ -2,8 +2,8 @@
 
 use super::header::{HEADER_BYTES, Header};
 use super::region::Region;
-use super::{BundleError, Meta};
 use super::{BakeRecord, BakedFrames};
+use super::{BundleError, Meta};
 use crate::dome::Dome;
 use std::io::{Seek, SeekFrom, Write};
 use std::path::Path;

@@ -54,7 +54,7 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
         /// Quadrature cells over the dome's domain (more: finer shadows, slower).
-        #[arg(long, default_value_t = relight::truth::DEFAULT_QUADRATURE_CELLS)]
+        #[arg(long, default_value_t = relight::eval::truth::DEFAULT_QUADRATURE_CELLS)]
         cells: u32,
         /// Also write an sRGB PNG of each layer beside the EXR.
         #[arg(long)]

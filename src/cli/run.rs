@@ -5,11 +5,12 @@ use super::progress;
 use anyhow::Context;
 use relight::calib::{DEMO_PROBE, ProbeCalib, load_probe, parse_probe};
 use relight::config::Pipeline;
+use relight::eval::synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe};
 use relight::io::{open_v4l2, open_v4l2_output, open_v4l2_probe};
 use relight::pipeline::{
     CameraSource, CameraSpec, Limits, Method, NullSink, PngSink, Policy, ProbeImage, ProbeSource,
     ProbeSpec, RawStdoutSink, Recorder, ReplayCamera, ReplayProbe, RunReport, Sink, SinkSpec,
-    SyntheticCamera, SyntheticDay, SyntheticProbe, VideoFrame, run,
+    VideoFrame, run,
 };
 use relight::probe::ProbeSampler;
 use relight::prune::cell_energy;

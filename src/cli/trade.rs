@@ -9,9 +9,9 @@ use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::config::{DEMO_PIPELINE, Pipeline, small_demo_text};
 use relight::dome::Dome;
 use relight::env::{Environment, ProceduralSky, open_environment};
-use relight::synth::{bracketed_hdr, render_probe};
-use relight::trade::{Bundles, Method, PRUNED_CELLS, Row, Sky, Trade, plot, write_csv};
-use relight::truth::{Quadrature, render_with};
+use relight::eval::synth::{bracketed_hdr, render_probe};
+use relight::eval::trade::{Bundles, Method, PRUNED_CELLS, Row, Sky, Trade, plot, write_csv};
+use relight::eval::truth::{Quadrature, render_with};
 use std::path::{Path, PathBuf};
 
 /// What `relight bench trade` was asked (its command line).
@@ -187,7 +187,7 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
         let truth = render_with(&base.camera, &base.scene, &q, &|n| bar.set_position(n));
         bar.finish_and_clear();
         // The probe's longest exposure saturates at the camera's white, as in the demo.
-        let white = 1.1 * relight::world::percentile_green(&truth.without_object, 0.99);
+        let white = 1.1 * relight::eval::world::percentile_green(&truth.without_object, 0.99);
         let hdr = bracketed_hdr(
             &render_probe(env.as_ref(), &probe, 2),
             white,

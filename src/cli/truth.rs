@@ -3,8 +3,8 @@
 use super::progress;
 use relight::config::Pipeline;
 use relight::env::open_environment;
+use relight::eval::truth::render_truth;
 use relight::image_io::{write_exr_layers, write_png};
-use relight::truth::render_truth;
 use std::path::Path;
 
 /// Render the truth images of `pipeline` under `env` to `output`.

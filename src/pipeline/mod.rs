@@ -6,7 +6,6 @@ mod recording;
 mod report;
 mod run;
 mod sinks;
-mod synthetic;
 
 pub use crate::stream::{
     CameraSource, ProbeData, ProbeImage, ProbeSource, Sink, SourceError, VideoFrame,
@@ -18,7 +17,6 @@ pub use recording::{
 pub use report::{Dropped, Memory, Percentiles, RunReport, Window, rss_kib};
 pub use run::{Lighting, Limits, Method, run};
 pub use sinks::{ExrSink, NullSink, PngSink, RawStdoutSink};
-pub use synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe, sleep_until};
 
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;

@@ -383,7 +383,7 @@ impl Replay {
         let ts = ts.saturating_add(self.offset_ns);
         if self.pace == Pace::Timestamps {
             let (t0, ts0) = *self.start.get_or_insert((Instant::now(), ts));
-            super::synthetic::sleep_until(t0 + Duration::from_nanos(ts.saturating_sub(ts0)));
+            crate::stream::sleep_until(t0 + Duration::from_nanos(ts.saturating_sub(ts0)));
         }
         self.seq += 1;
         Ok(Some(ts))

@@ -12,19 +12,19 @@
 //! frame whose timestamp is not after the camera frame's (and the first probe frame in any case, so
 //! the first camera frames are lit), itself, in stream order — so two runs give identical output.
 
-use crate::stream::{ProbeImage, VideoFrame};
 use super::link::{IDLE, link};
 use super::report::{
     Dropped, Memory, Percentiles, RunReport, STARTUP, Window, histogram, record, rss_kib,
 };
 use super::{PipelineError, Policy};
-use crate::stream::{CameraSource, ProbeSource, Sink};
 use crate::blend::{BlendSums, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::composite::Compositor;
 use crate::light::{CutBudget, choose};
 use crate::probe::ProbeSampler;
 use crate::prune::Pruning;
+use crate::stream::{CameraSource, ProbeSource, Sink};
+use crate::stream::{ProbeImage, VideoFrame};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};

@@ -3,8 +3,10 @@
 //! on it, and it depends on neither.
 
 mod frames;
+mod pace;
 
 pub use frames::{ProbeData, ProbeImage, VideoFrame};
+pub use pace::{Pacer, sleep_until};
 
 use std::path::PathBuf;
 
@@ -78,4 +80,3 @@ pub trait Sink: Send {
     /// An I/O error naming the destination.
     fn write(&mut self, frame: &VideoFrame) -> Result<(), SourceError>;
 }
-

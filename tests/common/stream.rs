@@ -4,10 +4,8 @@
 use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::config::Pipeline;
-use relight::pipeline::{
-    CameraSource, Method, ProbeImage, ProbeSource, Recorder, SyntheticCamera, SyntheticDay,
-    SyntheticProbe, VideoFrame,
-};
+use relight::eval::synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe};
+use relight::pipeline::{CameraSource, Method, ProbeImage, ProbeSource, Recorder, VideoFrame};
 use relight::probe::ProbeSampler;
 use relight::prune::{Pruning, cell_energy};
 use std::path::Path;

@@ -9,12 +9,12 @@ use crate::composite::Compositor;
 use crate::config::Pipeline;
 use crate::cut::fine_variation;
 use crate::env::Environment;
+use crate::eval::synth::{Sensor, bracketed_hdr, expose_to_srgb8, render_probe};
+use crate::eval::truth::{Quadrature, render_with, render_without_object};
 use crate::light::{CutBudget, choose, every_source, sampling_dome};
 use crate::probe::{ProbeFrame, ProbeSampler, ProbeWeights};
 use crate::prune::{PruneReport, Pruning, cell_energy};
 use crate::scene::srgb_to_linear;
-use crate::synth::{Sensor, bracketed_hdr, expose_to_srgb8, render_probe};
-use crate::truth::{Quadrature, render_with, render_without_object};
 use glam::Vec3;
 use std::time::Instant;
 

@@ -1,17 +1,18 @@
 //! Synthetic camera and probe sources: the demo's day, precomputed as keyframes and interpolated in
 //! linear light, paced at a frame rate. Probe keyframes are bracketed 8-bit exposures merged to HDR.
 
-use crate::stream::{CameraSource, ProbeData, ProbeImage, ProbeSource, SourceError, VideoFrame};
 use crate::bounds::OutOfBounds;
 use crate::calib::ProbeCalib;
 use crate::composite::Srgb8Encoder;
 use crate::config::Pipeline;
 use crate::env::MixedSky;
-use crate::synth::{bracketed_hdr, render_probe};
-use crate::truth::{Quadrature, render_without_object};
-use crate::world::percentile_green;
+use crate::eval::synth::{bracketed_hdr, render_probe};
+use crate::eval::truth::{Quadrature, render_without_object};
+use crate::eval::world::percentile_green;
+use crate::stream::Pacer;
+use crate::stream::{CameraSource, ProbeData, ProbeImage, ProbeSource, SourceError, VideoFrame};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// The day, precomputed: camera frames (scaled so that 1 is the camera's full scale) and probe frames
 /// (in the same units) at evenly spaced times over one period.
@@ -86,47 +87,6 @@ impl SyntheticDay {
         for ((o, x), y) in out.iter_mut().zip(&self.probe[a]).zip(&self.probe[b]) {
             *o = x + f * (y - x);
         }
-    }
-}
-
-/// Sleep until `deadline` (coarse sleep, then a short spin for the last few hundred microseconds).
-pub fn sleep_until(deadline: Instant) {
-    const SPIN: Duration = Duration::from_micros(300);
-    let now = Instant::now();
-    if deadline > now + SPIN {
-        std::thread::sleep(deadline - now - SPIN);
-    }
-    while Instant::now() < deadline {
-        std::hint::spin_loop();
-    }
-}
-
-/// Frame `seq` is due at `seq / fps` seconds after the first call; [`Pacer::wait`] sleeps until then.
-#[derive(Debug, Clone)]
-struct Pacer {
-    fps: f64,
-    start: Option<Instant>,
-    seq: u64,
-}
-
-impl Pacer {
-    fn new(key: &str, fps: f64) -> Result<Self, OutOfBounds> {
-        Ok(Self {
-            fps: crate::bounds::fps(key, fps)?,
-            start: None,
-            seq: 0,
-        })
-    }
-
-    /// Wait for the next frame's time; returns its sequence number and stream time in seconds.
-    fn wait(&mut self) -> (u64, f64) {
-        let start = *self.start.get_or_insert_with(Instant::now);
-        let (seq, t) = (self.seq, self.seq as f64 / self.fps);
-        // `fps` is bounded, so `t` is finite and non-negative; a run of 10^9 frames at the slowest
-        // rate is 10^10 s, well inside a `Duration`.
-        sleep_until(start + Duration::try_from_secs_f64(t).unwrap_or(Duration::MAX / 4));
-        self.seq += 1;
-        (seq, t)
     }
 }
 

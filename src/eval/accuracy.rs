@@ -14,8 +14,8 @@
 use crate::blend::BlendSums;
 use crate::bundle::Bundle;
 use crate::composite::shadow_ratio;
+use crate::eval::truth::TruthImages;
 use crate::prune::luminance;
-use crate::truth::TruthImages;
 use glam::Vec3;
 use serde::Serialize;
 

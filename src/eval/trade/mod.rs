@@ -3,7 +3,7 @@
 //! For one sky: the probe frame is rendered and merged from bracketed exposures once; each method
 //! then turns it into a blend, timed (median of repeats: choosing the sources + the blend, the part
 //! that differs between methods; sampling the probe is the same for all), and the blend is scored
-//! against the truth renderer ([`crate::accuracy`]) and against the exact blend of its own bundle
+//! against the truth renderer ([`crate::eval::accuracy`]) and against the exact blend of its own bundle
 //! (relative L1, the quantity pruning and the cut declare a bound for).
 //!
 //! Methods:
@@ -19,15 +19,15 @@
 
 pub mod plot;
 
-use crate::accuracy::{Accuracy, accuracy, relative_l1};
 use crate::blend::{BlendSums, ambient::AmbientFill, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::calib::ProbeCalib;
 use crate::cut::{Cut, cut, cut_within_error};
+use crate::eval::accuracy::{Accuracy, accuracy, relative_l1};
+use crate::eval::truth::TruthImages;
 use crate::light::every_source;
 use crate::probe::{ProbeFrame, ProbeSampler};
 use crate::prune::{Pruning, cell_energy, luminance};
-use crate::truth::TruthImages;
 use glam::Vec3;
 use serde::Serialize;
 use std::time::Instant;

@@ -1,0 +1,49 @@
+//! Pacing: sleeping until a frame is due.
+
+use crate::bounds::OutOfBounds;
+use std::time::{Duration, Instant};
+
+/// Sleep until `deadline` (coarse sleep, then a short spin for the last few hundred microseconds).
+pub fn sleep_until(deadline: Instant) {
+    const SPIN: Duration = Duration::from_micros(300);
+    let now = Instant::now();
+    if deadline > now + SPIN {
+        std::thread::sleep(deadline - now - SPIN);
+    }
+    while Instant::now() < deadline {
+        std::hint::spin_loop();
+    }
+}
+
+/// Frame `seq` is due at `seq / fps` seconds after the first call; [`Pacer::wait`] sleeps until then.
+#[derive(Debug, Clone)]
+pub struct Pacer {
+    fps: f64,
+    start: Option<Instant>,
+    seq: u64,
+}
+
+impl Pacer {
+    /// Frames at `fps`; `key` names the setting in the error.
+    ///
+    /// # Errors
+    /// [`OutOfBounds`] outside [`crate::bounds::MIN_FPS`]`..=`[`crate::bounds::MAX_FPS`].
+    pub fn new(key: &str, fps: f64) -> Result<Self, OutOfBounds> {
+        Ok(Self {
+            fps: crate::bounds::fps(key, fps)?,
+            start: None,
+            seq: 0,
+        })
+    }
+
+    /// Wait for the next frame's time; returns its sequence number and stream time in seconds.
+    pub fn wait(&mut self) -> (u64, f64) {
+        let start = *self.start.get_or_insert_with(Instant::now);
+        let (seq, t) = (self.seq, self.seq as f64 / self.fps);
+        // `fps` is bounded, so `t` is finite and non-negative; a run of 10^9 frames at the slowest
+        // rate is 10^10 s, well inside a `Duration`.
+        sleep_until(start + Duration::try_from_secs_f64(t).unwrap_or(Duration::MAX / 4));
+        self.seq += 1;
+        (seq, t)
+    }
+}
