@@ -5,7 +5,6 @@
 //! `cargo bench --bench latency` (the same as `relight run pipelines/demo.toml --duration 10`).
 //! Uses the cached demo bundle in `out/bundles/`, baking it first if needed.
 
-use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::config::Pipeline;
 use relight::eval::synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe};
@@ -22,28 +21,8 @@ fn main() {
     }
     let p = Pipeline::demo().expect("demo");
     let path = p.cache_path();
-    let bundle = match Bundle::open(&path)
-        .ok()
-        .filter(|b| b.header().scene_hash == p.scene_hash())
-    {
-        Some(b) => b,
-        None => {
-            eprintln!("baking the demo bundle into {} ...", path.display());
-            std::fs::create_dir_all(path.parent().expect("dir")).expect("dir");
-            let f = relight::bake::bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {})
-                .expect("bake");
-            relight::bundle::write_bundle(
-                &path,
-                &f,
-                &p.dome,
-                &p.file.bake,
-                serde_json::Value::Null,
-                p.scene_hash(),
-            )
-            .expect("write");
-            Bundle::open(&path).expect("open")
-        }
-    };
+    eprintln!("demo bundle: {} (baked if missing)", path.display());
+    let (bundle, _) = relight::cache::cached(&p, &path, &|_| {}).expect("demo bundle");
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).expect("probe");
     let sampler = ProbeSampler::new(&calib, &p.dome);
     let energy = cell_energy(&bundle);

@@ -41,21 +41,13 @@ fn median_ms(mut f: impl FnMut()) -> f64 {
 }
 
 fn demo_bundle(p: &Pipeline) -> Bundle {
-    let path_buf = p.cache_path();
-    let path = path_buf.as_path();
-    if let Ok(b) = Bundle::open(path) {
-        if b.header().scene_hash == p.scene_hash() {
-            return b;
-        }
-    }
-    eprintln!("baking the demo bundle into {} ...", path.display());
-    std::fs::create_dir_all(path.parent().expect("cache dir")).expect("cache dir");
-    let frames =
-        relight::bake::bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).expect("bake");
-    let camera = serde_json::to_value(&p.file.camera).expect("camera");
-    relight::bundle::write_bundle(path, &frames, &p.dome, &p.file.bake, camera, p.scene_hash())
-        .expect("write");
-    Bundle::open(path).expect("open")
+    eprintln!(
+        "demo bundle: {} (baked if missing)",
+        p.cache_path().display()
+    );
+    relight::cache::cached(p, &p.cache_path(), &|_| {})
+        .expect("demo bundle")
+        .0
 }
 
 /// `I_o` over the region, luminance-free: all three sums per pixel, object then influence (S − D).

@@ -15,6 +15,7 @@ pub mod bake;
 pub mod blend;
 pub mod bounds;
 pub mod bundle;
+pub mod cache;
 pub mod calib;
 pub mod composite;
 pub mod config;

@@ -12,6 +12,7 @@ mod format;
 mod header;
 mod reader;
 mod region;
+mod stats;
 mod writer;
 
 pub use encode::{EncodedSet, PlaneEntry};
@@ -23,6 +24,7 @@ pub use header::{
 };
 pub use reader::{Bundle, Plane, PlaneSet};
 pub use region::{Region, SetLayout};
+pub use stats::describe;
 pub use writer::{F16_TARGET, PlaneKind, write_bundle};
 
 use crate::dome::DomeSpec;

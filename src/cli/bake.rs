@@ -1,9 +1,8 @@
 //! `relight bake`.
 
 use super::progress;
-use anyhow::Context;
-use relight::bake::{BakedFrames, bake};
-use relight::bundle::write_bundle;
+use relight::bake::BakedFrames;
+use relight::cache::Cached;
 use relight::config::Pipeline;
 use std::path::{Path, PathBuf};
 
@@ -34,49 +33,33 @@ pub fn bake_to(p: &Pipeline, output: &Path) -> anyhow::Result<(BakedFrames, u64)
         relight::bake::blocks(w, h, p.file.bake.tile).len() as u64,
         "tiles",
     );
-    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|n| {
-        bar.set_position(n)
-    })
-    .with_context(|| format!("baking {}", p.path.display()))?;
+    let r = relight::cache::bake_to(p, output, &|n| bar.set_position(n))?;
     bar.finish_and_clear();
-    if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let camera = serde_json::to_value(&p.file.camera)?;
-    let bytes = write_bundle(
-        output,
-        &frames,
-        &p.dome,
-        &p.file.bake,
-        camera,
-        p.scene_hash(),
-    )?;
-    Ok((frames, bytes))
+    Ok(r)
 }
 
-/// The bundle at `path` if it was baked from this scene, else bake it there (with `inspect` output
-/// beside it).
+/// The bundle at `path` if it was baked from this scene, else bake it there (with a progress bar,
+/// and `inspect` output beside it).
 pub fn cached_bundle(p: &Pipeline, path: &Path) -> anyhow::Result<relight::bundle::Bundle> {
-    use relight::bundle::Bundle;
-    if let Some(b) = Bundle::open(path)
-        .ok()
-        .filter(|b| b.header().scene_hash == p.scene_hash())
-    {
-        eprintln!("using cached {}", path.display());
-        return Ok(b);
-    }
-    let (frames, bytes) = bake_to(p, path)?;
-    eprintln!(
-        "baked {} cells in {:.1} s -> {} ({:.1} MB)",
-        frames.cells,
-        frames.seconds,
-        path.display(),
-        bytes as f64 / 1e6
+    let (w, h) = p.camera.size();
+    let bar = progress::count(
+        "bake",
+        relight::bake::blocks(w, h, p.file.bake.tile).len() as u64,
+        "tiles",
     );
-    let b = Bundle::open(path)?;
-    std::fs::write(
-        path.with_extension("inspect.json"),
-        serde_json::to_string_pretty(&super::inspect::describe(&b))?,
-    )?;
+    let (b, how) = relight::cache::cached(p, path, &|n| bar.set_position(n))?;
+    bar.finish_and_clear();
+    match how {
+        Cached::Hit => eprintln!("using cached {}", path.display()),
+        Cached::Baked {
+            cells,
+            seconds,
+            bytes,
+        } => eprintln!(
+            "baked {cells} cells in {seconds:.1} s -> {} ({:.1} MB)",
+            path.display(),
+            bytes as f64 / 1e6
+        ),
+    }
     Ok(b)
 }
