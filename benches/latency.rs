@@ -26,7 +26,10 @@ fn main() {
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).expect("probe");
     let sampler = ProbeSampler::new(&calib, &p.dome);
     let energy = cell_energy(&bundle);
-    let day = Arc::new(SyntheticDay::new(&p, &calib, 16, 20.0).expect("day"));
+    let day = Arc::new(
+        SyntheticDay::new(&p.camera, &p.scene, p.dome.spec().domain, &calib, 16, 20.0)
+            .expect("day"),
+    );
     println!(
         "{:>28} {:>7} {:>7} {:>8} {:>8} {:>8} {:>9} {:>9} {:>8}",
         "configuration",

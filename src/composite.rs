@@ -17,8 +17,8 @@
 
 use crate::blend::BlendSums;
 use crate::bundle::Bundle;
-use crate::probe::srgb8_to_linear_table;
-use crate::scene::linear_to_srgb;
+use crate::color::srgb8_to_linear_table;
+pub use crate::color::{ENCODE_BINS, Srgb8Encoder};
 
 /// Below this unshadowed sum a pixel counts as unlit and keeps the camera's value. It only has to
 /// keep `D/S` away from 0/0: any positive sum has a well-defined ratio in f32.
@@ -59,60 +59,6 @@ pub enum CompositeError {
         /// Bytes needed.
         expected: usize,
     },
-}
-
-/// Linear → 8-bit sRGB by table, exactly as `round(255 · linear_to_srgb(v))`.
-///
-/// `thresholds[k]` is the smallest linear value that encodes to at least `k`; a table of
-/// [`ENCODE_BINS`] bins over `[0, 1]` gives the code at each bin's start, and since a bin (6e-5 wide)
-/// is narrower than any code's linear width (≥ 3e-4, near black), one comparison with the next
-/// threshold finishes the job.
-#[derive(Debug, Clone)]
-pub struct Srgb8Encoder {
-    lut: Vec<u8>,
-    thresholds: [f32; 257],
-}
-
-/// Bins of the encoder's table.
-pub const ENCODE_BINS: usize = 16384;
-
-impl Default for Srgb8Encoder {
-    fn default() -> Self {
-        let slow = |v: f32| (linear_to_srgb(v) * 255.0 + 0.5) as u8;
-        let mut thresholds = [f32::INFINITY; 257];
-        thresholds[0] = f32::NEG_INFINITY;
-        for (k, t) in thresholds.iter_mut().enumerate().take(256).skip(1) {
-            // Bisect for the first value that encodes to k.
-            let (mut lo, mut hi) = (0.0f32, 1.0f32);
-            for _ in 0..60 {
-                let mid = 0.5 * (lo + hi);
-                if usize::from(slow(mid)) >= k {
-                    hi = mid
-                } else {
-                    lo = mid
-                }
-            }
-            *t = hi;
-        }
-        let lut = (0..=ENCODE_BINS)
-            .map(|i| slow(i as f32 / ENCODE_BINS as f32))
-            .collect();
-        Self { lut, thresholds }
-    }
-}
-
-impl Srgb8Encoder {
-    /// Encode one linear value (NaN → 0, clamped to `[0, 1]`).
-    #[inline]
-    pub fn encode(&self, v: f32) -> u8 {
-        let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
-        let code = self.lut[(v * ENCODE_BINS as f32) as usize];
-        if v >= self.thresholds[usize::from(code) + 1] {
-            code + 1
-        } else {
-            code
-        }
-    }
 }
 
 /// Composites frames for one bundle; holds the decode and encode tables.

@@ -17,6 +17,7 @@ pub mod bounds;
 pub mod bundle;
 pub mod cache;
 pub mod calib;
+pub mod color;
 pub mod composite;
 pub mod config;
 pub mod cut;

@@ -12,13 +12,9 @@
 //! cells cause, since every frame is non-negative.
 
 use crate::bundle::{Bundle, Plane, PlaneSet};
+pub use crate::color::luminance;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
-
-/// Rec. 709 luminance of linear RGB.
-pub fn luminance(c: Vec3) -> f32 {
-    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
-}
 
 /// A pruning rule.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -264,11 +264,17 @@ fn slow_lighting_never_holds_video_back() {
     )
     .unwrap();
     eprintln!("slow lighting: {r:?}");
-    // Video keeps (most of) its rate on a loaded test machine; only the frames that came before the
-    // first lighting wait for it, so the median frame is not held back by the 300 ms probe; the
-    // lighting used is at most about one probe period old.
-    assert!(r.fps_out > 45.0, "{}", r.fps_out);
-    assert!(r.latency_ms.p50 < 50.0, "{:?}", r.latency_ms);
+    // Video keeps its rate: only the frames before the first lighting (300 ms, 18 frames at 60 fps)
+    // are dropped, plus a few at start-up. The bounds are set by the probe's 300 ms, not by this
+    // machine's speed: a compositor that waited for lighting would lose ~ 0.3 s of every 0.3 s and
+    // hold the median frame for ≥ 150 ms; the lighting used is at most about one probe period old.
+    assert!(
+        r.frames_out + 30 >= r.frames_in,
+        "{} of {}",
+        r.frames_out,
+        r.frames_in
+    );
+    assert!(r.latency_ms.p50 < 150.0, "{:?}", r.latency_ms);
     assert!(r.lighting_age_ms.max < 1000.0, "{:?}", r.lighting_age_ms);
     assert!(
         r.lighting_updates >= 3 && r.lighting_updates <= 8,

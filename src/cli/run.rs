@@ -43,7 +43,9 @@ fn sources(
     let day = if needs_day {
         eprintln!("rendering {DAY_KEYFRAMES} keyframes of the synthetic day ...");
         Some(Arc::new(SyntheticDay::new(
-            p,
+            &p.camera,
+            &p.scene,
+            p.dome.spec().domain,
             calib,
             DAY_KEYFRAMES,
             run.day_period_s,

@@ -4,11 +4,12 @@
 use crate::bounds::OutOfBounds;
 use crate::calib::ProbeCalib;
 use crate::composite::Srgb8Encoder;
-use crate::config::Pipeline;
+use crate::dome::Domain;
 use crate::env::MixedSky;
 use crate::eval::synth::{bracketed_hdr, render_probe};
 use crate::eval::truth::{Quadrature, render_without_object};
 use crate::eval::world::percentile_green;
+use crate::scene::{Camera, Scene};
 use crate::stream::Pacer;
 use crate::stream::{CameraSource, ProbeData, ProbeImage, ProbeSource, SourceError, VideoFrame};
 use std::sync::Arc;
@@ -32,35 +33,37 @@ pub struct SyntheticDay {
 }
 
 impl SyntheticDay {
-    /// Render `keyframes` keyframes of the demo's day for `pipeline` and `probe`.
+    /// Render `keyframes` keyframes of the demo's day as `camera` sees `scene` (sky over `domain`)
+    /// and as `probe` sees the sky.
     ///
     /// # Errors
     /// If the truth renderer's quadrature cannot be built.
     pub fn new(
-        pipeline: &Pipeline,
+        camera: &Camera,
+        scene: &Scene,
+        domain: Domain,
         probe: &ProbeCalib,
         keyframes: usize,
         period_s: f64,
     ) -> Result<Self, crate::dome::DomeError> {
         let keyframes = keyframes.max(2);
-        let domain = pipeline.dome.spec().domain;
-        let mut camera = Vec::new();
+        let mut frames = Vec::new();
         let mut probes = Vec::new();
         let mut white = None;
         for k in 0..keyframes {
             let sky = MixedSky::day(k as f64 / keyframes as f64);
             let q = Quadrature::new(&sky, domain, 4096)?;
-            let img = render_without_object(&pipeline.camera, &pipeline.scene, &q);
+            let img = render_without_object(camera, scene, &q);
             let w = *white.get_or_insert_with(|| 1.1 * percentile_green(&img, 0.99).max(1e-6));
-            camera.push(img.iter().flatten().map(|v| v / w).collect());
+            frames.push(img.iter().flatten().map(|v| v / w).collect());
             let hdr = bracketed_hdr(&render_probe(&sky, probe, 1), w, 0.004, k as u64);
             probes.push(hdr.iter().map(|v| v / w).collect());
         }
         Ok(Self {
             period_s,
-            camera,
+            camera: frames,
             probe: probes,
-            camera_size: pipeline.camera.size(),
+            camera_size: camera.size(),
             probe_size: (probe.lens.width, probe.lens.height),
             white: white.unwrap_or(1.0),
             encoder: Srgb8Encoder::default(),

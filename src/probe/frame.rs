@@ -1,7 +1,6 @@
 //! Probe frames as they arrive: 8-bit sRGB or linear float RGB (from an HDR capture or an EXR).
 
 use super::ProbeError;
-use crate::scene::srgb_to_linear;
 
 /// A probe frame, row-major interleaved RGB.
 #[derive(Debug, Clone, Copy)]
@@ -63,13 +62,4 @@ impl ProbeFrame<'_> {
         }
         Ok(())
     }
-}
-
-/// The sRGB decoding of every 8-bit value.
-pub fn srgb8_to_linear_table() -> [f32; 256] {
-    let mut t = [0.0; 256];
-    for (i, v) in t.iter_mut().enumerate() {
-        *v = srgb_to_linear(i as f32 / 255.0);
-    }
-    t
 }

@@ -22,7 +22,8 @@
 
 mod frame;
 
-pub use frame::{ProbeFrame, srgb8_to_linear_table};
+pub use crate::color::srgb8_to_linear_table;
+pub use frame::ProbeFrame;
 
 use crate::calib::{ProbeCalib, Radiometry};
 use crate::dome::Dome;

@@ -1,5 +1,6 @@
 //! Lambertian materials: constant or textured albedo (linear RGB, in `[0, 1]`).
 
+use crate::color::srgb_to_linear;
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -83,25 +84,6 @@ fn albedo(v: [f32; 3]) -> Result<Vec3, MaterialError> {
         Ok(Vec3::from(v))
     } else {
         Err(MaterialError::BadAlbedo(v))
-    }
-}
-
-/// sRGB transfer function, decoding: encoded `[0,1]` → linear.
-pub fn srgb_to_linear(c: f32) -> f32 {
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
-}
-
-/// sRGB transfer function, encoding: linear → encoded `[0,1]` (input clamped to `[0,1]`; NaN → 0).
-pub fn linear_to_srgb(c: f32) -> f32 {
-    let c = if c.is_nan() { 0.0 } else { c.clamp(0.0, 1.0) };
-    if c <= 0.003_130_8 {
-        c * 12.92
-    } else {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
     }
 }
 

@@ -9,8 +9,9 @@ mod mesh;
 mod tracer;
 mod visibility;
 
+pub use crate::color::{linear_to_srgb, srgb_to_linear};
 pub use camera::{Camera, CameraSpec, PoseSpec};
-pub use material::{Material, MaterialError, MaterialSpec, linear_to_srgb, srgb_to_linear};
+pub use material::{Material, MaterialError, MaterialSpec};
 pub use mesh::{Mesh, MeshError, ShapeSpec, cuboid, cylinder, load_obj, sphere, torus, write_obj};
 pub use tracer::{RAY_EPSILON, SetHit, Sphere, TriangleSet, plane_hit, ray_may_hit_sphere};
 pub use visibility::{Cone, OccluderCones};

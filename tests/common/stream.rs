@@ -28,7 +28,9 @@ pub fn setup() -> Setup {
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).unwrap();
     let sampler = ProbeSampler::new(&calib, &p.dome);
     let energy = cell_energy(&bundle);
-    let day = Arc::new(SyntheticDay::new(p, &calib, 4, 2.0).unwrap());
+    let day = Arc::new(
+        SyntheticDay::new(&p.camera, &p.scene, p.dome.spec().domain, &calib, 4, 2.0).unwrap(),
+    );
     Setup {
         pipeline,
         bundle,

@@ -1,0 +1,100 @@
+//! The oracle of the whole pipeline, in a test binary of its own (its bake would otherwise share
+//! the rayon pool with `tests/pipeline.rs`'s live-policy runs and skew their timing).
+
+mod common;
+
+use common::stream::{method, record, setup};
+use relight::pipeline::{
+    Limits, Pace, Policy, ProbeImage, ReplayCamera, ReplayProbe, Sink, SourceError, StreamReader,
+    VideoFrame, run,
+};
+use std::sync::{Arc, Mutex};
+
+/// Keeps every frame it is given, whole.
+#[derive(Clone, Default)]
+struct KeepAll(Arc<Mutex<Vec<(u64, Vec<u8>)>>>);
+impl Sink for KeepAll {
+    fn write(&mut self, f: &VideoFrame) -> Result<(), SourceError> {
+        self.0.lock().unwrap().push((f.seq, f.data.clone()));
+        Ok(())
+    }
+}
+
+/// The oracle of the whole pipeline: a lossless replay's output equals, byte for byte, what the
+/// plain functions give on the same inputs — for each camera frame, every probe frame not after it
+/// applied in order (the first one in any case), each through sample → choose → blend into fresh
+/// sums, then `Compositor::composite`. Catches plumbing bugs the per-stage tests cannot: a frame lit
+/// by the wrong probe frame, sums carried over between updates, buffers reused before they were
+/// written.
+#[test]
+fn lossless_output_equals_the_plain_functions_on_the_same_inputs() {
+    use relight::blend::{BlendSums, tiled::blend_into};
+    use relight::composite::Compositor;
+    use relight::pipeline::ProbeData;
+    let s = setup();
+    let dir = tempfile::tempdir().unwrap();
+    record(&s, dir.path(), 12);
+    let got = KeepAll::default();
+    let r = run(
+        &method(&s),
+        Box::new(ReplayCamera::open(dir.path(), Pace::Fast, false).unwrap()),
+        Box::new(ReplayProbe::open(dir.path(), Pace::Fast, false).unwrap()),
+        Box::new(got.clone()),
+        Policy::Lossless,
+        Limits::default(),
+        2,
+    )
+    .unwrap();
+    let got = got.0.lock().unwrap().clone();
+    assert_eq!(r.frames_out, 12);
+
+    let read_all = |name: &str| {
+        let mut reader = StreamReader::open(&dir.path().join(name)).unwrap();
+        let mut out = Vec::new();
+        let mut buf = Vec::new();
+        while let Some(ts) = reader.next(&mut buf).unwrap() {
+            out.push((ts, buf.clone()));
+        }
+        (out, reader.width, reader.height)
+    };
+    let (cams, w, h) = read_all("camera.rlr");
+    let (probes, pw, ph) = read_all("probe.rlr");
+    let m = method(&s);
+    let compositor = Compositor::default();
+    let mut sums: Option<BlendSums> = None;
+    let mut next_probe = 0;
+    for (k, (ts, frame)) in cams.iter().enumerate() {
+        while next_probe < probes.len() && (probes[next_probe].0 <= *ts || sums.is_none()) {
+            let mut img = ProbeImage::new(pw, ph);
+            img.data = ProbeData::Linear(
+                probes[next_probe]
+                    .1
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .collect(),
+            );
+            let wts = m.sampler.sample(&img.view()).unwrap();
+            let c = relight::light::choose(
+                m.bundle,
+                m.energy,
+                m.variation,
+                m.pruning,
+                m.cut,
+                &wts.radiance,
+            );
+            let mut fresh = BlendSums::default();
+            blend_into(m.bundle, &c.weights, &c.report.kept, &mut fresh);
+            sums = Some(fresh);
+            next_probe += 1;
+        }
+        let mut want = Vec::new();
+        compositor
+            .composite(m.bundle, sums.as_ref().unwrap(), frame, w, h, &mut want)
+            .unwrap();
+        assert_eq!(got[k].0, k as u64, "frame order");
+        assert!(
+            got[k].1 == want,
+            "frame {k} differs from the plain functions' composite"
+        );
+    }
+}
