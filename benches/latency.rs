@@ -56,6 +56,7 @@ fn main() {
             variation: &[],
             pruning,
             cut: Default::default(),
+            fill: None,
         };
         let r = run(
             &method,

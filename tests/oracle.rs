@@ -5,14 +5,17 @@ mod common;
 
 use common::stream::{method, record, setup};
 use relight::pipeline::{
-    Limits, Pace, Policy, ProbeImage, ReplayCamera, ReplayProbe, Sink, SourceError, StreamReader,
-    VideoFrame, run,
+    Limits, Method, Pace, Policy, ProbeImage, ReplayCamera, ReplayProbe, Sink, SourceError,
+    StreamReader, VideoFrame, run,
 };
 use std::sync::{Arc, Mutex};
 
 /// Keeps every frame it is given, whole.
 #[derive(Clone, Default)]
-struct KeepAll(Arc<Mutex<Vec<(u64, Vec<u8>)>>>);
+struct KeepAll(Arc<Mutex<Vec<Written>>>);
+
+/// A written frame: its sequence number and bytes.
+type Written = (u64, Vec<u8>);
 impl Sink for KeepAll {
     fn write(&mut self, f: &VideoFrame) -> Result<(), SourceError> {
         self.0.lock().unwrap().push((f.seq, f.data.clone()));
@@ -28,15 +31,36 @@ impl Sink for KeepAll {
 /// written.
 #[test]
 fn lossless_output_equals_the_plain_functions_on_the_same_inputs() {
+    let s = setup();
+    check(&s, &method(&s));
+}
+
+/// The same with `[run] ambient_fill`: the fill's unit frame and mean radiance, every update.
+#[test]
+fn with_ambient_fill_too() {
+    let s = setup();
+    let fill = relight::blend::ambient::AmbientFill::new(&s.bundle);
+    let m = Method {
+        fill: Some(&fill),
+        ..method(&s)
+    };
+    let filled = check(&s, &m);
+    let plain = check(&s, &method(&s));
+    // The fill is there: it adds the dropped cells' light, so some output bytes change.
+    assert!(filled != plain, "ambient fill changed nothing");
+}
+
+/// A lossless replay of 12 recorded frames through `m`, checked frame by frame against the plain
+/// functions; returns the frames.
+fn check(s: &common::stream::Setup, m: &Method<'_>) -> Vec<Written> {
     use relight::blend::{BlendSums, tiled::blend_into};
     use relight::composite::Compositor;
     use relight::pipeline::ProbeData;
-    let s = setup();
     let dir = tempfile::tempdir().unwrap();
-    record(&s, dir.path(), 12);
+    record(s, dir.path(), 12);
     let got = KeepAll::default();
     let r = run(
-        &method(&s),
+        m,
         Box::new(ReplayCamera::open(dir.path(), Pace::Fast, false).unwrap()),
         Box::new(ReplayProbe::open(dir.path(), Pace::Fast, false).unwrap()),
         Box::new(got.clone()),
@@ -59,7 +83,6 @@ fn lossless_output_equals_the_plain_functions_on_the_same_inputs() {
     };
     let (cams, w, h) = read_all("camera.rlr");
     let (probes, pw, ph) = read_all("probe.rlr");
-    let m = method(&s);
     let compositor = Compositor::default();
     let mut sums: Option<BlendSums> = None;
     let mut next_probe = 0;
@@ -83,7 +106,14 @@ fn lossless_output_equals_the_plain_functions_on_the_same_inputs() {
                 &wts.radiance,
             );
             let mut fresh = BlendSums::default();
-            blend_into(m.bundle, &c.weights, &c.report.kept, &mut fresh);
+            match m.fill {
+                Some(f) => {
+                    f.blend(m.bundle, &c.weights, m.energy, &c.report.kept, &mut fresh);
+                }
+                None => {
+                    blend_into(m.bundle, &c.weights, &c.report.kept, &mut fresh);
+                }
+            }
             sums = Some(fresh);
             next_probe += 1;
         }
@@ -97,4 +127,5 @@ fn lossless_output_equals_the_plain_functions_on_the_same_inputs() {
             "frame {k} differs from the plain functions' composite"
         );
     }
+    got
 }

@@ -312,6 +312,7 @@ fn a_nested_bundle_streams_through_its_cut() {
         variation: &variation,
         pruning: relight::prune::Pruning::None,
         cut: CutBudget::Frames(150),
+        fill: None,
     };
     let out = Collect::default();
     let r = run(

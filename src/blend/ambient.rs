@@ -81,4 +81,28 @@ impl AmbientFill {
         }
         (bytes, mean)
     }
+
+    /// The error bound a fill declares: the dropped cells' spread about their mean,
+    /// `Σ_{i∈D} lum|r_i − r̄| E_i / Σ_i lum(r_i) E_i` (relative L1 of the blend; 0 when every dropped
+    /// cell has the mean radiance, where the fill is exact). `mean` is what [`Self::blend`] returned.
+    pub fn bound(r: &[Vec3], energy: &[f64], kept: &[u32], mean: Vec3) -> f64 {
+        use crate::color::luminance;
+        let mut is_kept = vec![false; r.len()];
+        for &k in kept {
+            is_kept[k as usize] = true;
+        }
+        let (mut left, mut total) = (0.0f64, 0.0f64);
+        for (i, (ri, e)) in r.iter().zip(energy).enumerate() {
+            total += f64::from(luminance(*ri).max(0.0)) * e;
+            if !is_kept[i] {
+                left += f64::from(luminance((*ri - mean).abs())) * e;
+            }
+        }
+        if total > 0.0 { left / total } else { 0.0 }
+    }
+
+    /// Bytes a fill reads beyond the kept cells' planes: the unit frame, f32 RGB over the region.
+    pub fn unit_bytes(bundle: &Bundle) -> u64 {
+        12 * (bundle.region().object.len() + 2 * bundle.region().influence.len()) as u64
+    }
 }

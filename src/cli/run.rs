@@ -170,6 +170,17 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
     let sampler = ProbeSampler::new(&calib, relight::light::sampling_dome(&bundle));
     let energy = cell_energy(&bundle);
     let variation = relight::cut::fine_variation(&bundle);
+    if p.file.run.ambient_fill && bundle.nested().is_some() {
+        anyhow::bail!(
+            "{}: [run] ambient_fill = true applies to flat bundles, but this one is nested (its cut \
+             already carries the cells it does not blend in their parents); remove ambient_fill",
+            args.pipeline.display()
+        );
+    }
+    let fill = p.file.run.ambient_fill.then(|| {
+        eprintln!("light: ambient fill of the cells pruning drops (one unit frame, blended once)");
+        relight::blend::ambient::AmbientFill::new(&bundle)
+    });
     let (camera, probe) = sources(&p, &calib)?;
     let method = Method {
         bundle: &bundle,
@@ -178,6 +189,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         variation: &variation,
         pruning: p.file.run.pruning,
         cut,
+        fill: fill.as_ref(),
     };
     let limits = Limits {
         duration: args.duration.map(Duration::from_secs_f64),

@@ -215,6 +215,11 @@ pub struct RunSpec {
     /// when absent) or `{ max-error = 0.01 }`. An error with a flat bundle.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cut: Option<crate::light::CutBudget>,
+    /// Fill the cells pruning drops at their mean radiance through one precomputed frame
+    /// ([`crate::blend::ambient`]) instead of leaving them out: about the accuracy of every cell for
+    /// the cost of the kept ones (`relight bench trade`'s `ambient` rows). Flat bundles only.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub ambient_fill: bool,
     /// Frames in flight per ring.
     #[serde(default = "default_ring")]
     pub ring: usize,
@@ -243,6 +248,7 @@ impl Default for RunSpec {
             probe_calib: None,
             pruning: default_pruning(),
             cut: None,
+            ambient_fill: false,
             ring: default_ring(),
             day_period_s: default_period(),
         }

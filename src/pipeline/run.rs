@@ -17,7 +17,7 @@ use super::report::{
     Dropped, Memory, Percentiles, RunReport, STARTUP, Window, histogram, record, rss_kib,
 };
 use super::{PipelineError, Policy};
-use crate::blend::{BlendSums, tiled::blend_into};
+use crate::blend::{BlendSums, ambient::AmbientFill, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::composite::Compositor;
 use crate::light::{CutBudget, choose};
@@ -89,6 +89,8 @@ pub struct Method<'a> {
     pub pruning: Pruning,
     /// The cut's budget for a nested bundle (see [`crate::light`]).
     pub cut: CutBudget,
+    /// Ambient fill of the cells pruning drops (`[run] ambient_fill`; flat bundles only).
+    pub fill: Option<&'a AmbientFill>,
 }
 
 impl Method<'_> {
@@ -102,11 +104,27 @@ impl Method<'_> {
             self.cut,
             &w.radiance,
         );
-        blend_into(self.bundle, &c.weights, &c.report.kept, &mut into.sums);
+        match self.fill.filter(|_| self.bundle.nested().is_none()) {
+            Some(fill) => {
+                let (_, mean) = fill.blend(
+                    self.bundle,
+                    &c.weights,
+                    self.energy,
+                    &c.report.kept,
+                    &mut into.sums,
+                );
+                into.kept = c.report.kept.len() + 1;
+                into.estimated_error =
+                    AmbientFill::bound(&c.weights, self.energy, &c.report.kept, mean);
+            }
+            None => {
+                blend_into(self.bundle, &c.weights, &c.report.kept, &mut into.sums);
+                into.kept = c.report.kept.len();
+                into.estimated_error = c.report.dropped_energy_fraction;
+            }
+        }
         into.probe_captured = Some(probe.captured);
         into.probe_timestamp_ns = probe.timestamp_ns;
-        into.kept = c.report.kept.len();
-        into.estimated_error = c.report.dropped_energy_fraction;
         into.invalid_pixels = w.invalid_pixels;
         Ok(())
     }

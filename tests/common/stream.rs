@@ -66,5 +66,6 @@ pub fn method(s: &Setup) -> Method<'_> {
         variation: &[],
         pruning: Pruning::ErrorBudget { max_error: 0.01 },
         cut: Default::default(),
+        fill: None,
     }
 }

@@ -27,7 +27,7 @@ use crate::eval::accuracy::{Accuracy, accuracy, relative_l1};
 use crate::eval::truth::TruthImages;
 use crate::light::every_source;
 use crate::probe::{ProbeFrame, ProbeSampler};
-use crate::prune::{Pruning, cell_energy, luminance};
+use crate::prune::{Pruning, cell_energy};
 use glam::Vec3;
 use serde::Serialize;
 use std::time::Instant;
@@ -336,23 +336,10 @@ impl<'a> Trade<'a> {
                     .as_ref()
                     .expect("fill prepared for the pruned dome");
                 let (bytes, mean) = fill.blend(b, r, &prep.energy, &p.kept, sums);
-                // Its bound: the dropped cells' spread about their mean, Σ_D lum|r_i − r̄| E_i / Σ lum(r_i) E_i.
-                let mut kept = vec![false; r.len()];
-                for &k in &p.kept {
-                    kept[k as usize] = true;
-                }
-                let (mut left, mut total) = (0.0f64, 0.0f64);
-                for (i, (ri, e)) in r.iter().zip(&prep.energy).enumerate() {
-                    total += f64::from(luminance(*ri).max(0.0)) * e;
-                    if !kept[i] {
-                        left += f64::from(luminance((*ri - mean).abs())) * e;
-                    }
-                }
-                let unit_bytes = 12 * (b.region().object.len() + 2 * b.region().influence.len());
                 (
                     p.kept.len() + 1,
-                    bytes + unit_bytes as u64,
-                    Some(if total > 0.0 { left / total } else { 0.0 }),
+                    bytes + AmbientFill::unit_bytes(b),
+                    Some(AmbientFill::bound(r, &prep.energy, &p.kept, mean)),
                 )
             }
             Method::Cut(frames) | Method::CutRegions(frames) => {
