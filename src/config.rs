@@ -189,7 +189,9 @@ impl Pipeline {
     /// scene description, and the scene's meshes as loaded (vertices, normals, triangles: an edited
     /// OBJ changes it).
     pub fn scene_hash(&self) -> u64 {
-        let mut h = Fnv1a::default();
+        // FNV-1a, 64-bit (the `fnv` crate): stable across Rust releases, unlike std's hashers.
+        use std::hash::Hasher;
+        let mut h = fnv::FnvHasher::default();
         // `Debug` prints every f64 in its shortest round-trip form: the resolved lens and pose, bit
         // for bit.
         h.write(format!("{:?}", self.camera).as_bytes());
@@ -215,7 +217,7 @@ impl Pipeline {
                 }
             }
         }
-        h.0
+        h.finish()
     }
 }
 
@@ -350,24 +352,6 @@ fn merge(into: &mut toml::Table, from: toml::Table) {
             (_, v) => {
                 into.insert(k, v);
             }
-        }
-    }
-}
-
-/// FNV-1a, 64-bit: a tiny stable hash (std's hashers may change between Rust releases).
-struct Fnv1a(u64);
-
-impl Default for Fnv1a {
-    fn default() -> Self {
-        Self(0xcbf2_9ce4_8422_2325)
-    }
-}
-
-impl Fnv1a {
-    fn write(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.0 ^= u64::from(*b);
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
         }
     }
 }

@@ -2,6 +2,8 @@
 
 mod common;
 
+use common::Edit;
+
 use glam::Vec3;
 use relight::blend::{BlendSums, tiled::blend_into};
 use relight::bundle::Bundle;
@@ -19,10 +21,10 @@ use std::path::Path;
 
 fn pipeline(cells: u32, strata: u32, fine: Option<u32>) -> Pipeline {
     let mut text = common::small_demo_text()
-        .replace("cells = 400", &format!("cells = {cells}"))
-        .replace("strata = 4", &format!("strata = {strata}"));
+        .edit("cells = 400", &format!("cells = {cells}"))
+        .edit("strata = 4", &format!("strata = {strata}"));
     if let Some(k) = fine {
-        text = text.replace(
+        text = text.edit(
             "precision = \"f16\"",
             &format!("precision = \"f16\"\nfine_split = {k}"),
         );

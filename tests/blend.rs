@@ -3,6 +3,8 @@
 
 mod common;
 
+use common::Edit;
+
 use glam::Vec3;
 use relight::bake::bake;
 use relight::blend::{BlendSums, reference::weighted_sum, tiled::blend_into};
@@ -13,7 +15,7 @@ use relight::rng::{hash4, unit_pair};
 use std::path::Path;
 
 fn small_bundle(dir: &Path, precision: &str) -> Bundle {
-    let text = common::small_demo_text().replace(
+    let text = common::small_demo_text().edit(
         "precision = \"f16\"",
         &format!("precision = \"{precision}\""),
     );

@@ -2,6 +2,8 @@
 
 mod common;
 
+use common::Edit;
+
 use assert_cmd::Command;
 
 fn relight() -> Command {
@@ -11,7 +13,7 @@ fn relight() -> Command {
 #[test]
 fn bake_then_inspect_prints_the_required_fields() {
     let dir = tempfile::tempdir().unwrap();
-    let text = common::small_demo_text().replace("strata = 4", "strata = 2");
+    let text = common::small_demo_text().edit("strata = 4", "strata = 2");
     let pipeline = common::write(dir.path(), "small.toml", &text);
     let bundle = dir.path().join("small.bundle");
     relight()
@@ -158,9 +160,9 @@ fn predicates_contains(s: &'static str) -> impl predicates::Predicate<[u8]> {
 fn inspect_reports_both_levels_of_a_nested_bundle() {
     let dir = tempfile::tempdir().unwrap();
     let text = common::small_demo_text()
-        .replace("cells = 400", "cells = 100")
-        .replace("strata = 4", "strata = 1")
-        .replace("precision = \"f16\"", "precision = \"f16\"\nfine_split = 2");
+        .edit("cells = 400", "cells = 100")
+        .edit("strata = 4", "strata = 1")
+        .edit("precision = \"f16\"", "precision = \"f16\"\nfine_split = 2");
     let pipeline = common::write(dir.path(), "nested.toml", &text);
     let bundle = dir.path().join("nested.bundle");
     relight()
@@ -188,8 +190,8 @@ fn inspect_reports_both_levels_of_a_nested_bundle() {
 fn a_cut_budget_on_a_flat_bundle_is_an_error_naming_both() {
     let dir = tempfile::tempdir().unwrap();
     let text = common::small_demo_text()
-        .replace("strata = 4", "strata = 1")
-        .replace("ring = 2", "ring = 2\ncut = { frames = 400 }");
+        .edit("strata = 4", "strata = 1")
+        .edit("ring = 2", "ring = 2\ncut = { frames = 400 }");
     let pipeline = common::write(dir.path(), "flat.toml", &text);
     let out = relight()
         .current_dir(dir.path())

@@ -3,6 +3,8 @@
 
 mod common;
 
+use common::Edit;
+
 use relight::bake::bake;
 use relight::bundle::{Bundle, HEADER_BYTES, write_bundle};
 use relight::config::Pipeline;
@@ -11,14 +13,14 @@ use std::path::{Path, PathBuf};
 /// A small valid bundle (dome of 25 cells, 80×60) to damage.
 fn small_bundle(dir: &Path) -> PathBuf {
     let text = common::small_demo_text()
-        .replace("cells = 400", "cells = 25")
-        .replace("width = 160", "width = 80")
-        .replace("height = 120", "height = 60")
-        .replace("fx = 135.0", "fx = 67.5")
-        .replace("fy = 135.0", "fy = 67.5")
-        .replace("cx = 80.375", "cx = 40.19")
-        .replace("cy = 59.75", "cy = 29.9")
-        .replace("strata = 4", "strata = 1");
+        .edit("cells = 400", "cells = 25")
+        .edit("width = 160", "width = 80")
+        .edit("height = 120", "height = 60")
+        .edit("fx = 135.0", "fx = 67.5")
+        .edit("fy = 135.0", "fy = 67.5")
+        .edit("cx = 80.375", "cx = 40.19")
+        .edit("cy = 59.75", "cy = 29.9")
+        .edit("strata = 4", "strata = 1");
     let p = Pipeline::from_str(&text, Path::new("small.toml")).unwrap();
     let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).unwrap();
     let path = dir.join("good.bundle");
@@ -114,7 +116,7 @@ fn bad_pipelines_are_refused_with_the_reason() {
     // An unknown key names the key.
     let e = pipeline_err(
         dir.path(),
-        &base.replace("strata = 4", "strata = 4\nstrato = 3"),
+        &base.edit("strata = 4", "strata = 4\nstrato = 3"),
     );
     assert!(e.contains("strato"), "{e}");
     // A mesh with NaN vertices.
@@ -124,7 +126,7 @@ fn bad_pipelines_are_refused_with_the_reason() {
         "v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n",
     );
     let with_mesh = |file: &Path| {
-        base.replace(
+        base.edit(
             "shape = { sphere = { radius = 0.13 } }",
             &format!(
                 "shape = {{ obj = {{ path = {:?} }} }}",
@@ -144,7 +146,7 @@ fn bad_pipelines_are_refused_with_the_reason() {
     // A camera that does not see the object.
     let e = pipeline_err(
         dir.path(),
-        &base.replace(
+        &base.edit(
             "look_at = [0.05, 0.0, 0.22]",
             "look_at = [0.35, -5.0, 1.35]",
         ),
@@ -153,23 +155,20 @@ fn bad_pipelines_are_refused_with_the_reason() {
     // Degenerate pose, bad distortion, bad albedo, zero cells.
     let e = pipeline_err(
         dir.path(),
-        &base.replace(
+        &base.edit(
             "look_at = [0.05, 0.0, 0.22]",
             "look_at = [0.35, -2.05, 1.35]",
         ),
     );
     assert!(e.contains("look_at"), "{e}");
-    let e = pipeline_err(
-        dir.path(),
-        &base.replace("0.0005, -0.0003, 0.0]", "0.0005]"),
-    );
+    let e = pipeline_err(dir.path(), &base.edit("0.0005, -0.0003, 0.0]", "0.0005]"));
     assert!(e.contains("distortion") && e.contains("got 3"), "{e}");
     let e = pipeline_err(
         dir.path(),
-        &base.replace("[0.78, 0.78, 0.74]", "[1.5, 0.78, 0.74]"),
+        &base.edit("[0.78, 0.78, 0.74]", "[1.5, 0.78, 0.74]"),
     );
     assert!(e.contains("ball") && e.contains("1.5"), "{e}");
-    let e = pipeline_err(dir.path(), &base.replace("cells = 400", "cells = 0"));
+    let e = pipeline_err(dir.path(), &base.edit("cells = 400", "cells = 0"));
     assert!(
         e.contains("[dome] cells = 0") && e.contains("1..=131072"),
         "{e}"
@@ -182,13 +181,13 @@ fn bad_pipelines_are_refused_with_the_reason() {
             .to_string()
     };
     let region = "precision = \"f16\"\nfine_where = [{ toward = { direction = [0.0, 0.0, 1.0], within-deg = 400.0 } }]";
-    let e = bake_err(&base.replace("precision = \"f16\"", region));
+    let e = bake_err(&base.edit("precision = \"f16\"", region));
     assert!(e.contains("fine_split"), "{e}");
-    let e = bake_err(&base.replace("precision = \"f16\"", &format!("{region}\nfine_split = 2")));
+    let e = bake_err(&base.edit("precision = \"f16\"", &format!("{region}\nfine_split = 2")));
     assert!(e.contains("within-deg 400"), "{e}");
     let e = pipeline_err(
         dir.path(),
-        &base.replace(
+        &base.edit(
             "precision = \"f16\"",
             "precision = \"f16\"\nfine_split = 2\nfine_where = [{ toward = { direction = [0.0, 0.0, 1.0], within = 4.0 } }]",
         ),
@@ -212,4 +211,34 @@ fn the_embedded_demo_pipeline_is_valid() {
             .unwrap()
             .file
     );
+}
+
+/// The reduced scenes the tests and `bench trade --quick` use are text edits of the demo: each
+/// edit must have taken (a demo file whose line changed would leave the 640×480 scene in place).
+#[test]
+fn the_reduced_demo_scenes_are_what_they_say() {
+    use relight::lens::LensModel;
+    let small = Pipeline::from_str(
+        &relight::config::small_demo_text(),
+        Path::new("pipelines/small.toml"),
+    )
+    .unwrap();
+    let demo = Pipeline::demo().unwrap();
+    assert_eq!(small.camera.size(), (160, 120));
+    // The same field of view: focal length and principal point scaled by 1/4.
+    match (&small.camera.lens.model, &demo.camera.lens.model) {
+        (LensModel::Pinhole(s), LensModel::Pinhole(d)) => {
+            assert_eq!((s.fx, s.fy), (d.fx / 4.0, d.fy / 4.0));
+            assert_eq!((s.cx, s.cy), (d.cx / 4.0, d.cy / 4.0));
+        }
+        other => panic!("{other:?}"),
+    }
+    let tiny = Pipeline::from_str(
+        &relight::fuzz::tiny_pipeline_text(),
+        Path::new("pipelines/tiny.toml"),
+    )
+    .unwrap();
+    assert_eq!(tiny.camera.size(), (80, 60));
+    assert_eq!(tiny.dome.len(), 25);
+    assert_eq!(tiny.file.bake.strata, 1);
 }

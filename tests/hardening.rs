@@ -4,6 +4,8 @@
 
 mod common;
 
+use common::Edit;
+
 use assert_cmd::Command;
 use common::stream::{Setup, method, record, setup};
 use relight::bundle::{Bundle, HEADER_BYTES, HEADER_CRC_END};
@@ -27,7 +29,7 @@ fn with_run(line: &str) -> String {
         .filter(|l| l.split('=').next().is_none_or(|k| k.trim() != key))
         .map(|l| format!("{l}\n"))
         .collect();
-    kept.replace("[run]\n", &format!("[run]\n{line}\n"))
+    kept.edit("[run]\n", &format!("[run]\n{line}\n"))
 }
 
 fn load_err(text: &str) -> String {
@@ -60,7 +62,7 @@ fn synthetic_fps_is_bounded() {
             let line = |fps: &str| format!("{src} = {{ kind = \"synthetic\", fps = {fps} }}");
             let demo = common::small_demo_text();
             assert!(demo.contains(&line(default)));
-            let text = demo.replace(&line(default), &line(v));
+            let text = demo.edit(&line(default), &line(v));
             let e = load_err(&text);
             assert!(
                 e.contains(&format!("[run.{src}] fps")) && e.contains("0.1..=10000"),
@@ -105,14 +107,13 @@ fn durations_are_bounded_on_the_command_line() {
 fn dome_cells_are_bounded_before_anything_is_built() {
     let t0 = std::time::Instant::now();
     for v in ["4294967295", "1048577", "131073"] {
-        let e =
-            load_err(&common::small_demo_text().replace("cells = 400", &format!("cells = {v}")));
+        let e = load_err(&common::small_demo_text().edit("cells = 400", &format!("cells = {v}")));
         assert!(e.contains("cells") && e.contains("131072"), "{v}: {e}");
     }
     let e = load_err(
         &common::small_demo_text()
-            .replace("cells = 400", "cells = 400\n")
-            .replace("[bake]\n", "[bake]\nfine_split = 64\n"),
+            .edit("cells = 400", "cells = 400\n")
+            .edit("[bake]\n", "[bake]\nfine_split = 64\n"),
     );
     assert!(e.contains("fine_split"), "{e}");
     // The library refuses too (a bundle's metadata goes through it).
@@ -231,8 +232,8 @@ fn an_exr_data_window_of_2_28_rows_is_refused_before_allocation() {
 #[test]
 fn huge_probe_calibrations_are_refused_before_the_sampler() {
     let text = relight::calib::DEMO_PROBE
-        .replace("width = 512", "width = 100000")
-        .replace("height = 512", "height = 100000");
+        .edit("width = 512", "width = 100000")
+        .edit("height = 512", "height = 100000");
     let e = relight::calib::parse_probe(&text, Path::new("big-probe.toml"))
         .unwrap_err()
         .to_string();
@@ -537,7 +538,7 @@ fn the_cache_key_follows_the_calibration_values_not_the_file_name() {
     let before = Pipeline::load(&p).unwrap().scene_hash();
     std::fs::write(
         dir.path().join("cam.yml"),
-        yml.replace("5.4e+02, 0., 3.21e+02", "5.5e+02, 0., 3.21e+02"),
+        yml.edit("5.4e+02, 0., 3.21e+02", "5.5e+02, 0., 3.21e+02"),
     )
     .unwrap();
     let after = Pipeline::load(&p).unwrap().scene_hash();

@@ -3,6 +3,8 @@
 
 mod common;
 
+use common::Edit;
+
 use common::stream::{Setup, method, record, setup};
 
 use relight::eval::synthetic::{SyntheticCamera, SyntheticProbe};
@@ -14,14 +16,20 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+/// FNV-1a of `bytes`.
+fn fnv_hash(bytes: &[u8]) -> u64 {
+    use std::hash::Hasher;
+    let mut h = fnv::FnvHasher::default();
+    h.write(bytes);
+    h.finish()
+}
+
 /// Keeps a hash of every frame it is given.
 #[derive(Clone, Default)]
 struct Collect(Arc<Mutex<Vec<(u64, u64, u64)>>>);
 impl Sink for Collect {
     fn write(&mut self, f: &VideoFrame) -> Result<(), SourceError> {
-        let h = f.data.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-            (h ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3)
-        });
+        let h = fnv_hash(&f.data);
         self.0.lock().unwrap().push((f.seq, f.timestamp_ns, h));
         Ok(())
     }
@@ -68,9 +76,7 @@ fn lossless_replay_is_deterministic_and_keeps_every_frame() {
     let mut reader = StreamReader::open(&dir.path().join("camera.rlr")).unwrap();
     let mut buf = Vec::new();
     reader.next(&mut buf).unwrap();
-    let h0 = buf.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3)
-    });
+    let h0 = fnv_hash(&buf);
     assert_ne!(h0, a[0].2);
 }
 
@@ -291,9 +297,9 @@ fn a_nested_bundle_streams_through_its_cut() {
     record(&s, dir.path(), 12);
     // The small demo with 100 coarse cells split 4x4, as pipelines/demo-adaptive.toml does at 8x8.
     let text = common::small_demo_text()
-        .replace("cells = 400", "cells = 100")
-        .replace("strata = 4", "strata = 2")
-        .replace("precision = \"f16\"", "precision = \"f16\"\nfine_split = 4");
+        .edit("cells = 400", "cells = 100")
+        .edit("strata = 4", "strata = 2")
+        .edit("precision = \"f16\"", "precision = \"f16\"\nfine_split = 4");
     let p = relight::config::Pipeline::from_str(&text, Path::new("tests/adaptive.toml")).unwrap();
     let bundles = tempfile::tempdir().unwrap();
     let nested = common::baked(&p, bundles.path(), "nested.bundle");

@@ -22,9 +22,6 @@ use relight::scene::srgb_to_linear;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
-/// The demo's default pruning: drop cells carrying at most 1 % of the blend's energy.
-pub const DEFAULT_PRUNING: Pruning = Pruning::ErrorBudget { max_error: 0.01 };
-
 /// Demo settings from the command line.
 #[derive(Debug, Clone)]
 pub struct DemoArgs {
@@ -107,6 +104,8 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             .collect()
     };
 
+    // The file's `[run] pruning` (an error budget of 1 % when it says nothing), as `relight run`.
+    let pruning: Pruning = p.file.run.pruning;
     let mut world = World::new(&p, &bundle, &calib, args.truth_cells);
     world.cut = relight::light::check_cut(&bundle, p.file.run.cut)
         .map_err(|e| anyhow::anyhow!("{}: {e}", p.path.display()))?;
@@ -131,13 +130,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
                 *white.insert(1.1 * percentile_green(&first, 0.99).max(1e-6))
             }
         };
-        let frame = world.frame(
-            env.as_ref(),
-            DEFAULT_PRUNING,
-            white,
-            f as u64,
-            scored.contains(&f),
-        )?;
+        let frame = world.frame(env.as_ref(), pruning, white, f as u64, scored.contains(&f))?;
         kept_counts.push(frame.pruning.kept.len() as f64);
         declared.push(frame.pruning.dropped_energy_fraction);
         blend_ms.push(frame.blend_ms);
@@ -188,7 +181,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             nd.fine().len(),
             world.cut
         ),
-        None => format!("{} cells, pruned by {DEFAULT_PRUNING:?}", bundle.sources()),
+        None => format!("{} cells, pruned by {pruning:?}", bundle.sources()),
     };
     let mut report = report_json(
         &bundle,
@@ -199,6 +192,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         &accuracy,
         args,
     );
+    report["pruning"] = serde_json::Value::String(format!("{pruning:?}"));
     report["light"] = serde_json::Value::String(light);
     // The error bound the light model declared (pruning's dropped fraction, the cut's estimate).
     report["estimated_error_mean"] =
@@ -265,7 +259,6 @@ fn report_json(
         "frames": frames,
         "sources": bundle.sources(),
         "sky": args.sky,
-        "pruning": format!("{DEFAULT_PRUNING:?}"),
         "kept_mean": kept.iter().sum::<f64>() / kept.len().max(1) as f64,
         "blend_ms_p50": median(blend_ms),
         "composite_ms_p50": median(composite_ms),

@@ -13,6 +13,28 @@ pub fn small_demo_text() -> String {
     relight::config::small_demo_text()
 }
 
+/// A checked text edit of a fixture: `replace`, but a pattern that is not there is a failure, not
+/// a silent no-op (an edit of the demo file that stops matching would otherwise test the unedited
+/// file).
+pub trait Edit {
+    /// `self` with every `from` replaced by `to`.
+    ///
+    /// # Panics
+    /// If `from` does not occur.
+    fn edit(&self, from: &str, to: &str) -> String;
+}
+
+impl Edit for str {
+    #[track_caller]
+    fn edit(&self, from: &str, to: &str) -> String {
+        assert!(
+            self.contains(from),
+            "fixture edit: {from:?} is not in the text"
+        );
+        self.replace(from, to)
+    }
+}
+
 /// Write `text` as `name` into `dir` and return its path.
 pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);
