@@ -68,8 +68,9 @@ fn unoccluded_ground_matches_the_analytic_irradiance() {
         }
     }
     eprintln!("worst relative error of unoccluded ground transport: {worst:.2e}");
-    // 1e-3 as the issue asks; f16 storage alone contributes up to 2^-12 ≈ 2.4e-4.
-    assert!(worst < 1e-3, "worst relative error {worst}");
+    // Measured 6.0e-8 (f32 rounding of the stored sums); 1e-6 is 16× that. A missing cosine, a
+    // wrong solid angle or an off-by-one cell would each be ≥ 1e-3.
+    assert!(worst < 1e-6, "worst relative error {worst}");
 }
 
 #[test]
@@ -129,8 +130,10 @@ fn blended_bundle_equals_truth_under_piecewise_constant_light() {
     let o = rel_rmse(&mut with.into_iter());
     let s = rel_rmse(&mut without.into_iter());
     eprintln!("relative RMSE over the region: with object {o:.2e}, without {s:.2e}");
-    assert!(o <= 2e-3, "Σ r_i O_i vs truth: {o}");
-    assert!(s <= 2e-3, "Σ r_i S_i vs truth: {s}");
+    // Measured 5.3e-4 and 5.1e-5: the bake's 4 × 4 strata against the truth's 16 384 directions
+    // (both seeded, so the figures are repeatable); the bounds are twice and four times that.
+    assert!(o <= 1.1e-3, "Σ r_i O_i vs truth: {o}");
+    assert!(s <= 2e-4, "Σ r_i S_i vs truth: {s}");
     // The trade bench's metrics (object radiance; shadow ratio over the shadowed ground) agree
     // to the same order: the same sums, scored another way.
     let mut sums = relight::blend::BlendSums::default();
@@ -139,8 +142,9 @@ fn blended_bundle_equals_truth_under_piecewise_constant_light() {
     let a = relight::eval::accuracy::accuracy(&b, &sums, &truth);
     eprintln!("{a:?}");
     assert!(a.shadow_pixels > 1000, "{a:?}");
-    assert!(a.rel_rmse_object <= 2e-3, "{a:?}");
-    assert!(a.rel_rmse_shadow <= 2e-3, "{a:?}");
+    // Measured 7.4e-4 and 7.1e-4; bounds twice that.
+    assert!(a.rel_rmse_object <= 1.5e-3, "{a:?}");
+    assert!(a.rel_rmse_shadow <= 1.5e-3, "{a:?}");
 }
 
 #[test]
@@ -247,8 +251,10 @@ fn the_region_holds_what_the_object_changes_and_nothing_else() {
         "{} pixels outside the region; worst change there {worst:.2e}",
         outside.len()
     );
+    // Measured 6.3e-5 (the truth quadrature's own noise: the object there changes nothing);
+    // the bound is 4× that. A region cut too tight would leave a shadow edge of ≥ 1e-2 outside.
     assert!(
-        worst < 1e-3,
+        worst < 2.5e-4,
         "the object changes an outside pixel by {worst}"
     );
 }

@@ -16,6 +16,14 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+/// The tests of this binary run one at a time: several measure a live run's timing, and a bake in
+/// a test beside them (on the shared rayon pool) would starve their lighting stage for seconds.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// FNV-1a of `bytes`.
 fn fnv_hash(bytes: &[u8]) -> u64 {
     use std::hash::Hasher;
@@ -59,6 +67,7 @@ fn replay(s: &Setup, dir: &Path, sink: Box<dyn Sink>) -> relight::pipeline::RunR
 
 #[test]
 fn lossless_replay_is_deterministic_and_keeps_every_frame() {
+    let _serial = serial();
     let s = setup();
     let dir = tempfile::tempdir().unwrap();
     record(&s, dir.path(), 30);
@@ -82,6 +91,7 @@ fn lossless_replay_is_deterministic_and_keeps_every_frame() {
 
 #[test]
 fn record_then_replay_round_trips_frames_and_timestamps() {
+    let _serial = serial();
     let s = setup();
     let dir = tempfile::tempdir().unwrap();
     record(&s, dir.path(), 12);
@@ -139,6 +149,7 @@ fn record_then_replay_round_trips_frames_and_timestamps() {
 
 #[test]
 fn a_slow_sink_costs_frames_not_latency_or_memory() {
+    let _serial = serial();
     let s = setup();
     let r = run(
         &method(&s),
@@ -179,6 +190,7 @@ fn a_slow_sink_costs_frames_not_latency_or_memory() {
 
 #[test]
 fn v4l2_without_a_camera_names_the_device() {
+    let _serial = serial();
     let e = match relight::io::open_v4l2(
         "/dev/video-relight-absent",
         relight::io::PixelFormat::Yuyv,
@@ -194,6 +206,7 @@ fn v4l2_without_a_camera_names_the_device() {
 
 #[test]
 fn yuyv_and_mjpeg_convert_and_truncated_frames_are_errors() {
+    let _serial = serial();
     use relight::io::{ConvertError, mjpeg_to_rgb, yuyv_to_rgb};
     // Two pixels: black and white with neutral chroma; then pure red-ish chroma.
     let yuyv = [16u8, 128, 235, 128, 81, 90, 81, 240];
@@ -251,6 +264,7 @@ impl ProbeSource for SlowProbe {
 
 #[test]
 fn slow_lighting_never_holds_video_back() {
+    let _serial = serial();
     let s = setup();
     let r = run(
         &method(&s),
@@ -291,6 +305,7 @@ fn slow_lighting_never_holds_video_back() {
 
 #[test]
 fn a_nested_bundle_streams_through_its_cut() {
+    let _serial = serial();
     use relight::light::{CutBudget, sampling_dome};
     let s = setup();
     let dir = tempfile::tempdir().unwrap();
@@ -335,10 +350,37 @@ fn a_nested_bundle_streams_through_its_cut() {
     assert_eq!(r.lighting_updates, 4);
     // Every update blends the 100 coarse frames plus 50 fine ones, and says what that costs.
     assert_eq!(r.kept_mean, 150.0);
+    // The declared error it reports is the cut's own estimate, averaged over the 4 updates: the
+    // same choice made by the plain functions on the recorded probe frames. The run sums it in
+    // parts per billion (truncated), so the two agree to 1e-9 a frame.
+    let mut reader = StreamReader::open(&dir.path().join("probe.rlr")).unwrap();
+    let (mut buf, mut sum, mut n) = (Vec::new(), 0.0, 0);
+    while reader.next(&mut buf).unwrap().is_some() {
+        let mut img = ProbeImage::new(reader.width, reader.height);
+        img.data = relight::pipeline::ProbeData::Linear(
+            buf.chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect(),
+        );
+        let w = m.sampler.sample(&img.view()).unwrap();
+        let c = relight::light::choose(
+            m.bundle,
+            m.energy,
+            m.variation,
+            m.pruning,
+            m.cut,
+            &w.radiance,
+        );
+        sum += c.report.dropped_energy_fraction;
+        n += 1;
+    }
+    assert_eq!(n, 4);
+    assert!(sum > 0.0, "the cut declares some error");
     assert!(
-        r.estimated_error_mean > 0.0 && r.estimated_error_mean < 0.5,
-        "{}",
-        r.estimated_error_mean
+        (r.estimated_error_mean - sum / 4.0).abs() <= 4e-9,
+        "{} vs {}",
+        r.estimated_error_mean,
+        sum / 4.0
     );
     // The composites are the cut's own, not the 400-cell blend's.
     let flat = Collect::default();
