@@ -6,6 +6,7 @@ mod recording;
 mod report;
 mod run;
 mod sinks;
+mod stages;
 
 pub use crate::stream::{
     CameraSource, ProbeData, ProbeImage, ProbeSource, Sink, SourceError, VideoFrame,

@@ -1,7 +1,10 @@
 //! What a run measured: rates, drops per stage, latency and lighting age.
 
+use super::stages::Shared;
 use hdrhistogram::Histogram;
 use serde::Serialize;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
 
 /// Percentiles of a latency, milliseconds.
 #[derive(Debug, Clone, Copy, Serialize, PartialEq)]
@@ -133,4 +136,100 @@ pub fn histogram() -> Histogram<u64> {
 pub fn record(h: &mut Histogram<u64>, d: std::time::Duration) {
     let us = (d.as_micros() as u64).clamp(1, 3_600_000_000);
     let _ = h.record(us);
+}
+
+/// Live lighting older than this at a composite (p99), or than three mean update intervals if
+/// that is longer, is reported as stale: at a 10 Hz probe a healthy age is ≈ 100–200 ms, so a
+/// second means the lighting stage or the probe fell behind.
+const STALE_LIGHTING: Duration = Duration::from_secs(1);
+
+/// The histograms a run's report is made of.
+pub(super) struct Histograms {
+    pub(super) latency: Histogram<u64>,
+    pub(super) age: Histogram<u64>,
+    pub(super) lighting: Histogram<u64>,
+    pub(super) composite: Histogram<u64>,
+}
+
+/// The report of a run that ended without an error, and its warnings.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn summarize(
+    sh: &Shared,
+    mut warnings: Vec<String>,
+    hist: Histograms,
+    probe_dropped: u64,
+    compositor_dropped: u64,
+    memory: Option<Memory>,
+    windows: Vec<Window>,
+) -> RunReport {
+    let load = |a: &AtomicU64| a.load(Ordering::Relaxed);
+    let t_first = sh
+        .first_in
+        .lock()
+        .ok()
+        .and_then(|t| *t)
+        .unwrap_or(sh.started);
+    let seconds = t_first.elapsed().as_secs_f64().max(1e-9);
+    // Rates over the frames' own span: (n − 1) intervals between the first and the last.
+    let rate = |n: u64, first_ns: u64, last_ns: u64| {
+        if n < 2 || last_ns <= first_ns {
+            0.0
+        } else {
+            (n - 1) as f64 / ((last_ns - first_ns) as f64 * 1e-9)
+        }
+    };
+    let first_in_ns = t_first.duration_since(sh.started).as_nanos() as u64;
+    let (fin, fout, upd) = (load(&sh.frames_in), load(&sh.frames_out), load(&sh.updates));
+    let n_unlit = load(&sh.unlit);
+    if n_unlit > 0 {
+        warnings.push(format!(
+            "no lighting received for {n_unlit} of {fout} frames: they went out as the camera saw them \
+             (the probe delivered {upd} usable frames)"
+        ));
+    }
+    let invalid = load(&sh.invalid_sum);
+    if invalid > 0 {
+        warnings.push(format!(
+            "{invalid} probe pixels over {upd} lighting updates were non-finite or negative: left \
+             out of their cells' means (cells with none left took their neighbours' light)"
+        ));
+    }
+    let age_p = Percentiles::of(&hist.age);
+    // A slow probe is not stale lighting: the bound is a second or three update intervals.
+    let stale_ms = (STALE_LIGHTING.as_secs_f64() * 1e3).max(3e3 * seconds / upd.max(1) as f64);
+    if sh.live && upd > 0 && age_p.p99 > stale_ms {
+        warnings.push(format!(
+            "stale lighting: p99 age {:.0} ms at a composite, more than {stale_ms:.0} ms (a second or \
+             three lighting intervals: the probe or the lighting stage fell behind)",
+            age_p.p99
+        ));
+    }
+    for w in &warnings {
+        tracing::warn!("{w}");
+    }
+    RunReport {
+        warnings,
+        policy: if sh.live { "live" } else { "lossless" }.into(),
+        seconds,
+        frames_in: fin,
+        frames_out: fout,
+        fps_in: rate(fin, first_in_ns, load(&sh.last_in)),
+        fps_out: rate(fout, load(&sh.first_out), load(&sh.last_out)),
+        lighting_updates: upd,
+        dropped: Dropped {
+            camera_source: load(&sh.cam_drops),
+            compositor: compositor_dropped,
+            probe_source: load(&sh.probe_drops),
+            lighting: probe_dropped,
+            sink: load(&sh.sink_drops),
+        },
+        latency_ms: Percentiles::of(&hist.latency),
+        lighting_age_ms: age_p,
+        lighting_ms: Percentiles::of(&hist.lighting),
+        composite_ms: Percentiles::of(&hist.composite),
+        kept_mean: load(&sh.kept_sum) as f64 / upd.max(1) as f64,
+        estimated_error_mean: load(&sh.error_sum) as f64 * 1e-9 / upd.max(1) as f64,
+        memory,
+        windows,
+    }
 }

@@ -1,0 +1,527 @@
+//! The stages of a run, one function each, and what they share ([`Shared`]). [`super::run`] starts
+//! them on threads and joins them; see its module for the shape and the policies.
+
+use super::PipelineError;
+use super::link::{IDLE, Receiver, Sender};
+use super::report::{Memory, Percentiles, STARTUP, Window, histogram, record, rss_kib};
+use super::run::{Lighting, Limits, Method};
+use crate::composite::Compositor;
+use crate::stream::{CameraSource, ProbeImage, ProbeSource, Sink, VideoFrame};
+use hdrhistogram::Histogram;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+/// How long the compositor waits for the first lighting before it composites unlit (pass-through)
+/// frames; a probe stream that ends without a frame ends the wait at once.
+const FIRST_LIGHTING_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Runs a closure when dropped (also during a panic's unwinding).
+pub(super) struct OnDrop<F: FnMut()>(pub(super) F);
+
+impl<F: FnMut()> Drop for OnDrop<F> {
+    fn drop(&mut self) {
+        (self.0)();
+    }
+}
+
+/// What the stages share: the flags that end a run, its first error, and the counters the report
+/// is made of. Every counter is written with `Relaxed` ordering (each is read only after the
+/// stages are joined); the flags with `Release` / `Acquire`.
+pub(super) struct Shared {
+    pub(super) live: bool,
+    pub(super) limits: Limits,
+    pub(super) started: Instant,
+    /// Any stage sets it to end the run (an error, a limit, a panic).
+    pub(super) stop: AtomicBool,
+    /// The sink has ended (so the timer and the probe stop too).
+    pub(super) done: AtomicBool,
+    /// The live lighting stage has ended (its probe stream finished).
+    pub(super) lighting_ended: AtomicBool,
+    /// The first error of any stage.
+    pub(super) error: Mutex<Option<PipelineError>>,
+    pub(super) frames_in: AtomicU64,
+    pub(super) frames_out: AtomicU64,
+    pub(super) cam_drops: AtomicU64,
+    pub(super) probe_drops: AtomicU64,
+    pub(super) sink_drops: AtomicU64,
+    pub(super) updates: AtomicU64,
+    pub(super) kept_sum: AtomicU64,
+    /// Probe pixels left out as non-finite or negative, over every update.
+    pub(super) invalid_sum: AtomicU64,
+    /// Frames composited before any lighting arrived (passed through as the camera saw them).
+    pub(super) unlit: AtomicU64,
+    /// Declared errors summed in parts per billion (a lock-free f64 sum is not needed for a mean).
+    pub(super) error_sum: AtomicU64,
+    /// Nanoseconds since `started` of the last camera frame, the first and the last sink write.
+    pub(super) last_in: AtomicU64,
+    pub(super) first_out: AtomicU64,
+    pub(super) last_out: AtomicU64,
+    pub(super) first_in: Mutex<Option<Instant>>,
+}
+
+impl Shared {
+    pub(super) fn new(live: bool, limits: Limits) -> Self {
+        Self {
+            live,
+            limits,
+            started: Instant::now(),
+            stop: AtomicBool::new(false),
+            done: AtomicBool::new(false),
+            lighting_ended: AtomicBool::new(false),
+            error: Mutex::new(None),
+            frames_in: AtomicU64::new(0),
+            frames_out: AtomicU64::new(0),
+            cam_drops: AtomicU64::new(0),
+            probe_drops: AtomicU64::new(0),
+            sink_drops: AtomicU64::new(0),
+            updates: AtomicU64::new(0),
+            kept_sum: AtomicU64::new(0),
+            invalid_sum: AtomicU64::new(0),
+            unlit: AtomicU64::new(0),
+            error_sum: AtomicU64::new(0),
+            last_in: AtomicU64::new(0),
+            first_out: AtomicU64::new(u64::MAX),
+            last_out: AtomicU64::new(0),
+            first_in: Mutex::new(None),
+        }
+    }
+
+    /// Record `e` (the first one wins) and stop the run.
+    fn fail(&self, e: PipelineError) {
+        if let Ok(mut slot) = self.error.lock() {
+            slot.get_or_insert(e);
+        }
+        self.stop.store(true, Ordering::Release);
+    }
+
+    fn stopped(&self) -> bool {
+        self.stop.load(Ordering::Acquire)
+    }
+
+    fn finished(&self) -> bool {
+        self.done.load(Ordering::Acquire)
+    }
+
+    /// A guard that stops the whole run if its stage unwinds, so no other stage waits for it; the
+    /// panic itself becomes the run's error when the stage is joined.
+    fn stop_on_panic(&self) -> OnDrop<impl FnMut() + '_> {
+        OnDrop(|| {
+            if std::thread::panicking() {
+                self.stop.store(true, Ordering::Release);
+                self.done.store(true, Ordering::Release);
+            }
+        })
+    }
+
+    /// Count one lighting update.
+    fn count_update(&self, l: &Lighting) {
+        let ppb = (l.estimated_error.clamp(0.0, 1e3) * 1e9) as u64;
+        self.updates.fetch_add(1, Ordering::Relaxed);
+        self.kept_sum.fetch_add(l.kept as u64, Ordering::Relaxed);
+        self.invalid_sum
+            .fetch_add(l.invalid_pixels, Ordering::Relaxed);
+        self.error_sum.fetch_add(ppb, Ordering::Relaxed);
+    }
+}
+
+/// The camera source's stage: frames into the ring; in live, a frame with no free buffer is read
+/// into a private spare and dropped (counted).
+pub(super) fn camera_stage(
+    sh: &Shared,
+    camera: &mut dyn CameraSource,
+    tx: &mut Sender<VideoFrame>,
+) {
+    let _span = tracing::info_span!("camera_source").entered();
+    let _stop = sh.stop_on_panic();
+    let _closer = tx.closer();
+    let mut spare = tx.take();
+    while !sh.stopped() {
+        if sh
+            .limits
+            .frames
+            .is_some_and(|n| sh.frames_in.load(Ordering::Relaxed) >= n)
+        {
+            break;
+        }
+        let (mut f, private) = match tx.take() {
+            Some(f) => (f, false),
+            None if sh.live => match spare.take() {
+                Some(f) => (f, true),
+                None => break,
+            },
+            None => {
+                std::thread::sleep(IDLE);
+                continue;
+            }
+        };
+        match camera.next(&mut f) {
+            Ok(true) => {}
+            Ok(false) => break,
+            Err(e) => {
+                sh.fail(e.into());
+                break;
+            }
+        }
+        sh.last_in.store(
+            f.captured.duration_since(sh.started).as_nanos() as u64,
+            Ordering::Relaxed,
+        );
+        if sh.frames_in.fetch_add(1, Ordering::Relaxed) == 0 {
+            if let Ok(mut t) = sh.first_in.lock() {
+                *t = Some(f.captured);
+            }
+        }
+        if private {
+            sh.cam_drops.fetch_add(1, Ordering::Relaxed);
+            spare = Some(f);
+            continue;
+        }
+        if let Err(back) = tx.send_or_wait(f, !sh.live, || sh.stopped()) {
+            if sh.live {
+                sh.cam_drops.fetch_add(1, Ordering::Relaxed);
+                spare = spare.or(Some(back));
+            }
+        }
+    }
+    tx.close();
+}
+
+/// The probe source's stage: frames into the ring until the sink ends.
+pub(super) fn probe_stage(sh: &Shared, probe: &mut dyn ProbeSource, tx: &mut Sender<ProbeImage>) {
+    let _span = tracing::info_span!("probe_source").entered();
+    let _stop = sh.stop_on_panic();
+    let _closer = tx.closer();
+    while !sh.stopped() && !sh.finished() {
+        let Some(mut p) = tx.take() else {
+            std::thread::sleep(IDLE);
+            continue;
+        };
+        match probe.next(&mut p) {
+            Ok(true) => {}
+            Ok(false) => break,
+            Err(e) => {
+                sh.fail(e.into());
+                break;
+            }
+        }
+        let give_up = || sh.stopped() || sh.finished();
+        if tx.send_or_wait(p, !sh.live, give_up).is_err() && sh.live {
+            sh.probe_drops.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+    tx.close();
+}
+
+/// The lighting stage (live only): the newest probe frame → the newest blend, published to the
+/// compositor's latest-value slot. Returns the update times and the probe frames it skipped.
+pub(super) fn lighting_stage(
+    sh: &Shared,
+    method: &Method<'_>,
+    rx: Option<Receiver<ProbeImage>>,
+    slot: &mut triple_buffer::Input<Lighting>,
+) -> (Histogram<u64>, u64) {
+    let _span = tracing::info_span!("lighting").entered();
+    let _stop = sh.stop_on_panic();
+    let mut hist = histogram();
+    let Some(mut rx) = rx else {
+        return (hist, 0);
+    };
+    loop {
+        match rx.recv_newest() {
+            Some(p) => {
+                let t0 = Instant::now();
+                if let Err(e) = method.update(&p, slot.input_buffer_mut()) {
+                    sh.fail(e);
+                    break;
+                }
+                sh.count_update(slot.input_buffer_mut());
+                slot.publish();
+                record(&mut hist, t0.elapsed());
+                rx.recycle(p);
+            }
+            None if rx.finished() || sh.finished() => break,
+            None => std::thread::sleep(IDLE),
+        }
+    }
+    sh.lighting_ended.store(true, Ordering::Release);
+    (hist, rx.dropped())
+}
+
+/// What the compositor measured.
+pub(super) struct CompositorTimes {
+    pub(super) age: Histogram<u64>,
+    pub(super) composite: Histogram<u64>,
+    /// Lighting updates it made itself (lossless).
+    pub(super) lighting: Histogram<u64>,
+    /// Probe frames it skipped (none: lossless applies every one).
+    pub(super) probe_dropped: u64,
+}
+
+/// Lossless: apply every probe frame up to the camera frame's time `until_ns` (and the first one in
+/// any case), in stream order, into `own`; `pending` holds a frame that is not due yet.
+fn apply_due_probes(
+    sh: &Shared,
+    method: &Method<'_>,
+    rx: &mut Receiver<ProbeImage>,
+    pending: &mut Option<ProbeImage>,
+    own: &mut Lighting,
+    until_ns: u64,
+    times: &mut Histogram<u64>,
+) {
+    loop {
+        if pending.is_none() {
+            *pending = rx.recv();
+            if pending.is_none() {
+                if rx.finished() || sh.stopped() {
+                    return;
+                }
+                std::thread::sleep(IDLE);
+                continue;
+            }
+        }
+        match pending.take() {
+            Some(p) if p.timestamp_ns <= until_ns || own.probe_captured.is_none() => {
+                let t0 = Instant::now();
+                if let Err(e) = method.update(&p, own) {
+                    sh.fail(e);
+                }
+                sh.count_update(own);
+                record(times, t0.elapsed());
+                rx.recycle(p);
+            }
+            other => {
+                *pending = other;
+                return;
+            }
+        }
+    }
+}
+
+/// The compositor's stage: each camera frame (live: the newest) with the newest lighting (live)
+/// or the lighting due at its time (lossless), into the output ring.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn compositor_stage(
+    sh: &Shared,
+    method: &Method<'_>,
+    cam_rx: &mut Receiver<VideoFrame>,
+    mut probe_rx: Option<Receiver<ProbeImage>>,
+    slot: &mut triple_buffer::Output<Lighting>,
+    out_tx: &mut Sender<VideoFrame>,
+    (w, h): (u32, u32),
+) -> CompositorTimes {
+    let _span = tracing::info_span!("compositor").entered();
+    let _stop = sh.stop_on_panic();
+    let _closer = out_tx.closer();
+    let mut t = CompositorTimes {
+        age: histogram(),
+        composite: histogram(),
+        lighting: histogram(),
+        probe_dropped: 0,
+    };
+    let live = sh.live;
+    let compositor = Compositor::default();
+    let mut own = Lighting::default();
+    let mut pending: Option<ProbeImage> = None;
+    let mut spare_out: Option<VideoFrame> = None;
+    if live {
+        let t0 = Instant::now();
+        while !slot.updated() {
+            if sh.stopped()
+                || t0.elapsed() > FIRST_LIGHTING_TIMEOUT
+                || sh.lighting_ended.load(Ordering::Acquire)
+            {
+                break;
+            }
+            std::thread::sleep(IDLE);
+        }
+    }
+    loop {
+        let frame = if live {
+            cam_rx.recv_newest()
+        } else {
+            cam_rx.recv()
+        };
+        let Some(frame) = frame else {
+            if cam_rx.finished() {
+                break;
+            }
+            std::thread::sleep(IDLE);
+            continue;
+        };
+        if let Some(rx) = probe_rx.as_mut().filter(|_| !live) {
+            apply_due_probes(
+                sh,
+                method,
+                rx,
+                &mut pending,
+                &mut own,
+                frame.timestamp_ns,
+                &mut t.lighting,
+            );
+        }
+        let lighting: &Lighting = if live { slot.read() } else { &own };
+        let out = match spare_out.take().or_else(|| out_tx.take()) {
+            Some(o) => Some(o),
+            None if live => None,
+            None => loop {
+                if let Some(o) = out_tx.take() {
+                    break Some(o);
+                }
+                if sh.stopped() {
+                    break None;
+                }
+                std::thread::sleep(IDLE);
+            },
+        };
+        let Some(mut out) = out else {
+            sh.sink_drops.fetch_add(1, Ordering::Relaxed);
+            cam_rx.recycle(frame);
+            continue;
+        };
+        let t0 = Instant::now();
+        if lighting.probe_captured.is_none() {
+            // No lighting yet (the probe delivered nothing before the run stopped): the frame
+            // goes out as the camera saw it, counted for the report's warnings.
+            sh.unlit.fetch_add(1, Ordering::Relaxed);
+            out.data.clear();
+            out.data.extend_from_slice(&frame.data);
+        } else if let Err(e) = compositor.composite(
+            method.bundle,
+            &lighting.sums,
+            &frame.data,
+            w,
+            h,
+            &mut out.data,
+        ) {
+            sh.fail(e.into());
+            break;
+        }
+        let t1 = Instant::now();
+        record(&mut t.composite, t1 - t0);
+        let age = if live {
+            lighting
+                .probe_captured
+                .map(|c| t1.saturating_duration_since(c))
+        } else {
+            Some(Duration::from_nanos(
+                frame
+                    .timestamp_ns
+                    .saturating_sub(lighting.probe_timestamp_ns),
+            ))
+        };
+        if let Some(a) = age {
+            record(&mut t.age, a);
+        }
+        (out.seq, out.timestamp_ns, out.captured) = (frame.seq, frame.timestamp_ns, frame.captured);
+        cam_rx.recycle(frame);
+        if let Err(back) = out_tx.send_or_wait(out, !live, || sh.stopped()) {
+            if live {
+                sh.sink_drops.fetch_add(1, Ordering::Relaxed);
+                spare_out = Some(back);
+            }
+        }
+    }
+    out_tx.close();
+    t.probe_dropped = probe_rx.map_or(0, |r| r.dropped());
+    t
+}
+
+/// The sink's stage: every composited frame out; returns the latency histogram and its windows.
+pub(super) fn sink_stage(
+    sh: &Shared,
+    sink: &mut dyn Sink,
+    rx: &mut Receiver<VideoFrame>,
+) -> (Histogram<u64>, Vec<Window>) {
+    let _span = tracing::info_span!("sink").entered();
+    let _stop = sh.stop_on_panic();
+    // Ends the timer loop however this stage ends (a panic included).
+    let _done = OnDrop(|| sh.done.store(true, Ordering::Release));
+    let mut lat = histogram();
+    // The current window's latencies; closed windows are reported (allocated before the loop: ten
+    // hours of minutes).
+    let mut win = histogram();
+    let mut windows: Vec<Window> = Vec::with_capacity(600);
+    let mut window_end = sh.started + sh.limits.window;
+    let close = |win: &mut Histogram<u64>, windows: &mut Vec<Window>| {
+        if !win.is_empty() {
+            windows.push(Window {
+                end_s: sh.started.elapsed().as_secs_f64(),
+                frames: win.len(),
+                latency_p99_ms: Percentiles::of(win).p99,
+            });
+            win.reset();
+        }
+    };
+    loop {
+        match rx.recv() {
+            Some(f) => {
+                if let Err(e) = sink.write(&f) {
+                    sh.fail(e.into());
+                    break;
+                }
+                sh.frames_out.fetch_add(1, Ordering::Relaxed);
+                let t = sh.started.elapsed().as_nanos() as u64;
+                sh.first_out.fetch_min(t, Ordering::Relaxed);
+                sh.last_out.store(t, Ordering::Relaxed);
+                let l = f.captured.elapsed();
+                record(&mut lat, l);
+                if Instant::now() >= window_end {
+                    close(&mut win, &mut windows);
+                    window_end += sh.limits.window;
+                }
+                record(&mut win, l);
+                rx.recycle(f);
+            }
+            None if rx.finished() => break,
+            None => std::thread::sleep(IDLE),
+        }
+    }
+    close(&mut win, &mut windows);
+    sh.done.store(true, Ordering::Release);
+    (lat, windows)
+}
+
+/// The timer, on the calling thread until the sink ends: stops the run at its duration, and
+/// samples memory once a second (the start-up level [`STARTUP`] after the first written frame).
+pub(super) fn timer(sh: &Shared) -> Option<Memory> {
+    let mut memory: Option<Memory> = None;
+    let mut next_sample = Instant::now();
+    while !sh.finished() {
+        if sh
+            .limits
+            .duration
+            .is_some_and(|d| sh.started.elapsed() >= d)
+        {
+            sh.stop.store(true, Ordering::Release);
+        }
+        let first = sh.first_out.load(Ordering::Relaxed);
+        if first != u64::MAX && Instant::now() >= next_sample {
+            next_sample += Duration::from_secs(1);
+            let since_first = sh
+                .started
+                .elapsed()
+                .saturating_sub(Duration::from_nanos(first));
+            match (&mut memory, rss_kib()) {
+                (None, Some(kib)) if since_first >= STARTUP => {
+                    memory = Some(Memory {
+                        rss_start_kib: kib,
+                        rss_end_kib: kib,
+                        rss_max_kib: kib,
+                    })
+                }
+                (Some(m), Some(kib)) => {
+                    m.rss_end_kib = kib;
+                    m.rss_max_kib = m.rss_max_kib.max(kib);
+                }
+                _ => {}
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    if let (Some(m), Some(kib)) = (&mut memory, rss_kib()) {
+        m.rss_end_kib = kib;
+        m.rss_max_kib = m.rss_max_kib.max(kib);
+    }
+    memory
+}
