@@ -76,6 +76,9 @@ pub struct Choice {
     pub weights: Vec<Vec3>,
     /// What was kept and dropped; for a cut, `dropped_energy_fraction` is its estimated error.
     pub report: PruneReport,
+    /// Frames the update blends: the kept cells of a flat bundle; for a cut, every coarse cell plus
+    /// the kept fine cells (a coarse cell of zero weight still counts, as the cut's budget does).
+    pub frames: usize,
 }
 
 /// The dome a bundle's weights are sampled on: its fine level if it is nested.
@@ -98,16 +101,21 @@ pub fn choose(
     r: &[Vec3],
 ) -> Choice {
     match bundle.nested() {
-        None => Choice {
-            weights: r.to_vec(),
-            report: pruning.apply(r, energy),
-        },
+        None => {
+            let report = pruning.apply(r, energy);
+            Choice {
+                weights: r.to_vec(),
+                frames: report.kept.len(),
+                report,
+            }
+        }
         Some(nd) => {
             let c = match budget {
                 CutBudget::Frames(f) => cut(nd, r, energy, variation, f),
                 CutBudget::MaxError(e) => cut_within_error(nd, r, energy, variation, e),
             };
             Choice {
+                frames: c.frames,
                 report: PruneReport {
                     dropped: bundle.sources() - c.kept.len(),
                     kept: c.kept,

@@ -75,7 +75,7 @@ fn the_quick_trade_writes_every_output_and_the_cut_beats_uniform_400() {
         let n = rows.iter().filter(|r| r["sky"] == sky).count();
         assert_eq!(
             n,
-            relight::eval::trade::Method::quick_set().len(),
+            relight::eval::trade::LightModel::quick_set().len(),
             "{sky}: one row per quick method"
         );
     }

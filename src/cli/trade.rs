@@ -10,7 +10,7 @@ use relight::config::{DEMO_PIPELINE, Pipeline, small_demo_text};
 use relight::dome::Dome;
 use relight::env::{Environment, ProceduralSky, open_environment};
 use relight::eval::synth::{bracketed_hdr, render_probe};
-use relight::eval::trade::{Bundles, Method, PRUNED_CELLS, Row, Sky, Trade, plot, write_csv};
+use relight::eval::trade::{Bundles, LightModel, PRUNED_CELLS, Row, Sky, Trade, plot, write_csv};
 use relight::eval::truth::{Quadrature, render_with};
 use std::path::{Path, PathBuf};
 
@@ -120,17 +120,17 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
     let base = Pipeline::from_str(&text, &path)?;
     let (base_cells, base_strata) = (base.file.dome.cells, base.file.bake.strata);
     let methods = if args.quick {
-        Method::quick_set()
+        LightModel::quick_set()
     } else {
-        Method::full_set()
+        LightModel::full_set()
     };
     // Bundles: every uniform dome the methods name, and the nested one (100 coarse cells split
     // 8 × 8 = 6400 fine; 4 × 4 = 1600 for --quick).
     let mut cells: Vec<u32> = methods
         .iter()
         .filter_map(|m| match m {
-            Method::Uniform(n) => Some(*n),
-            Method::Threshold(_) | Method::ErrorBudget(_) | Method::Ambient(_) => {
+            LightModel::Uniform(n) => Some(*n),
+            LightModel::Threshold(_) | LightModel::ErrorBudget(_) | LightModel::Ambient(_) => {
                 Some(PRUNED_CELLS)
             }
             _ => None,
@@ -164,7 +164,10 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
     let nested_p = nested_variant()?;
     eprintln!("nested dome of 100 coarse cells, {fine} fine:");
     let nested = cached_bundle(&nested_p, &nested_p.cache_path())?;
-    let regions = if methods.iter().any(|m| matches!(m, Method::CutRegions(_))) {
+    let regions = if methods
+        .iter()
+        .any(|m| matches!(m, LightModel::CutRegions(_)))
+    {
         let mut p = nested_variant()?;
         p.file.bake.fine_where = bench_regions();
         eprintln!("nested dome, fine level only on the sun's path and toward the room's lamps:");

@@ -22,10 +22,9 @@ pub mod plot;
 use crate::blend::{BlendSums, ambient::AmbientFill, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::calib::ProbeCalib;
-use crate::cut::{Cut, cut, cut_within_error};
 use crate::eval::accuracy::{Accuracy, accuracy, relative_l1};
 use crate::eval::truth::TruthImages;
-use crate::light::every_source;
+use crate::light::{CutBudget, choose, every_source};
 use crate::probe::{ProbeFrame, ProbeSampler};
 use crate::prune::{Pruning, cell_energy};
 use glam::Vec3;
@@ -34,7 +33,7 @@ use std::time::Instant;
 
 /// One way of modelling the light, with its parameter.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Method {
+pub enum LightModel {
     /// Every cell of the uniform dome of this many cells.
     Uniform(u32),
     /// The paper's threshold, relative to the brightest cell, on the 400-cell dome.
@@ -51,57 +50,60 @@ pub enum Method {
     CutRegions(usize),
 }
 
-impl Method {
+impl LightModel {
     /// The method's family name, as the CSV, JSON and plot name it.
     pub fn name(&self) -> &'static str {
         match self {
-            Method::Uniform(_) => "uniform",
-            Method::Threshold(_) => "threshold",
-            Method::ErrorBudget(_) => "error-budget",
-            Method::Ambient(_) => "ambient",
-            Method::Cut(_) => "cut",
-            Method::CutError(_) => "cut-error",
-            Method::CutRegions(_) => "cut-regions",
+            LightModel::Uniform(_) => "uniform",
+            LightModel::Threshold(_) => "threshold",
+            LightModel::ErrorBudget(_) => "error-budget",
+            LightModel::Ambient(_) => "ambient",
+            LightModel::Cut(_) => "cut",
+            LightModel::CutError(_) => "cut-error",
+            LightModel::CutRegions(_) => "cut-regions",
         }
     }
 
     /// The parameter as a number (cells, threshold, budget or frames).
     pub fn parameter(&self) -> f64 {
         match *self {
-            Method::Uniform(n) => f64::from(n),
-            Method::Threshold(t) => t,
-            Method::ErrorBudget(e) | Method::Ambient(e) | Method::CutError(e) => e,
-            Method::Cut(f) | Method::CutRegions(f) => f as f64,
+            LightModel::Uniform(n) => f64::from(n),
+            LightModel::Threshold(t) => t,
+            LightModel::ErrorBudget(e) | LightModel::Ambient(e) | LightModel::CutError(e) => e,
+            LightModel::Cut(f) | LightModel::CutRegions(f) => f as f64,
         }
     }
 
     /// Every method the full bench runs: uniform domes of 100–6400 cells, pruning of the 400-cell
     /// dome, and the cut at 100–800 frames and at two error budgets.
-    pub fn full_set() -> Vec<Method> {
-        let mut m: Vec<Method> = UNIFORM_CELLS.iter().map(|&n| Method::Uniform(n)).collect();
-        m.extend([0.0005, 0.002, 0.01].map(Method::Threshold));
-        m.extend([0.005, 0.02, 0.05].map(Method::ErrorBudget));
-        m.extend([0.02, 0.05, 0.2].map(Method::Ambient));
-        m.extend([100, 150, 200, 300, 400, 600, 800].map(Method::Cut));
-        m.extend([0.01, 0.03].map(Method::CutError));
-        m.extend([200, 400].map(Method::CutRegions));
+    pub fn full_set() -> Vec<LightModel> {
+        let mut m: Vec<LightModel> = UNIFORM_CELLS
+            .iter()
+            .map(|&n| LightModel::Uniform(n))
+            .collect();
+        m.extend([0.0005, 0.002, 0.01].map(LightModel::Threshold));
+        m.extend([0.005, 0.02, 0.05].map(LightModel::ErrorBudget));
+        m.extend([0.02, 0.05, 0.2].map(LightModel::Ambient));
+        m.extend([100, 150, 200, 300, 400, 600, 800].map(LightModel::Cut));
+        m.extend([0.01, 0.03].map(LightModel::CutError));
+        m.extend([200, 400].map(LightModel::CutRegions));
         m
     }
 
     /// The reduced set of `--quick`: no 6400-cell uniform dome, fewer budgets.
-    pub fn quick_set() -> Vec<Method> {
+    pub fn quick_set() -> Vec<LightModel> {
         vec![
-            Method::Uniform(100),
-            Method::Uniform(400),
-            Method::Uniform(1600),
-            Method::Threshold(0.002),
-            Method::ErrorBudget(0.02),
-            Method::Ambient(0.05),
-            Method::Cut(100),
-            Method::Cut(200),
-            Method::Cut(400),
-            Method::CutError(0.02),
-            Method::CutRegions(400),
+            LightModel::Uniform(100),
+            LightModel::Uniform(400),
+            LightModel::Uniform(1600),
+            LightModel::Threshold(0.002),
+            LightModel::ErrorBudget(0.02),
+            LightModel::Ambient(0.05),
+            LightModel::Cut(100),
+            LightModel::Cut(200),
+            LightModel::Cut(400),
+            LightModel::CutError(0.02),
+            LightModel::CutRegions(400),
         ]
     }
 }
@@ -117,9 +119,9 @@ pub const PRUNED_CELLS: u32 = 400;
 pub struct Row {
     /// The sky's name.
     pub sky: String,
-    /// The method's family ([`Method::name`]).
+    /// The method's family ([`LightModel::name`]).
     pub method: String,
-    /// Its parameter ([`Method::parameter`]).
+    /// Its parameter ([`LightModel::parameter`]).
     pub parameter: f64,
     /// Sources of the bundle it blends from (a nested bundle: coarse + fine).
     pub sources: usize,
@@ -228,7 +230,7 @@ impl<'a> Trade<'a> {
     pub fn run(
         &self,
         sky: &Sky,
-        methods: &[Method],
+        methods: &[LightModel],
         mut progress: impl FnMut(&Row),
     ) -> Result<Vec<Row>, crate::probe::ProbeError> {
         let frame = ProbeFrame::Linear {
@@ -239,12 +241,12 @@ impl<'a> Trade<'a> {
         let mut rows = Vec::new();
         for &m in methods {
             let prep = match m {
-                Method::Uniform(n) => self.uniform_of(n),
-                Method::Threshold(_) | Method::ErrorBudget(_) | Method::Ambient(_) => {
+                LightModel::Uniform(n) => self.uniform_of(n),
+                LightModel::Threshold(_) | LightModel::ErrorBudget(_) | LightModel::Ambient(_) => {
                     self.uniform_of(PRUNED_CELLS)
                 }
-                Method::Cut(_) | Method::CutError(_) => Some(&self.nested),
-                Method::CutRegions(_) => self.regions.as_ref(),
+                LightModel::Cut(_) | LightModel::CutError(_) => Some(&self.nested),
+                LightModel::CutRegions(_) => self.regions.as_ref(),
             };
             let Some(prep) = prep else { continue };
             let r = prep.sampler.sample(&frame)?.radiance;
@@ -262,7 +264,7 @@ impl<'a> Trade<'a> {
             .map(|(_, p)| p)
     }
 
-    fn measure(&self, sky: &Sky, prep: &Prepared<'_>, m: Method, r: &[Vec3]) -> Row {
+    fn measure(&self, sky: &Sky, prep: &Prepared<'_>, m: LightModel, r: &[Vec3]) -> Row {
         let b = prep.bundle;
         let mut sums = BlendSums::default();
         let mut exact = BlendSums::default();
@@ -305,31 +307,34 @@ impl<'a> Trade<'a> {
     fn update(
         &self,
         prep: &Prepared<'_>,
-        m: Method,
+        m: LightModel,
         r: &[Vec3],
         sums: &mut BlendSums,
     ) -> (usize, u64, Option<f64>) {
         let b = prep.bundle;
         match m {
-            Method::Uniform(_) => {
+            LightModel::Uniform(_) => {
                 let all: Vec<u32> = (0..r.len() as u32).collect();
                 (r.len(), blend_into(b, r, &all, sums), None)
             }
-            Method::Threshold(t) => {
-                let p = Pruning::Threshold {
+            LightModel::Threshold(t) => self.chosen(
+                prep,
+                r,
+                Pruning::Threshold {
                     absolute: 0.0,
                     relative: t as f32,
-                }
-                .apply(r, &prep.energy);
-                let bytes = blend_into(b, r, &p.kept, sums);
-                (p.kept.len(), bytes, Some(p.dropped_energy_fraction))
-            }
-            Method::ErrorBudget(e) => {
-                let p = Pruning::ErrorBudget { max_error: e }.apply(r, &prep.energy);
-                let bytes = blend_into(b, r, &p.kept, sums);
-                (p.kept.len(), bytes, Some(p.dropped_energy_fraction))
-            }
-            Method::Ambient(e) => {
+                },
+                CutBudget::default(),
+                sums,
+            ),
+            LightModel::ErrorBudget(e) => self.chosen(
+                prep,
+                r,
+                Pruning::ErrorBudget { max_error: e },
+                CutBudget::default(),
+                sums,
+            ),
+            LightModel::Ambient(e) => {
                 let p = Pruning::ErrorBudget { max_error: e }.apply(r, &prep.energy);
                 let fill = prep
                     .fill
@@ -342,22 +347,36 @@ impl<'a> Trade<'a> {
                     Some(AmbientFill::bound(r, &prep.energy, &p.kept, mean)),
                 )
             }
-            Method::Cut(frames) | Method::CutRegions(frames) => {
-                let nd = b.nested().expect("nested");
-                blend_cut(b, &cut(nd, r, &prep.energy, &prep.variation, frames), sums)
+            LightModel::Cut(frames) | LightModel::CutRegions(frames) => {
+                self.chosen(prep, r, Pruning::None, CutBudget::Frames(frames), sums)
             }
-            Method::CutError(e) => {
-                let nd = b.nested().expect("nested");
-                let c = cut_within_error(nd, r, &prep.energy, &prep.variation, e);
-                blend_cut(b, &c, sums)
+            LightModel::CutError(e) => {
+                self.chosen(prep, r, Pruning::None, CutBudget::MaxError(e), sums)
             }
         }
     }
-}
 
-fn blend_cut(b: &Bundle, c: &Cut, sums: &mut BlendSums) -> (usize, u64, Option<f64>) {
-    let bytes = blend_into(b, &c.weights, &c.kept, sums);
-    (c.frames, bytes, Some(c.estimated_error))
+    /// The runtime's own choice ([`choose`]: pruning of a flat bundle, the cut of a nested one),
+    /// blended: what `relight run` does for the same light model.
+    fn chosen(
+        &self,
+        prep: &Prepared<'_>,
+        r: &[Vec3],
+        pruning: Pruning,
+        budget: CutBudget,
+        sums: &mut BlendSums,
+    ) -> (usize, u64, Option<f64>) {
+        let c = choose(
+            prep.bundle,
+            &prep.energy,
+            &prep.variation,
+            pruning,
+            budget,
+            r,
+        );
+        let bytes = blend_into(prep.bundle, &c.weights, &c.report.kept, sums);
+        (c.frames, bytes, Some(c.report.dropped_energy_fraction))
+    }
 }
 
 /// Write `rows` as CSV (one header line, one line per row).
