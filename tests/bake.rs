@@ -6,9 +6,9 @@ mod common;
 use common::Edit;
 
 use glam::{DVec3, Vec3};
-use relight::bake::{PixelClass, bake};
+use relight::bake::PixelClass;
 use relight::blend::reference::blend;
-use relight::bundle::{BAKE_SECONDS_AT, Bundle, PlaneSet, write_bundle};
+use relight::bundle::{BAKE_SECONDS_AT, Bundle, PlaneSet};
 use relight::config::Pipeline;
 use relight::env::CellsEnv;
 use relight::eval::truth::render_truth;
@@ -17,17 +17,8 @@ use std::f64::consts::FRAC_1_PI;
 use std::path::{Path, PathBuf};
 
 fn bake_to(p: &Pipeline, dir: &Path, name: &str) -> (PathBuf, f64) {
-    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).expect("bake");
     let path = dir.join(name);
-    write_bundle(
-        &path,
-        &frames,
-        &p.dome,
-        &p.file.bake,
-        serde_json::Value::Null,
-        p.scene_hash(),
-    )
-    .expect("write");
+    let (frames, _) = relight::cache::bake_to(p, &path, &|_| {}).expect("bake");
     (path, frames.seconds)
 }
 

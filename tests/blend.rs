@@ -6,9 +6,8 @@ mod common;
 use common::Edit;
 
 use glam::Vec3;
-use relight::bake::bake;
 use relight::blend::{BlendSums, reference::weighted_sum, tiled::blend_into};
-use relight::bundle::{Bundle, PlaneSet, write_bundle};
+use relight::bundle::{Bundle, PlaneSet};
 use relight::config::Pipeline;
 use relight::prune::{Pruning, cell_energy, luminance};
 use relight::rng::{hash4, unit_pair};
@@ -20,18 +19,7 @@ fn small_bundle(dir: &Path, precision: &str) -> Bundle {
         &format!("precision = \"{precision}\""),
     );
     let p = Pipeline::from_str(&text, Path::new("small.toml")).unwrap();
-    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).unwrap();
-    let path = dir.join(format!("{precision}.bundle"));
-    write_bundle(
-        &path,
-        &frames,
-        &p.dome,
-        &p.file.bake,
-        serde_json::Value::Null,
-        0,
-    )
-    .unwrap();
-    Bundle::open(&path).unwrap()
+    common::baked(&p, dir, &format!("{precision}.bundle"))
 }
 
 fn random_weights(seed: u64, n: usize) -> Vec<Vec3> {

@@ -6,33 +6,19 @@ mod common;
 use common::Edit;
 
 use relight::bake::bake;
-use relight::bundle::{Bundle, HEADER_BYTES, write_bundle};
+use relight::bundle::{Bundle, HEADER_BYTES};
 use relight::config::Pipeline;
 use std::path::{Path, PathBuf};
 
-/// A small valid bundle (dome of 25 cells, 80×60) to damage.
+/// A small valid bundle (dome of 25 cells, 80×60: the fuzzer's seed scene) to damage.
 fn small_bundle(dir: &Path) -> PathBuf {
-    let text = common::small_demo_text()
-        .edit("cells = 400", "cells = 25")
-        .edit("width = 160", "width = 80")
-        .edit("height = 120", "height = 60")
-        .edit("fx = 135.0", "fx = 67.5")
-        .edit("fy = 135.0", "fy = 67.5")
-        .edit("cx = 80.375", "cx = 40.19")
-        .edit("cy = 59.75", "cy = 29.9")
-        .edit("strata = 4", "strata = 1");
-    let p = Pipeline::from_str(&text, Path::new("small.toml")).unwrap();
-    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, &|_| {}).unwrap();
-    let path = dir.join("good.bundle");
-    write_bundle(
-        &path,
-        &frames,
-        &p.dome,
-        &p.file.bake,
-        serde_json::Value::Null,
-        1,
+    let p = Pipeline::from_str(
+        &relight::fuzz::tiny_pipeline_text(),
+        Path::new("small.toml"),
     )
     .unwrap();
+    let path = dir.join("good.bundle");
+    relight::cache::bake_to(&p, &path, &|_| {}).unwrap();
     path
 }
 

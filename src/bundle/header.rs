@@ -58,6 +58,37 @@ pub struct Header {
     pub bake_seconds: f64,
 }
 
+/// The header's 128 bytes as they lie in the file (little-endian, which the bundle module requires
+/// of its host): read and written whole through `bytemuck`, no field picked out by hand. The
+/// header checksum covers bytes `0..100` ([`HEADER_CRC_END`]); `bake_seconds` lies after it.
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+struct RawHeader {
+    magic: [u8; 8],
+    version: u32,
+    header_bytes: u32,
+    width: u32,
+    height: u32,
+    cells: u32,
+    precision: u32,
+    block_width: u32,
+    block_height: u32,
+    object_pixels: u32,
+    influence_pixels: u32,
+    scene_hash: u64,
+    meta_len: u64,
+    stored_values: [u64; 3],
+    payload_len: u64,
+    payload_crc: u32,
+    header_crc: u32,
+    bake_seconds: f64,
+    reserved: [u8; 16],
+}
+
+const _: () = assert!(std::mem::size_of::<RawHeader>() == HEADER_BYTES);
+const _: () = assert!(std::mem::offset_of!(RawHeader, header_crc) == HEADER_CRC_END);
+const _: () = assert!(std::mem::offset_of!(RawHeader, bake_seconds) == BAKE_SECONDS_AT);
+
 /// Byte ranges of the sections. The first two follow from the header; the rest also need the number
 /// of tiles of each set, which follows from the class map.
 #[derive(Debug, Clone, PartialEq)]
@@ -132,38 +163,30 @@ impl Header {
 
     /// The header's 128 bytes.
     pub fn to_bytes(&self) -> [u8; HEADER_BYTES] {
+        let mut raw = RawHeader {
+            magic: MAGIC,
+            version: VERSION,
+            header_bytes: HEADER_BYTES as u32,
+            width: self.width,
+            height: self.height,
+            cells: self.cells,
+            precision: self.precision.code(),
+            block_width: self.block_width,
+            block_height: self.block_height,
+            object_pixels: self.object_pixels,
+            influence_pixels: self.influence_pixels,
+            scene_hash: self.scene_hash,
+            meta_len: self.meta_len,
+            stored_values: self.stored_values,
+            payload_len: self.payload_len,
+            payload_crc: self.payload_crc,
+            header_crc: 0,
+            bake_seconds: self.bake_seconds,
+            reserved: [0; 16],
+        };
+        raw.header_crc = crc32fast::hash(&bytemuck::bytes_of(&raw)[..HEADER_CRC_END]);
         let mut b = [0u8; HEADER_BYTES];
-        b[0..8].copy_from_slice(&MAGIC);
-        let u32s = [
-            (8, VERSION),
-            (12, HEADER_BYTES as u32),
-            (16, self.width),
-            (20, self.height),
-            (24, self.cells),
-            (28, self.precision.code()),
-            (32, self.block_width),
-            (36, self.block_height),
-            (40, self.object_pixels),
-            (44, self.influence_pixels),
-            (96, self.payload_crc),
-        ];
-        for (at, v) in u32s {
-            b[at..at + 4].copy_from_slice(&v.to_le_bytes());
-        }
-        let u64s = [
-            (48, self.scene_hash),
-            (56, self.meta_len),
-            (64, self.stored_values[0]),
-            (72, self.stored_values[1]),
-            (80, self.stored_values[2]),
-            (88, self.payload_len),
-        ];
-        for (at, v) in u64s {
-            b[at..at + 8].copy_from_slice(&v.to_le_bytes());
-        }
-        let crc = crc32fast::hash(&b[..HEADER_CRC_END]);
-        b[HEADER_CRC_END..HEADER_CRC_END + 4].copy_from_slice(&crc.to_le_bytes());
-        b[BAKE_SECONDS_AT..BAKE_SECONDS_AT + 8].copy_from_slice(&self.bake_seconds.to_le_bytes());
+        b.copy_from_slice(bytemuck::bytes_of(&raw));
         b
     }
 
@@ -187,38 +210,30 @@ impl Header {
                 actual: b.len() as u64,
             });
         }
-        let u32_at = |at: usize| u32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]]);
-        let u64_at = |at: usize| {
-            let mut x = [0u8; 8];
-            x.copy_from_slice(&b[at..at + 8]);
-            u64::from_le_bytes(x)
-        };
-        let stored_crc_payload = |b: &[u8]| u32::from_le_bytes([b[96], b[97], b[98], b[99]]);
-        let version = u32_at(8);
-        if version != VERSION {
+        let raw: RawHeader = bytemuck::pod_read_unaligned(&b[..HEADER_BYTES]);
+        if raw.version != VERSION {
             return Err(BundleError::Version {
                 path: p(),
-                found: version,
+                found: raw.version,
                 supported: VERSION,
             });
         }
-        let stored_crc = u32_at(HEADER_CRC_END);
         let crc = crc32fast::hash(&b[..HEADER_CRC_END]);
-        if crc != stored_crc {
+        if crc != raw.header_crc {
             return Err(BundleError::HeaderChecksum {
                 path: p(),
-                expected: stored_crc,
+                expected: raw.header_crc,
                 actual: crc,
             });
         }
         let bad = |why: String| BundleError::Inconsistent { path: p(), why };
-        if u32_at(12) as usize != HEADER_BYTES {
+        if raw.header_bytes as usize != HEADER_BYTES {
             return Err(bad(format!(
                 "header size {}, expected {HEADER_BYTES}",
-                u32_at(12)
+                raw.header_bytes
             )));
         }
-        let precision = match u32_at(28) {
+        let precision = match raw.precision {
             1 => Precision::F16,
             2 => Precision::F32,
             other => {
@@ -228,24 +243,20 @@ impl Header {
             }
         };
         let h = Header {
-            width: u32_at(16),
-            height: u32_at(20),
-            cells: u32_at(24),
+            width: raw.width,
+            height: raw.height,
+            cells: raw.cells,
             precision,
-            block_width: u32_at(32),
-            block_height: u32_at(36),
-            object_pixels: u32_at(40),
-            influence_pixels: u32_at(44),
-            scene_hash: u64_at(48),
-            meta_len: u64_at(56),
-            stored_values: [u64_at(64), u64_at(72), u64_at(80)],
-            payload_len: u64_at(88),
-            payload_crc: stored_crc_payload(b),
-            bake_seconds: f64::from_le_bytes(
-                b[BAKE_SECONDS_AT..BAKE_SECONDS_AT + 8]
-                    .try_into()
-                    .unwrap_or([0; 8]),
-            ),
+            block_width: raw.block_width,
+            block_height: raw.block_height,
+            object_pixels: raw.object_pixels,
+            influence_pixels: raw.influence_pixels,
+            scene_hash: raw.scene_hash,
+            meta_len: raw.meta_len,
+            stored_values: raw.stored_values,
+            payload_len: raw.payload_len,
+            payload_crc: raw.payload_crc,
+            bake_seconds: raw.bake_seconds,
         };
         let pixels = u64::from(h.width) * u64::from(h.height);
         if h.width == 0 || h.height == 0 || pixels > MAX_PIXELS {
@@ -304,5 +315,55 @@ impl Header {
             });
         }
         Ok(h)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header() -> Header {
+        Header {
+            width: 160,
+            height: 120,
+            cells: 400,
+            precision: Precision::F16,
+            block_width: 64,
+            block_height: 32,
+            object_pixels: 3,
+            influence_pixels: 5,
+            scene_hash: 0x0123_4567_89ab_cdef,
+            meta_len: 10,
+            stored_values: [1, 2, 3],
+            payload_len: 1000,
+            payload_crc: 0xdead_beef,
+            bake_seconds: 1.5,
+        }
+    }
+
+    #[test]
+    fn fields_sit_where_docs_bundle_md_says() {
+        let b = header().to_bytes();
+        assert_eq!(&b[..8], &MAGIC);
+        let u32_at = |at: usize| u32::from_le_bytes(b[at..at + 4].try_into().unwrap());
+        let u64_at = |at: usize| u64::from_le_bytes(b[at..at + 8].try_into().unwrap());
+        assert_eq!(
+            (u32_at(8), u32_at(12), u32_at(16), u32_at(20)),
+            (VERSION, 128, 160, 120)
+        );
+        assert_eq!(
+            (u32_at(24), u32_at(28), u32_at(32), u32_at(36)),
+            (400, 1, 64, 32)
+        );
+        assert_eq!((u32_at(40), u32_at(44)), (3, 5));
+        assert_eq!((u64_at(48), u64_at(56)), (0x0123_4567_89ab_cdef, 10));
+        assert_eq!(
+            (u64_at(64), u64_at(72), u64_at(80), u64_at(88)),
+            (1, 2, 3, 1000)
+        );
+        assert_eq!(u32_at(96), 0xdead_beef);
+        assert_eq!(u32_at(100), crc32fast::hash(&b[..100]));
+        assert_eq!(f64::from_le_bytes(b[104..112].try_into().unwrap()), 1.5);
+        assert!(b[112..].iter().all(|&x| x == 0));
     }
 }
