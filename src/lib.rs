@@ -23,6 +23,7 @@ pub mod config;
 pub mod cut;
 pub mod dome;
 pub mod env;
+#[cfg(feature = "eval")]
 pub mod eval;
 pub mod fuzz;
 pub mod image_io;
