@@ -13,12 +13,12 @@ use super::{bake::cached_bundle, progress};
 use anyhow::Context;
 use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, parse_probe};
+use relight::color::srgb_to_linear;
 use relight::config::Pipeline;
 use relight::env::{Environment, LatLongEnv, MixedSky, open_environment};
 use relight::eval::world::{World, percentile_green};
 use relight::image_io::{write_exr_layers, write_png_bytes};
 use relight::prune::Pruning;
-use relight::scene::srgb_to_linear;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 

@@ -5,6 +5,7 @@
 use crate::blend::{BlendSums, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::calib::ProbeCalib;
+use crate::color::srgb_to_linear;
 use crate::composite::Compositor;
 use crate::config::Pipeline;
 use crate::cut::fine_variation;
@@ -14,7 +15,6 @@ use crate::eval::truth::{Quadrature, render_with, render_without_object};
 use crate::light::{CutBudget, choose, every_source, sampling_dome};
 use crate::probe::{ProbeFrame, ProbeSampler, ProbeWeights};
 use crate::prune::{PruneReport, Pruning, cell_energy};
-use crate::scene::srgb_to_linear;
 use glam::Vec3;
 use std::time::Instant;
 

@@ -104,7 +104,7 @@ impl Recorder {
         let bytes: Vec<u8> = match &p.data {
             ProbeData::Linear(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
             ProbeData::Srgb8(v) => {
-                let t = crate::probe::srgb8_to_linear_table();
+                let t = crate::color::srgb8_to_linear_table();
                 v.iter()
                     .flat_map(|&b| t[b as usize].to_le_bytes())
                     .collect()

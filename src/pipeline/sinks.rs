@@ -67,7 +67,7 @@ impl ExrSink {
     pub fn new(dir: &Path) -> Result<Self, SourceError> {
         Ok(Self {
             dir: output_dir(dir)?,
-            decode: crate::probe::srgb8_to_linear_table(),
+            decode: crate::color::srgb8_to_linear_table(),
             linear: Vec::new(),
         })
     }

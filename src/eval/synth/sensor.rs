@@ -48,7 +48,7 @@ pub const BRACKET: [f32; 6] = [
 /// back by its exposure. `white` is the longest exposure's full scale.
 pub fn bracketed_hdr(linear: &[f32], white: f32, noise: f32, seed: u64) -> Vec<f32> {
     const SATURATED: u8 = 250;
-    let lut = crate::probe::srgb8_to_linear_table();
+    let lut = crate::color::srgb8_to_linear_table();
     let shots: Vec<Vec<u8>> = BRACKET
         .iter()
         .enumerate()
