@@ -11,6 +11,8 @@
 
 #![warn(missing_docs)]
 
+#[cfg(feature = "eval")]
+pub mod assemble;
 pub mod bake;
 pub mod blend;
 pub mod bounds;

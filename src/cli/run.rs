@@ -3,14 +3,11 @@
 use super::bake::cached_bundle;
 use super::progress;
 use anyhow::Context;
-use relight::calib::{DEMO_PROBE, ProbeCalib, load_probe, parse_probe};
+use relight::calib::ProbeCalib;
 use relight::config::Pipeline;
-use relight::eval::synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe};
-use relight::io::{open_v4l2, open_v4l2_output, open_v4l2_probe};
 use relight::pipeline::{
-    CameraSource, CameraSpec, Limits, Method, NullSink, PngSink, Policy, ProbeImage, ProbeSource,
-    ProbeSpec, RawStdoutSink, Recorder, ReplayCamera, ReplayProbe, RunReport, Sink, SinkSpec,
-    VideoFrame, run,
+    CameraSource, Limits, Method, Policy, ProbeImage, ProbeSource, Recorder, RunReport, VideoFrame,
+    run,
 };
 use relight::probe::ProbeSampler;
 use relight::prune::cell_energy;
@@ -19,118 +16,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-/// Keyframes of the synthetic day.
-const DAY_KEYFRAMES: usize = 16;
-
-fn probe_calib(p: &Pipeline) -> anyhow::Result<ProbeCalib> {
-    Ok(match &p.file.run.probe_calib {
-        Some(f) => load_probe(&p.path.parent().unwrap_or(Path::new(".")).join(f))?,
-        None => parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?,
-    })
-}
-
-fn relative(p: &Pipeline, f: &Path) -> PathBuf {
-    p.path.parent().unwrap_or(Path::new(".")).join(f)
-}
-
 fn sources(
     p: &Pipeline,
     calib: &ProbeCalib,
 ) -> anyhow::Result<(Box<dyn CameraSource>, Box<dyn ProbeSource>)> {
-    let run = &p.file.run;
-    let needs_day = matches!(run.camera, CameraSpec::Synthetic { .. })
-        || matches!(run.probe, ProbeSpec::Synthetic { .. });
-    let day = if needs_day {
-        eprintln!("rendering {DAY_KEYFRAMES} keyframes of the synthetic day ...");
-        Some(Arc::new(SyntheticDay::new(
-            &p.camera,
-            &p.scene,
-            p.dome.spec().domain,
-            calib,
-            DAY_KEYFRAMES,
-            run.day_period_s,
-        )?))
-    } else {
-        None
-    };
-    let camera: Box<dyn CameraSource> = match &run.camera {
-        CameraSpec::Synthetic { fps } => Box::new(SyntheticCamera::new(
-            day.clone().context("synthetic day")?,
-            *fps,
-        )?),
-        CameraSpec::Replay { path, pace, looped } => {
-            Box::new(ReplayCamera::open(&relative(p, path), *pace, *looped)?)
-        }
-        CameraSpec::V4l2 {
-            device,
-            format,
-            width,
-            height,
-            fps,
-        } => open_v4l2(device, *format, *width, *height, *fps)?,
-    };
-    let probe: Box<dyn ProbeSource> = match &run.probe {
-        ProbeSpec::Synthetic { fps } => {
-            Box::new(SyntheticProbe::new(day.context("synthetic day")?, *fps)?)
-        }
-        ProbeSpec::Replay { path, pace, looped } => {
-            Box::new(ReplayProbe::open(&relative(p, path), *pace, *looped)?)
-        }
-        ProbeSpec::V4l2 {
-            device,
-            format,
-            width,
-            height,
-            fps,
-            exposure_100us,
-        } => open_v4l2_probe(device, *format, *width, *height, *fps, *exposure_100us)?,
-    };
-    let (cw, ch) = camera.size();
-    if (cw, ch) != p.camera.size() {
-        let from = match &run.camera {
-            CameraSpec::Synthetic { .. } => "the synthetic camera".to_string(),
-            CameraSpec::Replay { path, .. } => {
-                relative(p, path).join("camera.rlr").display().to_string()
-            }
-            CameraSpec::V4l2 { device, .. } => device.clone(),
-        };
-        anyhow::bail!(
-            "camera {from} delivers {cw}x{ch} but {} is calibrated for {}x{}",
-            p.path.display(),
-            p.camera.size().0,
-            p.camera.size().1
-        );
-    }
-    let (pw, ph) = probe.size();
-    if (pw, ph) != (calib.lens.width, calib.lens.height) {
-        let from = match &run.probe {
-            ProbeSpec::Synthetic { .. } => "the synthetic probe".to_string(),
-            ProbeSpec::Replay { path, .. } => {
-                relative(p, path).join("probe.rlr").display().to_string()
-            }
-            ProbeSpec::V4l2 { device, .. } => device.clone(),
-        };
-        let calib_file = match &run.probe_calib {
-            Some(f) => relative(p, f).display().to_string(),
-            None => "calib/demo-probe.toml (the default)".to_string(),
-        };
-        anyhow::bail!(
-            "probe {from} delivers {pw}x{ph} but its calibration {calib_file} is for {}x{}",
-            calib.lens.width,
-            calib.lens.height
-        );
-    }
-    Ok((camera, probe))
-}
-
-fn sink(spec: &SinkSpec, size: (u32, u32)) -> anyhow::Result<Box<dyn Sink>> {
-    Ok(match spec {
-        SinkSpec::Null => Box::new(NullSink),
-        SinkSpec::Png { dir } => Box::new(PngSink::new(dir)?),
-        SinkSpec::Exr { dir } => Box::new(relight::pipeline::ExrSink::new(dir)?),
-        SinkSpec::RawStdout => Box::new(RawStdoutSink::default()),
-        SinkSpec::V4l2 { device } => open_v4l2_output(device, size.0, size.1)?,
-    })
+    Ok(relight::assemble::sources(p, calib, &|m| eprintln!("{m}"))?)
 }
 
 /// Options of `relight run`.
@@ -160,7 +50,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         .to_string();
     let bundle = cached_bundle(&p, &p.cache_path())
         .with_context(|| format!("preparing the bundle for {stem}"))?;
-    let calib = probe_calib(&p)?;
+    let calib = relight::assemble::probe_calib(&p)?;
     let cut = relight::light::check_cut(&bundle, p.file.run.cut)
         .map_err(|e| anyhow::anyhow!("{}: {e}", args.pipeline.display()))?;
     eprintln!(
@@ -201,7 +91,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         &method,
         camera,
         probe,
-        sink(&p.file.run.sink, p.camera.size())?,
+        relight::assemble::sink(&p.file.run.sink, p.camera.size())?,
         policy,
         limits,
         p.file.run.ring,
@@ -259,7 +149,7 @@ pub fn record(
     frames: Option<u64>,
 ) -> anyhow::Result<()> {
     let p = Pipeline::load(pipeline)?;
-    let calib = probe_calib(&p)?;
+    let calib = relight::assemble::probe_calib(&p)?;
     let (mut camera, mut probe) = sources(&p, &calib)?;
     let mut rec = Recorder::create(dir, camera.size(), probe.size())?;
     let stop = Arc::new(AtomicBool::new(false));

@@ -1,0 +1,169 @@
+//! Assembling a run from its pipeline file: the probe calibration, the camera and probe sources,
+//! and the sink that `[run]` names, each checked against the calibrations. What `relight run` and
+//! `relight record` start from, in the library so that tests and benches build runs the same way.
+//! It sits above both the runtime (`pipeline`, `io`) and the evaluation harness (the synthetic
+//! day's sources come from [`crate::eval::synthetic`]).
+
+use crate::bounds::OutOfBounds;
+use crate::calib::{CalibError, DEMO_PROBE, ProbeCalib, load_probe, parse_probe};
+use crate::config::Pipeline;
+use crate::dome::DomeError;
+use crate::eval::synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe};
+use crate::io::{open_v4l2, open_v4l2_output, open_v4l2_probe};
+use crate::pipeline::{
+    CameraSource, CameraSpec, ExrSink, NullSink, PngSink, ProbeSource, ProbeSpec, RawStdoutSink,
+    ReplayCamera, ReplayProbe, Sink, SinkSpec, SourceError,
+};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Keyframes of the synthetic day.
+pub const DAY_KEYFRAMES: usize = 16;
+
+/// Errors assembling a run.
+#[derive(Debug, thiserror::Error)]
+pub enum AssembleError {
+    /// The probe calibration cannot be used.
+    #[error(transparent)]
+    Calib(#[from] CalibError),
+    /// A source or sink cannot be opened.
+    #[error(transparent)]
+    Source(#[from] SourceError),
+    /// A frame rate out of bounds.
+    #[error(transparent)]
+    Bound(#[from] OutOfBounds),
+    /// The synthetic day cannot be rendered.
+    #[error(transparent)]
+    Dome(#[from] DomeError),
+    /// A source's frames do not fit its calibration.
+    #[error("{0}")]
+    Mismatch(String),
+}
+
+/// The probe calibration of `p`'s `[run] probe_calib`, or the demo probe's.
+///
+/// # Errors
+/// [`CalibError`] naming the file.
+pub fn probe_calib(p: &Pipeline) -> Result<ProbeCalib, CalibError> {
+    match &p.file.run.probe_calib {
+        Some(f) => load_probe(&relative(p, f)),
+        None => parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")),
+    }
+}
+
+/// A run's camera and probe sources.
+pub type Sources = (Box<dyn CameraSource>, Box<dyn ProbeSource>);
+
+/// `f` relative to the pipeline file.
+fn relative(p: &Pipeline, f: &Path) -> PathBuf {
+    p.path.parent().unwrap_or(Path::new(".")).join(f)
+}
+
+/// The camera and probe sources of `p`'s `[run]`, checked against the camera's and the probe's
+/// calibrations (a synthetic day is rendered first if either is synthetic; `progress` is told).
+///
+/// # Errors
+/// [`AssembleError`] naming the file or device at fault.
+pub fn sources(
+    p: &Pipeline,
+    calib: &ProbeCalib,
+    progress: &dyn Fn(&str),
+) -> Result<Sources, AssembleError> {
+    let run = &p.file.run;
+    // Rendered on first use, shared by a synthetic camera and a synthetic probe.
+    let mut day: Option<Arc<SyntheticDay>> = None;
+    let mut the_day = || -> Result<Arc<SyntheticDay>, DomeError> {
+        if let Some(d) = &day {
+            return Ok(d.clone());
+        }
+        progress(&format!(
+            "rendering {DAY_KEYFRAMES} keyframes of the synthetic day ..."
+        ));
+        let d = Arc::new(SyntheticDay::new(
+            &p.camera,
+            &p.scene,
+            p.dome.spec().domain,
+            calib,
+            DAY_KEYFRAMES,
+            run.day_period_s,
+        )?);
+        day = Some(d.clone());
+        Ok(d)
+    };
+    let camera: Box<dyn CameraSource> = match &run.camera {
+        CameraSpec::Synthetic { fps } => Box::new(SyntheticCamera::new(the_day()?, *fps)?),
+        CameraSpec::Replay { path, pace, looped } => {
+            Box::new(ReplayCamera::open(&relative(p, path), *pace, *looped)?)
+        }
+        CameraSpec::V4l2 {
+            device,
+            format,
+            width,
+            height,
+            fps,
+        } => open_v4l2(device, *format, *width, *height, *fps)?,
+    };
+    let probe: Box<dyn ProbeSource> = match &run.probe {
+        ProbeSpec::Synthetic { fps } => Box::new(SyntheticProbe::new(the_day()?, *fps)?),
+        ProbeSpec::Replay { path, pace, looped } => {
+            Box::new(ReplayProbe::open(&relative(p, path), *pace, *looped)?)
+        }
+        ProbeSpec::V4l2 {
+            device,
+            format,
+            width,
+            height,
+            fps,
+            exposure_100us,
+        } => open_v4l2_probe(device, *format, *width, *height, *fps, *exposure_100us)?,
+    };
+    let (cw, ch) = camera.size();
+    if (cw, ch) != p.camera.size() {
+        let from = match &run.camera {
+            CameraSpec::Synthetic { .. } => "the synthetic camera".to_string(),
+            CameraSpec::Replay { path, .. } => {
+                relative(p, path).join("camera.rlr").display().to_string()
+            }
+            CameraSpec::V4l2 { device, .. } => device.clone(),
+        };
+        return Err(AssembleError::Mismatch(format!(
+            "camera {from} delivers {cw}x{ch} but {} is calibrated for {}x{}",
+            p.path.display(),
+            p.camera.size().0,
+            p.camera.size().1
+        )));
+    }
+    let (pw, ph) = probe.size();
+    if (pw, ph) != (calib.lens.width, calib.lens.height) {
+        let from = match &run.probe {
+            ProbeSpec::Synthetic { .. } => "the synthetic probe".to_string(),
+            ProbeSpec::Replay { path, .. } => {
+                relative(p, path).join("probe.rlr").display().to_string()
+            }
+            ProbeSpec::V4l2 { device, .. } => device.clone(),
+        };
+        let calib_file = match &run.probe_calib {
+            Some(f) => relative(p, f).display().to_string(),
+            None => "calib/demo-probe.toml (the default)".to_string(),
+        };
+        return Err(AssembleError::Mismatch(format!(
+            "probe {from} delivers {pw}x{ph} but its calibration {calib_file} is for {}x{}",
+            calib.lens.width, calib.lens.height
+        )));
+    }
+    Ok((camera, probe))
+}
+
+/// The sink of a `[run]` section for frames of `size`.
+///
+/// # Errors
+/// [`SourceError`] naming the directory or device.
+pub fn sink(spec: &SinkSpec, size: (u32, u32)) -> Result<Box<dyn Sink>, SourceError> {
+    Ok(match spec {
+        SinkSpec::Null => Box::new(NullSink),
+        SinkSpec::Png { dir } => Box::new(PngSink::new(dir)?),
+        SinkSpec::Exr { dir } => Box::new(ExrSink::new(dir)?),
+        SinkSpec::RawStdout => Box::new(RawStdoutSink::default()),
+        SinkSpec::V4l2 { device } => open_v4l2_output(device, size.0, size.1)?,
+    })
+}
