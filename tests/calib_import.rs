@@ -23,16 +23,8 @@ fn points(v: &serde_json::Value) -> Vec<DVec2> {
 /// A lens spec that takes everything from the OpenCV file `name`.
 fn import(model: LensKind, name: &str) -> Result<Lens, relight::calib::CalibError> {
     let spec = LensSpec {
-        model,
-        opencv: Some(name.into()),
-        width: 0,
-        height: 0,
-        fx: 0.0,
-        fy: 0.0,
-        cx: 0.0,
-        cy: 0.0,
-        distortion: Vec::new(),
         fov_deg: Some(200.0),
+        ..LensSpec::from_opencv(model, name)
     };
     // The OpenCV file is named relative to the file the spec came from.
     resolve_lens(&spec, &Path::new(DIR).join("pipeline.toml"))
@@ -187,18 +179,7 @@ fn the_import_moves_the_principal_point_half_a_pixel() {
         "centred.yml",
         "K: [ 540., 0., 319.5, 0., 540., 239.5, 0., 0., 1. ]\nD: [ 0., 0., 0., 0., 0. ]\n",
     );
-    let spec = LensSpec {
-        model: LensKind::Pinhole,
-        opencv: Some("centred.yml".into()),
-        width: 0,
-        height: 0,
-        fx: 0.0,
-        fy: 0.0,
-        cx: 0.0,
-        cy: 0.0,
-        distortion: Vec::new(),
-        fov_deg: None,
-    };
+    let spec = LensSpec::from_opencv(LensKind::Pinhole, "centred.yml");
     let lens = resolve_lens(&spec, &p).unwrap();
     let axis = lens
         .unproject(DVec2::new(320.0, 240.0))

@@ -7,10 +7,10 @@ mod common;
 use common::Edit;
 
 use assert_cmd::Command;
-use common::stream::{Setup, method, record, setup};
-use relight::bundle::{Bundle, HEADER_BYTES, HEADER_CRC_END};
+use common::stream::{method, record, setup};
+use relight::bundle::Bundle;
 use relight::config::Pipeline;
-use relight::fuzz::{Kind, Outcome, Seeds, Target};
+use relight::fuzz::{Kind, Outcome, Seeds, Target, fix_bundle_checksums};
 use relight::pipeline::{
     CameraSource, Limits, Pace, PipelineError, Policy, ProbeImage, ProbeSource, ReplayCamera,
     ReplayProbe, Sink, SourceError, StreamReader, VideoFrame, run,
@@ -128,14 +128,6 @@ fn dome_cells_are_bounded_before_anything_is_built() {
     assert!(t0.elapsed().as_secs() < 60, "{:?}", t0.elapsed());
 }
 
-/// Recompute a bundle's checksums after an edit (`docs/bundle.md`).
-fn fix_crcs(b: &mut [u8]) {
-    let payload = crc32fast::hash(&b[HEADER_BYTES..]);
-    b[96..100].copy_from_slice(&payload.to_le_bytes());
-    let header = crc32fast::hash(&b[..HEADER_CRC_END]);
-    b[HEADER_CRC_END..HEADER_CRC_END + 4].copy_from_slice(&header.to_le_bytes());
-}
-
 fn seeds() -> (tempfile::TempDir, Seeds) {
     let dir = tempfile::tempdir().unwrap();
     let s = Seeds::new(dir.path()).unwrap();
@@ -151,7 +143,7 @@ fn bundle_metadata_that_disagrees_with_the_header_is_refused_before_its_dome_is_
         .position(|w| w == b"\"cells\":25")
         .expect("dome cells in the metadata");
     b[at + 8..at + 10].copy_from_slice(b"99");
-    fix_crcs(&mut b);
+    fix_bundle_checksums(&mut b);
     let p = dir.path().join("meta.bundle");
     std::fs::write(&p, &b).unwrap();
     let e = Bundle::open(&p).unwrap_err().to_string();
@@ -175,7 +167,7 @@ fn non_finite_and_negative_bundle_values_are_refused() {
     for (bits, what) in [(0x7e00u16, "NaN"), (0x7c00, "inf"), (0xbc00, "-")] {
         let mut b = good.clone();
         b[at..at + 2].copy_from_slice(&bits.to_le_bytes());
-        fix_crcs(&mut b);
+        fix_bundle_checksums(&mut b);
         let p = dir.path().join("nan.bundle");
         std::fs::write(&p, &b).unwrap();
         let e = Bundle::open(&p).unwrap_err().to_string();
@@ -185,7 +177,7 @@ fn non_finite_and_negative_bundle_values_are_refused() {
     let mut b = good.clone();
     let a = start.albedo.start;
     b[a..a + 4].copy_from_slice(&f32::NAN.to_le_bytes());
-    fix_crcs(&mut b);
+    fix_bundle_checksums(&mut b);
     let p = dir.path().join("albedo.bundle");
     std::fs::write(&p, &b).unwrap();
     let e = Bundle::open(&p).unwrap_err().to_string();
@@ -199,7 +191,7 @@ fn meta_longer_than_the_payload_says_so_instead_of_equal_numbers() {
     let len = b.len() as u64;
     // meta_len is the u64 at byte 56 (`docs/bundle.md`).
     b[56..64].copy_from_slice(&(len + 1).to_le_bytes());
-    fix_crcs(&mut b);
+    fix_bundle_checksums(&mut b);
     let p = dir.path().join("meta.bundle");
     std::fs::write(&p, &b).unwrap();
     let e = Bundle::open(&p).unwrap_err().to_string();
@@ -353,7 +345,7 @@ fn lossless_loop_over_a_one_frame_probe_completes() {
     // Keep only the first probe record.
     let probe = dir.path().join("probe.rlr");
     let b = std::fs::read(&probe).unwrap();
-    let (w, h) = s.sampler_size();
+    let (w, h) = s.day.probe_size;
     let one = 32 + 16 + 12 * w as usize * h as usize;
     std::fs::write(&probe, &b[..one]).unwrap();
     let report = run(
@@ -367,15 +359,6 @@ fn lossless_loop_over_a_one_frame_probe_completes() {
     )
     .unwrap();
     assert_eq!(report.frames_out, 9);
-}
-
-trait SamplerSize {
-    fn sampler_size(&self) -> (u32, u32);
-}
-impl SamplerSize for Setup {
-    fn sampler_size(&self) -> (u32, u32) {
-        self.day.probe_size
-    }
 }
 
 /// A probe that never yields a frame.

@@ -5,8 +5,8 @@ mod common;
 
 use common::stream::{method, record, setup};
 use relight::pipeline::{
-    Limits, Method, Pace, Policy, ProbeImage, ReplayCamera, ReplayProbe, Sink, SourceError,
-    StreamReader, VideoFrame, run,
+    Limits, Method, Pace, Policy, ReplayCamera, ReplayProbe, Sink, SourceError, StreamReader,
+    VideoFrame, run,
 };
 use std::sync::{Arc, Mutex};
 
@@ -55,7 +55,6 @@ fn with_ambient_fill_too() {
 fn check(s: &common::stream::Setup, m: &Method<'_>) -> Vec<Written> {
     use relight::blend::{BlendSums, tiled::blend_into};
     use relight::composite::Compositor;
-    use relight::pipeline::ProbeData;
     let dir = tempfile::tempdir().unwrap();
     record(s, dir.path(), 12);
     let got = KeepAll::default();
@@ -82,29 +81,13 @@ fn check(s: &common::stream::Setup, m: &Method<'_>) -> Vec<Written> {
         (out, reader.width, reader.height)
     };
     let (cams, w, h) = read_all("camera.rlr");
-    let (probes, pw, ph) = read_all("probe.rlr");
+    let probes = common::stream::recorded_probe_frames(dir.path());
     let compositor = Compositor::default();
     let mut sums: Option<BlendSums> = None;
     let mut next_probe = 0;
     for (k, (ts, frame)) in cams.iter().enumerate() {
         while next_probe < probes.len() && (probes[next_probe].0 <= *ts || sums.is_none()) {
-            let mut img = ProbeImage::new(pw, ph);
-            img.data = ProbeData::Linear(
-                probes[next_probe]
-                    .1
-                    .chunks_exact(4)
-                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                    .collect(),
-            );
-            let wts = m.sampler.sample(&img.view()).unwrap();
-            let c = relight::light::choose(
-                m.bundle,
-                m.energy,
-                m.variation,
-                m.pruning,
-                m.cut,
-                &wts.radiance,
-            );
+            let (_, c) = m.choose(&probes[next_probe].1).unwrap();
             let mut fresh = BlendSums::default();
             match m.fill {
                 Some(f) => {

@@ -353,25 +353,9 @@ fn a_nested_bundle_streams_through_its_cut() {
     // The declared error it reports is the cut's own estimate, averaged over the 4 updates: the
     // same choice made by the plain functions on the recorded probe frames. The run sums it in
     // parts per billion (truncated), so the two agree to 1e-9 a frame.
-    let mut reader = StreamReader::open(&dir.path().join("probe.rlr")).unwrap();
-    let (mut buf, mut sum, mut n) = (Vec::new(), 0.0, 0);
-    while reader.next(&mut buf).unwrap().is_some() {
-        let mut img = ProbeImage::new(reader.width, reader.height);
-        img.data = relight::pipeline::ProbeData::Linear(
-            buf.chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                .collect(),
-        );
-        let w = m.sampler.sample(&img.view()).unwrap();
-        let c = relight::light::choose(
-            m.bundle,
-            m.energy,
-            m.variation,
-            m.pruning,
-            m.cut,
-            &w.radiance,
-        );
-        sum += c.report.dropped_energy_fraction;
+    let (mut sum, mut n) = (0.0, 0);
+    for (_, img) in common::stream::recorded_probe_frames(dir.path()) {
+        sum += m.choose(&img).unwrap().1.report.dropped_energy_fraction;
         n += 1;
     }
     assert_eq!(n, 4);

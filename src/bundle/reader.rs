@@ -7,6 +7,7 @@ use super::{PixelClass, Precision};
 use crate::dome::{Dome, NestedDome};
 use half::f16;
 use memmap2::Mmap;
+use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// The three plane sets of a bundle.
@@ -278,35 +279,21 @@ impl Bundle {
             path: self.path.clone(),
             why,
         };
-        let cells = self.header.cells as usize;
         for set in [PlaneSet::Object, PlaneSet::Unshadowed, PlaneSet::Shadow] {
-            let signed = set == PlaneSet::Shadow;
-            for t in 0..self.set_layout(set).tiles.len() {
-                for cell in 0..cells {
-                    let plane = self.plane(set, t, cell);
-                    let first_bad = |v: f32| !v.is_finite() || (!signed && v < 0.0);
-                    let found = match plane {
-                        Plane::Zero => None,
-                        Plane::Constant(c) => first_bad(c).then_some((0, c)),
-                        Plane::F16(v, sc) => v
-                            .iter()
-                            .map(|x| x.to_f32() * sc)
-                            .enumerate()
-                            .find(|(_, x)| first_bad(*x)),
-                        Plane::F32(v, sc) => v
-                            .iter()
-                            .map(|x| x * sc)
-                            .enumerate()
-                            .find(|(_, x)| first_bad(*x)),
-                    };
-                    if let Some((k, v)) = found {
-                        return Err(bad(format!(
-                            "plane {set:?} tile {t} source {cell} value {k} is {v}, expected a \
-                             finite{} number",
-                            if signed { "" } else { ", non-negative" }
-                        )));
+            let tiles = self.set_layout(set).tiles.len();
+            // Tiles in parallel; the first bad tile in order, so the message is the same every run.
+            if let Some((t, cell, k, v)) = (0..tiles)
+                .into_par_iter()
+                .find_map_first(|t| self.first_bad_value(set, t))
+            {
+                return Err(bad(format!(
+                    "plane {set:?} tile {t} source {cell} value {k} is {v}, expected a finite{} number",
+                    if set == PlaneSet::Shadow {
+                        ""
+                    } else {
+                        ", non-negative"
                     }
-                }
+                )));
             }
         }
         let pixels = self.region.object.len() + self.region.influence.len();
@@ -325,6 +312,44 @@ impl Bundle {
             }
         }
         Ok(())
+    }
+
+    /// The first value of tile `t` of `set` that [`Self::check_values`] refuses, as (tile, source,
+    /// index, value). An f16 plane is screened on its bits (all-ones exponent: not finite; a sign
+    /// that makes the product with its scale negative), and only a plane the screen flags is
+    /// decoded: the screen flags every bad value, so the result is exact.
+    fn first_bad_value(&self, set: PlaneSet, t: usize) -> Option<(usize, usize, usize, f32)> {
+        let signed = set == PlaneSet::Shadow;
+        let bad = |v: f32| !v.is_finite() || (!signed && v < 0.0);
+        (0..self.header.cells as usize).find_map(|cell| {
+            let found = match self.plane(set, t, cell) {
+                Plane::Zero => None,
+                Plane::Constant(c) => bad(c).then_some((0, c)),
+                Plane::F16(v, sc) => {
+                    let bits: &[u16] = bytemuck::cast_slice(v);
+                    let negative_scale = sc < 0.0;
+                    let flagged = |b: u16| {
+                        (b & 0x7c00) == 0x7c00
+                            || (!signed
+                                && (b & 0x7fff) != 0
+                                && ((b & 0x8000) != 0) != negative_scale)
+                    };
+                    // f16's largest finite value times the scale must stay finite too.
+                    let screened =
+                        (sc.abs() * 65504.0).is_finite() && !bits.iter().any(|&b| flagged(b));
+                    if screened {
+                        None
+                    } else {
+                        v.iter()
+                            .map(|x| x.to_f32() * sc)
+                            .enumerate()
+                            .find(|(_, x)| bad(*x))
+                    }
+                }
+                Plane::F32(v, sc) => v.iter().map(|x| x * sc).enumerate().find(|(_, x)| bad(*x)),
+            };
+            found.map(|(k, v)| (t, cell, k, v))
+        })
     }
 
     /// The file.

@@ -229,18 +229,10 @@ pub fn load_probe(path: &Path) -> Result<ProbeCalib, CalibError> {
             path.display()
         );
         let file = ProbeCalibFile {
-            lens: LensSpec {
-                model: LensKind::KannalaBrandt,
-                opencv: Some(PathBuf::from(path.file_name().unwrap_or_default())),
-                width: 0,
-                height: 0,
-                fx: 0.0,
-                fy: 0.0,
-                cx: 0.0,
-                cy: 0.0,
-                distortion: Vec::new(),
-                fov_deg: None,
-            },
+            lens: LensSpec::from_opencv(
+                LensKind::KannalaBrandt,
+                path.file_name().unwrap_or_default(),
+            ),
             orientation: Orientation {
                 optical_axis: [0.0, 0.0, 1.0],
                 image_up: [0.0, 1.0, 0.0],

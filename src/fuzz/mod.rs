@@ -307,7 +307,7 @@ impl<'a> Target<'a> {
 
 /// Recompute a bundle's payload and header checksums (payload CRC at byte 96, header CRC of bytes
 /// `0..100` at byte 100; `docs/bundle.md`).
-fn fix_bundle_checksums(b: &mut [u8]) {
+pub fn fix_bundle_checksums(b: &mut [u8]) {
     use crate::bundle::{HEADER_BYTES, HEADER_CRC_END};
     if b.len() < HEADER_BYTES {
         return;

@@ -193,6 +193,23 @@ pub enum LensError {
 }
 
 impl LensSpec {
+    /// A `model` lens whose size, K and distortion come from the OpenCV file `file` (as
+    /// `opencv = "file"` in a pipeline file writes it; see [`crate::calib::resolve_lens`]).
+    pub fn from_opencv(model: LensKind, file: impl Into<std::path::PathBuf>) -> Self {
+        Self {
+            model,
+            opencv: Some(file.into()),
+            width: 0,
+            height: 0,
+            fx: 0.0,
+            fy: 0.0,
+            cx: 0.0,
+            cy: 0.0,
+            distortion: Vec::new(),
+            fov_deg: None,
+        }
+    }
+
     /// Check the description and build the lens.
     ///
     /// # Errors

@@ -24,8 +24,8 @@ use super::stages::{
 use super::{PipelineError, Policy};
 use crate::blend::{BlendSums, ambient::AmbientFill, tiled::blend_into};
 use crate::bundle::Bundle;
-use crate::light::{CutBudget, choose};
-use crate::probe::ProbeSampler;
+use crate::light::{Choice, CutBudget, choose};
+use crate::probe::{ProbeSampler, ProbeWeights};
 use crate::prune::Pruning;
 use crate::stream::{CameraSource, ProbeImage, ProbeSource, Sink, VideoFrame};
 use std::time::{Duration, Instant};
@@ -77,11 +77,12 @@ pub struct Method<'a> {
 }
 
 impl Method<'_> {
-    pub(super) fn update(
-        &self,
-        probe: &ProbeImage,
-        into: &mut Lighting,
-    ) -> Result<(), PipelineError> {
+    /// The probe frame sampled and its sources chosen (pruning or the cut): the first half of a
+    /// lighting update, before the blend.
+    ///
+    /// # Errors
+    /// [`PipelineError::Probe`] when the frame does not fit the probe's calibration.
+    pub fn choose(&self, probe: &ProbeImage) -> Result<(ProbeWeights, Choice), PipelineError> {
         let w = self.sampler.sample(&probe.view())?;
         let c = choose(
             self.bundle,
@@ -91,6 +92,15 @@ impl Method<'_> {
             self.cut,
             &w.radiance,
         );
+        Ok((w, c))
+    }
+
+    pub(super) fn update(
+        &self,
+        probe: &ProbeImage,
+        into: &mut Lighting,
+    ) -> Result<(), PipelineError> {
+        let (w, c) = self.choose(probe)?;
         match self.fill.filter(|_| self.bundle.nested().is_none()) {
             Some(fill) => {
                 let (_, mean) = fill.blend(

@@ -69,3 +69,19 @@ pub fn method(s: &Setup) -> Method<'_> {
         fill: None,
     }
 }
+
+/// Every probe frame of the recording in `dir`, with its timestamp (streams record f32 RGB).
+pub fn recorded_probe_frames(dir: &Path) -> Vec<(u64, ProbeImage)> {
+    let mut reader = relight::pipeline::StreamReader::open(&dir.join("probe.rlr")).unwrap();
+    let (mut buf, mut out) = (Vec::new(), Vec::new());
+    while let Some(ts) = reader.next(&mut buf).unwrap() {
+        let mut img = ProbeImage::new(reader.width, reader.height);
+        img.data = relight::pipeline::ProbeData::Linear(
+            buf.chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect(),
+        );
+        out.push((ts, img));
+    }
+    out
+}
