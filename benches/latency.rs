@@ -57,6 +57,7 @@ fn main() {
             pruning,
             cut: Default::default(),
             fill: None,
+            temporal: None,
         };
         let r = run(
             &method,

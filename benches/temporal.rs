@@ -50,35 +50,40 @@ fn main() {
     }
     let full_ms = t0.elapsed().as_secs_f64() * 1e3 / frames as f64;
     println!(
-        "{:>24} {:>10} {:>10} {:>14} {:>8}",
-        "method", "ms/update", "MB/update", "cells/update", "full"
+        "{:>26} {:>10} {:>10} {:>14} {:>8} {:>10}",
+        "method", "ms/update", "MB/update", "cells/update", "full", "stale max"
     );
     println!(
-        "{:>24} {full_ms:>10.2} {:>10.1} {:>14} {:>8}",
+        "{:>26} {full_ms:>10.2} {:>10.1} {:>14} {:>8} {:>10}",
         "full blend",
         full_bytes as f64 / frames as f64 / 1e6,
         400,
-        frames
+        frames,
+        "0"
     );
-    for threshold in [1e-3f32, 1e-2] {
+    let energy = relight::prune::cell_energy(&bundle);
+    for max_error in [1e-3, 5e-3, 1e-2] {
         let mut t = TemporalBlend::new(TemporalSettings {
-            threshold,
+            max_error,
             refresh_every: 256,
         });
+        let mut stale_max: f64 = 0.0;
         let (mut bytes, mut cells, mut full) = (0u64, 0usize, 0usize);
         let t0 = Instant::now();
         for r in &weights {
-            let u = t.update(&bundle, r, &all);
+            let u = t.update(&bundle, r, &all, &energy);
+            stale_max = stale_max.max(t.stale_fraction(r, &all, &energy));
             bytes += u.bytes;
             cells += u.cells;
             full += usize::from(u.full);
         }
         let ms = t0.elapsed().as_secs_f64() * 1e3 / frames as f64;
         println!(
-            "{:>24} {ms:>10.2} {:>10.1} {:>14.1} {full:>8}   ({:.1}x cheaper)",
-            format!("temporal, threshold {threshold}"),
+            "{:>26} {ms:>10.2} {:>10.1} {:>14.1} {full:>8} {:>9.2}%   ({:.1}x cheaper)",
+            format!("temporal, max-error {max_error}"),
             bytes as f64 / frames as f64 / 1e6,
             cells as f64 / frames as f64,
+            100.0 * stale_max,
             full_ms / ms
         );
     }

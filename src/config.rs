@@ -161,6 +161,10 @@ impl Pipeline {
             path: path.to_path_buf(),
             source,
         })?;
+        check_light_model(&file.run).map_err(|why| ConfigError::Parse {
+            path: path.to_path_buf(),
+            why,
+        })?;
         let camera = file.camera.build(path)?;
         let scene = Scene::build(&file.scene, path)?;
         let dome = Dome::new(file.dome).map_err(|source| ConfigError::Dome {
@@ -219,6 +223,23 @@ impl Pipeline {
         }
         h.finish()
     }
+}
+
+/// The `[run]` light-model settings that do not depend on the bundle: temporal reuse's values, and
+/// not both temporal reuse and ambient fill (the fill frame's weight changes with every dropped cell,
+/// so an incremental update would have to blend it every time: the two do not combine).
+fn check_light_model(run: &crate::pipeline::RunSpec) -> Result<(), String> {
+    if let Some(t) = &run.temporal {
+        t.check()?;
+        if run.ambient_fill {
+            return Err(
+                "[run] temporal and ambient_fill = true do not combine: choose one (temporal \
+                 reuse makes updates cheaper, ambient fill more accurate at the same pruning)"
+                    .into(),
+            );
+        }
+    }
+    Ok(())
 }
 
 /// Every number of a pipeline file that sizes an allocation or a wait, against [`crate::bounds`],

@@ -199,6 +199,30 @@ fn the_embedded_demo_pipeline_is_valid() {
     );
 }
 
+/// Every pipeline file shipped in `pipelines/` loads, and the variants of the demo share its scene
+/// (and so its cached bundle) while changing what they say they change.
+#[test]
+fn every_shipped_pipeline_loads() {
+    let demo = Pipeline::load(Path::new("pipelines/demo.toml")).unwrap();
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir("pipelines").unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let p = Pipeline::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            names.push(path.file_stem().unwrap().to_string_lossy().to_string());
+            if path.ends_with("demo-temporal.toml") {
+                assert_eq!(p.scene_hash(), demo.scene_hash());
+                assert!(p.file.run.temporal.is_some());
+            }
+        }
+    }
+    names.sort();
+    assert!(
+        names.len() >= 5 && names.contains(&"demo-temporal".to_string()),
+        "{names:?}"
+    );
+}
+
 /// The reduced scenes the tests and `bench trade --quick` use are text edits of the demo: each
 /// edit must have taken (a demo file whose line changed would leave the 640×480 scene in place).
 #[test]

@@ -56,6 +56,31 @@ fn ring_is_bounded() {
 }
 
 #[test]
+fn temporal_reuse_settings_are_checked() {
+    // Parsed, defaults filled in.
+    let p = Pipeline::from_str(
+        &with_run("temporal = { max-error = 0.002 }"),
+        Path::new("ok.toml"),
+    )
+    .unwrap();
+    let t = p.file.run.temporal.expect("temporal");
+    assert_eq!((t.max_error, t.refresh_every), (0.002, 256));
+    for (v, key) in [
+        ("{ max-error = -0.1 }", "max-error = -0.1"),
+        ("{ max-error = 1.0 }", "max-error = 1"),
+        ("{ max-error = nan }", "max-error = NaN"),
+        ("{ refresh-every = 0 }", "refresh-every = 0"),
+    ] {
+        let e = load_err(&with_run(&format!("temporal = {v}")));
+        assert!(e.contains("bad.toml") && e.contains(key), "{v}: {e}");
+    }
+    let e = load_err(&with_run("temporal = { max-error = 1e-3, every = 3 }"));
+    assert!(e.contains("unknown field") && e.contains("every"), "{e}");
+    let e = load_err(&with_run("temporal = {}").edit("[run]\n", "[run]\nambient_fill = true\n"));
+    assert!(e.contains("do not combine"), "{e}");
+}
+
+#[test]
 fn synthetic_fps_is_bounded() {
     for v in ["0.0", "-30.0", "nan", "1e-300", "inf"] {
         for (src, default) in [("camera", "30.0"), ("probe", "10.0")] {

@@ -4,6 +4,7 @@
 mod common;
 
 use common::stream::{method, record, setup};
+use relight::blend::temporal::{TemporalBlend, TemporalSettings};
 use relight::pipeline::{
     Limits, Method, Pace, Policy, ReplayCamera, ReplayProbe, Sink, SourceError, StreamReader,
     VideoFrame, run,
@@ -50,9 +51,46 @@ fn with_ambient_fill_too() {
     assert!(filled != plain, "ambient fill changed nothing");
 }
 
+/// The same with `[run] temporal`: the plain functions are then a [`TemporalBlend`] fed the same
+/// choices, so the output is still equal byte for byte; and against fresh blends it moves by at most
+/// the code values its skipped changes are worth.
+#[test]
+fn with_temporal_reuse_too() {
+    let s = setup();
+    let m = Method {
+        temporal: Some(TemporalSettings {
+            max_error: 1e-2,
+            refresh_every: 256,
+        }),
+        ..method(&s)
+    };
+    let (reused, incremental) = check_counting(&s, &m);
+    let fresh = check(&s, &method(&s));
+    // The test means something only if some update was incremental.
+    assert!(incremental > 0, "every update was a full blend");
+    let worst = reused
+        .iter()
+        .zip(&fresh)
+        .flat_map(|(a, b)| a.1.iter().zip(&b.1).map(|(x, y)| x.abs_diff(*y)))
+        .max()
+        .unwrap();
+    eprintln!("temporal reuse at 1e-2: {incremental} incremental updates, worst byte {worst}");
+    // Measured 2 code values; 4 is twice that. A threshold of 0.9 (almost every change skipped)
+    // measured 12.
+    assert!(
+        worst <= 4,
+        "temporal reuse moved the output by {worst} code values"
+    );
+}
+
 /// A lossless replay of 12 recorded frames through `m`, checked frame by frame against the plain
 /// functions; returns the frames.
 fn check(s: &common::stream::Setup, m: &Method<'_>) -> Vec<Written> {
+    check_counting(s, m).0
+}
+
+/// [`check`], and how many of the plain functions' updates were incremental (temporal reuse only).
+fn check_counting(s: &common::stream::Setup, m: &Method<'_>) -> (Vec<Written>, usize) {
     use relight::blend::{BlendSums, tiled::blend_into};
     use relight::composite::Compositor;
     let dir = tempfile::tempdir().unwrap();
@@ -84,16 +122,23 @@ fn check(s: &common::stream::Setup, m: &Method<'_>) -> Vec<Written> {
     let probes = common::stream::recorded_probe_frames(dir.path());
     let compositor = Compositor::default();
     let mut sums: Option<BlendSums> = None;
+    let mut temporal = m.temporal.map(TemporalBlend::new);
+    let mut incremental = 0;
     let mut next_probe = 0;
     for (k, (ts, frame)) in cams.iter().enumerate() {
         while next_probe < probes.len() && (probes[next_probe].0 <= *ts || sums.is_none()) {
             let (_, c) = m.choose(&probes[next_probe].1).unwrap();
             let mut fresh = BlendSums::default();
-            match m.fill {
-                Some(f) => {
+            match (m.fill, &mut temporal) {
+                (Some(f), _) => {
                     f.blend(m.bundle, &c.weights, m.energy, &c.report.kept, &mut fresh);
                 }
-                None => {
+                (None, Some(t)) => {
+                    let u = t.update(m.bundle, &c.weights, &c.report.kept, m.energy);
+                    incremental += usize::from(!u.full);
+                    fresh = t.sums().clone();
+                }
+                (None, None) => {
                     blend_into(m.bundle, &c.weights, &c.report.kept, &mut fresh);
                 }
             }
@@ -110,5 +155,5 @@ fn check(s: &common::stream::Setup, m: &Method<'_>) -> Vec<Written> {
             "frame {k} differs from the plain functions' composite"
         );
     }
-    got
+    (got, incremental)
 }

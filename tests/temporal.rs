@@ -15,9 +15,10 @@ fn a_hundred_thousand_updates_stay_within_the_drift_bound() {
     let dir = tempfile::tempdir().unwrap();
     let b = common::baked(&p, dir.path(), "t.bundle");
     let n = b.dome().len();
+    let energy = relight::prune::cell_energy(&b);
     let all: Vec<u32> = (0..n as u32).collect();
     let settings = TemporalSettings {
-        threshold: 1e-4,
+        max_error: 1e-3,
         refresh_every: 256,
     };
     let mut t = TemporalBlend::new(settings);
@@ -36,6 +37,8 @@ fn a_hundred_thousand_updates_stay_within_the_drift_bound() {
         .collect();
     let (mut out_a, mut out_b) = (Vec::new(), Vec::new());
     let mut worst_drift: f32 = 0.0;
+    let mut worst_stale: f64 = 0.0;
+    let mut worst_diff = 0;
     for k in 0..100_000u64 {
         for j in 0..3 {
             let (u, v) = unit_pair(hash4(k, j, 2, 0));
@@ -48,7 +51,14 @@ fn a_hundred_thousand_updates_stay_within_the_drift_bound() {
             sun = b.dome().cells()[sun].neighbours[(k / 1000) as usize % 3] as usize;
             r[sun] = Vec3::splat(5.0);
         }
-        let u = t.update(&b, &r, &all);
+        let u = t.update(&b, &r, &all, &energy);
+        // The declared bound holds after every update (f64 sums: 1e-12 of rounding).
+        let stale = t.stale_fraction(&r, &all, &energy);
+        assert!(
+            stale <= settings.max_error + 1e-12,
+            "update {k}: stale {stale}"
+        );
+        worst_stale = worst_stale.max(stale);
         cells += u.cells;
         full += usize::from(u.full);
         if k % 5000 == 4999 {
@@ -79,18 +89,24 @@ fn a_hundred_thousand_updates_stay_within_the_drift_bound() {
                 .map(|(x, y)| x.abs_diff(*y))
                 .max()
                 .unwrap();
+            worst_diff = worst_diff.max(diff);
             assert!(
-                diff <= 1,
+                diff <= 2,
                 "update {k}: the composite moved by {diff} code values"
             );
         }
     }
     let mean_cells = cells as f64 / 1e5;
     eprintln!(
-        "10^5 updates: {mean_cells:.2} cells per update on average, {full} full refreshes, worst drift {worst_drift:.2e}"
+        "10^5 updates: {mean_cells:.2} cells per update on average, {full} full refreshes, worst drift \
+         {worst_drift:.2e}, worst stale fraction {worst_stale:.2e}, worst composite change {worst_diff}"
     );
-    // f32 drift over at most 256 incremental updates of a few cells each.
-    assert!(worst_drift < 1e-4, "drift {worst_drift}");
-    assert!(mean_cells < 10.0, "{mean_cells}");
-    assert!(full <= 100_000 / 256 + 200);
+    // f32 drift over at most 256 incremental updates of a few cells each: measured 1.9e-6; 5x that
+    // for other CPUs' FMA and summation order. A blend that applied deltas twice or lost them
+    // would be off by a whole cell's weight (~1e-2 of the sums).
+    assert!(worst_drift < 1e-5, "drift {worst_drift}");
+    // Measured 3.06 cells per update (3 nudges, 2 more every 1000th); twice that.
+    assert!(mean_cells < 6.0, "{mean_cells}");
+    // Only the periodic refreshes (390 and the first blend): no update changed half the cells.
+    assert!(full <= 100_000 / 256 + 1, "{full} full blends");
 }

@@ -71,6 +71,14 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         eprintln!("light: ambient fill of the cells pruning drops (one unit frame, blended once)");
         relight::blend::ambient::AmbientFill::new(&bundle)
     });
+    if let Some(t) = p.file.run.temporal {
+        eprintln!(
+            "light: temporal reuse, the changed cells blended onto the last blend, changes worth \
+             {:.2} % of the light left stale, a full blend every {} updates",
+            100.0 * t.max_error,
+            t.refresh_every
+        );
+    }
     let (camera, probe) = sources(&p, &calib)?;
     let method = Method {
         bundle: &bundle,
@@ -80,6 +88,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         pruning: p.file.run.pruning,
         cut,
         fill: fill.as_ref(),
+        temporal: p.file.run.temporal,
     };
     let limits = Limits {
         duration: args.duration.map(Duration::from_secs_f64),

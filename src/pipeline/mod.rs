@@ -221,6 +221,13 @@ pub struct RunSpec {
     /// the cost of the kept ones (`relight bench trade`'s `ambient` rows). Flat bundles only.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub ambient_fill: bool,
+    /// Temporal reuse ([`crate::blend::temporal`]): each lighting update blends only the cells whose
+    /// weight changed since the last one, onto the previous blend, leaving stale the smallest changes
+    /// within `max-error` of the light (added to the declared error), with a full blend every
+    /// `refresh-every` updates; `temporal = { max-error = 0.005, refresh-every = 256 }`. Off when
+    /// absent; not with `ambient_fill`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temporal: Option<crate::blend::temporal::TemporalSettings>,
     /// Frames in flight per ring.
     #[serde(default = "default_ring")]
     pub ring: usize,
@@ -250,6 +257,7 @@ impl Default for RunSpec {
             pruning: default_pruning(),
             cut: None,
             ambient_fill: false,
+            temporal: None,
             ring: default_ring(),
             day_period_s: default_period(),
         }

@@ -22,6 +22,7 @@ use super::stages::{
     sink_stage, timer,
 };
 use super::{PipelineError, Policy};
+use crate::blend::temporal::{TemporalBlend, TemporalSettings};
 use crate::blend::{BlendSums, ambient::AmbientFill, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::light::{Choice, CutBudget, choose};
@@ -74,6 +75,17 @@ pub struct Method<'a> {
     pub cut: CutBudget,
     /// Ambient fill of the cells pruning drops (`[run] ambient_fill`; flat bundles only).
     pub fill: Option<&'a AmbientFill>,
+    /// Temporal reuse (`[run] temporal`): blend only the cells that changed onto the last blend.
+    /// Ignored with `fill`.
+    pub temporal: Option<TemporalSettings>,
+}
+
+/// What a stage that makes lighting updates keeps between them: the incremental blend of temporal
+/// reuse (none without it). The published [`Lighting`] is a copy of its sums, since the latest-value
+/// slot hands its buffers round between stages.
+#[derive(Debug, Default)]
+pub struct UpdateState {
+    temporal: Option<TemporalBlend>,
 }
 
 impl Method<'_> {
@@ -95,14 +107,30 @@ impl Method<'_> {
         Ok((w, c))
     }
 
-    pub(super) fn update(
+    /// The state a stage keeps between its updates.
+    pub fn new_state(&self) -> UpdateState {
+        UpdateState {
+            temporal: self
+                .temporal
+                .filter(|_| self.fill.is_none())
+                .map(TemporalBlend::new),
+        }
+    }
+
+    /// One lighting update: `probe` sampled, its sources chosen and blended into `into`.
+    ///
+    /// # Errors
+    /// As [`Method::choose`].
+    pub fn update(
         &self,
         probe: &ProbeImage,
+        state: &mut UpdateState,
         into: &mut Lighting,
     ) -> Result<(), PipelineError> {
         let (w, c) = self.choose(probe)?;
-        match self.fill.filter(|_| self.bundle.nested().is_none()) {
-            Some(fill) => {
+        let fill = self.fill.filter(|_| self.bundle.nested().is_none());
+        match (fill, &mut state.temporal) {
+            (Some(fill), _) => {
                 let (_, mean) = fill.blend(
                     self.bundle,
                     &c.weights,
@@ -114,7 +142,14 @@ impl Method<'_> {
                 into.estimated_error =
                     AmbientFill::bound(&c.weights, self.energy, &c.report.kept, mean);
             }
-            None => {
+            (None, Some(t)) => {
+                t.update(self.bundle, &c.weights, &c.report.kept, self.energy);
+                into.sums.clone_from(t.sums());
+                into.kept = c.report.kept.len();
+                into.estimated_error = c.report.dropped_energy_fraction
+                    + t.stale_fraction(&c.weights, &c.report.kept, self.energy);
+            }
+            (None, None) => {
                 blend_into(self.bundle, &c.weights, &c.report.kept, &mut into.sums);
                 into.kept = c.report.kept.len();
                 into.estimated_error = c.report.dropped_energy_fraction;

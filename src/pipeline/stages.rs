@@ -4,7 +4,7 @@
 use super::PipelineError;
 use super::link::{IDLE, Receiver, Sender};
 use super::report::{Memory, Percentiles, STARTUP, Window, histogram, record, rss_kib};
-use super::run::{Lighting, Limits, Method};
+use super::run::{Lighting, Limits, Method, UpdateState};
 use crate::composite::Compositor;
 use crate::stream::{CameraSource, ProbeImage, ProbeSource, Sink, VideoFrame};
 use hdrhistogram::Histogram;
@@ -227,11 +227,12 @@ pub(super) fn lighting_stage(
     let Some(mut rx) = rx else {
         return (hist, 0);
     };
+    let mut state = method.new_state();
     loop {
         match rx.recv_newest() {
             Some(p) => {
                 let t0 = Instant::now();
-                if let Err(e) = method.update(&p, slot.input_buffer_mut()) {
+                if let Err(e) = method.update(&p, &mut state, slot.input_buffer_mut()) {
                     sh.fail(e);
                     break;
                 }
@@ -258,17 +259,30 @@ pub(super) struct CompositorTimes {
     pub(super) probe_dropped: u64,
 }
 
+/// The lossless compositor's own lighting: what it shows, what its updates keep between them, and
+/// a probe frame that is not due yet.
+#[derive(Default)]
+struct OwnLighting {
+    lighting: Lighting,
+    state: UpdateState,
+    pending: Option<ProbeImage>,
+}
+
 /// Lossless: apply every probe frame up to the camera frame's time `until_ns` (and the first one in
-/// any case), in stream order, into `own`; `pending` holds a frame that is not due yet.
+/// any case), in stream order, into `own`.
 fn apply_due_probes(
     sh: &Shared,
     method: &Method<'_>,
     rx: &mut Receiver<ProbeImage>,
-    pending: &mut Option<ProbeImage>,
-    own: &mut Lighting,
+    own: &mut OwnLighting,
     until_ns: u64,
     times: &mut Histogram<u64>,
 ) {
+    let OwnLighting {
+        lighting: own,
+        state,
+        pending,
+    } = own;
     loop {
         if pending.is_none() {
             *pending = rx.recv();
@@ -283,7 +297,7 @@ fn apply_due_probes(
         match pending.take() {
             Some(p) if p.timestamp_ns <= until_ns || own.probe_captured.is_none() => {
                 let t0 = Instant::now();
-                if let Err(e) = method.update(&p, own) {
+                if let Err(e) = method.update(&p, state, own) {
                     sh.fail(e);
                 }
                 sh.count_update(own);
@@ -321,8 +335,10 @@ pub(super) fn compositor_stage(
     };
     let live = sh.live;
     let compositor = Compositor::default();
-    let mut own = Lighting::default();
-    let mut pending: Option<ProbeImage> = None;
+    let mut own = OwnLighting {
+        state: method.new_state(),
+        ..Default::default()
+    };
     let mut spare_out: Option<VideoFrame> = None;
     if live {
         let t0 = Instant::now();
@@ -354,13 +370,12 @@ pub(super) fn compositor_stage(
                 sh,
                 method,
                 rx,
-                &mut pending,
                 &mut own,
                 frame.timestamp_ns,
                 &mut t.lighting,
             );
         }
-        let lighting: &Lighting = if live { slot.read() } else { &own };
+        let lighting: &Lighting = if live { slot.read() } else { &own.lighting };
         let out = match spare_out.take().or_else(|| out_tx.take()) {
             Some(o) => Some(o),
             None if live => None,

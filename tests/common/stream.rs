@@ -67,6 +67,7 @@ pub fn method(s: &Setup) -> Method<'_> {
         pruning: Pruning::ErrorBudget { max_error: 0.01 },
         cut: Default::default(),
         fill: None,
+        temporal: None,
     }
 }
 
