@@ -4,18 +4,14 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use relight::bake::bake;
-use relight::config::{DEMO_PIPELINE, Pipeline};
+use relight::config::Pipeline;
 use std::path::Path;
 
 fn small_demo(strata: u32) -> Pipeline {
-    let text = DEMO_PIPELINE
-        .replace("width = 640", "width = 160")
-        .replace("height = 480", "height = 120")
-        .replace("fx = 540.0", "fx = 135.0")
-        .replace("fy = 540.0", "fy = 135.0")
-        .replace("cx = 321.5", "cx = 80.4")
-        .replace("cy = 239.0", "cy = 59.75")
-        .replace("strata = 4", &format!("strata = {strata}"));
+    let text = relight::config::small_demo()
+        .set("bake.strata", strata)
+        .expect("the demo has [bake] strata")
+        .text();
     Pipeline::from_str(&text, Path::new("pipelines/demo.toml")).expect("demo pipeline")
 }
 

@@ -2,8 +2,6 @@
 
 mod common;
 
-use common::Edit;
-
 use glam::Vec3;
 use relight::blend::{BlendSums, tiled::blend_into};
 use relight::bundle::Bundle;
@@ -20,16 +18,13 @@ use relight::prune::cell_energy;
 use std::path::Path;
 
 fn pipeline(cells: u32, strata: u32, fine: Option<u32>) -> Pipeline {
-    let mut text = common::small_demo_text()
-        .edit("cells = 400", &format!("cells = {cells}"))
-        .edit("strata = 4", &format!("strata = {strata}"));
+    let mut f = common::Fixture::small_demo()
+        .set("dome.cells", cells)
+        .set("bake.strata", strata);
     if let Some(k) = fine {
-        text = text.edit(
-            "precision = \"f16\"",
-            &format!("precision = \"f16\"\nfine_split = {k}"),
-        );
+        f = f.add("bake.fine_split", k);
     }
-    Pipeline::from_str(&text, Path::new("tests/small-demo.toml")).unwrap()
+    Pipeline::from_str(&f.text(), Path::new("tests/small-demo.toml")).unwrap()
 }
 
 fn weights(probe: &ProbeCalib, dome: &Dome, env: &dyn Environment, white: f32) -> Vec<Vec3> {

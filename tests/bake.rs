@@ -3,8 +3,6 @@
 
 mod common;
 
-use common::Edit;
-
 use glam::{DVec3, Vec3};
 use relight::bake::PixelClass;
 use relight::blend::reference::blend;
@@ -152,7 +150,7 @@ fn same_input_and_seed_give_the_same_bytes() {
     assert!(x == y, "two bakes of the same input differ");
     // Another seed changes the jitter, hence the bytes.
     let other = Pipeline::from_str(
-        &common::small_demo_text().edit("seed = 1", "seed = 2"),
+        &common::Fixture::small_demo().set("bake.seed", 2).text(),
         Path::new("tests/small-demo.toml"),
     )
     .unwrap();

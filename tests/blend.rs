@@ -3,8 +3,6 @@
 
 mod common;
 
-use common::Edit;
-
 use glam::Vec3;
 use relight::blend::{BlendSums, reference::weighted_sum, tiled::blend_into};
 use relight::bundle::{Bundle, PlaneSet};
@@ -14,10 +12,9 @@ use relight::rng::{hash4, unit_pair};
 use std::path::Path;
 
 fn small_bundle(dir: &Path, precision: &str) -> Bundle {
-    let text = common::small_demo_text().edit(
-        "precision = \"f16\"",
-        &format!("precision = \"{precision}\""),
-    );
+    let text = common::Fixture::small_demo()
+        .set("bake.precision", precision)
+        .text();
     let p = Pipeline::from_str(&text, Path::new("small.toml")).unwrap();
     common::baked(&p, dir, &format!("{precision}.bundle"))
 }

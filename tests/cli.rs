@@ -2,8 +2,6 @@
 
 mod common;
 
-use common::Edit;
-
 use assert_cmd::Command;
 
 fn relight() -> Command {
@@ -13,7 +11,7 @@ fn relight() -> Command {
 #[test]
 fn bake_then_inspect_prints_the_required_fields() {
     let dir = tempfile::tempdir().unwrap();
-    let text = common::small_demo_text().edit("strata = 4", "strata = 2");
+    let text = common::Fixture::small_demo().set("bake.strata", 2).text();
     let pipeline = common::write(dir.path(), "small.toml", &text);
     let bundle = dir.path().join("small.bundle");
     relight()
@@ -159,10 +157,11 @@ fn predicates_contains(s: &'static str) -> impl predicates::Predicate<[u8]> {
 #[test]
 fn inspect_reports_both_levels_of_a_nested_bundle() {
     let dir = tempfile::tempdir().unwrap();
-    let text = common::small_demo_text()
-        .edit("cells = 400", "cells = 100")
-        .edit("strata = 4", "strata = 1")
-        .edit("precision = \"f16\"", "precision = \"f16\"\nfine_split = 2");
+    let text = common::Fixture::small_demo()
+        .set("dome.cells", 100)
+        .set("bake.strata", 1)
+        .add("bake.fine_split", 2)
+        .text();
     let pipeline = common::write(dir.path(), "nested.toml", &text);
     let bundle = dir.path().join("nested.bundle");
     relight()
@@ -189,9 +188,10 @@ fn inspect_reports_both_levels_of_a_nested_bundle() {
 #[test]
 fn a_cut_budget_on_a_flat_bundle_is_an_error_naming_both() {
     let dir = tempfile::tempdir().unwrap();
-    let text = common::small_demo_text()
-        .edit("strata = 4", "strata = 1")
-        .edit("ring = 2", "ring = 2\ncut = { frames = 400 }");
+    let text = common::Fixture::small_demo()
+        .set("bake.strata", 1)
+        .add_toml("run.cut", "{ frames = 400 }")
+        .text();
     let pipeline = common::write(dir.path(), "flat.toml", &text);
     let out = relight()
         .current_dir(dir.path())

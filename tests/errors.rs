@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::Edit;
+use common::Fixture;
 
 use relight::bake::bake;
 use relight::bundle::{Bundle, HEADER_BYTES};
@@ -98,12 +98,9 @@ fn pipeline_err(dir: &Path, text: &str) -> String {
 #[test]
 fn bad_pipelines_are_refused_with_the_reason() {
     let dir = tempfile::tempdir().unwrap();
-    let base = common::small_demo_text();
+    let base = Fixture::small_demo();
     // An unknown key names the key.
-    let e = pipeline_err(
-        dir.path(),
-        &base.edit("strata = 4", "strata = 4\nstrato = 3"),
-    );
+    let e = pipeline_err(dir.path(), &base.clone().add("bake.strato", 3).text());
     assert!(e.contains("strato"), "{e}");
     // A mesh with NaN vertices.
     let nan = common::write(
@@ -112,13 +109,12 @@ fn bad_pipelines_are_refused_with_the_reason() {
         "v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n",
     );
     let with_mesh = |file: &Path| {
-        base.edit(
-            "shape = { sphere = { radius = 0.13 } }",
-            &format!(
-                "shape = {{ obj = {{ path = {:?} }} }}",
-                file.display().to_string()
-            ),
-        )
+        base.clone()
+            .set_toml(
+                "scene.object.ball.shape",
+                &format!("{{ obj = {{ path = {:?} }} }}", file.display().to_string()),
+            )
+            .text()
     };
     let e = pipeline_err(dir.path(), &with_mesh(&nan));
     assert!(e.contains("ball") && e.contains("not finite"), "{e}");
@@ -132,29 +128,38 @@ fn bad_pipelines_are_refused_with_the_reason() {
     // A camera that does not see the object.
     let e = pipeline_err(
         dir.path(),
-        &base.edit(
-            "look_at = [0.05, 0.0, 0.22]",
-            "look_at = [0.35, -5.0, 1.35]",
-        ),
+        &base
+            .clone()
+            .set_toml("camera.pose.look_at", "[0.35, -5.0, 1.35]")
+            .text(),
     );
     assert!(e.contains("does not see the virtual object"), "{e}");
     // Degenerate pose, bad distortion, bad albedo, zero cells.
     let e = pipeline_err(
         dir.path(),
-        &base.edit(
-            "look_at = [0.05, 0.0, 0.22]",
-            "look_at = [0.35, -2.05, 1.35]",
-        ),
+        &base
+            .clone()
+            .set_toml("camera.pose.look_at", "[0.35, -2.05, 1.35]")
+            .text(),
     );
     assert!(e.contains("look_at"), "{e}");
-    let e = pipeline_err(dir.path(), &base.edit("0.0005, -0.0003, 0.0]", "0.0005]"));
+    let e = pipeline_err(
+        dir.path(),
+        &base
+            .clone()
+            .set_toml("camera.lens.distortion", "[-0.06, 0.012, 0.0005]")
+            .text(),
+    );
     assert!(e.contains("distortion") && e.contains("got 3"), "{e}");
     let e = pipeline_err(
         dir.path(),
-        &base.edit("[0.78, 0.78, 0.74]", "[1.5, 0.78, 0.74]"),
+        &base
+            .clone()
+            .set_toml("scene.object.ball.material.albedo", "[1.5, 0.78, 0.74]")
+            .text(),
     );
     assert!(e.contains("ball") && e.contains("1.5"), "{e}");
-    let e = pipeline_err(dir.path(), &base.edit("cells = 400", "cells = 0"));
+    let e = pipeline_err(dir.path(), &base.clone().set("dome.cells", 0).text());
     assert!(
         e.contains("[dome] cells = 0") && e.contains("1..=131072"),
         "{e}"
@@ -166,17 +171,23 @@ fn bad_pipelines_are_refused_with_the_reason() {
             .expect_err("must fail")
             .to_string()
     };
-    let region = "precision = \"f16\"\nfine_where = [{ toward = { direction = [0.0, 0.0, 1.0], within-deg = 400.0 } }]";
-    let e = bake_err(&base.edit("precision = \"f16\"", region));
+    let region = base.clone().add_toml(
+        "bake.fine_where",
+        "[{ toward = { direction = [0.0, 0.0, 1.0], within-deg = 400.0 } }]",
+    );
+    let e = bake_err(&region.text());
     assert!(e.contains("fine_split"), "{e}");
-    let e = bake_err(&base.edit("precision = \"f16\"", &format!("{region}\nfine_split = 2")));
+    let e = bake_err(&region.add("bake.fine_split", 2).text());
     assert!(e.contains("within-deg 400"), "{e}");
     let e = pipeline_err(
         dir.path(),
-        &base.edit(
-            "precision = \"f16\"",
-            "precision = \"f16\"\nfine_split = 2\nfine_where = [{ toward = { direction = [0.0, 0.0, 1.0], within = 4.0 } }]",
-        ),
+        &base
+            .add("bake.fine_split", 2)
+            .add_toml(
+                "bake.fine_where",
+                "[{ toward = { direction = [0.0, 0.0, 1.0], within = 4.0 } }]",
+            )
+            .text(),
     );
     assert!(e.contains("within"), "{e}");
     // A missing pipeline file.

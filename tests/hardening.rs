@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::Edit;
+use common::{Edit, Fixture};
 
 use assert_cmd::Command;
 use common::stream::{method, record, setup};
@@ -21,15 +21,20 @@ fn relight() -> Command {
     Command::cargo_bin("relight").expect("binary")
 }
 
-/// The small demo with `key = value` replaced in (or added to) its `[run]` section.
+/// The small demo with `[run] key = value` set (or added), the value written as TOML.
 fn with_run(line: &str) -> String {
-    let key = line.split('=').next().unwrap_or_default().trim();
-    let kept: String = common::small_demo_text()
-        .lines()
-        .filter(|l| l.split('=').next().is_none_or(|k| k.trim() != key))
-        .map(|l| format!("{l}\n"))
-        .collect();
-    kept.edit("[run]\n", &format!("[run]\n{line}\n"))
+    run_fixture(line).text()
+}
+
+fn run_fixture(line: &str) -> Fixture {
+    let (key, value) = line.split_once('=').expect("key = value");
+    let path = format!("run.{}", key.trim());
+    let f = Fixture::small_demo();
+    if relight::config::small_demo().get(&path).is_some() {
+        f.set_toml(&path, value.trim())
+    } else {
+        f.add_toml(&path, value.trim())
+    }
 }
 
 fn load_err(text: &str) -> String {
@@ -76,7 +81,11 @@ fn temporal_reuse_settings_are_checked() {
     }
     let e = load_err(&with_run("temporal = { max-error = 1e-3, every = 3 }"));
     assert!(e.contains("unknown field") && e.contains("every"), "{e}");
-    let e = load_err(&with_run("temporal = {}").edit("[run]\n", "[run]\nambient_fill = true\n"));
+    let e = load_err(
+        &run_fixture("temporal = {}")
+            .add("run.ambient_fill", true)
+            .text(),
+    );
     assert!(e.contains("do not combine"), "{e}");
 }
 
@@ -84,11 +93,13 @@ fn temporal_reuse_settings_are_checked() {
 fn synthetic_fps_is_bounded() {
     for v in ["0.0", "-30.0", "nan", "1e-300", "inf"] {
         for (src, default) in [("camera", "30.0"), ("probe", "10.0")] {
-            let line = |fps: &str| format!("{src} = {{ kind = \"synthetic\", fps = {fps} }}");
-            let demo = common::small_demo_text();
-            assert!(demo.contains(&line(default)));
-            let text = demo.edit(&line(default), &line(v));
-            let e = load_err(&text);
+            let key = format!("run.{src}.fps");
+            let demo = Fixture::small_demo();
+            assert_eq!(
+                relight::config::small_demo().get(&key),
+                Some(&relight::config::edit::value(default))
+            );
+            let e = load_err(&demo.set_toml(&key, v).text());
             assert!(
                 e.contains(&format!("[run.{src}] fps")) && e.contains("0.1..=10000"),
                 "{src} {v}: {e}"
@@ -132,14 +143,10 @@ fn durations_are_bounded_on_the_command_line() {
 fn dome_cells_are_bounded_before_anything_is_built() {
     let t0 = std::time::Instant::now();
     for v in ["4294967295", "1048577", "131073"] {
-        let e = load_err(&common::small_demo_text().edit("cells = 400", &format!("cells = {v}")));
+        let e = load_err(&Fixture::small_demo().set_toml("dome.cells", v).text());
         assert!(e.contains("cells") && e.contains("131072"), "{v}: {e}");
     }
-    let e = load_err(
-        &common::small_demo_text()
-            .edit("cells = 400", "cells = 400\n")
-            .edit("[bake]\n", "[bake]\nfine_split = 64\n"),
-    );
+    let e = load_err(&Fixture::small_demo().add("bake.fine_split", 64).text());
     assert!(e.contains("fine_split"), "{e}");
     // The library refuses too (a bundle's metadata goes through it).
     let spec = relight::dome::DomeSpec {
@@ -248,9 +255,10 @@ fn an_exr_data_window_of_2_28_rows_is_refused_before_allocation() {
 
 #[test]
 fn huge_probe_calibrations_are_refused_before_the_sampler() {
-    let text = relight::calib::DEMO_PROBE
-        .edit("width = 512", "width = 100000")
-        .edit("height = 512", "height = 100000");
+    let text = Fixture::parse(relight::calib::DEMO_PROBE)
+        .set("lens.width", 100000)
+        .set("lens.height", 100000)
+        .text();
     let e = relight::calib::parse_probe(&text, Path::new("big-probe.toml"))
         .unwrap_err()
         .to_string();

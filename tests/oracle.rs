@@ -59,7 +59,7 @@ fn with_temporal_reuse_too() {
     let s = setup();
     let m = Method {
         temporal: Some(TemporalSettings {
-            max_error: 1e-2,
+            max_error: 1e-3,
             refresh_every: 256,
         }),
         ..method(&s)
@@ -74,11 +74,13 @@ fn with_temporal_reuse_too() {
         .flat_map(|(a, b)| a.1.iter().zip(&b.1).map(|(x, y)| x.abs_diff(*y)))
         .max()
         .unwrap();
-    eprintln!("temporal reuse at 1e-2: {incremental} incremental updates, worst byte {worst}");
-    // Measured 2 code values; 4 is twice that. A threshold of 0.9 (almost every change skipped)
-    // measured 12.
+    eprintln!(
+        "temporal reuse at max-error 1e-3: {incremental} incremental updates, worst byte {worst}"
+    );
+    // Measured 1 code value; 2 is twice that. A budget of 0.5 (most changes left stale) measured
+    // 12.
     assert!(
-        worst <= 4,
+        worst <= 2,
         "temporal reuse moved the output by {worst} code values"
     );
 }

@@ -3,8 +3,6 @@
 
 mod common;
 
-use common::Edit;
-
 use common::stream::{Setup, method, record, setup};
 
 use relight::eval::synthetic::{SyntheticCamera, SyntheticProbe};
@@ -311,10 +309,11 @@ fn a_nested_bundle_streams_through_its_cut() {
     let dir = tempfile::tempdir().unwrap();
     record(&s, dir.path(), 12);
     // The small demo with 100 coarse cells split 4x4, as pipelines/demo-adaptive.toml does at 8x8.
-    let text = common::small_demo_text()
-        .edit("cells = 400", "cells = 100")
-        .edit("strata = 4", "strata = 2")
-        .edit("precision = \"f16\"", "precision = \"f16\"\nfine_split = 4");
+    let text = common::Fixture::small_demo()
+        .set("dome.cells", 100)
+        .set("bake.strata", 2)
+        .add("bake.fine_split", 4)
+        .text();
     let p = relight::config::Pipeline::from_str(&text, Path::new("tests/adaptive.toml")).unwrap();
     let bundles = tempfile::tempdir().unwrap();
     let nested = common::baked(&p, bundles.path(), "nested.bundle");

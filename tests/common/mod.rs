@@ -13,9 +13,63 @@ pub fn small_demo_text() -> String {
     relight::config::small_demo_text()
 }
 
-/// A checked text edit of a fixture: `replace`, but a pattern that is not there is a failure, not
-/// a silent no-op (an edit of the demo file that stops matching would otherwise test the unedited
-/// file).
+/// A TOML fixture edited by key ([`relight::config::TomlEdit`]): a key that is not where the edit
+/// says fails the test at the edit, so a fixture cannot silently stay the unedited file.
+#[derive(Debug, Clone)]
+pub struct Fixture(relight::config::TomlEdit);
+
+impl Fixture {
+    /// The small demo ([`small_demo_text`]).
+    pub fn small_demo() -> Self {
+        Self(relight::config::small_demo())
+    }
+
+    /// Any TOML text.
+    #[track_caller]
+    pub fn parse(text: &str) -> Self {
+        Self(relight::config::TomlEdit::parse(text).expect("fixture is TOML"))
+    }
+
+    /// Replace the value at `path` (which must be there).
+    #[track_caller]
+    pub fn set(self, path: &str, v: impl Into<toml::Value>) -> Self {
+        Self(
+            self.0
+                .set(path, v)
+                .unwrap_or_else(|e| panic!("fixture edit: {e}")),
+        )
+    }
+
+    /// Add `path` (its table must be there, the key must not).
+    #[track_caller]
+    pub fn add(self, path: &str, v: impl Into<toml::Value>) -> Self {
+        Self(
+            self.0
+                .add(path, v)
+                .unwrap_or_else(|e| panic!("fixture edit: {e}")),
+        )
+    }
+
+    /// [`set`](Self::set) to a value written as TOML (`"{ frames = 400 }"`).
+    #[track_caller]
+    pub fn set_toml(self, path: &str, v: &str) -> Self {
+        self.set(path, relight::config::edit::value(v))
+    }
+
+    /// [`add`](Self::add) of a value written as TOML.
+    #[track_caller]
+    pub fn add_toml(self, path: &str, v: &str) -> Self {
+        self.add(path, relight::config::edit::value(v))
+    }
+
+    /// The file's text.
+    pub fn text(&self) -> String {
+        self.0.text()
+    }
+}
+
+/// A checked text edit of a fixture that is not TOML (OpenCV YAML): `replace`, but a pattern that is
+/// not there is a failure, not a silent no-op. TOML fixtures use [`Fixture`].
 pub trait Edit {
     /// `self` with every `from` replaced by `to`.
     ///

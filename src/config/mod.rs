@@ -11,22 +11,34 @@ use crate::scene::{Camera, CameraSpec, Scene, SceneError, SceneSpec};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+pub mod edit;
+pub use edit::TomlEdit;
+
 /// The embedded demo pipeline (`pipelines/demo.toml`), so `relight demo` needs no files.
-pub const DEMO_PIPELINE: &str = include_str!("../pipelines/demo.toml");
+pub const DEMO_PIPELINE: &str = include_str!("../../pipelines/demo.toml");
 
 /// The demo with adaptive lighting (`pipelines/demo-adaptive.toml`): what `relight demo` runs.
-pub const DEMO_ADAPTIVE_PIPELINE: &str = include_str!("../pipelines/demo-adaptive.toml");
+pub const DEMO_ADAPTIVE_PIPELINE: &str = include_str!("../../pipelines/demo-adaptive.toml");
 
 /// The demo pipeline at 160×120 (same scene, same field of view): the same math as 640×480 at 1/16
 /// of the cost, for the tests and `relight bench trade --quick`.
 pub fn small_demo_text() -> String {
-    DEMO_PIPELINE
-        .replace("width = 640", "width = 160")
-        .replace("height = 480", "height = 120")
-        .replace("fx = 540.0", "fx = 135.0")
-        .replace("fy = 540.0", "fy = 135.0")
-        .replace("cx = 321.5", "cx = 80.375")
-        .replace("cy = 239.0", "cy = 59.75")
+    small_demo().text()
+}
+
+/// [`small_demo_text`] still to be edited: the demo's lens scaled by 1/4 (the principal point as a
+/// pixel centre: `(c + 0.5)/4 − 0.5`).
+pub fn small_demo() -> TomlEdit {
+    let edit = || -> Result<TomlEdit, edit::EditError> {
+        TomlEdit::parse(DEMO_PIPELINE)?
+            .set("camera.lens.width", 160)?
+            .set("camera.lens.height", 120)?
+            .set("camera.lens.fx", 135.0)?
+            .set("camera.lens.fy", 135.0)?
+            .set("camera.lens.cx", 80.375)?
+            .set("camera.lens.cy", 59.75)
+    };
+    edit().expect("the embedded demo pipeline has a pinhole lens")
 }
 
 /// A pipeline file as written.
