@@ -251,9 +251,26 @@ fn the_reduced_demo_scenes_are_what_they_say() {
         (LensModel::Pinhole(s), LensModel::Pinhole(d)) => {
             assert_eq!((s.fx, s.fy), (d.fx / 4.0, d.fy / 4.0));
             assert_eq!((s.cx, s.cy), (d.cx / 4.0, d.cy / 4.0));
+            assert_eq!(s.distortion, d.distortion);
         }
         other => panic!("{other:?}"),
     }
+    // Everything else is the demo's: the typed edit rewrote the file without losing a value.
+    assert_eq!(small.file.camera.pose, demo.file.camera.pose);
+    assert_eq!(
+        (
+            &small.file.dome,
+            &small.file.bake,
+            &small.file.scene,
+            &small.file.run
+        ),
+        (
+            &demo.file.dome,
+            &demo.file.bake,
+            &demo.file.scene,
+            &demo.file.run
+        )
+    );
     let tiny = Pipeline::from_str(
         &relight::fuzz::tiny_pipeline_text(),
         Path::new("pipelines/tiny.toml"),

@@ -26,8 +26,8 @@ pub fn small_demo_text() -> String {
     small_demo().text()
 }
 
-/// [`small_demo_text`] still to be edited: the demo's lens scaled by 1/4 (the principal point as a
-/// pixel centre: `(c + 0.5)/4 − 0.5`).
+/// [`small_demo_text`] still to be edited: the demo's lens scaled by 1/4 (focal lengths and
+/// principal point alike), everything else as the demo has it.
 pub fn small_demo() -> TomlEdit {
     let edit = || -> Result<TomlEdit, edit::EditError> {
         TomlEdit::parse(DEMO_PIPELINE)?
