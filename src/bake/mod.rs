@@ -11,7 +11,7 @@
 //! for Lambertian direct light with white cells and reads a third of the bytes of RGB frames.
 
 pub mod fine_where;
-mod transport;
+pub mod transport;
 
 pub use fine_where::{FineRegion, refined_cells};
 pub use transport::{PointTransport, cells_to_trace, cosine_integrals, point_transport};

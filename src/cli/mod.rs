@@ -6,6 +6,7 @@ mod inspect;
 mod progress;
 mod run;
 mod scene_export;
+mod shadows;
 mod trade;
 mod truth;
 
@@ -161,6 +162,11 @@ enum BenchCommand {
     /// cores, then about 5 min a run), prints the table, writes OUT/trade.csv and OUT/trade.svg
     /// (error against time, one curve per method, the Pareto front dashed).
     Trade(trade::TradeArgs),
+    /// The light recovered from the shadows of real occluders in the camera image (no probe)
+    /// against the probe, on known skies: object and shadow-ratio error against the truth renderer
+    /// at each camera noise, with half the shadow hidden, with the lit floor saturated and with no
+    /// shadow in view; the solver's regularization, effective parameters, residual and time.
+    Shadows(shadows::ShadowsArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -193,6 +199,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench {
             command: BenchCommand::Trade(args),
         } => trade::run(&args).map(|_| ()),
+        Command::Bench {
+            command: BenchCommand::Shadows(args),
+        } => shadows::run(&args).map(|_| ()),
         Command::Scene {
             command: SceneCommand::Export { pipeline, output },
         } => scene_export::run(&pipeline, &output),

@@ -20,6 +20,25 @@ pub const DEMO_PIPELINE: &str = include_str!("../../pipelines/demo.toml");
 /// The demo with adaptive lighting (`pipelines/demo-adaptive.toml`): what `relight demo` runs.
 pub const DEMO_ADAPTIVE_PIPELINE: &str = include_str!("../../pipelines/demo-adaptive.toml");
 
+/// The light-from-shadows demo (`pipelines/shadows.toml`): the demo with a real post on a grey floor.
+pub const SHADOWS_PIPELINE: &str = include_str!("../../pipelines/shadows.toml");
+
+/// [`SHADOWS_PIPELINE`] at 160×120: the small demo with its floor and real post.
+pub fn small_shadows_text() -> String {
+    let shadows = TomlEdit::parse(SHADOWS_PIPELINE).expect("shadows.toml is TOML");
+    let part = |k: &str| {
+        shadows
+            .get(k)
+            .cloned()
+            .unwrap_or_else(|| panic!("shadows.toml has {k}"))
+    };
+    small_demo()
+        .set("scene.ground", part("scene.ground"))
+        .and_then(|e| e.add("scene.proxy", part("scene.proxy")))
+        .expect("the small demo has a scene")
+        .text()
+}
+
 /// The demo pipeline at 160×120 (same scene, same field of view): the same math as 640×480 at 1/16
 /// of the cost, for the tests and `relight bench trade --quick`.
 pub fn small_demo_text() -> String {

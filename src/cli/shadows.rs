@@ -1,0 +1,190 @@
+//! `relight bench shadows`: the light recovered from shadows against the probe, on known skies.
+
+use super::bake::cached_bundle;
+use super::progress;
+use anyhow::Context;
+use relight::calib::{DEMO_PROBE, parse_probe};
+use relight::config::{Pipeline, SHADOWS_PIPELINE, small_shadows_text};
+use relight::env::open_environment;
+use relight::eval::shadows::{ScoredSky, ShadowRow, rows};
+use relight::inverse::{ShadowLight, ShadowSettings, observe};
+use relight::probe::ProbeSampler;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What `relight bench shadows` was asked.
+#[derive(Debug, clap::Args)]
+pub struct ShadowsArgs {
+    /// Pipeline file with real occluders (`[[scene.proxy]]`). Default: the embedded
+    /// pipelines/shadows.toml (160x120 with --quick).
+    #[arg(long)]
+    pub pipeline: Option<PathBuf>,
+    /// Skies: procedural names (sunny[:ELEV[:AZ]], sunset[:AZ], overcast, room[:AZ]) or .exr files.
+    #[arg(long = "sky", default_values_t = ["sunny:40:60".to_string(), "room".to_string(), "overcast".to_string()])]
+    pub skies: Vec<String>,
+    /// Also run every lat-long HDR .exr file in this directory.
+    #[arg(long = "env", value_name = "DIR")]
+    pub env_dir: Option<PathBuf>,
+    /// Camera noise levels σ (fraction of full scale), one row each.
+    #[arg(long, value_delimiter = ',', default_values_t = [0.0, 0.005, 0.02])]
+    pub noise: Vec<f64>,
+    /// The 160x120 scene: a minute or two instead of several.
+    #[arg(long)]
+    pub quick: bool,
+    /// Write the rows as a JSON list of objects.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Quadrature cells of the truth renderer's sky.
+    #[arg(long, default_value_t = 16_384)]
+    pub truth_cells: u32,
+    /// Pixels the light is solved from.
+    #[arg(long, default_value_t = ShadowSettings::default().max_pixels)]
+    pub pixels: usize,
+}
+
+/// Run the bench.
+pub fn run(args: &ShadowsArgs) -> anyhow::Result<Vec<ShadowRow>> {
+    let mut skies = Vec::new();
+    for name in &args.skies {
+        skies.push((name.clone(), open_environment(name)?));
+    }
+    if let Some(dir) = &args.env_dir {
+        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+            .with_context(|| format!("reading --env directory {}", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("exr")))
+            .collect();
+        files.sort();
+        if files.is_empty() {
+            anyhow::bail!("--env {}: no .exr files there", dir.display());
+        }
+        for f in files {
+            let name = f
+                .file_stem()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned();
+            skies.push((name, open_environment(&f.display().to_string())?));
+        }
+    }
+    for &n in &args.noise {
+        if !(0.0..=0.5).contains(&n) {
+            anyhow::bail!("--noise {n}: expected a fraction of full scale within 0..=0.5");
+        }
+    }
+    let p = match &args.pipeline {
+        Some(path) => Pipeline::load(path)?,
+        None if args.quick => {
+            Pipeline::from_str(&small_shadows_text(), Path::new("pipelines/shadows.toml"))?
+        }
+        None => Pipeline::from_str(SHADOWS_PIPELINE, Path::new("pipelines/shadows.toml"))?,
+    };
+    if p.file.scene.proxy.is_empty() {
+        anyhow::bail!(
+            "{}: the scene has no [[scene.proxy]] (a real occluder): there are no shadows to solve \
+             the light from (see pipelines/shadows.toml)",
+            p.path.display()
+        );
+    }
+    let bundle = cached_bundle(&p, &p.cache_path())?;
+    if bundle.nested().is_some() {
+        anyhow::bail!(
+            "{}: the light from shadows needs a flat bundle",
+            p.path.display()
+        );
+    }
+    eprintln!("observing the real scene's shadows ...");
+    let t0 = Instant::now();
+    let obs = observe(
+        &p.camera,
+        &p.scene,
+        bundle.dome(),
+        p.file.bake.strata,
+        p.file.bake.seed,
+        args.pixels,
+    );
+    eprintln!(
+        "observation: {} pixels ({} in real shadows), {} of {} cells unobservable from them, {:.1} s",
+        obs.pixels.len(),
+        obs.shadowed_count(),
+        obs.unobservable().len(),
+        bundle.dome().len(),
+        t0.elapsed().as_secs_f64()
+    );
+    let mut light = ShadowLight::new(
+        obs,
+        bundle.dome(),
+        ShadowSettings {
+            max_pixels: args.pixels,
+            ..Default::default()
+        },
+    );
+    let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
+    let sampler = ProbeSampler::new(&probe, bundle.dome());
+    let mut all = Vec::new();
+    for (k, (name, env)) in skies.iter().enumerate() {
+        let bar = progress::rows(&format!("truth {name}"), u64::from(p.camera.size().1));
+        let sky = ScoredSky::new(
+            name,
+            env.as_ref(),
+            &p,
+            &probe,
+            &sampler,
+            args.truth_cells,
+            k as u64,
+            &|n| bar.set_position(n),
+        )
+        .map_err(|e| anyhow::anyhow!("sky {name}: {e}"))?;
+        bar.finish_and_clear();
+        let r = rows(&bundle, &sky, &mut light, &args.noise);
+        print_rows(&r);
+        all.extend(r);
+    }
+    if let Some(j) = &args.json {
+        if let Some(dir) = j.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        std::fs::write(j, serde_json::to_string_pretty(&all)?)
+            .with_context(|| format!("writing {}", j.display()))?;
+        eprintln!("wrote {}", j.display());
+    }
+    Ok(all)
+}
+
+fn print_rows(rows: &[ShadowRow]) {
+    println!(
+        "{:<14} {:<8} {:<12} {:>6} {:>9} {:>9} {:>6} {:>6} {:>9} {:>6} {:>8} {:>7} {:>8}",
+        "sky",
+        "light",
+        "case",
+        "noise",
+        "object",
+        "shadow",
+        "seen",
+        "scale",
+        "lambda",
+        "dof",
+        "residual",
+        "solves",
+        "ms"
+    );
+    for r in rows {
+        println!(
+            "{:<14} {:<8} {:<12} {:>6.3} {:>8.2}% {:>8.2}% {:>6} {:>6.3} {:>9.2e} {:>6.1} {:>8.4} {:>6}{} {:>8.1}",
+            r.sky,
+            r.light,
+            r.case,
+            r.noise,
+            100.0 * r.rel_rmse_object,
+            100.0 * r.rel_rmse_shadow,
+            if r.observable { "yes" } else { "NO" },
+            r.light_scale,
+            r.lambda,
+            r.effective_parameters,
+            r.residual,
+            r.solves,
+            if r.converged { " " } else { "!" },
+            r.ms
+        );
+    }
+}

@@ -1,0 +1,270 @@
+//! Solving one camera frame for the light: the regularized NNLS of [`super`], warm-started from the
+//! last frame, with the per-solve figures the report carries.
+
+use super::nnls;
+use super::observe::Observation;
+use super::regularize::Regularizer;
+use crate::color::luminance;
+use crate::dome::Dome;
+use glam::Vec3;
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// How the light is solved; `[run] light = { kind = "shadows", … }` and `relight still`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct ShadowSettings {
+    /// Pixels solved from (shadowed ones first, see [`super::observe`]).
+    pub max_pixels: usize,
+    /// Regularization strength; absent: chosen by GCV on the first frame that sees every pixel,
+    /// then kept.
+    pub lambda: Option<f64>,
+    /// Linear camera values at or above this are saturated and left out.
+    pub saturation: f32,
+}
+
+impl Default for ShadowSettings {
+    fn default() -> Self {
+        Self {
+            max_pixels: 3000,
+            lambda: None,
+            saturation: 0.98,
+        }
+    }
+}
+
+/// One solve.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ShadowEstimate {
+    /// Radiance per cell in camera units: the blend weights.
+    #[serde(skip)]
+    pub radiance: Vec<Vec3>,
+    /// Whether this frame determined the light; false: too few usable pixels (a black, saturated
+    /// or broken frame, no shadow in view) and `radiance` is the last good estimate (zero before
+    /// the first).
+    pub observable: bool,
+    /// The regularization strength used.
+    pub lambda: f64,
+    /// Effective number of parameters the shadows determine at `lambda` (`Σ f_k`).
+    pub effective_parameters: f64,
+    /// Relative RMS residual `‖T L − I/ρ‖ / ‖I/ρ‖` (luminance-weighted mean of the channels).
+    pub residual: f64,
+    /// Pixels used (of the observation's).
+    pub pixels: usize,
+    /// Cholesky solves of the three channels together.
+    pub solves: usize,
+    /// Whether every channel's NNLS reached its KKT point.
+    pub converged: bool,
+    /// Wall time of the solve, ms.
+    pub solve_ms: f64,
+}
+
+/// The light-from-shadows solver of one observation.
+#[derive(Debug, Clone)]
+pub struct ShadowLight {
+    obs: Observation,
+    settings: ShadowSettings,
+    /// `TᵀT` over every observed pixel.
+    gram: DMatrix<f64>,
+    reg: Regularizer,
+    lambda: Option<f64>,
+    last: Option<[Vec<f64>; 3]>,
+    last_radiance: Vec<Vec3>,
+}
+
+impl ShadowLight {
+    /// A solver for `obs` on `dome` (the observation's cells).
+    ///
+    /// # Panics
+    /// If the observation is not of this dome's cells.
+    pub fn new(obs: Observation, dome: &Dome, settings: ShadowSettings) -> Self {
+        assert_eq!(
+            obs.transport.ncols(),
+            dome.len(),
+            "an observation of this dome"
+        );
+        let gram = obs.transport.transpose() * &obs.transport;
+        let reg = Regularizer::new(&gram, obs.pixels.len(), dome);
+        Self {
+            last_radiance: vec![Vec3::ZERO; dome.len()],
+            obs,
+            settings,
+            gram,
+            reg,
+            lambda: settings.lambda,
+            last: None,
+        }
+    }
+
+    /// The observation solved from.
+    pub fn observation(&self) -> &Observation {
+        &self.obs
+    }
+
+    /// The regularizer (singular values, effective parameters).
+    pub fn regularizer(&self) -> &Regularizer {
+        &self.reg
+    }
+
+    /// Solve camera frame `linear` (linear RGB in camera units, `width × height` pixels, full scale
+    /// 1) for the light.
+    ///
+    /// # Panics
+    /// If `linear` is not of the observation's size.
+    pub fn estimate(&mut self, linear: &[[f32; 3]]) -> ShadowEstimate {
+        let t0 = Instant::now();
+        let obs = &self.obs;
+        assert_eq!(
+            linear.len(),
+            (obs.width * obs.height) as usize,
+            "a frame of the camera's size"
+        );
+        let m = obs.pixels.len();
+        let n = obs.transport.ncols();
+        // Usable values, per channel: finite, non-negative and unsaturated (a warm lamp clips red
+        // before green: each channel keeps the rows it can use).
+        let mut valid = [vec![false; m], vec![false; m], vec![false; m]];
+        let mut b = [DVector::zeros(m), DVector::zeros(m), DVector::zeros(m)];
+        for (j, &p) in obs.pixels.iter().enumerate() {
+            let v = linear[p as usize];
+            for c in 0..3 {
+                if v[c].is_finite() && v[c] >= 0.0 && v[c] < self.settings.saturation {
+                    valid[c][j] = true;
+                    b[c][j] = f64::from(v[c] / obs.albedo[j][c].max(1e-3));
+                }
+            }
+        }
+        let used = |c: usize| valid[c].iter().filter(|v| **v).count();
+        let shadowed_used = |c: usize| (0..m).filter(|&j| valid[c][j] && obs.shadowed[j]).count();
+        let bright = b.iter().map(|v| v.norm_squared()).sum::<f64>() > 0.0;
+        // Too little left to solve from in some channel: under a tenth of the pixels, no shadowed
+        // one, or no light at all.
+        if (0..3).any(|c| used(c) * 10 < m || shadowed_used(c) == 0) || !bright {
+            return self.fallback(t0, used(1));
+        }
+        let lambda = match self.lambda {
+            Some(l) => l,
+            None => {
+                // GCV on the luminance of the rows every channel can use. When some were left
+                // out, their own spectrum (once: λ is kept from then on).
+                let rows: Vec<bool> = (0..m).map(|j| (0..3).all(|c| valid[c][j])).collect();
+                let mut lum = &b[0] * 0.2126 + &b[1] * 0.7152 + &b[2] * 0.0722;
+                let masked_reg;
+                let reg = if rows.iter().all(|r| *r) {
+                    &self.reg
+                } else {
+                    let mut t = obs.transport.clone();
+                    for j in 0..m {
+                        if !rows[j] {
+                            t.row_mut(j).fill(0.0);
+                            lum[j] = 0.0;
+                        }
+                    }
+                    let count = rows.iter().filter(|r| **r).count();
+                    masked_reg = Regularizer::with_penalty(
+                        &(t.transpose() * &t),
+                        count,
+                        self.reg.penalty.clone(),
+                    );
+                    &masked_reg
+                };
+                let tl = obs.transport.tr_mul(&lum);
+                let (l, _) = reg.gcv(&tl, lum.norm_squared());
+                *self.lambda.insert(l)
+            }
+        };
+        let mut solves = 0;
+        let mut converged = true;
+        let mut xs: [Vec<f64>; 3] = Default::default();
+        let (mut num, mut den) = (0.0, 0.0);
+        // Green first (the brightest channel, warm from the last frame or the unconstrained
+        // solution), then red and blue warm from green.
+        for c in [1usize, 0, 2] {
+            let masked;
+            let gram = if used(c) == m {
+                &self.gram
+            } else {
+                let mut t = obs.transport.clone();
+                for (j, ok) in valid[c].iter().enumerate() {
+                    if !ok {
+                        t.row_mut(j).fill(0.0);
+                    }
+                }
+                masked = t.transpose() * &t;
+                &masked
+            };
+            let tb = obs.transport.tr_mul(&b[c]);
+            let system = gram + &self.reg.penalty * (lambda * lambda);
+            let warm = match (&self.last, c) {
+                (Some(last), _) => Some(last[c].clone()),
+                (None, 1) => unconstrained_clipped(&system, &tb),
+                (None, _) => Some(xs[1].clone()),
+            };
+            let s = nnls::solve(&system, &tb, warm.as_deref());
+            solves += s.solves;
+            converged &= s.converged;
+            // The residual from the Gram form: ‖TL − b‖² = LᵀGL − 2Lᵀ(Tᵀb) + ‖b‖² over the rows used
+            // (b is zero on the others).
+            let x = DVector::from_column_slice(&s.x);
+            let bb = b[c].norm_squared();
+            let rss = ((x.transpose() * gram * &x)[0] - 2.0 * x.dot(&tb) + bb).max(0.0);
+            let w = [0.2126, 0.7152, 0.0722][c];
+            num += w * rss;
+            den += w * bb;
+            xs[c] = s.x;
+        }
+        let used = used(1);
+        let radiance: Vec<Vec3> = (0..n)
+            .map(|i| Vec3::new(xs[0][i] as f32, xs[1][i] as f32, xs[2][i] as f32))
+            .collect();
+        debug_assert!(radiance.iter().all(|v| v.is_finite()));
+        self.last = Some(xs);
+        self.last_radiance.clone_from(&radiance);
+        ShadowEstimate {
+            radiance,
+            observable: true,
+            lambda,
+            effective_parameters: self.reg.effective_parameters(lambda),
+            residual: (num / den.max(1e-300)).sqrt(),
+            pixels: used,
+            solves,
+            converged,
+            solve_ms: t0.elapsed().as_secs_f64() * 1e3,
+        }
+    }
+
+    /// Forget the last estimate and the chosen `λ` (a new scene or sky: the next frame chooses
+    /// again and starts cold).
+    pub fn reset(&mut self) {
+        self.lambda = self.settings.lambda;
+        self.last = None;
+        self.last_radiance.fill(Vec3::ZERO);
+    }
+
+    fn fallback(&self, t0: Instant, used: usize) -> ShadowEstimate {
+        ShadowEstimate {
+            radiance: self.last_radiance.clone(),
+            observable: false,
+            lambda: self.lambda.unwrap_or(0.0),
+            effective_parameters: 0.0,
+            residual: 0.0,
+            pixels: used,
+            solves: 0,
+            converged: true,
+            solve_ms: t0.elapsed().as_secs_f64() * 1e3,
+        }
+    }
+}
+
+/// The unconstrained minimizer of `½xᵀGx − gᵀx` clipped at 0: a feasible warm start whose support
+/// is usually close to the constrained one's.
+fn unconstrained_clipped(system: &DMatrix<f64>, g: &DVector<f64>) -> Option<Vec<f64>> {
+    let z = system.clone().cholesky()?.solve(g);
+    Some(z.iter().map(|v| v.max(0.0)).collect())
+}
+
+/// The total luminance of the light, `Σ lum(L_i)`, for comparing estimates.
+pub fn total_luminance(r: &[Vec3]) -> f64 {
+    r.iter().map(|v| f64::from(luminance(*v))).sum()
+}
