@@ -7,6 +7,7 @@ mod progress;
 mod run;
 mod scene_export;
 mod shadows;
+mod still;
 mod trade;
 mod truth;
 
@@ -31,6 +32,21 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Composite the virtual object into one photograph, lit by the light solved from the shadows
+    /// of the scene's real occluders ([[scene.proxy]]) in the photo itself: no probe (paper §3).
+    /// The photo must come from the pipeline's camera (same size, same calibration).
+    Still {
+        /// The pipeline file (with real occluders, e.g. pipelines/shadows.toml).
+        pipeline: PathBuf,
+        /// The photograph (PNG or JPEG, sRGB).
+        photo: PathBuf,
+        /// Output PNG.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Pixels the light is solved from.
+        #[arg(long, default_value_t = relight::inverse::ShadowSettings::default().max_pixels)]
+        pixels: usize,
+    },
     /// Bake the reference frames of a pipeline's scene into a bundle.
     Bake {
         /// The pipeline file (see pipelines/demo.toml).
@@ -205,6 +221,12 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Scene {
             command: SceneCommand::Export { pipeline, output },
         } => scene_export::run(&pipeline, &output),
+        Command::Still {
+            pipeline,
+            photo,
+            output,
+            pixels,
+        } => still::run(&pipeline, &photo, &output, pixels),
         Command::Run {
             pipeline,
             duration,

@@ -50,8 +50,10 @@ pub struct ShadowEstimate {
     pub effective_parameters: f64,
     /// Relative RMS residual `‖T L − I/ρ‖ / ‖I/ρ‖` (luminance-weighted mean of the channels).
     pub residual: f64,
-    /// Pixels used (of the observation's).
+    /// Pixels used (of the observation's), green channel.
     pub pixels: usize,
+    /// Pixels each channel (red, green, blue) could use: unclipped, finite, non-negative.
+    pub usable: [usize; 3],
     /// Cholesky solves of the three channels together.
     pub solves: usize,
     /// Whether every channel's NNLS reached its KKT point.
@@ -141,7 +143,7 @@ impl ShadowLight {
         // Too little left to solve from in some channel: under a tenth of the pixels, no shadowed
         // one, or no light at all.
         if (0..3).any(|c| used(c) * 10 < m || shadowed_used(c) == 0) || !bright {
-            return self.fallback(t0, used(1));
+            return self.fallback(t0, [used(0), used(1), used(2)]);
         }
         let lambda = match self.lambda {
             Some(l) => l,
@@ -214,7 +216,8 @@ impl ShadowLight {
             den += w * bb;
             xs[c] = s.x;
         }
-        let used = used(1);
+        let usable = [used(0), used(1), used(2)];
+        let used = usable[1];
         let radiance: Vec<Vec3> = (0..n)
             .map(|i| Vec3::new(xs[0][i] as f32, xs[1][i] as f32, xs[2][i] as f32))
             .collect();
@@ -228,6 +231,7 @@ impl ShadowLight {
             effective_parameters: self.reg.effective_parameters(lambda),
             residual: (num / den.max(1e-300)).sqrt(),
             pixels: used,
+            usable,
             solves,
             converged,
             solve_ms: t0.elapsed().as_secs_f64() * 1e3,
@@ -242,14 +246,15 @@ impl ShadowLight {
         self.last_radiance.fill(Vec3::ZERO);
     }
 
-    fn fallback(&self, t0: Instant, used: usize) -> ShadowEstimate {
+    fn fallback(&self, t0: Instant, usable: [usize; 3]) -> ShadowEstimate {
         ShadowEstimate {
             radiance: self.last_radiance.clone(),
             observable: false,
             lambda: self.lambda.unwrap_or(0.0),
             effective_parameters: 0.0,
             residual: 0.0,
-            pixels: used,
+            pixels: usable[1],
+            usable,
             solves: 0,
             converged: true,
             solve_ms: t0.elapsed().as_secs_f64() * 1e3,

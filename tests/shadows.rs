@@ -1,0 +1,236 @@
+//! The light from shadows (issue 11): recovered from data the model itself makes, never NaN at the
+//! extremes, and `relight still` on a synthetic photograph against the truth renderer.
+
+mod common;
+
+use assert_cmd::Command;
+use glam::Vec3;
+use relight::blend::{BlendSums, tiled::blend_into};
+use relight::config::{Pipeline, small_shadows_text};
+use relight::eval::accuracy::relative_l1;
+use relight::inverse::{Observation, ShadowLight, ShadowSettings, observe};
+use std::path::Path;
+
+fn setup(dir: &Path) -> (Pipeline, relight::bundle::Bundle, Observation) {
+    let p = Pipeline::from_str(&small_shadows_text(), Path::new("tests/shadows.toml")).unwrap();
+    let b = common::baked(&p, dir, "s.bundle");
+    let obs = observe(
+        &p.camera,
+        &p.scene,
+        b.dome(),
+        p.file.bake.strata,
+        p.file.bake.seed,
+        3000,
+    );
+    (p, b, obs)
+}
+
+/// A sky with a sun: smooth light rising toward the zenith plus one cell 400× brighter.
+fn sky(b: &relight::bundle::Bundle) -> Vec<Vec3> {
+    let sun = b
+        .dome()
+        .cell_of(Vec3::new(0.5, 0.3, 0.8).normalize())
+        .unwrap() as usize;
+    b.dome()
+        .cells()
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let base = Vec3::new(0.2, 0.25, 0.35) * (0.5 + c.centre.z);
+            if i == sun {
+                base + Vec3::splat(100.0)
+            } else {
+                base
+            }
+        })
+        .collect()
+}
+
+/// The camera frame the model predicts for light `r`: `ρ_j Σ_i T_ji r_i` at the observed pixels,
+/// NaN (unusable) elsewhere, scaled so that the brightest observed value is 0.9.
+fn frame_of(obs: &Observation, r: &[Vec3]) -> (Vec<[f32; 3]>, f32) {
+    let mut v: Vec<Vec3> = Vec::new();
+    for j in 0..obs.pixels.len() {
+        let mut s = Vec3::ZERO;
+        for (i, ri) in r.iter().enumerate() {
+            s += *ri * obs.transport[(j, i)] as f32;
+        }
+        v.push(s * obs.albedo[j]);
+    }
+    let max = v.iter().map(|x| x.max_element()).fold(0.0f32, f32::max);
+    let scale = 0.9 / max;
+    let mut frame = vec![[f32::NAN; 3]; (obs.width * obs.height) as usize];
+    for (j, &p) in obs.pixels.iter().enumerate() {
+        frame[p as usize] = (v[j] * scale).to_array();
+    }
+    (frame, scale)
+}
+
+#[test]
+fn light_drawn_from_the_model_is_recovered() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, b, obs) = setup(dir.path());
+    assert!(
+        obs.shadowed_count() > 500,
+        "{} shadowed pixels",
+        obs.shadowed_count()
+    );
+    let truth = sky(&b);
+    let (frame, scale) = frame_of(&obs, &truth);
+    let mut light = ShadowLight::new(obs, b.dome(), ShadowSettings::default());
+    let est = light.estimate(&frame);
+    assert!(est.observable && est.converged);
+    // Data the model makes exactly: the fit is exact but for f32 rounding of the frame (measured
+    // 2e-4); 10x that.
+    assert!(est.residual < 2e-3, "residual {}", est.residual);
+    // What matters downstream: the blend of the recovered light against the true light's, over
+    // the object and the ground it shadows (relative L1 of luminance).
+    let all: Vec<u32> = (0..truth.len() as u32).collect();
+    let (mut want, mut got) = (BlendSums::default(), BlendSums::default());
+    let truth_scaled: Vec<Vec3> = truth.iter().map(|v| *v * scale).collect();
+    blend_into(&b, &truth_scaled, &all, &mut want);
+    blend_into(&b, &est.radiance, &all, &mut got);
+    let e = relative_l1(&want, &got);
+    eprintln!(
+        "model light: residual {:.2e}, blend error {e:.2e}, {} solves, lambda {:.2e}",
+        est.residual, est.solves, est.lambda
+    );
+    // Measured 5.8e-6 (GCV picks a tiny lambda on exact data); 5e-5 is about 9x, for other CPUs'
+    // rounding. A solver that lost the sun or the sky would be off by tens of percent.
+    assert!(e < 5e-5, "blend error {e}");
+    // A light with twice the sun is a different frame: the warm start from the first light ends
+    // where a cold solve does (NNLS has one minimum).
+    let brighter: Vec<Vec3> = truth
+        .iter()
+        .map(|v| if v.x > 50.0 { *v * 2.0 } else { *v })
+        .collect();
+    let (frame2, _) = frame_of(light.observation(), &brighter);
+    let est2 = light.estimate(&frame2);
+    assert!(est2.observable && est2.converged);
+    let mut cold = ShadowLight::new(
+        light.observation().clone(),
+        b.dome(),
+        ShadowSettings::default(),
+    );
+    let est3 = cold.estimate(&frame2);
+    for (a, c) in est2.radiance.iter().zip(&est3.radiance) {
+        assert!(
+            (*a - *c).abs().max_element() <= 1e-4 * (1.0 + c.max_element()),
+            "{a} vs {c}"
+        );
+    }
+}
+
+#[test]
+fn extremes_fall_back_to_the_last_good_light_and_are_never_nan() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, b, obs) = setup(dir.path());
+    let (good, _) = frame_of(&obs, &sky(&b));
+    let n = (obs.width * obs.height) as usize;
+    let shadowed: Vec<u32> = (0..obs.pixels.len())
+        .filter(|&j| obs.shadowed[j])
+        .map(|j| obs.pixels[j])
+        .collect();
+    let mut light = ShadowLight::new(obs, b.dome(), ShadowSettings::default());
+    // Before any good frame: a black frame has no light to solve for; zero light, not NaN.
+    let black = light.estimate(&vec![[0.0; 3]; n]);
+    assert!(!black.observable);
+    assert!(black.radiance.iter().all(|v| *v == Vec3::ZERO));
+    let first = light.estimate(&good);
+    assert!(first.observable);
+    let mut no_shadow = good.clone();
+    for &p in &shadowed {
+        no_shadow[p as usize] = [0.5, f32::INFINITY, 0.5];
+    }
+    let saturated = vec![[1.0; 3]; n];
+    let broken = vec![[f32::NAN; 3]; n];
+    let negative = vec![[-1.0; 3]; n];
+    for (name, frame) in [
+        ("no shadow in view", no_shadow),
+        ("saturated", saturated),
+        ("broken", broken),
+        ("negative", negative),
+        ("black", vec![[0.0; 3]; n]),
+    ] {
+        let e = light.estimate(&frame);
+        assert!(!e.observable, "{name}: said observable");
+        assert_eq!(
+            e.radiance, first.radiance,
+            "{name}: not the last good light"
+        );
+        assert!(e.radiance.iter().all(|v| v.is_finite()), "{name}: NaN");
+    }
+}
+
+#[test]
+fn still_photograph_against_the_truth_renderer() {
+    use relight::env::open_environment;
+    use relight::eval::truth::{Quadrature, render_with};
+    use relight::eval::world::{percentile_green, region_error};
+    let dir = tempfile::tempdir().unwrap();
+    let text = small_shadows_text();
+    let pipeline = common::write(dir.path(), "shadows.toml", &text);
+    let p = Pipeline::load(&pipeline).unwrap();
+    let env = open_environment("room").unwrap();
+    let q = Quadrature::new(env.as_ref(), p.dome.spec().domain, 4096).unwrap();
+    let truth = render_with(&p.camera, &p.scene, &q, &|_| {});
+    // Exposed for the brightest channel (the room's lamps are warm: green's exposure clips red).
+    let brightest: Vec<[f32; 3]> = truth
+        .without_object
+        .iter()
+        .map(|v| [0.0, v[0].max(v[1]).max(v[2]), 0.0])
+        .collect();
+    let white = 1.1 * percentile_green(&brightest, 0.99);
+    let flat: Vec<f32> = truth.without_object.iter().flatten().copied().collect();
+    let photo = relight::eval::synth::expose_to_srgb8(
+        &flat,
+        &relight::eval::synth::Sensor {
+            white,
+            noise: 0.005,
+            seed: 1,
+        },
+    );
+    let (w, h) = p.camera.size();
+    let photo_path = dir.path().join("photo.png");
+    relight::image_io::write_png_bytes(&photo_path, w, h, &photo).unwrap();
+    let out = dir.path().join("out.png");
+    Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args(["still", "shadows.toml", "photo.png", "-o", "out.png"])
+        .assert()
+        .success();
+    let composite = image::open(&out).unwrap().to_rgb8().into_raw();
+    let bundle = relight::bundle::Bundle::open(&dir.path().join(p.cache_path())).unwrap();
+    let e_still = region_error(&bundle, &composite, &truth.with_object, white);
+    // The photo itself (no object) against the truth with it: what compositing must improve on.
+    let e_photo = region_error(&bundle, &photo, &truth.with_object, white);
+    eprintln!(
+        "still: region error {:.2} % (the photo without the object: {:.2} %)",
+        100.0 * e_still,
+        100.0 * e_photo
+    );
+    // Measured 2.4 % against 17 % for the bare photo; twice the measured value.
+    assert!(e_still < 0.05, "still error {e_still}");
+    assert!(e_still < 0.25 * e_photo);
+    // A photo of the wrong size names both sizes.
+    image::save_buffer(
+        dir.path().join("small.png"),
+        &[0u8; 3 * 4],
+        2,
+        2,
+        image::ExtendedColorType::Rgb8,
+    )
+    .unwrap();
+    let o = Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args(["still", "shadows.toml", "small.png", "-o", "x.png"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("2x2") && err.contains("160x120"),
+        "{err}"
+    );
+}
