@@ -58,6 +58,7 @@ fn main() {
             cut: Default::default(),
             fill: None,
             temporal: None,
+            shadows: None,
         };
         let r = run(
             &method,

@@ -334,6 +334,7 @@ fn a_nested_bundle_streams_through_its_cut() {
         cut: CutBudget::Frames(150),
         fill: None,
         temporal: None,
+        shadows: None,
     };
     let out = Collect::default();
     let r = run(

@@ -234,3 +234,149 @@ fn still_photograph_against_the_truth_renderer() {
         "{err}"
     );
 }
+
+/// Keeps every frame it is given.
+#[derive(Clone, Default)]
+struct KeepAll(std::sync::Arc<std::sync::Mutex<Vec<Vec<u8>>>>);
+impl relight::pipeline::Sink for KeepAll {
+    fn write(
+        &mut self,
+        f: &relight::pipeline::VideoFrame,
+    ) -> Result<(), relight::pipeline::SourceError> {
+        self.0.lock().unwrap().push(f.data.clone());
+        Ok(())
+    }
+}
+
+/// `[run] light = shadows` through the pipeline: a lossless replay solves every camera frame from
+/// its own shadows and its output equals, byte for byte, the plain functions on the same frames
+/// (estimate → choose → blend → composite, the solver's warm start carried along in order); a live
+/// run holds the camera rate and reports the solves.
+#[test]
+fn the_pipeline_lights_each_frame_from_its_own_shadows() {
+    use relight::calib::{DEMO_PROBE, parse_probe};
+    use relight::composite::Compositor;
+    use relight::eval::synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe};
+    use relight::pipeline::{
+        CameraSource, Limits, Method, Pace, Policy, ProbeImage, ProbeSource, Recorder,
+        ReplayCamera, ReplayProbe, StreamReader, VideoFrame, run,
+    };
+    use relight::prune::{Pruning, cell_energy};
+    use std::sync::Arc;
+    let dir = tempfile::tempdir().unwrap();
+    let (p, b, obs) = setup(dir.path());
+    let light = ShadowLight::new(obs, b.dome(), ShadowSettings::default());
+    let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).unwrap();
+    let day = Arc::new(
+        SyntheticDay::new(&p.camera, &p.scene, p.dome.spec().domain, &calib, 4, 2.0).unwrap(),
+    );
+    // Record 6 camera frames (and the probe frames a recording needs; the run ignores them).
+    let rec = dir.path().join("rec");
+    let mut cam = SyntheticCamera::new(day.clone(), 300.0).unwrap();
+    let mut probe = SyntheticProbe::new(day.clone(), 100.0).unwrap();
+    let mut r = Recorder::create(&rec, cam.size(), probe.size()).unwrap();
+    let (w, h) = cam.size();
+    let mut f = VideoFrame::new(w, h);
+    let mut img = ProbeImage::new(probe.size().0, probe.size().1);
+    for k in 0..6 {
+        assert!(cam.next(&mut f).unwrap());
+        r.camera(&f).unwrap();
+        if k % 3 == 0 {
+            assert!(probe.next(&mut img).unwrap());
+            r.probe(&img).unwrap();
+        }
+    }
+    drop(r);
+    let sampler = relight::probe::ProbeSampler::new(&calib, b.dome());
+    let energy = cell_energy(&b);
+    let m = Method {
+        bundle: &b,
+        sampler: &sampler,
+        energy: &energy,
+        variation: &[],
+        pruning: Pruning::ErrorBudget { max_error: 0.01 },
+        cut: Default::default(),
+        fill: None,
+        temporal: None,
+        shadows: Some(&light),
+    };
+    let got = KeepAll::default();
+    let report = run(
+        &m,
+        Box::new(ReplayCamera::open(&rec, Pace::Fast, false).unwrap()),
+        Box::new(ReplayProbe::open(&rec, Pace::Fast, false).unwrap()),
+        Box::new(got.clone()),
+        Policy::Lossless,
+        Limits::default(),
+        2,
+    )
+    .unwrap();
+    let got = got.0.lock().unwrap().clone();
+    assert_eq!(report.frames_out, 6);
+    assert_eq!(report.lighting_updates, 6, "one solve per camera frame");
+    let s = report.shadows.expect("the report carries the solves");
+    assert_eq!(s.solves, 6);
+    // The plain functions on the same frames.
+    let mut plain = light.clone();
+    let mut reader = StreamReader::open(&rec.join("camera.rlr")).unwrap();
+    let mut buf = Vec::new();
+    let table = relight::color::srgb8_to_linear_table();
+    let mut k = 0;
+    while reader.next(&mut buf).unwrap().is_some() {
+        let linear: Vec<[f32; 3]> = buf
+            .chunks_exact(3)
+            .map(|c| {
+                [
+                    table[c[0] as usize],
+                    table[c[1] as usize],
+                    table[c[2] as usize],
+                ]
+            })
+            .collect();
+        let est = plain.estimate(&linear);
+        let c = relight::light::choose(&b, &energy, &[], m.pruning, m.cut, &est.radiance);
+        let mut sums = BlendSums::default();
+        blend_into(&b, &c.weights, &c.report.kept, &mut sums);
+        let mut want = Vec::new();
+        Compositor::default()
+            .composite(&b, &sums, &buf, w, h, &mut want)
+            .unwrap();
+        assert!(got[k] == want, "frame {k} differs from the plain functions");
+        k += 1;
+    }
+    assert_eq!(k, 6);
+    // Live, on the synthetic camera: the camera rate holds and the solves are reported.
+    let report = run(
+        &m,
+        Box::new(SyntheticCamera::new(day.clone(), 30.0).unwrap()),
+        Box::new(SyntheticProbe::new(day, 10.0).unwrap()),
+        Box::new(KeepAll::default()),
+        Policy::Live,
+        Limits {
+            duration: Some(std::time::Duration::from_secs(3)),
+            ..Default::default()
+        },
+        2,
+    )
+    .unwrap();
+    let s = report.shadows.clone().expect("solves reported");
+    eprintln!(
+        "live: {} frames in, {} out, {} solves ({} unobservable), solve p50 {:.1} ms, lighting age p50 {:.0} ms",
+        report.frames_in,
+        report.frames_out,
+        s.solves,
+        s.unobservable,
+        s.solve_ms_p50,
+        report.lighting_age_ms.p50
+    );
+    assert!(s.solves > 0 && report.lighting_updates == s.solves);
+    // No machine-speed assertion (2 shared cores run the synthetic camera, the solve and the
+    // composite here): frames flow and the report accounts for each one.
+    assert!(report.frames_out > 0);
+    let d = &report.dropped;
+    assert_eq!(
+        report.frames_in,
+        report.frames_out + d.camera_source + d.compositor + d.sink,
+        "{report:?}"
+    );
+}

@@ -79,6 +79,49 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
             t.refresh_every
         );
     }
+    let shadows = match p.file.run.light.shadow_settings() {
+        None => None,
+        Some(settings) => {
+            if p.file.scene.proxy.is_empty() {
+                anyhow::bail!(
+                    "{}: [run] light = {{ kind = \"shadows\" }} solves the light from the shadows of \
+                     the scene's real occluders, but it has no [[scene.proxy]] (see \
+                     pipelines/shadows.toml)",
+                    args.pipeline.display()
+                );
+            }
+            if bundle.nested().is_some() {
+                anyhow::bail!(
+                    "{}: [run] light = {{ kind = \"shadows\" }} needs a flat bundle (remove \
+                     [bake] fine_split)",
+                    args.pipeline.display()
+                );
+            }
+            let t0 = Instant::now();
+            let obs = relight::inverse::observe(
+                &p.camera,
+                &p.scene,
+                bundle.dome(),
+                p.file.bake.strata,
+                p.file.bake.seed,
+                settings.max_pixels,
+            );
+            eprintln!(
+                "light: from the camera frames' shadows, {} pixels ({} in real shadows, {} of {} \
+                 cells unobservable from them), observed in {:.1} s; the probe is not used",
+                obs.pixels.len(),
+                obs.shadowed_count(),
+                obs.unobservable().len(),
+                bundle.dome().len(),
+                t0.elapsed().as_secs_f64()
+            );
+            Some(relight::inverse::ShadowLight::new(
+                obs,
+                bundle.dome(),
+                settings,
+            ))
+        }
+    };
     let (camera, probe) = sources(&p, &calib)?;
     let method = Method {
         bundle: &bundle,
@@ -89,6 +132,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         cut,
         fill: fill.as_ref(),
         temporal: p.file.run.temporal,
+        shadows: shadows.as_ref(),
     };
     let limits = Limits {
         duration: args.duration.map(Duration::from_secs_f64),
@@ -142,6 +186,17 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
             m.rss_max_kib as f64 / 1024.0,
             args.window,
             p99.join(", ")
+        );
+    }
+    if let Some(s) = &report.shadows {
+        eprintln!(
+            "shadows: {} solves ({} unobservable: the last good light kept), solve p50 {:.1} ms, \
+             residual {:.2} %, {:.1} effective parameters",
+            s.solves,
+            s.unobservable,
+            s.solve_ms_p50,
+            100.0 * s.residual_mean,
+            s.effective_parameters_mean
         );
     }
     for w in &report.warnings {

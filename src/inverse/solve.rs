@@ -140,18 +140,22 @@ impl ShadowLight {
         let used = |c: usize| valid[c].iter().filter(|v| **v).count();
         let shadowed_used = |c: usize| (0..m).filter(|&j| valid[c][j] && obs.shadowed[j]).count();
         let bright = b.iter().map(|v| v.norm_squared()).sum::<f64>() > 0.0;
-        // Too little left to solve from in some channel: under a tenth of the pixels, no shadowed
-        // one, or no light at all.
-        if (0..3).any(|c| used(c) * 10 < m || shadowed_used(c) == 0) || !bright {
+        // Too little left to solve from in green (the channel the light's shape is solved in):
+        // under a tenth of the pixels, no shadowed one, or no light at all.
+        if used(1) * 10 < m || shadowed_used(1) == 0 || !bright {
             return self.fallback(t0, [used(0), used(1), used(2)]);
         }
+        // A channel clipped almost everywhere (blue under a blue sky, red under a warm lamp, with
+        // the exposure set on green) takes green's light times its ratio to green.
+        let solvable: [bool; 3] =
+            std::array::from_fn(|c| used(c) * 10 >= m && shadowed_used(c) > 0);
         let lambda = match self.lambda {
             Some(l) => l,
             None => {
-                // GCV on the luminance of the rows every channel can use. When some were left
-                // out, their own spectrum (once: λ is kept from then on).
-                let rows: Vec<bool> = (0..m).map(|j| (0..3).all(|c| valid[c][j])).collect();
-                let mut lum = &b[0] * 0.2126 + &b[1] * 0.7152 + &b[2] * 0.0722;
+                // GCV on green, the channel the light's shape is solved in, over its usable rows;
+                // when some were left out, on their own spectrum (once: λ is kept from then on).
+                let rows = &valid[1];
+                let mut lum = b[1].clone();
                 let masked_reg;
                 let reg = if rows.iter().all(|r| *r) {
                     &self.reg
@@ -183,6 +187,11 @@ impl ShadowLight {
         // Green first (the brightest channel, warm from the last frame or the unconstrained
         // solution), then red and blue warm from green.
         for c in [1usize, 0, 2] {
+            if !solvable[c] {
+                let ratio = self.channel_ratio(c, &b, &valid);
+                xs[c] = xs[1].iter().map(|v| v * ratio).collect();
+                continue;
+            }
             let masked;
             let gram = if used(c) == m {
                 &self.gram
@@ -236,6 +245,25 @@ impl ShadowLight {
             converged,
             solve_ms: t0.elapsed().as_secs_f64() * 1e3,
         }
+    }
+
+    /// Channel `c`'s light over green's: from the last estimate if there is one, else from the
+    /// pixels where both are usable (`Σ b_c / Σ b_g`, albedo already divided out), else 1.
+    fn channel_ratio(&self, c: usize, b: &[DVector<f64>; 3], valid: &[Vec<bool>; 3]) -> f64 {
+        if let Some(last) = &self.last {
+            let (sc, sg): (f64, f64) = (last[c].iter().sum(), last[1].iter().sum());
+            if sg > 0.0 {
+                return sc / sg;
+            }
+        }
+        let (mut sc, mut sg) = (0.0, 0.0);
+        for j in 0..b[1].len() {
+            if valid[c][j] && valid[1][j] {
+                sc += b[c][j];
+                sg += b[1][j];
+            }
+        }
+        if sg > 0.0 { sc / sg } else { 1.0 }
     }
 
     /// Forget the last estimate and the chosen `λ` (a new scene or sky: the next frame chooses

@@ -190,6 +190,43 @@ pub enum SinkSpec {
     },
 }
 
+/// Where the light comes from (`[run] light`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum LightSpec {
+    /// The light probe (`[run] probe`), sampled on the dome. The default.
+    #[default]
+    Probe,
+    /// Solved from the shadows of the scene's real occluders in the camera frames themselves
+    /// ([`crate::inverse`]): no probe. `light = { kind = "shadows", max-pixels = 3000 }`.
+    Shadows {
+        /// Pixels solved from.
+        #[serde(default = "default_shadow_pixels", rename = "max-pixels")]
+        max_pixels: usize,
+        /// Regularization strength (absent: chosen by GCV on the first whole frame).
+        #[serde(default)]
+        lambda: Option<f64>,
+    },
+}
+
+fn default_shadow_pixels() -> usize {
+    crate::inverse::ShadowSettings::default().max_pixels
+}
+
+impl LightSpec {
+    /// The solver settings of `Shadows`.
+    pub fn shadow_settings(&self) -> Option<crate::inverse::ShadowSettings> {
+        match *self {
+            LightSpec::Probe => None,
+            LightSpec::Shadows { max_pixels, lambda } => Some(crate::inverse::ShadowSettings {
+                max_pixels,
+                lambda,
+                ..Default::default()
+            }),
+        }
+    }
+}
+
 /// The `[run]` section of a pipeline file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -200,9 +237,12 @@ pub struct RunSpec {
     /// Camera source.
     #[serde(default)]
     pub camera: CameraSpec,
-    /// Probe source.
+    /// Probe source (unused with `light = { kind = "shadows" }`).
     #[serde(default)]
     pub probe: ProbeSpec,
+    /// Where the light comes from: the probe (default) or the camera frames' shadows.
+    #[serde(default, skip_serializing_if = "is_probe")]
+    pub light: LightSpec,
     /// Sink.
     #[serde(default)]
     pub sink: SinkSpec,
@@ -236,6 +276,10 @@ pub struct RunSpec {
     pub day_period_s: f64,
 }
 
+fn is_probe(l: &LightSpec) -> bool {
+    *l == LightSpec::Probe
+}
+
 fn default_pruning() -> crate::prune::Pruning {
     crate::prune::Pruning::ErrorBudget { max_error: 0.01 }
 }
@@ -252,6 +296,7 @@ impl Default for RunSpec {
             policy: Policy::default(),
             camera: CameraSpec::default(),
             probe: ProbeSpec::default(),
+            light: LightSpec::Probe,
             sink: SinkSpec::default(),
             probe_calib: None,
             pruning: default_pruning(),

@@ -88,9 +88,31 @@ pub struct RunReport {
     pub estimated_error_mean: f64,
     /// Memory over the run (Linux; absent elsewhere).
     pub memory: Option<Memory>,
+    /// The light-from-shadows solves (none with a probe).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shadows: Option<ShadowStats>,
     /// The run cut into windows of [`super::Limits::window`] (a minute by default): the p99
     /// latency of each, to see whether latency drifts over a long run.
     pub windows: Vec<Window>,
+}
+
+/// What the light-from-shadows solver did over a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ShadowStats {
+    /// Frames solved.
+    pub solves: u64,
+    /// Of which unobservable (the last good light kept).
+    pub unobservable: u64,
+    /// Median solve time, ms.
+    pub solve_ms_p50: f64,
+    /// 99th percentile solve time, ms.
+    pub solve_ms_p99: f64,
+    /// Mean relative residual of the observable solves.
+    pub residual_mean: f64,
+    /// Mean effective number of parameters (conditioning) of the observable solves.
+    pub effective_parameters_mean: f64,
+    /// The regularization strength of the last solve.
+    pub lambda: f64,
 }
 
 /// Resident memory over a run, KiB (`VmRSS` of `/proc/self/status`).
@@ -231,5 +253,20 @@ pub(super) fn summarize(
         estimated_error_mean: load(&sh.error_sum) as f64 * 1e-9 / upd.max(1) as f64,
         memory,
         windows,
+        shadows: sh.shadows.lock().ok().and_then(|t| {
+            let n = t.observable + t.unobservable;
+            (n > 0).then(|| {
+                let p = Percentiles::of(&t.solve_us);
+                ShadowStats {
+                    solves: n,
+                    unobservable: t.unobservable,
+                    solve_ms_p50: p.p50,
+                    solve_ms_p99: p.p99,
+                    residual_mean: t.residual_sum / t.observable.max(1) as f64,
+                    effective_parameters_mean: t.parameters_sum / t.observable.max(1) as f64,
+                    lambda: t.lambda,
+                }
+            })
+        }),
     }
 }

@@ -25,10 +25,11 @@ use super::{PipelineError, Policy};
 use crate::blend::temporal::{TemporalBlend, TemporalSettings};
 use crate::blend::{BlendSums, ambient::AmbientFill, tiled::blend_into};
 use crate::bundle::Bundle;
+use crate::inverse::{ShadowEstimate, ShadowLight};
 use crate::light::{Choice, CutBudget, choose};
 use crate::probe::{ProbeSampler, ProbeWeights};
 use crate::prune::Pruning;
-use crate::stream::{CameraSource, ProbeImage, ProbeSource, Sink, VideoFrame};
+use crate::stream::{CameraSource, ProbeData, ProbeImage, ProbeSource, Sink, VideoFrame};
 use std::time::{Duration, Instant};
 
 /// The text of a panic's payload.
@@ -56,6 +57,8 @@ pub struct Lighting {
     pub estimated_error: f64,
     /// Probe pixels of this update left out as non-finite or negative.
     pub invalid_pixels: u64,
+    /// The solve of a light from shadows (none with a probe).
+    pub shadow: Option<ShadowEstimate>,
 }
 
 /// What the per-frame math needs.
@@ -78,6 +81,9 @@ pub struct Method<'a> {
     /// Temporal reuse (`[run] temporal`): blend only the cells that changed onto the last blend.
     /// Ignored with `fill`.
     pub temporal: Option<TemporalSettings>,
+    /// The light from shadows (`[run] light = { kind = "shadows" }`): the light input is then the
+    /// camera's own frames, solved by a copy of this solver per stage.
+    pub shadows: Option<&'a ShadowLight>,
 }
 
 /// What a stage that makes lighting updates keeps between them: the incremental blend of temporal
@@ -86,6 +92,8 @@ pub struct Method<'a> {
 #[derive(Debug, Default)]
 pub struct UpdateState {
     temporal: Option<TemporalBlend>,
+    shadows: Option<ShadowLight>,
+    linear: Vec<[f32; 3]>,
 }
 
 impl Method<'_> {
@@ -114,6 +122,8 @@ impl Method<'_> {
                 .temporal
                 .filter(|_| self.fill.is_none())
                 .map(TemporalBlend::new),
+            shadows: self.shadows.cloned(),
+            linear: Vec::new(),
         }
     }
 
@@ -127,7 +137,31 @@ impl Method<'_> {
         state: &mut UpdateState,
         into: &mut Lighting,
     ) -> Result<(), PipelineError> {
-        let (w, c) = self.choose(probe)?;
+        let (c, invalid) = match &mut state.shadows {
+            Some(light) => {
+                decode(probe, &mut state.linear);
+                let est = light.estimate(&state.linear);
+                let c = choose(
+                    self.bundle,
+                    self.energy,
+                    self.variation,
+                    self.pruning,
+                    self.cut,
+                    &est.radiance,
+                );
+                // Unusable camera pixels are the solver's business (its report), not the probe's.
+                let bad = 0;
+                into.shadow = Some(ShadowEstimate {
+                    radiance: Vec::new(),
+                    ..est
+                });
+                (c, bad)
+            }
+            None => {
+                let (w, c) = self.choose(probe)?;
+                (c, w.invalid_pixels)
+            }
+        };
         let fill = self.fill.filter(|_| self.bundle.nested().is_none());
         match (fill, &mut state.temporal) {
             (Some(fill), _) => {
@@ -157,8 +191,26 @@ impl Method<'_> {
         }
         into.probe_captured = Some(probe.captured);
         into.probe_timestamp_ns = probe.timestamp_ns;
-        into.invalid_pixels = w.invalid_pixels;
+        into.invalid_pixels = invalid;
         Ok(())
+    }
+}
+
+/// A camera frame carried as a probe image (sRGB bytes, or linear floats) as linear RGB.
+fn decode(frame: &ProbeImage, out: &mut Vec<[f32; 3]>) {
+    out.clear();
+    match &frame.data {
+        ProbeData::Srgb8(bytes) => {
+            let table = crate::color::srgb8_to_linear_table();
+            out.extend(bytes.chunks_exact(3).map(|c| {
+                [
+                    table[c[0] as usize],
+                    table[c[1] as usize],
+                    table[c[2] as usize],
+                ]
+            }));
+        }
+        ProbeData::Linear(v) => out.extend(v.chunks_exact(3).map(|c| [c[0], c[1], c[2]])),
     }
 }
 
@@ -218,9 +270,16 @@ pub fn run(
 ) -> Result<RunReport, PipelineError> {
     let live = policy == Policy::Live;
     let (w, h) = camera.size();
-    let (pw, ph) = probe.size();
+    // The light input: the probe's frames, or copies of the camera's (the light from shadows).
+    let shadows = method.shadows.is_some();
+    let (pw, ph) = if shadows { (w, h) } else { probe.size() };
     let (mut cam_tx, mut cam_rx) = link(ring, 3, || VideoFrame::new(w, h));
     let (mut probe_tx, probe_rx) = link(ring, 3, || ProbeImage::new(pw, ph));
+    let (mut tee, mut probe_tx) = if shadows {
+        (Some(&mut probe_tx), None)
+    } else {
+        (None, Some(&mut probe_tx))
+    };
     let (mut out_tx, mut out_rx) = link(ring, 3, || VideoFrame::new(w, h));
     let (mut light_in, mut light_out) =
         triple_buffer::TripleBuffer::new(&Lighting::default()).split();
@@ -235,8 +294,13 @@ pub fn run(
     let mut panic = None;
     let (light_live, comp, (lat, windows), memory) = std::thread::scope(|s| {
         let sh = &sh;
-        let camera_thread = s.spawn(|| camera_stage(sh, camera.as_mut(), &mut cam_tx));
-        let probe_thread = s.spawn(|| probe_stage(sh, probe.as_mut(), &mut probe_tx));
+        let camera_thread =
+            s.spawn(|| camera_stage(sh, camera.as_mut(), &mut cam_tx, tee.as_deref_mut()));
+        let probe_thread = s.spawn(|| {
+            if let Some(tx) = probe_tx.as_deref_mut() {
+                probe_stage(sh, probe.as_mut(), tx);
+            }
+        });
         let lighting = s.spawn(|| lighting_stage(sh, method, lighting_rx, &mut light_in));
         let compositor = s.spawn(|| {
             compositor_stage(

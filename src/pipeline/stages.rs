@@ -58,6 +58,18 @@ pub(super) struct Shared {
     pub(super) first_out: AtomicU64,
     pub(super) last_out: AtomicU64,
     pub(super) first_in: Mutex<Option<Instant>>,
+    /// The light-from-shadows solves (written by the one stage that makes lighting updates).
+    pub(super) shadows: Mutex<ShadowTally>,
+}
+
+/// Sums over the light-from-shadows solves.
+pub(super) struct ShadowTally {
+    pub(super) solve_us: Histogram<u64>,
+    pub(super) observable: u64,
+    pub(super) unobservable: u64,
+    pub(super) residual_sum: f64,
+    pub(super) parameters_sum: f64,
+    pub(super) lambda: f64,
 }
 
 impl Shared {
@@ -84,6 +96,14 @@ impl Shared {
             first_out: AtomicU64::new(u64::MAX),
             last_out: AtomicU64::new(0),
             first_in: Mutex::new(None),
+            shadows: Mutex::new(ShadowTally {
+                solve_us: histogram(),
+                observable: 0,
+                unobservable: 0,
+                residual_sum: 0.0,
+                parameters_sum: 0.0,
+                lambda: 0.0,
+            }),
         }
     }
 
@@ -122,16 +142,34 @@ impl Shared {
         self.invalid_sum
             .fetch_add(l.invalid_pixels, Ordering::Relaxed);
         self.error_sum.fetch_add(ppb, Ordering::Relaxed);
+        if let (Some(e), Ok(mut t)) = (&l.shadow, self.shadows.lock()) {
+            record(
+                &mut t.solve_us,
+                Duration::from_secs_f64(e.solve_ms.max(0.0) * 1e-3),
+            );
+            if e.observable {
+                t.observable += 1;
+                t.residual_sum += e.residual;
+                t.parameters_sum += e.effective_parameters;
+            } else {
+                t.unobservable += 1;
+            }
+            t.lambda = e.lambda;
+        }
     }
 }
 
 /// The camera source's stage: frames into the ring; in live, a frame with no free buffer is read
-/// into a private spare and dropped (counted).
+/// into a private spare and dropped (counted). With `tee` (the light from shadows), a copy of each
+/// frame goes to the light input too: in live only when it has a free buffer (the lighting stage
+/// takes the newest at its own rate), in lossless every frame.
 pub(super) fn camera_stage(
     sh: &Shared,
     camera: &mut dyn CameraSource,
     tx: &mut Sender<VideoFrame>,
+    mut tee: Option<&mut Sender<ProbeImage>>,
 ) {
+    let _tee_closer = tee.as_ref().map(|t| t.closer());
     let _span = tracing::info_span!("camera_source").entered();
     let _stop = sh.stop_on_panic();
     let _closer = tx.closer();
@@ -177,6 +215,9 @@ pub(super) fn camera_stage(
             spare = Some(f);
             continue;
         }
+        if let Some(t) = tee.as_deref_mut() {
+            tee_frame(sh, &f, t);
+        }
         if let Err(back) = tx.send_or_wait(f, !sh.live, || sh.stopped()) {
             if sh.live {
                 sh.cam_drops.fetch_add(1, Ordering::Relaxed);
@@ -185,6 +226,39 @@ pub(super) fn camera_stage(
         }
     }
     tx.close();
+    if let Some(t) = tee {
+        t.close();
+    }
+}
+
+/// A copy of camera frame `f` into the light input, as an sRGB probe image.
+fn tee_frame(sh: &Shared, f: &VideoFrame, t: &mut Sender<ProbeImage>) {
+    let mut p = match t.take() {
+        Some(p) => p,
+        None if sh.live => return,
+        None => loop {
+            if let Some(p) = t.take() {
+                break p;
+            }
+            if sh.stopped() {
+                return;
+            }
+            std::thread::sleep(IDLE);
+        },
+    };
+    p.seq = f.seq;
+    p.timestamp_ns = f.timestamp_ns;
+    p.captured = f.captured;
+    p.width = f.width;
+    p.height = f.height;
+    match &mut p.data {
+        crate::stream::ProbeData::Srgb8(b) => {
+            b.clear();
+            b.extend_from_slice(&f.data);
+        }
+        other => *other = crate::stream::ProbeData::Srgb8(f.data.clone()),
+    }
+    let _ = t.send_or_wait(p, !sh.live, || sh.stopped());
 }
 
 /// The probe source's stage: frames into the ring until the sink ends.

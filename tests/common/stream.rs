@@ -68,6 +68,7 @@ pub fn method(s: &Setup) -> Method<'_> {
         cut: Default::default(),
         fill: None,
         temporal: None,
+        shadows: None,
     }
 }
 
