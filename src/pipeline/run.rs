@@ -275,7 +275,7 @@ pub fn run(
     let (pw, ph) = if shadows { (w, h) } else { probe.size() };
     let (mut cam_tx, mut cam_rx) = link(ring, 3, || VideoFrame::new(w, h));
     let (mut probe_tx, probe_rx) = link(ring, 3, || ProbeImage::new(pw, ph));
-    let (mut tee, mut probe_tx) = if shadows {
+    let (tee, probe_tx) = if shadows {
         (Some(&mut probe_tx), None)
     } else {
         (None, Some(&mut probe_tx))
@@ -294,11 +294,12 @@ pub fn run(
     let mut panic = None;
     let (light_live, comp, (lat, windows), memory) = std::thread::scope(|s| {
         let sh = &sh;
-        let camera_thread =
-            s.spawn(|| camera_stage(sh, camera.as_mut(), &mut cam_tx, tee.as_deref_mut()));
-        let probe_thread = s.spawn(|| {
-            if let Some(tx) = probe_tx.as_deref_mut() {
-                probe_stage(sh, probe.as_mut(), tx);
+        let (cam, cam_tx) = (camera.as_mut(), &mut cam_tx);
+        let camera_thread = s.spawn(move || camera_stage(sh, cam, cam_tx, tee));
+        let probe_source = probe.as_mut();
+        let probe_thread = s.spawn(move || {
+            if let Some(tx) = probe_tx {
+                probe_stage(sh, probe_source, tx);
             }
         });
         let lighting = s.spawn(|| lighting_stage(sh, method, lighting_rx, &mut light_in));
