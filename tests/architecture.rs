@@ -8,6 +8,7 @@ use std::path::Path;
 /// Modules that run a live composite; none of them may depend on `eval`, even transitively.
 const RUNTIME: &[&str] = &[
     "stream",
+    "inverse",
     "io",
     "pipeline",
     "light",

@@ -160,6 +160,27 @@ fn extremes_fall_back_to_the_last_good_light_and_are_never_nan() {
         );
         assert!(e.radiance.iter().all(|v| v.is_finite()), "{name}: NaN");
     }
+    // The sunlit floor clipped: only the darkest observed pixels (under 5 %) are left, which is
+    // still enough to solve from — it must not fail, and must give finite light.
+    let mut clipped = good.clone();
+    let mut greens: Vec<f32> = shadowed.iter().map(|&p| good[p as usize][1]).collect();
+    greens.sort_by(f32::total_cmp);
+    let cut = greens[greens.len() / 25];
+    for v in clipped.iter_mut() {
+        if v[1] > cut {
+            *v = [1.0; 3];
+        }
+    }
+    let e = light.estimate(&clipped);
+    assert!(e.radiance.iter().all(|v| v.is_finite()), "clipped: NaN");
+    eprintln!(
+        "clipped floor: observable {}, {:?} usable",
+        e.observable, e.usable
+    );
+    assert!(
+        e.observable,
+        "162 of 3000 usable is above the 1-in-50 floor"
+    );
 }
 
 #[test]

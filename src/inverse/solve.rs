@@ -11,6 +11,10 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
+/// A channel needs at least one usable pixel in this many of the observed ones (a sunlit floor
+/// that clips leaves the shadows: a few percent of the pixels).
+pub const MIN_USABLE_FRACTION: usize = 50;
+
 /// How the light is solved; `[run] light = { kind = "shadows", … }` and `relight still`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
@@ -140,15 +144,17 @@ impl ShadowLight {
         let used = |c: usize| valid[c].iter().filter(|v| **v).count();
         let shadowed_used = |c: usize| (0..m).filter(|&j| valid[c][j] && obs.shadowed[j]).count();
         let bright = b.iter().map(|v| v.norm_squared()).sum::<f64>() > 0.0;
-        // Too little left to solve from in green (the channel the light's shape is solved in):
-        // under a tenth of the pixels, no shadowed one, or no light at all.
-        if used(1) * 10 < m || shadowed_used(1) == 0 || !bright {
+        // A channel is solved from its own pixels when at least 1 in MIN_USABLE_FRACTION of them
+        // is usable, some of them shadowed.
+        let enough = |c: usize| used(c) * MIN_USABLE_FRACTION >= m && shadowed_used(c) > 0;
+        // Too little left in green (the channel the light's shape is solved in), or no light at
+        // all: the last good light.
+        if !enough(1) || !bright {
             return self.fallback(t0, [used(0), used(1), used(2)]);
         }
         // A channel clipped almost everywhere (blue under a blue sky, red under a warm lamp, with
         // the exposure set on green) takes green's light times its ratio to green.
-        let solvable: [bool; 3] =
-            std::array::from_fn(|c| used(c) * 10 >= m && shadowed_used(c) > 0);
+        let solvable: [bool; 3] = std::array::from_fn(enough);
         let lambda = match self.lambda {
             Some(l) => l,
             None => {
