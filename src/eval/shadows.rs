@@ -162,6 +162,8 @@ fn total(r: &[Vec3]) -> f64 {
 
 /// The rows of one sky: the probe, then the light from shadows at each camera noise, then the
 /// extreme cases at the first noise.
+///
+/// The fallback of `no-shadow` is scored at the plain exposure (that of the light it keeps).
 pub fn rows(
     bundle: &Bundle,
     sky: &ScoredSky,
@@ -231,8 +233,10 @@ pub fn rows(
         &|j| obs.shadowed[j] && obs.pixels[j] % obs.width > median,
         7,
     );
-    run("saturated", SATURATED_GAIN, noise, &|_| false, 8);
+    // No shadow before the saturated case: its fallback is then the half-hidden light, solved at
+    // the plain exposure the row is scored at.
     run("no-shadow", 1.0, noise, &|j| obs.shadowed[j], 9);
+    run("saturated", SATURATED_GAIN, noise, &|_| false, 8);
     out
 }
 
