@@ -176,7 +176,7 @@ mod tests {
     /// A random least-squares problem `A` (m × n), `b`, in Gram form.
     fn problem(m: usize, n: usize, seed: u64) -> (DMatrix<f64>, DVector<f64>, DMatrix<f64>) {
         let a = DMatrix::from_fn(m, n, |r, c| {
-            unit_pair(hash4(seed, r as u64, c as u64, 1)).0 - 0.3
+            unit_pair(hash4(seed, r as u64, c as u64, 1)).0 - 0.5
         });
         let b = DVector::from_fn(m, |r, _| {
             unit_pair(hash4(seed, r as u64, 0, 2)).0 * 2.0 - 1.0
@@ -239,9 +239,13 @@ mod tests {
             // Tolerance of the stopping rule is 1e-10 of the scale; 1e-8 of |g| allows rounding.
             let scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             assert!(kkt_violation(&gram, &g, &cold.x) <= 1e-8 * scale);
-            // A neighbouring problem, warm-started from this one's solution.
+            // A neighbouring problem (the light of the next frame), warm-started from this one's
+            // solution: scaled, and nudged by 2 % of the gradient's scale.
             let (gram2, g2, _) = problem(300, 60, seed);
-            let g2 = g2 * 1.05;
+            let nudge = DVector::from_fn(60, |r, _| {
+                (unit_pair(hash4(seed, r as u64, 9, 4)).0 - 0.5) * 0.04 * scale
+            });
+            let g2 = g2 * 1.05 + nudge;
             let warm = solve(&gram2, &g2, Some(&cold.x));
             let fresh = solve(&gram2, &g2, None);
             assert!(warm.converged && fresh.converged);
