@@ -401,3 +401,94 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
         "{report:?}"
     );
 }
+
+/// A textured floor (the demo's checker) with a real post, its albedo unknown: fitted from a clip
+/// of 7 frames under a sun moving 90° in azimuth, against the scene's true albedo where the pixel
+/// was seen lit.
+#[test]
+fn albedo_of_a_textured_floor_from_a_clip() {
+    use relight::config::{SHADOWS_PIPELINE, TomlEdit, small_demo};
+    use relight::env::open_environment;
+    use relight::eval::synth::{Sensor, expose_to_srgb8};
+    use relight::eval::truth::{Quadrature, render_without_object};
+    use relight::eval::world::percentile_green;
+    use relight::inverse::albedo::fit_albedo;
+    let post = TomlEdit::parse(SHADOWS_PIPELINE)
+        .unwrap()
+        .get("scene.proxy")
+        .cloned()
+        .unwrap();
+    let text = small_demo().add("scene.proxy", post).unwrap().text();
+    let p = Pipeline::from_str(&text, Path::new("tests/checker-post.toml")).unwrap();
+    let obs = observe(
+        &p.camera,
+        &p.scene,
+        &p.dome,
+        p.file.bake.strata,
+        p.file.bake.seed,
+        3000,
+    );
+    let truth = obs.albedo.clone();
+    let mut white = None;
+    let frames: Vec<Vec<[f32; 3]>> = (0..7)
+        .map(|k| {
+            let env = open_environment(&format!("sunny:45:{}", 20 + 15 * k)).unwrap();
+            let q = Quadrature::new(env.as_ref(), p.dome.spec().domain, 2048).unwrap();
+            let img = render_without_object(&p.camera, &p.scene, &q);
+            let w = *white.get_or_insert_with(|| {
+                let b: Vec<[f32; 3]> = img
+                    .iter()
+                    .map(|v| [0.0, v[0].max(v[1]).max(v[2]), 0.0])
+                    .collect();
+                1.1 * percentile_green(&b, 0.99)
+            });
+            let flat: Vec<f32> = img.iter().flatten().copied().collect();
+            let bytes = expose_to_srgb8(
+                &flat,
+                &Sensor {
+                    white: w,
+                    noise: 0.005,
+                    seed: k,
+                },
+            );
+            bytes
+                .chunks_exact(3)
+                .map(|c| [0, 1, 2].map(|i| relight::color::srgb_to_linear(f32::from(c[i]) / 255.0)))
+                .collect()
+        })
+        .collect();
+    let m = truth.len();
+    let mean = truth.iter().copied().sum::<Vec3>() / m as f32;
+    let mut light = ShadowLight::new(obs, &p.dome, ShadowSettings::default());
+    let fit = fit_albedo(&mut light, &frames, mean, 8);
+    assert_eq!(fit.frames_used, 7);
+    // Seen lit: exposure (Σ_t P²) above half the median's: not in the post's umbra all the time.
+    let mut ex = fit.exposure.clone();
+    ex.sort_by(f64::total_cmp);
+    let lit_floor = 0.5 * ex[m / 2];
+    let mut errs: Vec<f32> = (0..m)
+        .filter(|&j| fit.exposure[j] >= lit_floor)
+        .map(|j| ((fit.albedo[j] - truth[j]).abs() / truth[j]).max_element())
+        .collect();
+    errs.sort_by(f32::total_cmp);
+    let (median, p90) = (errs[errs.len() / 2], errs[9 * errs.len() / 10]);
+    // The starting point (uniform mean) is off by the checker's contrast.
+    let start = (0..m)
+        .map(|j| ((mean - truth[j]).abs() / truth[j]).max_element())
+        .fold(0.0f32, f32::max);
+    eprintln!(
+        "albedo from a clip: {} of {m} pixels seen lit, relative error median {:.2} %, p90 {:.2} % (uniform start: up to {:.0} %), last change {:.2e}",
+        errs.len(),
+        100.0 * median,
+        100.0 * p90,
+        100.0 * start,
+        fit.last_change
+    );
+    // The goal is 2 %: measured 1.4 % median (6 and 12 rounds alike: the floor is the
+    // frames' 0.5 % noise and 8-bit steps) and 3.3–3.5 % at the 90th percentile (bound 1.5x).
+    assert!(median < 0.02, "median albedo error {median}");
+    assert!(p90 < 0.05, "p90 albedo error {p90}");
+    // The uniform start is off by the checker's contrast at every pixel (each square's albedo is
+    // 15–20 % from the mean): a fit that did nothing could not pass the median bound above.
+    assert!(start > 0.3, "{start}");
+}

@@ -26,7 +26,9 @@
 //! chosen by generalized cross-validation ([`regularize::gcv`]). The albedo is the scene's (its
 //! `material`): a uniform unknown albedo only scales the light, which the composite's shadow ratio
 //! does not see and the object's brightness does (set the ground's albedo, or measure a grey card).
+//! A textured surface's albedo is fitted from a clip under changing light ([`albedo`]).
 
+pub mod albedo;
 pub mod nnls;
 pub mod observe;
 pub mod regularize;

@@ -108,6 +108,40 @@ impl ShadowLight {
         &self.obs
     }
 
+    /// The settings it solves with.
+    pub fn settings(&self) -> &ShadowSettings {
+        &self.settings
+    }
+
+    /// Solve with albedo `albedo` (one per observed pixel) from now on: a textured surface's, as
+    /// [`super::albedo::fit_albedo`] finds it.
+    ///
+    /// # Panics
+    /// If there is not one albedo per observed pixel.
+    pub fn set_albedo(&mut self, albedo: Vec<Vec3>) {
+        assert_eq!(
+            albedo.len(),
+            self.obs.pixels.len(),
+            "one albedo per observed pixel"
+        );
+        self.obs.albedo = albedo;
+    }
+
+    /// What the model predicts at each observed pixel under light `radiance`, before its albedo:
+    /// `Σ_i T_ji L_i` per channel.
+    pub fn predict(&self, radiance: &[Vec3]) -> Vec<glam::DVec3> {
+        let t = &self.obs.transport;
+        (0..t.nrows())
+            .map(|j| {
+                let mut s = glam::DVec3::ZERO;
+                for (i, l) in radiance.iter().enumerate() {
+                    s += l.as_dvec3() * t[(j, i)];
+                }
+                s
+            })
+            .collect()
+    }
+
     /// The regularizer (singular values, effective parameters).
     pub fn regularizer(&self) -> &Regularizer {
         &self.reg

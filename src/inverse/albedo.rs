@@ -1,0 +1,107 @@
+//! A textured surface's albedo from a clip under changing light (paper §3.2, unknown reflectance):
+//! the bilinear problem
+//!
+//! ```text
+//! I_tj = ρ_j Σ_i T_ji L_ti        (frame t, pixel j, per channel)
+//! ```
+//!
+//! solved by alternation: with `ρ` fixed, each frame's light `L_t` is the regularized NNLS of
+//! [`super::solve`]; with every `L_t` fixed, each pixel's albedo is its own least-squares ratio
+//! `ρ_j = Σ_t I_tj P_tj / Σ_t P_tj²`, `P_tj = Σ_i T_ji L_ti`, over the frames where the pixel is
+//! usable. A shadow that moves across the surface is what separates the two: a dark pixel that is
+//! dark in every frame could be dark paint or a permanent shadow, one that is dark only while a
+//! shadow crosses it is lit paint. `ρ` and `L` share one scale (`ρ·s`, `L/s` fit alike), fixed here
+//! by the mean albedo the caller gives (a grey card's, or the setting of a uniform floor).
+
+use super::solve::ShadowLight;
+use glam::{DVec3, Vec3};
+
+/// The fitted albedo.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AlbedoFit {
+    /// Per observed pixel.
+    pub albedo: Vec<Vec3>,
+    /// Per observed pixel: `Σ_t P_tj²` of the last round, green (how much light it was seen under:
+    /// small where it was in shadow in every frame).
+    pub exposure: Vec<f64>,
+    /// Frames that determined their light, in the last round.
+    pub frames_used: usize,
+    /// Largest relative change of an albedo in the last round (convergence).
+    pub last_change: f64,
+}
+
+/// Fit the albedo of `light`'s observed pixels to `frames` (linear camera frames of the
+/// observation's size) over `rounds` alternations, starting from a uniform `mean` (which also
+/// fixes the scale: the fitted albedo's mean over the pixels is `mean`, per channel). Leaves
+/// `light` solving with the fitted albedo.
+pub fn fit_albedo(
+    light: &mut ShadowLight,
+    frames: &[Vec<[f32; 3]>],
+    mean: Vec3,
+    rounds: usize,
+) -> AlbedoFit {
+    let m = light.observation().pixels.len();
+    let mut albedo = vec![mean; m];
+    let mut fit = AlbedoFit {
+        albedo: albedo.clone(),
+        exposure: vec![0.0; m],
+        frames_used: 0,
+        last_change: f64::INFINITY,
+    };
+    for _ in 0..rounds.max(1) {
+        light.set_albedo(albedo.clone());
+        light.reset();
+        let (mut num, mut den) = (vec![DVec3::ZERO; m], vec![DVec3::ZERO; m]);
+        let mut used = 0;
+        for frame in frames {
+            let est = light.estimate(frame);
+            if !est.observable {
+                continue;
+            }
+            used += 1;
+            let p = light.predict(&est.radiance);
+            for (j, &px) in light.observation().pixels.iter().enumerate() {
+                let v = frame[px as usize];
+                for c in 0..3 {
+                    if v[c].is_finite() && v[c] >= 0.0 && v[c] < light.settings().saturation {
+                        num[j][c] += f64::from(v[c]) * p[j][c];
+                        den[j][c] += p[j][c] * p[j][c];
+                    }
+                }
+            }
+        }
+        let mut next: Vec<DVec3> = (0..m)
+            .map(|j| {
+                DVec3::from_array(std::array::from_fn(|c| {
+                    if den[j][c] > 0.0 {
+                        num[j][c] / den[j][c]
+                    } else {
+                        f64::from(albedo[j][c])
+                    }
+                }))
+            })
+            .collect();
+        // The scale: the mean albedo is the caller's.
+        let sum: DVec3 = next.iter().copied().sum();
+        let scale = mean.as_dvec3() * m as f64 / sum.max(DVec3::splat(1e-300));
+        for v in &mut next {
+            *v *= scale;
+        }
+        let change = next
+            .iter()
+            .zip(&albedo)
+            .map(|(a, b)| {
+                ((*a - b.as_dvec3()).abs() / b.as_dvec3().max(DVec3::splat(1e-6))).max_element()
+            })
+            .fold(0.0, f64::max);
+        albedo = next.iter().map(|v| v.as_vec3()).collect();
+        fit = AlbedoFit {
+            albedo: albedo.clone(),
+            exposure: den.iter().map(|d| d.y).collect(),
+            frames_used: used,
+            last_change: change,
+        };
+    }
+    light.set_albedo(albedo);
+    fit
+}
