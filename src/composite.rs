@@ -66,6 +66,7 @@ pub enum CompositeError {
 pub struct Compositor {
     decode: [f32; 256],
     encoder: Srgb8Encoder,
+    shadow_colour: Option<[f32; 3]>,
 }
 
 impl Default for Compositor {
@@ -73,6 +74,20 @@ impl Default for Compositor {
         Self {
             decode: srgb8_to_linear_table(),
             encoder: Srgb8Encoder::default(),
+            shadow_colour: None,
+        }
+    }
+}
+
+impl Compositor {
+    /// A compositor whose inserted shadows take a measured colour transfer (paper §3.4,
+    /// [`crate::inverse::colour`]): channel `c` of a shadowed pixel is multiplied by `q^γ_c`,
+    /// with `q = 1 − lum(D)/lum(S)` the shadow's luminance ratio, instead of by its own ratio
+    /// `1 − D_c/S_c`. `γ = (1, 1, 1)` darkens every channel alike.
+    pub fn with_shadow_colour(gamma: [f32; 3]) -> Self {
+        Self {
+            shadow_colour: Some(gamma),
+            ..Self::default()
         }
     }
 }
@@ -142,8 +157,18 @@ impl Compositor {
         for (k, &p) in region.influence.pixels.iter().enumerate() {
             let (d, s) = (sums.shadow[k], sums.unshadowed[k]);
             let o = 3 * p as usize;
+            let lum_ratio = self.shadow_colour.map(|g| {
+                let q = shadow_ratio(
+                    crate::color::luminance(glam::Vec3::from(d)),
+                    crate::color::luminance(glam::Vec3::from(s)),
+                );
+                g.map(|gc| q.powf(gc))
+            });
             for c in 0..3 {
-                let ratio = shadow_ratio(d[c], s[c]);
+                let ratio = match lum_ratio {
+                    Some(r) => r[c],
+                    None => shadow_ratio(d[c], s[c]),
+                };
                 if ratio < 1.0 {
                     out[o + c] = self
                         .encoder

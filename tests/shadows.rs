@@ -234,6 +234,32 @@ fn still_photograph_against_the_truth_renderer() {
     // Measured 2.4 % against 17 % for the bare photo; twice the measured value.
     assert!(e_still < 0.05, "still error {e_still}");
     assert!(e_still < 0.25 * e_photo);
+    // With the photo's own shadow colour (a physical photo: its transfer is near grey, so the
+    // result stays as good).
+    Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args([
+            "still",
+            "shadows.toml",
+            "photo.png",
+            "-o",
+            "measured.png",
+            "--shadow-colour",
+            "measured",
+        ])
+        .assert()
+        .success();
+    let measured = image::open(dir.path().join("measured.png"))
+        .unwrap()
+        .to_rgb8()
+        .into_raw();
+    let e_measured = region_error(&bundle, &measured, &truth.with_object, white);
+    eprintln!(
+        "still with the measured shadow colour: {:.2} %",
+        100.0 * e_measured
+    );
+    assert!(e_measured < 0.05, "measured colour error {e_measured}");
     // A photo of the wrong size names both sizes.
     image::save_buffer(
         dir.path().join("small.png"),
@@ -491,4 +517,112 @@ fn albedo_of_a_textured_floor_from_a_clip() {
     // The uniform start is off by the checker's contrast at every pixel (each square's albedo is
     // 15–20 % from the mean): a fit that did nothing could not pass the median bound above.
     assert!(start > 0.3, "{start}");
+}
+
+/// The colour of shadows (paper §3.4): a photo whose shadows were shifted by a known per-channel
+/// transfer `o_c = o^γ_c` gives that transfer back, and the compositor applies a transfer to the
+/// inserted shadows as `q^γ_c` of their luminance ratio.
+#[test]
+fn shadow_colour_measured_from_a_shifted_photo() {
+    use relight::color::luminance;
+    use relight::composite::Compositor;
+    use relight::env::open_environment;
+    use relight::eval::synth::{Sensor, expose_to_srgb8};
+    use relight::eval::truth::{Quadrature, render_without_object};
+    use relight::inverse::colour::measure;
+    let dir = tempfile::tempdir().unwrap();
+    let (p, b, obs) = setup(dir.path());
+    let env = open_environment("sunny:40:60").unwrap();
+    let q = Quadrature::new(env.as_ref(), p.dome.spec().domain, 4096).unwrap();
+    let img = render_without_object(&p.camera, &p.scene, &q);
+    // The lit floor's value: the median of the observed ground pixels no cell reaches occluded.
+    let lit: Vec<Vec3> = (0..obs.pixels.len())
+        .filter(|&j| obs.on_ground[j] && !obs.shadowed[j])
+        .map(|j| Vec3::from(img[obs.pixels[j] as usize]))
+        .collect();
+    let mut g: Vec<f32> = lit.iter().map(|v| v.y).collect();
+    g.sort_by(f32::total_cmp);
+    let u = lit.iter().copied().find(|v| v.y == g[g.len() / 2]).unwrap();
+    // Warm shadows (a painter's brown shift): the sky alone makes them blue, γ ≈ (1.22, 0.99, 0.69).
+    let gamma_true = [0.8f32, 1.0, 1.3];
+    let shifted: Vec<f32> = img
+        .iter()
+        .flat_map(|v| {
+            let o = (luminance(Vec3::from(*v)) / luminance(u)).min(1.0);
+            if o >= 1.0 {
+                *v
+            } else {
+                [0, 1, 2].map(|c| u[c] * o.powf(gamma_true[c]))
+            }
+        })
+        .collect();
+    let white = 1.6 * luminance(u);
+    let photo = |linear: &[f32]| -> Vec<[f32; 3]> {
+        expose_to_srgb8(
+            linear,
+            &Sensor {
+                white,
+                noise: 0.005,
+                seed: 3,
+            },
+        )
+        .chunks_exact(3)
+        .map(|c| [0, 1, 2].map(|i| relight::color::srgb_to_linear(f32::from(c[i]) / 255.0)))
+        .collect()
+    };
+    let m = measure(&obs, &photo(&shifted)).expect("enough lit and shadowed ground");
+    let natural = measure(
+        &obs,
+        &photo(&img.iter().flatten().copied().collect::<Vec<_>>()),
+    )
+    .unwrap();
+    eprintln!(
+        "shadow colour: measured {:?} on {} pixels (rms log error {:.3}), true {gamma_true:?}; the unshifted photo's {:?}",
+        m.gamma, m.pixels, m.rms_log_error, natural.gamma
+    );
+    for (got, want) in m.gamma.iter().zip(gamma_true) {
+        // 8-bit steps and 0.5 % noise on ln o over 55 pixels: measured within 0.041 of the truth;
+        // 0.08 is twice that.
+        assert!((got - want).abs() < 0.08, "{:?}", m.gamma);
+    }
+    // The unshifted photo's own transfer (the blue sky's) is far from the shifted one in red and
+    // blue: the measurement sees the shift, not the light.
+    assert!(
+        (natural.gamma[0] - m.gamma[0]).abs() > 0.1 && (natural.gamma[2] - m.gamma[2]).abs() > 0.1
+    );
+
+    // The compositor applies a transfer: each inserted shadow pixel's channels are darkened by
+    // q^γ_c, q its luminance ratio, computed here independently from the blend.
+    let all: Vec<u32> = (0..b.dome().len() as u32).collect();
+    let r = sky(&b);
+    let mut sums = BlendSums::default();
+    blend_into(&b, &r, &all, &mut sums);
+    let (w, h) = p.camera.size();
+    let grey = vec![200u8; (3 * w * h) as usize];
+    let mut out = Vec::new();
+    Compositor::with_shadow_colour(gamma_true)
+        .composite(&b, &sums, &grey, w, h, &mut out)
+        .unwrap();
+    let decode = relight::color::srgb8_to_linear_table();
+    let c200 = decode[200];
+    let (mut checked, mut worst) = (0, 0.0f32);
+    for (k, &px) in b.region().influence.pixels.iter().enumerate() {
+        let (d, s) = (Vec3::from(sums.shadow[k]), Vec3::from(sums.unshadowed[k]));
+        let q = 1.0 - luminance(d) / luminance(s);
+        if !(0.2..0.9).contains(&q) {
+            continue;
+        }
+        for c in 0..3 {
+            let want = c200 * q.powf(gamma_true[c]);
+            let got = decode[out[3 * px as usize + c] as usize];
+            worst = worst.max((got - want).abs() / want);
+        }
+        checked += 1;
+    }
+    eprintln!("compositor transfer: {checked} shadow pixels, worst relative error {worst:.4}");
+    // One 8-bit step near 0.3 of full scale is about 1.5 % of the value; 2 % bounds it.
+    assert!(
+        checked > 20 && worst < 0.02,
+        "{checked} pixels, worst {worst}"
+    );
 }

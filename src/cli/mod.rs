@@ -46,6 +46,11 @@ enum Command {
         /// Pixels the light is solved from.
         #[arg(long, default_value_t = relight::inverse::ShadowSettings::default().max_pixels)]
         pixels: usize,
+        /// The colour of the inserted shadows: `physical` (each channel by its own ratio of the
+        /// solved light) or `measured` (the photo's own shift of shadow colour with darkness,
+        /// measured on its real shadows and applied to the inserted ones; paper §3.4).
+        #[arg(long, value_enum, default_value_t = ShadowColourArg::Physical)]
+        shadow_colour: ShadowColourArg,
     },
     /// Bake the reference frames of a pipeline's scene into a bundle.
     Bake {
@@ -167,6 +172,15 @@ enum PolicyArg {
     Lossless,
 }
 
+/// `relight still --shadow-colour`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ShadowColourArg {
+    /// Each channel darkened by its own ratio.
+    Physical,
+    /// The photo's measured shift.
+    Measured,
+}
+
 #[derive(Debug, Subcommand)]
 enum BenchCommand {
     /// Speed against accuracy, on one run: uniform domes of 100–6400 cells, the paper's threshold
@@ -226,7 +240,14 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             photo,
             output,
             pixels,
-        } => still::run(&pipeline, &photo, &output, pixels),
+            shadow_colour,
+        } => still::run(
+            &pipeline,
+            &photo,
+            &output,
+            pixels,
+            shadow_colour == ShadowColourArg::Measured,
+        ),
         Command::Run {
             pipeline,
             duration,

@@ -12,7 +12,13 @@ use std::path::Path;
 use std::time::Instant;
 
 /// Run `relight still`.
-pub fn run(pipeline: &Path, photo: &Path, output: &Path, pixels: usize) -> anyhow::Result<()> {
+pub fn run(
+    pipeline: &Path,
+    photo: &Path,
+    output: &Path,
+    pixels: usize,
+    measured_colour: bool,
+) -> anyhow::Result<()> {
     let p = Pipeline::load(pipeline)?;
     if p.file.scene.proxy.is_empty() {
         anyhow::bail!(
@@ -97,8 +103,25 @@ pub fn run(pipeline: &Path, photo: &Path, output: &Path, pixels: usize) -> anyho
     let all: Vec<u32> = (0..est.radiance.len() as u32).collect();
     let mut sums = BlendSums::default();
     blend_into(&bundle, &est.radiance, &all, &mut sums);
+    let compositor = if measured_colour {
+        let c = relight::inverse::colour::measure(light.observation(), &linear).ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: --shadow-colour measured needs at least 16 lit and 16 partly shadowed ground \
+                 pixels in the photo to measure the shift from; use --shadow-colour physical",
+                photo.display()
+            )
+        })?;
+        eprintln!(
+            "shadow colour: gamma {:.3} / {:.3} / {:.3} (red / green / blue) from {} shadowed ground \
+             pixels, rms log error {:.3}",
+            c.gamma[0], c.gamma[1], c.gamma[2], c.pixels, c.rms_log_error
+        );
+        Compositor::with_shadow_colour(c.gamma)
+    } else {
+        Compositor::default()
+    };
     let mut out = Vec::new();
-    Compositor::default().composite(&bundle, &sums, &bytes, w, h, &mut out)?;
+    compositor.composite(&bundle, &sums, &bytes, w, h, &mut out)?;
     if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

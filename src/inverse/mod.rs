@@ -29,6 +29,7 @@
 //! A textured surface's albedo is fitted from a clip under changing light ([`albedo`]).
 
 pub mod albedo;
+pub mod colour;
 pub mod nnls;
 pub mod observe;
 pub mod regularize;

@@ -38,6 +38,8 @@ pub struct Observation {
     pub albedo: Vec<Vec3>,
     /// Whether it is in a real shadow of some cell.
     pub shadowed: Vec<bool>,
+    /// Whether it is on the ground (else on a real occluder's proxy).
+    pub on_ground: Vec<bool>,
     /// `T_ji`, one row per pixel, one column per cell.
     pub transport: DMatrix<f64>,
     /// Per cell: observed pixels from which it is occluded.
@@ -81,8 +83,9 @@ pub fn observe(
         .step_by(stride as usize)
         .flat_map(|y| (0..w).step_by(stride as usize).map(move |x| (x, y)))
         .collect();
-    // (pixel, albedo, transport row, occluded cells) of every candidate that sees the real scene.
-    type Candidate = (u32, Vec3, Vec<f32>, Vec<u32>);
+    // (pixel, albedo, transport row, occluded cells, on the ground) of every candidate that sees
+    // the real scene.
+    type Candidate = (u32, Vec3, Vec<f32>, Vec<u32>, bool);
     let candidates: Vec<Candidate> = grid
         .par_iter()
         .filter_map(|&(x, y)| {
@@ -116,7 +119,13 @@ pub fn observe(
                 })
                 .map(|i| i as u32)
                 .collect();
-            Some((index, hit.albedo, t.without_object, occluded))
+            Some((
+                index,
+                hit.albedo,
+                t.without_object,
+                occluded,
+                hit.kind == SurfaceKind::Ground,
+            ))
         })
         .collect();
     let shadowed: Vec<usize> = (0..candidates.len())
@@ -148,6 +157,7 @@ pub fn observe(
         pixels: keep.iter().map(|&k| candidates[k].0).collect(),
         albedo: keep.iter().map(|&k| candidates[k].1).collect(),
         shadowed: keep.iter().map(|&k| !candidates[k].3.is_empty()).collect(),
+        on_ground: keep.iter().map(|&k| candidates[k].4).collect(),
         transport,
         shadow_coverage: coverage,
     }
