@@ -41,6 +41,8 @@ pub struct DemoArgs {
     pub truth_cells: u32,
     /// Also write linear EXR frames.
     pub exr: bool,
+    /// The light from the camera frames' shadows instead of the probe.
+    pub shadows: bool,
 }
 
 fn sky_at(args: &DemoArgs, t: f64, frame: usize) -> anyhow::Result<(Box<dyn Environment>, String)> {
@@ -79,6 +81,10 @@ fn median(v: &mut [f64]) -> f64 {
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let p = match &args.pipeline {
         Some(file) => Pipeline::load(file)?,
+        None if args.shadows => Pipeline::from_str(
+            relight::config::SHADOWS_PIPELINE,
+            Path::new("pipelines/shadows.toml"),
+        )?,
         None => Pipeline::demo_adaptive()?,
     };
     let out = &args.out;
@@ -109,6 +115,34 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let mut world = World::new(&p, &bundle, &calib, args.truth_cells);
     world.cut = relight::light::check_cut(&bundle, p.file.run.cut)
         .map_err(|e| anyhow::anyhow!("{}: {e}", p.path.display()))?;
+    if args.shadows {
+        if p.file.scene.proxy.is_empty() || bundle.nested().is_some() {
+            anyhow::bail!(
+                "{}: --light shadows needs a scene with a real occluder ([[scene.proxy]]) and a flat \
+                 bundle (see pipelines/shadows.toml)",
+                p.path.display()
+            );
+        }
+        let obs = relight::inverse::observe(
+            &p.camera,
+            &p.scene,
+            bundle.dome(),
+            p.file.bake.strata,
+            p.file.bake.seed,
+            relight::inverse::ShadowSettings::default().max_pixels,
+        );
+        eprintln!(
+            "light: from the camera frames' shadows ({} pixels, {} in the post's shadows); the probe \
+             is not used",
+            obs.pixels.len(),
+            obs.shadowed_count()
+        );
+        world.shadows = Some(relight::inverse::ShadowLight::new(
+            obs,
+            bundle.dome(),
+            Default::default(),
+        ));
+    }
     let (mut blend_ms, mut composite_ms, mut kept_counts) = (Vec::new(), Vec::new(), Vec::new());
     let mut declared = Vec::new();
     let mut accuracy: Vec<(String, String, usize, f64)> = Vec::new();
@@ -259,6 +293,7 @@ fn report_json(
         "frames": frames,
         "sources": bundle.sources(),
         "sky": args.sky,
+        "light_source": if args.shadows { "shadows" } else { "probe" },
         "kept_mean": kept.iter().sum::<f64>() / kept.len().max(1) as f64,
         "blend_ms_p50": median(blend_ms),
         "composite_ms_p50": median(composite_ms),

@@ -160,7 +160,21 @@ enum Command {
         /// Also write linear EXR composites.
         #[arg(long)]
         exr: bool,
+        /// Where the light comes from: `probe` (the fisheye probe), or `shadows` (solved from the
+        /// camera frames' own shadows of a real post: the embedded pipelines/shadows.toml unless
+        /// --pipeline names another scene with [[scene.proxy]]).
+        #[arg(long, value_enum, default_value_t = LightArg::Probe)]
+        light: LightArg,
     },
+}
+
+/// `relight demo --light`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum LightArg {
+    /// The light probe.
+    Probe,
+    /// The camera frames' shadows.
+    Shadows,
 }
 
 /// Pipeline policies as the command line names them.
@@ -282,7 +296,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             scored,
             truth_cells,
             exr,
+            light,
         } => demo::run(&demo::DemoArgs {
+            shadows: light == LightArg::Shadows,
             pipeline,
             out,
             frames,

@@ -49,6 +49,9 @@ pub struct World<'a> {
     pub truth_cells: u32,
     /// The cut's budget when the bundle is nested ([`crate::light`]).
     pub cut: CutBudget,
+    /// The light from shadows instead of the probe (`relight demo --light shadows`): each frame's
+    /// weights are solved from its camera frame.
+    pub shadows: Option<crate::inverse::ShadowLight>,
 }
 
 /// What one frame produced.
@@ -103,6 +106,7 @@ impl<'a> World<'a> {
             sums: BlendSums::default(),
             truth_cells,
             cut: CutBudget::default(),
+            shadows: None,
         }
     }
 
@@ -153,8 +157,22 @@ impl<'a> World<'a> {
                 seed,
             },
         );
-        // Blend weights in camera units: probe radiance divided by the camera's full scale.
-        let r: Vec<Vec3> = weights.radiance.iter().map(|v| *v / white).collect();
+        // The light in the probe's units: the probe's radiance, or the light solved from the camera
+        // frame's shadows (camera units, times the camera's full scale).
+        let radiance = match &mut self.shadows {
+            Some(light) => {
+                let table = crate::color::srgb8_to_linear_table();
+                let linear: Vec<[f32; 3]> = camera
+                    .chunks_exact(3)
+                    .map(|c| [table[c[0] as usize], table[c[1] as usize], table[c[2] as usize]])
+                    .collect();
+                let est = light.estimate(&linear);
+                est.radiance.iter().map(|v| *v * white).collect()
+            }
+            None => weights.radiance.clone(),
+        };
+        // Blend weights in camera units: radiance divided by the camera's full scale.
+        let r: Vec<Vec3> = radiance.iter().map(|v| *v / white).collect();
         // Rules see the probe's own units (absolute thresholds are in them); weights are linear in r.
         let mut chosen = choose(
             self.bundle,
@@ -162,7 +180,7 @@ impl<'a> World<'a> {
             &self.variation,
             pruning,
             self.cut,
-            &weights.radiance,
+            &radiance,
         );
         for v in &mut chosen.weights {
             *v /= white;
