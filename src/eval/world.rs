@@ -164,7 +164,13 @@ impl<'a> World<'a> {
                 let table = crate::color::srgb8_to_linear_table();
                 let linear: Vec<[f32; 3]> = camera
                     .chunks_exact(3)
-                    .map(|c| [table[c[0] as usize], table[c[1] as usize], table[c[2] as usize]])
+                    .map(|c| {
+                        [
+                            table[c[0] as usize],
+                            table[c[1] as usize],
+                            table[c[2] as usize],
+                        ]
+                    })
                     .collect();
                 let est = light.estimate(&linear);
                 est.radiance.iter().map(|v| *v * white).collect()
