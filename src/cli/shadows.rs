@@ -40,6 +40,9 @@ pub struct ShadowsArgs {
     /// Pixels the light is solved from.
     #[arg(long, default_value_t = ShadowSettings::default().max_pixels)]
     pub pixels: usize,
+    /// A fixed regularization strength instead of GCV's choice (to see the trade).
+    #[arg(long)]
+    pub lambda: Option<f64>,
 }
 
 /// Run the bench.
@@ -116,6 +119,7 @@ pub fn run(args: &ShadowsArgs) -> anyhow::Result<Vec<ShadowRow>> {
         bundle.dome(),
         ShadowSettings {
             max_pixels: args.pixels,
+            lambda: args.lambda,
             ..Default::default()
         },
     );
