@@ -103,3 +103,42 @@ pub fn write_exr_layers(
     );
     image.write().to_file(path).map_err(|e| err(e.to_string()))
 }
+
+/// Read the first RGB(A) layer of an EXR file as linear RGB, row by row: `(width, height, pixels)`.
+/// Non-finite and negative values read as 0. The header's sizes are checked against
+/// [`crate::bounds`] before anything is allocated (a damaged data window must not allocate its
+/// claim).
+///
+/// # Errors
+/// Why the file could not be read, as text (the caller names the file).
+pub fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>), String> {
+    use exr::prelude::*;
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !meta.is_file() {
+        return Err("not a regular file (a device, pipe or directory)".into());
+    }
+    let header = exr::meta::MetaData::read_from_file(path, false).map_err(|e| e.to_string())?;
+    for h in &header.headers {
+        let size = h.layer_size;
+        crate::bounds::image("data window", size.width() as u64, size.height() as u64)
+            .map_err(|e| e.to_string())?;
+    }
+    let image = read_first_rgba_layer_from_file(
+        path,
+        |res, _| {
+            let (w, h) = (res.width(), res.height());
+            (w, vec![[0.0f32; 3]; w * h])
+        },
+        |(w, px): &mut (usize, Vec<[f32; 3]>), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+            let clean = |v: f32| if v.is_finite() && v > 0.0 { v } else { 0.0 };
+            px[pos.y() * *w + pos.x()] = [clean(r), clean(g), clean(b)];
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    let size = image.layer_data.size;
+    Ok((
+        size.width(),
+        size.height(),
+        image.layer_data.channel_data.pixels.1,
+    ))
+}

@@ -260,6 +260,47 @@ fn still_photograph_against_the_truth_renderer() {
         100.0 * e_measured
     );
     assert!(e_measured < 0.05, "measured colour error {e_measured}");
+    // The same photo lit from a probe image taken with it instead (linear EXR, in the truth's
+    // units: the factor to the photo's is 1/white).
+    let calib = relight::calib::parse_probe(
+        relight::calib::DEMO_PROBE,
+        Path::new("calib/demo-probe.toml"),
+    )
+    .unwrap();
+    let probe = relight::eval::synth::render_probe(env.as_ref(), &calib, 2);
+    let px: Vec<[f32; 3]> = probe.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    relight::image_io::write_exr_layers(
+        &dir.path().join("probe.exr"),
+        calib.lens.width,
+        calib.lens.height,
+        &[("probe", &px)],
+    )
+    .unwrap();
+    let scale = format!("{}", 1.0 / white);
+    Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args([
+            "still",
+            "shadows.toml",
+            "photo.png",
+            "-o",
+            "probe.png",
+            "--probe",
+            "probe.exr",
+            "--probe-scale",
+            &scale,
+        ])
+        .assert()
+        .success();
+    let lit = image::open(dir.path().join("probe.png"))
+        .unwrap()
+        .to_rgb8()
+        .into_raw();
+    let e_probe = region_error(&bundle, &lit, &truth.with_object, white);
+    eprintln!("still with the probe: {:.2} %", 100.0 * e_probe);
+    // Measured 2.6 % (the light from shadows above: 2.4 %); 5 % is about twice that.
+    assert!(e_probe < 0.05, "probe still error {e_probe}");
     // A photo of the wrong size names both sizes.
     image::save_buffer(
         dir.path().join("small.png"),

@@ -51,6 +51,14 @@ enum Command {
         /// measured on its real shadows and applied to the inserted ones; paper §3.4).
         #[arg(long, value_enum, default_value_t = ShadowColourArg::Physical)]
         shadow_colour: ShadowColourArg,
+        /// Light the object from a probe image taken with the photo instead (linear .exr, or an
+        /// 8-bit sRGB PNG/JPEG), through the pipeline's [run] probe_calib (default the demo probe).
+        #[arg(long, value_name = "IMAGE")]
+        probe: Option<PathBuf>,
+        /// The factor from the probe image's linear values to the photo's (their exposures'
+        /// ratio: 1 when both were exposed alike).
+        #[arg(long, default_value_t = 1.0)]
+        probe_scale: f32,
     },
     /// Bake the reference frames of a pipeline's scene into a bundle.
     Bake {
@@ -255,13 +263,16 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             output,
             pixels,
             shadow_colour,
-        } => still::run(
-            &pipeline,
-            &photo,
-            &output,
+            probe,
+            probe_scale,
+        } => still::run(&still::StillArgs {
+            pipeline: &pipeline,
+            photo: &photo,
+            output: &output,
             pixels,
-            shadow_colour == ShadowColourArg::Measured,
-        ),
+            measured_colour: shadow_colour == ShadowColourArg::Measured,
+            probe: probe.as_deref().map(|p| (p, probe_scale)),
+        }),
         Command::Run {
             pipeline,
             duration,

@@ -11,22 +11,8 @@ use relight::inverse::{ShadowLight, ShadowSettings, observe};
 use std::path::Path;
 use std::time::Instant;
 
-/// Run `relight still`.
-pub fn run(
-    pipeline: &Path,
-    photo: &Path,
-    output: &Path,
-    pixels: usize,
-    measured_colour: bool,
-) -> anyhow::Result<()> {
-    let p = Pipeline::load(pipeline)?;
-    if p.file.scene.proxy.is_empty() {
-        anyhow::bail!(
-            "{}: the scene has no [[scene.proxy]] (a real occluder), so the photo has no modelled \
-             shadows to solve the light from (see pipelines/shadows.toml)",
-            pipeline.display()
-        );
-    }
+/// The photo as 8-bit sRGB bytes of the pipeline camera's size.
+fn read_photo(p: &Pipeline, photo: &Path, pipeline: &Path) -> anyhow::Result<Vec<u8>> {
     let img = image::open(photo)
         .with_context(|| format!("reading the photo {}", photo.display()))?
         .to_rgb8();
@@ -41,6 +27,123 @@ pub fn run(
             pipeline.display()
         );
     }
+    Ok(img.into_raw())
+}
+
+/// `relight still --probe`: the light from a probe image taken with the photo.
+fn with_probe(
+    p: &Pipeline,
+    photo: &Path,
+    output: &Path,
+    probe: &Path,
+    scale: f32,
+) -> anyhow::Result<()> {
+    use relight::probe::{ProbeFrame, ProbeSampler};
+    if !(scale.is_finite() && scale > 0.0) {
+        anyhow::bail!(
+            "--probe-scale {scale}: expected a positive factor (1 when the probe image and the photo were exposed alike)"
+        );
+    }
+    let bytes = read_photo(p, photo, &p.path)?;
+    let bundle = cached_bundle(p, &p.cache_path())?;
+    let calib = relight::assemble::probe_calib(p)?;
+    let sampler = ProbeSampler::new(&calib, relight::light::sampling_dome(&bundle));
+    let is_exr = probe
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
+    let (pw, ph, linear, srgb);
+    if is_exr {
+        let (w, h, px) = relight::image_io::read_exr_rgb(probe)
+            .map_err(|why| anyhow::anyhow!("reading the probe image {}: {why}", probe.display()))?;
+        (pw, ph) = (w as u32, h as u32);
+        linear = px.into_iter().flatten().collect::<Vec<f32>>();
+        srgb = Vec::new();
+    } else {
+        let img = image::open(probe)
+            .with_context(|| format!("reading the probe image {}", probe.display()))?
+            .to_rgb8();
+        (pw, ph) = img.dimensions();
+        srgb = img.into_raw();
+        linear = Vec::new();
+    }
+    let frame = if is_exr {
+        ProbeFrame::Linear {
+            width: pw,
+            height: ph,
+            data: &linear,
+        }
+    } else {
+        ProbeFrame::Srgb8 {
+            width: pw,
+            height: ph,
+            data: &srgb,
+        }
+    };
+    let w = sampler
+        .sample(&frame)
+        .with_context(|| format!("sampling the probe image {}", probe.display()))?;
+    let r: Vec<glam::Vec3> = w.radiance.iter().map(|v| *v * scale).collect();
+    let energy = relight::prune::cell_energy(&bundle);
+    let variation = relight::cut::fine_variation(&bundle);
+    let cut = relight::light::check_cut(&bundle, p.file.run.cut)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", p.path.display()))?;
+    let c = relight::light::choose(&bundle, &energy, &variation, p.file.run.pruning, cut, &r);
+    eprintln!(
+        "light: the probe image {} ({} cells, {} kept)",
+        probe.display(),
+        r.len(),
+        c.report.kept.len()
+    );
+    let mut sums = BlendSums::default();
+    blend_into(&bundle, &c.weights, &c.report.kept, &mut sums);
+    let (cw, chh) = p.camera.size();
+    let mut out = Vec::new();
+    Compositor::default().composite(&bundle, &sums, &bytes, cw, chh, &mut out)?;
+    write_output(output, cw, chh, &out)
+}
+
+fn write_output(output: &Path, w: u32, h: u32, out: &[u8]) -> anyhow::Result<()> {
+    if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    relight::image_io::write_png_bytes(output, w, h, out)?;
+    eprintln!("wrote {}", output.display());
+    Ok(())
+}
+
+/// Run `relight still`.
+/// What `relight still` was asked.
+pub struct StillArgs<'a> {
+    /// The pipeline file.
+    pub pipeline: &'a Path,
+    /// The photograph.
+    pub photo: &'a Path,
+    /// Output PNG.
+    pub output: &'a Path,
+    /// Pixels the light is solved from.
+    pub pixels: usize,
+    /// The photo's own shadow colour for the inserted shadows.
+    pub measured_colour: bool,
+    /// A probe image taken with the photo (instead of the light from shadows), and the factor from
+    /// its linear values to the photo's.
+    pub probe: Option<(&'a Path, f32)>,
+}
+
+pub fn run(a: &StillArgs<'_>) -> anyhow::Result<()> {
+    let (pipeline, photo, output, pixels) = (a.pipeline, a.photo, a.output, a.pixels);
+    let p = Pipeline::load(pipeline)?;
+    if let Some((probe, scale)) = a.probe {
+        return with_probe(&p, photo, output, probe, scale);
+    }
+    if p.file.scene.proxy.is_empty() {
+        anyhow::bail!(
+            "{}: the scene has no [[scene.proxy]] (a real occluder), so the photo has no modelled \
+             shadows to solve the light from (see pipelines/shadows.toml)",
+            pipeline.display()
+        );
+    }
+    let bytes = read_photo(&p, photo, pipeline)?;
+    let (w, h) = p.camera.size();
     let bundle = cached_bundle(&p, &p.cache_path())?;
     if bundle.nested().is_some() {
         anyhow::bail!(
@@ -73,7 +176,6 @@ pub fn run(
             ..Default::default()
         },
     );
-    let bytes = img.into_raw();
     let linear: Vec<[f32; 3]> = bytes
         .chunks_exact(3)
         .map(|c| [0, 1, 2].map(|k| srgb_to_linear(f32::from(c[k]) / 255.0)))
@@ -103,7 +205,7 @@ pub fn run(
     let all: Vec<u32> = (0..est.radiance.len() as u32).collect();
     let mut sums = BlendSums::default();
     blend_into(&bundle, &est.radiance, &all, &mut sums);
-    let compositor = if measured_colour {
+    let compositor = if a.measured_colour {
         let c = relight::inverse::colour::measure(light.observation(), &linear).ok_or_else(|| {
             anyhow::anyhow!(
                 "{}: --shadow-colour measured needs at least 16 lit and 16 partly shadowed ground \
@@ -122,10 +224,5 @@ pub fn run(
     };
     let mut out = Vec::new();
     compositor.composite(&bundle, &sums, &bytes, w, h, &mut out)?;
-    if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    relight::image_io::write_png_bytes(output, w, h, &out)?;
-    eprintln!("wrote {}", output.display());
-    Ok(())
+    write_output(output, w, h, &out)
 }

@@ -70,42 +70,11 @@ impl LatLongEnv {
     /// # Errors
     /// [`LatLongError`] naming the file.
     pub fn open(path: &Path) -> Result<Self, LatLongError> {
-        use exr::prelude::*;
-        let read_err = |why: String| LatLongError::Read {
-            path: path.to_path_buf(),
-            why,
-        };
-        // Sizes first, from the header alone: a damaged data window must not allocate its claim.
-        let meta = std::fs::metadata(path).map_err(|e| read_err(e.to_string()))?;
-        if !meta.is_file() {
-            return Err(read_err(
-                "not a regular file (a device, pipe or directory)".into(),
-            ));
-        }
-        let header = exr::meta::MetaData::read_from_file(path, false)
-            .map_err(|e| read_err(e.to_string()))?;
-        for h in &header.headers {
-            let size = h.layer_size;
-            crate::bounds::image("data window", size.width() as u64, size.height() as u64)
-                .map_err(|e| read_err(e.to_string()))?;
-        }
-        let image = read_first_rgba_layer_from_file(
-            path,
-            |res, _| {
-                let (w, h) = (res.width(), res.height());
-                (w, vec![[0.0f32; 3]; w * h])
-            },
-            |(w, px): &mut (usize, Vec<[f32; 3]>), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
-                let clean = |v: f32| if v.is_finite() && v > 0.0 { v } else { 0.0 };
-                px[pos.y() * *w + pos.x()] = [clean(r), clean(g), clean(b)];
-            },
-        )
-        .map_err(|e| LatLongError::Read {
-            path: path.to_path_buf(),
-            why: e.to_string(),
-        })?;
-        let size = image.layer_data.size;
-        let (width, height) = (size.width(), size.height());
+        let (width, height, texels) =
+            crate::image_io::read_exr_rgb(path).map_err(|why| LatLongError::Read {
+                path: path.to_path_buf(),
+                why,
+            })?;
         if width != 2 * height {
             return Err(LatLongError::NotLatLong {
                 path: path.to_path_buf(),
@@ -113,11 +82,7 @@ impl LatLongEnv {
                 height,
             });
         }
-        Ok(Self::from_texels(
-            width,
-            height,
-            image.layer_data.channel_data.pixels.1,
-        ))
+        Ok(Self::from_texels(width, height, texels))
     }
 
     fn texel_of(&self, d: DVec3) -> usize {
