@@ -200,16 +200,14 @@ impl ShadowLight {
                 let reg = if rows.iter().all(|r| *r) {
                     &self.reg
                 } else {
-                    let mut t = obs.transport.clone();
                     for j in 0..m {
                         if !rows[j] {
-                            t.row_mut(j).fill(0.0);
                             lum[j] = 0.0;
                         }
                     }
                     let count = rows.iter().filter(|r| **r).count();
                     masked_reg = Regularizer::with_penalty(
-                        &(t.transpose() * &t),
+                        &masked_gram(&self.gram, &obs.transport, rows),
                         count,
                         self.reg.penalty.clone(),
                     );
@@ -236,13 +234,7 @@ impl ShadowLight {
             let gram = if used(c) == m {
                 &self.gram
             } else {
-                let mut t = obs.transport.clone();
-                for (j, ok) in valid[c].iter().enumerate() {
-                    if !ok {
-                        t.row_mut(j).fill(0.0);
-                    }
-                }
-                masked = t.transpose() * &t;
+                masked = masked_gram(&self.gram, &obs.transport, &valid[c]);
                 &masked
             };
             let tb = obs.transport.tr_mul(&b[c]);
@@ -330,6 +322,26 @@ impl ShadowLight {
     }
 }
 
+/// `TᵀT` over the rows marked valid: the whole Gram matrix less the left-out rows' outer products
+/// when they are few (`k·n²` instead of `m·n²`), recomputed from the kept rows otherwise.
+fn masked_gram(gram: &DMatrix<f64>, t: &DMatrix<f64>, valid: &[bool]) -> DMatrix<f64> {
+    let out: Vec<usize> = (0..valid.len()).filter(|&j| !valid[j]).collect();
+    if 4 * out.len() < valid.len() {
+        let mut g = gram.clone();
+        for &j in &out {
+            let row = t.row(j).transpose();
+            g.ger(-1.0, &row, &row, 1.0);
+        }
+        g
+    } else {
+        let mut kept = t.clone();
+        for &j in &out {
+            kept.row_mut(j).fill(0.0);
+        }
+        kept.transpose() * &kept
+    }
+}
+
 /// The unconstrained minimizer of `½xᵀGx − gᵀx` clipped at 0: a feasible warm start whose support
 /// is usually close to the constrained one's.
 fn unconstrained_clipped(system: &DMatrix<f64>, g: &DVector<f64>) -> Option<Vec<f64>> {
@@ -340,4 +352,32 @@ fn unconstrained_clipped(system: &DMatrix<f64>, g: &DVector<f64>) -> Option<Vec<
 /// The total luminance of the light, `Σ lum(L_i)`, for comparing estimates.
 pub fn total_luminance(r: &[Vec3]) -> f64 {
     r.iter().map(|v| f64::from(luminance(*v))).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{hash4, unit_pair};
+
+    /// The downdate and the recomputation are the same matrix (to rounding), on both sides of the
+    /// switch between them.
+    #[test]
+    fn masked_gram_equals_the_gram_of_the_kept_rows() {
+        let t = DMatrix::from_fn(200, 30, |r, c| unit_pair(hash4(5, r as u64, c as u64, 0)).0);
+        let gram = t.transpose() * &t;
+        for every in [3usize, 50] {
+            let valid: Vec<bool> = (0..200).map(|j| j % every != 0).collect();
+            let mut kept = t.clone();
+            for (j, ok) in valid.iter().enumerate() {
+                if !ok {
+                    kept.row_mut(j).fill(0.0);
+                }
+            }
+            let want = kept.transpose() * &kept;
+            let got = masked_gram(&gram, &t, &valid);
+            // Entries are sums of ~200 products of magnitude 1: 1e-10 is far above f64 rounding
+            // and far below one row's contribution (~0.25).
+            assert!((got - want).abs().max() < 1e-10, "every {every}");
+        }
+    }
 }
