@@ -12,6 +12,9 @@
 //! ends at the KKT point: `x ≥ 0`, `w_i ≤ tol` where `x_i = 0`, `|w_i| ≤ tol` where `x_i > 0` —
 //! exact, not an iterative approximation.
 //!
+//! The factor of `G_PP` grows by one row per variable that joins `P` (`O(p²)`) and is rebuilt only
+//! when variables leave.
+//!
 //! A warm start from a previous solution (the light of the last frame) begins with its support as
 //! `P`: when the light changed little, one or two Cholesky solves finish.
 //!
@@ -62,6 +65,14 @@ pub fn solve(gram: &DMatrix<f64>, g: &DVector<f64>, warm: Option<&[f64]>) -> Sol
     let mut solves = 0;
     let max_outer = 3 * n + 10;
     let mut first = warm.is_some() && passive.iter().any(|p| *p);
+    let mut factor = Factor::new(n);
+    if !factor.rebuild(gram, &passive) {
+        return Solution {
+            x: vec![0.0; n],
+            solves,
+            converged: false,
+        };
+    }
     for _ in 0..max_outer {
         if !first {
             // The most negative gradient outside P (w = g − Gx).
@@ -83,20 +94,20 @@ pub fn solve(gram: &DMatrix<f64>, g: &DVector<f64>, warm: Option<&[f64]>) -> Sol
                 };
             };
             passive[t] = true;
-        }
-        first = false;
-        // Inner loop: the unconstrained solution on P, stepped back into the feasible set.
-        loop {
-            let z = solve_on(gram, g, &passive);
-            solves += 1;
-            let Some(z) = z else {
+            if !factor.push(gram, t) {
                 // G_PP not positive definite (cannot happen for SPD G): stop where we are.
                 return Solution {
                     x,
                     solves,
                     converged: false,
                 };
-            };
+            }
+        }
+        first = false;
+        // Inner loop: the unconstrained solution on P, stepped back into the feasible set.
+        loop {
+            let z = factor.solve(g);
+            solves += 1;
             // The largest step toward z that keeps x ≥ 0, and the variable that sets it.
             let mut step: Option<(f64, usize)> = None;
             for i in 0..n {
@@ -124,6 +135,13 @@ pub fn solve(gram: &DMatrix<f64>, g: &DVector<f64>, warm: Option<&[f64]>) -> Sol
                     x[i] = 0.0;
                 }
             }
+            if !factor.rebuild(gram, &passive) {
+                return Solution {
+                    x,
+                    solves,
+                    converged: false,
+                };
+            }
         }
     }
     Solution {
@@ -133,7 +151,75 @@ pub fn solve(gram: &DMatrix<f64>, g: &DVector<f64>, warm: Option<&[f64]>) -> Sol
     }
 }
 
+/// The Cholesky factor `L Lᵀ = G_PP` of the passive set, in the order its variables joined: a new
+/// variable adds one row (a forward substitution, `O(p²)`, where factoring afresh is `O(p³)`); when
+/// variables leave, it is rebuilt row by row. Solves are two triangular substitutions.
+struct Factor {
+    n: usize,
+    order: Vec<usize>,
+    /// Row-major, `n` wide; rows and columns `< order.len()` are in use.
+    l: Vec<f64>,
+}
+
+impl Factor {
+    fn new(n: usize) -> Self {
+        Self {
+            n,
+            order: Vec::with_capacity(n),
+            l: vec![0.0; n * n],
+        }
+    }
+
+    /// Factor the passive set afresh (ascending order); false if `G_PP` is not positive definite.
+    fn rebuild(&mut self, gram: &DMatrix<f64>, passive: &[bool]) -> bool {
+        self.order.clear();
+        (0..passive.len())
+            .filter(|&i| passive[i])
+            .all(|i| self.push(gram, i))
+    }
+
+    /// Add variable `t`: the new row `y` solves `L y = G[P, t]`, its diagonal is
+    /// `√(G_tt − y·y)`. False if that is not positive (to rounding).
+    fn push(&mut self, gram: &DMatrix<f64>, t: usize) -> bool {
+        let (n, p) = (self.n, self.order.len());
+        for i in 0..p {
+            let dot: f64 = (0..i).map(|k| self.l[i * n + k] * self.l[p * n + k]).sum();
+            self.l[p * n + i] = (gram[(self.order[i], t)] - dot) / self.l[i * n + i];
+        }
+        let d = gram[(t, t)] - (0..p).map(|k| self.l[p * n + k].powi(2)).sum::<f64>();
+        // Not positive (or NaN): G_PP is not positive definite to rounding.
+        if d.is_nan() || d <= 1e-14 * gram[(t, t)].abs() {
+            return false;
+        }
+        self.l[p * n + p] = d.sqrt();
+        self.order.push(t);
+        true
+    }
+
+    /// `z` with `z_P = G_PP⁻¹ g_P`, zero elsewhere.
+    fn solve(&self, g: &DVector<f64>) -> Vec<f64> {
+        let (n, p) = (self.n, self.order.len());
+        let mut y = vec![0.0; p];
+        for i in 0..p {
+            let row = &self.l[i * n..i * n + i];
+            let v = g[self.order[i]] - row.iter().zip(&y[..i]).map(|(a, b)| a * b).sum::<f64>();
+            y[i] = v / self.l[i * n + i];
+        }
+        for i in (0..p).rev() {
+            let v = y[i] - (i + 1..p).map(|k| self.l[k * n + i] * y[k]).sum::<f64>();
+            y[i] = v / self.l[i * n + i];
+        }
+        let mut z = vec![0.0; n];
+        for (i, &o) in self.order.iter().enumerate() {
+            z[o] = y[i];
+        }
+        z
+    }
+}
+
 /// `z` with `z_P = G_PP⁻¹ g_P` and zero elsewhere; `None` if `G_PP` is not positive definite.
+/// (The plain factorization from scratch: the tests' reference for [`Factor`].)
+#[cfg_attr(not(test), allow(dead_code))]
 fn solve_on(gram: &DMatrix<f64>, g: &DVector<f64>, passive: &[bool]) -> Option<Vec<f64>> {
     let idx: Vec<usize> = (0..passive.len()).filter(|&i| passive[i]).collect();
     let p = idx.len();
@@ -258,6 +344,27 @@ mod tests {
                 warm.solves,
                 fresh.solves
             );
+        }
+    }
+
+    /// The grown factor solves as the factorization from scratch does, after pushes and rebuilds.
+    #[test]
+    fn the_grown_factor_equals_a_fresh_factorization() {
+        let (gram, g, _) = problem(120, 40, 7);
+        let mut f = Factor::new(40);
+        let mut passive = vec![false; 40];
+        for (k, t) in [5usize, 17, 2, 33, 8, 21, 39, 0].into_iter().enumerate() {
+            passive[t] = true;
+            assert!(f.push(&gram, t));
+            if k == 4 {
+                passive[17] = false;
+                assert!(f.rebuild(&gram, &passive));
+            }
+            let want = solve_on(&gram, &g, &passive).unwrap();
+            for (a, b) in f.solve(&g).iter().zip(&want) {
+                // Two factorizations of the same ≤ 8 × 8 system: rounding only.
+                assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{k}");
+            }
         }
     }
 
