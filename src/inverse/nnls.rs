@@ -12,8 +12,8 @@
 //! ends at the KKT point: `x ≥ 0`, `w_i ≤ tol` where `x_i = 0`, `|w_i| ≤ tol` where `x_i > 0` —
 //! exact, not an iterative approximation.
 //!
-//! The factor of `G_PP` grows by one row per variable that joins `P` (`O(p²)`) and is rebuilt only
-//! when variables leave.
+//! The factor of `G_PP` grows by one row per variable that joins `P` (`O(p²)`); when variables
+//! leave, only the rows from the first one that left are redone.
 //!
 //! A warm start from a previous solution (the light of the last frame) begins with its support as
 //! `P`: when the light changed little, one or two Cholesky solves finish.
@@ -135,7 +135,7 @@ pub fn solve(gram: &DMatrix<f64>, g: &DVector<f64>, warm: Option<&[f64]>) -> Sol
                     x[i] = 0.0;
                 }
             }
-            if !factor.rebuild(gram, &passive) {
+            if !factor.retain(gram, &passive) {
                 return Solution {
                     x,
                     solves,
@@ -153,7 +153,8 @@ pub fn solve(gram: &DMatrix<f64>, g: &DVector<f64>, warm: Option<&[f64]>) -> Sol
 
 /// The Cholesky factor `L Lᵀ = G_PP` of the passive set, in the order its variables joined: a new
 /// variable adds one row (a forward substitution, `O(p²)`, where factoring afresh is `O(p³)`); when
-/// variables leave, it is rebuilt row by row. Solves are two triangular substitutions.
+/// variables leave, the rows from the first one that left are redone. Solves are two triangular
+/// substitutions.
 struct Factor {
     n: usize,
     order: Vec<usize>,
@@ -176,6 +177,22 @@ impl Factor {
         (0..passive.len())
             .filter(|&i| passive[i])
             .all(|i| self.push(gram, i))
+    }
+
+    /// Drop the variables no longer in `passive`. The rows before the first one dropped are the
+    /// factor of their own leading block and stay; the rest are pushed again (`O((p − i)·p²)` for a
+    /// first drop at position `i`: cheap when, as usual, a recent arrival leaves).
+    fn retain(&mut self, gram: &DMatrix<f64>, passive: &[bool]) -> bool {
+        let Some(first) = self.order.iter().position(|&v| !passive[v]) else {
+            return true;
+        };
+        let again: Vec<usize> = self.order[first + 1..]
+            .iter()
+            .copied()
+            .filter(|&v| passive[v])
+            .collect();
+        self.order.truncate(first);
+        again.into_iter().all(|v| self.push(gram, v))
     }
 
     /// Add variable `t`: the new row `y` solves `L y = G[P, t]`, its diagonal is
@@ -359,6 +376,12 @@ mod tests {
             if k == 4 {
                 passive[17] = false;
                 assert!(f.rebuild(&gram, &passive));
+            }
+            if k == 6 {
+                // Two leave, one early in the order: the rows from it on are redone.
+                passive[2] = false;
+                passive[21] = false;
+                assert!(f.retain(&gram, &passive));
             }
             let want = solve_on(&gram, &g, &passive).unwrap();
             for (a, b) in f.solve(&g).iter().zip(&want) {
