@@ -87,8 +87,9 @@ pub struct Method<'a> {
 }
 
 /// What a stage that makes lighting updates keeps between them: the incremental blend of temporal
-/// reuse (none without it). The published [`Lighting`] is a copy of its sums, since the latest-value
-/// slot hands its buffers round between stages.
+/// reuse, and the light-from-shadows solver (its warm start and `λ`) with its decoded frame (each
+/// none when not in use). With temporal reuse the published [`Lighting`] is a copy of the sums,
+/// since the latest-value slot hands its buffers round between stages.
 #[derive(Debug, Default)]
 pub struct UpdateState {
     temporal: Option<TemporalBlend>,
@@ -127,7 +128,8 @@ impl Method<'_> {
         }
     }
 
-    /// One lighting update: `probe` sampled, its sources chosen and blended into `into`.
+    /// One lighting update into `into`: the light of `probe` (a probe frame, or with the light from
+    /// shadows a camera frame, solved by the state's solver), its sources chosen and blended.
     ///
     /// # Errors
     /// As [`Method::choose`].
@@ -149,13 +151,12 @@ impl Method<'_> {
                     self.cut,
                     &est.radiance,
                 );
-                // Unusable camera pixels are the solver's business (its report), not the probe's.
-                let bad = 0;
                 into.shadow = Some(ShadowEstimate {
                     radiance: Vec::new(),
                     ..est
                 });
-                (c, bad)
+                // Unusable camera pixels are the solver's business (its report), not the probe's.
+                (c, 0)
             }
             None => {
                 let (w, c) = self.choose(probe)?;
