@@ -167,3 +167,66 @@ pub fn sink(spec: &SinkSpec, size: (u32, u32)) -> Result<Box<dyn Sink>, SourceEr
         SinkSpec::V4l2 { device } => open_v4l2_output(device, size.0, size.1)?,
     })
 }
+
+/// Whether `p`'s scene has a real occluder whose shadows the light can be solved from (checked
+/// before a bake, which can take minutes).
+///
+/// # Errors
+/// [`AssembleError::Mismatch`] naming the pipeline file.
+pub fn check_shadow_scene(p: &Pipeline) -> Result<(), AssembleError> {
+    if p.file.scene.proxy.is_empty() {
+        return Err(AssembleError::Mismatch(format!(
+            "{}: the light from shadows is solved from the shadows of the scene's real occluders, \
+             but it has no [[scene.proxy]] (see pipelines/shadows.toml)",
+            p.path.display()
+        )));
+    }
+    Ok(())
+}
+
+/// The light-from-shadows solver of `p` on `bundle` (`[run] light = { kind = "shadows" }`,
+/// `relight still`, `relight demo --light shadows`, `relight bench shadows`): the scene must have
+/// a real occluder and the bundle must be flat; then the pixels near the occluders' shadows are
+/// observed ([`crate::inverse::observe`], with the bake's strata and seed).
+///
+/// # Errors
+/// [`AssembleError::Mismatch`] naming the pipeline file and what it lacks.
+pub fn shadow_light(
+    p: &Pipeline,
+    bundle: &crate::bundle::Bundle,
+    settings: crate::inverse::ShadowSettings,
+) -> Result<crate::inverse::ShadowLight, AssembleError> {
+    check_shadow_scene(p)?;
+    if bundle.nested().is_some() {
+        return Err(AssembleError::Mismatch(format!(
+            "{}: the light from shadows needs a flat bundle (remove [bake] fine_split)",
+            p.path.display()
+        )));
+    }
+    let obs = crate::inverse::observe(
+        &p.camera,
+        &p.scene,
+        bundle.dome(),
+        p.file.bake.strata,
+        p.file.bake.seed,
+        settings.max_pixels,
+    );
+    Ok(crate::inverse::ShadowLight::new(
+        obs,
+        bundle.dome(),
+        settings,
+    ))
+}
+
+/// One line describing a light-from-shadows observation, for the start of a run.
+pub fn describe_shadow_light(light: &crate::inverse::ShadowLight) -> String {
+    let obs = light.observation();
+    format!(
+        "light: from the camera's shadows, {} pixels ({} in real shadows), {} of {} cells \
+         unobservable from them",
+        obs.pixels.len(),
+        obs.shadowed_count(),
+        obs.unobservable().len(),
+        obs.shadow_coverage.len()
+    )
+}

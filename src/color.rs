@@ -35,6 +35,26 @@ pub fn srgb8_to_linear_table() -> [f32; 256] {
     }
     t
 }
+/// 8-bit sRGB RGB bytes (`3·n` of them) decoded to `n` linear RGB pixels into `out` (cleared
+/// first), by [`srgb8_to_linear_table`] (built once).
+pub fn decode_srgb8_into(bytes: &[u8], out: &mut Vec<[f32; 3]>) {
+    static TABLE: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
+    let t = TABLE.get_or_init(srgb8_to_linear_table);
+    out.clear();
+    out.extend(
+        bytes
+            .chunks_exact(3)
+            .map(|c| [t[c[0] as usize], t[c[1] as usize], t[c[2] as usize]]),
+    );
+}
+
+/// [`decode_srgb8_into`] into a new vector.
+pub fn decode_srgb8(bytes: &[u8]) -> Vec<[f32; 3]> {
+    let mut out = Vec::with_capacity(bytes.len() / 3);
+    decode_srgb8_into(bytes, &mut out);
+    out
+}
+
 /// Linear → 8-bit sRGB by table, exactly as `round(255 · linear_to_srgb(v))`.
 ///
 /// `thresholds[k]` is the smallest linear value that encodes to at least `k`; a table of

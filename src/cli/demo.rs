@@ -116,32 +116,12 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     world.cut = relight::light::check_cut(&bundle, p.file.run.cut)
         .map_err(|e| anyhow::anyhow!("{}: {e}", p.path.display()))?;
     if args.shadows {
-        if p.file.scene.proxy.is_empty() || bundle.nested().is_some() {
-            anyhow::bail!(
-                "{}: --light shadows needs a scene with a real occluder ([[scene.proxy]]) and a flat \
-                 bundle (see pipelines/shadows.toml)",
-                p.path.display()
-            );
-        }
-        let obs = relight::inverse::observe(
-            &p.camera,
-            &p.scene,
-            bundle.dome(),
-            p.file.bake.strata,
-            p.file.bake.seed,
-            relight::inverse::ShadowSettings::default().max_pixels,
-        );
+        let light = relight::assemble::shadow_light(&p, &bundle, Default::default())?;
         eprintln!(
-            "light: from the camera frames' shadows ({} pixels, {} in the post's shadows); the probe \
-             is not used",
-            obs.pixels.len(),
-            obs.shadowed_count()
+            "{}; the probe is not used",
+            relight::assemble::describe_shadow_light(&light)
         );
-        world.shadows = Some(relight::inverse::ShadowLight::new(
-            obs,
-            bundle.dome(),
-            Default::default(),
-        ));
+        world.shadows = Some(light);
     }
     let (mut blend_ms, mut composite_ms, mut kept_counts) = (Vec::new(), Vec::new(), Vec::new());
     let mut declared = Vec::new();

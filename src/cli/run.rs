@@ -82,44 +82,14 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
     let shadows = match p.file.run.light.shadow_settings() {
         None => None,
         Some(settings) => {
-            if p.file.scene.proxy.is_empty() {
-                anyhow::bail!(
-                    "{}: [run] light = {{ kind = \"shadows\" }} solves the light from the shadows of \
-                     the scene's real occluders, but it has no [[scene.proxy]] (see \
-                     pipelines/shadows.toml)",
-                    args.pipeline.display()
-                );
-            }
-            if bundle.nested().is_some() {
-                anyhow::bail!(
-                    "{}: [run] light = {{ kind = \"shadows\" }} needs a flat bundle (remove \
-                     [bake] fine_split)",
-                    args.pipeline.display()
-                );
-            }
             let t0 = Instant::now();
-            let obs = relight::inverse::observe(
-                &p.camera,
-                &p.scene,
-                bundle.dome(),
-                p.file.bake.strata,
-                p.file.bake.seed,
-                settings.max_pixels,
-            );
+            let light = relight::assemble::shadow_light(&p, &bundle, settings)?;
             eprintln!(
-                "light: from the camera frames' shadows, {} pixels ({} in real shadows, {} of {} \
-                 cells unobservable from them), observed in {:.1} s; the probe is not used",
-                obs.pixels.len(),
-                obs.shadowed_count(),
-                obs.unobservable().len(),
-                bundle.dome().len(),
+                "{}; observed in {:.1} s; the probe is not used",
+                relight::assemble::describe_shadow_light(&light),
                 t0.elapsed().as_secs_f64()
             );
-            Some(relight::inverse::ShadowLight::new(
-                obs,
-                bundle.dome(),
-                settings,
-            ))
+            Some(light)
         }
     };
     let (camera, probe) = sources(&p, &calib)?;

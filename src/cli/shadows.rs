@@ -5,9 +5,8 @@ use super::progress;
 use anyhow::Context;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::config::{Pipeline, SHADOWS_PIPELINE, small_shadows_text};
-use relight::env::open_environment;
 use relight::eval::shadows::{ScoredSky, ShadowRow, rows};
-use relight::inverse::{ShadowLight, ShadowSettings, observe};
+use relight::inverse::ShadowSettings;
 use relight::probe::ProbeSampler;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -47,29 +46,7 @@ pub struct ShadowsArgs {
 
 /// Run the bench.
 pub fn run(args: &ShadowsArgs) -> anyhow::Result<Vec<ShadowRow>> {
-    let mut skies = Vec::new();
-    for name in &args.skies {
-        skies.push((name.clone(), open_environment(name)?));
-    }
-    if let Some(dir) = &args.env_dir {
-        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-            .with_context(|| format!("reading --env directory {}", dir.display()))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("exr")))
-            .collect();
-        files.sort();
-        if files.is_empty() {
-            anyhow::bail!("--env {}: no .exr files there", dir.display());
-        }
-        for f in files {
-            let name = f
-                .file_stem()
-                .unwrap_or_default()
-                .to_string_lossy()
-                .into_owned();
-            skies.push((name, open_environment(&f.display().to_string())?));
-        }
-    }
+    let skies = super::trade::open_skies(&args.skies, args.env_dir.as_deref())?;
     for &n in &args.noise {
         if !(0.0..=0.5).contains(&n) {
             anyhow::bail!("--noise {n}: expected a fraction of full scale within 0..=0.5");
@@ -82,46 +59,20 @@ pub fn run(args: &ShadowsArgs) -> anyhow::Result<Vec<ShadowRow>> {
         }
         None => Pipeline::from_str(SHADOWS_PIPELINE, Path::new("pipelines/shadows.toml"))?,
     };
-    if p.file.scene.proxy.is_empty() {
-        anyhow::bail!(
-            "{}: the scene has no [[scene.proxy]] (a real occluder): there are no shadows to solve \
-             the light from (see pipelines/shadows.toml)",
-            p.path.display()
-        );
-    }
+    relight::assemble::check_shadow_scene(&p)?;
     let bundle = cached_bundle(&p, &p.cache_path())?;
-    if bundle.nested().is_some() {
-        anyhow::bail!(
-            "{}: the light from shadows needs a flat bundle",
-            p.path.display()
-        );
-    }
     eprintln!("observing the real scene's shadows ...");
     let t0 = Instant::now();
-    let obs = observe(
-        &p.camera,
-        &p.scene,
-        bundle.dome(),
-        p.file.bake.strata,
-        p.file.bake.seed,
-        args.pixels,
-    );
+    let settings = ShadowSettings {
+        max_pixels: args.pixels,
+        lambda: args.lambda,
+        ..Default::default()
+    };
+    let mut light = relight::assemble::shadow_light(&p, &bundle, settings)?;
     eprintln!(
-        "observation: {} pixels ({} in real shadows), {} of {} cells unobservable from them, {:.1} s",
-        obs.pixels.len(),
-        obs.shadowed_count(),
-        obs.unobservable().len(),
-        bundle.dome().len(),
+        "{}, {:.1} s",
+        relight::assemble::describe_shadow_light(&light),
         t0.elapsed().as_secs_f64()
-    );
-    let mut light = ShadowLight::new(
-        obs,
-        bundle.dome(),
-        ShadowSettings {
-            max_pixels: args.pixels,
-            lambda: args.lambda,
-            ..Default::default()
-        },
     );
     let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
     let sampler = ProbeSampler::new(&probe, bundle.dome());

@@ -4,10 +4,9 @@
 use super::bake::cached_bundle;
 use anyhow::Context;
 use relight::blend::{BlendSums, tiled::blend_into};
-use relight::color::srgb_to_linear;
 use relight::composite::Compositor;
 use relight::config::Pipeline;
-use relight::inverse::{ShadowLight, ShadowSettings, observe};
+use relight::inverse::ShadowSettings;
 use std::path::Path;
 use std::time::Instant;
 
@@ -135,51 +134,25 @@ pub fn run(a: &StillArgs<'_>) -> anyhow::Result<()> {
     if let Some((probe, scale)) = a.probe {
         return with_probe(&p, photo, output, probe, scale);
     }
-    if p.file.scene.proxy.is_empty() {
-        anyhow::bail!(
-            "{}: the scene has no [[scene.proxy]] (a real occluder), so the photo has no modelled \
-             shadows to solve the light from (see pipelines/shadows.toml)",
-            pipeline.display()
-        );
-    }
+    relight::assemble::check_shadow_scene(&p)?;
     let bytes = read_photo(&p, photo, pipeline)?;
     let (w, h) = p.camera.size();
     let bundle = cached_bundle(&p, &p.cache_path())?;
-    if bundle.nested().is_some() {
-        anyhow::bail!(
-            "{}: the light from shadows needs a flat bundle (remove [bake] fine_split)",
-            pipeline.display()
-        );
-    }
     let t0 = Instant::now();
-    let obs = observe(
-        &p.camera,
-        &p.scene,
-        bundle.dome(),
-        p.file.bake.strata,
-        p.file.bake.seed,
-        pixels,
-    );
-    eprintln!(
-        "observation: {} pixels ({} in real shadows), {} of {} cells unobservable from them ({:.1} s)",
-        obs.pixels.len(),
-        obs.shadowed_count(),
-        obs.unobservable().len(),
-        bundle.dome().len(),
-        t0.elapsed().as_secs_f64()
-    );
-    let mut light = ShadowLight::new(
-        obs,
-        bundle.dome(),
+    let mut light = relight::assemble::shadow_light(
+        &p,
+        &bundle,
         ShadowSettings {
             max_pixels: pixels,
             ..Default::default()
         },
+    )?;
+    eprintln!(
+        "{} ({:.1} s)",
+        relight::assemble::describe_shadow_light(&light),
+        t0.elapsed().as_secs_f64()
     );
-    let linear: Vec<[f32; 3]> = bytes
-        .chunks_exact(3)
-        .map(|c| [0, 1, 2].map(|k| srgb_to_linear(f32::from(c[k]) / 255.0)))
-        .collect();
+    let linear = relight::color::decode_srgb8(&bytes);
     let est = light.estimate(&linear);
     if !est.observable {
         anyhow::bail!(

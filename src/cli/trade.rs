@@ -67,13 +67,17 @@ fn variant(
     Ok(p)
 }
 
-/// The skies to run: the named ones, then every .exr in `env_dir` (sorted by name).
-fn skies(args: &TradeArgs) -> anyhow::Result<Vec<(String, Box<dyn Environment>)>> {
+/// The skies to run: the named ones, then every .exr in `env_dir` (sorted by name). Shared by the
+/// `bench trade` and `bench shadows` flags `--sky` and `--env`.
+pub(super) fn open_skies(
+    names: &[String],
+    env_dir: Option<&Path>,
+) -> anyhow::Result<Vec<(String, Box<dyn Environment>)>> {
     let mut out = Vec::new();
-    for name in &args.skies {
+    for name in names {
         out.push((name.clone(), open_environment(name)?));
     }
-    if let Some(dir) = &args.env_dir {
+    if let Some(dir) = env_dir {
         let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
             .with_context(|| format!("reading --env directory {}", dir.display()))?
             .filter_map(|e| e.ok().map(|e| e.path()))
@@ -105,7 +109,7 @@ fn skies(args: &TradeArgs) -> anyhow::Result<Vec<(String, Box<dyn Environment>)>
 /// Run the bench.
 pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
     // Every sky is opened first: a wrong name or file fails before minutes of baking.
-    let skies = skies(args)?;
+    let skies = open_skies(&args.skies, args.env_dir.as_deref())?;
     let (text, path) = match &args.pipeline {
         Some(p) => (
             std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,

@@ -15,7 +15,6 @@
 use crate::blend::{BlendSums, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::calib::ProbeCalib;
-use crate::color::srgb_to_linear;
 use crate::config::Pipeline;
 use crate::env::Environment;
 use crate::eval::accuracy::{Accuracy, accuracy};
@@ -142,10 +141,7 @@ pub fn camera_frame(sky: &ScoredSky, gain: f32, noise: f32, seed: u64) -> Vec<[f
             seed,
         },
     );
-    bytes
-        .chunks_exact(3)
-        .map(|c| [0, 1, 2].map(|k| srgb_to_linear(f32::from(c[k]) / 255.0)))
-        .collect()
+    crate::color::decode_srgb8(&bytes)
 }
 
 /// Score weights `r` (truth units) of `bundle` against `sky`.

@@ -161,17 +161,7 @@ impl<'a> World<'a> {
         // frame's shadows (camera units, times the camera's full scale).
         let radiance = match &mut self.shadows {
             Some(light) => {
-                let table = crate::color::srgb8_to_linear_table();
-                let linear: Vec<[f32; 3]> = camera
-                    .chunks_exact(3)
-                    .map(|c| {
-                        [
-                            table[c[0] as usize],
-                            table[c[1] as usize],
-                            table[c[2] as usize],
-                        ]
-                    })
-                    .collect();
+                let linear = crate::color::decode_srgb8(&camera);
                 let est = light.estimate(&linear);
                 est.radiance.iter().map(|v| *v * white).collect()
             }

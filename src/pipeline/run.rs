@@ -201,16 +201,7 @@ impl Method<'_> {
 fn decode(frame: &ProbeImage, out: &mut Vec<[f32; 3]>) {
     out.clear();
     match &frame.data {
-        ProbeData::Srgb8(bytes) => {
-            let table = crate::color::srgb8_to_linear_table();
-            out.extend(bytes.chunks_exact(3).map(|c| {
-                [
-                    table[c[0] as usize],
-                    table[c[1] as usize],
-                    table[c[2] as usize],
-                ]
-            }));
-        }
+        ProbeData::Srgb8(bytes) => crate::color::decode_srgb8_into(bytes, out),
         ProbeData::Linear(v) => out.extend(v.chunks_exact(3).map(|c| [c[0], c[1], c[2]])),
     }
 }
