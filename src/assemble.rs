@@ -211,11 +211,56 @@ pub fn shadow_light(
         p.file.bake.seed,
         settings.max_pixels,
     );
-    Ok(crate::inverse::ShadowLight::new(
-        obs,
-        bundle.dome(),
-        settings,
-    ))
+    let mut light = crate::inverse::ShadowLight::new(obs, bundle.dome(), settings);
+    if let Some(f) = p.file.run.light.albedo_map() {
+        apply_albedo_map(&mut light, p.camera.size(), &relative(p, f))?;
+    }
+    Ok(light)
+}
+
+/// Give `light` the albedo of its observed pixels from `file`, an EXR of the camera's `size`
+/// (`relight albedo` writes one) in place of the scene model's.
+///
+/// # Errors
+/// [`AssembleError::Mismatch`] naming the file: unreadable, of another size, or an observed
+/// pixel's albedo not in `(0, MAX_ALBEDO]` ([`crate::inverse::albedo::MAX_ALBEDO`]) (a zero albedo would divide the frame by zero).
+pub fn apply_albedo_map(
+    light: &mut crate::inverse::ShadowLight,
+    size: (u32, u32),
+    file: &Path,
+) -> Result<(), AssembleError> {
+    let (w, h, px) = crate::image_io::read_exr_rgb(file).map_err(|why| {
+        AssembleError::Mismatch(format!("reading the albedo map {}: {why}", file.display()))
+    })?;
+    if (w as u32, h as u32) != size {
+        return Err(AssembleError::Mismatch(format!(
+            "{}: the albedo map is {w}x{h}, but the camera is {}x{} (write it with relight albedo \
+             from this pipeline)",
+            file.display(),
+            size.0,
+            size.1
+        )));
+    }
+    use crate::inverse::albedo::MAX_ALBEDO;
+    let mut albedo = Vec::with_capacity(light.observation().pixels.len());
+    for &j in &light.observation().pixels {
+        let v = px[j as usize];
+        if let Some(c) = v.iter().position(|&a| !(a > 0.0 && a <= MAX_ALBEDO)) {
+            return Err(AssembleError::Mismatch(format!(
+                "{}: the albedo of pixel ({}, {}) is {} in {}; expected in (0, {}] at \
+                 every pixel the light is solved from",
+                file.display(),
+                j % size.0,
+                j / size.0,
+                v[c],
+                ["red", "green", "blue"][c],
+                MAX_ALBEDO
+            )));
+        }
+        albedo.push(glam::Vec3::from_array(v));
+    }
+    light.set_albedo(albedo);
+    Ok(())
 }
 
 /// One line describing a light-from-shadows observation, for the start of a run.

@@ -667,3 +667,184 @@ fn shadow_colour_measured_from_a_shifted_photo() {
         "{checked} pixels, worst {worst}"
     );
 }
+
+/// `relight albedo` as a user runs it (issue 11, §3.2 b): the scene model says the floor is one
+/// grey, the real floor is the checker. A clip of the real floor under a moving sun gives the
+/// albedo map back; `[run] light = { kind = "shadows", albedo = … }` reads it, and the photo's
+/// light solved with it fits the photo better than with the model's grey; `relight still
+/// --albedo` composites with it. A damaged map is refused with a message naming it.
+#[test]
+fn albedo_command_fits_a_clip_that_the_solve_then_uses() {
+    use relight::config::{SHADOWS_PIPELINE, TomlEdit, small_demo};
+    use relight::env::open_environment;
+    use relight::eval::synth::{Sensor, expose_to_srgb8};
+    use relight::eval::truth::{Quadrature, render_with};
+    use relight::eval::world::{percentile_green, region_error};
+    let dir = tempfile::tempdir().unwrap();
+    let post = TomlEdit::parse(SHADOWS_PIPELINE)
+        .unwrap()
+        .get("scene.proxy")
+        .cloned()
+        .unwrap();
+    let real = small_demo().add("scene.proxy", post).unwrap();
+    let real_p = Pipeline::from_str(&real.text(), Path::new("real.toml")).unwrap();
+    // The user's model: the checker's mean grey (a = [0.42, 0.38, 0.33], b = [0.30, 0.27, 0.24]).
+    let model = common::Fixture::parse(&real.text())
+        .set_toml("scene.ground.material", "{ albedo = [0.36, 0.325, 0.285] }");
+    common::write(dir.path(), "model.toml", &model.text());
+    let (w, h) = real_p.camera.size();
+    // 7 frames of a sun moving 90° in azimuth, and a photo under a sun not in the clip.
+    let mut white = None;
+    let mut shoot = |sky: &str, seed: u64, name: &str| {
+        let env = open_environment(sky).unwrap();
+        let q = Quadrature::new(env.as_ref(), real_p.dome.spec().domain, 2048).unwrap();
+        let img = render_with(&real_p.camera, &real_p.scene, &q, &|_| {});
+        let wt = *white.get_or_insert_with(|| {
+            let b: Vec<[f32; 3]> = img
+                .without_object
+                .iter()
+                .map(|v| [0.0, v[0].max(v[1]).max(v[2]), 0.0])
+                .collect();
+            1.1 * percentile_green(&b, 0.99)
+        });
+        let flat: Vec<f32> = img.without_object.iter().flatten().copied().collect();
+        let bytes = expose_to_srgb8(
+            &flat,
+            &Sensor {
+                white: wt,
+                noise: 0.005,
+                seed,
+            },
+        );
+        relight::image_io::write_png_bytes(&dir.path().join(name), w, h, &bytes).unwrap();
+        (bytes, img.with_object, wt)
+    };
+    std::fs::create_dir(dir.path().join("clip")).unwrap();
+    for k in 0..7u64 {
+        shoot(
+            &format!("sunny:45:{}", 20 + 15 * k),
+            k,
+            &format!("clip/{k:02}.png"),
+        );
+    }
+    let (photo, truth_with, wt) = shoot("sunny:50:70", 99, "photo.png");
+    Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args(["albedo", "model.toml", "clip", "-o", "albedo.exr"])
+        .assert()
+        .success();
+    let (mw, mh, map) = relight::image_io::read_exr_rgb(&dir.path().join("albedo.exr")).unwrap();
+    assert_eq!((mw as u32, mh as u32), (w, h));
+
+    // The map where the light is solved, against the real floor's albedo.
+    let with_map = model.clone().add_toml(
+        "run.light",
+        r#"{ kind = "shadows", albedo = "albedo.exr" }"#,
+    );
+    let map_file = common::write(dir.path(), "with-map.toml", &with_map.text());
+    let p = Pipeline::load(&map_file).unwrap();
+    let bundle = relight::bundle::Bundle::open(&dir.path().join(p.cache_path())).unwrap();
+    let mut fitted =
+        relight::assemble::shadow_light(&p, &bundle, ShadowSettings::default()).unwrap();
+    let model_p = Pipeline::load(&dir.path().join("model.toml")).unwrap();
+    let mut grey =
+        relight::assemble::shadow_light(&model_p, &bundle, ShadowSettings::default()).unwrap();
+    let real_obs = observe(
+        &real_p.camera,
+        &real_p.scene,
+        bundle.dome(),
+        real_p.file.bake.strata,
+        real_p.file.bake.seed,
+        3000,
+    );
+    assert_eq!(real_obs.pixels, fitted.observation().pixels);
+    let mut errs: Vec<f32> = fitted
+        .observation()
+        .pixels
+        .iter()
+        .zip(&real_obs.albedo)
+        .zip(&fitted.observation().albedo)
+        .map(|((&px, t), a)| {
+            assert_eq!(
+                a.to_array(),
+                map[px as usize],
+                "the solve holds the map's albedo"
+            );
+            ((*a - *t).abs() / *t).max_element()
+        })
+        .collect();
+    errs.sort_by(f32::total_cmp);
+    let median = errs[errs.len() / 2];
+    // The photo's light with the map and with the model's grey: the residual of the fit.
+    let linear = relight::color::decode_srgb8(&photo);
+    let (e_map, e_grey) = (fitted.estimate(&linear), grey.estimate(&linear));
+    eprintln!(
+        "albedo command: median albedo error {:.2} % over all {} solved pixels; photo residual \
+         {:.2} % with the map, {:.2} % with the model's grey",
+        100.0 * median,
+        errs.len(),
+        100.0 * e_map.residual,
+        100.0 * e_grey.residual
+    );
+    // Over all solved pixels (also those in the post's umbra in every frame, which the clip
+    // cannot separate): measured 1.21 % against 15–20 % for the grey; 2.5x the measured value.
+    assert!(median < 0.03, "median albedo error {median}");
+    // The checker the grey model cannot explain is most of its residual: measured 2.86 % and
+    // 16.6 % (0.17x); the map must at least halve it.
+    assert!(e_map.residual < 0.5 * e_grey.residual);
+
+    // relight still --albedo: the composite against the truth, with and without the map.
+    for (out, extra) in [("grey.png", None), ("map.png", Some("albedo.exr"))] {
+        let mut args = vec!["still", "model.toml", "photo.png", "-o", out];
+        if let Some(f) = extra {
+            args.extend(["--albedo", f]);
+        }
+        Command::cargo_bin("relight")
+            .unwrap()
+            .current_dir(dir.path())
+            .args(&args)
+            .assert()
+            .success();
+    }
+    let score = |f: &str| {
+        let c = image::open(dir.path().join(f))
+            .unwrap()
+            .to_rgb8()
+            .into_raw();
+        region_error(&bundle, &c, &truth_with, wt)
+    };
+    let (s_grey, s_map) = (score("grey.png"), score("map.png"));
+    eprintln!(
+        "still on the checker floor: region error {:.2} % with the map, {:.2} % with the grey",
+        100.0 * s_map,
+        100.0 * s_grey
+    );
+    // Measured 5.53 % against 7.35 % (0.75x: the rest is the 400 cells' own error under the
+    // sun, which no albedo removes); bound 0.9x.
+    assert!(s_map < 0.9 * s_grey, "{s_map} vs {s_grey}");
+
+    // A damaged map: a zero albedo where the light is solved, and a map of another size.
+    let mut bad = map.clone();
+    bad[fitted.observation().pixels[0] as usize] = [0.3, 0.0, 0.3];
+    relight::image_io::write_exr_layers(&dir.path().join("albedo.exr"), w, h, &[("albedo", &bad)])
+        .unwrap();
+    let e = relight::assemble::shadow_light(&p, &bundle, ShadowSettings::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("albedo.exr") && e.contains("is 0 in green"),
+        "{e}"
+    );
+    relight::image_io::write_exr_layers(
+        &dir.path().join("albedo.exr"),
+        2,
+        2,
+        &[("albedo", &bad[..4])],
+    )
+    .unwrap();
+    let e = relight::assemble::shadow_light(&p, &bundle, ShadowSettings::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("2x2") && e.contains(&format!("{w}x{h}")), "{e}");
+}

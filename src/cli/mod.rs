@@ -1,5 +1,6 @@
 //! Subcommands of the `relight` binary.
 
+mod albedo;
 mod bake;
 mod demo;
 mod inspect;
@@ -59,6 +60,32 @@ enum Command {
         /// ratio: 1 when both were exposed alike).
         #[arg(long, default_value_t = 1.0)]
         probe_scale: f32,
+        /// The shadow surface's albedo map (`relight albedo`'s EXR) instead of the scene model's
+        /// (or of the pipeline's [run] light albedo).
+        #[arg(long, value_name = "EXR")]
+        albedo: Option<PathBuf>,
+    },
+    /// Fit a textured shadow surface's albedo per pixel from a clip of the camera under changing
+    /// light (paper §3.2): the shadows of the real occluders move over the floor, which separates
+    /// its paint from the light. Writes an EXR (layer `albedo`) for `[run] light = { kind =
+    /// "shadows", albedo = "FILE" }` or `relight still --albedo FILE`.
+    Albedo {
+        /// The pipeline file (with real occluders, e.g. pipelines/shadows.toml).
+        pipeline: PathBuf,
+        /// Frames from the pipeline's camera (PNG or JPEG, sRGB), or directories of them: at least
+        /// 2, under different light (a few seconds of a moving sun, or a lamp moved).
+        #[arg(required = true)]
+        frames: Vec<PathBuf>,
+        /// Output EXR.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Alternations of light and albedo.
+        #[arg(long, default_value_t = 8)]
+        rounds: usize,
+        /// The mean albedo of the fitted pixels, which fixes the scale the light and albedo share
+        /// (a grey card's 0.18, or the floor's known value). Default: the scene model's.
+        #[arg(long)]
+        mean: Option<f32>,
     },
     /// Bake the reference frames of a pipeline's scene into a bundle.
     Bake {
@@ -240,6 +267,19 @@ enum SceneCommand {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Bake { pipeline, output } => bake::run(&pipeline, output),
+        Command::Albedo {
+            pipeline,
+            frames,
+            output,
+            rounds,
+            mean,
+        } => albedo::run(&albedo::AlbedoArgs {
+            pipeline: &pipeline,
+            frames: &frames,
+            output: &output,
+            rounds,
+            mean,
+        }),
         Command::Inspect { bundle } => inspect::run(&bundle),
         Command::Truth {
             pipeline,
@@ -265,6 +305,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             shadow_colour,
             probe,
             probe_scale,
+            albedo,
         } => still::run(&still::StillArgs {
             pipeline: &pipeline,
             photo: &photo,
@@ -272,6 +313,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             pixels,
             measured_colour: shadow_colour == ShadowColourArg::Measured,
             probe: probe.as_deref().map(|p| (p, probe_scale)),
+            albedo: albedo.as_deref(),
         }),
         Command::Run {
             pipeline,

@@ -126,6 +126,8 @@ pub struct StillArgs<'a> {
     /// A probe image taken with the photo (instead of the light from shadows), and the factor from
     /// its linear values to the photo's.
     pub probe: Option<(&'a Path, f32)>,
+    /// An albedo map in place of the scene model's (or the pipeline's).
+    pub albedo: Option<&'a Path>,
 }
 
 pub fn run(a: &StillArgs<'_>) -> anyhow::Result<()> {
@@ -147,6 +149,9 @@ pub fn run(a: &StillArgs<'_>) -> anyhow::Result<()> {
             ..Default::default()
         },
     )?;
+    if let Some(f) = a.albedo {
+        relight::assemble::apply_albedo_map(&mut light, (w, h), f)?;
+    }
     eprintln!(
         "{} ({:.1} s)",
         relight::assemble::describe_shadow_light(&light),

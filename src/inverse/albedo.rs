@@ -13,8 +13,16 @@
 //! shadow crosses it is lit paint. `ρ` and `L` share one scale (`ρ·s`, `L/s` fit alike), fixed here
 //! by the mean albedo the caller gives (a grey card's, or the setting of a uniform floor).
 
+use super::observe::Observation;
 use super::solve::ShadowLight;
 use glam::{DVec3, Vec3};
+
+/// Largest albedo an albedo map may hold: a surface reflects at most what reaches it; the margin
+/// is for a fit's noise on white paint.
+pub const MAX_ALBEDO: f32 = 1.5;
+
+/// Smallest albedo a map holds (the frame is divided by it).
+pub const MIN_ALBEDO: f32 = 1e-3;
 
 /// The fitted albedo.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,6 +48,17 @@ pub fn fit_albedo(
     mean: Vec3,
     rounds: usize,
 ) -> AlbedoFit {
+    fit_albedo_with(light, frames, mean, rounds, |_| {})
+}
+
+/// [`fit_albedo`], calling `on_round` with the number of each round done (a progress bar).
+pub fn fit_albedo_with(
+    light: &mut ShadowLight,
+    frames: &[Vec<[f32; 3]>],
+    mean: Vec3,
+    rounds: usize,
+    mut on_round: impl FnMut(usize),
+) -> AlbedoFit {
     let m = light.observation().pixels.len();
     let mut albedo = vec![mean; m];
     let mut fit = AlbedoFit {
@@ -48,7 +67,7 @@ pub fn fit_albedo(
         frames_used: 0,
         last_change: f64::INFINITY,
     };
-    for _ in 0..rounds.max(1) {
+    for round in 0..rounds.max(1) {
         light.set_albedo(albedo.clone());
         light.reset();
         let (mut num, mut den) = (vec![DVec3::ZERO; m], vec![DVec3::ZERO; m]);
@@ -101,7 +120,21 @@ pub fn fit_albedo(
             frames_used: used,
             last_change: change,
         };
+        on_round(round + 1);
     }
     light.set_albedo(albedo);
     fit
+}
+
+/// `fit` (of `obs`'s pixels) as a row-major map of the camera frame: the fitted albedo, clamped
+/// to `[MIN_ALBEDO, MAX_ALBEDO]`, at the observed pixels and `fill` elsewhere. What `relight
+/// albedo` writes and `[run] light = { kind = "shadows", albedo = … }` reads back.
+pub fn albedo_map(fit: &AlbedoFit, obs: &Observation, fill: Vec3) -> Vec<[f32; 3]> {
+    let mut map = vec![fill.to_array(); obs.width as usize * obs.height as usize];
+    for (&px, a) in obs.pixels.iter().zip(&fit.albedo) {
+        map[px as usize] = a
+            .clamp(Vec3::splat(MIN_ALBEDO), Vec3::splat(MAX_ALBEDO))
+            .to_array();
+    }
+    map
 }

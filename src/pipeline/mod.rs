@@ -191,7 +191,7 @@ pub enum SinkSpec {
 }
 
 /// Where the light comes from (`[run] light`).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum LightSpec {
     /// The light probe (`[run] probe`), sampled on the dome. The default.
@@ -206,6 +206,11 @@ pub enum LightSpec {
         /// Regularization strength (absent: chosen by GCV on the first whole frame).
         #[serde(default)]
         lambda: Option<f64>,
+        /// The shadow surface's albedo per pixel, an EXR of the camera's size that `relight albedo`
+        /// fits from a clip (paper §3.2, a textured floor), relative to the pipeline file. Absent:
+        /// the scene model's albedo.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        albedo: Option<std::path::PathBuf>,
     },
 }
 
@@ -218,11 +223,23 @@ impl LightSpec {
     pub fn shadow_settings(&self) -> Option<crate::inverse::ShadowSettings> {
         match *self {
             LightSpec::Probe => None,
-            LightSpec::Shadows { max_pixels, lambda } => Some(crate::inverse::ShadowSettings {
+            LightSpec::Shadows {
+                max_pixels, lambda, ..
+            } => Some(crate::inverse::ShadowSettings {
                 max_pixels,
                 lambda,
                 ..Default::default()
             }),
+        }
+    }
+
+    /// The albedo map of `Shadows`, as written in the file (relative to it).
+    pub fn albedo_map(&self) -> Option<&std::path::Path> {
+        match self {
+            LightSpec::Shadows {
+                albedo: Some(f), ..
+            } => Some(f),
+            _ => None,
         }
     }
 }
