@@ -196,3 +196,103 @@ fn a_blend_of_another_bundle_is_an_error_not_a_panic() {
         .unwrap_err();
     assert!(matches!(e, CompositeError::WrongBlend { .. }), "{e}");
 }
+
+/// The composite split by rate (issue 12): per lighting update a gain map, per camera frame only
+/// `encode(decode(C) · ĝ)`. Against [`Compositor::composite`], the oracle: every byte within one
+/// code value (the Q2.14 gain's bound, `relight::composite` gain docs), outside the region bit
+/// for bit, object bytes exact, and few bytes off at all.
+#[test]
+fn the_gain_map_composite_equals_the_oracle_within_one_code() {
+    use relight::composite::{CompositePlan, GainMap};
+    let dir = tempfile::tempdir().unwrap();
+    let b = setup(dir.path());
+    let (w, h) = (b.header().width, b.header().height);
+    let n = b.dome().len();
+    let plan = CompositePlan::new(&b);
+    let region = b.region();
+    assert!(plan.runs() < region.object.len() + region.influence.len());
+    let mut sun = vec![Vec3::splat(1e-3); n];
+    sun[57] = Vec3::splat(1e2);
+    let random: Vec<Vec3> = (0..n)
+        .map(|i| {
+            let (a, c) = unit_pair(hash4(8, i as u64, 0, 0));
+            Vec3::new(a as f32, c as f32, 0.5)
+        })
+        .collect();
+    let mut broken = vec![Vec3::splat(0.1); n];
+    broken[3] = Vec3::new(f32::NAN, f32::INFINITY, 0.1);
+    let skies = [
+        ("sun 1e5 brighter", sun),
+        ("random light", random),
+        ("black", vec![Vec3::ZERO; n]),
+        ("broken", broken),
+    ];
+    let (mut off, mut total) = (0usize, 0usize);
+    for compositor in [
+        Compositor::default(),
+        Compositor::with_shadow_colour([0.8, 1.0, 1.3]),
+    ] {
+        for (what, r) in &skies {
+            let mut sums = BlendSums::default();
+            blend_into(&b, r, &(0..n as u32).collect::<Vec<_>>(), &mut sums);
+            let mut map = GainMap::default();
+            compositor.gain_map(&plan, &b, &sums, &mut map).unwrap();
+            for seed in 0..3u64 {
+                let cam: Vec<u8> = (0..3 * w * h)
+                    .map(|i| (hash4(4, u64::from(i), seed, 0) % 256) as u8)
+                    .collect();
+                let (mut want, mut got) = (Vec::new(), Vec::new());
+                compositor
+                    .composite(&b, &sums, &cam, w, h, &mut want)
+                    .unwrap();
+                compositor.apply(&plan, &map, &cam, w, h, &mut got).unwrap();
+                assert_close(&got, &want, what);
+                for (i, &c) in b.class_map().iter().enumerate() {
+                    if c != 1 {
+                        // Outside the region the camera's bytes, on the object the oracle's.
+                        assert_eq!(got[3 * i..3 * i + 3], want[3 * i..3 * i + 3], "{what} {i}");
+                    }
+                }
+                off += got.iter().zip(&want).filter(|(a, b)| a != b).count();
+                total += 3 * region.influence.len();
+            }
+        }
+    }
+    let fraction = off as f64 / total as f64;
+    eprintln!(
+        "gain map: {off} of {total} influence bytes one code from the oracle ({:.4} %)",
+        100.0 * fraction
+    );
+    // A byte is off only where the exact product lies within 3.1e-5 of a code threshold (at most
+    // 3.1e-5 / mean code width ≈ 4e-3, under 1 %); measured 0.021 %, bound 10x that. A gain
+    // truncated instead of rounded, or off by a step, is off about twice or more as often.
+    assert!(fraction < 0.002, "{fraction}");
+    // A frame of the wrong size, a map of another bundle.
+    let mut o = Vec::new();
+    let map = GainMap::default();
+    let e = Compositor::default()
+        .apply(&plan, &map, &camera(w, h), w, h, &mut o)
+        .unwrap_err();
+    assert!(matches!(e, CompositeError::WrongBlend { .. }), "{e}");
+    let e = Compositor::default()
+        .apply(&plan, &map, &camera(w, h)[3..], w, h, &mut o)
+        .unwrap_err();
+    assert!(e.to_string().contains(&format!("{w}x{h}")), "{e}");
+}
+
+/// Q2.14 gains: the rounding error is at most half a step (the bound the one-code claim rests on),
+/// 1 is exact, out-of-range values clamp, NaN keeps the camera's value.
+#[test]
+fn gains_quantize_within_half_a_step() {
+    use relight::composite::{GAIN_ONE, MAX_GAIN, quantize_gain};
+    let step = 1.0 / f64::from(GAIN_ONE);
+    for i in 0..=400_000u32 {
+        let g = i as f32 * MAX_GAIN / 400_000.0;
+        let q = f64::from(quantize_gain(g)) * step;
+        assert!((q - f64::from(g)).abs() <= 0.5 * step + 1e-9, "{g} -> {q}");
+    }
+    assert_eq!(quantize_gain(1.0), GAIN_ONE);
+    assert_eq!(quantize_gain(-3.0), 0);
+    assert_eq!(quantize_gain(1e9), u16::MAX);
+    assert_eq!(quantize_gain(f32::NAN), GAIN_ONE);
+}

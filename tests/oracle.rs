@@ -27,7 +27,8 @@ impl Sink for KeepAll {
 /// The oracle of the whole pipeline: a lossless replay's output equals, byte for byte, what the
 /// plain functions give on the same inputs — for each camera frame, every probe frame not after it
 /// applied in order (the first one in any case), each through sample → choose → blend into fresh
-/// sums, then `Compositor::composite`. Catches plumbing bugs the per-stage tests cannot: a frame lit
+/// sums, then its gain map composited (`Compositor::gain_map` and `apply`, which
+/// `tests/composite.rs` holds within one code of `Compositor::composite`; checked here too). Catches plumbing bugs the per-stage tests cannot: a frame lit
 /// by the wrong probe frame, sums carried over between updates, buffers reused before they were
 /// written.
 #[test]
@@ -94,7 +95,7 @@ fn check(s: &common::stream::Setup, m: &Method<'_>) -> Vec<Written> {
 /// [`check`], and how many of the plain functions' updates were incremental (temporal reuse only).
 fn check_counting(s: &common::stream::Setup, m: &Method<'_>) -> (Vec<Written>, usize) {
     use relight::blend::{BlendSums, tiled::blend_into};
-    use relight::composite::Compositor;
+    use relight::composite::{CompositePlan, Compositor, GainMap};
     let dir = tempfile::tempdir().unwrap();
     record(s, dir.path(), 12);
     let got = KeepAll::default();
@@ -123,6 +124,7 @@ fn check_counting(s: &common::stream::Setup, m: &Method<'_>) -> (Vec<Written>, u
     let (cams, w, h) = read_all("camera.rlr");
     let probes = common::stream::recorded_probe_frames(dir.path());
     let compositor = Compositor::default();
+    let plan = CompositePlan::new(m.bundle);
     let mut sums: Option<BlendSums> = None;
     let mut temporal = m.temporal.map(TemporalBlend::new);
     let mut incremental = 0;
@@ -147,14 +149,26 @@ fn check_counting(s: &common::stream::Setup, m: &Method<'_>) -> (Vec<Written>, u
             sums = Some(fresh);
             next_probe += 1;
         }
-        let mut want = Vec::new();
+        let (mut want, mut oracle, mut map) = (Vec::new(), Vec::new(), GainMap::default());
+        let sums = sums.as_ref().unwrap();
         compositor
-            .composite(m.bundle, sums.as_ref().unwrap(), frame, w, h, &mut want)
+            .gain_map(&plan, m.bundle, sums, &mut map)
+            .unwrap();
+        compositor
+            .apply(&plan, &map, frame, w, h, &mut want)
             .unwrap();
         assert_eq!(got[k].0, k as u64, "frame order");
         assert!(
             got[k].1 == want,
             "frame {k} differs from the plain functions' composite"
+        );
+        compositor
+            .composite(m.bundle, sums, frame, w, h, &mut oracle)
+            .unwrap();
+        let worst = want.iter().zip(&oracle).map(|(a, b)| a.abs_diff(*b)).max();
+        assert!(
+            worst <= Some(1),
+            "frame {k}: {worst:?} codes from Compositor::composite"
         );
     }
     (got, incremental)

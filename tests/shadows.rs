@@ -425,9 +425,13 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
         let c = relight::light::choose(&b, &energy, &[], m.pruning, m.cut, &est.radiance);
         let mut sums = BlendSums::default();
         blend_into(&b, &c.weights, &c.report.kept, &mut sums);
-        let mut want = Vec::new();
+        let (mut want, mut map) = (Vec::new(), relight::composite::GainMap::default());
+        let plan = relight::composite::CompositePlan::new(&b);
         Compositor::default()
-            .composite(&b, &sums, &buf, w, h, &mut want)
+            .gain_map(&plan, &b, &sums, &mut map)
+            .unwrap();
+        Compositor::default()
+            .apply(&plan, &map, &buf, w, h, &mut want)
             .unwrap();
         assert!(got[k] == want, "frame {k} differs from the plain functions");
         k += 1;

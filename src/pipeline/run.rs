@@ -41,6 +41,8 @@ fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
         .unwrap_or_else(|| "(no message)".into())
 }
 
+use crate::composite::{CompositePlan, Compositor, GainMap};
+
 /// The lighting the compositor uses: blended sums and where they came from.
 #[derive(Debug, Clone, Default)]
 pub struct Lighting {
@@ -59,6 +61,9 @@ pub struct Lighting {
     pub invalid_pixels: u64,
     /// The solve of a light from shadows (none with a probe).
     pub shadow: Option<ShadowEstimate>,
+    /// The lighting-rate half of the composite of `sums` ([`crate::composite::GainMap`]): what
+    /// each camera frame is composited with.
+    pub gain: GainMap,
 }
 
 /// What the per-frame math needs.
@@ -90,11 +95,14 @@ pub struct Method<'a> {
 /// reuse, and the light-from-shadows solver (its warm start and `λ`) with its decoded frame (each
 /// none when not in use). With temporal reuse the published [`Lighting`] is a copy of the sums,
 /// since the latest-value slot hands its buffers round between stages.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct UpdateState {
     temporal: Option<TemporalBlend>,
     shadows: Option<ShadowLight>,
     linear: Vec<[f32; 3]>,
+    /// The raster plan the gain map is laid out in, and the compositor that makes it.
+    plan: CompositePlan,
+    compositor: Compositor,
 }
 
 impl Method<'_> {
@@ -125,6 +133,8 @@ impl Method<'_> {
                 .map(TemporalBlend::new),
             shadows: self.shadows.cloned(),
             linear: Vec::new(),
+            plan: CompositePlan::new(self.bundle),
+            compositor: Compositor::default(),
         }
     }
 
@@ -190,6 +200,9 @@ impl Method<'_> {
                 into.estimated_error = c.report.dropped_energy_fraction;
             }
         }
+        state
+            .compositor
+            .gain_map(&state.plan, self.bundle, &into.sums, &mut into.gain)?;
         into.probe_captured = Some(probe.captured);
         into.probe_timestamp_ns = probe.timestamp_ns;
         into.invalid_pixels = invalid;

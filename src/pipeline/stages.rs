@@ -5,7 +5,7 @@ use super::PipelineError;
 use super::link::{IDLE, Receiver, Sender};
 use super::report::{Memory, Percentiles, STARTUP, Window, histogram, record, rss_kib};
 use super::run::{Lighting, Limits, Method, UpdateState};
-use crate::composite::Compositor;
+use crate::composite::{CompositePlan, Compositor};
 use crate::stream::{CameraSource, ProbeImage, ProbeSource, Sink, VideoFrame};
 use hdrhistogram::Histogram;
 use std::sync::Mutex;
@@ -335,7 +335,6 @@ pub(super) struct CompositorTimes {
 
 /// The lossless compositor's own lighting: what it shows, what its updates keep between them, and
 /// a probe frame that is not due yet.
-#[derive(Default)]
 struct OwnLighting {
     lighting: Lighting,
     state: UpdateState,
@@ -410,9 +409,11 @@ pub(super) fn compositor_stage(
     let live = sh.live;
     let compositor = Compositor::default();
     let mut own = OwnLighting {
+        lighting: Lighting::default(),
         state: method.new_state(),
-        ..Default::default()
+        pending: None,
     };
+    let plan = CompositePlan::new(method.bundle);
     let mut spare_out: Option<VideoFrame> = None;
     if live {
         let t0 = Instant::now();
@@ -475,14 +476,9 @@ pub(super) fn compositor_stage(
             sh.unlit.fetch_add(1, Ordering::Relaxed);
             out.data.clear();
             out.data.extend_from_slice(&frame.data);
-        } else if let Err(e) = compositor.composite(
-            method.bundle,
-            &lighting.sums,
-            &frame.data,
-            w,
-            h,
-            &mut out.data,
-        ) {
+        } else if let Err(e) =
+            compositor.apply(&plan, &lighting.gain, &frame.data, w, h, &mut out.data)
+        {
             sh.fail(e.into());
             break;
         }

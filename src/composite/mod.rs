@@ -15,6 +15,10 @@
 //! never produces) give ratio 1 on influence pixels and black on object pixels: no NaN reaches an
 //! output pixel.
 
+mod gain;
+
+pub use gain::{BAND_ROWS, CompositePlan, GAIN_ONE, GainMap, MAX_GAIN, quantize_gain};
+
 use crate::blend::BlendSums;
 use crate::bundle::Bundle;
 use crate::color::srgb8_to_linear_table;
