@@ -198,9 +198,9 @@ fn a_blend_of_another_bundle_is_an_error_not_a_panic() {
 }
 
 /// The composite split by rate (issue 12): per lighting update a gain map, per camera frame only
-/// `encode(decode(C) · ĝ)`. Against [`Compositor::composite`], the oracle: every byte within one
-/// code value (the Q2.14 gain's bound, `relight::composite` gain docs), outside the region bit
-/// for bit, object bytes exact, and few bytes off at all.
+/// `T[level][C]`. Against [`Compositor::composite`], the oracle: every byte within one code value
+/// (the log-level gain's bound, `relight::composite` gain docs), outside the region bit for bit,
+/// object bytes exact, and few bytes off at all.
 #[test]
 fn the_gain_map_composite_equals_the_oracle_within_one_code() {
     use relight::composite::{CompositePlan, GainMap};
@@ -263,10 +263,10 @@ fn the_gain_map_composite_equals_the_oracle_within_one_code() {
         "gain map: {off} of {total} influence bytes one code from the oracle ({:.4} %)",
         100.0 * fraction
     );
-    // A byte is off only where the exact product lies within 3.1e-5 of a code threshold (at most
-    // 3.1e-5 / mean code width ≈ 4e-3, under 1 %); measured 0.021 %, bound 10x that. A gain
-    // truncated instead of rounded, or off by a step, is off about twice or more as often.
-    assert!(fraction < 0.002, "{fraction}");
+    // A byte is off only where the exact value lies within the level's 0.26 % of a code
+    // threshold: on these frames (every code equally likely) measured 1.63 %, bound 2x that.
+    // A gain one level off everywhere (0.51 % too dark) is off about twice as often.
+    assert!(fraction < 0.033, "{fraction}");
     // A frame of the wrong size, a map of another bundle.
     let mut o = Vec::new();
     let map = GainMap::default();
@@ -280,19 +280,54 @@ fn the_gain_map_composite_equals_the_oracle_within_one_code() {
     assert!(e.to_string().contains(&format!("{w}x{h}")), "{e}");
 }
 
-/// Q2.14 gains: the rounding error is at most half a step (the bound the one-code claim rests on),
-/// 1 is exact, out-of-range values clamp, NaN keeps the camera's value.
+/// Gain levels: the level is the nearest on the log scale (against the logarithm in f64), so the
+/// relative error is at most half a level's step (the bound the one-code claim rests on); 1 is
+/// exact; out-of-range values clamp; NaN keeps the camera's value; the table's level rows are
+/// the exact encoder's.
 #[test]
-fn gains_quantize_within_half_a_step() {
-    use relight::composite::{GAIN_ONE, MAX_GAIN, quantize_gain};
-    let step = 1.0 / f64::from(GAIN_ONE);
-    for i in 0..=400_000u32 {
-        let g = i as f32 * MAX_GAIN / 400_000.0;
-        let q = f64::from(quantize_gain(g)) * step;
-        assert!((q - f64::from(g)).abs() <= 0.5 * step + 1e-9, "{g} -> {q}");
+fn gains_quantize_to_the_nearest_level() {
+    use relight::composite::{
+        ApplyTable, GAIN_ONE, LEVELS_PER_OCTAVE, MAX_GAIN, TOP_LEVEL, gain_of_level, quantize_gain,
+    };
+    let half_step = 2f64.powf(0.5 / f64::from(LEVELS_PER_OCTAVE)) - 1.0;
+    let mut worst = 0.0f64;
+    for i in 0..=1_000_000u32 {
+        // Log-spaced over [2^-13, 4], plus the exact points of the grid.
+        let g = (2f64.powf(-13.0 + 15.0 * f64::from(i) / 1e6)) as f32;
+        let l = quantize_gain(g);
+        let want = (f64::from(GAIN_ONE) + f64::from(g).log2() * f64::from(LEVELS_PER_OCTAVE))
+            .round()
+            .clamp(0.0, f64::from(TOP_LEVEL));
+        // Exactly on a boundary the two roundings may differ by one level.
+        assert!(
+            (f64::from(l) - want).abs() <= 1.0,
+            "{g}: level {l}, nearest {want}"
+        );
+        if l > 0 {
+            let rel = (f64::from(gain_of_level(l)) / f64::from(g) - 1.0).abs();
+            worst = worst.max(rel);
+        }
     }
+    assert!(
+        worst <= half_step * 1.0001,
+        "worst relative gain error {worst} > {half_step}"
+    );
     assert_eq!(quantize_gain(1.0), GAIN_ONE);
+    assert_eq!(gain_of_level(GAIN_ONE), 1.0);
+    assert_eq!(quantize_gain(0.0), 0);
     assert_eq!(quantize_gain(-3.0), 0);
-    assert_eq!(quantize_gain(1e9), u16::MAX);
+    assert_eq!(quantize_gain(1e9), TOP_LEVEL);
+    assert_eq!(gain_of_level(TOP_LEVEL), MAX_GAIN);
     assert_eq!(quantize_gain(f32::NAN), GAIN_ONE);
+    // The table: every row is the exact encoder at the level's gain; level 0 is black; the unit
+    // level is the identity.
+    let t = ApplyTable::get();
+    for l in [0, 1, 500, GAIN_ONE - 1, GAIN_ONE, GAIN_ONE + 1, TOP_LEVEL] {
+        for c in 0..=255u8 {
+            let v = srgb_to_linear(f32::from(c) / 255.0) * gain_of_level(l);
+            let slow = (linear_to_srgb(v.min(1.0)) * 255.0 + 0.5) as u8;
+            assert_eq!(t.apply(l, c), slow, "level {l}, code {c}");
+        }
+    }
+    assert!(t.is_identity(GAIN_ONE) && !t.is_identity(0) && !t.is_identity(GAIN_ONE - 3));
 }

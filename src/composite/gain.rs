@@ -13,23 +13,163 @@
 //! over runs of contiguous pixels in raster order (a [`CompositePlan`], built once per bundle), in
 //! parallel over bands of rows, with no allocation.
 //!
-//! **Quantization.** `ĝ` is a `u16` in Q2.14 ([`GAIN_ONE`] = 2¹⁴): gains up to [`MAX_GAIN`], which
-//! leaves headroom above 1 for a bake with interreflection, where the object brightens the floor.
-//! `|ĝ − g| ≤ 2⁻¹⁵`, so `|decode(C)·ĝ − decode(C)·g| ≤ 2⁻¹⁵ ≈ 3.1e-5`, a tenth of the narrowest
-//! 8-bit sRGB code's linear width (3.0e-4, code 0 → 1): the output differs from
-//! [`Compositor::composite`] by at most one code value, and only where the exact product lies
-//! within 3.1e-5 of a code's threshold. A gain of exactly 1 keeps the camera's byte bit for bit.
+//! **Quantization.** `ĝ` is a `u16` *level* on a logarithmic scale, [`LEVELS_PER_OCTAVE`] levels
+//! per octave from 2⁻¹³ to [`MAX_GAIN`] = 4 (headroom above 1 for a bake with interreflection,
+//! where the object brightens the floor), plus level 0 for gains below 2⁻¹³. The output of a
+//! level for each of the 256 camera codes is one table, [`ApplyTable`], `encode(decode(c)·g_l)`
+//! computed once with the exact encoder; per frame a channel is one lookup, `T[l][c]`.
+//!
+//! Error: adjacent levels are 2^(1/136) apart (0.51 %), so `|ĝ/g − 1| ≤ 0.26 %`, less than a third
+//! of the narrowest 8-bit sRGB code's relative width (0.88 %, at code 255): a value off by that
+//! crosses at most one code threshold, so the output differs from [`Compositor::composite`] by at
+//! most one code value, and only where the exact value lies within 0.26 % of a threshold. Below
+//! 2⁻¹³, `decode(c)·g` is under code 1's threshold (1.5e-4) for every `c`: level 0 gives 0, exact.
+//!
+//! **Only where the light changes a code.** A level whose row of the table is the identity
+//! (`encode(decode(c)·g_l) = c` for every `c`: gains within about ±0.44 % of 1) is stored as
+//! [`GAIN_ONE`], the level of exactly 1, which changes no byte; each update lists the *active* runs,
+//! those with a gain that does change something: the object's shadow and penumbra, not the whole
+//! floor it could ever shade. Per frame only they are looked up; the rest is the copy.
 
 use super::{CompositeError, Compositor, shadow_ratio};
 use crate::blend::BlendSums;
 use crate::bundle::Bundle;
 use rayon::prelude::*;
 
-/// The gain 1 in Q2.14.
-pub const GAIN_ONE: u16 = 1 << 14;
+/// Levels per octave of gain.
+pub const LEVELS_PER_OCTAVE: u32 = 136;
 
-/// Largest gain a [`GainMap`] holds (`u16::MAX / GAIN_ONE`).
-pub const MAX_GAIN: f32 = u16::MAX as f32 / GAIN_ONE as f32;
+/// Octaves below 1 of the lowest non-zero level (2⁻¹³).
+const OCTAVES_BELOW: u32 = 13;
+
+/// Largest gain a [`GainMap`] holds (larger ones clamp to it).
+pub const MAX_GAIN: f32 = 4.0;
+
+/// The level of gain 1.
+pub const GAIN_ONE: u16 = (1 + OCTAVES_BELOW * LEVELS_PER_OCTAVE) as u16;
+
+/// The highest level (gain [`MAX_GAIN`]).
+pub const TOP_LEVEL: u16 = GAIN_ONE + 2 * LEVELS_PER_OCTAVE as u16;
+
+/// The gain of level `l` (0 for level 0).
+pub fn gain_of_level(l: u16) -> f32 {
+    if l == 0 {
+        return 0.0;
+    }
+    let octaves = (f64::from(l) - f64::from(GAIN_ONE)) / f64::from(LEVELS_PER_OCTAVE);
+    2f64.powf(octaves) as f32
+}
+
+/// The level nearest to `g` on the log scale (the boundary between levels `l` and `l + 1` at
+/// gain `2^((l + ½ − GAIN_ONE)/136)`), clamped to `0..=TOP_LEVEL`; NaN gives [`GAIN_ONE`], as
+/// [`shadow_ratio`] does. Exact and without a logarithm: within an octave (the float's exponent)
+/// the level is the number of boundaries below the mantissa, read from a table by the mantissa's
+/// top 12 bits; a bucket (2¹¹ mantissa units) is narrower than the gap between two boundaries
+/// (≥ 2²³·ln 2/136/2 ≈ 21000 units), so at most one boundary falls inside it and one comparison
+/// finishes the job.
+#[inline]
+pub fn quantize_gain(g: f32) -> u16 {
+    if g.is_nan() {
+        return GAIN_ONE;
+    }
+    if g < f32::MIN_POSITIVE {
+        return 0;
+    }
+    let t = LevelIndex::get();
+    let bits = g.min(MAX_GAIN).to_bits();
+    let octave = (bits >> 23) as i32 - 127;
+    let m = bits & 0x7f_ffff;
+    let bucket = (m >> LevelIndex::SHIFT) as usize;
+    let within = i32::from(t.below[bucket]) + i32::from(m >= t.boundary[bucket]);
+    let l = i32::from(GAIN_ONE) + octave * LEVELS_PER_OCTAVE as i32 + within;
+    l.clamp(0, i32::from(TOP_LEVEL)) as u16
+}
+
+/// The level boundaries within an octave, by mantissa bucket ([`quantize_gain`]).
+struct LevelIndex {
+    /// Boundaries at or below each bucket's first mantissa.
+    below: Vec<u16>,
+    /// The mantissa of the boundary inside the bucket (`u32::MAX`: none).
+    boundary: Vec<u32>,
+}
+
+impl LevelIndex {
+    const SHIFT: u32 = 11;
+
+    fn get() -> &'static Self {
+        static INDEX: std::sync::OnceLock<LevelIndex> = std::sync::OnceLock::new();
+        INDEX.get_or_init(|| {
+            let n = LEVELS_PER_OCTAVE;
+            // Mantissas (of 2²³) of the boundaries k + ½, k = 0..n-1, within [1, 2).
+            let bounds: Vec<u32> = (0..n)
+                .map(|k| {
+                    let x = 2f64.powf((f64::from(k) + 0.5) / f64::from(n)) - 1.0;
+                    (x * f64::from(1u32 << 23)).ceil() as u32
+                })
+                .collect();
+            let buckets = 1usize << (23 - Self::SHIFT);
+            let mut below = vec![0u16; buckets];
+            let mut boundary = vec![u32::MAX; buckets];
+            for (b, (lo, inside)) in below.iter_mut().zip(&mut boundary).enumerate() {
+                let start = (b as u32) << Self::SHIFT;
+                let end = start + (1 << Self::SHIFT);
+                *lo = bounds.iter().filter(|&&x| x <= start).count() as u16;
+                if let Some(&x) = bounds.iter().find(|&&x| x > start && x < end) {
+                    *inside = x;
+                }
+            }
+            Self { below, boundary }
+        })
+    }
+}
+
+/// Bytes of the [`ApplyTable`]: 256 codes per level.
+const TABLE_BYTES: usize = 256 * (TOP_LEVEL as usize + 1);
+
+/// `encode(decode(c)·g_l)` for every level `l` and code `c`, and which levels change no code.
+#[derive(Debug)]
+pub struct ApplyTable {
+    /// `out[256·l + c]` (a fixed size, so that a clamped index needs no bounds check).
+    out: Box<[u8; TABLE_BYTES]>,
+    /// Whether level `l`'s row is the identity.
+    identity: Vec<bool>,
+}
+
+impl ApplyTable {
+    /// The table (built once, 0.5 MB).
+    pub fn get() -> &'static Self {
+        static TABLE: std::sync::OnceLock<ApplyTable> = std::sync::OnceLock::new();
+        TABLE.get_or_init(|| {
+            let decode = crate::color::srgb8_to_linear_table();
+            let encoder = crate::color::Srgb8Encoder::default();
+            let levels = usize::from(TOP_LEVEL) + 1;
+            let mut out: Box<[u8; TABLE_BYTES]> = vec![0u8; TABLE_BYTES]
+                .into_boxed_slice()
+                .try_into()
+                .expect("the table's size");
+            let mut identity = vec![false; levels];
+            for (l, row) in out.chunks_exact_mut(256).enumerate() {
+                let g = gain_of_level(l as u16);
+                for (c, o) in row.iter_mut().enumerate() {
+                    *o = encoder.encode(decode[c] * g);
+                }
+                identity[l] = row.iter().enumerate().all(|(c, &o)| usize::from(o) == c);
+            }
+            Self { out, identity }
+        })
+    }
+
+    /// The output byte of camera code `c` at level `l`.
+    #[inline]
+    pub fn apply(&self, l: u16, c: u8) -> u8 {
+        self.out[(usize::from(l.min(TOP_LEVEL)) << 8) | usize::from(c)]
+    }
+
+    /// Whether level `l` changes no code.
+    pub fn is_identity(&self, l: u16) -> bool {
+        self.identity[usize::from(l)]
+    }
+}
 
 /// Rows per parallel band of [`Compositor::apply`]: bands of a 640-pixel row are 30 KB, big enough
 /// that a task's overhead (≈ 1 µs) is small against its copy.
@@ -64,29 +204,36 @@ pub struct CompositePlan {
 }
 
 /// Per lighting update: the gains of the influence pixels and the object pixels' bytes, both in
-/// the plan's raster order.
+/// the plan's raster order, and the runs a camera frame must be computed on.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct GainMap {
-    /// Q2.14 gain per influence pixel and channel.
+    /// Gain level per influence pixel and channel ([`GAIN_ONE`] where no code changes).
     pub gains: Vec<u16>,
     /// sRGB bytes per object pixel and channel.
     pub object: Vec<u8>,
+    /// Per band of rows: its object runs and its influence runs with a gain other than one, in
+    /// raster order.
+    bands: Vec<Vec<Run>>,
 }
 
 impl GainMap {
     /// Bytes held.
     pub fn bytes(&self) -> usize {
-        2 * self.gains.len() + self.object.len()
+        2 * self.gains.len()
+            + self.object.len()
+            + 16 * self.bands.iter().map(Vec::len).sum::<usize>()
     }
-}
 
-/// `g` in Q2.14, rounded, clamped to `[0, MAX_GAIN]` (NaN: 1, as [`shadow_ratio`] gives it).
-#[inline]
-pub fn quantize_gain(g: f32) -> u16 {
-    if g.is_nan() {
-        return GAIN_ONE;
+    /// Influence pixels whose gain changes some code (what a frame is computed on besides the
+    /// object).
+    pub fn active_influence_pixels(&self) -> usize {
+        self.bands
+            .iter()
+            .flatten()
+            .filter(|r| !r.object)
+            .map(|r| r.len as usize)
+            .sum()
     }
-    (g.clamp(0.0, MAX_GAIN) * f32::from(GAIN_ONE) + 0.5) as u16
 }
 
 impl CompositePlan {
@@ -179,6 +326,7 @@ impl Compositor {
         map: &mut GainMap,
     ) -> Result<(), CompositeError> {
         let _span = tracing::debug_span!("gain_map").entered();
+        let table = ApplyTable::get();
         let region = bundle.region();
         let (no, ni) = (region.object.len(), region.influence.len());
         if sums.object.len() != no
@@ -206,26 +354,72 @@ impl Compositor {
                 }
             })
         }));
-        map.gains.clear();
-        map.gains.extend(plan.influence_order.iter().flat_map(|&k| {
-            let (d, s) = (sums.shadow[k as usize], sums.unshadowed[k as usize]);
-            let ratios = match self.shadow_colour {
-                Some(g) => {
-                    let q = shadow_ratio(
-                        crate::color::luminance(glam::Vec3::from(d)),
-                        crate::color::luminance(glam::Vec3::from(s)),
-                    );
-                    g.map(|gc| q.powf(gc))
+        // In parallel over chunks of pixels: a division and a table lookup per channel.
+        const CHUNK: usize = 4096;
+        map.gains.resize(3 * ni, 0);
+        map.gains
+            .par_chunks_mut(3 * CHUNK)
+            .zip(plan.influence_order.par_chunks(CHUNK))
+            .for_each(|(gains, order)| {
+                for (g, &k) in gains.chunks_exact_mut(3).zip(order) {
+                    let (d, s) = (sums.shadow[k as usize], sums.unshadowed[k as usize]);
+                    let ratios = match self.shadow_colour {
+                        Some(gamma) => {
+                            let q = shadow_ratio(
+                                crate::color::luminance(glam::Vec3::from(d)),
+                                crate::color::luminance(glam::Vec3::from(s)),
+                            );
+                            gamma.map(|gc| q.powf(gc))
+                        }
+                        None => std::array::from_fn(|c| shadow_ratio(d[c], s[c])),
+                    };
+                    for (o, r) in g.iter_mut().zip(ratios) {
+                        let q = quantize_gain(r);
+                        *o = if table.is_identity(q) { GAIN_ONE } else { q };
+                    }
                 }
-                None => std::array::from_fn(|c| shadow_ratio(d[c], s[c])),
-            };
-            ratios.map(quantize_gain)
-        }));
+            });
+        // Per band in parallel: the runs split into their stretches of pixels with some gain
+        // other than one (the buffers are kept from update to update).
+        map.bands.resize_with(plan.band_runs.len() - 1, Vec::new);
+        let gains = &map.gains;
+        map.bands
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(b, active)| {
+                active.clear();
+                for r in &plan.runs[plan.band_runs[b] as usize..plan.band_runs[b + 1] as usize] {
+                    if r.object {
+                        active.push(*r);
+                        continue;
+                    }
+                    let px = &gains[3 * r.data as usize..3 * (r.data + r.len) as usize];
+                    let mut open: Option<Run> = None;
+                    for (i, g) in (0..r.len).zip(px.chunks_exact(3)) {
+                        let on = g[0] != GAIN_ONE || g[1] != GAIN_ONE || g[2] != GAIN_ONE;
+                        match (&mut open, on) {
+                            (Some(o), true) => o.len += 1,
+                            (None, true) => {
+                                open = Some(Run {
+                                    start: r.start + i,
+                                    len: 1,
+                                    data: r.data + i,
+                                    object: false,
+                                })
+                            }
+                            (Some(_), false) => active.extend(open.take()),
+                            (None, false) => {}
+                        }
+                    }
+                    active.extend(open);
+                }
+            });
         Ok(())
     }
 
     /// The camera-rate half: `camera` (RGB8 of `plan`'s size) with `map` into `out` (resized to
-    /// the frame; no allocation once it has the capacity).
+    /// the frame; no allocation once it has the capacity), bands of rows in parallel on rayon's
+    /// pool.
     ///
     /// # Errors
     /// [`CompositeError::WrongSize`] for a frame of another size, [`CompositeError::WrongBlend`]
@@ -238,6 +432,36 @@ impl Compositor {
         width: u32,
         height: u32,
         out: &mut Vec<u8>,
+    ) -> Result<(), CompositeError> {
+        self.apply_in(plan, map, camera, (width, height), out, true)
+    }
+
+    /// [`Compositor::apply`] on the calling thread alone: the pipeline's compositor, whose frames
+    /// must not queue behind the lighting stage's blend in rayon's pool (the operating system
+    /// shares the cores between the stages' threads instead, and a frame waits for no update).
+    ///
+    /// # Errors
+    /// As [`Compositor::apply`].
+    pub fn apply_serial(
+        &self,
+        plan: &CompositePlan,
+        map: &GainMap,
+        camera: &[u8],
+        width: u32,
+        height: u32,
+        out: &mut Vec<u8>,
+    ) -> Result<(), CompositeError> {
+        self.apply_in(plan, map, camera, (width, height), out, false)
+    }
+
+    fn apply_in(
+        &self,
+        plan: &CompositePlan,
+        map: &GainMap,
+        camera: &[u8],
+        (width, height): (u32, u32),
+        out: &mut Vec<u8>,
+        parallel: bool,
     ) -> Result<(), CompositeError> {
         let _span = tracing::debug_span!("apply").entered();
         let expected = 3 * plan.width as usize * plan.height as usize;
@@ -253,6 +477,7 @@ impl Compositor {
         }
         if map.gains.len() != 3 * plan.influence_order.len()
             || map.object.len() != 3 * plan.object_order.len()
+            || map.bands.len() + 1 != plan.band_runs.len()
         {
             return Err(CompositeError::WrongBlend {
                 got: map.object.len() / 3,
@@ -263,37 +488,40 @@ impl Compositor {
         }
         out.resize(expected, 0);
         let band_bytes = 3 * plan.width as usize * BAND_ROWS;
-        out.par_chunks_mut(band_bytes)
-            .zip(camera.par_chunks(band_bytes))
-            .enumerate()
-            .for_each(|(b, (dst, src))| {
-                dst.copy_from_slice(src);
-                let base = b * band_bytes;
-                let runs = &plan.runs[plan.band_runs[b] as usize..plan.band_runs[b + 1] as usize];
-                for r in runs {
-                    let o = 3 * r.start as usize - base;
-                    let (len, d) = (3 * r.len as usize, 3 * r.data as usize);
-                    let dst = &mut dst[o..o + len];
-                    if r.object {
-                        dst.copy_from_slice(&map.object[d..d + len]);
-                    } else {
-                        self.apply_gains(dst, &map.gains[d..d + len]);
-                    }
+        let band = |(b, (dst, src)): (usize, (&mut [u8], &[u8]))| {
+            dst.copy_from_slice(src);
+            let base = b * band_bytes;
+            for r in &map.bands[b] {
+                let o = 3 * r.start as usize - base;
+                let (len, d) = (3 * r.len as usize, 3 * r.data as usize);
+                let dst = &mut dst[o..o + len];
+                if r.object {
+                    dst.copy_from_slice(&map.object[d..d + len]);
+                } else {
+                    self.apply_gains(dst, &map.gains[d..d + len]);
                 }
-            });
+            }
+        };
+        if parallel {
+            out.par_chunks_mut(band_bytes)
+                .zip(camera.par_chunks(band_bytes))
+                .enumerate()
+                .for_each(band);
+        } else {
+            out.chunks_mut(band_bytes)
+                .zip(camera.chunks(band_bytes))
+                .enumerate()
+                .for_each(band);
+        }
         Ok(())
     }
 
-    /// `bytes[i] = encode(decode(bytes[i]) · gains[i] / GAIN_ONE)`, a gain of one keeping the byte.
+    /// `bytes[i] = T[gains[i]][bytes[i]]` ([`ApplyTable`]).
     #[inline]
     fn apply_gains(&self, bytes: &mut [u8], gains: &[u16]) {
-        const INV: f32 = 1.0 / GAIN_ONE as f32;
+        let t = ApplyTable::get();
         for (b, &g) in bytes.iter_mut().zip(gains) {
-            if g != GAIN_ONE {
-                *b = self
-                    .encoder
-                    .encode(self.decode[usize::from(*b)] * (f32::from(g) * INV));
-            }
+            *b = t.apply(g, *b);
         }
     }
 }

@@ -17,7 +17,10 @@
 
 mod gain;
 
-pub use gain::{BAND_ROWS, CompositePlan, GAIN_ONE, GainMap, MAX_GAIN, quantize_gain};
+pub use gain::{
+    ApplyTable, BAND_ROWS, CompositePlan, GAIN_ONE, GainMap, LEVELS_PER_OCTAVE, MAX_GAIN,
+    TOP_LEVEL, gain_of_level, quantize_gain,
+};
 
 use crate::blend::BlendSums;
 use crate::bundle::Bundle;

@@ -15,13 +15,24 @@ use crate::stream::{CameraSource, ProbeData, ProbeImage, ProbeSource, SourceErro
 use std::sync::Arc;
 use std::time::Instant;
 
+/// Quadrature cells of a keyframe of a `size` camera: 4096 at 640×480 and below, fewer in
+/// proportion to the pixels above (at least 256), so that a 1080p or 4K synthetic camera starts
+/// in about the time a 640×480 one does (a 1080p keyframe at 4096 cells takes about a minute on 2
+/// cores). The cost is softer sun shadows in the large synthetic frames (cells of 4.5° instead of
+/// 1.8° at 4K); a source for throughput runs, not a truth.
+pub fn keyframe_quadrature((w, h): (u32, u32)) -> u32 {
+    let pixels = f64::from(w) * f64::from(h);
+    (4096.0 * (640.0 * 480.0 / pixels).min(1.0)).max(256.0) as u32
+}
+
 /// The day, precomputed: camera frames (scaled so that 1 is the camera's full scale) and probe frames
 /// (in the same units) at evenly spaced times over one period.
 #[derive(Debug)]
 pub struct SyntheticDay {
     /// Seconds for one day; the sequence loops.
     pub period_s: f64,
-    camera: Vec<Vec<f32>>,
+    /// Keyframes as the camera delivers them: 8-bit sRGB.
+    camera: Vec<Vec<u8>>,
     probe: Vec<Vec<f32>>,
     /// Camera size.
     pub camera_size: (u32, u32),
@@ -29,7 +40,6 @@ pub struct SyntheticDay {
     pub probe_size: (u32, u32),
     /// Linear value of the camera's full scale; probe frames are divided by it too.
     pub white: f32,
-    encoder: Srgb8Encoder,
 }
 
 impl SyntheticDay {
@@ -47,15 +57,21 @@ impl SyntheticDay {
         period_s: f64,
     ) -> Result<Self, crate::dome::DomeError> {
         let keyframes = keyframes.max(2);
+        let encoder = Srgb8Encoder::default();
         let mut frames = Vec::new();
         let mut probes = Vec::new();
         let mut white = None;
         for k in 0..keyframes {
             let sky = MixedSky::day(k as f64 / keyframes as f64);
-            let q = Quadrature::new(&sky, domain, 4096)?;
+            let q = Quadrature::new(&sky, domain, keyframe_quadrature(camera.size()))?;
             let img = render_without_object(camera, scene, &q);
             let w = *white.get_or_insert_with(|| 1.1 * percentile_green(&img, 0.99).max(1e-6));
-            frames.push(img.iter().flatten().map(|v| v / w).collect());
+            frames.push(
+                img.iter()
+                    .flatten()
+                    .map(|v| encoder.encode(v / w))
+                    .collect(),
+            );
             let hdr = bracketed_hdr(&render_probe(&sky, probe, 1), w, 0.004, k as u64);
             probes.push(hdr.iter().map(|v| v / w).collect());
         }
@@ -66,7 +82,6 @@ impl SyntheticDay {
             camera_size: camera.size(),
             probe_size: (probe.lens.width, probe.lens.height),
             white: white.unwrap_or(1.0),
-            encoder: Srgb8Encoder::default(),
         })
     }
 
@@ -78,10 +93,16 @@ impl SyntheticDay {
         (a, (a + 1) % n, (x - a as f64) as f32)
     }
 
+    /// The camera frame at `t`: its two keyframes' bytes mixed in 8-bit fixed point,
+    /// `(a·(256 − f) + b·f + 128) >> 8` (`f` the mix in 256ths). Mixing the encoded bytes instead
+    /// of the linear values keeps a 1080p or 4K source under a millisecond a frame (the loop
+    /// vectorizes), where encoding every byte took a core; the frames between keyframes are a
+    /// smooth transition either way, and nothing scores them pixel by pixel.
     fn camera_at(&self, t: f64, out: &mut [u8]) {
         let (a, b, f) = self.keys(t);
-        for ((o, x), y) in out.iter_mut().zip(&self.camera[a]).zip(&self.camera[b]) {
-            *o = self.encoder.encode(x + f * (y - x));
+        let f = (f * 256.0).round().clamp(0.0, 256.0) as u16;
+        for ((o, &x), &y) in out.iter_mut().zip(&self.camera[a]).zip(&self.camera[b]) {
+            *o = ((u16::from(x) * (256 - f) + u16::from(y) * f + 128) >> 8) as u8;
         }
     }
 

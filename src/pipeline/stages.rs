@@ -38,6 +38,9 @@ pub(super) struct Shared {
     pub(super) done: AtomicBool,
     /// The live lighting stage has ended (its probe stream finished).
     pub(super) lighting_ended: AtomicBool,
+    /// Set by the lighting stage when it has published its first update (live): the camera
+    /// starts then, so that no frame is dropped waiting for the first light.
+    pub(super) first_lighting: AtomicBool,
     /// The first error of any stage.
     pub(super) error: Mutex<Option<PipelineError>>,
     pub(super) frames_in: AtomicU64,
@@ -81,6 +84,7 @@ impl Shared {
             stop: AtomicBool::new(false),
             done: AtomicBool::new(false),
             lighting_ended: AtomicBool::new(false),
+            first_lighting: AtomicBool::new(false),
             error: Mutex::new(None),
             frames_in: AtomicU64::new(0),
             frames_out: AtomicU64::new(0),
@@ -174,6 +178,19 @@ pub(super) fn camera_stage(
     let _stop = sh.stop_on_panic();
     let _closer = tx.closer();
     let mut spare = tx.take();
+    if sh.live && tee.is_none() {
+        // Live with a probe: start capturing once the first lighting is there (or the lighting
+        // stage has ended, or the wait timed out), instead of dropping the frames that would
+        // pile up while the first update is computed.
+        let t0 = Instant::now();
+        while !sh.first_lighting.load(Ordering::Acquire)
+            && !sh.lighting_ended.load(Ordering::Acquire)
+            && !sh.stopped()
+            && t0.elapsed() < FIRST_LIGHTING_TIMEOUT
+        {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
     while !sh.stopped() {
         if sh
             .limits
@@ -189,7 +206,7 @@ pub(super) fn camera_stage(
                 None => break,
             },
             None => {
-                std::thread::sleep(IDLE);
+                tx.wait_for_free(IDLE);
                 continue;
             }
         };
@@ -243,7 +260,7 @@ fn tee_frame(sh: &Shared, f: &VideoFrame, t: &mut Sender<ProbeImage>) {
             if sh.stopped() {
                 return;
             }
-            std::thread::sleep(IDLE);
+            t.wait_for_free(IDLE);
         },
     };
     p.seq = f.seq;
@@ -268,7 +285,7 @@ pub(super) fn probe_stage(sh: &Shared, probe: &mut dyn ProbeSource, tx: &mut Sen
     let _closer = tx.closer();
     while !sh.stopped() && !sh.finished() {
         let Some(mut p) = tx.take() else {
-            std::thread::sleep(IDLE);
+            tx.wait_for_free(IDLE);
             continue;
         };
         match probe.next(&mut p) {
@@ -299,6 +316,7 @@ pub(super) fn lighting_stage(
     let _stop = sh.stop_on_panic();
     let mut hist = histogram();
     let Some(mut rx) = rx else {
+        sh.lighting_ended.store(true, Ordering::Release);
         return (hist, 0);
     };
     let mut state = method.new_state();
@@ -312,11 +330,12 @@ pub(super) fn lighting_stage(
                 }
                 sh.count_update(slot.input_buffer_mut());
                 slot.publish();
+                sh.first_lighting.store(true, Ordering::Release);
                 record(&mut hist, t0.elapsed());
                 rx.recycle(p);
             }
             None if rx.finished() || sh.finished() => break,
-            None => std::thread::sleep(IDLE),
+            None => rx.wait(IDLE),
         }
     }
     sh.lighting_ended.store(true, Ordering::Release);
@@ -363,7 +382,7 @@ fn apply_due_probes(
                 if rx.finished() || sh.stopped() {
                     return;
                 }
-                std::thread::sleep(IDLE);
+                rx.wait(IDLE);
                 continue;
             }
         }
@@ -424,7 +443,7 @@ pub(super) fn compositor_stage(
             {
                 break;
             }
-            std::thread::sleep(IDLE);
+            std::thread::sleep(Duration::from_millis(1));
         }
     }
     loop {
@@ -437,7 +456,7 @@ pub(super) fn compositor_stage(
             if cam_rx.finished() {
                 break;
             }
-            std::thread::sleep(IDLE);
+            cam_rx.wait(IDLE);
             continue;
         };
         if let Some(rx) = probe_rx.as_mut().filter(|_| !live) {
@@ -461,7 +480,7 @@ pub(super) fn compositor_stage(
                 if sh.stopped() {
                     break None;
                 }
-                std::thread::sleep(IDLE);
+                out_tx.wait_for_free(IDLE);
             },
         };
         let Some(mut out) = out else {
@@ -477,7 +496,7 @@ pub(super) fn compositor_stage(
             out.data.clear();
             out.data.extend_from_slice(&frame.data);
         } else if let Err(e) =
-            compositor.apply(&plan, &lighting.gain, &frame.data, w, h, &mut out.data)
+            compositor.apply_serial(&plan, &lighting.gain, &frame.data, w, h, &mut out.data)
         {
             sh.fail(e.into());
             break;
@@ -559,7 +578,7 @@ pub(super) fn sink_stage(
                 rx.recycle(f);
             }
             None if rx.finished() => break,
-            None => std::thread::sleep(IDLE),
+            None => rx.wait(IDLE),
         }
     }
     close(&mut win, &mut windows);

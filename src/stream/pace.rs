@@ -3,15 +3,14 @@
 use crate::bounds::OutOfBounds;
 use std::time::{Duration, Instant};
 
-/// Sleep until `deadline` (coarse sleep, then a short spin for the last few hundred microseconds).
+/// Sleep until `deadline`. No spin: the kernel's timer wakes a sleeper about 50–100 µs late
+/// (its timer slack), which is 0.3 % of a 30 fps frame interval and shows only as that much jitter
+/// in a synthetic source's capture times, while a spin for the last few hundred microseconds
+/// would burn them on a core the pipeline's stages need.
 pub fn sleep_until(deadline: Instant) {
-    const SPIN: Duration = Duration::from_micros(300);
     let now = Instant::now();
-    if deadline > now + SPIN {
-        std::thread::sleep(deadline - now - SPIN);
-    }
-    while Instant::now() < deadline {
-        std::hint::spin_loop();
+    if deadline > now {
+        std::thread::sleep(deadline - now);
     }
 }
 

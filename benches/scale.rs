@@ -1,0 +1,333 @@
+//! The method at camera sizes from 640×480 to 3840×2160 (issue 12): bake time, bundle bytes, the
+//! 400-cell blend against the machine's read bandwidth, the lighting-rate gain map, the per-frame
+//! composite against a plain copy of the frame, and the live pipeline at 30 fps.
+//!
+//! `cargo bench --bench scale -- [--quick] [--sizes 640x480,1920x1080] [--run-seconds 10]
+//! [--json FILE]`. Bundles are cached in `out/bundles/` (baked on first use: about 3.5 min at
+//! 1080p and 14 min at 4K on 2 cores). `--quick` measures 640×480 only. Every ratio compares
+//! two things timed in the same run; medians throughout.
+//!
+//! - **Read bandwidth**: a parallel sum over a buffer of 2× the last-level cache (at least
+//!   1 GiB), so that it streams from memory; the blend's bytes read over its time, as a fraction
+//!   of it. The blend reads each kept non-zero plane once.
+//! - **Composite**: [`Compositor::apply`] of a gain map against `copy_from_slice` of the same
+//!   frame into a buffer of its size, and against the oracle [`Compositor::composite`].
+//! - **Live**: the synthetic 30 fps camera and 10 Hz probe (4 keyframes of the day, so that a 4K
+//!   source starts in reasonable time), null sink, all stages on this machine's cores.
+
+use rayon::prelude::*;
+use relight::blend::{BlendSums, tiled::blend_into};
+use relight::calib::{DEMO_PROBE, parse_probe};
+use relight::composite::{CompositePlan, Compositor, GainMap};
+use relight::config::{DEMO_PIPELINE, Pipeline, TomlEdit};
+use relight::env::MixedSky;
+use relight::eval::synth::render_probe;
+use relight::eval::synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe};
+use relight::pipeline::{Limits, Method, NullSink, Policy, run};
+use relight::probe::{ProbeFrame, ProbeSampler};
+use relight::prune::{Pruning, cell_energy};
+use relight::rng::hash4;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Serialize)]
+struct Row {
+    width: u32,
+    height: u32,
+    cells: usize,
+    bake_s: f64,
+    bundle_bytes: u64,
+    influence_pixels: usize,
+    object_pixels: usize,
+    blend_ms: f64,
+    blend_gb_s: f64,
+    blend_fraction_of_read_bandwidth: f64,
+    gain_map_ms: f64,
+    composite_ms: f64,
+    memcpy_ms: f64,
+    composite_over_memcpy: f64,
+    oracle_composite_ms: f64,
+    fps_out: Option<f64>,
+    latency_p99_ms: Option<f64>,
+    dropped: Option<u64>,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    machine: String,
+    threads: usize,
+    read_bandwidth_gb_s: f64,
+    bandwidth_buffer_bytes: usize,
+    rows: Vec<Row>,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Median seconds of `reps` calls of `f`.
+fn time(reps: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    median(
+        (0..reps)
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed().as_secs_f64()
+            })
+            .collect(),
+    )
+}
+
+fn last_level_cache_bytes() -> usize {
+    let read = |p: &str| std::fs::read_to_string(p).ok();
+    (0..8)
+        .filter_map(|i| read(&format!("/sys/devices/system/cpu/cpu0/cache/index{i}/size")))
+        .filter_map(|s| {
+            let s = s.trim();
+            let (n, unit) = s.split_at(s.len() - 1);
+            let n: usize = n.parse().ok()?;
+            Some(match unit {
+                "K" => n << 10,
+                "M" => n << 20,
+                _ => n,
+            })
+        })
+        .max()
+        .unwrap_or(64 << 20)
+}
+
+/// GB/s of a parallel read of `bytes` (summing u64 words), median of 5.
+fn read_bandwidth(bytes: usize) -> f64 {
+    let buf: Vec<u64> = (0..bytes / 8).map(|i| i as u64).collect();
+    let s = time(5, || {
+        let sum: u64 = buf
+            .par_chunks(1 << 16)
+            .map(|c| c.iter().fold(0u64, |a, &b| a.wrapping_add(b)))
+            .reduce(|| 0, u64::wrapping_add);
+        std::hint::black_box(sum);
+    });
+    bytes as f64 / s / 1e9
+}
+
+fn pipeline_of(w: u32, h: u32) -> Pipeline {
+    // The demo camera scaled: the same field of view across, cropped to the aspect ratio.
+    let s = f64::from(w) / 640.0;
+    let text = TomlEdit::parse(DEMO_PIPELINE)
+        .and_then(|t| t.set("camera.lens.width", i64::from(w)))
+        .and_then(|t| t.set("camera.lens.height", i64::from(h)))
+        .and_then(|t| t.set("camera.lens.fx", 540.0 * s))
+        .and_then(|t| t.set("camera.lens.fy", 540.0 * s))
+        .and_then(|t| t.set("camera.lens.cx", f64::from(w) / 2.0 + 1.5 * s))
+        .and_then(|t| t.set("camera.lens.cy", f64::from(h) / 2.0 - 1.0 * s))
+        .expect("demo lens")
+        .text();
+    Pipeline::from_str(&text, Path::new(&format!("pipelines/scale-{w}x{h}.toml")))
+        .expect("pipeline")
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.iter().any(|a| a == "--list") {
+        return;
+    }
+    let value = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1).cloned())
+    };
+    let quick = args.iter().any(|a| a == "--quick");
+    let sizes: Vec<(u32, u32)> = value("--sizes")
+        .unwrap_or_else(|| {
+            if quick {
+                "640x480".into()
+            } else {
+                "640x480,1280x720,1920x1080,3840x2160".into()
+            }
+        })
+        .split(',')
+        .map(|s| {
+            let (w, h) = s.split_once('x').expect("--sizes WxH,WxH");
+            (w.parse().expect("width"), h.parse().expect("height"))
+        })
+        .collect();
+    let run_seconds: f64 = value("--run-seconds")
+        .map(|s| s.parse().expect("--run-seconds"))
+        .unwrap_or(if quick { 5.0 } else { 10.0 });
+    let json = PathBuf::from(value("--json").unwrap_or_else(|| "out/scale/scale.json".into()));
+    let threads = rayon::current_num_threads();
+    let llc = last_level_cache_bytes();
+    let bw_bytes = (2 * llc).max(1 << 30);
+    let bandwidth = read_bandwidth(bw_bytes);
+    let machine = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| {
+            c.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_default();
+    eprintln!(
+        "{machine}, {threads} threads: read bandwidth {bandwidth:.1} GB/s over {} MiB (last-level cache {} MiB)",
+        bw_bytes >> 20,
+        llc >> 20
+    );
+    let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).expect("probe");
+    let mut rows = Vec::new();
+    println!(
+        "| size | bake s | bundle MB | blend ms | blend GB/s | of read bw | gain map ms | composite ms | memcpy ms | composite / memcpy | oracle ms | fps_out | p99 ms | dropped |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for (w, h) in sizes {
+        let p = pipeline_of(w, h);
+        let path = p.cache_path();
+        let t0 = Instant::now();
+        let (bundle, how) = relight::cache::cached(&p, &path, &|_| {}).expect("bundle");
+        let bake_s = match how {
+            relight::cache::Cached::Baked { seconds, .. } => seconds,
+            relight::cache::Cached::Hit => relight::bundle::describe(&bundle)["bake_seconds"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+        };
+        eprintln!(
+            "{w}x{h}: bundle {} ({:.0} s)",
+            path.display(),
+            t0.elapsed().as_secs_f64()
+        );
+        let sampler = ProbeSampler::new(&calib, bundle.dome());
+        let probe = render_probe(&MixedSky::day(0.3), &calib, 1);
+        let weights = sampler
+            .sample(&ProbeFrame::Linear {
+                width: calib.lens.width,
+                height: calib.lens.height,
+                data: &probe,
+            })
+            .expect("sample")
+            .radiance;
+        let all: Vec<u32> = (0..bundle.sources() as u32).collect();
+        let mut sums = BlendSums::default();
+        let mut read = 0;
+        let blend_s = time(7, || read = blend_into(&bundle, &weights, &all, &mut sums));
+        let blend_gb_s = read as f64 / blend_s / 1e9;
+        let compositor = Compositor::default();
+        let plan = CompositePlan::new(&bundle);
+        let mut map = GainMap::default();
+        let gain_s = time(7, || {
+            compositor
+                .gain_map(&plan, &bundle, &sums, &mut map)
+                .expect("gain map")
+        });
+        eprintln!(
+            "{w}x{h}: {} of {} influence pixels active ({:.1} %)",
+            map.active_influence_pixels(),
+            bundle.region().influence.len(),
+            100.0 * map.active_influence_pixels() as f64 / bundle.region().influence.len() as f64,
+        );
+        let camera: Vec<u8> = (0..3 * w as u64 * u64::from(h))
+            .map(|i| (hash4(4, i, 0, 0) % 256) as u8)
+            .collect();
+        let mut out = vec![0u8; camera.len()];
+        let mut out_vec = Vec::with_capacity(camera.len());
+        let apply_s = time(31, || {
+            compositor
+                .apply(&plan, &map, &camera, w, h, &mut out_vec)
+                .expect("apply")
+        });
+        let memcpy_s = time(31, || {
+            out.copy_from_slice(&camera);
+            std::hint::black_box(&mut out);
+        });
+        let oracle_s = time(5, || {
+            compositor
+                .composite(&bundle, &sums, &camera, w, h, &mut out_vec)
+                .expect("composite")
+        });
+        let live = (run_seconds > 0.0).then(|| {
+            let energy = cell_energy(&bundle);
+            let day = Arc::new(
+                SyntheticDay::new(&p.camera, &p.scene, p.dome.spec().domain, &calib, 4, 20.0)
+                    .expect("day"),
+            );
+            let method = Method {
+                bundle: &bundle,
+                sampler: &sampler,
+                energy: &energy,
+                variation: &[],
+                pruning: Pruning::ErrorBudget { max_error: 0.01 },
+                cut: Default::default(),
+                fill: None,
+                temporal: None,
+                shadows: None,
+            };
+            run(
+                &method,
+                Box::new(SyntheticCamera::new(day.clone(), 30.0).expect("camera")),
+                Box::new(SyntheticProbe::new(day, 10.0).expect("probe")),
+                Box::new(NullSink),
+                Policy::Live,
+                Limits {
+                    duration: Some(Duration::from_secs_f64(run_seconds)),
+                    ..Default::default()
+                },
+                2,
+            )
+            .expect("run")
+        });
+        let row = Row {
+            width: w,
+            height: h,
+            cells: bundle.sources(),
+            bake_s,
+            bundle_bytes: bundle.bytes(),
+            influence_pixels: bundle.region().influence.len(),
+            object_pixels: bundle.region().object.len(),
+            blend_ms: 1e3 * blend_s,
+            blend_gb_s,
+            blend_fraction_of_read_bandwidth: blend_gb_s / bandwidth,
+            gain_map_ms: 1e3 * gain_s,
+            composite_ms: 1e3 * apply_s,
+            memcpy_ms: 1e3 * memcpy_s,
+            composite_over_memcpy: apply_s / memcpy_s,
+            oracle_composite_ms: 1e3 * oracle_s,
+            fps_out: live.as_ref().map(|r| r.fps_out),
+            latency_p99_ms: live.as_ref().map(|r| r.latency_ms.p99),
+            dropped: live
+                .as_ref()
+                .map(|r| r.dropped.camera_source + r.dropped.compositor + r.dropped.sink),
+        };
+        let opt = |v: Option<f64>, d: usize| v.map_or("—".into(), |v| format!("{v:.d$}"));
+        println!(
+            "| {w}×{h} | {:.0} | {:.0} | {:.2} | {:.1} | {:.0} % | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} |",
+            row.bake_s,
+            row.bundle_bytes as f64 / 1e6,
+            row.blend_ms,
+            row.blend_gb_s,
+            100.0 * row.blend_fraction_of_read_bandwidth,
+            row.gain_map_ms,
+            row.composite_ms,
+            row.memcpy_ms,
+            row.composite_over_memcpy,
+            row.oracle_composite_ms,
+            opt(row.fps_out, 2),
+            opt(row.latency_p99_ms, 1),
+            row.dropped.map_or("—".into(), |d| d.to_string()),
+        );
+        rows.push(row);
+    }
+    let report = Report {
+        machine,
+        threads,
+        read_bandwidth_gb_s: bandwidth,
+        bandwidth_buffer_bytes: bw_bytes,
+        rows,
+    };
+    if let Some(dir) = json.parent() {
+        std::fs::create_dir_all(dir).expect("json directory");
+    }
+    std::fs::write(&json, serde_json::to_string_pretty(&report).expect("json"))
+        .expect("write json");
+    eprintln!("wrote {}", json.display());
+}
