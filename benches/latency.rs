@@ -59,6 +59,7 @@ fn main() {
             fill: None,
             temporal: None,
             shadows: None,
+            gpu: None,
         };
         let r = run(
             &method,

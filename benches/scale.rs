@@ -261,6 +261,7 @@ fn main() {
                 fill: None,
                 temporal: None,
                 shadows: None,
+                gpu: None,
             };
             run(
                 &method,

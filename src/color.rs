@@ -96,6 +96,12 @@ impl Default for Srgb8Encoder {
 }
 
 impl Srgb8Encoder {
+    /// `thresholds[k]`: the smallest linear value that encodes to at least `k` (`−∞` at 0, `+∞`
+    /// at 256): `encode(v)` is the largest `k` with `thresholds[k] ≤ v`.
+    pub fn thresholds(&self) -> &[f32; 257] {
+        &self.thresholds
+    }
+
     /// Encode one linear value (NaN → 0, clamped to `[0, 1]`).
     #[inline]
     pub fn encode(&self, v: f32) -> u8 {

@@ -28,6 +28,7 @@ pub mod env;
 #[cfg(feature = "eval")]
 pub mod eval;
 pub mod fuzz;
+pub mod gpu;
 pub mod image_io;
 pub mod inverse;
 pub mod io;

@@ -335,6 +335,7 @@ fn a_nested_bundle_streams_through_its_cut() {
         fill: None,
         temporal: None,
         shadows: None,
+        gpu: None,
     };
     let out = Collect::default();
     let r = run(

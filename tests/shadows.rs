@@ -387,6 +387,7 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
         fill: None,
         temporal: None,
         shadows: Some(&light),
+        gpu: None,
     };
     let got = KeepAll::default();
     let report = run(

@@ -21,6 +21,23 @@ pub enum PlaneSet {
     Shadow = 2,
 }
 
+/// Where one stored plane lives, for a reader of the value sections themselves (the GPU upload):
+/// [`Bundle::values`] from `offset` (in values), one value per pixel of the tile.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PlaneRef {
+    /// All zero.
+    Zero,
+    /// All the same value.
+    Constant(f32),
+    /// Values (of the bundle's precision) times `scale`.
+    Dense {
+        /// First value, counted in values from the start of the set's section.
+        offset: usize,
+        /// Their scale.
+        scale: f32,
+    },
+}
+
 /// One stored plane: the values of one cell over one tile's pixels, as transport.
 #[derive(Debug, Clone, Copy)]
 pub enum Plane<'a> {
@@ -445,6 +462,30 @@ impl Bundle {
                 }
             }
         }
+    }
+
+    /// Where plane `(set, t, cell)` is stored ([`PlaneRef`]).
+    ///
+    /// # Panics
+    /// If `t` or `cell` is out of range.
+    pub fn plane_ref(&self, set: PlaneSet, t: usize, cell: usize) -> PlaneRef {
+        let cells = self.header.cells as usize;
+        assert!(cell < cells, "cell {cell} of {cells}");
+        let e = self.entries[set as usize][t * cells + cell];
+        match e.kind {
+            0 => PlaneRef::Zero,
+            1 => PlaneRef::Constant(e.scale),
+            _ => PlaneRef::Dense {
+                offset: e.offset,
+                scale: e.scale,
+            },
+        }
+    }
+
+    /// The stored values of `set`, as the file holds them (little-endian, of the header's
+    /// precision; 64-byte aligned).
+    pub fn values(&self, set: PlaneSet) -> &[u8] {
+        &self.map[self.layout.values[set as usize].clone()]
     }
 
     /// Cells whose plane in tile `t` of `set` is not zero, in increasing order.

@@ -137,6 +137,11 @@ enum Command {
         /// Seconds per window of the report's p99 latency per window (a soak's drift check).
         #[arg(long, default_value_t = 60.0, value_parser = parse_window)]
         window: f64,
+        /// Where the blend and composite run, over the file's [run] backend: `cpu`, `gpu` (any
+        /// adapter, a software one such as lavapipe if there is no other) or `auto` (a hardware
+        /// GPU if there is one, else the CPU).
+        #[arg(long, value_enum)]
+        backend: Option<BackendArg>,
     },
     /// Record the camera and probe streams of a pipeline file, with timestamps, for replay.
     /// Ctrl-C stops and keeps every complete frame.
@@ -201,6 +206,14 @@ enum Command {
         #[arg(long, value_enum, default_value_t = LightArg::Probe)]
         light: LightArg,
     },
+}
+
+/// `relight run --backend`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum BackendArg {
+    Cpu,
+    Gpu,
+    Auto,
 }
 
 /// `relight demo --light`.
@@ -322,6 +335,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             report,
             policy,
             window,
+            backend,
         } => run::run_pipeline(&run::RunArgs {
             pipeline,
             duration,
@@ -331,6 +345,11 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             policy: policy.map(|p| match p {
                 PolicyArg::Live => relight::pipeline::Policy::Live,
                 PolicyArg::Lossless => relight::pipeline::Policy::Lossless,
+            }),
+            backend: backend.map(|b| match b {
+                BackendArg::Cpu => relight::gpu::Backend::Cpu,
+                BackendArg::Gpu => relight::gpu::Backend::Gpu,
+                BackendArg::Auto => relight::gpu::Backend::Auto,
             }),
         })
         .map(|_| ()),

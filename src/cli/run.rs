@@ -37,6 +37,8 @@ pub struct RunArgs {
     pub policy: Option<Policy>,
     /// Seconds per latency window of the report.
     pub window: f64,
+    /// Override the backend.
+    pub backend: Option<relight::gpu::Backend>,
 }
 
 /// Run a pipeline file.
@@ -92,6 +94,34 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
             Some(light)
         }
     };
+    let backend = args.backend.unwrap_or(p.file.run.backend);
+    if backend != relight::gpu::Backend::Cpu && (fill.is_some() || p.file.run.temporal.is_some()) {
+        anyhow::bail!(
+            "{}: --backend {backend:?} runs the plain blend; temporal reuse and ambient_fill are \
+             CPU-only (remove them or use --backend cpu)",
+            args.pipeline.display()
+        );
+    }
+    let gpu = match relight::gpu::GpuContext::new(backend)? {
+        Some(ctx) => {
+            let t0 = Instant::now();
+            let plan = relight::composite::CompositePlan::new(&bundle);
+            let g = relight::gpu::GpuLighting::new(&ctx, &bundle, &plan)?;
+            eprintln!(
+                "backend: GPU {}; bundle uploaded ({:.0} MB in {} bindings, {:.1} s)",
+                ctx.describe(),
+                g.uploaded_bytes as f64 / 1e6,
+                g.chunks,
+                t0.elapsed().as_secs_f64()
+            );
+            Some(g)
+        }
+        None if backend == relight::gpu::Backend::Auto => {
+            eprintln!("backend: auto found no hardware GPU adapter; running on the CPU cores");
+            None
+        }
+        None => None,
+    };
     let (camera, probe) = sources(&p, &calib)?;
     let method = Method {
         bundle: &bundle,
@@ -103,6 +133,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         fill: fill.as_ref(),
         temporal: p.file.run.temporal,
         shadows: shadows.as_ref(),
+        gpu: gpu.as_ref(),
     };
     let limits = Limits {
         duration: args.duration.map(Duration::from_secs_f64),

@@ -169,11 +169,34 @@ impl ApplyTable {
     pub fn is_identity(&self, l: u16) -> bool {
         self.identity[usize::from(l)]
     }
+
+    /// The whole table, `256·l + c` (for an upload).
+    pub fn bytes(&self) -> &[u8] {
+        &self.out[..]
+    }
+
+    /// The identity flag of every level (for an upload).
+    pub fn identities(&self) -> &[bool] {
+        &self.identity
+    }
+}
+
+/// The tables of [`quantize_gain`] (for an upload): per mantissa bucket (its top 12 bits) the
+/// level boundaries below it and the boundary inside it (`u32::MAX`: none).
+pub fn level_tables() -> (&'static [u16], &'static [u32]) {
+    let t = LevelIndex::get();
+    (&t.below, &t.boundary)
 }
 
 /// Rows per parallel band of [`Compositor::apply`]: bands of a 640-pixel row are 30 KB, big enough
 /// that a task's overhead (≈ 1 µs) is small against its copy.
 pub const BAND_ROWS: usize = 16;
+
+/// [`CompositePlan::pixel_slots`] of a pixel outside the region.
+pub const SLOT_NONE: u32 = u32::MAX;
+
+/// [`CompositePlan::pixel_slots`]: the flag of an object pixel.
+pub const SLOT_OBJECT: u32 = 1 << 31;
 
 /// A run of pixels of one class in one row.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -222,6 +245,52 @@ impl GainMap {
         2 * self.gains.len()
             + self.object.len()
             + 16 * self.bands.iter().map(Vec::len).sum::<usize>()
+    }
+
+    /// List the runs a frame must be computed on from `gains` and `object` (filled in `plan`'s
+    /// order): every object run, and each influence run's stretches of pixels with a level other
+    /// than [`GAIN_ONE`]. [`Compositor::gain_map`] calls it; so does the GPU path, on the levels
+    /// it read back.
+    ///
+    /// # Panics
+    /// If `gains` does not hold three levels per influence pixel of `plan`.
+    pub fn index_active(&mut self, plan: &CompositePlan) {
+        assert_eq!(self.gains.len(), 3 * plan.influence_order.len());
+        // Per band in parallel: the runs split into their stretches of pixels with some gain
+        // other than one (the buffers are kept from update to update).
+        self.bands.resize_with(plan.band_runs.len() - 1, Vec::new);
+        let gains = &self.gains;
+        self.bands
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(b, active)| {
+                active.clear();
+                for r in &plan.runs[plan.band_runs[b] as usize..plan.band_runs[b + 1] as usize] {
+                    if r.object {
+                        active.push(*r);
+                        continue;
+                    }
+                    let px = &gains[3 * r.data as usize..3 * (r.data + r.len) as usize];
+                    let mut open: Option<Run> = None;
+                    for (i, g) in (0..r.len).zip(px.chunks_exact(3)) {
+                        let on = g[0] != GAIN_ONE || g[1] != GAIN_ONE || g[2] != GAIN_ONE;
+                        match (&mut open, on) {
+                            (Some(o), true) => o.len += 1,
+                            (None, true) => {
+                                open = Some(Run {
+                                    start: r.start + i,
+                                    len: 1,
+                                    data: r.data + i,
+                                    object: false,
+                                })
+                            }
+                            (Some(_), false) => active.extend(open.take()),
+                            (None, false) => {}
+                        }
+                    }
+                    active.extend(open);
+                }
+            });
     }
 
     /// Influence pixels whose gain changes some code (what a frame is computed on besides the
@@ -309,6 +378,32 @@ impl CompositePlan {
     pub fn size(&self) -> (u32, u32) {
         (self.width, self.height)
     }
+
+    /// Storage index of each object pixel, in raster order.
+    pub fn object_order(&self) -> &[u32] {
+        &self.object_order
+    }
+
+    /// Storage index of each influence pixel, in raster order.
+    pub fn influence_order(&self) -> &[u32] {
+        &self.influence_order
+    }
+
+    /// Per pixel of the frame: [`SLOT_NONE`] outside the region, [`SLOT_OBJECT`] `|` its index in
+    /// raster order for an object pixel, its index in raster order for an influence pixel.
+    pub fn pixel_slots(&self) -> Vec<u32> {
+        let mut slots = vec![SLOT_NONE; self.width as usize * self.height as usize];
+        for r in &self.runs {
+            for i in 0..r.len {
+                slots[(r.start + i) as usize] = if r.object {
+                    SLOT_OBJECT | (r.data + i)
+                } else {
+                    r.data + i
+                };
+            }
+        }
+        slots
+    }
 }
 
 impl Compositor {
@@ -379,41 +474,7 @@ impl Compositor {
                     }
                 }
             });
-        // Per band in parallel: the runs split into their stretches of pixels with some gain
-        // other than one (the buffers are kept from update to update).
-        map.bands.resize_with(plan.band_runs.len() - 1, Vec::new);
-        let gains = &map.gains;
-        map.bands
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(b, active)| {
-                active.clear();
-                for r in &plan.runs[plan.band_runs[b] as usize..plan.band_runs[b + 1] as usize] {
-                    if r.object {
-                        active.push(*r);
-                        continue;
-                    }
-                    let px = &gains[3 * r.data as usize..3 * (r.data + r.len) as usize];
-                    let mut open: Option<Run> = None;
-                    for (i, g) in (0..r.len).zip(px.chunks_exact(3)) {
-                        let on = g[0] != GAIN_ONE || g[1] != GAIN_ONE || g[2] != GAIN_ONE;
-                        match (&mut open, on) {
-                            (Some(o), true) => o.len += 1,
-                            (None, true) => {
-                                open = Some(Run {
-                                    start: r.start + i,
-                                    len: 1,
-                                    data: r.data + i,
-                                    object: false,
-                                })
-                            }
-                            (Some(_), false) => active.extend(open.take()),
-                            (None, false) => {}
-                        }
-                    }
-                    active.extend(open);
-                }
-            });
+        map.index_active(plan);
         Ok(())
     }
 

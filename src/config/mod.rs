@@ -260,6 +260,14 @@ impl Pipeline {
 /// not both temporal reuse and ambient fill (the fill frame's weight changes with every dropped cell,
 /// so an incremental update would have to blend it every time: the two do not combine).
 fn check_light_model(run: &crate::pipeline::RunSpec) -> Result<(), String> {
+    if run.backend != crate::gpu::Backend::Cpu && (run.temporal.is_some() || run.ambient_fill) {
+        return Err(format!(
+            "[run] backend = {:?} runs the plain blend of the kept cells; temporal reuse and \
+             ambient_fill are CPU-only: remove them or use backend = \"cpu\"",
+            run.backend
+        )
+        .to_lowercase());
+    }
     if let Some(t) = &run.temporal {
         t.check()?;
         if run.ambient_fill {

@@ -34,6 +34,9 @@ pub enum PipelineError {
     /// A camera frame did not fit the bundle.
     #[error(transparent)]
     Composite(#[from] crate::composite::CompositeError),
+    /// The GPU path failed.
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
     /// A stage's thread panicked (a bug): the run stopped.
     #[error("the {stage} stage panicked: {message}")]
     StagePanic {
@@ -285,12 +288,22 @@ pub struct RunSpec {
     /// absent; not with `ambient_fill`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub temporal: Option<crate::blend::temporal::TemporalSettings>,
+    /// Where the blend and the composite run: `"cpu"` (default), `"gpu"` (a GPU adapter, a CPU one
+    /// such as lavapipe when there is no other) or `"auto"` (a hardware GPU if there is one, else
+    /// the CPU); `relight run --backend` overrides it. The GPU does not combine with
+    /// `ambient_fill` or `temporal`.
+    #[serde(default, skip_serializing_if = "is_cpu")]
+    pub backend: crate::gpu::Backend,
     /// Frames in flight per ring.
     #[serde(default = "default_ring")]
     pub ring: usize,
     /// Seconds of the synthetic day.
     #[serde(default = "default_period")]
     pub day_period_s: f64,
+}
+
+fn is_cpu(b: &crate::gpu::Backend) -> bool {
+    *b == crate::gpu::Backend::Cpu
 }
 
 fn is_probe(l: &LightSpec) -> bool {
@@ -320,6 +333,7 @@ impl Default for RunSpec {
             cut: None,
             ambient_fill: false,
             temporal: None,
+            backend: crate::gpu::Backend::Cpu,
             ring: default_ring(),
             day_period_s: default_period(),
         }

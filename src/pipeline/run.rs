@@ -64,6 +64,9 @@ pub struct Lighting {
     /// The lighting-rate half of the composite of `sums` ([`crate::composite::GainMap`]): what
     /// each camera frame is composited with.
     pub gain: GainMap,
+    /// Which update this is (1, 2, …; 0 before the first): the GPU compositor uploads the gain
+    /// map when it changes.
+    pub version: u64,
 }
 
 /// What the per-frame math needs.
@@ -89,6 +92,10 @@ pub struct Method<'a> {
     /// The light from shadows (`[run] light = { kind = "shadows" }`): the light input is then the
     /// camera's own frames, solved by a copy of this solver per stage.
     pub shadows: Option<&'a ShadowLight>,
+    /// The GPU path (`[run] backend = "gpu"`): the bundle on the GPU, which then blends and makes
+    /// the gain map of each update and composites each camera frame. Not with `fill` or
+    /// `temporal` (the pipeline file is refused).
+    pub gpu: Option<&'a crate::gpu::GpuLighting>,
 }
 
 /// What a stage that makes lighting updates keeps between them: the incremental blend of temporal
@@ -103,6 +110,8 @@ pub struct UpdateState {
     /// The raster plan the gain map is laid out in, and the compositor that makes it.
     plan: CompositePlan,
     compositor: Compositor,
+    /// Updates made.
+    updates: u64,
 }
 
 impl Method<'_> {
@@ -135,6 +144,7 @@ impl Method<'_> {
             linear: Vec::new(),
             plan: CompositePlan::new(self.bundle),
             compositor: Compositor::default(),
+            updates: 0,
         }
     }
 
@@ -173,36 +183,50 @@ impl Method<'_> {
                 (c, w.invalid_pixels)
             }
         };
-        let fill = self.fill.filter(|_| self.bundle.nested().is_none());
-        match (fill, &mut state.temporal) {
-            (Some(fill), _) => {
-                let (_, mean) = fill.blend(
-                    self.bundle,
-                    &c.weights,
-                    self.energy,
-                    &c.report.kept,
-                    &mut into.sums,
-                );
-                into.kept = c.report.kept.len() + 1;
-                into.estimated_error =
-                    AmbientFill::bound(&c.weights, self.energy, &c.report.kept, mean);
+        if let Some(gpu) = self.gpu {
+            gpu.update(
+                &c.weights,
+                &c.report.kept,
+                None,
+                &state.plan,
+                &mut into.gain,
+            )?;
+            into.kept = c.report.kept.len();
+            into.estimated_error = c.report.dropped_energy_fraction;
+        } else {
+            let fill = self.fill.filter(|_| self.bundle.nested().is_none());
+            match (fill, &mut state.temporal) {
+                (Some(fill), _) => {
+                    let (_, mean) = fill.blend(
+                        self.bundle,
+                        &c.weights,
+                        self.energy,
+                        &c.report.kept,
+                        &mut into.sums,
+                    );
+                    into.kept = c.report.kept.len() + 1;
+                    into.estimated_error =
+                        AmbientFill::bound(&c.weights, self.energy, &c.report.kept, mean);
+                }
+                (None, Some(t)) => {
+                    t.update(self.bundle, &c.weights, &c.report.kept, self.energy);
+                    into.sums.clone_from(t.sums());
+                    into.kept = c.report.kept.len();
+                    into.estimated_error = c.report.dropped_energy_fraction
+                        + t.stale_fraction(&c.weights, &c.report.kept, self.energy);
+                }
+                (None, None) => {
+                    blend_into(self.bundle, &c.weights, &c.report.kept, &mut into.sums);
+                    into.kept = c.report.kept.len();
+                    into.estimated_error = c.report.dropped_energy_fraction;
+                }
             }
-            (None, Some(t)) => {
-                t.update(self.bundle, &c.weights, &c.report.kept, self.energy);
-                into.sums.clone_from(t.sums());
-                into.kept = c.report.kept.len();
-                into.estimated_error = c.report.dropped_energy_fraction
-                    + t.stale_fraction(&c.weights, &c.report.kept, self.energy);
-            }
-            (None, None) => {
-                blend_into(self.bundle, &c.weights, &c.report.kept, &mut into.sums);
-                into.kept = c.report.kept.len();
-                into.estimated_error = c.report.dropped_energy_fraction;
-            }
+            state
+                .compositor
+                .gain_map(&state.plan, self.bundle, &into.sums, &mut into.gain)?;
         }
-        state
-            .compositor
-            .gain_map(&state.plan, self.bundle, &into.sums, &mut into.gain)?;
+        state.updates += 1;
+        into.version = state.updates;
         into.probe_captured = Some(probe.captured);
         into.probe_timestamp_ns = probe.timestamp_ns;
         into.invalid_pixels = invalid;

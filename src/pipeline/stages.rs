@@ -433,6 +433,9 @@ pub(super) fn compositor_stage(
         pending: None,
     };
     let plan = CompositePlan::new(method.bundle);
+    let mut gpu = method
+        .gpu
+        .map(|g| crate::gpu::GpuFrames::new(g.context(), &plan));
     let mut spare_out: Option<VideoFrame> = None;
     if live {
         let t0 = Instant::now();
@@ -495,10 +498,15 @@ pub(super) fn compositor_stage(
             sh.unlit.fetch_add(1, Ordering::Relaxed);
             out.data.clear();
             out.data.extend_from_slice(&frame.data);
-        } else if let Err(e) =
-            compositor.apply_serial(&plan, &lighting.gain, &frame.data, w, h, &mut out.data)
-        {
-            sh.fail(e.into());
+        } else if let Err(e) = match gpu.as_mut() {
+            Some(g) => g
+                .apply(&lighting.gain, lighting.version, &frame.data, &mut out.data)
+                .map_err(PipelineError::from),
+            None => compositor
+                .apply_serial(&plan, &lighting.gain, &frame.data, w, h, &mut out.data)
+                .map_err(PipelineError::from),
+        } {
+            sh.fail(e);
             break;
         }
         let t1 = Instant::now();

@@ -69,6 +69,7 @@ pub fn method(s: &Setup) -> Method<'_> {
         fill: None,
         temporal: None,
         shadows: None,
+        gpu: None,
     }
 }
 

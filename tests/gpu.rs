@@ -1,0 +1,243 @@
+//! The GPU path against the CPU path, on whatever adapter `Backend::Gpu` finds: in CI Mesa's
+//! lavapipe (a CPU Vulkan driver; `.ci/run` installs it). Without any adapter these tests fail
+//! with the install hint: the GPU path is part of the product, not an optional extra.
+
+mod common;
+
+use glam::Vec3;
+use relight::blend::{BlendSums, tiled::blend_into};
+use relight::composite::{CompositePlan, Compositor, GainMap};
+use relight::gpu::{Backend, GpuContext, GpuFrames, GpuLighting};
+use relight::rng::{hash4, unit_pair};
+
+fn context() -> GpuContext {
+    GpuContext::new(Backend::Gpu)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .expect("Backend::Gpu gives an adapter or an error")
+}
+
+/// A sky with a sun and coloured sky light, all finite (the GPU path's domain).
+fn sky(n: usize, seed: u64) -> Vec<Vec3> {
+    (0..n)
+        .map(|i| {
+            let (a, c) = unit_pair(hash4(8, i as u64, seed, 0));
+            let v = Vec3::new(a as f32, c as f32, 0.5) * 0.1;
+            if i == 57 { v + Vec3::splat(50.0) } else { v }
+        })
+        .collect()
+}
+
+#[test]
+fn gpu_blend_gain_map_and_composite_equal_the_cpu_oracle() {
+    let ctx = context();
+    eprintln!("adapter: {}", ctx.describe());
+    let dir = tempfile::tempdir().unwrap();
+    let p = common::small_demo();
+    let b = common::baked(&p, dir.path(), "g.bundle");
+    let (w, h) = (b.header().width, b.header().height);
+    let n = b.sources();
+    let plan = CompositePlan::new(&b);
+    // The whole bundle in one binding, and split into bindings of 4 MiB (a 64x32 tile holds up to 1.6 MB) (many chunks per set).
+    let whole = GpuLighting::new(&ctx, &b, &plan).unwrap();
+    let split = GpuLighting::with_binding_limit(&ctx, &b, &plan, 4 << 20).unwrap();
+    assert_eq!(whole.chunks, 3, "one chunk per set in one binding");
+    assert!(split.chunks > 3, "{} chunks", split.chunks);
+    let compositor = Compositor::default();
+    let mut frames = GpuFrames::new(&ctx, &plan);
+    let (mut worst_sum, mut off, mut total) = (0.0f32, 0usize, 0usize);
+    for (seed, kept) in [
+        (1u64, (0..n as u32).collect::<Vec<_>>()),
+        (2, (0..n as u32).filter(|i| i % 3 != 1).collect()),
+        (3, vec![57, 3, 200]),
+    ] {
+        let r = sky(n, seed);
+        let mut cpu = BlendSums::default();
+        blend_into(&b, &r, &kept, &mut cpu);
+        for gpu_l in [&whole, &split] {
+            let mut gpu = BlendSums::default();
+            gpu_l.blend_sums(&r, &kept, &mut gpu).unwrap();
+            for (a, c) in [
+                (&gpu.object, &cpu.object),
+                (&gpu.unshadowed, &cpu.unshadowed),
+                (&gpu.shadow, &cpu.shadow),
+            ] {
+                assert_eq!(a.len(), c.len());
+                let scale = c.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+                for (x, y) in a.iter().flatten().zip(c.iter().flatten()) {
+                    worst_sum = worst_sum.max((x - y).abs() / scale.max(1e-30));
+                }
+            }
+        }
+        // The gain map on the GPU, composited on the GPU, against the CPU oracle.
+        let mut map = GainMap::default();
+        split.update(&r, &kept, None, &plan, &mut map).unwrap();
+        let cam: Vec<u8> = (0..3 * w * h)
+            .map(|i| (hash4(4, u64::from(i), seed, 0) % 256) as u8)
+            .collect();
+        let (mut got, mut want) = (Vec::new(), Vec::new());
+        frames.apply(&map, seed, &cam, &mut got).unwrap();
+        compositor
+            .composite(&b, &cpu, &cam, w, h, &mut want)
+            .unwrap();
+        let worst = got.iter().zip(&want).map(|(a, b)| a.abs_diff(*b)).max();
+        assert!(
+            worst <= Some(1),
+            "seed {seed}: {worst:?} codes from the oracle"
+        );
+        off += got.iter().zip(&want).filter(|(a, b)| a != b).count();
+        total += got.len();
+        // The GPU's per-frame composite of the CPU's gain map is the CPU's, byte for byte.
+        let mut cpu_map = GainMap::default();
+        compositor.gain_map(&plan, &b, &cpu, &mut cpu_map).unwrap();
+        let mut cpu_out = Vec::new();
+        compositor
+            .apply(&plan, &cpu_map, &cam, w, h, &mut cpu_out)
+            .unwrap();
+        frames.apply(&cpu_map, 1000 + seed, &cam, &mut got).unwrap();
+        assert!(
+            got == cpu_out,
+            "seed {seed}: GPU apply differs from the CPU apply"
+        );
+        // The same map again (not re-uploaded) on another frame.
+        let cam2: Vec<u8> = cam.iter().map(|v| v.wrapping_add(77)).collect();
+        compositor
+            .apply(&plan, &cpu_map, &cam2, w, h, &mut cpu_out)
+            .unwrap();
+        frames
+            .apply(&cpu_map, 1000 + seed, &cam2, &mut got)
+            .unwrap();
+        assert!(got == cpu_out, "seed {seed}: a reused map differs");
+    }
+    eprintln!(
+        "gpu: blend within {worst_sum:.2e} of the CPU's (relative to the largest sum); \
+         composite {off} of {total} bytes one code from the oracle"
+    );
+    // f32 sums of the same terms in the same order; the GPU may fuse multiply-adds: measured
+    // ~1e-7 on lavapipe, bound 1e-5.
+    assert!(worst_sum < 1e-5, "{worst_sum}");
+    // Off by one where the level's 0.26 % (and a GPU division's ulps) straddle a threshold:
+    // measured 2.4 % of all bytes on these frames, bound 2x that.
+    assert!((off as f64) < 0.05 * total as f64);
+    // Inputs of the wrong size are errors, not panics.
+    let mut out = Vec::new();
+    assert!(
+        frames
+            .apply(&GainMap::default(), 9, &[0; 3], &mut out)
+            .is_err()
+    );
+    assert!(
+        whole
+            .blend_sums(&[Vec3::ONE; 3], &[0], &mut BlendSums::default())
+            .is_err()
+    );
+}
+
+/// `Backend::Cpu` opens nothing; `Backend::Auto` never takes a CPU (software) adapter.
+#[test]
+fn auto_never_picks_a_software_adapter() {
+    assert!(GpuContext::new(Backend::Cpu).unwrap().is_none());
+    if let Some(ctx) = GpuContext::new(Backend::Auto).unwrap() {
+        assert_ne!(
+            ctx.info.device_type,
+            wgpu::DeviceType::Cpu,
+            "{}",
+            ctx.describe()
+        );
+    }
+}
+
+/// The pipeline with the GPU backend: a lossless replay gives every frame within one code of the
+/// CPU backend's (the same probe frames applied in the same order); `relight run --backend gpu`
+/// runs live and names its adapter.
+#[test]
+fn the_pipeline_on_the_gpu_backend() {
+    use common::stream::{method, record, setup};
+    use relight::pipeline::{
+        Limits, Pace, Policy, ReplayCamera, ReplayProbe, Sink, SourceError, VideoFrame, run,
+    };
+    use std::sync::{Arc, Mutex};
+    #[derive(Clone, Default)]
+    struct KeepAll(Arc<Mutex<Vec<Vec<u8>>>>);
+    impl Sink for KeepAll {
+        fn write(&mut self, f: &VideoFrame) -> Result<(), SourceError> {
+            self.0.lock().unwrap().push(f.data.clone());
+            Ok(())
+        }
+    }
+    let ctx = context();
+    let s = setup();
+    let dir = tempfile::tempdir().unwrap();
+    record(&s, dir.path(), 12);
+    let plan = CompositePlan::new(&s.bundle);
+    let lighting = GpuLighting::new(&ctx, &s.bundle, &plan).unwrap();
+    let replay = |m: &relight::pipeline::Method<'_>| {
+        let got = KeepAll::default();
+        let r = run(
+            m,
+            Box::new(ReplayCamera::open(dir.path(), Pace::Fast, false).unwrap()),
+            Box::new(ReplayProbe::open(dir.path(), Pace::Fast, false).unwrap()),
+            Box::new(got.clone()),
+            Policy::Lossless,
+            Limits::default(),
+            2,
+        )
+        .unwrap();
+        assert_eq!(r.frames_out, 12);
+        got.0.lock().unwrap().clone()
+    };
+    let cpu = replay(&method(&s));
+    let gpu = replay(&relight::pipeline::Method {
+        gpu: Some(&lighting),
+        ..method(&s)
+    });
+    for (k, (a, b)) in gpu.iter().zip(&cpu).enumerate() {
+        let worst = a.iter().zip(b).map(|(x, y)| x.abs_diff(*y)).max();
+        assert!(
+            worst <= Some(1),
+            "frame {k}: {worst:?} codes from the CPU backend"
+        );
+    }
+    // From the command line, on the small demo with its synthetic camera (lossless, so that every
+    // frame is composited whatever the speed of a software adapter on a loaded machine).
+    let run_dir = tempfile::tempdir().unwrap();
+    common::write(run_dir.path(), "small.toml", &common::small_demo_text());
+    let out = assert_cmd::Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(run_dir.path())
+        .args([
+            "run",
+            "small.toml",
+            "--frames",
+            "30",
+            "--backend",
+            "gpu",
+            "--policy",
+            "lossless",
+        ])
+        .assert()
+        .success();
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    assert!(stderr.contains("backend: GPU"), "{stderr}");
+    assert!(stderr.contains("30 out"), "{stderr}");
+}
+
+/// `[run] backend` is read, and a GPU backend with a CPU-only light model is refused by name.
+#[test]
+fn backend_settings_are_checked() {
+    use relight::config::Pipeline;
+    let parse = |f: common::Fixture| Pipeline::from_str(&f.text(), std::path::Path::new("b.toml"));
+    let p = parse(common::Fixture::small_demo().add("run.backend", "auto")).unwrap();
+    assert_eq!(p.file.run.backend, Backend::Auto);
+    let e = parse(
+        common::Fixture::small_demo()
+            .add("run.backend", "gpu")
+            .add_toml("run.temporal", "{ max-error = 0.005, refresh-every = 256 }"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("b.toml") && e.contains("cpu-only"), "{e}");
+    let e = parse(common::Fixture::small_demo().add("run.backend", "cuda"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("cuda"), "{e}");
+}
