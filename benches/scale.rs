@@ -12,11 +12,15 @@
 //!   of it. The blend reads each kept non-zero plane once.
 //! - **Composite**: [`Compositor::apply`] of a gain map against `copy_from_slice` of the same
 //!   frame into a buffer of its size, and against the oracle [`Compositor::composite`].
+//! - **GPU** (`--gpu`): the same update (blend + gain map, read back) and per-frame composite
+//!   (upload, composite, read back) on the adapter `backend = "gpu"` takes, named in the output
+//!   (on a machine without a GPU that is lavapipe, the CPU Vulkan driver: a check, not a speed).
 //! - **Live**: the synthetic 30 fps camera and 10 Hz probe (4 keyframes of the day, so that a 4K
 //!   source starts in reasonable time), null sink, all stages on this machine's cores.
 
 use rayon::prelude::*;
 use relight::blend::{BlendSums, tiled::blend_into};
+use relight::bundle::PlaneSet;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::composite::{CompositePlan, Compositor, GainMap};
 use relight::config::{DEMO_PIPELINE, Pipeline, TomlEdit};
@@ -44,6 +48,10 @@ struct Row {
     blend_ms: f64,
     blend_gb_s: f64,
     blend_fraction_of_read_bandwidth: f64,
+    /// A parallel sum over the bundle's own mapped value sections, GB/s: what the mapping
+    /// delivers (page-cache pages, 4 KiB each), against the anonymous buffer's bandwidth.
+    bundle_read_gb_s: f64,
+    blend_fraction_of_bundle_read: f64,
     gain_map_ms: f64,
     composite_ms: f64,
     memcpy_ms: f64,
@@ -52,6 +60,8 @@ struct Row {
     fps_out: Option<f64>,
     latency_p99_ms: Option<f64>,
     dropped: Option<u64>,
+    gpu_update_ms: Option<f64>,
+    gpu_composite_ms: Option<f64>,
 }
 
 #[derive(Debug, Serialize)]
@@ -60,6 +70,7 @@ struct Report {
     threads: usize,
     read_bandwidth_gb_s: f64,
     bandwidth_buffer_bytes: usize,
+    gpu_adapter: Option<String>,
     rows: Vec<Row>,
 }
 
@@ -175,12 +186,20 @@ fn main() {
         bw_bytes >> 20,
         llc >> 20
     );
+    let gpu = args.iter().any(|a| a == "--gpu").then(|| {
+        relight::gpu::GpuContext::new(relight::gpu::Backend::Gpu)
+            .expect("--gpu: an adapter")
+            .expect("Backend::Gpu gives an adapter")
+    });
+    if let Some(g) = &gpu {
+        eprintln!("GPU: {}", g.describe());
+    }
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).expect("probe");
     let mut rows = Vec::new();
     println!(
-        "| size | bake s | bundle MB | blend ms | blend GB/s | of read bw | gain map ms | composite ms | memcpy ms | composite / memcpy | oracle ms | fps_out | p99 ms | dropped |"
+        "| size | bake s | bundle MB | blend ms | blend GB/s | of read bw | of bundle read | gain map ms | composite ms | memcpy ms | composite / memcpy | oracle ms | fps_out | p99 ms | dropped | GPU update ms | GPU composite ms |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (w, h) in sizes {
         let p = pipeline_of(w, h);
         let path = p.cache_path();
@@ -212,6 +231,24 @@ fn main() {
         let mut read = 0;
         let blend_s = time(7, || read = blend_into(&bundle, &weights, &all, &mut sums));
         let blend_gb_s = read as f64 / blend_s / 1e9;
+        let mapped: u64 = [PlaneSet::Object, PlaneSet::Unshadowed, PlaneSet::Shadow]
+            .iter()
+            .map(|&set| bundle.values(set).len() as u64)
+            .sum();
+        let map_s = time(5, || {
+            let mut sum = 0u64;
+            for set in [PlaneSet::Object, PlaneSet::Unshadowed, PlaneSet::Shadow] {
+                let (_, words, _) = bytemuck::pod_align_to::<u8, u64>(bundle.values(set));
+                sum = sum.wrapping_add(
+                    words
+                        .par_chunks(1 << 16)
+                        .map(|c| c.iter().fold(0u64, |a, &b| a.wrapping_add(b)))
+                        .reduce(|| 0, u64::wrapping_add),
+                );
+            }
+            std::hint::black_box(sum);
+        });
+        let bundle_read_gb_s = mapped as f64 / map_s / 1e9;
         let compositor = Compositor::default();
         let plan = CompositePlan::new(&bundle);
         let mut map = GainMap::default();
@@ -245,6 +282,25 @@ fn main() {
                 .composite(&bundle, &sums, &camera, w, h, &mut out_vec)
                 .expect("composite")
         });
+        let (mut gpu_update_ms, mut gpu_composite_ms) = (None, None);
+        if let Some(ctx) = &gpu {
+            let l = relight::gpu::GpuLighting::new(ctx, &bundle, &plan).expect("upload");
+            let mut gmap = GainMap::default();
+            gpu_update_ms = Some(
+                1e3 * time(5, || {
+                    l.update(&weights, &all, None, &plan, &mut gmap)
+                        .expect("gpu update")
+                }),
+            );
+            let mut frames = relight::gpu::GpuFrames::new(ctx, &plan);
+            gpu_composite_ms = Some(
+                1e3 * time(11, || {
+                    frames
+                        .apply(&gmap, 1, &camera, &mut out_vec)
+                        .expect("gpu apply")
+                }),
+            );
+        }
         let live = (run_seconds > 0.0).then(|| {
             let energy = cell_energy(&bundle);
             let day = Arc::new(
@@ -288,6 +344,8 @@ fn main() {
             blend_ms: 1e3 * blend_s,
             blend_gb_s,
             blend_fraction_of_read_bandwidth: blend_gb_s / bandwidth,
+            bundle_read_gb_s,
+            blend_fraction_of_bundle_read: blend_gb_s / bundle_read_gb_s,
             gain_map_ms: 1e3 * gain_s,
             composite_ms: 1e3 * apply_s,
             memcpy_ms: 1e3 * memcpy_s,
@@ -298,15 +356,18 @@ fn main() {
             dropped: live
                 .as_ref()
                 .map(|r| r.dropped.camera_source + r.dropped.compositor + r.dropped.sink),
+            gpu_update_ms,
+            gpu_composite_ms,
         };
         let opt = |v: Option<f64>, d: usize| v.map_or("—".into(), |v| format!("{v:.d$}"));
         println!(
-            "| {w}×{h} | {:.0} | {:.0} | {:.2} | {:.1} | {:.0} % | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} |",
+            "| {w}×{h} | {:.0} | {:.0} | {:.2} | {:.1} | {:.0} % | {:.0} % | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {} | {} |",
             row.bake_s,
             row.bundle_bytes as f64 / 1e6,
             row.blend_ms,
             row.blend_gb_s,
             100.0 * row.blend_fraction_of_read_bandwidth,
+            100.0 * row.blend_fraction_of_bundle_read,
             row.gain_map_ms,
             row.composite_ms,
             row.memcpy_ms,
@@ -315,6 +376,8 @@ fn main() {
             opt(row.fps_out, 2),
             opt(row.latency_p99_ms, 1),
             row.dropped.map_or("—".into(), |d| d.to_string()),
+            opt(row.gpu_update_ms, 1),
+            opt(row.gpu_composite_ms, 2),
         );
         rows.push(row);
     }
@@ -323,6 +386,7 @@ fn main() {
         threads,
         read_bandwidth_gb_s: bandwidth,
         bandwidth_buffer_bytes: bw_bytes,
+        gpu_adapter: gpu.as_ref().map(|g| g.describe()),
         rows,
     };
     if let Some(dir) = json.parent() {

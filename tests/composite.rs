@@ -331,3 +331,23 @@ fn gains_quantize_to_the_nearest_level() {
     }
     assert!(t.is_identity(GAIN_ONE) && !t.is_identity(0) && !t.is_identity(GAIN_ONE - 3));
 }
+
+/// The per-channel lookup as the compositor runs it (AVX2 gathers where the CPU has them) equals
+/// the portable one-lookup-at-a-time oracle: every level against every code, at every length's
+/// remainder, and levels out of range clamp alike.
+#[test]
+fn the_vector_lookup_equals_the_portable_one() {
+    use relight::composite::{ApplyTable, TOP_LEVEL};
+    let t = ApplyTable::get();
+    let levels: Vec<u16> = (0..=TOP_LEVEL + 3)
+        .flat_map(|l| std::iter::repeat_n(l, 256))
+        .collect();
+    let bytes: Vec<u8> = (0..levels.len()).map(|i| (i % 256) as u8).collect();
+    for len in [levels.len(), levels.len() - 5, 7, 1, 0] {
+        let (mut fast, mut slow) = (bytes[..len].to_vec(), bytes[..len].to_vec());
+        t.apply_slice(&mut fast, &levels[..len]);
+        t.apply_portable(&mut slow, &levels[..len]);
+        assert!(fast == slow, "length {len}");
+    }
+    eprintln!("kernel: {:?}", relight::blend::kernel::Kernel::get());
+}

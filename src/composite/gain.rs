@@ -123,8 +123,9 @@ impl LevelIndex {
     }
 }
 
-/// Bytes of the [`ApplyTable`]: 256 codes per level.
-const TABLE_BYTES: usize = 256 * (TOP_LEVEL as usize + 1);
+/// Bytes of the [`ApplyTable`]: 256 codes per level, and 4 of padding so that a 4-byte gather
+/// of the last entry stays inside it.
+const TABLE_BYTES: usize = 256 * (TOP_LEVEL as usize + 1) + 4;
 
 /// `encode(decode(c)·g_l)` for every level `l` and code `c`, and which levels change no code.
 #[derive(Debug)]
@@ -148,7 +149,7 @@ impl ApplyTable {
                 .try_into()
                 .expect("the table's size");
             let mut identity = vec![false; levels];
-            for (l, row) in out.chunks_exact_mut(256).enumerate() {
+            for (l, row) in out.chunks_exact_mut(256).take(levels).enumerate() {
                 let g = gain_of_level(l as u16);
                 for (c, o) in row.iter_mut().enumerate() {
                     *o = encoder.encode(decode[c] * g);
@@ -170,9 +171,35 @@ impl ApplyTable {
         self.identity[usize::from(l)]
     }
 
-    /// The whole table, `256·l + c` (for an upload).
+    /// The whole table, `256·l + c` (for an upload), with its 4 bytes of padding.
     pub fn bytes(&self) -> &[u8] {
         &self.out[..]
+    }
+
+    /// `bytes[i] = T[levels[i]][bytes[i]]` for every `i`: AVX2 gathers of 8 where the CPU has
+    /// them ([`crate::blend::kernel::Kernel`] decides, once), else one lookup at a time. Levels
+    /// above [`TOP_LEVEL`] read as it.
+    ///
+    /// # Panics
+    /// If the slices' lengths differ.
+    pub fn apply_slice(&self, bytes: &mut [u8], levels: &[u16]) {
+        assert_eq!(bytes.len(), levels.len());
+        match crate::blend::kernel::Kernel::get() {
+            #[cfg(target_arch = "x86_64")]
+            crate::blend::kernel::Kernel::Avx2(_) => {
+                // SAFETY: an `Avx2` kernel exists only after the CPU was found to have AVX2
+                // (`Kernel::avx2`); the slices have one length (asserted above).
+                unsafe { avx2::apply(&self.out, bytes, levels) }
+            }
+            _ => self.apply_portable(bytes, levels),
+        }
+    }
+
+    /// [`ApplyTable::apply_slice`] one lookup at a time (the oracle of the AVX2 kernel).
+    pub fn apply_portable(&self, bytes: &mut [u8], levels: &[u16]) {
+        for (b, &l) in bytes.iter_mut().zip(levels) {
+            *b = self.apply(l, *b);
+        }
     }
 
     /// The identity flag of every level (for an upload).
@@ -580,9 +607,52 @@ impl Compositor {
     /// `bytes[i] = T[gains[i]][bytes[i]]` ([`ApplyTable`]).
     #[inline]
     fn apply_gains(&self, bytes: &mut [u8], gains: &[u16]) {
-        let t = ApplyTable::get();
-        for (b, &g) in bytes.iter_mut().zip(gains) {
-            *b = t.apply(g, *b);
+        ApplyTable::get().apply_slice(bytes, gains);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{TABLE_BYTES, TOP_LEVEL};
+    use std::arch::x86_64::*;
+
+    /// 8 channels per step: widen the 8 camera bytes and 8 levels to 32 bits, index
+    /// `256·min(l, TOP_LEVEL) + c`, gather 4 bytes at each index, keep the low byte, narrow back;
+    /// the last `n % 8` in scalar code.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2; `bytes` and `levels` must have one length.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn apply(table: &[u8; TABLE_BYTES], bytes: &mut [u8], levels: &[u16]) {
+        let n = bytes.len();
+        assert_eq!(levels.len(), n);
+        let body = n - n % 8;
+        let top = _mm256_set1_epi32(i32::from(TOP_LEVEL));
+        let low = _mm256_set1_epi32(0xff);
+        let mut j = 0;
+        while j < body {
+            // SAFETY: j + 8 <= n, so the 8-byte and 16-byte loads and the 8-byte store stay inside
+            // `bytes` and `levels`; every gather index is at most 256·TOP_LEVEL + 255, and a 4-byte
+            // read there ends inside the table's 4 bytes of padding.
+            unsafe {
+                let c = _mm256_cvtepu8_epi32(_mm_loadl_epi64(bytes.as_ptr().add(j).cast()));
+                let l = _mm256_cvtepu16_epi32(_mm_loadu_si128(levels.as_ptr().add(j).cast()));
+                let idx = _mm256_or_si256(_mm256_slli_epi32(_mm256_min_epu32(l, top), 8), c);
+                let g = _mm256_and_si256(
+                    _mm256_i32gather_epi32(table.as_ptr().cast::<i32>(), idx, 1),
+                    low,
+                );
+                // 8 × u32 → 8 × u8: pack to u16 (per 128-bit lane), gather the lanes, pack to u8.
+                let w = _mm256_packus_epi32(g, g);
+                let w = _mm256_permute4x64_epi64(w, 0b00_00_10_00);
+                let b = _mm_packus_epi16(_mm256_castsi256_si128(w), _mm256_castsi256_si128(w));
+                _mm_storel_epi64(bytes.as_mut_ptr().add(j).cast(), b);
+            }
+            j += 8;
+        }
+        for k in body..n {
+            let l = usize::from(levels[k].min(TOP_LEVEL));
+            bytes[k] = table[(l << 8) | usize::from(bytes[k])];
         }
     }
 }
