@@ -257,6 +257,11 @@ fn main() {
                 .gain_map(&plan, &bundle, &sums, &mut map)
                 .expect("gain map")
         });
+        let index_s = time(7, || map.index_active(&plan));
+        eprintln!(
+            "{w}x{h}: indexing the active runs {:.2} ms of the gain map",
+            1e3 * index_s
+        );
         eprintln!(
             "{w}x{h}: {} of {} influence pixels active ({:.1} %)",
             map.active_influence_pixels(),
