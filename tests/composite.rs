@@ -330,6 +330,20 @@ fn gains_quantize_to_the_nearest_level() {
         }
     }
     assert!(t.is_identity(GAIN_ONE) && !t.is_identity(0) && !t.is_identity(GAIN_ONE - 3));
+    // The stored level (the unit window's shortcut) is the quantized level with identity levels
+    // folded into GAIN_ONE, at every float near the window's edges and across the range.
+    let slow = |g: f32| {
+        let q = quantize_gain(g);
+        if t.is_identity(q) { GAIN_ONE } else { q }
+    };
+    for bits in (0.98f32.to_bits()..1.02f32.to_bits()).step_by(7) {
+        let g = f32::from_bits(bits);
+        assert_eq!(t.level(g), slow(g), "gain {g}");
+    }
+    for i in 0..200_000u32 {
+        let g = i as f32 * 4.5 / 200_000.0;
+        assert_eq!(t.level(g), slow(g), "gain {g}");
+    }
 }
 
 /// The per-channel lookup as the compositor runs it (AVX2 gathers where the CPU has them) equals

@@ -134,6 +134,9 @@ pub struct ApplyTable {
     out: Box<[u8; TABLE_BYTES]>,
     /// Whether level `l`'s row is the identity.
     identity: Vec<bool>,
+    /// The gains, `lo..=hi`, that [`quantize_gain`] maps to identity levels around 1: a gain
+    /// there is [`GAIN_ONE`] without quantizing it.
+    unit: (f32, f32),
 }
 
 impl ApplyTable {
@@ -156,8 +159,48 @@ impl ApplyTable {
                 }
                 identity[l] = row.iter().enumerate().all(|(c, &o)| usize::from(o) == c);
             }
-            Self { out, identity }
+            // The run of identity levels around 1, and the gains that quantize into it (the
+            // quantizer is monotone: bisect on the bits of positive floats, which order alike).
+            let (mut a, mut b) = (GAIN_ONE, GAIN_ONE);
+            while a > 0 && identity[usize::from(a - 1)] {
+                a -= 1;
+            }
+            while b < TOP_LEVEL && identity[usize::from(b + 1)] {
+                b += 1;
+            }
+            let first = |pred: &dyn Fn(f32) -> bool| {
+                // The smallest positive float (by bits) for which `pred` holds; `pred` monotone.
+                let (mut lo, mut hi) = (0u32, MAX_GAIN.to_bits());
+                while lo < hi {
+                    let mid = lo + (hi - lo) / 2;
+                    if pred(f32::from_bits(mid)) {
+                        hi = mid
+                    } else {
+                        lo = mid + 1
+                    }
+                }
+                f32::from_bits(lo)
+            };
+            let lo = first(&|g| quantize_gain(g) >= a);
+            let above = first(&|g| quantize_gain(g) > b);
+            let hi = f32::from_bits(above.to_bits() - 1);
+            Self {
+                out,
+                identity,
+                unit: (lo, hi),
+            }
         })
+    }
+
+    /// The level a gain is stored as: [`GAIN_ONE`] for a level that changes no code, else its
+    /// [`quantize_gain`] level.
+    #[inline]
+    pub fn level(&self, g: f32) -> u16 {
+        if g >= self.unit.0 && g <= self.unit.1 {
+            return GAIN_ONE;
+        }
+        let q = quantize_gain(g);
+        if self.is_identity(q) { GAIN_ONE } else { q }
     }
 
     /// The output byte of camera code `c` at level `l`.
@@ -482,22 +525,25 @@ impl Compositor {
         map.gains
             .par_chunks_mut(3 * CHUNK)
             .zip(plan.influence_order.par_chunks(CHUNK))
-            .for_each(|(gains, order)| {
-                for (g, &k) in gains.chunks_exact_mut(3).zip(order) {
-                    let (d, s) = (sums.shadow[k as usize], sums.unshadowed[k as usize]);
-                    let ratios = match self.shadow_colour {
-                        Some(gamma) => {
-                            let q = shadow_ratio(
-                                crate::color::luminance(glam::Vec3::from(d)),
-                                crate::color::luminance(glam::Vec3::from(s)),
-                            );
-                            gamma.map(|gc| q.powf(gc))
+            .for_each(|(gains, order)| match self.shadow_colour {
+                None => {
+                    for (g, &k) in gains.chunks_exact_mut(3).zip(order) {
+                        let (d, s) = (sums.shadow[k as usize], sums.unshadowed[k as usize]);
+                        for c in 0..3 {
+                            g[c] = table.level(shadow_ratio(d[c], s[c]));
                         }
-                        None => std::array::from_fn(|c| shadow_ratio(d[c], s[c])),
-                    };
-                    for (o, r) in g.iter_mut().zip(ratios) {
-                        let q = quantize_gain(r);
-                        *o = if table.is_identity(q) { GAIN_ONE } else { q };
+                    }
+                }
+                Some(gamma) => {
+                    for (g, &k) in gains.chunks_exact_mut(3).zip(order) {
+                        let (d, s) = (sums.shadow[k as usize], sums.unshadowed[k as usize]);
+                        let q = shadow_ratio(
+                            crate::color::luminance(glam::Vec3::from(d)),
+                            crate::color::luminance(glam::Vec3::from(s)),
+                        );
+                        for c in 0..3 {
+                            g[c] = table.level(q.powf(gamma[c]));
+                        }
                     }
                 }
             });
