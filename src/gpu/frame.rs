@@ -18,7 +18,7 @@ pub struct GpuFrames {
     read: wgpu::Buffer,
     size: (u32, u32),
     bytes: usize,
-    /// The gain map last uploaded (its [`GainMap::version`]-like identity: the caller's counter).
+    /// The caller's version of the gain map last uploaded ([`crate::pipeline::Lighting::version`]).
     uploaded: Option<u64>,
     influence: usize,
     object_pixels: usize,
