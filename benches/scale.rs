@@ -3,7 +3,7 @@
 //! composite against a plain copy of the frame, and the live pipeline at 30 fps.
 //!
 //! `cargo bench --bench scale -- [--quick] [--sizes 640x480,1920x1080] [--run-seconds 10]
-//! [--json FILE]`. Bundles are cached in `out/bundles/` (baked on first use: about 3.5 min at
+//! [--gpu] [--fine] [--json FILE]`. Bundles are cached in `out/bundles/` (baked on first use: about 3.5 min at
 //! 1080p and 14 min at 4K on 2 cores). `--quick` measures 640×480 only. Every ratio compares
 //! two things timed in the same run; medians throughout.
 //!
@@ -15,6 +15,9 @@
 //! - **GPU** (`--gpu`): the same update (blend + gain map, read back) and per-frame composite
 //!   (upload, composite, read back) on the adapter `backend = "gpu"` takes, named in the output
 //!   (on a machine without a GPU that is lavapipe, the CPU Vulkan driver: a check, not a speed).
+//! - **Fine cells** (`--fine`): the adaptive demo bundle at 640×480 (100 coarse cells split 8×8,
+//!   6500 sources, 0.7 GB), its 400-frame cut and a blend of every source, against the same read
+//!   bandwidth.
 //! - **Live**: the synthetic 30 fps camera and 10 Hz probe (4 keyframes of the day, so that a 4K
 //!   source starts in reasonable time), null sink, all stages on this machine's cores.
 
@@ -65,6 +68,18 @@ struct Row {
 }
 
 #[derive(Debug, Serialize)]
+struct FineRow {
+    what: String,
+    sources: usize,
+    frames: usize,
+    bundle_bytes: u64,
+    blend_ms: f64,
+    read_bytes: u64,
+    blend_gb_s: f64,
+    blend_fraction_of_read_bandwidth: f64,
+}
+
+#[derive(Debug, Serialize)]
 struct Report {
     machine: String,
     threads: usize,
@@ -72,6 +87,7 @@ struct Report {
     bandwidth_buffer_bytes: usize,
     gpu_adapter: Option<String>,
     rows: Vec<Row>,
+    fine: Vec<FineRow>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -386,6 +402,66 @@ fn main() {
         );
         rows.push(row);
     }
+    let mut fine = Vec::new();
+    if args.iter().any(|a| a == "--fine") {
+        let p = Pipeline::demo_adaptive().expect("adaptive demo");
+        let (bundle, _) =
+            relight::cache::cached(&p, &p.cache_path(), &|_| {}).expect("adaptive bundle");
+        let sampler = ProbeSampler::new(&calib, relight::light::sampling_dome(&bundle));
+        let probe = render_probe(&MixedSky::day(0.3), &calib, 1);
+        let radiance = sampler
+            .sample(&ProbeFrame::Linear {
+                width: calib.lens.width,
+                height: calib.lens.height,
+                data: &probe,
+            })
+            .expect("sample")
+            .radiance;
+        let energy = cell_energy(&bundle);
+        let variation = relight::cut::fine_variation(&bundle);
+        let cut = relight::light::check_cut(&bundle, p.file.run.cut).expect("cut");
+        let choice = relight::light::choose(
+            &bundle,
+            &energy,
+            &variation,
+            p.file.run.pruning,
+            cut,
+            &radiance,
+        );
+        let every: Vec<u32> = (0..bundle.sources() as u32).collect();
+        println!();
+        println!(
+            "| 640×480, 100 coarse + 6400 fine cells | frames | blend ms | MB read | GB/s | of read bw |"
+        );
+        println!("|---|---|---|---|---|---|");
+        for (what, kept, frames) in [
+            ("the cut", &choice.report.kept, choice.frames),
+            ("every source", &every, every.len()),
+        ] {
+            let mut sums = BlendSums::default();
+            let mut read = 0;
+            let t = time(7, || {
+                read = blend_into(&bundle, &choice.weights, kept, &mut sums)
+            });
+            let gb_s = read as f64 / t / 1e9;
+            println!(
+                "| {what} | {frames} | {:.2} | {:.0} | {gb_s:.1} | {:.0} % |",
+                1e3 * t,
+                read as f64 / 1e6,
+                100.0 * gb_s / bandwidth
+            );
+            fine.push(FineRow {
+                what: what.into(),
+                sources: bundle.sources(),
+                frames,
+                bundle_bytes: bundle.bytes(),
+                blend_ms: 1e3 * t,
+                read_bytes: read,
+                blend_gb_s: gb_s,
+                blend_fraction_of_read_bandwidth: gb_s / bandwidth,
+            });
+        }
+    }
     let report = Report {
         machine,
         threads,
@@ -393,6 +469,7 @@ fn main() {
         bandwidth_buffer_bytes: bw_bytes,
         gpu_adapter: gpu.as_ref().map(|g| g.describe()),
         rows,
+        fine,
     };
     if let Some(dir) = json.parent() {
         std::fs::create_dir_all(dir).expect("json directory");
