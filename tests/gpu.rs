@@ -183,13 +183,16 @@ fn the_pipeline_on_the_gpu_backend() {
         )
         .unwrap();
         assert_eq!(r.frames_out, 12);
-        got.0.lock().unwrap().clone()
+        (got.0.lock().unwrap().clone(), r.backend)
     };
-    let cpu = replay(&method(&s));
-    let gpu = replay(&relight::pipeline::Method {
+    let (cpu, cpu_backend) = replay(&method(&s));
+    let (gpu, gpu_backend) = replay(&relight::pipeline::Method {
         gpu: Some(&lighting),
         ..method(&s)
     });
+    // The report says where it ran.
+    assert_eq!(cpu_backend, "cpu");
+    assert!(gpu_backend.starts_with("gpu: ") && gpu_backend.contains(&ctx.info.name));
     for (k, (a, b)) in gpu.iter().zip(&cpu).enumerate() {
         let worst = a.iter().zip(b).map(|(x, y)| x.abs_diff(*y)).max();
         assert!(

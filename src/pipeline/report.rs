@@ -60,6 +60,9 @@ pub struct RunReport {
     pub warnings: Vec<String>,
     /// `live` or `lossless`.
     pub policy: String,
+    /// Where the blend and the composite ran: `cpu`, or `gpu: ` and the adapter's name, type,
+    /// backend and driver.
+    pub backend: String,
     /// Seconds from the first camera frame to the last output.
     pub seconds: f64,
     /// Camera frames delivered by the source.
@@ -232,6 +235,7 @@ pub(super) fn summarize(
     RunReport {
         warnings,
         policy: if sh.live { "live" } else { "lossless" }.into(),
+        backend: "cpu".into(),
         seconds,
         frames_in: fin,
         frames_out: fout,

@@ -371,7 +371,7 @@ pub fn run(
     } else {
         (comp.lighting, light_live.1 + comp.probe_dropped)
     };
-    Ok(summarize(
+    let mut report = summarize(
         &sh,
         warnings,
         Histograms {
@@ -384,5 +384,10 @@ pub fn run(
         cam_rx.dropped(),
         memory,
         windows,
-    ))
+    );
+    report.backend = match method.gpu {
+        Some(g) => format!("gpu: {}", g.context().describe()),
+        None => "cpu".into(),
+    };
+    Ok(report)
 }
