@@ -26,6 +26,7 @@ fn main() {
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).expect("probe");
     let sampler = ProbeSampler::new(&calib, &p.dome);
     let energy = cell_energy(&bundle);
+    let plan = relight::composite::CompositePlan::new(&bundle);
     let day = Arc::new(
         SyntheticDay::new(&p.camera, &p.scene, p.dome.spec().domain, &calib, 16, 20.0)
             .expect("day"),
@@ -59,6 +60,7 @@ fn main() {
             fill: None,
             temporal: None,
             shadows: None,
+            plan: &plan,
             gpu: None,
         };
         let r = run(

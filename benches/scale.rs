@@ -140,6 +140,19 @@ fn read_bandwidth(bytes: usize) -> f64 {
     bytes as f64 / s / 1e9
 }
 
+/// The light every row blends: the synthetic day at 0.3 (a sun and sky), through the probe.
+fn day_light(sampler: &ProbeSampler, calib: &relight::calib::ProbeCalib) -> Vec<glam::Vec3> {
+    let probe = render_probe(&MixedSky::day(0.3), calib, 1);
+    sampler
+        .sample(&ProbeFrame::Linear {
+            width: calib.lens.width,
+            height: calib.lens.height,
+            data: &probe,
+        })
+        .expect("sample")
+        .radiance
+}
+
 fn pipeline_of(w: u32, h: u32) -> Pipeline {
     // The demo camera scaled: the same field of view across, cropped to the aspect ratio.
     let s = f64::from(w) / 640.0;
@@ -233,15 +246,7 @@ fn main() {
             t0.elapsed().as_secs_f64()
         );
         let sampler = ProbeSampler::new(&calib, bundle.dome());
-        let probe = render_probe(&MixedSky::day(0.3), &calib, 1);
-        let weights = sampler
-            .sample(&ProbeFrame::Linear {
-                width: calib.lens.width,
-                height: calib.lens.height,
-                data: &probe,
-            })
-            .expect("sample")
-            .radiance;
+        let weights = day_light(&sampler, &calib);
         let all: Vec<u32> = (0..bundle.sources() as u32).collect();
         let mut sums = BlendSums::default();
         let mut read = 0;
@@ -338,6 +343,7 @@ fn main() {
                 fill: None,
                 temporal: None,
                 shadows: None,
+                plan: &plan,
                 gpu: None,
             };
             run(
@@ -408,15 +414,7 @@ fn main() {
         let (bundle, _) =
             relight::cache::cached(&p, &p.cache_path(), &|_| {}).expect("adaptive bundle");
         let sampler = ProbeSampler::new(&calib, relight::light::sampling_dome(&bundle));
-        let probe = render_probe(&MixedSky::day(0.3), &calib, 1);
-        let radiance = sampler
-            .sample(&ProbeFrame::Linear {
-                width: calib.lens.width,
-                height: calib.lens.height,
-                data: &probe,
-            })
-            .expect("sample")
-            .radiance;
+        let radiance = day_light(&sampler, &calib);
         let energy = cell_energy(&bundle);
         let variation = relight::cut::fine_variation(&bundle);
         let cut = relight::light::check_cut(&bundle, p.file.run.cut).expect("cut");

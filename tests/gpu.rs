@@ -151,25 +151,13 @@ fn auto_never_picks_a_software_adapter() {
 /// runs live and names its adapter.
 #[test]
 fn the_pipeline_on_the_gpu_backend() {
-    use common::stream::{method, record, setup};
-    use relight::pipeline::{
-        Limits, Pace, Policy, ReplayCamera, ReplayProbe, Sink, SourceError, VideoFrame, run,
-    };
-    use std::sync::{Arc, Mutex};
-    #[derive(Clone, Default)]
-    struct KeepAll(Arc<Mutex<Vec<Vec<u8>>>>);
-    impl Sink for KeepAll {
-        fn write(&mut self, f: &VideoFrame) -> Result<(), SourceError> {
-            self.0.lock().unwrap().push(f.data.clone());
-            Ok(())
-        }
-    }
+    use common::stream::{KeepAll, method, record, setup};
+    use relight::pipeline::{Limits, Pace, Policy, ReplayCamera, ReplayProbe, run};
     let ctx = context();
     let s = setup();
     let dir = tempfile::tempdir().unwrap();
     record(&s, dir.path(), 12);
-    let plan = CompositePlan::new(&s.bundle);
-    let lighting = GpuLighting::new(&ctx, &s.bundle, &plan).unwrap();
+    let lighting = GpuLighting::new(&ctx, &s.bundle, &s.plan).unwrap();
     let replay = |m: &relight::pipeline::Method<'_>| {
         let got = KeepAll::default();
         let r = run(
@@ -183,7 +171,7 @@ fn the_pipeline_on_the_gpu_backend() {
         )
         .unwrap();
         assert_eq!(r.frames_out, 12);
-        (got.0.lock().unwrap().clone(), r.backend)
+        (got.frames(), r.backend)
     };
     let (cpu, cpu_backend) = replay(&method(&s));
     let (gpu, gpu_backend) = replay(&relight::pipeline::Method {

@@ -3,26 +3,11 @@
 
 mod common;
 
-use common::stream::{method, record, setup};
+use common::stream::{KeepAll, Written, method, record, setup};
 use relight::blend::temporal::{TemporalBlend, TemporalSettings};
 use relight::pipeline::{
-    Limits, Method, Pace, Policy, ReplayCamera, ReplayProbe, Sink, SourceError, StreamReader,
-    VideoFrame, run,
+    Limits, Method, Pace, Policy, ReplayCamera, ReplayProbe, StreamReader, run,
 };
-use std::sync::{Arc, Mutex};
-
-/// Keeps every frame it is given, whole.
-#[derive(Clone, Default)]
-struct KeepAll(Arc<Mutex<Vec<Written>>>);
-
-/// A written frame: its sequence number and bytes.
-type Written = (u64, Vec<u8>);
-impl Sink for KeepAll {
-    fn write(&mut self, f: &VideoFrame) -> Result<(), SourceError> {
-        self.0.lock().unwrap().push((f.seq, f.data.clone()));
-        Ok(())
-    }
-}
 
 /// The oracle of the whole pipeline: a lossless replay's output equals, byte for byte, what the
 /// plain functions give on the same inputs — for each camera frame, every probe frame not after it
@@ -109,7 +94,7 @@ fn check_counting(s: &common::stream::Setup, m: &Method<'_>) -> (Vec<Written>, u
         2,
     )
     .unwrap();
-    let got = got.0.lock().unwrap().clone();
+    let got = got.written();
     assert_eq!(r.frames_out, 12);
 
     let read_all = |name: &str| {

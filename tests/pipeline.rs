@@ -325,6 +325,7 @@ fn a_nested_bundle_streams_through_its_cut() {
     let sampler = relight::probe::ProbeSampler::new(&calib, sampling_dome(&nested));
     let energy = relight::prune::cell_energy(&nested);
     let variation = relight::cut::fine_variation(&nested);
+    let plan = relight::composite::CompositePlan::new(&nested);
     let m = relight::pipeline::Method {
         bundle: &nested,
         sampler: &sampler,
@@ -335,6 +336,7 @@ fn a_nested_bundle_streams_through_its_cut() {
         fill: None,
         temporal: None,
         shadows: None,
+        plan: &plan,
         gpu: None,
     };
     let out = Collect::default();

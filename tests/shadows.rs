@@ -4,6 +4,7 @@
 mod common;
 
 use assert_cmd::Command;
+use common::stream::KeepAll;
 use glam::Vec3;
 use relight::blend::{BlendSums, tiled::blend_into};
 use relight::config::{Pipeline, small_shadows_text};
@@ -323,19 +324,6 @@ fn still_photograph_against_the_truth_renderer() {
     );
 }
 
-/// Keeps every frame it is given.
-#[derive(Clone, Default)]
-struct KeepAll(std::sync::Arc<std::sync::Mutex<Vec<Vec<u8>>>>);
-impl relight::pipeline::Sink for KeepAll {
-    fn write(
-        &mut self,
-        f: &relight::pipeline::VideoFrame,
-    ) -> Result<(), relight::pipeline::SourceError> {
-        self.0.lock().unwrap().push(f.data.clone());
-        Ok(())
-    }
-}
-
 /// `[run] light = shadows` through the pipeline: a lossless replay solves every camera frame from
 /// its own shadows and its output equals, byte for byte, the plain functions on the same frames
 /// (estimate → choose → blend → composite, the solver's warm start carried along in order); a live
@@ -377,6 +365,7 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
     drop(r);
     let sampler = relight::probe::ProbeSampler::new(&calib, b.dome());
     let energy = cell_energy(&b);
+    let plan = relight::composite::CompositePlan::new(&b);
     let m = Method {
         bundle: &b,
         sampler: &sampler,
@@ -387,6 +376,7 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
         fill: None,
         temporal: None,
         shadows: Some(&light),
+        plan: &plan,
         gpu: None,
     };
     let got = KeepAll::default();
@@ -400,7 +390,7 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
         2,
     )
     .unwrap();
-    let got = got.0.lock().unwrap().clone();
+    let got = got.frames();
     assert_eq!(report.frames_out, 6);
     assert_eq!(report.lighting_updates, 6, "one solve per camera frame");
     let s = report.shadows.expect("the report carries the solves");

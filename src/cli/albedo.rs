@@ -3,6 +3,7 @@
 //! `[run] light = { kind = "shadows", albedo = "…" }` and `relight still --albedo` read.
 
 use super::bake::cached_bundle;
+use super::still::read_photo;
 use anyhow::Context;
 use glam::Vec3;
 use relight::config::Pipeline;
@@ -72,19 +73,9 @@ pub fn run(a: &AlbedoArgs<'_>) -> anyhow::Result<()> {
     let (w, h) = p.camera.size();
     let mut frames = Vec::with_capacity(files.len());
     for f in &files {
-        let img = image::open(f)
-            .with_context(|| format!("reading the frame {}", f.display()))?
-            .to_rgb8();
-        if img.dimensions() != (w, h) {
-            anyhow::bail!(
-                "{}: the frame is {}x{}, but the camera of {} is {w}x{h}",
-                f.display(),
-                img.width(),
-                img.height(),
-                a.pipeline.display()
-            );
-        }
-        frames.push(relight::color::decode_srgb8(img.as_raw()));
+        frames.push(relight::color::decode_srgb8(&read_photo(
+            &p, f, a.pipeline,
+        )?));
     }
     let bundle = cached_bundle(&p, &p.cache_path())?;
     // Every candidate pixel, so that a run's pixels (any max-pixels) are among the fitted ones.

@@ -102,10 +102,10 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
             args.pipeline.display()
         );
     }
+    let plan = relight::composite::CompositePlan::new(&bundle);
     let gpu = match relight::gpu::GpuContext::new(backend)? {
         Some(ctx) => {
             let t0 = Instant::now();
-            let plan = relight::composite::CompositePlan::new(&bundle);
             let g = relight::gpu::GpuLighting::new(&ctx, &bundle, &plan)?;
             eprintln!(
                 "backend: GPU {}; bundle uploaded ({:.0} MB in {} bindings, {:.1} s)",
@@ -133,6 +133,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         fill: fill.as_ref(),
         temporal: p.file.run.temporal,
         shadows: shadows.as_ref(),
+        plan: &plan,
         gpu: gpu.as_ref(),
     };
     let limits = Limits {

@@ -10,8 +10,8 @@ use relight::inverse::ShadowSettings;
 use std::path::Path;
 use std::time::Instant;
 
-/// The photo as 8-bit sRGB bytes of the pipeline camera's size.
-fn read_photo(p: &Pipeline, photo: &Path, pipeline: &Path) -> anyhow::Result<Vec<u8>> {
+/// The photo as 8-bit sRGB bytes of the pipeline camera's size (also `relight albedo`'s frames).
+pub(super) fn read_photo(p: &Pipeline, photo: &Path, pipeline: &Path) -> anyhow::Result<Vec<u8>> {
     let img = image::open(photo)
         .with_context(|| format!("reading the photo {}", photo.display()))?
         .to_rgb8();

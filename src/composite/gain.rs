@@ -310,13 +310,6 @@ pub struct GainMap {
 }
 
 impl GainMap {
-    /// Bytes held.
-    pub fn bytes(&self) -> usize {
-        2 * self.gains.len()
-            + self.object.len()
-            + 16 * self.bands.iter().map(Vec::len).sum::<usize>()
-    }
-
     /// List the runs a frame must be computed on from `gains` and `object` (filled in `plan`'s
     /// order): every object run, and each influence run's stretches of pixels with a level other
     /// than [`GAIN_ONE`]. [`Compositor::gain_map`] calls it; so does the GPU path, on the levels

@@ -1,7 +1,7 @@
 //! The camera-rate half on the GPU: per frame the camera bytes uploaded, composited with the gain
 //! map (uploaded when it changed) and read back.
 
-use super::{GpuContext, GpuError, groups};
+use super::{GpuContext, GpuError, groups, write_padded};
 use crate::composite::{ApplyTable, CompositePlan, GainMap};
 use wgpu::BufferUsages as U;
 
@@ -106,23 +106,11 @@ impl GpuFrames {
         }
         let q = &self.ctx.queue;
         if self.uploaded != Some(version) {
-            let mut g = bytemuck::cast_slice::<u16, u8>(&map.gains).to_vec();
-            g.resize(g.len().next_multiple_of(4), 0);
-            q.write_buffer(&self.gains, 0, &g);
-            let mut o = map.object.clone();
-            o.resize(o.len().next_multiple_of(4), 0);
-            if !o.is_empty() {
-                q.write_buffer(&self.object, 0, &o);
-            }
+            write_padded(q, &self.gains, bytemuck::cast_slice(&map.gains));
+            write_padded(q, &self.object, &map.object);
             self.uploaded = Some(version);
         }
-        let whole = self.bytes / 4 * 4;
-        q.write_buffer(&self.camera, 0, &camera[..whole]);
-        if whole < self.bytes {
-            let mut tail = [0u8; 4];
-            tail[..self.bytes - whole].copy_from_slice(&camera[whole..]);
-            q.write_buffer(&self.camera, whole as u64, &tail);
-        }
+        write_padded(q, &self.camera, camera);
         let mut enc = self
             .ctx
             .device

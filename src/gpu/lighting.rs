@@ -154,14 +154,7 @@ impl GpuLighting {
                     }
                 }
                 let bytes = &values[lo * vbytes as usize..(hi * vbytes as usize).min(values.len())];
-                let mut padded;
-                let bytes = if bytes.len() % 4 == 0 {
-                    bytes
-                } else {
-                    padded = bytes.to_vec();
-                    padded.resize(bytes.len().next_multiple_of(4), 0);
-                    &padded[..]
-                };
+                // `create_buffer_init` pads a length that is not a whole number of words.
                 uploaded += bytes.len() as u64 + 4 * entries.len() as u64;
                 let vbuf = ctx.storage("values", bytes);
                 let ebuf = ctx.storage("entries", words(&entries));

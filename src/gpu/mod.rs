@@ -261,6 +261,20 @@ impl GpuContext {
     }
 }
 
+/// Write `data` at the start of `buffer` without copying it: its whole 4-byte words as they are,
+/// then its last 1–3 bytes padded with zeros (a queue write is a multiple of 4 bytes).
+pub(crate) fn write_padded(queue: &wgpu::Queue, buffer: &wgpu::Buffer, data: &[u8]) {
+    let whole = data.len() / 4 * 4;
+    if whole > 0 {
+        queue.write_buffer(buffer, 0, &data[..whole]);
+    }
+    if whole < data.len() {
+        let mut tail = [0u8; 4];
+        tail[..data.len() - whole].copy_from_slice(&data[whole..]);
+        queue.write_buffer(buffer, whole as u64, &tail);
+    }
+}
+
 /// Workgroups of 64 for `n` invocations, as a 2D grid under the 65535-per-dimension limit; the
 /// shaders index `gid.x + gid.y · 64 · groups.x`.
 pub(crate) fn groups(n: u32) -> (u32, u32) {

@@ -92,6 +92,9 @@ pub struct Method<'a> {
     /// The light from shadows (`[run] light = { kind = "shadows" }`): the light input is then the
     /// camera's own frames, solved by a copy of this solver per stage.
     pub shadows: Option<&'a ShadowLight>,
+    /// The bundle's raster plan ([`CompositePlan::new`]): the layout of every gain map, built once
+    /// per run and shared by the stages.
+    pub plan: &'a CompositePlan,
     /// The GPU path (`[run] backend = "gpu"`): the bundle on the GPU, which then blends and makes
     /// the gain map of each update and composites each camera frame. Not with `fill` or
     /// `temporal` (the pipeline file is refused).
@@ -107,8 +110,7 @@ pub struct UpdateState {
     temporal: Option<TemporalBlend>,
     shadows: Option<ShadowLight>,
     linear: Vec<[f32; 3]>,
-    /// The raster plan the gain map is laid out in, and the compositor that makes it.
-    plan: CompositePlan,
+    /// The compositor that makes the gain map.
     compositor: Compositor,
     /// Updates made.
     updates: u64,
@@ -142,7 +144,6 @@ impl Method<'_> {
                 .map(TemporalBlend::new),
             shadows: self.shadows.cloned(),
             linear: Vec::new(),
-            plan: CompositePlan::new(self.bundle),
             compositor: Compositor::default(),
             updates: 0,
         }
@@ -184,13 +185,7 @@ impl Method<'_> {
             }
         };
         if let Some(gpu) = self.gpu {
-            gpu.update(
-                &c.weights,
-                &c.report.kept,
-                None,
-                &state.plan,
-                &mut into.gain,
-            )?;
+            gpu.update(&c.weights, &c.report.kept, None, self.plan, &mut into.gain)?;
             into.kept = c.report.kept.len();
             into.estimated_error = c.report.dropped_energy_fraction;
         } else {
@@ -223,7 +218,7 @@ impl Method<'_> {
             }
             state
                 .compositor
-                .gain_map(&state.plan, self.bundle, &into.sums, &mut into.gain)?;
+                .gain_map(self.plan, self.bundle, &into.sums, &mut into.gain)?;
         }
         state.updates += 1;
         into.version = state.updates;

@@ -5,7 +5,7 @@ use super::PipelineError;
 use super::link::{IDLE, Receiver, Sender};
 use super::report::{Memory, Percentiles, STARTUP, Window, histogram, record, rss_kib};
 use super::run::{Lighting, Limits, Method, UpdateState};
-use crate::composite::{CompositePlan, Compositor};
+use crate::composite::Compositor;
 use crate::stream::{CameraSource, ProbeImage, ProbeSource, Sink, VideoFrame};
 use hdrhistogram::Histogram;
 use std::sync::Mutex;
@@ -432,10 +432,10 @@ pub(super) fn compositor_stage(
         state: method.new_state(),
         pending: None,
     };
-    let plan = CompositePlan::new(method.bundle);
+    let plan = method.plan;
     let mut gpu = method
         .gpu
-        .map(|g| crate::gpu::GpuFrames::new(g.context(), &plan));
+        .map(|g| crate::gpu::GpuFrames::new(g.context(), plan));
     let mut spare_out: Option<VideoFrame> = None;
     if live {
         let t0 = Instant::now();
@@ -503,7 +503,7 @@ pub(super) fn compositor_stage(
                 .apply(&lighting.gain, lighting.version, &frame.data, &mut out.data)
                 .map_err(PipelineError::from),
             None => compositor
-                .apply_serial(&plan, &lighting.gain, &frame.data, w, h, &mut out.data)
+                .apply_serial(plan, &lighting.gain, &frame.data, w, h, &mut out.data)
                 .map_err(PipelineError::from),
         } {
             sh.fail(e);

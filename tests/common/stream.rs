@@ -16,6 +16,7 @@ pub struct Setup {
     pub bundle: Bundle,
     pub sampler: ProbeSampler,
     pub energy: Vec<f64>,
+    pub plan: relight::composite::CompositePlan,
     pub day: Arc<SyntheticDay>,
     _dir: tempfile::TempDir,
 }
@@ -28,6 +29,7 @@ pub fn setup() -> Setup {
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).unwrap();
     let sampler = ProbeSampler::new(&calib, &p.dome);
     let energy = cell_energy(&bundle);
+    let plan = relight::composite::CompositePlan::new(&bundle);
     let day = Arc::new(
         SyntheticDay::new(&p.camera, &p.scene, p.dome.spec().domain, &calib, 4, 2.0).unwrap(),
     );
@@ -36,6 +38,7 @@ pub fn setup() -> Setup {
         bundle,
         sampler,
         energy,
+        plan,
         day,
         _dir: dir,
     }
@@ -69,6 +72,7 @@ pub fn method(s: &Setup) -> Method<'_> {
         fill: None,
         temporal: None,
         shadows: None,
+        plan: &s.plan,
         gpu: None,
     }
 }
@@ -87,4 +91,30 @@ pub fn recorded_probe_frames(dir: &Path) -> Vec<(u64, ProbeImage)> {
         out.push((ts, img));
     }
     out
+}
+
+/// A written frame: its sequence number and bytes.
+pub type Written = (u64, Vec<u8>);
+
+/// A sink that keeps every frame it is given, whole (clones share the frames).
+#[derive(Clone, Default)]
+pub struct KeepAll(Arc<std::sync::Mutex<Vec<Written>>>);
+
+impl relight::pipeline::Sink for KeepAll {
+    fn write(&mut self, f: &VideoFrame) -> Result<(), relight::pipeline::SourceError> {
+        self.0.lock().unwrap().push((f.seq, f.data.clone()));
+        Ok(())
+    }
+}
+
+impl KeepAll {
+    /// Every frame written so far, with its sequence number.
+    pub fn written(&self) -> Vec<Written> {
+        self.0.lock().unwrap().clone()
+    }
+
+    /// The bytes of every frame written so far.
+    pub fn frames(&self) -> Vec<Vec<u8>> {
+        self.written().into_iter().map(|(_, d)| d).collect()
+    }
 }
