@@ -10,8 +10,10 @@
 //! - **Read bandwidth**: a parallel sum over a buffer of 2× the last-level cache (at least
 //!   1 GiB), so that it streams from memory; the blend's bytes read over its time, as a fraction
 //!   of it. The blend reads each kept non-zero plane once.
-//! - **Composite**: [`Compositor::apply`] of a gain map against `copy_from_slice` of the same
-//!   frame into a buffer of its size, and against the oracle [`Compositor::composite`].
+//! - **Composite**: [`Compositor::apply`] of a gain map (on rayon's pool, and serial as the
+//!   pipeline's compositor thread runs it) against `copy_from_slice` of the same frame into a
+//!   buffer of its size, and against the oracle [`Compositor::composite`]; the lookups alone per
+//!   kernel (AVX2 gathers against one at a time), in ns a channel.
 //! - **GPU** (`--gpu`): the same update (blend + gain map, read back) and per-frame composite
 //!   (upload, composite, read back) on the adapter `backend = "gpu"` takes, named in the output
 //!   (on a machine without a GPU that is lavapipe, the CPU Vulkan driver: a check, not a speed).
@@ -57,6 +59,11 @@ struct Row {
     blend_fraction_of_bundle_read: f64,
     gain_map_ms: f64,
     composite_ms: f64,
+    /// The same on the calling thread alone, as the pipeline's compositor runs it.
+    composite_serial_ms: f64,
+    /// One AVX2 lookup of an active channel (all of them in one slice), and the portable one's.
+    lookup_ns: f64,
+    lookup_portable_ns: f64,
     memcpy_ms: f64,
     composite_over_memcpy: f64,
     oracle_composite_ms: f64,
@@ -226,9 +233,9 @@ fn main() {
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).expect("probe");
     let mut rows = Vec::new();
     println!(
-        "| size | bake s | bundle MB | blend ms | blend GB/s | of read bw | of bundle read | gain map ms | composite ms | memcpy ms | composite / memcpy | oracle ms | fps_out | p99 ms | dropped | GPU update ms | GPU composite ms |"
+        "| size | bake s | bundle MB | blend ms | blend GB/s | of read bw | of bundle read | gain map ms | composite ms | serial ms | memcpy ms | composite / memcpy | oracle ms | fps_out | p99 ms | dropped | GPU update ms | GPU composite ms |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (w, h) in sizes {
         let p = pipeline_of(w, h);
         let path = p.cache_path();
@@ -284,10 +291,11 @@ fn main() {
             1e3 * index_s
         );
         eprintln!(
-            "{w}x{h}: {} of {} influence pixels active ({:.1} %)",
+            "{w}x{h}: {} of {} influence pixels active ({:.1} %), {} runs",
             map.active_influence_pixels(),
             bundle.region().influence.len(),
             100.0 * map.active_influence_pixels() as f64 / bundle.region().influence.len() as f64,
+            map.active_runs(),
         );
         let camera: Vec<u8> = (0..3 * w as u64 * u64::from(h))
             .map(|i| (hash4(4, i, 0, 0) % 256) as u8)
@@ -299,10 +307,42 @@ fn main() {
                 .apply(&plan, &map, &camera, w, h, &mut out_vec)
                 .expect("apply")
         });
+        let serial_s = time(31, || {
+            compositor
+                .apply_serial(&plan, &map, &camera, w, h, &mut out_vec)
+                .expect("apply")
+        });
+        // The lookups alone, every active channel of the map in one slice, per kernel.
+        let active: Vec<u16> = map
+            .gains
+            .iter()
+            .copied()
+            .filter(|&l| l != relight::composite::GAIN_ONE)
+            .collect();
+        let mut codes: Vec<u8> = camera.iter().copied().cycle().take(active.len()).collect();
+        let table = relight::composite::ApplyTable::get();
+        let mut lookup_ns = Vec::new();
+        for k in relight::composite::LookupKernel::available() {
+            let s = time(31, || table.apply_with(k, &mut codes, &active));
+            lookup_ns.push(1e9 * s / active.len().max(1) as f64);
+            eprintln!(
+                "{w}x{h}: lookups {}: {} channels {:.3} ms, {:.2} ns a channel",
+                k.name(),
+                active.len(),
+                1e3 * s,
+                1e9 * s / active.len().max(1) as f64
+            );
+        }
         let memcpy_s = time(31, || {
             out.copy_from_slice(&camera);
             std::hint::black_box(&mut out);
         });
+        eprintln!(
+            "{w}x{h}: composite {:.3} ms on the pool, {:.3} ms serial; memcpy {:.3} ms",
+            1e3 * apply_s,
+            1e3 * serial_s,
+            1e3 * memcpy_s
+        );
         let oracle_s = time(5, || {
             compositor
                 .composite(&bundle, &sums, &camera, w, h, &mut out_vec)
@@ -375,6 +415,9 @@ fn main() {
             blend_fraction_of_bundle_read: blend_gb_s / bundle_read_gb_s,
             gain_map_ms: 1e3 * gain_s,
             composite_ms: 1e3 * apply_s,
+            composite_serial_ms: 1e3 * serial_s,
+            lookup_ns: lookup_ns.last().copied().unwrap_or(f64::NAN),
+            lookup_portable_ns: lookup_ns[0],
             memcpy_ms: 1e3 * memcpy_s,
             composite_over_memcpy: apply_s / memcpy_s,
             oracle_composite_ms: 1e3 * oracle_s,
@@ -388,7 +431,7 @@ fn main() {
         };
         let opt = |v: Option<f64>, d: usize| v.map_or("—".into(), |v| format!("{v:.d$}"));
         println!(
-            "| {w}×{h} | {:.0} | {:.0} | {:.2} | {:.1} | {:.0} % | {:.0} % | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {} | {} |",
+            "| {w}×{h} | {:.0} | {:.0} | {:.2} | {:.1} | {:.0} % | {:.0} % | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {} | {} |",
             row.bake_s,
             row.bundle_bytes as f64 / 1e6,
             row.blend_ms,
@@ -397,6 +440,7 @@ fn main() {
             100.0 * row.blend_fraction_of_bundle_read,
             row.gain_map_ms,
             row.composite_ms,
+            row.composite_serial_ms,
             row.memcpy_ms,
             row.composite_over_memcpy,
             row.oracle_composite_ms,

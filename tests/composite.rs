@@ -357,11 +357,32 @@ fn the_vector_lookup_equals_the_portable_one() {
         .flat_map(|l| std::iter::repeat_n(l, 256))
         .collect();
     let bytes: Vec<u8> = (0..levels.len()).map(|i| (i % 256) as u8).collect();
-    for len in [levels.len(), levels.len() - 5, 7, 1, 0] {
-        let (mut fast, mut slow) = (bytes[..len].to_vec(), bytes[..len].to_vec());
-        t.apply_slice(&mut fast, &levels[..len]);
+    // Every kernel this CPU has (AVX2 on CI's x86 machines), and the chosen one; the
+    // lengths leave every remainder of 16 and 8 and none.
+    let kernels = relight::composite::LookupKernel::available();
+    for len in [
+        levels.len(),
+        levels.len() - 5,
+        levels.len() - 13,
+        15,
+        7,
+        1,
+        0,
+    ] {
+        let mut slow = bytes[..len].to_vec();
         t.apply_portable(&mut slow, &levels[..len]);
-        assert!(fast == slow, "length {len}");
+        for &k in &kernels {
+            let mut fast = bytes[..len].to_vec();
+            t.apply_with(k, &mut fast, &levels[..len]);
+            assert!(fast == slow, "{} at length {len}", k.name());
+        }
+        let mut fast = bytes[..len].to_vec();
+        t.apply_slice(&mut fast, &levels[..len]);
+        assert!(fast == slow, "the chosen kernel at length {len}");
     }
-    eprintln!("kernel: {:?}", relight::blend::kernel::Kernel::get());
+    eprintln!(
+        "kernels: {:?}, chosen {}",
+        kernels.iter().map(|k| k.name()).collect::<Vec<_>>(),
+        relight::composite::LookupKernel::get().name()
+    );
 }

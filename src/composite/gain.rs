@@ -219,22 +219,29 @@ impl ApplyTable {
         &self.out[..]
     }
 
-    /// `bytes[i] = T[levels[i]][bytes[i]]` for every `i`: AVX2 gathers of 8 where the CPU has
-    /// them ([`crate::blend::kernel::Kernel`] decides, once), else one lookup at a time. Levels
-    /// above [`TOP_LEVEL`] read as it.
+    /// `bytes[i] = T[levels[i]][bytes[i]]` for every `i`, with the fastest [`LookupKernel`] this
+    /// CPU has (probed once). Levels above [`TOP_LEVEL`] read as it.
     ///
     /// # Panics
     /// If the slices' lengths differ.
     pub fn apply_slice(&self, bytes: &mut [u8], levels: &[u16]) {
+        self.apply_with(LookupKernel::get(), bytes, levels);
+    }
+
+    /// [`ApplyTable::apply_slice`] with a given kernel (for comparing them).
+    ///
+    /// # Panics
+    /// If the slices' lengths differ.
+    pub fn apply_with(&self, kernel: LookupKernel, bytes: &mut [u8], levels: &[u16]) {
         assert_eq!(bytes.len(), levels.len());
-        match crate::blend::kernel::Kernel::get() {
+        match kernel.0 {
             #[cfg(target_arch = "x86_64")]
-            crate::blend::kernel::Kernel::Avx2(_) => {
-                // SAFETY: an `Avx2` kernel exists only after the CPU was found to have AVX2
-                // (`Kernel::avx2`); the slices have one length (asserted above).
+            Lookup::Avx2 => {
+                // SAFETY: a `LookupKernel` of `Avx2` is only made by `LookupKernel::available`,
+                // after the CPU was found to have AVX2; the slices have one length.
                 unsafe { avx2::apply(&self.out, bytes, levels) }
             }
-            _ => self.apply_portable(bytes, levels),
+            Lookup::Portable => self.apply_portable(bytes, levels),
         }
     }
 
@@ -248,6 +255,55 @@ impl ApplyTable {
     /// The identity flag of every level (for an upload).
     pub fn identities(&self) -> &[bool] {
         &self.identity
+    }
+}
+
+/// Which implementation runs the per-frame lookups `T[l][c]`: gathers of 8 (AVX2) or one at a
+/// time. (16-lane AVX-512 gathers measured no faster, 0.19 against 0.20 ns a channel on a Xeon
+/// with both: the gather unit is the limit, not the lanes.) Only [`LookupKernel::available`]
+/// makes the vector one, after probing the CPU, so its instructions never run where they do not
+/// exist. `RELIGHT_KERNEL=portable` forces the portable kernel, as for the blend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LookupKernel(Lookup);
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Lookup {
+    Portable,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+}
+
+impl LookupKernel {
+    /// Every kernel this CPU can run, the portable one first and the fastest last.
+    pub fn available() -> Vec<LookupKernel> {
+        #[allow(unused_mut)]
+        let mut all = vec![LookupKernel(Lookup::Portable)];
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            all.push(LookupKernel(Lookup::Avx2));
+        }
+        all
+    }
+
+    /// The kernel of this process: the fastest available, unless `RELIGHT_KERNEL=portable`.
+    pub fn get() -> LookupKernel {
+        static KERNEL: std::sync::OnceLock<LookupKernel> = std::sync::OnceLock::new();
+        *KERNEL.get_or_init(|| {
+            if crate::blend::kernel::Kernel::get() == crate::blend::kernel::Kernel::Portable {
+                LookupKernel(Lookup::Portable)
+            } else {
+                *Self::available().last().expect("the portable kernel")
+            }
+        })
+    }
+
+    /// Its name: `portable` or `avx2`.
+    pub fn name(self) -> &'static str {
+        match self.0 {
+            Lookup::Portable => "portable",
+            #[cfg(target_arch = "x86_64")]
+            Lookup::Avx2 => "avx2",
+        }
     }
 }
 
@@ -354,6 +410,11 @@ impl GainMap {
                     active.extend(open);
                 }
             });
+    }
+
+    /// Active runs (object and influence) a frame is computed on.
+    pub fn active_runs(&self) -> usize {
+        self.bands.iter().map(Vec::len).sum()
     }
 
     /// Influence pixels whose gain changes some code (what a frame is computed on besides the
