@@ -105,6 +105,8 @@ pub fn write_exr_layers(
 }
 
 /// Read the first RGB(A) layer of an EXR file as linear RGB, row by row: `(width, height, pixels)`.
+/// A file whose `chromaticities` attribute names other primaries or another white is converted
+/// to linear Rec. 709 / sRGB primaries with a D65 white ([`crate::color::primaries`]).
 /// Non-finite and negative values read as 0. The header's sizes are checked against
 /// [`crate::bounds`] before anything is allocated (a damaged data window must not allocate its
 /// claim).
@@ -136,9 +138,32 @@ pub fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>), String
     )
     .map_err(|e| e.to_string())?;
     let size = image.layer_data.size;
-    Ok((
-        size.width(),
-        size.height(),
-        image.layer_data.channel_data.pixels.1,
-    ))
+    let mut pixels = image.layer_data.channel_data.pixels.1;
+    // Other primaries or another white: into linear Rec. 709 / D65 (`color::primaries`).
+    if let Some(c) = header
+        .headers
+        .first()
+        .and_then(|h| h.shared_attributes.chromaticities)
+    {
+        let v = |p: exr::math::Vec2<f32>| glam::DVec2::new(f64::from(p.0), f64::from(p.1));
+        let file = crate::color::primaries::Chromaticities {
+            red: v(c.red),
+            green: v(c.green),
+            blue: v(c.blue),
+            white: v(c.white),
+        };
+        let m = crate::color::primaries::to_working(&file).map_err(|e| e.to_string())?;
+        if let Some(m) = m {
+            tracing::info!(
+                "{}: chromaticities {file:?} converted to linear Rec. 709 / D65",
+                path.display()
+            );
+            let m = m.as_mat3();
+            for p in &mut pixels {
+                // Colours outside Rec. 709's gamut come out negative there: clamped to 0.
+                *p = (m * glam::Vec3::from(*p)).max(glam::Vec3::ZERO).to_array();
+            }
+        }
+    }
+    Ok((size.width(), size.height(), pixels))
 }

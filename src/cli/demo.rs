@@ -31,7 +31,8 @@ pub struct DemoArgs {
     pub out: PathBuf,
     /// Frames to run.
     pub frames: usize,
-    /// `day` (the changing sky), a procedural sky name, or a lat-long `.exr`.
+    /// `day` (the changing sky), a procedural sky name, or a lat-long `.exr` (its
+    /// `chromaticities` honoured: converted to linear Rec. 709 / D65).
     pub sky: String,
     /// Degrees the sky turns per frame (for fixed skies and EXR files).
     pub rotate: f64,

@@ -52,8 +52,8 @@ enum Command {
         /// measured on its real shadows and applied to the inserted ones; paper §3.4).
         #[arg(long, value_enum, default_value_t = ShadowColourArg::Physical)]
         shadow_colour: ShadowColourArg,
-        /// Light the object from a probe image taken with the photo instead (linear .exr, or an
-        /// 8-bit sRGB PNG/JPEG), through the pipeline's [run] probe_calib (default the demo probe).
+        /// Light the object from a probe image taken with the photo instead (linear .exr, its
+        /// `chromaticities` honoured, or an 8-bit sRGB PNG/JPEG), through the pipeline's [run] probe_calib (default the demo probe).
         #[arg(long, value_name = "IMAGE")]
         probe: Option<PathBuf>,
         /// The factor from the probe image's linear values to the photo's (their exposures'
@@ -105,6 +105,8 @@ enum Command {
         /// The pipeline file.
         pipeline: PathBuf,
         /// A procedural sky (sunny[:ELEV[:AZ]], sunset[:AZ], overcast) or a lat-long .exr file.
+        /// An EXR's `chromaticities` (other primaries, another white) are honoured: converted to
+        /// linear Rec. 709 / sRGB primaries with a D65 white on load.
         #[arg(long)]
         env: String,
         /// Output EXR with layers `with_object` and `without_object` (linear radiance).
@@ -185,7 +187,8 @@ enum Command {
         #[arg(long, default_value_t = 24)]
         frames: usize,
         /// `day` (sun moving, a cloud, then overcast), a procedural sky (sunny[:ELEV[:AZ]],
-        /// sunset[:AZ], overcast) or a lat-long .exr file.
+        /// sunset[:AZ], overcast) or a lat-long .exr file (its `chromaticities` honoured:
+        /// converted to linear Rec. 709 / D65 on load).
         #[arg(long, default_value = "day")]
         sky: String,
         /// Degrees a lat-long sky turns per frame.

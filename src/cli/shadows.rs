@@ -21,7 +21,8 @@ pub struct ShadowsArgs {
     /// Skies: procedural names (sunny[:ELEV[:AZ]], sunset[:AZ], overcast, room[:AZ]) or .exr files.
     #[arg(long = "sky", default_values_t = ["sunny:40:60".to_string(), "room".to_string(), "overcast".to_string()])]
     pub skies: Vec<String>,
-    /// Also run every lat-long HDR .exr file in this directory.
+    /// Also run every lat-long HDR .exr file in this directory (an EXR's `chromaticities` are
+    /// honoured: converted to linear Rec. 709 / sRGB primaries with a D65 white on load).
     #[arg(long = "env", value_name = "DIR")]
     pub env_dir: Option<PathBuf>,
     /// Camera noise levels σ (fraction of full scale), one row each.

@@ -95,12 +95,6 @@ impl LatLongEnv {
         let y = (v.max(0.0) as usize).min(self.height - 1);
         y * self.width + x
     }
-
-    fn direction_of(&self, u: f64, v: f64) -> DVec3 {
-        let elev = 0.5 * PI - v / self.height as f64 * PI;
-        let phi = PI - u / self.width as f64 * TAU + self.rotation;
-        DVec3::new(elev.cos() * phi.cos(), elev.cos() * phi.sin(), elev.sin())
-    }
 }
 
 impl Environment for LatLongEnv {
@@ -109,45 +103,116 @@ impl Environment for LatLongEnv {
         DVec3::new(f64::from(t[0]), f64::from(t[1]), f64::from(t[2]))
     }
 
-    /// Every texel is split into sub-texels no larger than a sixteenth of a grid cell, each added with
-    /// its exact solid angle to the cell holding its centre: energy is kept, a sun one texel wide
-    /// stays where it is.
+    /// Exact: a texel and a grid cell are both `(z, φ)` rectangles (rows of equal elevation
+    /// steps, columns of equal azimuth; rings of equal-azimuth segments), so their overlap's solid
+    /// angle is `Δz·Δφ` of the two intervals' intersections. Each cell's mean is
+    ///
+    /// ```text
+    /// L̄_k = Σ_texels L_t · |Ω_t ∩ Ω_k| / |Ω_k|
+    /// ```
+    ///
+    /// so `Σ_k L̄_k |Ω_k| = Σ_t L_t |Ω_t|` over the grid's zone: the total power is the texels'
+    /// to rounding, a sun one texel wide lands exactly in the cells it overlaps, and a constant
+    /// map gives that constant in every cell. (The sub-texel sampling this replaced divided by the
+    /// solid angle of the sub-texels whose centres fell in the cell, 0.68–1.25 of the cell's own
+    /// at 65 536 cells, and scaled a small sun by that ratio.)
     fn cell_means(&self, grid: &RingPartition) -> Vec<DVec3> {
         let area = grid.cell_solid_angle();
-        let texel_max = (TAU / self.width as f64) * (PI / self.height as f64);
-        let sub = ((16.0 * texel_max / area).sqrt().ceil() as usize).clamp(1, 8);
-        let mut sums = vec![DVec3::ZERO; grid.len()];
-        let mut weights = vec![0.0f64; grid.len()];
-        let (w, h, s) = (self.width, self.height, sub as f64);
-        for y in 0..h {
-            for sy in 0..sub {
-                let v0 = y as f64 + sy as f64 / s;
-                let v1 = v0 + 1.0 / s;
-                let (e0, e1) = (0.5 * PI - v0 / h as f64 * PI, 0.5 * PI - v1 / h as f64 * PI);
-                let band = (e0.sin() - e1.sin()) * (TAU / w as f64) / s;
-                for x in 0..w {
-                    let t = self.texels[y * w + x];
-                    let l = DVec3::new(f64::from(t[0]), f64::from(t[1]), f64::from(t[2]));
-                    for sx in 0..sub {
-                        let u = x as f64 + (sx as f64 + 0.5) / s;
-                        if let Some(i) = grid.cell_of(self.direction_of(u, 0.5 * (v0 + v1))) {
-                            sums[i as usize] += l * band;
-                            weights[i as usize] += band;
+        self.integrate(grid)
+            .0
+            .into_iter()
+            .map(|s| s / area)
+            .collect()
+    }
+
+    /// The luminance-weighted mean direction of each cell, `Σ_t Y_t ∫_{Ω_t ∩ Ω_k} ω dω`
+    /// normalized, in closed form ([`crate::dome::CellBounds::moment`] of each overlap): where in
+    /// its cell a one-texel sun sits. (A cell with no light keeps its centre.)
+    fn cell_centroids(&self, grid: &RingPartition) -> Option<Vec<DVec3>> {
+        let moments = self.integrate(grid).1;
+        Some(
+            moments
+                .into_iter()
+                .enumerate()
+                .map(|(k, m)| {
+                    if m.length() > 0.0 {
+                        m.normalize()
+                    } else {
+                        grid.bounds(k as u32).centre()
+                    }
+                })
+                .collect(),
+        )
+    }
+}
+
+impl LatLongEnv {
+    /// Per cell of `grid`: `Σ_t L_t |Ω_t ∩ Ω_k|` and `Σ_t Y_t ∫_{Ω_t ∩ Ω_k} ω dω` (`Y` the texel's
+    /// Rec. 709 luminance), over every overlap of a texel and a cell.
+    fn integrate(&self, grid: &RingPartition) -> (Vec<DVec3>, Vec<DVec3>) {
+        use rayon::prelude::*;
+        let (w, h) = (self.width, self.height);
+        let rings = grid.rings();
+        let d_phi = TAU / w as f64;
+        let zero = || (vec![DVec3::ZERO; grid.len()], vec![DVec3::ZERO; grid.len()]);
+        (0..h)
+            .into_par_iter()
+            .fold(zero, |(mut sums, mut moments), y| {
+                // Row y spans elevations π/2 − π·[y, y+1]/H: z from cos(πy/H) down.
+                let z_top = (PI * y as f64 / h as f64).cos();
+                let z_bottom = (PI * (y + 1) as f64 / h as f64).cos();
+                for ring in rings {
+                    let (zt, zb) = (ring.z_top.min(z_top), ring.z_bottom.max(z_bottom));
+                    if zt <= zb {
+                        continue;
+                    }
+                    let seg = ring.segment_width();
+                    for x in 0..w {
+                        let t = self.texels[y * w + x];
+                        if t == [0.0; 3] {
+                            continue;
+                        }
+                        let l = DVec3::new(f64::from(t[0]), f64::from(t[1]), f64::from(t[2]));
+                        let lum = crate::color::luminance(l.as_vec3()) as f64;
+                        // Column x spans φ = π − 2π·[x+1, x]/W + rotation.
+                        let a = PI - (x + 1) as f64 * d_phi + self.rotation;
+                        let start = (a - ring.phi_offset).rem_euclid(TAU);
+                        let end = start + d_phi;
+                        let mut j = (start / seg).floor();
+                        while j * seg < end {
+                            let lo = (j * seg).max(start);
+                            let hi = ((j + 1.0) * seg).min(end);
+                            if hi > lo {
+                                let k = ring.first as usize + (j as usize % ring.count as usize);
+                                sums[k] += l * ((zt - zb) * (hi - lo));
+                                let overlap = crate::dome::CellBounds {
+                                    z_top: zt,
+                                    z_bottom: zb,
+                                    phi_start: ring.phi_offset + lo,
+                                    phi_width: hi - lo,
+                                };
+                                moments[k] += lum * overlap.moment();
+                            }
+                            j += 1.0;
                         }
                     }
                 }
-            }
-        }
-        sums.iter()
-            .zip(&weights)
-            .enumerate()
-            .map(|(i, (s, &wt))| {
-                if wt > 0.0 {
-                    *s / wt
-                } else {
-                    self.radiance(grid.bounds(i as u32).centre())
-                }
+                (sums, moments)
             })
-            .collect()
+            .reduce(zero, |(mut a, mut b), (c, d)| {
+                a.iter_mut().zip(c).for_each(|(x, y)| *x += y);
+                b.iter_mut().zip(d).for_each(|(x, y)| *x += y);
+                (a, b)
+            })
+    }
+
+    /// The texels, row-major, top row on the zenith side (as read: non-finite and negative ones 0).
+    pub fn texels(&self) -> &[[f32; 3]] {
+        &self.texels
+    }
+
+    /// Its size, `(width, height)`.
+    pub fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
     }
 }

@@ -28,6 +28,13 @@ pub trait Environment: Sync {
         supersampled_means(self, grid, 8)
     }
 
+    /// Each cell's radiance-weighted mean direction, where the environment knows it better than
+    /// the cell's centre (a lat-long map's one-texel sun); `None`: the centres.
+    fn cell_centroids(&self, grid: &RingPartition) -> Option<Vec<DVec3>> {
+        let _ = grid;
+        None
+    }
+
     /// Small bright disks (the sun, lamps) that [`Self::radiance`] includes, so that renderers can
     /// integrate them exactly instead of hoping a sample lands on them.
     fn disks(&self) -> Vec<Sun> {

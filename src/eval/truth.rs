@@ -8,7 +8,8 @@
 //!
 //! on a fine equal-area quadrature grid (default 65 536 cells over the dome's domain, ≈ 0.56° apart —
 //! not the 400-cell dome, so comparing against it is not circular), with `L̄_k` the environment's mean
-//! over grid cell `k` and `ω_k` the cell's centre. The unoccluded sum is computed once per normal; only
+//! over grid cell `k` and `ω_k` the cell's centre (or, where the environment knows it, the
+//! cell's luminance-weighted centroid: a lat-long map's one-texel sun). The unoccluded sum is computed once per normal; only
 //! grid cells inside an occluder's cone are ray-traced.
 //!
 //! Small bright disks ([`Environment::disks`]: the sun, lamps) are not put on the grid — a grid cell
@@ -77,7 +78,13 @@ impl Quadrature {
             }
             crate::env::supersampled_means(&WithoutDisks(env), grid.partition(), 4)
         };
-        let directions: Vec<DVec3> = grid.cells().iter().map(|c| c.bounds.centre()).collect();
+        // Each cell's light at its centroid where the environment knows it (a lat-long map):
+        // a sun smaller than a cell shades from where it is, not from the cell's centre.
+        let directions: Vec<DVec3> = disks
+            .is_empty()
+            .then(|| env.cell_centroids(grid.partition()))
+            .flatten()
+            .unwrap_or_else(|| grid.cells().iter().map(|c| c.bounds.centre()).collect());
         let side = f64::from(DISK_SAMPLES).sqrt() as u32;
         let (mut disk_directions, mut disk_weights) = (Vec::new(), Vec::new());
         for disk in &disks {
@@ -100,6 +107,12 @@ impl Quadrature {
         };
         q.ground_unoccluded = q.unoccluded(DVec3::Z);
         Ok(q)
+    }
+
+    /// Irradiance on an unoccluded face looking up (`n = +z`): `Σ_k L̄_k max(0, ω_k·z) ΔΩ` plus the
+    /// disks'; what the ground sees where nothing shades it.
+    pub fn unoccluded_ground(&self) -> DVec3 {
+        self.ground_unoccluded
     }
 
     /// `Σ_k L̄_k max(0, n·ω_k) ΔΩ`.

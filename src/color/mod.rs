@@ -4,7 +4,11 @@
 //! - [`srgb_to_linear`], [`linear_to_srgb`]: the sRGB transfer functions (IEC 61966-2-1);
 //! - [`srgb8_to_linear_table`]: the decoding of every 8-bit code;
 //! - [`Srgb8Encoder`]: linear → 8-bit by table, exactly `round(255 · linear_to_srgb(v))`;
-//! - [`luminance`]: Rec. 709 luminance of linear RGB.
+//! - [`luminance`]: Rec. 709 luminance of linear RGB;
+//! - [`primaries`]: linear RGB of other primaries and white points (an EXR's `chromaticities`)
+//!   into the working space, linear Rec. 709 / sRGB primaries with a D65 white.
+
+pub mod primaries;
 
 use glam::Vec3;
 
