@@ -40,3 +40,4 @@ pub mod prune;
 pub mod rng;
 pub mod scene;
 pub mod stream;
+pub mod sun;

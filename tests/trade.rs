@@ -87,9 +87,15 @@ fn the_quick_trade_writes_every_output_and_the_cut_beats_uniform_400() {
         "cut",
         "cut-error",
         "cut-regions",
+        "sun",
+        "cut+sun",
     ] {
         assert!(rows.iter().any(|r| r["method"] == family), "{family}");
     }
+    assert!(
+        rows.iter().all(|r| r["bounces"] == 0),
+        "a bounces field in every row"
+    );
     // Every declared bound held (f16 storage: 1e-3 slack).
     for r in &rows {
         if let (Some(d), Some(m)) = (r["declared_error"].as_f64(), r["measured_l1"].as_f64()) {
@@ -129,6 +135,53 @@ fn the_quick_trade_writes_every_output_and_the_cut_beats_uniform_400() {
         let c = shadow(find(&rows, sky, "cut", 400.0));
         assert!(c < 0.85 * u400, "{sky}: cut {c} vs uniform 400 {u400}");
         assert!(c < 1.2 * u1600, "{sky}: cut {c} vs its fine level {u1600}");
+    }
+    // The sun (and the room's two lamps) as sources of their own (issue 13): found in the probe,
+    // traced as disks. Goals: shadow error <= 2 % under sunny:40:60, <= 1 % under room; measured
+    // 0.36 % and 0.56 % (cut 400: 9.6 % and 3.4 %). The bounds are the goals, and at least 4x
+    // better than the cut at 400 frames.
+    for (sky, suns, goal) in [
+        ("sunny:40:60", 1, 0.02),
+        ("room", 2, 0.01),
+        ("blob", 1, 0.02),
+    ] {
+        let c = shadow(find(&rows, sky, "cut", 400.0));
+        for (method, p) in [("sun", 0.02), ("cut+sun", 200.0)] {
+            let r = find(&rows, sky, method, p);
+            assert_eq!(r["suns"], suns, "{sky} {method}: sources found");
+            assert!(r["sun_ms"].as_f64().unwrap() > 0.0);
+            let e = shadow(r);
+            if sky == "blob" {
+                // A 2x2-texel square, modelled as a disk: measured 0.35x the cut's error.
+                assert!(e < 0.6 * c, "{sky} {method}: {e} (cut 400: {c})");
+            } else {
+                assert!(
+                    e < goal && e < c / 4.0,
+                    "{sky} {method}: {e} (cut 400: {c})"
+                );
+            }
+        }
+        let (cs, cut200) = (
+            find(&rows, sky, "cut+sun", 200.0),
+            find(&rows, sky, "cut", 200.0),
+        );
+        assert_eq!(
+            cs["frames"].as_u64().unwrap(),
+            cut200["frames"].as_u64().unwrap() + suns,
+            "{sky}: the cut's frames and one per source"
+        );
+    }
+    // No dominant source under overcast: the sun methods are their dome alone.
+    for (method, p, base, bp) in [
+        ("sun", 0.02, "error-budget", 0.02),
+        ("cut+sun", 200.0, "cut", 200.0),
+    ] {
+        let (a, b) = (
+            find(&rows, "overcast", method, p),
+            find(&rows, "overcast", base, bp),
+        );
+        assert_eq!(a["suns"], 0);
+        assert_eq!(a["rel_rmse_shadow"], b["rel_rmse_shadow"], "{method}");
     }
     // Overcast has no edges to sharpen: every uniform dome is within a fraction of a percent.
     for n in [100.0, 400.0, 1600.0] {

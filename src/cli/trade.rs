@@ -187,7 +187,7 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
         regions,
     };
     let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
-    let trade = Trade::new(&bundles, &probe, args.repeats);
+    let trade = Trade::new(&bundles, &probe, args.repeats).with_sun(&base.camera, &base.scene);
     let mut rows = Vec::new();
     for (k, (name, env)) in skies.into_iter().enumerate() {
         let q = Quadrature::new(env.as_ref(), base.dome.spec().domain, args.truth_cells)?;
@@ -207,6 +207,27 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
             truth,
             probe: hdr,
         };
+        for g in trade.sightings(&sky) {
+            // Against the nearest of the sky's own disks (a procedural sun or lamp).
+            let truth = env.disks().into_iter().min_by(|a, b| {
+                a.direction
+                    .angle_between(g.sun.direction)
+                    .total_cmp(&b.direction.angle_between(g.sun.direction))
+            });
+            let off = truth.map_or(String::new(), |t| {
+                format!(
+                    "; the sky's nearest: {:.3}° away, radius {:.3}°, radiance {:.4} of it",
+                    t.direction.angle_between(g.sun.direction).to_degrees(),
+                    t.radius.to_degrees(),
+                    g.sun.radiance.y / t.radiance.y
+                )
+            });
+            eprintln!(
+                "{name}: source found in the probe, {} pixels, radius {:.3}°{off}",
+                g.pixels.len(),
+                g.sun.radius.to_degrees()
+            );
+        }
         let bar = progress::count(&name, methods.len() as u64, "methods");
         let sky_rows = trade.run(&sky, &methods, |_| bar.inc(1))?;
         bar.finish_and_clear();

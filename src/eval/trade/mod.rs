@@ -15,7 +15,14 @@
 //!   budget in frames;
 //! - `cut-error` — the same under a budget in estimated error;
 //! - `cut-regions` — the cut of a nested bundle whose fine level was baked only where a sun or a
-//!   lamp can be (`[bake] fine_where`: a year's sun path, the room's lamps), under a frame budget.
+//!   lamp can be (`[bake] fine_where`: a year's sun path, the room's lamps), under a frame budget;
+//! - `sun` — the sun as its own source ([`crate::sun`]): found in the probe, taken out of the
+//!   400-cell dome (pruned to an error budget), its disk traced for the measured direction and
+//!   size, blended with its measured radiance;
+//! - `cut+sun` — the same beside the cut of the nested bundle, under a frame budget.
+//!
+//! The disk's frames are traced once per sky and bundle, the background stage's cost (`sun_ms`);
+//! an update's time is choosing and blending, the sun's frames added.
 
 pub mod plot;
 
@@ -27,6 +34,8 @@ use crate::eval::truth::TruthImages;
 use crate::light::{CutBudget, choose, every_source};
 use crate::probe::{ProbeFrame, ProbeSampler};
 use crate::prune::{Pruning, cell_energy};
+use crate::scene::{Camera, Scene};
+use crate::sun::{SunDetector, SunFrames, SunRule};
 use glam::Vec3;
 use serde::Serialize;
 use std::time::Instant;
@@ -48,6 +57,10 @@ pub enum LightModel {
     CutError(f64),
     /// The cut of the bundle whose fine level is kept only in some regions, under a frame budget.
     CutRegions(usize),
+    /// The sun as its own source beside error-budget pruning of the 400-cell dome.
+    Sun(f64),
+    /// The sun as its own source beside the cut under a frame budget.
+    CutSun(usize),
 }
 
 impl LightModel {
@@ -61,6 +74,8 @@ impl LightModel {
             LightModel::Cut(_) => "cut",
             LightModel::CutError(_) => "cut-error",
             LightModel::CutRegions(_) => "cut-regions",
+            LightModel::Sun(_) => "sun",
+            LightModel::CutSun(_) => "cut+sun",
         }
     }
 
@@ -69,8 +84,11 @@ impl LightModel {
         match *self {
             LightModel::Uniform(n) => f64::from(n),
             LightModel::Threshold(t) => t,
-            LightModel::ErrorBudget(e) | LightModel::Ambient(e) | LightModel::CutError(e) => e,
-            LightModel::Cut(f) | LightModel::CutRegions(f) => f as f64,
+            LightModel::ErrorBudget(e)
+            | LightModel::Ambient(e)
+            | LightModel::CutError(e)
+            | LightModel::Sun(e) => e,
+            LightModel::Cut(f) | LightModel::CutRegions(f) | LightModel::CutSun(f) => f as f64,
         }
     }
 
@@ -87,6 +105,8 @@ impl LightModel {
         m.extend([100, 150, 200, 300, 400, 600, 800].map(LightModel::Cut));
         m.extend([0.01, 0.03].map(LightModel::CutError));
         m.extend([200, 400].map(LightModel::CutRegions));
+        m.extend([0.02, 0.05].map(LightModel::Sun));
+        m.extend([100, 200, 400].map(LightModel::CutSun));
         m
     }
 
@@ -104,6 +124,8 @@ impl LightModel {
             LightModel::Cut(400),
             LightModel::CutError(0.02),
             LightModel::CutRegions(400),
+            LightModel::Sun(0.02),
+            LightModel::CutSun(200),
         ]
     }
 }
@@ -141,6 +163,14 @@ pub struct Row {
     pub declared_error: Option<f64>,
     /// Relative L1 error against the exact blend of the same bundle (what the bound bounds).
     pub measured_l1: Option<f64>,
+    /// Diffuse bounces baked into the bundle's frames (0: direct light only).
+    pub bounces: u32,
+    /// Milliseconds to trace the sun's frames for this sky (a background stage's cost, once per
+    /// sun position), for the methods with a sun of its own.
+    pub sun_ms: Option<f64>,
+    /// Small sources those methods took out of the dome and traced (0: none dominates, and the
+    /// method is its dome alone).
+    pub suns: Option<usize>,
 }
 
 impl Row {
@@ -190,7 +220,23 @@ pub struct Trade<'a> {
     nested: Prepared<'a>,
     regions: Option<Prepared<'a>>,
     repeats: usize,
+    sun: Option<SunSetup<'a>>,
 }
+
+/// What the methods with a sun of their own need: the scene to trace the disk in.
+struct SunSetup<'a> {
+    camera: &'a Camera,
+    scene: &'a Scene,
+    detector: SunDetector,
+    side: u32,
+}
+
+/// Most small sources taken out of a sky (a room's lamps).
+pub const MAX_SUNS: usize = 8;
+
+/// Directions per side of the disk the sun's frames are traced on (16² = 256: a penumbra in 16
+/// steps, finer than the truth renderer's 8).
+pub const SUN_SIDE: u32 = 16;
 
 impl<'a> Trade<'a> {
     /// Prepare the tables of `bundles` for probes calibrated by `probe`; each timing is the median
@@ -220,10 +266,33 @@ impl<'a> Trade<'a> {
                 prep(b, nd.fine(), false)
             }),
             repeats: repeats.max(1),
+            sun: None,
         }
     }
 
-    /// Run `methods` on `sky`; methods whose bundle is missing are skipped.
+    /// Also run the methods with a sun of their own (`sun`, `cut+sun`), tracing its disk in
+    /// `scene` as `camera` sees it.
+    pub fn with_sun(mut self, camera: &'a Camera, scene: &'a Scene) -> Self {
+        self.sun = Some(SunSetup {
+            camera,
+            scene,
+            detector: SunDetector::new(self.probe, SunRule::default()),
+            side: SUN_SIDE,
+        });
+        self
+    }
+
+    /// The suns or lamps the methods with a sun of their own find in `sky`'s probe (none: no
+    /// such methods prepared, or no dominant small source in the sky).
+    pub fn sightings(&self, sky: &Sky) -> Vec<crate::sun::SunSighting> {
+        self.sun
+            .as_ref()
+            .map(|s| s.detector.detect_all(&sky.probe, MAX_SUNS).0)
+            .unwrap_or_default()
+    }
+
+    /// Run `methods` on `sky`; methods whose bundle is missing are skipped. Under a sky with no
+    /// dominant small source the methods with a sun of their own are their dome alone.
     ///
     /// # Errors
     /// A [`crate::probe::ProbeError`] if the probe frame does not fit the calibration.
@@ -239,18 +308,66 @@ impl<'a> Trade<'a> {
             data: &sky.probe,
         };
         let mut rows = Vec::new();
+        // The suns (or lamps), found once per sky, and their frames traced once per bundle.
+        let (sightings, without_sun) = match &self.sun {
+            Some(s) => s.detector.detect_all(&sky.probe, MAX_SUNS),
+            None => (Vec::new(), Vec::new()),
+        };
+        let mut traced: Vec<(*const Bundle, Vec<SunFrames>, f64)> = Vec::new();
         for &m in methods {
+            let with_sun = matches!(m, LightModel::Sun(_) | LightModel::CutSun(_));
             let prep = match m {
                 LightModel::Uniform(n) => self.uniform_of(n),
-                LightModel::Threshold(_) | LightModel::ErrorBudget(_) | LightModel::Ambient(_) => {
-                    self.uniform_of(PRUNED_CELLS)
+                LightModel::Threshold(_)
+                | LightModel::ErrorBudget(_)
+                | LightModel::Ambient(_)
+                | LightModel::Sun(_) => self.uniform_of(PRUNED_CELLS),
+                LightModel::Cut(_) | LightModel::CutError(_) | LightModel::CutSun(_) => {
+                    Some(&self.nested)
                 }
-                LightModel::Cut(_) | LightModel::CutError(_) => Some(&self.nested),
                 LightModel::CutRegions(_) => self.regions.as_ref(),
             };
             let Some(prep) = prep else { continue };
-            let r = prep.sampler.sample(&frame)?.radiance;
-            let row = self.measure(sky, prep, m, &r);
+            let row = match (with_sun, &self.sun) {
+                (false, _) => {
+                    let r = prep.sampler.sample(&frame)?.radiance;
+                    self.measure(sky, prep, m, &r, None)
+                }
+                (true, Some(setup)) => {
+                    let key: *const Bundle = prep.bundle;
+                    if !traced.iter().any(|t| t.0 == key) {
+                        let t0 = Instant::now();
+                        let f = sightings
+                            .iter()
+                            .map(|g| {
+                                SunFrames::render(
+                                    setup.camera,
+                                    setup.scene,
+                                    prep.bundle,
+                                    &g.sun,
+                                    setup.side,
+                                )
+                            })
+                            .collect();
+                        traced.push((key, f, t0.elapsed().as_secs_f64() * 1e3));
+                    }
+                    let (_, f, ms) = traced.iter().find(|t| t.0 == key).expect("traced");
+                    let rest = ProbeFrame::Linear {
+                        width: self.probe.lens.width,
+                        height: self.probe.lens.height,
+                        data: &without_sun,
+                    };
+                    let r = prep.sampler.sample(&rest)?.radiance;
+                    let radiance: Vec<Vec3> =
+                        sightings.iter().map(|g| g.sun.radiance.as_vec3()).collect();
+                    let mut row = self.measure(sky, prep, m, &r, Some((f, &radiance)));
+                    row.sun_ms = Some(*ms);
+                    row.suns = Some(sightings.len());
+                    row
+                }
+                // No scene to trace a sun in: the method cannot run.
+                (true, None) => continue,
+            };
             progress(&row);
             rows.push(row);
         }
@@ -264,7 +381,14 @@ impl<'a> Trade<'a> {
             .map(|(_, p)| p)
     }
 
-    fn measure(&self, sky: &Sky, prep: &Prepared<'_>, m: LightModel, r: &[Vec3]) -> Row {
+    fn measure(
+        &self,
+        sky: &Sky,
+        prep: &Prepared<'_>,
+        m: LightModel,
+        r: &[Vec3],
+        sun: Option<(&[SunFrames], &[Vec3])>,
+    ) -> Row {
         let b = prep.bundle;
         let mut sums = BlendSums::default();
         let mut exact = BlendSums::default();
@@ -272,7 +396,11 @@ impl<'a> Trade<'a> {
         let mut last = None;
         for _ in 0..self.repeats {
             let t0 = Instant::now();
-            let out = self.update(prep, m, r, &mut sums);
+            let mut out = self.update(prep, m, r, &mut sums);
+            for (f, &l) in sun.into_iter().flat_map(|(f, l)| f.iter().zip(l)) {
+                f.add_to(l, &mut sums);
+                out.0 += 1;
+            }
             times.push(t0.elapsed().as_secs_f64() * 1e3);
             last = Some(out);
         }
@@ -298,8 +426,16 @@ impl<'a> Trade<'a> {
             rel_rmse_object,
             rel_rmse_shadow,
             max_shadow_error,
-            declared_error: declared,
-            measured_l1: declared.map(|_| relative_l1(&exact, &sums)),
+            // Against the dome alone the sun's light is not in the exact blend of the bundle:
+            // no bound is declared for it.
+            declared_error: declared.filter(|_| sun.is_none()),
+            measured_l1: declared
+                .filter(|_| sun.is_none())
+                .map(|_| relative_l1(&exact, &sums)),
+            // The bake is direct light only (issue 13 adds `[bake] bounces`).
+            bounces: 0,
+            sun_ms: None,
+            suns: None,
         }
     }
 
@@ -347,7 +483,16 @@ impl<'a> Trade<'a> {
                     Some(AmbientFill::bound(r, &prep.energy, &p.kept, mean)),
                 )
             }
-            LightModel::Cut(frames) | LightModel::CutRegions(frames) => {
+            LightModel::Sun(e) => self.chosen(
+                prep,
+                r,
+                Pruning::ErrorBudget { max_error: e },
+                CutBudget::default(),
+                sums,
+            ),
+            LightModel::Cut(frames)
+            | LightModel::CutRegions(frames)
+            | LightModel::CutSun(frames) => {
                 self.chosen(prep, r, Pruning::None, CutBudget::Frames(frames), sums)
             }
             LightModel::CutError(e) => {

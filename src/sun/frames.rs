@@ -1,0 +1,149 @@
+//! The transport of one disk source for every pixel of a bundle's region.
+//!
+//! For a pixel's surface point `p` with normal `n`, as the bake's cells but for the disk `D`:
+//!
+//! ```text
+//! T_sun(p) = (1/π) ∫_D V(p, ω) max(0, n·ω) dω ≈ (1/π) (|D|/N) Σ_j V(ω_j) max(0, n·ω_j)
+//! ```
+//!
+//! on `N = side²` directions stratified in solid angle over the disk ([`Sun::disk_samples`]);
+//! `V` with the object for `T°`, without it for `Tˢ`. A direction outside every occluder cone is
+//! visible without a ray, so an unshadowed pixel costs `N` dot products.
+
+use crate::blend::BlendSums;
+use crate::bundle::Bundle;
+use crate::env::Sun;
+use crate::scene::{Camera, Scene, SurfacePoint};
+use glam::{DVec2, DVec3, Vec3};
+use rayon::prelude::*;
+use std::f64::consts::FRAC_1_PI;
+
+/// A disk's transport over a bundle's region, in the bundle's storage order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SunFrames {
+    /// The disk it was traced for (its radiance unused: that is the per-update weight).
+    pub disk: Sun,
+    /// `T°_sun` of each object pixel.
+    pub object: Vec<f32>,
+    /// `Tˢ_sun` of each influence pixel.
+    pub unshadowed: Vec<f32>,
+    /// `D_sun = Tˢ_sun − T°_sun` of each influence pixel.
+    pub shadow: Vec<f32>,
+    /// Shadow rays traced.
+    pub rays: u64,
+}
+
+/// `(T°, Tˢ, rays)` of the disk at `p`.
+fn point(scene: &Scene, p: &SurfacePoint, samples: &[DVec3], weight: f64) -> (f64, f64, u64) {
+    let n = p.normal.as_dvec3();
+    let cones = scene.occluder_cones(p);
+    let origin = p.ray_origin();
+    let (mut with, mut without, mut rays) = (0.0, 0.0, 0);
+    for &d in samples {
+        let c = n.dot(d);
+        if c <= 0.0 {
+            continue;
+        }
+        let inside = |cones: &[crate::scene::Cone]| {
+            cones.iter().any(|k| d.dot(k.axis) >= k.half_angle.cos())
+        };
+        let (real, object) = (
+            inside(&cones.real) || (cones.ground_below && d.z < 0.0),
+            inside(&cones.object),
+        );
+        let df: Vec3 = d.as_vec3();
+        let by_real = real && {
+            rays += 1;
+            scene.blocked_by_real(origin, df)
+        };
+        if by_real {
+            continue;
+        }
+        without += c;
+        let by_object = object && {
+            rays += 1;
+            scene.blocked_by_object(origin, df)
+        };
+        if !by_object {
+            with += c;
+        }
+    }
+    (with * weight, without * weight, rays)
+}
+
+impl SunFrames {
+    /// Trace `disk` (direction and radius; scene frame) for every pixel of `bundle`'s region as
+    /// `camera` sees `scene`, on `side²` directions over the disk.
+    pub fn render(camera: &Camera, scene: &Scene, bundle: &Bundle, disk: &Sun, side: u32) -> Self {
+        let _span = tracing::info_span!("sun_frames", side).entered();
+        let samples: Vec<DVec3> = disk.disk_samples(side.max(1)).collect();
+        let weight = FRAC_1_PI * disk.solid_angle() / samples.len() as f64;
+        let origin = camera.position.as_vec3();
+        let w = camera.size().0;
+        let hit = |pixel: u32| {
+            let centre = DVec2::new(f64::from(pixel % w) + 0.5, f64::from(pixel / w) + 0.5);
+            camera
+                .ray(centre)
+                .and_then(|dir| scene.intersect(origin, dir, true))
+        };
+        let region = bundle.region();
+        let object: Vec<(f32, u64)> = region
+            .object
+            .pixels
+            .par_iter()
+            .map(|&px| match hit(px) {
+                Some(p) => {
+                    let (t, _, rays) = point(scene, &p, &samples, weight);
+                    (t as f32, rays)
+                }
+                None => (0.0, 0),
+            })
+            .collect();
+        let influence: Vec<(f32, f32, u64)> = region
+            .influence
+            .pixels
+            .par_iter()
+            .map(|&px| match hit(px) {
+                Some(p) => {
+                    let (with, without, rays) = point(scene, &p, &samples, weight);
+                    (without as f32, (without - with) as f32, rays)
+                }
+                None => (0.0, 0.0, 0),
+            })
+            .collect();
+        Self {
+            disk: *disk,
+            rays: object.iter().map(|o| o.1).sum::<u64>()
+                + influence.iter().map(|i| i.2).sum::<u64>(),
+            object: object.into_iter().map(|o| o.0).collect(),
+            unshadowed: influence.iter().map(|i| i.0).collect(),
+            shadow: influence.iter().map(|i| i.1).collect(),
+        }
+    }
+
+    /// `sums += L · T_sun` on all three sets (`sums` a blend of the same bundle).
+    ///
+    /// # Panics
+    /// If `sums` is not of the bundle these frames were traced for.
+    pub fn add_to(&self, radiance: Vec3, sums: &mut BlendSums) {
+        assert_eq!(
+            sums.object.len(),
+            self.object.len(),
+            "a blend of this bundle"
+        );
+        assert_eq!(sums.unshadowed.len(), self.unshadowed.len());
+        assert_eq!(sums.shadow.len(), self.shadow.len());
+        let l = radiance.to_array();
+        for (set, t) in [
+            (&mut sums.object, &self.object),
+            (&mut sums.unshadowed, &self.unshadowed),
+            (&mut sums.shadow, &self.shadow),
+        ] {
+            for (s, &t) in set.iter_mut().zip(t) {
+                for c in 0..3 {
+                    s[c] += l[c] * t;
+                }
+            }
+        }
+    }
+}
