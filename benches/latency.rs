@@ -62,6 +62,7 @@ fn main() {
             shadows: None,
             plan: &plan,
             gpu: None,
+            sun: None,
         };
         let r = run(
             &method,

@@ -385,6 +385,7 @@ fn main() {
                 shadows: None,
                 plan: &plan,
                 gpu: None,
+                sun: None,
             };
             run(
                 &method,

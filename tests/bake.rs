@@ -247,3 +247,88 @@ fn the_region_holds_what_the_object_changes_and_nothing_else() {
         "the object changes an outside pixel by {worst}"
     );
 }
+
+/// Issue 13: finer strata only where a shadow edge crosses a cell (its own samples disagree, or
+/// a neighbour's differ from its). Against a 16×16 reference, on the cells of influence points
+/// whose reference visibility is partial (the penumbra): 2×2 with an 8×8 penumbra pass is about
+/// as close as 8×8 everywhere, for a fraction of its rays; plain 2×2 is several times noisier.
+/// Away from edges the first pass stands.
+#[test]
+fn penumbra_strata_cut_the_noise_where_shadows_are() {
+    use relight::bake::{cosine_integrals, point_transport};
+    let p = common::small_demo();
+    let (w, h) = p.camera.size();
+    let origin = p.camera.position.as_vec3();
+    for cells in [400, 3600] {
+        let dome = relight::dome::Dome::new(relight::dome::DomeSpec {
+            cells,
+            ..p.dome.spec()
+        })
+        .unwrap();
+        let ground = cosine_integrals(&dome, DVec3::Z);
+        let (mut e2, mut e8, mut ep, mut n) = (0.0f64, 0.0f64, 0.0f64, 0usize);
+        let (mut r2, mut r8, mut rp) = (0u64, 0u64, 0u64);
+        let (mut unchanged, mut total) = (0usize, 0usize);
+        for k in 0..(800_000 / cells as u64) {
+            let (a, b) = unit_pair(hash4(77, k, 0, 0));
+            let px = glam::DVec2::new(a * f64::from(w), b * f64::from(h));
+            let Some(dir) = p.camera.ray(px) else {
+                continue;
+            };
+            let Some(hit) = p.scene.intersect(origin, dir, true) else {
+                continue;
+            };
+            let t = |s: (u32, Option<u32>), seed| {
+                point_transport(&p.scene, &dome, &ground, &hit, s, seed, k, None)
+            };
+            let coarse = t((2, None), 1);
+            if !coarse.influenced {
+                continue;
+            }
+            let reference = t((16, None), 9);
+            let fine = t((8, None), 1);
+            let adaptive = t((2, Some(8)), 1);
+            r2 += coarse.rays;
+            r8 += fine.rays;
+            rp += adaptive.rays;
+            for i in 0..dome.len() {
+                let full = FRAC_1_PI
+                    * dome.cells()[i]
+                        .bounds
+                        .clipped_cosine_integral(hit.normal.as_dvec3());
+                if full <= 1e-9 {
+                    continue;
+                }
+                let v = |t: &relight::bake::PointTransport| f64::from(t.with_object[i]) / full;
+                let r = v(&reference);
+                if r > 0.02 && r < 0.98 {
+                    n += 1;
+                    e2 += (v(&coarse) - r).powi(2);
+                    e8 += (v(&fine) - r).powi(2);
+                    ep += (v(&adaptive) - r).powi(2);
+                }
+                total += 1;
+                if adaptive.with_object[i] == coarse.with_object[i] {
+                    unchanged += 1;
+                }
+            }
+        }
+        let rms = |e: f64| (e / n as f64).sqrt();
+        let (e2, e8, ep) = (rms(e2), rms(e8), rms(ep));
+        let share = rp as f64 / r8 as f64;
+        eprintln!(
+            "{cells} cells, {n} penumbra cells: RMS visibility error 2x2 {e2:.4}, 8x8 {e8:.4}, \
+             2x2 + 8x8 penumbra {ep:.4}; rays {r2} / {r8} / {rp} ({:.2} of 8x8's); {unchanged} \
+             of {total} cells unchanged",
+            share
+        );
+        assert!(n > 200 && unchanged > total / 2, "{n} {unchanged} {total}");
+        // 8x8 has 16x the samples of 2x2: its error is ~4x smaller; the adaptive pass is the
+        // 8x8 grid wherever an edge may be, so within 1.2x of it (measured 1.02x at 400 cells,
+        // 1.06x at 3600).
+        assert!(ep < 1.2 * e8 && ep < 0.3 * e2, "{cells}: {e2} {e8} {ep}");
+        // Rays: measured 0.65 of 8x8's at 400 cells, where most cells an object's cone holds
+        // are at its silhouette, and 0.33 at 3600.
+        assert!(share < 0.8, "{cells}: {rp} against {r8}");
+    }
+}

@@ -176,6 +176,7 @@ fn the_pipeline_on_the_gpu_backend() {
     let (cpu, cpu_backend) = replay(&method(&s));
     let (gpu, gpu_backend) = replay(&relight::pipeline::Method {
         gpu: Some(&lighting),
+        sun: None,
         ..method(&s)
     });
     // The report says where it ran.

@@ -338,6 +338,7 @@ fn a_nested_bundle_streams_through_its_cut() {
         shadows: None,
         plan: &plan,
         gpu: None,
+        sun: None,
     };
     let out = Collect::default();
     let r = run(

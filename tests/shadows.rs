@@ -378,6 +378,7 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
         shadows: Some(&light),
         plan: &plan,
         gpu: None,
+        sun: None,
     };
     let got = KeepAll::default();
     let report = run(

@@ -157,6 +157,27 @@ fn a_disks_frames_are_its_transport() {
         shadow: vec![[0.0; 3]; f.shadow.len()],
     };
     f.add_to(glam::Vec3::splat(1e4), &mut sums);
+    // Several sources in one pass: the same floats as one pass each, in order.
+    let other = SunFrames::render(
+        &p.camera,
+        &p.scene,
+        &b,
+        &Sun {
+            direction: DVec3::new(0.3, -0.5, 0.8).normalize(),
+            radius: 0.02,
+            ..sun
+        },
+        8,
+    );
+    let (la, lb) = (
+        glam::Vec3::new(1.0, 2.0, 3.0),
+        glam::Vec3::new(0.5, 0.25, 4.0),
+    );
+    let (mut one, mut each) = (sums.clone(), sums.clone());
+    SunFrames::add_all(&[(&f, la), (&other, lb)], &mut one);
+    f.add_to(la, &mut each);
+    other.add_to(lb, &mut each);
+    assert!(one == each, "add_all against add_to in turn");
     let (mut se, mut ss, mut worst) = (0.0f64, 0.0f64, 0.0f64);
     for (k, &px) in b.region().influence.pixels.iter().enumerate() {
         let a = b.albedo(true, k)[1];
@@ -178,4 +199,65 @@ fn a_disks_frames_are_its_transport() {
     // Measured 0.13 %, bound 7x: penumbra pixels, where 64 directions step by 1/64 and ours
     // by 1/256.
     assert!(rel < 0.01, "{rel}");
+}
+
+/// `[run] sun` from the command line on the small demo: lossless (traced on the updating thread)
+/// and live (a background stage); the report says how many sources each update blended as disks
+/// and how often they were traced. Bad settings and combinations are refused by name.
+#[test]
+fn relight_run_with_the_sun() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = common::Fixture::small_demo()
+        .add_toml("run.sun", "{ retrace-deg = 0.1, side = 8 }")
+        .text();
+    common::write(dir.path(), "sun.toml", &text);
+    for (policy, limit) in [
+        ("lossless", ["--frames", "40"]),
+        ("live", ["--duration", "4"]),
+    ] {
+        let report = dir.path().join(format!("{policy}.json"));
+        let out = assert_cmd::Command::cargo_bin("relight")
+            .unwrap()
+            .current_dir(dir.path())
+            .args(["run", "sun.toml", "--policy", policy])
+            .args(limit)
+            .args(["--report", report.to_str().unwrap()])
+            .assert()
+            .success();
+        let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+        assert!(stderr.contains("sun: "), "{stderr}");
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        // The synthetic day starts under a sun: it is found and traced (once per 0.1° it moves),
+        // and blended in most updates.
+        let (mean, traces) = (
+            r["sun_sources_mean"].as_f64().unwrap(),
+            r["sun_traces"].as_u64().unwrap(),
+        );
+        eprintln!("{policy}: {mean:.2} sources per update, {traces} traces; {stderr}");
+        assert!(mean > 0.3 && traces >= 1, "{policy}: {mean} {traces}");
+        if policy == "live" {
+            assert!(r["sun_trace_seconds"].as_f64().unwrap() > 0.0);
+        }
+    }
+    let parse = |f: common::Fixture| {
+        relight::config::Pipeline::from_str(&f.text(), Path::new("s.toml"))
+            .unwrap_err()
+            .to_string()
+    };
+    let e = parse(common::Fixture::small_demo().add_toml("run.sun", "{ retrace-deg = -1 }"));
+    assert!(
+        e.contains("s.toml") && e.contains("retrace-deg = -1"),
+        "{e}"
+    );
+    let e = parse(common::Fixture::small_demo().add_toml("run.sun", "{ side = 0 }"));
+    assert!(e.contains("side = 0"), "{e}");
+    let e = parse(
+        common::Fixture::small_demo()
+            .add_toml("run.sun", "{}")
+            .add_toml("run.temporal", "{ max-error = 0.005, refresh-every = 256 }"),
+    );
+    assert!(e.contains("sun") && e.contains("temporal"), "{e}");
+    let e = parse(common::Fixture::small_demo().add_toml("run.sun", "{ side = 16, sharp = 1 }"));
+    assert!(e.contains("sharp"), "{e}");
 }

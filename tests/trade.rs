@@ -117,6 +117,7 @@ fn the_quick_trade_writes_every_output_and_the_cut_beats_uniform_400() {
         "Pareto front",
         "error-budget",
         "cut-regions",
+        "cut+sun",
         "sky room",
     ] {
         assert!(svg.contains(text), "plot lacks {text:?}");

@@ -53,6 +53,13 @@ pub struct BakeSpec {
     /// Default: everywhere.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub fine_where: Vec<FineRegion>,
+    /// Strata where the penumbra is: a traced cell whose `strata × strata` samples are neither all
+    /// visible nor all blocked (with or without the object) is sampled again on a
+    /// `penumbra_strata × penumbra_strata` grid, whose estimate replaces the first; e.g.
+    /// `strata = 2, penumbra_strata = 4` is 4×4 where a shadow edge crosses the cell and 2×2
+    /// elsewhere. Off when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub penumbra_strata: Option<u32>,
 }
 
 impl BakeSpec {
@@ -85,6 +92,7 @@ impl Default for BakeSpec {
             precision: Precision::F16,
             fine_split: None,
             fine_where: Vec::new(),
+            penumbra_strata: None,
         }
     }
 }
@@ -188,6 +196,14 @@ pub fn bake(
             spec.strata
         )));
     }
+    if let Some(p) = spec.penumbra_strata {
+        if p <= spec.strata || p > 64 {
+            return Err(BakeError::Settings(format!(
+                "penumbra_strata must be above strata ({}) and at most 64, got {p}",
+                spec.strata
+            )));
+        }
+    }
     if spec.tile[0] == 0 || spec.tile[1] == 0 {
         return Err(BakeError::Settings(format!(
             "tile sides must be positive, got {:?}",
@@ -267,7 +283,7 @@ pub fn bake(
                         traced,
                         &ground,
                         &hit,
-                        spec.strata,
+                        (spec.strata, spec.penumbra_strata),
                         spec.seed,
                         u64::from(index),
                         masks.as_ref().map(|m| m.0.as_slice()),
@@ -278,7 +294,7 @@ pub fn bake(
                             dome,
                             &coarse_ground,
                             &hit,
-                            *strata,
+                            (*strata, spec.penumbra_strata.map(|p| p.max(*strata + 1))),
                             spec.seed ^ COARSE_SEED,
                             u64::from(index),
                             Some(coarse),

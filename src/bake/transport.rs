@@ -68,16 +68,18 @@ pub fn cosine_integrals(dome: &Dome, n: DVec3) -> Vec<f64> {
 
 /// Estimate the transport of `point` for every cell of `dome`.
 ///
-/// `ground_integrals` are the `E_i` of the ground's normal (+z), computed once per bake; `strata` is
-/// `k` (`k²` samples per traced cell); `seed` and `pixel` select the jitter deterministically. With
-/// `only`, cells not marked are skipped (their transport is 0).
+/// `ground_integrals` are the `E_i` of the ground's normal (+z), computed once per bake;
+/// `(strata, penumbra)` are `k` (`k²` samples per traced cell) and, where those samples are
+/// neither all visible nor all blocked, the finer `p` whose `p²` samples replace them; `seed` and
+/// `pixel` select the jitter deterministically. With `only`, cells not marked are skipped (their
+/// transport is 0).
 #[allow(clippy::too_many_arguments)]
 pub fn point_transport(
     scene: &Scene,
     dome: &Dome,
     ground_integrals: &[f64],
     point: &SurfacePoint,
-    strata: u32,
+    (strata, penumbra): (u32, Option<u32>),
     seed: u64,
     pixel: u64,
     only: Option<&[bool]>,
@@ -99,26 +101,88 @@ pub fn point_transport(
         influenced: false,
         rays: 0,
     };
+    // First pass: every traced cell on its k × k grid.
+    let first: Vec<Option<Visibility>> = dome
+        .cells()
+        .iter()
+        .enumerate()
+        .map(|(i, cell)| {
+            (trace[i] && integrals[i] > 0.0 && only.is_none_or(|m| m[i])).then(|| {
+                visible_fraction(
+                    scene,
+                    &cell.bounds,
+                    origin,
+                    n,
+                    strata,
+                    [seed, pixel, i as u64],
+                    object_cells[i],
+                )
+            })
+        })
+        .collect();
+    // Where a shadow edge may cross a cell — its own samples disagree, or a neighbour's differ
+    // from its (an edge 2 × 2 samples missed runs on into the next cell) — the finer grid
+    // instead (a fresh jitter).
+    let state = |v: &Visibility| -> u8 {
+        let one = |f: f64| {
+            if f <= 0.0 {
+                0
+            } else if f >= 1.0 {
+                2
+            } else {
+                1
+            }
+        };
+        3 * one(v.with_object) + one(v.without_object)
+    };
+    let partial = |v: &Visibility| {
+        let p = |f: f64| f > 0.0 && f < 1.0;
+        p(v.with_object) || p(v.without_object)
+    };
+    let edge = |i: usize| -> bool {
+        let Some(v) = &first[i] else { return false };
+        partial(v)
+            || dome.cells()[i].neighbours.iter().any(|&j| {
+                first[j as usize]
+                    .as_ref()
+                    .is_some_and(|u| state(u) != state(v))
+            })
+    };
+    let edges: Vec<bool> = match penumbra {
+        Some(_) => (0..first.len()).map(edge).collect(),
+        None => Vec::new(),
+    };
     for (i, cell) in dome.cells().iter().enumerate() {
         let e = integrals[i];
         if e <= 0.0 || only.is_some_and(|m| !m[i]) {
             continue;
         }
-        let (vis_o, vis_s) = if trace[i] {
-            let v = visible_fraction(
-                scene,
-                &cell.bounds,
-                origin,
-                n,
-                strata,
-                [seed, pixel, i as u64],
-                object_cells[i],
-            );
-            out.rays += v.rays;
-            out.influenced |= v.object_blocked;
-            (v.with_object, v.without_object)
-        } else {
-            (1.0, 1.0)
+        let (vis_o, vis_s) = match &first[i] {
+            Some(v) => {
+                let v = match penumbra.filter(|_| edges[i]) {
+                    Some(p) => {
+                        let fine = visible_fraction(
+                            scene,
+                            &cell.bounds,
+                            origin,
+                            n,
+                            p,
+                            [seed ^ PENUMBRA_SEED, pixel, i as u64],
+                            object_cells[i],
+                        );
+                        Visibility {
+                            rays: v.rays + fine.rays,
+                            object_blocked: v.object_blocked || fine.object_blocked,
+                            ..fine
+                        }
+                    }
+                    None => Visibility { ..*v },
+                };
+                out.rays += v.rays;
+                out.influenced |= v.object_blocked;
+                (v.with_object, v.without_object)
+            }
+            None => (1.0, 1.0),
         };
         out.with_object[i] = (FRAC_1_PI * e * vis_o) as f32;
         out.without_object[i] = (FRAC_1_PI * e * vis_s) as f32;
@@ -126,6 +190,10 @@ pub fn point_transport(
     out
 }
 
+/// Mixed into the seed of a cell's penumbra pass, so that its jitter is not the first pass's.
+const PENUMBRA_SEED: u64 = 0x9e37_79b9_7f4a_7c15;
+
+#[derive(Clone, Copy)]
 struct Visibility {
     with_object: f64,
     without_object: f64,

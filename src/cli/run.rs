@@ -122,6 +122,36 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         }
         None => None,
     };
+    let sun = match p.file.run.sun {
+        None => None,
+        Some(settings) => {
+            settings
+                .check()
+                .map_err(|why| anyhow::anyhow!("{}: {why}", args.pipeline.display()))?;
+            if gpu.is_some() || fill.is_some() || p.file.run.temporal.is_some() || shadows.is_some()
+            {
+                anyhow::bail!(
+                    "{}: [run] sun runs on the CPU with the probe's light and the plain blend: not \
+                     with --backend gpu, ambient_fill, temporal or the light from shadows",
+                    args.pipeline.display()
+                );
+            }
+            eprintln!(
+                "sun: the probe's dominant small sources (up to {}) as disks of their own, traced                  again when one moves {}°",
+                settings.max_sources, settings.retrace_deg
+            );
+            Some(relight::sun::SunLight {
+                detector: relight::sun::SunDetector::new(&calib, relight::sun::SunRule::default()),
+                tracer: relight::sun::SunTracer {
+                    camera: &p.camera,
+                    scene: &p.scene,
+                    bundle: &bundle,
+                    side: settings.side,
+                },
+                settings,
+            })
+        }
+    };
     let (camera, probe) = sources(&p, &calib)?;
     let method = Method {
         bundle: &bundle,
@@ -135,6 +165,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         shadows: shadows.as_ref(),
         plan: &plan,
         gpu: gpu.as_ref(),
+        sun: sun.as_ref(),
     };
     let limits = Limits {
         duration: args.duration.map(Duration::from_secs_f64),
@@ -151,6 +182,13 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         limits,
         p.file.run.ring,
     )?;
+    if p.file.run.sun.is_some() {
+        eprintln!(
+            "sun: {:.2} sources per update as disks of their own; their frames traced {} times \
+             ({:.1} s in the background)",
+            report.sun_sources_mean, report.sun_traces, report.sun_trace_seconds
+        );
+    }
     if let Some(path) = &args.report {
         std::fs::write(path, serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("writing {}", path.display()))?;

@@ -268,6 +268,27 @@ fn check_light_model(run: &crate::pipeline::RunSpec) -> Result<(), String> {
         )
         .to_lowercase());
     }
+    if let Some(sun) = &run.sun {
+        sun.check()?;
+        let other = [
+            (
+                run.backend != crate::gpu::Backend::Cpu,
+                "backend = \"gpu\" or \"auto\"",
+            ),
+            (run.temporal.is_some(), "temporal"),
+            (run.ambient_fill, "ambient_fill"),
+            (
+                run.light != crate::pipeline::LightSpec::Probe,
+                "light = { kind = \"shadows\" }",
+            ),
+        ];
+        if let Some((_, what)) = other.iter().find(|(on, _)| *on) {
+            return Err(format!(
+                "[run] sun runs on the CPU with the probe's light and the plain blend: it does \
+                 not combine with {what}"
+            ));
+        }
+    }
     if let Some(t) = &run.temporal {
         t.check()?;
         if run.ambient_fill {

@@ -100,7 +100,7 @@ pub fn observe(
                 dome,
                 &ground,
                 &hit,
-                strata,
+                (strata, None),
                 seed,
                 u64::from(index),
                 None,

@@ -18,6 +18,7 @@ pub use recording::{
 pub use report::{Dropped, Memory, Percentiles, RunReport, Window, rss_kib};
 pub use run::{Lighting, Limits, Method, run};
 pub use sinks::{ExrSink, NullSink, PngSink, RawStdoutSink};
+pub use stages::SunLink;
 
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -40,7 +41,7 @@ pub enum PipelineError {
     /// A stage's thread panicked (a bug): the run stopped.
     #[error("the {stage} stage panicked: {message}")]
     StagePanic {
-        /// `camera source`, `probe source`, `lighting`, `compositor` or `sink`.
+        /// `camera source`, `probe source`, `lighting`, `sun`, `compositor` or `sink`.
         stage: &'static str,
         /// The panic's message.
         message: String,
@@ -288,6 +289,13 @@ pub struct RunSpec {
     /// absent; not with `ambient_fill`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub temporal: Option<crate::blend::temporal::TemporalSettings>,
+    /// The sun and lamps as sources of their own ([`crate::sun`]): found in each probe frame,
+    /// taken out of the dome, their disks traced (again when one moves by `retrace-deg`) by a
+    /// background stage; `sun = { retrace-deg = 0.1, side = 16, max-sources = 8 }`, `sun = {}`
+    /// for the defaults. Off when absent; CPU only, with the probe's light, not with
+    /// `ambient_fill` or `temporal`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sun: Option<crate::sun::SunSettings>,
     /// Where the blend and the composite run: `"cpu"` (default), `"gpu"` (a GPU adapter, a CPU one
     /// such as lavapipe when there is no other) or `"auto"` (a hardware GPU if there is one, else
     /// the CPU); `relight run --backend` overrides it. The GPU does not combine with
@@ -333,6 +341,7 @@ impl Default for RunSpec {
             cut: None,
             ambient_fill: false,
             temporal: None,
+            sun: None,
             backend: crate::gpu::Backend::Cpu,
             ring: default_ring(),
             day_period_s: default_period(),

@@ -87,6 +87,15 @@ pub struct RunReport {
     pub composite_ms: Percentiles,
     /// Mean sources blended per lighting update (cells kept by pruning, frames of a cut).
     pub kept_mean: f64,
+    /// Mean sources blended as disks of their own per update (`[run] sun`; 0 without).
+    #[serde(default)]
+    pub sun_sources_mean: f64,
+    /// Times the sources' frames were traced (`[run] sun`).
+    #[serde(default)]
+    pub sun_traces: u64,
+    /// Seconds the background sun stage spent tracing them (live runs).
+    #[serde(default)]
+    pub sun_trace_seconds: f64,
     /// Mean error bound the light model declared per update (relative L1 of the blend).
     pub estimated_error_mean: f64,
     /// Memory over the run (Linux; absent elsewhere).
@@ -254,6 +263,9 @@ pub(super) fn summarize(
         lighting_ms: Percentiles::of(&hist.lighting),
         composite_ms: Percentiles::of(&hist.composite),
         kept_mean: load(&sh.kept_sum) as f64 / upd.max(1) as f64,
+        sun_sources_mean: load(&sh.sun_sum) as f64 / upd.max(1) as f64,
+        sun_traces: load(&sh.sun_traces),
+        sun_trace_seconds: load(&sh.sun_trace_us) as f64 * 1e-6,
         estimated_error_mean: load(&sh.error_sum) as f64 * 1e-9 / upd.max(1) as f64,
         memory,
         windows,

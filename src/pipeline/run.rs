@@ -18,18 +18,21 @@
 use super::link::link;
 use super::report::{Histograms, RunReport, histogram, summarize};
 use super::stages::{
-    CompositorTimes, Shared, camera_stage, compositor_stage, lighting_stage, probe_stage,
-    sink_stage, timer,
+    CompositorTimes, Shared, SunLink, camera_stage, compositor_stage, lighting_stage, probe_stage,
+    sink_stage, sun_link, sun_stage, timer,
 };
 use super::{PipelineError, Policy};
 use crate::blend::temporal::{TemporalBlend, TemporalSettings};
 use crate::blend::{BlendSums, ambient::AmbientFill, tiled::blend_into};
 use crate::bundle::Bundle;
+use crate::env::Sun;
 use crate::inverse::{ShadowEstimate, ShadowLight};
 use crate::light::{Choice, CutBudget, choose};
 use crate::probe::{ProbeSampler, ProbeWeights};
 use crate::prune::Pruning;
 use crate::stream::{CameraSource, ProbeData, ProbeImage, ProbeSource, Sink, VideoFrame};
+use crate::sun::{SunFrames, SunLight};
+use glam::Vec3;
 use std::time::{Duration, Instant};
 
 /// The text of a panic's payload.
@@ -67,6 +70,11 @@ pub struct Lighting {
     /// Which update this is (1, 2, …; 0 before the first): the GPU compositor uploads the gain
     /// map when it changes.
     pub version: u64,
+    /// Sources blended as disks of their own (`[run] sun`; 0 without, or while their frames are
+    /// traced).
+    pub suns: usize,
+    /// Times the sources' frames were traced so far in this run.
+    pub sun_traces: u64,
 }
 
 /// What the per-frame math needs.
@@ -99,6 +107,8 @@ pub struct Method<'a> {
     /// the gain map of each update and composites each camera frame. Not with `fill` or
     /// `temporal` (the pipeline file is refused).
     pub gpu: Option<&'a crate::gpu::GpuLighting>,
+    /// The sun and lamps as sources of their own (`[run] sun`): CPU, probe light, plain blend.
+    pub sun: Option<&'a SunLight<'a>>,
 }
 
 /// What a stage that makes lighting updates keeps between them: the incremental blend of temporal
@@ -114,6 +124,44 @@ pub struct UpdateState {
     compositor: Compositor,
     /// Updates made.
     updates: u64,
+    /// The sun's frames and their tracing (with `[run] sun`).
+    sun: Option<SunState>,
+}
+
+/// An update's light with `[run] sun`: the dome's choice, the probe's invalid pixels, and the
+/// sources to add (index into the stage's frames, radiance now).
+type SunChoice = (Choice, u64, Vec<(usize, Vec3)>);
+
+/// What a stage keeps of the sun between updates: the frames traced last, whether a trace is
+/// pending, and the link to the background stage that traces (none: trace on this thread).
+#[derive(Default)]
+struct SunState {
+    frames: Vec<SunFrames>,
+    pending: bool,
+    link: Option<SunLink>,
+    /// The probe frame without its sources (reused).
+    rest: Vec<f32>,
+    /// Frames installed so far (traced here, or received from the background stage).
+    traces: u64,
+}
+
+impl std::fmt::Debug for SunState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SunState")
+            .field("frames", &self.frames.len())
+            .field("pending", &self.pending)
+            .field("background", &self.link.is_some())
+            .finish()
+    }
+}
+
+impl UpdateState {
+    /// Hand the sun's tracing to a background stage (live runs): updates then never wait for it.
+    pub fn trace_in_background(&mut self, link: SunLink) {
+        if let Some(s) = &mut self.sun {
+            s.link = Some(link);
+        }
+    }
 }
 
 impl Method<'_> {
@@ -146,7 +194,75 @@ impl Method<'_> {
             linear: Vec::new(),
             compositor: Compositor::default(),
             updates: 0,
+            sun: self.sun.map(|_| SunState::default()),
         }
+    }
+
+    /// With `[run] sun`: the sources of `probe` out of the dome. Returns the choice of dome
+    /// sources, the invalid pixels, and the sources to add (index into the state's frames, their
+    /// radiance now); `None` when the frames for them are not there yet (the dome takes the
+    /// whole probe).
+    fn choose_with_sun(
+        &self,
+        light: &SunLight<'_>,
+        sun: &mut SunState,
+        linear: &mut Vec<[f32; 3]>,
+        probe: &ProbeImage,
+    ) -> Result<Option<SunChoice>, PipelineError> {
+        decode(probe, linear);
+        let (found, rest) = light
+            .detector
+            .detect_all(bytemuck::cast_slice(linear), light.settings.max_sources);
+        sun.rest = rest;
+        if let Some(link) = &sun.link {
+            while let Ok(frames) = link.results.try_recv() {
+                sun.frames = frames;
+                sun.pending = false;
+                sun.traces += 1;
+            }
+        }
+        if found.is_empty() {
+            return Ok(None);
+        }
+        let disks: Vec<Sun> = found.iter().map(|g| g.sun).collect();
+        if light.matching(&sun.frames, &disks).is_none() {
+            match &sun.link {
+                Some(link) => {
+                    if !sun.pending && link.requests.try_send(disks.clone()).is_ok() {
+                        sun.pending = true;
+                    }
+                }
+                None => {
+                    sun.frames = light.tracer.trace(&disks);
+                    sun.traces += 1;
+                }
+            }
+        }
+        let Some(index) = light
+            .matching(&sun.frames, &disks)
+            .or_else(|| light.nearest(&sun.frames, &disks))
+        else {
+            return Ok(None);
+        };
+        let w = self.sampler.sample(&crate::probe::ProbeFrame::Linear {
+            width: probe.width,
+            height: probe.height,
+            data: &sun.rest,
+        })?;
+        let c = choose(
+            self.bundle,
+            self.energy,
+            self.variation,
+            self.pruning,
+            self.cut,
+            &w.radiance,
+        );
+        let add = index
+            .into_iter()
+            .zip(&found)
+            .map(|(k, g)| (k, g.sun.radiance.as_vec3()))
+            .collect();
+        Ok(Some((c, w.invalid_pixels, add)))
     }
 
     /// One lighting update into `into`: the light of `probe` (a probe frame, or with the light from
@@ -160,6 +276,7 @@ impl Method<'_> {
         state: &mut UpdateState,
         into: &mut Lighting,
     ) -> Result<(), PipelineError> {
+        let mut suns: Vec<(usize, Vec3)> = Vec::new();
         let (c, invalid) = match &mut state.shadows {
             Some(light) => {
                 decode(probe, &mut state.linear);
@@ -180,8 +297,22 @@ impl Method<'_> {
                 (c, 0)
             }
             None => {
-                let (w, c) = self.choose(probe)?;
-                (c, w.invalid_pixels)
+                let with_sun = match (self.sun, &mut state.sun) {
+                    (Some(light), Some(sun)) => {
+                        self.choose_with_sun(light, sun, &mut state.linear, probe)?
+                    }
+                    _ => None,
+                };
+                match with_sun {
+                    Some((c, invalid, add)) => {
+                        suns = add;
+                        (c, invalid)
+                    }
+                    None => {
+                        let (w, c) = self.choose(probe)?;
+                        (c, w.invalid_pixels)
+                    }
+                }
             }
         };
         if let Some(gpu) = self.gpu {
@@ -212,7 +343,12 @@ impl Method<'_> {
                 }
                 (None, None) => {
                     blend_into(self.bundle, &c.weights, &c.report.kept, &mut into.sums);
-                    into.kept = c.report.kept.len();
+                    if let Some(sun) = &state.sun {
+                        let add: Vec<(&SunFrames, Vec3)> =
+                            suns.iter().map(|&(k, l)| (&sun.frames[k], l)).collect();
+                        SunFrames::add_all(&add, &mut into.sums);
+                    }
+                    into.kept = c.report.kept.len() + suns.len();
                     into.estimated_error = c.report.dropped_energy_fraction;
                 }
             }
@@ -221,6 +357,8 @@ impl Method<'_> {
                 .gain_map(self.plan, self.bundle, &into.sums, &mut into.gain)?;
         }
         state.updates += 1;
+        into.suns = suns.len();
+        into.sun_traces = state.sun.as_ref().map_or(0, |s| s.traces);
         into.version = state.updates;
         into.probe_captured = Some(probe.captured);
         into.probe_timestamp_ns = probe.timestamp_ns;
@@ -326,7 +464,18 @@ pub fn run(
                 probe_stage(sh, probe_source, tx);
             }
         });
-        let lighting = s.spawn(|| lighting_stage(sh, method, lighting_rx, &mut light_in));
+        // The sun's background stage (live runs with `[run] sun`).
+        let (sun_link, sun_thread) = match (&method.sun, lighting_rx.is_some()) {
+            (Some(light), true) => {
+                let (link, requests, results) = sun_link();
+                let tracer = light.tracer;
+                let t = s.spawn(move || sun_stage(sh, tracer, requests, results));
+                (Some(link), Some(t))
+            }
+            _ => (None, None),
+        };
+        let lighting =
+            s.spawn(move || lighting_stage(sh, method, lighting_rx, &mut light_in, sun_link));
         let compositor = s.spawn(|| {
             compositor_stage(
                 sh,
@@ -344,6 +493,9 @@ pub fn run(
         joined("probe source", probe_thread.join(), &mut panic);
         let light_live =
             joined("lighting", lighting.join(), &mut panic).unwrap_or_else(|| (histogram(), 0));
+        if let Some(t) = sun_thread {
+            joined("sun", t.join(), &mut panic);
+        }
         let comp = joined("compositor", compositor.join(), &mut panic).unwrap_or_else(|| {
             CompositorTimes {
                 age: histogram(),

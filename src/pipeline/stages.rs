@@ -50,6 +50,12 @@ pub(super) struct Shared {
     pub(super) sink_drops: AtomicU64,
     pub(super) updates: AtomicU64,
     pub(super) kept_sum: AtomicU64,
+    /// Σ sources blended as disks of their own, over updates (`[run] sun`).
+    pub(super) sun_sum: AtomicU64,
+    /// Traces of the sources' frames so far (the most any update reported).
+    pub(super) sun_traces: AtomicU64,
+    /// Microseconds the sun stage spent tracing.
+    pub(super) sun_trace_us: AtomicU64,
     /// Probe pixels left out as non-finite or negative, over every update.
     pub(super) invalid_sum: AtomicU64,
     /// Frames composited before any lighting arrived (passed through as the camera saw them).
@@ -93,6 +99,9 @@ impl Shared {
             sink_drops: AtomicU64::new(0),
             updates: AtomicU64::new(0),
             kept_sum: AtomicU64::new(0),
+            sun_sum: AtomicU64::new(0),
+            sun_traces: AtomicU64::new(0),
+            sun_trace_us: AtomicU64::new(0),
             invalid_sum: AtomicU64::new(0),
             unlit: AtomicU64::new(0),
             error_sum: AtomicU64::new(0),
@@ -143,6 +152,8 @@ impl Shared {
         let ppb = (l.estimated_error.clamp(0.0, 1e3) * 1e9) as u64;
         self.updates.fetch_add(1, Ordering::Relaxed);
         self.kept_sum.fetch_add(l.kept as u64, Ordering::Relaxed);
+        self.sun_sum.fetch_add(l.suns as u64, Ordering::Relaxed);
+        self.sun_traces.fetch_max(l.sun_traces, Ordering::Relaxed);
         self.invalid_sum
             .fetch_add(l.invalid_pixels, Ordering::Relaxed);
         self.error_sum.fetch_add(ppb, Ordering::Relaxed);
@@ -306,11 +317,65 @@ pub(super) fn probe_stage(sh: &Shared, probe: &mut dyn ProbeSource, tx: &mut Sen
 
 /// The lighting stage (live only): the newest probe frame → the newest blend, published to the
 /// compositor's latest-value slot. Returns the update times and the probe frames it skipped.
+/// The lighting stage's end of the sun stage: disks to trace go one way (at most one request in
+/// flight), their frames come back.
+pub struct SunLink {
+    /// Disks whose frames are wanted.
+    pub requests: crossbeam::channel::Sender<Vec<crate::env::Sun>>,
+    /// Their frames.
+    pub results: crossbeam::channel::Receiver<Vec<crate::sun::SunFrames>>,
+}
+
+/// Both ends of a sun stage's channels: the lighting stage's [`SunLink`], and the stage's own.
+pub(super) fn sun_link() -> (
+    SunLink,
+    crossbeam::channel::Receiver<Vec<crate::env::Sun>>,
+    crossbeam::channel::Sender<Vec<crate::sun::SunFrames>>,
+) {
+    let (requests, rx) = crossbeam::channel::bounded(1);
+    let (tx, results) = crossbeam::channel::bounded(1);
+    (SunLink { requests, results }, rx, tx)
+}
+
+/// The sun stage (`[run] sun`, live): traces the disks the lighting stage asks for, in the
+/// background (seconds; the lighting stage keeps updating meanwhile). Ends when the lighting
+/// stage drops its end, or the run finishes.
+pub(super) fn sun_stage(
+    sh: &Shared,
+    tracer: crate::sun::SunTracer<'_>,
+    requests: crossbeam::channel::Receiver<Vec<crate::env::Sun>>,
+    results: crossbeam::channel::Sender<Vec<crate::sun::SunFrames>>,
+) {
+    let _span = tracing::info_span!("sun").entered();
+    let _stop = sh.stop_on_panic();
+    loop {
+        match requests.recv_timeout(IDLE) {
+            Ok(disks) => {
+                let t0 = Instant::now();
+                let frames = tracer.trace(&disks);
+                tracing::info!(
+                    "traced {} sources in {:.2} s",
+                    disks.len(),
+                    t0.elapsed().as_secs_f64()
+                );
+                sh.sun_trace_us
+                    .fetch_add(t0.elapsed().as_micros() as u64, Ordering::Relaxed);
+                if results.send(frames).is_err() {
+                    break;
+                }
+            }
+            Err(crossbeam::channel::RecvTimeoutError::Timeout) if !sh.finished() => {}
+            Err(_) => break,
+        }
+    }
+}
+
 pub(super) fn lighting_stage(
     sh: &Shared,
     method: &Method<'_>,
     rx: Option<Receiver<ProbeImage>>,
     slot: &mut triple_buffer::Input<Lighting>,
+    sun: Option<SunLink>,
 ) -> (Histogram<u64>, u64) {
     let _span = tracing::info_span!("lighting").entered();
     let _stop = sh.stop_on_panic();
@@ -320,6 +385,9 @@ pub(super) fn lighting_stage(
         return (hist, 0);
     };
     let mut state = method.new_state();
+    if let Some(link) = sun {
+        state.trace_in_background(link);
+    }
     loop {
         match rx.recv_newest() {
             Some(p) => {

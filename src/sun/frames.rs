@@ -126,24 +126,50 @@ impl SunFrames {
     /// # Panics
     /// If `sums` is not of the bundle these frames were traced for.
     pub fn add_to(&self, radiance: Vec3, sums: &mut BlendSums) {
-        assert_eq!(
-            sums.object.len(),
-            self.object.len(),
-            "a blend of this bundle"
-        );
-        assert_eq!(sums.unshadowed.len(), self.unshadowed.len());
-        assert_eq!(sums.shadow.len(), self.shadow.len());
-        let l = radiance.to_array();
-        for (set, t) in [
-            (&mut sums.object, &self.object),
-            (&mut sums.unshadowed, &self.unshadowed),
-            (&mut sums.shadow, &self.shadow),
-        ] {
-            for (s, &t) in set.iter_mut().zip(t) {
-                for c in 0..3 {
-                    s[c] += l[c] * t;
+        Self::add_all(&[(self, radiance)], sums);
+    }
+
+    /// `sums += Σ_s L_s · T_s` for every source at once: one pass over each set of sums, however
+    /// many sources (a room's lamps cost one pass, not one each).
+    ///
+    /// # Panics
+    /// If `sums` is not of the bundle the frames were traced for.
+    pub fn add_all(sources: &[(&SunFrames, Vec3)], sums: &mut BlendSums) {
+        for (f, _) in sources {
+            assert_eq!(sums.object.len(), f.object.len(), "a blend of this bundle");
+            assert_eq!(sums.unshadowed.len(), f.unshadowed.len());
+            assert_eq!(sums.shadow.len(), f.shadow.len());
+        }
+        if sources.is_empty() {
+            return;
+        }
+        // In parallel over chunks: at 640×480 three sets of 0.3 M pixels, a blend's worth of one
+        // frame (one thread took 2–5 ms per source).
+        const CHUNK: usize = 8192;
+        type Pick = fn(&SunFrames) -> &[f32];
+        let sets: [(&mut Vec<[f32; 3]>, Pick); 3] = [
+            (&mut sums.object, |f| &f.object),
+            (&mut sums.unshadowed, |f| &f.unshadowed),
+            (&mut sums.shadow, |f| &f.shadow),
+        ];
+        for (set, pick) in sets {
+            set.par_chunks_mut(CHUNK).enumerate().for_each(|(c, s)| {
+                let at = c * CHUNK;
+                for (f, l) in sources {
+                    let t = &pick(f)[at..at + s.len()];
+                    // Outside a source's shadow its `D` is 0: read, not written (most of the
+                    // shadow set).
+                    if t.iter().all(|&t| t == 0.0) {
+                        continue;
+                    }
+                    let l = l.to_array();
+                    for (s, &t) in s.iter_mut().zip(t) {
+                        s[0] += l[0] * t;
+                        s[1] += l[1] * t;
+                        s[2] += l[2] * t;
+                    }
                 }
-            }
+            });
         }
     }
 }

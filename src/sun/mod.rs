@@ -14,9 +14,14 @@
 //!    low rate (the sun moves 0.25° a minute), once per position.
 //! 3. Per lighting update the disk's radiance is the frames' weight:
 //!    `I = Σ r_i T_i + L_sun T_sun`, at the full lighting rate (a cloud dims it at once).
+//!
+//! `relight bench trade` measures it (methods `sun`, `cut+sun`); `[run] sun` runs it live
+//! ([`live`]).
 
 mod detect;
 mod frames;
+mod live;
 
 pub use detect::{SunDetector, SunRule, SunSighting};
 pub use frames::SunFrames;
+pub use live::{SunLight, SunSettings, SunTracer};

@@ -74,6 +74,7 @@ pub fn method(s: &Setup) -> Method<'_> {
         shadows: None,
         plan: &s.plan,
         gpu: None,
+        sun: None,
     }
 }
 

@@ -397,9 +397,10 @@ impl<'a> Trade<'a> {
         for _ in 0..self.repeats {
             let t0 = Instant::now();
             let mut out = self.update(prep, m, r, &mut sums);
-            for (f, &l) in sun.into_iter().flat_map(|(f, l)| f.iter().zip(l)) {
-                f.add_to(l, &mut sums);
-                out.0 += 1;
+            if let Some((f, l)) = sun {
+                let add: Vec<(&SunFrames, Vec3)> = f.iter().zip(l.iter().copied()).collect();
+                SunFrames::add_all(&add, &mut sums);
+                out.0 += add.len();
             }
             times.push(t0.elapsed().as_secs_f64() * 1e3);
             last = Some(out);
