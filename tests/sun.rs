@@ -209,6 +209,8 @@ fn relight_run_with_the_sun() {
     let dir = tempfile::tempdir().unwrap();
     let text = common::Fixture::small_demo()
         .add_toml("run.sun", "{ retrace-deg = 0.1, side = 8 }")
+        // A 10-minute day: the default 20 s one moves the sun faster than a trace can follow.
+        .set("run.day_period_s", 600.0)
         .text();
     common::write(dir.path(), "sun.toml", &text);
     for (policy, limit) in [

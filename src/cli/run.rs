@@ -137,7 +137,8 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
                 );
             }
             eprintln!(
-                "sun: the probe's dominant small sources (up to {}) as disks of their own, traced                  again when one moves {}°",
+                "sun: the probe's dominant small sources (up to {}) as disks of their own, traced \
+                 again when one moves {}°",
                 settings.max_sources, settings.retrace_deg
             );
             Some(relight::sun::SunLight {

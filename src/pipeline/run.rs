@@ -210,10 +210,8 @@ impl Method<'_> {
         probe: &ProbeImage,
     ) -> Result<Option<SunChoice>, PipelineError> {
         decode(probe, linear);
-        let (found, rest) = light
-            .detector
-            .detect_all(bytemuck::cast_slice(linear), light.settings.max_sources);
-        sun.rest = rest;
+        let frame: &[f32] = bytemuck::cast_slice(linear);
+        let (found, _) = light.detector.detect_all(frame, light.settings.max_sources);
         if let Some(link) = &sun.link {
             while let Ok(frames) = link.results.try_recv() {
                 sun.frames = frames;
@@ -225,7 +223,7 @@ impl Method<'_> {
             return Ok(None);
         }
         let disks: Vec<Sun> = found.iter().map(|g| g.sun).collect();
-        if light.matching(&sun.frames, &disks).is_none() {
+        if !light.fresh(&sun.frames, &disks) {
             match &sun.link {
                 Some(link) => {
                     if !sun.pending && link.requests.try_send(disks.clone()).is_ok() {
@@ -238,12 +236,21 @@ impl Method<'_> {
                 }
             }
         }
-        let Some(index) = light
-            .matching(&sun.frames, &disks)
-            .or_else(|| light.nearest(&sun.frames, &disks))
-        else {
+        // Each source with frames close enough comes out of the dome and is blended as its disk;
+        // one without stays in the dome until its frames are traced.
+        let usable = light.usable(&sun.frames, &disks);
+        if usable.iter().all(Option::is_none) {
             return Ok(None);
-        };
+        }
+        sun.rest.clear();
+        sun.rest.extend_from_slice(frame);
+        let mut add = Vec::new();
+        for (g, k) in found.iter().zip(&usable) {
+            if let Some(k) = k {
+                sun.rest = light.detector.without(&sun.rest, g);
+                add.push((*k, g.sun.radiance.as_vec3()));
+            }
+        }
         let w = self.sampler.sample(&crate::probe::ProbeFrame::Linear {
             width: probe.width,
             height: probe.height,
@@ -257,11 +264,6 @@ impl Method<'_> {
             self.cut,
             &w.radiance,
         );
-        let add = index
-            .into_iter()
-            .zip(&found)
-            .map(|(k, g)| (k, g.sun.radiance.as_vec3()))
-            .collect();
         Ok(Some((c, w.invalid_pixels, add)))
     }
 

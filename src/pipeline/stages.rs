@@ -348,11 +348,25 @@ pub(super) fn sun_stage(
 ) {
     let _span = tracing::info_span!("sun").entered();
     let _stop = sh.stop_on_panic();
+    // Its own one-thread pool: in rayon's global pool a trace's tasks (seconds of them) would
+    // queue the lighting stage's blend behind them; on a thread of its own the operating system
+    // shares the cores instead.
+    let pool = match rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .thread_name(|_| "relight-sun".into())
+        .build()
+    {
+        Ok(p) => p,
+        Err(e) => {
+            tracing::error!("the sun stage could not start its thread: {e}");
+            return;
+        }
+    };
     loop {
         match requests.recv_timeout(IDLE) {
             Ok(disks) => {
                 let t0 = Instant::now();
-                let frames = tracer.trace(&disks);
+                let frames = pool.install(|| tracer.trace(&disks));
                 tracing::info!(
                     "traced {} sources in {:.2} s",
                     disks.len(),

@@ -34,9 +34,27 @@ pub struct SunFrames {
 }
 
 /// `(T°, Tˢ, rays)` of the disk at `p`.
-fn point(scene: &Scene, p: &SurfacePoint, samples: &[DVec3], weight: f64) -> (f64, f64, u64) {
+fn point(
+    scene: &Scene,
+    p: &SurfacePoint,
+    disk: &Sun,
+    samples: &[DVec3],
+    weight: f64,
+) -> (f64, f64, u64) {
     let n = p.normal.as_dvec3();
     let cones = scene.occluder_cones(p);
+    // A disk that no cone reaches is unoccluded at every sample: the same sum as the loop below,
+    // without a cone test per sample (most of the region under a sun).
+    let reaches = |k: &crate::scene::Cone| {
+        k.axis.angle_between(disk.direction) <= k.half_angle + disk.radius + 1e-9
+    };
+    let may_block = cones.real.iter().any(reaches)
+        || cones.object.iter().any(reaches)
+        || (cones.ground_below && disk.direction.z < disk.radius.sin());
+    if !may_block {
+        let c: f64 = samples.iter().map(|d| n.dot(*d).max(0.0)).sum();
+        return (c * weight, c * weight, 0);
+    }
     let origin = p.ray_origin();
     let (mut with, mut without, mut rays) = (0.0, 0.0, 0);
     for &d in samples {
@@ -93,7 +111,7 @@ impl SunFrames {
             .par_iter()
             .map(|&px| match hit(px) {
                 Some(p) => {
-                    let (t, _, rays) = point(scene, &p, &samples, weight);
+                    let (t, _, rays) = point(scene, &p, disk, &samples, weight);
                     (t as f32, rays)
                 }
                 None => (0.0, 0),
@@ -105,7 +123,7 @@ impl SunFrames {
             .par_iter()
             .map(|&px| match hit(px) {
                 Some(p) => {
-                    let (with, without, rays) = point(scene, &p, &samples, weight);
+                    let (with, without, rays) = point(scene, &p, disk, &samples, weight);
                     (without as f32, (without - with) as f32, rays)
                 }
                 None => (0.0, 0.0, 0),

@@ -111,49 +111,52 @@ pub struct SunLight<'a> {
 }
 
 impl SunLight<'_> {
-    /// Whether `frames` (traced for some disks) still serve `found`: as many, each within
-    /// `retrace_deg` of one and of about its size. Returns, per found source, its frames' index.
-    pub fn matching(&self, frames: &[SunFrames], found: &[Sun]) -> Option<Vec<usize>> {
-        if frames.len() != found.len() {
-            return None;
-        }
-        let limit = self.settings.retrace_deg.to_radians();
-        found
-            .iter()
-            .map(|s| {
-                let (k, f) = frames.iter().enumerate().min_by(|a, b| {
+    /// Whether `frames` serve `found` without a new trace: as many, each found source within
+    /// `retrace_deg` of one, and of about its size (a tenth).
+    pub fn fresh(&self, frames: &[SunFrames], found: &[Sun]) -> bool {
+        frames.len() == found.len()
+            && assign(frames, found, self.settings.retrace_deg.to_radians(), 0.1)
+                .iter()
+                .all(Option::is_some)
+    }
+
+    /// Which frames each found source is blended with meanwhile: the nearest not yet taken,
+    /// within [`SunLight::stale_limit_deg`] and a quarter of its size; `None`: none close
+    /// enough (the source stays in the dome until its frames are traced).
+    pub fn usable(&self, frames: &[SunFrames], found: &[Sun]) -> Vec<Option<usize>> {
+        assign(frames, found, self.stale_limit_deg().to_radians(), 0.25)
+    }
+
+    /// How far a source may be from the frames it is blended with while new ones are traced:
+    /// ten times `retrace_deg`, at least 1°.
+    pub fn stale_limit_deg(&self) -> f64 {
+        (10.0 * self.settings.retrace_deg).max(1.0)
+    }
+}
+
+/// Per found source, the nearest frames within `limit` radians and `size` relative radius, each
+/// frames used once (brightest source first: `found` is in detection order).
+fn assign(frames: &[SunFrames], found: &[Sun], limit: f64, size: f64) -> Vec<Option<usize>> {
+    let mut taken = vec![false; frames.len()];
+    found
+        .iter()
+        .map(|s| {
+            let (k, _) = frames
+                .iter()
+                .enumerate()
+                .filter(|(k, f)| {
+                    !taken[*k]
+                        && f.disk.direction.angle_between(s.direction) <= limit
+                        && (f.disk.radius / s.radius - 1.0).abs() <= size
+                })
+                .min_by(|a, b| {
                     a.1.disk
                         .direction
                         .angle_between(s.direction)
                         .total_cmp(&b.1.disk.direction.angle_between(s.direction))
                 })?;
-                let moved = f.disk.direction.angle_between(s.direction);
-                let resized = (f.disk.radius / s.radius - 1.0).abs();
-                (moved <= limit && resized <= 0.1).then_some(k)
-            })
-            .collect()
-    }
-
-    /// Whether `frames` are for as many sources as `found` (usable, if stale, while new ones are
-    /// traced): per found source the nearest frames.
-    pub fn nearest(&self, frames: &[SunFrames], found: &[Sun]) -> Option<Vec<usize>> {
-        if frames.len() != found.len() {
-            return None;
-        }
-        found
-            .iter()
-            .map(|s| {
-                frames
-                    .iter()
-                    .enumerate()
-                    .min_by(|a, b| {
-                        a.1.disk
-                            .direction
-                            .angle_between(s.direction)
-                            .total_cmp(&b.1.disk.direction.angle_between(s.direction))
-                    })
-                    .map(|(k, _)| k)
-            })
-            .collect()
-    }
+            taken[k] = true;
+            Some(k)
+        })
+        .collect()
 }
