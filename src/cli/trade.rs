@@ -63,6 +63,12 @@ fn variant(
     let mut p = Pipeline::from_str(text, path)?;
     p.file.dome.cells = cells;
     p.dome = Dome::new(p.file.dome).with_context(|| format!("a dome of {cells} cells"))?;
+    // Penumbra strata keep their ratio to the strata (the base's 8 over 4 is 4 over 2 on the
+    // fine cells), and stay above them.
+    let base = p.file.bake.strata.max(1);
+    p.file.bake.penumbra_strata = p.file.bake.penumbra_strata.map(|q| {
+        ((f64::from(q) * f64::from(strata) / f64::from(base)).round() as u32).max(strata + 1)
+    });
     p.file.bake.strata = strata;
     p.file.bake.fine_split = fine_split;
     Ok(p)
