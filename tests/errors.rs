@@ -225,6 +225,15 @@ fn every_shipped_pipeline_loads() {
                 assert_eq!(p.scene_hash(), demo.scene_hash());
                 assert!(p.file.run.temporal.is_some());
             }
+            if path.ends_with("demo-sun.toml") {
+                assert_eq!(p.scene_hash(), demo.scene_hash());
+                assert!(p.file.run.sun.is_some() && p.file.run.day_period_s == 600.0);
+            }
+            if path.ends_with("demo-adaptive-sun.toml") {
+                let adaptive = Pipeline::load(Path::new("pipelines/demo-adaptive.toml")).unwrap();
+                assert_eq!(p.scene_hash(), adaptive.scene_hash());
+                assert!(p.file.run.sun.is_some());
+            }
         }
     }
     names.sort();

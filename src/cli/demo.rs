@@ -124,6 +124,13 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         );
         world.shadows = Some(light);
     }
+    if world.sun.is_some() {
+        eprintln!(
+            "sun: the probe's dominant small sources as disks of their own ({}'s [run] sun), traced \
+             for each position",
+            p.path.display()
+        );
+    }
     let (mut blend_ms, mut composite_ms, mut kept_counts) = (Vec::new(), Vec::new(), Vec::new());
     let mut declared = Vec::new();
     let mut accuracy: Vec<(String, String, usize, f64)> = Vec::new();
@@ -173,10 +180,11 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
             accuracy.push((segment.clone(), "full".into(), n, s.full));
             accuracy.push((
                 segment.clone(),
-                if bundle.nested().is_some() {
-                    "cut"
-                } else {
-                    "pruned"
+                match (bundle.nested().is_some(), world.sun.is_some()) {
+                    (true, false) => "cut",
+                    (false, false) => "pruned",
+                    (true, true) => "cut+sun",
+                    (false, true) => "pruned+sun",
                 }
                 .into(),
                 frame.pruning.kept.len(),
@@ -251,7 +259,7 @@ fn report_json(
     // Mean error per (segment, method) over the scored frames.
     let mut rows = Vec::new();
     for segment in ["sunny", "overcast"] {
-        for method in ["full", "pruned", "cut"] {
+        for method in ["full", "pruned", "cut", "pruned+sun", "cut+sun"] {
             let hits: Vec<&(String, String, usize, f64)> = accuracy
                 .iter()
                 .filter(|a| a.0 == segment && a.1 == method)

@@ -55,6 +55,10 @@ pub struct World<'a> {
     /// The light from shadows instead of the probe (`relight demo --light shadows`): each frame's
     /// weights are solved from its camera frame.
     pub shadows: Option<crate::inverse::ShadowLight>,
+    /// The sun and lamps as sources of their own (the pipeline's `[run] sun`): found in each
+    /// probe frame, traced (again when one moved `retrace-deg`) and blended beside the dome.
+    pub sun: Option<(crate::sun::SunDetector, crate::sun::SunSettings)>,
+    sun_frames: Vec<crate::sun::SunFrames>,
 }
 
 /// What one frame produced.
@@ -113,6 +117,13 @@ impl<'a> World<'a> {
             truth_cells,
             cut: CutBudget::default(),
             shadows: None,
+            sun: pipeline.file.run.sun.map(|s| {
+                (
+                    crate::sun::SunDetector::new(probe, crate::sun::SunRule::default()),
+                    s,
+                )
+            }),
+            sun_frames: Vec::new(),
         }
     }
 
@@ -148,6 +159,33 @@ impl<'a> World<'a> {
         // quantization and saturation included), full scale of the longest exposure at the
         // camera's white.
         let probe = bracketed_hdr(&render_probe(env, self.probe, 2), white, 0.004, seed);
+        // The sun as its own source: out of the probe the dome sees, its frames traced here (the
+        // demo's day moves the sun every frame), its radiance the frames' weight.
+        let mut suns: Vec<Vec3> = Vec::new();
+        let mut dome_probe: Option<Vec<f32>> = None;
+        if let (Some((detector, settings)), None) = (&self.sun, &self.shadows) {
+            let (found, rest) = detector.detect_all(&probe, settings.max_sources);
+            if !found.is_empty() {
+                let disks: Vec<crate::env::Sun> = found.iter().map(|g| g.sun).collect();
+                let limit = settings.retrace_deg.to_radians();
+                let fresh = self.sun_frames.len() == disks.len()
+                    && self.sun_frames.iter().zip(&disks).all(|(f, d)| {
+                        f.disk.direction.angle_between(d.direction) <= limit
+                            && (f.disk.radius / d.radius - 1.0).abs() <= 0.1
+                    });
+                if !fresh {
+                    let tracer = crate::sun::SunTracer {
+                        camera: &p.camera,
+                        scene: &p.scene,
+                        bundle: self.bundle,
+                        side: settings.side,
+                    };
+                    self.sun_frames = tracer.trace(&disks);
+                }
+                suns = found.iter().map(|g| g.sun.radiance.as_vec3()).collect();
+                dome_probe = Some(rest);
+            }
+        }
         let weights = self.sampler.sample(&ProbeFrame::Linear {
             width: self.probe.lens.width,
             height: self.probe.lens.height,
@@ -173,8 +211,22 @@ impl<'a> World<'a> {
             }
             None => weights.radiance.clone(),
         };
-        // Blend weights in camera units: radiance divided by the camera's full scale.
+        // Blend weights in camera units: radiance divided by the camera's full scale (every
+        // source's blend, the bundle's best, from the whole probe).
         let r: Vec<Vec3> = radiance.iter().map(|v| *v / white).collect();
+        // With the sun as its own source the dome sees the probe without it.
+        let radiance = match &dome_probe {
+            Some(rest) => {
+                self.sampler
+                    .sample(&ProbeFrame::Linear {
+                        width: self.probe.lens.width,
+                        height: self.probe.lens.height,
+                        data: rest,
+                    })?
+                    .radiance
+            }
+            None => radiance,
+        };
         // Rules see the probe's own units (absolute thresholds are in them); weights are linear in r.
         let mut chosen = choose(
             self.bundle,
@@ -203,6 +255,13 @@ impl<'a> World<'a> {
         }
         let t0 = Instant::now();
         let blend_bytes = blend_into(self.bundle, &chosen.weights, &pruned.kept, &mut self.sums);
+        let add: Vec<(&crate::sun::SunFrames, Vec3)> = self
+            .sun_frames
+            .iter()
+            .zip(&suns)
+            .map(|(f, l)| (f, *l / white))
+            .collect();
+        crate::sun::SunFrames::add_all(&add, &mut self.sums);
         let t1 = Instant::now();
         // As the pipeline does it: the gain map at lighting rate (not counted as the per-frame
         // composite), then the per-frame composite.
