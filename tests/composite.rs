@@ -386,3 +386,93 @@ fn the_vector_lookup_equals_the_portable_one() {
         relight::composite::LookupKernel::get().name()
     );
 }
+
+/// The gain map's levels as the compositor computes them (AVX2: eight pixels' channel at a time)
+/// equal the portable ratio-then-level, bit for bit: on random sums, and on every extreme the
+/// guard handles (NaN, ±∞, 0, negative and tiny denominators, huge quotients, exact 1), at every
+/// remainder of 8.
+#[test]
+fn the_vector_levels_equal_the_portable_ones() {
+    use relight::composite::{LookupKernel, ratio_levels};
+    let special = [
+        0.0f32,
+        -0.0,
+        1.0,
+        -1.0,
+        0.5,
+        1e-30,
+        1e-31,
+        1e-20,
+        1e30,
+        -1e30,
+        f32::MIN_POSITIVE,
+        f32::NAN,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::MAX,
+        0.999,
+        1.001,
+        0.2,
+    ];
+    let n = 5000usize;
+    let value = |i: usize, salt: u64| -> f32 {
+        let h = hash4(21, i as u64, salt, 0);
+        if h % 5 == 0 {
+            special[(h / 5 % special.len() as u64) as usize]
+        } else {
+            let (a, b) = unit_pair(h);
+            (a as f32) * 10f32.powi((b * 8.0) as i32 - 4)
+        }
+    };
+    let shadow: Vec<[f32; 3]> = (0..n)
+        .map(|i| [0, 1, 2].map(|c| value(3 * i + c, 1)))
+        .collect();
+    // Mostly plausible shadows (D ≤ S), with the extremes mixed in.
+    let unshadowed: Vec<[f32; 3]> = (0..n)
+        .map(|i| {
+            [0, 1, 2].map(|c| {
+                let v = value(3 * i + c, 2);
+                if hash4(22, i as u64, c as u64, 0) % 3 == 0 {
+                    v
+                } else {
+                    shadow[i][c] * (1.0 + v.abs())
+                }
+            })
+        })
+        .collect();
+    let order: Vec<u32> = (0..n as u32)
+        .map(|i| (hash4(23, u64::from(i), 0, 0) % n as u64) as u32)
+        .collect();
+    {
+        // Not a trivial map: many levels, the zero level and one among them.
+        let mut all = vec![0u16; 3 * n];
+        ratio_levels(
+            LookupKernel::available()[0],
+            &mut all,
+            &order,
+            &shadow,
+            &unshadowed,
+        );
+        let mut distinct = all.clone();
+        distinct.sort_unstable();
+        distinct.dedup();
+        assert!(
+            distinct.len() > 500 && all.contains(&0) && all.contains(&relight::composite::GAIN_ONE)
+        );
+    }
+    for len in [n, n - 3, 17, 8, 7, 0] {
+        let mut want = vec![0u16; 3 * len];
+        ratio_levels(
+            LookupKernel::available()[0],
+            &mut want,
+            &order[..len],
+            &shadow,
+            &unshadowed,
+        );
+        for &k in &LookupKernel::available() {
+            let mut got = vec![7u16; 3 * len];
+            ratio_levels(k, &mut got, &order[..len], &shadow, &unshadowed);
+            assert!(got == want, "{} at length {len}", k.name());
+        }
+    }
+}

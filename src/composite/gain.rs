@@ -89,6 +89,8 @@ pub fn quantize_gain(g: f32) -> u16 {
 struct LevelIndex {
     /// Boundaries at or below each bucket's first mantissa.
     below: Vec<u16>,
+    /// The same as 32-bit words (for gathers).
+    below32: Vec<u32>,
     /// The mantissa of the boundary inside the bucket (`u32::MAX`: none).
     boundary: Vec<u32>,
 }
@@ -118,7 +120,12 @@ impl LevelIndex {
                     *inside = x;
                 }
             }
-            Self { below, boundary }
+            let below32 = below.iter().map(|&b| u32::from(b)).collect();
+            Self {
+                below,
+                below32,
+                boundary,
+            }
         })
     }
 }
@@ -137,6 +144,8 @@ pub struct ApplyTable {
     /// The gains, `lo..=hi`, that [`quantize_gain`] maps to identity levels around 1: a gain
     /// there is [`GAIN_ONE`] without quantizing it.
     unit: (f32, f32),
+    /// Per level, the level a map stores (GAIN_ONE for an identity level), as 32-bit words.
+    stored32: Vec<u32>,
 }
 
 impl ApplyTable {
@@ -184,10 +193,20 @@ impl ApplyTable {
             let lo = first(&|g| quantize_gain(g) >= a);
             let above = first(&|g| quantize_gain(g) > b);
             let hi = f32::from_bits(above.to_bits() - 1);
+            let stored32 = (0..=TOP_LEVEL)
+                .map(|l| {
+                    u32::from(if identity[usize::from(l)] {
+                        GAIN_ONE
+                    } else {
+                        l
+                    })
+                })
+                .collect();
             Self {
                 out,
                 identity,
                 unit: (lo, hi),
+                stored32,
             }
         })
     }
@@ -304,6 +323,56 @@ impl LookupKernel {
             #[cfg(target_arch = "x86_64")]
             Lookup::Avx2 => "avx2",
         }
+    }
+}
+
+/// `gains[3i + c] = level(shadow_ratio(shadow[k][c], unshadowed[k][c]))` for `k = order[i]`: the
+/// gain map's levels, with `kernel` (AVX2: eight pixels' channel at a time, the ratio, its guard
+/// and the exact quantization as selects and gathers; bit for bit the portable one).
+///
+/// # Panics
+/// If `gains` is not three levels per entry of `order`, or an entry is out of range.
+pub fn ratio_levels(
+    kernel: LookupKernel,
+    gains: &mut [u16],
+    order: &[u32],
+    shadow: &[[f32; 3]],
+    unshadowed: &[[f32; 3]],
+) {
+    assert_eq!(gains.len(), 3 * order.len());
+    let table = ApplyTable::get();
+    let portable = |gains: &mut [u16], order: &[u32]| {
+        for (g, &k) in gains.chunks_exact_mut(3).zip(order) {
+            let (d, s) = (shadow[k as usize], unshadowed[k as usize]);
+            for c in 0..3 {
+                g[c] = table.level(shadow_ratio(d[c], s[c]));
+            }
+        }
+    };
+    match kernel.0 {
+        #[cfg(target_arch = "x86_64")]
+        Lookup::Avx2 => {
+            let n = shadow.len().min(unshadowed.len());
+            assert!(
+                order.iter().all(|&k| (k as usize) < n),
+                "pixel out of range"
+            );
+            let body = order.len() - order.len() % 8;
+            let t = LevelIndex::get();
+            // SAFETY: an `Avx2` kernel exists only after the CPU was found to have AVX2; every
+            // index the gathers use is checked above or bounded by the tables' sizes (see the
+            // function).
+            unsafe {
+                avx2_levels::levels(
+                    &mut gains[..3 * body],
+                    &order[..body],
+                    (shadow, unshadowed),
+                    (&t.below32, &t.boundary, &table.stored32),
+                )
+            };
+            portable(&mut gains[3 * body..], &order[body..]);
+        }
+        Lookup::Portable => portable(gains, order),
     }
 }
 
@@ -561,18 +630,24 @@ impl Compositor {
                 expected_influence: ni,
             });
         }
-        map.object.clear();
-        map.object.extend(plan.object_order.iter().flat_map(|&k| {
-            let (a, s) = (bundle.albedo(false, k as usize), sums.object[k as usize]);
-            std::array::from_fn::<u8, 3, _>(|c| {
-                let v = a[c] * s[c];
-                if v.is_finite() {
-                    self.encoder.encode(v)
-                } else {
-                    0
+        // The object's bytes, in parallel over chunks of pixels (half a million at 4K).
+        map.object.resize(3 * no, 0);
+        map.object
+            .par_chunks_mut(3 * 4096)
+            .zip(plan.object_order.par_chunks(4096))
+            .for_each(|(bytes, order)| {
+                for (b, &k) in bytes.chunks_exact_mut(3).zip(order) {
+                    let (a, s) = (bundle.albedo(false, k as usize), sums.object[k as usize]);
+                    for c in 0..3 {
+                        let v = a[c] * s[c];
+                        b[c] = if v.is_finite() {
+                            self.encoder.encode(v)
+                        } else {
+                            0
+                        };
+                    }
                 }
-            })
-        }));
+            });
         // In parallel over chunks of pixels: a division and a table lookup per channel.
         const CHUNK: usize = 4096;
         map.gains.resize(3 * ni, 0);
@@ -580,14 +655,13 @@ impl Compositor {
             .par_chunks_mut(3 * CHUNK)
             .zip(plan.influence_order.par_chunks(CHUNK))
             .for_each(|(gains, order)| match self.shadow_colour {
-                None => {
-                    for (g, &k) in gains.chunks_exact_mut(3).zip(order) {
-                        let (d, s) = (sums.shadow[k as usize], sums.unshadowed[k as usize]);
-                        for c in 0..3 {
-                            g[c] = table.level(shadow_ratio(d[c], s[c]));
-                        }
-                    }
-                }
+                None => ratio_levels(
+                    LookupKernel::get(),
+                    gains,
+                    order,
+                    &sums.shadow,
+                    &sums.unshadowed,
+                ),
                 Some(gamma) => {
                     for (g, &k) in gains.chunks_exact_mut(3).zip(order) {
                         let (d, s) = (sums.shadow[k as usize], sums.unshadowed[k as usize]);
@@ -753,6 +827,100 @@ mod avx2 {
         for k in body..n {
             let l = usize::from(levels[k].min(TOP_LEVEL));
             bytes[k] = table[(l << 8) | usize::from(bytes[k])];
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2_levels {
+    use super::{GAIN_ONE, LEVELS_PER_OCTAVE, LevelIndex, MAX_GAIN, TOP_LEVEL};
+    use crate::composite::MIN_UNSHADOWED;
+    use std::arch::x86_64::*;
+
+    /// [`super::ratio_levels`] on 8 pixels at a time, channel by channel: `d` and `s` gathered
+    /// (index `3k + c`), `r = clamp(1 − d/s, 0, 1)` where `s > MIN_UNSHADOWED` and both are
+    /// finite, else 1; the level from the exponent and the mantissa bucket's tables, clamped;
+    /// 0 below the smallest normal; then the stored level.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2; `gains` holds 3 per `order` entry, `order.len()` is a multiple
+    /// of 8, every `order` entry indexes both slices, `below` and `boundary` have one entry per
+    /// mantissa bucket and `stored` one per level up to [`TOP_LEVEL`].
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn levels(
+        gains: &mut [u16],
+        order: &[u32],
+        (shadow, unshadowed): (&[[f32; 3]], &[[f32; 3]]),
+        (below, boundary, stored): (&[u32], &[u32], &[u32]),
+    ) {
+        assert_eq!(gains.len(), 3 * order.len());
+        assert_eq!(order.len() % 8, 0);
+        assert!(below.len() == 1 << (23 - LevelIndex::SHIFT) && boundary.len() == below.len());
+        assert!(stored.len() > usize::from(TOP_LEVEL));
+        let (dp, sp) = (
+            shadow.as_ptr().cast::<f32>(),
+            unshadowed.as_ptr().cast::<f32>(),
+        );
+        let one = _mm256_set1_ps(1.0);
+        let zero = _mm256_setzero_ps();
+        let inf = _mm256_set1_ps(f32::INFINITY);
+        let abs = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
+        let min_s = _mm256_set1_ps(MIN_UNSHADOWED);
+        let min_pos = _mm256_set1_ps(f32::MIN_POSITIVE);
+        let max_gain = _mm256_set1_ps(MAX_GAIN);
+        let mant = _mm256_set1_epi32(0x7f_ffff);
+        let base = _mm256_set1_epi32(i32::from(GAIN_ONE) - 127 * LEVELS_PER_OCTAVE as i32);
+        let per_octave = _mm256_set1_epi32(LEVELS_PER_OCTAVE as i32);
+        let top = _mm256_set1_epi32(i32::from(TOP_LEVEL));
+        let three = _mm256_set1_epi32(3);
+        for (chunk, g) in order.chunks_exact(8).zip(gains.chunks_exact_mut(24)) {
+            // SAFETY: the asserts above and the caller's bounds on `order` keep every gather
+            // inside its slice: `3k + c < 3 n`, buckets below `below.len()`, levels clamped to
+            // `0..=TOP_LEVEL`.
+            unsafe {
+                let k = _mm256_mullo_epi32(_mm256_loadu_si256(chunk.as_ptr().cast()), three);
+                for c in 0..3 {
+                    let idx = _mm256_add_epi32(k, _mm256_set1_epi32(c));
+                    let d = _mm256_i32gather_ps::<4>(dp, idx);
+                    let s = _mm256_i32gather_ps::<4>(sp, idx);
+                    // Finite: |x| < ∞ (false for NaN).
+                    let fin = |x| _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_and_ps(x, abs), inf);
+                    let usable = _mm256_and_ps(
+                        _mm256_cmp_ps::<_CMP_GT_OQ>(s, min_s),
+                        _mm256_and_ps(fin(s), fin(d)),
+                    );
+                    let q = _mm256_sub_ps(one, _mm256_div_ps(d, s));
+                    // clamp(q, 0, 1) as `f32::clamp` (q is finite where it is used).
+                    let q = _mm256_min_ps(_mm256_max_ps(q, zero), one);
+                    let r = _mm256_blendv_ps(one, q, usable);
+                    // quantize_gain(r): r is in [0, 1] here.
+                    let x = _mm256_min_ps(_mm256_max_ps(r, min_pos), max_gain);
+                    let bits = _mm256_castps_si256(x);
+                    let exp = _mm256_srli_epi32::<23>(bits);
+                    let m = _mm256_and_si256(bits, mant);
+                    let bucket = _mm256_srli_epi32::<{ LevelIndex::SHIFT as i32 }>(m);
+                    let lo = _mm256_i32gather_epi32::<4>(below.as_ptr().cast(), bucket);
+                    let bd = _mm256_i32gather_epi32::<4>(boundary.as_ptr().cast(), bucket);
+                    // m >= boundary (unsigned; boundary may be u32::MAX): !(boundary > m).
+                    let flip = _mm256_set1_epi32(i32::MIN);
+                    let gt =
+                        _mm256_cmpgt_epi32(_mm256_xor_si256(bd, flip), _mm256_xor_si256(m, flip));
+                    let inside = _mm256_andnot_si256(gt, _mm256_set1_epi32(1));
+                    let l = _mm256_add_epi32(
+                        _mm256_add_epi32(base, _mm256_mullo_epi32(exp, per_octave)),
+                        _mm256_add_epi32(lo, inside),
+                    );
+                    let l = _mm256_min_epi32(_mm256_max_epi32(l, _mm256_setzero_si256()), top);
+                    let tiny = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LT_OQ>(r, min_pos));
+                    let l = _mm256_andnot_si256(tiny, l);
+                    let out = _mm256_i32gather_epi32::<4>(stored.as_ptr().cast(), l);
+                    let mut lanes = [0i32; 8];
+                    _mm256_storeu_si256(lanes.as_mut_ptr().cast(), out);
+                    for (j, v) in lanes.iter().enumerate() {
+                        g[3 * j + c as usize] = *v as u16;
+                    }
+                }
+            }
         }
     }
 }

@@ -20,6 +20,7 @@ mod gain;
 pub use gain::{
     ApplyTable, BAND_ROWS, CompositePlan, GAIN_ONE, GainMap, LEVELS_PER_OCTAVE, LookupKernel,
     MAX_GAIN, SLOT_NONE, SLOT_OBJECT, TOP_LEVEL, gain_of_level, level_tables, quantize_gain,
+    ratio_levels,
 };
 
 use crate::blend::BlendSums;
