@@ -440,9 +440,9 @@ fn the_vector_levels_equal_the_portable_ones() {
             })
         })
         .collect();
-    let order: Vec<u32> = (0..n as u32)
-        .map(|i| (hash4(23, u64::from(i), 0, 0) % n as u64) as u32)
-        .collect();
+    // Where each pixel's levels go: a permutation (rows of blocks are written out of order).
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    order.sort_by_key(|&i| hash4(23, u64::from(i), 0, 0));
     {
         // Not a trivial map: many levels, the zero level and one among them.
         let mut all = vec![0u16; 3 * n];
@@ -461,17 +461,22 @@ fn the_vector_levels_equal_the_portable_ones() {
         );
     }
     for len in [n, n - 3, 17, 8, 7, 0] {
+        let slots: Vec<u32> = order
+            .iter()
+            .copied()
+            .filter(|&i| (i as usize) < len)
+            .collect();
         let mut want = vec![0u16; 3 * len];
         ratio_levels(
             LookupKernel::available()[0],
             &mut want,
-            &order[..len],
+            &slots,
             &shadow,
             &unshadowed,
         );
         for &k in &LookupKernel::available() {
             let mut got = vec![7u16; 3 * len];
-            ratio_levels(k, &mut got, &order[..len], &shadow, &unshadowed);
+            ratio_levels(k, &mut got, &slots, &shadow, &unshadowed);
             assert!(got == want, "{} at length {len}", k.name());
         }
     }

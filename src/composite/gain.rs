@@ -326,53 +326,53 @@ impl LookupKernel {
     }
 }
 
-/// `gains[3i + c] = level(shadow_ratio(shadow[k][c], unshadowed[k][c]))` for `k = order[i]`: the
-/// gain map's levels, with `kernel` (AVX2: eight pixels' channel at a time, the ratio, its guard
-/// and the exact quantization as selects and gathers; bit for bit the portable one).
+/// `gains[3 slots[j] + c] = level(shadow_ratio(shadow[j][c], unshadowed[j][c]))` for every `j`:
+/// the gain map's levels of pixels read in order and written where `slots` says, with `kernel`
+/// (AVX2: eight pixels' channel at a time, the ratio, its guard and the exact quantization as
+/// selects and gathers; bit for bit the portable one).
 ///
 /// # Panics
-/// If `gains` is not three levels per entry of `order`, or an entry is out of range.
+/// If `shadow` or `unshadowed` is shorter than `slots`, or a slot is outside `gains`.
 pub fn ratio_levels(
     kernel: LookupKernel,
     gains: &mut [u16],
-    order: &[u32],
+    slots: &[u32],
     shadow: &[[f32; 3]],
     unshadowed: &[[f32; 3]],
 ) {
-    assert_eq!(gains.len(), 3 * order.len());
+    assert!(shadow.len() >= slots.len() && unshadowed.len() >= slots.len());
+    assert!(
+        slots.iter().all(|&i| 3 * i as usize + 2 < gains.len()),
+        "slot outside the map"
+    );
     let table = ApplyTable::get();
-    let portable = |gains: &mut [u16], order: &[u32]| {
-        for (g, &k) in gains.chunks_exact_mut(3).zip(order) {
-            let (d, s) = (shadow[k as usize], unshadowed[k as usize]);
+    let portable = |gains: &mut [u16], from: usize| {
+        for j in from..slots.len() {
+            let (d, s, i) = (shadow[j], unshadowed[j], 3 * slots[j] as usize);
             for c in 0..3 {
-                g[c] = table.level(shadow_ratio(d[c], s[c]));
+                gains[i + c] = table.level(shadow_ratio(d[c], s[c]));
             }
         }
     };
     match kernel.0 {
         #[cfg(target_arch = "x86_64")]
         Lookup::Avx2 => {
-            let n = shadow.len().min(unshadowed.len());
-            assert!(
-                order.iter().all(|&k| (k as usize) < n),
-                "pixel out of range"
-            );
-            let body = order.len() - order.len() % 8;
+            let body = slots.len() - slots.len() % 8;
             let t = LevelIndex::get();
-            // SAFETY: an `Avx2` kernel exists only after the CPU was found to have AVX2; every
-            // index the gathers use is checked above or bounded by the tables' sizes (see the
-            // function).
+            // SAFETY: an `Avx2` kernel exists only after the CPU was found to have AVX2; the
+            // slots were checked against `gains` above, the sums are at least `body` long, and
+            // the tables' bounds are the function's own asserts.
             unsafe {
                 avx2_levels::levels(
-                    &mut gains[..3 * body],
-                    &order[..body],
-                    (shadow, unshadowed),
+                    gains,
+                    &slots[..body],
+                    (&shadow[..body], &unshadowed[..body]),
                     (&t.below32, &t.boundary, &table.stored32),
                 )
             };
-            portable(&mut gains[3 * body..], &order[body..]);
+            portable(gains, body);
         }
-        Lookup::Portable => portable(gains, order),
+        Lookup::Portable => portable(gains, 0),
     }
 }
 
@@ -419,6 +419,11 @@ pub struct CompositePlan {
     object_order: Vec<u32>,
     /// Storage index of each influence pixel, in raster order.
     influence_order: Vec<u32>,
+    /// Raster index (among influence pixels) of each influence pixel, in storage order.
+    influence_slot: Vec<u32>,
+    /// The influence set's rows of blocks: a contiguous storage range (its tiles) and the
+    /// contiguous raster range holding the same pixels; together they cover both orders.
+    influence_rows: Vec<(std::ops::Range<usize>, std::ops::Range<usize>)>,
 }
 
 /// Per lighting update: the gains of the influence pixels and the object pixels' bytes, both in
@@ -552,6 +557,31 @@ impl CompositePlan {
                 band_runs.push(runs.len() as u32);
             }
         }
+        let mut influence_slot = vec![0u32; influence_order.len()];
+        for (i, &k) in influence_order.iter().enumerate() {
+            influence_slot[k as usize] = i as u32;
+        }
+        // Tiles are blocks in row order: a row of blocks is a storage range, and (in raster
+        // order) a range of the influence list.
+        let row_pixels = w as usize * h.block_height.max(1) as usize;
+        let pixels = &region.influence.pixels;
+        let row_of = |k: usize| pixels[k] as usize / row_pixels;
+        let first_at = |b: usize| {
+            influence_order.partition_point(|&k| (pixels[k as usize] as usize) < b * row_pixels)
+        };
+        let tiles = &region.influence.tiles;
+        let mut influence_rows = Vec::new();
+        let mut t = 0;
+        while t < tiles.len() {
+            let (t0, b) = (t, row_of(tiles[t].start));
+            while t < tiles.len() && row_of(tiles[t].start) == b {
+                t += 1;
+            }
+            influence_rows.push((
+                tiles[t0].start..tiles[t - 1].end,
+                first_at(b)..first_at(b + 1),
+            ));
+        }
         Self {
             width: w,
             height: ht,
@@ -559,6 +589,8 @@ impl CompositePlan {
             band_runs,
             object_order,
             influence_order,
+            influence_slot,
+            influence_rows,
         }
     }
 
@@ -648,29 +680,35 @@ impl Compositor {
                     }
                 }
             });
-        // In parallel over chunks of pixels: a division and a table lookup per channel.
-        const CHUNK: usize = 4096;
+        // In parallel over rows of blocks, each read in storage order (its tiles are contiguous:
+        // the sums stream instead of jumping from tile to tile along each raster row) and
+        // written to its own range of the raster-ordered map: a division and the level per
+        // channel.
         map.gains.resize(3 * ni, 0);
-        map.gains
-            .par_chunks_mut(3 * CHUNK)
-            .zip(plan.influence_order.par_chunks(CHUNK))
-            .for_each(|(gains, order)| match self.shadow_colour {
-                None => ratio_levels(
-                    LookupKernel::get(),
-                    gains,
-                    order,
-                    &sums.shadow,
-                    &sums.unshadowed,
-                ),
-                Some(gamma) => {
-                    for (g, &k) in gains.chunks_exact_mut(3).zip(order) {
-                        let (d, s) = (sums.shadow[k as usize], sums.unshadowed[k as usize]);
-                        let q = shadow_ratio(
-                            crate::color::luminance(glam::Vec3::from(d)),
-                            crate::color::luminance(glam::Vec3::from(s)),
-                        );
-                        for c in 0..3 {
-                            g[c] = table.level(q.powf(gamma[c]));
+        let mut jobs = Vec::with_capacity(plan.influence_rows.len());
+        let mut rest: &mut [u16] = &mut map.gains;
+        for (storage, raster) in &plan.influence_rows {
+            let (head, tail) = rest.split_at_mut(3 * raster.len());
+            jobs.push((storage.clone(), raster.start, head));
+            rest = tail;
+        }
+        let slot = &plan.influence_slot;
+        jobs.into_par_iter()
+            .for_each_init(Vec::new, |slots, (storage, first, gains)| {
+                slots.clear();
+                slots.extend(slot[storage.clone()].iter().map(|&i| i - first as u32));
+                let (d, s) = (&sums.shadow[storage.clone()], &sums.unshadowed[storage]);
+                match self.shadow_colour {
+                    None => ratio_levels(LookupKernel::get(), gains, slots, d, s),
+                    Some(gamma) => {
+                        for ((&i, d), s) in slots.iter().zip(d).zip(s) {
+                            let q = shadow_ratio(
+                                crate::color::luminance(glam::Vec3::from(*d)),
+                                crate::color::luminance(glam::Vec3::from(*s)),
+                            );
+                            for c in 0..3 {
+                                gains[3 * i as usize + c] = table.level(q.powf(gamma[c]));
+                            }
                         }
                     }
                 }
@@ -843,18 +881,19 @@ mod avx2_levels {
     /// 0 below the smallest normal; then the stored level.
     ///
     /// # Safety
-    /// The CPU must support AVX2; `gains` holds 3 per `order` entry, `order.len()` is a multiple
-    /// of 8, every `order` entry indexes both slices, `below` and `boundary` have one entry per
+    /// The CPU must support AVX2; `slots.len()` is a multiple of 8 and at most the sums' length,
+    /// every slot's three levels lie inside `gains`, `below` and `boundary` have one entry per
     /// mantissa bucket and `stored` one per level up to [`TOP_LEVEL`].
     #[target_feature(enable = "avx2")]
     pub unsafe fn levels(
         gains: &mut [u16],
-        order: &[u32],
+        slots: &[u32],
         (shadow, unshadowed): (&[[f32; 3]], &[[f32; 3]]),
         (below, boundary, stored): (&[u32], &[u32], &[u32]),
     ) {
-        assert_eq!(gains.len(), 3 * order.len());
-        assert_eq!(order.len() % 8, 0);
+        assert_eq!(slots.len() % 8, 0);
+        assert!(shadow.len() >= slots.len() && unshadowed.len() >= slots.len());
+        assert!(slots.iter().all(|&i| 3 * i as usize + 2 < gains.len()));
         assert!(below.len() == 1 << (23 - LevelIndex::SHIFT) && boundary.len() == below.len());
         assert!(stored.len() > usize::from(TOP_LEVEL));
         let (dp, sp) = (
@@ -872,13 +911,13 @@ mod avx2_levels {
         let base = _mm256_set1_epi32(i32::from(GAIN_ONE) - 127 * LEVELS_PER_OCTAVE as i32);
         let per_octave = _mm256_set1_epi32(LEVELS_PER_OCTAVE as i32);
         let top = _mm256_set1_epi32(i32::from(TOP_LEVEL));
-        let three = _mm256_set1_epi32(3);
-        for (chunk, g) in order.chunks_exact(8).zip(gains.chunks_exact_mut(24)) {
-            // SAFETY: the asserts above and the caller's bounds on `order` keep every gather
-            // inside its slice: `3k + c < 3 n`, buckets below `below.len()`, levels clamped to
-            // `0..=TOP_LEVEL`.
+        let lane = _mm256_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21);
+        for (b, chunk) in slots.chunks_exact(8).enumerate() {
+            // SAFETY: the asserts above keep every gather inside its slice (`3(8b + lane) + c`
+            // below `3 · slots.len()`, buckets below `below.len()`, levels clamped to
+            // `0..=TOP_LEVEL`) and every write inside `gains`.
             unsafe {
-                let k = _mm256_mullo_epi32(_mm256_loadu_si256(chunk.as_ptr().cast()), three);
+                let k = _mm256_add_epi32(_mm256_set1_epi32(24 * b as i32), lane);
                 for c in 0..3 {
                     let idx = _mm256_add_epi32(k, _mm256_set1_epi32(c));
                     let d = _mm256_i32gather_ps::<4>(dp, idx);
@@ -916,8 +955,8 @@ mod avx2_levels {
                     let out = _mm256_i32gather_epi32::<4>(stored.as_ptr().cast(), l);
                     let mut lanes = [0i32; 8];
                     _mm256_storeu_si256(lanes.as_mut_ptr().cast(), out);
-                    for (j, v) in lanes.iter().enumerate() {
-                        g[3 * j + c as usize] = *v as u16;
+                    for (&i, v) in chunk.iter().zip(&lanes) {
+                        *gains.get_unchecked_mut(3 * i as usize + c as usize) = *v as u16;
                     }
                 }
             }
