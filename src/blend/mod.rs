@@ -1,6 +1,6 @@
 //! Blending reference frames with light weights: `I_o = Σ r_i O_i`, `I_s = Σ r_i S_i`.
 //!
-//! [`reference`] is the plain loop, the oracle every fast path is tested against; [`tiled`] is the
+//! [`reference`](mod@reference) is the plain loop, the oracle every fast path is tested against; [`tiled`] is the
 //! CPU fast path.
 
 pub mod ambient;

@@ -23,7 +23,7 @@
 //!
 //! `RᵀR = Δ + ε²I`, the graph Laplacian of the dome's neighbouring cells plus a small ridge: cells the
 //! shadows cannot tell apart take their neighbours' light instead of an arbitrary split, and `λ` is
-//! chosen by generalized cross-validation ([`regularize::gcv`]). The albedo is the scene's (its
+//! chosen by generalized cross-validation ([`regularize::Regularizer::gcv`]). The albedo is the scene's (its
 //! `material`): a uniform unknown albedo only scales the light, which the composite's shadow ratio
 //! does not see and the object's brightness does (set the ground's albedo, or measure a grey card).
 //! A textured surface's albedo is fitted from a clip under changing light ([`albedo`]).

@@ -16,7 +16,7 @@
 //!    `I = Σ r_i T_i + L_sun T_sun`, at the full lighting rate (a cloud dims it at once).
 //!
 //! `relight bench trade` measures it (methods `sun`, `cut+sun`); `[run] sun` runs it live
-//! ([`live`]).
+//! ([`SunLight`], [`SunSettings`]).
 
 mod detect;
 mod frames;
