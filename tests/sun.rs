@@ -263,3 +263,64 @@ fn relight_run_with_the_sun() {
     let e = parse(common::Fixture::small_demo().add_toml("run.sun", "{ side = 16, sharp = 1 }"));
     assert!(e.contains("sharp"), "{e}");
 }
+
+/// `relight demo --sun` on the small demo: the report's accuracy rows name the method with the
+/// sun, and its error under a sun is below the plain method's; with `--light shadows` (no probe)
+/// it is refused.
+#[test]
+fn relight_demo_with_sun() {
+    let dir = tempfile::tempdir().unwrap();
+    common::write(dir.path(), "small.toml", &common::small_demo_text());
+    let mut errors = Vec::new();
+    for sun in [false, true] {
+        let out = dir.path().join(if sun { "with" } else { "without" });
+        let mut cmd = assert_cmd::Command::cargo_bin("relight").unwrap();
+        cmd.current_dir(dir.path()).args([
+            "demo",
+            "--pipeline",
+            "small.toml",
+            "--sky",
+            "sunny:40:60",
+            "--frames",
+            "2",
+            "--scored",
+            "1",
+            "--truth-cells",
+            "4096",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        if sun {
+            cmd.arg("--sun");
+        }
+        cmd.assert().success();
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+        let want = if sun { "pruned+sun" } else { "pruned" };
+        let row = r["accuracy"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|a| a["method"] == want)
+            .unwrap_or_else(|| panic!("no {want} row: {r}"))
+            .clone();
+        errors.push(row["rel_rmse_vs_truth"].as_f64().unwrap());
+    }
+    eprintln!(
+        "sunny region error: without the sun {:.4}, with {:.4}",
+        errors[0], errors[1]
+    );
+    // As in tests/accuracy.rs (5.26 % against 0.62 % there): at most half.
+    assert!(errors[1] < 0.5 * errors[0], "{errors:?}");
+    let out = assert_cmd::Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args(["demo", "--sun", "--light", "shadows", "--frames", "1"])
+        .assert()
+        .failure();
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    assert!(
+        stderr.contains("--sun") && stderr.contains("shadows"),
+        "{stderr}"
+    );
+}

@@ -44,6 +44,8 @@ pub struct DemoArgs {
     pub exr: bool,
     /// The light from the camera frames' shadows instead of the probe.
     pub shadows: bool,
+    /// The sun and lamps as sources of their own (`--sun`; the file's `[run] sun` also does it).
+    pub sun: bool,
 }
 
 fn sky_at(args: &DemoArgs, t: f64, frame: usize) -> anyhow::Result<(Box<dyn Environment>, String)> {
@@ -80,7 +82,7 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Run the demo.
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
-    let p = match &args.pipeline {
+    let mut p = match &args.pipeline {
         Some(file) => Pipeline::load(file)?,
         None if args.shadows => Pipeline::from_str(
             relight::config::SHADOWS_PIPELINE,
@@ -88,6 +90,14 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         )?,
         None => Pipeline::demo_adaptive()?,
     };
+    if args.sun {
+        if args.shadows {
+            anyhow::bail!(
+                "--sun takes the sun out of the probe's light; with --light shadows there is no probe"
+            );
+        }
+        p.file.run.sun.get_or_insert_with(Default::default);
+    }
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let bundle = cached_bundle(&p, &p.cache_path())?;

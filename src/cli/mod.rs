@@ -208,6 +208,10 @@ enum Command {
         /// --pipeline names another scene with [[scene.proxy]]).
         #[arg(long, value_enum, default_value_t = LightArg::Probe)]
         light: LightArg,
+        /// Take the sun and lamps out of the dome and blend each as a disk of its own (as the
+        /// pipeline file's `[run] sun` does; its settings if it has them, else the defaults).
+        #[arg(long)]
+        sun: bool,
     },
 }
 
@@ -372,8 +376,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             truth_cells,
             exr,
             light,
+            sun,
         } => demo::run(&demo::DemoArgs {
             shadows: light == LightArg::Shadows,
+            sun,
             pipeline,
             out,
             frames,
