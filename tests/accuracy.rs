@@ -8,6 +8,23 @@ use relight::eval::world::{World, percentile_green};
 use relight::prune::Pruning;
 use std::path::Path;
 
+/// One scored frame under procedural sky `sky`, pruned to a 1 % energy budget, the camera's
+/// white at 1.1× its 99th percentile (as the demo sets it).
+fn scored(world: &mut World<'_>, sky: &str) -> relight::eval::world::Frame {
+    let env = ProceduralSky::parse(sky).unwrap();
+    let (_, first) = world.camera_linear(&env).unwrap();
+    let white = 1.1 * percentile_green(&first, 0.99);
+    world
+        .frame(
+            &env,
+            Pruning::ErrorBudget { max_error: 0.01 },
+            white,
+            1,
+            true,
+        )
+        .unwrap()
+}
+
 #[test]
 fn composites_match_the_truth_renderer() {
     let p = common::small_demo();
@@ -16,18 +33,7 @@ fn composites_match_the_truth_renderer() {
     let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).unwrap();
     let mut world = World::new(&p, &bundle, &probe, 16_384);
     for (sky, bound) in [("overcast", 0.03), ("sunny:40:60", 0.10)] {
-        let env = ProceduralSky::parse(sky).unwrap();
-        let (_, first) = world.camera_linear(&env).unwrap();
-        let white = 1.1 * percentile_green(&first, 0.99);
-        let f = world
-            .frame(
-                &env,
-                Pruning::ErrorBudget { max_error: 0.01 },
-                white,
-                1,
-                true,
-            )
-            .unwrap();
+        let f = scored(&mut world, sky);
         let s = f.score.unwrap();
         eprintln!(
             "{sky}: relative RMSE over the region, 400 cells {:.2} %, pruned to {} cells {:.2} %",
@@ -63,19 +69,7 @@ fn the_sun_as_its_own_source_in_the_demo() {
     for p in [&plain, &with_sun] {
         let mut world = World::new(p, &bundle, &probe, 16_384);
         for sky in ["sunny:40:60", "overcast"] {
-            let env = ProceduralSky::parse(sky).unwrap();
-            let (_, first) = world.camera_linear(&env).unwrap();
-            let white = 1.1 * percentile_green(&first, 0.99);
-            let f = world
-                .frame(
-                    &env,
-                    Pruning::ErrorBudget { max_error: 0.01 },
-                    white,
-                    1,
-                    true,
-                )
-                .unwrap();
-            let s = f.score.unwrap();
+            let s = scored(&mut world, sky).score.unwrap();
             errors.push((sky, s.full, s.pruned));
         }
     }

@@ -30,7 +30,8 @@ fn suns_and_lamps_are_found_where_they_are() {
     ] {
         let sky = ProceduralSky::parse(name).unwrap();
         let frame = render_probe(&sky, &calib, 2);
-        let (found, rest) = d.detect_all(&frame, 8);
+        let mut rest = Vec::new();
+        let found = d.detect_all(&frame, 8, &mut rest);
         let disks = sky.disks();
         assert_eq!(found.len(), disks.len(), "{name}");
         for g in &found {

@@ -101,25 +101,26 @@ pub fn point_transport(
         influenced: false,
         rays: 0,
     };
-    // First pass: every traced cell on its k × k grid.
-    let first: Vec<Option<Visibility>> = dome
-        .cells()
-        .iter()
-        .enumerate()
-        .map(|(i, cell)| {
-            (trace[i] && integrals[i] > 0.0 && only.is_none_or(|m| m[i])).then(|| {
-                visible_fraction(
-                    scene,
-                    &cell.bounds,
-                    origin,
-                    n,
-                    strata,
-                    [seed, pixel, i as u64],
-                    object_cells[i],
-                )
-            })
+    // First pass: a traced cell on its k × k grid.
+    let first_pass = |i: usize| -> Option<Visibility> {
+        (trace[i] && integrals[i] > 0.0 && only.is_none_or(|m| m[i])).then(|| {
+            visible_fraction(
+                scene,
+                &dome.cells()[i].bounds,
+                origin,
+                n,
+                strata,
+                [seed, pixel, i as u64],
+                object_cells[i],
+            )
         })
-        .collect();
+    };
+    // With a penumbra pass every cell's first pass is needed before any is final (a cell looks
+    // at its neighbours'); without, each is final as it is made (no per-point table).
+    let first: Vec<Option<Visibility>> = match penumbra {
+        Some(_) => (0..dome.len()).map(first_pass).collect(),
+        None => Vec::new(),
+    };
     // Where a shadow edge may cross a cell — its own samples disagree, or a neighbour's differ
     // from its (an edge 2 × 2 samples missed runs on into the next cell) — the finer grid
     // instead (a fresh jitter).
@@ -157,7 +158,11 @@ pub fn point_transport(
         if e <= 0.0 || only.is_some_and(|m| !m[i]) {
             continue;
         }
-        let (vis_o, vis_s) = match &first[i] {
+        let v = match penumbra {
+            Some(_) => first[i],
+            None => first_pass(i),
+        };
+        let (vis_o, vis_s) = match &v {
             Some(v) => {
                 let v = match penumbra.filter(|_| edges[i]) {
                     Some(p) => {
@@ -176,7 +181,7 @@ pub fn point_transport(
                             ..fine
                         }
                     }
-                    None => Visibility { ..*v },
+                    None => *v,
                 };
                 out.rays += v.rays;
                 out.influenced |= v.object_blocked;

@@ -57,7 +57,7 @@ pub struct World<'a> {
     pub shadows: Option<crate::inverse::ShadowLight>,
     /// The sun and lamps as sources of their own (the pipeline's `[run] sun`): found in each
     /// probe frame, traced (again when one moved `retrace-deg`) and blended beside the dome.
-    pub sun: Option<(crate::sun::SunDetector, crate::sun::SunSettings)>,
+    pub sun: Option<crate::sun::SunLight<'a>>,
     sun_frames: Vec<crate::sun::SunFrames>,
 }
 
@@ -117,11 +117,15 @@ impl<'a> World<'a> {
             truth_cells,
             cut: CutBudget::default(),
             shadows: None,
-            sun: pipeline.file.run.sun.map(|s| {
-                (
-                    crate::sun::SunDetector::new(probe, crate::sun::SunRule::default()),
-                    s,
-                )
+            sun: pipeline.file.run.sun.map(|settings| crate::sun::SunLight {
+                detector: crate::sun::SunDetector::new(probe, crate::sun::SunRule::default()),
+                tracer: crate::sun::SunTracer {
+                    camera: &pipeline.camera,
+                    scene: &pipeline.scene,
+                    bundle,
+                    side: settings.side,
+                },
+                settings,
             }),
             sun_frames: Vec::new(),
         }
@@ -161,28 +165,30 @@ impl<'a> World<'a> {
         let probe = bracketed_hdr(&render_probe(env, self.probe, 2), white, 0.004, seed);
         // The sun as its own source: out of the probe the dome sees, its frames traced here (the
         // demo's day moves the sun every frame), its radiance the frames' weight.
-        let mut suns: Vec<Vec3> = Vec::new();
+        let mut suns: Vec<(usize, Vec3)> = Vec::new();
         let mut dome_probe: Option<Vec<f32>> = None;
-        if let (Some((detector, settings)), None) = (&self.sun, &self.shadows) {
-            let (found, rest) = detector.detect_all(&probe, settings.max_sources);
+        if let (Some(light), None) = (&self.sun, &self.shadows) {
+            let mut rest = Vec::new();
+            let found = light
+                .detector
+                .detect_all(&probe, light.settings.max_sources, &mut rest);
             if !found.is_empty() {
                 let disks: Vec<crate::env::Sun> = found.iter().map(|g| g.sun).collect();
-                let limit = settings.retrace_deg.to_radians();
-                let fresh = self.sun_frames.len() == disks.len()
-                    && self.sun_frames.iter().zip(&disks).all(|(f, d)| {
-                        f.disk.direction.angle_between(d.direction) <= limit
-                            && (f.disk.radius / d.radius - 1.0).abs() <= 0.1
-                    });
-                if !fresh {
-                    let tracer = crate::sun::SunTracer {
-                        camera: &p.camera,
-                        scene: &p.scene,
-                        bundle: self.bundle,
-                        side: settings.side,
-                    };
-                    self.sun_frames = tracer.trace(&disks);
+                if !light.fresh(&self.sun_frames, &disks) {
+                    self.sun_frames = light.tracer.trace(&disks);
                 }
-                suns = found.iter().map(|g| g.sun.radiance.as_vec3()).collect();
+                // Fresh frames (or just traced): every source has its own.
+                suns = light
+                    .usable(&self.sun_frames, &disks)
+                    .into_iter()
+                    .zip(&found)
+                    .map(|(k, g)| {
+                        (
+                            k.expect("frames for every source"),
+                            g.sun.radiance.as_vec3(),
+                        )
+                    })
+                    .collect();
                 dome_probe = Some(rest);
             }
         }
@@ -255,11 +261,9 @@ impl<'a> World<'a> {
         }
         let t0 = Instant::now();
         let blend_bytes = blend_into(self.bundle, &chosen.weights, &pruned.kept, &mut self.sums);
-        let add: Vec<(&crate::sun::SunFrames, Vec3)> = self
-            .sun_frames
+        let add: Vec<(&crate::sun::SunFrames, Vec3)> = suns
             .iter()
-            .zip(&suns)
-            .map(|(f, l)| (f, *l / white))
+            .map(|&(k, l)| (&self.sun_frames[k], l / white))
             .collect();
         crate::sun::SunFrames::add_all(&add, &mut self.sums);
         let t1 = Instant::now();

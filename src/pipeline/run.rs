@@ -171,7 +171,15 @@ impl Method<'_> {
     /// # Errors
     /// [`PipelineError::Probe`] when the frame does not fit the probe's calibration.
     pub fn choose(&self, probe: &ProbeImage) -> Result<(ProbeWeights, Choice), PipelineError> {
-        let w = self.sampler.sample(&probe.view())?;
+        self.choose_frame(&probe.view())
+    }
+
+    /// [`Method::choose`] of any probe frame (with `[run] sun`, the frame without its sources).
+    fn choose_frame(
+        &self,
+        frame: &crate::probe::ProbeFrame<'_>,
+    ) -> Result<(ProbeWeights, Choice), PipelineError> {
+        let w = self.sampler.sample(frame)?;
         let c = choose(
             self.bundle,
             self.energy,
@@ -211,7 +219,9 @@ impl Method<'_> {
     ) -> Result<Option<SunChoice>, PipelineError> {
         decode(probe, linear);
         let frame: &[f32] = bytemuck::cast_slice(linear);
-        let (found, _) = light.detector.detect_all(frame, light.settings.max_sources);
+        let found = light
+            .detector
+            .detect_all(frame, light.settings.max_sources, &mut sun.rest);
         if let Some(link) = &sun.link {
             while let Ok(frames) = link.results.try_recv() {
                 sun.frames = frames;
@@ -242,28 +252,24 @@ impl Method<'_> {
         if usable.iter().all(Option::is_none) {
             return Ok(None);
         }
-        sun.rest.clear();
-        sun.rest.extend_from_slice(frame);
-        let mut add = Vec::new();
-        for (g, k) in found.iter().zip(&usable) {
-            if let Some(k) = k {
-                sun.rest = light.detector.without(&sun.rest, g);
-                add.push((*k, g.sun.radiance.as_vec3()));
+        if usable.iter().any(Option::is_none) {
+            // Only the blended sources leave the dome.
+            sun.rest.clear();
+            sun.rest.extend_from_slice(frame);
+            for (g, _) in found.iter().zip(&usable).filter(|(_, k)| k.is_some()) {
+                g.remove_from(&mut sun.rest);
             }
         }
-        let w = self.sampler.sample(&crate::probe::ProbeFrame::Linear {
+        let add = found
+            .iter()
+            .zip(&usable)
+            .filter_map(|(g, k)| k.map(|k| (k, g.sun.radiance.as_vec3())))
+            .collect();
+        let (w, c) = self.choose_frame(&crate::probe::ProbeFrame::Linear {
             width: probe.width,
             height: probe.height,
             data: &sun.rest,
         })?;
-        let c = choose(
-            self.bundle,
-            self.energy,
-            self.variation,
-            self.pruning,
-            self.cut,
-            &w.radiance,
-        );
         Ok(Some((c, w.invalid_pixels, add)))
     }
 

@@ -86,11 +86,6 @@ impl SunDetector {
         }
     }
 
-    /// The rule it applies.
-    pub fn rule(&self) -> SunRule {
-        self.rule
-    }
-
     /// Look for a sun in `frame` (linear RGB, interleaved, the calibration's size; non-finite
     /// and negative values are not light). `None`: no source dominates, or the brightest is
     /// larger than [`SunRule::max_radius_deg`].
@@ -254,34 +249,33 @@ impl SunDetector {
     }
 
     /// Every source in `frame`, brightest first, at most `max`: [`SunDetector::detect`] again on
-    /// what is left after each (a room's lamps); and the frame without them, what the dome is
-    /// sampled from.
-    pub fn detect_all(&self, frame: &[f32], max: usize) -> (Vec<SunSighting>, Vec<f32>) {
-        let mut rest = frame.to_vec();
+    /// what is left after each (a room's lamps). `rest` becomes the frame without them, what the
+    /// dome is sampled from (reuse it across frames: no allocation once it has the size).
+    pub fn detect_all(&self, frame: &[f32], max: usize, rest: &mut Vec<f32>) -> Vec<SunSighting> {
+        rest.clear();
+        rest.extend_from_slice(frame);
         let mut found = Vec::new();
         while found.len() < max {
-            match self.detect(&rest) {
+            match self.detect(rest) {
                 Some(g) if !g.pixels.is_empty() => {
-                    rest = self.without(&rest, &g);
+                    g.remove_from(rest);
                     found.push(g);
                 }
                 _ => break,
             }
         }
-        (found, rest)
+        found
     }
+}
 
-    /// `frame` with the sighting's pixels set to its local sky: what the dome is sampled from.
-    pub fn without(&self, frame: &[f32], sighting: &SunSighting) -> Vec<f32> {
-        let mut out = frame.to_vec();
-        for &i in &sighting.pixels {
-            out[3 * i as usize..3 * i as usize + 3].copy_from_slice(&sighting.sky);
+impl SunSighting {
+    /// Set its pixels in `frame` to its local sky, in place: what the dome is sampled from.
+    ///
+    /// # Panics
+    /// If `frame` is not of the calibration it was found with.
+    pub fn remove_from(&self, frame: &mut [f32]) {
+        for &i in &self.pixels {
+            frame[3 * i as usize..3 * i as usize + 3].copy_from_slice(&self.sky);
         }
-        out
-    }
-
-    /// The calibration's width (pixels are `y·width + x`).
-    pub fn width(&self) -> u32 {
-        self.width
     }
 }

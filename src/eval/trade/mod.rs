@@ -35,7 +35,7 @@ use crate::light::{CutBudget, choose, every_source};
 use crate::probe::{ProbeFrame, ProbeSampler};
 use crate::prune::{Pruning, cell_energy};
 use crate::scene::{Camera, Scene};
-use crate::sun::{SunDetector, SunFrames, SunRule};
+use crate::sun::{SunDetector, SunFrames, SunRule, SunSettings, SunTracer};
 use glam::Vec3;
 use serde::Serialize;
 use std::time::Instant;
@@ -223,20 +223,15 @@ pub struct Trade<'a> {
     sun: Option<SunSetup<'a>>,
 }
 
-/// What the methods with a sun of their own need: the scene to trace the disk in.
+/// What the methods with a sun of their own need: the scene to trace the disk in, and
+/// `[run] sun`'s defaults (up to 8 sources; 16² = 256 directions per disk, a penumbra in 16
+/// steps, finer than the truth renderer's 8).
 struct SunSetup<'a> {
     camera: &'a Camera,
     scene: &'a Scene,
     detector: SunDetector,
-    side: u32,
+    settings: SunSettings,
 }
-
-/// Most small sources taken out of a sky (a room's lamps).
-pub const MAX_SUNS: usize = 8;
-
-/// Directions per side of the disk the sun's frames are traced on (16² = 256: a penumbra in 16
-/// steps, finer than the truth renderer's 8).
-pub const SUN_SIDE: u32 = 16;
 
 impl<'a> Trade<'a> {
     /// Prepare the tables of `bundles` for probes calibrated by `probe`; each timing is the median
@@ -277,7 +272,7 @@ impl<'a> Trade<'a> {
             camera,
             scene,
             detector: SunDetector::new(self.probe, SunRule::default()),
-            side: SUN_SIDE,
+            settings: SunSettings::default(),
         });
         self
     }
@@ -287,7 +282,10 @@ impl<'a> Trade<'a> {
     pub fn sightings(&self, sky: &Sky) -> Vec<crate::sun::SunSighting> {
         self.sun
             .as_ref()
-            .map(|s| s.detector.detect_all(&sky.probe, MAX_SUNS).0)
+            .map(|s| {
+                s.detector
+                    .detect_all(&sky.probe, s.settings.max_sources, &mut Vec::new())
+            })
             .unwrap_or_default()
     }
 
@@ -309,11 +307,15 @@ impl<'a> Trade<'a> {
         };
         let mut rows = Vec::new();
         // The suns (or lamps), found once per sky, and their frames traced once per bundle.
-        let (sightings, without_sun) = match &self.sun {
-            Some(s) => s.detector.detect_all(&sky.probe, MAX_SUNS),
-            None => (Vec::new(), Vec::new()),
+        let mut without_sun = Vec::new();
+        let sightings = match &self.sun {
+            Some(s) => s
+                .detector
+                .detect_all(&sky.probe, s.settings.max_sources, &mut without_sun),
+            None => Vec::new(),
         };
-        let mut traced: Vec<(*const Bundle, Vec<SunFrames>, f64)> = Vec::new();
+        let disks: Vec<crate::env::Sun> = sightings.iter().map(|g| g.sun).collect();
+        let mut traced: Vec<(&Bundle, Vec<SunFrames>, f64)> = Vec::new();
         for &m in methods {
             let with_sun = matches!(m, LightModel::Sun(_) | LightModel::CutSun(_));
             let prep = match m {
@@ -334,24 +336,22 @@ impl<'a> Trade<'a> {
                     self.measure(sky, prep, m, &r, None)
                 }
                 (true, Some(setup)) => {
-                    let key: *const Bundle = prep.bundle;
-                    if !traced.iter().any(|t| t.0 == key) {
+                    let key = prep.bundle;
+                    if !traced.iter().any(|t| std::ptr::eq(t.0, key)) {
                         let t0 = Instant::now();
-                        let f = sightings
-                            .iter()
-                            .map(|g| {
-                                SunFrames::render(
-                                    setup.camera,
-                                    setup.scene,
-                                    prep.bundle,
-                                    &g.sun,
-                                    setup.side,
-                                )
-                            })
-                            .collect();
+                        let f = SunTracer {
+                            camera: setup.camera,
+                            scene: setup.scene,
+                            bundle: prep.bundle,
+                            side: setup.settings.side,
+                        }
+                        .trace(&disks);
                         traced.push((key, f, t0.elapsed().as_secs_f64() * 1e3));
                     }
-                    let (_, f, ms) = traced.iter().find(|t| t.0 == key).expect("traced");
+                    let (_, f, ms) = traced
+                        .iter()
+                        .find(|t| std::ptr::eq(t.0, key))
+                        .expect("traced");
                     let rest = ProbeFrame::Linear {
                         width: self.probe.lens.width,
                         height: self.probe.lens.height,
