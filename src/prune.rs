@@ -58,19 +58,24 @@ pub struct PruneReport {
 /// frames put into the region under unit radiance. Computed once per bundle.
 pub fn cell_energy(bundle: &Bundle) -> Vec<f64> {
     let cells = bundle.sources();
+    // With RGB transport a source's energy is the mean of its three planes'.
+    let ch = bundle.channels();
     let mut e = vec![0.0f64; cells];
     for set in [PlaneSet::Object, PlaneSet::Unshadowed] {
         let layout = bundle.set_layout(set);
         for (t, tile) in layout.tiles.iter().enumerate() {
-            for (i, acc) in e.iter_mut().enumerate() {
-                *acc += match bundle.plane(set, t, i) {
-                    Plane::Zero => 0.0,
-                    Plane::Constant(c) => f64::from(c) * tile.len() as f64,
-                    Plane::F16(v, s) => {
-                        v.iter().map(|x| f64::from(x.to_f32())).sum::<f64>() * f64::from(s)
-                    }
-                    Plane::F32(v, s) => v.iter().map(|x| f64::from(*x)).sum::<f64>() * f64::from(s),
-                };
+            for p in 0..bundle.planes() {
+                e[p / ch] += (1.0 / ch as f64)
+                    * match bundle.plane(set, t, p) {
+                        Plane::Zero => 0.0,
+                        Plane::Constant(c) => f64::from(c) * tile.len() as f64,
+                        Plane::F16(v, s) => {
+                            v.iter().map(|x| f64::from(x.to_f32())).sum::<f64>() * f64::from(s)
+                        }
+                        Plane::F32(v, s) => {
+                            v.iter().map(|x| f64::from(*x)).sum::<f64>() * f64::from(s)
+                        }
+                    };
             }
         }
     }

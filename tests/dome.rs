@@ -251,3 +251,41 @@ fn nested_domes_agree_at_both_levels() {
         assert!((fine.spread().total_sr - domain.solid_angle()).abs() < 1e-9);
     }
 }
+
+#[test]
+fn a_cells_cosine_integral_equals_the_boundary_scan_bit_for_bit() {
+    use relight::rng::{hash4, unit_pair};
+    for cells in [1, 7, 100, 400, 6400] {
+        let dome = relight::dome::Dome::new(relight::dome::DomeSpec {
+            cells,
+            domain: relight::dome::Domain::UpperHemisphere,
+        })
+        .unwrap();
+        let (mut shortcut, mut total) = (0usize, 0usize);
+        for k in 0..200u64 {
+            let (u, v) = unit_pair(hash4(cells.into(), k, 0, 0));
+            let z = 2.0 * u - 1.0;
+            let s = (1.0 - z * z).sqrt();
+            let phi = std::f64::consts::TAU * v;
+            let n = glam::DVec3::new(s * phi.cos(), s * phi.sin(), z);
+            for c in dome.cells().iter().step_by((cells as usize / 50).max(1)) {
+                let (a, b) = (c.cosine_integral(n), c.bounds.clipped_cosine_integral(n));
+                assert_eq!(a.to_bits(), b.to_bits(), "{cells} cells, normal {n}");
+                total += 1;
+                let ca = n.dot(c.axis);
+                let sa = (1.0 - ca * ca).max(0.0).sqrt();
+                shortcut += usize::from(
+                    c.spread.0 > 0.0 && (ca * c.spread.0 - sa * c.spread.1).abs() >= 0.02,
+                );
+            }
+        }
+        // The shortcut must decide most pairs, or it saves nothing (measured: over 80 % at 400
+        // cells and more).
+        if cells >= 400 {
+            assert!(
+                shortcut * 10 > total * 7,
+                "{shortcut} of {total} by the shortcut"
+            );
+        }
+    }
+}

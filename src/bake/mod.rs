@@ -8,11 +8,21 @@
 //! - otherwise nothing is stored: there `O_i = S_i` and the composite is the camera frame.
 //!
 //! Frames are stored as scalar transport `T_i` plus one albedo plane (`O_i = ρ·T°_i`), which is exact
-//! for Lambertian direct light with white cells and reads a third of the bytes of RGB frames.
+//! for Lambertian direct light with white cells and reads a third of the bytes of RGB frames. With
+//! `bounces > 0` ([`bounce`]) light reflected off coloured surfaces has a colour of its own: the
+//! transport is RGB (three planes per cell), `O_i = ρ ⊙ T°_i` still.
+//!
+//! With bounces the object also changes real surfaces it does not shade — it reflects light onto
+//! them (`D < 0`) — so an influence pixel is one where a shadow ray was blocked by the object, or
+//! where the object changes the pixel's light under uniform sky by at least [`MIN_BOUNCE_CHANGE`]
+//! (`Σ|Tˢ − T°| / ΣTˢ`). Points whose view of the object is too small for that
+//! ([`bounce::object_reflection_bound`]) are not sampled at all.
 
+pub mod bounce;
 pub mod fine_where;
 pub mod transport;
 
+pub use bounce::{BounceSettings, RgbTransport, bounced_transport};
 pub use fine_where::{FineRegion, refined_cells};
 pub use transport::{PointTransport, cells_to_trace, cosine_integrals, point_transport};
 
@@ -60,7 +70,26 @@ pub struct BakeSpec {
     /// elsewhere. Off when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub penumbra_strata: Option<u32>,
+    /// Diffuse interreflection: bounces after the direct light (0, the default: direct only). With
+    /// bounces the frames are RGB (three planes per cell). Flat domes only (no `fine_split`).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub bounces: u32,
+    /// Paths per pixel of the bounces (half towards the object, half cosine-weighted). Default 64.
+    #[serde(
+        default = "BakeSpec::default_bounce_samples",
+        skip_serializing_if = "BakeSpec::is_default_bounce_samples"
+    )]
+    pub bounce_samples: u32,
 }
+
+fn is_zero(v: &u32) -> bool {
+    *v == 0
+}
+
+/// The object's change to a real surface's light (relative, uniform sky) from which a pixel that
+/// no shadow ray of the object reaches is still stored: 2⁻⁹ ≈ 0.2 %, half the band of gains that
+/// change no 8-bit code ([`crate::composite::GAIN_ONE`]'s, about ±0.44 %).
+pub const MIN_BOUNCE_CHANGE: f64 = 1.0 / 512.0;
 
 impl BakeSpec {
     fn default_strata() -> u32 {
@@ -68,6 +97,22 @@ impl BakeSpec {
     }
     fn default_tile() -> [u32; 2] {
         [64, 32]
+    }
+    fn default_bounce_samples() -> u32 {
+        64
+    }
+    fn is_default_bounce_samples(v: &u32) -> bool {
+        *v == Self::default_bounce_samples()
+    }
+    /// The bounce settings: one jittered ray per traced cell at a path vertex (the average over
+    /// the paths smooths what one ray leaves; a vertex costs a sixteenth of a pixel at
+    /// `strata = 4`).
+    pub fn bounce_settings(&self) -> BounceSettings {
+        BounceSettings {
+            bounces: self.bounces,
+            samples: self.bounce_samples,
+            secondary_strata: 1,
+        }
     }
 }
 
@@ -93,6 +138,8 @@ impl Default for BakeSpec {
             fine_split: None,
             fine_where: Vec::new(),
             penumbra_strata: None,
+            bounces: 0,
+            bounce_samples: Self::default_bounce_samples(),
         }
     }
 }
@@ -174,7 +221,10 @@ struct BlockResult {
 
 struct PixelResult {
     albedo: [f32; 3],
-    transport: PointTransport,
+    /// `T°`, `channels` values per cell.
+    with_object: Vec<f32>,
+    /// `Tˢ`, the same.
+    without_object: Vec<f32>,
 }
 
 /// Bake `scene` seen by `camera` under every cell of `dome`. `progress` is called with the number of
@@ -203,6 +253,25 @@ pub fn bake(
                 spec.strata
             )));
         }
+    }
+    if spec.bounces > 4 {
+        return Err(BakeError::Settings(format!(
+            "bounces must be in 0..=4, got {}",
+            spec.bounces
+        )));
+    }
+    if spec.bounces > 0 && !(1..=4096).contains(&spec.bounce_samples) {
+        return Err(BakeError::Settings(format!(
+            "bounce_samples must be in 1..=4096, got {}",
+            spec.bounce_samples
+        )));
+    }
+    if spec.bounces > 0 && spec.fine_split.is_some() {
+        return Err(BakeError::Settings(format!(
+            "bounces = {} needs a flat dome: RGB transport is not baked on a fine level yet; \
+             remove fine_split or set bounces = 0",
+            spec.bounces
+        )));
     }
     if spec.tile[0] == 0 || spec.tile[1] == 0 {
         return Err(BakeError::Settings(format!(
@@ -260,6 +329,8 @@ pub fn bake(
     let done = AtomicU64::new(0);
     let n = dome.len() + nested.as_ref().map_or(0, |nd| nd.fine().len());
     let [bw, bh] = spec.tile;
+    let bounces = spec.bounce_settings();
+    let channels: u32 = if bounces.bounces > 0 { 3 } else { 1 };
     // Blocks in parallel; each block's pixels in row order, classified, then encoded right away.
     let results: Vec<BlockResult> = blocks(w, h, spec.tile)
         .into_par_iter()
@@ -305,15 +376,49 @@ pub fn bake(
                         None => t,
                     };
                     rays += t.rays;
-                    let class = match hit.kind {
-                        SurfaceKind::Object(_) => PixelClass::Object,
-                        _ if t.influenced => PixelClass::Influence,
-                        _ => continue,
+                    let on_object = matches!(hit.kind, SurfaceKind::Object(_));
+                    let (class, with_object, without_object) = if bounces.bounces == 0 {
+                        let class = match () {
+                            _ if on_object => PixelClass::Object,
+                            _ if t.influenced => PixelClass::Influence,
+                            _ => continue,
+                        };
+                        (class, t.with_object, t.without_object)
+                    } else {
+                        if !on_object
+                            && !t.influenced
+                            && bounce::object_reflection_bound(scene, &hit) < MIN_BOUNCE_CHANGE
+                        {
+                            continue;
+                        }
+                        let b = bounced_transport(
+                            scene,
+                            traced,
+                            &ground,
+                            &hit,
+                            &t,
+                            bounces,
+                            spec.seed,
+                            u64::from(index),
+                            !on_object,
+                        );
+                        rays += b.rays;
+                        let class = match () {
+                            _ if on_object => PixelClass::Object,
+                            _ if t.influenced
+                                || bounce::relative_change(&b) >= MIN_BOUNCE_CHANGE =>
+                            {
+                                PixelClass::Influence
+                            }
+                            _ => continue,
+                        };
+                        (class, b.with_object, b.without_object)
                     };
                     pixels.push((index, class));
                     let r = PixelResult {
                         albedo: hit.albedo.to_array(),
-                        transport: t,
+                        with_object,
+                        without_object,
                     };
                     if class == PixelClass::Object {
                         object.push(r)
@@ -323,30 +428,38 @@ pub fn bake(
                 }
             }
             let mut sets: [EncodedSet; 3] = Default::default();
-            let flat = |px: &[PixelResult], f: &dyn Fn(&PointTransport) -> Vec<f32>| -> Vec<f32> {
-                px.iter().flat_map(|p| f(&p.transport)).collect()
+            let flat = |px: &[PixelResult], f: &dyn Fn(&PixelResult) -> Vec<f32>| -> Vec<f32> {
+                px.iter().flat_map(f).collect()
             };
+            let planes = n * channels as usize;
             if !object.is_empty() {
                 sets[0].push_tile(
-                    &flat(&object, &|t| t.with_object.clone()),
-                    n,
+                    &flat(&object, &|p| p.with_object.clone()),
+                    planes,
                     spec.precision,
                 );
             }
             if !influence.is_empty() {
                 sets[1].push_tile(
-                    &flat(&influence, &|t| t.without_object.clone()),
-                    n,
+                    &flat(&influence, &|p| p.without_object.clone()),
+                    planes,
                     spec.precision,
                 );
-                let d = |t: &PointTransport| -> Vec<f32> {
-                    t.without_object
+                // Direct light only darkens (D ≥ 0; the max only guards rounding); bounced light
+                // off the object may brighten (D < 0).
+                let floor = if bounces.bounces == 0 {
+                    0.0
+                } else {
+                    f32::NEG_INFINITY
+                };
+                let d = |p: &PixelResult| -> Vec<f32> {
+                    p.without_object
                         .iter()
-                        .zip(&t.with_object)
-                        .map(|(s, o)| (s - o).max(0.0))
+                        .zip(&p.with_object)
+                        .map(|(s, o)| (s - o).max(floor))
                         .collect()
                 };
-                sets[2].push_tile(&flat(&influence, &d), n, spec.precision);
+                sets[2].push_tile(&flat(&influence, &d), planes, spec.precision);
             }
             progress(done.fetch_add(1, Ordering::Relaxed) + 1);
             BlockResult {
@@ -362,6 +475,7 @@ pub fn bake(
         width: w,
         height: h,
         cells: n,
+        channels,
         class_map: vec![PixelClass::Outside as u8; (w * h) as usize],
         object_albedo: Vec::new(),
         influence_albedo: Vec::new(),

@@ -60,10 +60,7 @@ pub fn cells_to_trace(dome: &Dome, cones: &OccluderCones) -> (Vec<bool>, Vec<boo
 
 /// Unoccluded `E_i(n)` for every cell.
 pub fn cosine_integrals(dome: &Dome, n: DVec3) -> Vec<f64> {
-    dome.cells()
-        .iter()
-        .map(|c| c.bounds.clipped_cosine_integral(n))
-        .collect()
+    dome.cells().iter().map(|c| c.cosine_integral(n)).collect()
 }
 
 /// Estimate the transport of `point` for every cell of `dome`.

@@ -15,13 +15,23 @@ pub struct Blended {
 }
 
 /// `Σ_i r_i · plane_i(pixel)` for every pixel of `set`, storage order.
+/// With RGB transport (`bundle.channels() == 3`) channel `c` of source `i` is plane `3i + c`,
+/// weighted by `r_i`'s channel `c` only.
 pub fn weighted_sum(bundle: &Bundle, set: PlaneSet, weights: &[Vec3]) -> Vec<DVec3> {
     let layout = bundle.set_layout(set);
+    let ch = bundle.channels();
     let mut out = vec![DVec3::ZERO; layout.len()];
     for (t, tile) in layout.tiles.iter().enumerate() {
         for (j, k) in tile.clone().enumerate() {
             for (i, r) in weights.iter().enumerate() {
-                out[k] += r.as_dvec3() * f64::from(bundle.plane(set, t, i).get(j));
+                if ch == 1 {
+                    out[k] += r.as_dvec3() * f64::from(bundle.plane(set, t, i).get(j));
+                } else {
+                    for c in 0..3 {
+                        out[k][c] +=
+                            f64::from(r[c]) * f64::from(bundle.plane(set, t, 3 * i + c).get(j));
+                    }
+                }
             }
         }
     }

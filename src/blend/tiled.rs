@@ -48,6 +48,12 @@ fn blend_impl(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums, ad
         kept.iter().all(|&i| (i as usize) < r.len()),
         "kept cell out of range"
     );
+    // RGB transport: one weight per plane, masked to its channel (scalar transport: as given).
+    let expanded = bundle.plane_weights(r, kept);
+    let (r, kept) = match &expanded {
+        Some((w, k)) => (w.as_slice(), k.as_slice()),
+        None => (r, kept),
+    };
     let mut keep = vec![false; r.len()];
     for &i in kept {
         keep[i as usize] = true;

@@ -37,16 +37,20 @@ pub struct BakedFrames {
     pub width: u32,
     /// Image height.
     pub height: u32,
-    /// Number of cells.
+    /// Number of sources (cells).
     pub cells: usize,
+    /// Planes per source: 1 (scalar transport) or 3 (RGB transport, channel-minor:
+    /// plane `3i + c` is source `i`'s channel `c`).
+    pub channels: u32,
     /// Per pixel, a [`PixelClass`] as u8, row-major.
     pub class_map: Vec<u8>,
     /// Linear albedo of the object pixels, in storage order (tiles of the region).
     pub object_albedo: Vec<[f32; 3]>,
     /// Linear albedo of the influence pixels, in storage order.
     pub influence_albedo: Vec<[f32; 3]>,
-    /// The three plane sets: object `T°`, influence `Tˢ`, influence `D = Tˢ − T° ≥ 0` (zero wherever
-    /// the object blocks nothing, which is most (pixel, cell) pairs).
+    /// The three plane sets: object `T°`, influence `Tˢ`, influence `D = Tˢ − T°` (zero wherever
+    /// the object changes nothing, which is most (pixel, cell) pairs; `≥ 0` for direct light,
+    /// negative where light the object reflects brightens the floor).
     pub sets: [EncodedSet; 3],
     /// Shadow rays traced.
     pub rays: u64,

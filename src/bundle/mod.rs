@@ -56,6 +56,21 @@ pub struct Meta {
     /// coarse cells (frames that are exact sums of their children) followed by the fine cells.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nested: Option<NestedMeta>,
+    /// Planes per source: 1 for scalar transport (`O_i = ρ·T_i`, grey light transport: direct light
+    /// only), 3 for RGB transport (`[bake] bounces`: light bounced off coloured surfaces has a
+    /// colour of its own). Plane `p` of a tile belongs to source `p / channels`, channel
+    /// `p % channels`.
+    #[serde(default = "Meta::one", skip_serializing_if = "Meta::is_one")]
+    pub channels: u32,
+}
+
+impl Meta {
+    fn one() -> u32 {
+        1
+    }
+    fn is_one(c: &u32) -> bool {
+        *c == 1
+    }
 }
 
 /// The fine level of a nested bundle.

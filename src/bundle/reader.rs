@@ -5,6 +5,7 @@ use super::region::{Region, SetLayout};
 use super::{BundleError, Meta};
 use super::{PixelClass, Precision};
 use crate::dome::{Dome, NestedDome};
+use glam::Vec3;
 use half::f16;
 use memmap2::Mmap;
 use rayon::prelude::*;
@@ -135,16 +136,24 @@ impl Bundle {
                 .map_err(|e| bad(format!("metadata: {e}")))?;
         // Compare the counts before building anything: a damaged count must not build a huge dome.
         let split = meta.nested.as_ref().map_or(0, |n| u64::from(n.split));
-        let described = u64::from(meta.dome.cells) * (1 + split * split);
+        if !matches!(meta.channels, 1 | 3) {
+            return Err(bad(format!(
+                "metadata has {} planes per source, expected 1 or 3",
+                meta.channels
+            )));
+        }
+        let channels = u64::from(meta.channels);
+        let described = u64::from(meta.dome.cells) * (1 + split * split) * channels;
         if described != u64::from(header.cells) {
             return Err(bad(format!(
-                "metadata describes {described} sources ({} cells{}), header says {}",
+                "metadata describes {described} planes ({} cells{}{}), header says {}",
                 meta.dome.cells,
                 if split > 0 {
                     format!(", fine split {split}")
                 } else {
                     String::new()
                 },
+                if channels > 1 { ", RGB transport" } else { "" },
                 header.cells
             )));
         }
@@ -173,7 +182,7 @@ impl Bundle {
             None => None,
         };
         let sources = dome.len() + nested.as_ref().map_or(0, |n| n.fine().len());
-        if sources != header.cells as usize || rings != meta.rings {
+        if sources * meta.channels as usize != header.cells as usize || rings != meta.rings {
             return Err(bad(format!(
                 "dome in metadata has {} sources in rings {:?}, header says {} and rings {:?}",
                 sources, rings, header.cells, meta.rings
@@ -394,10 +403,42 @@ impl Bundle {
         self.nested.as_ref()
     }
 
-    /// Number of sources (frames per plane set): the dome's cells, plus the fine cells of a nested
-    /// bundle (coarse first, then fine).
+    /// Number of sources (light weights a blend takes): the dome's cells, plus the fine cells of a
+    /// nested bundle (coarse first, then fine).
     pub fn sources(&self) -> usize {
+        self.header.cells as usize / self.meta.channels as usize
+    }
+
+    /// Planes per source: 1 (scalar transport) or 3 (RGB transport; see [`Meta::channels`]).
+    pub fn channels(&self) -> usize {
+        self.meta.channels as usize
+    }
+
+    /// Planes per tile of a set: [`Bundle::sources`] × [`Bundle::channels`]. [`Bundle::plane`]
+    /// and [`Bundle::nonzero_cells`] count in planes.
+    pub fn planes(&self) -> usize {
         self.header.cells as usize
+    }
+
+    /// Source weights and kept sources → plane weights and kept planes: with RGB transport, source
+    /// `i`'s weight `r` becomes `(r.x, 0, 0)`, `(0, r.y, 0)`, `(0, 0, r.z)` on its three planes, so
+    /// that a blend that multiplies every plane by a colour weight computes
+    /// `Σ_i r_i,c · T_i,c` per channel. With scalar transport, `None` (use them as they are).
+    pub fn plane_weights(&self, r: &[Vec3], kept: &[u32]) -> Option<(Vec<Vec3>, Vec<u32>)> {
+        let ch = self.channels();
+        if ch == 1 {
+            return None;
+        }
+        let axes = [Vec3::X, Vec3::Y, Vec3::Z];
+        let weights = r
+            .iter()
+            .flat_map(|w| axes.iter().map(move |a| *w * *a))
+            .collect();
+        let planes = kept
+            .iter()
+            .flat_map(|&i| (0..ch as u32).map(move |c| i * ch as u32 + c))
+            .collect();
+        Some((weights, planes))
     }
 
     /// Size of the file, bytes.
@@ -438,7 +479,7 @@ impl Bundle {
         [f(0), f(1), f(2)]
     }
 
-    /// Plane of `cell` over tile `t` of `set`.
+    /// Plane `cell` (a source with scalar transport; see [`Bundle::planes`]) over tile `t` of `set`.
     ///
     /// # Panics
     /// If `t` or `cell` is out of range.
@@ -488,7 +529,8 @@ impl Bundle {
         &self.map[self.layout.values[set as usize].clone()]
     }
 
-    /// Cells whose plane in tile `t` of `set` is not zero, in increasing order.
+    /// Planes (cells, with scalar transport) that are not zero in tile `t` of `set`, in increasing
+    /// order.
     pub fn nonzero_cells(&self, set: PlaneSet, t: usize) -> &[u32] {
         let (ids, offsets) = &self.nonzero[set as usize];
         &ids[offsets[t] as usize..offsets[t + 1] as usize]

@@ -8,7 +8,7 @@ use serde_json::json;
 pub fn describe(b: &Bundle) -> serde_json::Value {
     let h = b.header();
     let (w, ht) = (u64::from(h.width), u64::from(h.height));
-    let cells = u64::from(h.cells);
+    let cells = b.sources() as u64;
     // Dense f32 RGB full frames of O and S, the paper's storage.
     let dense = 2 * cells * w * ht * 3 * 4;
     let spread = b.dome().spread();
@@ -23,7 +23,7 @@ pub fn describe(b: &Bundle) -> serde_json::Value {
             let tiles = b.set_layout(*set).tiles.len();
             let (mut zero, mut constant, mut dense) = (0u64, 0u64, 0u64);
             for t in 0..tiles {
-                for i in 0..cells as usize {
+                for i in 0..b.planes() {
                     match b.plane(*set, t, i) {
                         Plane::Zero => zero += 1,
                         Plane::Constant(_) => constant += 1,
@@ -47,9 +47,9 @@ pub fn describe(b: &Bundle) -> serde_json::Value {
         let (mut coarse, mut fine) = (0u64, 0u64);
         for (_, set) in &sets {
             for t in 0..b.set_layout(*set).tiles.len() {
-                for i in 0..b.sources() {
+                for i in 0..b.planes() {
                     let bytes = b.plane(*set, t, i).bytes() as u64;
-                    if i < nc {
+                    if i / b.channels() < nc {
                         coarse += bytes;
                     } else {
                         fine += bytes;
@@ -68,7 +68,8 @@ pub fn describe(b: &Bundle) -> serde_json::Value {
     json!({
         "path": b.path().display().to_string(),
         "levels": levels,
-        "sources": h.cells,
+        "sources": b.sources(),
+        "channels": b.channels(),
         "width": h.width,
         "height": h.height,
         "region_pixels": h.object_pixels + h.influence_pixels,

@@ -87,11 +87,13 @@ pub fn write_bundle(
             split,
             refined: frames.refined.clone(),
         }),
+        channels: frames.channels,
     };
     let meta_json = serde_json::to_vec(&meta).map_err(|e| io(std::io::Error::other(e)))?;
     let (w, h) = (frames.width, frames.height);
     let region = Region::from_class_map(&frames.class_map, w, h, (bake.tile()[0], bake.tile()[1]));
-    let cells = frames.cells;
+    // The header counts planes per tile: sources × channels.
+    let cells = frames.cells * frames.channels as usize;
     let sets = &frames.sets;
     let mut albedo =
         Vec::with_capacity(12 * (frames.object_albedo.len() + frames.influence_albedo.len()));

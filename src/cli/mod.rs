@@ -2,6 +2,7 @@
 
 mod albedo;
 mod bake;
+mod bounces;
 mod demo;
 mod inspect;
 mod progress;
@@ -266,6 +267,12 @@ enum BenchCommand {
     /// at each camera noise, with half the shadow hidden, with the lit floor saturated and with no
     /// shadow in view; the solver's regularization, effective parameters, residual and time.
     Shadows(shadows::ShadowsArgs),
+    /// Diffuse interreflection: the demo baked with 0, 1, 2 bounces (`[bake] bounces`), each
+    /// blended with the sky's own cell radiances and scored against the truth renderer with 2
+    /// bounces (path-traced, 256 paths a pixel); bake time, bundle bytes and blend time per bounce
+    /// count; OUT/ring.png, the floor by the red ring composited with each bundle beside the truth.
+    /// Bakes on first use (cached in out/bundles); --quick on the 160x120 demo.
+    Bounces(bounces::BouncesArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -314,6 +321,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench {
             command: BenchCommand::Shadows(args),
         } => shadows::run(&args).map(|_| ()),
+        Command::Bench {
+            command: BenchCommand::Bounces(args),
+        } => bounces::run(&args).map(|_| ()),
         Command::Scene {
             command: SceneCommand::Export { pipeline, output },
         } => scene_export::run(&pipeline, &output),

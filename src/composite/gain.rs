@@ -876,7 +876,7 @@ mod avx2_levels {
     use std::arch::x86_64::*;
 
     /// [`super::ratio_levels`] on 8 pixels at a time, channel by channel: `d` and `s` gathered
-    /// (index `3k + c`), `r = clamp(1 − d/s, 0, 1)` where `s > MIN_UNSHADOWED` and both are
+    /// (index `3k + c`), `r = clamp(1 − d/s, 0, MAX_GAIN)` where `s > MIN_UNSHADOWED` and both are
     /// finite, else 1; the level from the exponent and the mantissa bucket's tables, clamped;
     /// 0 below the smallest normal; then the stored level.
     ///
@@ -929,10 +929,10 @@ mod avx2_levels {
                         _mm256_and_ps(fin(s), fin(d)),
                     );
                     let q = _mm256_sub_ps(one, _mm256_div_ps(d, s));
-                    // clamp(q, 0, 1) as `f32::clamp` (q is finite where it is used).
-                    let q = _mm256_min_ps(_mm256_max_ps(q, zero), one);
+                    // clamp(q, 0, MAX_GAIN) as `f32::clamp` (q is finite where it is used).
+                    let q = _mm256_min_ps(_mm256_max_ps(q, zero), max_gain);
                     let r = _mm256_blendv_ps(one, q, usable);
-                    // quantize_gain(r): r is in [0, 1] here.
+                    // quantize_gain(r): r is in [0, MAX_GAIN] here.
                     let x = _mm256_min_ps(_mm256_max_ps(r, min_pos), max_gain);
                     let bits = _mm256_castps_si256(x);
                     let exp = _mm256_srli_epi32::<23>(bits);

@@ -8,8 +8,10 @@
 //! any other pixel:  out = C(p), bit for bit
 //! ```
 //!
-//! The ratio is computed as `1 − D/S` (the albedo cancels) and clamped to `[0, 1]`: the object only
-//! takes light away (no interreflection yet), and rounding cannot make it brighten or flip sign.
+//! The ratio is computed as `1 − D/S` (the albedo cancels) and kept within `[0, MAX_GAIN]`: below 1
+//! where the object shades the floor, above 1 where it reflects light onto it (a bake with
+//! `bounces`, where `D < 0`); negative ratios (rounding) are 0. Only the output saturates, at code
+//! 255.
 //! Where `Σ r_i Tˢ_i ≤` [`MIN_UNSHADOWED`] the model sees no light reaching the real surface, the ratio
 //! is undefined and the camera pixel is kept (ratio 1). Non-finite blends (which a sanitized probe
 //! never produces) give ratio 1 on influence pixels and black on object pixels: no NaN reaches an
@@ -100,13 +102,13 @@ impl Compositor {
     }
 }
 
-/// The shadow ratio `1 − d/s`, guarded and clamped as the module docs say.
+/// The shadow ratio `1 − d/s`, guarded and clamped to `[0, MAX_GAIN]` as the module docs say.
 #[inline]
 pub fn shadow_ratio(d: f32, s: f32) -> f32 {
     if s.is_nan() || s <= MIN_UNSHADOWED || !d.is_finite() || !s.is_finite() {
         return 1.0;
     }
-    (1.0 - d / s).clamp(0.0, 1.0)
+    (1.0 - d / s).clamp(0.0, MAX_GAIN)
 }
 
 impl Compositor {
@@ -177,7 +179,7 @@ impl Compositor {
                     Some(r) => r[c],
                     None => shadow_ratio(d[c], s[c]),
                 };
-                if ratio < 1.0 {
+                if ratio != 1.0 {
                     out[o + c] = self
                         .encoder
                         .encode(self.decode[camera[o + c] as usize] * ratio);

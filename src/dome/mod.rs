@@ -103,6 +103,35 @@ pub struct Cell {
     pub bounds: CellBounds,
     /// Cells sharing an edge or a corner with this one.
     pub neighbours: Vec<u32>,
+    /// Unit centre in f64 ([`CellBounds::centre`]).
+    pub axis: DVec3,
+    /// `∫_cell ω dω` ([`CellBounds::moment`]).
+    pub moment: DVec3,
+    /// `(cos ρ, sin ρ)` of the largest angle `ρ` between `axis` and the boundary points that
+    /// [`CellBounds::clipped_cosine_integral`] checks: a normal whose horizon stays farther than
+    /// `ρ` from the axis sees the cell whole or not at all ([`Cell::cosine_integral`]).
+    pub spread: (f64, f64),
+}
+
+impl Cell {
+    /// `∫_cell max(0, n·ω) dω`, equal to [`CellBounds::clipped_cosine_integral`] bit for bit but
+    /// without its boundary scan where the cell's spread already decides: with `α` the angle
+    /// between `n` and the axis, every boundary point has `n·ω ≥ cos(α + ρ)` and `≤ cos(α − ρ)`,
+    /// so where those clear the scan's margin the scan would take the same branch.
+    pub fn cosine_integral(&self, n: DVec3) -> f64 {
+        let (cr, sr) = self.spread;
+        if cr > 0.0 {
+            let ca = n.dot(self.axis);
+            let sa = (1.0 - ca * ca).max(0.0).sqrt();
+            if ca * cr - sa * sr >= CellBounds::HORIZON_MARGIN {
+                return n.dot(self.moment);
+            }
+            if ca * cr + sa * sr <= -CellBounds::HORIZON_MARGIN {
+                return 0.0;
+            }
+        }
+        self.bounds.clipped_cosine_integral(n)
+    }
 }
 
 /// Summary of how even the cells are.
@@ -154,9 +183,19 @@ impl Dome {
         let cells = (0..spec.cells)
             .map(|i| {
                 let bounds = partition.bounds(i);
+                let axis = bounds.centre();
+                // A hair over the largest angle, so that rounding never makes it too small.
+                let rho = bounds
+                    .boundary_points()
+                    .map(|d| axis.dot(d).clamp(-1.0, 1.0).acos())
+                    .fold(0.0, f64::max)
+                    + 1e-9;
                 Cell {
-                    centre: bounds.centre().as_vec3(),
+                    centre: axis.as_vec3(),
                     solid_angle: bounds.solid_angle(),
+                    axis,
+                    moment: bounds.moment(),
+                    spread: (rho.cos(), rho.sin()),
                     bounds,
                     neighbours: neighbours_of(&partition, i),
                 }

@@ -70,6 +70,23 @@ impl CellBounds {
         DVec3::new(s * phi.cos(), s * phi.sin(), z)
     }
 
+    /// Sign checks of [`CellBounds::clipped_cosine_integral`] stay clear of the horizon by this
+    /// much of `n·ω`: between boundary samples ≤ 1/8 of a cell edge apart, `n·ω` departs from its
+    /// samples by far less.
+    pub const HORIZON_MARGIN: f64 = 0.02;
+
+    /// The points where [`CellBounds::clipped_cosine_integral`] checks the sign of `n·ω`: 9 along
+    /// each edge, and the pole of a polar cap (interior there).
+    pub fn boundary_points(&self) -> impl Iterator<Item = DVec3> + '_ {
+        const EDGE_SAMPLES: usize = 8;
+        let edges = (0..=EDGE_SAMPLES).flat_map(move |k| {
+            let t = k as f64 / EDGE_SAMPLES as f64;
+            [(0.0, t), (1.0, t), (t, 0.0), (t, 1.0)].map(|(u, v)| self.direction(u, v))
+        });
+        let pole_inside = self.phi_width >= TAU - 1e-12;
+        edges.chain(pole_inside.then(|| self.direction(0.0, 0.0)))
+    }
+
     /// `∫_cell ω dω`, in closed form. With it, `∫_cell n·ω dω = n · moment` for any normal `n`
     /// whose horizon does not cut the cell.
     ///
@@ -93,38 +110,35 @@ impl CellBounds {
     /// a linear function on a sphere patch that excludes `±n` takes its extremes, with a margin);
     /// otherwise a midpoint rule on a `CLIPPED_GRID²` grid, which is exact in `z` for each column.
     pub fn clipped_cosine_integral(&self, n: DVec3) -> f64 {
-        /// Sign checks stay clear of the horizon by this much of `n·ω`: between boundary samples
-        /// ≤ 1/8 of a cell edge apart, `n·ω` departs from its samples by far less.
-        const HORIZON_MARGIN: f64 = 0.02;
         const CLIPPED_GRID: usize = 24;
-        const EDGE_SAMPLES: usize = 8;
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for k in 0..=EDGE_SAMPLES {
-            let t = k as f64 / EDGE_SAMPLES as f64;
-            for (u, v) in [(0.0, t), (1.0, t), (t, 0.0), (t, 1.0)] {
-                let c = n.dot(self.direction(u, v));
-                lo = lo.min(c);
-                hi = hi.max(c);
-            }
-        }
-        let pole_inside = self.phi_width >= TAU - 1e-12;
-        if pole_inside {
-            // A polar cap: the pole is interior, check it too.
-            let c = n.dot(self.direction(0.0, 0.0));
+        for d in self.boundary_points() {
+            let c = n.dot(d);
             lo = lo.min(c);
             hi = hi.max(c);
         }
-        if lo >= HORIZON_MARGIN {
+        if lo >= Self::HORIZON_MARGIN {
             return n.dot(self.moment());
         }
-        if hi <= -HORIZON_MARGIN {
+        if hi <= -Self::HORIZON_MARGIN {
             return 0.0;
         }
         let g = CLIPPED_GRID as f64;
+        // The grid's directions as `direction` makes them, its trigonometry once per row and
+        // column (the same values, bit for bit).
+        let z: [f64; CLIPPED_GRID] = std::array::from_fn(|a| {
+            let u = (a as f64 + 0.5) / g;
+            self.z_top - u * (self.z_top - self.z_bottom)
+        });
+        let cs: [(f64, f64); CLIPPED_GRID] = std::array::from_fn(|b| {
+            let phi = self.phi_start + ((b as f64 + 0.5) / g) * self.phi_width;
+            (phi.cos(), phi.sin())
+        });
         let mut sum = 0.0;
-        for a in 0..CLIPPED_GRID {
-            for b in 0..CLIPPED_GRID {
-                let d = self.direction((a as f64 + 0.5) / g, (b as f64 + 0.5) / g);
+        for &z in &z {
+            let s = (1.0 - z * z).max(0.0).sqrt();
+            for &(c, sn) in &cs {
+                let d = DVec3::new(s * c, s * sn, z);
                 sum += n.dot(d).max(0.0);
             }
         }

@@ -3,8 +3,10 @@
 //!
 //! - **object**: relative RMSE of the object's radiance, `‖ρ Σ r_i T°_i − L_truth‖ / ‖L_truth‖` over
 //!   the object pixels, all three channels;
-//! - **shadow**: relative RMSE of the shadow ratio over the shadowed ground,
-//!   `‖ρ̂ − ρ‖ / ‖ρ‖` over the influence pixels where either ratio is under `1 − SHADOW_LEVEL`, with
+//! - **shadow**: relative RMSE of the shadow ratio over the ground the object changes,
+//!   `‖ρ̂ − ρ‖ / ‖ρ‖` over the influence pixels where either ratio is off 1 by more than
+//!   `SHADOW_LEVEL` (under `1 − SHADOW_LEVEL` in its shadow; above `1 + SHADOW_LEVEL` where light
+//!   it reflects brightens the floor, with interreflection), with
 //!   `ρ̂ = 1 − lum(Σ r_i D_i)/lum(Σ r_i Tˢ_i)` (as the compositor applies it, [`shadow_ratio`]) and
 //!   `ρ = lum(L_with)/lum(L_without)` from the truth images. Pixels where both ratios are 1 (lit floor)
 //!   would only dilute it. The largest `|ρ̂ − ρ|` is reported too: a visible edge is a large one.
@@ -13,13 +15,13 @@
 
 use crate::blend::BlendSums;
 use crate::bundle::Bundle;
-use crate::composite::shadow_ratio;
+use crate::composite::{MAX_GAIN, shadow_ratio};
 use crate::eval::truth::TruthImages;
 use crate::prune::luminance;
 use glam::Vec3;
 use serde::Serialize;
 
-/// A ground pixel counts as shadowed where its ratio is below `1 − SHADOW_LEVEL`.
+/// A ground pixel is scored where its ratio is off 1 by more than `SHADOW_LEVEL`.
 pub const SHADOW_LEVEL: f32 = 0.01;
 
 /// The blend's error against the truth.
@@ -74,11 +76,11 @@ pub fn accuracy(bundle: &Bundle, sums: &BlendSums, truth: &TruthImages) -> Accur
         let with = luminance(Vec3::from(truth.with_object[p as usize]));
         let without = luminance(Vec3::from(truth.without_object[p as usize]));
         let t = if without > 0.0 {
-            (with / without).clamp(0.0, 1.0)
+            (with / without).clamp(0.0, MAX_GAIN)
         } else {
             1.0
         };
-        if est >= 1.0 - SHADOW_LEVEL && t >= 1.0 - SHADOW_LEVEL {
+        if (est - 1.0).abs() <= SHADOW_LEVEL && (t - 1.0).abs() <= SHADOW_LEVEL {
             continue;
         }
         let e = f64::from(est - t);

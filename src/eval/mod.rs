@@ -5,6 +5,7 @@
 //! imports this module (`tests/architecture.rs` checks it); it builds on the runtime.
 
 pub mod accuracy;
+pub mod bounces;
 pub mod shadows;
 pub mod synth;
 pub mod synthetic;

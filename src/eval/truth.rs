@@ -12,6 +12,13 @@
 //! cell's luminance-weighted centroid: a lat-long map's one-texel sun). The unoccluded sum is computed once per normal; only
 //! grid cells inside an occluder's cone are ray-traced.
 //!
+//! **Interreflection** ([`render_with_bounces`]): `L(p) = ρ(p) ⊙ [E(p)/π + (1/π)∫ L(q) cos dω]`,
+//! truncated after `bounces` bounces, by path tracing: per pixel `paths` cosine-weighted paths on
+//! jittered strata (the density `cos/π` cancels the integral's weight, so a path's first vertex
+//! adds `ρ(q)·E(q)/π`), continued with one cosine direction per vertex; every vertex is shaded by
+//! the direct sum above on its own quadrature (a coarser grid is enough for light that has bounced
+//! once). None of the bake's machinery — cells, cones to sample towards, common paths — is used.
+//!
 //! Small bright disks ([`Environment::disks`]: the sun, lamps) are not put on the grid — a grid cell
 //! would turn a 0.53° sun into a point light at the cell's centre, moved by up to half a cell. Each
 //! disk is integrated on its own, on [`DISK_SAMPLES`] stratified directions over the disk, each
@@ -227,6 +234,115 @@ pub fn render_with(
     progress: &(dyn Fn(u64) + Sync),
 ) -> TruthImages {
     render_layers(camera, scene, q, true, progress)
+}
+
+/// Interreflection for [`render_with_bounces`].
+#[derive(Clone, Copy)]
+pub struct TruthBounces<'a> {
+    /// Bounces after the direct light.
+    pub bounces: u32,
+    /// Paths per pixel (rounded down to a square of jittered strata).
+    pub paths: u32,
+    /// Seed of the paths.
+    pub seed: u64,
+    /// The quadrature that shades path vertices.
+    pub vertex: &'a Quadrature,
+}
+
+/// [`render_with`] plus `b.bounces` bounces of diffuse interreflection, in both images.
+pub fn render_with_bounces(
+    camera: &Camera,
+    scene: &Scene,
+    q: &Quadrature,
+    b: &TruthBounces<'_>,
+    progress: &(dyn Fn(u64) + Sync),
+) -> TruthImages {
+    let (w, h) = camera.size();
+    let origin = camera.position.as_vec3();
+    let done = AtomicU64::new(0);
+    type Rows = (Vec<[f32; 3]>, Vec<[f32; 3]>);
+    let rows: Vec<Rows> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let mut with = vec![[0.0; 3]; w as usize];
+            let mut without = vec![[0.0; 3]; w as usize];
+            for x in 0..w {
+                let px = DVec2::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
+                let Some(dir) = camera.ray(px) else { continue };
+                let pixel = u64::from(y * w + x);
+                for (obj, out) in [(true, &mut with), (false, &mut without)] {
+                    if let Some(p) = scene.intersect(origin, dir, obj) {
+                        let e = q.shade(scene, &p, obj) + b.indirect(scene, &p, obj, pixel);
+                        out[x as usize] = (p.albedo.as_dvec3() * e).as_vec3().to_array();
+                    }
+                }
+            }
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1);
+            (with, without)
+        })
+        .collect();
+    let mut out = TruthImages {
+        width: w,
+        height: h,
+        with_object: Vec::with_capacity((w * h) as usize),
+        without_object: Vec::with_capacity((w * h) as usize),
+    };
+    for (a, b) in rows {
+        out.with_object.extend(a);
+        out.without_object.extend(b);
+    }
+    out
+}
+
+impl TruthBounces<'_> {
+    /// `(1/π)∫ L(q) cos dω` at `p` (multiply by `p`'s albedo for radiance): the mean over `side²`
+    /// stratified cosine paths (`side = ⌊√paths⌋`) of the radiance each brings back, up to
+    /// `bounces` vertices deep. `pixel` selects the paths.
+    pub fn indirect(
+        &self,
+        scene: &Scene,
+        p: &SurfacePoint,
+        with_object: bool,
+        pixel: u64,
+    ) -> DVec3 {
+        use crate::rng::{hash4, unit_pair};
+        let b = self;
+        if b.bounces == 0 {
+            return DVec3::ZERO;
+        }
+        let side = f64::from(b.paths.max(1)).sqrt().floor().max(1.0) as u32;
+        let key = b.seed ^ 0x6a09_e667_f3bc_c909 ^ u64::from(with_object);
+        let mut sum = DVec3::ZERO;
+        for j in 0..side * side {
+            let (ju, jv) = unit_pair(hash4(key, pixel, u64::from(j), 0));
+            let u = (
+                (f64::from(j / side) + ju) / f64::from(side),
+                (f64::from(j % side) + jv) / f64::from(side),
+            );
+            let mut dir = cosine(p.normal.as_dvec3(), u);
+            let mut from = p.ray_origin();
+            let mut throughput = DVec3::ONE;
+            for depth in 0..b.bounces {
+                let Some(q) = scene.intersect(from, dir.as_vec3(), with_object) else {
+                    break;
+                };
+                throughput *= q.albedo.as_dvec3();
+                sum += throughput * b.vertex.shade(scene, &q, with_object);
+                let v = unit_pair(hash4(key, pixel, u64::from(j), 1 + u64::from(depth)));
+                dir = cosine(q.normal.as_dvec3(), v);
+                from = q.ray_origin();
+            }
+        }
+        sum / f64::from(side * side)
+    }
+}
+
+/// A direction with density `cos/π` about `n` (a uniform disk point lifted to the hemisphere).
+fn cosine(n: DVec3, (u, v): (f64, f64)) -> DVec3 {
+    let r = u.sqrt();
+    let phi = std::f64::consts::TAU * v;
+    let (t, b) = n.any_orthonormal_pair();
+    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u).max(0.0).sqrt()).normalize()
 }
 
 /// The image without the object only: what the real camera sees of the modelled scene. Cheap where

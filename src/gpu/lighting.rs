@@ -30,6 +30,8 @@ struct SetOnGpu {
 pub struct GpuLighting {
     ctx: GpuContext,
     cells: usize,
+    /// Planes per source (3: RGB transport, whose weights are expanded per plane).
+    channels: usize,
     blend: wgpu::ComputePipeline,
     sets: [SetOnGpu; 3],
     kept: wgpu::Buffer,
@@ -78,7 +80,9 @@ impl GpuLighting {
         limit: u64,
     ) -> Result<Self, GpuError> {
         let _span = tracing::info_span!("gpu_upload").entered();
-        let cells = bundle.sources();
+        // Planes per tile; with RGB transport three per source.
+        let cells = bundle.planes();
+        let channels = bundle.channels();
         let half = bundle.header().precision == Precision::F16;
         let vbytes: u64 = if half { 2 } else { 4 };
         let limit = limit.min(ctx.max_binding());
@@ -268,6 +272,7 @@ impl GpuLighting {
         Ok(Self {
             ctx: ctx.clone(),
             cells,
+            channels,
             blend,
             sets,
             kept,
@@ -296,14 +301,31 @@ impl GpuLighting {
 
     /// Write the kept cells and weights and encode the blend of every set.
     fn encode_blend(&self, r: &[Vec3], kept: &[u32]) -> Result<wgpu::CommandEncoder, GpuError> {
-        if r.len() != self.cells || kept.iter().any(|&i| i as usize >= self.cells) {
+        let sources = self.cells / self.channels;
+        if r.len() != sources || kept.iter().any(|&i| i as usize >= sources) {
             return Err(GpuError::Mismatch(format!(
                 "{} weights and kept cells up to {:?} for a bundle of {} sources",
                 r.len(),
                 kept.iter().max(),
-                self.cells
+                sources
             )));
         }
+        // RGB transport: a weight per plane, masked to its channel (as `Bundle::plane_weights`).
+        let expanded;
+        let (r, kept) = if self.channels == 3 {
+            let axes = [Vec3::X, Vec3::Y, Vec3::Z];
+            expanded = (
+                r.iter()
+                    .flat_map(|w| axes.iter().map(move |a| *w * *a))
+                    .collect::<Vec<Vec3>>(),
+                kept.iter()
+                    .flat_map(|&i| (0..3).map(move |c| 3 * i + c))
+                    .collect::<Vec<u32>>(),
+            );
+            (expanded.0.as_slice(), expanded.1.as_slice())
+        } else {
+            (r, kept)
+        };
         let mut sorted = kept.to_vec();
         sorted.sort_unstable();
         sorted.dedup();

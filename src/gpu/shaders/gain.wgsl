@@ -1,7 +1,7 @@
 // The lighting-rate half of the composite (crate::composite, gain docs): per influence pixel in
 // raster order the gain level of each channel, two levels per u32 word; per object pixel the
 // encoded bytes, four per word. The same rules as the CPU: ratio 1 − D/S, guarded, clamped to
-// [0, 1]; the nearest level on the log scale by the mantissa table; identity levels as GAIN_ONE;
+// [0, MAX_GAIN = 4]; the nearest level on the log scale by the mantissa table; identity levels as GAIN_ONE;
 // the exact encoder by its thresholds.
 
 struct Params {
@@ -33,7 +33,7 @@ fn ratio(d: f32, s: f32) -> f32 {
     if !(s > MIN_UNSHADOWED && s < BIG && abs(d) < BIG) {
         return 1.0;
     }
-    return clamp(1.0 - d / s, 0.0, 1.0);
+    return clamp(1.0 - d / s, 0.0, 4.0);
 }
 
 fn level(g: f32) -> u32 {

@@ -1,0 +1,317 @@
+//! Diffuse interreflection: light that reaches a point after bouncing off the scene's Lambertian
+//! surfaces (object, ground, proxies), per cell and colour channel.
+//!
+//! With `T⁰_i` the direct transport of [`super::transport`] and `ρ(q)` the albedo of the surface
+//! first hit along `ω`, the transport after `B` bounces is the truncated Neumann series
+//!
+//! ```text
+//! T_i,c(p) = T⁰_i(p) + (1/π) ∫_H ρ_c(q) T_i,c(q) max(0, n·ω) dω     (T at q with B − 1 bounces)
+//! ```
+//!
+//! — RGB, because light reflected off the red ring is red. It is linear in the light, so a bundle
+//! of such frames still blends exactly.
+//!
+//! **Estimator.** Per pixel, `samples` paths. The first direction of each is drawn from one of
+//! two strategies and weighted by the multi-sample balance heuristic (unbiased for any mix):
+//! half from the cones around the object's parts ([`Scene::occluder_cones`]; uniform within a
+//! cone chosen by solid angle), half cosine-weighted over the hemisphere; a sample's weight is
+//! `(n·ω/π) / (n_cone·p_cone(ω) + n_cos·p_cos(ω))`. Cone samples are what make the object's
+//! light on the floor smooth: it comes from a small solid angle that cosine samples rarely hit.
+//! Points on 2-D rank-1 lattices with a per-pixel random shift (quasi-random, seeded), one per
+//! strategy. Further bounces continue each path with one cosine-weighted direction. At every
+//! vertex `q` the direct transport `T⁰_i(q)` of *every* cell is added (next-event estimation on the
+//! whole dome at once), on `secondary_strata²` strata per traced cell.
+//!
+//! **With and without the object** are estimated on the same paths (common random numbers):
+//! where a path does not meet the object, both worlds take the same vertices and share one
+//! evaluation, so `D = Tˢ − T°` carries noise only from paths the object changes.
+
+use super::transport::{PointTransport, point_transport};
+use crate::dome::Dome;
+use crate::rng::{hash4, unit_pair};
+use crate::scene::{Scene, SurfaceKind, SurfacePoint};
+use glam::{DVec3, Vec3};
+use std::f64::consts::{FRAC_1_PI, PI, TAU};
+
+/// How interreflection is sampled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BounceSettings {
+    /// Bounces after the direct light (0: direct only).
+    pub bounces: u32,
+    /// Paths per pixel.
+    pub samples: u32,
+    /// `k` of the direct transport at path vertices (`k²` rays per traced cell).
+    pub secondary_strata: u32,
+}
+
+/// RGB transport of one point: index `3i + c` is cell `i`, channel `c`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RgbTransport {
+    /// `T°`, with the object.
+    pub with_object: Vec<f32>,
+    /// `Tˢ`, without it (empty when only the object's world was asked for).
+    pub without_object: Vec<f32>,
+    /// Rays traced for the bounces (paths and their vertices' shadow rays).
+    pub rays: u64,
+}
+
+/// Mixed into the seed of the bounce paths.
+const BOUNCE_SEED: u64 = 0x2545_f491_4f6c_dd1d;
+
+/// The golden-ratio generator of the 2-D rank-1 lattice `((j + ½)/N, {j·φ})`.
+const PHI_FRACTION: f64 = 0.618_033_988_749_894_9;
+
+/// Direct transport from `direct` plus `settings.bounces` bounces, for `point` and every cell of
+/// `dome`. `both` asks for the world without the object too (a real surface); an object point has
+/// only `T°`. `seed` and `pixel` select the paths deterministically.
+#[allow(clippy::too_many_arguments)]
+pub fn bounced_transport(
+    scene: &Scene,
+    dome: &Dome,
+    ground_integrals: &[f64],
+    point: &SurfacePoint,
+    direct: &PointTransport,
+    settings: BounceSettings,
+    seed: u64,
+    pixel: u64,
+    both: bool,
+) -> RgbTransport {
+    let n = dome.len();
+    let rgb = |t: &[f32]| -> Vec<f32> { t.iter().flat_map(|&v| [v, v, v]).collect() };
+    let mut out = RgbTransport {
+        with_object: rgb(&direct.with_object),
+        without_object: if both {
+            rgb(&direct.without_object)
+        } else {
+            Vec::new()
+        },
+        rays: 0,
+    };
+    if settings.bounces == 0 || settings.samples == 0 {
+        return out;
+    }
+    let normal = point.normal.as_dvec3();
+    let origin = point.ray_origin();
+    let cones = scene.occluder_cones(point).object;
+    let omegas: Vec<f64> = cones
+        .iter()
+        .map(|c| TAU * (1.0 - c.half_angle.cos()))
+        .collect();
+    let total_omega: f64 = omegas.iter().sum();
+    let n_cone = if total_omega > 0.0 {
+        settings.samples / 2
+    } else {
+        0
+    };
+    let n_cos = settings.samples - n_cone;
+    let key = seed ^ BOUNCE_SEED;
+    let vertex = |q: &SurfacePoint, salt: u64| -> PointTransport {
+        point_transport(
+            scene,
+            dome,
+            ground_integrals,
+            q,
+            (settings.secondary_strata, None),
+            key ^ salt,
+            pixel,
+            None,
+        )
+    };
+    for j in 0..settings.samples {
+        let (strategy, index, count) = if j < n_cone {
+            (0u64, j, n_cone)
+        } else {
+            (1, j - n_cone, n_cos)
+        };
+        let shift = unit_pair(hash4(key, pixel, strategy, 0));
+        let u = (
+            (f64::from(index) + 0.5) / f64::from(count) + shift.0,
+            f64::from(index) * PHI_FRACTION + shift.1,
+        );
+        let u = (u.0.fract(), u.1.fract());
+        let dir = if strategy == 0 {
+            sample_cones(&cones, &omegas, total_omega, u)
+        } else {
+            cosine_direction(normal, u)
+        };
+        let c = normal.dot(dir);
+        if c <= 0.0 {
+            continue;
+        }
+        let p_cone = if total_omega > 0.0 {
+            cones
+                .iter()
+                .filter(|k| dir.dot(k.axis) >= k.half_angle.cos())
+                .count() as f64
+                / total_omega
+        } else {
+            0.0
+        };
+        let weight =
+            (c * FRAC_1_PI) / (f64::from(n_cone) * p_cone + f64::from(n_cos) * c * FRAC_1_PI);
+        let path_key = hash4(key, pixel, u64::from(j), 1);
+        out.rays += trace_paths(
+            scene,
+            origin,
+            dir.as_vec3(),
+            Vec3::splat(weight as f32),
+            settings.bounces,
+            both,
+            path_key,
+            &vertex,
+            (&mut out.with_object, &mut out.without_object),
+            n,
+        );
+    }
+    out
+}
+
+/// One path's contribution to both worlds, from `origin` along `dir` with `throughput`, for up to
+/// `bounces` vertices. Returns the rays traced.
+#[allow(clippy::too_many_arguments)]
+fn trace_paths(
+    scene: &Scene,
+    origin: Vec3,
+    dir: Vec3,
+    throughput: Vec3,
+    bounces: u32,
+    both: bool,
+    path_key: u64,
+    vertex: &dyn Fn(&SurfacePoint, u64) -> PointTransport,
+    (with, without): (&mut Vec<f32>, &mut Vec<f32>),
+    cells: usize,
+) -> u64 {
+    // The two worlds' states: (ray origin, direction, throughput), or None once a path has left.
+    let mut o = Some((origin, dir, throughput));
+    let mut s = both.then_some((origin, dir, throughput));
+    let mut rays = 0u64;
+    let add = |acc: &mut [f32], tp: Vec3, t: &[f32]| {
+        for i in 0..cells {
+            let v = t[i];
+            if v != 0.0 {
+                acc[3 * i] += tp.x * v;
+                acc[3 * i + 1] += tp.y * v;
+                acc[3 * i + 2] += tp.z * v;
+            }
+        }
+    };
+    for depth in 0..bounces {
+        let hit_o = o.and_then(|(p, d, _)| {
+            rays += 1;
+            scene.intersect(p, d, true)
+        });
+        let shared = s.is_some() && o.is_some() && s.map(|x| (x.0, x.1)) == o.map(|x| (x.0, x.1));
+        let hit_s = if shared {
+            // The same ray: the without-world's hit is the with-world's unless that is the object.
+            match &hit_o {
+                Some(h) if matches!(h.kind, SurfaceKind::Object(_)) => {
+                    rays += 1;
+                    s.and_then(|(p, d, _)| scene.intersect(p, d, false))
+                }
+                h => *h,
+            }
+        } else {
+            s.and_then(|(p, d, _)| {
+                rays += 1;
+                scene.intersect(p, d, false)
+            })
+        };
+        let same_vertex = shared && hit_o.is_some() && hit_o == hit_s;
+        let salt = hash4(path_key, u64::from(depth), 0, 0);
+        let next = |q: &SurfacePoint, tp: Vec3| {
+            let tp = tp * q.albedo;
+            let u = unit_pair(hash4(path_key, u64::from(depth), 1, 0));
+            let d = cosine_direction(q.normal.as_dvec3(), u).as_vec3();
+            (q.ray_origin(), d, tp)
+        };
+        let (mut next_o, mut next_s) = (None, None);
+        if same_vertex {
+            let q = hit_o.expect("checked");
+            let t = vertex(&q, salt);
+            rays += t.rays;
+            let (tpo, tps) = (
+                o.expect("shared").2 * q.albedo,
+                s.expect("shared").2 * q.albedo,
+            );
+            add(with, tpo, &t.with_object);
+            add(without, tps, &t.without_object);
+            next_o = Some(next(&q, o.expect("shared").2));
+            next_s = Some(next(&q, s.expect("shared").2));
+        } else {
+            if let (Some(q), Some((_, _, tp))) = (&hit_o, o) {
+                let t = vertex(q, salt);
+                rays += t.rays;
+                add(with, tp * q.albedo, &t.with_object);
+                next_o = Some(next(q, tp));
+            }
+            if let (Some(q), Some((_, _, tp))) = (&hit_s, s) {
+                let t = vertex(q, salt ^ 1);
+                rays += t.rays;
+                add(without, tp * q.albedo, &t.without_object);
+                next_s = Some(next(q, tp));
+            }
+        }
+        o = next_o;
+        s = next_s;
+        if o.is_none() && s.is_none() {
+            break;
+        }
+    }
+    rays
+}
+
+/// A direction with density `max(0, n·ω)/π` (Malley: a uniform disk point lifted to the hemisphere).
+pub fn cosine_direction(n: DVec3, (u, v): (f64, f64)) -> DVec3 {
+    let r = u.sqrt();
+    let phi = TAU * v;
+    let (t, b) = n.any_orthonormal_pair();
+    let z = (1.0 - u).max(0.0).sqrt();
+    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * z).normalize()
+}
+
+/// A direction uniform within one of `cones`, the cone chosen with probability `Ω_k / ΣΩ`.
+fn sample_cones(
+    cones: &[crate::scene::Cone],
+    omegas: &[f64],
+    total: f64,
+    (u, v): (f64, f64),
+) -> DVec3 {
+    let mut x = u * total;
+    let mut k = cones.len() - 1;
+    for (i, w) in omegas.iter().enumerate() {
+        if x < *w {
+            k = i;
+            break;
+        }
+        x -= w;
+    }
+    // Reuse what is left of `u` within the chosen cone's share.
+    let u = (x / omegas[k]).clamp(0.0, 1.0);
+    let cone = cones[k];
+    let cos_max = cone.half_angle.cos();
+    let z = 1.0 - u * (1.0 - cos_max);
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    let phi = TAU * v;
+    let (t, b) = cone.axis.any_orthonormal_pair();
+    (t * (r * phi.cos()) + b * (r * phi.sin()) + cone.axis * z).normalize()
+}
+
+/// An upper bound on the share of a point's irradiance that can come off the object: its parts'
+/// solid angles `Σ Ω_k / π` (at most 1). It bounds the object's reflected light where the light
+/// reaching the object is no brighter than the light reaching the point (albedo ≤ 1).
+pub fn object_reflection_bound(scene: &Scene, point: &SurfacePoint) -> f64 {
+    let cones = scene.occluder_cones(point).object;
+    let omega: f64 = cones.iter().map(|c| TAU * (1.0 - c.half_angle.cos())).sum();
+    (omega / PI).min(1.0)
+}
+
+/// The relative change the object makes to a real surface point under uniform light,
+/// `Σ_i,c |Tˢ − T°| / Σ_i,c Tˢ` (0 when nothing reaches it).
+pub fn relative_change(t: &RgbTransport) -> f64 {
+    let (mut d, mut s) = (0.0f64, 0.0f64);
+    for (a, b) in t.without_object.iter().zip(&t.with_object) {
+        d += f64::from((a - b).abs());
+        s += f64::from(*a);
+    }
+    if s > 0.0 { d / s } else { 0.0 }
+}

@@ -1,0 +1,233 @@
+//! `relight bench bounces`: what diffuse interreflection in the bake buys, against a truth
+//! renderer with more bounces; bake time and bytes per bounce count; a crop of the red ring's
+//! colour bleeding on the floor.
+
+use super::bake::cached_bundle;
+use super::progress;
+use super::trade::open_skies;
+use anyhow::Context;
+use relight::color::linear_to_srgb;
+use relight::composite::Compositor;
+use relight::config::{DEMO_PIPELINE, Pipeline, small_demo_text};
+use relight::eval::bounces::{BounceRow, cell_radiance, score};
+use relight::eval::truth::{Quadrature, TruthBounces, render_with_bounces};
+use std::path::{Path, PathBuf};
+
+/// What `relight bench bounces` was asked.
+#[derive(Debug, clap::Args)]
+pub struct BouncesArgs {
+    /// Pipeline file to measure (a flat dome). Default: the embedded demo (160x120 with --quick).
+    #[arg(long)]
+    pub pipeline: Option<PathBuf>,
+    /// Skies: procedural names (sunny[:ELEV[:AZ]], sunset[:AZ], overcast, room[:AZ]) or .exr
+    /// files; repeat the flag for several.
+    #[arg(long = "sky", default_values_t = ["sunny:40:60".to_string(), "overcast".to_string()])]
+    pub skies: Vec<String>,
+    /// Bounce counts to bake, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
+    pub bounces: Vec<u32>,
+    /// Bounces of the truth renderer the bundles are scored against.
+    #[arg(long, default_value_t = 2)]
+    pub truth_bounces: u32,
+    /// Paths per pixel of the truth renderer's interreflection.
+    #[arg(long, default_value_t = 256)]
+    pub truth_paths: u32,
+    /// Quadrature cells of the truth renderer's sky at the pixels (path vertices use 1024).
+    #[arg(long, default_value_t = 16_384)]
+    pub truth_cells: u32,
+    /// The 160x120 demo: a few minutes.
+    #[arg(long)]
+    pub quick: bool,
+    /// Output directory for ring.png (the colour-bleeding crop) and rows.json.
+    #[arg(long, default_value = "out/bounces")]
+    pub out: PathBuf,
+    /// Also write the rows as a JSON list here.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Timing repeats of each blend (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    pub repeats: usize,
+}
+
+/// Run the bench.
+pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
+    let skies = open_skies(&args.skies, None)?;
+    let (text, origin) = match &args.pipeline {
+        Some(p) => (
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+            p.clone(),
+        ),
+        None if args.quick => (small_demo_text(), PathBuf::from("small-demo.toml")),
+        None => (DEMO_PIPELINE.to_string(), PathBuf::from("demo.toml")),
+    };
+    if args.bounces.is_empty() {
+        anyhow::bail!("--bounces: give at least one count, e.g. 0,1,2");
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let mut bundles = Vec::new();
+    for &b in &args.bounces {
+        let mut p = Pipeline::from_str(&text, &origin)?;
+        p.file.bake.bounces = b;
+        eprintln!("bundle with {b} bounces");
+        let bundle = cached_bundle(&p, &p.cache_path())
+            .with_context(|| format!("baking {} with bounces = {b}", origin.display()))?;
+        bundles.push((b, p, bundle));
+    }
+    let (_, p, _) = &bundles[0];
+    let domain = p.dome.spec().domain;
+    let (_, h) = p.camera.size();
+    let mut rows = Vec::new();
+    for (si, (name, env)) in skies.iter().enumerate() {
+        let q = Quadrature::new(env.as_ref(), domain, args.truth_cells)?;
+        let vertex = Quadrature::new(env.as_ref(), domain, 1024)?;
+        let bar = progress::rows(&format!("truth {name}"), u64::from(h));
+        let truth = render_with_bounces(
+            &p.camera,
+            &p.scene,
+            &q,
+            &TruthBounces {
+                bounces: args.truth_bounces,
+                paths: args.truth_paths,
+                seed: 11,
+                vertex: &vertex,
+            },
+            &|n| bar.set_position(n),
+        );
+        bar.finish_and_clear();
+        let r = cell_radiance(env.as_ref(), &p.dome);
+        let mut composites = Vec::new();
+        for (b, _, bundle) in &bundles {
+            let (acc, blend_ms, max_ratio, sums) = score(bundle, &r, &truth, args.repeats);
+            rows.push(BounceRow {
+                sky: name.clone(),
+                bounces: *b,
+                truth_bounces: args.truth_bounces,
+                rel_rmse_object: acc.rel_rmse_object,
+                rel_rmse_shadow: acc.rel_rmse_shadow,
+                max_shadow_error: acc.max_shadow_error,
+                shadow_pixels: acc.shadow_pixels,
+                max_ratio,
+                bake_seconds: bundle.header().bake_seconds,
+                bundle_bytes: bundle.bytes(),
+                blend_ms,
+            });
+            if si == 0 {
+                composites.push((*b, bundle, sums));
+            }
+        }
+        if si == 0 {
+            write_ring_crop(&args.out.join("ring.png"), p, &truth, &composites)?;
+        }
+    }
+    print_table(&rows);
+    let json = serde_json::to_string_pretty(&rows)?;
+    std::fs::write(args.out.join("rows.json"), &json)
+        .with_context(|| format!("writing {}", args.out.join("rows.json").display()))?;
+    if let Some(path) = &args.json {
+        std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(rows)
+}
+
+fn print_table(rows: &[BounceRow]) {
+    println!(
+        "{:<14} {:>7} {:>6} {:>10} {:>10} {:>9} {:>7} {:>9} {:>10} {:>9}",
+        "sky",
+        "bounces",
+        "truth",
+        "object %",
+        "shadow %",
+        "max err",
+        "ratio",
+        "bake s",
+        "bytes MB",
+        "blend ms"
+    );
+    for r in rows {
+        println!(
+            "{:<14} {:>7} {:>6} {:>10.2} {:>10.2} {:>9.3} {:>7.3} {:>9.1} {:>10.1} {:>9.2}",
+            r.sky,
+            r.bounces,
+            r.truth_bounces,
+            100.0 * r.rel_rmse_object,
+            100.0 * r.rel_rmse_shadow,
+            r.max_shadow_error,
+            r.max_ratio,
+            r.bake_seconds,
+            r.bundle_bytes as f64 / 1e6,
+            r.blend_ms
+        );
+    }
+}
+
+/// Side by side around the red ring, 3× enlarged: the composite of each bundle over the truth
+/// renderer's image without the object (standing in for the camera), then the truth with it.
+fn write_ring_crop(
+    path: &Path,
+    p: &Pipeline,
+    truth: &relight::eval::truth::TruthImages,
+    composites: &[(u32, &relight::bundle::Bundle, relight::blend::BlendSums)],
+) -> anyhow::Result<()> {
+    let (w, h) = p.camera.size();
+    // Exposure: the lit floor's 99th luminance percentile at 0.8.
+    let mut lum: Vec<f32> = truth
+        .without_object
+        .iter()
+        .map(|c| relight::color::luminance(glam::Vec3::from(*c)))
+        .collect();
+    lum.sort_by(f32::total_cmp);
+    let exposure = 0.8 / lum[lum.len() * 99 / 100].max(1e-12);
+    let encode = |img: &[[f32; 3]]| -> Vec<u8> {
+        img.iter()
+            .flat_map(|c| c.map(|v| (linear_to_srgb(v * exposure) * 255.0 + 0.5) as u8))
+            .collect()
+    };
+    let camera = encode(&truth.without_object);
+    let mut panels: Vec<Vec<u8>> = Vec::new();
+    for (_, bundle, sums) in composites {
+        let mut scaled = sums.clone();
+        for v in &mut scaled.object {
+            *v = v.map(|x| x * exposure);
+        }
+        let mut out = Vec::new();
+        Compositor::default().composite(bundle, &scaled, &camera, w, h, &mut out)?;
+        panels.push(out);
+    }
+    panels.push(encode(&truth.with_object));
+    // The ring's centre, from the demo scene; a box a fifth of the frame wide around it.
+    let centre = p
+        .camera
+        .project(glam::DVec3::new(0.52, -0.28, 0.045))
+        .unwrap_or(glam::DVec2::new(f64::from(w) / 2.0, f64::from(h) / 2.0));
+    let (cw, ch) = ((w / 5).max(8), (h / 5).max(6));
+    let x0 = (centre.x as i64 - i64::from(cw) / 2).clamp(0, i64::from(w - cw)) as u32;
+    let y0 = (centre.y as i64 - i64::from(ch) / 2 - i64::from(ch) / 6).clamp(0, i64::from(h - ch))
+        as u32;
+    let k = 3u32;
+    let (pw, ph) = (cw * k, ch * k);
+    let total_w = pw * panels.len() as u32 + 4 * (panels.len() as u32 - 1);
+    let mut img = vec![255u8; 3 * (total_w * ph) as usize];
+    for (i, panel) in panels.iter().enumerate() {
+        let ox = i as u32 * (pw + 4);
+        for y in 0..ph {
+            for x in 0..pw {
+                let (sx, sy) = (x0 + x / k, y0 + y / k);
+                let s = 3 * (sy * w + sx) as usize;
+                let d = 3 * (y * total_w + ox + x) as usize;
+                img[d..d + 3].copy_from_slice(&panel[s..s + 3]);
+            }
+        }
+    }
+    relight::image_io::write_png_bytes(path, total_w, ph, &img)?;
+    eprintln!(
+        "wrote {} (composites with {} bounces, then the truth)",
+        path.display(),
+        composites
+            .iter()
+            .map(|c| c.0.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(())
+}

@@ -1,0 +1,322 @@
+//! Diffuse interreflection (`[bake] bounces`): the bake's estimator and the truth renderer's path
+//! tracer against a closed form, the RGB bundle's blend against its reference, and the composite's
+//! ratio above 1 where the object lights the floor.
+
+mod common;
+
+use glam::{DVec3, Vec3};
+use relight::bake::{BounceSettings, bounced_transport, cosine_integrals, point_transport};
+use relight::blend::{BlendSums, reference, tiled};
+use relight::bundle::PlaneSet;
+use relight::composite::Compositor;
+use relight::dome::{Domain, Dome, DomeSpec};
+use relight::env::CellsEnv;
+use relight::eval::truth::{Quadrature, TruthBounces};
+use relight::scene::{Scene, SceneSpec, SurfaceKind, SurfacePoint};
+
+const WALL: [f64; 3] = [0.8, 0.4, 0.2];
+const GROUND: f64 = 0.5;
+
+/// A ground plane of albedo 0.5 in front of a vertical wall (a proxy, 400 m × 200 m, front face at
+/// y = 0, albedo [`WALL`]); the virtual object is a small ball far behind the points, so it
+/// changes nothing at them.
+///
+/// Closed form under a uniform unit sky, for a ground point in front of an infinite wall: the
+/// wall hides half the hemisphere on the wall's side, so the direct transport is `Σ T = 1/2`;
+/// the wall sees half sky and half ground, so its own direct transport is 1/2 and its radiance
+/// `ρ_w/2`; the ground gets that over the half it covers: `+ρ_w/4` after one bounce. After two,
+/// the wall is also lit by the ground (radiance `ρ_g/2` over its lower half): `+ρ_w ρ_g/8`.
+fn wall_scene() -> Scene {
+    let text = format!(
+        r#"
+ground = {{ material = {{ albedo = [{GROUND}, {GROUND}, {GROUND}] }} }}
+[[object]]
+shape = {{ sphere = {{ radius = 0.05 }} }}
+position = [0.0, -60.0, 0.5]
+material = {{ albedo = [0.5, 0.5, 0.5] }}
+[[proxy]]
+shape = {{ box = {{ size = [400.0, 10.0, 200.0] }} }}
+position = [0.0, 5.0, 100.0]
+material = {{ albedo = [{}, {}, {}] }}
+"#,
+        WALL[0], WALL[1], WALL[2]
+    );
+    let spec: SceneSpec = toml::from_str(&text).expect("scene");
+    Scene::build(&spec, std::path::Path::new("tests/bounce.rs")).expect("build")
+}
+
+fn ground_point(x: f32, y: f32) -> SurfacePoint {
+    SurfacePoint {
+        position: Vec3::new(x, y, 0.0),
+        normal: Vec3::Z,
+        geometric_normal: Vec3::Z,
+        albedo: Vec3::splat(GROUND as f32),
+        kind: SurfaceKind::Ground,
+        t: 1.0,
+    }
+}
+
+/// Points 0.2–1.2 m in front of the wall.
+fn points() -> Vec<SurfacePoint> {
+    (0..40)
+        .map(|k| ground_point(0.37 * k as f32 - 7.0, -0.2 - 0.025 * k as f32))
+        .collect()
+}
+
+fn closed_form(bounces: u32) -> [f64; 3] {
+    std::array::from_fn(|c| {
+        0.5 + if bounces >= 1 { WALL[c] / 4.0 } else { 0.0 }
+            + if bounces >= 2 {
+                WALL[c] * GROUND / 8.0
+            } else {
+                0.0
+            }
+    })
+}
+
+#[test]
+fn the_bakes_bounces_match_the_walls_closed_form() {
+    let scene = wall_scene();
+    let dome = Dome::new(DomeSpec {
+        cells: 100,
+        domain: Domain::UpperHemisphere,
+    })
+    .unwrap();
+    let ground = cosine_integrals(&dome, DVec3::Z);
+    for bounces in [1, 2] {
+        let settings = BounceSettings {
+            bounces,
+            samples: 64,
+            secondary_strata: 2,
+        };
+        let mut mean = [0.0f64; 3];
+        let pts = points();
+        for (k, p) in pts.iter().enumerate() {
+            let direct = point_transport(&scene, &dome, &ground, p, (4, None), 7, k as u64, None);
+            let t = bounced_transport(
+                &scene, &dome, &ground, p, &direct, settings, 7, k as u64, true,
+            );
+            // Under a uniform sky every cell's weight is 1: the sum over cells, per channel.
+            for (c, m) in mean.iter_mut().enumerate() {
+                let s: f64 = (0..dome.len())
+                    .map(|i| f64::from(t.without_object[3 * i + c]))
+                    .sum();
+                *m += s / pts.len() as f64;
+            }
+            // The far ball (0.05 m at 60 m) changes next to nothing here: the worlds share
+            // their paths but for the few aimed at the ball.
+            let (so, ss): (f32, f32) = (t.with_object.iter().sum(), t.without_object.iter().sum());
+            assert!((so - ss).abs() < 1e-6 * ss, "point {k}: {so} vs {ss}");
+        }
+        let want = closed_form(bounces);
+        for c in 0..3 {
+            // Measured: within 0.0042 of the closed form (1 and 2 bounces, all channels). The
+            // bound, 0.012, is 3× that: dropping the second bounce (ρ_w ρ_g/8 = 0.05 in red,
+            // 0.025 in green), or the wall's colour (0.15 between red and blue), fails it.
+            let err = (mean[c] - want[c]).abs();
+            assert!(
+                err < 0.012,
+                "{bounces} bounces, channel {c}: {:.4} vs closed form {:.4}",
+                mean[c],
+                want[c]
+            );
+            eprintln!(
+                "bake, {bounces} bounces, channel {c}: {:.4} vs {:.4} (err {err:.4})",
+                mean[c], want[c]
+            );
+        }
+    }
+}
+
+#[test]
+fn the_truth_renderers_path_tracer_matches_the_walls_closed_form() {
+    let scene = wall_scene();
+    let grid = Dome::new(DomeSpec {
+        cells: 100,
+        domain: Domain::UpperHemisphere,
+    })
+    .unwrap();
+    let env = CellsEnv::new(grid, vec![Vec3::ONE; 100]);
+    let q = Quadrature::new(&env, Domain::UpperHemisphere, 4096).unwrap();
+    for bounces in [1, 2] {
+        let b = TruthBounces {
+            bounces,
+            paths: 256,
+            seed: 3,
+            vertex: &q,
+        };
+        let pts = points();
+        // The bounced light alone: the direct sum is the quadrature's (its cell centres put 0.505
+        // of the sky beside a wall through the zenith, 1 % over the half it is).
+        let mut mean = DVec3::ZERO;
+        for (k, p) in pts.iter().enumerate() {
+            mean += b.indirect(&scene, p, true, k as u64) / pts.len() as f64;
+        }
+        let want = closed_form(bounces);
+        for c in 0..3 {
+            let err = (mean[c] - (want[c] - 0.5)).abs();
+            eprintln!(
+                "truth, {bounces} bounces, channel {c}: {:.4} vs {:.4} (err {err:.4})",
+                mean[c],
+                want[c] - 0.5
+            );
+            // Measured within 0.002 (1 and 2 bounces); bound 3× that, under the 0.025 a missing
+            // second bounce leaves in green.
+            assert!(
+                err < 0.006,
+                "{bounces} bounces, channel {c}: {:.4} vs {:.4}",
+                mean[c],
+                want[c] - 0.5
+            );
+        }
+    }
+}
+
+/// The small demo baked with one bounce, once for the tests that share it.
+fn bounce_bundle() -> &'static relight::bundle::Bundle {
+    static BUNDLE: std::sync::OnceLock<(tempfile::TempDir, relight::bundle::Bundle)> =
+        std::sync::OnceLock::new();
+    &BUNDLE
+        .get_or_init(|| {
+            let text = common::Fixture::small_demo()
+                .add("bake.bounces", 1)
+                .add("bake.bounce_samples", 32)
+                .text();
+            let p = relight::config::Pipeline::from_str(&text, std::path::Path::new("bounce.toml"))
+                .expect("pipeline");
+            let dir = tempfile::tempdir().unwrap();
+            let b = common::baked(&p, dir.path(), "bounce.bundle");
+            (dir, b)
+        })
+        .1
+}
+
+#[test]
+fn an_rgb_bundle_blends_as_its_reference_and_brightens_the_floor_by_the_ring() {
+    let b = bounce_bundle();
+    assert_eq!(b.channels(), 3);
+    assert_eq!(b.planes(), 3 * b.sources());
+    // A warm sky: every cell a different colour, so a channel mix-up shows.
+    let r: Vec<Vec3> = (0..b.sources())
+        .map(|i| Vec3::new(1.0 + (i % 7) as f32 * 0.1, 0.8, 0.5 + (i % 3) as f32 * 0.2))
+        .collect();
+    let kept: Vec<u32> = (0..b.sources() as u32).collect();
+    let mut sums = BlendSums::default();
+    tiled::blend_into(b, &r, &kept, &mut sums);
+    for (set, got) in [
+        (PlaneSet::Object, &sums.object),
+        (PlaneSet::Unshadowed, &sums.unshadowed),
+        (PlaneSet::Shadow, &sums.shadow),
+    ] {
+        let want = reference::weighted_sum(b, set, &r);
+        let scale = want
+            .iter()
+            .map(|v| v.abs().max_element())
+            .fold(0.0, f64::max);
+        for (g, w) in got.iter().zip(&want) {
+            for c in 0..3 {
+                // f32 accumulation of 400 f16 planes: relative 1e-5 of the largest sum.
+                assert!(
+                    (f64::from(g[c]) - w[c]).abs() <= 1e-5 * scale,
+                    "{set:?}: {g:?} vs {w}"
+                );
+            }
+        }
+    }
+    // Under a sun (one bright cell at 40° elevation over a dim sky) the object reflects sunlight
+    // onto the floor beside it: there D < 0 and the ratio exceeds 1, more in red next to the
+    // red ring. (Under a uniform sky nothing brightens: the object is darker than the sky it hides.)
+    let sun = b
+        .dome()
+        .partition()
+        .cell_of(DVec3::new(0.5 * 0.766, -0.866 * 0.766, 0.643).normalize())
+        .expect("the sun's cell");
+    let r: Vec<Vec3> = (0..b.sources())
+        .map(|i| {
+            if i == sun as usize {
+                Vec3::splat(200.0)
+            } else {
+                Vec3::splat(0.2)
+            }
+        })
+        .collect();
+    tiled::blend_into(b, &r, &kept, &mut sums);
+    let gains: Vec<f32> = (0..sums.shadow.len())
+        .map(|k| 1.0 - sums.shadow[k][0] / sums.unshadowed[k][0])
+        .collect();
+    eprintln!(
+        "influence {} object {}; red gain max {:?} min {:?}; above 1.01: {}",
+        sums.shadow.len(),
+        sums.object.len(),
+        gains.iter().cloned().fold(f32::MIN, f32::max),
+        gains.iter().cloned().fold(f32::MAX, f32::min),
+        gains.iter().filter(|&&g| g > 1.01).count()
+    );
+    let brighter: Vec<usize> = (0..sums.shadow.len())
+        .filter(|&k| sums.shadow[k][0] < -0.01 * sums.unshadowed[k][0])
+        .collect();
+    assert!(
+        brighter.len() > 20,
+        "{} pixels brightened by over 1 % in red",
+        brighter.len()
+    );
+    let red_over_blue = brighter
+        .iter()
+        .filter(|&&k| {
+            let g = |c: usize| -sums.shadow[k][c] / sums.unshadowed[k][c];
+            g(0) > g(2)
+        })
+        .count();
+    assert!(
+        red_over_blue * 2 > brighter.len(),
+        "red brightened more than blue at {red_over_blue} of {}",
+        brighter.len()
+    );
+    // The composite carries the ratio > 1 to the output bytes.
+    let (w, h) = (b.header().width, b.header().height);
+    let camera = vec![100u8; 3 * (w * h) as usize];
+    let mut out = Vec::new();
+    Compositor::default()
+        .composite(b, &sums, &camera, w, h, &mut out)
+        .unwrap();
+    let raised = out.iter().filter(|&&v| v > 100).count();
+    assert!(raised > 20, "{raised} bytes brighter than the camera's");
+}
+
+#[test]
+fn a_bounce_bundle_stays_finite_at_the_extremes() {
+    let b = bounce_bundle();
+    let (w, h) = (b.header().width, b.header().height);
+    let camera: Vec<u8> = (0..3 * (w * h) as usize).map(|i| (i % 256) as u8).collect();
+    let kept: Vec<u32> = (0..b.sources() as u32).collect();
+    for weight in [0.0f32, 1e-38, 1e30, f32::MAX] {
+        let r = vec![Vec3::splat(weight); b.sources()];
+        let mut sums = BlendSums::default();
+        tiled::blend_into(b, &r, &kept, &mut sums);
+        let mut out = Vec::new();
+        Compositor::default()
+            .composite(b, &sums, &camera, w, h, &mut out)
+            .unwrap();
+        // A black sky (or one whose sums underflow) keeps the camera's floor; one that overflows
+        // saturates: no NaN turns into garbage.
+        let region = b.region();
+        for &p in &region.influence.pixels {
+            for c in 0..3 {
+                let (o, cam) = (out[3 * p as usize + c], camera[3 * p as usize + c]);
+                if weight == 0.0 {
+                    assert_eq!(o, cam, "black sky changed pixel {p}");
+                }
+            }
+        }
+        if weight == 0.0 {
+            assert!(
+                region
+                    .object
+                    .pixels
+                    .iter()
+                    .all(|&p| out[3 * p as usize..3 * p as usize + 3] == [0, 0, 0]),
+                "black sky: the object is black"
+            );
+        }
+    }
+}
