@@ -87,6 +87,8 @@ fn the_bakes_bounces_match_the_walls_closed_form() {
         let settings = BounceSettings {
             bounces,
             samples: 64,
+            batch: 16,
+            tolerance: 0.0,
             secondary_strata: 2,
         };
         let mut mean = [0.0f64; 3];
@@ -319,4 +321,126 @@ fn a_bounce_bundle_stays_finite_at_the_extremes() {
             );
         }
     }
+}
+
+/// Linearity with interreflection: under light that is constant over each cell, the one-bounce
+/// bundle's blend is what the truth renderer's independent path tracer gives with one bounce, up
+/// to the two estimators' noise; the direct-only bundle misses the bounced light by far more.
+#[test]
+fn under_cell_light_the_bounce_bundle_matches_the_path_traced_truth() {
+    let b1 = bounce_bundle();
+    let p = common::small_demo();
+    let dir = tempfile::tempdir().unwrap();
+    let b0 = common::baked(&p, dir.path(), "direct.bundle");
+    // An overcast-like sky brighter at the zenith, with a warm tint towards one side.
+    let r: Vec<Vec3> = p
+        .dome
+        .cells()
+        .iter()
+        .map(|c| {
+            let d = c.centre;
+            Vec3::new(1.0 + 0.3 * d.x, 1.0, 1.0 - 0.3 * d.x) * (0.4 + 0.6 * d.z)
+        })
+        .collect();
+    let env = CellsEnv::new(p.dome.clone(), r.clone());
+    let q = Quadrature::new(&env, Domain::UpperHemisphere, 4096).unwrap();
+    let vertex = Quadrature::new(&env, Domain::UpperHemisphere, 1024).unwrap();
+    let truth = relight::eval::truth::render_with_bounces(
+        &p.camera,
+        &p.scene,
+        &q,
+        &TruthBounces {
+            bounces: 1,
+            paths: 64,
+            seed: 5,
+            vertex: &vertex,
+        },
+        &|_| {},
+    );
+    let score = |b: &relight::bundle::Bundle| {
+        let kept: Vec<u32> = (0..b.sources() as u32).collect();
+        let mut sums = BlendSums::default();
+        tiled::blend_into(b, &r, &kept, &mut sums);
+        relight::eval::accuracy::accuracy(b, &sums, &truth)
+    };
+    let (a0, a1) = (score(&b0), score(b1));
+    eprintln!("direct only: {a0:?}\none bounce: {a1:?}");
+    // Measured: object 16.2 % → 2.3 %, ratio 0.72 % → 0.42 %. The object bound 5 % is about 2× the
+    // two estimators' noise (32 paths in the bake, 64 in the truth); a bake without its
+    // bounce is 3× over it.
+    assert!(a1.rel_rmse_object < 0.05, "{a1:?}");
+    assert!(
+        a0.rel_rmse_object > 3.0 * a1.rel_rmse_object,
+        "{a0:?} vs {a1:?}"
+    );
+    assert!(a1.rel_rmse_shadow < a0.rel_rmse_shadow, "{a0:?} vs {a1:?}");
+}
+
+/// `relight bench bounces` end to end, reduced: one sky, few paths. Every row has the fields the
+/// README's table reads, the crop is written, and one bounce takes most of the object's error
+/// away.
+#[test]
+fn the_bounce_bench_runs_end_to_end() {
+    use assert_cmd::Command;
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args([
+            "bench",
+            "bounces",
+            "--quick",
+            "--sky",
+            "overcast",
+            "--bounces",
+            "0,1",
+            "--bounce-samples",
+            "32",
+            "--truth-paths",
+            "16",
+            "--truth-cells",
+            "1024",
+            "--repeats",
+            "1",
+            "--json",
+            "rows.json",
+        ])
+        .assert()
+        .success();
+    let stdout = String::from_utf8_lossy(&out.get_output().stdout).into_owned();
+    eprintln!("{stdout}");
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_slice(&std::fs::read(dir.path().join("rows.json")).unwrap()).unwrap();
+    // 2 bundles × (the sky, its cell light).
+    assert_eq!(rows.len(), 4, "{rows:?}");
+    for r in &rows {
+        for f in [
+            "sky",
+            "light",
+            "bounces",
+            "bounce_samples",
+            "rel_rmse_object",
+            "rel_rmse_shadow",
+            "bake_seconds",
+            "bundle_bytes",
+            "blend_ms",
+            "bake_noise_object",
+        ] {
+            assert!(r.get(f).is_some(), "{f} missing in {r}");
+        }
+    }
+    let object = |b: u64| {
+        rows.iter()
+            .find(|r| r["bounces"] == b && r["light"] == "cells")
+            .and_then(|r| r["rel_rmse_object"].as_f64())
+            .unwrap()
+    };
+    // Measured 17 % → 3 % (overcast); even with 16 truth paths a pixel a 3× fall holds.
+    assert!(
+        object(0) > 3.0 * object(1),
+        "{} vs {}",
+        object(0),
+        object(1)
+    );
+    assert!(dir.path().join("out/bounces/ring.png").exists());
 }

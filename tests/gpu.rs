@@ -233,3 +233,68 @@ fn backend_settings_are_checked() {
         .to_string();
     assert!(e.contains("cuda"), "{e}");
 }
+
+/// RGB transport (`[bake] bounces`): the GPU blends a source's three planes per channel as the CPU
+/// does, and its gain map carries ratios above 1 (the floor lit by the object) as the CPU's.
+#[test]
+fn gpu_blends_rgb_transport_as_the_cpu() {
+    let ctx = context();
+    let dir = tempfile::tempdir().unwrap();
+    let text = common::Fixture::small_demo()
+        .add("bake.bounces", 1)
+        .add("bake.bounce_samples", 8)
+        .text();
+    let p = relight::config::Pipeline::from_str(&text, std::path::Path::new("rgb.toml")).unwrap();
+    let b = common::baked(&p, dir.path(), "rgb.bundle");
+    assert_eq!(b.channels(), 3);
+    let (w, h) = (b.header().width, b.header().height);
+    let n = b.sources();
+    let plan = CompositePlan::new(&b);
+    let gpu_l = GpuLighting::new(&ctx, &b, &plan).unwrap();
+    let compositor = Compositor::default();
+    let mut frames = GpuFrames::new(&ctx, &plan);
+    for (seed, kept) in [
+        (1u64, (0..n as u32).collect::<Vec<_>>()),
+        (2, vec![57, 3, 200]),
+    ] {
+        let r = sky(n, seed);
+        let (mut cpu, mut gpu) = (BlendSums::default(), BlendSums::default());
+        blend_into(&b, &r, &kept, &mut cpu);
+        gpu_l.blend_sums(&r, &kept, &mut gpu).unwrap();
+        let scale = cpu
+            .unshadowed
+            .iter()
+            .flatten()
+            .fold(0.0f32, |m, v| m.max(v.abs()));
+        for (x, y) in [
+            (&gpu.object, &cpu.object),
+            (&gpu.unshadowed, &cpu.unshadowed),
+            (&gpu.shadow, &cpu.shadow),
+        ]
+        .into_iter()
+        .flat_map(|(a, c)| a.iter().flatten().zip(c.iter().flatten()))
+        {
+            // As for scalar transport: the same f32 sums, fused or not (bound 1e-5).
+            assert!((x - y).abs() <= 1e-5 * scale, "{x} vs {y}");
+        }
+        let mut map = GainMap::default();
+        gpu_l.update(&r, &kept, None, &plan, &mut map).unwrap();
+        let cam: Vec<u8> = (0..3 * w * h)
+            .map(|i| (hash4(5, u64::from(i), seed, 0) % 200) as u8)
+            .collect();
+        let (mut got, mut want) = (Vec::new(), Vec::new());
+        frames.apply(&map, seed, &cam, &mut got).unwrap();
+        compositor
+            .composite(&b, &cpu, &cam, w, h, &mut want)
+            .unwrap();
+        let worst = got.iter().zip(&want).map(|(a, b)| a.abs_diff(*b)).max();
+        assert!(
+            worst <= Some(1),
+            "seed {seed}: {worst:?} codes from the CPU"
+        );
+        if seed == 1 {
+            let raised = got.iter().zip(&cam).filter(|(g, c)| g > c).count();
+            eprintln!("rgb: {raised} bytes raised above the camera's");
+        }
+    }
+}

@@ -17,8 +17,11 @@
 //! cone chosen by solid angle), half cosine-weighted over the hemisphere; a sample's weight is
 //! `(n·ω/π) / (n_cone·p_cone(ω) + n_cos·p_cos(ω))`. Cone samples are what make the object's
 //! light on the floor smooth: it comes from a small solid angle that cosine samples rarely hit.
-//! Points on 2-D rank-1 lattices with a per-pixel random shift (quasi-random, seeded), one per
-//! strategy. Further bounces continue each path with one cosine-weighted direction. At every
+//! Points on 2-D rank-1 lattices with a random shift (quasi-random, seeded), one per strategy and
+//! batch of paths. **Progressive:** batches of `batch` paths until the estimate's standard error
+//! — from the spread of the independent batch estimates — is within `tolerance` of the light
+//! it estimates, in every plane ([`converged`]), or `samples` paths are spent: far floor that the
+//! object barely changes stops after two batches, its shadow and the object run longer. Further bounces continue each path with one cosine-weighted direction. At every
 //! vertex `q` the direct transport `T⁰_i(q)` of *every* cell is added (next-event estimation on the
 //! whole dome at once), on `secondary_strata²` strata per traced cell.
 //!
@@ -34,12 +37,17 @@ use glam::{DVec3, Vec3};
 use std::f64::consts::{FRAC_1_PI, PI, TAU};
 
 /// How interreflection is sampled.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BounceSettings {
     /// Bounces after the direct light (0: direct only).
     pub bounces: u32,
-    /// Paths per pixel.
+    /// Most paths per pixel.
     pub samples: u32,
+    /// Paths per batch (half towards the object, half cosine-weighted); at least two batches.
+    pub batch: u32,
+    /// Stop once every plane's standard error is within this fraction of its level (see
+    /// [`bounced_transport`]); 0: always `samples` paths.
+    pub tolerance: f32,
     /// `k` of the direct transport at path vertices (`k²` rays per traced cell).
     pub secondary_strata: u32,
 }
@@ -53,6 +61,8 @@ pub struct RgbTransport {
     pub without_object: Vec<f32>,
     /// Rays traced for the bounces (paths and their vertices' shadow rays).
     pub rays: u64,
+    /// Paths traced.
+    pub paths: u32,
 }
 
 /// Mixed into the seed of the bounce paths.
@@ -86,6 +96,7 @@ pub fn bounced_transport(
             Vec::new()
         },
         rays: 0,
+        paths: 0,
     };
     if settings.bounces == 0 || settings.samples == 0 {
         return out;
@@ -98,12 +109,9 @@ pub fn bounced_transport(
         .map(|c| TAU * (1.0 - c.half_angle.cos()))
         .collect();
     let total_omega: f64 = omegas.iter().sum();
-    let n_cone = if total_omega > 0.0 {
-        settings.samples / 2
-    } else {
-        0
-    };
-    let n_cos = settings.samples - n_cone;
+    let batch = settings.batch.clamp(1, settings.samples);
+    let n_cone = if total_omega > 0.0 { batch / 2 } else { 0 };
+    let n_cos = batch - n_cone;
     let key = seed ^ BOUNCE_SEED;
     let vertex = |q: &SurfacePoint, salt: u64| -> PointTransport {
         point_transport(
@@ -117,53 +125,128 @@ pub fn bounced_transport(
             None,
         )
     };
-    for j in 0..settings.samples {
-        let (strategy, index, count) = if j < n_cone {
-            (0u64, j, n_cone)
-        } else {
-            (1, j - n_cone, n_cos)
-        };
-        let shift = unit_pair(hash4(key, pixel, strategy, 0));
-        let u = (
-            (f64::from(index) + 0.5) / f64::from(count) + shift.0,
-            f64::from(index) * PHI_FRACTION + shift.1,
-        );
-        let u = (u.0.fract(), u.1.fract());
-        let dir = if strategy == 0 {
-            sample_cones(&cones, &omegas, total_omega, u)
-        } else {
-            cosine_direction(normal, u)
-        };
-        let c = normal.dot(dir);
-        if c <= 0.0 {
-            continue;
+    let planes = 3 * n;
+    // Per batch: its estimate of the bounced light (both worlds); over batches: their sums and
+    // the sums of squares of what is stored (T° on the object, D = Tˢ − T° on real surfaces).
+    let (mut bo, mut bs) = (
+        vec![0.0f32; planes],
+        vec![0.0f32; if both { planes } else { 0 }],
+    );
+    let (mut sum_o, mut sum_s) = (vec![0.0f64; planes], vec![0.0f64; bs.len()]);
+    let mut sq = vec![0.0f64; planes];
+    let batches = settings.samples.div_ceil(batch).max(1);
+    let mut done = 0u32;
+    for b in 0..batches {
+        bo.iter_mut().for_each(|v| *v = 0.0);
+        bs.iter_mut().for_each(|v| *v = 0.0);
+        for j in 0..batch {
+            let (strategy, index, count) = if j < n_cone {
+                (0u64, j, n_cone)
+            } else {
+                (1, j - n_cone, n_cos)
+            };
+            // Each batch a lattice of its own with its own random shift: batch estimates are
+            // independent, so their spread estimates the error (randomized quasi-Monte Carlo).
+            let shift = unit_pair(hash4(key, pixel, strategy, u64::from(b)));
+            let u = (
+                (f64::from(index) + 0.5) / f64::from(count) + shift.0,
+                f64::from(index) * PHI_FRACTION + shift.1,
+            );
+            let u = (u.0.fract(), u.1.fract());
+            let dir = if strategy == 0 {
+                sample_cones(&cones, &omegas, total_omega, u)
+            } else {
+                cosine_direction(normal, u)
+            };
+            let c = normal.dot(dir);
+            if c <= 0.0 {
+                continue;
+            }
+            let p_cone = if total_omega > 0.0 {
+                cones
+                    .iter()
+                    .filter(|k| dir.dot(k.axis) >= k.half_angle.cos())
+                    .count() as f64
+                    / total_omega
+            } else {
+                0.0
+            };
+            let weight =
+                (c * FRAC_1_PI) / (f64::from(n_cone) * p_cone + f64::from(n_cos) * c * FRAC_1_PI);
+            let path_key = hash4(key, pixel, u64::from(b * batch + j), 1);
+            out.rays += trace_paths(
+                scene,
+                origin,
+                dir.as_vec3(),
+                Vec3::splat(weight as f32),
+                settings.bounces,
+                both,
+                path_key,
+                &vertex,
+                (&mut bo, &mut bs),
+                n,
+            );
         }
-        let p_cone = if total_omega > 0.0 {
-            cones
-                .iter()
-                .filter(|k| dir.dot(k.axis) >= k.half_angle.cos())
-                .count() as f64
-                / total_omega
-        } else {
-            0.0
-        };
-        let weight =
-            (c * FRAC_1_PI) / (f64::from(n_cone) * p_cone + f64::from(n_cos) * c * FRAC_1_PI);
-        let path_key = hash4(key, pixel, u64::from(j), 1);
-        out.rays += trace_paths(
-            scene,
-            origin,
-            dir.as_vec3(),
-            Vec3::splat(weight as f32),
-            settings.bounces,
-            both,
-            path_key,
-            &vertex,
-            (&mut out.with_object, &mut out.without_object),
-            n,
-        );
+        for p in 0..planes {
+            sum_o[p] += f64::from(bo[p]);
+            let x = if both { bs[p] - bo[p] } else { bo[p] };
+            if both {
+                sum_s[p] += f64::from(bs[p]);
+            }
+            sq[p] += f64::from(x) * f64::from(x);
+        }
+        done = b + 1;
+        if done >= 2
+            && settings.tolerance > 0.0
+            && converged(&out, (&sum_o, &sum_s), &sq, done, settings.tolerance)
+        {
+            break;
+        }
     }
+    let k = 1.0 / f64::from(done);
+    for (t, s) in out.with_object.iter_mut().zip(&sum_o) {
+        *t += (s * k) as f32;
+    }
+    for (t, s) in out.without_object.iter_mut().zip(&sum_s) {
+        *t += (s * k) as f32;
+    }
+    out.paths = done * batch;
     out
+}
+
+/// Whether the bounces' estimate is good enough after `batches` batches: for every plane `p`, the
+/// standard error of the stored value's mean (`T°` on the object, `D` on real surfaces, from the
+/// spread of the batch estimates) is at most `tolerance · (V_p + V̄)`, with `V` the plane's
+/// transport so far (`T°`, or `Tˢ` for `D`: a ratio's error under light from that cell alone)
+/// and `V̄` its mean over planes (so that planes of cells that barely light the point need not
+/// be resolved finer than the light as a whole).
+fn converged(
+    out: &RgbTransport,
+    (sum_o, sum_s): (&[f64], &[f64]),
+    sq: &[f64],
+    batches: u32,
+    tolerance: f32,
+) -> bool {
+    let nb = f64::from(batches);
+    let both = !sum_s.is_empty();
+    let level = |p: usize| -> f64 {
+        if both {
+            f64::from(out.without_object[p]) + sum_s[p] / nb
+        } else {
+            f64::from(out.with_object[p]) + sum_o[p] / nb
+        }
+    };
+    let mean_level = (0..sq.len()).map(level).sum::<f64>() / sq.len().max(1) as f64;
+    let tol = f64::from(tolerance);
+    (0..sq.len()).all(|p| {
+        let mean = if both {
+            (sum_s[p] - sum_o[p]) / nb
+        } else {
+            sum_o[p] / nb
+        };
+        let var = ((sq[p] / nb - mean * mean) * nb / (nb - 1.0)).max(0.0);
+        (var / nb).sqrt() <= tol * (level(p) + mean_level)
+    })
 }
 
 /// One path's contribution to both worlds, from `origin` along `dir` with `throughput`, for up to

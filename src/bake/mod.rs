@@ -74,12 +74,21 @@ pub struct BakeSpec {
     /// bounces the frames are RGB (three planes per cell). Flat domes only (no `fine_split`).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub bounces: u32,
-    /// Paths per pixel of the bounces (half towards the object, half cosine-weighted). Default 64.
+    /// Most paths per pixel of the bounces, in batches of 16 (half towards the object, half
+    /// cosine-weighted). Default 256.
     #[serde(
         default = "BakeSpec::default_bounce_samples",
         skip_serializing_if = "BakeSpec::is_default_bounce_samples"
     )]
     pub bounce_samples: u32,
+    /// A pixel's bounces stop once every plane's standard error (from the spread of its batches)
+    /// is within this fraction of the plane's light plus the mean plane's
+    /// ([`bounce::bounced_transport`]); 0: always `bounce_samples` paths. Default 0.005.
+    #[serde(
+        default = "BakeSpec::default_bounce_tolerance",
+        skip_serializing_if = "BakeSpec::is_default_bounce_tolerance"
+    )]
+    pub bounce_tolerance: f32,
 }
 
 fn is_zero(v: &u32) -> bool {
@@ -91,6 +100,9 @@ fn is_zero(v: &u32) -> bool {
 /// change no 8-bit code ([`crate::composite::GAIN_ONE`]'s, about ±0.44 %).
 pub const MIN_BOUNCE_CHANGE: f64 = 1.0 / 512.0;
 
+/// Paths per batch of a pixel's bounces: 8 towards the object, 8 cosine-weighted.
+pub const BOUNCE_BATCH: u32 = 16;
+
 impl BakeSpec {
     fn default_strata() -> u32 {
         4
@@ -99,10 +111,16 @@ impl BakeSpec {
         [64, 32]
     }
     fn default_bounce_samples() -> u32 {
-        64
+        256
     }
     fn is_default_bounce_samples(v: &u32) -> bool {
         *v == Self::default_bounce_samples()
+    }
+    fn default_bounce_tolerance() -> f32 {
+        0.005
+    }
+    fn is_default_bounce_tolerance(v: &f32) -> bool {
+        *v == Self::default_bounce_tolerance()
     }
     /// The bounce settings: one jittered ray per traced cell at a path vertex (the average over
     /// the paths smooths what one ray leaves; a vertex costs a sixteenth of a pixel at
@@ -111,6 +129,8 @@ impl BakeSpec {
         BounceSettings {
             bounces: self.bounces,
             samples: self.bounce_samples,
+            batch: BOUNCE_BATCH,
+            tolerance: self.bounce_tolerance,
             secondary_strata: 1,
         }
     }
@@ -140,6 +160,7 @@ impl Default for BakeSpec {
             penumbra_strata: None,
             bounces: 0,
             bounce_samples: Self::default_bounce_samples(),
+            bounce_tolerance: Self::default_bounce_tolerance(),
         }
     }
 }
@@ -198,6 +219,29 @@ fn with_coarse_sums(
         ),
         influenced: t.influenced || own.as_ref().is_some_and(|o| o.influenced),
         rays: t.rays + own.as_ref().map_or(0, |o| o.rays),
+    }
+}
+
+/// A tile's `D` plane whose every value is within this fraction of the same pixel's `Tˢ` plane
+/// is stored as zero (with bounces): the object's faint reflected light on far floor, which bounce
+/// noise would otherwise make a dense plane. Under any light `r ≥ 0` that moves `D` by at most
+/// `ε·Σ r_i Tˢ_i = ε·S`, so the ratio `1 − D/S` by at most `ε` = 2⁻¹⁰ ≈ 0.1 %, under a fifth of the
+/// gain map's level step (0.51 %).
+pub const FAINT_SHADOW: f32 = 1.0 / 1024.0;
+
+/// Zero the planes of a tile's `D` values (`planes` per pixel, pixel-major) that are faint
+/// against their `Tˢ` ([`FAINT_SHADOW`]).
+fn drop_faint_planes(shadow: &mut [f32], influence: &[PixelResult], planes: usize) {
+    for p in 0..planes {
+        let faint = influence
+            .iter()
+            .enumerate()
+            .all(|(k, px)| shadow[k * planes + p].abs() <= FAINT_SHADOW * px.without_object[p]);
+        if faint {
+            for k in 0..influence.len() {
+                shadow[k * planes + p] = 0.0;
+            }
+        }
     }
 }
 
@@ -264,6 +308,12 @@ pub fn bake(
         return Err(BakeError::Settings(format!(
             "bounce_samples must be in 1..=4096, got {}",
             spec.bounce_samples
+        )));
+    }
+    if !(0.0..=1.0).contains(&spec.bounce_tolerance) {
+        return Err(BakeError::Settings(format!(
+            "bounce_tolerance must be a fraction in 0..=1, got {}",
+            spec.bounce_tolerance
         )));
     }
     if spec.bounces > 0 && spec.fine_split.is_some() {
@@ -459,7 +509,11 @@ pub fn bake(
                         .map(|(s, o)| (s - o).max(floor))
                         .collect()
                 };
-                sets[2].push_tile(&flat(&influence, &d), planes, spec.precision);
+                let mut shadow = flat(&influence, &d);
+                if bounces.bounces > 0 {
+                    drop_faint_planes(&mut shadow, &influence, planes);
+                }
+                sets[2].push_tile(&shadow, planes, spec.precision);
             }
             progress(done.fetch_add(1, Ordering::Relaxed) + 1);
             BlockResult {

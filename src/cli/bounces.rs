@@ -8,15 +8,20 @@ use super::trade::open_skies;
 use anyhow::Context;
 use relight::color::linear_to_srgb;
 use relight::composite::Compositor;
-use relight::config::{DEMO_PIPELINE, Pipeline, small_demo_text};
-use relight::eval::bounces::{BounceRow, cell_radiance, score};
+use relight::config::{DEMO_PIPELINE, Pipeline, TomlEdit, small_demo_text};
+use relight::env::Environment;
+use relight::eval::accuracy::SHADOW_LEVEL;
+use relight::eval::bounces::{
+    BounceRow, bake_noise, cell_radiance, ratio_error, ratio_map, score, truth_ratio,
+};
 use relight::eval::truth::{Quadrature, TruthBounces, render_with_bounces};
 use std::path::{Path, PathBuf};
 
 /// What `relight bench bounces` was asked.
 #[derive(Debug, clap::Args)]
 pub struct BouncesArgs {
-    /// Pipeline file to measure (a flat dome). Default: the embedded demo (160x120 with --quick).
+    /// Pipeline file to measure (a flat dome). Default: the embedded demo at 320x240 (its lens
+    /// scaled by 1/2; 160x120 with --quick).
     #[arg(long)]
     pub pipeline: Option<PathBuf>,
     /// Skies: procedural names (sunny[:ELEV[:AZ]], sunset[:AZ], overcast, room[:AZ]) or .exr
@@ -35,7 +40,7 @@ pub struct BouncesArgs {
     /// Quadrature cells of the truth renderer's sky at the pixels (path vertices use 1024).
     #[arg(long, default_value_t = 16_384)]
     pub truth_cells: u32,
-    /// The 160x120 demo: a few minutes.
+    /// The 160x120 demo (a few minutes) instead of the 320x240 one.
     #[arg(long)]
     pub quick: bool,
     /// Output directory for ring.png (the colour-bleeding crop) and rows.json.
@@ -44,6 +49,14 @@ pub struct BouncesArgs {
     /// Also write the rows as a JSON list here.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+    /// Paths per pixel of the bakes' bounces (`[bake] bounce_samples`), comma-separated: one
+    /// bundle per bounce count above 0 and value.
+    #[arg(long, value_delimiter = ',', default_value = "256")]
+    pub bounce_samples: Vec<u32>,
+    /// `[bake] penumbra_strata` for every bundle (finer strata where a shadow edge crosses a
+    /// cell: less of the direct light's own noise in the ratio).
+    #[arg(long)]
+    pub penumbra_strata: Option<u32>,
     /// Timing repeats of each blend (the median is reported).
     #[arg(long, default_value_t = 5)]
     pub repeats: usize,
@@ -58,66 +71,128 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
             p.clone(),
         ),
         None if args.quick => (small_demo_text(), PathBuf::from("small-demo.toml")),
-        None => (DEMO_PIPELINE.to_string(), PathBuf::from("demo.toml")),
+        None => (half_demo_text()?, PathBuf::from("half-demo.toml")),
     };
     if args.bounces.is_empty() {
         anyhow::bail!("--bounces: give at least one count, e.g. 0,1,2");
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let mut bundles = Vec::new();
-    for &b in &args.bounces {
+    let bake = |b: u32,
+                samples: u32,
+                seed_offset: u64|
+     -> anyhow::Result<(Pipeline, relight::bundle::Bundle)> {
         let mut p = Pipeline::from_str(&text, &origin)?;
         p.file.bake.bounces = b;
-        eprintln!("bundle with {b} bounces");
+        p.file.bake.bounce_samples = samples;
+        p.file.bake.seed += seed_offset;
+        if args.penumbra_strata.is_some() {
+            p.file.bake.penumbra_strata = args.penumbra_strata;
+        }
+        eprintln!(
+            "bundle with {b} bounces, {samples} paths a pixel (seed {})",
+            p.file.bake.seed
+        );
         let bundle = cached_bundle(&p, &p.cache_path())
             .with_context(|| format!("baking {} with bounces = {b}", origin.display()))?;
-        bundles.push((b, p, bundle));
+        Ok((p, bundle))
+    };
+    if args.bounce_samples.is_empty() || args.bounce_samples.contains(&0) {
+        anyhow::bail!("--bounce-samples: give path counts of at least 1, e.g. 64,256");
     }
-    let (_, p, _) = &bundles[0];
+    // (bounces, samples, bundle); the bake's noise from a second bake with another seed, of
+    // the direct-only bundle and of the first bounce count above 0, per sample count.
+    let mut bundles = Vec::new();
+    let mut twins = Vec::new();
+    let first_bounce = args.bounces.iter().copied().find(|&b| b > 0);
+    for &b in &args.bounces {
+        if b == 0 {
+            bundles.push((b, 0, bake(b, 256, 0)?));
+            twins.push((b, 0, bake(b, 256, 1)?.1));
+            continue;
+        }
+        for &s in &args.bounce_samples {
+            bundles.push((b, s, bake(b, s, 0)?));
+            if Some(b) == first_bounce {
+                twins.push((b, s, bake(b, s, 1)?.1));
+            }
+        }
+    }
+    let p = &bundles[0].2.0;
     let domain = p.dome.spec().domain;
     let (_, h) = p.camera.size();
     let mut rows = Vec::new();
-    for (si, (name, env)) in skies.iter().enumerate() {
-        let q = Quadrature::new(env.as_ref(), domain, args.truth_cells)?;
-        let vertex = Quadrature::new(env.as_ref(), domain, 1024)?;
-        let bar = progress::rows(&format!("truth {name}"), u64::from(h));
-        let truth = render_with_bounces(
-            &p.camera,
-            &p.scene,
-            &q,
-            &TruthBounces {
-                bounces: args.truth_bounces,
-                paths: args.truth_paths,
-                seed: 11,
-                vertex: &vertex,
-            },
-            &|n| bar.set_position(n),
-        );
-        bar.finish_and_clear();
-        let r = cell_radiance(env.as_ref(), &p.dome);
-        let mut composites = Vec::new();
-        for (b, _, bundle) in &bundles {
-            let (acc, blend_ms, max_ratio, sums) = score(bundle, &r, &truth, args.repeats);
-            rows.push(BounceRow {
-                sky: name.clone(),
-                bounces: *b,
-                truth_bounces: args.truth_bounces,
-                rel_rmse_object: acc.rel_rmse_object,
-                rel_rmse_shadow: acc.rel_rmse_shadow,
-                max_shadow_error: acc.max_shadow_error,
-                shadow_pixels: acc.shadow_pixels,
-                max_ratio,
-                bake_seconds: bundle.header().bake_seconds,
-                bundle_bytes: bundle.bytes(),
-                blend_ms,
-            });
-            if si == 0 {
-                composites.push((*b, bundle, sums));
+    for (si, (name, sky)) in skies.iter().enumerate() {
+        let r = cell_radiance(sky.as_ref(), &p.dome);
+        let cells = relight::env::CellsEnv::new(p.dome.clone(), r.clone());
+        for (light, env) in [("sky", sky.as_ref()), ("cells", &cells as &dyn Environment)] {
+            let q = Quadrature::new(env, domain, args.truth_cells)?;
+            let vertex = Quadrature::new(env, domain, 1024)?;
+            let bar = progress::rows(&format!("truth {name} ({light})"), u64::from(h));
+            let truth = render_with_bounces(
+                &p.camera,
+                &p.scene,
+                &q,
+                &TruthBounces {
+                    bounces: args.truth_bounces,
+                    paths: args.truth_paths,
+                    seed: 11,
+                    vertex: &vertex,
+                },
+                &|n| bar.set_position(n),
+            );
+            bar.finish_and_clear();
+            let scored: Vec<_> = bundles
+                .iter()
+                .map(|(_, _, (_, bundle))| score(bundle, &r, &truth, args.repeats))
+                .collect();
+            // One set of floor pixels for every bundle: where the truth's ratio or any
+            // bundle's is off 1 by over 1 %.
+            let t_ratio = truth_ratio(&truth, &bundles[0].2.1);
+            let maps: Vec<Vec<f32>> = bundles
+                .iter()
+                .zip(&scored)
+                .map(|((_, _, (_, bundle)), s)| ratio_map(bundle, &s.3))
+                .collect();
+            let mask: Vec<bool> = (0..t_ratio.len())
+                .map(|i| {
+                    (t_ratio[i] - 1.0).abs() > SHADOW_LEVEL
+                        || maps.iter().any(|m| (m[i] - 1.0).abs() > SHADOW_LEVEL)
+                })
+                .collect();
+            let mut composites = Vec::new();
+            for (((b, samples, (_, bundle)), (acc, blend_ms, max_ratio, sums)), map) in
+                bundles.iter().zip(&scored).zip(&maps)
+            {
+                let (rel, max, n) = ratio_error(map, &t_ratio, &mask);
+                let noise = twins
+                    .iter()
+                    .find(|(tb, ts, _)| tb == b && ts == samples)
+                    .map(|(_, _, t)| bake_noise(bundle, t, &r));
+                rows.push(BounceRow {
+                    sky: name.clone(),
+                    light: light.to_string(),
+                    bounces: *b,
+                    bounce_samples: *samples,
+                    truth_bounces: args.truth_bounces,
+                    rel_rmse_object: acc.rel_rmse_object,
+                    rel_rmse_shadow: rel,
+                    max_shadow_error: max,
+                    shadow_pixels: n,
+                    max_ratio: *max_ratio,
+                    bake_seconds: bundle.header().bake_seconds,
+                    bundle_bytes: bundle.bytes(),
+                    blend_ms: *blend_ms,
+                    bake_noise_object: noise.map(|n| n.0),
+                    bake_noise_shadow: noise.map(|n| n.1),
+                });
+                if si == 0 && light == "sky" && composites.iter().all(|c: &(u32, _, _)| c.0 != *b) {
+                    composites.push((*b, bundle, sums.clone()));
+                }
             }
-        }
-        if si == 0 {
-            write_ring_crop(&args.out.join("ring.png"), p, &truth, &composites)?;
+            if si == 0 && light == "sky" {
+                write_ring_crop(&args.out.join("ring.png"), p, &truth, &composites)?;
+            }
         }
     }
     print_table(&rows);
@@ -130,11 +205,25 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
     Ok(rows)
 }
 
+/// The embedded demo at 320x240: its lens scaled by 1/2.
+fn half_demo_text() -> anyhow::Result<String> {
+    Ok(TomlEdit::parse(DEMO_PIPELINE)?
+        .set("camera.lens.width", 320)?
+        .set("camera.lens.height", 240)?
+        .set("camera.lens.fx", 270.0)?
+        .set("camera.lens.fy", 270.0)?
+        .set("camera.lens.cx", 160.75)?
+        .set("camera.lens.cy", 119.5)?
+        .text())
+}
+
 fn print_table(rows: &[BounceRow]) {
     println!(
-        "{:<14} {:>7} {:>6} {:>10} {:>10} {:>9} {:>7} {:>9} {:>10} {:>9}",
+        "{:<14} {:<6} {:>7} {:>6} {:>6} {:>10} {:>10} {:>9} {:>7} {:>9} {:>10} {:>9} {:>8}",
         "sky",
+        "light",
         "bounces",
+        "paths",
         "truth",
         "object %",
         "shadow %",
@@ -142,13 +231,16 @@ fn print_table(rows: &[BounceRow]) {
         "ratio",
         "bake s",
         "bytes MB",
-        "blend ms"
+        "blend ms",
+        "noise %"
     );
     for r in rows {
         println!(
-            "{:<14} {:>7} {:>6} {:>10.2} {:>10.2} {:>9.3} {:>7.3} {:>9.1} {:>10.1} {:>9.2}",
+            "{:<14} {:<6} {:>7} {:>6} {:>6} {:>10.2} {:>10.2} {:>9.3} {:>7.3} {:>9.1} {:>10.1} {:>9.2} {:>8}",
             r.sky,
+            r.light,
             r.bounces,
+            r.bounce_samples,
             r.truth_bounces,
             100.0 * r.rel_rmse_object,
             100.0 * r.rel_rmse_shadow,
@@ -156,13 +248,18 @@ fn print_table(rows: &[BounceRow]) {
             r.max_ratio,
             r.bake_seconds,
             r.bundle_bytes as f64 / 1e6,
-            r.blend_ms
+            r.blend_ms,
+            match (r.bake_noise_object, r.bake_noise_shadow) {
+                (Some(o), Some(s)) => format!("{:.1}/{:.1}", 100.0 * o, 100.0 * s),
+                _ => "-".into(),
+            }
         );
     }
 }
 
 /// Side by side around the red ring, 3× enlarged: the composite of each bundle over the truth
-/// renderer's image without the object (standing in for the camera), then the truth with it.
+/// renderer's image without the object (standing in for the camera), the truth with it, and what
+/// the most bounces add to the composite (8× about mid-grey).
 fn write_ring_crop(
     path: &Path,
     p: &Pipeline,
@@ -195,6 +292,16 @@ fn write_ring_crop(
         panels.push(out);
     }
     panels.push(encode(&truth.with_object));
+    // What the bounces add, 8× amplified about mid-grey: the last composite less the first.
+    if panels.len() >= 3 {
+        let (first, last) = (&panels[0], &panels[panels.len() - 2]);
+        let diff = first
+            .iter()
+            .zip(last)
+            .map(|(a, b)| (128.0 + 8.0 * (f32::from(*b) - f32::from(*a))).clamp(0.0, 255.0) as u8)
+            .collect();
+        panels.push(diff);
+    }
     // The ring's centre, from the demo scene; a box a fifth of the frame wide around it.
     let centre = p
         .camera
@@ -221,7 +328,7 @@ fn write_ring_crop(
     }
     relight::image_io::write_png_bytes(path, total_w, ph, &img)?;
     eprintln!(
-        "wrote {} (composites with {} bounces, then the truth)",
+        "wrote {} (composites with {} bounces, the truth, then the last less the first, 8x about grey)",
         path.display(),
         composites
             .iter()

@@ -18,13 +18,21 @@ use std::time::Instant;
 pub struct BounceRow {
     /// The sky.
     pub sky: String,
+    /// The light: `sky` (the sky itself, disks and all) or `cells` (the sky's mean over each
+    /// cell, constant within it: what the bundle can represent exactly, so that only the
+    /// transport differs from the truth).
+    pub light: String,
     /// Bounces the bundle was baked with.
     pub bounces: u32,
+    /// Paths per pixel of its bounces (`[bake] bounce_samples`; 0 without bounces).
+    pub bounce_samples: u32,
     /// Bounces of the truth it is scored against.
     pub truth_bounces: u32,
     /// Relative RMSE of object radiance.
     pub rel_rmse_object: f64,
-    /// Relative RMSE of the shadow ratio where either ratio is off 1 by over 1 %.
+    /// Relative RMSE of the floor's ratio `I_o/I_s` against the truth's, over one set of pixels
+    /// for every bundle of a light: where the truth's ratio or any bundle's is off 1 by over 1 %
+    /// ([`ratio_error`]).
     pub rel_rmse_shadow: f64,
     /// Largest ratio error.
     pub max_shadow_error: f64,
@@ -38,6 +46,69 @@ pub struct BounceRow {
     pub bundle_bytes: u64,
     /// Median time of a blend of every cell, ms.
     pub blend_ms: f64,
+    /// The bake's own noise (bounces ≥ 1): relative RMS difference of the object's radiance between
+    /// two bakes with different seeds, over √2 (one bake's noise).
+    pub bake_noise_object: Option<f64>,
+    /// The same for the floor's ratio, where it is off 1 by over 1 %, relative to the ratio.
+    pub bake_noise_shadow: Option<f64>,
+}
+
+/// One bake's noise from two bakes `a`, `b` of the same scene with different seeds, blended with
+/// `r`: (object, ratio) relative RMS differences over √2, per pixel both bundles store.
+pub fn bake_noise(a: &Bundle, b: &Bundle, r: &[Vec3]) -> (f64, f64) {
+    let blend = |x: &Bundle| {
+        let kept: Vec<u32> = (0..x.sources() as u32).collect();
+        let mut sums = BlendSums::default();
+        blend_into(x, r, &kept, &mut sums);
+        sums
+    };
+    let (sa, sb) = (blend(a), blend(b));
+    let lum = |v: &[f32; 3]| f64::from(crate::color::luminance(Vec3::from(*v)));
+    let object = |x: &Bundle, s: &BlendSums| -> std::collections::HashMap<u32, f64> {
+        x.region()
+            .object
+            .pixels
+            .iter()
+            .zip(&s.object)
+            .map(|(&p, v)| (p, lum(v)))
+            .collect()
+    };
+    let ratio = |x: &Bundle, s: &BlendSums| -> std::collections::HashMap<u32, f64> {
+        x.region()
+            .influence
+            .pixels
+            .iter()
+            .zip(s.shadow.iter().zip(&s.unshadowed))
+            .map(|(&p, (d, u))| {
+                (
+                    p,
+                    f64::from(crate::composite::shadow_ratio(lum(d) as f32, lum(u) as f32)),
+                )
+            })
+            .collect()
+    };
+    let rel = |ma: &std::collections::HashMap<u32, f64>,
+               mb: &std::collections::HashMap<u32, f64>,
+               only_changed: bool| {
+        let (mut num, mut den) = (0.0, 0.0);
+        for (p, va) in ma {
+            let Some(vb) = mb.get(p) else { continue };
+            if only_changed && (va - 1.0).abs() <= 0.01 && (vb - 1.0).abs() <= 0.01 {
+                continue;
+            }
+            num += (va - vb).powi(2);
+            den += va * va;
+        }
+        if den > 0.0 {
+            (num / den / 2.0).sqrt()
+        } else {
+            0.0
+        }
+    };
+    (
+        rel(&object(a, &sa), &object(b, &sb), false),
+        rel(&ratio(a, &sa), &ratio(b, &sb), true),
+    )
 }
 
 /// The sky's mean radiance over each cell of `dome`: the sky without its disks by 8 × 8
@@ -94,4 +165,56 @@ pub fn score(
         max_ratio,
         sums,
     )
+}
+
+/// The floor's ratio `1 − lum(D)/lum(S)` of a blend, per raster pixel: 1 outside the bundle's
+/// influence region (the composite keeps the camera there).
+pub fn ratio_map(bundle: &Bundle, sums: &BlendSums) -> Vec<f32> {
+    let mut out = vec![1.0f32; bundle.class_map().len()];
+    for (k, &p) in bundle.region().influence.pixels.iter().enumerate() {
+        out[p as usize] = crate::composite::shadow_ratio(
+            crate::color::luminance(Vec3::from(sums.shadow[k])),
+            crate::color::luminance(Vec3::from(sums.unshadowed[k])),
+        );
+    }
+    out
+}
+
+/// The truth's floor ratio `lum(with)/lum(without)` per pixel; 1 where the object covers the
+/// pixel or nothing is lit.
+pub fn truth_ratio(truth: &TruthImages, bundle: &Bundle) -> Vec<f32> {
+    let object = crate::bundle::PixelClass::Object as u8;
+    truth
+        .with_object
+        .iter()
+        .zip(&truth.without_object)
+        .zip(bundle.class_map())
+        .map(|((w, wo), &c)| {
+            let (w, wo) = (
+                crate::color::luminance(Vec3::from(*w)),
+                crate::color::luminance(Vec3::from(*wo)),
+            );
+            if c == object || wo <= 0.0 {
+                1.0
+            } else {
+                (w / wo).clamp(0.0, crate::composite::MAX_GAIN)
+            }
+        })
+        .collect()
+}
+
+/// `(relative RMSE, largest error, pixels)` of `estimate` against `truth` (raster ratio maps)
+/// over the pixels of `mask`.
+pub fn ratio_error(estimate: &[f32], truth: &[f32], mask: &[bool]) -> (f64, f64, usize) {
+    let (mut num, mut den, mut max, mut n) = (0.0f64, 0.0f64, 0.0f64, 0usize);
+    for ((e, t), m) in estimate.iter().zip(truth).zip(mask) {
+        if *m {
+            let d = f64::from(e - t);
+            num += d * d;
+            den += f64::from(*t) * f64::from(*t);
+            max = max.max(d.abs());
+            n += 1;
+        }
+    }
+    (if den > 0.0 { (num / den).sqrt() } else { 0.0 }, max, n)
 }
