@@ -112,8 +112,9 @@ fn the_bakes_bounces_match_the_walls_closed_form() {
         }
         let want = closed_form(bounces);
         for c in 0..3 {
-            // Measured: within 0.0042 of the closed form (1 and 2 bounces, all channels). The
-            // bound, 0.012, is 3× that: dropping the second bounce (ρ_w ρ_g/8 = 0.05 in red,
+            // Measured: within 0.0027 of the closed form (1 and 2 bounces, all channels; 0.0042
+            // with one 64-point lattice instead of 4 batches of 16). The bound, 0.012, is 3× the
+            // larger: dropping the second bounce (ρ_w ρ_g/8 = 0.05 in red,
             // 0.025 in green), or the wall's colour (0.15 between red and blue), fails it.
             let err = (mean[c] - want[c]).abs();
             assert!(
@@ -365,7 +366,7 @@ fn under_cell_light_the_bounce_bundle_matches_the_path_traced_truth() {
     };
     let (a0, a1) = (score(&b0), score(b1));
     eprintln!("direct only: {a0:?}\none bounce: {a1:?}");
-    // Measured: object 16.2 % → 2.3 %, ratio 0.72 % → 0.42 %. The object bound 5 % is about 2× the
+    // Measured: object 16.2 % → 2.4 %, ratio 0.72 % → 0.42 %. The object bound 5 % is about 2× the
     // two estimators' noise (32 paths in the bake, 64 in the truth); a bake without its
     // bounce is 3× over it.
     assert!(a1.rel_rmse_object < 0.05, "{a1:?}");
