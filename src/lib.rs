@@ -29,6 +29,7 @@ pub mod env;
 pub mod eval;
 pub mod fuzz;
 pub mod gpu;
+pub mod harmonics;
 pub mod image_io;
 pub mod inverse;
 pub mod io;

@@ -142,6 +142,12 @@ impl Bundle {
                 meta.channels
             )));
         }
+        if meta.channels != 1 && meta.nested.is_some() {
+            return Err(bad(
+                "metadata has RGB transport on a nested dome, which relight does not bake or read"
+                    .into(),
+            ));
+        }
         let channels = u64::from(meta.channels);
         let described = u64::from(meta.dome.cells) * (1 + split * split) * channels;
         if described != u64::from(header.cells) {

@@ -7,6 +7,7 @@ mod demo;
 mod inspect;
 mod progress;
 mod run;
+mod sample;
 mod scene_export;
 mod shadows;
 mod still;
@@ -166,6 +167,12 @@ enum Command {
         #[command(subcommand)]
         command: BenchCommand,
     },
+    /// Appearance sampling (paper §4): `sample plan --band B` prints where to put a point light,
+    /// and with what weight, so that the object's harmonic images of band B follow by a sum.
+    Sample {
+        #[command(subcommand)]
+        command: SampleCommand,
+    },
     /// Scene utilities.
     Scene {
         #[command(subcommand)]
@@ -276,6 +283,13 @@ enum BenchCommand {
 }
 
 #[derive(Debug, Subcommand)]
+enum SampleCommand {
+    /// The light directions (elevation on an arc, azimuth on a turntable) and quadrature weights
+    /// of the Driscoll–Healy sampling theorem for band B, and how many images that is (4B²).
+    Plan(sample::PlanArgs),
+}
+
+#[derive(Debug, Subcommand)]
 enum SceneCommand {
     /// Write the scene's meshes (procedural ones too) as OBJ and the camera as JSON.
     Export {
@@ -324,6 +338,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench {
             command: BenchCommand::Bounces(args),
         } => bounces::run(&args).map(|_| ()),
+        Command::Sample {
+            command: SampleCommand::Plan(args),
+        } => sample::plan(&args),
         Command::Scene {
             command: SceneCommand::Export { pipeline, output },
         } => scene_export::run(&pipeline, &output),

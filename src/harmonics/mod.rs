@@ -1,0 +1,14 @@
+//! Appearance from point-light samples (paper §4): the object's *harmonic images* `H_lm` — its
+//! appearance under each spherical harmonic of the lighting — as finite weighted sums of images
+//! taken under a point light at the directions of a sampling theorem, so that
+//! `I = Σ_lm L_lm H_lm` relights it under any light with SH coefficients `L_lm`.
+//!
+//! So far: real spherical harmonics ([`sh`]) and the sampling plan ([`plan`]): the light
+//! directions and quadrature weights that integrate every product of two harmonics of band
+//! below `B` exactly.
+
+pub mod plan;
+pub mod sh;
+
+pub use plan::{SamplingPlan, fejer_weights};
+pub use sh::{harmonic_count, real_sh, sh_index};

@@ -1,0 +1,183 @@
+//! Spherical harmonics and the sampling plan of paper §4: the plan's quadrature is exact for
+//! band-limited functions, checked against integrals known in closed form.
+
+use glam::DVec3;
+use relight::harmonics::{SamplingPlan, fejer_weights, harmonic_count, real_sh, sh_index};
+use relight::rng::{hash4, unit_pair};
+
+/// `∫ Y_a Y_b dω = δ_ab` for every pair with `l < B`, by the plan of band `B`: the plan integrates
+/// products of two band-`B` harmonics exactly, so the only error is rounding.
+#[test]
+fn the_plan_integrates_every_product_of_harmonics_exactly_up_to_band_16() {
+    for band in [1u32, 2, 3, 4, 8, 12, 16] {
+        let plan = SamplingPlan::driscoll_healy(band);
+        assert_eq!(plan.images(), 4 * (band * band) as usize);
+        let n = harmonic_count(band);
+        let mut gram = vec![0.0f64; n * n];
+        let mut y = Vec::new();
+        for s in &plan.samples {
+            real_sh(band, DVec3::from_array(s.direction), &mut y);
+            for a in 0..n {
+                for b in 0..n {
+                    gram[a * n + b] += s.weight * y[a] * y[b];
+                }
+            }
+        }
+        let worst = (0..n * n)
+            .map(|i| (gram[i] - if i / n == i % n { 1.0 } else { 0.0 }).abs())
+            .fold(0.0, f64::max);
+        eprintln!("band {band}: Gram matrix within {worst:e} of the identity");
+        // Measured: 8e-15 at B = 16 (rounding). The bound is 1e-5; one band too many
+        // breaks it by far (next test).
+        assert!(
+            worst < 1e-12,
+            "band {band}: Gram matrix off identity by {worst:e}"
+        );
+    }
+}
+
+/// A plan is not exact beyond its band: `Y_{2B−1,0}²` (band `2B`) is already off — the test
+/// above would catch a plan that is too coarse.
+#[test]
+fn a_plan_is_not_exact_beyond_its_band() {
+    let band = 4;
+    let plan = SamplingPlan::driscoll_healy(band);
+    let l = 2 * band; // needs band 2B + 1 for its square
+    let got = plan.integrate(|d| {
+        let mut y = Vec::new();
+        real_sh(l + 1, d, &mut y);
+        y[sh_index(l, 0)].powi(2)
+    });
+    assert!((got - 1.0).abs() > 1e-3, "{got}");
+}
+
+/// The harmonics themselves against closed forms (`Y_00 = 1/√(4π)`, `Y_10 = √(3/4π) z`,
+/// `Y_11 = √(3/4π) x`, `Y_1−1 = √(3/4π) y`, `Y_20 = √(5/16π)(3z² − 1)`, `Y_22 = √(15/16π)(x² − y²)`).
+#[test]
+fn low_harmonics_have_their_closed_forms() {
+    let pi = std::f64::consts::PI;
+    let mut y = Vec::new();
+    for k in 0..50u64 {
+        let (u, v) = unit_pair(hash4(3, k, 0, 0));
+        let z = 2.0 * u - 1.0;
+        let s = (1.0 - z * z).sqrt();
+        let d = DVec3::new(
+            s * (std::f64::consts::TAU * v).cos(),
+            s * (std::f64::consts::TAU * v).sin(),
+            z,
+        );
+        real_sh(3, d, &mut y);
+        let c1 = (3.0 / (4.0 * pi)).sqrt();
+        let want = [
+            (sh_index(0, 0), 1.0 / (4.0 * pi).sqrt()),
+            (sh_index(1, 0), c1 * d.z),
+            (sh_index(1, 1), c1 * d.x),
+            (sh_index(1, -1), c1 * d.y),
+            (
+                sh_index(2, 0),
+                (5.0 / (16.0 * pi)).sqrt() * (3.0 * d.z * d.z - 1.0),
+            ),
+            (
+                sh_index(2, 2),
+                (15.0 / (16.0 * pi)).sqrt() * (d.x * d.x - d.y * d.y),
+            ),
+        ];
+        for (i, w) in want {
+            assert!((y[i] - w).abs() < 1e-12, "index {i}: {} vs {w}", y[i]);
+        }
+    }
+}
+
+/// A random band-limited function's SH coefficients come back from its values at the plan's
+/// samples within 1e-5 (the bound), up to band 16.
+#[test]
+fn projection_recovers_a_band_limited_function() {
+    for band in [2u32, 8, 16] {
+        let plan = SamplingPlan::driscoll_healy(band);
+        let n = harmonic_count(band);
+        let coeffs: Vec<f64> = (0..n)
+            .map(|i| unit_pair(hash4(9, u64::from(band), i as u64, 0)).0 - 0.5)
+            .collect();
+        let mut y = Vec::new();
+        let values: Vec<f64> = plan
+            .samples
+            .iter()
+            .map(|s| {
+                real_sh(band, DVec3::from_array(s.direction), &mut y);
+                y.iter().zip(&coeffs).map(|(a, b)| a * b).sum()
+            })
+            .collect();
+        let got = plan.project(&values);
+        let worst = got
+            .iter()
+            .zip(&coeffs)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-5, "band {band}: {worst:e}");
+    }
+}
+
+/// Fejér's first rule integrates polynomials below its node count exactly, and its weights sum
+/// to the interval's length.
+#[test]
+fn fejer_weights_integrate_polynomials_exactly() {
+    for n in [2usize, 5, 8, 32] {
+        let w = fejer_weights(n);
+        for deg in 0..n {
+            let got: f64 = w
+                .iter()
+                .enumerate()
+                .map(|(j, wj)| {
+                    let x = (std::f64::consts::PI * (2 * j + 1) as f64 / (2 * n) as f64).cos();
+                    wj * x.powi(deg as i32)
+                })
+                .sum();
+            let want = if deg % 2 == 0 {
+                2.0 / (deg as f64 + 1.0)
+            } else {
+                0.0
+            };
+            assert!(
+                (got - want).abs() < 1e-12,
+                "n {n}, x^{deg}: {got} vs {want}"
+            );
+        }
+    }
+}
+
+/// `relight sample plan`: the count and the weights a user reads, and a clear error for a bad band.
+#[test]
+fn sample_plan_prints_the_plan_and_refuses_a_bad_band() {
+    use assert_cmd::Command;
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("plan.json");
+    let out = Command::cargo_bin("relight")
+        .unwrap()
+        .args(["sample", "plan", "--band", "3", "--json"])
+        .arg(&json)
+        .assert()
+        .success();
+    let stdout = String::from_utf8_lossy(&out.get_output().stdout).into_owned();
+    assert!(
+        stdout.contains("9 harmonic images from 36 images"),
+        "{stdout}"
+    );
+    let plan: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let samples = plan["samples"].as_array().unwrap();
+    assert_eq!(samples.len(), 36);
+    let total: f64 = samples.iter().map(|s| s["weight"].as_f64().unwrap()).sum();
+    assert!(
+        (total - 4.0 * std::f64::consts::PI).abs() < 1e-12,
+        "{total}"
+    );
+    let err = Command::cargo_bin("relight")
+        .unwrap()
+        .args(["sample", "plan", "--band", "0"])
+        .assert()
+        .failure();
+    let stderr = String::from_utf8_lossy(&err.get_output().stderr).into_owned();
+    assert!(
+        stderr.contains("--band 0") && stderr.contains("1..=64"),
+        "{stderr}"
+    );
+}
