@@ -181,3 +181,115 @@ fn sample_plan_prints_the_plan_and_refuses_a_bad_band() {
         "{stderr}"
     );
 }
+
+mod common;
+
+/// Harmonic images projected from a bundle's cells: `Σ_lm L_lm H_lm` (the harmonic images made
+/// explicitly, one reference blend each) equals the blend with [`band_limited_weights`]; the
+/// cell means of the harmonics integrate to the closed forms; and the band-limited light tends to
+/// the cells' as the band grows.
+#[test]
+fn harmonic_images_from_the_cells_relight_as_the_band_limited_light() {
+    use relight::blend::reference::weighted_sum;
+    use relight::bundle::PlaneSet;
+    use relight::harmonics::{CellHarmonics, band_limited_weights};
+    let dir = tempfile::tempdir().unwrap();
+    let p = common::small_demo();
+    let b = common::baked(&p, dir.path(), "h.bundle");
+    let ch = CellHarmonics::new(&p.dome, 3, 8);
+    let h = harmonic_count(3);
+    // ∫_hemisphere Y_00 = √π, ∫ Y_10 = √(3/4π)·π (the midpoint rule is exact in z per column).
+    let integral = |k: usize| -> f64 {
+        (0..p.dome.len())
+            .map(|i| ch.solid_angles[i] * ch.means[i * h + k])
+            .sum()
+    };
+    let pi = std::f64::consts::PI;
+    assert!((integral(sh_index(0, 0)) - pi.sqrt()).abs() < 1e-12);
+    assert!((integral(sh_index(1, 0)) - (3.0 / (4.0 * pi)).sqrt() * pi).abs() < 1e-9);
+    // A warm sky brighter towards +x and the zenith.
+    let r: Vec<glam::Vec3> = p
+        .dome
+        .cells()
+        .iter()
+        .map(|c| glam::Vec3::new(1.2 + c.centre.x, 1.0, 0.8) * (0.3 + c.centre.z))
+        .collect();
+    let l = ch.light_coefficients(&r);
+    let mut explicit = vec![DVec3::ZERO; b.set_layout(PlaneSet::Object).len()];
+    for (k, lk) in l.iter().enumerate() {
+        let ybar: Vec<glam::Vec3> = (0..p.dome.len())
+            .map(|i| glam::Vec3::splat(ch.means[i * h + k] as f32))
+            .collect();
+        let hk = weighted_sum(&b, PlaneSet::Object, &ybar);
+        for (e, v) in explicit.iter_mut().zip(&hk) {
+            *e += *lk * *v;
+        }
+    }
+    let w = band_limited_weights(&ch, &r);
+    let via_weights = weighted_sum(&b, PlaneSet::Object, &w);
+    let scale = via_weights
+        .iter()
+        .map(|v| v.max_element())
+        .fold(0.0, f64::max);
+    for (a, c) in explicit.iter().zip(&via_weights) {
+        // f32 weights (r', ȳ) against f64 sums: 1e-6 of the largest value.
+        assert!((*a - *c).abs().max_element() <= 1e-6 * scale, "{a} vs {c}");
+    }
+    // Towards the cells' own blend as the band grows.
+    let full = weighted_sum(&b, PlaneSet::Object, &r);
+    let err = |band: u32| -> f64 {
+        let ch = CellHarmonics::new(&p.dome, band, 8);
+        let got = weighted_sum(&b, PlaneSet::Object, &band_limited_weights(&ch, &r));
+        let (num, den) = got.iter().zip(&full).fold((0.0, 0.0), |(n, d), (g, f)| {
+            (n + (*g - *f).length_squared(), d + f.length_squared())
+        });
+        (num / den).sqrt()
+    };
+    let e: Vec<f64> = [2, 4, 8, 16].iter().map(|&bd| err(bd)).collect();
+    eprintln!("band-limited against the cells: {e:?}");
+    // Measured [0.094, 0.018, 0.0090, 0.0050]: each doubling of the band cuts it 1.8× or more
+    // (bound: 0.8× per step); at 16 bands 0.5 % (bound 1 %). A light that kept its band, or
+    // coefficients from the wrong cells, would not fall so.
+    for k in 1..e.len() {
+        assert!(e[k] < 0.8 * e[k - 1], "{e:?}");
+    }
+    assert!(e[3] < 0.01, "{e:?}");
+}
+
+/// `relight bench harmonics --quick` end to end on one sky: rows with the fields, and the
+/// object's error falls with the band.
+#[test]
+fn the_harmonics_bench_runs_end_to_end() {
+    use assert_cmd::Command;
+    let dir = tempfile::tempdir().unwrap();
+    Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args([
+            "bench",
+            "harmonics",
+            "--quick",
+            "--sky",
+            "overcast",
+            "--bands",
+            "2,8",
+            "--truth-cells",
+            "4096",
+            "--json",
+            "rows.json",
+        ])
+        .assert()
+        .success();
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_slice(&std::fs::read(dir.path().join("rows.json")).unwrap()).unwrap();
+    assert_eq!(rows.len(), 3, "the cells, then bands 2 and 8: {rows:?}");
+    for r in &rows {
+        for f in ["object", "sky", "source", "band", "images", "rel_rmse_object"] {
+            assert!(r.get(f).is_some(), "{f} missing in {r}");
+        }
+    }
+    let e = |i: usize| rows[i]["rel_rmse_object"].as_f64().unwrap();
+    // Measured 6.9 % at band 2, 1.3 % at band 8 (overcast, 640x480 and 160x120 alike).
+    assert!(e(2) < 0.5 * e(1), "{} vs {}", e(1), e(2));
+    assert_eq!(rows[2]["images"], 64);
+}

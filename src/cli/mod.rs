@@ -4,6 +4,7 @@ mod albedo;
 mod bake;
 mod bounces;
 mod demo;
+mod harmonics;
 mod inspect;
 mod progress;
 mod run;
@@ -280,6 +281,11 @@ enum BenchCommand {
     /// count; OUT/ring.png, the floor by the red ring composited with each bundle beside the truth.
     /// Bakes on first use (cached in out/bundles); --quick on the 160x120 demo.
     Bounces(bounces::BouncesArgs),
+    /// The band-limited light model (paper §4): harmonic images of the demo's diffuse object
+    /// projected from its bundle's 400 cell frames, relit by the SH coefficients of each sky's
+    /// cell radiances at bands B = 2…16 (B² images an update), scored against the truth renderer
+    /// beside the cells themselves. --quick on the 160x120 demo.
+    Harmonics(harmonics::HarmonicsArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -338,6 +344,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench {
             command: BenchCommand::Bounces(args),
         } => bounces::run(&args).map(|_| ()),
+        Command::Bench {
+            command: BenchCommand::Harmonics(args),
+        } => harmonics::run(&args).map(|_| ()),
         Command::Sample {
             command: SampleCommand::Plan(args),
         } => sample::plan(&args),

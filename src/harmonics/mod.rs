@@ -3,12 +3,15 @@
 //! taken under a point light at the directions of a sampling theorem, so that
 //! `I = Σ_lm L_lm H_lm` relights it under any light with SH coefficients `L_lm`.
 //!
-//! So far: real spherical harmonics ([`sh`]) and the sampling plan ([`plan`]): the light
+//! So far: real spherical harmonics ([`sh`]); the sampling plan ([`plan`]): the light
 //! directions and quadrature weights that integrate every product of two harmonics of band
-//! below `B` exactly.
+//! below `B` exactly; and the harmonic images of a baked bundle projected from its cell frames,
+//! with the probe's SH coefficients from its cell radiances ([`cells`]), as a light model.
 
+pub mod cells;
 pub mod plan;
 pub mod sh;
 
+pub use cells::{CellHarmonics, band_limited_weights};
 pub use plan::{SamplingPlan, fejer_weights};
 pub use sh::{harmonic_count, real_sh, sh_index};
