@@ -284,7 +284,14 @@ fn the_harmonics_bench_runs_end_to_end() {
         serde_json::from_slice(&std::fs::read(dir.path().join("rows.json")).unwrap()).unwrap();
     assert_eq!(rows.len(), 3, "the cells, then bands 2 and 8: {rows:?}");
     for r in &rows {
-        for f in ["object", "sky", "source", "band", "images", "rel_rmse_object"] {
+        for f in [
+            "object",
+            "sky",
+            "source",
+            "band",
+            "images",
+            "rel_rmse_object",
+        ] {
             assert!(r.get(f).is_some(), "{f} missing in {r}");
         }
     }
