@@ -275,6 +275,8 @@ fn the_harmonics_bench_runs_end_to_end() {
             "2,8",
             "--truth-cells",
             "4096",
+            "--rig-bands",
+            "2",
             "--json",
             "rows.json",
         ])
@@ -282,7 +284,11 @@ fn the_harmonics_bench_runs_end_to_end() {
         .success();
     let rows: Vec<serde_json::Value> =
         serde_json::from_slice(&std::fs::read(dir.path().join("rows.json")).unwrap()).unwrap();
-    assert_eq!(rows.len(), 3, "the cells, then bands 2 and 8: {rows:?}");
+    assert_eq!(
+        rows.len(),
+        5,
+        "the cells, bands 2 and 8, the rig's point and ELS at band 2: {rows:?}"
+    );
     for r in &rows {
         for f in [
             "object",
@@ -298,5 +304,82 @@ fn the_harmonics_bench_runs_end_to_end() {
     let e = |i: usize| rows[i]["rel_rmse_object"].as_f64().unwrap();
     // Measured 6.9 % at band 2, 1.3 % at band 8 (overcast, 640x480 and 160x120 alike).
     assert!(e(2) < 0.5 * e(1), "{} vs {}", e(1), e(2));
-    assert_eq!(rows[2]["images"], 64);
+    assert_eq!(rows[2]["harmonic_images"], 64);
+    assert_eq!(rows[3]["source"], "point");
+    assert_eq!(rows[4]["source"], "els");
+    assert_eq!(rows[4]["images"], 16);
+}
+
+/// The simulated rig's harmonic images (point lights at the plan's 4B² directions) relight the
+/// object as the harmonic images projected from the bundle's cell frames do, within the sampling
+/// error of each; extended sources' eigenvalues match Funk–Hecke by direct integration.
+#[test]
+fn rig_harmonic_images_match_those_projected_from_the_cells() {
+    use relight::blend::reference::weighted_sum;
+    use relight::bundle::PlaneSet;
+    use relight::eval::rig::{Rig, cap_eigenvalues, harmonic_images, relight};
+    use relight::harmonics::{CellHarmonics, band_limited_weights};
+    let dir = tempfile::tempdir().unwrap();
+    let p = common::small_demo();
+    let b = common::baked(&p, dir.path(), "rig.bundle");
+    let band = 4;
+    let plan = SamplingPlan::driscoll_healy(band);
+    let pixels = b.region().object.pixels.clone();
+    let rig = Rig::new(&p.camera, &p.scene, &pixels);
+    let images: Vec<_> = plan
+        .samples
+        .iter()
+        .map(|s| rig.point_image(DVec3::from_array(s.direction)))
+        .collect();
+    let h = harmonic_images(&plan, &images, &[1.0; 4]);
+    // A smooth warm sky over the cells.
+    let r: Vec<glam::Vec3> = p
+        .dome
+        .cells()
+        .iter()
+        .map(|c| glam::Vec3::new(1.2 + c.centre.x, 1.0, 0.8) * (0.3 + c.centre.z))
+        .collect();
+    let ch = CellHarmonics::new(&p.dome, band, 8);
+    let from_rig = relight(&h, &ch.light_coefficients(&r));
+    let from_cells = weighted_sum(&b, PlaneSet::Object, &band_limited_weights(&ch, &r));
+    let (mut num, mut den) = (0.0f64, 0.0f64);
+    for (k, (g, c)) in from_rig.iter().zip(&from_cells).enumerate() {
+        let a = b.albedo(false, k);
+        for i in 0..3 {
+            let want = c[i] * f64::from(a[i]);
+            num += (f64::from(g[i]) - want).powi(2);
+            den += want * want;
+        }
+    }
+    let rel = (num / den).sqrt();
+    eprintln!("rig against cells, band {band}: {rel:.4}");
+    // Measured 0.025: the point-light plan aliases (shadow edges and the horizon are not band
+    // 4) and the cells are 5.7° wide; bound 2.4× that. Rig images missing their albedo (0.3–0.8)
+    // or a harmonic with the wrong sign would be off by tens of percent.
+    assert!(rel < 0.06, "{rel}");
+    // Funk–Hecke against a direct integral of the normalized cap against P_l.
+    let radius = 0.4f64;
+    let lam = cap_eigenvalues(radius, 6);
+    for (l, want) in lam.iter().enumerate() {
+        let n = 20_000;
+        let (x0, mut sum) = (radius.cos(), 0.0);
+        for k in 0..n {
+            let t = x0 + (1.0 - x0) * (k as f64 + 0.5) / n as f64;
+            let (mut p0, mut p1) = (1.0, t);
+            let pl = if l == 0 {
+                1.0
+            } else {
+                for m in 1..l {
+                    let m = m as f64;
+                    let next = ((2.0 * m + 1.0) * t * p1 - m * p0) / (m + 1.0);
+                    p0 = p1;
+                    p1 = next;
+                }
+                p1
+            };
+            sum += pl * (1.0 - x0) / n as f64;
+        }
+        let got = std::f64::consts::TAU * sum / (std::f64::consts::TAU * (1.0 - x0));
+        assert!((got - want).abs() < 1e-6, "l = {l}: {got} vs {want}");
+    }
 }
