@@ -383,3 +383,68 @@ fn rig_harmonic_images_match_those_projected_from_the_cells() {
         assert!((got - want).abs() < 1e-6, "l = {l}: {got} vs {want}");
     }
 }
+
+/// `relight sample rig` then `relight sample harmonics`: images written by the rig, read back in
+/// the plan's order, give the harmonic images the rig's own sums give (the first, `H_0_0`, read
+/// back from the EXR); a wrong image count is refused with the plan's count.
+#[test]
+fn sample_rig_then_harmonics_from_the_files() {
+    use assert_cmd::Command;
+    use relight::eval::rig::{Rig, harmonic_images};
+    let dir = tempfile::tempdir().unwrap();
+    let pipeline = common::write(dir.path(), "small.toml", &common::small_demo_text());
+    let images = dir.path().join("rig");
+    Command::cargo_bin("relight")
+        .unwrap()
+        .args(["sample", "rig"])
+        .arg(&pipeline)
+        .args(["--band", "2", "-o"])
+        .arg(&images)
+        .assert()
+        .success();
+    let out = dir.path().join("object.harm.exr");
+    Command::cargo_bin("relight")
+        .unwrap()
+        .args(["sample", "harmonics"])
+        .arg(&images)
+        .args(["--band", "2", "-o"])
+        .arg(&out)
+        .assert()
+        .success();
+    let (w, h, h00) = relight::image_io::read_exr_rgb(&out).unwrap();
+    let p = common::small_demo();
+    assert_eq!((w as u32, h as u32), p.camera.size());
+    let plan = SamplingPlan::driscoll_healy(2);
+    let pixels: Vec<u32> = (0..(w * h) as u32).collect();
+    let rig = Rig::new(&p.camera, &p.scene, &pixels);
+    let imgs: Vec<_> = plan
+        .samples
+        .iter()
+        .map(|s| rig.point_image(DVec3::from_array(s.direction)))
+        .collect();
+    let want = &harmonic_images(&plan, &imgs, &[1.0, 1.0])[0];
+    let scale = want.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(scale > 0.0);
+    for (g, w) in h00.iter().zip(want) {
+        for c in 0..3 {
+            // f32 in the files against f64 sums: 1e-6 of the largest value.
+            assert!(
+                (f64::from(g[c]) - w[c]).abs() <= 1e-6 * scale,
+                "{g:?} vs {w:?}"
+            );
+        }
+    }
+    let err = Command::cargo_bin("relight")
+        .unwrap()
+        .args(["sample", "harmonics"])
+        .arg(&images)
+        .args(["--band", "3", "-o"])
+        .arg(&out)
+        .assert()
+        .failure();
+    let stderr = String::from_utf8_lossy(&err.get_output().stderr).into_owned();
+    assert!(
+        stderr.contains("16 images given") && stderr.contains("takes 36"),
+        "{stderr}"
+    );
+}

@@ -293,6 +293,12 @@ enum SampleCommand {
     /// The light directions (elevation on an arc, azimuth on a turntable) and quadrature weights
     /// of the Driscoll–Healy sampling theorem for band B, and how many images that is (4B²).
     Plan(sample::PlanArgs),
+    /// The simulated rig: the pipeline's scene under a point light (or an extended source) at
+    /// each direction of the plan for band B, as linear EXR images, one per direction.
+    Rig(sample::RigArgs),
+    /// Harmonic images H_lm (l < B) from images taken on the plan for band B, by the plan's
+    /// quadrature (extended sources: their Funk–Hecke eigenvalues divided out), as EXR layers.
+    Harmonics(sample::HarmonicsArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -350,6 +356,12 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Sample {
             command: SampleCommand::Plan(args),
         } => sample::plan(&args),
+        Command::Sample {
+            command: SampleCommand::Rig(args),
+        } => sample::rig(&args),
+        Command::Sample {
+            command: SampleCommand::Harmonics(args),
+        } => sample::harmonics(&args),
         Command::Scene {
             command: SceneCommand::Export { pipeline, output },
         } => scene_export::run(&pipeline, &output),

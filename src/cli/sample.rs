@@ -55,3 +55,178 @@ pub fn plan(args: &PlanArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// What `relight sample rig` was asked.
+#[derive(Debug, clap::Args)]
+pub struct RigArgs {
+    /// The pipeline whose camera, scene and object the rig photographs.
+    pub pipeline: PathBuf,
+    /// Band `B` of the plan (4B² images).
+    #[arg(long)]
+    pub band: u32,
+    /// Output directory: `rig_NNNN.exr` in the plan's order, and `plan.json`.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Extended sources instead of point lights: uniform caps of this radius, degrees.
+    #[arg(long, value_name = "DEG")]
+    pub els_radius_deg: Option<f64>,
+}
+
+/// What `relight sample harmonics` was asked.
+#[derive(Debug, clap::Args)]
+pub struct HarmonicsArgs {
+    /// The images, in the plan's order (linear EXR): files, or one directory whose `.exr` files
+    /// sorted by name are taken.
+    #[arg(required = true)]
+    pub images: Vec<PathBuf>,
+    /// Band `B` of the plan the images were taken on (4B² images).
+    #[arg(long)]
+    pub band: u32,
+    /// The images were taken under extended sources, uniform caps of this radius (degrees): their
+    /// Funk–Hecke eigenvalues are divided out.
+    #[arg(long, value_name = "DEG")]
+    pub els_radius_deg: Option<f64>,
+    /// Output: an EXR with one layer per harmonic image, `H_l_m` (l < B, |m| ≤ l).
+    #[arg(short, long)]
+    pub output: PathBuf,
+}
+
+fn check_band(band: u32) -> anyhow::Result<()> {
+    if !(1..=64).contains(&band) {
+        anyhow::bail!("--band {band}: expected a band in 1..=64");
+    }
+    Ok(())
+}
+
+fn check_radius(r: Option<f64>) -> anyhow::Result<Option<f64>> {
+    match r {
+        Some(d) if !(d > 0.0 && d < 90.0) => {
+            anyhow::bail!("--els-radius-deg {d}: expected a cap radius in (0, 90) degrees")
+        }
+        r => Ok(r.map(f64::to_radians)),
+    }
+}
+
+/// Render the simulated rig's images.
+pub fn rig(args: &RigArgs) -> anyhow::Result<()> {
+    check_band(args.band)?;
+    let radius = check_radius(args.els_radius_deg)?;
+    let p = relight::config::Pipeline::load(&args.pipeline)?;
+    let plan = SamplingPlan::driscoll_healy(args.band);
+    std::fs::create_dir_all(&args.output)
+        .with_context(|| format!("creating {}", args.output.display()))?;
+    let (w, h) = p.camera.size();
+    let pixels: Vec<u32> = (0..w * h).collect();
+    let rig = relight::eval::rig::Rig::new(&p.camera, &p.scene, &pixels);
+    let bar = super::progress::count("rig", plan.images() as u64, "images");
+    for (i, s) in plan.samples.iter().enumerate() {
+        let d = glam::DVec3::from_array(s.direction);
+        let img = match radius {
+            Some(r) => rig.els_image(d, r, 4),
+            None => rig.point_image(d),
+        };
+        relight::image_io::write_exr_layers(
+            &args.output.join(format!("rig_{i:04}.exr")),
+            w,
+            h,
+            &[("rgb", &img)],
+        )?;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    std::fs::write(
+        args.output.join("plan.json"),
+        serde_json::to_string_pretty(&plan)?,
+    )?;
+    eprintln!(
+        "wrote {} images ({}) to {}",
+        plan.images(),
+        radius.map_or("point lights".to_string(), |r| format!(
+            "caps of {:.2}°",
+            r.to_degrees()
+        )),
+        args.output.display()
+    );
+    Ok(())
+}
+
+/// Harmonic images from images taken on the plan.
+pub fn harmonics(args: &HarmonicsArgs) -> anyhow::Result<()> {
+    check_band(args.band)?;
+    let radius = check_radius(args.els_radius_deg)?;
+    let plan = SamplingPlan::driscoll_healy(args.band);
+    let files: Vec<PathBuf> = match args.images.as_slice() {
+        [dir] if dir.is_dir() => {
+            let mut f: Vec<PathBuf> = std::fs::read_dir(dir)
+                .with_context(|| format!("reading {}", dir.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("exr")))
+                .collect();
+            f.sort();
+            f
+        }
+        list => list.to_vec(),
+    };
+    if files.len() != plan.images() {
+        anyhow::bail!(
+            "{} images given, but the plan of band {} takes {} ({} elevations × {} azimuths; \
+             `relight sample plan --band {}` lists them)",
+            files.len(),
+            args.band,
+            plan.images(),
+            plan.elevations,
+            plan.azimuths,
+            args.band
+        );
+    }
+    let mut size = None;
+    let mut images = Vec::with_capacity(files.len());
+    let bar = super::progress::count("read", files.len() as u64, "images");
+    for f in &files {
+        let (w, h, px) = relight::image_io::read_exr_rgb(f).map_err(|e| anyhow::anyhow!("{e}"))?;
+        match size {
+            None => size = Some((w, h)),
+            Some(s) if s != (w, h) => anyhow::bail!(
+                "{} is {w}x{h}, the first image {}x{}: every image must have one size",
+                f.display(),
+                s.0,
+                s.1
+            ),
+            _ => {}
+        }
+        images.push(px);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let eigen = match radius {
+        Some(r) => relight::eval::rig::cap_eigenvalues(r, args.band),
+        None => vec![1.0; args.band as usize],
+    };
+    let h = relight::eval::rig::harmonic_images(&plan, &images, &eigen);
+    let (w, ht) = size.unwrap_or((0, 0));
+    let mut names = Vec::new();
+    let mut layers: Vec<Vec<[f32; 3]>> = Vec::new();
+    for l in 0..args.band {
+        for m in -(l as i32)..=(l as i32) {
+            names.push(format!("H_{l}_{m}"));
+            layers.push(
+                h[relight::harmonics::sh_index(l, m)]
+                    .iter()
+                    .map(|v| v.map(|x| x as f32))
+                    .collect(),
+            );
+        }
+    }
+    let refs: Vec<(&str, &[[f32; 3]])> = names
+        .iter()
+        .zip(&layers)
+        .map(|(n, l)| (n.as_str(), l.as_slice()))
+        .collect();
+    relight::image_io::write_exr_layers(&args.output, w as u32, ht as u32, &refs)?;
+    eprintln!(
+        "wrote {} harmonic images ({w}x{ht}) to {}",
+        names.len(),
+        args.output.display()
+    );
+    Ok(())
+}
