@@ -292,7 +292,7 @@ fn a_bounce_bundle_stays_finite_at_the_extremes() {
     let (w, h) = (b.header().width, b.header().height);
     let camera: Vec<u8> = (0..3 * (w * h) as usize).map(|i| (i % 256) as u8).collect();
     let kept: Vec<u32> = (0..b.sources() as u32).collect();
-    for weight in [0.0f32, 1e-38, 1e30, f32::MAX] {
+    let composite = |weight: f32| {
         let r = vec![Vec3::splat(weight); b.sources()];
         let mut sums = BlendSums::default();
         tiled::blend_into(b, &r, &kept, &mut sums);
@@ -300,28 +300,67 @@ fn a_bounce_bundle_stays_finite_at_the_extremes() {
         Compositor::default()
             .composite(b, &sums, &camera, w, h, &mut out)
             .unwrap();
-        // A black sky (or one whose sums underflow) keeps the camera's floor; one that overflows
-        // saturates: no NaN turns into garbage.
-        let region = b.region();
-        for &p in &region.influence.pixels {
-            for c in 0..3 {
-                let (o, cam) = (out[3 * p as usize + c], camera[3 * p as usize + c]);
-                if weight == 0.0 {
-                    assert_eq!(o, cam, "black sky changed pixel {p}");
-                }
-            }
-        }
-        if weight == 0.0 {
-            assert!(
-                region
-                    .object
-                    .pixels
-                    .iter()
-                    .all(|&p| out[3 * p as usize..3 * p as usize + 3] == [0, 0, 0]),
-                "black sky: the object is black"
-            );
-        }
+        out
+    };
+    let region = b.region();
+    let floor = |out: &[u8]| -> Vec<u8> {
+        region
+            .influence
+            .pixels
+            .iter()
+            .flat_map(|&p| out[3 * p as usize..3 * p as usize + 3].to_vec())
+            .collect()
+    };
+    let object = |out: &[u8]| -> Vec<u8> {
+        region
+            .object
+            .pixels
+            .iter()
+            .flat_map(|&p| out[3 * p as usize..3 * p as usize + 3].to_vec())
+            .collect()
+    };
+    let camera_floor = floor(&camera);
+    // A black sky, and one whose sums fall under the tiny-denominator guard: the camera's floor.
+    for weight in [0.0f32, 1e-38] {
+        let out = composite(weight);
+        assert_eq!(
+            floor(&out),
+            camera_floor,
+            "weight {weight}: the floor changed"
+        );
     }
+    assert!(
+        object(&composite(0.0)).iter().all(|&v| v == 0),
+        "black sky: the object is black"
+    );
+    // A huge sky: the ratio does not depend on the light's scale (the floor as under weight 1,
+    // within the gain's rounding), and the object saturates.
+    let (one, huge) = (composite(1.0), composite(1e30));
+    let worst = floor(&one)
+        .iter()
+        .zip(floor(&huge))
+        .map(|(a, b)| a.abs_diff(b))
+        .max();
+    assert!(
+        worst <= Some(1),
+        "weight 1e30: floor {worst:?} codes from weight 1's"
+    );
+    assert!(
+        object(&huge).iter().all(|&v| v == 255),
+        "weight 1e30: the object saturates"
+    );
+    // Sums that overflow to infinity: the floor is kept, the object saturates or goes black.
+    let inf = composite(f32::MAX);
+    assert_eq!(
+        floor(&inf),
+        camera_floor,
+        "overflowing sums changed the floor"
+    );
+    // The object: saturated where its sum is still finite, black where it overflowed.
+    assert!(
+        object(&inf).iter().all(|&v| v == 0 || v == 255),
+        "overflowing sums: an object byte neither saturated nor black"
+    );
 }
 
 /// Linearity with interreflection: under light that is constant over each cell, the one-bounce
@@ -444,4 +483,61 @@ fn the_bounce_bench_runs_end_to_end() {
         object(1)
     );
     assert!(dir.path().join("out/bounces/ring.png").exists());
+}
+
+/// The stopping rule of the bounces spends its paths where the estimate is noisy: most of the
+/// floor stops after two batches, the object (lit by the floor, all of it noisy) runs longer
+/// (the README's figures: `cargo test --release --test bounce stopping -- --nocapture`).
+#[test]
+fn the_stopping_rule_stops_early_on_the_far_floor() {
+    use glam::DVec2;
+    let p = common::small_demo();
+    let ground = cosine_integrals(&p.dome, DVec3::Z);
+    let settings = relight::bake::BakeSpec {
+        bounces: 1,
+        ..p.file.bake.clone()
+    }
+    .bounce_settings();
+    let (w, h) = p.camera.size();
+    let origin = p.camera.position.as_vec3();
+    let (mut floor, mut early, mut object, mut object_paths) = (0u32, 0u32, 0u32, 0u64);
+    for y in (0..h).step_by(6) {
+        for x in (0..w).step_by(6) {
+            let c = DVec2::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
+            let Some(hit) = p
+                .camera
+                .ray(c)
+                .and_then(|d| p.scene.intersect(origin, d, true))
+            else {
+                continue;
+            };
+            let on_object = matches!(hit.kind, SurfaceKind::Object(_));
+            let pixel = u64::from(y * w + x);
+            let t = point_transport(&p.scene, &p.dome, &ground, &hit, (4, None), 1, pixel, None);
+            let b = bounced_transport(
+                &p.scene, &p.dome, &ground, &hit, &t, settings, 1, pixel, !on_object,
+            );
+            if on_object {
+                object += 1;
+                object_paths += u64::from(b.paths);
+            } else {
+                floor += 1;
+                early += u32::from(b.paths == 2 * settings.batch);
+            }
+        }
+    }
+    let share = f64::from(early) / f64::from(floor);
+    let mean_object = object_paths as f64 / f64::from(object);
+    eprintln!(
+        "{:.0} % of {floor} floor points stop at {} paths; the object's {object} average {mean_object:.0}",
+        100.0 * share,
+        2 * settings.batch
+    );
+    // Measured 68 % and 245 of 256: bounds with room either way, which a rule that never stops
+    // early (0 %) or stops everything at two batches (object 32) fails.
+    assert!(share > 0.5, "{share}");
+    assert!(
+        mean_object > 4.0 * f64::from(2 * settings.batch),
+        "{mean_object}"
+    );
 }

@@ -22,7 +22,7 @@ pub use header::{
     ALIGN, BAKE_SECONDS_AT, HEADER_BYTES, HEADER_CRC_END, Header, Layout, MAGIC, PLANE_ENTRY_BYTES,
     VERSION,
 };
-pub use reader::{Bundle, Plane, PlaneRef, PlaneSet};
+pub use reader::{Bundle, Plane, PlaneRef, PlaneSet, rgb_plane_weights};
 pub use region::{Region, SetLayout};
 pub use stats::describe;
 pub use writer::{F16_TARGET, PlaneKind, write_bundle};

@@ -97,6 +97,21 @@ pub struct Bundle {
     nonzero: [(Vec<u32>, Vec<u32>); 3],
 }
 
+/// Source weights and kept sources → the weights and kept planes of RGB transport (three planes
+/// per source, channel-minor; see [`Bundle::plane_weights`]).
+pub fn rgb_plane_weights(r: &[Vec3], kept: &[u32]) -> (Vec<Vec3>, Vec<u32>) {
+    let axes = [Vec3::X, Vec3::Y, Vec3::Z];
+    let weights = r
+        .iter()
+        .flat_map(|w| axes.iter().map(move |a| *w * *a))
+        .collect();
+    let planes = kept
+        .iter()
+        .flat_map(|&i| (0..3).map(move |c| 3 * i + c))
+        .collect();
+    (weights, planes)
+}
+
 impl Bundle {
     /// Open and validate `path`: sizes, magic, version, both checksums, the dome, the class map and
     /// every plane-table entry.
@@ -431,20 +446,7 @@ impl Bundle {
     /// that a blend that multiplies every plane by a colour weight computes
     /// `Σ_i r_i,c · T_i,c` per channel. With scalar transport, `None` (use them as they are).
     pub fn plane_weights(&self, r: &[Vec3], kept: &[u32]) -> Option<(Vec<Vec3>, Vec<u32>)> {
-        let ch = self.channels();
-        if ch == 1 {
-            return None;
-        }
-        let axes = [Vec3::X, Vec3::Y, Vec3::Z];
-        let weights = r
-            .iter()
-            .flat_map(|w| axes.iter().map(move |a| *w * *a))
-            .collect();
-        let planes = kept
-            .iter()
-            .flat_map(|&i| (0..ch as u32).map(move |c| i * ch as u32 + c))
-            .collect();
-        Some((weights, planes))
+        (self.channels() == 3).then(|| rgb_plane_weights(r, kept))
     }
 
     /// Size of the file, bytes.

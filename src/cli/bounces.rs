@@ -152,7 +152,7 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
             let maps: Vec<Vec<f32>> = bundles
                 .iter()
                 .zip(&scored)
-                .map(|((_, _, (_, bundle)), s)| ratio_map(bundle, &s.3))
+                .map(|((_, _, (_, bundle)), s)| ratio_map(bundle, &s.2))
                 .collect();
             let mask: Vec<bool> = (0..t_ratio.len())
                 .map(|i| {
@@ -161,7 +161,7 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
                 })
                 .collect();
             let mut composites = Vec::new();
-            for (((b, samples, (_, bundle)), (acc, blend_ms, max_ratio, sums)), map) in
+            for (((b, samples, (_, bundle)), (acc, blend_ms, sums)), map) in
                 bundles.iter().zip(&scored).zip(&maps)
             {
                 let (rel, max, n) = ratio_error(map, &t_ratio, &mask);
@@ -179,7 +179,7 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
                     rel_rmse_shadow: rel,
                     max_shadow_error: max,
                     shadow_pixels: n,
-                    max_ratio: *max_ratio,
+                    max_ratio: f64::from(map.iter().copied().fold(0.0, f32::max)),
                     bake_seconds: bundle.header().bake_seconds,
                     bundle_bytes: bundle.bytes(),
                     blend_ms: *blend_ms,

@@ -47,6 +47,16 @@ pub trait Environment: Sync {
     }
 }
 
+/// An environment without its small bright disks ([`Environment::radiance_without_disks`]):
+/// the sky that a grid averages while the disks are integrated apart.
+pub struct WithoutDisks<'a>(pub &'a dyn Environment);
+
+impl Environment for WithoutDisks<'_> {
+    fn radiance(&self, d: DVec3) -> DVec3 {
+        self.0.radiance_without_disks(d)
+    }
+}
+
 /// Average `env` over each cell of `grid` on a `k × k` grid of cell-centred samples.
 pub fn supersampled_means<E: Environment + ?Sized>(
     env: &E,

@@ -6,10 +6,10 @@
 use crate::blend::{BlendSums, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::dome::Dome;
-use crate::env::{Environment, supersampled_means};
+use crate::env::{Environment, WithoutDisks, supersampled_means};
 use crate::eval::accuracy::{Accuracy, accuracy};
 use crate::eval::truth::TruthImages;
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -116,12 +116,6 @@ pub fn bake_noise(a: &Bundle, b: &Bundle, r: &[Vec3]) -> (f64, f64) {
 /// In the truth's units, so that `Σ r_i T_i` is the radiance the truth renders, up to the light
 /// model's error.
 pub fn cell_radiance(env: &dyn Environment, dome: &Dome) -> Vec<Vec3> {
-    struct WithoutDisks<'a>(&'a dyn Environment);
-    impl Environment for WithoutDisks<'_> {
-        fn radiance(&self, d: DVec3) -> DVec3 {
-            self.0.radiance_without_disks(d)
-        }
-    }
     let mut means = supersampled_means(&WithoutDisks(env), dome.partition(), 8);
     let omega = dome.partition().cell_solid_angle();
     for disk in env.disks() {
@@ -132,13 +126,13 @@ pub fn cell_radiance(env: &dyn Environment, dome: &Dome) -> Vec<Vec3> {
     means.into_iter().map(|m| m.as_vec3()).collect()
 }
 
-/// Blend every cell of `bundle` with `r` (timed: median of `repeats`) and score it.
+/// Blend every cell of `bundle` with `r` (timed: median of `repeats`, ms) and score it.
 pub fn score(
     bundle: &Bundle,
     r: &[Vec3],
     truth: &TruthImages,
     repeats: usize,
-) -> (Accuracy, f64, f64, BlendSums) {
+) -> (Accuracy, f64, BlendSums) {
     let kept: Vec<u32> = (0..bundle.sources() as u32).collect();
     let mut sums = BlendSums::default();
     let mut times = Vec::new();
@@ -148,23 +142,7 @@ pub fn score(
         times.push(t.elapsed().as_secs_f64() * 1e3);
     }
     times.sort_by(f64::total_cmp);
-    let max_ratio = sums
-        .shadow
-        .iter()
-        .zip(&sums.unshadowed)
-        .map(|(d, s)| {
-            f64::from(crate::composite::shadow_ratio(
-                crate::color::luminance(Vec3::from(*d)),
-                crate::color::luminance(Vec3::from(*s)),
-            ))
-        })
-        .fold(0.0, f64::max);
-    (
-        accuracy(bundle, &sums, truth),
-        times[times.len() / 2],
-        max_ratio,
-        sums,
-    )
+    (accuracy(bundle, &sums, truth), times[times.len() / 2], sums)
 }
 
 /// The floor's ratio `1 − lum(D)/lum(S)` of a blend, per raster pixel: 1 outside the bundle's

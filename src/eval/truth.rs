@@ -17,13 +17,15 @@
 //! jittered strata (the density `cos/π` cancels the integral's weight, so a path's first vertex
 //! adds `ρ(q)·E(q)/π`), continued with one cosine direction per vertex; every vertex is shaded by
 //! the direct sum above on its own quadrature (a coarser grid is enough for light that has bounced
-//! once). None of the bake's machinery — cells, cones to sample towards, common paths — is used.
+//! once). None of the bake's estimator — cells, cones to sample towards, common paths — is used;
+//! only the cosine mapping ([`crate::bake::bounce::cosine_direction`]) is shared.
 //!
 //! Small bright disks ([`Environment::disks`]: the sun, lamps) are not put on the grid — a grid cell
 //! would turn a 0.53° sun into a point light at the cell's centre, moved by up to half a cell. Each
 //! disk is integrated on its own, on [`DISK_SAMPLES`] stratified directions over the disk, each
 //! standing for `L_disk ΔΩ_disk / DISK_SAMPLES`, so shadows get the disk's true penumbra.
 
+use crate::bake::bounce::cosine_direction;
 use crate::dome::{Domain, Dome, DomeSpec};
 use crate::env::Environment;
 use crate::scene::{Camera, Scene, SurfaceKind, SurfacePoint};
@@ -77,13 +79,7 @@ impl Quadrature {
         let means = if disks.is_empty() {
             env.cell_means(grid.partition())
         } else {
-            struct WithoutDisks<'a>(&'a dyn Environment);
-            impl Environment for WithoutDisks<'_> {
-                fn radiance(&self, d: DVec3) -> DVec3 {
-                    self.0.radiance_without_disks(d)
-                }
-            }
-            crate::env::supersampled_means(&WithoutDisks(env), grid.partition(), 4)
+            crate::env::supersampled_means(&crate::env::WithoutDisks(env), grid.partition(), 4)
         };
         // Each cell's light at its centroid where the environment knows it (a lat-long map):
         // a sun smaller than a cell shades from where it is, not from the cell's centre.
@@ -233,7 +229,7 @@ pub fn render_with(
     q: &Quadrature,
     progress: &(dyn Fn(u64) + Sync),
 ) -> TruthImages {
-    render_layers(camera, scene, q, true, progress)
+    render_layers(camera, scene, q, true, None, progress)
 }
 
 /// Interreflection for [`render_with_bounces`].
@@ -257,41 +253,7 @@ pub fn render_with_bounces(
     b: &TruthBounces<'_>,
     progress: &(dyn Fn(u64) + Sync),
 ) -> TruthImages {
-    let (w, h) = camera.size();
-    let origin = camera.position.as_vec3();
-    let done = AtomicU64::new(0);
-    type Rows = (Vec<[f32; 3]>, Vec<[f32; 3]>);
-    let rows: Vec<Rows> = (0..h)
-        .into_par_iter()
-        .map(|y| {
-            let mut with = vec![[0.0; 3]; w as usize];
-            let mut without = vec![[0.0; 3]; w as usize];
-            for x in 0..w {
-                let px = DVec2::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
-                let Some(dir) = camera.ray(px) else { continue };
-                let pixel = u64::from(y * w + x);
-                for (obj, out) in [(true, &mut with), (false, &mut without)] {
-                    if let Some(p) = scene.intersect(origin, dir, obj) {
-                        let e = q.shade(scene, &p, obj) + b.indirect(scene, &p, obj, pixel);
-                        out[x as usize] = (p.albedo.as_dvec3() * e).as_vec3().to_array();
-                    }
-                }
-            }
-            progress(done.fetch_add(1, Ordering::Relaxed) + 1);
-            (with, without)
-        })
-        .collect();
-    let mut out = TruthImages {
-        width: w,
-        height: h,
-        with_object: Vec::with_capacity((w * h) as usize),
-        without_object: Vec::with_capacity((w * h) as usize),
-    };
-    for (a, b) in rows {
-        out.with_object.extend(a);
-        out.without_object.extend(b);
-    }
-    out
+    render_layers(camera, scene, q, true, Some(b), progress)
 }
 
 impl TruthBounces<'_> {
@@ -319,7 +281,7 @@ impl TruthBounces<'_> {
                 (f64::from(j / side) + ju) / f64::from(side),
                 (f64::from(j % side) + jv) / f64::from(side),
             );
-            let mut dir = cosine(p.normal.as_dvec3(), u);
+            let mut dir = cosine_direction(p.normal.as_dvec3(), u);
             let mut from = p.ray_origin();
             let mut throughput = DVec3::ONE;
             for depth in 0..b.bounces {
@@ -329,7 +291,7 @@ impl TruthBounces<'_> {
                 throughput *= q.albedo.as_dvec3();
                 sum += throughput * b.vertex.shade(scene, &q, with_object);
                 let v = unit_pair(hash4(key, pixel, u64::from(j), 1 + u64::from(depth)));
-                dir = cosine(q.normal.as_dvec3(), v);
+                dir = cosine_direction(q.normal.as_dvec3(), v);
                 from = q.ray_origin();
             }
         }
@@ -337,18 +299,10 @@ impl TruthBounces<'_> {
     }
 }
 
-/// A direction with density `cos/π` about `n` (a uniform disk point lifted to the hemisphere).
-fn cosine(n: DVec3, (u, v): (f64, f64)) -> DVec3 {
-    let r = u.sqrt();
-    let phi = std::f64::consts::TAU * v;
-    let (t, b) = n.any_orthonormal_pair();
-    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u).max(0.0).sqrt()).normalize()
-}
-
 /// The image without the object only: what the real camera sees of the modelled scene. Cheap where
 /// nothing real occludes (the unoccluded sum is computed once per normal).
 pub fn render_without_object(camera: &Camera, scene: &Scene, q: &Quadrature) -> Vec<[f32; 3]> {
-    render_layers(camera, scene, q, false, &|_| {}).without_object
+    render_layers(camera, scene, q, false, None, &|_| {}).without_object
 }
 
 fn render_layers(
@@ -356,6 +310,7 @@ fn render_layers(
     scene: &Scene,
     q: &Quadrature,
     with_layer: bool,
+    bounces: Option<&TruthBounces<'_>>,
     progress: &(dyn Fn(u64) + Sync),
 ) -> TruthImages {
     let (w, h) = camera.size();
@@ -370,8 +325,12 @@ fn render_layers(
             for x in 0..w {
                 let px = DVec2::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
                 let Some(dir) = camera.ray(px) else { continue };
+                let pixel = u64::from(y * w + x);
                 let radiance = |p: &SurfacePoint, obj: bool| {
-                    let e = q.shade(scene, p, obj);
+                    let mut e = q.shade(scene, p, obj);
+                    if let Some(b) = bounces {
+                        e += b.indirect(scene, p, obj, pixel);
+                    }
                     (p.albedo.as_dvec3() * e).as_vec3().to_array()
                 };
                 if with_layer {
@@ -390,7 +349,7 @@ fn render_layers(
     let mut out = TruthImages {
         width: w,
         height: h,
-        with_object: Vec::new(),
+        with_object: Vec::with_capacity(if with_layer { (w * h) as usize } else { 0 }),
         without_object: Vec::with_capacity((w * h) as usize),
     };
     for (a, b) in rows {

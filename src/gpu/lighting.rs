@@ -311,20 +311,10 @@ impl GpuLighting {
             )));
         }
         // RGB transport: a weight per plane, masked to its channel (as `Bundle::plane_weights`).
-        let expanded;
-        let (r, kept) = if self.channels == 3 {
-            let axes = [Vec3::X, Vec3::Y, Vec3::Z];
-            expanded = (
-                r.iter()
-                    .flat_map(|w| axes.iter().map(move |a| *w * *a))
-                    .collect::<Vec<Vec3>>(),
-                kept.iter()
-                    .flat_map(|&i| (0..3).map(move |c| 3 * i + c))
-                    .collect::<Vec<u32>>(),
-            );
-            (expanded.0.as_slice(), expanded.1.as_slice())
-        } else {
-            (r, kept)
+        let expanded = (self.channels == 3).then(|| crate::bundle::rgb_plane_weights(r, kept));
+        let (r, kept) = match &expanded {
+            Some((w, k)) => (w.as_slice(), k.as_slice()),
+            None => (r, kept),
         };
         let mut sorted = kept.to_vec();
         sorted.sort_unstable();
