@@ -13,7 +13,10 @@
 //! - **Composite**: [`Compositor::apply`] of a gain map (on rayon's pool, and serial as the
 //!   pipeline's compositor thread runs it) against `copy_from_slice` of the same frame into a
 //!   buffer of its size, and against the oracle [`Compositor::composite`]; the lookups alone per
-//!   kernel (AVX2 gathers against one at a time), in ns a channel.
+//!   kernel (the power arithmetic and AVX2 gathers against one lookup at a time), in ns a
+//!   channel. The composite runs on the camera's frame of the scene (rendered as the synthetic
+//!   camera's keyframes are) and, serially, on uniformly random codes: the power arithmetic's
+//!   worst case, with a toe lane in most groups of 16.
 //! - **GPU** (`--gpu`): the same update (blend + gain map, read back) and per-frame composite
 //!   (upload, composite, read back) on the adapter `backend = "gpu"` takes, named in the output
 //!   (on a machine without a GPU that is lavapipe, the CPU Vulkan driver: a check, not a speed).
@@ -61,7 +64,16 @@ struct Row {
     composite_ms: f64,
     /// The same on the calling thread alone, as the pipeline's compositor runs it.
     composite_serial_ms: f64,
-    /// One AVX2 lookup of an active channel (all of them in one slice), and the portable one's.
+    /// The serial composite of uniformly random camera codes (the power arithmetic's worst case).
+    composite_random_serial_ms: f64,
+    /// `composite_serial_ms / memcpy_ms`.
+    serial_over_memcpy: f64,
+    /// [`Compositor::apply_in_place`] on the frame, as the pipeline's compositor runs it.
+    composite_in_place_ms: f64,
+    /// `composite_in_place_ms / memcpy_ms`: the pipeline's per-frame cost against a copy.
+    in_place_over_memcpy: f64,
+    /// The fastest kernel's lookup of an active channel (all of them in one slice, the camera
+    /// frame's codes), and the portable one's.
     lookup_ns: f64,
     lookup_portable_ns: f64,
     memcpy_ms: f64,
@@ -160,6 +172,28 @@ fn day_light(sampler: &ProbeSampler, calib: &relight::calib::ProbeCalib) -> Vec<
         .radiance
 }
 
+/// The camera's frame of the scene without the object under [`day_light`]'s sky, 8-bit sRGB, as
+/// the synthetic camera renders its keyframes (white at 1.1× the 99th percentile of green).
+fn camera_frame(p: &Pipeline) -> Vec<u8> {
+    let sky = MixedSky::day(0.3);
+    let size = p.camera.size();
+    let q = relight::eval::truth::Quadrature::new(
+        &sky,
+        p.dome.spec().domain,
+        relight::eval::synthetic::keyframe_quadrature(size),
+    )
+    .expect("quadrature");
+    let img = relight::eval::truth::render_without_object(&p.camera, &p.scene, &q);
+    let mut green: Vec<f32> = img.iter().map(|v| v[1]).collect();
+    green.sort_by(f32::total_cmp);
+    let white = 1.1 * green[(0.99 * (green.len() - 1) as f64) as usize].max(1e-6);
+    let encoder = relight::composite::Srgb8Encoder::default();
+    img.iter()
+        .flatten()
+        .map(|v| encoder.encode(v / white))
+        .collect()
+}
+
 fn pipeline_of(w: u32, h: u32) -> Pipeline {
     // The demo camera scaled: the same field of view across, cropped to the aspect ratio.
     let s = f64::from(w) / 640.0;
@@ -233,9 +267,11 @@ fn main() {
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).expect("probe");
     let mut rows = Vec::new();
     println!(
-        "| size | bake s | bundle MB | blend ms | blend GB/s | of read bw | of bundle read | gain map ms | composite ms | serial ms | memcpy ms | composite / memcpy | oracle ms | fps_out | p99 ms | dropped | GPU update ms | GPU composite ms |"
+        "| size | bake s | bundle MB | blend ms | blend GB/s | of read bw | of bundle read | gain map ms | composite ms (pool) | serial ms | in place ms | random codes ms | memcpy ms | serial / memcpy | in place / memcpy | oracle ms | fps_out | p99 ms | dropped | GPU update ms | GPU composite ms |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!(
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for (w, h) in sizes {
         let p = pipeline_of(w, h);
         let path = p.cache_path();
@@ -297,7 +333,10 @@ fn main() {
             100.0 * map.active_influence_pixels() as f64 / bundle.region().influence.len() as f64,
             map.active_runs(),
         );
-        let camera: Vec<u8> = (0..3 * w as u64 * u64::from(h))
+        // The camera frame of the scene (what the compositor meets), and uniformly random codes
+        // (the worst case for the power arithmetic: a toe lane in most groups of 16).
+        let camera = camera_frame(&p);
+        let random: Vec<u8> = (0..3 * w as u64 * u64::from(h))
             .map(|i| (hash4(4, i, 0, 0) % 256) as u8)
             .collect();
         let mut out = vec![0u8; camera.len()];
@@ -312,6 +351,25 @@ fn main() {
                 .apply_serial(&plan, &map, &camera, w, h, &mut out_vec)
                 .expect("apply")
         });
+        // In place, as the pipeline's compositor runs it: a fresh copy of the frame before each
+        // (untimed; it leaves the frame in cache as a source that just wrote it does).
+        let mut frame = camera.clone();
+        let mut in_place = Vec::with_capacity(31);
+        for _ in 0..32 {
+            frame.copy_from_slice(&camera);
+            let t = Instant::now();
+            compositor
+                .apply_in_place(&plan, &map, &mut frame, w, h)
+                .expect("apply in place");
+            in_place.push(t.elapsed().as_secs_f64());
+        }
+        in_place.remove(0);
+        let in_place_s = median(in_place);
+        let random_s = time(31, || {
+            compositor
+                .apply_serial(&plan, &map, &random, w, h, &mut out_vec)
+                .expect("apply")
+        });
         // The lookups alone, every active channel of the map in one slice, per kernel.
         let active: Vec<u16> = map
             .gains
@@ -319,11 +377,27 @@ fn main() {
             .copied()
             .filter(|&l| l != relight::composite::GAIN_ONE)
             .collect();
-        let mut codes: Vec<u8> = camera.iter().copied().cycle().take(active.len()).collect();
+        // The camera frame's codes at the active channels, in the map's order.
+        let mut codes = Vec::with_capacity(active.len());
+        for (p, &slot) in plan.pixel_slots().iter().enumerate() {
+            if slot == relight::composite::SLOT_NONE || slot & relight::composite::SLOT_OBJECT != 0
+            {
+                continue;
+            }
+            for c in 0..3 {
+                if map.gains[3 * slot as usize + c] != relight::composite::GAIN_ONE {
+                    codes.push(camera[3 * p + c]);
+                }
+            }
+        }
+        let mut looked_up = vec![0u8; codes.len()];
         let table = relight::composite::ApplyTable::get();
+        let scales: Vec<u16> = active.iter().map(|&l| table.scale(l)).collect();
         let mut lookup_ns = Vec::new();
         for k in relight::composite::LookupKernel::available() {
-            let s = time(31, || table.apply_with(k, &mut codes, &active));
+            let s = time(31, || {
+                table.apply_with(k, &codes, &mut looked_up, &active, &scales)
+            });
             lookup_ns.push(1e9 * s / active.len().max(1) as f64);
             eprintln!(
                 "{w}x{h}: lookups {}: {} channels {:.3} ms, {:.2} ns a channel",
@@ -338,9 +412,11 @@ fn main() {
             std::hint::black_box(&mut out);
         });
         eprintln!(
-            "{w}x{h}: composite {:.3} ms on the pool, {:.3} ms serial; memcpy {:.3} ms",
+            "{w}x{h}: composite {:.3} ms on the pool, {:.3} ms serial, {:.3} ms in place ({:.3} ms serial on random codes); memcpy {:.3} ms",
             1e3 * apply_s,
             1e3 * serial_s,
+            1e3 * in_place_s,
+            1e3 * random_s,
             1e3 * memcpy_s
         );
         let oracle_s = time(5, || {
@@ -417,6 +493,10 @@ fn main() {
             gain_map_ms: 1e3 * gain_s,
             composite_ms: 1e3 * apply_s,
             composite_serial_ms: 1e3 * serial_s,
+            composite_random_serial_ms: 1e3 * random_s,
+            serial_over_memcpy: serial_s / memcpy_s,
+            composite_in_place_ms: 1e3 * in_place_s,
+            in_place_over_memcpy: in_place_s / memcpy_s,
             lookup_ns: lookup_ns.last().copied().unwrap_or(f64::NAN),
             lookup_portable_ns: lookup_ns[0],
             memcpy_ms: 1e3 * memcpy_s,
@@ -432,7 +512,7 @@ fn main() {
         };
         let opt = |v: Option<f64>, d: usize| v.map_or("—".into(), |v| format!("{v:.d$}"));
         println!(
-            "| {w}×{h} | {:.0} | {:.0} | {:.2} | {:.1} | {:.0} % | {:.0} % | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {} | {} |",
+            "| {w}×{h} | {:.0} | {:.0} | {:.2} | {:.1} | {:.0} % | {:.0} % | {:.2} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}× | {:.1}× | {:.2} | {} | {} | {} | {} | {} |",
             row.bake_s,
             row.bundle_bytes as f64 / 1e6,
             row.blend_ms,
@@ -442,8 +522,11 @@ fn main() {
             row.gain_map_ms,
             row.composite_ms,
             row.composite_serial_ms,
+            row.composite_in_place_ms,
+            row.composite_random_serial_ms,
             row.memcpy_ms,
-            row.composite_over_memcpy,
+            row.serial_over_memcpy,
+            row.in_place_over_memcpy,
             row.oracle_composite_ms,
             opt(row.fps_out, 2),
             opt(row.latency_p99_ms, 1),

@@ -247,6 +247,17 @@ fn the_gain_map_composite_equals_the_oracle_within_one_code() {
                     .unwrap();
                 compositor.apply(&plan, &map, &cam, w, h, &mut got).unwrap();
                 assert_close(&got, &want, what);
+                // Serially, and in place on the frame (the pipeline's), the same bytes.
+                let mut serial = Vec::new();
+                compositor
+                    .apply_serial(&plan, &map, &cam, w, h, &mut serial)
+                    .unwrap();
+                assert!(serial == got, "{what}: serial apply differs");
+                let mut frame = cam.clone();
+                compositor
+                    .apply_in_place(&plan, &map, &mut frame, w, h)
+                    .unwrap();
+                assert!(frame == got, "{what}: apply in place differs");
                 for (i, &c) in b.class_map().iter().enumerate() {
                     if c != 1 {
                         // Outside the region the camera's bytes, on the object the oracle's.
@@ -319,16 +330,36 @@ fn gains_quantize_to_the_nearest_level() {
     assert_eq!(quantize_gain(1e9), TOP_LEVEL);
     assert_eq!(gain_of_level(TOP_LEVEL), MAX_GAIN);
     assert_eq!(quantize_gain(f32::NAN), GAIN_ONE);
-    // The table: every row is the exact encoder at the level's gain; level 0 is black; the unit
-    // level is the identity.
+    // The table: every entry is the real-valued encoder's value at the level's gain within half a
+    // code plus the power arithmetic's error (under 0.03 of a code: `A`'s and `K`'s rounding and
+    // the truncation, each below 1/64; 0.035 allowed), so it rounds to the exact encoder's code or
+    // its neighbour, in the toes too; level 0 is black; the unit level is the identity.
     let t = ApplyTable::get();
-    for l in [0, 1, 500, GAIN_ONE - 1, GAIN_ONE, GAIN_ONE + 1, TOP_LEVEL] {
+    let (mut worst, mut off, mut total) = (0f64, 0usize, 0usize);
+    for l in 0..=TOP_LEVEL {
         for c in 0..=255u8 {
             let v = srgb_to_linear(f32::from(c) / 255.0) * gain_of_level(l);
             let slow = (linear_to_srgb(v.min(1.0)) * 255.0 + 0.5) as u8;
-            assert_eq!(t.apply(l, c), slow, "level {l}, code {c}");
+            let real = f64::from(linear_to_srgb(v.min(1.0))) * 255.0;
+            let got = t.apply(l, c);
+            if l == 0 {
+                assert_eq!(got, 0, "level 0 is black");
+            }
+            if slow < 255 {
+                worst = worst.max((f64::from(got) - real).abs());
+            }
+            off += usize::from(got != slow);
+            total += 1;
         }
     }
+    eprintln!(
+        "table: worst |T − 255·encode| = {worst:.4} codes, {off} of {total} entries ({:.2} %) one off the exact encoder",
+        100.0 * off as f64 / total as f64
+    );
+    assert!(
+        worst <= 0.535,
+        "table entry {worst} codes from the real value"
+    );
     assert!(t.is_identity(GAIN_ONE) && !t.is_identity(0) && !t.is_identity(GAIN_ONE - 3));
     // The stored level (the unit window's shortcut) is the quantized level with identity levels
     // folded into GAIN_ONE, at every float near the window's edges and across the range.
@@ -346,9 +377,11 @@ fn gains_quantize_to_the_nearest_level() {
     }
 }
 
-/// The per-channel lookup as the compositor runs it (AVX2 gathers where the CPU has them) equals
-/// the portable one-lookup-at-a-time oracle: every level against every code, at every length's
-/// remainder, and levels out of range clamp alike.
+/// The per-channel lookup as the compositor runs it (where the CPU has AVX2: the power arithmetic
+/// with gathers for groups in the toe, and gathers alone) equals the portable
+/// one-lookup-at-a-time oracle: every level against every code, at every length's remainder, on
+/// random mixes of levels and codes (groups of 16 with and without toe lanes), and levels out of
+/// range clamp alike.
 #[test]
 fn the_vector_lookup_equals_the_portable_one() {
     use relight::composite::{ApplyTable, TOP_LEVEL};
@@ -360,6 +393,7 @@ fn the_vector_lookup_equals_the_portable_one() {
     // Every kernel this CPU has (AVX2 on CI's x86 machines), and the chosen one; the
     // lengths leave every remainder of 16 and 8 and none.
     let kernels = relight::composite::LookupKernel::available();
+    let scales: Vec<u16> = levels.iter().map(|&l| t.scale(l)).collect();
     for len in [
         levels.len(),
         levels.len() - 5,
@@ -369,16 +403,60 @@ fn the_vector_lookup_equals_the_portable_one() {
         1,
         0,
     ] {
-        let mut slow = bytes[..len].to_vec();
-        t.apply_portable(&mut slow, &levels[..len]);
+        let (camera, levels, scales) = (&bytes[..len], &levels[..len], &scales[..len]);
+        let mut slow = vec![0u8; len];
+        t.apply_portable(camera, &mut slow, levels);
         for &k in &kernels {
-            let mut fast = bytes[..len].to_vec();
-            t.apply_with(k, &mut fast, &levels[..len]);
+            let mut fast = vec![0u8; len];
+            t.apply_with(k, camera, &mut fast, levels, scales);
             assert!(fast == slow, "{} at length {len}", k.name());
         }
-        let mut fast = bytes[..len].to_vec();
-        t.apply_slice(&mut fast, &levels[..len]);
+        let mut fast = vec![0u8; len];
+        t.apply_slice(camera, &mut fast, levels, scales);
         assert!(fast == slow, "the chosen kernel at length {len}");
+        for &k in &kernels {
+            let mut bytes = camera.to_vec();
+            t.apply_in_place_with(k, &mut bytes, levels, scales);
+            assert!(bytes == slow, "{} in place at length {len}", k.name());
+        }
+    }
+    // Random levels near and far from 1 and random codes, mostly above the toes: most groups of
+    // 16 take the arithmetic, some the gathers.
+    let n = 1 << 16;
+    let levels: Vec<u16> = (0..n as u64)
+        .map(|i| {
+            let h = relight::rng::hash4(7, i, 0, 0);
+            if h % 4 == 0 {
+                (h >> 8) as u16 % (TOP_LEVEL + 3)
+            } else {
+                relight::composite::GAIN_ONE - 300 + (h >> 8) as u16 % 500
+            }
+        })
+        .collect();
+    let camera: Vec<u8> = (0..n as u64)
+        .map(|i| {
+            let h = relight::rng::hash4(8, i, 0, 0);
+            if h % 64 == 0 {
+                (h >> 8) as u8 % 11
+            } else {
+                30 + (h >> 8) as u8 % 226
+            }
+        })
+        .collect();
+    let scales: Vec<u16> = levels.iter().map(|&l| t.scale(l)).collect();
+    let mut slow = vec![0u8; n];
+    t.apply_portable(&camera, &mut slow, &levels);
+    for &k in &kernels {
+        let mut fast = vec![0u8; n];
+        t.apply_with(k, &camera, &mut fast, &levels, &scales);
+        assert!(fast == slow, "{} on random levels and codes", k.name());
+        let mut bytes = camera.clone();
+        t.apply_in_place_with(k, &mut bytes, &levels, &scales);
+        assert!(
+            bytes == slow,
+            "{} in place on random levels and codes",
+            k.name()
+        );
     }
     eprintln!(
         "kernels: {:?}, chosen {}",

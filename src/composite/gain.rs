@@ -17,13 +17,17 @@
 //! per octave from 2⁻¹³ to [`MAX_GAIN`] = 4 (headroom above 1 for a bake with interreflection,
 //! where the object brightens the floor), plus level 0 for gains below 2⁻¹³. The output of a
 //! level for each of the 256 camera codes is one table, [`ApplyTable`], `encode(decode(c)·g_l)`
-//! computed once with the exact encoder; per frame a channel is one lookup, `T[l][c]`.
+//! computed once by the fixed-point power arithmetic of [`super::power`] (within 0.03 of a code of
+//! the real-valued encoder); per frame a channel is that arithmetic on 16 lanes with the level's
+//! `K` (the map stores it beside the level), or one lookup `T[l][c]` where the CPU has no AVX2:
+//! the same bytes.
 //!
 //! Error: adjacent levels are 2^(1/136) apart (0.51 %), so `|ĝ/g − 1| ≤ 0.26 %`, less than a third
-//! of the narrowest 8-bit sRGB code's relative width (0.88 %, at code 255): a value off by that
-//! crosses at most one code threshold, so the output differs from [`Compositor::composite`] by at
-//! most one code value, and only where the exact value lies within 0.26 % of a threshold. Below
-//! 2⁻¹³, `decode(c)·g` is under code 1's threshold (1.5e-4) for every `c`: level 0 gives 0, exact.
+//! of the narrowest 8-bit sRGB code's relative width (0.88 %, at code 255); with the arithmetic's
+//! 0.03 of a code the value a channel is rounded from lies within 0.32 of a code of the exact
+//! one, so the output differs from [`Compositor::composite`] by at most one code value, and only
+//! where the exact value lies near a threshold. Below 2⁻¹³, `decode(c)·g` is under code 1's
+//! threshold (1.5e-4) for every `c`: level 0 gives 0, exact.
 //!
 //! **Only where the light changes a code.** A level whose row of the table is the identity
 //! (`encode(decode(c)·g_l) = c` for every `c`: gains within about ±0.44 % of 1) is stored as
@@ -31,7 +35,7 @@
 //! those with a gain that does change something: the object's shadow and penumbra, not the whole
 //! floor it could ever shade. Per frame only they are looked up; the rest is the copy.
 
-use super::{CompositeError, Compositor, shadow_ratio};
+use super::{CompositeError, Compositor, power, shadow_ratio};
 use crate::blend::BlendSums;
 use crate::bundle::Bundle;
 use rayon::prelude::*;
@@ -132,9 +136,11 @@ impl LevelIndex {
 
 /// Bytes of the [`ApplyTable`]: 256 codes per level, and 4 of padding so that a 4-byte gather
 /// of the last entry stays inside it.
-const TABLE_BYTES: usize = 256 * (TOP_LEVEL as usize + 1) + 4;
+pub(super) const TABLE_BYTES: usize = 256 * (TOP_LEVEL as usize + 1) + 4;
 
-/// `encode(decode(c)·g_l)` for every level `l` and code `c`, and which levels change no code.
+/// `encode(decode(c)·g_l)` for every level `l` and code `c` (by the power arithmetic of
+/// [`super::power`] above the sRGB toe, by the exact encoder below it), each level's `K` for that
+/// arithmetic, and which levels change no code.
 #[derive(Debug)]
 pub struct ApplyTable {
     /// `out[256·l + c]` (a fixed size, so that a clamped index needs no bounds check).
@@ -146,6 +152,10 @@ pub struct ApplyTable {
     unit: (f32, f32),
     /// Per level, the level a map stores (GAIN_ONE for an identity level), as 32-bit words.
     stored32: Vec<u32>,
+    /// Per level, `K = round(2¹⁵·g_l^(1/2.4))` ([`super::power`]).
+    scales: Vec<u16>,
+    /// The power arithmetic's constants.
+    power: &'static power::PowerTables,
 }
 
 impl ApplyTable {
@@ -153,18 +163,19 @@ impl ApplyTable {
     pub fn get() -> &'static Self {
         static TABLE: std::sync::OnceLock<ApplyTable> = std::sync::OnceLock::new();
         TABLE.get_or_init(|| {
-            let decode = crate::color::srgb8_to_linear_table();
-            let encoder = crate::color::Srgb8Encoder::default();
             let levels = usize::from(TOP_LEVEL) + 1;
             let mut out: Box<[u8; TABLE_BYTES]> = vec![0u8; TABLE_BYTES]
                 .into_boxed_slice()
                 .try_into()
                 .expect("the table's size");
             let mut identity = vec![false; levels];
+            let scales: Vec<u16> = (0..levels)
+                .map(|l| power::scale_of_gain(gain_of_level(l as u16)))
+                .collect();
+            let power = power::PowerTables::get();
             for (l, row) in out.chunks_exact_mut(256).take(levels).enumerate() {
-                let g = gain_of_level(l as u16);
                 for (c, o) in row.iter_mut().enumerate() {
-                    *o = encoder.encode(decode[c] * g);
+                    *o = power.code(c as u8, scales[l]);
                 }
                 identity[l] = row.iter().enumerate().all(|(c, &o)| usize::from(o) == c);
             }
@@ -207,6 +218,8 @@ impl ApplyTable {
                 identity,
                 unit: (lo, hi),
                 stored32,
+                scales,
+                power,
             }
         })
     }
@@ -238,36 +251,97 @@ impl ApplyTable {
         &self.out[..]
     }
 
-    /// `bytes[i] = T[levels[i]][bytes[i]]` for every `i`, with the fastest [`LookupKernel`] this
-    /// CPU has (probed once). Levels above [`TOP_LEVEL`] read as it.
+    /// The `K` of level `l` (levels above [`TOP_LEVEL`] read as it): what a [`GainMap`] stores
+    /// beside each level for the power arithmetic.
+    #[inline]
+    pub fn scale(&self, l: u16) -> u16 {
+        self.scales[usize::from(l.min(TOP_LEVEL))]
+    }
+
+    /// `out[i] = T[levels[i]][camera[i]]` for every `i`, with the fastest [`LookupKernel`] this
+    /// CPU has (probed once); `scales[i]` is [`ApplyTable::scale`] of `levels[i]`. Levels above
+    /// [`TOP_LEVEL`] read as it.
     ///
     /// # Panics
     /// If the slices' lengths differ.
-    pub fn apply_slice(&self, bytes: &mut [u8], levels: &[u16]) {
-        self.apply_with(LookupKernel::get(), bytes, levels);
+    pub fn apply_slice(&self, camera: &[u8], out: &mut [u8], levels: &[u16], scales: &[u16]) {
+        self.apply_with(LookupKernel::get(), camera, out, levels, scales);
     }
 
     /// [`ApplyTable::apply_slice`] with a given kernel (for comparing them).
     ///
     /// # Panics
     /// If the slices' lengths differ.
-    pub fn apply_with(&self, kernel: LookupKernel, bytes: &mut [u8], levels: &[u16]) {
-        assert_eq!(bytes.len(), levels.len());
+    pub fn apply_with(
+        &self,
+        kernel: LookupKernel,
+        camera: &[u8],
+        out: &mut [u8],
+        levels: &[u16],
+        scales: &[u16],
+    ) {
+        let n = camera.len();
+        assert!(
+            out.len() == n && levels.len() == n && scales.len() == n,
+            "slices of different lengths"
+        );
         match kernel.0 {
             #[cfg(target_arch = "x86_64")]
             Lookup::Avx2 => {
+                out.copy_from_slice(camera);
                 // SAFETY: a `LookupKernel` of `Avx2` is only made by `LookupKernel::available`,
                 // after the CPU was found to have AVX2; the slices have one length.
-                unsafe { avx2::apply(&self.out, bytes, levels) }
+                unsafe { avx2::apply(&self.out, out, levels) }
             }
-            Lookup::Portable => self.apply_portable(bytes, levels),
+            #[cfg(target_arch = "x86_64")]
+            Lookup::Avx2Power => {
+                // SAFETY: as for `Avx2`; the lengths were checked above.
+                unsafe { power::avx2::apply(self.power, camera, out, scales) }
+            }
+            Lookup::Portable => self.apply_portable(camera, out, levels),
         }
     }
 
-    /// [`ApplyTable::apply_slice`] one lookup at a time (the oracle of the AVX2 kernel).
-    pub fn apply_portable(&self, bytes: &mut [u8], levels: &[u16]) {
-        for (b, &l) in bytes.iter_mut().zip(levels) {
-            *b = self.apply(l, *b);
+    /// [`ApplyTable::apply_slice`] one lookup at a time (the oracle of the vector kernels).
+    ///
+    /// # Panics
+    /// If the slices' lengths differ.
+    pub fn apply_portable(&self, camera: &[u8], out: &mut [u8], levels: &[u16]) {
+        assert!(out.len() == camera.len() && levels.len() == camera.len());
+        for ((o, &c), &l) in out.iter_mut().zip(camera).zip(levels) {
+            *o = self.apply(l, c);
+        }
+    }
+
+    /// `bytes[i] = T[levels[i]][bytes[i]]` in place: [`ApplyTable::apply_with`] without a second
+    /// buffer.
+    ///
+    /// # Panics
+    /// If the slices' lengths differ.
+    pub fn apply_in_place_with(
+        &self,
+        kernel: LookupKernel,
+        bytes: &mut [u8],
+        levels: &[u16],
+        scales: &[u16],
+    ) {
+        let n = bytes.len();
+        assert!(
+            levels.len() == n && scales.len() == n,
+            "slices of different lengths"
+        );
+        match kernel.0 {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: an `Avx2` kernel exists only where the CPU has AVX2; one length.
+            Lookup::Avx2 => unsafe { avx2::apply(&self.out, bytes, levels) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as for `Avx2`.
+            Lookup::Avx2Power => unsafe { power::avx2::apply_in_place(self.power, bytes, scales) },
+            Lookup::Portable => {
+                for (b, &l) in bytes.iter_mut().zip(levels) {
+                    *b = self.apply(l, *b);
+                }
+            }
         }
     }
 
@@ -277,9 +351,11 @@ impl ApplyTable {
     }
 }
 
-/// Which implementation runs the per-frame lookups `T[l][c]`: gathers of 8 (AVX2) or one at a
-/// time. (16-lane AVX-512 gathers measured no faster, 0.19 against 0.20 ns a channel on a Xeon
-/// with both: the gather unit is the limit, not the lanes.) Only [`LookupKernel::available`]
+/// Which implementation runs the per-frame lookups `T[l][c]`: the power arithmetic on 16 lanes
+/// with gathers for groups in the output toe (`avx2-power`, [`super::power`]), gathers of 8 alone
+/// (`avx2`), or one lookup at a time (`portable`). (16-lane AVX-512 gathers measured no faster
+/// than AVX2's, 0.19 against 0.20 ns a channel on a Xeon with both: the gather unit is the limit,
+/// not the lanes; the arithmetic needs none.) Only [`LookupKernel::available`]
 /// makes the vector one, after probing the CPU, so its instructions never run where they do not
 /// exist. `RELIGHT_KERNEL=portable` forces the portable kernel, as for the blend.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -290,6 +366,8 @@ enum Lookup {
     Portable,
     #[cfg(target_arch = "x86_64")]
     Avx2,
+    #[cfg(target_arch = "x86_64")]
+    Avx2Power,
 }
 
 impl LookupKernel {
@@ -300,6 +378,7 @@ impl LookupKernel {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             all.push(LookupKernel(Lookup::Avx2));
+            all.push(LookupKernel(Lookup::Avx2Power));
         }
         all
     }
@@ -316,12 +395,14 @@ impl LookupKernel {
         })
     }
 
-    /// Its name: `portable` or `avx2`.
+    /// Its name: `portable`, `avx2` (gathers) or `avx2-power`.
     pub fn name(self) -> &'static str {
         match self.0 {
             Lookup::Portable => "portable",
             #[cfg(target_arch = "x86_64")]
             Lookup::Avx2 => "avx2",
+            #[cfg(target_arch = "x86_64")]
+            Lookup::Avx2Power => "avx2-power",
         }
     }
 }
@@ -356,7 +437,7 @@ pub fn ratio_levels(
     };
     match kernel.0 {
         #[cfg(target_arch = "x86_64")]
-        Lookup::Avx2 => {
+        Lookup::Avx2 | Lookup::Avx2Power => {
             let body = slots.len() - slots.len() % 8;
             let t = LevelIndex::get();
             // SAFETY: an `Avx2` kernel exists only after the CPU was found to have AVX2; the
@@ -387,6 +468,11 @@ pub fn level_tables() -> (&'static [u16], &'static [u32]) {
 /// that a task's overhead (≈ 1 µs) is small against its copy.
 pub const BAND_ROWS: usize = 16;
 
+/// Identity pixels an active stretch of [`GainMap::index_active`] runs on across rather than
+/// end: computing them costs about 0.1 ns a channel, a run's own overhead (a copy of the gap, a
+/// call, a mispredicted loop exit) about 25 ns.
+pub const BRIDGE_PIXELS: u32 = 32;
+
 /// [`CompositePlan::pixel_slots`] of a pixel outside the region.
 pub const SLOT_NONE: u32 = u32::MAX;
 
@@ -415,6 +501,8 @@ pub struct CompositePlan {
     runs: Vec<Run>,
     /// `band_runs[b]..band_runs[b + 1]` are the runs of band `b` ([`BAND_ROWS`] rows).
     band_runs: Vec<u32>,
+    /// `band_influence[b]..band_influence[b + 1]`: the influence pixels (raster order) of band `b`.
+    band_influence: Vec<u32>,
     /// Storage index of each object pixel, in raster order.
     object_order: Vec<u32>,
     /// Storage index of each influence pixel, in raster order.
@@ -432,6 +520,9 @@ pub struct CompositePlan {
 pub struct GainMap {
     /// Gain level per influence pixel and channel ([`GAIN_ONE`] where no code changes).
     pub gains: Vec<u16>,
+    /// Each level's `K` ([`ApplyTable::scale`]) for the per-frame arithmetic; filled by
+    /// [`GainMap::index_active`].
+    pub scales: Vec<u16>,
     /// sRGB bytes per object pixel and channel.
     pub object: Vec<u8>,
     /// Per band of rows: its object runs and its influence runs with a gain other than one, in
@@ -442,8 +533,8 @@ pub struct GainMap {
 impl GainMap {
     /// List the runs a frame must be computed on from `gains` and `object` (filled in `plan`'s
     /// order): every object run, and each influence run's stretches of pixels with a level other
-    /// than [`GAIN_ONE`]. [`Compositor::gain_map`] calls it; so does the GPU path, on the levels
-    /// it read back.
+    /// than [`GAIN_ONE`]; and fill `scales` from `gains`. [`Compositor::gain_map`] calls it; so
+    /// does the GPU path, on the levels it read back.
     ///
     /// # Panics
     /// If `gains` does not hold three levels per influence pixel of `plan`.
@@ -452,23 +543,46 @@ impl GainMap {
         // Per band in parallel: the runs split into their stretches of pixels with some gain
         // other than one (the buffers are kept from update to update).
         self.bands.resize_with(plan.band_runs.len() - 1, Vec::new);
+        self.scales.resize(self.gains.len(), 0);
+        let table = ApplyTable::get();
         let gains = &self.gains;
+        // Each band's own stretch of `scales` (its influence pixels are contiguous in raster order).
+        let mut parts = Vec::with_capacity(self.bands.len());
+        let mut rest: &mut [u16] = &mut self.scales;
+        for w in plan.band_influence.windows(2) {
+            let (head, tail) = rest.split_at_mut(3 * (w[1] - w[0]) as usize);
+            parts.push(head);
+            rest = tail;
+        }
         self.bands
             .par_iter_mut()
+            .zip(parts)
             .enumerate()
-            .for_each(|(b, active)| {
+            .for_each(|(b, (active, scales))| {
                 active.clear();
+                let first = 3 * plan.band_influence[b] as usize;
+                let band_gains = &gains[first..first + scales.len()];
+                for (k, &l) in scales.iter_mut().zip(band_gains) {
+                    *k = table.scale(l);
+                }
                 for r in &plan.runs[plan.band_runs[b] as usize..plan.band_runs[b + 1] as usize] {
                     if r.object {
                         active.push(*r);
                         continue;
                     }
                     let px = &gains[3 * r.data as usize..3 * (r.data + r.len) as usize];
+                    // A stretch runs on across up to BRIDGE_PIXELS identity pixels: the
+                    // arithmetic gives them their own bytes back (GAIN_ONE's row is the
+                    // identity) for less than a run's own cost.
                     let mut open: Option<Run> = None;
+                    let mut idle = 0;
                     for (i, g) in (0..r.len).zip(px.chunks_exact(3)) {
                         let on = g[0] != GAIN_ONE || g[1] != GAIN_ONE || g[2] != GAIN_ONE;
                         match (&mut open, on) {
-                            (Some(o), true) => o.len += 1,
+                            (Some(o), true) => {
+                                o.len += idle + 1;
+                                idle = 0;
+                            }
                             (None, true) => {
                                 open = Some(Run {
                                     start: r.start + i,
@@ -477,7 +591,11 @@ impl GainMap {
                                     object: false,
                                 })
                             }
-                            (Some(_), false) => active.extend(open.take()),
+                            (Some(_), false) if idle < BRIDGE_PIXELS => idle += 1,
+                            (Some(_), false) => {
+                                active.extend(open.take());
+                                idle = 0;
+                            }
                             (None, false) => {}
                         }
                     }
@@ -523,6 +641,7 @@ impl CompositePlan {
         let (mut object_order, mut influence_order) = (Vec::new(), Vec::new());
         let mut runs: Vec<Run> = Vec::new();
         let mut band_runs = vec![0u32];
+        let mut band_influence = vec![0u32];
         for y in 0..ht as usize {
             for x in 0..w as usize {
                 let p = y * w as usize + x;
@@ -555,6 +674,7 @@ impl CompositePlan {
             }
             if (y + 1) % BAND_ROWS == 0 || y + 1 == ht as usize {
                 band_runs.push(runs.len() as u32);
+                band_influence.push(influence_order.len() as u32);
             }
         }
         let mut influence_slot = vec![0u32; influence_order.len()];
@@ -587,6 +707,7 @@ impl CompositePlan {
             height: ht,
             runs,
             band_runs,
+            band_influence,
             object_order,
             influence_order,
             influence_slot,
@@ -754,28 +875,27 @@ impl Compositor {
         self.apply_in(plan, map, camera, (width, height), out, false)
     }
 
-    fn apply_in(
-        &self,
+    /// The frame's byte count, or why `map` and a frame of `bytes` bytes and this size do not
+    /// fit `plan`.
+    fn check_frame(
         plan: &CompositePlan,
         map: &GainMap,
-        camera: &[u8],
+        bytes: usize,
         (width, height): (u32, u32),
-        out: &mut Vec<u8>,
-        parallel: bool,
-    ) -> Result<(), CompositeError> {
-        let _span = tracing::debug_span!("apply").entered();
+    ) -> Result<usize, CompositeError> {
         let expected = 3 * plan.width as usize * plan.height as usize;
-        if (width, height) != (plan.width, plan.height) || camera.len() != expected {
+        if (width, height) != (plan.width, plan.height) || bytes != expected {
             return Err(CompositeError::WrongSize {
                 width: plan.width,
                 height: plan.height,
                 got_width: width,
                 got_height: height,
-                got_bytes: camera.len(),
+                got_bytes: bytes,
                 expected,
             });
         }
         if map.gains.len() != 3 * plan.influence_order.len()
+            || map.scales.len() != map.gains.len()
             || map.object.len() != 3 * plan.object_order.len()
             || map.bands.len() + 1 != plan.band_runs.len()
         {
@@ -786,21 +906,86 @@ impl Compositor {
                 expected_influence: plan.influence_order.len(),
             });
         }
+        Ok(expected)
+    }
+
+    /// [`Compositor::apply_serial`] on the camera frame itself: only the active runs' bytes are
+    /// read and written, the rest of the frame is already the output (the pipeline's
+    /// compositor, which hands the camera's buffer on to the sink).
+    ///
+    /// # Errors
+    /// As [`Compositor::apply`].
+    pub fn apply_in_place(
+        &self,
+        plan: &CompositePlan,
+        map: &GainMap,
+        frame: &mut [u8],
+        width: u32,
+        height: u32,
+    ) -> Result<(), CompositeError> {
+        let _span = tracing::debug_span!("apply_in_place").entered();
+        Self::check_frame(plan, map, frame.len(), (width, height))?;
+        let (table, kernel) = (ApplyTable::get(), LookupKernel::get());
+        for r in map.bands.iter().flatten() {
+            let (o, len, d) = (
+                3 * r.start as usize,
+                3 * r.len as usize,
+                3 * r.data as usize,
+            );
+            let bytes = &mut frame[o..o + len];
+            if r.object {
+                bytes.copy_from_slice(&map.object[d..d + len]);
+            } else {
+                table.apply_in_place_with(
+                    kernel,
+                    bytes,
+                    &map.gains[d..d + len],
+                    &map.scales[d..d + len],
+                );
+            }
+        }
+        Ok(())
+    }
+
+    fn apply_in(
+        &self,
+        plan: &CompositePlan,
+        map: &GainMap,
+        camera: &[u8],
+        (width, height): (u32, u32),
+        out: &mut Vec<u8>,
+        parallel: bool,
+    ) -> Result<(), CompositeError> {
+        let _span = tracing::debug_span!("apply").entered();
+        let expected = Self::check_frame(plan, map, camera.len(), (width, height))?;
         out.resize(expected, 0);
         let band_bytes = 3 * plan.width as usize * BAND_ROWS;
+        let table = ApplyTable::get();
+        let kernel = LookupKernel::get();
+        // Each band: the camera's bytes between the active runs copied, each run written once
+        // (the object's bytes, or the camera's through the gains).
         let band = |(b, (dst, src)): (usize, (&mut [u8], &[u8]))| {
-            dst.copy_from_slice(src);
             let base = b * band_bytes;
+            let mut done = 0;
             for r in &map.bands[b] {
                 let o = 3 * r.start as usize - base;
                 let (len, d) = (3 * r.len as usize, 3 * r.data as usize);
-                let dst = &mut dst[o..o + len];
+                dst[done..o].copy_from_slice(&src[done..o]);
+                let (dst, src) = (&mut dst[o..o + len], &src[o..o + len]);
                 if r.object {
                     dst.copy_from_slice(&map.object[d..d + len]);
                 } else {
-                    self.apply_gains(dst, &map.gains[d..d + len]);
+                    table.apply_with(
+                        kernel,
+                        src,
+                        dst,
+                        &map.gains[d..d + len],
+                        &map.scales[d..d + len],
+                    );
                 }
+                done = o + len;
             }
+            dst[done..].copy_from_slice(&src[done..]);
         };
         if parallel {
             out.par_chunks_mut(band_bytes)
@@ -815,16 +1000,10 @@ impl Compositor {
         }
         Ok(())
     }
-
-    /// `bytes[i] = T[gains[i]][bytes[i]]` ([`ApplyTable`]).
-    #[inline]
-    fn apply_gains(&self, bytes: &mut [u8], gains: &[u16]) {
-        ApplyTable::get().apply_slice(bytes, gains);
-    }
 }
 
 #[cfg(target_arch = "x86_64")]
-mod avx2 {
+pub(super) mod avx2 {
     use super::{TABLE_BYTES, TOP_LEVEL};
     use std::arch::x86_64::*;
 

@@ -18,6 +18,7 @@
 //! output pixel.
 
 mod gain;
+mod power;
 
 pub use gain::{
     ApplyTable, BAND_ROWS, CompositePlan, GAIN_ONE, GainMap, LEVELS_PER_OCTAVE, LookupKernel,

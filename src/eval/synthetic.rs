@@ -98,7 +98,7 @@ impl SyntheticDay {
     /// of the linear values keeps a 1080p or 4K source under a millisecond a frame (the loop
     /// vectorizes), where encoding every byte took a core; the frames between keyframes are a
     /// smooth transition either way, and nothing scores them pixel by pixel.
-    fn camera_at(&self, t: f64, out: &mut [u8]) {
+    pub fn camera_at(&self, t: f64, out: &mut [u8]) {
         let (a, b, f) = self.keys(t);
         let f = (f * 256.0).round().clamp(0.0, 256.0) as u16;
         for ((o, &x), &y) in out.iter_mut().zip(&self.camera[a]).zip(&self.camera[b]) {

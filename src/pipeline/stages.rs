@@ -537,7 +537,7 @@ pub(super) fn compositor_stage(
         } else {
             cam_rx.recv()
         };
-        let Some(frame) = frame else {
+        let Some(mut frame) = frame else {
             if cam_rx.finished() {
                 break;
             }
@@ -584,9 +584,15 @@ pub(super) fn compositor_stage(
             Some(g) => g
                 .apply(&lighting.gain, lighting.version, &frame.data, &mut out.data)
                 .map_err(PipelineError::from),
-            None => compositor
-                .apply_serial(plan, &lighting.gain, &frame.data, w, h, &mut out.data)
-                .map_err(PipelineError::from),
+            None => {
+                // The camera's buffer goes on as the output and the output's back to the
+                // camera (both rings hold frames of this size): only the active runs are
+                // touched, no copy of the rest.
+                std::mem::swap(&mut frame.data, &mut out.data);
+                compositor
+                    .apply_in_place(plan, &lighting.gain, &mut out.data, w, h)
+                    .map_err(PipelineError::from)
+            }
         } {
             sh.fail(e);
             break;
