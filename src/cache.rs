@@ -2,7 +2,8 @@
 //! (`out/bundles/<scene hash>.bundle`), reused while the scene hash in its header matches, baked
 //! otherwise. The binary, the tests and the benches all get their bundles here.
 
-use crate::bake::{BakeError, BakedFrames, bake};
+use crate::bake::{BakeError, BakedFrames, bake_shard};
+use crate::bundle::Shard;
 use crate::bundle::{Bundle, BundleError, describe, write_bundle};
 use crate::config::Pipeline;
 use std::path::{Path, PathBuf};
@@ -41,12 +42,26 @@ pub fn bake_to(
     output: &Path,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<(BakedFrames, u64), CacheError> {
-    let frames = bake(&p.camera, &p.scene, &p.dome, &p.file.bake, progress).map_err(|source| {
-        CacheError::Bake {
+    bake_shard_to(p, output, None, progress)
+}
+
+/// [`bake_to`] of one shard (`None`: the whole bake), written as a part for
+/// [`crate::bundle::merge`].
+///
+/// # Errors
+/// As [`bake_to`].
+pub fn bake_shard_to(
+    p: &Pipeline,
+    output: &Path,
+    shard: Option<Shard>,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<(BakedFrames, u64), CacheError> {
+    let frames = bake_shard(&p.camera, &p.scene, &p.dome, &p.file.bake, shard, progress).map_err(
+        |source| CacheError::Bake {
             path: p.path.clone(),
             source,
-        }
-    })?;
+        },
+    )?;
     if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|source| CacheError::Io {
             path: dir.to_path_buf(),

@@ -26,8 +26,8 @@ pub use bounce::{BounceSettings, RgbTransport, bounced_transport};
 pub use fine_where::{FineRegion, refined_cells};
 pub use transport::{PointTransport, cells_to_trace, cosine_integrals, point_transport};
 
-use crate::bundle::EncodedSet;
 pub use crate::bundle::{BakedFrames, PixelClass, Precision};
+use crate::bundle::{EncodedSet, Shard};
 use crate::dome::{Dome, NestedDome};
 use crate::scene::{Camera, Scene, SurfaceKind};
 use glam::{DVec2, DVec3};
@@ -283,7 +283,24 @@ pub fn bake(
     spec: &BakeSpec,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<BakedFrames, BakeError> {
-    let _span = tracing::info_span!("bake", cells = dome.len()).entered();
+    bake_shard(camera, scene, dome, spec, None, progress)
+}
+
+/// [`bake`] of one shard's image blocks only ([`Shard::owns`]; `None`: all of them): a part for
+/// [`crate::bundle::merge`]. A part may hold no object pixel (the merge checks the whole);
+/// `progress` counts the shard's own blocks.
+///
+/// # Errors
+/// As [`bake`].
+pub fn bake_shard(
+    camera: &Camera,
+    scene: &Scene,
+    dome: &Dome,
+    spec: &BakeSpec,
+    shard: Option<Shard>,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<BakedFrames, BakeError> {
+    let _span = tracing::info_span!("bake", cells = dome.len(), shard = ?shard).entered();
     if spec.strata == 0 || spec.strata > 64 {
         return Err(BakeError::Settings(format!(
             "strata must be in 1..=64, got {}",
@@ -384,6 +401,7 @@ pub fn bake(
     // Blocks in parallel; each block's pixels in row order, classified, then encoded right away.
     let results: Vec<BlockResult> = blocks(w, h, spec.tile)
         .into_par_iter()
+        .filter(|&(bx, by)| shard.is_none_or(|s| s.owns(bx / bw.max(1), by / bh.max(1))))
         .map(|(bx, by)| {
             let mut pixels = Vec::new();
             let (mut object, mut influence): (Vec<PixelResult>, Vec<PixelResult>) =
@@ -544,6 +562,7 @@ pub fn bake(
                     .filter(|&c| nd.is_refined(c))
                     .collect()
             }),
+        shard,
     };
     for r in results {
         for (index, class) in r.pixels {
@@ -556,7 +575,7 @@ pub fn bake(
         }
         out.rays += r.rays;
     }
-    if out.object_albedo.is_empty() {
+    if out.object_albedo.is_empty() && shard.is_none() {
         return Err(BakeError::ObjectNotVisible {
             width: w,
             height: h,

@@ -58,6 +58,8 @@ pub struct BakedFrames {
     pub seconds: f64,
     /// A nested bake with `fine_where`: the coarse cells that keep their fine level.
     pub refined: Option<Vec<u32>>,
+    /// A part of a sharded bake: the shard its blocks are.
+    pub shard: Option<super::Shard>,
 }
 
 impl BakedFrames {

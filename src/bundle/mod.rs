@@ -12,6 +12,7 @@ mod format;
 mod header;
 mod reader;
 mod region;
+mod shard;
 mod stats;
 mod writer;
 
@@ -24,6 +25,7 @@ pub use header::{
 };
 pub use reader::{Bundle, Plane, PlaneRef, PlaneSet, rgb_plane_weights};
 pub use region::{Region, SetLayout};
+pub use shard::{MAX_SHARDS, Shard, merge};
 pub use stats::describe;
 pub use writer::{F16_TARGET, PlaneKind, write_bundle};
 
@@ -62,6 +64,10 @@ pub struct Meta {
     /// `p % channels`.
     #[serde(default = "Meta::one", skip_serializing_if = "Meta::is_one")]
     pub channels: u32,
+    /// A part of a sharded bake (`relight bake --shard k/N`): its region holds only its own
+    /// blocks' pixels; [`merge`] joins the parts into the whole bundle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<Shard>,
 }
 
 impl Meta {

@@ -88,6 +88,7 @@ pub fn write_bundle(
             refined: frames.refined.clone(),
         }),
         channels: frames.channels,
+        shard: frames.shard,
     };
     let meta_json = serde_json::to_vec(&meta).map_err(|e| io(std::io::Error::other(e)))?;
     let (w, h) = (frames.width, frames.height);

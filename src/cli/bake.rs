@@ -2,22 +2,29 @@
 
 use super::progress;
 use relight::bake::BakedFrames;
+use relight::bundle::Shard;
 use relight::cache::Cached;
 use relight::config::Pipeline;
 use std::path::{Path, PathBuf};
 
-/// Bake `pipeline` into `output` (default `<stem>.bundle`).
-pub fn run(pipeline: &Path, output: Option<PathBuf>) -> anyhow::Result<()> {
+/// Bake `pipeline` (or one shard of it) into `output` (default `<stem>.bundle`, or
+/// `<stem>.part-K-of-N.bundle`).
+pub fn run(pipeline: &Path, output: Option<PathBuf>, shard: Option<Shard>) -> anyhow::Result<()> {
     let p = Pipeline::load(pipeline)?;
     let output = output.unwrap_or_else(|| {
-        PathBuf::from(pipeline.file_stem().unwrap_or_default()).with_extension("bundle")
+        let stem = pipeline.file_stem().unwrap_or_default().to_string_lossy();
+        PathBuf::from(match shard {
+            Some(s) => format!("{stem}.part-{}-of-{}.bundle", s.index, s.count),
+            None => format!("{stem}.bundle"),
+        })
     });
-    let (frames, bytes) = bake_to(&p, &output)?;
+    let (frames, bytes) = bake_shard_to(&p, &output, shard)?;
     eprintln!(
-        "baked {} cells over {} object + {} influence pixels in {:.1} s -> {} ({:.1} MB)",
+        "baked {} cells over {} object + {} influence pixels{} in {:.1} s -> {} ({:.1} MB)",
         frames.cells,
         frames.object_pixels(),
         frames.influence_pixels(),
+        shard.map_or(String::new(), |s| format!(" (shard {s})")),
         frames.seconds,
         output.display(),
         bytes as f64 / 1e6
@@ -25,15 +32,34 @@ pub fn run(pipeline: &Path, output: Option<PathBuf>) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Bake a loaded pipeline into `output` with a progress bar; returns the frames and the file size.
-pub fn bake_to(p: &Pipeline, output: &Path) -> anyhow::Result<(BakedFrames, u64)> {
-    let (w, h) = p.camera.size();
-    let bar = progress::count(
-        "bake",
-        relight::bake::blocks(w, h, p.file.bake.tile).len() as u64,
-        "tiles",
+/// `relight bake merge`: the parts into `output`.
+pub fn merge(parts: &[PathBuf], output: &Path) -> anyhow::Result<()> {
+    let bytes = relight::bundle::merge(parts, output)?;
+    eprintln!(
+        "merged {} parts -> {} ({:.1} MB)",
+        parts.len(),
+        output.display(),
+        bytes as f64 / 1e6
     );
-    let r = relight::cache::bake_to(p, output, &|n| bar.set_position(n))?;
+    Ok(())
+}
+
+/// Bake a loaded pipeline (or one shard of it) into `output` with a progress bar; returns the
+/// frames and the file size.
+fn bake_shard_to(
+    p: &Pipeline,
+    output: &Path,
+    shard: Option<Shard>,
+) -> anyhow::Result<(BakedFrames, u64)> {
+    let (w, h) = p.camera.size();
+    let [bw, bh] = p.file.bake.tile;
+    let blocks = relight::bake::blocks(w, h, p.file.bake.tile);
+    let own = blocks
+        .iter()
+        .filter(|&&(x, y)| shard.is_none_or(|s| s.owns(x / bw.max(1), y / bh.max(1))))
+        .count();
+    let bar = progress::count("bake", own as u64, "tiles");
+    let r = relight::cache::bake_shard_to(p, output, shard, &|n| bar.set_position(n))?;
     bar.finish_and_clear();
     Ok(r)
 }

@@ -90,13 +90,25 @@ enum Command {
         #[arg(long)]
         mean: Option<f32>,
     },
-    /// Bake the reference frames of a pipeline's scene into a bundle.
+    /// Bake the reference frames of a pipeline's scene into a bundle; `--shard k/N` bakes one
+    /// part of it (every N-th image block from block k) and `relight bake merge` joins the parts
+    /// (see docs/scale.md for Kubernetes and Slurm jobs).
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
     Bake {
         /// The pipeline file (see pipelines/demo.toml).
-        pipeline: PathBuf,
-        /// Output bundle. Default: the pipeline's name with `.bundle`, in the current directory.
+        #[arg(required = true)]
+        pipeline: Option<PathBuf>,
+        /// Output bundle. Default: the pipeline's name with `.bundle` (`.part-K-of-N.bundle`
+        /// with --shard), in the current directory.
         #[arg(short, long)]
         output: Option<PathBuf>,
+        /// Bake shard K of N only (K from 0: Kubernetes' JOB_COMPLETION_INDEX, or Slurm's
+        /// SLURM_ARRAY_TASK_ID with --array=0-(N-1)), e.g. 0/4. The N parts, merged, are the
+        /// one-process bundle byte for byte.
+        #[arg(long, value_name = "K/N")]
+        shard: Option<relight::bundle::Shard>,
+        #[command(subcommand)]
+        action: Option<BakeAction>,
     },
     /// Print a bundle's description as one JSON object.
     Inspect {
@@ -313,13 +325,37 @@ enum SceneCommand {
     },
 }
 
+/// `relight bake merge`.
+#[derive(Debug, Subcommand)]
+pub enum BakeAction {
+    /// Join the parts of a sharded bake (`relight bake --shard k/N`, every shard once, in any
+    /// order) into the bundle one process would have baked.
+    Merge {
+        /// The part bundles.
+        #[arg(required = true, num_args = 1..)]
+        parts: Vec<PathBuf>,
+        /// The merged bundle.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+}
+
 /// Run one subcommand.
 ///
 /// # Errors
 /// Whatever the subcommand reports, with the file and value at fault.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Bake { pipeline, output } => bake::run(&pipeline, output),
+        Command::Bake {
+            action: Some(BakeAction::Merge { parts, output }),
+            ..
+        } => bake::merge(&parts, &output),
+        Command::Bake {
+            pipeline,
+            output,
+            shard,
+            action: None,
+        } => bake::run(&pipeline.expect("clap requires it"), output, shard),
         Command::Albedo {
             pipeline,
             frames,
