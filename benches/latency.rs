@@ -63,6 +63,7 @@ fn main() {
             plan: &plan,
             gpu: None,
             sun: None,
+            light_filter: relight::probe::filter::LightFilterSpec::OFF,
         };
         let r = run(
             &method,

@@ -462,6 +462,7 @@ fn main() {
                 plan: &plan,
                 gpu: None,
                 sun: None,
+                light_filter: relight::probe::filter::LightFilterSpec::OFF,
             };
             run(
                 &method,

@@ -91,7 +91,9 @@ pub fn sources(
         Ok(d)
     };
     let camera: Box<dyn CameraSource> = match &run.camera {
-        CameraSpec::Synthetic { fps } => Box::new(SyntheticCamera::new(the_day()?, *fps)?),
+        CameraSpec::Synthetic { fps, noise } => {
+            Box::new(SyntheticCamera::new(the_day()?, *fps)?.with_noise(frame_noise(*noise)))
+        }
         CameraSpec::Replay { path, pace, looped } => {
             Box::new(ReplayCamera::open(&relative(p, path), *pace, *looped)?)
         }
@@ -104,7 +106,9 @@ pub fn sources(
         } => open_v4l2(device, *format, *width, *height, *fps)?,
     };
     let probe: Box<dyn ProbeSource> = match &run.probe {
-        ProbeSpec::Synthetic { fps } => Box::new(SyntheticProbe::new(the_day()?, *fps)?),
+        ProbeSpec::Synthetic { fps, noise } => {
+            Box::new(SyntheticProbe::new(the_day()?, *fps)?.with_noise(frame_noise(*noise)))
+        }
         ProbeSpec::Replay { path, pace, looped } => {
             Box::new(ReplayProbe::open(&relative(p, path), *pace, *looped)?)
         }
@@ -274,4 +278,10 @@ pub fn describe_shadow_light(light: &crate::inverse::ShadowLight) -> String {
         obs.unobservable().len(),
         obs.shadow_coverage.len()
     )
+}
+
+/// The synthetic sources' noise at `level` (none at 0). One table per source: building it takes
+/// a few tens of milliseconds.
+fn frame_noise(level: f32) -> Option<Arc<crate::eval::synth::FrameNoise>> {
+    (level > 0.0).then(|| Arc::new(crate::eval::synth::FrameNoise::new(level)))
 }

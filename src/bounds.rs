@@ -29,6 +29,10 @@ pub const MAX_DOME_CELLS: u64 = 1 << 20;
 /// and every slot holds a full frame (a 4K RGB frame is 25 MB).
 pub const MAX_RING: u64 = 64;
 
+/// Largest sensor noise of the synthetic sources, in multiples of the stated sensor's (100×:
+/// 100 % of full scale, nothing left to see).
+pub const MAX_NOISE: f64 = 100.0;
+
 /// Frame rates, frames per second: from one frame every 10 s (a slow probe) to 10 000 (a high-speed
 /// camera; the tests run synthetic sources at 2000 to find the pipeline's own ceiling). Outside this a
 /// frame interval underflows or overflows a `Duration`.

@@ -177,6 +177,7 @@ fn the_pipeline_on_the_gpu_backend() {
     let (gpu, gpu_backend) = replay(&relight::pipeline::Method {
         gpu: Some(&lighting),
         sun: None,
+        light_filter: relight::probe::filter::LightFilterSpec::OFF,
         ..method(&s)
     });
     // The report says where it ran.

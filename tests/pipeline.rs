@@ -339,6 +339,7 @@ fn a_nested_bundle_streams_through_its_cut() {
         plan: &plan,
         gpu: None,
         sun: None,
+        light_filter: relight::probe::filter::LightFilterSpec::OFF,
     };
     let out = Collect::default();
     let r = run(

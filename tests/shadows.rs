@@ -379,6 +379,7 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
         plan: &plan,
         gpu: None,
         sun: None,
+        light_filter: relight::probe::filter::LightFilterSpec::OFF,
     };
     let got = KeepAll::default();
     let report = run(

@@ -4,6 +4,7 @@ mod albedo;
 mod bake;
 mod bounces;
 mod demo;
+mod flicker;
 mod harmonics;
 mod inspect;
 mod progress;
@@ -298,6 +299,11 @@ enum BenchCommand {
     /// cell radiances at bands B = 2…16 (B² images an update), scored against the truth renderer
     /// beside the cells themselves. --quick on the 160x120 demo.
     Harmonics(harmonics::HarmonicsArgs),
+    /// Steady light: the live pipeline on a static sky with the synthetic sources' sensor noise,
+    /// with and without the light filter (`[run] light_filter`): the composite's flicker in the
+    /// shadows and on the object, its response to a step of the sky's light, and the camera's
+    /// own noise through the composite. Bakes on first use; --quick on the 160x120 demo.
+    Flicker(flicker::FlickerArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -389,6 +395,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench {
             command: BenchCommand::Harmonics(args),
         } => harmonics::run(&args).map(|_| ()),
+        Command::Bench {
+            command: BenchCommand::Flicker(args),
+        } => flicker::run(&args).map(|_| ()),
         Command::Sample {
             command: SampleCommand::Plan(args),
         } => sample::plan(&args),

@@ -167,6 +167,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         plan: &plan,
         gpu: gpu.as_ref(),
         sun: sun.as_ref(),
+        light_filter: p.file.run.light_filter,
     };
     let limits = Limits {
         duration: args.duration.map(Duration::from_secs_f64),
@@ -212,6 +213,14 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         100.0 * report.estimated_error_mean,
         report.dropped
     );
+    if let Some(f) = report.flicker {
+        eprintln!(
+            "flicker: {:.3} % in the shadows ({} pixels), {:.3} % on the object ({} pixels) over \
+             {} frames (the relative temporal standard deviation of their mean; under a moving \
+             sky it holds the sky's change)",
+            f.shadow_pct, f.shadow_pixels, f.object_pct, f.object_pixels, f.frames
+        );
+    }
     if let Some(m) = report.memory {
         let p99: Vec<String> = report
             .windows

@@ -296,6 +296,7 @@ fn check_light_model(
             ));
         }
     }
+    run.light_filter.check()?;
     if let Some(t) = &run.temporal {
         t.check()?;
         if run.ambient_fill {
@@ -317,8 +318,14 @@ fn check_bounds(f: &PipelineFile) -> Result<(), OutOfBounds> {
     bounds::whole("[run] ring", run.ring as u64, 1, bounds::MAX_RING)?;
     bounds::seconds("[run] day_period_s", run.day_period_s)?;
     match &run.camera {
-        CameraSpec::Synthetic { fps } => {
+        CameraSpec::Synthetic { fps, noise } => {
             bounds::fps("[run.camera] fps", *fps)?;
+            bounds::real(
+                "[run.camera] noise",
+                f64::from(*noise),
+                0.0,
+                bounds::MAX_NOISE,
+            )?;
         }
         CameraSpec::V4l2 {
             width, height, fps, ..
@@ -333,8 +340,14 @@ fn check_bounds(f: &PipelineFile) -> Result<(), OutOfBounds> {
         CameraSpec::Replay { .. } => {}
     }
     match &run.probe {
-        ProbeSpec::Synthetic { fps } => {
+        ProbeSpec::Synthetic { fps, noise } => {
             bounds::fps("[run.probe] fps", *fps)?;
+            bounds::real(
+                "[run.probe] noise",
+                f64::from(*noise),
+                0.0,
+                bounds::MAX_NOISE,
+            )?;
         }
         ProbeSpec::V4l2 {
             width, height, fps, ..

@@ -6,6 +6,7 @@
 
 pub mod accuracy;
 pub mod bounces;
+pub mod flicker;
 pub mod rig;
 pub mod shadows;
 pub mod synth;

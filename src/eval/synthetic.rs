@@ -6,7 +6,7 @@ use crate::calib::ProbeCalib;
 use crate::composite::Srgb8Encoder;
 use crate::dome::Domain;
 use crate::env::MixedSky;
-use crate::eval::synth::{bracketed_hdr, render_probe};
+use crate::eval::synth::{FrameNoise, bracketed_hdr, render_probe};
 use crate::eval::truth::{Quadrature, render_without_object};
 use crate::eval::world::percentile_green;
 use crate::scene::{Camera, Scene};
@@ -114,10 +114,13 @@ impl SyntheticDay {
     }
 }
 
-/// Paced camera frames of a [`SyntheticDay`].
+/// Paced camera frames of a [`SyntheticDay`], with per-frame sensor noise
+/// ([`FrameNoise`], [`SyntheticCamera::with_noise`]; none by default here, the stated sensor's
+/// from a pipeline file).
 pub struct SyntheticCamera {
     day: Arc<SyntheticDay>,
     pacer: Pacer,
+    noise: Option<Arc<FrameNoise>>,
 }
 
 impl SyntheticCamera {
@@ -129,7 +132,14 @@ impl SyntheticCamera {
         Ok(Self {
             day,
             pacer: Pacer::new("[run.camera] fps", fps)?,
+            noise: None,
         })
+    }
+
+    /// With sensor noise (seeded by each frame's sequence number).
+    pub fn with_noise(mut self, noise: Option<Arc<FrameNoise>>) -> Self {
+        self.noise = noise;
+        self
     }
 }
 
@@ -141,6 +151,9 @@ impl CameraSource for SyntheticCamera {
     fn next(&mut self, frame: &mut VideoFrame) -> Result<bool, SourceError> {
         let (seq, t) = self.pacer.wait();
         self.day.camera_at(t, &mut frame.data);
+        if let Some(n) = &self.noise {
+            n.apply_srgb8(&mut frame.data, seq);
+        }
         frame.seq = seq;
         frame.timestamp_ns = (t * 1e9) as u64;
         frame.captured = Instant::now();
@@ -148,10 +161,12 @@ impl CameraSource for SyntheticCamera {
     }
 }
 
-/// Paced probe frames of a [`SyntheticDay`].
+/// Paced probe frames of a [`SyntheticDay`], with per-frame sensor noise in each bracketed
+/// exposure ([`FrameNoise::apply_bracketed`], [`SyntheticProbe::with_noise`]).
 pub struct SyntheticProbe {
     day: Arc<SyntheticDay>,
     pacer: Pacer,
+    noise: Option<Arc<FrameNoise>>,
 }
 
 impl SyntheticProbe {
@@ -163,7 +178,14 @@ impl SyntheticProbe {
         Ok(Self {
             day,
             pacer: Pacer::new("[run.probe] fps", fps)?,
+            noise: None,
         })
+    }
+
+    /// With sensor noise (seeded by each frame's sequence number).
+    pub fn with_noise(mut self, noise: Option<Arc<FrameNoise>>) -> Self {
+        self.noise = noise;
+        self
     }
 }
 
@@ -180,6 +202,9 @@ impl ProbeSource for SyntheticProbe {
         }
         if let ProbeData::Linear(v) = &mut img.data {
             self.day.probe_at(t, v);
+            if let Some(n) = &self.noise {
+                n.apply_bracketed(v, seq);
+            }
         }
         img.seq = seq;
         img.timestamp_ns = (t * 1e9) as u64;

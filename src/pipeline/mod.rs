@@ -1,6 +1,7 @@
 //! The streaming pipeline: sources, stages on threads, sinks, policies, and what a run measured.
 //! See [`run`] for the shape; `docs/pipeline.md` for the pipeline file's `[run]` section.
 
+pub mod flicker;
 mod link;
 mod recording;
 mod report;
@@ -16,7 +17,7 @@ pub use recording::{
     MAGIC as RECORDING_MAGIC, Pace, Recorder, ReplayCamera, ReplayProbe, StreamReader,
 };
 pub use report::{Dropped, Memory, Percentiles, RunReport, Window, rss_kib};
-pub use run::{Lighting, Limits, Method, run};
+pub use run::{Lighting, Limits, Method, UpdateState, run};
 pub use sinks::{ExrSink, NullSink, PngSink, RawStdoutSink};
 pub use stages::SunLink;
 
@@ -68,6 +69,11 @@ pub enum CameraSpec {
         /// Frames per second.
         #[serde(default = "default_fps")]
         fps: f64,
+        /// Sensor noise, a multiple of the stated sensor's (shot noise 1 % of full scale at
+        /// full scale, read noise 0.05 %: about 1.2 codes at mid-grey), new every frame; 0 turns
+        /// it off.
+        #[serde(default = "default_noise")]
+        noise: f32,
     },
     /// A recording made by `relight record`.
     Replay {
@@ -102,6 +108,9 @@ pub enum CameraSpec {
 fn default_fps() -> f64 {
     30.0
 }
+fn default_noise() -> f32 {
+    1.0
+}
 fn default_width() -> u32 {
     640
 }
@@ -111,7 +120,10 @@ fn default_height() -> u32 {
 
 impl Default for CameraSpec {
     fn default() -> Self {
-        CameraSpec::Synthetic { fps: default_fps() }
+        CameraSpec::Synthetic {
+            fps: default_fps(),
+            noise: default_noise(),
+        }
     }
 }
 
@@ -124,6 +136,10 @@ pub enum ProbeSpec {
         /// Frames per second.
         #[serde(default = "default_probe_fps")]
         fps: f64,
+        /// Sensor noise in each bracketed exposure, a multiple of the stated sensor's (as the
+        /// camera's), new every frame; 0 turns it off.
+        #[serde(default = "default_noise")]
+        noise: f32,
     },
     /// A recording made by `relight record`.
     Replay {
@@ -164,6 +180,7 @@ impl Default for ProbeSpec {
     fn default() -> Self {
         ProbeSpec::Synthetic {
             fps: default_probe_fps(),
+            noise: default_noise(),
         }
     }
 }
@@ -302,6 +319,13 @@ pub struct RunSpec {
     /// `ambient_fill` or `temporal`.
     #[serde(default, skip_serializing_if = "is_cpu")]
     pub backend: crate::gpu::Backend,
+    /// Temporal filtering of each update's light ([`crate::probe::filter`]): each cell's radiance
+    /// averaged over up to `window` updates since its light last changed, a change (beyond
+    /// `threshold` standard deviations of the measured noise, in one cell or over the whole sky)
+    /// passed at once; `light_filter = { window = 8, threshold = 4 }` by default, `window = 1`
+    /// turns it off.
+    #[serde(default, skip_serializing_if = "is_default_filter")]
+    pub light_filter: crate::probe::filter::LightFilterSpec,
     /// Frames in flight per ring.
     #[serde(default = "default_ring")]
     pub ring: usize,
@@ -312,6 +336,10 @@ pub struct RunSpec {
 
 fn is_cpu(b: &crate::gpu::Backend) -> bool {
     *b == crate::gpu::Backend::Cpu
+}
+
+fn is_default_filter(f: &crate::probe::filter::LightFilterSpec) -> bool {
+    *f == crate::probe::filter::LightFilterSpec::default()
 }
 
 fn is_probe(l: &LightSpec) -> bool {
@@ -342,6 +370,7 @@ impl Default for RunSpec {
             ambient_fill: false,
             temporal: None,
             sun: None,
+            light_filter: Default::default(),
             backend: crate::gpu::Backend::Cpu,
             ring: default_ring(),
             day_period_s: default_period(),

@@ -106,6 +106,10 @@ pub struct RunReport {
     /// The run cut into windows of [`super::Limits::window`] (a minute by default): the p99
     /// latency of each, to see whether latency drifts over a long run.
     pub windows: Vec<Window>,
+    /// The composites' flicker ([`super::flicker`]): the relative temporal standard deviation of
+    /// the mean over the shadowed and over the object pixels, after the first 30 frames
+    /// (meaningful under a static sky; under a moving one it holds the sky's change).
+    pub flicker: Option<super::flicker::Flicker>,
 }
 
 /// What the light-from-shadows solver did over a run.
@@ -269,6 +273,7 @@ pub(super) fn summarize(
         estimated_error_mean: load(&sh.error_sum) as f64 * 1e-9 / upd.max(1) as f64,
         memory,
         windows,
+        flicker: None,
         shadows: sh.shadows.lock().ok().and_then(|t| {
             let n = t.observable + t.unobservable;
             (n > 0).then(|| {

@@ -28,6 +28,7 @@ use crate::bundle::Bundle;
 use crate::env::Sun;
 use crate::inverse::{ShadowEstimate, ShadowLight};
 use crate::light::{Choice, CutBudget, choose};
+use crate::probe::filter::{LightFilter, LightFilterSpec};
 use crate::probe::{ProbeSampler, ProbeWeights};
 use crate::prune::Pruning;
 use crate::stream::{CameraSource, ProbeData, ProbeImage, ProbeSource, Sink, VideoFrame};
@@ -78,6 +79,7 @@ pub struct Lighting {
 }
 
 /// What the per-frame math needs.
+#[derive(Clone, Copy)]
 pub struct Method<'a> {
     /// The baked frames.
     pub bundle: &'a Bundle,
@@ -109,6 +111,9 @@ pub struct Method<'a> {
     pub gpu: Option<&'a crate::gpu::GpuLighting>,
     /// The sun and lamps as sources of their own (`[run] sun`): CPU, probe light, plain blend.
     pub sun: Option<&'a SunLight<'a>>,
+    /// The temporal filter of each update's light (`[run] light_filter`;
+    /// [`LightFilterSpec::OFF`] passes it unchanged).
+    pub light_filter: LightFilterSpec,
 }
 
 /// What a stage that makes lighting updates keeps between them: the incremental blend of temporal
@@ -126,6 +131,9 @@ pub struct UpdateState {
     updates: u64,
     /// The sun's frames and their tracing (with `[run] sun`).
     sun: Option<SunState>,
+    /// The temporal filter of the light (`[run] light_filter`; its window 1 passes the light
+    /// unchanged). Here, not in the probe source, so that a source that reconnects keeps it.
+    filter: LightFilter,
 }
 
 /// An update's light with `[run] sun`: the dome's choice, the probe's invalid pixels, and the
@@ -156,6 +164,11 @@ impl std::fmt::Debug for SunState {
 }
 
 impl UpdateState {
+    /// What the light filter did so far.
+    pub fn filter_report(&self) -> crate::probe::filter::LightFilterReport {
+        self.filter.report()
+    }
+
     /// Hand the sun's tracing to a background stage (live runs): updates then never wait for it.
     pub fn trace_in_background(&mut self, link: SunLink) {
         if let Some(s) = &mut self.sun {
@@ -171,15 +184,20 @@ impl Method<'_> {
     /// # Errors
     /// [`PipelineError::Probe`] when the frame does not fit the probe's calibration.
     pub fn choose(&self, probe: &ProbeImage) -> Result<(ProbeWeights, Choice), PipelineError> {
-        self.choose_frame(&probe.view())
+        self.choose_frame(&probe.view(), None)
     }
 
-    /// [`Method::choose`] of any probe frame (with `[run] sun`, the frame without its sources).
+    /// [`Method::choose`] of any probe frame (with `[run] sun`, the frame without its sources),
+    /// its radiance through `filter` (`[run] light_filter`) first when there is one.
     fn choose_frame(
         &self,
         frame: &crate::probe::ProbeFrame<'_>,
+        filter: Option<&mut LightFilter>,
     ) -> Result<(ProbeWeights, Choice), PipelineError> {
-        let w = self.sampler.sample(frame)?;
+        let mut w = self.sampler.sample(frame)?;
+        if let Some(f) = filter {
+            f.apply(&mut w.radiance);
+        }
         let c = choose(
             self.bundle,
             self.energy,
@@ -203,6 +221,7 @@ impl Method<'_> {
             compositor: Compositor::default(),
             updates: 0,
             sun: self.sun.map(|_| SunState::default()),
+            filter: LightFilter::new(self.light_filter),
         }
     }
 
@@ -216,6 +235,7 @@ impl Method<'_> {
         sun: &mut SunState,
         linear: &mut Vec<[f32; 3]>,
         probe: &ProbeImage,
+        filter: &mut LightFilter,
     ) -> Result<Option<SunChoice>, PipelineError> {
         decode(probe, linear);
         let frame: &[f32] = bytemuck::cast_slice(linear);
@@ -265,11 +285,14 @@ impl Method<'_> {
             .zip(&usable)
             .filter_map(|(g, k)| k.map(|k| (k, g.sun.radiance.as_vec3())))
             .collect();
-        let (w, c) = self.choose_frame(&crate::probe::ProbeFrame::Linear {
-            width: probe.width,
-            height: probe.height,
-            data: &sun.rest,
-        })?;
+        let (w, c) = self.choose_frame(
+            &crate::probe::ProbeFrame::Linear {
+                width: probe.width,
+                height: probe.height,
+                data: &sun.rest,
+            },
+            Some(filter),
+        )?;
         Ok(Some((c, w.invalid_pixels, add)))
     }
 
@@ -288,7 +311,8 @@ impl Method<'_> {
         let (c, invalid) = match &mut state.shadows {
             Some(light) => {
                 decode(probe, &mut state.linear);
-                let est = light.estimate(&state.linear);
+                let mut est = light.estimate(&state.linear);
+                state.filter.apply(&mut est.radiance);
                 let c = choose(
                     self.bundle,
                     self.energy,
@@ -306,9 +330,13 @@ impl Method<'_> {
             }
             None => {
                 let with_sun = match (self.sun, &mut state.sun) {
-                    (Some(light), Some(sun)) => {
-                        self.choose_with_sun(light, sun, &mut state.linear, probe)?
-                    }
+                    (Some(light), Some(sun)) => self.choose_with_sun(
+                        light,
+                        sun,
+                        &mut state.linear,
+                        probe,
+                        &mut state.filter,
+                    )?,
                     _ => None,
                 };
                 match with_sun {
@@ -317,7 +345,7 @@ impl Method<'_> {
                         (c, invalid)
                     }
                     None => {
-                        let (w, c) = self.choose(probe)?;
+                        let (w, c) = self.choose_frame(&probe.view(), Some(&mut state.filter))?;
                         (c, w.invalid_pixels)
                     }
                 }
@@ -510,6 +538,7 @@ pub fn run(
                 composite: histogram(),
                 lighting: histogram(),
                 probe_dropped: 0,
+                flicker: None,
             }
         });
         let sunk =
@@ -540,6 +569,7 @@ pub fn run(
         memory,
         windows,
     );
+    report.flicker = comp.flicker;
     report.backend = match method.gpu {
         Some(g) => format!("gpu: {}", g.context().describe()),
         None => "cpu".into(),

@@ -432,6 +432,8 @@ pub(super) struct CompositorTimes {
     pub(super) lighting: Histogram<u64>,
     /// Probe frames it skipped (none: lossless applies every one).
     pub(super) probe_dropped: u64,
+    /// The composites' flicker.
+    pub(super) flicker: Option<super::flicker::Flicker>,
 }
 
 /// The lossless compositor's own lighting: what it shows, what its updates keep between them, and
@@ -506,7 +508,9 @@ pub(super) fn compositor_stage(
         composite: histogram(),
         lighting: histogram(),
         probe_dropped: 0,
+        flicker: None,
     };
+    let mut meter = super::flicker::FlickerMeter::default();
     let live = sh.live;
     let compositor = Compositor::default();
     let mut own = OwnLighting {
@@ -599,6 +603,9 @@ pub(super) fn compositor_stage(
         }
         let t1 = Instant::now();
         record(&mut t.composite, t1 - t0);
+        if lighting.probe_captured.is_some() {
+            meter.observe(method.plan, &lighting.gain, &out.data);
+        }
         let age = if live {
             lighting
                 .probe_captured
@@ -624,6 +631,7 @@ pub(super) fn compositor_stage(
     }
     out_tx.close();
     t.probe_dropped = probe_rx.map_or(0, |r| r.dropped());
+    t.flicker = meter.flicker();
     t
 }
 

@@ -20,6 +20,7 @@
 //!   the mean of its observed neighbours, repeated outwards; if nothing at all is observed, every
 //!   weight is 0.
 
+pub mod filter;
 mod frame;
 
 pub use crate::color::srgb8_to_linear_table;

@@ -75,6 +75,7 @@ pub fn method(s: &Setup) -> Method<'_> {
         plan: &s.plan,
         gpu: None,
         sun: None,
+        light_filter: relight::probe::filter::LightFilterSpec::OFF,
     }
 }
 

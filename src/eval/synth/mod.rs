@@ -7,4 +7,6 @@ mod probe;
 mod sensor;
 
 pub use probe::render_probe;
-pub use sensor::{BRACKET, Sensor, bracketed_hdr, expose_to_srgb8};
+pub use sensor::{
+    BRACKET, FrameNoise, PHOTON_NOISE, READ_NOISE, Sensor, bracketed_hdr, expose_to_srgb8,
+};

@@ -74,3 +74,135 @@ pub fn bracketed_hdr(linear: &[f32], white: f32, noise: f32, seed: u64) -> Vec<f
         })
         .collect()
 }
+
+/// Shot noise of the synthetic sources' sensor: its standard deviation at full scale, a fraction
+/// of it (it grows as `√x`). A webcam's is about this: 1.1–1.3 codes of 255 at mid-grey and white.
+pub const PHOTON_NOISE: f32 = 0.01;
+
+/// Read noise of the synthetic sources' sensor, a fraction of full scale: 1.6 codes at black
+/// (where the sRGB slope is steepest).
+pub const READ_NOISE: f32 = 0.0005;
+
+/// Entries of the table of standard normal samples a frame's noise is read from (contiguously,
+/// from an offset drawn per frame).
+const NOISE_TABLE: usize = 1 << 20;
+
+/// Per-frame sensor noise for the synthetic camera and probe (`[run.camera] noise`,
+/// `[run.probe] noise`): at `level` 1, a value `x` (a fraction of its exposure's full scale)
+/// becomes `x + σ(x)·z`, `σ(x) = level·√(PHOTON_NOISE²·x + READ_NOISE²)`, `z` standard normal and
+/// new every frame, then quantized to 8 bits as the sensor's output is. Seeded per frame (the
+/// frame's sequence number): a replay of a run draws the same noise.
+///
+/// Speed: the `z` are read from one table of 2²⁰ samples, contiguously from an offset hashed from
+/// the seed, so a pixel's noise differs from frame to frame while a frame costs a pass over its
+/// bytes (the pattern repeats every 2²⁰ channels within a frame, beyond 640×480).
+#[derive(Debug, Clone)]
+pub struct FrameNoise {
+    level: f32,
+    /// The noise's standard deviation in 8-bit sRGB codes at each camera code.
+    code_sigma: [f32; 256],
+    z: Vec<f32>,
+    encoder: crate::color::Srgb8Encoder,
+    decode: [f32; 256],
+}
+
+impl FrameNoise {
+    /// Noise at `level` times the stated sensor's (0: none).
+    pub fn new(level: f32) -> Self {
+        let decode = crate::color::srgb8_to_linear_table();
+        let mut code_sigma = [0.0; 256];
+        for (c, s) in code_sigma.iter_mut().enumerate() {
+            let x = decode[c];
+            // d(255·encode)/dx: linear below the toe, the power law above it.
+            let slope = if x <= 0.003_130_8 {
+                255.0 * 12.92
+            } else {
+                255.0 * 1.055 / 2.4 * x.powf(1.0 / 2.4 - 1.0)
+            };
+            *s = Self::sigma_at(level, x) * slope;
+        }
+        let z = (0..NOISE_TABLE as u64)
+            .map(|i| gaussian(hash4(0x5e_4502, i, 0, 0)) as f32)
+            .collect();
+        Self {
+            level,
+            code_sigma,
+            z,
+            encoder: crate::color::Srgb8Encoder::default(),
+            decode,
+        }
+    }
+
+    fn sigma_at(level: f32, x: f32) -> f32 {
+        level * (PHOTON_NOISE * PHOTON_NOISE * x.max(0.0) + READ_NOISE * READ_NOISE).sqrt()
+    }
+
+    /// `σ(x)` at a fraction `x` of full scale.
+    pub fn sigma(&self, x: f32) -> f32 {
+        Self::sigma_at(self.level, x)
+    }
+
+    /// The noise's standard deviation in codes at camera code `c` (before quantization).
+    pub fn code_sigma(&self, c: u8) -> f32 {
+        self.code_sigma[usize::from(c)]
+    }
+
+    /// The frame's `z`, from the table at an offset drawn from `seed`: `f(i, z_i)` for each `i`.
+    fn for_each(&self, n: usize, seed: u64, mut f: impl FnMut(usize, f32)) {
+        let mut at = (hash4(seed, 0x0ff5e7, 0, 0) as usize) % NOISE_TABLE;
+        let mut i = 0;
+        while i < n {
+            let run = (NOISE_TABLE - at).min(n - i);
+            for (k, &z) in self.z[at..at + run].iter().enumerate() {
+                f(i + k, z);
+            }
+            i += run;
+            at = 0;
+        }
+    }
+
+    /// An 8-bit sRGB frame (the synthetic camera's) with this frame's noise, in place:
+    /// `c ← round(c + σ_code(c)·z)`, clamped to `0..=255`.
+    pub fn apply_srgb8(&self, bytes: &mut [u8], seed: u64) {
+        if self.level <= 0.0 {
+            return;
+        }
+        let sigma = &self.code_sigma;
+        let n = bytes.len();
+        self.for_each(n, seed, |i, z| {
+            let c = bytes[i];
+            let v = f32::from(c) + sigma[usize::from(c)] * z;
+            bytes[i] = (v + 0.5).clamp(0.0, 255.0) as u8;
+        });
+    }
+
+    /// A bracketed HDR probe frame (linear RGB, in units of the longest exposure's full scale,
+    /// as [`bracketed_hdr`] merges it) with this frame's noise, in place: each pixel shot again in
+    /// the exposure of [`BRACKET`] it comes from (the longest one with no channel saturated),
+    /// noise added at that exposure, quantized to its 8 bits and scaled back.
+    pub fn apply_bracketed(&self, values: &mut [f32], seed: u64) {
+        if self.level <= 0.0 {
+            return;
+        }
+        // The 8-bit level at which a shot counts as saturated, as linear light.
+        let saturated = self.decode[250];
+        let mut exposure = 1.0f32;
+        self.for_each(values.len(), seed ^ 0x9e37_79b9, |i, z| {
+            if i % 3 == 0 {
+                let px = &values[i..i + 3];
+                let brightest = px[0].max(px[1]).max(px[2]);
+                exposure = *BRACKET
+                    .iter()
+                    .find(|&&e| brightest * e < saturated)
+                    .unwrap_or(&BRACKET[BRACKET.len() - 1]);
+            }
+            let v = values[i];
+            if !v.is_finite() {
+                return;
+            }
+            let x = v * exposure;
+            let code = self.encoder.encode(x + self.sigma(x) * z);
+            values[i] = self.decode[usize::from(code)] / exposure;
+        });
+    }
+}
