@@ -96,6 +96,15 @@ fn the_quick_trade_writes_every_output_and_the_cut_beats_uniform_400() {
         rows.iter().all(|r| r["bounces"] == 0),
         "a bounces field in every row"
     );
+    // Flicker (issue 16) in every row: the probe's sensor noise moves every method's light, so
+    // the object's is above 0, and a method that flickered by percents would be broken.
+    for r in &rows {
+        let (s, o) = (
+            r["flicker_shadow_pct"].as_f64().unwrap(),
+            r["flicker_object_pct"].as_f64().unwrap(),
+        );
+        assert!((0.0..5.0).contains(&s) && o > 0.0 && o < 5.0, "{r}");
+    }
     // Every declared bound held (f16 storage: 1e-3 slack).
     for r in &rows {
         if let (Some(d), Some(m)) = (r["declared_error"].as_f64(), r["measured_l1"].as_f64()) {

@@ -212,6 +212,7 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
             name: name.clone(),
             truth,
             probe: hdr,
+            white,
         };
         for g in trade.sightings(&sky) {
             // Against the nearest of the sky's own disks (a procedural sun or lamp).
@@ -313,7 +314,7 @@ fn print_bundles(full: &Bundle, regions: Option<&Bundle>) {
 
 fn print_table(rows: &[Row]) {
     println!(
-        "{:<14} {:<13} {:>8} {:>7} {:>9} {:>10} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "{:<14} {:<13} {:>8} {:>7} {:>9} {:>10} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11} {:>11}",
         "sky",
         "method",
         "param",
@@ -324,12 +325,14 @@ fn print_table(rows: &[Row]) {
         "shadow %",
         "max err",
         "bound %",
-        "L1 %"
+        "L1 %",
+        "flicker s %",
+        "flicker o %"
     );
     let pct = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{:.3}", 100.0 * x));
     for r in rows {
         println!(
-            "{:<14} {:<13} {:>8} {:>7} {:>9.3} {:>10.2} {:>9.3} {:>9.3} {:>9.3} {:>9} {:>9}",
+            "{:<14} {:<13} {:>8} {:>7} {:>9.3} {:>10.2} {:>9.3} {:>9.3} {:>9.3} {:>9} {:>9} {:>11.3} {:>11.3}",
             r.sky,
             r.method,
             format!("{}", r.parameter),
@@ -341,6 +344,8 @@ fn print_table(rows: &[Row]) {
             r.max_shadow_error,
             pct(r.declared_error),
             pct(r.measured_l1),
+            r.flicker_shadow_pct,
+            r.flicker_object_pct,
         );
     }
     println!();

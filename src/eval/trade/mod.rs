@@ -30,6 +30,7 @@ use crate::blend::{BlendSums, ambient::AmbientFill, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::calib::ProbeCalib;
 use crate::eval::accuracy::{Accuracy, accuracy, relative_l1};
+use crate::eval::synth::FrameNoise;
 use crate::eval::truth::TruthImages;
 use crate::light::{CutBudget, choose, every_source};
 use crate::probe::{ProbeFrame, ProbeSampler};
@@ -171,6 +172,13 @@ pub struct Row {
     /// Small sources those methods took out of the dome and traced (0: none dominates, and the
     /// method is its dome alone).
     pub suns: Option<usize>,
+    /// Flicker without a light filter: over [`FLICKER_FRAMES`] probe frames of the sky, each with
+    /// the stated sensor's noise drawn anew ([`FrameNoise::apply_bracketed`]), the relative
+    /// standard deviation, %, of the shadow ratio's mean over the shadowed ground (ratio below
+    /// 0.95 in the noise-free update).
+    pub flicker_shadow_pct: f64,
+    /// The same of the object's mean luminance.
+    pub flicker_object_pct: f64,
 }
 
 impl Row {
@@ -202,7 +210,17 @@ pub struct Sky {
     pub truth: TruthImages,
     /// The probe frame, linear RGB, merged from bracketed 8-bit exposures.
     pub probe: Vec<f32>,
+    /// The linear value at the full scale of the probe's longest exposure (its sensor noise is
+    /// relative to it).
+    pub white: f32,
 }
+
+/// What a method makes of a probe frame for [`Trade::flicker`]: the dome's radiance, and its
+/// sun sources' frames and radiance (none: no source of its own this frame).
+type FlickerLight = (Vec<Vec3>, Option<(Vec<SunFrames>, Vec<Vec3>)>);
+
+/// Noisy probe frames per method for [`Row::flicker_shadow_pct`].
+pub const FLICKER_FRAMES: u64 = 16;
 
 /// Per-bundle tables that stay the same across skies.
 struct Prepared<'a> {
@@ -333,7 +351,18 @@ impl<'a> Trade<'a> {
             let row = match (with_sun, &self.sun) {
                 (false, _) => {
                     let r = prep.sampler.sample(&frame)?.radiance;
-                    self.measure(sky, prep, m, &r, None)
+                    let mut row = self.measure(sky, prep, m, &r, None);
+                    let light = |probe: &[f32]| -> Result<FlickerLight, crate::probe::ProbeError> {
+                        let f = ProbeFrame::Linear {
+                            width: self.probe.lens.width,
+                            height: self.probe.lens.height,
+                            data: probe,
+                        };
+                        Ok((prep.sampler.sample(&f)?.radiance, None))
+                    };
+                    (row.flicker_shadow_pct, row.flicker_object_pct) =
+                        self.flicker(sky, prep, m, &light)?;
+                    row
                 }
                 (true, Some(setup)) => {
                     let key = prep.bundle;
@@ -363,6 +392,33 @@ impl<'a> Trade<'a> {
                     let mut row = self.measure(sky, prep, m, &r, Some((f, &radiance)));
                     row.sun_ms = Some(*ms);
                     row.suns = Some(sightings.len());
+                    // Each noisy frame's sources found again (their frames kept: they move
+                    // by noise, not by the sun), the rest of the sky sampled.
+                    let light = |probe: &[f32]| -> Result<FlickerLight, crate::probe::ProbeError> {
+                        let mut rest = Vec::new();
+                        let found =
+                            setup
+                                .detector
+                                .detect_all(probe, setup.settings.max_sources, &mut rest);
+                        let rest = if found.is_empty() {
+                            probe.to_vec()
+                        } else {
+                            rest
+                        };
+                        let r = prep
+                            .sampler
+                            .sample(&ProbeFrame::Linear {
+                                width: self.probe.lens.width,
+                                height: self.probe.lens.height,
+                                data: &rest,
+                            })?
+                            .radiance;
+                        let radiance: Vec<Vec3> =
+                            found.iter().map(|g| g.sun.radiance.as_vec3()).collect();
+                        Ok((r, (found.len() == f.len()).then(|| (f.clone(), radiance))))
+                    };
+                    (row.flicker_shadow_pct, row.flicker_object_pct) =
+                        self.flicker(sky, prep, m, &light)?;
                     row
                 }
                 // No scene to trace a sun in: the method cannot run.
@@ -437,7 +493,78 @@ impl<'a> Trade<'a> {
             bounces: 0,
             sun_ms: None,
             suns: None,
+            flicker_shadow_pct: 0.0,
+            flicker_object_pct: 0.0,
         }
+    }
+
+    /// [`Row::flicker_shadow_pct`] and [`Row::flicker_object_pct`] of method `m`: `light` turns a
+    /// probe frame into the method's radiance and its sun sources (frames, radiance).
+    fn flicker(
+        &self,
+        sky: &Sky,
+        prep: &Prepared<'_>,
+        m: LightModel,
+        light: &dyn Fn(&[f32]) -> Result<FlickerLight, crate::probe::ProbeError>,
+    ) -> Result<(f64, f64), crate::probe::ProbeError> {
+        let b = prep.bundle;
+        let noise = FrameNoise::new(1.0);
+        let mut sums = BlendSums::default();
+        let frame = |probe: &[f32], sums: &mut BlendSums| {
+            let (r, suns) = light(probe)?;
+            self.update(prep, m, &r, sums);
+            if let Some((f, l)) = suns {
+                let add: Vec<(&SunFrames, Vec3)> = f.iter().zip(l).collect();
+                SunFrames::add_all(&add, sums);
+            }
+            Ok::<(), crate::probe::ProbeError>(())
+        };
+        frame(&sky.probe, &mut sums)?;
+        let ratio = |sums: &BlendSums, k: usize| {
+            let (d, s) = (
+                crate::color::luminance(Vec3::from(sums.shadow[k])),
+                crate::color::luminance(Vec3::from(sums.unshadowed[k])),
+            );
+            crate::composite::shadow_ratio(d, s)
+        };
+        let shadowed: Vec<usize> = (0..sums.unshadowed.len())
+            .filter(|&k| ratio(&sums, k) < 0.95)
+            .collect();
+        let (mut shadow, mut object) = (Vec::new(), Vec::new());
+        let mut noisy = sky.probe.clone();
+        for seed in 0..FLICKER_FRAMES {
+            noisy
+                .iter_mut()
+                .zip(&sky.probe)
+                .for_each(|(n, &v)| *n = v / sky.white);
+            noise.apply_bracketed(&mut noisy, seed);
+            noisy.iter_mut().for_each(|n| *n *= sky.white);
+            frame(&noisy, &mut sums)?;
+            let mean = |v: &mut Vec<f64>, xs: &mut dyn Iterator<Item = f64>, n: usize| {
+                v.push(xs.sum::<f64>() / n.max(1) as f64)
+            };
+            mean(
+                &mut shadow,
+                &mut shadowed.iter().map(|&k| f64::from(ratio(&sums, k))),
+                shadowed.len(),
+            );
+            mean(
+                &mut object,
+                &mut sums.object.iter().enumerate().map(|(k, o)| {
+                    f64::from(crate::color::luminance(
+                        Vec3::from(b.albedo(false, k)) * Vec3::from(*o),
+                    ))
+                }),
+                sums.object.len(),
+            );
+        }
+        let relative = |v: &[f64]| {
+            let n = v.len() as f64;
+            let m = v.iter().sum::<f64>() / n;
+            let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+            if m > 0.0 { 100.0 * var.sqrt() / m } else { 0.0 }
+        };
+        Ok((relative(&shadow), relative(&object)))
     }
 
     /// One lighting update: choose the sources and blend them. Returns frames, bytes, declared bound.
