@@ -3,6 +3,7 @@
 mod albedo;
 mod bake;
 mod bounces;
+mod calib;
 mod demo;
 mod flicker;
 mod harmonics;
@@ -90,6 +91,12 @@ enum Command {
         /// (a grey card's 0.18, or the floor's known value). Default: the scene model's.
         #[arg(long)]
         mean: Option<f32>,
+    },
+    /// Calibration tools: `relight calib check` draws the scene model's predictions on a camera
+    /// frame.
+    Calib {
+        #[command(subcommand)]
+        command: calib::CalibCommand,
     },
     /// Bake the reference frames of a pipeline's scene into a bundle; `--shard k/N` bakes one
     /// part of it (every N-th image block from block k) and `relight bake merge` joins the parts
@@ -352,6 +359,7 @@ pub enum BakeAction {
 /// Whatever the subcommand reports, with the file and value at fault.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Calib { command } => calib::run(&command),
         Command::Bake {
             action: Some(BakeAction::Merge { parts, output }),
             ..

@@ -18,6 +18,7 @@
 //! output pixel.
 
 mod gain;
+pub mod overlay;
 mod power;
 
 pub use gain::{
