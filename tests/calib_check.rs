@@ -125,3 +125,97 @@ fn the_check_overlay_sits_on_the_frame_when_the_pose_is_right() {
         "wrong pose shadow {e_wrong} vs {e_right}"
     );
 }
+
+/// `relight calib radiometry` on frame pairs of the synthetic day (the camera's 8-bit frames and
+/// the probe's bracketed HDR, both in units of the camera's white, so that the true factor is 1):
+/// the fit finds 1 within the light model's own error, and exactly twice as much when the probe
+/// images are half as bright (the fit is linear in the probe); a directory without pairs is
+/// refused with the counts.
+#[test]
+fn radiometry_recovers_the_probe_to_camera_scale() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = common::Fixture::small_demo().text();
+    let file = dir.path().join("p.toml");
+    std::fs::write(&file, &text).unwrap();
+    let p = Pipeline::from_str(&text, &file).unwrap();
+    let calib = relight::calib::parse_probe(
+        relight::calib::DEMO_PROBE,
+        Path::new("calib/demo-probe.toml"),
+    )
+    .unwrap();
+    let day = relight::eval::synthetic::SyntheticDay::new(
+        &p.camera,
+        &p.scene,
+        p.dome.spec().domain,
+        &calib,
+        3,
+        3.0,
+    )
+    .unwrap();
+    let (w, h) = p.camera.size();
+    let (pw, ph) = (calib.lens.width, calib.lens.height);
+    let fit = |name: &str, probe_gain: f32| {
+        let pairs = dir.path().join(name);
+        std::fs::create_dir(&pairs).unwrap();
+        for k in 0..3 {
+            let t = f64::from(k);
+            let mut cam = vec![0u8; 3 * (w * h) as usize];
+            day.camera_at(t, &mut cam);
+            relight::image_io::write_png_bytes(&pairs.join(format!("camera-{k}.png")), w, h, &cam)
+                .unwrap();
+            let mut probe = vec![0f32; 3 * (pw * ph) as usize];
+            day.probe_at(t, &mut probe);
+            let px: Vec<[f32; 3]> = probe
+                .chunks_exact(3)
+                .map(|c| [c[0] * probe_gain, c[1] * probe_gain, c[2] * probe_gain])
+                .collect();
+            relight::image_io::write_exr_layers(
+                &pairs.join(format!("probe-{k}.exr")),
+                pw,
+                ph,
+                &[("rgb", &px)],
+            )
+            .unwrap();
+        }
+        let json = dir.path().join(format!("{name}.json"));
+        Command::cargo_bin("relight")
+            .unwrap()
+            .current_dir(dir.path())
+            .args(["calib", "radiometry", "p.toml"])
+            .arg(&pairs)
+            .arg("--json")
+            .arg(&json)
+            .assert()
+            .success();
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(json).unwrap()).unwrap();
+        let f: Vec<f64> = (0..3).map(|c| v["factor"][c].as_f64().unwrap()).collect();
+        let r: Vec<f64> = (0..3).map(|c| v["residual"][c].as_f64().unwrap()).collect();
+        eprintln!("{name}: factor {f:?}, residual {r:?}");
+        (f, r)
+    };
+    let (f1, r1) = fit("as-taken", 1.0);
+    let (f2, _) = fit("half", 0.5);
+    for c in 0..3 {
+        // The light model (400 cells, 8-bit camera, the probe's own noise) against the truth
+        // renderer's frames: measured 0.978–0.989, residual 1.7–2.1 %; bounds about 2.5× those.
+        assert!((f1[c] - 1.0).abs() < 0.06, "channel {c}: factor {}", f1[c]);
+        assert!(r1[c] < 0.05, "channel {c}: residual {}", r1[c]);
+        // Linear in the probe: a half-bright probe needs exactly twice the factor (the probe's
+        // 8-bit saturation level is above every value here).
+        assert!(
+            (f2[c] / f1[c] - 2.0).abs() < 1e-3,
+            "channel {c}: {} / {}",
+            f2[c],
+            f1[c]
+        );
+    }
+    std::fs::create_dir(dir.path().join("empty")).unwrap();
+    let out = Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args(["calib", "radiometry", "p.toml", "empty"])
+        .assert()
+        .failure();
+    let err = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
+    assert!(err.contains("found 0 camera and 0 probe frames"), "{err}");
+}

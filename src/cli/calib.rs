@@ -112,6 +112,133 @@ fn axis_segments(p: &Pipeline, len: f64) -> Vec<(glam::DVec2, glam::DVec2, [u8; 
     .collect()
 }
 
+/// What `relight calib radiometry` was asked.
+#[derive(Debug, clap::Args)]
+pub struct RadiometryArgs {
+    /// The pipeline file (its camera, scene, dome and [run] probe_calib).
+    pub pipeline: PathBuf,
+    /// A directory of frame pairs taken together: `camera*.png` (or .jpg) from the pipeline's
+    /// camera and `probe*.exr` (or .png) from its probe, paired in name order.
+    pub dir: PathBuf,
+    /// Also write the fit as JSON here.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+}
+
+/// The files in `dir` whose name starts with `prefix` and ends with one of `exts`, sorted.
+fn files(dir: &std::path::Path, prefix: &str, exts: &[&str]) -> anyhow::Result<Vec<PathBuf>> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            name.starts_with(prefix)
+                && p.extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| exts.iter().any(|x| e.eq_ignore_ascii_case(x)))
+        })
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+/// `relight calib radiometry`: the probe-to-camera scale per channel from frame pairs
+/// ([`relight::probe::radiometry`]).
+pub fn radiometry(
+    args: &RadiometryArgs,
+) -> anyhow::Result<relight::probe::radiometry::RadiometryFit> {
+    use relight::probe::{ProbeFrame, ProbeSampler};
+    let p = Pipeline::load(&args.pipeline)?;
+    let cameras = files(&args.dir, "camera", &["png", "jpg", "jpeg"])?;
+    let probes = files(&args.dir, "probe", &["exr", "png", "jpg", "jpeg"])?;
+    if cameras.is_empty() || cameras.len() != probes.len() {
+        anyhow::bail!(
+            "{}: expected pairs of camera*.png and probe*.exr (or .png) frames taken together,              found {} camera and {} probe frames",
+            args.dir.display(),
+            cameras.len(),
+            probes.len()
+        );
+    }
+    let bundle = cached_bundle(&p, &p.cache_path())?;
+    let calib = relight::assemble::probe_calib(&p)?;
+    let sampler = ProbeSampler::new(&calib, relight::light::sampling_dome(&bundle));
+    let decode = relight::color::srgb8_to_linear_table();
+    let region = bundle.region();
+    let mut fitter = relight::probe::radiometry::RadiometryFitter::default();
+    let mut sums = BlendSums::default();
+    for (camera, probe) in cameras.iter().zip(&probes) {
+        let frame = read_photo(&p, camera, &args.pipeline)?;
+        let (pw, ph, data) = super::still::read_probe_image(probe)?;
+        let view = match &data {
+            relight::stream::ProbeData::Linear(v) => ProbeFrame::Linear {
+                width: pw,
+                height: ph,
+                data: v,
+            },
+            relight::stream::ProbeData::Srgb8(v) => ProbeFrame::Srgb8 {
+                width: pw,
+                height: ph,
+                data: v,
+            },
+        };
+        let r = sampler
+            .sample(&view)
+            .with_context(|| format!("sampling the probe image {}", probe.display()))?
+            .radiance;
+        let (w, kept) = relight::light::every_source(&bundle, &r);
+        blend_into(&bundle, &w, &kept, &mut sums);
+        // The real surfaces the bundle stores (the camera sees them without the object): their
+        // predicted radiance, albedo ⊙ Σ r_i Tˢ_i.
+        for (k, &px) in region.influence.pixels.iter().enumerate() {
+            let albedo = bundle.albedo(true, k);
+            for c in 0..3 {
+                let code = frame[3 * px as usize + c];
+                fitter.add(
+                    c,
+                    code,
+                    decode[usize::from(code)],
+                    albedo[c] * sums.unshadowed[k][c],
+                );
+            }
+        }
+    }
+    let fit = fitter.fit().ok_or_else(|| {
+        anyhow::anyhow!(
+            "{}: no usable ground pixel (camera codes {}..={} on the bundle's real surfaces) in              any frame",
+            args.dir.display(),
+            relight::probe::radiometry::MIN_CODE,
+            relight::probe::radiometry::MAX_CODE
+        )
+    })?;
+    let old = calib.radiometry.scale;
+    let new: Vec<String> = (0..3)
+        .map(|c| format!("{:.4}", f64::from(old[c]) * fit.factor[c]))
+        .collect();
+    println!(
+        "{} frame pairs, {} samples a channel: the camera is {:.4} / {:.4} / {:.4} (R/G/B) times          the light the probe predicts, relative residual {:.2} / {:.2} / {:.2} %",
+        cameras.len(),
+        fit.samples[1],
+        fit.factor[0],
+        fit.factor[1],
+        fit.factor[2],
+        100.0 * fit.residual[0],
+        100.0 * fit.residual[1],
+        100.0 * fit.residual[2]
+    );
+    println!(
+        "put this in the probe calibration's [radiometry] (now scale = [{}, {}, {}]):\nscale = [{}]",
+        old[0],
+        old[1],
+        old[2],
+        new.join(", ")
+    );
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&fit)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(fit)
+}
+
 /// `relight calib`'s subcommands.
 #[derive(Debug, clap::Subcommand)]
 pub enum CalibCommand {
@@ -119,11 +246,17 @@ pub enum CalibCommand {
     /// shadow's outline under a light, the ground frame's axes — so that a wrong camera pose (or
     /// lens, or scene) shows at once as outlines that miss the frame's own edges.
     Check(CheckArgs),
+    /// Fit the probe-to-camera radiometric scale per channel from frame pairs taken together:
+    /// the camera's linear values on the real surfaces the bundle stores against the light the
+    /// probe predicts there; prints the factors, the new `scale` for the probe calibration and
+    /// the fit's residual.
+    Radiometry(RadiometryArgs),
 }
 
 /// Run a `relight calib` subcommand.
 pub fn run(c: &CalibCommand) -> anyhow::Result<()> {
     match c {
         CalibCommand::Check(a) => check(a),
+        CalibCommand::Radiometry(a) => radiometry(a).map(|_| ()),
     }
 }

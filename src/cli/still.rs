@@ -29,6 +29,30 @@ pub(super) fn read_photo(p: &Pipeline, photo: &Path, pipeline: &Path) -> anyhow:
     Ok(img.into_raw())
 }
 
+/// A probe image: a linear `.exr` (its `chromaticities` honoured) or an 8-bit sRGB PNG/JPEG.
+pub(super) fn read_probe_image(
+    probe: &Path,
+) -> anyhow::Result<(u32, u32, relight::stream::ProbeData)> {
+    let is_exr = probe
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
+    if is_exr {
+        let (w, h, px) = relight::image_io::read_exr_rgb(probe)
+            .map_err(|why| anyhow::anyhow!("reading the probe image {}: {why}", probe.display()))?;
+        Ok((
+            w as u32,
+            h as u32,
+            relight::stream::ProbeData::Linear(px.into_iter().flatten().collect()),
+        ))
+    } else {
+        let img = image::open(probe)
+            .with_context(|| format!("reading the probe image {}", probe.display()))?
+            .to_rgb8();
+        let (w, h) = img.dimensions();
+        Ok((w, h, relight::stream::ProbeData::Srgb8(img.into_raw())))
+    }
+}
+
 /// `relight still --probe`: the light from a probe image taken with the photo.
 fn with_probe(
     p: &Pipeline,
@@ -47,36 +71,18 @@ fn with_probe(
     let bundle = cached_bundle(p, &p.cache_path())?;
     let calib = relight::assemble::probe_calib(p)?;
     let sampler = ProbeSampler::new(&calib, relight::light::sampling_dome(&bundle));
-    let is_exr = probe
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
-    let (pw, ph, linear, srgb);
-    if is_exr {
-        let (w, h, px) = relight::image_io::read_exr_rgb(probe)
-            .map_err(|why| anyhow::anyhow!("reading the probe image {}: {why}", probe.display()))?;
-        (pw, ph) = (w as u32, h as u32);
-        linear = px.into_iter().flatten().collect::<Vec<f32>>();
-        srgb = Vec::new();
-    } else {
-        let img = image::open(probe)
-            .with_context(|| format!("reading the probe image {}", probe.display()))?
-            .to_rgb8();
-        (pw, ph) = img.dimensions();
-        srgb = img.into_raw();
-        linear = Vec::new();
-    }
-    let frame = if is_exr {
-        ProbeFrame::Linear {
+    let (pw, ph, data) = read_probe_image(probe)?;
+    let frame = match &data {
+        relight::stream::ProbeData::Linear(v) => ProbeFrame::Linear {
             width: pw,
             height: ph,
-            data: &linear,
-        }
-    } else {
-        ProbeFrame::Srgb8 {
+            data: v,
+        },
+        relight::stream::ProbeData::Srgb8(v) => ProbeFrame::Srgb8 {
             width: pw,
             height: ph,
-            data: &srgb,
-        }
+            data: v,
+        },
     };
     let w = sampler
         .sample(&frame)

@@ -106,7 +106,8 @@ impl SyntheticDay {
         }
     }
 
-    fn probe_at(&self, t: f64, out: &mut [f32]) {
+    /// The probe frame at `t` (linear, in units of the camera's white): its two keyframes mixed.
+    pub fn probe_at(&self, t: f64, out: &mut [f32]) {
         let (a, b, f) = self.keys(t);
         for ((o, x), y) in out.iter_mut().zip(&self.probe[a]).zip(&self.probe[b]) {
             *o = x + f * (y - x);

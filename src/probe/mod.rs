@@ -22,6 +22,7 @@
 
 pub mod filter;
 mod frame;
+pub mod radiometry;
 
 pub use crate::color::srgb8_to_linear_table;
 pub use frame::ProbeFrame;
