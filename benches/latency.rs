@@ -64,6 +64,7 @@ fn main() {
             gpu: None,
             sun: None,
             light_filter: relight::probe::filter::LightFilterSpec::OFF,
+            overlay: false,
         };
         let r = run(
             &method,

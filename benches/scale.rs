@@ -463,6 +463,7 @@ fn main() {
                 gpu: None,
                 sun: None,
                 light_filter: relight::probe::filter::LightFilterSpec::OFF,
+                overlay: false,
             };
             run(
                 &method,

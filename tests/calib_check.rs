@@ -219,3 +219,57 @@ fn radiometry_recovers_the_probe_to_camera_scale() {
     let err = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
     assert!(err.contains("found 0 camera and 0 probe frames"), "{err}");
 }
+
+/// `relight run --overlay`: the output frames carry the silhouette and the shadow's outline, and
+/// nothing else changes (a lossless run of the small demo with and without it, frame by frame).
+#[test]
+fn run_overlay_draws_the_outlines_and_nothing_else() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, flag) in [("plain", false), ("overlay", true)] {
+        let text = common::Fixture::small_demo()
+            .set_toml(
+                "run.sink",
+                &format!("{{ kind = \"png\", dir = \"{name}\" }}"),
+            )
+            .set("run.policy", "lossless")
+            .text();
+        std::fs::write(dir.path().join(format!("{name}.toml")), text).unwrap();
+        let mut cmd = Command::cargo_bin("relight").unwrap();
+        cmd.current_dir(dir.path())
+            .args(["run", &format!("{name}.toml"), "--frames", "12"]);
+        if flag {
+            cmd.arg("--overlay");
+        }
+        cmd.assert().success();
+    }
+    let mut frames = std::fs::read_dir(dir.path().join("overlay"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect::<Vec<_>>();
+    frames.sort();
+    assert!(frames.len() >= 10, "{frames:?}");
+    for f in &frames[frames.len() - 3..] {
+        let a = image::open(dir.path().join("plain").join(f))
+            .unwrap()
+            .to_rgb8();
+        let b = image::open(dir.path().join("overlay").join(f))
+            .unwrap()
+            .to_rgb8();
+        let (mut cyan, mut magenta) = (0, 0);
+        for (p, q) in a.pixels().zip(b.pixels()) {
+            if p != q {
+                assert!(
+                    q.0 == SILHOUETTE || q.0 == SHADOW_OUTLINE,
+                    "{f:?}: a pixel changed to {:?}",
+                    q.0
+                );
+            }
+            cyan += usize::from(q.0 == SILHOUETTE);
+            magenta += usize::from(q.0 == SHADOW_OUTLINE);
+        }
+        assert!(
+            cyan > 100 && magenta > 50,
+            "{f:?}: {cyan} / {magenta} drawn"
+        );
+    }
+}

@@ -219,6 +219,7 @@ fn the_filter_steadies_the_live_composite() {
             gpu: None,
             sun: None,
             light_filter: LightFilterSpec::default(),
+            overlay: false,
         },
         day,
         bundle: &bundle,

@@ -178,6 +178,7 @@ fn the_pipeline_on_the_gpu_backend() {
         gpu: Some(&lighting),
         sun: None,
         light_filter: relight::probe::filter::LightFilterSpec::OFF,
+        overlay: false,
         ..method(&s)
     });
     // The report says where it ran.

@@ -340,6 +340,7 @@ fn a_nested_bundle_streams_through_its_cut() {
         gpu: None,
         sun: None,
         light_filter: relight::probe::filter::LightFilterSpec::OFF,
+        overlay: false,
     };
     let out = Collect::default();
     let r = run(

@@ -380,6 +380,7 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
         gpu: None,
         sun: None,
         light_filter: relight::probe::filter::LightFilterSpec::OFF,
+        overlay: false,
     };
     let got = KeepAll::default();
     let report = run(

@@ -101,6 +101,7 @@ pub fn run(args: &FlickerArgs) -> anyhow::Result<Vec<FlickerRow>> {
             gpu: None,
             sun: None,
             light_filter: LightFilterSpec::default(),
+            overlay: false,
         },
         day,
         bundle: &bundle,

@@ -167,6 +167,10 @@ enum Command {
         /// GPU if there is one, else the CPU).
         #[arg(long, value_enum)]
         backend: Option<BackendArg>,
+        /// Draw the object's silhouette (cyan) and its shadow's outline under the current light
+        /// (magenta) on every output frame: misregistration live (see `relight calib check`).
+        #[arg(long)]
+        overlay: bool,
     },
     /// Record the camera and probe streams of a pipeline file, with timestamps, for replay.
     /// Ctrl-C stops and keeps every complete frame.
@@ -444,12 +448,14 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             policy,
             window,
             backend,
+            overlay,
         } => run::run_pipeline(&run::RunArgs {
             pipeline,
             duration,
             frames,
             report,
             window,
+            overlay,
             policy: policy.map(|p| match p {
                 PolicyArg::Live => relight::pipeline::Policy::Live,
                 PolicyArg::Lossless => relight::pipeline::Policy::Lossless,

@@ -39,6 +39,8 @@ pub struct RunArgs {
     pub window: f64,
     /// Override the backend.
     pub backend: Option<relight::gpu::Backend>,
+    /// Draw the silhouette and the shadow's outline on the output.
+    pub overlay: bool,
 }
 
 /// Run a pipeline file.
@@ -168,6 +170,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         gpu: gpu.as_ref(),
         sun: sun.as_ref(),
         light_filter: p.file.run.light_filter,
+        overlay: args.overlay,
     };
     let limits = Limits {
         duration: args.duration.map(Duration::from_secs_f64),

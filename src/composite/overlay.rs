@@ -122,3 +122,67 @@ pub fn draw(
     }
     drawn
 }
+
+/// The overlay of a live run (`relight run --overlay`): the silhouette (fixed) and the outline of
+/// the shadow in the current gain map (redrawn when the lighting changes), drawn on every
+/// composited frame.
+#[derive(Debug, Clone)]
+pub struct LiveOverlay {
+    silhouette: Vec<usize>,
+    shadow: Vec<usize>,
+    version: Option<u64>,
+    mask: Vec<bool>,
+}
+
+impl LiveOverlay {
+    /// The overlay of `plan`'s region.
+    pub fn new(plan: &super::CompositePlan) -> Self {
+        let (w, h) = plan.size();
+        let object: Vec<bool> = plan
+            .pixel_slots()
+            .iter()
+            .map(|&s| s != super::SLOT_NONE && s & super::SLOT_OBJECT != 0)
+            .collect();
+        Self {
+            silhouette: outline(&object, w, h),
+            shadow: Vec::new(),
+            version: None,
+            mask: Vec::new(),
+        }
+    }
+
+    /// The shadow's outline from `map` (update `version`), unless it is the one drawn already:
+    /// influence pixels whose green gain is below [`SHADOW_EDGE`].
+    pub fn update(&mut self, plan: &super::CompositePlan, map: &super::GainMap, version: u64) {
+        if self.version == Some(version) {
+            return;
+        }
+        self.version = Some(version);
+        let below = super::quantize_gain(SHADOW_EDGE);
+        let (w, h) = plan.size();
+        self.mask.clear();
+        self.mask.extend(plan.pixel_slots().iter().map(|&s| {
+            s != super::SLOT_NONE
+                && s & super::SLOT_OBJECT == 0
+                && map
+                    .gains
+                    .get(3 * s as usize + 1)
+                    .is_some_and(|&l| l < below)
+        }));
+        self.shadow = outline(&self.mask, w, h);
+    }
+
+    /// Draw it on `frame` (RGB8 of the plan's size).
+    pub fn draw(&self, frame: &mut [u8]) {
+        for (set, colour) in [
+            (&self.shadow, SHADOW_OUTLINE),
+            (&self.silhouette, SILHOUETTE),
+        ] {
+            for &p in set {
+                if let Some(px) = frame.get_mut(3 * p..3 * p + 3) {
+                    px.copy_from_slice(&colour);
+                }
+            }
+        }
+    }
+}

@@ -114,6 +114,9 @@ pub struct Method<'a> {
     /// The temporal filter of each update's light (`[run] light_filter`;
     /// [`LightFilterSpec::OFF`] passes it unchanged).
     pub light_filter: LightFilterSpec,
+    /// Draw the object's silhouette and its shadow's outline on every output frame
+    /// (`relight run --overlay`; [`crate::composite::overlay::LiveOverlay`]).
+    pub overlay: bool,
 }
 
 /// What a stage that makes lighting updates keeps between them: the incremental blend of temporal

@@ -511,6 +511,9 @@ pub(super) fn compositor_stage(
         flicker: None,
     };
     let mut meter = super::flicker::FlickerMeter::default();
+    let mut overlay = method
+        .overlay
+        .then(|| crate::composite::overlay::LiveOverlay::new(method.plan));
     let live = sh.live;
     let compositor = Compositor::default();
     let mut own = OwnLighting {
@@ -605,6 +608,10 @@ pub(super) fn compositor_stage(
         record(&mut t.composite, t1 - t0);
         if lighting.probe_captured.is_some() {
             meter.observe(method.plan, &lighting.gain, &out.data);
+            if let Some(o) = &mut overlay {
+                o.update(method.plan, &lighting.gain, lighting.version);
+                o.draw(&mut out.data);
+            }
         }
         let age = if live {
             lighting

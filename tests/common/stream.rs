@@ -76,6 +76,7 @@ pub fn method(s: &Setup) -> Method<'_> {
         gpu: None,
         sun: None,
         light_filter: relight::probe::filter::LightFilterSpec::OFF,
+        overlay: false,
     }
 }
 
