@@ -496,20 +496,21 @@ pub fn bake_shard(
                 }
             }
             let mut sets: [EncodedSet; 3] = Default::default();
-            let flat = |px: &[PixelResult], f: &dyn Fn(&PixelResult) -> Vec<f32>| -> Vec<f32> {
-                px.iter().flat_map(f).collect()
-            };
             let planes = n * channels as usize;
+            // The tile's values, pixel-major, copied slice by slice.
+            let flat = |px: &[PixelResult], f: &dyn Fn(&PixelResult) -> &[f32]| -> Vec<f32> {
+                let mut v = Vec::with_capacity(px.len() * planes);
+                for p in px {
+                    v.extend_from_slice(f(p));
+                }
+                v
+            };
             if !object.is_empty() {
-                sets[0].push_tile(
-                    &flat(&object, &|p| p.with_object.clone()),
-                    planes,
-                    spec.precision,
-                );
+                sets[0].push_tile(&flat(&object, &|p| &p.with_object), planes, spec.precision);
             }
             if !influence.is_empty() {
                 sets[1].push_tile(
-                    &flat(&influence, &|p| p.without_object.clone()),
+                    &flat(&influence, &|p| &p.without_object),
                     planes,
                     spec.precision,
                 );
@@ -520,14 +521,15 @@ pub fn bake_shard(
                 } else {
                     f32::NEG_INFINITY
                 };
-                let d = |p: &PixelResult| -> Vec<f32> {
-                    p.without_object
-                        .iter()
-                        .zip(&p.with_object)
-                        .map(|(s, o)| (s - o).max(floor))
-                        .collect()
-                };
-                let mut shadow = flat(&influence, &d);
+                let mut shadow = Vec::with_capacity(influence.len() * planes);
+                for p in &influence {
+                    shadow.extend(
+                        p.without_object
+                            .iter()
+                            .zip(&p.with_object)
+                            .map(|(s, o)| (s - o).max(floor)),
+                    );
+                }
                 if bounces.bounces > 0 {
                     drop_faint_planes(&mut shadow, &influence, planes);
                 }

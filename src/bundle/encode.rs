@@ -32,10 +32,25 @@ impl EncodedSet {
     /// in storage order.
     pub fn push_tile(&mut self, values: &[f32], cells: usize, precision: Precision) {
         let pixels = values.len() / cells.max(1);
+        // Columns are gathered a block of COLUMNS cells at a time (one pass over the tile's rows
+        // per block, each row's run of the block's values contiguous), not one strided pass per
+        // cell: at 6500 cells a row is 26 KB apart from the next.
+        const COLUMNS: usize = 64;
+        let mut block = vec![0.0f32; COLUMNS * pixels];
         let mut column = Vec::with_capacity(pixels);
         for i in 0..cells {
+            let (b0, j) = (i - i % COLUMNS, i % COLUMNS);
+            if j == 0 {
+                let width = COLUMNS.min(cells - b0);
+                for k in 0..pixels {
+                    let row = &values[k * cells + b0..k * cells + b0 + width];
+                    for (c, &v) in row.iter().enumerate() {
+                        block[c * pixels + k] = v;
+                    }
+                }
+            }
             column.clear();
-            column.extend((0..pixels).map(|k| values[k * cells + i]));
+            column.extend_from_slice(&block[j * pixels..(j + 1) * pixels]);
             let first = column[0];
             if column.iter().all(|v| v.to_bits() == first.to_bits()) {
                 let kind = if first == 0.0 {
