@@ -222,7 +222,6 @@ fn the_filter_steadies_the_live_composite() {
             overlay: false,
         },
         day,
-        bundle: &bundle,
     };
     use relight::eval::flicker::run;
     let off = run(&setup, 1, 1.0, None, 5.0).unwrap();

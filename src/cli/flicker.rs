@@ -104,7 +104,6 @@ pub fn run(args: &FlickerArgs) -> anyhow::Result<Vec<FlickerRow>> {
             overlay: false,
         },
         day,
-        bundle: &bundle,
     };
     let mut rows = Vec::new();
     for &w in &args.windows {

@@ -138,9 +138,9 @@ impl LevelIndex {
 /// of the last entry stays inside it.
 pub(super) const TABLE_BYTES: usize = 256 * (TOP_LEVEL as usize + 1) + 4;
 
-/// `encode(decode(c)·g_l)` for every level `l` and code `c` (by the power arithmetic of
-/// [`super::power`] above the sRGB toe, by the exact encoder below it), each level's `K` for that
-/// arithmetic, and which levels change no code.
+/// `encode(decode(c)·g_l)` for every level `l` and code `c`, by the integer arithmetic of
+/// [`super::power`] (in both toes too: within 0.03 of a code of the real-valued encoder), each
+/// level's `K` for that arithmetic, and which levels change no code.
 #[derive(Debug)]
 pub struct ApplyTable {
     /// `out[256·l + c]` (a fixed size, so that a clamped index needs no bounds check).

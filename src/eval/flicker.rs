@@ -14,7 +14,6 @@
 //!   the unshadowed ground (gain at least 0.99 in the first frame's map), in the composites and in
 //!   the camera frames (regenerated from the day and the frame's seed), averaged over the pixels.
 
-use crate::bundle::Bundle;
 use crate::composite::{CompositePlan, GainMap, SLOT_NONE, SLOT_OBJECT, quantize_gain};
 use crate::eval::synth::FrameNoise;
 use crate::eval::synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe};
@@ -145,14 +144,12 @@ pub struct FlickerRow {
     pub dropped: u64,
 }
 
-/// What [`run`] needs: the bundle and what is built from it once.
+/// What [`run`] needs: the method (its bundle and what is built from it once) and the day.
 pub struct FlickerSetup<'a> {
     /// The method (its light filter is replaced per run).
     pub method: Method<'a>,
     /// The static day (two keyframes, a period long enough to stand still).
     pub day: Arc<SyntheticDay>,
-    /// The bundle.
-    pub bundle: &'a Bundle,
 }
 
 /// The shadowed pixels and the object pixels (byte offsets of their green channel), and the
