@@ -27,7 +27,8 @@ pub const SKIP_FRAMES: u64 = 30;
 /// The flicker in the run report.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Flicker {
-    /// Relative temporal standard deviation of the shadowed pixels' mean, %.
+    /// Relative temporal standard deviation of the shadowed pixels' mean, % (0 when there are
+    /// none: `shadow_pixels` says so, e.g. under an overcast sky).
     pub shadow_pct: f64,
     /// The same for the object pixels, %.
     pub object_pct: f64,
