@@ -51,20 +51,8 @@ fn main() {
         ("live, all 400 cells", Pruning::None),
     ] {
         let method = Method {
-            bundle: &bundle,
-            sampler: &sampler,
-            energy: &energy,
-            variation: &[],
             pruning,
-            cut: Default::default(),
-            fill: None,
-            temporal: None,
-            shadows: None,
-            plan: &plan,
-            gpu: None,
-            sun: None,
-            light_filter: relight::probe::filter::LightFilterSpec::OFF,
-            overlay: false,
+            ..Method::plain(&bundle, &sampler, &energy, &plan)
         };
         let r = run(
             &method,

@@ -37,7 +37,7 @@ use relight::eval::synth::render_probe;
 use relight::eval::synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe};
 use relight::pipeline::{Limits, Method, NullSink, Policy, run};
 use relight::probe::{ProbeFrame, ProbeSampler};
-use relight::prune::{Pruning, cell_energy};
+use relight::prune::cell_energy;
 use relight::rng::hash4;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -449,22 +449,7 @@ fn main() {
                 SyntheticDay::new(&p.camera, &p.scene, p.dome.spec().domain, &calib, 4, 20.0)
                     .expect("day"),
             );
-            let method = Method {
-                bundle: &bundle,
-                sampler: &sampler,
-                energy: &energy,
-                variation: &[],
-                pruning: Pruning::ErrorBudget { max_error: 0.01 },
-                cut: Default::default(),
-                fill: None,
-                temporal: None,
-                shadows: None,
-                plan: &plan,
-                gpu: None,
-                sun: None,
-                light_filter: relight::probe::filter::LightFilterSpec::OFF,
-                overlay: false,
-            };
+            let method = Method::plain(&bundle, &sampler, &energy, &plan);
             run(
                 &method,
                 Box::new(SyntheticCamera::new(day.clone(), 30.0).expect("camera")),

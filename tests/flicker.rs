@@ -206,20 +206,8 @@ fn the_filter_steadies_the_live_composite() {
     );
     let setup = relight::eval::flicker::FlickerSetup {
         method: relight::pipeline::Method {
-            bundle: &bundle,
-            sampler: &sampler,
-            energy: &energy,
-            variation: &[],
-            pruning: relight::prune::Pruning::ErrorBudget { max_error: 0.01 },
-            cut: Default::default(),
-            fill: None,
-            temporal: None,
-            shadows: None,
-            plan: &plan,
-            gpu: None,
-            sun: None,
             light_filter: LightFilterSpec::default(),
-            overlay: false,
+            ..relight::pipeline::Method::plain(&bundle, &sampler, &energy, &plan)
         },
         day,
     };

@@ -27,6 +27,30 @@ fn sky(n: usize, seed: u64) -> Vec<Vec3> {
         .collect()
 }
 
+/// The GPU's per-frame composite of `map` (update `version`) on `cam`, and the CPU oracle's
+/// `Compositor::composite` of the same blend: within one code value everywhere (the gain map's
+/// bound, `tests/composite.rs`). Returns both frames.
+fn gpu_within_one_code(
+    frames: &mut GpuFrames,
+    map: &GainMap,
+    version: u64,
+    cam: &[u8],
+    (b, cpu): (&relight::bundle::Bundle, &relight::blend::BlendSums),
+) -> (Vec<u8>, Vec<u8>) {
+    let (w, h) = (b.header().width, b.header().height);
+    let (mut got, mut want) = (Vec::new(), Vec::new());
+    frames.apply(map, version, cam, &mut got).unwrap();
+    Compositor::default()
+        .composite(b, cpu, cam, w, h, &mut want)
+        .unwrap();
+    let worst = got.iter().zip(&want).map(|(a, b)| a.abs_diff(*b)).max();
+    assert!(
+        worst <= Some(1),
+        "update {version}: {worst:?} codes from the CPU oracle"
+    );
+    (got, want)
+}
+
 #[test]
 fn gpu_blend_gain_map_and_composite_equal_the_cpu_oracle() {
     let ctx = context();
@@ -74,16 +98,7 @@ fn gpu_blend_gain_map_and_composite_equal_the_cpu_oracle() {
         let cam: Vec<u8> = (0..3 * w * h)
             .map(|i| (hash4(4, u64::from(i), seed, 0) % 256) as u8)
             .collect();
-        let (mut got, mut want) = (Vec::new(), Vec::new());
-        frames.apply(&map, seed, &cam, &mut got).unwrap();
-        compositor
-            .composite(&b, &cpu, &cam, w, h, &mut want)
-            .unwrap();
-        let worst = got.iter().zip(&want).map(|(a, b)| a.abs_diff(*b)).max();
-        assert!(
-            worst <= Some(1),
-            "seed {seed}: {worst:?} codes from the oracle"
-        );
+        let (mut got, want) = gpu_within_one_code(&mut frames, &map, seed, &cam, (&b, &cpu));
         off += got.iter().zip(&want).filter(|(a, b)| a != b).count();
         total += got.len();
         // The GPU's per-frame composite of the CPU's gain map is the CPU's, byte for byte.
@@ -253,7 +268,6 @@ fn gpu_blends_rgb_transport_as_the_cpu() {
     let n = b.sources();
     let plan = CompositePlan::new(&b);
     let gpu_l = GpuLighting::new(&ctx, &b, &plan).unwrap();
-    let compositor = Compositor::default();
     let mut frames = GpuFrames::new(&ctx, &plan);
     for (seed, kept) in [
         (1u64, (0..n as u32).collect::<Vec<_>>()),
@@ -284,16 +298,7 @@ fn gpu_blends_rgb_transport_as_the_cpu() {
         let cam: Vec<u8> = (0..3 * w * h)
             .map(|i| (hash4(5, u64::from(i), seed, 0) % 200) as u8)
             .collect();
-        let (mut got, mut want) = (Vec::new(), Vec::new());
-        frames.apply(&map, seed, &cam, &mut got).unwrap();
-        compositor
-            .composite(&b, &cpu, &cam, w, h, &mut want)
-            .unwrap();
-        let worst = got.iter().zip(&want).map(|(a, b)| a.abs_diff(*b)).max();
-        assert!(
-            worst <= Some(1),
-            "seed {seed}: {worst:?} codes from the CPU"
-        );
+        let (got, _) = gpu_within_one_code(&mut frames, &map, seed, &cam, (&b, &cpu));
         if seed == 1 {
             let raised = got.iter().zip(&cam).filter(|(g, c)| g > c).count();
             eprintln!("rgb: {raised} bytes raised above the camera's");

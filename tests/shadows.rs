@@ -337,7 +337,7 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
         CameraSource, Limits, Method, Pace, Policy, ProbeImage, ProbeSource, Recorder,
         ReplayCamera, ReplayProbe, StreamReader, VideoFrame, run,
     };
-    use relight::prune::{Pruning, cell_energy};
+    use relight::prune::cell_energy;
     use std::sync::Arc;
     let dir = tempfile::tempdir().unwrap();
     let (p, b, obs) = setup(dir.path());
@@ -367,20 +367,8 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
     let energy = cell_energy(&b);
     let plan = relight::composite::CompositePlan::new(&b);
     let m = Method {
-        bundle: &b,
-        sampler: &sampler,
-        energy: &energy,
-        variation: &[],
-        pruning: Pruning::ErrorBudget { max_error: 0.01 },
-        cut: Default::default(),
-        fill: None,
-        temporal: None,
         shadows: Some(&light),
-        plan: &plan,
-        gpu: None,
-        sun: None,
-        light_filter: relight::probe::filter::LightFilterSpec::OFF,
-        overlay: false,
+        ..Method::plain(&b, &sampler, &energy, &plan)
     };
     let got = KeepAll::default();
     let report = run(

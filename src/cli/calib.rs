@@ -147,7 +147,7 @@ fn files(dir: &std::path::Path, prefix: &str, exts: &[&str]) -> anyhow::Result<V
 pub fn radiometry(
     args: &RadiometryArgs,
 ) -> anyhow::Result<relight::probe::radiometry::RadiometryFit> {
-    use relight::probe::{ProbeFrame, ProbeSampler};
+    use relight::probe::ProbeSampler;
     let p = Pipeline::load(&args.pipeline)?;
     let cameras = files(&args.dir, "camera", &["png", "jpg", "jpeg"])?;
     let probes = files(&args.dir, "probe", &["exr", "png", "jpg", "jpeg"])?;
@@ -168,19 +168,8 @@ pub fn radiometry(
     let mut sums = BlendSums::default();
     for (camera, probe) in cameras.iter().zip(&probes) {
         let frame = read_photo(&p, camera, &args.pipeline)?;
-        let (pw, ph, data) = super::still::read_probe_image(probe)?;
-        let view = match &data {
-            relight::stream::ProbeData::Linear(v) => ProbeFrame::Linear {
-                width: pw,
-                height: ph,
-                data: v,
-            },
-            relight::stream::ProbeData::Srgb8(v) => ProbeFrame::Srgb8 {
-                width: pw,
-                height: ph,
-                data: v,
-            },
-        };
+        let image = super::still::read_probe_image(probe)?;
+        let view = image.view();
         let r = sampler
             .sample(&view)
             .with_context(|| format!("sampling the probe image {}", probe.display()))?

@@ -10,7 +10,7 @@ use relight::eval::flicker::{FlickerRow, FlickerSetup, run as run_once};
 use relight::eval::synthetic::SyntheticDay;
 use relight::probe::ProbeSampler;
 use relight::probe::filter::LightFilterSpec;
-use relight::prune::{Pruning, cell_energy};
+use relight::prune::cell_energy;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -88,20 +88,8 @@ pub fn run(args: &FlickerArgs) -> anyhow::Result<Vec<FlickerRow>> {
     )?);
     let setup = FlickerSetup {
         method: relight::pipeline::Method {
-            bundle: &bundle,
-            sampler: &sampler,
-            energy: &energy,
-            variation: &[],
-            pruning: Pruning::ErrorBudget { max_error: 0.01 },
-            cut: Default::default(),
-            fill: None,
-            temporal: None,
-            shadows: None,
-            plan: &plan,
-            gpu: None,
-            sun: None,
             light_filter: LightFilterSpec::default(),
-            overlay: false,
+            ..relight::pipeline::Method::plain(&bundle, &sampler, &energy, &plan)
         },
         day,
     };

@@ -30,27 +30,32 @@ pub(super) fn read_photo(p: &Pipeline, photo: &Path, pipeline: &Path) -> anyhow:
 }
 
 /// A probe image: a linear `.exr` (its `chromaticities` honoured) or an 8-bit sRGB PNG/JPEG.
-pub(super) fn read_probe_image(
-    probe: &Path,
-) -> anyhow::Result<(u32, u32, relight::stream::ProbeData)> {
+pub(super) fn read_probe_image(probe: &Path) -> anyhow::Result<relight::stream::ProbeImage> {
+    use relight::stream::{ProbeData, ProbeImage};
     let is_exr = probe
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
-    if is_exr {
+    let (width, height, data) = if is_exr {
         let (w, h, px) = relight::image_io::read_exr_rgb(probe)
             .map_err(|why| anyhow::anyhow!("reading the probe image {}: {why}", probe.display()))?;
-        Ok((
+        (
             w as u32,
             h as u32,
-            relight::stream::ProbeData::Linear(px.into_iter().flatten().collect()),
-        ))
+            ProbeData::Linear(px.into_iter().flatten().collect()),
+        )
     } else {
         let img = image::open(probe)
             .with_context(|| format!("reading the probe image {}", probe.display()))?
             .to_rgb8();
         let (w, h) = img.dimensions();
-        Ok((w, h, relight::stream::ProbeData::Srgb8(img.into_raw())))
-    }
+        (w, h, ProbeData::Srgb8(img.into_raw()))
+    };
+    Ok(ProbeImage {
+        width,
+        height,
+        data,
+        ..ProbeImage::new(0, 0)
+    })
 }
 
 /// `relight still --probe`: the light from a probe image taken with the photo.
@@ -61,7 +66,7 @@ fn with_probe(
     probe: &Path,
     scale: f32,
 ) -> anyhow::Result<()> {
-    use relight::probe::{ProbeFrame, ProbeSampler};
+    use relight::probe::ProbeSampler;
     if !(scale.is_finite() && scale > 0.0) {
         anyhow::bail!(
             "--probe-scale {scale}: expected a positive factor (1 when the probe image and the photo were exposed alike)"
@@ -71,19 +76,8 @@ fn with_probe(
     let bundle = cached_bundle(p, &p.cache_path())?;
     let calib = relight::assemble::probe_calib(p)?;
     let sampler = ProbeSampler::new(&calib, relight::light::sampling_dome(&bundle));
-    let (pw, ph, data) = read_probe_image(probe)?;
-    let frame = match &data {
-        relight::stream::ProbeData::Linear(v) => ProbeFrame::Linear {
-            width: pw,
-            height: ph,
-            data: v,
-        },
-        relight::stream::ProbeData::Srgb8(v) => ProbeFrame::Srgb8 {
-            width: pw,
-            height: ph,
-            data: v,
-        },
-    };
+    let image = read_probe_image(probe)?;
+    let frame = image.view();
     let w = sampler
         .sample(&frame)
         .with_context(|| format!("sampling the probe image {}", probe.display()))?;

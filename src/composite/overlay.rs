@@ -128,6 +128,9 @@ pub fn draw(
 /// composited frame.
 #[derive(Debug, Clone)]
 pub struct LiveOverlay {
+    /// The plan's [`super::CompositePlan::pixel_slots`], kept: an update reads them all.
+    slots: Vec<u32>,
+    size: (u32, u32),
     silhouette: Vec<usize>,
     shadow: Vec<usize>,
     version: Option<u64>,
@@ -138,30 +141,33 @@ impl LiveOverlay {
     /// The overlay of `plan`'s region.
     pub fn new(plan: &super::CompositePlan) -> Self {
         let (w, h) = plan.size();
-        let object: Vec<bool> = plan
-            .pixel_slots()
+        let slots = plan.pixel_slots();
+        let object: Vec<bool> = slots
             .iter()
             .map(|&s| s != super::SLOT_NONE && s & super::SLOT_OBJECT != 0)
             .collect();
         Self {
             silhouette: outline(&object, w, h),
+            slots,
+            size: (w, h),
             shadow: Vec::new(),
             version: None,
             mask: Vec::new(),
         }
     }
 
-    /// The shadow's outline from `map` (update `version`), unless it is the one drawn already:
-    /// influence pixels whose green gain is below [`SHADOW_EDGE`].
-    pub fn update(&mut self, plan: &super::CompositePlan, map: &super::GainMap, version: u64) {
+    /// The shadow's outline from `map` (update `version`, of the plan the overlay was made for),
+    /// unless it is the one drawn already: influence pixels whose green gain is below
+    /// [`SHADOW_EDGE`].
+    pub fn update(&mut self, map: &super::GainMap, version: u64) {
         if self.version == Some(version) {
             return;
         }
         self.version = Some(version);
         let below = super::quantize_gain(SHADOW_EDGE);
-        let (w, h) = plan.size();
+        let (w, h) = self.size;
         self.mask.clear();
-        self.mask.extend(plan.pixel_slots().iter().map(|&s| {
+        self.mask.extend(self.slots.iter().map(|&s| {
             s != super::SLOT_NONE
                 && s & super::SLOT_OBJECT == 0
                 && map

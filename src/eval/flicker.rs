@@ -14,10 +14,10 @@
 //!   the unshadowed ground (gain at least 0.99 in the first frame's map), in the composites and in
 //!   the camera frames (regenerated from the day and the frame's seed), averaged over the pixels.
 
-use crate::composite::{CompositePlan, GainMap, SLOT_NONE, SLOT_OBJECT, quantize_gain};
+use crate::composite::{CompositePlan, GainMap};
 use crate::eval::synth::FrameNoise;
 use crate::eval::synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe};
-use crate::pipeline::flicker::{Flicker, SHADOWED_BELOW};
+use crate::pipeline::flicker::{Flicker, pixel_sets, strided};
 use crate::pipeline::{Limits, Method, Policy, ProbeData, ProbeImage, ProbeSource, RunReport};
 use crate::stream::{Sink, SourceError, VideoFrame};
 use serde::Serialize;
@@ -159,27 +159,18 @@ pub fn watch_sets(
     map: &GainMap,
     cap: usize,
 ) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
-    let below = quantize_gain(SHADOWED_BELOW);
-    let unit = quantize_gain(0.99);
-    let (mut shadow, mut object, mut ground) = (Vec::new(), Vec::new(), Vec::new());
-    for (p, &slot) in plan.pixel_slots().iter().enumerate() {
-        if slot != SLOT_NONE && slot & SLOT_OBJECT != 0 {
-            object.push(3 * p + 1);
-            continue;
-        }
-        let g = (slot != SLOT_NONE).then(|| &map.gains[3 * slot as usize..3 * slot as usize + 3]);
-        match g {
-            Some(g) if g.iter().all(|&l| l < below) => shadow.push(3 * p + 1),
-            Some(g) if g.iter().all(|&l| l >= unit) => ground.extend([3 * p, 3 * p + 1, 3 * p + 2]),
-            None => ground.extend([3 * p, 3 * p + 1, 3 * p + 2]),
-            _ => {}
-        }
-    }
-    let stride = |v: Vec<usize>| {
-        let k = v.len().div_ceil(cap).max(1);
-        v.into_iter().step_by(k).collect::<Vec<_>>()
-    };
-    (stride(shadow), stride(object), stride(ground))
+    let sets = pixel_sets(plan, map);
+    let green = |v: Vec<usize>| strided(v, cap).into_iter().map(|p| 3 * p + 1).collect();
+    let ground = sets
+        .unshadowed
+        .iter()
+        .flat_map(|&p| [3 * p, 3 * p + 1, 3 * p + 2])
+        .collect();
+    (
+        green(sets.shadowed),
+        green(sets.object),
+        strided(ground, cap),
+    )
 }
 
 /// One live run of `seconds`: the static day (or a step of `factor` at `step_at_s`) with sensor

@@ -125,27 +125,48 @@ impl FlickerMeter {
     }
 }
 
-/// The shadowed and object pixels of `map` (byte offsets), each strided down to [`MAX_PIXELS`].
-fn choose_sets(plan: &CompositePlan, map: &GainMap) -> [Vec<usize>; 2] {
+/// The frame's pixels (indices, raster order) by what a gain map does to them.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PixelSets {
+    /// Influence pixels with every channel's gain below [`SHADOWED_BELOW`].
+    pub shadowed: Vec<usize>,
+    /// Object pixels.
+    pub object: Vec<usize>,
+    /// Real surfaces the light reaches unshadowed: influence pixels with every gain at least
+    /// 0.99, and the pixels outside the region.
+    pub unshadowed: Vec<usize>,
+}
+
+/// [`PixelSets`] of `map` (of `plan`'s region).
+pub fn pixel_sets(plan: &CompositePlan, map: &GainMap) -> PixelSets {
     let below = quantize_gain(SHADOWED_BELOW);
-    let (mut shadow, mut object) = (Vec::new(), Vec::new());
+    let unit = quantize_gain(0.99);
+    let mut sets = PixelSets::default();
     for (p, &slot) in plan.pixel_slots().iter().enumerate() {
         if slot == SLOT_NONE {
-            continue;
-        }
-        if slot & SLOT_OBJECT != 0 {
-            object.push(3 * p);
-        } else if map
-            .gains
-            .get(3 * slot as usize..3 * slot as usize + 3)
-            .is_some_and(|g| g.iter().all(|&l| l < below))
-        {
-            shadow.push(3 * p);
+            sets.unshadowed.push(p);
+        } else if slot & SLOT_OBJECT != 0 {
+            sets.object.push(p);
+        } else if let Some(g) = map.gains.get(3 * slot as usize..3 * slot as usize + 3) {
+            if g.iter().all(|&l| l < below) {
+                sets.shadowed.push(p);
+            } else if g.iter().all(|&l| l >= unit) {
+                sets.unshadowed.push(p);
+            }
         }
     }
-    let stride = |v: Vec<usize>| {
-        let k = v.len().div_ceil(MAX_PIXELS).max(1);
-        v.into_iter().step_by(k).collect()
-    };
-    [stride(shadow), stride(object)]
+    sets
+}
+
+/// Every `k`-th element of `v`, `k` the least that leaves at most `cap`.
+pub fn strided<T>(v: Vec<T>, cap: usize) -> Vec<T> {
+    let k = v.len().div_ceil(cap.max(1)).max(1);
+    v.into_iter().step_by(k).collect()
+}
+
+/// The shadowed and object pixels of `map` (byte offsets), each strided down to [`MAX_PIXELS`].
+fn choose_sets(plan: &CompositePlan, map: &GainMap) -> [Vec<usize>; 2] {
+    let sets = pixel_sets(plan, map);
+    let bytes = |v: Vec<usize>| strided(v, MAX_PIXELS).into_iter().map(|p| 3 * p).collect();
+    [bytes(sets.shadowed), bytes(sets.object)]
 }

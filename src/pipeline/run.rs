@@ -180,6 +180,35 @@ impl UpdateState {
     }
 }
 
+impl<'a> Method<'a> {
+    /// The plain method of a flat `bundle`: error-budget pruning at 1 % (the `[run]` default),
+    /// the default cut, and nothing else — no ambient fill, temporal reuse, light from shadows,
+    /// GPU, sun of its own, light filter or overlay. Set those with `Method { …, ..plain }`.
+    pub fn plain(
+        bundle: &'a Bundle,
+        sampler: &'a ProbeSampler,
+        energy: &'a [f64],
+        plan: &'a CompositePlan,
+    ) -> Self {
+        Self {
+            bundle,
+            sampler,
+            energy,
+            variation: &[],
+            pruning: Pruning::ErrorBudget { max_error: 0.01 },
+            cut: CutBudget::default(),
+            fill: None,
+            temporal: None,
+            shadows: None,
+            plan,
+            gpu: None,
+            sun: None,
+            light_filter: LightFilterSpec::OFF,
+            overlay: false,
+        }
+    }
+}
+
 impl Method<'_> {
     /// The probe frame sampled and its sources chosen (pruning or the cut): the first half of a
     /// lighting update, before the blend.

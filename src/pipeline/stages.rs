@@ -609,7 +609,7 @@ pub(super) fn compositor_stage(
         if lighting.probe_captured.is_some() {
             meter.observe(method.plan, &lighting.gain, &out.data);
             if let Some(o) = &mut overlay {
-                o.update(method.plan, &lighting.gain, lighting.version);
+                o.update(&lighting.gain, lighting.version);
                 o.draw(&mut out.data);
             }
         }

@@ -7,7 +7,7 @@ use relight::config::Pipeline;
 use relight::eval::synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe};
 use relight::pipeline::{CameraSource, Method, ProbeImage, ProbeSource, Recorder, VideoFrame};
 use relight::probe::ProbeSampler;
-use relight::prune::{Pruning, cell_energy};
+use relight::prune::cell_energy;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -62,22 +62,7 @@ pub fn record(s: &Setup, dir: &Path, frames: u64) {
 }
 
 pub fn method(s: &Setup) -> Method<'_> {
-    Method {
-        bundle: &s.bundle,
-        sampler: &s.sampler,
-        energy: &s.energy,
-        variation: &[],
-        pruning: Pruning::ErrorBudget { max_error: 0.01 },
-        cut: Default::default(),
-        fill: None,
-        temporal: None,
-        shadows: None,
-        plan: &s.plan,
-        gpu: None,
-        sun: None,
-        light_filter: relight::probe::filter::LightFilterSpec::OFF,
-        overlay: false,
-    }
+    Method::plain(&s.bundle, &s.sampler, &s.energy, &s.plan)
 }
 
 /// Every probe frame of the recording in `dir`, with its timestamp (streams record f32 RGB).

@@ -239,6 +239,8 @@ pub struct Trade<'a> {
     regions: Option<Prepared<'a>>,
     repeats: usize,
     sun: Option<SunSetup<'a>>,
+    /// The stated sensor's noise, for [`Row::flicker_shadow_pct`] (its table built once).
+    noise: FrameNoise,
 }
 
 /// What the methods with a sun of their own need: the scene to trace the disk in, and
@@ -280,6 +282,7 @@ impl<'a> Trade<'a> {
             }),
             repeats: repeats.max(1),
             sun: None,
+            noise: FrameNoise::new(1.0),
         }
     }
 
@@ -508,7 +511,6 @@ impl<'a> Trade<'a> {
         light: &dyn Fn(&[f32]) -> Result<FlickerLight, crate::probe::ProbeError>,
     ) -> Result<(f64, f64), crate::probe::ProbeError> {
         let b = prep.bundle;
-        let noise = FrameNoise::new(1.0);
         let mut sums = BlendSums::default();
         let frame = |probe: &[f32], sums: &mut BlendSums| {
             let (r, suns) = light(probe)?;
@@ -537,7 +539,7 @@ impl<'a> Trade<'a> {
                 .iter_mut()
                 .zip(&sky.probe)
                 .for_each(|(n, &v)| *n = v / sky.white);
-            noise.apply_bracketed(&mut noisy, seed);
+            self.noise.apply_bracketed(&mut noisy, seed);
             noisy.iter_mut().for_each(|n| *n *= sky.white);
             frame(&noisy, &mut sums)?;
             let mean = |v: &mut Vec<f64>, xs: &mut dyn Iterator<Item = f64>, n: usize| {
