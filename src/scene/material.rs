@@ -69,6 +69,9 @@ pub enum MaterialError {
     /// A non-positive size.
     #[error("texture size must be positive, got {0}")]
     BadSize(f32),
+    /// A glossy lobe that is out of range or not allowed on the part.
+    #[error("{0}")]
+    Specular(String),
     /// An image that cannot be read.
     #[error("cannot read texture {path}: {why}")]
     Image {

@@ -1,8 +1,10 @@
 //! The scene model: the real scene's proxy geometry (a ground plane and optional occluder meshes), the
-//! virtual object, their Lambertian materials, and ray casting against them.
+//! virtual object, their materials (Lambertian; object parts may add a glossy lobe, [`brdf`]), and
+//! ray casting against them.
 //!
 //! Scene frame: right-handed, z up, metres. The ground is the plane `z = height`.
 
+pub mod brdf;
 mod camera;
 mod material;
 mod mesh;
@@ -10,6 +12,7 @@ mod tracer;
 mod visibility;
 
 pub use crate::color::{linear_to_srgb, srgb_to_linear};
+pub use brdf::{Specular, SpecularSpec, reflectance};
 pub use camera::{Camera, CameraSpec, PoseSpec};
 pub use material::{Material, MaterialError, MaterialSpec};
 pub use mesh::{Mesh, MeshError, ShapeSpec, cuboid, cylinder, load_obj, sphere, torus, write_obj};
@@ -55,6 +58,10 @@ pub struct PartSpec {
     pub position: Option<[f32; 3]>,
     /// Material.
     pub material: MaterialSpec,
+    /// A glossy lobe on top of the material's albedo (object parts only): the truth renderer and
+    /// the simulated rig shade it; a bundle cannot hold it (see `[object] harmonics`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub specular: Option<SpecularSpec>,
 }
 
 /// The scene section of a pipeline file.
@@ -131,6 +138,8 @@ pub struct SurfacePoint {
     pub geometric_normal: Vec3,
     /// Linear RGB albedo.
     pub albedo: Vec3,
+    /// The glossy lobe of an object part that has one.
+    pub specular: Option<Specular>,
     /// What was hit.
     pub kind: SurfaceKind,
     /// Ray parameter.
@@ -152,6 +161,7 @@ pub struct Scene {
     ground_material: Material,
     object: TriangleSet,
     object_materials: Vec<Material>,
+    object_specular: Vec<Option<Specular>>,
     proxies: TriangleSet,
     proxy_materials: Vec<Material>,
     object_convex: Vec<bool>,
@@ -230,6 +240,31 @@ impl Scene {
             build_parts(&spec.object, base, &o, "object")?;
         let (proxy_meshes, proxy_materials, proxy_names) =
             build_parts(&spec.proxy, base, &o, "proxy")?;
+        if let Some((i, _)) = spec.proxy.iter().enumerate().find(|(_, p)| p.specular.is_some()) {
+            return Err(SceneError::Material {
+                origin: o,
+                part: proxy_names[i].clone(),
+                source: MaterialError::Specular(
+                    "a proxy stands for a real surface, which the camera films: only \
+                     [[scene.object]] parts take a specular lobe"
+                        .into(),
+                ),
+            });
+        }
+        let mut object_specular = Vec::new();
+        for (part, name) in spec.object.iter().zip(&names) {
+            object_specular.push(
+                part.specular
+                    .as_ref()
+                    .map(SpecularSpec::build)
+                    .transpose()
+                    .map_err(|why| SceneError::Material {
+                        origin: o.clone(),
+                        part: name.clone(),
+                        source: MaterialError::Specular(why),
+                    })?,
+            );
+        }
         names.extend(proxy_names);
         let ground_material =
             spec.ground
@@ -257,12 +292,18 @@ impl Scene {
             ground_material,
             object: TriangleSet::new(&object_meshes),
             object_materials,
+            object_specular,
             proxies: TriangleSet::new(&proxy_meshes),
             proxy_materials,
             object_convex: spec.object.iter().map(|p| p.shape.is_convex()).collect(),
             proxy_convex: spec.proxy.iter().map(|p| p.shape.is_convex()).collect(),
             names,
         })
+    }
+
+    /// Whether some object part has a glossy lobe.
+    pub fn is_glossy(&self) -> bool {
+        self.object_specular.iter().any(Option::is_some)
     }
 
     /// The virtual object's triangles.
@@ -332,11 +373,16 @@ impl Scene {
             SurfaceKind::Proxy(i) => self.proxy_materials[i as usize].albedo_at(position),
             SurfaceKind::Object(i) => self.object_materials[i as usize].albedo_at(position),
         };
+        let specular = match kind {
+            SurfaceKind::Object(i) => self.object_specular[i as usize],
+            _ => None,
+        };
         Some(SurfacePoint {
             position,
             normal: n,
             geometric_normal: ng,
             albedo,
+            specular,
             kind,
             t,
         })
