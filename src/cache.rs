@@ -56,12 +56,23 @@ pub fn bake_shard_to(
     shard: Option<Shard>,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<(BakedFrames, u64), CacheError> {
-    let frames = bake_shard(&p.camera, &p.scene, &p.dome, &p.file.bake, shard, progress).map_err(
-        |source| CacheError::Bake {
-            path: p.path.clone(),
-            source,
-        },
-    )?;
+    check_glossy(p)?;
+    // A harmonic-image object's own pixels come from its harmonics: the bundle carries its shadows,
+    // which no glossy lobe changes (direct light), so its glossy parts are baked by their albedo.
+    let diffuse;
+    let scene = if p.scene.is_glossy() {
+        diffuse = p.scene.without_specular();
+        &diffuse
+    } else {
+        &p.scene
+    };
+    let frames =
+        bake_shard(&p.camera, scene, &p.dome, &p.file.bake, shard, progress).map_err(|source| {
+            CacheError::Bake {
+                path: p.path.clone(),
+                source,
+            }
+        })?;
     if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|source| CacheError::Io {
             path: dir.to_path_buf(),
@@ -78,6 +89,19 @@ pub fn bake_shard_to(
         p.scene_hash(),
     )?;
     Ok((frames, bytes))
+}
+
+/// A pipeline whose object has glossy parts needs `[object] harmonics`: a bundle holds diffuse
+/// transport only ([`BakeError::Glossy`]). Checked before the cache is looked at, so that a
+/// bundle baked for the harmonic-image object's shadows is not shown as the object itself.
+fn check_glossy(p: &Pipeline) -> Result<(), CacheError> {
+    match p.scene.glossy_part() {
+        Some(part) if p.file.object.harmonics.is_none() => Err(CacheError::Bake {
+            path: p.path.clone(),
+            source: BakeError::Glossy { part: part.into() },
+        }),
+        _ => Ok(()),
+    }
 }
 
 /// How [`cached`] got its bundle.
@@ -106,6 +130,7 @@ pub fn cached(
     path: &Path,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<(Bundle, Cached), CacheError> {
+    check_glossy(p)?;
     if let Some(b) = Bundle::open(path)
         .ok()
         .filter(|b| b.header().scene_hash == p.scene_hash())

@@ -167,3 +167,72 @@ pub fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>), String
     }
     Ok((size.width(), size.height(), pixels))
 }
+
+/// Every RGB layer of an EXR file by name, values kept as written — negative ones included
+/// (harmonic images are signed; [`read_exr_rgb`] reads radiance and clamps them): `(width,
+/// height, [(layer name, pixels)])`. Every layer must have the file's one size.
+///
+/// # Errors
+/// Why the file could not be read, as text (the caller names the file): unreadable, a layer of
+/// another size or without a name, or a value that is not finite (named with its layer and
+/// pixel).
+pub fn read_exr_layers(path: &Path) -> Result<ExrLayers, String> {
+    use exr::prelude::*;
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !meta.is_file() {
+        return Err("not a regular file (a device, pipe or directory)".into());
+    }
+    let header = exr::meta::MetaData::read_from_file(path, false).map_err(|e| e.to_string())?;
+    for h in &header.headers {
+        let size = h.layer_size;
+        crate::bounds::image("data window", size.width() as u64, size.height() as u64)
+            .map_err(|e| e.to_string())?;
+    }
+    let image = read_all_rgba_layers_from_file(
+        path,
+        |res, _| {
+            let (w, h) = (res.width(), res.height());
+            (w, vec![[0.0f32; 3]; w * h])
+        },
+        |(w, px): &mut (usize, Vec<[f32; 3]>), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+            px[pos.y() * *w + pos.x()] = [r, g, b];
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    let mut size = None;
+    let mut out = Vec::with_capacity(image.layer_data.len());
+    for layer in image.layer_data {
+        let name = layer
+            .attributes
+            .layer_name
+            .as_ref()
+            .map(|n| n.to_string())
+            .ok_or("a layer has no name")?;
+        let s = (layer.size.width(), layer.size.height());
+        match size {
+            None => size = Some(s),
+            Some(first) if first != s => {
+                return Err(format!(
+                    "layer {name} is {}x{}, the first layer {}x{}",
+                    s.0, s.1, first.0, first.1
+                ));
+            }
+            _ => {}
+        }
+        let (w, pixels) = layer.channel_data.pixels;
+        if let Some(i) = pixels.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+            return Err(format!(
+                "layer {name}: pixel ({}, {}) is {:?}, not finite",
+                i % w.max(1),
+                i / w.max(1),
+                pixels[i]
+            ));
+        }
+        out.push((name, pixels));
+    }
+    let (w, h) = size.unwrap_or((0, 0));
+    Ok((w, h, out))
+}
+
+/// What [`read_exr_layers`] reads: width, height, and each layer's name and pixels.
+pub type ExrLayers = (usize, usize, Vec<(String, Vec<[f32; 3]>)>);

@@ -51,6 +51,7 @@ fn ground_point(x: f32, y: f32) -> SurfacePoint {
         normal: Vec3::Z,
         geometric_normal: Vec3::Z,
         albedo: Vec3::splat(GROUND as f32),
+        specular: None,
         kind: SurfaceKind::Ground,
         t: 1.0,
     }

@@ -17,7 +17,11 @@ fn lobe(roughness: f32, f0: f32, weight: f32) -> Specular {
 }
 
 fn dir(theta: f64, phi: f64) -> DVec3 {
-    DVec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos())
+    DVec3::new(
+        theta.sin() * phi.cos(),
+        theta.sin() * phi.sin(),
+        theta.cos(),
+    )
 }
 
 /// `∫ g(θ) sin θ dθ dφ` over the upper hemisphere on a midpoint grid in `s`, with `θ =
@@ -46,9 +50,7 @@ fn ggx_distribution_is_normalized() {
     // missing π (a factor 3) or α instead of α² (0.1 → 10×).
     for alpha in [0.05f32, 0.1, 0.3, 0.6, 1.0] {
         let s = lobe(alpha, 1.0, 1.0);
-        let got = hemisphere(f64::from(alpha), 4096, 1, |h| {
-            s.distribution(h.z) * h.z
-        });
+        let got = hemisphere(f64::from(alpha), 4096, 1, |h| s.distribution(h.z) * h.z);
         assert!((got - 1.0).abs() < 1e-5, "α {alpha}: ∫ D cos = {got}");
     }
 }
@@ -139,7 +141,10 @@ fn reflectance_conserves_energy() {
     assert!(mixed.max_element() <= 1.005, "{mixed}");
     assert!(mixed.min_element() > 0.9, "{mixed}");
     let diffuse = albedo_of(&lobe(0.3, 1.0, 0.0), Vec3::splat(0.5), 0.7);
-    assert!((diffuse - DVec3::splat(0.5)).abs().max_element() < 2e-3, "{diffuse}");
+    assert!(
+        (diffuse - DVec3::splat(0.5)).abs().max_element() < 2e-3,
+        "{diffuse}"
+    );
     // Below the surface nothing is reflected.
     let s = lobe(0.3, 0.5, 0.5);
     let below = reflectance(white, Some(&s), DVec3::Z, dir(2.0, 0.0), dir(0.3, 0.0));

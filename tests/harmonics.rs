@@ -415,17 +415,29 @@ fn sample_rig_then_harmonics_from_the_files() {
     let p = common::small_demo();
     assert_eq!((w as u32, h as u32), p.camera.size());
     let plan = SamplingPlan::driscoll_healy(2);
-    let pixels: Vec<u32> = (0..(w * h) as u32).collect();
+    // The rig keeps the object's pixels (zero elsewhere).
+    let pixels = Rig::object_pixels(&p.camera, &p.scene);
+    assert!(
+        pixels.len() > 500 && pixels.len() < w * h / 4,
+        "{}",
+        pixels.len()
+    );
     let rig = Rig::new(&p.camera, &p.scene, &pixels);
     let imgs: Vec<_> = plan
         .samples
         .iter()
         .map(|s| rig.point_image(DVec3::from_array(s.direction)))
         .collect();
-    let want = &harmonic_images(&plan, &imgs, &[1.0, 1.0])[0];
+    let mut want = vec![[0.0f64; 3]; w * h];
+    for (&px, v) in pixels
+        .iter()
+        .zip(&harmonic_images(&plan, &imgs, &[1.0, 1.0])[0])
+    {
+        want[px as usize] = *v;
+    }
     let scale = want.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     assert!(scale > 0.0);
-    for (g, w) in h00.iter().zip(want) {
+    for (g, w) in h00.iter().zip(&want) {
         for c in 0..3 {
             // f32 in the files against f64 sums: 1e-6 of the largest value.
             assert!(

@@ -341,6 +341,7 @@ fn a_nested_bundle_streams_through_its_cut() {
         sun: None,
         light_filter: relight::probe::filter::LightFilterSpec::OFF,
         overlay: false,
+        harmonics: None,
     };
     let out = Collect::default();
     let r = run(

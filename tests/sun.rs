@@ -156,6 +156,7 @@ fn a_disks_frames_are_its_transport() {
         object: vec![[0.0; 3]; f.object.len()],
         unshadowed: vec![[0.0; 3]; f.unshadowed.len()],
         shadow: vec![[0.0; 3]; f.shadow.len()],
+        object_radiance: Vec::new(),
     };
     f.add_to(glam::Vec3::splat(1e4), &mut sums);
     // Several sources in one pass: the same floats as one pass each, in order.

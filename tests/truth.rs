@@ -16,6 +16,7 @@ fn ground_point(x: f32, y: f32) -> SurfacePoint {
         normal: Vec3::Z,
         geometric_normal: Vec3::Z,
         albedo: Vec3::ONE,
+        specular: None,
         kind: SurfaceKind::Ground,
         t: 1.0,
     }
@@ -84,4 +85,51 @@ fn an_object_between_a_point_and_a_lamp_takes_the_whole_lamp() {
         lost.y >= 0.999 * lamp.y && lost.y <= lamp.y + 0.01 * FRAC_1_PI,
         "lost {lost} vs lamp {lamp}"
     );
+}
+
+/// A glossy point ([`relight::scene::brdf`]) where nothing occludes: the truth renderer's sum on
+/// its 16 384-cell grid against an independent sum of `L f cos ΔΩ` on 2¹⁸ cells, for a view
+/// near the normal and one towards grazing (the lobe then sits near the horizon's step).
+#[test]
+fn a_glossy_point_reflects_the_sky_through_its_brdf() {
+    let p = common::small_demo();
+    let env = ProceduralSky::parse("sunny:40:60").unwrap();
+    let env = relight::env::WithoutDisks(&env);
+    let q = Quadrature::new(&env, Domain::UpperHemisphere, 16_384).unwrap();
+    let lobe = relight::scene::SpecularSpec {
+        roughness: 0.2,
+        f0: [0.9, 0.6, 0.3],
+        weight: 0.8,
+    }
+    .build()
+    .unwrap();
+    let mut point = ground_point(40.0, -30.0);
+    point.albedo = Vec3::new(0.5, 0.4, 0.3);
+    point.specular = Some(lobe);
+    let fine = Dome::new(DomeSpec {
+        cells: 1 << 18,
+        domain: Domain::UpperHemisphere,
+    })
+    .unwrap();
+    let omega = fine.partition().cell_solid_angle();
+    for theta in [0.3f64, 1.1] {
+        let wo = DVec3::new(theta.sin() * 0.6, theta.sin() * 0.8, theta.cos());
+        let got = q.shade_glossy(&p.scene, &point, wo, true);
+        let want: DVec3 = fine
+            .cells()
+            .iter()
+            .map(|c| {
+                let d = c.bounds.centre();
+                env.radiance(d)
+                    * relight::scene::reflectance(point.albedo, Some(&lobe), DVec3::Z, d, wo)
+                    * d.z
+                    * omega
+            })
+            .sum();
+        let rel = ((got - want).abs() / want).max_element();
+        eprintln!("θo {theta}: {got} against {want} ({rel:.2e})");
+        // Measured 0.98e-4 and 1.2e-4 (the grid's 1.6° cells on a 0.2-roughness lobe); bound 8×.
+        // Shading by ρ/π alone is off by the lobe's share, tens of percent.
+        assert!(rel < 1e-3, "θo {theta}: {got} vs {want}");
+    }
 }

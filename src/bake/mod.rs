@@ -184,6 +184,18 @@ pub enum BakeError {
     /// Bad settings.
     #[error("[bake] {0}")]
     Settings(String),
+    /// An object part with a glossy lobe: the cell frames hold diffuse transport.
+    #[error(
+        "object part {part:?} has a specular lobe, which a bundle's cell frames cannot hold (they \
+         store diffuse transport, O_i = ρ·T_i). Capture its harmonic images instead — `relight \
+         sample rig PIPELINE --band 8 -o rig/`, then `relight sample harmonics rig/ --band 8 -o \
+         object.harm.exr` — and set [object] harmonics = \"object.harm.exr\": the bundle then \
+         carries the object's shadows and the harmonic images its appearance"
+    )]
+    Glossy {
+        /// The part.
+        part: String,
+    },
 }
 
 /// Prefix the fine transport with each coarse cell's, the exact sum of its children's (linearity).
@@ -301,6 +313,9 @@ pub fn bake_shard(
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<BakedFrames, BakeError> {
     let _span = tracing::info_span!("bake", cells = dome.len(), shard = ?shard).entered();
+    if let Some(part) = scene.glossy_part() {
+        return Err(BakeError::Glossy { part: part.into() });
+    }
     if spec.strata == 0 || spec.strata > 64 {
         return Err(BakeError::Settings(format!(
             "strata must be in 1..=64, got {}",

@@ -155,6 +155,31 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
             })
         }
     };
+    let harmonics = match p.harmonics_path() {
+        None => None,
+        Some(path) => {
+            if gpu.is_some() {
+                anyhow::bail!(
+                    "{}: [object] harmonics relights the object on the CPU: not with --backend gpu",
+                    args.pipeline.display()
+                );
+            }
+            let h = relight::harmonics::ObjectHarmonics::load(
+                &path,
+                relight::light::sampling_dome(&bundle),
+                &bundle.region().object.pixels,
+                p.camera.size(),
+            )?;
+            eprintln!(
+                "object: relit from {} harmonic images (band {}) of {}; the bundle gives its \
+                 shadows",
+                relight::harmonics::harmonic_count(h.band()),
+                h.band(),
+                path.display()
+            );
+            Some(h)
+        }
+    };
     let (camera, probe) = sources(&p, &calib)?;
     let method = Method {
         bundle: &bundle,
@@ -171,6 +196,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         sun: sun.as_ref(),
         light_filter: p.file.run.light_filter,
         overlay: args.overlay,
+        harmonics: harmonics.as_ref(),
     };
     let limits = Limits {
         duration: args.duration.map(Duration::from_secs_f64),

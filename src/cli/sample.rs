@@ -116,15 +116,20 @@ pub fn rig(args: &RigArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.output)
         .with_context(|| format!("creating {}", args.output.display()))?;
     let (w, h) = p.camera.size();
-    let pixels: Vec<u32> = (0..w * h).collect();
+    // The object's pixels only (zero elsewhere): the floor's would be the rig's, not the scene's.
+    let pixels = relight::eval::rig::Rig::object_pixels(&p.camera, &p.scene);
     let rig = relight::eval::rig::Rig::new(&p.camera, &p.scene, &pixels);
     let bar = super::progress::count("rig", plan.images() as u64, "images");
+    let mut img = vec![[0.0f32; 3]; (w * h) as usize];
     for (i, s) in plan.samples.iter().enumerate() {
         let d = glam::DVec3::from_array(s.direction);
-        let img = match radius {
+        let object = match radius {
             Some(r) => rig.els_image(d, r, 4),
             None => rig.point_image(d),
         };
+        for (&px, v) in pixels.iter().zip(object) {
+            img[px as usize] = v;
+        }
         relight::image_io::write_exr_layers(
             &args.output.join(format!("rig_{i:04}.exr")),
             w,

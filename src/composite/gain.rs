@@ -771,6 +771,7 @@ impl Compositor {
         let region = bundle.region();
         let (no, ni) = (region.object.len(), region.influence.len());
         if sums.object.len() != no
+            || !(sums.object_radiance.is_empty() || sums.object_radiance.len() == no)
             || sums.unshadowed.len() != ni
             || sums.shadow.len() != ni
             || plan.object_order.len() != no
@@ -790,9 +791,9 @@ impl Compositor {
             .zip(plan.object_order.par_chunks(4096))
             .for_each(|(bytes, order)| {
                 for (b, &k) in bytes.chunks_exact_mut(3).zip(order) {
-                    let (a, s) = (bundle.albedo(false, k as usize), sums.object[k as usize]);
+                    let o = sums.object_at(k as usize, bundle.albedo(false, k as usize));
                     for c in 0..3 {
-                        let v = a[c] * s[c];
+                        let v = o[c];
                         b[c] = if v.is_finite() {
                             self.encoder.encode(v)
                         } else {

@@ -143,7 +143,11 @@ impl Compositor {
         }
         let region = bundle.region();
         let (no, ni) = (region.object.len(), region.influence.len());
-        if sums.object.len() != no || sums.unshadowed.len() != ni || sums.shadow.len() != ni {
+        if sums.object.len() != no
+            || !(sums.object_radiance.is_empty() || sums.object_radiance.len() == no)
+            || sums.unshadowed.len() != ni
+            || sums.shadow.len() != ni
+        {
             return Err(CompositeError::WrongBlend {
                 got: sums.object.len(),
                 got_influence: sums.unshadowed.len().min(sums.shadow.len()),
@@ -154,11 +158,9 @@ impl Compositor {
         out.clear();
         out.extend_from_slice(camera);
         for (k, &p) in region.object.pixels.iter().enumerate() {
-            let a = bundle.albedo(false, k);
-            let s = sums.object[k];
+            let v = sums.object_at(k, bundle.albedo(false, k));
             let o = 3 * p as usize;
-            for c in 0..3 {
-                let v = a[c] * s[c];
+            for (c, &v) in v.iter().enumerate() {
                 out[o + c] = if v.is_finite() {
                     self.encoder.encode(v)
                 } else {

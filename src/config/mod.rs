@@ -77,6 +77,29 @@ pub struct PipelineFile {
     /// The live pipeline: sources, sink, policy (`relight run`).
     #[serde(default)]
     pub run: crate::pipeline::RunSpec,
+    /// How the virtual object's own pixels are made (default: from the bundle's cell frames).
+    #[serde(default)]
+    pub object: ObjectSpec,
+}
+
+/// The `[object]` section: where the object's appearance comes from.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectSpec {
+    /// Harmonic images of the object (`relight sample harmonics … -o object.harm.exr`, relative to
+    /// the pipeline file): its pixels are relit from them at every lighting update
+    /// ([`crate::harmonics::ObjectHarmonics`]) instead of from the bundle's `O_i`, which then only
+    /// carries the object's shadows. Needed for glossy parts, which a bundle cannot hold.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub harmonics: Option<PathBuf>,
+}
+
+impl Pipeline {
+    /// `[object] harmonics`, resolved against the pipeline file's directory.
+    pub fn harmonics_path(&self) -> Option<PathBuf> {
+        let base = self.path.parent().unwrap_or(Path::new("."));
+        self.file.object.harmonics.as_ref().map(|h| base.join(h))
+    }
 }
 
 /// Errors loading a pipeline file.
@@ -191,6 +214,10 @@ impl Pipeline {
         check_bounds(&file).map_err(|source| ConfigError::Bound {
             path: path.to_path_buf(),
             source,
+        })?;
+        check_object(&file).map_err(|why| ConfigError::Parse {
+            path: path.to_path_buf(),
+            why,
         })?;
         check_light_model(&file.run, &file.bake).map_err(|why| ConfigError::Parse {
             path: path.to_path_buf(),
@@ -308,6 +335,36 @@ fn check_light_model(
         }
     }
     Ok(())
+}
+
+/// `[object] harmonics` relights the object on the CPU from all cells of a flat dome: not with the
+/// GPU path (which makes the object's bytes itself), the sun as a source of its own (its light
+/// would be missing from the object) or a nested dome.
+fn check_object(f: &PipelineFile) -> Result<(), String> {
+    if f.object.harmonics.is_none() {
+        return Ok(());
+    }
+    let other = [
+        (
+            f.run.backend != crate::gpu::Backend::Cpu,
+            "[run] backend = \"gpu\" or \"auto\" (the GPU makes the object's bytes itself)",
+        ),
+        (
+            f.run.sun.is_some(),
+            "[run] sun (the sun's light would be missing from the object)",
+        ),
+        (
+            f.bake.fine_split.is_some(),
+            "[bake] fine_split (harmonics are projected from a flat dome's cells)",
+        ),
+    ];
+    match other.iter().find(|(on, _)| *on) {
+        Some((_, what)) => Err(format!(
+            "[object] harmonics relights the object on the CPU from a flat dome's cells: it does \
+             not combine with {what}"
+        )),
+        None => Ok(()),
+    }
 }
 
 /// Every number of a pipeline file that sizes an allocation or a wait, against [`crate::bounds`],

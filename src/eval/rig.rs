@@ -4,7 +4,8 @@
 //! plan's quadrature makes of those images.
 //!
 //! The image under a point light from `ω` (unit radiance over a unit solid angle) is
-//! `I_ω(p) = (ρ/π) V(p, ω) max(0, n·ω)`, so that the object under light `L` is `∫ L(ω) I_ω dω`;
+//! `I_ω(p) = f(ω, ωo) V(p, ω) max(0, n·ω)` with `f` the part's BRDF (`ρ/π` for a diffuse one,
+//! [`crate::scene::brdf`] for a glossy one) and `ωo` towards the camera, so that the object under light `L` is `∫ L(ω) I_ω dω`;
 //! its harmonic images are `H_lm = ∫ Y_lm(ω) I_ω dω ≈ Σ_s w_s Y_lm(ω_s) I_{ω_s}` — exact only if
 //! `I_ω` is band-limited in `ω`, which a shadow edge or the horizon is not: the rest aliases.
 //!
@@ -15,15 +16,16 @@
 //! less ([`cap_eigenvalues`]).
 
 use crate::harmonics::{SamplingPlan, harmonic_count, real_sh};
-use crate::scene::{Camera, Scene, SurfacePoint};
+use crate::scene::{Camera, Scene, SurfacePoint, reflectance};
 use glam::{DVec2, DVec3, Vec3};
 use rayon::prelude::*;
-use std::f64::consts::{FRAC_1_PI, TAU};
+use std::f64::consts::TAU;
 
 /// The rig: the object's pixels and the surface points they see.
 pub struct Rig<'a> {
     scene: &'a Scene,
     points: Vec<Option<SurfacePoint>>,
+    eye: DVec3,
 }
 
 impl<'a> Rig<'a> {
@@ -38,10 +40,31 @@ impl<'a> Rig<'a> {
                 camera.ray(c).and_then(|d| scene.intersect(origin, d, true))
             })
             .collect();
-        Self { scene, points }
+        Self {
+            scene,
+            points,
+            eye: camera.position,
+        }
     }
 
-    /// `I_ω` at every pixel: `(ρ/π) V max(0, n·ω)`, the object and the real scene as occluders.
+    /// The raster pixels of `camera` whose ray meets the object first: what a rig's harmonic
+    /// images are kept for (elsewhere they are zero).
+    pub fn object_pixels(camera: &Camera, scene: &Scene) -> Vec<u32> {
+        let (w, h) = camera.size();
+        let origin = camera.position.as_vec3();
+        (0..w * h)
+            .into_par_iter()
+            .filter(|&p| {
+                let c = DVec2::new(f64::from(p % w) + 0.5, f64::from(p / w) + 0.5);
+                camera
+                    .ray(c)
+                    .and_then(|d| scene.intersect(origin, d, true))
+                    .is_some_and(|s| matches!(s.kind, crate::scene::SurfaceKind::Object(_)))
+            })
+            .collect()
+    }
+
+    /// `I_ω` at every pixel: `f(ω, ωo) V max(0, n·ω)`, the object and the real scene as occluders.
     pub fn point_image(&self, w: DVec3) -> Vec<[f32; 3]> {
         self.points
             .par_iter()
@@ -76,7 +99,9 @@ impl<'a> Rig<'a> {
         if self.scene.blocked_by_real(o, d) || self.scene.blocked_by_object(o, d) {
             return Vec3::ZERO;
         }
-        p.albedo * (c * FRAC_1_PI) as f32
+        let wo = (self.eye - p.position.as_dvec3()).normalize();
+        let n = p.normal.as_dvec3();
+        (reflectance(p.albedo, p.specular.as_ref(), n, w, wo) * c).as_vec3()
     }
 }
 

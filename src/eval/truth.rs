@@ -20,6 +20,12 @@
 //! once). None of the bake's estimator — cells, cones to sample towards, common paths — is used;
 //! only the cosine mapping ([`crate::bake::bounce::cosine_direction`]) is shared.
 //!
+//! **Glossy parts** ([`crate::scene::brdf`]): `L_out = Σ_k L̄_k f(ω_k, ωo) V max(0, n·ω_k) ΔΩ` with
+//! `ωo` towards the camera, every cell summed per point ([`Quadrature::shade_glossy`]). With
+//! bounces, the light that reaches a glossy point (and that a path carries on from one) is
+//! reflected by its diffuse lobe only: a path tracer's glossy bounces are not built (the bake
+//! refuses glossy parts, so no bounce comparison has one).
+//!
 //! Small bright disks ([`Environment::disks`]: the sun, lamps) are not put on the grid — a grid cell
 //! would turn a 0.53° sun into a point light at the cell's centre, moved by up to half a cell. Each
 //! disk is integrated on its own, on [`DISK_SAMPLES`] stratified directions over the disk, each
@@ -28,7 +34,7 @@
 use crate::bake::bounce::cosine_direction;
 use crate::dome::{Domain, Dome, DomeSpec};
 use crate::env::Environment;
-use crate::scene::{Camera, Scene, SurfaceKind, SurfacePoint};
+use crate::scene::{Camera, Scene, SurfaceKind, SurfacePoint, reflectance};
 use glam::{DVec2, DVec3, Vec3};
 use rayon::prelude::*;
 use std::f64::consts::FRAC_1_PI;
@@ -135,14 +141,13 @@ impl Quadrature {
         sum * d_omega + disks
     }
 
-    /// Irradiance / π at `p` (multiply by albedo for radiance), with or without the object as occluder.
-    pub fn shade(&self, scene: &Scene, p: &SurfacePoint, with_object: bool) -> DVec3 {
-        let n = p.normal.as_dvec3();
-        let total = if p.kind == SurfaceKind::Ground {
-            self.ground_unoccluded
-        } else {
-            self.unoccluded(n)
-        };
+    /// The grid cells that an occluder may hide at `p` (sorted, once each), and the cones.
+    fn candidates(
+        &self,
+        scene: &Scene,
+        p: &SurfacePoint,
+        with_object: bool,
+    ) -> (crate::scene::OccluderCones, Vec<u32>) {
         let mut cones = scene.occluder_cones(p);
         if !with_object {
             cones.object.clear();
@@ -162,6 +167,67 @@ impl Quadrature {
         }
         cells.sort_unstable();
         cells.dedup();
+        (cones, cells)
+    }
+
+    /// Radiance towards unit `wo` of a point with a glossy lobe ([`crate::scene::brdf`]):
+    /// `Σ_k L̄_k f(ω_k, ωo) V(ω_k) max(0, n·ω_k) ΔΩ` plus the disks'. The BRDF depends on `ωo`, so
+    /// every grid cell is summed per point (no unoccluded sum per normal).
+    pub fn shade_glossy(
+        &self,
+        scene: &Scene,
+        p: &SurfacePoint,
+        wo: DVec3,
+        with_object: bool,
+    ) -> DVec3 {
+        let n = p.normal.as_dvec3();
+        let spec = p.specular.as_ref();
+        let (cones, cells) = self.candidates(scene, p, with_object);
+        let origin = p.ray_origin();
+        let hidden = |d: DVec3| {
+            let df: Vec3 = d.as_vec3();
+            scene.blocked_by_real(origin, df)
+                || (with_object && scene.blocked_by_object(origin, df))
+        };
+        let mut sum = DVec3::ZERO;
+        let mut next = cells.iter().copied().peekable();
+        for (k, (l, &d)) in self.means.iter().zip(&self.directions).enumerate() {
+            let candidate = next.next_if_eq(&(k as u32)).is_some();
+            let c = n.dot(d);
+            if c <= 0.0 || (candidate && hidden(d)) {
+                continue;
+            }
+            sum += *l * reflectance(p.albedo, spec, n, d, wo) * c;
+        }
+        sum *= self.grid.partition().cell_solid_angle();
+        let inside = |d: DVec3| {
+            cones
+                .object
+                .iter()
+                .chain(&cones.real)
+                .any(|c| d.dot(c.axis) >= c.half_angle.cos())
+                || (cones.ground_below && d.z < 0.0)
+        };
+        for (w, &d) in self.disk_weights.iter().zip(&self.disk_directions) {
+            let c = n.dot(d);
+            if c <= 0.0 || (inside(d) && hidden(d)) {
+                continue;
+            }
+            sum += *w * reflectance(p.albedo, spec, n, d, wo) * c;
+        }
+        sum
+    }
+
+    /// Irradiance / π at `p` (multiply by albedo for radiance), with or without the object as occluder.
+    pub fn shade(&self, scene: &Scene, p: &SurfacePoint, with_object: bool) -> DVec3 {
+        let n = p.normal.as_dvec3();
+        let total = if p.kind == SurfaceKind::Ground {
+            self.ground_unoccluded
+        } else {
+            self.unoccluded(n)
+        };
+        let (cones, cells) = self.candidates(scene, p, with_object);
+        let partition = self.grid.partition();
         let origin = p.ray_origin();
         let d_omega = partition.cell_solid_angle();
         let mut blocked = DVec3::ZERO;
@@ -288,7 +354,8 @@ impl TruthBounces<'_> {
                 let Some(q) = scene.intersect(from, dir.as_vec3(), with_object) else {
                     break;
                 };
-                throughput *= q.albedo.as_dvec3();
+                let lobe = q.specular.map_or(1.0, |s| 1.0 - f64::from(s.weight));
+                throughput *= q.albedo.as_dvec3() * lobe;
                 sum += throughput * b.vertex.shade(scene, &q, with_object);
                 let v = unit_pair(hash4(key, pixel, u64::from(j), 1 + u64::from(depth)));
                 dir = cosine_direction(q.normal.as_dvec3(), v);
@@ -327,11 +394,22 @@ fn render_layers(
                 let Some(dir) = camera.ray(px) else { continue };
                 let pixel = u64::from(y * w + x);
                 let radiance = |p: &SurfacePoint, obj: bool| {
-                    let mut e = q.shade(scene, p, obj);
-                    if let Some(b) = bounces {
-                        e += b.indirect(scene, p, obj, pixel);
+                    let indirect = bounces.map(|b| b.indirect(scene, p, obj, pixel));
+                    match p.specular {
+                        None => {
+                            let e = q.shade(scene, p, obj) + indirect.unwrap_or_default();
+                            (p.albedo.as_dvec3() * e).as_vec3().to_array()
+                        }
+                        Some(s) => {
+                            // Bounced light reaches a glossy point's diffuse lobe only.
+                            let diffuse = p.albedo.as_dvec3() * (1.0 - f64::from(s.weight));
+                            let wo = -dir.as_dvec3();
+                            (q.shade_glossy(scene, p, wo, obj)
+                                + diffuse * indirect.unwrap_or_default())
+                            .as_vec3()
+                            .to_array()
+                        }
                     }
-                    (p.albedo.as_dvec3() * e).as_vec3().to_array()
                 };
                 if with_layer {
                     if let Some(p) = scene.intersect(origin, dir, true) {

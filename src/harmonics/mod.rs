@@ -6,12 +6,15 @@
 //! So far: real spherical harmonics ([`sh`]); the sampling plan ([`plan`]): the light
 //! directions and quadrature weights that integrate every product of two harmonics of band
 //! below `B` exactly; and the harmonic images of a baked bundle projected from its cell frames,
-//! with the probe's SH coefficients from its cell radiances ([`cells`]), as a light model.
+//! with the probe's SH coefficients from its cell radiances ([`cells`]), as a light model; and a
+//! sampled object relit from its harmonic images in the pipeline ([`object`]).
 
 pub mod cells;
+pub mod object;
 pub mod plan;
 pub mod sh;
 
 pub use cells::{CellHarmonics, band_limited_weights};
+pub use object::{HarmonicsError, ObjectHarmonics};
 pub use plan::{SamplingPlan, fejer_weights};
 pub use sh::{harmonic_count, real_sh, sh_index};

@@ -117,6 +117,10 @@ pub struct Method<'a> {
     /// Draw the object's silhouette and its shadow's outline on every output frame
     /// (`relight run --overlay`; [`crate::composite::overlay::LiveOverlay`]).
     pub overlay: bool,
+    /// A harmonic-image object (`[object] harmonics`): the object's pixels relit from its
+    /// harmonic images at every update, on the CPU, from all cells' radiances; the bundle's
+    /// `O_i` are not shown. Not with `gpu` or `sun`.
+    pub harmonics: Option<&'a crate::harmonics::ObjectHarmonics>,
 }
 
 /// What a stage that makes lighting updates keeps between them: the incremental blend of temporal
@@ -183,7 +187,8 @@ impl UpdateState {
 impl<'a> Method<'a> {
     /// The plain method of a flat `bundle`: error-budget pruning at 1 % (the `[run]` default),
     /// the default cut, and nothing else — no ambient fill, temporal reuse, light from shadows,
-    /// GPU, sun of its own, light filter or overlay. Set those with `Method { …, ..plain }`.
+    /// GPU, sun of its own, light filter, overlay or harmonic-image object. Set those with
+    /// `Method { …, ..plain }`.
     pub fn plain(
         bundle: &'a Bundle,
         sampler: &'a ProbeSampler,
@@ -205,6 +210,7 @@ impl<'a> Method<'a> {
             sun: None,
             light_filter: LightFilterSpec::OFF,
             overlay: false,
+            harmonics: None,
         }
     }
 }
@@ -419,6 +425,10 @@ impl Method<'_> {
                     into.kept = c.report.kept.len() + suns.len();
                     into.estimated_error = c.report.dropped_energy_fraction;
                 }
+            }
+            match self.harmonics {
+                Some(h) => h.relight_into(&c.weights, &mut into.sums.object_radiance),
+                None => into.sums.object_radiance.clear(),
             }
             state
                 .compositor

@@ -240,7 +240,12 @@ impl Scene {
             build_parts(&spec.object, base, &o, "object")?;
         let (proxy_meshes, proxy_materials, proxy_names) =
             build_parts(&spec.proxy, base, &o, "proxy")?;
-        if let Some((i, _)) = spec.proxy.iter().enumerate().find(|(_, p)| p.specular.is_some()) {
+        if let Some((i, _)) = spec
+            .proxy
+            .iter()
+            .enumerate()
+            .find(|(_, p)| p.specular.is_some())
+        {
             return Err(SceneError::Material {
                 origin: o,
                 part: proxy_names[i].clone(),
@@ -303,7 +308,33 @@ impl Scene {
 
     /// Whether some object part has a glossy lobe.
     pub fn is_glossy(&self) -> bool {
-        self.object_specular.iter().any(Option::is_some)
+        self.glossy_part().is_some()
+    }
+
+    /// The name of the first object part with a glossy lobe.
+    pub fn glossy_part(&self) -> Option<&str> {
+        self.object_specular
+            .iter()
+            .position(Option::is_some)
+            .map(|i| self.names[i].as_str())
+    }
+
+    /// The same scene with every glossy lobe taken off (each part keeps its albedo): what a bake
+    /// of a harmonic-image object's shadows needs.
+    pub fn without_specular(&self) -> Self {
+        Self {
+            ground_height: self.ground_height,
+            ground_half_size: self.ground_half_size,
+            ground_material: self.ground_material.clone(),
+            object: self.object.clone(),
+            object_materials: self.object_materials.clone(),
+            object_specular: vec![None; self.object_specular.len()],
+            proxies: self.proxies.clone(),
+            proxy_materials: self.proxy_materials.clone(),
+            object_convex: self.object_convex.clone(),
+            proxy_convex: self.proxy_convex.clone(),
+            names: self.names.clone(),
+        }
     }
 
     /// The virtual object's triangles.

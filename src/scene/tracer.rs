@@ -42,6 +42,7 @@ impl Sphere {
 }
 
 /// A set of triangle meshes with a BVH, per-triangle part index and per-vertex normals.
+#[derive(Clone)]
 pub struct TriangleSet {
     mesh: Mesh,
     triangles: Vec<Triangle>,
