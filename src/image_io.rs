@@ -56,8 +56,19 @@ pub fn write_png_bytes(
             rgb.len()
         )));
     }
+    create_parent(path).map_err(err)?;
     image::save_buffer(path, rgb, width, height, image::ExtendedColorType::Rgb8)
         .map_err(|e| err(e.to_string()))
+}
+
+/// Create `path`'s directory if it is missing: an image that took minutes to render is not
+/// lost to a missing `out/` folder.
+fn create_parent(path: &Path) -> Result<(), String> {
+    match path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        Some(dir) => std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create its directory {}: {e}", dir.display())),
+        None => Ok(()),
+    }
 }
 
 /// Write named linear RGB layers (all `width × height`) into one OpenEXR file.
@@ -70,24 +81,72 @@ pub fn write_exr_layers(
     height: u32,
     layers: &[(&str, &[[f32; 3]])],
 ) -> Result<(), ImageWriteError> {
+    write_layers(path, width, height, None, layers)
+}
+
+/// [`write_exr_layers`] of layers that hold only raster pixels `pixels` (each layer one value per
+/// entry, in that order); every other pixel is written as 0. Harmonic images of an object are
+/// full-frame files whose few object pixels need not be spread over full-frame buffers first.
+///
+/// # Errors
+/// [`ImageWriteError`] naming the file: a layer of another length, a pixel outside the image.
+pub fn write_exr_layers_at(
+    path: &Path,
+    width: u32,
+    height: u32,
+    pixels: &[u32],
+    layers: &[(&str, &[[f32; 3]])],
+) -> Result<(), ImageWriteError> {
+    write_layers(path, width, height, Some(pixels), layers)
+}
+
+fn write_layers(
+    path: &Path,
+    width: u32,
+    height: u32,
+    at: Option<&[u32]>,
+    layers: &[(&str, &[[f32; 3]])],
+) -> Result<(), ImageWriteError> {
     use exr::prelude::*;
     let err = |why: String| ImageWriteError {
         path: path.to_path_buf(),
         why,
     };
     let size = Vec2(width as usize, height as usize);
+    // Raster index → index into a layer (u32::MAX: written as 0).
+    let slots: Option<Vec<u32>> = match at {
+        None => None,
+        Some(pixels) => {
+            let mut slots = vec![u32::MAX; size.area()];
+            for (k, &p) in pixels.iter().enumerate() {
+                *slots
+                    .get_mut(p as usize)
+                    .ok_or_else(|| err(format!("pixel {p} is outside {width}x{height}")))? =
+                    k as u32;
+            }
+            Some(slots)
+        }
+    };
+    let expected = at.map_or(size.area(), <[u32]>::len);
+    let slots = slots.as_deref();
     let mut list = Vec::new();
     for (name, pixels) in layers {
-        if pixels.len() != size.area() {
+        if pixels.len() != expected {
             return Err(err(format!(
-                "layer {name} has {} pixels, expected {}",
+                "layer {name} has {} pixels, expected {expected}",
                 pixels.len(),
-                size.area()
             )));
         }
         let px = *pixels;
         let channels = SpecificChannels::rgb(move |p: Vec2<usize>| {
-            let c = px[p.y() * size.width() + p.x()];
+            let i = p.y() * size.width() + p.x();
+            let c = match slots {
+                None => px[i],
+                Some(s) => match s[i] {
+                    u32::MAX => [0.0; 3],
+                    k => px[k as usize],
+                },
+            };
             (c[0], c[1], c[2])
         });
         list.push(Layer::new(
@@ -101,6 +160,7 @@ pub fn write_exr_layers(
         ImageAttributes::new(IntegerBounds::from_dimensions(size)),
         list,
     );
+    create_parent(path).map_err(err)?;
     image.write().to_file(path).map_err(|e| err(e.to_string()))
 }
 
@@ -170,36 +230,72 @@ pub fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>), String
 
 /// Every RGB layer of an EXR file by name, values kept as written — negative ones included
 /// (harmonic images are signed; [`read_exr_rgb`] reads radiance and clamps them): `(width,
-/// height, [(layer name, pixels)])`. Every layer must have the file's one size.
+/// height, [(layer name, pixels)])`. With `pick`, each layer keeps only those raster pixels, in
+/// that order (a few object pixels of many full-frame layers need not all be held at once).
+/// Every layer must have the file's one size.
 ///
 /// # Errors
 /// Why the file could not be read, as text (the caller names the file): unreadable, a layer of
-/// another size or without a name, or a value that is not finite (named with its layer and
-/// pixel).
-pub fn read_exr_layers(path: &Path) -> Result<ExrLayers, String> {
+/// another size or without a name, a picked pixel outside it, or a value that is not finite
+/// (named with its layer and pixel).
+pub fn read_exr_layers(path: &Path, pick: Option<&[u32]>) -> Result<ExrLayers, String> {
     use exr::prelude::*;
     let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
     if !meta.is_file() {
         return Err("not a regular file (a device, pipe or directory)".into());
     }
     let header = exr::meta::MetaData::read_from_file(path, false).map_err(|e| e.to_string())?;
+    let mut size = None;
     for h in &header.headers {
-        let size = h.layer_size;
-        crate::bounds::image("data window", size.width() as u64, size.height() as u64)
+        let s = h.layer_size;
+        crate::bounds::image("data window", s.width() as u64, s.height() as u64)
             .map_err(|e| e.to_string())?;
+        match size {
+            None => size = Some((s.width(), s.height())),
+            Some(first) if first != (s.width(), s.height()) => {
+                return Err(format!(
+                    "a layer is {}x{}, the first {}x{}: every layer must have one size",
+                    s.width(),
+                    s.height(),
+                    first.0,
+                    first.1
+                ));
+            }
+            _ => {}
+        }
     }
+    let (w, h) = size.unwrap_or((0, 0));
+    // Raster index → slot in a layer's vector (u32::MAX: not kept).
+    let slots: Option<Vec<u32>> = match pick {
+        None => None,
+        Some(pixels) => {
+            let mut slots = vec![u32::MAX; w * h];
+            for (k, &p) in pixels.iter().enumerate() {
+                let slot = slots
+                    .get_mut(p as usize)
+                    .ok_or_else(|| format!("pixel {p} is outside the {w}x{h} layers"))?;
+                *slot = k as u32;
+            }
+            Some(slots)
+        }
+    };
+    let kept = pick.map_or(w * h, <[u32]>::len);
     let image = read_all_rgba_layers_from_file(
         path,
-        |res, _| {
-            let (w, h) = (res.width(), res.height());
-            (w, vec![[0.0f32; 3]; w * h])
-        },
-        |(w, px): &mut (usize, Vec<[f32; 3]>), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
-            px[pos.y() * *w + pos.x()] = [r, g, b];
+        move |_, _| vec![[f32::NAN; 3]; kept],
+        move |px: &mut Vec<[f32; 3]>, pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+            let i = pos.y() * w + pos.x();
+            let slot = match &slots {
+                None => i,
+                Some(s) => match s[i] {
+                    u32::MAX => return,
+                    k => k as usize,
+                },
+            };
+            px[slot] = [r, g, b];
         },
     )
     .map_err(|e| e.to_string())?;
-    let mut size = None;
     let mut out = Vec::with_capacity(image.layer_data.len());
     for layer in image.layer_data {
         let name = layer
@@ -208,29 +304,18 @@ pub fn read_exr_layers(path: &Path) -> Result<ExrLayers, String> {
             .as_ref()
             .map(|n| n.to_string())
             .ok_or("a layer has no name")?;
-        let s = (layer.size.width(), layer.size.height());
-        match size {
-            None => size = Some(s),
-            Some(first) if first != s => {
-                return Err(format!(
-                    "layer {name} is {}x{}, the first layer {}x{}",
-                    s.0, s.1, first.0, first.1
-                ));
-            }
-            _ => {}
-        }
-        let (w, pixels) = layer.channel_data.pixels;
-        if let Some(i) = pixels.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        let pixels = layer.channel_data.pixels;
+        if let Some(k) = pixels.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+            let i = pick.map_or(k, |p| p[k] as usize);
             return Err(format!(
                 "layer {name}: pixel ({}, {}) is {:?}, not finite",
                 i % w.max(1),
                 i / w.max(1),
-                pixels[i]
+                pixels[k]
             ));
         }
         out.push((name, pixels));
     }
-    let (w, h) = size.unwrap_or((0, 0));
     Ok((w, h, out))
 }
 

@@ -159,7 +159,10 @@ fn run_composites_the_harmonic_image_object() {
     )
     .success();
     let stderr = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
-    assert!(stderr.contains("36 harmonic images (band 6)"), "{stderr}");
+    assert!(
+        stderr.contains("36 harmonic images (band 6, window none)"),
+        "{stderr}"
+    );
     run("plain", common::Fixture::small_demo()).success();
     let p = common::small_demo();
     let object: std::collections::HashSet<u32> = Rig::object_pixels(&p.camera, &p.scene)

@@ -256,8 +256,9 @@ fn harmonic_images_from_the_cells_relight_as_the_band_limited_light() {
     assert!(e[3] < 0.01, "{e:?}");
 }
 
-/// `relight bench harmonics --quick` end to end on one sky: rows with the fields, and the
-/// object's error falls with the band.
+/// `relight bench harmonics --quick` end to end on one sky: rows with the fields, the
+/// diffuse object's error falls with the band, the glossy object needs more bands than the
+/// diffuse one, and extended sources alias less than point lights where its lobe exceeds the band.
 #[test]
 fn the_harmonics_bench_runs_end_to_end() {
     use assert_cmd::Command;
@@ -277,6 +278,8 @@ fn the_harmonics_bench_runs_end_to_end() {
             "4096",
             "--rig-bands",
             "2",
+            "--windows",
+            "none,hann",
             "--json",
             "rows.json",
         ])
@@ -284,16 +287,15 @@ fn the_harmonics_bench_runs_end_to_end() {
         .success();
     let rows: Vec<serde_json::Value> =
         serde_json::from_slice(&std::fs::read(dir.path().join("rows.json")).unwrap()).unwrap();
-    assert_eq!(
-        rows.len(),
-        5,
-        "the cells, bands 2 and 8, the rig's point and ELS at band 2: {rows:?}"
-    );
+    // Diffuse: the cells and bands 2 and 8 (3), the rig's point and ELS at band 2 under two
+    // windows (4); glossy: the cells (1) and the same 4.
+    assert_eq!(rows.len(), 12, "{rows:?}");
     for r in &rows {
         for f in [
             "object",
             "sky",
             "source",
+            "window",
             "band",
             "images",
             "rel_rmse_object",
@@ -301,13 +303,39 @@ fn the_harmonics_bench_runs_end_to_end() {
             assert!(r.get(f).is_some(), "{f} missing in {r}");
         }
     }
-    let e = |i: usize| rows[i]["rel_rmse_object"].as_f64().unwrap();
+    let row = |object: &str, source: &str, window: &str, band: u64| {
+        rows.iter()
+            .find(|r| {
+                r["object"] == object
+                    && r["source"] == source
+                    && r["window"] == window
+                    && r["band"] == band
+            })
+            .unwrap_or_else(|| panic!("no {object} {source} {window} {band} row in {rows:?}"))
+    };
+    let e = |object, source, window, band| {
+        row(object, source, window, band)["rel_rmse_object"]
+            .as_f64()
+            .unwrap()
+    };
     // Measured 6.9 % at band 2, 1.3 % at band 8 (overcast, 640x480 and 160x120 alike).
-    assert!(e(2) < 0.5 * e(1), "{} vs {}", e(1), e(2));
-    assert_eq!(rows[2]["harmonic_images"], 64);
-    assert_eq!(rows[3]["source"], "point");
-    assert_eq!(rows[4]["source"], "els");
-    assert_eq!(rows[4]["images"], 16);
+    let (b2, b8) = (
+        e("diffuse", "cells", "none", 2),
+        e("diffuse", "cells", "none", 8),
+    );
+    assert!(b8 < 0.5 * b2, "{b2} vs {b8}");
+    assert_eq!(row("diffuse", "cells", "none", 8)["harmonic_images"], 64);
+    assert_eq!(row("glossy", "els", "none", 2)["images"], 16);
+    // The glossy lobe is far from band 2: measured 81.5 % against the diffuse object's 7 %.
+    let (glossy, diffuse) = (
+        e("glossy", "point", "none", 2),
+        e("diffuse", "point", "none", 2),
+    );
+    assert!(glossy > 3.0 * diffuse, "{glossy} vs {diffuse}");
+    // Point lights alias the lobe, extended sources (caps of 45°) far less: measured 27.8 %
+    // against 81.5 %.
+    let els = e("glossy", "els", "none", 2);
+    assert!(els < 0.6 * glossy, "{els} vs {glossy}");
 }
 
 /// The simulated rig's harmonic images (point lights at the plan's 4B² directions) relight the
@@ -459,4 +487,56 @@ fn sample_rig_then_harmonics_from_the_files() {
         stderr.contains("16 images given") && stderr.contains("takes 36"),
         "{stderr}"
     );
+}
+
+/// The bundle projected on the harmonics ([`relight::harmonics::HarmonicFrames`]) blends as the
+/// plain reference blend of the bundle under the band-limited light's cell weights: the same
+/// `Σ_lm L_lm H_lm` by linearity, computed from B² dense frames instead of the cells.
+#[test]
+fn harmonic_frames_blend_as_the_band_limited_cells() {
+    use relight::blend::BlendSums;
+    use relight::blend::reference::weighted_sum;
+    use relight::bundle::PlaneSet;
+    use relight::harmonics::{CellHarmonics, HarmonicFrames, band_limited_weights};
+    let dir = tempfile::tempdir().unwrap();
+    let p = common::small_demo();
+    let b = common::baked(&p, dir.path(), "frames.bundle");
+    let band = 6;
+    let ch = CellHarmonics::new(&p.dome, band, 8);
+    let frames = HarmonicFrames::project(&b, ch.clone());
+    let r: Vec<glam::Vec3> = p
+        .dome
+        .cells()
+        .iter()
+        .map(|c| glam::Vec3::new(1.2 + c.centre.x, 1.0, 0.8) * (0.3 + c.centre.z))
+        .collect();
+    let mut sums = BlendSums::default();
+    let bytes = frames.blend_into(&r, &mut sums);
+    let w = band_limited_weights(&ch, &r);
+    for (set, got) in [
+        (PlaneSet::Object, &sums.object),
+        (PlaneSet::Unshadowed, &sums.unshadowed),
+        (PlaneSet::Shadow, &sums.shadow),
+    ] {
+        let want = weighted_sum(&b, set, &w);
+        assert_eq!(got.len(), want.len());
+        let scale = want
+            .iter()
+            .map(|v| v.abs().max_element())
+            .fold(0.0, f64::max);
+        assert!(scale > 0.0);
+        for (g, w) in got.iter().zip(&want) {
+            for c in 0..3 {
+                // f32 frames and sums of 400 × 36 products against f64: 1e-5 of the largest
+                // value (a harmonic off by a sign or a wrong ȳ row is off by tenths).
+                assert!(
+                    (f64::from(g[c]) - w[c]).abs() <= 1e-5 * scale,
+                    "{set:?}: {g:?} vs {w:?}"
+                );
+            }
+        }
+    }
+    // B² values per pixel of the three sets, 4 bytes each.
+    let px = b.region().object.len() + 2 * b.region().influence.len();
+    assert_eq!(bytes, (4 * 36 * px) as u64);
 }

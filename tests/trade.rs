@@ -89,9 +89,20 @@ fn the_quick_trade_writes_every_output_and_the_cut_beats_uniform_400() {
         "cut-regions",
         "sun",
         "cut+sun",
+        "harmonics",
     ] {
         assert!(rows.iter().any(|r| r["method"] == family), "{family}");
     }
+    // Harmonic images (issue 14): B² frames an update, and more bands model a smooth sky better
+    // (measured 2.4 % at band 4, 1.3 % at band 8 under overcast: the bench harmonics table's
+    // cell projection, which these frames equal).
+    let (h4, h8) = (
+        find(&rows, "overcast", "harmonics", 4.0),
+        find(&rows, "overcast", "harmonics", 8.0),
+    );
+    assert_eq!(h8["frames"], 64);
+    let e = |r: &serde_json::Value| r["rel_rmse_object"].as_f64().unwrap();
+    assert!(e(h8) < 0.8 * e(h4), "{h4} {h8}");
     assert!(
         rows.iter().all(|r| r["bounces"] == 0),
         "a bounces field in every row"

@@ -13,6 +13,7 @@ mod run;
 mod sample;
 mod scene_export;
 mod shadows;
+mod sky_export;
 mod still;
 mod trade;
 mod truth;
@@ -340,6 +341,22 @@ enum SceneCommand {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Write a procedural sky (`sunny:ELEV:AZ`, `overcast`, `room`, …) as a lat-long HDR map
+    /// (linear EXR), in the layout `--env DIR` and `--sky FILE.exr` read: a test map shaped like a
+    /// downloaded HDRI, with its sun or lamps in texels rather than as disks.
+    Sky {
+        /// The sky, as `--sky` names it.
+        name: String,
+        /// Output EXR.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Width in texels (the height is half).
+        #[arg(long, default_value_t = 2048)]
+        width: u32,
+        /// Directions averaged per texel, per side.
+        #[arg(long, default_value_t = 4)]
+        supersample: u32,
+    },
 }
 
 /// `relight bake merge`.
@@ -422,6 +439,15 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Scene {
             command: SceneCommand::Export { pipeline, output },
         } => scene_export::run(&pipeline, &output),
+        Command::Scene {
+            command:
+                SceneCommand::Sky {
+                    name,
+                    output,
+                    width,
+                    supersample,
+                },
+        } => sky_export::run(&name, &output, width, supersample),
         Command::Still {
             pipeline,
             photo,

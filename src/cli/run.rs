@@ -169,12 +169,14 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
                 relight::light::sampling_dome(&bundle),
                 &bundle.region().object.pixels,
                 p.camera.size(),
-            )?;
+            )?
+            .with_window(p.file.object.window);
             eprintln!(
-                "object: relit from {} harmonic images (band {}) of {}; the bundle gives its \
-                 shadows",
+                "object: relit from {} harmonic images (band {}, window {}) of {}; the bundle \
+                 gives its shadows",
                 relight::harmonics::harmonic_count(h.band()),
                 h.band(),
+                p.file.object.window.name(),
                 path.display()
             );
             Some(h)

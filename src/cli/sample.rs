@@ -184,13 +184,19 @@ pub fn harmonics(args: &HarmonicsArgs) -> anyhow::Result<()> {
             args.band
         );
     }
+    // Two passes over the files, one image in memory at a time: first which pixels any image
+    // lights (a rig's images are zero off the object), then the plan's sums over those pixels.
     let mut size = None;
-    let mut images = Vec::with_capacity(files.len());
-    let bar = super::progress::count("read", files.len() as u64, "images");
+    let mut lit: Vec<bool> = Vec::new();
+    let bar = super::progress::count("scan", files.len() as u64, "images");
     for f in &files {
-        let (w, h, px) = relight::image_io::read_exr_rgb(f).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (w, h, px) = relight::image_io::read_exr_rgb(f)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", f.display()))?;
         match size {
-            None => size = Some((w, h)),
+            None => {
+                size = Some((w, h));
+                lit = vec![false; w * h];
+            }
             Some(s) if s != (w, h) => anyhow::bail!(
                 "{} is {w}x{h}, the first image {}x{}: every image must have one size",
                 f.display(),
@@ -199,15 +205,28 @@ pub fn harmonics(args: &HarmonicsArgs) -> anyhow::Result<()> {
             ),
             _ => {}
         }
-        images.push(px);
+        for (l, p) in lit.iter_mut().zip(&px) {
+            *l |= p.iter().any(|&v| v != 0.0);
+        }
         bar.inc(1);
     }
     bar.finish_and_clear();
+    let pixels: Vec<u32> = (0..lit.len() as u32).filter(|&i| lit[i as usize]).collect();
     let eigen = match radius {
         Some(r) => relight::eval::rig::cap_eigenvalues(r, args.band),
         None => vec![1.0; args.band as usize],
     };
-    let h = relight::eval::rig::harmonic_images(&plan, &images, &eigen);
+    let mut sums = relight::eval::rig::HarmonicSums::new(args.band, pixels.len(), &eigen);
+    let bar = super::progress::count("sum", files.len() as u64, "images");
+    for (f, sample) in files.iter().zip(&plan.samples) {
+        let (_, _, px) = relight::image_io::read_exr_rgb(f)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", f.display()))?;
+        let picked: Vec<[f32; 3]> = pixels.iter().map(|&i| px[i as usize]).collect();
+        sums.add(sample, &picked);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let h = sums.finish();
     let (w, ht) = size.unwrap_or((0, 0));
     let mut names = Vec::new();
     let mut layers: Vec<Vec<[f32; 3]>> = Vec::new();
@@ -227,7 +246,7 @@ pub fn harmonics(args: &HarmonicsArgs) -> anyhow::Result<()> {
         .zip(&layers)
         .map(|(n, l)| (n.as_str(), l.as_slice()))
         .collect();
-    relight::image_io::write_exr_layers(&args.output, w as u32, ht as u32, &refs)?;
+    relight::image_io::write_exr_layers_at(&args.output, w as u32, ht as u32, &pixels, &refs)?;
     eprintln!(
         "wrote {} harmonic images ({w}x{ht}) to {}",
         names.len(),

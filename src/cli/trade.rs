@@ -193,7 +193,11 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
         regions,
     };
     let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
-    let trade = Trade::new(&bundles, &probe, args.repeats).with_sun(&base.camera, &base.scene);
+    let trade = Trade::new(&bundles, &probe, args.repeats)
+        .with_sun(&base.camera, &base.scene)
+        .with_harmonics(&methods, |band| {
+            eprintln!("harmonics: projecting the 400-cell bundle on band {band}")
+        });
     let mut rows = Vec::new();
     for (k, (name, env)) in skies.into_iter().enumerate() {
         let q = Quadrature::new(env.as_ref(), base.dome.spec().domain, args.truth_cells)?;

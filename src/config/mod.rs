@@ -20,6 +20,22 @@ pub const DEMO_PIPELINE: &str = include_str!("../../pipelines/demo.toml");
 /// The demo with adaptive lighting (`pipelines/demo-adaptive.toml`): what `relight demo` runs.
 pub const DEMO_ADAPTIVE_PIPELINE: &str = include_str!("../../pipelines/demo-adaptive.toml");
 
+/// The demo with a glossy ball and ring (`pipelines/demo-glossy.toml`), relit from harmonic images.
+pub const GLOSSY_PIPELINE: &str = include_str!("../../pipelines/demo-glossy.toml");
+
+/// [`GLOSSY_PIPELINE`]'s glossy object in the small demo (160×120), without `[object]`.
+pub fn small_glossy_text() -> String {
+    let glossy = TomlEdit::parse(GLOSSY_PIPELINE).expect("demo-glossy.toml is TOML");
+    let object = glossy
+        .get("scene.object")
+        .cloned()
+        .expect("demo-glossy.toml has [[scene.object]]");
+    small_demo()
+        .set("scene.object", object)
+        .expect("the small demo has an object")
+        .text()
+}
+
 /// The light-from-shadows demo (`pipelines/shadows.toml`): the demo with a real post on a grey floor.
 pub const SHADOWS_PIPELINE: &str = include_str!("../../pipelines/shadows.toml");
 
@@ -92,6 +108,11 @@ pub struct ObjectSpec {
     /// carries the object's shadows. Needed for glossy parts, which a bundle cannot hold.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub harmonics: Option<PathBuf>,
+    /// The window on the light's coefficients against ringing (`none`, `hann`, `lanczos`;
+    /// [`crate::harmonics::ShWindow`]): a glossy object under the sun shows bands without one,
+    /// a blur with one (`relight bench harmonics --windows` measures both).
+    #[serde(default)]
+    pub window: crate::harmonics::ShWindow,
 }
 
 impl Pipeline {

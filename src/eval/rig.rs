@@ -157,16 +157,47 @@ pub fn harmonic_images(
     eigenvalues: &[f64],
 ) -> Vec<Vec<[f64; 3]>> {
     assert_eq!(images.len(), plan.samples.len(), "one image per sample");
-    assert!(eigenvalues.len() >= plan.band as usize);
-    let h = harmonic_count(plan.band);
     let pixels = images.first().map_or(0, Vec::len);
-    let mut out = vec![vec![[0.0f64; 3]; pixels]; h];
-    let mut y = Vec::new();
+    let mut sums = HarmonicSums::new(plan.band, pixels, eigenvalues);
     for (s, img) in plan.samples.iter().zip(images) {
-        real_sh(plan.band, DVec3::from_array(s.direction), &mut y);
-        for (k, hk) in out.iter_mut().enumerate() {
+        sums.add(s, img);
+    }
+    sums.finish()
+}
+
+/// [`harmonic_images`] one image at a time, so that a plan's images need not all be held.
+pub struct HarmonicSums {
+    band: u32,
+    eigenvalues: Vec<f64>,
+    out: Vec<Vec<[f64; 3]>>,
+    y: Vec<f64>,
+}
+
+impl HarmonicSums {
+    /// Empty sums of band `band` over `pixels` pixels.
+    ///
+    /// # Panics
+    /// If there are fewer eigenvalues than bands.
+    pub fn new(band: u32, pixels: usize, eigenvalues: &[f64]) -> Self {
+        assert!(eigenvalues.len() >= band as usize);
+        Self {
+            band,
+            eigenvalues: eigenvalues.to_vec(),
+            out: vec![vec![[0.0f64; 3]; pixels]; harmonic_count(band)],
+            y: Vec::new(),
+        }
+    }
+
+    /// Add the image taken at `sample`: `w_s Y_lm(ω_s) I_s / λ_l` to each `H_lm`.
+    ///
+    /// # Panics
+    /// If the image has another pixel count.
+    pub fn add(&mut self, sample: &crate::harmonics::plan::LightSample, img: &[[f32; 3]]) {
+        real_sh(self.band, DVec3::from_array(sample.direction), &mut self.y);
+        for (k, hk) in self.out.iter_mut().enumerate() {
+            assert_eq!(hk.len(), img.len(), "one image size");
             let l = (k as f64).sqrt().floor() as usize;
-            let c = s.weight * y[k] / eigenvalues[l];
+            let c = sample.weight * self.y[k] / self.eigenvalues[l];
             if c == 0.0 {
                 continue;
             }
@@ -177,7 +208,11 @@ pub fn harmonic_images(
             }
         }
     }
-    out
+
+    /// The harmonic images, `[h][pixel]`.
+    pub fn finish(self) -> Vec<Vec<[f64; 3]>> {
+        self.out
+    }
 }
 
 /// Relight: `Σ_lm L_lm H_lm` per pixel.

@@ -59,6 +59,9 @@ pub struct World<'a> {
     /// probe frame, traced (again when one moved `retrace-deg`) and blended beside the dome.
     pub sun: Option<crate::sun::SunLight<'a>>,
     sun_frames: Vec<crate::sun::SunFrames>,
+    /// A harmonic-image object (the pipeline's `[object] harmonics`): its pixels relit from its
+    /// harmonic images with each blend's weights, as `relight run` does.
+    pub harmonics: Option<crate::harmonics::ObjectHarmonics>,
 }
 
 /// What one frame produced.
@@ -128,6 +131,16 @@ impl<'a> World<'a> {
                 settings,
             }),
             sun_frames: Vec::new(),
+            harmonics: None,
+        }
+    }
+
+    /// The object's radiance from [`Self::harmonics`] for `weights`, into the sums (nothing
+    /// without harmonics).
+    fn relight_object(&mut self, weights: &[Vec3]) {
+        match &self.harmonics {
+            Some(h) => h.relight_into(weights, &mut self.sums.object_radiance),
+            None => self.sums.object_radiance.clear(),
         }
     }
 
@@ -253,6 +266,7 @@ impl<'a> World<'a> {
             // Every cell of the finest level.
             let (every, all) = every_source(self.bundle, &r);
             blend_into(self.bundle, &every, &all, &mut self.sums);
+            self.relight_object(&every);
             self.compositor
                 .gain_map(&self.plan, self.bundle, &self.sums, &mut self.gain)?;
             self.compositor
@@ -266,6 +280,7 @@ impl<'a> World<'a> {
             .map(|&(k, l)| (&self.sun_frames[k], l / white))
             .collect();
         crate::sun::SunFrames::add_all(&add, &mut self.sums);
+        self.relight_object(&chosen.weights);
         let t1 = Instant::now();
         // As the pipeline does it: the gain map at lighting rate (not counted as the per-frame
         // composite), then the per-frame composite.

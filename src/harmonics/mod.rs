@@ -7,14 +7,19 @@
 //! directions and quadrature weights that integrate every product of two harmonics of band
 //! below `B` exactly; and the harmonic images of a baked bundle projected from its cell frames,
 //! with the probe's SH coefficients from its cell radiances ([`cells`]), as a light model; and a
-//! sampled object relit from its harmonic images in the pipeline ([`object`]).
+//! sampled object relit from its harmonic images in the pipeline ([`object`]); a bundle's planes
+//! projected on the harmonics as a transport representation of `B²` frames ([`frames`]).
 
 pub mod cells;
+pub mod frames;
 pub mod object;
 pub mod plan;
 pub mod sh;
+pub mod window;
 
 pub use cells::{CellHarmonics, band_limited_weights};
+pub use frames::HarmonicFrames;
 pub use object::{HarmonicsError, ObjectHarmonics};
 pub use plan::{SamplingPlan, fejer_weights};
 pub use sh::{harmonic_count, real_sh, sh_index};
+pub use window::ShWindow;

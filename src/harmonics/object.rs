@@ -7,12 +7,14 @@
 //! ```
 //!
 //! with `r_i` the update's cell radiances (all cells: pruning is the shadows' business) and
-//! `ȳ_lm,i` each cell's mean of each harmonic ([`CellHarmonics`]). The object's pixels show
+//! `ȳ_lm,i` each cell's mean of each harmonic ([`CellHarmonics`]), each band scaled by
+//! `[object] window`'s `σ_l` ([`ShWindow`]). The object's pixels show
 //! `I_o`; its shadows still come from the bundle's `S_i`/`D_i`. The cost is `B²` multiply-adds
 //! per object pixel and channel, independent of the cells kept.
 
 use super::cells::CellHarmonics;
 use super::sh::{harmonic_count, sh_index};
+use super::window::ShWindow;
 use crate::dome::Dome;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -26,6 +28,8 @@ pub const MAX_BAND: u32 = 32;
 pub struct ObjectHarmonics {
     band: u32,
     cells: CellHarmonics,
+    /// `σ_l` per harmonic ([`ShWindow`]).
+    window: Vec<f64>,
     /// `H_lm` per object pixel (storage order), `B²` RGB values each, pixel-major.
     images: Vec<[f32; 3]>,
 }
@@ -85,9 +89,11 @@ impl ObjectHarmonics {
         size: (u32, u32),
     ) -> Result<Self, HarmonicsError> {
         let (w, h, layers) =
-            crate::image_io::read_exr_layers(path).map_err(|why| HarmonicsError::Read {
-                path: path.to_path_buf(),
-                why,
+            crate::image_io::read_exr_layers(path, Some(object_pixels)).map_err(|why| {
+                HarmonicsError::Read {
+                    path: path.to_path_buf(),
+                    why,
+                }
             })?;
         if (w, h) != (size.0 as usize, size.1 as usize) {
             return Err(HarmonicsError::Size {
@@ -122,10 +128,12 @@ impl ObjectHarmonics {
             .into_iter()
             .map(|o| o.ok_or_else(|| bad("a layer appears twice".into())))
             .collect::<Result<_, _>>()?;
-        Ok(Self::from_layers(dome, band, &ordered, object_pixels))
+        let identity: Vec<u32> = (0..object_pixels.len() as u32).collect();
+        Ok(Self::from_layers(dome, band, &ordered, &identity))
     }
 
-    /// From full-frame layers in SH order ([`sh_index`]), keeping `object_pixels`.
+    /// From layers in SH order ([`sh_index`]), keeping `object_pixels` (indices into each layer)
+    /// in that order.
     ///
     /// # Panics
     /// If there are not `B²` layers or a pixel index is outside a layer.
@@ -145,8 +153,15 @@ impl ObjectHarmonics {
             band,
             // ȳ on an 8 × 8 grid per cell, as `relight bench harmonics` projects.
             cells: CellHarmonics::new(dome, band, 8),
+            window: ShWindow::None.factors(band),
             images,
         }
+    }
+
+    /// Relight through `window` ([`ShWindow`]; none by default).
+    pub fn with_window(mut self, window: ShWindow) -> Self {
+        self.window = window.factors(self.band);
+        self
     }
 
     /// The band `B` (`B²` harmonic images).
@@ -169,7 +184,8 @@ impl ObjectHarmonics {
             .cells
             .light_coefficients(weights)
             .iter()
-            .map(|c| c.as_vec3())
+            .zip(&self.window)
+            .map(|(c, s)| (*c * *s).as_vec3())
             .collect();
         let n = l.len();
         out.resize(self.pixels(), [0.0; 3]);

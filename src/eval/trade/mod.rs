@@ -19,7 +19,10 @@
 //! - `sun` — the sun as its own source ([`crate::sun`]): found in the probe, taken out of the
 //!   400-cell dome (pruned to an error budget), its disk traced for the measured direction and
 //!   size, blended with its measured radiance;
-//! - `cut+sun` — the same beside the cut of the nested bundle, under a frame budget.
+//! - `cut+sun` — the same beside the cut of the nested bundle, under a frame budget;
+//! - `harmonics` — the 400-cell bundle's planes projected on the harmonics of band `B`
+//!   ([`crate::harmonics::HarmonicFrames`]): `B²` dense frames blended with the light's SH
+//!   coefficients (paper §4's transport representation), parameter `B`.
 //!
 //! The disk's frames are traced once per sky and bundle, the background stage's cost (`sun_ms`);
 //! an update's time is choosing and blending, the sun's frames added.
@@ -62,6 +65,8 @@ pub enum LightModel {
     Sun(f64),
     /// The sun as its own source beside the cut under a frame budget.
     CutSun(usize),
+    /// Harmonic images of this band projected from the 400-cell bundle.
+    Harmonics(u32),
 }
 
 impl LightModel {
@@ -77,13 +82,14 @@ impl LightModel {
             LightModel::CutRegions(_) => "cut-regions",
             LightModel::Sun(_) => "sun",
             LightModel::CutSun(_) => "cut+sun",
+            LightModel::Harmonics(_) => "harmonics",
         }
     }
 
     /// The parameter as a number (cells, threshold, budget or frames).
     pub fn parameter(&self) -> f64 {
         match *self {
-            LightModel::Uniform(n) => f64::from(n),
+            LightModel::Uniform(n) | LightModel::Harmonics(n) => f64::from(n),
             LightModel::Threshold(t) => t,
             LightModel::ErrorBudget(e)
             | LightModel::Ambient(e)
@@ -108,6 +114,7 @@ impl LightModel {
         m.extend([200, 400].map(LightModel::CutRegions));
         m.extend([0.02, 0.05].map(LightModel::Sun));
         m.extend([100, 200, 400].map(LightModel::CutSun));
+        m.extend([2, 4, 8, 12, 16].map(LightModel::Harmonics));
         m
     }
 
@@ -127,6 +134,8 @@ impl LightModel {
             LightModel::CutRegions(400),
             LightModel::Sun(0.02),
             LightModel::CutSun(200),
+            LightModel::Harmonics(4),
+            LightModel::Harmonics(8),
         ]
     }
 }
@@ -241,6 +250,8 @@ pub struct Trade<'a> {
     sun: Option<SunSetup<'a>>,
     /// The stated sensor's noise, for [`Row::flicker_shadow_pct`] (its table built once).
     noise: FrameNoise,
+    /// The 400-cell bundle's harmonic images, per band of the `harmonics` methods.
+    harmonics: Vec<crate::harmonics::HarmonicFrames>,
 }
 
 /// What the methods with a sun of their own need: the scene to trace the disk in, and
@@ -283,7 +294,33 @@ impl<'a> Trade<'a> {
             repeats: repeats.max(1),
             sun: None,
             noise: FrameNoise::new(1.0),
+            harmonics: Vec::new(),
         }
+    }
+
+    /// Project the 400-cell bundle on the harmonics of each band of the `harmonics` methods in
+    /// `methods` (once: they stay the same across skies). `progress` is told each band.
+    pub fn with_harmonics(mut self, methods: &[LightModel], progress: impl Fn(u32)) -> Self {
+        let Some(prep) = self.uniform_of(PRUNED_CELLS) else {
+            return self;
+        };
+        let b = prep.bundle;
+        if b.channels() != 1 {
+            // RGB transport (bounces): projected one plane per cell only.
+            return self;
+        }
+        for m in methods {
+            if let LightModel::Harmonics(band) = *m {
+                if self.harmonics.iter().any(|h| h.band() == band) {
+                    continue;
+                }
+                progress(band);
+                let cells = crate::harmonics::CellHarmonics::new(b.dome(), band, 8);
+                self.harmonics
+                    .push(crate::harmonics::HarmonicFrames::project(b, cells));
+            }
+        }
+        self
     }
 
     /// Also run the methods with a sun of their own (`sun`, `cut+sun`), tracing its disk in
@@ -345,6 +382,10 @@ impl<'a> Trade<'a> {
                 | LightModel::ErrorBudget(_)
                 | LightModel::Ambient(_)
                 | LightModel::Sun(_) => self.uniform_of(PRUNED_CELLS),
+                // Not projected (see `with_harmonics`): skipped.
+                LightModel::Harmonics(band) => self
+                    .uniform_of(PRUNED_CELLS)
+                    .filter(|_| self.harmonics.iter().any(|h| h.band() == band)),
                 LightModel::Cut(_) | LightModel::CutError(_) | LightModel::CutSun(_) => {
                     Some(&self.nested)
                 }
@@ -627,6 +668,15 @@ impl<'a> Trade<'a> {
             }
             LightModel::CutError(e) => {
                 self.chosen(prep, r, Pruning::None, CutBudget::MaxError(e), sums)
+            }
+            LightModel::Harmonics(band) => {
+                let h = self
+                    .harmonics
+                    .iter()
+                    .find(|h| h.band() == band)
+                    .expect("projected by with_harmonics");
+                let bytes = h.blend_into(r, sums);
+                (crate::harmonics::harmonic_count(band), bytes, None)
             }
         }
     }

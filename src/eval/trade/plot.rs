@@ -6,7 +6,7 @@ use super::Row;
 use plotters::prelude::*;
 
 /// Colours and names of the method families, in legend order.
-const FAMILIES: [(&str, RGBColor); 9] = [
+const FAMILIES: [(&str, RGBColor); 10] = [
     ("uniform", RGBColor(31, 119, 180)),
     ("threshold", RGBColor(255, 127, 14)),
     ("error-budget", RGBColor(44, 160, 44)),
@@ -16,6 +16,7 @@ const FAMILIES: [(&str, RGBColor); 9] = [
     ("cut-regions", RGBColor(23, 190, 207)),
     ("sun", RGBColor(188, 189, 34)),
     ("cut+sun", RGBColor(227, 119, 194)),
+    ("harmonics", RGBColor(127, 127, 127)),
 ];
 
 /// The plot could not be drawn or written.
