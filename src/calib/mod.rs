@@ -20,6 +20,7 @@
 //! image_up = [0.0, 1.0, 0.0]
 //! ```
 
+pub mod marker;
 mod opencv;
 
 pub use opencv::{FsValue, OpenCvIntrinsics, read_file_storage, read_intrinsics};

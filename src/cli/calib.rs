@@ -240,6 +240,12 @@ pub enum CalibCommand {
     /// probe predicts there; prints the factors, the new `scale` for the probe calibration and
     /// the fit's residual.
     Radiometry(RadiometryArgs),
+    /// The camera's pose from a printed checkerboard lying on the ground, through the pipeline's
+    /// lens: prints the `[camera.pose]` that puts the ground at z = 0 in the board's frame
+    /// (origin at its centre), and with -o writes the pipeline with it.
+    Pose(super::pose::PoseArgs),
+    /// Draw a checkerboard to print for `relight calib pose`.
+    Board(super::pose::BoardArgs),
 }
 
 /// Run a `relight calib` subcommand.
@@ -247,5 +253,7 @@ pub fn run(c: &CalibCommand) -> anyhow::Result<()> {
     match c {
         CalibCommand::Check(a) => check(a),
         CalibCommand::Radiometry(a) => radiometry(a).map(|_| ()),
+        CalibCommand::Pose(a) => super::pose::pose(a),
+        CalibCommand::Board(a) => super::pose::board(a),
     }
 }

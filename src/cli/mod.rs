@@ -8,6 +8,7 @@ mod demo;
 mod flicker;
 mod harmonics;
 mod inspect;
+mod pose;
 mod progress;
 mod run;
 mod sample;
@@ -316,6 +317,9 @@ enum BenchCommand {
     /// shadows and on the object, its response to a step of the sky's light, and the camera's
     /// own noise through the composite. Bakes on first use; --quick on the 160x120 demo.
     Flicker(flicker::FlickerArgs),
+    /// Camera pose from a checkerboard against the known pose, on frames the truth renderer draws
+    /// with the board on the ground: board sizes, distances, sensor noise and blur.
+    Pose(pose::BenchPoseArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -427,6 +431,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench {
             command: BenchCommand::Flicker(args),
         } => flicker::run(&args).map(|_| ()),
+        Command::Bench {
+            command: BenchCommand::Pose(args),
+        } => pose::bench(&args).map(|_| ()),
         Command::Sample {
             command: SampleCommand::Plan(args),
         } => sample::plan(&args),

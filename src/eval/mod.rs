@@ -7,6 +7,7 @@
 pub mod accuracy;
 pub mod bounces;
 pub mod flicker;
+pub mod pose;
 pub mod rig;
 pub mod shadows;
 pub mod synth;

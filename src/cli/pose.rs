@@ -1,0 +1,178 @@
+//! `relight calib pose` (the camera's pose from a checkerboard on the ground), `relight calib
+//! board` (the board to print) and `relight bench pose` (recovery against known poses).
+
+use anyhow::Context;
+use relight::calib::marker::Board;
+use relight::eval::pose::{PoseRow, cases, recover};
+use std::path::PathBuf;
+
+/// What `relight calib pose` was asked.
+#[derive(Debug, clap::Args)]
+pub struct PoseArgs {
+    /// The pipeline whose camera (lens) took the frame.
+    pub pipeline: PathBuf,
+    /// The camera frame (PNG or JPEG, sRGB) with the board lying flat on the ground, all of it
+    /// in view.
+    pub frame: PathBuf,
+    /// The board: `checker:COLSxROWS`, counted in squares (e.g. checker:9x6; one count even, one
+    /// odd). `relight calib board` draws one to print.
+    #[arg(long)]
+    pub marker: String,
+    /// Side of one printed square, metres (measure the print).
+    #[arg(long)]
+    pub size: f64,
+    /// Write a copy of the pipeline file with this `[camera.pose]` here (its scene frame is then
+    /// the board's: origin at its centre, z up).
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+}
+
+/// What `relight calib board` was asked.
+#[derive(Debug, clap::Args)]
+pub struct BoardArgs {
+    /// The board: `checker:COLSxROWS` squares.
+    #[arg(long, default_value = "checker:9x6")]
+    pub marker: String,
+    /// Pixels per square.
+    #[arg(long, default_value_t = 200)]
+    pub pixels: u32,
+    /// Output PNG.
+    #[arg(short, long)]
+    pub output: PathBuf,
+}
+
+/// What `relight bench pose` was asked.
+#[derive(Debug, clap::Args)]
+pub struct BenchPoseArgs {
+    /// Write the rows as a JSON list here.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Also write each case's frame here as a PNG (`pose-SQUARE-DISTANCE-NOISE-BLUR.png`), to look
+    /// at or to give `relight calib pose`.
+    #[arg(long, value_name = "DIR")]
+    pub frames: Option<PathBuf>,
+}
+
+/// `relight calib pose`.
+pub fn pose(a: &PoseArgs) -> anyhow::Result<()> {
+    let board = Board::parse(&a.marker, a.size).map_err(anyhow::Error::msg)?;
+    let p = relight::config::Pipeline::load(&a.pipeline)?;
+    let img = image::open(&a.frame)
+        .with_context(|| format!("reading {}", a.frame.display()))?
+        .to_rgb8();
+    let (w, h) = p.camera.size();
+    if img.dimensions() != (w, h) {
+        anyhow::bail!(
+            "{} is {}x{}, but {}'s camera is {w}x{h}: give a frame from that camera",
+            a.frame.display(),
+            img.width(),
+            img.height(),
+            a.pipeline.display()
+        );
+    }
+    let found = relight::eval::pose::find_pose(img.as_raw(), &p.camera, &board)
+        .map_err(|e| anyhow::anyhow!("{}: no {} board found: {e}", a.frame.display(), a.marker))?;
+    let c = found.camera_position();
+    eprintln!(
+        "found the {}x{} board ({} corners, RMS reprojection {:.3} px); the camera is at \
+         [{:.4}, {:.4}, {:.4}] m in its frame, {:.3} m from its centre",
+        board.cols,
+        board.rows,
+        found.corners,
+        found.rms_px,
+        c.x,
+        c.y,
+        c.z,
+        c.length()
+    );
+    let toml = found.to_toml();
+    print!("{toml}");
+    if let Some(out) = &a.output {
+        let text = std::fs::read_to_string(&a.pipeline)
+            .with_context(|| format!("reading {}", a.pipeline.display()))?;
+        let pose = relight::config::edit::value(&format!(
+            "{{ {} }}",
+            toml.lines().skip(1).collect::<Vec<_>>().join(", ")
+        ));
+        let edited = relight::config::TomlEdit::parse(&text)
+            .and_then(|e| e.set("camera.pose", pose))
+            .map_err(|e| anyhow::anyhow!("{}: {e}", a.pipeline.display()))?;
+        std::fs::write(out, edited.text()).with_context(|| format!("writing {}", out.display()))?;
+        eprintln!("wrote {} with this [camera.pose]", out.display());
+    }
+    Ok(())
+}
+
+/// `relight calib board`.
+pub fn board(a: &BoardArgs) -> anyhow::Result<()> {
+    let board = Board::parse(&a.marker, 0.01).map_err(anyhow::Error::msg)?;
+    if !(8..=1000).contains(&a.pixels) {
+        anyhow::bail!("--pixels {}: expected 8..=1000 pixels a square", a.pixels);
+    }
+    board
+        .image(a.pixels)
+        .save(&a.output)
+        .with_context(|| format!("writing {}", a.output.display()))?;
+    eprintln!(
+        "wrote a {}x{}-square board with a one-square margin to {}; measure a printed square \
+         for --size",
+        board.cols,
+        board.rows,
+        a.output.display()
+    );
+    Ok(())
+}
+
+/// `relight bench pose`.
+pub fn bench(a: &BenchPoseArgs) -> anyhow::Result<Vec<PoseRow>> {
+    let dir = std::env::temp_dir().join(format!("relight-pose-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let cases = cases();
+    let bar = super::progress::count("poses", cases.len() as u64, "frames");
+    let rows: Vec<PoseRow> = cases
+        .iter()
+        .map(|c| {
+            let r = recover(c, &dir);
+            if let Some(out) = &a.frames {
+                let (rgb, cam) = relight::eval::pose::render_case(c, &dir);
+                let (w, h) = cam.size();
+                let name = format!(
+                    "pose-{:.3}-{:.2}-{}-{}.png",
+                    c.square, c.distance, c.noise, c.blur_px
+                );
+                if let Err(e) = relight::image_io::write_png_bytes(&out.join(name), w, h, &rgb) {
+                    eprintln!("{e}");
+                }
+            }
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    let _ = std::fs::remove_dir_all(&dir);
+    println!(
+        "{:>8} {:>9} {:>6} {:>6} {:>8} {:>8} {:>10} {:>10}",
+        "square", "distance", "noise", "blur", "corners", "rms px", "rot °", "pos mm"
+    );
+    for r in &rows {
+        println!(
+            "{:>8.3} {:>9.2} {:>6.1} {:>6.1} {:>8} {:>8.3} {:>10.4} {:>10.2}{}",
+            r.case.square,
+            r.case.distance,
+            r.case.noise,
+            r.case.blur_px,
+            r.corners,
+            r.rms_px,
+            r.rotation_error_deg,
+            r.position_error_mm,
+            r.error
+                .as_ref()
+                .map_or(String::new(), |e| format!("  ({e})"))
+        );
+    }
+    if let Some(path) = &a.json {
+        std::fs::write(path, serde_json::to_string_pretty(&rows)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(rows)
+}
