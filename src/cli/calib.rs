@@ -246,6 +246,10 @@ pub enum CalibCommand {
     Pose(super::pose::PoseArgs),
     /// Draw a checkerboard to print for `relight calib pose`.
     Board(super::pose::BoardArgs),
+    /// The levelled probe's turn about the vertical from the sun: the turn that puts a modelled
+    /// occluder's shadow, cast by the sun the probe sees, where the camera sees it; prints the
+    /// turned `[orientation]`, and with -o writes the probe calibration with it.
+    Probe(super::pose::ProbeArgs),
 }
 
 /// Run a `relight calib` subcommand.
@@ -255,5 +259,6 @@ pub fn run(c: &CalibCommand) -> anyhow::Result<()> {
         CalibCommand::Radiometry(a) => radiometry(a).map(|_| ()),
         CalibCommand::Pose(a) => super::pose::pose(a),
         CalibCommand::Board(a) => super::pose::board(a),
+        CalibCommand::Probe(a) => super::pose::probe(a),
     }
 }

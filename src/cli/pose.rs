@@ -4,7 +4,7 @@
 use anyhow::Context;
 use relight::calib::marker::Board;
 use relight::eval::pose::{PoseRow, cases, recover};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// What `relight calib pose` was asked.
 #[derive(Debug, clap::Args)]
@@ -175,4 +175,99 @@ pub fn bench(a: &BenchPoseArgs) -> anyhow::Result<Vec<PoseRow>> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(rows)
+}
+
+/// What `relight calib probe` was asked.
+#[derive(Debug, clap::Args)]
+pub struct ProbeArgs {
+    /// The pipeline: its camera (posed), its scene with a real occluder (`[[scene.proxy]]`), and
+    /// its probe calibration (`[run] probe_calib`, or the demo probe's).
+    pub pipeline: PathBuf,
+    /// A camera frame (PNG or JPEG, sRGB) with the occluder's shadow from the sun on the ground.
+    pub camera: PathBuf,
+    /// The probe's frame taken with it (linear .exr, or 8-bit sRGB PNG/JPEG).
+    pub probe: PathBuf,
+    /// Write the probe calibration with the turned `[orientation]` here.
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+}
+
+/// `relight calib probe`: the levelled probe's turn about the vertical, from the sun.
+pub fn probe(a: &ProbeArgs) -> anyhow::Result<()> {
+    let p = relight::config::Pipeline::load(&a.pipeline)?;
+    let calib = relight::assemble::probe_calib(&p)?;
+    let img = image::open(&a.camera)
+        .with_context(|| format!("reading {}", a.camera.display()))?
+        .to_rgb8();
+    let (w, h) = p.camera.size();
+    if img.dimensions() != (w, h) {
+        anyhow::bail!(
+            "{} is {}x{}, but {}'s camera is {w}x{h}",
+            a.camera.display(),
+            img.width(),
+            img.height(),
+            a.pipeline.display()
+        );
+    }
+    let frame = relight::color::decode_srgb8(img.as_raw());
+    let probe = super::still::read_probe_image(&a.probe)?;
+    if (probe.width, probe.height) != (calib.lens.width, calib.lens.height) {
+        anyhow::bail!(
+            "{} is {}x{}, but the probe calibration is {}x{}",
+            a.probe.display(),
+            probe.width,
+            probe.height,
+            calib.lens.width,
+            calib.lens.height
+        );
+    }
+    let linear: Vec<f32> = match &probe.data {
+        relight::stream::ProbeData::Linear(v) => v.clone(),
+        relight::stream::ProbeData::Srgb8(b) => relight::color::decode_srgb8(b)
+            .into_iter()
+            .flatten()
+            .collect(),
+    };
+    let detector = relight::sun::SunDetector::new(&calib, relight::sun::SunRule::default());
+    let sun = detector.detect(&linear).ok_or_else(|| {
+        anyhow::anyhow!(
+            "{}: no sun (or lamp) found: the probe's azimuth is fitted to a dominant small source",
+            a.probe.display()
+        )
+    })?;
+    let fit = relight::sun::fit_probe_azimuth(&p.camera, &p.scene, &frame, sun.sun.direction)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", a.camera.display()))?;
+    let turned = glam::DMat3::from_rotation_z(fit.degrees.to_radians()) * calib.to_scene;
+    let axis = turned * glam::DVec3::Z;
+    let up = turned * glam::DVec3::NEG_Y;
+    eprintln!(
+        "the sun {:.1}° above the horizon; turn the probe by {:+.2}° about the vertical: the \
+         occluder's predicted shadow then overlaps the camera's by {:.0} % ({} shadow pixels \
+         sampled)",
+        sun.sun.direction.z.asin().to_degrees(),
+        fit.degrees,
+        100.0 * fit.iou,
+        fit.shadow_pixels
+    );
+    let text = format!(
+        "[orientation]\noptical_axis = [{:.6}, {:.6}, {:.6}]\nimage_up = [{:.6}, {:.6}, {:.6}]\n",
+        axis.x, axis.y, axis.z, up.x, up.y, up.z
+    );
+    print!("{text}");
+    if let Some(out) = &a.output {
+        let source = match &p.file.run.probe_calib {
+            Some(f) => std::fs::read_to_string(p.path.parent().unwrap_or(Path::new(".")).join(f))?,
+            None => relight::calib::DEMO_PROBE.to_string(),
+        };
+        let v = |d: glam::DVec3| {
+            toml::Value::Array(d.to_array().iter().map(|c| toml::Value::from(*c)).collect())
+        };
+        let edited = relight::config::TomlEdit::parse(&source)
+            .and_then(|e| e.set("orientation.optical_axis", v(axis)))
+            .and_then(|e| e.set("orientation.image_up", v(up)))
+            .map_err(|e| anyhow::anyhow!("the probe calibration: {e}"))?;
+        std::fs::write(out, edited.text()).with_context(|| format!("writing {}", out.display()))?;
+        eprintln!("wrote {} with the turned [orientation]", out.display());
+    }
+    Ok(())
 }

@@ -16,12 +16,15 @@
 //!    `I = Σ r_i T_i + L_sun T_sun`, at the full lighting rate (a cloud dims it at once).
 //!
 //! `relight bench trade` measures it (methods `sun`, `cut+sun`); `[run] sun` runs it live
-//! ([`SunLight`], [`SunSettings`]).
+//! ([`SunLight`], [`SunSettings`]). The same sun calibrates the probe's azimuth against a real
+//! occluder's shadow in the camera frame ([`fit_probe_azimuth`], `relight calib probe`).
 
 mod detect;
 mod frames;
 mod live;
+mod orient;
 
 pub use detect::{SunDetector, SunRule, SunSighting};
 pub use frames::SunFrames;
 pub use live::{SunLight, SunSettings, SunTracer};
+pub use orient::{AzimuthFit, OrientError, fit_probe_azimuth};
