@@ -213,17 +213,57 @@ fn run_composites_the_harmonic_image_object() {
             && stderr.contains("[object] harmonics"),
         "{stderr}"
     );
-    // The sun as a source of its own would be missing from the object.
-    let err = run(
+    // With the sun as a source of its own the object gets the sun through its harmonics
+    // (`L ΔΩ Y_lm(ω)`), its shadows from the disk's frames.
+    let out = run(
         "sun",
         glossy_demo()
             .add_toml("object", "{ harmonics = \"object.harm.exr\" }")
             .add_toml("run.sun", "{ retrace-deg = 0.1 }"),
     )
+    .success();
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
+    assert!(
+        stderr.contains("harmonic images") && stderr.contains("sun:"),
+        "{stderr}"
+    );
+    let lit = |name: &str| -> f64 {
+        let f = frames.last().unwrap();
+        let img = image::open(dir.path().join(name).join(f))
+            .unwrap()
+            .to_rgb8();
+        let sum: f64 = object
+            .iter()
+            .map(|&i| {
+                let k = 3 * i as usize;
+                img.as_raw()[k..k + 3]
+                    .iter()
+                    .map(|&v| f64::from(v))
+                    .sum::<f64>()
+            })
+            .sum();
+        sum / object.len() as f64
+    };
+    // The same sky either way, the sun in the cells or beside them: the object's mean within a
+    // tenth (measured 404.9 against 408.3, 0.8 %). Dropping the sun's light from the object
+    // would darken it by the sun's share of the light, the most of it under this day's sky.
+    let (with_sun, without) = (lit("sun"), lit("sampled"));
+    eprintln!("object's mean code sum: {with_sun:.1} with [run] sun, {without:.1} without");
+    assert!(
+        (with_sun - without).abs() < 0.1 * without,
+        "{with_sun} vs {without}"
+    );
+    // The GPU makes the object's bytes itself.
+    let err = run(
+        "gpu",
+        glossy_demo()
+            .add_toml("object", "{ harmonics = \"object.harm.exr\" }")
+            .add_toml("run.backend", "\"gpu\""),
+    )
     .failure();
     let stderr = String::from_utf8_lossy(&err.get_output().stderr).into_owned();
     assert!(
-        stderr.contains("does not combine with [run] sun"),
+        stderr.contains("does not combine with [run] backend"),
         "{stderr}"
     );
     // A missing file is named.

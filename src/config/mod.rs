@@ -358,9 +358,9 @@ fn check_light_model(
     Ok(())
 }
 
-/// `[object] harmonics` relights the object on the CPU from all cells of a flat dome: not with the
-/// GPU path (which makes the object's bytes itself), the sun as a source of its own (its light
-/// would be missing from the object) or a nested dome.
+/// `[object] harmonics` relights the object on the CPU from all cells of a flat dome (and the
+/// sources of `[run] sun`): not with the GPU path (which makes the object's bytes itself) or a
+/// nested dome.
 fn check_object(f: &PipelineFile) -> Result<(), String> {
     if f.object.harmonics.is_none() {
         return Ok(());
@@ -369,10 +369,6 @@ fn check_object(f: &PipelineFile) -> Result<(), String> {
         (
             f.run.backend != crate::gpu::Backend::Cpu,
             "[run] backend = \"gpu\" or \"auto\" (the GPU makes the object's bytes itself)",
-        ),
-        (
-            f.run.sun.is_some(),
-            "[run] sun (the sun's light would be missing from the object)",
         ),
         (
             f.bake.fine_split.is_some(),

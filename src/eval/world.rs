@@ -138,8 +138,14 @@ impl<'a> World<'a> {
     /// The object's radiance from [`Self::harmonics`] for `weights`, into the sums (nothing
     /// without harmonics).
     fn relight_object(&mut self, weights: &[Vec3]) {
+        self.relight_object_with(weights, &[]);
+    }
+
+    /// [`Self::relight_object`] with the sources of `[run] sun` (direction, radiance × solid
+    /// angle).
+    fn relight_object_with(&mut self, weights: &[Vec3], sources: &[(glam::DVec3, Vec3)]) {
         match &self.harmonics {
-            Some(h) => h.relight_into(weights, &mut self.sums.object_radiance),
+            Some(h) => h.relight_with_sources(weights, sources, &mut self.sums.object_radiance),
             None => self.sums.object_radiance.clear(),
         }
     }
@@ -280,7 +286,11 @@ impl<'a> World<'a> {
             .map(|&(k, l)| (&self.sun_frames[k], l / white))
             .collect();
         crate::sun::SunFrames::add_all(&add, &mut self.sums);
-        self.relight_object(&chosen.weights);
+        let sources: Vec<(glam::DVec3, Vec3)> = add
+            .iter()
+            .map(|(f, l)| (f.disk.direction, *l * f.disk.solid_angle() as f32))
+            .collect();
+        self.relight_object_with(&chosen.weights, &sources);
         let t1 = Instant::now();
         // As the pipeline does it: the gain map at lighting rate (not counted as the per-frame
         // composite), then the per-frame composite.

@@ -180,9 +180,30 @@ impl ObjectHarmonics {
     /// # Panics
     /// If `weights` does not have one radiance per cell.
     pub fn relight_into(&self, weights: &[Vec3], out: &mut Vec<[f32; 3]>) {
-        let l: Vec<Vec3> = self
-            .cells
-            .light_coefficients(weights)
+        self.relight_with_sources(weights, &[], out);
+    }
+
+    /// [`Self::relight_into`] with small sources of their own beside the cells (`[run] sun`):
+    /// each `(ω, L·ΔΩ)` adds `L ΔΩ Y_lm(ω)` to the light's coefficients, the disk taken as a point
+    /// (a sun is far narrower than any band here resolves).
+    ///
+    /// # Panics
+    /// If `weights` does not have one radiance per cell.
+    pub fn relight_with_sources(
+        &self,
+        weights: &[Vec3],
+        sources: &[(glam::DVec3, Vec3)],
+        out: &mut Vec<[f32; 3]>,
+    ) {
+        let mut coefficients = self.cells.light_coefficients(weights);
+        let mut y = Vec::new();
+        for (dir, power) in sources {
+            super::sh::real_sh(self.band, *dir, &mut y);
+            for (c, y) in coefficients.iter_mut().zip(&y) {
+                *c += power.as_dvec3() * *y;
+            }
+        }
+        let l: Vec<Vec3> = coefficients
             .iter()
             .zip(&self.window)
             .map(|(c, s)| (*c * *s).as_vec3())

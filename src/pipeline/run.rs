@@ -118,8 +118,8 @@ pub struct Method<'a> {
     /// (`relight run --overlay`; [`crate::composite::overlay::LiveOverlay`]).
     pub overlay: bool,
     /// A harmonic-image object (`[object] harmonics`): the object's pixels relit from its
-    /// harmonic images at every update, on the CPU, from all cells' radiances; the bundle's
-    /// `O_i` are not shown. Not with `gpu` or `sun`.
+    /// harmonic images at every update, on the CPU, from all cells' radiances and the sources
+    /// of `sun`; the bundle's `O_i` are not shown. Not with `gpu`.
     pub harmonics: Option<&'a crate::harmonics::ObjectHarmonics>,
 }
 
@@ -426,9 +426,19 @@ impl Method<'_> {
                     into.estimated_error = c.report.dropped_energy_fraction;
                 }
             }
-            match self.harmonics {
-                Some(h) => h.relight_into(&c.weights, &mut into.sums.object_radiance),
-                None => into.sums.object_radiance.clear(),
+            match (self.harmonics, &state.sun) {
+                (Some(h), Some(sun)) => {
+                    let sources: Vec<(glam::DVec3, Vec3)> = suns
+                        .iter()
+                        .map(|&(k, l)| {
+                            let d = &sun.frames[k].disk;
+                            (d.direction, l * d.solid_angle() as f32)
+                        })
+                        .collect();
+                    h.relight_with_sources(&c.weights, &sources, &mut into.sums.object_radiance);
+                }
+                (Some(h), None) => h.relight_into(&c.weights, &mut into.sums.object_radiance),
+                (None, _) => into.sums.object_radiance.clear(),
             }
             state
                 .compositor
