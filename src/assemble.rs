@@ -51,6 +51,28 @@ pub fn probe_calib(p: &Pipeline) -> Result<ProbeCalib, CalibError> {
     }
 }
 
+/// The pipeline's `[object] harmonics` for `bundle` (its object pixels, its dome), through
+/// `[object] window`; `None` without one.
+///
+/// # Errors
+/// [`crate::harmonics::HarmonicsError`] naming the file.
+pub fn object_harmonics(
+    p: &Pipeline,
+    bundle: &crate::bundle::Bundle,
+) -> Result<Option<crate::harmonics::ObjectHarmonics>, crate::harmonics::HarmonicsError> {
+    p.harmonics_path()
+        .map(|path| {
+            crate::harmonics::ObjectHarmonics::load(
+                &path,
+                crate::light::sampling_dome(bundle),
+                &bundle.region().object.pixels,
+                p.camera.size(),
+            )
+            .map(|h| h.with_window(p.file.object.window))
+        })
+        .transpose()
+}
+
 /// A run's camera and probe sources.
 pub type Sources = (Box<dyn CameraSource>, Box<dyn ProbeSource>);
 

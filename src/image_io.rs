@@ -228,6 +228,16 @@ pub fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>), String
     Ok((size.width(), size.height(), pixels))
 }
 
+/// The data window of an EXR file's first layer, `(width, height)`, from its header alone.
+///
+/// # Errors
+/// Why the header could not be read, as text.
+pub fn exr_size(path: &Path) -> Result<(usize, usize), String> {
+    let header = exr::meta::MetaData::read_from_file(path, false).map_err(|e| e.to_string())?;
+    let h = header.headers.first().ok_or("the file has no layer")?;
+    Ok((h.layer_size.width(), h.layer_size.height()))
+}
+
 /// Every RGB layer of an EXR file by name, values kept as written — negative ones included
 /// (harmonic images are signed; [`read_exr_rgb`] reads radiance and clamps them): `(width,
 /// height, [(layer name, pixels)])`. With `pick`, each layer keeps only those raster pixels, in

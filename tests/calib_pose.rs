@@ -89,6 +89,21 @@ fn calib_pose_writes_the_pipeline_and_refuses_what_it_cannot_see() {
             .file
             .scene
     );
+    // A file that takes its camera from the one it extends gets a pose of its own, which
+    // replaces the base's look-at pose whole.
+    let ext = dir.path().join("ext.toml");
+    std::fs::write(&ext, "extends = \"demo.toml\"\n").unwrap();
+    Command::cargo_bin("relight")
+        .unwrap()
+        .args(["calib", "pose"])
+        .arg(&ext)
+        .arg(&frame)
+        .args(["--marker", "checker:9x6", "--size", "0.08", "-o"])
+        .arg(dir.path().join("ext-posed.toml"))
+        .assert()
+        .success();
+    let e = relight::config::Pipeline::load(&dir.path().join("ext-posed.toml")).unwrap();
+    assert!((e.camera.position - p.camera.position).length() < 1e-5);
 
     // A frame without the board.
     let grey = dir.path().join("grey.png");

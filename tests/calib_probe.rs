@@ -43,7 +43,8 @@ fn calib_probe_finds_the_probes_turn_from_the_sun() {
     let camera = dir.path().join("camera.png");
     relight::image_io::write_png_bytes(&camera, w, h, &rgb).unwrap();
     let nominal = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).unwrap();
-    for turn in [7.0f64, -23.0] {
+    // Near 0° too, where the search's ties wrap round the turn.
+    for turn in [7.0f64, -23.0, 0.3] {
         let mut truth = nominal.clone();
         truth.to_scene = DMat3::from_rotation_z(turn.to_radians()) * nominal.to_scene;
         let px = render_probe(env.as_ref(), &truth, 2);
@@ -71,7 +72,7 @@ fn calib_probe_finds_the_probes_turn_from_the_sun() {
         eprintln!("{stderr}");
         let fixed = relight::calib::load_probe(&out).unwrap();
         let err = angle_deg(&fixed.to_scene, &truth.to_scene);
-        // Measured 0.02° for both turns (+6.98°, −23.02°; the 0.02° search step). Bound 0.3°,
+        // Measured 0.02° for +7° and −23° (+6.98°, −23.02°; the 0.02° search step). Bound 0.3°,
         // 15×, a thirtieth of a 400-cell dome's cell; a turn of the wrong sign is off by 14°.
         assert!(err < 0.3, "turn {turn}°: off by {err}° ({stderr})");
     }

@@ -14,8 +14,8 @@ use relight::eval::truth::{Quadrature, render_with};
 use relight::harmonics::{ObjectHarmonics, SamplingPlan};
 use std::path::Path;
 
-/// The ball and the ring of the small demo glossy: a metal-like lobe of roughness 0.15 over 30 %
-/// of their albedo.
+/// The ball and the ring of the small demo glossy: a metal-like lobe of roughness 0.15 taking
+/// 70 % of the reflection (the diffuse lobe keeps 30 % of their albedo).
 const LOBE: &str = "{ roughness = 0.15, f0 = [0.9, 0.85, 0.8], weight = 0.7 }";
 
 fn glossy_demo() -> common::Fixture {
@@ -64,6 +64,10 @@ fn a_harmonic_image_object_relights_the_glossy_object() {
     let h = ObjectHarmonics::load(&file, &p.dome, &pixels, p.camera.size()).unwrap();
     assert_eq!(h.band(), BAND);
     assert_eq!(h.pixels(), pixels.len());
+    // The pipeline keeps the object's pixels in the bundle's storage order, not raster order:
+    // the same file for the pixels reversed relights each pixel as before.
+    let reversed: Vec<u32> = pixels.iter().rev().copied().collect();
+    let hr = ObjectHarmonics::load(&file, &p.dome, &reversed, p.camera.size()).unwrap();
     // The rig's sums in f64, independently of the file and of `ObjectHarmonics`.
     let plan = SamplingPlan::driscoll_healy(BAND);
     let rig = Rig::new(&p.camera, &p.scene, &pixels);
@@ -89,6 +93,15 @@ fn a_harmonic_image_object_relights_the_glossy_object() {
     let want = relight(&sums, &l);
     let mut got = Vec::new();
     h.relight_into(&r, &mut got);
+    let mut got_reversed = Vec::new();
+    hr.relight_into(&r, &mut got_reversed);
+    for (k, g) in got_reversed.iter().enumerate() {
+        assert_eq!(
+            *g,
+            got[pixels.len() - 1 - k],
+            "pixel {k} of the reversed order"
+        );
+    }
     let scale = want.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
     for (g, w) in got.iter().zip(&want) {
         for c in 0..3 {

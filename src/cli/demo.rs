@@ -124,19 +124,13 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     // The file's `[run] pruning` (an error budget of 1 % when it says nothing), as `relight run`.
     let pruning: Pruning = p.file.run.pruning;
     let mut world = World::new(&p, &bundle, &calib, args.truth_cells);
-    if let Some(path) = p.harmonics_path() {
-        let h = relight::harmonics::ObjectHarmonics::load(
-            &path,
-            relight::light::sampling_dome(&bundle),
-            &bundle.region().object.pixels,
-            p.camera.size(),
-        )?
-        .with_window(p.file.object.window);
+    world.harmonics = relight::assemble::object_harmonics(&p, &bundle)?;
+    if let Some(h) = &world.harmonics {
         eprintln!(
             "object: relit from the band-{} harmonic images of {} (window {}); scored against the \
              truth renderer's {} object",
             h.band(),
-            path.display(),
+            p.harmonics_path().unwrap_or_default().display(),
             p.file.object.window.name(),
             if p.scene.is_glossy() {
                 "glossy"
@@ -144,7 +138,6 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
                 "diffuse"
             }
         );
-        world.harmonics = Some(h);
     }
     world.cut = relight::light::check_cut(&bundle, p.file.run.cut)
         .map_err(|e| anyhow::anyhow!("{}: {e}", p.path.display()))?;

@@ -70,7 +70,7 @@ pub fn pose(a: &PoseArgs) -> anyhow::Result<()> {
             a.pipeline.display()
         );
     }
-    let found = relight::eval::pose::find_pose(img.as_raw(), &p.camera, &board)
+    let found = relight::calib::marker::find_pose(img.as_raw(), &p.camera.lens, &board)
         .map_err(|e| anyhow::anyhow!("{}: no {} board found: {e}", a.frame.display(), a.marker))?;
     let c = found.camera_position();
     eprintln!(
@@ -94,10 +94,20 @@ pub fn pose(a: &PoseArgs) -> anyhow::Result<()> {
             "{{ {} }}",
             toml.lines().skip(1).collect::<Vec<_>>().join(", ")
         ));
-        let edited = relight::config::TomlEdit::parse(&text)
-            .and_then(|e| e.set("camera.pose", pose))
+        // A file with its own [camera.pose] gets it replaced; one that takes its camera from the
+        // file it `extends` gets a [camera.pose] of its own (which replaces the base's whole).
+        let doc = relight::config::TomlEdit::parse(&text)
             .map_err(|e| anyhow::anyhow!("{}: {e}", a.pipeline.display()))?;
-        std::fs::write(out, edited.text()).with_context(|| format!("writing {}", out.display()))?;
+        let edited = if doc.get("camera.pose").is_some() {
+            doc.set("camera.pose", pose)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", a.pipeline.display()))?
+                .text()
+        } else {
+            format!("{}\n{toml}", text.trim_end())
+        };
+        std::fs::write(out, edited).with_context(|| format!("writing {}", out.display()))?;
+        relight::config::Pipeline::load(out)
+            .with_context(|| format!("loading what was written, {}", out.display()))?;
         eprintln!("wrote {} with this [camera.pose]", out.display());
     }
     Ok(())
@@ -256,7 +266,10 @@ pub fn probe(a: &ProbeArgs) -> anyhow::Result<()> {
     print!("{text}");
     if let Some(out) = &a.output {
         let source = match &p.file.run.probe_calib {
-            Some(f) => std::fs::read_to_string(p.path.parent().unwrap_or(Path::new(".")).join(f))?,
+            Some(f) => {
+                let f = p.path.parent().unwrap_or(Path::new(".")).join(f);
+                std::fs::read_to_string(&f).with_context(|| format!("reading {}", f.display()))?
+            }
             None => relight::calib::DEMO_PROBE.to_string(),
         };
         let v = |d: glam::DVec3| {

@@ -155,33 +155,23 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
             })
         }
     };
-    let harmonics = match p.harmonics_path() {
-        None => None,
-        Some(path) => {
-            if gpu.is_some() {
-                anyhow::bail!(
-                    "{}: [object] harmonics relights the object on the CPU: not with --backend gpu",
-                    args.pipeline.display()
-                );
-            }
-            let h = relight::harmonics::ObjectHarmonics::load(
-                &path,
-                relight::light::sampling_dome(&bundle),
-                &bundle.region().object.pixels,
-                p.camera.size(),
-            )?
-            .with_window(p.file.object.window);
-            eprintln!(
-                "object: relit from {} harmonic images (band {}, window {}) of {}; the bundle \
-                 gives its shadows",
-                relight::harmonics::harmonic_count(h.band()),
-                h.band(),
-                p.file.object.window.name(),
-                path.display()
+    let harmonics = relight::assemble::object_harmonics(&p, &bundle)?;
+    if let Some(h) = &harmonics {
+        if gpu.is_some() {
+            anyhow::bail!(
+                "{}: [object] harmonics relights the object on the CPU: not with --backend gpu",
+                args.pipeline.display()
             );
-            Some(h)
         }
-    };
+        eprintln!(
+            "object: relit from {} harmonic images (band {}, window {}) of {}; the bundle gives \
+             its shadows",
+            relight::harmonics::harmonic_count(h.band()),
+            h.band(),
+            p.file.object.window.name(),
+            p.harmonics_path().unwrap_or_default().display()
+        );
+    }
     let (camera, probe) = sources(&p, &calib)?;
     let method = Method {
         bundle: &bundle,

@@ -92,8 +92,10 @@ pub struct HarmonicsArgs {
 }
 
 fn check_band(band: u32) -> anyhow::Result<()> {
-    if !(1..=64).contains(&band) {
-        anyhow::bail!("--band {band}: expected a band in 1..=64");
+    // The largest band `[object] harmonics` reads.
+    let max = relight::harmonics::object::MAX_BAND;
+    if !(1..=max).contains(&band) {
+        anyhow::bail!("--band {band}: expected a band in 1..={max}");
     }
     Ok(())
 }
@@ -213,10 +215,10 @@ pub fn harmonics(args: &HarmonicsArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let pixels: Vec<u32> = (0..lit.len() as u32).filter(|&i| lit[i as usize]).collect();
     let eigen = match radius {
-        Some(r) => relight::eval::rig::cap_eigenvalues(r, args.band),
+        Some(r) => relight::harmonics::samples::cap_eigenvalues(r, args.band),
         None => vec![1.0; args.band as usize],
     };
-    let mut sums = relight::eval::rig::HarmonicSums::new(args.band, pixels.len(), &eigen);
+    let mut sums = relight::harmonics::samples::HarmonicSums::new(args.band, pixels.len(), &eigen);
     let bar = super::progress::count("sum", files.len() as u64, "images");
     for (f, sample) in files.iter().zip(&plan.samples) {
         let (_, _, px) = relight::image_io::read_exr_rgb(f)

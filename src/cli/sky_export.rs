@@ -16,9 +16,11 @@ pub fn run(name: &str, output: &Path, width: u32, k: u32) -> anyhow::Result<()> 
     if !(16..=16_384).contains(&width) || width % 2 != 0 {
         anyhow::bail!("--width {width}: expected an even width in 16..=16384");
     }
+    if !(1..=16).contains(&k) {
+        anyhow::bail!("--supersample {k}: expected 1..=16 directions a side per texel");
+    }
     let env = open_environment(name)?;
     let (w, h) = (width as usize, width as usize / 2);
-    let k = k.max(1);
     let texels: Vec<[f32; 3]> = (0..w * h)
         .into_par_iter()
         .map(|i| {

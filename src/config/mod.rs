@@ -517,11 +517,14 @@ fn resolve_extends(text: &str, path: &Path, depth: usize) -> Result<toml::Table,
 }
 
 /// Merge `from` over `into`. A table with a `kind` key is one choice of a tagged enum (a source,
-/// a sink, a domain): it replaces the base's choice whole instead of mixing fields of both.
+/// a sink, a domain): it replaces the base's choice whole instead of mixing fields of both; so
+/// does a `pose` (its two forms, look-at and `R`/`t`, do not mix).
 fn merge(into: &mut toml::Table, from: toml::Table) {
     for (k, v) in from {
         match (into.get_mut(&k), v) {
-            (Some(toml::Value::Table(a)), toml::Value::Table(b)) if !b.contains_key("kind") => {
+            (Some(toml::Value::Table(a)), toml::Value::Table(b))
+                if !b.contains_key("kind") && k != "pose" =>
+            {
                 merge(a, b)
             }
             (_, v) => {

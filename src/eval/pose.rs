@@ -5,7 +5,7 @@
 //! exposed with the stated sensor's noise, and given to [`crate::calib::marker`]: the recovered
 //! pose is compared with the one the frame was rendered from.
 
-use crate::calib::marker::{Board, MarkerPose, corners::Gray, order_corners, solve_pose};
+use crate::calib::marker::{Board, corners::Gray, find_pose};
 use crate::config::{DEMO_PIPELINE, Pipeline, TomlEdit};
 use crate::env::open_environment;
 use crate::eval::synth::{PHOTON_NOISE, Sensor, expose_to_srgb8};
@@ -100,7 +100,7 @@ fn scene_text(scale: f64, distance: f64, texture: &Path, board: &Board) -> Strin
     e().expect("the demo has these keys").text()
 }
 
-/// The frame of `case` (640 × 480 sRGB bytes) and the camera that took it; the board's texture
+/// The frame of `case` (the demo's 640 × 480, sRGB bytes) and the camera that took it; the board's texture
 /// is written into `dir`.
 ///
 /// # Panics
@@ -170,18 +170,6 @@ pub fn render_case(case: &PoseCase, dir: &Path) -> (Vec<u8>, Camera) {
     (bytes, plain.camera)
 }
 
-/// Find the board in `rgb` (640 × 480 sRGB) through `camera`'s lens.
-///
-/// # Errors
-/// Why no board was found, as text.
-pub fn find_pose(rgb: &[u8], camera: &Camera, board: &Board) -> Result<MarkerPose, String> {
-    let (w, h) = camera.size();
-    let gray = Gray::from_srgb8(w as usize, h as usize, rgb);
-    let corners = crate::calib::marker::corners::find_corners(&gray);
-    let ordered = order_corners(&corners, &camera.lens, board, &gray).map_err(|e| e.to_string())?;
-    solve_pose(&camera.lens, &ordered).ok_or_else(|| "the pose did not converge".to_string())
-}
-
 /// Render `case`, recover the pose, compare with the truth.
 pub fn recover(case: &PoseCase, dir: &Path) -> PoseRow {
     let (rgb, camera) = render_case(case, dir);
@@ -194,7 +182,7 @@ pub fn recover(case: &PoseCase, dir: &Path) -> PoseRow {
         position_error_mm: f64::NAN,
         error: None,
     };
-    match find_pose(&rgb, &camera, &board(case.square)) {
+    match find_pose(&rgb, &camera.lens, &board(case.square)) {
         Ok(p) => {
             let d = p.rotation * truth_r.transpose();
             let cos = ((d.x_axis.x + d.y_axis.y + d.z_axis.z - 1.0) / 2.0).clamp(-1.0, 1.0);

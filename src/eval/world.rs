@@ -286,10 +286,8 @@ impl<'a> World<'a> {
             .map(|&(k, l)| (&self.sun_frames[k], l / white))
             .collect();
         crate::sun::SunFrames::add_all(&add, &mut self.sums);
-        let sources: Vec<(glam::DVec3, Vec3)> = add
-            .iter()
-            .map(|(f, l)| (f.disk.direction, *l * f.disk.solid_angle() as f32))
-            .collect();
+        let sources: Vec<(glam::DVec3, Vec3)> =
+            add.iter().map(|(f, l)| f.point_source(*l)).collect();
         self.relight_object_with(&chosen.weights, &sources);
         let t1 = Instant::now();
         // As the pipeline does it: the gain map at lighting rate (not counted as the per-frame

@@ -14,6 +14,7 @@ pub mod cells;
 pub mod frames;
 pub mod object;
 pub mod plan;
+pub mod samples;
 pub mod sh;
 pub mod window;
 

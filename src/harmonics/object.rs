@@ -88,13 +88,11 @@ impl ObjectHarmonics {
         object_pixels: &[u32],
         size: (u32, u32),
     ) -> Result<Self, HarmonicsError> {
-        let (w, h, layers) =
-            crate::image_io::read_exr_layers(path, Some(object_pixels)).map_err(|why| {
-                HarmonicsError::Read {
-                    path: path.to_path_buf(),
-                    why,
-                }
-            })?;
+        let read = |why: String| HarmonicsError::Read {
+            path: path.to_path_buf(),
+            why,
+        };
+        let (w, h) = crate::image_io::exr_size(path).map_err(read)?;
         if (w, h) != (size.0 as usize, size.1 as usize) {
             return Err(HarmonicsError::Size {
                 path: path.to_path_buf(),
@@ -104,6 +102,8 @@ impl ObjectHarmonics {
                 height: size.1,
             });
         }
+        let (_, _, layers) =
+            crate::image_io::read_exr_layers(path, Some(object_pixels)).map_err(read)?;
         let bad = |why: String| HarmonicsError::Layers {
             path: path.to_path_buf(),
             why,
@@ -124,12 +124,29 @@ impl ObjectHarmonics {
             }
             ordered[sh_index(l, m)] = Some(px);
         }
-        let ordered: Vec<&[[f32; 3]]> = ordered
-            .into_iter()
-            .map(|o| o.ok_or_else(|| bad("a layer appears twice".into())))
-            .collect::<Result<_, _>>()?;
+        let mut complete = Vec::with_capacity(ordered.len());
+        for l in 0..band {
+            for m in -(l as i32)..=(l as i32) {
+                complete.push(
+                    ordered[sh_index(l, m)].ok_or_else(|| {
+                        bad(format!("no layer H_{l}_{m} (another appears twice)"))
+                    })?,
+                );
+            }
+        }
+        // Harmonic images of another object or pose are zero on much of this one.
+        let dark = (0..object_pixels.len())
+            .filter(|&k| complete.iter().all(|l| l[k] == [0.0; 3]))
+            .count();
+        if dark * 10 > object_pixels.len() {
+            return Err(bad(format!(
+                "{dark} of the object's {} pixels are zero in every layer: were the images \
+                 taken with this pipeline's camera, of this object?",
+                object_pixels.len()
+            )));
+        }
         let identity: Vec<u32> = (0..object_pixels.len() as u32).collect();
-        Ok(Self::from_layers(dome, band, &ordered, &identity))
+        Ok(Self::from_layers(dome, band, &complete, &identity))
     }
 
     /// From layers in SH order ([`sh_index`]), keeping `object_pixels` (indices into each layer)

@@ -430,10 +430,7 @@ impl Method<'_> {
                 (Some(h), Some(sun)) => {
                     let sources: Vec<(glam::DVec3, Vec3)> = suns
                         .iter()
-                        .map(|&(k, l)| {
-                            let d = &sun.frames[k].disk;
-                            (d.direction, l * d.solid_angle() as f32)
-                        })
+                        .map(|&(k, l)| sun.frames[k].point_source(l))
                         .collect();
                     h.relight_with_sources(&c.weights, &sources, &mut into.sums.object_radiance);
                 }

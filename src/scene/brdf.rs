@@ -130,7 +130,8 @@ impl Specular {
 }
 
 /// The whole BRDF `f(ωi, ωo)` of a surface with albedo `albedo` and optional glossy lobe: `ρ/π`
-/// for a Lambertian one. Unit vectors; `wo` towards the viewer, `wi` towards the light.
+/// for a Lambertian one; 0 when either direction is below the surface. Unit vectors; `wo`
+/// towards the viewer, `wi` towards the light.
 pub fn reflectance(
     albedo: Vec3,
     specular: Option<&Specular>,
@@ -138,14 +139,16 @@ pub fn reflectance(
     wi: DVec3,
     wo: DVec3,
 ) -> DVec3 {
+    // Either direction below the surface: nothing reflected, by either lobe.
+    if n.dot(wi) <= 0.0 || n.dot(wo) <= 0.0 {
+        return DVec3::ZERO;
+    }
     let diffuse = albedo.as_dvec3() * FRAC_1_PI;
     match specular {
         None => diffuse,
         Some(s) => {
             let w = f64::from(s.weight);
-            let below = n.dot(wi) <= 0.0 || n.dot(wo) <= 0.0;
-            let d = if below { DVec3::ZERO } else { diffuse };
-            d * (1.0 - w) + s.lobe(n, wi, wo) * w
+            diffuse * (1.0 - w) + s.lobe(n, wi, wo) * w
         }
     }
 }

@@ -154,7 +154,7 @@ impl SurfacePoint {
 }
 
 /// The loaded scene.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Scene {
     ground_height: f32,
     ground_half_size: Option<[f32; 2]>,
@@ -322,19 +322,9 @@ impl Scene {
     /// The same scene with every glossy lobe taken off (each part keeps its albedo): what a bake
     /// of a harmonic-image object's shadows needs.
     pub fn without_specular(&self) -> Self {
-        Self {
-            ground_height: self.ground_height,
-            ground_half_size: self.ground_half_size,
-            ground_material: self.ground_material.clone(),
-            object: self.object.clone(),
-            object_materials: self.object_materials.clone(),
-            object_specular: vec![None; self.object_specular.len()],
-            proxies: self.proxies.clone(),
-            proxy_materials: self.proxy_materials.clone(),
-            object_convex: self.object_convex.clone(),
-            proxy_convex: self.proxy_convex.clone(),
-            names: self.names.clone(),
-        }
+        let mut s = self.clone();
+        s.object_specular.iter_mut().for_each(|l| *l = None);
+        s
     }
 
     /// The virtual object's triangles.

@@ -139,6 +139,15 @@ impl SunFrames {
         }
     }
 
+    /// The disk as a point source of the light's spherical harmonics at `radiance`: its
+    /// direction and `L·ΔΩ` (what a harmonic-image object adds as `L ΔΩ Y_lm(ω)`).
+    pub fn point_source(&self, radiance: Vec3) -> (DVec3, Vec3) {
+        (
+            self.disk.direction,
+            radiance * self.disk.solid_angle() as f32,
+        )
+    }
+
     /// `sums += L · T_sun` on all three sets (`sums` a blend of the same bundle).
     ///
     /// # Panics

@@ -6,7 +6,7 @@
 //! `ψ` whose predicted shadow overlaps the observed one best (intersection over union): the
 //! observed shadow being the ground pixels whose irradiance `c/ρ` (camera luminance over the scene
 //! model's albedo) is under half the ground's median. A 1° search over the whole turn, then
-//! 0.02° steps within ±1.5° of the best; the middle of the best plateau.
+//! 0.02° steps within ±1.5° of the best; the middle of the best's plateau (across 0° too).
 
 use crate::scene::{Camera, Scene, SurfaceKind};
 use glam::{DMat3, DVec2, DVec3};
@@ -101,22 +101,51 @@ pub fn fit_probe_azimuth(
             inter as f64 / union as f64
         }
     };
-    let best_of = |candidates: Vec<f64>| -> (f64, f64) {
-        let scores: Vec<(f64, f64)> = candidates.iter().map(|&d| (d, iou(d))).collect();
-        let top = scores.iter().map(|s| s.1).fold(0.0, f64::max);
-        // The middle of the candidates that reach the top (a plateau of equal overlap).
-        let at: Vec<f64> = scores
+    // The middle of the run of candidates tied with the best, around the best (a plateau of
+    // equal overlap; `circular` when the candidates make a whole turn).
+    let best_of = |candidates: Vec<f64>, circular: bool| -> (f64, f64) {
+        let scores: Vec<f64> = candidates.iter().map(|&d| iou(d)).collect();
+        let n = scores.len();
+        let (k, top) = scores
             .iter()
-            .filter(|s| s.1 >= top - 1e-12)
-            .map(|s| s.0)
-            .collect();
-        (0.5 * (at[0] + at[at.len() - 1]), top)
+            .copied()
+            .enumerate()
+            .fold((0, f64::MIN), |b, (i, v)| if v > b.1 { (i, v) } else { b });
+        let tied = |i: usize| scores[i] >= top - 1e-12;
+        let step = |i: usize, back: bool| -> Option<usize> {
+            match (back, circular) {
+                (true, true) => Some((i + n - 1) % n),
+                (false, true) => Some((i + 1) % n),
+                (true, false) => i.checked_sub(1),
+                (false, false) => (i + 1 < n).then_some(i + 1),
+            }
+        };
+        let (mut lo, mut hi) = (0usize, 0usize);
+        let mut i = k;
+        while let Some(j) = step(i, true).filter(|&j| tied(j) && lo + 1 < n) {
+            lo += 1;
+            i = j;
+        }
+        i = k;
+        while let Some(j) = step(i, false).filter(|&j| tied(j) && lo + hi + 1 < n) {
+            hi += 1;
+            i = j;
+        }
+        let d = if n > 1 {
+            candidates[1] - candidates[0]
+        } else {
+            0.0
+        };
+        (candidates[k] + 0.5 * (hi as f64 - lo as f64) * d, top)
     };
-    let (coarse, top) = best_of((0..360).map(f64::from).collect());
+    let (coarse, top) = best_of((0..360).map(f64::from).collect(), true);
     if top <= 0.0 {
         return Err(OrientError::NoMatch);
     }
-    let (fine, top) = best_of((-75..=75).map(|k| coarse + 0.02 * f64::from(k)).collect());
+    let (fine, top) = best_of(
+        (-75..=75).map(|k| coarse + 0.02 * f64::from(k)).collect(),
+        false,
+    );
     let degrees = (fine + 180.0).rem_euclid(360.0) - 180.0;
     Ok(AzimuthFit {
         degrees,

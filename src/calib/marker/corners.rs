@@ -5,8 +5,9 @@
 //! `s = I_xy² − I_xx I_yy`, taken at its local maxima above a fraction of the frame's largest.
 //! Each candidate is refined to subpixel by the gradient-orthogonality condition (the
 //! `cornerSubPix` of OpenCV): every gradient `g(p)` near a corner `q` is orthogonal to `p − q`,
-//! so `q = (Σ g gᵀ)⁻¹ Σ g gᵀ p` over a window, iterated. Candidates whose window is not balanced
-//! between two dark and two light quadrants are not x-junctions and are dropped.
+//! so `q = (Σ g gᵀ)⁻¹ Σ g gᵀ p` over a Gaussian-weighted window, iterated. A candidate whose ring
+//! of samples around it is not two periods of dark and light a turn (an edge, or one square's
+//! corner, is one) is not an x-junction and is dropped.
 
 use glam::{DMat2, DVec2};
 

@@ -349,13 +349,7 @@ fn grow(n: &[DVec2], seed: usize) -> Option<Grown> {
 /// Whether the pose the homography `h` (board metres → normalized) starts from has the camera
 /// above the board (`z > 0` in its frame), as it is above the ground.
 fn camera_above(h: &DMat3) -> bool {
-    let (h1, h2, h3) = (h.x_axis, h.y_axis, h.z_axis);
-    let mut lambda = 2.0 / (h1.length() + h2.length());
-    if (h3 * lambda).z < 0.0 {
-        lambda = -lambda;
-    }
-    let (r1, r2, t) = (h1 * lambda, h2 * lambda, h3 * lambda);
-    let r = DMat3::from_cols(r1, r2, r1.cross(r2));
+    let (r, t) = super::pose::start_from_homography(h);
     (-(r.transpose() * t)).z > 0.0
 }
 

@@ -1,9 +1,9 @@
 //! Camera pose from a printed checkerboard lying on the ground (`relight calib pose`): the
 //! board's inner corners found in a camera frame ([`corners`]), ordered into the board's lattice
 //! by one homography of the ground plane grown from a seed quad, the board's colours deciding its
-//! orientation ([`lattice`]), and the pose solved from the homography and refined by Gauss–Newton
-//! on the reprojection error through the pipeline's own lens model, distortion included
-//! ([`pose`]).
+//! orientation ([`lattice`]), and the pose solved from the homography and refined by
+//! Levenberg–Marquardt on the reprojection error through the pipeline's own lens model,
+//! distortion included ([`pose`]) — [`find_pose`] does it all.
 //!
 //! The board's frame is the scene frame it defines: origin at the board's centre, `x` along its
 //! `cols` squares, `y` along its `rows`, `z` up out of the ground; the square at `x, y < 0`
@@ -15,6 +15,21 @@ pub mod pose;
 
 pub use lattice::{BoardCorners, order_corners};
 pub use pose::{MarkerPose, solve_pose};
+
+/// The board's pose in `rgb` (8-bit sRGB, the lens's size) seen through `lens`.
+///
+/// # Errors
+/// Why no board was found, as text (the caller names the frame).
+pub fn find_pose(
+    rgb: &[u8],
+    lens: &crate::lens::Lens,
+    board: &Board,
+) -> Result<MarkerPose, String> {
+    let gray = corners::Gray::from_srgb8(lens.width as usize, lens.height as usize, rgb);
+    let found = corners::find_corners(&gray);
+    let ordered = order_corners(&found, lens, board, &gray).map_err(|e| e.to_string())?;
+    solve_pose(lens, &ordered).ok_or_else(|| "the pose did not converge".to_string())
+}
 
 use serde::{Deserialize, Serialize};
 

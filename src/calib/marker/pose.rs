@@ -81,18 +81,25 @@ fn residuals(lens: &Lens, c: &BoardCorners, r: &DMat3, t: DVec3, out: &mut Vec<f
     true
 }
 
-/// Solve the pose of `corners` seen through `lens`. `None` if the start is degenerate or the
-/// board falls behind the camera.
-pub fn solve_pose(lens: &Lens, corners: &BoardCorners) -> Option<MarkerPose> {
-    let h = corners.homography;
+/// Zhang's start from a board-to-normalized homography `h`: `(R, t)` with the board in front of
+/// the camera (`R` the nearest rotation to `[r₁ r₂ r₁×r₂]`).
+pub fn start_from_homography(h: &DMat3) -> (DMat3, DVec3) {
     let (h1, h2, h3) = (h.x_axis, h.y_axis, h.z_axis);
     let mut lambda = 2.0 / (h1.length() + h2.length());
     if (h3 * lambda).z < 0.0 {
         lambda = -lambda;
     }
     let (r1, r2) = (h1 * lambda, h2 * lambda);
-    let mut r = nearest_rotation(DMat3::from_cols(r1, r2, r1.cross(r2)));
-    let mut t = h3 * lambda;
+    (
+        nearest_rotation(DMat3::from_cols(r1, r2, r1.cross(r2))),
+        h3 * lambda,
+    )
+}
+
+/// Solve the pose of `corners` seen through `lens`. `None` if the start is degenerate or the
+/// board falls behind the camera.
+pub fn solve_pose(lens: &Lens, corners: &BoardCorners) -> Option<MarkerPose> {
+    let (mut r, mut t) = start_from_homography(&corners.homography);
     if !(r.is_finite() && t.is_finite()) {
         return None;
     }
