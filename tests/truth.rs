@@ -133,3 +133,69 @@ fn a_glossy_point_reflects_the_sky_through_its_brdf() {
         assert!(rel < 1e-3, "θo {theta}: {got} vs {want}");
     }
 }
+
+/// A glossy point that the stool shades, under a sun: the truth renderer's glossy sum (its grid
+/// cells inside occluder cones traced, the sun's disk on its own directions) against an
+/// independent sum that traces every one of 2¹⁸ cells and 32² directions over the disk.
+#[test]
+fn a_shaded_glossy_point_under_the_sun_matches_an_independent_sum() {
+    let p = common::small_demo();
+    let env = ProceduralSky::parse("sunny:40:60").unwrap();
+    let q = Quadrature::new(&env, Domain::UpperHemisphere, 16_384).unwrap();
+    let lobe = relight::scene::SpecularSpec {
+        roughness: 0.3,
+        f0: [0.9, 0.6, 0.3],
+        weight: 0.7,
+    }
+    .build()
+    .unwrap();
+    let fine = Dome::new(DomeSpec {
+        cells: 1 << 18,
+        domain: Domain::UpperHemisphere,
+    })
+    .unwrap();
+    let omega = fine.partition().cell_solid_angle();
+    // Points under and beside the seat, seen from the camera's side.
+    for (x, y) in [(0.05f32, 0.05f32), (-0.3, 0.25)] {
+        let mut point = ground_point(x, y);
+        point.albedo = Vec3::new(0.5, 0.4, 0.3);
+        point.specular = Some(lobe);
+        let wo = (p.camera.position - point.position.as_dvec3()).normalize();
+        let origin = point.ray_origin();
+        let hidden = |d: DVec3| {
+            p.scene.blocked_by_real(origin, d.as_vec3())
+                || p.scene.blocked_by_object(origin, d.as_vec3())
+        };
+        let f = |d: DVec3| relight::scene::reflectance(point.albedo, Some(&lobe), DVec3::Z, d, wo);
+        let sky: DVec3 = fine
+            .cells()
+            .iter()
+            .map(|c| {
+                let d = c.bounds.centre();
+                if hidden(d) {
+                    DVec3::ZERO
+                } else {
+                    env.radiance_without_disks(d) * f(d) * d.z * omega
+                }
+            })
+            .sum();
+        let mut disks = DVec3::ZERO;
+        for disk in env.disks() {
+            let dirs: Vec<DVec3> = disk.disk_samples(32).collect();
+            let w = disk.radiance * (disk.solid_angle() / dirs.len() as f64);
+            for d in dirs {
+                if d.z > 0.0 && !hidden(d) {
+                    disks += w * f(d) * d.z;
+                }
+            }
+        }
+        let want = sky + disks;
+        let got = q.shade_glossy(&p.scene, &point, wo, true);
+        let rel = ((got - want).abs() / want).max_element();
+        eprintln!("({x}, {y}): {got} against {want} (sky {sky}, sun {disks}): {rel:.2e}");
+        // Measured 5.0e-4 under the seat (the sun hidden, the seat's edge across 1.6° grid
+        // cells) and 1.7e-5 beside it (the sun seen); bound 4× the worse. Missing the hidden sun
+        // would be off 4×, shading the lobe by ρ/π tens of percent.
+        assert!(rel < 2e-3, "({x}, {y}): {got} vs {want}");
+    }
+}
