@@ -2,7 +2,8 @@
 //!
 //! In undistorted normalized coordinates (each corner's ray through the pipeline's lens, `x/z`,
 //! `y/z`) the ground plane maps to the image by one homography, so the whole lattice follows from
-//! four corners: a seed (the corner nearest the detections' centroid), its nearest neighbour, the
+//! four corners: a seed (the strongest corners first, then those nearest the detections'
+//! centroid), its nearest neighbour, the
 //! neighbour most across from that one, and the corner that closes their quad. Their homography
 //! predicts every lattice point; the detections within a quarter of the local spacing are
 //! matched, the homography refitted to all matches (DLT, Hartley-normalized), and again until the
@@ -155,16 +156,20 @@ pub fn order_corners(
         });
     }
     let n: Vec<DVec2> = pts.iter().map(|p| p.1).collect();
-    // Seeds: the corners nearest the centroid, until one grows the board's lattice.
+    // Seeds, until one grows the board's lattice: the strongest corners (a printed board's black
+    // and white outdo a floor's tiles; `corners` comes strongest first), then those nearest the
+    // detections' centroid.
     let centroid = n.iter().copied().sum::<DVec2>() / n.len() as f64;
-    let mut order: Vec<usize> = (0..n.len()).collect();
-    order.sort_by(|&a, &b| {
+    let mut near: Vec<usize> = (0..n.len()).collect();
+    near.sort_by(|&a, &b| {
         (n[a] - centroid)
             .length()
             .total_cmp(&(n[b] - centroid).length())
     });
+    let mut order: Vec<usize> = (0..n.len().min(8)).collect();
+    order.extend(near.into_iter().filter(|k| *k >= 8).take(8));
     let mut best: Option<Grown> = None;
-    for &seed in order.iter().take(12) {
+    for &seed in &order {
         let Some((matches, h)) = grow(&n, seed) else {
             continue;
         };
