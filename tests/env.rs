@@ -316,3 +316,32 @@ fn an_exr_with_other_chromaticities_is_converted_on_load() {
         .to_string();
     assert!(e.contains("bad.exr") && e.contains("chromaticities"), "{e}");
 }
+
+/// The benches' per-cell light of an environment (`eval::bounces::cell_radiance`, what
+/// `relight bench harmonics`, `bounces` and `calib check` blend the bundle with) keeps a lat-long
+/// map's power as its exact cell means do. It point-sampled each 400-cell cell 8 × 8 before: a
+/// one-texel sun landed on a sample or not, and the demo object's error under an exported
+/// sunny map went from 7.6 % to 27.7 % at 1024 texels wide and 74 % at 2048.
+#[test]
+fn cell_radiance_of_a_latlong_map_keeps_its_power() {
+    let (w, h) = (256usize, 128usize);
+    let grid = Dome::new(DomeSpec {
+        cells: 400,
+        domain: Domain::UpperHemisphere,
+    })
+    .unwrap();
+    let area = grid.partition().cell_solid_angle();
+    for (seed, sun) in [(4, (17, 20)), (5, (200, 50))] {
+        let env = hdri(w, h, seed, sun);
+        let r = relight::eval::bounces::cell_radiance(&env, &grid);
+        let power: DVec3 = r.iter().map(|m| m.as_dvec3() * area).sum();
+        let want = texel_sums(env.texels(), w, h, h / 2).0;
+        let err = ((power - want).abs() / want).max_element();
+        // f32 per cell: measured below 1e-6 of the power. The 8 × 8 samples missed or repeated
+        // the sun, whose power is most of the map's.
+        assert!(
+            err < 1e-5,
+            "seed {seed}: {power} against {want} ({err:.2e})"
+        );
+    }
+}

@@ -112,10 +112,19 @@ pub fn bake_noise(a: &Bundle, b: &Bundle, r: &[Vec3]) -> (f64, f64) {
 }
 
 /// The sky's mean radiance over each cell of `dome`: the sky without its disks by 8 × 8
-/// supersampling, plus each disk's power (`L·ΔΩ_disk`) spread over the cell holding its centre.
-/// In the truth's units, so that `Σ r_i T_i` is the radiance the truth renders, up to the light
-/// model's error.
+/// supersampling, plus each disk's power (`L·ΔΩ_disk`) spread over the cell holding its centre;
+/// an environment without disks by its own [`Environment::cell_means`] (a lat-long map's exact
+/// texel overlaps: 64 point samples of a 10° cell miss a sun a few texels wide, or count it
+/// several times over). In the truth's units, so that `Σ r_i T_i` is the radiance the truth
+/// renders, up to the light model's error.
 pub fn cell_radiance(env: &dyn Environment, dome: &Dome) -> Vec<Vec3> {
+    if env.disks().is_empty() {
+        return env
+            .cell_means(dome.partition())
+            .into_iter()
+            .map(|m| m.as_vec3())
+            .collect();
+    }
     let mut means = supersampled_means(&WithoutDisks(env), dome.partition(), 8);
     let omega = dome.partition().cell_solid_angle();
     for disk in env.disks() {

@@ -130,8 +130,8 @@ impl Specular {
 }
 
 /// The whole BRDF `f(ωi, ωo)` of a surface with albedo `albedo` and optional glossy lobe: `ρ/π`
-/// for a Lambertian one; 0 when either direction is below the surface. Unit vectors; `wo`
-/// towards the viewer, `wi` towards the light.
+/// for a Lambertian one; 0 for light from below the surface (the microfacet lobe also needs `wo`
+/// above it). Unit vectors; `wo` towards the viewer, `wi` towards the light.
 pub fn reflectance(
     albedo: Vec3,
     specular: Option<&Specular>,
@@ -139,8 +139,10 @@ pub fn reflectance(
     wi: DVec3,
     wo: DVec3,
 ) -> DVec3 {
-    // Either direction below the surface: nothing reflected, by either lobe.
-    if n.dot(wi) <= 0.0 || n.dot(wo) <= 0.0 {
+    // Light from below the surface: nothing reflected, by either lobe. The diffuse lobe does not
+    // look at `wo` (as the truth renderer's Lambertian shading does not: a shading normal may
+    // turn slightly away from the viewer at a silhouette); the microfacet lobe needs both above.
+    if n.dot(wi) <= 0.0 {
         return DVec3::ZERO;
     }
     let diffuse = albedo.as_dvec3() * FRAC_1_PI;
