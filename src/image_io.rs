@@ -114,19 +114,10 @@ fn write_layers(
     };
     let size = Vec2(width as usize, height as usize);
     // Raster index → index into a layer (u32::MAX: written as 0).
-    let slots: Option<Vec<u32>> = match at {
-        None => None,
-        Some(pixels) => {
-            let mut slots = vec![u32::MAX; size.area()];
-            for (k, &p) in pixels.iter().enumerate() {
-                *slots
-                    .get_mut(p as usize)
-                    .ok_or_else(|| err(format!("pixel {p} is outside {width}x{height}")))? =
-                    k as u32;
-            }
-            Some(slots)
-        }
-    };
+    let slots = at
+        .map(|pixels| slots_of(pixels, width as usize, height as usize))
+        .transpose()
+        .map_err(err)?;
     let expected = at.map_or(size.area(), <[u32]>::len);
     let slots = slots.as_deref();
     let mut list = Vec::new();
@@ -228,6 +219,18 @@ pub fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>), String
     Ok((size.width(), size.height(), pixels))
 }
 
+/// For a `w × h` raster, each pixel's index in `pixels` (`u32::MAX` where it is not one of
+/// them): the map between full-frame layers and layers that hold only some pixels.
+fn slots_of(pixels: &[u32], w: usize, h: usize) -> Result<Vec<u32>, String> {
+    let mut slots = vec![u32::MAX; w * h];
+    for (k, &p) in pixels.iter().enumerate() {
+        *slots
+            .get_mut(p as usize)
+            .ok_or_else(|| format!("pixel {p} is outside the {w}x{h} layers"))? = k as u32;
+    }
+    Ok(slots)
+}
+
 /// The data window of an EXR file's first layer, `(width, height)`, from its header alone.
 ///
 /// # Errors
@@ -276,19 +279,7 @@ pub fn read_exr_layers(path: &Path, pick: Option<&[u32]>) -> Result<ExrLayers, S
     }
     let (w, h) = size.unwrap_or((0, 0));
     // Raster index → slot in a layer's vector (u32::MAX: not kept).
-    let slots: Option<Vec<u32>> = match pick {
-        None => None,
-        Some(pixels) => {
-            let mut slots = vec![u32::MAX; w * h];
-            for (k, &p) in pixels.iter().enumerate() {
-                let slot = slots
-                    .get_mut(p as usize)
-                    .ok_or_else(|| format!("pixel {p} is outside the {w}x{h} layers"))?;
-                *slot = k as u32;
-            }
-            Some(slots)
-        }
-    };
+    let slots = pick.map(|pixels| slots_of(pixels, w, h)).transpose()?;
     let kept = pick.map_or(w * h, <[u32]>::len);
     let image = read_all_rgba_layers_from_file(
         path,

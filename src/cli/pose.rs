@@ -57,20 +57,8 @@ pub struct BenchPoseArgs {
 pub fn pose(a: &PoseArgs) -> anyhow::Result<()> {
     let board = Board::parse(&a.marker, a.size).map_err(anyhow::Error::msg)?;
     let p = relight::config::Pipeline::load(&a.pipeline)?;
-    let img = image::open(&a.frame)
-        .with_context(|| format!("reading {}", a.frame.display()))?
-        .to_rgb8();
-    let (w, h) = p.camera.size();
-    if img.dimensions() != (w, h) {
-        anyhow::bail!(
-            "{} is {}x{}, but {}'s camera is {w}x{h}: give a frame from that camera",
-            a.frame.display(),
-            img.width(),
-            img.height(),
-            a.pipeline.display()
-        );
-    }
-    let found = relight::calib::marker::find_pose(img.as_raw(), &p.camera.lens, &board)
+    let rgb = super::still::read_photo(&p, &a.frame, &a.pipeline)?;
+    let found = relight::calib::marker::find_pose(&rgb, &p.camera.lens, &board)
         .map_err(|e| anyhow::anyhow!("{}: no {} board found: {e}", a.frame.display(), a.marker))?;
     let c = found.camera_position();
     eprintln!(
@@ -206,20 +194,8 @@ pub struct ProbeArgs {
 pub fn probe(a: &ProbeArgs) -> anyhow::Result<()> {
     let p = relight::config::Pipeline::load(&a.pipeline)?;
     let calib = relight::assemble::probe_calib(&p)?;
-    let img = image::open(&a.camera)
-        .with_context(|| format!("reading {}", a.camera.display()))?
-        .to_rgb8();
-    let (w, h) = p.camera.size();
-    if img.dimensions() != (w, h) {
-        anyhow::bail!(
-            "{} is {}x{}, but {}'s camera is {w}x{h}",
-            a.camera.display(),
-            img.width(),
-            img.height(),
-            a.pipeline.display()
-        );
-    }
-    let frame = relight::color::decode_srgb8(img.as_raw());
+    let frame =
+        relight::color::decode_srgb8(&super::still::read_photo(&p, &a.camera, &a.pipeline)?);
     let probe = super::still::read_probe_image(&a.probe)?;
     if (probe.width, probe.height) != (calib.lens.width, calib.lens.height) {
         anyhow::bail!(

@@ -7,8 +7,7 @@
 
 use glam::DVec3;
 use rayon::prelude::*;
-use relight::env::open_environment;
-use std::f64::consts::{FRAC_PI_2, PI, TAU};
+use relight::env::{LatLongEnv, open_environment};
 use std::path::Path;
 
 /// Write `name` as a `width × width/2` map with `k²` directions per texel.
@@ -30,11 +29,11 @@ pub fn run(name: &str, output: &Path, width: u32, k: u32) -> anyhow::Result<()> 
                 for b in 0..k {
                     let du = (f64::from(a) + 0.5) / f64::from(k);
                     let dv = (f64::from(b) + 0.5) / f64::from(k);
-                    let beta = FRAC_PI_2 - PI * (v + dv) / h as f64;
-                    let phi = PI - TAU * (u + du) / w as f64;
-                    let d = DVec3::new(beta.cos() * phi.cos(), beta.cos() * phi.sin(), beta.sin());
-                    sum += env.radiance(d) * beta.cos();
-                    weight += beta.cos();
+                    let d = LatLongEnv::direction(u + du, v + dv, w, h);
+                    // cos β: the texel's solid angle shrinks towards the poles.
+                    let cos_beta = (1.0 - d.z * d.z).max(0.0).sqrt();
+                    sum += env.radiance(d) * cos_beta;
+                    weight += cos_beta;
                 }
             }
             (sum / weight.max(f64::MIN_POSITIVE)).as_vec3().to_array()

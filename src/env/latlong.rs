@@ -85,6 +85,14 @@ impl LatLongEnv {
         Ok(Self::from_texels(width, height, texels))
     }
 
+    /// The direction at continuous texel coordinates `(u, v)` (texel `x` spans `u ∈ [x, x+1]`) of
+    /// a `width × height` map, unrotated: the inverse of [`Self::texel_of`]'s mapping.
+    pub fn direction(u: f64, v: f64, width: usize, height: usize) -> DVec3 {
+        let beta = 0.5 * PI - PI * v / height as f64;
+        let phi = PI - TAU * u / width as f64;
+        DVec3::new(beta.cos() * phi.cos(), beta.cos() * phi.sin(), beta.sin())
+    }
+
     fn texel_of(&self, d: DVec3) -> usize {
         let d = d.normalize_or_zero();
         let elev = d.z.clamp(-1.0, 1.0).asin();

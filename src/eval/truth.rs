@@ -200,17 +200,9 @@ impl Quadrature {
             sum += *l * reflectance(p.albedo, spec, n, d, wo) * c;
         }
         sum *= self.grid.partition().cell_solid_angle();
-        let inside = |d: DVec3| {
-            cones
-                .object
-                .iter()
-                .chain(&cones.real)
-                .any(|c| d.dot(c.axis) >= c.half_angle.cos())
-                || (cones.ground_below && d.z < 0.0)
-        };
         for (w, &d) in self.disk_weights.iter().zip(&self.disk_directions) {
             let c = n.dot(d);
-            if c <= 0.0 || (inside(d) && hidden(d)) {
+            if c <= 0.0 || (cones.contains(d) && hidden(d)) {
                 continue;
             }
             sum += *w * reflectance(p.albedo, spec, n, d, wo) * c;
@@ -246,17 +238,9 @@ impl Quadrature {
         }
         blocked *= d_omega;
         // The disks, direction by direction, traced where a cone reaches them.
-        let inside = |d: DVec3| {
-            cones
-                .object
-                .iter()
-                .chain(&cones.real)
-                .any(|c| d.dot(c.axis) >= c.half_angle.cos())
-                || (cones.ground_below && d.z < 0.0)
-        };
         for (w, &d) in self.disk_weights.iter().zip(&self.disk_directions) {
             let c = n.dot(d);
-            if c <= 0.0 || !inside(d) {
+            if c <= 0.0 || !cones.contains(d) {
                 continue;
             }
             let df: Vec3 = d.as_vec3();

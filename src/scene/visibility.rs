@@ -44,6 +44,18 @@ pub struct OccluderCones {
     pub ground_below: bool,
 }
 
+impl OccluderCones {
+    /// Whether unit direction `d` lies in some cone (object or real), or below the ground: the
+    /// only directions a shadow ray must be traced for.
+    pub fn contains(&self, d: DVec3) -> bool {
+        self.object
+            .iter()
+            .chain(&self.real)
+            .any(|c| d.dot(c.axis) >= c.half_angle.cos())
+            || (self.ground_below && d.z < 0.0)
+    }
+}
+
 impl Scene {
     /// Cones of possible occlusion at surface point `p`. A convex part never occludes its own surface
     /// (rays leave it outwards), so it is left out for points on it.

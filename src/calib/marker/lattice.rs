@@ -184,12 +184,7 @@ pub fn order_corners(
     let Some((matches, _)) = best else {
         return Err(LatticeError::TooFew { found: 0, expected });
     };
-    let (i0, i1) = matches
-        .iter()
-        .fold((i32::MAX, i32::MIN), |a, m| (a.0.min(m.0), a.1.max(m.0)));
-    let (j0, j1) = matches
-        .iter()
-        .fold((i32::MAX, i32::MIN), |a, m| (a.0.min(m.1), a.1.max(m.1)));
+    let (i0, i1, j0, j1) = extent(&matches);
     let (gc, gr) = ((i1 - i0 + 1) as u32, (j1 - j0 + 1) as u32);
     let transposed = match (gc, gr) {
         (c, r) if (c, r) == (ic, ir) => false,
@@ -267,6 +262,25 @@ pub fn order_corners(
 /// A grown lattice: matches `(i, j, detection)` and the homography (lattice → normalized).
 type Grown = (Vec<(i32, i32, usize)>, DMat3);
 
+/// The lattice indices' extent of `matches`: `(i_min, i_max, j_min, j_max)`.
+fn extent(matches: &[(i32, i32, usize)]) -> (i32, i32, i32, i32) {
+    matches
+        .iter()
+        .fold((i32::MAX, i32::MIN, i32::MAX, i32::MIN), |a, m| {
+            (a.0.min(m.0), a.1.max(m.0), a.2.min(m.1), a.3.max(m.1))
+        })
+}
+
+/// The homography from lattice indices to the matched detections `n`.
+fn fit_lattice(matches: &[(i32, i32, usize)], n: &[DVec2]) -> Option<DMat3> {
+    fit_homography(
+        &matches
+            .iter()
+            .map(|m| (DVec2::new(f64::from(m.0), f64::from(m.1)), n[m.2]))
+            .collect::<Vec<_>>(),
+    )
+}
+
 /// Matches `(i, j, detection)` of the lattice grown from `seed`, and its homography (lattice →
 /// normalized).
 fn grow(n: &[DVec2], seed: usize) -> Option<Grown> {
@@ -300,22 +314,12 @@ fn grow(n: &[DVec2], seed: usize) -> Option<Grown> {
         return None;
     }
     let mut matches = vec![(0, 0, seed), (1, 0, a), (0, 1, b), (1, 1, d)];
-    let mut h = fit_homography(
-        &matches
-            .iter()
-            .map(|m| (DVec2::new(f64::from(m.0), f64::from(m.1)), n[m.2]))
-            .collect::<Vec<_>>(),
-    )?;
+    let mut h = fit_lattice(&matches, n)?;
     for _ in 0..40 {
         let mut next: Vec<(i32, i32, usize)> = Vec::new();
         let mut used = vec![false; n.len()];
         // Search the lattice around the matched extent, one ring further each round.
-        let (i0, i1) = matches
-            .iter()
-            .fold((i32::MAX, i32::MIN), |a, m| (a.0.min(m.0), a.1.max(m.0)));
-        let (j0, j1) = matches
-            .iter()
-            .fold((i32::MAX, i32::MIN), |a, m| (a.0.min(m.1), a.1.max(m.1)));
+        let (i0, i1, j0, j1) = extent(&matches);
         for i in i0 - 1..=i1 + 1 {
             for j in j0 - 1..=j1 + 1 {
                 let p = apply(&h, DVec2::new(f64::from(i), f64::from(j)));
@@ -337,12 +341,7 @@ fn grow(n: &[DVec2], seed: usize) -> Option<Grown> {
         let grew = next.len() > matches.len();
         if next.len() >= 4 {
             matches = next;
-            h = fit_homography(
-                &matches
-                    .iter()
-                    .map(|m| (DVec2::new(f64::from(m.0), f64::from(m.1)), n[m.2]))
-                    .collect::<Vec<_>>(),
-            )?;
+            h = fit_lattice(&matches, n)?;
         }
         if !grew {
             break;
