@@ -16,7 +16,7 @@
 
 use crate::dome::{CellBounds, Dome};
 use crate::rng::{hash4, unit_pair};
-use crate::scene::{OccluderCones, Scene, SurfaceKind, SurfacePoint};
+use crate::scene::{OccluderCones, PartMask, Scene, SurfaceKind, SurfacePoint};
 use glam::{DVec3, Vec3};
 use std::f64::consts::FRAC_1_PI;
 
@@ -34,15 +34,25 @@ pub struct PointTransport {
     pub rays: u64,
 }
 
-/// Cells whose directions an occluder may reach, as a mask over the dome: (any occluder, object only).
-pub fn cells_to_trace(dome: &Dome, cones: &OccluderCones) -> (Vec<bool>, Vec<bool>) {
+/// Cells whose directions an occluder may reach, as masks over the dome: whether any occluder
+/// may (the cell is traced), and which object parts may ([`PartMask`]; a shadow ray of the cell is
+/// tested against those alone).
+pub fn cells_to_trace(dome: &Dome, cones: &OccluderCones) -> (Vec<bool>, Vec<PartMask>) {
     let n = dome.len();
-    let (mut any, mut object) = (vec![false; n], vec![false; n]);
+    let (mut any, mut object) = (vec![false; n], vec![PartMask::NONE; n]);
     let p = dome.partition();
-    for c in &cones.object {
+    let cells = dome.cells();
+    for ((c, &part), range) in cones
+        .object
+        .iter()
+        .zip(&cones.object_parts)
+        .zip(&cones.object_boxes)
+    {
         p.for_each_cell_in_cone(c.axis, c.half_angle, |i| {
-            any[i as usize] = true;
-            object[i as usize] = true;
+            if range.overlaps(&cells[i as usize].bounds) {
+                any[i as usize] = true;
+                object[i as usize].insert(part);
+            }
         });
     }
     for c in &cones.real {
@@ -90,8 +100,19 @@ pub fn point_transport(
         &local
     };
     let cones = scene.occluder_cones(point);
-    let (trace, object_cells) = cells_to_trace(dome, &cones);
+    let (trace, mut object_cells) = cells_to_trace(dome, &cones);
     let origin = point.ray_origin();
+    // A point's own part: tested wherever another part may block (as the whole object was), but
+    // rays that leave it (most of them) settle at once.
+    let mut leaving = None;
+    if let SurfaceKind::Object(k) = point.kind {
+        for m in object_cells.iter_mut().filter(|m| !m.is_empty()) {
+            m.insert(k);
+        }
+        let n_g = point.geometric_normal;
+        leaving = scene.object().behind(k, origin, n_g).then_some((k, n_g));
+    }
+    let object = |i: usize| (object_cells[i], leaving);
     let mut out = PointTransport {
         with_object: vec![0.0; dome.len()],
         without_object: vec![0.0; dome.len()],
@@ -108,7 +129,7 @@ pub fn point_transport(
                 n,
                 strata,
                 [seed, pixel, i as u64],
-                object_cells[i],
+                object(i),
             )
         })
     };
@@ -170,7 +191,7 @@ pub fn point_transport(
                             n,
                             p,
                             [seed ^ PENUMBRA_SEED, pixel, i as u64],
-                            object_cells[i],
+                            object(i),
                         );
                         Visibility {
                             rays: v.rays + fine.rays,
@@ -210,7 +231,7 @@ fn visible_fraction(
     n: DVec3,
     strata: u32,
     key: [u64; 3],
-    object_may_block: bool,
+    (parts, leaving): (PartMask, Option<(u32, Vec3)>),
 ) -> Visibility {
     let k = f64::from(strata.max(1));
     let (mut sum_c, mut sum_o, mut sum_s) = (0.0, 0.0, 0.0);
@@ -235,7 +256,7 @@ fn visible_fraction(
             continue;
         }
         sum_s += c;
-        if object_may_block && scene.blocked_by_object(origin, df) {
+        if !parts.is_empty() && scene.object().occludes_parts(origin, df, parts, leaving) {
             v.object_blocked = true;
             continue;
         }

@@ -14,6 +14,23 @@ pub struct Mesh {
     pub normals: Vec<Vec3>,
     /// Triangles, counter-clockwise seen from outside.
     pub triangles: Vec<[u32; 3]>,
+    /// The torus the mesh tessellates, when it is one ([`torus`]): shadow rays use it to settle
+    /// most rays without the triangles ([`crate::scene::occluder`]).
+    pub torus: Option<TorusFrame>,
+}
+
+/// A torus: the points at distance `minor` from the circle of radius `major` about `axis`
+/// through `centre`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TorusFrame {
+    /// Centre.
+    pub centre: Vec3,
+    /// Unit axis.
+    pub axis: Vec3,
+    /// Radius of the core circle.
+    pub major: f32,
+    /// Radius of the tube.
+    pub minor: f32,
 }
 
 /// A shape as written in the pipeline file.
@@ -191,10 +208,19 @@ impl Mesh {
         for n in &mut self.normals {
             *n = (rotation * (*n * inv_scale)).normalize_or_zero();
         }
+        // A torus stays one under a uniform scale only.
+        let uniform = scale.max_element() - scale.min_element() <= 1e-6 * scale.max_element();
+        self.torus = self.torus.filter(|_| uniform).map(|t| TorusFrame {
+            centre: rotation * (t.centre * scale) + translation,
+            axis: (rotation * t.axis).normalize(),
+            major: t.major * scale.x,
+            minor: t.minor * scale.x,
+        });
     }
 
     /// Append `other`.
     pub fn append(&mut self, other: &Mesh) {
+        self.torus = None;
         let base = self.positions.len() as u32;
         self.positions.extend_from_slice(&other.positions);
         self.normals.extend_from_slice(&other.normals);
@@ -334,6 +360,12 @@ pub fn torus(major: f32, minor: f32, segments: u32) -> Mesh {
             m.triangles.push([b, c, d]);
         }
     }
+    m.torus = Some(TorusFrame {
+        centre: Vec3::ZERO,
+        axis: Vec3::Z,
+        major,
+        minor,
+    });
     m
 }
 

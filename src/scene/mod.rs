@@ -8,6 +8,7 @@ pub mod brdf;
 mod camera;
 mod material;
 mod mesh;
+pub mod occluder;
 mod tracer;
 mod visibility;
 
@@ -15,9 +16,14 @@ pub use crate::color::{linear_to_srgb, srgb_to_linear};
 pub use brdf::{Specular, SpecularSpec, reflectance};
 pub use camera::{Camera, CameraSpec, PoseSpec};
 pub use material::{Material, MaterialError, MaterialSpec};
-pub use mesh::{Mesh, MeshError, ShapeSpec, cuboid, cylinder, load_obj, sphere, torus, write_obj};
-pub use tracer::{RAY_EPSILON, SetHit, Sphere, TriangleSet, plane_hit, ray_may_hit_sphere};
-pub use visibility::{Cone, OccluderCones};
+pub use mesh::{
+    Mesh, MeshError, ShapeSpec, TorusFrame, cuboid, cylinder, load_obj, sphere, torus, write_obj,
+};
+pub use occluder::PartOccluder;
+pub use tracer::{
+    PartMask, RAY_EPSILON, SetHit, Sphere, TriangleSet, plane_hit, ray_may_hit_sphere,
+};
+pub use visibility::{Cone, DirectionBox, OccluderCones};
 
 use glam::{Mat3, Vec3};
 use serde::{Deserialize, Serialize};
@@ -412,15 +418,11 @@ impl Scene {
     /// Whether distant light from unit direction `dir` is blocked at `origin` by the real scene
     /// (ground and proxies) — the visibility used for `S_i`.
     pub fn blocked_by_real(&self, origin: Vec3, dir: Vec3) -> bool {
-        self.ground_hit(origin, dir).is_some() || self.proxies.occludes(origin, dir, f32::INFINITY)
+        self.ground_hit(origin, dir).is_some() || self.proxies.occludes(origin, dir)
     }
 
     /// Whether the virtual object blocks direction `dir` at `origin` (the extra term in `O_i`).
     pub fn blocked_by_object(&self, origin: Vec3, dir: Vec3) -> bool {
-        self.object
-            .bounds()
-            .iter()
-            .any(|s| ray_may_hit_sphere(origin, dir, s))
-            && self.object.occludes(origin, dir, f32::INFINITY)
+        self.object.occludes(origin, dir)
     }
 }

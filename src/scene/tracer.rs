@@ -2,6 +2,7 @@
 //! compressed wide BVH (`obvhs`): the virtual object and the proxies of real occluders.
 
 use super::Mesh;
+use super::occluder::PartOccluder;
 use glam::{Vec3, Vec3A};
 use obvhs::{
     BvhBuildParams,
@@ -49,6 +50,8 @@ pub struct TriangleSet {
     part_of_triangle: Vec<u32>,
     bvh: Option<CwBvh>,
     bounds: Vec<Sphere>,
+    /// Each part's shadow-ray test ([`PartOccluder`]); `None` for a part without triangles.
+    occluders: Vec<Option<PartOccluder>>,
 }
 
 impl std::fmt::Debug for TriangleSet {
@@ -79,7 +82,13 @@ impl TriangleSet {
         let mut mesh = Mesh::default();
         let mut part_of_triangle = Vec::new();
         let mut bounds = Vec::new();
+        let mut occluders = Vec::new();
         for (i, part) in parts.iter().enumerate() {
+            occluders.push(PartOccluder::new(
+                &part.positions,
+                &part.triangles,
+                part.torus,
+            ));
             mesh.append(part);
             part_of_triangle.extend(std::iter::repeat_n(i as u32, part.triangles.len()));
             bounds.push(Sphere::around(&part.positions));
@@ -109,7 +118,13 @@ impl TriangleSet {
             part_of_triangle,
             bvh,
             bounds,
+            occluders,
         }
+    }
+
+    /// Each part's shadow-ray test, in part order (`None` for a part without triangles).
+    pub fn occluders(&self) -> &[Option<PartOccluder>] {
+        &self.occluders
     }
 
     /// Bounding spheres, one per part.
@@ -156,15 +171,79 @@ impl TriangleSet {
         })
     }
 
-    /// Whether anything lies along `origin + t·dir`, `t ∈ (0, t_max)`.
-    pub fn occludes(&self, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
+    /// Whether anything lies along `origin + t·dir`, `t > 0`: each part's [`PartOccluder`], which
+    /// settles most rays by geometry alone.
+    pub fn occludes(&self, origin: Vec3, dir: Vec3) -> bool {
+        self.occludes_parts(origin, dir, PartMask::ALL, None)
+    }
+
+    /// [`occludes`](Self::occludes) by the parts in `parts` only: the caller knows the others
+    /// cannot reach `dir` (it lies outside their cones, [`crate::scene::OccluderCones`]).
+    /// `leaving = (k, n)`: every vertex of part `k` lies behind the plane through `origin` with
+    /// normal `n` ([`behind`](Self::behind)), so a ray with `dir·n ≥ 0` cannot reach `k`: a
+    /// point's own part, seen from just off its surface, settles without a test.
+    pub fn occludes_parts(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        parts: PartMask,
+        leaving: Option<(u32, Vec3)>,
+    ) -> bool {
+        self.occluders.iter().enumerate().any(|(k, p)| {
+            let Some(p) = p else { return false };
+            parts.contains(k as u32)
+                && !leaving.is_some_and(|(own, n)| own == k as u32 && dir.dot(n) >= 0.0)
+                && p.occludes(origin, dir)
+        })
+    }
+
+    /// Whether every vertex of part `k` lies behind the plane through `origin` with normal `n`
+    /// (by a tenth of [`SHELL_MARGIN`](super::occluder::SHELL_MARGIN) at least): then no ray
+    /// from `origin` with `dir·n ≥ 0` can reach it. True of a shadow ray's origin
+    /// ([`RAY_EPSILON`] off the surface) on a convex part, for its own part.
+    pub fn behind(&self, k: u32, origin: Vec3, n: Vec3) -> bool {
+        self.occluders
+            .get(k as usize)
+            .and_then(Option::as_ref)
+            .is_some_and(|p| p.behind(origin, n))
+    }
+
+    /// [`occludes`](Self::occludes) by the whole set's BVH alone: the reference it is tested
+    /// against.
+    pub fn occludes_by_triangles(&self, origin: Vec3, dir: Vec3) -> bool {
         let Some(bvh) = self.bvh.as_ref() else {
             return false;
         };
-        let ray = Ray::new(origin.into(), dir.into(), 0.0, t_max);
+        let ray = Ray::new(origin.into(), dir.into(), 0.0, f32::INFINITY);
         !bvh.ray_traverse_miss(ray, |r, id| {
             self.triangles[bvh.primitive_indices[id] as usize].intersect(r)
         })
+    }
+}
+
+/// A set of parts, a bit each for parts 0–62; bit 63 stands for every part from 63 on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PartMask(pub u64);
+
+impl PartMask {
+    /// No part.
+    pub const NONE: Self = Self(0);
+    /// Every part.
+    pub const ALL: Self = Self(u64::MAX);
+
+    /// Add part `k`.
+    pub fn insert(&mut self, k: u32) {
+        self.0 |= 1 << k.min(63);
+    }
+
+    /// Whether part `k` is in the set.
+    pub fn contains(self, k: u32) -> bool {
+        self.0 & (1 << k.min(63)) != 0
+    }
+
+    /// Whether the set is empty.
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
     }
 }
 
