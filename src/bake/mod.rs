@@ -242,15 +242,14 @@ fn with_coarse_sums(
 pub const FAINT_SHADOW: f32 = 1.0 / 1024.0;
 
 /// Zero the planes of a tile's `D` values (`planes` per pixel, pixel-major) that are faint
-/// against their `Tˢ` ([`FAINT_SHADOW`]).
-fn drop_faint_planes(shadow: &mut [f32], influence: &[PixelResult], planes: usize) {
+/// against the same pixels' `Tˢ` values ([`FAINT_SHADOW`]).
+fn drop_faint_planes(shadow: &mut [f32], without_object: &[f32], planes: usize) {
+    let pixels = shadow.len() / planes.max(1);
     for p in 0..planes {
-        let faint = influence
-            .iter()
-            .enumerate()
-            .all(|(k, px)| shadow[k * planes + p].abs() <= FAINT_SHADOW * px.without_object[p]);
+        let faint = (0..pixels)
+            .all(|k| shadow[k * planes + p].abs() <= FAINT_SHADOW * without_object[k * planes + p]);
         if faint {
-            for k in 0..influence.len() {
+            for k in 0..pixels {
                 shadow[k * planes + p] = 0.0;
             }
         }
@@ -273,14 +272,6 @@ struct BlockResult {
     influence_albedo: Vec<[f32; 3]>,
     sets: [EncodedSet; 3],
     rays: u64,
-}
-
-struct PixelResult {
-    albedo: [f32; 3],
-    /// `T°`, `channels` values per cell.
-    with_object: Vec<f32>,
-    /// `Tˢ`, the same.
-    without_object: Vec<f32>,
 }
 
 /// Bake `scene` seen by `camera` under every cell of `dome`. `progress` is called with the number of
@@ -419,8 +410,10 @@ pub fn bake_shard(
         .filter(|&(bx, by)| shard.is_none_or(|s| s.owns(bx / bw.max(1), by / bh.max(1))))
         .map(|(bx, by)| {
             let mut pixels = Vec::new();
-            let (mut object, mut influence): (Vec<PixelResult>, Vec<PixelResult>) =
-                (Vec::new(), Vec::new());
+            // The block's transport, pixel-major, `planes` values a pixel: object pixels' `T°`,
+            // influence pixels' `Tˢ` and `T°` (made `D = Tˢ − T°` in place).
+            let (mut object, mut unshadowed, mut shadow) = (Vec::new(), Vec::new(), Vec::new());
+            let (mut object_albedo, mut influence_albedo) = (Vec::new(), Vec::new());
             let mut rays = 0;
             for y in by..(by + bh).min(h) {
                 for x in bx..(bx + bw).min(w) {
@@ -498,37 +491,23 @@ pub fn bake_shard(
                         (class, b.with_object, b.without_object)
                     };
                     pixels.push((index, class));
-                    let r = PixelResult {
-                        albedo: hit.albedo.to_array(),
-                        with_object,
-                        without_object,
-                    };
                     if class == PixelClass::Object {
-                        object.push(r)
+                        object.extend_from_slice(&with_object);
+                        object_albedo.push(hit.albedo.to_array());
                     } else {
-                        influence.push(r)
+                        unshadowed.extend_from_slice(&without_object);
+                        shadow.extend_from_slice(&with_object);
+                        influence_albedo.push(hit.albedo.to_array());
                     }
                 }
             }
             let mut sets: [EncodedSet; 3] = Default::default();
             let planes = n * channels as usize;
-            // The tile's values, pixel-major, copied slice by slice.
-            let flat = |px: &[PixelResult], f: &dyn Fn(&PixelResult) -> &[f32]| -> Vec<f32> {
-                let mut v = Vec::with_capacity(px.len() * planes);
-                for p in px {
-                    v.extend_from_slice(f(p));
-                }
-                v
-            };
             if !object.is_empty() {
-                sets[0].push_tile(&flat(&object, &|p| &p.with_object), planes, spec.precision);
+                sets[0].push_tile(&object, planes, spec.precision);
             }
-            if !influence.is_empty() {
-                sets[1].push_tile(
-                    &flat(&influence, &|p| &p.without_object),
-                    planes,
-                    spec.precision,
-                );
+            if !unshadowed.is_empty() {
+                sets[1].push_tile(&unshadowed, planes, spec.precision);
                 // Direct light only darkens (D ≥ 0; the max only guards rounding); bounced light
                 // off the object may brighten (D < 0).
                 let floor = if bounces.bounces == 0 {
@@ -536,25 +515,19 @@ pub fn bake_shard(
                 } else {
                     f32::NEG_INFINITY
                 };
-                let mut shadow = Vec::with_capacity(influence.len() * planes);
-                for p in &influence {
-                    shadow.extend(
-                        p.without_object
-                            .iter()
-                            .zip(&p.with_object)
-                            .map(|(s, o)| (s - o).max(floor)),
-                    );
+                for (d, s) in shadow.iter_mut().zip(&unshadowed) {
+                    *d = (s - *d).max(floor);
                 }
                 if bounces.bounces > 0 {
-                    drop_faint_planes(&mut shadow, &influence, planes);
+                    drop_faint_planes(&mut shadow, &unshadowed, planes);
                 }
                 sets[2].push_tile(&shadow, planes, spec.precision);
             }
             progress(done.fetch_add(1, Ordering::Relaxed) + 1);
             BlockResult {
                 pixels,
-                object_albedo: object.iter().map(|p| p.albedo).collect(),
-                influence_albedo: influence.iter().map(|p| p.albedo).collect(),
+                object_albedo,
+                influence_albedo,
                 sets,
                 rays,
             }

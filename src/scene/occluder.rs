@@ -151,14 +151,18 @@ impl PartOccluder {
 
     /// Whether `origin + t·dir`, `t > 0`, crosses one of the part's triangles.
     pub fn occludes(&self, origin: Vec3, dir: Vec3) -> bool {
-        let (o, d) = (origin.as_dvec3(), dir.as_dvec3());
-        if !ray_meets_box(o, d, self.lo, self.hi) {
+        self.occludes_ray(&ShadowRay::new(origin, dir))
+    }
+
+    /// [`occludes`](Self::occludes) for a ray prepared once for every part it is tested on.
+    pub fn occludes_ray(&self, ray: &ShadowRay) -> bool {
+        if !ray.meets_box(self.lo, self.hi) {
             return false;
         }
-        match self.shell_verdict(o, d) {
+        match self.shell_verdict(ray.o, ray.d) {
             Verdict::Blocked => true,
             Verdict::Clear => false,
-            Verdict::Unknown => self.occludes_by_triangles(origin, dir),
+            Verdict::Unknown => self.occludes_by_triangles(ray.origin, ray.dir),
         }
     }
 
@@ -188,11 +192,11 @@ impl PartOccluder {
     /// What the bounding box and the solids alone say of the ray: `Some(blocked)`, or `None`
     /// where only the triangles can tell.
     pub fn settled(&self, origin: Vec3, dir: Vec3) -> Option<bool> {
-        let (o, d) = (origin.as_dvec3(), dir.as_dvec3());
-        if !ray_meets_box(o, d, self.lo, self.hi) {
+        let ray = ShadowRay::new(origin, dir);
+        if !ray.meets_box(self.lo, self.hi) {
             return Some(false);
         }
-        match self.shell_verdict(o, d) {
+        match self.shell_verdict(ray.o, ray.d) {
             Verdict::Blocked => Some(true),
             Verdict::Clear => Some(false),
             Verdict::Unknown => None,
@@ -493,21 +497,49 @@ fn signed_solid_angle([a, b, c]: [DVec3; 3]) -> f64 {
     2.0 * num.atan2(den)
 }
 
-/// Whether `o + t·d`, `t > 0`, meets the box `[lo, hi]` (slabs; an axis the ray runs along
-/// must hold the origin).
-fn ray_meets_box(o: DVec3, d: DVec3, lo: DVec3, hi: DVec3) -> bool {
-    let (mut enter, mut exit) = (0.0f64, f64::INFINITY);
-    for k in 0..3 {
-        if d[k] == 0.0 {
-            if o[k] < lo[k] || o[k] > hi[k] {
-                return false;
-            }
-            continue;
+/// A shadow ray as the parts test it: as given (f32, for the triangles) and in f64 with its
+/// inverse direction (for the boxes and solids), made once per ray.
+#[derive(Debug, Clone, Copy)]
+pub struct ShadowRay {
+    origin: Vec3,
+    dir: Vec3,
+    o: DVec3,
+    d: DVec3,
+    /// `1/d` per axis (infinite on an axis the ray runs along).
+    inv: DVec3,
+}
+
+impl ShadowRay {
+    /// The ray `origin + t·dir`, `t > 0`.
+    pub fn new(origin: Vec3, dir: Vec3) -> Self {
+        let d = dir.as_dvec3();
+        Self {
+            origin,
+            dir,
+            o: origin.as_dvec3(),
+            d,
+            inv: DVec3::ONE / d,
         }
-        let inv = 1.0 / d[k];
-        let (a, b) = ((lo[k] - o[k]) * inv, (hi[k] - o[k]) * inv);
-        enter = enter.max(a.min(b));
-        exit = exit.min(a.max(b));
     }
-    enter <= exit
+
+    /// Whether the ray meets the box `[lo, hi]` (slabs; an axis the ray runs along must hold
+    /// the origin).
+    fn meets_box(&self, lo: DVec3, hi: DVec3) -> bool {
+        let (mut enter, mut exit) = (0.0f64, f64::INFINITY);
+        for k in 0..3 {
+            if self.d[k] == 0.0 {
+                if self.o[k] < lo[k] || self.o[k] > hi[k] {
+                    return false;
+                }
+                continue;
+            }
+            let (a, b) = (
+                (lo[k] - self.o[k]) * self.inv[k],
+                (hi[k] - self.o[k]) * self.inv[k],
+            );
+            enter = enter.max(a.min(b));
+            exit = exit.min(a.max(b));
+        }
+        enter <= exit
+    }
 }

@@ -2,7 +2,7 @@
 //! compressed wide BVH (`obvhs`): the virtual object and the proxies of real occluders.
 
 use super::Mesh;
-use super::occluder::PartOccluder;
+use super::occluder::{PartOccluder, ShadowRay};
 use glam::{Vec3, Vec3A};
 use obvhs::{
     BvhBuildParams,
@@ -189,11 +189,12 @@ impl TriangleSet {
         parts: PartMask,
         leaving: Option<(u32, Vec3)>,
     ) -> bool {
+        let ray = ShadowRay::new(origin, dir);
         self.occluders.iter().enumerate().any(|(k, p)| {
             let Some(p) = p else { return false };
             parts.contains(k as u32)
                 && !leaving.is_some_and(|(own, n)| own == k as u32 && dir.dot(n) >= 0.0)
-                && p.occludes(origin, dir)
+                && p.occludes_ray(&ray)
         })
     }
 
