@@ -223,3 +223,111 @@ fn a_direction_box_holds_every_direction_to_its_box() {
     }
     assert_eq!(misses, 0);
 }
+
+/// The bake's whole shadow-ray path — which cells it traces ([`relight::bake::cells_to_trace`]:
+/// cones and direction boxes), which parts it tests a ray against, and the solids — against
+/// tracing every stratum of every cell against every triangle of the object and the ground, for
+/// ground points of the small demo all around the stool and the ring. The transport must be the
+/// same to the bit: a cell skipped that holds a blocked ray, or a ray settled wrongly, changes it.
+#[test]
+fn the_bake_transport_equals_tracing_every_ray_against_every_triangle() {
+    use glam::DVec2;
+    use relight::bake::{cosine_integrals, point_transport};
+    use relight::dome::{Dome, DomeSpec};
+    use relight::scene::SurfaceKind;
+    use std::f64::consts::FRAC_1_PI;
+    let p = common_small_demo();
+    let dome = Dome::new(DomeSpec {
+        cells: 3600,
+        ..p.dome.spec()
+    })
+    .unwrap();
+    let ground = cosine_integrals(&dome, glam::DVec3::Z);
+    let (w, h) = p.camera.size();
+    let (seed, strata) = (5u64, 2u32);
+    let (mut points, mut blocked_cells) = (0, 0);
+    for k in 0..400u64 {
+        let (u, v) = unit_pair(hash4(3, k, 0, 0));
+        let px = DVec2::new(u * f64::from(w), v * f64::from(h));
+        let Some(dir) = p.camera.ray(px) else {
+            continue;
+        };
+        let Some(hit) = p.scene.intersect(p.camera.position.as_vec3(), dir, true) else {
+            continue;
+        };
+        if hit.kind != SurfaceKind::Ground {
+            continue;
+        }
+        let t = point_transport(
+            &p.scene,
+            &dome,
+            &ground,
+            &hit,
+            (strata, None),
+            seed,
+            k,
+            None,
+        );
+        let origin = hit.ray_origin();
+        let n = hit.normal.as_dvec3();
+        for (i, cell) in dome.cells().iter().enumerate() {
+            let e = ground[i];
+            if e <= 0.0 {
+                continue;
+            }
+            let (mut sc, mut so, mut ss) = (0.0, 0.0, 0.0);
+            for j in 0..strata * strata {
+                let (a, b) = (f64::from(j / strata), f64::from(j % strata));
+                let (ju, jv) = unit_pair(hash4(seed, k, i as u64, u64::from(j)));
+                let d = cell
+                    .bounds
+                    .direction((a + ju) / f64::from(strata), (b + jv) / f64::from(strata));
+                let c = n.dot(d);
+                if c <= 0.0 {
+                    continue;
+                }
+                sc += c;
+                let df = d.as_vec3();
+                if p.scene.blocked_by_real(origin, df) {
+                    continue;
+                }
+                ss += c;
+                if p.scene.object().occludes_by_triangles(origin, df) {
+                    continue;
+                }
+                so += c;
+            }
+            let (vo, vs) = if sc > 0.0 {
+                (so / sc, ss / sc)
+            } else {
+                (1.0, 1.0)
+            };
+            let (o, s) = ((FRAC_1_PI * e * vo) as f32, (FRAC_1_PI * e * vs) as f32);
+            assert_eq!(
+                (t.with_object[i].to_bits(), t.without_object[i].to_bits()),
+                (o.to_bits(), s.to_bits()),
+                "point {k} ({:?}), cell {i}: bake ({}, {}) against every ray ({o}, {s})",
+                hit.position,
+                t.with_object[i],
+                t.without_object[i]
+            );
+            blocked_cells += usize::from(vo < 1.0);
+        }
+        points += 1;
+    }
+    // The check means something only if the points see the object: measured 380 ground points,
+    // 70 289 cells with a blocked ray.
+    assert!(
+        points >= 100 && blocked_cells >= 1000,
+        "{points} points, {blocked_cells} cells"
+    );
+    eprintln!("{points} ground points, {blocked_cells} cells with a blocked ray: bit-equal");
+}
+
+fn common_small_demo() -> relight::config::Pipeline {
+    relight::config::Pipeline::from_str(
+        &relight::config::small_demo_text(),
+        std::path::Path::new("tests/small-demo.toml"),
+    )
+    .expect("small demo")
+}
