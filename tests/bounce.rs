@@ -542,3 +542,93 @@ fn the_stopping_rule_stops_early_on_the_far_floor() {
         "{mean_object}"
     );
 }
+
+/// The sun as its own source with interreflection (`[run] sun` over a bounce bundle): the cells
+/// take the sky without the sun, the disk its direct light traced and its bounced light from the
+/// frames of the cells under it ([`relight::sun::SunBounce`]). Against the truth renderer's path
+/// tracer with one bounce under the same sunny sky, the disk's bounced light must take most of
+/// the object's error away (the sunlit floor lights the stool from below), and must not make the
+/// shadow ratio worse.
+#[test]
+fn under_the_sun_the_disk_brings_its_bounced_light() {
+    use relight::env::{ProceduralSky, WithoutDisks};
+    use relight::sun::SunFrames;
+    let b = bounce_bundle();
+    let p = common::small_demo();
+    let sky = ProceduralSky::parse("sunny:40:60").unwrap();
+    let sun = sky.sun.unwrap();
+    let r = relight::eval::bounces::cell_radiance(&WithoutDisks(&sky), b.dome());
+    let q = Quadrature::new(&sky, Domain::UpperHemisphere, 16_384).unwrap();
+    let vertex = Quadrature::new(&sky, Domain::UpperHemisphere, 1024).unwrap();
+    let truth = relight::eval::truth::render_with_bounces(
+        &p.camera,
+        &p.scene,
+        &q,
+        &TruthBounces {
+            bounces: 1,
+            paths: 64,
+            seed: 5,
+            vertex: &vertex,
+        },
+        &|_| {},
+    );
+    let frames = SunFrames::render(&p.camera, &p.scene, b, &sun, 16);
+    assert!(
+        frames.bounced.is_some(),
+        "a bounce bundle's disk has bounced light"
+    );
+    let direct_only = SunFrames {
+        bounced: None,
+        ..frames.clone()
+    };
+    let score = |f: &SunFrames| {
+        let kept: Vec<u32> = (0..b.sources() as u32).collect();
+        let mut sums = BlendSums::default();
+        tiled::blend_into(b, &r, &kept, &mut sums);
+        f.add_to(sun.radiance.as_vec3(), &mut sums);
+        relight::eval::accuracy::accuracy(b, &sums, &truth)
+    };
+    let (without, with) = (score(&direct_only), score(&frames));
+    eprintln!("the disk's direct light only: {without:?}\nwith its bounced light: {with:?}");
+    // Measured: object 14.0 % → 3.67 %, shadow ratio 1.00 % → 0.76 %. The object bound 6 % is
+    // 1.6× the measured value (the two estimators' noise: 32 paths in the bake, 64 in the truth,
+    // as in the cell-light test above); without its bounced light the disk is 3.8× over it, and
+    // a bound of half that gain fails a disk whose bounced light is wrong by a factor of two.
+    assert!(with.rel_rmse_object < 0.06, "{with:?}");
+    assert!(
+        with.rel_rmse_object < 0.5 * without.rel_rmse_object,
+        "{without:?} vs {with:?}"
+    );
+    assert!(
+        with.rel_rmse_shadow < without.rel_rmse_shadow,
+        "{without:?} vs {with:?}"
+    );
+}
+
+/// `[run] sun` over a bounce bundle from the command line (it was refused before the disk had
+/// bounced light of its own): the run bakes the bundle, finds the sun, traces its frames with
+/// their bounced light, and every frame comes out.
+#[test]
+fn relight_run_with_the_sun_over_a_bounce_bundle() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = common::Fixture::small_demo()
+        .add("bake.bounces", 1)
+        .add("bake.bounce_samples", 16)
+        .add_toml("run.sun", "{ side = 8 }")
+        .set("run.day_period_s", 600.0)
+        .text();
+    std::fs::write(dir.path().join("sun.toml"), text).unwrap();
+    let report = dir.path().join("run.json");
+    let out = assert_cmd::Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args(["run", "sun.toml", "--policy", "lossless", "--frames", "12"])
+        .args(["--report", report.to_str().unwrap()])
+        .assert()
+        .success();
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    eprintln!("{stderr}");
+    assert!(r["sun_traces"].as_u64().unwrap() >= 1, "{r}");
+    assert!(r["sun_sources_mean"].as_f64().unwrap() > 0.3, "{r}");
+}

@@ -240,7 +240,7 @@ impl Pipeline {
             path: path.to_path_buf(),
             why,
         })?;
-        check_light_model(&file.run, &file.bake).map_err(|why| ConfigError::Parse {
+        check_light_model(&file.run).map_err(|why| ConfigError::Parse {
             path: path.to_path_buf(),
             why,
         })?;
@@ -307,10 +307,7 @@ impl Pipeline {
 /// The `[run]` light-model settings that do not depend on the bundle: temporal reuse's values, and
 /// not both temporal reuse and ambient fill (the fill frame's weight changes with every dropped cell,
 /// so an incremental update would have to blend it every time: the two do not combine).
-fn check_light_model(
-    run: &crate::pipeline::RunSpec,
-    bake: &crate::bake::BakeSpec,
-) -> Result<(), String> {
+fn check_light_model(run: &crate::pipeline::RunSpec) -> Result<(), String> {
     if run.backend != crate::gpu::Backend::Cpu && (run.temporal.is_some() || run.ambient_fill) {
         return Err(format!(
             "[run] backend = {:?} runs the plain blend of the kept cells; temporal reuse and \
@@ -331,10 +328,6 @@ fn check_light_model(
             (
                 run.light != crate::pipeline::LightSpec::Probe,
                 "light = { kind = \"shadows\" }",
-            ),
-            (
-                bake.bounces > 0,
-                "[bake] bounces (its disks' frames are direct light only)",
             ),
         ];
         if let Some((_, what)) = other.iter().find(|(on, _)| *on) {

@@ -10,6 +10,7 @@
 //! `V` with the object for `T°`, without it for `Tˢ`. A direction outside every occluder cone is
 //! visible without a ray, so an unshadowed pixel costs `N` dot products.
 
+use super::SunBounce;
 use crate::blend::BlendSums;
 use crate::bundle::Bundle;
 use crate::env::Sun;
@@ -29,6 +30,9 @@ pub struct SunFrames {
     pub unshadowed: Vec<f32>,
     /// `D_sun = Tˢ_sun − T°_sun` of each influence pixel.
     pub shadow: Vec<f32>,
+    /// The disk's bounced light, for a bundle of interreflection frames ([`SunBounce`]); `None`
+    /// for direct light.
+    pub bounced: Option<SunBounce>,
     /// Shadow rays traced.
     pub rays: u64,
 }
@@ -91,7 +95,8 @@ fn point(
 
 impl SunFrames {
     /// Trace `disk` (direction and radius; scene frame) for every pixel of `bundle`'s region as
-    /// `camera` sees `scene`, on `side²` directions over the disk.
+    /// `camera` sees `scene`, on `side²` directions over the disk; with a bundle of
+    /// interreflection frames, its bounced light too ([`SunBounce::from_bundle`]).
     pub fn render(camera: &Camera, scene: &Scene, bundle: &Bundle, disk: &Sun, side: u32) -> Self {
         let _span = tracing::info_span!("sun_frames", side).entered();
         let samples: Vec<DVec3> = disk.disk_samples(side.max(1)).collect();
@@ -131,6 +136,7 @@ impl SunFrames {
             .collect();
         Self {
             disk: *disk,
+            bounced: SunBounce::from_bundle(camera, scene, bundle, disk, side),
             rays: object.iter().map(|o| o.1).sum::<u64>()
                 + influence.iter().map(|i| i.2).sum::<u64>(),
             object: object.into_iter().map(|o| o.0).collect(),
@@ -157,7 +163,8 @@ impl SunFrames {
     }
 
     /// `sums += Σ_s L_s · T_s` for every source at once: one pass over each set of sums, however
-    /// many sources (a room's lamps cost one pass, not one each).
+    /// many sources (a room's lamps cost one pass, not one each); `T_s` the direct transport plus,
+    /// where the frames have it, the bounced one (`L_s ⊙ I_s`, RGB).
     ///
     /// # Panics
     /// If `sums` is not of the bundle the frames were traced for.
@@ -174,12 +181,13 @@ impl SunFrames {
         // frame (one thread took 2–5 ms per source).
         const CHUNK: usize = 8192;
         type Pick = fn(&SunFrames) -> &[f32];
-        let sets: [(&mut Vec<[f32; 3]>, Pick); 3] = [
-            (&mut sums.object, |f| &f.object),
-            (&mut sums.unshadowed, |f| &f.unshadowed),
-            (&mut sums.shadow, |f| &f.shadow),
+        type PickRgb = fn(&SunBounce) -> &[[f32; 3]];
+        let sets: [(&mut Vec<[f32; 3]>, Pick, PickRgb); 3] = [
+            (&mut sums.object, |f| &f.object, |b| &b.object),
+            (&mut sums.unshadowed, |f| &f.unshadowed, |b| &b.unshadowed),
+            (&mut sums.shadow, |f| &f.shadow, |b| &b.shadow),
         ];
-        for (set, pick) in sets {
+        for (set, pick, pick_rgb) in sets {
             set.par_chunks_mut(CHUNK).enumerate().for_each(|(c, s)| {
                 let at = c * CHUNK;
                 for (f, l) in sources {
@@ -194,6 +202,15 @@ impl SunFrames {
                         s[0] += l[0] * t;
                         s[1] += l[1] * t;
                         s[2] += l[2] * t;
+                    }
+                }
+                for (f, l) in sources {
+                    let Some(b) = &f.bounced else { continue };
+                    let (l, t) = (l.to_array(), &pick_rgb(b)[at..at + s.len()]);
+                    for (s, t) in s.iter_mut().zip(t) {
+                        for c in 0..3 {
+                            s[c] += l[c] * t[c];
+                        }
                     }
                 }
             });

@@ -15,15 +15,20 @@
 //! 3. Per lighting update the disk's radiance is the frames' weight:
 //!    `I = Σ r_i T_i + L_sun T_sun`, at the full lighting rate (a cloud dims it at once).
 //!
+//! With a bundle of interreflection frames (`[bake] bounces`) the disk also brings its bounced
+//! light, from the frames of the cells under it ([`SunBounce`]).
+//!
 //! `relight bench trade` measures it (methods `sun`, `cut+sun`); `[run] sun` runs it live
 //! ([`SunLight`], [`SunSettings`]). The same sun calibrates the probe's azimuth against a real
 //! occluder's shadow in the camera frame ([`fit_probe_azimuth`], `relight calib probe`).
 
+mod bounced;
 mod detect;
 mod frames;
 mod live;
 mod orient;
 
+pub use bounced::SunBounce;
 pub use detect::{SunDetector, SunRule, SunSighting};
 pub use frames::SunFrames;
 pub use live::{SunLight, SunSettings, SunTracer};
