@@ -193,6 +193,17 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
             if si == 0 && light == "sky" {
                 write_ring_crop(&args.out.join("ring.png"), p, &truth, &composites)?;
             }
+            if light == "sky" && !sky.disks().is_empty() {
+                rows.extend(sun_rows(
+                    name,
+                    sky.as_ref(),
+                    p,
+                    &bundles,
+                    &truth,
+                    &t_ratio,
+                    args,
+                )?);
+            }
         }
     }
     print_table(&rows);
@@ -203,6 +214,72 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
         std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(rows)
+}
+
+/// Light `sun`: the sky's disks as sources of their own (`[run] sun`), each disk's direct light
+/// traced and, over a bounce bundle, its bounced light from the cells under it
+/// ([`relight::sun::SunBounce`]); the cells take the sky without the disks. Scored against the
+/// same truth as light `sky`, on its own set of floor pixels (the truth's ratio or any of these
+/// blends' off 1 by over 1 %).
+fn sun_rows(
+    name: &str,
+    sky: &dyn Environment,
+    p: &Pipeline,
+    bundles: &[(u32, u32, (Pipeline, relight::bundle::Bundle))],
+    truth: &relight::eval::truth::TruthImages,
+    t_ratio: &[f32],
+    args: &BouncesArgs,
+) -> anyhow::Result<Vec<BounceRow>> {
+    use relight::sun::SunFrames;
+    let disks = sky.disks();
+    let r = cell_radiance(&relight::env::WithoutDisks(sky), &p.dome);
+    let mut scored = Vec::new();
+    for (_, _, (_, bundle)) in bundles {
+        let frames: Vec<SunFrames> = disks
+            .iter()
+            .map(|d| SunFrames::render(&p.camera, &p.scene, bundle, d, 16))
+            .collect();
+        let (_, blend_ms, mut sums) = score(bundle, &r, truth, args.repeats);
+        let sources: Vec<(&SunFrames, glam::Vec3)> = frames
+            .iter()
+            .zip(&disks)
+            .map(|(f, d)| (f, d.radiance.as_vec3()))
+            .collect();
+        SunFrames::add_all(&sources, &mut sums);
+        let acc = relight::eval::accuracy::accuracy(bundle, &sums, truth);
+        let map = ratio_map(bundle, &sums);
+        scored.push((acc, blend_ms, map));
+    }
+    let mask: Vec<bool> = (0..t_ratio.len())
+        .map(|i| {
+            (t_ratio[i] - 1.0).abs() > SHADOW_LEVEL
+                || scored.iter().any(|s| (s.2[i] - 1.0).abs() > SHADOW_LEVEL)
+        })
+        .collect();
+    Ok(bundles
+        .iter()
+        .zip(&scored)
+        .map(|((b, samples, (_, bundle)), (acc, blend_ms, map))| {
+            let (rel, max, n) = ratio_error(map, t_ratio, &mask);
+            BounceRow {
+                sky: name.to_string(),
+                light: "sun".into(),
+                bounces: *b,
+                bounce_samples: *samples,
+                truth_bounces: args.truth_bounces,
+                rel_rmse_object: acc.rel_rmse_object,
+                rel_rmse_shadow: rel,
+                max_shadow_error: max,
+                shadow_pixels: n,
+                max_ratio: f64::from(map.iter().copied().fold(0.0, f32::max)),
+                bake_seconds: bundle.header().bake_seconds,
+                bundle_bytes: bundle.bytes(),
+                blend_ms: *blend_ms,
+                bake_noise_object: None,
+                bake_noise_shadow: None,
+            }
+        })
+        .collect())
 }
 
 /// The embedded demo at 320x240: its lens scaled by 1/2.

@@ -18,9 +18,10 @@ use std::time::Instant;
 pub struct BounceRow {
     /// The sky.
     pub sky: String,
-    /// The light: `sky` (the sky itself, disks and all) or `cells` (the sky's mean over each
+    /// The light: `sky` (the sky itself, disks and all), `cells` (the sky's mean over each
     /// cell, constant within it: what the bundle can represent exactly, so that only the
-    /// transport differs from the truth).
+    /// transport differs from the truth), or `sun` (the sky itself, its disks blended as
+    /// sources of their own with their bounced light, `[run] sun`).
     pub light: String,
     /// Bounces the bundle was baked with.
     pub bounces: u32,

@@ -14,8 +14,10 @@
 //! the part's BVH. The solids are the face planes shifted by `∓SHELL_MARGIN` (Cyrus–Beck
 //! clipping; a part with at most [`MAX_PLANES`] distinct planes: boxes, cylinders) or, for a
 //! finely tessellated convex part, the largest sphere about the box centre inside every face plane
-//! and the smallest one holding every vertex. A part that is not convex and closed (a torus, an
-//! arbitrary OBJ) is first tested against its bounding box grown by the margin, then its BVH.
+//! and the smallest one holding every vertex. A tessellated torus (the mesh says so,
+//! [`TorusFrame`], and its vertices confirm it) has an inner and an outer tube about its core
+//! circle instead ([`torus_verdict`]). Any other part (an arbitrary OBJ) is tested against its
+//! bounding box grown by the margin, then its BVH. Every part is first tested against that box.
 //!
 //! The margin, 2.5·10⁻⁵ m, is over a hundred times the f32 rounding of a hit point metres from the
 //! origin (≈ 10⁻⁷ m) and of the triangle test's barycentric rounding there, so no ray the triangles
@@ -169,12 +171,6 @@ impl PartOccluder {
     /// The part's bounding box, grown by [`SHELL_MARGIN`]: `(lo, hi)`.
     pub fn bounding_box(&self) -> (DVec3, DVec3) {
         (self.lo, self.hi)
-    }
-
-    /// Whether the part's triangles bound a convex solid (checked from the mesh): a ray leaving
-    /// its surface outwards cannot come back to it.
-    pub fn is_convex_solid(&self) -> bool {
-        matches!(self.shell, Shell::Planes(_) | Shell::Spheres { .. })
     }
 
     /// Whether every vertex lies behind the plane through `origin` with normal `n`, by a tenth
