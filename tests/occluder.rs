@@ -5,6 +5,8 @@
 //! vertices and edges ± a hair, where the inner and outer solids meet the margin. A broken solid
 //! (a sign, a plane, a radius) fails on thousands of these.
 
+mod common;
+
 use glam::{Mat3, Vec3};
 use relight::rng::{hash4, unit_pair};
 use relight::scene::{Mesh, PartOccluder, RAY_EPSILON, cuboid, cylinder, sphere, torus};
@@ -236,7 +238,7 @@ fn the_bake_transport_equals_tracing_every_ray_against_every_triangle() {
     use relight::dome::{Dome, DomeSpec};
     use relight::scene::SurfaceKind;
     use std::f64::consts::FRAC_1_PI;
-    let p = common_small_demo();
+    let p = common::small_demo();
     let dome = Dome::new(DomeSpec {
         cells: 3600,
         ..p.dome.spec()
@@ -322,12 +324,4 @@ fn the_bake_transport_equals_tracing_every_ray_against_every_triangle() {
         "{points} points, {blocked_cells} cells"
     );
     eprintln!("{points} ground points, {blocked_cells} cells with a blocked ray: bit-equal");
-}
-
-fn common_small_demo() -> relight::config::Pipeline {
-    relight::config::Pipeline::from_str(
-        &relight::config::small_demo_text(),
-        std::path::Path::new("tests/small-demo.toml"),
-    )
-    .expect("small demo")
 }

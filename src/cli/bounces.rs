@@ -142,67 +142,75 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
                 &|n| bar.set_position(n),
             );
             bar.finish_and_clear();
-            let scored: Vec<_> = bundles
-                .iter()
-                .map(|(_, _, (_, bundle))| score(bundle, &r, &truth, args.repeats))
-                .collect();
-            // One set of floor pixels for every bundle: where the truth's ratio or any
-            // bundle's is off 1 by over 1 %.
-            let t_ratio = truth_ratio(&truth, &bundles[0].2.1);
-            let maps: Vec<Vec<f32>> = bundles
-                .iter()
-                .zip(&scored)
-                .map(|((_, _, (_, bundle)), s)| ratio_map(bundle, &s.2))
-                .collect();
-            let mask: Vec<bool> = (0..t_ratio.len())
-                .map(|i| {
-                    (t_ratio[i] - 1.0).abs() > SHADOW_LEVEL
-                        || maps.iter().any(|m| (m[i] - 1.0).abs() > SHADOW_LEVEL)
-                })
-                .collect();
-            let mut composites = Vec::new();
-            for (((b, samples, (_, bundle)), (acc, blend_ms, sums)), map) in
-                bundles.iter().zip(&scored).zip(&maps)
-            {
-                let (rel, max, n) = ratio_error(map, &t_ratio, &mask);
-                let noise = twins
+            // The light's blends of every bundle: its cells; under a sky with disks also the
+            // disks as sources of their own (`sun`), scored against the same truth.
+            let mut blends = vec![(
+                light,
+                bundles
                     .iter()
-                    .find(|(tb, ts, _)| tb == b && ts == samples)
-                    .map(|(_, _, t)| bake_noise(bundle, t, &r));
-                rows.push(BounceRow {
-                    sky: name.clone(),
-                    light: light.to_string(),
-                    bounces: *b,
-                    bounce_samples: *samples,
-                    truth_bounces: args.truth_bounces,
-                    rel_rmse_object: acc.rel_rmse_object,
-                    rel_rmse_shadow: rel,
-                    max_shadow_error: max,
-                    shadow_pixels: n,
-                    max_ratio: f64::from(map.iter().copied().fold(0.0, f32::max)),
-                    bake_seconds: bundle.header().bake_seconds,
-                    bundle_bytes: bundle.bytes(),
-                    blend_ms: *blend_ms,
-                    bake_noise_object: noise.map(|n| n.0),
-                    bake_noise_shadow: noise.map(|n| n.1),
-                });
-                if si == 0 && light == "sky" && composites.iter().all(|c: &(u32, _, _)| c.0 != *b) {
-                    composites.push((*b, bundle, sums.clone()));
-                }
-            }
-            if si == 0 && light == "sky" {
-                write_ring_crop(&args.out.join("ring.png"), p, &truth, &composites)?;
-            }
+                    .map(|(_, _, (_, bundle))| score(bundle, &r, &truth, args.repeats))
+                    .collect::<Vec<_>>(),
+            )];
             if light == "sky" && !sky.disks().is_empty() {
-                rows.extend(sun_rows(
-                    name,
-                    sky.as_ref(),
-                    p,
-                    &bundles,
-                    &truth,
-                    &t_ratio,
-                    args,
-                )?);
+                blends.push((
+                    "sun",
+                    sun_blends(sky.as_ref(), p, &bundles, &truth, args.repeats),
+                ));
+            }
+            let t_ratio = truth_ratio(&truth, &bundles[0].2.1);
+            for (light, scored) in &blends {
+                // One set of floor pixels for every bundle of a blend: where the truth's ratio
+                // or any bundle's is off 1 by over 1 %.
+                let maps: Vec<Vec<f32>> = bundles
+                    .iter()
+                    .zip(scored)
+                    .map(|((_, _, (_, bundle)), s)| ratio_map(bundle, &s.2))
+                    .collect();
+                let mask: Vec<bool> = (0..t_ratio.len())
+                    .map(|i| {
+                        (t_ratio[i] - 1.0).abs() > SHADOW_LEVEL
+                            || maps.iter().any(|m| (m[i] - 1.0).abs() > SHADOW_LEVEL)
+                    })
+                    .collect();
+                let mut composites = Vec::new();
+                for (((b, samples, (_, bundle)), (acc, blend_ms, sums)), map) in
+                    bundles.iter().zip(scored).zip(&maps)
+                {
+                    let (rel, max, n) = ratio_error(map, &t_ratio, &mask);
+                    // The bake's noise under the cells' light (not with the disks: the same
+                    // bundles).
+                    let noise = twins
+                        .iter()
+                        .filter(|_| *light != "sun")
+                        .find(|(tb, ts, _)| tb == b && ts == samples)
+                        .map(|(_, _, t)| bake_noise(bundle, t, &r));
+                    rows.push(BounceRow {
+                        sky: name.clone(),
+                        light: light.to_string(),
+                        bounces: *b,
+                        bounce_samples: *samples,
+                        truth_bounces: args.truth_bounces,
+                        rel_rmse_object: acc.rel_rmse_object,
+                        rel_rmse_shadow: rel,
+                        max_shadow_error: max,
+                        shadow_pixels: n,
+                        max_ratio: f64::from(map.iter().copied().fold(0.0, f32::max)),
+                        bake_seconds: bundle.header().bake_seconds,
+                        bundle_bytes: bundle.bytes(),
+                        blend_ms: *blend_ms,
+                        bake_noise_object: noise.map(|n| n.0),
+                        bake_noise_shadow: noise.map(|n| n.1),
+                    });
+                    if si == 0
+                        && *light == "sky"
+                        && composites.iter().all(|c: &(u32, _, _)| c.0 != *b)
+                    {
+                        composites.push((*b, bundle, sums.clone()));
+                    }
+                }
+                if si == 0 && *light == "sky" {
+                    write_ring_crop(&args.out.join("ring.png"), p, &truth, &composites)?;
+                }
             }
         }
     }
@@ -218,68 +226,40 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
 
 /// Light `sun`: the sky's disks as sources of their own (`[run] sun`), each disk's direct light
 /// traced and, over a bounce bundle, its bounced light from the cells under it
-/// ([`relight::sun::SunBounce`]); the cells take the sky without the disks. Scored against the
-/// same truth as light `sky`, on its own set of floor pixels (the truth's ratio or any of these
-/// blends' off 1 by over 1 %).
-fn sun_rows(
-    name: &str,
+/// ([`relight::sun::SunBounce`]); the cells take the sky without the disks. Each bundle's blend,
+/// as [`score`] gives it, scored against `truth` (the sky itself).
+fn sun_blends(
     sky: &dyn Environment,
     p: &Pipeline,
     bundles: &[(u32, u32, (Pipeline, relight::bundle::Bundle))],
     truth: &relight::eval::truth::TruthImages,
-    t_ratio: &[f32],
-    args: &BouncesArgs,
-) -> anyhow::Result<Vec<BounceRow>> {
+    repeats: usize,
+) -> Vec<(
+    relight::eval::accuracy::Accuracy,
+    f64,
+    relight::blend::BlendSums,
+)> {
     use relight::sun::SunFrames;
     let disks = sky.disks();
     let r = cell_radiance(&relight::env::WithoutDisks(sky), &p.dome);
-    let mut scored = Vec::new();
-    for (_, _, (_, bundle)) in bundles {
-        let frames: Vec<SunFrames> = disks
-            .iter()
-            .map(|d| SunFrames::render(&p.camera, &p.scene, bundle, d, 16))
-            .collect();
-        let (_, blend_ms, mut sums) = score(bundle, &r, truth, args.repeats);
-        let sources: Vec<(&SunFrames, glam::Vec3)> = frames
-            .iter()
-            .zip(&disks)
-            .map(|(f, d)| (f, d.radiance.as_vec3()))
-            .collect();
-        SunFrames::add_all(&sources, &mut sums);
-        let acc = relight::eval::accuracy::accuracy(bundle, &sums, truth);
-        let map = ratio_map(bundle, &sums);
-        scored.push((acc, blend_ms, map));
-    }
-    let mask: Vec<bool> = (0..t_ratio.len())
-        .map(|i| {
-            (t_ratio[i] - 1.0).abs() > SHADOW_LEVEL
-                || scored.iter().any(|s| (s.2[i] - 1.0).abs() > SHADOW_LEVEL)
-        })
-        .collect();
-    Ok(bundles
+    bundles
         .iter()
-        .zip(&scored)
-        .map(|((b, samples, (_, bundle)), (acc, blend_ms, map))| {
-            let (rel, max, n) = ratio_error(map, t_ratio, &mask);
-            BounceRow {
-                sky: name.to_string(),
-                light: "sun".into(),
-                bounces: *b,
-                bounce_samples: *samples,
-                truth_bounces: args.truth_bounces,
-                rel_rmse_object: acc.rel_rmse_object,
-                rel_rmse_shadow: rel,
-                max_shadow_error: max,
-                shadow_pixels: n,
-                max_ratio: f64::from(map.iter().copied().fold(0.0, f32::max)),
-                bake_seconds: bundle.header().bake_seconds,
-                bundle_bytes: bundle.bytes(),
-                blend_ms: *blend_ms,
-                bake_noise_object: None,
-                bake_noise_shadow: None,
-            }
+        .map(|(_, _, (_, bundle))| {
+            let frames: Vec<SunFrames> = disks
+                .iter()
+                .map(|d| SunFrames::render(&p.camera, &p.scene, bundle, d, 16))
+                .collect();
+            let (_, blend_ms, mut sums) = score(bundle, &r, truth, repeats);
+            let sources: Vec<(&SunFrames, glam::Vec3)> = frames
+                .iter()
+                .zip(&disks)
+                .map(|(f, d)| (f, d.radiance.as_vec3()))
+                .collect();
+            SunFrames::add_all(&sources, &mut sums);
+            let acc = relight::eval::accuracy::accuracy(bundle, &sums, truth);
+            (acc, blend_ms, sums)
         })
-        .collect())
+        .collect()
 }
 
 /// The embedded demo at 320x240: its lens scaled by 1/2.

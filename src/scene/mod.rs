@@ -20,9 +20,7 @@ pub use mesh::{
     Mesh, MeshError, ShapeSpec, TorusFrame, cuboid, cylinder, load_obj, sphere, torus, write_obj,
 };
 pub use occluder::PartOccluder;
-pub use tracer::{
-    PartMask, RAY_EPSILON, SetHit, Sphere, TriangleSet, plane_hit, ray_may_hit_sphere,
-};
+pub use tracer::{PartMask, RAY_EPSILON, SetHit, Sphere, TriangleSet, plane_hit};
 pub use visibility::{Cone, DirectionBox, OccluderCones};
 
 use glam::{Mat3, Vec3};

@@ -261,18 +261,6 @@ fn barycentric(t: &Triangle, p: Vec3) -> (f32, f32) {
     ((d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den)
 }
 
-/// Whether the ray `origin + t·dir` (unit `dir`) can come within `s` at all: a cheap reject.
-pub fn ray_may_hit_sphere(origin: Vec3, dir: Vec3, s: &Sphere) -> bool {
-    let oc = s.centre - origin;
-    let along = oc.dot(dir);
-    let r2 = s.radius * s.radius;
-    let d2 = oc.length_squared();
-    if d2 <= r2 {
-        return true;
-    }
-    along > 0.0 && d2 - along * along <= r2
-}
-
 /// Ray parameter where `origin + t·dir` meets the plane `z = height`, if ahead of the origin.
 pub fn plane_hit(origin: Vec3, dir: Vec3, height: f32) -> Option<f32> {
     if dir.z == 0.0 {

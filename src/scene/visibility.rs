@@ -199,7 +199,7 @@ impl Scene {
                     let (lo, hi) = o.bounding_box();
                     DirectionBox::towards_box(pos, lo, hi)
                 }
-                None => DirectionBox::towards_box(pos, pos, pos),
+                None => DirectionBox::EVERYTHING,
             })
             .collect();
         OccluderCones {

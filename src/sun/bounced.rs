@@ -19,11 +19,12 @@
 //! approximation is the cell's resolution of the bounced light only: the disk's direct light and
 //! shadow stay its own. `tests/bounce.rs` measures it against the path-traced truth.
 
+use super::frames::RegionHits;
 use crate::bake::{BakeSpec, cosine_integrals, point_transport};
 use crate::bundle::{Bundle, PlaneSet};
 use crate::env::Sun;
-use crate::scene::{Camera, Scene};
-use glam::{DVec2, DVec3};
+use crate::scene::{Scene, SurfacePoint};
+use glam::DVec3;
 use rayon::prelude::*;
 
 /// A disk's bounced transport over a bundle's region (RGB), in the bundle's storage order.
@@ -39,14 +40,14 @@ pub struct SunBounce {
 
 impl SunBounce {
     /// The disk's bounced transport from `bundle`'s frames, on `side²` samples of the disk to
-    /// share it among cells; `None` for a bundle of direct light (one plane per cell), a nested
-    /// one, or a disk outside the dome.
-    pub fn from_bundle(
-        camera: &Camera,
+    /// share it among cells, at the region's surface points `hits`; `None` for a bundle of direct
+    /// light (one plane per cell), a nested one, or a disk outside the dome.
+    pub(super) fn from_bundle(
         scene: &Scene,
         bundle: &Bundle,
         disk: &Sun,
         side: u32,
+        hits: &RegionHits,
     ) -> Option<Self> {
         if bundle.channels() != 3 || bundle.nested().is_some() {
             return None;
@@ -83,22 +84,16 @@ impl SunBounce {
             }
         }
         let ground = cosine_integrals(dome, DVec3::Z);
-        let origin = camera.position.as_vec3();
-        let w = camera.size().0;
         // (Σ α_c T°⁰_c, Σ α_c Tˢ⁰_c) at a pixel.
-        let direct = |pixel: u32| -> (f64, f64) {
-            let centre = DVec2::new(f64::from(pixel % w) + 0.5, f64::from(pixel / w) + 0.5);
-            let Some(hit) = camera
-                .ray(centre)
-                .and_then(|dir| scene.intersect(origin, dir, true))
-            else {
+        let direct = |(&pixel, hit): (&u32, &Option<SurfacePoint>)| -> (f64, f64) {
+            let Some(hit) = hit else {
                 return (0.0, 0.0);
             };
             let t = point_transport(
                 scene,
                 dome,
                 &ground,
-                &hit,
+                hit,
                 (spec.strata, spec.penumbra_strata),
                 spec.seed,
                 u64::from(pixel),
@@ -135,13 +130,15 @@ impl SunBounce {
             .object
             .pixels
             .par_iter()
-            .map(|&p| direct(p))
+            .zip(&hits.object)
+            .map(direct)
             .collect();
         let influence_direct: Vec<(f64, f64)> = region
             .influence
             .pixels
             .par_iter()
-            .map(|&p| direct(p))
+            .zip(&hits.influence)
+            .map(direct)
             .collect();
         let less = |f: DVec3, d: f64| (f - DVec3::splat(d)).as_vec3().to_array();
         Some(Self {

@@ -93,6 +93,34 @@ fn point(
     (with * weight, without * weight, rays)
 }
 
+/// The surface point each pixel of a bundle's region sees through the camera (`None`: its ray
+/// hits nothing), in the region's storage order: what a disk's direct and bounced frames are
+/// both computed at, found once.
+pub(super) struct RegionHits {
+    /// Object pixels.
+    pub object: Vec<Option<SurfacePoint>>,
+    /// Influence pixels.
+    pub influence: Vec<Option<SurfacePoint>>,
+}
+
+impl RegionHits {
+    fn new(camera: &Camera, scene: &Scene, bundle: &Bundle) -> Self {
+        let origin = camera.position.as_vec3();
+        let w = camera.size().0;
+        let hit = |&pixel: &u32| {
+            let centre = DVec2::new(f64::from(pixel % w) + 0.5, f64::from(pixel / w) + 0.5);
+            camera
+                .ray(centre)
+                .and_then(|dir| scene.intersect(origin, dir, true))
+        };
+        let region = bundle.region();
+        Self {
+            object: region.object.pixels.par_iter().map(hit).collect(),
+            influence: region.influence.pixels.par_iter().map(hit).collect(),
+        }
+    }
+}
+
 impl SunFrames {
     /// Trace `disk` (direction and radius; scene frame) for every pixel of `bundle`'s region as
     /// `camera` sees `scene`, on `side²` directions over the disk; with a bundle of
@@ -101,34 +129,24 @@ impl SunFrames {
         let _span = tracing::info_span!("sun_frames", side).entered();
         let samples: Vec<DVec3> = disk.disk_samples(side.max(1)).collect();
         let weight = FRAC_1_PI * disk.solid_angle() / samples.len() as f64;
-        let origin = camera.position.as_vec3();
-        let w = camera.size().0;
-        let hit = |pixel: u32| {
-            let centre = DVec2::new(f64::from(pixel % w) + 0.5, f64::from(pixel / w) + 0.5);
-            camera
-                .ray(centre)
-                .and_then(|dir| scene.intersect(origin, dir, true))
-        };
-        let region = bundle.region();
-        let object: Vec<(f32, u64)> = region
+        let hits = RegionHits::new(camera, scene, bundle);
+        let object: Vec<(f32, u64)> = hits
             .object
-            .pixels
             .par_iter()
-            .map(|&px| match hit(px) {
+            .map(|h| match h {
                 Some(p) => {
-                    let (t, _, rays) = point(scene, &p, disk, &samples, weight);
+                    let (t, _, rays) = point(scene, p, disk, &samples, weight);
                     (t as f32, rays)
                 }
                 None => (0.0, 0),
             })
             .collect();
-        let influence: Vec<(f32, f32, u64)> = region
+        let influence: Vec<(f32, f32, u64)> = hits
             .influence
-            .pixels
             .par_iter()
-            .map(|&px| match hit(px) {
+            .map(|h| match h {
                 Some(p) => {
-                    let (with, without, rays) = point(scene, &p, disk, &samples, weight);
+                    let (with, without, rays) = point(scene, p, disk, &samples, weight);
                     (without as f32, (without - with) as f32, rays)
                 }
                 None => (0.0, 0.0, 0),
@@ -136,7 +154,7 @@ impl SunFrames {
             .collect();
         Self {
             disk: *disk,
-            bounced: SunBounce::from_bundle(camera, scene, bundle, disk, side),
+            bounced: SunBounce::from_bundle(scene, bundle, disk, side, &hits),
             rays: object.iter().map(|o| o.1).sum::<u64>()
                 + influence.iter().map(|i| i.2).sum::<u64>(),
             object: object.into_iter().map(|o| o.0).collect(),
