@@ -44,6 +44,7 @@ pub fn fine_variation(bundle: &Bundle) -> Vec<f64> {
         return Vec::new();
     };
     let (nc, nf) = (nd.coarse().len(), nd.fine().len());
+    let ch = bundle.channels();
     let share = 1.0 / f64::from(nd.split() * nd.split());
     let per_parent: Vec<Vec<(u32, f64)>> = (0..nc as u32)
         .into_par_iter()
@@ -54,9 +55,12 @@ pub fn fine_variation(bundle: &Bundle) -> Vec<f64> {
                 for set in [PlaneSet::Object, PlaneSet::Unshadowed] {
                     let layout = bundle.set_layout(set);
                     for (t, tile) in layout.tiles.iter().enumerate() {
-                        let parent = bundle.plane(set, t, c as usize);
+                        // Channel 0 of each source: the cells' frames of an RGB nested bundle
+                        // hold white direct light (their planes alike; the bounced light is in
+                        // sources of its own).
+                        let parent = bundle.plane(set, t, ch * c as usize);
                         for (acc, &f) in v.iter_mut().zip(kids) {
-                            let child = bundle.plane(set, t, nc + f as usize);
+                            let child = bundle.plane(set, t, ch * (nc + f as usize));
                             *acc += plane_distance(&child, &parent, share, tile.len());
                         }
                     }

@@ -110,12 +110,16 @@ pub fn choose(
             }
         }
         Some(nd) => {
-            let c = match budget {
+            // The cut ranks the cells' frames; the bounce sources (if any) follow them.
+            let cells = nd.coarse().len() + nd.fine().len();
+            let energy = &energy[..cells];
+            let mut c = match budget {
                 CutBudget::Frames(f) => cut(nd, r, energy, variation, f),
                 CutBudget::MaxError(e) => cut_within_error(nd, r, energy, variation, e),
             };
+            let frames = c.frames + bounce_weights(bundle, r, &mut c.weights, &mut c.kept);
             Choice {
-                frames: c.frames,
+                frames,
                 report: PruneReport {
                     dropped: bundle.sources() - c.kept.len(),
                     kept: c.kept,
@@ -139,7 +143,7 @@ pub fn every_source(bundle: &Bundle, r: &[Vec3]) -> (Vec<Vec3>, Vec<u32>) {
     };
     let nc = nd.coarse().len();
     assert_eq!(r.len(), nd.fine().len(), "one weight per fine cell");
-    let mut w = vec![Vec3::ZERO; bundle.sources()];
+    let mut w = vec![Vec3::ZERO; nc + nd.fine().len()];
     w[nc..].copy_from_slice(r);
     let mut kept: Vec<u32> = Vec::new();
     for c in 0..nc as u32 {
@@ -151,6 +155,35 @@ pub fn every_source(bundle: &Bundle, r: &[Vec3]) -> (Vec<Vec3>, Vec<u32>) {
             kept.push(c);
         }
     }
+    bounce_weights(bundle, r, &mut w, &mut kept);
     kept.sort_unstable();
     (w, kept)
+}
+
+/// Give a nested bundle's bounce sources ([`Bundle::bounce_sources`]) their weights: coarse cell
+/// `P`'s bounced light at its children's mean radiance `r̄_P = Σ_{f ∈ P} r_f / k²` — the whole
+/// cell's light, whatever the cut kept of it as fine sources, since the bounced frames stand for
+/// the cell as a whole. `weights` (one per cell source: coarse, then fine) is extended to one per
+/// source and `kept` gains the bounce sources. Returns how many were added (0 for a bundle
+/// without them).
+///
+/// # Panics
+/// If `r` does not have one weight per fine cell, or `weights` not one per cell source.
+pub fn bounce_weights(
+    bundle: &Bundle,
+    r: &[Vec3],
+    weights: &mut Vec<Vec3>,
+    kept: &mut Vec<u32>,
+) -> usize {
+    let (Some(nd), Some(range)) = (bundle.nested(), bundle.bounce_sources()) else {
+        return 0;
+    };
+    assert_eq!(r.len(), nd.fine().len(), "one weight per fine cell");
+    assert_eq!(weights.len(), range.start, "one weight per cell source");
+    weights.extend((0..nd.coarse().len() as u32).map(|c| {
+        let kids = nd.children(c);
+        kids.iter().map(|&f| r[f as usize]).sum::<Vec3>() / kids.len() as f32
+    }));
+    kept.extend(range.clone().map(|s| s as u32));
+    range.len()
 }

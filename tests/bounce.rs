@@ -364,37 +364,6 @@ fn a_bounce_bundle_stays_finite_at_the_extremes() {
     );
 }
 
-/// The truth renderer's image of the small demo under `env` with one bounce (64 paths a pixel,
-/// `cells` quadrature cells at the pixels, 1024 at path vertices).
-fn one_bounce_truth(
-    p: &relight::config::Pipeline,
-    env: &dyn relight::env::Environment,
-    cells: u32,
-) -> relight::eval::truth::TruthImages {
-    let q = Quadrature::new(env, Domain::UpperHemisphere, cells).unwrap();
-    let vertex = Quadrature::new(env, Domain::UpperHemisphere, 1024).unwrap();
-    relight::eval::truth::render_with_bounces(
-        &p.camera,
-        &p.scene,
-        &q,
-        &TruthBounces {
-            bounces: 1,
-            paths: 64,
-            seed: 5,
-            vertex: &vertex,
-        },
-        &|_| {},
-    )
-}
-
-/// Every cell of `b` blended with `r` (the tiled blend).
-fn blend_all(b: &relight::bundle::Bundle, r: &[Vec3]) -> BlendSums {
-    let kept: Vec<u32> = (0..b.sources() as u32).collect();
-    let mut sums = BlendSums::default();
-    tiled::blend_into(b, r, &kept, &mut sums);
-    sums
-}
-
 /// Linearity with interreflection: under light that is constant over each cell, the one-bounce
 /// bundle's blend is what the truth renderer's independent path tracer gives with one bounce, up
 /// to the two estimators' noise; the direct-only bundle misses the bounced light by far more.
@@ -415,9 +384,9 @@ fn under_cell_light_the_bounce_bundle_matches_the_path_traced_truth() {
         })
         .collect();
     let env = CellsEnv::new(p.dome.clone(), r.clone());
-    let truth = one_bounce_truth(&p, &env, 4096);
+    let truth = common::one_bounce_truth(&p, &env, 4096);
     let score = |b: &relight::bundle::Bundle| {
-        relight::eval::accuracy::accuracy(b, &blend_all(b, &r), &truth)
+        relight::eval::accuracy::accuracy(b, &common::blend_all(b, &r), &truth)
     };
     let (a0, a1) = (score(&b0), score(b1));
     eprintln!("direct only: {a0:?}\none bounce: {a1:?}");
@@ -573,7 +542,7 @@ fn under_the_sun_the_disk_brings_its_bounced_light() {
     let sky = ProceduralSky::parse("sunny:40:60").unwrap();
     let sun = sky.sun.unwrap();
     let r = relight::eval::bounces::cell_radiance(&WithoutDisks(&sky), b.dome());
-    let truth = one_bounce_truth(&p, &sky, 16_384);
+    let truth = common::one_bounce_truth(&p, &sky, 16_384);
     let frames = SunFrames::render(&p.camera, &p.scene, b, &sun, 16);
     assert!(
         frames.bounced.is_some(),
@@ -584,7 +553,7 @@ fn under_the_sun_the_disk_brings_its_bounced_light() {
         ..frames.clone()
     };
     let score = |f: &SunFrames| {
-        let mut sums = blend_all(b, &r);
+        let mut sums = common::blend_all(b, &r);
         f.add_to(sun.radiance.as_vec3(), &mut sums);
         relight::eval::accuracy::accuracy(b, &sums, &truth)
     };

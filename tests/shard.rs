@@ -29,7 +29,8 @@ fn shard(index: u32, count: u32) -> Option<Shard> {
 }
 
 /// Shards ×4 (given to the merge out of order) equal one bake, direct light and with a bounce
-/// (RGB transport, the bounce estimator's stopping rule per pixel), and the merged bundle opens
+/// (RGB transport, the bounce estimator's stopping rule per pixel; on a flat and a nested dome),
+/// and the merged bundle opens
 /// and blends as the whole one does.
 #[test]
 fn four_shards_merged_are_the_one_process_bundle() {
@@ -42,7 +43,24 @@ fn four_shards_merged_are_the_one_process_bundle() {
         Path::new("tests/small-demo.toml"),
     )
     .unwrap();
-    for (name, p) in [("direct", common::small_demo()), ("bounced", bounced)] {
+    // A nested dome with bounces: its cells' white planes share their values, which the merge
+    // must carry over as they are.
+    let nested = Pipeline::from_str(
+        &common::Fixture::small_demo()
+            .set("dome.cells", 36)
+            .set("bake.strata", 2)
+            .add("bake.fine_split", 4)
+            .add("bake.bounces", 1)
+            .add("bake.bounce_samples", 16)
+            .text(),
+        Path::new("tests/small-demo.toml"),
+    )
+    .unwrap();
+    for (name, p) in [
+        ("direct", common::small_demo()),
+        ("bounced", bounced),
+        ("nested-bounced", nested),
+    ] {
         let whole = dir.path().join(format!("{name}.bundle"));
         bake(&p, &whole, None);
         let mut parts: Vec<PathBuf> = Vec::new();

@@ -71,7 +71,9 @@ pub struct BakeSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub penumbra_strata: Option<u32>,
     /// Diffuse interreflection: bounces after the direct light (0, the default: direct only). With
-    /// bounces the frames are RGB (three planes per cell). Flat domes only (no `fine_split`).
+    /// bounces the frames are RGB (three planes per cell). On a nested dome (`fine_split`) the
+    /// bounced light is baked on the coarse cells only, as sources of their own
+    /// ([`crate::bundle::NestedMeta::bounce`]).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub bounces: u32,
     /// Most paths per pixel of the bounces, in batches of 16 (half towards the object, half
@@ -234,6 +236,71 @@ fn with_coarse_sums(
     }
 }
 
+/// The RGB transport of a nested point with bounces: its direct sources (`direct`: coarse sums,
+/// then fine cells) with their three planes alike, then one source per cell of the coarse `dome`
+/// holding only that cell's bounced light, `B_P = F_P − T⁰_P` — [`bounced_transport`] over the
+/// coarse dome, less the direct light it starts from. Bounced light has passed through a diffuse
+/// reflection and varies slowly with the light's direction, so it is estimated on the coarse
+/// cells only: its paths' vertices trace `nc` rays, not `nf`, and the bundle stores `nc` dense RGB
+/// frames of it, not `nf`. Also returns [`bounce::relative_change`] of the coarse transport (the
+/// object's change to the point's light, as a flat bake of the coarse dome would measure it).
+#[allow(clippy::too_many_arguments)]
+fn bounce_sources(
+    scene: &Scene,
+    dome: &Dome,
+    coarse_ground: &[f64],
+    hit: &crate::scene::SurfacePoint,
+    direct: &PointTransport,
+    settings: BounceSettings,
+    seed: u64,
+    pixel: u64,
+    both: bool,
+) -> (RgbTransport, f64) {
+    let nc = dome.len();
+    let coarse = PointTransport {
+        with_object: direct.with_object[..nc].to_vec(),
+        without_object: direct.without_object[..nc].to_vec(),
+        influenced: direct.influenced,
+        rays: 0,
+    };
+    let b = bounced_transport(
+        scene,
+        dome,
+        coarse_ground,
+        hit,
+        &coarse,
+        settings,
+        seed,
+        pixel,
+        both,
+    );
+    let world = |all: &[f32], full: &[f32], own: &[f32]| -> Vec<f32> {
+        let mut out: Vec<f32> = all.iter().flat_map(|&v| [v; 3]).collect();
+        out.extend(
+            full.iter()
+                .zip(own.iter().flat_map(|&v| [v; 3]))
+                .map(|(f, d)| f - d),
+        );
+        out
+    };
+    let change = bounce::relative_change(&b);
+    let t = RgbTransport {
+        with_object: world(&direct.with_object, &b.with_object, &coarse.with_object),
+        without_object: if both {
+            world(
+                &direct.without_object,
+                &b.without_object,
+                &coarse.without_object,
+            )
+        } else {
+            Vec::new()
+        },
+        rays: b.rays,
+        paths: b.paths,
+    };
+    (t, change)
+}
+
 /// A tile's `D` plane whose every value is within this fraction of the same pixel's `Tˢ` plane
 /// is stored as zero (with bounces): the object's faint reflected light on far floor, which bounce
 /// noise would otherwise make a dense plane. Under any light `r ≥ 0` that moves `D` by at most
@@ -339,13 +406,6 @@ pub fn bake_shard(
             spec.bounce_tolerance
         )));
     }
-    if spec.bounces > 0 && spec.fine_split.is_some() {
-        return Err(BakeError::Settings(format!(
-            "bounces = {} needs a flat dome: RGB transport is not baked on a fine level yet; \
-             remove fine_split or set bounces = 0",
-            spec.bounces
-        )));
-    }
     if spec.tile[0] == 0 || spec.tile[1] == 0 {
         return Err(BakeError::Settings(format!(
             "tile sides must be positive, got {:?}",
@@ -400,7 +460,12 @@ pub fn bake_shard(
     let coarse_ground = cosine_integrals(dome, DVec3::Z);
     let origin = camera.position.as_vec3();
     let done = AtomicU64::new(0);
-    let n = dome.len() + nested.as_ref().map_or(0, |nd| nd.fine().len());
+    // Sources: the cells (coarse, then fine), then with bounces on a nested dome one source of
+    // bounced light per coarse cell (see `bounce_sources`).
+    let coarse_bounce = nested.is_some() && spec.bounces > 0;
+    let n = dome.len()
+        + nested.as_ref().map_or(0, |nd| nd.fine().len())
+        + if coarse_bounce { dome.len() } else { 0 };
     let [bw, bh] = spec.tile;
     let bounces = spec.bounce_settings();
     let channels: u32 = if bounces.bounces > 0 { 3 } else { 1 };
@@ -467,23 +532,37 @@ pub fn bake_shard(
                         {
                             continue;
                         }
-                        let b = bounced_transport(
-                            scene,
-                            traced,
-                            &ground,
-                            &hit,
-                            &t,
-                            bounces,
-                            spec.seed,
-                            u64::from(index),
-                            !on_object,
-                        );
+                        let (b, change) = if coarse_bounce {
+                            bounce_sources(
+                                scene,
+                                dome,
+                                &coarse_ground,
+                                &hit,
+                                &t,
+                                bounces,
+                                spec.seed,
+                                u64::from(index),
+                                !on_object,
+                            )
+                        } else {
+                            let b = bounced_transport(
+                                scene,
+                                traced,
+                                &ground,
+                                &hit,
+                                &t,
+                                bounces,
+                                spec.seed,
+                                u64::from(index),
+                                !on_object,
+                            );
+                            let change = bounce::relative_change(&b);
+                            (b, change)
+                        };
                         rays += b.rays;
                         let class = match () {
                             _ if on_object => PixelClass::Object,
-                            _ if t.influenced
-                                || bounce::relative_change(&b) >= MIN_BOUNCE_CHANGE =>
-                            {
+                            _ if t.influenced || change >= MIN_BOUNCE_CHANGE => {
                                 PixelClass::Influence
                             }
                             _ => continue,
@@ -504,10 +583,10 @@ pub fn bake_shard(
             let mut sets: [EncodedSet; 3] = Default::default();
             let planes = n * channels as usize;
             if !object.is_empty() {
-                sets[0].push_tile(&object, planes, spec.precision);
+                sets[0].push_tile(&object, planes, channels as usize, spec.precision);
             }
             if !unshadowed.is_empty() {
-                sets[1].push_tile(&unshadowed, planes, spec.precision);
+                sets[1].push_tile(&unshadowed, planes, channels as usize, spec.precision);
                 // Direct light only darkens (D ≥ 0; the max only guards rounding); bounced light
                 // off the object may brighten (D < 0).
                 let floor = if bounces.bounces == 0 {
@@ -521,7 +600,7 @@ pub fn bake_shard(
                 if bounces.bounces > 0 {
                     drop_faint_planes(&mut shadow, &unshadowed, planes);
                 }
-                sets[2].push_tile(&shadow, planes, spec.precision);
+                sets[2].push_tile(&shadow, planes, channels as usize, spec.precision);
             }
             progress(done.fetch_add(1, Ordering::Relaxed) + 1);
             BlockResult {

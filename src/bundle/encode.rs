@@ -29,8 +29,17 @@ pub struct EncodedSet {
 
 impl EncodedSet {
     /// Encode one tile: `values` holds `cells` values per pixel, pixel-major, for the tile's pixels
-    /// in storage order.
-    pub fn push_tile(&mut self, values: &[f32], cells: usize, precision: Precision) {
+    /// in storage order. With `channels > 1` planes come in groups of `channels` per source, and a
+    /// dense plane bit-identical to the previous plane of its group shares that plane's stored
+    /// values (its entry points at them): the three planes of white direct light in an RGB bundle
+    /// are stored once.
+    pub fn push_tile(
+        &mut self,
+        values: &[f32],
+        cells: usize,
+        channels: usize,
+        precision: Precision,
+    ) {
         let pixels = values.len() / cells.max(1);
         // Columns are gathered a block of COLUMNS cells at a time (one pass over the tile's rows
         // per block, each row's run of the block's values contiguous), not one strided pass per
@@ -38,6 +47,8 @@ impl EncodedSet {
         const COLUMNS: usize = 64;
         let mut block = vec![0.0f32; COLUMNS * pixels];
         let mut column = Vec::with_capacity(pixels);
+        let mut previous: Vec<f32> = Vec::with_capacity(if channels > 1 { pixels } else { 0 });
+        let channels = channels.max(1);
         for i in 0..cells {
             let (b0, j) = (i - i % COLUMNS, i % COLUMNS);
             if j == 0 {
@@ -51,6 +62,21 @@ impl EncodedSet {
             }
             column.clear();
             column.extend_from_slice(&block[j * pixels..(j + 1) * pixels]);
+            if channels > 1 {
+                let same = i % channels != 0
+                    && previous.len() == column.len()
+                    && previous
+                        .iter()
+                        .zip(&column)
+                        .all(|(a, b)| a.to_bits() == b.to_bits());
+                if same {
+                    let e = *self.entries.last().expect("the group's previous plane");
+                    self.entries.push(e);
+                    continue;
+                }
+                previous.clear();
+                previous.extend_from_slice(&column);
+            }
             let first = column[0];
             if column.iter().all(|v| v.to_bits() == first.to_bits()) {
                 let kind = if first == 0.0 {

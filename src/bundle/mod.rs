@@ -55,7 +55,8 @@ pub struct Meta {
     /// The pipeline file's camera, as given (for reference).
     pub camera: serde_json::Value,
     /// With a fine level: each coarse cell of `dome` split `split × split`. Sources are then the
-    /// coarse cells (frames that are exact sums of their children) followed by the fine cells.
+    /// coarse cells (frames that are exact sums of their children) followed by the fine cells
+    /// (and, with [`NestedMeta::bounce`], one source of bounced light per coarse cell).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nested: Option<NestedMeta>,
     /// Planes per source: 1 for scalar transport (`O_i = ρ·T_i`, grey light transport: direct light
@@ -88,6 +89,14 @@ pub struct NestedMeta {
     /// The coarse cells that keep their fine level (`[bake] fine_where`); absent: all of them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub refined: Option<Vec<u32>>,
+    /// Interreflection on a nested dome (`[bake] bounces` with `fine_split`, RGB transport): the
+    /// coarse and fine frames hold direct light only (the three planes of a source alike), and
+    /// after the fine cells come one source per coarse cell holding the light of that cell that
+    /// reaches a pixel after bouncing off the scene. Bounced light varies slowly with the light's
+    /// direction (it has passed through a diffuse reflection), so the coarse cell carries it at
+    /// its children's mean radiance ([`crate::light::bounce_weights`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub bounce: bool,
 }
 
 /// Errors reading or writing a bundle. Every variant names the file.

@@ -157,14 +157,18 @@ impl Bundle {
                 meta.channels
             )));
         }
-        if meta.channels != 1 && meta.nested.is_some() {
-            return Err(bad(
-                "metadata has RGB transport on a nested dome, which relight does not bake or read"
-                    .into(),
-            ));
+        let bounce = meta.nested.as_ref().is_some_and(|n| n.bounce);
+        if (meta.channels == 3) != bounce && meta.nested.is_some() {
+            return Err(bad(format!(
+                "metadata has {} planes per source on a nested dome {} bounce sources, expected \
+                 RGB transport exactly when there are bounce sources",
+                meta.channels,
+                if bounce { "with" } else { "without" }
+            )));
         }
         let channels = u64::from(meta.channels);
-        let described = u64::from(meta.dome.cells) * (1 + split * split) * channels;
+        let described =
+            u64::from(meta.dome.cells) * (1 + split * split + u64::from(bounce)) * channels;
         if described != u64::from(header.cells) {
             return Err(bad(format!(
                 "metadata describes {described} planes ({} cells{}{}), header says {}",
@@ -202,7 +206,9 @@ impl Bundle {
             Some(n) => return Err(bad(format!("fine split {}, expected 1..=64", n.split))),
             None => None,
         };
-        let sources = dome.len() + nested.as_ref().map_or(0, |n| n.fine().len());
+        let sources = dome.len()
+            + nested.as_ref().map_or(0, |n| n.fine().len())
+            + if bounce { dome.len() } else { 0 };
         if sources * meta.channels as usize != header.cells as usize || rings != meta.rings {
             return Err(bad(format!(
                 "dome in metadata has {} sources in rings {:?}, header says {} and rings {:?}",
@@ -424,8 +430,22 @@ impl Bundle {
         self.nested.as_ref()
     }
 
+    /// The sources holding a nested bundle's bounced light, one per coarse cell, after the fine
+    /// cells (see [`super::NestedMeta::bounce`]); `None` for a bundle without them.
+    pub fn bounce_sources(&self) -> Option<std::ops::Range<usize>> {
+        let nd = self.nested.as_ref()?;
+        self.meta
+            .nested
+            .as_ref()
+            .is_some_and(|n| n.bounce)
+            .then(|| {
+                let start = nd.coarse().len() + nd.fine().len();
+                start..start + nd.coarse().len()
+            })
+    }
+
     /// Number of sources (light weights a blend takes): the dome's cells, plus the fine cells of a
-    /// nested bundle (coarse first, then fine).
+    /// nested bundle (coarse first, then fine, then any [`Bundle::bounce_sources`]).
     pub fn sources(&self) -> usize {
         self.header.cells as usize / self.meta.channels as usize
     }

@@ -275,11 +275,12 @@ fn join(parts: &[Bundle]) -> BakedFrames {
 }
 
 /// Tile `t` of `set` in `part` as the bake encoded it: its plane entries, dense offsets from 0,
-/// and its dense values (one contiguous run: the bake writes a tile's dense planes in order).
+/// and its dense values (one contiguous run: the bake writes a tile's dense planes in order; a
+/// plane sharing its source's previous plane's values points into that run).
 fn tile_set(part: &Bundle, set: PlaneSet, t: usize, pixels: usize, planes: usize) -> EncodedSet {
     let mut entries = Vec::with_capacity(planes);
     let mut first: Option<u64> = None;
-    let mut dense = 0u64;
+    let mut end = 0u64;
     for cell in 0..planes {
         entries.push(match part.plane_ref(set, t, cell) {
             PlaneRef::Zero => PlaneEntry {
@@ -295,7 +296,7 @@ fn tile_set(part: &Bundle, set: PlaneSet, t: usize, pixels: usize, planes: usize
             PlaneRef::Dense { offset, scale } => {
                 let offset = offset as u64;
                 let base = *first.get_or_insert(offset);
-                dense += pixels as u64;
+                end = end.max(offset + pixels as u64);
                 PlaneEntry {
                     kind: PlaneKind::Dense,
                     scale,
@@ -306,6 +307,7 @@ fn tile_set(part: &Bundle, set: PlaneSet, t: usize, pixels: usize, planes: usize
     }
     let bytes = part.header().precision.bytes();
     let start = first.unwrap_or(0) as usize * bytes;
+    let dense = first.map_or(0, |base| end - base);
     EncodedSet {
         entries,
         data: part.values(set)[start..start + dense as usize * bytes].to_vec(),

@@ -43,26 +43,37 @@ pub fn describe(b: &Bundle) -> serde_json::Value {
         .collect();
     // A nested bundle: both levels, and the plane bytes each stores.
     let levels = b.nested().map(|nd| {
-        let nc = nd.coarse().len();
-        let (mut coarse, mut fine) = (0u64, 0u64);
+        let (nc, nf) = (nd.coarse().len(), nd.fine().len());
+        let (mut coarse, mut fine, mut bounce) = (0u64, 0u64, 0u64);
         for (_, set) in &sets {
             for t in 0..b.set_layout(*set).tiles.len() {
                 for i in 0..b.planes() {
-                    let bytes = b.plane(*set, t, i).bytes() as u64;
-                    if i / b.channels() < nc {
-                        coarse += bytes;
+                    // A plane sharing the values of its source's previous plane (white light in
+                    // RGB transport) stores nothing of its own.
+                    let shared = i % b.channels() != 0
+                        && matches!(b.plane_ref(*set, t, i), super::PlaneRef::Dense { .. })
+                        && b.plane_ref(*set, t, i) == b.plane_ref(*set, t, i - 1);
+                    let bytes = if shared {
+                        0
                     } else {
-                        fine += bytes;
+                        b.plane(*set, t, i).bytes() as u64
+                    };
+                    match i / b.channels() {
+                        s if s < nc => coarse += bytes,
+                        s if s < nc + nf => fine += bytes,
+                        _ => bounce += bytes,
                     }
                 }
             }
         }
         json!({
             "coarse_cells": nc,
-            "fine_cells": nd.fine().len(),
+            "fine_cells": nf,
             "split": nd.split(),
             "coarse_plane_bytes": coarse,
             "fine_plane_bytes": fine,
+            "bounce_sources": b.bounce_sources().map_or(0, |r| r.len()),
+            "bounce_plane_bytes": bounce,
         })
     });
     json!({

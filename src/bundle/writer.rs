@@ -86,6 +86,7 @@ pub fn write_bundle(
         nested: bake.fine_split().map(|split| super::NestedMeta {
             split,
             refined: frames.refined.clone(),
+            bounce: frames.channels == 3,
         }),
         channels: frames.channels,
         shard: frames.shard,

@@ -41,7 +41,9 @@ pub struct SunBounce {
 impl SunBounce {
     /// The disk's bounced transport from `bundle`'s frames, on `side²` samples of the disk to
     /// share it among cells, at the region's surface points `hits`; `None` for a bundle of direct
-    /// light (one plane per cell), a nested one, or a disk outside the dome.
+    /// light (one plane per cell) or a disk outside the dome. Over a nested bundle the cells are
+    /// the coarse ones and `F_c − T⁰_c` is read directly from their bounce sources
+    /// ([`Bundle::bounce_sources`]).
     pub(super) fn from_bundle(
         scene: &Scene,
         bundle: &Bundle,
@@ -49,9 +51,13 @@ impl SunBounce {
         side: u32,
         hits: &RegionHits,
     ) -> Option<Self> {
-        if bundle.channels() != 3 || bundle.nested().is_some() {
+        // A nested bundle's bounced light lies in sources of its own (one per coarse cell): no
+        // direct light to take out of them.
+        let bounce_sources = bundle.bounce_sources();
+        if bundle.channels() != 3 || (bundle.nested().is_some() && bounce_sources.is_none()) {
             return None;
         }
+        let first = bounce_sources.as_ref().map_or(0, |r| r.start);
         let spec: BakeSpec = serde_json::from_value(bundle.meta().bake.clone()).ok()?;
         let dome = bundle.dome();
         // α_c: the disk's solid angle in each cell over the cell's.
@@ -86,7 +92,7 @@ impl SunBounce {
         let ground = cosine_integrals(dome, DVec3::Z);
         // (Σ α_c T°⁰_c, Σ α_c Tˢ⁰_c) at a pixel.
         let direct = |(&pixel, hit): (&u32, &Option<SurfacePoint>)| -> (f64, f64) {
-            let Some(hit) = hit else {
+            let Some(hit) = hit.as_ref().filter(|_| bounce_sources.is_none()) else {
                 return (0.0, 0.0);
             };
             let t = point_transport(
@@ -112,7 +118,7 @@ impl SunBounce {
             let mut out = vec![DVec3::ZERO; layout.len()];
             for (t, tile) in layout.tiles.iter().enumerate() {
                 for &(c, a) in &alpha {
-                    let [r, g, b] = [0, 1, 2].map(|ch| bundle.plane(set, t, 3 * c + ch));
+                    let [r, g, b] = [0, 1, 2].map(|ch| bundle.plane(set, t, 3 * (first + c) + ch));
                     for (j, k) in tile.clone().enumerate() {
                         let f = DVec3::new(
                             f64::from(r.get(j)),

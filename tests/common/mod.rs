@@ -117,3 +117,38 @@ pub fn baked(p: &Pipeline, dir: &Path, name: &str) -> relight::bundle::Bundle {
     .expect("write");
     relight::bundle::Bundle::open(&path).expect("open")
 }
+
+/// The truth renderer's image of the small demo under `env` with one bounce (64 paths a pixel,
+/// `cells` quadrature cells at the pixels, 1024 at path vertices).
+pub fn one_bounce_truth(
+    p: &relight::config::Pipeline,
+    env: &dyn relight::env::Environment,
+    cells: u32,
+) -> relight::eval::truth::TruthImages {
+    let q =
+        relight::eval::truth::Quadrature::new(env, relight::dome::Domain::UpperHemisphere, cells)
+            .unwrap();
+    let vertex =
+        relight::eval::truth::Quadrature::new(env, relight::dome::Domain::UpperHemisphere, 1024)
+            .unwrap();
+    relight::eval::truth::render_with_bounces(
+        &p.camera,
+        &p.scene,
+        &q,
+        &relight::eval::truth::TruthBounces {
+            bounces: 1,
+            paths: 64,
+            seed: 5,
+            vertex: &vertex,
+        },
+        &|_| {},
+    )
+}
+
+/// Every cell of `b` blended with `r` (the tiled blend).
+pub fn blend_all(b: &relight::bundle::Bundle, r: &[glam::Vec3]) -> relight::blend::BlendSums {
+    let kept: Vec<u32> = (0..b.sources() as u32).collect();
+    let mut sums = relight::blend::BlendSums::default();
+    relight::blend::tiled::blend_into(b, r, &kept, &mut sums);
+    sums
+}
