@@ -92,7 +92,12 @@ fn the_bundle_has_a_bounce_source_per_coarse_cell_and_blends_as_its_reference() 
     let r: Vec<Vec3> = (0..b.sources())
         .map(|i| Vec3::new(1.0 + (i % 7) as f32 * 0.1, 0.8, 0.5 + (i % 3) as f32 * 0.2))
         .collect();
-    let sums = common::blend_all(b, &r);
+    let kept: Vec<u32> = (0..b.sources() as u32).collect();
+    let mut sums = BlendSums::default();
+    let read = tiled::blend_into(b, &r, &kept, &mut sums);
+    // Every stored value is read once: a source's planes that share their values are blended in
+    // one pass (three passes would read the cells' white planes three times).
+    assert_eq!(read, stored(b));
     // f32 accumulation over the sources, against the reference's f64: the worst-case rounding of
     // an N-term sum, N·2⁻²⁴ of its size (measured: 1.2e-5 of the largest sum at N = 2376, a
     // third of this).

@@ -2,8 +2,9 @@
 //! the [`super::kernel`] (F16C + FMA where the CPU has them), f32 accumulation into a tile-sized buffer.
 //!
 //! Per tile and kept cell `i` with weight `r_i`: a zero plane is skipped, a constant plane adds
-//! `r_i·c` once for the whole tile, a dense plane adds `(r_i·scale)·v_j` to every pixel `j`. Tested
-//! against [`super::reference`].
+//! `r_i·c` once for the whole tile, a dense plane adds `(r_i·scale)·v_j` to every pixel `j` (planes
+//! that share their stored values, the white light of an RGB bundle, once with their weights
+//! summed). Tested against [`super::reference`].
 
 use super::BlendSums;
 use super::kernel::{GROUP, Kernel};
@@ -144,21 +145,34 @@ fn blend_tile(
     } else {
         &mut nonzero.iter().copied().filter(|&i| cells.keep[i as usize])
     };
+    let mut last_scale = 0.0f32;
     for i in walk {
         let w = r[i as usize];
         let plane = bundle.plane(set, t, i as usize);
+        if let Plane::F16(v, s) = plane {
+            // A plane sharing the values of the one just queued (an RGB bundle's white light:
+            // a source's three planes, one stored copy) joins its weight: one pass, not three.
+            if pending > 0 && std::ptr::eq(group[pending - 1], v) && last_scale == s {
+                let joined = Vec3::from(weights[pending - 1]) + w * s;
+                weights[pending - 1] = joined.to_array();
+                continue;
+            }
+            last_scale = s;
+        }
         bytes += plane.bytes() as u64;
         match plane {
             Plane::Zero => {}
             Plane::Constant(c) => constant += w * c,
             Plane::F16(v, s) => {
-                group[pending] = v;
-                weights[pending] = (w * s).to_array();
-                pending += 1;
+                // Flushed when the next plane comes, so that a plane sharing the last one's values
+                // always finds it queued.
                 if pending == GROUP {
                     kernel.accumulate_f16(acc, &group, &weights);
                     pending = 0;
                 }
+                group[pending] = v;
+                weights[pending] = (w * s).to_array();
+                pending += 1;
             }
             Plane::F32(v, s) => {
                 let ws = w * s;

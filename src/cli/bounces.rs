@@ -20,8 +20,8 @@ use std::path::{Path, PathBuf};
 /// What `relight bench bounces` was asked.
 #[derive(Debug, clap::Args)]
 pub struct BouncesArgs {
-    /// Pipeline file to measure (a flat dome). Default: the embedded demo at 320x240 (its lens
-    /// scaled by 1/2; 160x120 with --quick).
+    /// Pipeline file to measure. Default: the embedded demo at 320x240 (its lens scaled by 1/2;
+    /// 160x120 with --quick).
     #[arg(long)]
     pub pipeline: Option<PathBuf>,
     /// Skies: procedural names (sunny[:ELEV[:AZ]], sunset[:AZ], overcast, room[:AZ]) or .exr
@@ -60,6 +60,12 @@ pub struct BouncesArgs {
     /// Timing repeats of each blend (the median is reported).
     #[arg(long, default_value_t = 5)]
     pub repeats: usize,
+    /// The adaptive demo's dome instead of 400 flat cells: 100 coarse cells split 8 x 8 (6400
+    /// fine), 2 x 2 strata per fine cell, as pipelines/demo-adaptive.toml; with bounces the
+    /// bounced light is baked on the coarse cells (`bounce sources`). Every fine cell is blended
+    /// at its own weight.
+    #[arg(long)]
+    pub adaptive: bool,
 }
 
 /// Run the bench.
@@ -72,6 +78,15 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
         ),
         None if args.quick => (small_demo_text(), PathBuf::from("small-demo.toml")),
         None => (half_demo_text()?, PathBuf::from("half-demo.toml")),
+    };
+    let text = if args.adaptive {
+        TomlEdit::parse(&text)?
+            .set("dome.cells", 100)?
+            .set("bake.strata", 2)?
+            .add("bake.fine_split", 8)?
+            .text()
+    } else {
+        text
     };
     if args.bounces.is_empty() {
         anyhow::bail!("--bounces: give at least one count, e.g. 0,1,2");
@@ -122,9 +137,11 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
     let domain = p.dome.spec().domain;
     let (_, h) = p.camera.size();
     let mut rows = Vec::new();
+    // The dome the light is sampled on: the fine level of a nested bundle.
+    let dome = relight::light::sampling_dome(&bundles[0].2.1);
     for (si, (name, sky)) in skies.iter().enumerate() {
-        let r = cell_radiance(sky.as_ref(), &p.dome);
-        let cells = relight::env::CellsEnv::new(p.dome.clone(), r.clone());
+        let r = cell_radiance(sky.as_ref(), dome);
+        let cells = relight::env::CellsEnv::new(dome.clone(), r.clone());
         for (light, env) in [("sky", sky.as_ref()), ("cells", &cells as &dyn Environment)] {
             let q = Quadrature::new(env, domain, args.truth_cells)?;
             let vertex = Quadrature::new(env, domain, 1024)?;
@@ -186,6 +203,10 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
                         .map(|(_, _, t)| bake_noise(bundle, t, &r));
                     rows.push(BounceRow {
                         sky: name.clone(),
+                        dome: match bundle.nested() {
+                            Some(nd) => format!("{}x{}²", nd.coarse().len(), nd.split()),
+                            None => bundle.dome().len().to_string(),
+                        },
                         light: light.to_string(),
                         bounces: *b,
                         bounce_samples: *samples,
@@ -241,7 +262,10 @@ fn sun_blends(
 )> {
     use relight::sun::SunFrames;
     let disks = sky.disks();
-    let r = cell_radiance(&relight::env::WithoutDisks(sky), &p.dome);
+    let r = cell_radiance(
+        &relight::env::WithoutDisks(sky),
+        relight::light::sampling_dome(&bundles[0].2.1),
+    );
     bundles
         .iter()
         .map(|(_, _, (_, bundle))| {
@@ -276,9 +300,10 @@ fn half_demo_text() -> anyhow::Result<String> {
 
 fn print_table(rows: &[BounceRow]) {
     println!(
-        "{:<14} {:<6} {:>7} {:>6} {:>6} {:>10} {:>10} {:>9} {:>7} {:>9} {:>10} {:>9} {:>8}",
+        "{:<14} {:<6} {:<7} {:>7} {:>6} {:>6} {:>10} {:>10} {:>9} {:>7} {:>9} {:>10} {:>9} {:>8}",
         "sky",
         "light",
+        "dome",
         "bounces",
         "paths",
         "truth",
@@ -293,9 +318,10 @@ fn print_table(rows: &[BounceRow]) {
     );
     for r in rows {
         println!(
-            "{:<14} {:<6} {:>7} {:>6} {:>6} {:>10.2} {:>10.2} {:>9.3} {:>7.3} {:>9.1} {:>10.1} {:>9.2} {:>8}",
+            "{:<14} {:<6} {:<7} {:>7} {:>6} {:>6} {:>10.2} {:>10.2} {:>9.3} {:>7.3} {:>9.1} {:>10.1} {:>9.2} {:>8}",
             r.sky,
             r.light,
+            r.dome,
             r.bounces,
             r.bounce_samples,
             r.truth_bounces,

@@ -125,6 +125,15 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let pruning: Pruning = p.file.run.pruning;
     let mut world = World::new(&p, &bundle, &calib, args.truth_cells);
     world.harmonics = relight::assemble::object_harmonics(&p, &bundle)?;
+    if p.file.bake.bounces > 0 {
+        eprintln!(
+            "note: the bundle has [bake] bounces = {}, but the synthetic camera and the truth \
+             renderer's frames here are direct light only, so the scores below count its bounced \
+             light as error; `relight bench bounces` scores bounces against a path-traced truth \
+             with bounces",
+            p.file.bake.bounces
+        );
+    }
     if let Some(h) = &world.harmonics {
         eprintln!(
             "object: relit from the band-{} harmonic images of {} (window {}); scored against the \
@@ -240,6 +249,10 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         &accuracy,
         args,
     );
+    // The synthetic camera and the truth renderer's images are direct light only: a bundle with
+    // bounces is scored against a truth without them (its bounced light counts as error).
+    report["bake_bounces"] = serde_json::json!(p.file.bake.bounces);
+    report["truth_bounces"] = serde_json::json!(0);
     report["pruning"] = serde_json::Value::String(format!("{pruning:?}"));
     report["light"] = serde_json::Value::String(light);
     // The error bound the light model declared (pruning's dropped fraction, the cut's estimate).

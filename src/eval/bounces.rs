@@ -23,6 +23,9 @@ pub struct BounceRow {
     /// transport differs from the truth), or `sun` (the sky itself, its disks blended as
     /// sources of their own with their bounced light, `[run] sun`).
     pub light: String,
+    /// The bundle's sources: `400` (a flat dome of 400 cells) or `100x8²` (a nested one: 100
+    /// coarse cells split 8 × 8, with bounces its bounced light on the coarse cells).
+    pub dome: String,
     /// Bounces the bundle was baked with.
     pub bounces: u32,
     /// Paths per pixel of its bounces (`[bake] bounce_samples`; 0 without bounces).
@@ -58,9 +61,9 @@ pub struct BounceRow {
 /// `r`: (object, ratio) relative RMS differences over √2, per pixel both bundles store.
 pub fn bake_noise(a: &Bundle, b: &Bundle, r: &[Vec3]) -> (f64, f64) {
     let blend = |x: &Bundle| {
-        let kept: Vec<u32> = (0..x.sources() as u32).collect();
+        let (w, kept) = crate::light::every_source(x, r);
         let mut sums = BlendSums::default();
-        blend_into(x, r, &kept, &mut sums);
+        blend_into(x, &w, &kept, &mut sums);
         sums
     };
     let (sa, sb) = (blend(a), blend(b));
@@ -136,19 +139,20 @@ pub fn cell_radiance(env: &dyn Environment, dome: &Dome) -> Vec<Vec3> {
     means.into_iter().map(|m| m.as_vec3()).collect()
 }
 
-/// Blend every cell of `bundle` with `r` (timed: median of `repeats`, ms) and score it.
+/// Blend every source of `bundle` with `r` (on [`crate::light::sampling_dome`]; a nested bundle's
+/// finest level, [`crate::light::every_source`]) (timed: median of `repeats`, ms) and score it.
 pub fn score(
     bundle: &Bundle,
     r: &[Vec3],
     truth: &TruthImages,
     repeats: usize,
 ) -> (Accuracy, f64, BlendSums) {
-    let kept: Vec<u32> = (0..bundle.sources() as u32).collect();
+    let (w, kept) = crate::light::every_source(bundle, r);
     let mut sums = BlendSums::default();
     let mut times = Vec::new();
     for _ in 0..repeats.max(1) {
         let t = Instant::now();
-        blend_into(bundle, r, &kept, &mut sums);
+        blend_into(bundle, &w, &kept, &mut sums);
         times.push(t.elapsed().as_secs_f64() * 1e3);
     }
     times.sort_by(f64::total_cmp);
