@@ -132,8 +132,9 @@ pub fn choose(
 }
 
 /// The exact blend of a bundle's finest level, as (weights, sources): every cell of a flat bundle;
-/// for a nested one every fine cell at its own weight, and each coarse cell without a fine level
-/// (`fine_where`) at its children's mean on its own frame. `r` is sampled on [`sampling_dome`].
+/// for a nested one every fine cell at its own weight, each coarse cell without a fine level
+/// (`fine_where`) at its children's mean on its own frame, and any bounce sources as
+/// [`bounce_weights`] gives them. `r` is sampled on [`sampling_dome`].
 ///
 /// # Panics
 /// If `r` does not have one weight per cell of the sampling dome.
