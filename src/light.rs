@@ -77,7 +77,8 @@ pub struct Choice {
     /// What was kept and dropped; for a cut, `dropped_energy_fraction` is its estimated error.
     pub report: PruneReport,
     /// Frames the update blends: the kept cells of a flat bundle; for a cut, every coarse cell plus
-    /// the kept fine cells (a coarse cell of zero weight still counts, as the cut's budget does).
+    /// the kept fine cells (a coarse cell of zero weight still counts, as the cut's budget does),
+    /// plus any bounce sources (outside the cut's budget).
     pub frames: usize,
 }
 

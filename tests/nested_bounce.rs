@@ -69,7 +69,7 @@ fn the_bundle_has_a_bounce_source_per_coarse_cell_and_blends_as_its_reference() 
     assert_eq!(b0.bounce_sources(), None);
     // The cells' frames are white direct light: their three planes share one stored copy, so the
     // bundle stores fewer plane bytes than three times the direct-only bundle's, bounce frames
-    // included (measured: 1.0× to 1.3× of the direct-only bundle's; 3× would mean no sharing).
+    // included (measured: 1.15× the direct-only bundle's; without sharing it would be over 3×).
     let stored = |b: &Bundle| -> u64 {
         [PlaneSet::Object, PlaneSet::Unshadowed, PlaneSet::Shadow]
             .iter()

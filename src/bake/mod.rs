@@ -236,69 +236,45 @@ fn with_coarse_sums(
     }
 }
 
-/// The RGB transport of a nested point with bounces: its direct sources (`direct`: coarse sums,
-/// then fine cells) with their three planes alike, then one source per cell of the coarse `dome`
-/// holding only that cell's bounced light, `B_P = F_P − T⁰_P` — [`bounced_transport`] over the
-/// coarse dome, less the direct light it starts from. Bounced light has passed through a diffuse
-/// reflection and varies slowly with the light's direction, so it is estimated on the coarse
-/// cells only: its paths' vertices trace `nc` rays, not `nf`, and the bundle stores `nc` dense RGB
-/// frames of it, not `nf`. Also returns [`bounce::relative_change`] of the coarse transport (the
-/// object's change to the point's light, as a flat bake of the coarse dome would measure it).
-#[allow(clippy::too_many_arguments)]
-fn bounce_sources(
-    scene: &Scene,
-    dome: &Dome,
-    coarse_ground: &[f64],
-    hit: &crate::scene::SurfacePoint,
-    direct: &PointTransport,
-    settings: BounceSettings,
-    seed: u64,
-    pixel: u64,
-    both: bool,
-) -> (RgbTransport, f64) {
-    let nc = dome.len();
-    let coarse = PointTransport {
+/// The coarse cells' part of a nested point's direct transport (its first `nc` sources: the
+/// coarse sums), from which [`bounced_transport`] estimates the bounce sources.
+fn coarse_part(direct: &PointTransport, nc: usize) -> PointTransport {
+    PointTransport {
         with_object: direct.with_object[..nc].to_vec(),
         without_object: direct.without_object[..nc].to_vec(),
         influenced: direct.influenced,
         rays: 0,
-    };
-    let b = bounced_transport(
-        scene,
-        dome,
-        coarse_ground,
-        hit,
-        &coarse,
-        settings,
-        seed,
-        pixel,
-        both,
-    );
-    let world = |all: &[f32], full: &[f32], own: &[f32]| -> Vec<f32> {
+    }
+}
+
+/// The RGB transport of a nested point with bounces: its direct sources (`direct`: coarse sums,
+/// then fine cells) with their three planes alike, then one source per coarse cell holding only
+/// that cell's bounced light, `B_P = F_P − T⁰_P` — `coarse`, [`bounced_transport`] over the
+/// coarse dome, less the direct light it starts from. Bounced light has passed through a diffuse
+/// reflection and varies slowly with the light's direction, so it is estimated on the coarse
+/// cells only: its paths' vertices trace `nc` rays, not `nf`, and the bundle stores `nc` dense RGB
+/// frames of it, not `nf`.
+fn with_bounce_sources(direct: &PointTransport, coarse: &RgbTransport) -> RgbTransport {
+    let nc = coarse.with_object.len() / 3;
+    let world = |all: &[f32], full: &[f32]| -> Vec<f32> {
         let mut out: Vec<f32> = all.iter().flat_map(|&v| [v; 3]).collect();
         out.extend(
             full.iter()
-                .zip(own.iter().flat_map(|&v| [v; 3]))
+                .zip(all[..nc].iter().flat_map(|&v| [v; 3]))
                 .map(|(f, d)| f - d),
         );
         out
     };
-    let change = bounce::relative_change(&b);
-    let t = RgbTransport {
-        with_object: world(&direct.with_object, &b.with_object, &coarse.with_object),
-        without_object: if both {
-            world(
-                &direct.without_object,
-                &b.without_object,
-                &coarse.without_object,
-            )
-        } else {
+    RgbTransport {
+        with_object: world(&direct.with_object, &coarse.with_object),
+        without_object: if coarse.without_object.is_empty() {
             Vec::new()
+        } else {
+            world(&direct.without_object, &coarse.without_object)
         },
-        rays: b.rays,
-        paths: b.paths,
-    };
-    (t, change)
+        rays: coarse.rays,
+        paths: coarse.paths,
+    }
 }
 
 /// A tile's `D` plane whose every value is within this fraction of the same pixel's `Tˢ` plane
@@ -532,32 +508,31 @@ pub fn bake_shard(
                         {
                             continue;
                         }
-                        let (b, change) = if coarse_bounce {
-                            bounce_sources(
-                                scene,
-                                dome,
-                                &coarse_ground,
-                                &hit,
-                                &t,
-                                bounces,
-                                spec.seed,
-                                u64::from(index),
-                                !on_object,
-                            )
+                        // On a nested dome the bounces are estimated over the coarse cells
+                        // (`with_bounce_sources`); `change` is the object's change to the point's
+                        // light as that transport measures it.
+                        let coarse = coarse_bounce.then(|| coarse_part(&t, dome.len()));
+                        let (bounce_dome, bounce_ground) = if coarse_bounce {
+                            (dome, coarse_ground.as_slice())
                         } else {
-                            let b = bounced_transport(
-                                scene,
-                                traced,
-                                &ground,
-                                &hit,
-                                &t,
-                                bounces,
-                                spec.seed,
-                                u64::from(index),
-                                !on_object,
-                            );
-                            let change = bounce::relative_change(&b);
-                            (b, change)
+                            (traced, ground.as_slice())
+                        };
+                        let b = bounced_transport(
+                            scene,
+                            bounce_dome,
+                            bounce_ground,
+                            &hit,
+                            coarse.as_ref().unwrap_or(&t),
+                            bounces,
+                            spec.seed,
+                            u64::from(index),
+                            !on_object,
+                        );
+                        let change = bounce::relative_change(&b);
+                        let b = if coarse_bounce {
+                            with_bounce_sources(&t, &b)
+                        } else {
+                            b
                         };
                         rays += b.rays;
                         let class = match () {
