@@ -430,7 +430,7 @@ fn main() {
             let mut gmap = GainMap::default();
             gpu_update_ms = Some(
                 1e3 * time(5, || {
-                    l.update(&weights, &all, None, &plan, &mut gmap)
+                    l.update(&weights, &all, None, None, &plan, &mut gmap)
                         .expect("gpu update")
                 }),
             );

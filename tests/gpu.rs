@@ -79,7 +79,7 @@ fn gpu_blend_gain_map_and_composite_equal_the_cpu_oracle() {
         blend_into(&b, &r, &kept, &mut cpu);
         for gpu_l in [&whole, &split] {
             let mut gpu = BlendSums::default();
-            gpu_l.blend_sums(&r, &kept, &mut gpu).unwrap();
+            gpu_l.blend_sums(&r, &kept, None, &mut gpu).unwrap();
             for (a, c) in [
                 (&gpu.object, &cpu.object),
                 (&gpu.unshadowed, &cpu.unshadowed),
@@ -94,7 +94,9 @@ fn gpu_blend_gain_map_and_composite_equal_the_cpu_oracle() {
         }
         // The gain map on the GPU, composited on the GPU, against the CPU oracle.
         let mut map = GainMap::default();
-        split.update(&r, &kept, None, &plan, &mut map).unwrap();
+        split
+            .update(&r, &kept, None, None, &plan, &mut map)
+            .unwrap();
         let cam: Vec<u8> = (0..3 * w * h)
             .map(|i| (hash4(4, u64::from(i), seed, 0) % 256) as u8)
             .collect();
@@ -142,7 +144,7 @@ fn gpu_blend_gain_map_and_composite_equal_the_cpu_oracle() {
     );
     assert!(
         whole
-            .blend_sums(&[Vec3::ONE; 3], &[0], &mut BlendSums::default())
+            .blend_sums(&[Vec3::ONE; 3], &[0], None, &mut BlendSums::default())
             .is_err()
     );
 }
@@ -276,7 +278,7 @@ fn gpu_blends_rgb_transport_as_the_cpu() {
         let r = sky(n, seed);
         let (mut cpu, mut gpu) = (BlendSums::default(), BlendSums::default());
         blend_into(&b, &r, &kept, &mut cpu);
-        gpu_l.blend_sums(&r, &kept, &mut gpu).unwrap();
+        gpu_l.blend_sums(&r, &kept, None, &mut gpu).unwrap();
         let scale = cpu
             .unshadowed
             .iter()
@@ -294,7 +296,9 @@ fn gpu_blends_rgb_transport_as_the_cpu() {
             assert!((x - y).abs() <= 1e-5 * scale, "{x} vs {y}");
         }
         let mut map = GainMap::default();
-        gpu_l.update(&r, &kept, None, &plan, &mut map).unwrap();
+        gpu_l
+            .update(&r, &kept, None, None, &plan, &mut map)
+            .unwrap();
         let cam: Vec<u8> = (0..3 * w * h)
             .map(|i| (hash4(5, u64::from(i), seed, 0) % 200) as u8)
             .collect();
@@ -304,4 +308,178 @@ fn gpu_blends_rgb_transport_as_the_cpu() {
             eprintln!("rgb: {raised} bytes raised above the camera's");
         }
     }
+}
+
+/// A nested bundle with bounce sources (`[bake] bounces` with `fine_split`: white cells' planes
+/// sharing one stored copy, RGB bounce frames after them) and `[run] sun`'s disks on the GPU: the
+/// cut's sources and every source blend as on the CPU, and the disks' light (direct and bounced,
+/// summed by `SunFrames::add_all`) added as the GPU's addend gives the sums and the composite of
+/// the CPU's blend-then-add. An addend of the wrong size is refused by name.
+#[test]
+fn gpu_blends_nested_bounce_sources_and_adds_the_suns_as_the_cpu() {
+    use relight::light::{CutBudget, choose, every_source};
+    use relight::sun::SunFrames;
+    let ctx = context();
+    let dir = tempfile::tempdir().unwrap();
+    let text = common::Fixture::small_demo()
+        .set("dome.cells", 36)
+        .set("bake.strata", 2)
+        .add("bake.fine_split", 8)
+        .add("bake.bounces", 1)
+        .add("bake.bounce_samples", 8)
+        .text();
+    let p = relight::config::Pipeline::from_str(&text, std::path::Path::new("nb.toml")).unwrap();
+    let b = common::baked(&p, dir.path(), "nb.bundle");
+    assert!(b.bounce_sources().is_some() && b.channels() == 3);
+    let (w, h) = (b.header().width, b.header().height);
+    let plan = CompositePlan::new(&b);
+    let gpu_l = GpuLighting::new(&ctx, &b, &plan).unwrap();
+    let mut frames = GpuFrames::new(&ctx, &plan);
+    let nf = relight::light::sampling_dome(&b).len();
+    let energy = relight::prune::cell_energy(&b);
+    let variation = relight::cut::fine_variation(&b);
+    // The sun of `sunny:40:60` and a lamp, with colours of their own.
+    let sky_disks = relight::env::ProceduralSky::parse("sunny:40:60").unwrap();
+    let lamp = relight::env::ProceduralSky::parse("room").unwrap().lamps[0];
+    let sun = sky_disks.sun.unwrap();
+    let suns = [
+        SunFrames::render(&p.camera, &p.scene, &b, &sun, 8),
+        SunFrames::render(&p.camera, &p.scene, &b, &lamp, 8),
+    ];
+    assert!(suns.iter().all(|s| s.bounced.is_some()), "bounced disks");
+    // At their own radiance: the disks outshine the sky's cells (whose brightest is 50).
+    let lights = [sun.radiance.as_vec3(), lamp.radiance.as_vec3()];
+    let add: Vec<(&SunFrames, Vec3)> = suns.iter().zip(lights).collect();
+    let zero = |b: &relight::bundle::Bundle| BlendSums {
+        object: vec![[0.0; 3]; b.region().object.len()],
+        unshadowed: vec![[0.0; 3]; b.region().influence.len()],
+        shadow: vec![[0.0; 3]; b.region().influence.len()],
+        object_radiance: Vec::new(),
+    };
+    let mut addend = zero(&b);
+    SunFrames::add_all(&add, &mut addend);
+    for seed in [1u64, 2] {
+        let r = sky(nf, seed);
+        let c = choose(
+            &b,
+            &energy,
+            &variation,
+            relight::prune::Pruning::None,
+            CutBudget::Frames(200),
+            &r,
+        );
+        let (all_w, all_kept) = every_source(&b, &r);
+        for (weights, kept, with_suns) in [
+            (&c.weights, &c.report.kept, false),
+            (&all_w, &all_kept, false),
+            (&c.weights, &c.report.kept, true),
+        ] {
+            let (mut cpu, mut gpu) = (BlendSums::default(), BlendSums::default());
+            blend_into(&b, weights, kept, &mut cpu);
+            if with_suns {
+                SunFrames::add_all(&add, &mut cpu);
+            }
+            let a = with_suns.then_some(&addend);
+            gpu_l.blend_sums(weights, kept, a, &mut gpu).unwrap();
+            let scale = cpu
+                .unshadowed
+                .iter()
+                .flatten()
+                .fold(0.0f32, |m, v| m.max(v.abs()));
+            for (x, y) in [
+                (&gpu.object, &cpu.object),
+                (&gpu.unshadowed, &cpu.unshadowed),
+                (&gpu.shadow, &cpu.shadow),
+            ]
+            .into_iter()
+            .flat_map(|(a, c)| a.iter().flatten().zip(c.iter().flatten()))
+            {
+                // The same f32 sums in another order (the addend summed from zero, then added
+                // once): 1e-5 of the largest, as for the plain blend.
+                assert!(
+                    (x - y).abs() <= 1e-5 * scale,
+                    "{x} vs {y} (suns: {with_suns})"
+                );
+            }
+            if with_suns {
+                // The disks changed the blend (the check above is not of two plain blends).
+                let mut plain = BlendSums::default();
+                blend_into(&b, weights, kept, &mut plain);
+                let moved = plain
+                    .unshadowed
+                    .iter()
+                    .flatten()
+                    .zip(cpu.unshadowed.iter().flatten())
+                    .filter(|(p, c)| (*p - *c).abs() > 0.1 * scale)
+                    .count();
+                eprintln!("the disks moved {moved} values by over 10 % of the largest");
+                assert!(moved > 1000, "the disks moved {moved} values");
+                let mut map = GainMap::default();
+                gpu_l
+                    .update(weights, kept, a, None, &plan, &mut map)
+                    .unwrap();
+                let cam: Vec<u8> = (0..3 * w * h)
+                    .map(|i| (hash4(6, u64::from(i), seed, 0) % 200) as u8)
+                    .collect();
+                gpu_within_one_code(&mut frames, &map, seed, &cam, (&b, &cpu));
+            }
+        }
+    }
+    let mut short = zero(&b);
+    short.shadow.pop();
+    let (weights, _) = every_source(&b, &sky(nf, 3));
+    let e = gpu_l
+        .blend_sums(&weights, &[0], Some(&short), &mut BlendSums::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("addend"), "{e}");
+}
+
+/// `relight run` with `[run] sun` on the GPU backend: a lossless run gives every frame within one
+/// code of the CPU backend's (the disks traced on the updating thread, their light added to the
+/// GPU's blend), and blends the disks as the CPU run does.
+#[test]
+fn relight_run_with_the_sun_on_the_gpu() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = common::Fixture::small_demo()
+        .add_toml("run.sun", "{ retrace-deg = 0.1, side = 8 }")
+        .set("run.day_period_s", 600.0)
+        .set_toml("run.sink", "{ kind = \"raw-stdout\" }")
+        .text();
+    common::write(dir.path(), "sun.toml", &text);
+    let frames = 24;
+    let run = |backend: &str| {
+        let report = dir.path().join(format!("{backend}.json"));
+        let out = assert_cmd::Command::cargo_bin("relight")
+            .unwrap()
+            .current_dir(dir.path())
+            .args([
+                "run",
+                "sun.toml",
+                "--policy",
+                "lossless",
+                "--backend",
+                backend,
+            ])
+            .args(["--frames", &frames.to_string()])
+            .args(["--report", report.to_str().unwrap()])
+            .assert()
+            .success();
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        (out.get_output().stdout.clone(), r)
+    };
+    let (cpu, cpu_r) = run("cpu");
+    let (gpu, gpu_r) = run("gpu");
+    assert!(gpu_r["backend"].as_str().unwrap().starts_with("gpu: "));
+    let (w, h) = (160usize, 120usize);
+    assert_eq!(cpu.len(), frames * 3 * w * h);
+    assert_eq!(gpu.len(), cpu.len());
+    let worst = gpu.iter().zip(&cpu).map(|(a, b)| a.abs_diff(*b)).max();
+    assert!(worst <= Some(1), "{worst:?} codes from the CPU backend");
+    for r in [&cpu_r, &gpu_r] {
+        let mean = r["sun_sources_mean"].as_f64().unwrap();
+        assert!(mean > 0.3, "{mean} sources per update: {r}");
+    }
+    assert_eq!(cpu_r["sun_sources_mean"], gpu_r["sun_sources_mean"]);
 }

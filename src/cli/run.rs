@@ -130,11 +130,10 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
             settings
                 .check()
                 .map_err(|why| anyhow::anyhow!("{}: {why}", args.pipeline.display()))?;
-            if gpu.is_some() || fill.is_some() || p.file.run.temporal.is_some() || shadows.is_some()
-            {
+            if fill.is_some() || p.file.run.temporal.is_some() || shadows.is_some() {
                 anyhow::bail!(
-                    "{}: [run] sun runs on the CPU with the probe's light and the plain blend: not \
-                     with --backend gpu, ambient_fill, temporal or the light from shadows",
+                    "{}: [run] sun runs with the probe's light and the plain blend (CPU or GPU): \
+                     not with ambient_fill, temporal or the light from shadows",
                     args.pipeline.display()
                 );
             }

@@ -319,10 +319,6 @@ fn check_light_model(run: &crate::pipeline::RunSpec) -> Result<(), String> {
     if let Some(sun) = &run.sun {
         sun.check()?;
         let other = [
-            (
-                run.backend != crate::gpu::Backend::Cpu,
-                "backend = \"gpu\" or \"auto\"",
-            ),
             (run.temporal.is_some(), "temporal"),
             (run.ambient_fill, "ambient_fill"),
             (
@@ -332,8 +328,8 @@ fn check_light_model(run: &crate::pipeline::RunSpec) -> Result<(), String> {
         ];
         if let Some((_, what)) = other.iter().find(|(on, _)| *on) {
             return Err(format!(
-                "[run] sun runs on the CPU with the probe's light and the plain blend: it does \
-                 not combine with {what}"
+                "[run] sun runs with the probe's light and the plain blend (CPU or GPU): it \
+                 does not combine with {what}"
             ));
         }
     }

@@ -21,6 +21,8 @@ struct Chunk {
 #[derive(Debug)]
 struct SetOnGpu {
     sums: wgpu::Buffer,
+    /// Light added to every blend of the set when an update brings it (the sun's disk).
+    addend: wgpu::Buffer,
     pixels: u32,
     chunks: Vec<Chunk>,
 }
@@ -98,6 +100,7 @@ impl GpuLighting {
                 12 * layout.len() as u64,
                 U::STORAGE | U::COPY_SRC | U::COPY_DST,
             );
+            let addend = ctx.buffer("addend", 12 * layout.len() as u64, U::STORAGE | U::COPY_DST);
             // Dense value range of each tile.
             let range = |t: usize| -> Option<(usize, usize)> {
                 let len = layout.tiles[t].len();
@@ -181,7 +184,9 @@ impl GpuLighting {
                 };
                 let bind = ctx.bind(
                     &blend,
-                    &[&vbuf, &ebuf, &pbuf, &tbuf, &kept, &sums, &cbuf, &update],
+                    &[
+                        &vbuf, &ebuf, &pbuf, &tbuf, &kept, &sums, &cbuf, &update, &addend,
+                    ],
                 );
                 chunks.push(Chunk {
                     bind,
@@ -191,6 +196,7 @@ impl GpuLighting {
             }
             Ok(SetOnGpu {
                 sums,
+                addend,
                 pixels: layout.len() as u32,
                 chunks,
             })
@@ -299,9 +305,37 @@ impl GpuLighting {
         &self.ctx
     }
 
-    /// Write the kept cells and weights and encode the blend of every set.
-    fn encode_blend(&self, r: &[Vec3], kept: &[u32]) -> Result<wgpu::CommandEncoder, GpuError> {
+    /// Write the kept cells and weights (and the addend, if any) and encode the blend of every
+    /// set.
+    fn encode_blend(
+        &self,
+        r: &[Vec3],
+        kept: &[u32],
+        addend: Option<&BlendSums>,
+    ) -> Result<wgpu::CommandEncoder, GpuError> {
         let sources = self.cells / self.channels;
+        if let Some(a) = addend {
+            let sets = [&a.object, &a.unshadowed, &a.shadow];
+            if let Some((set, got)) = self
+                .sets
+                .iter()
+                .zip(sets)
+                .find(|(s, got)| got.len() != s.pixels as usize)
+            {
+                return Err(GpuError::Mismatch(format!(
+                    "an addend of {} pixels for a plane set of {}",
+                    got.len(),
+                    set.pixels
+                )));
+            }
+            for (set, values) in self.sets.iter().zip(sets) {
+                if !values.is_empty() {
+                    self.ctx
+                        .queue
+                        .write_buffer(&set.addend, 0, words(values.as_slice()));
+                }
+            }
+        }
         if r.len() != sources || kept.iter().any(|&i| i as usize >= sources) {
             return Err(GpuError::Mismatch(format!(
                 "{} weights and kept cells up to {:?} for a bundle of {} sources",
@@ -329,9 +363,11 @@ impl GpuLighting {
         if !data.is_empty() {
             self.ctx.queue.write_buffer(&self.kept, 0, words(&data));
         }
-        self.ctx
-            .queue
-            .write_buffer(&self.update, 0, words(&[sorted.len() as u32, 0, 0, 0]));
+        self.ctx.queue.write_buffer(
+            &self.update,
+            0,
+            words(&[sorted.len() as u32, u32::from(addend.is_some()), 0, 0]),
+        );
         let mut enc = self
             .ctx
             .device
@@ -352,19 +388,21 @@ impl GpuLighting {
         Ok(enc)
     }
 
-    /// The blend of the kept cells with weights `r`, read back into `out` (as
-    /// [`crate::blend::tiled::blend_into`] gives it; for tests and benches).
+    /// The blend of the kept cells with weights `r`, plus `addend` if given, read back into `out`
+    /// (as [`crate::blend::tiled::blend_into`] and then [`crate::sun::SunFrames::add_all`] give
+    /// it; for tests and benches).
     ///
     /// # Errors
-    /// [`GpuError`] on mismatched weights or a failed read-back.
+    /// [`GpuError`] on mismatched weights or addend, or a failed read-back.
     pub fn blend_sums(
         &self,
         r: &[Vec3],
         kept: &[u32],
+        addend: Option<&BlendSums>,
         out: &mut BlendSums,
     ) -> Result<(), GpuError> {
         let _one = self.busy.lock().unwrap_or_else(|e| e.into_inner());
-        let enc = self.encode_blend(r, kept)?;
+        let enc = self.encode_blend(r, kept, addend)?;
         let reads: Vec<wgpu::Buffer> = self
             .sets
             .iter()
@@ -397,23 +435,26 @@ impl GpuLighting {
         Ok(())
     }
 
-    /// One lighting update: the blend of the kept cells with weights `r` and its gain map (the
-    /// shadow colour of [`crate::composite::Compositor::with_shadow_colour`] when `colour` is
-    /// set), read back into `map` with its active runs indexed for `plan`.
+    /// One lighting update: the blend of the kept cells with weights `r`, plus `addend` (the
+    /// light of sources that are not the bundle's: `[run] sun`'s disks, summed onto zero sums by
+    /// [`crate::sun::SunFrames::add_all`]) when given, and its gain map (the shadow colour of
+    /// [`crate::composite::Compositor::with_shadow_colour`] when `colour` is set), read back into
+    /// `map` with its active runs indexed for `plan`.
     ///
     /// # Errors
-    /// [`GpuError`] on mismatched weights or a failed read-back.
+    /// [`GpuError`] on mismatched weights or addend, or a failed read-back.
     pub fn update(
         &self,
         r: &[Vec3],
         kept: &[u32],
+        addend: Option<&BlendSums>,
         colour: Option<[f32; 3]>,
         plan: &CompositePlan,
         map: &mut GainMap,
     ) -> Result<(), GpuError> {
         let _span = tracing::debug_span!("gpu_update", kept = kept.len()).entered();
         let _one = self.busy.lock().unwrap_or_else(|e| e.into_inner());
-        let mut enc = self.encode_blend(r, kept)?;
+        let mut enc = self.encode_blend(r, kept, addend)?;
         let g = colour.unwrap_or([1.0; 3]);
         let mut params = [0u32; 12];
         params[..6].copy_from_slice(&[

@@ -109,7 +109,8 @@ pub struct Method<'a> {
     /// the gain map of each update and composites each camera frame. Not with `fill` or
     /// `temporal` (the pipeline file is refused).
     pub gpu: Option<&'a crate::gpu::GpuLighting>,
-    /// The sun and lamps as sources of their own (`[run] sun`): CPU, probe light, plain blend.
+    /// The sun and lamps as sources of their own (`[run] sun`): the probe's light and the plain
+    /// blend, on the CPU or the GPU (which adds the disks' light to its blend).
     pub sun: Option<&'a SunLight<'a>>,
     /// The temporal filter of each update's light (`[run] light_filter`;
     /// [`LightFilterSpec::OFF`] passes it unchanged).
@@ -158,6 +159,8 @@ struct SunState {
     rest: Vec<f32>,
     /// Frames installed so far (traced here, or received from the background stage).
     traces: u64,
+    /// The disks' light of one update, for the GPU path to add to its blend (reused).
+    addend: BlendSums,
 }
 
 impl std::fmt::Debug for SunState {
@@ -390,8 +393,35 @@ impl Method<'_> {
             }
         };
         if let Some(gpu) = self.gpu {
-            gpu.update(&c.weights, &c.report.kept, None, self.plan, &mut into.gain)?;
-            into.kept = c.report.kept.len();
+            // The sun's disks are not planes of the bundle: their light, summed here as the CPU
+            // path adds it to its blend, goes to the GPU as an addend of the blend.
+            let addend = match &mut state.sun {
+                Some(sun) if !suns.is_empty() => {
+                    let a = &mut sun.addend;
+                    for (set, layout) in [
+                        (&mut a.object, &self.bundle.region().object),
+                        (&mut a.unshadowed, &self.bundle.region().influence),
+                        (&mut a.shadow, &self.bundle.region().influence),
+                    ] {
+                        set.clear();
+                        set.resize(layout.len(), [0.0; 3]);
+                    }
+                    let add: Vec<(&SunFrames, Vec3)> =
+                        suns.iter().map(|&(k, l)| (&sun.frames[k], l)).collect();
+                    SunFrames::add_all(&add, a);
+                    Some(&*a)
+                }
+                _ => None,
+            };
+            gpu.update(
+                &c.weights,
+                &c.report.kept,
+                addend,
+                None,
+                self.plan,
+                &mut into.gain,
+            )?;
+            into.kept = c.report.kept.len() + suns.len();
             into.estimated_error = c.report.dropped_energy_fraction;
         } else {
             let fill = self.fill.filter(|_| self.bundle.nested().is_none());

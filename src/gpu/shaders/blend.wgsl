@@ -1,5 +1,7 @@
 // The blend of one chunk of tiles of one plane set: for each pixel j of the chunk,
-//   sums[out_base + j] = Σ_kept r_i · plane_i(j)
+//   sums[out_base + j] = Σ_kept r_i · plane_i(j)  (+ addend[out_base + j] when `update.addend`)
+// The addend is the light of sources that are not planes of the bundle (the sun's disk, traced
+// live), summed on the CPU as `SunFrames::add_all` sums it onto a blend.
 // where a plane is zero, constant (`scale`) or dense (`scale · value[offset + k]`, k the pixel's
 // index inside its tile). Kept cells in increasing order, as the CPU blend sums them.
 
@@ -24,7 +26,7 @@ struct Chunk {
 
 struct Update {
     kept: u32,
-    pad0: u32,
+    addend: u32,    // 1: add `addend` to the sums
     pad1: u32,
     pad2: u32,
 }
@@ -37,6 +39,7 @@ struct Update {
 @group(0) @binding(5) var<storage, read_write> sums: array<f32>;
 @group(0) @binding(6) var<uniform> chunk: Chunk;
 @group(0) @binding(7) var<uniform> update: Update;
+@group(0) @binding(8) var<storage, read> addend: array<f32>;
 
 fn value(i: u32) -> f32 {
     if chunk.half == 1u {
@@ -65,6 +68,9 @@ fn blend(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
         }
     }
     let o = 3u * (chunk.out_base + j);
+    if update.addend == 1u {
+        acc += vec3<f32>(addend[o], addend[o + 1u], addend[o + 2u]);
+    }
     sums[o] = acc.x;
     sums[o + 1u] = acc.y;
     sums[o + 2u] = acc.z;
