@@ -110,3 +110,100 @@ fn a_hundred_thousand_updates_stay_within_the_drift_bound() {
     // Only the periodic refreshes (390 and the first blend): no update changed half the cells.
     assert!(full <= 100_000 / 256 + 1, "{full} full blends");
 }
+
+/// Temporal reuse over a nested bundle with bounce sources (`[bake] bounces` with `fine_split`:
+/// the cut's kept set changes as the sun moves, the bounce sources follow their coarse cells'
+/// means, and the cells' white planes share one stored copy, which the incremental blend adds as
+/// the full one does): the stale fraction stays within its bound after every update, and the
+/// incremental sums within the drift bound of a fresh blend of the weights they represent.
+#[test]
+fn temporal_reuse_over_a_nested_bounce_bundle() {
+    use relight::light::{CutBudget, choose};
+    let dir = tempfile::tempdir().unwrap();
+    let text = common::Fixture::small_demo()
+        .set("dome.cells", 36)
+        .set("bake.strata", 2)
+        .add("bake.fine_split", 8)
+        .add("bake.bounces", 1)
+        .add("bake.bounce_samples", 8)
+        .text();
+    let p = relight::config::Pipeline::from_str(&text, std::path::Path::new("tb.toml")).unwrap();
+    let b = common::baked(&p, dir.path(), "tb.bundle");
+    assert!(b.bounce_sources().is_some());
+    let fine = relight::light::sampling_dome(&b);
+    let nf = fine.len();
+    let energy = relight::prune::cell_energy(&b);
+    let variation = relight::cut::fine_variation(&b);
+    let settings = TemporalSettings {
+        max_error: 1e-3,
+        refresh_every: 256,
+    };
+    let mut t = TemporalBlend::new(settings);
+    let mut r: Vec<Vec3> = (0..nf)
+        .map(|i| Vec3::new(0.02, 0.03, 0.05) * (1.0 + 0.1 * (i % 5) as f32))
+        .collect();
+    let mut sun = 700usize;
+    r[sun] = Vec3::splat(40.0);
+    let (mut cells, mut full, mut kept_changes) = (0usize, 0usize, 0usize);
+    let mut last_kept: Vec<u32> = Vec::new();
+    let mut fresh = BlendSums::default();
+    let mut worst_drift: f32 = 0.0;
+    for k in 0..3000u64 {
+        for j in 0..4 {
+            let (u, v) = unit_pair(hash4(k, j, 3, 0));
+            let i = (u * nf as f64) as usize % nf;
+            r[i] = (r[i] * (0.9 + 0.2 * v as f32)).max(Vec3::splat(1e-4));
+        }
+        if k % 100 == 0 {
+            // The sun moves to a neighbour on the fine level: the cut keeps other cells.
+            r[sun] = Vec3::splat(0.03);
+            sun = fine.cells()[sun].neighbours[(k / 100) as usize % 3] as usize;
+            r[sun] = Vec3::splat(40.0);
+        }
+        let c = choose(
+            &b,
+            &energy,
+            &variation,
+            relight::prune::Pruning::None,
+            CutBudget::Frames(150),
+            &r,
+        );
+        kept_changes += usize::from(c.report.kept != last_kept);
+        last_kept.clone_from(&c.report.kept);
+        let u = t.update(&b, &c.weights, &c.report.kept, &energy);
+        let stale = t.stale_fraction(&c.weights, &c.report.kept, &energy);
+        assert!(
+            stale <= settings.max_error + 1e-12,
+            "update {k}: stale {stale}"
+        );
+        cells += u.cells;
+        full += usize::from(u.full);
+        if k % 500 == 499 {
+            // Every source: a cell the cut just dropped may still be represented (its change
+            // left stale).
+            let all: Vec<u32> = (0..b.sources() as u32).collect();
+            blend_into(&b, t.represented(), &all, &mut fresh);
+            let sets = [
+                (&t.sums().object, &fresh.object),
+                (&t.sums().unshadowed, &fresh.unshadowed),
+                (&t.sums().shadow, &fresh.shadow),
+            ];
+            for (a, f) in sets {
+                let scale = f.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+                for (x, y) in a.iter().flatten().zip(f.iter().flatten()) {
+                    worst_drift = worst_drift.max((x - y).abs() / scale);
+                }
+            }
+        }
+    }
+    let mean_cells = cells as f64 / 3000.0;
+    eprintln!(
+        "nested bounce: {mean_cells:.1} sources per update, {full} full blends, the kept set \
+         changed in {kept_changes} updates, worst drift {worst_drift:.2e}"
+    );
+    // The sun's moves change what the cut keeps: the check covers a changing kept set.
+    assert!(kept_changes >= 20, "{kept_changes}");
+    // As for the flat bundle (its measured 1.9e-6, 5x): an alias's plane added twice or not at
+    // all would be off by a cell's whole weight.
+    assert!(worst_drift < 1e-5, "drift {worst_drift}");
+}
