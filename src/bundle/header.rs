@@ -21,9 +21,10 @@ pub const BAKE_SECONDS_AT: usize = 104;
 pub const PLANE_ENTRY_BYTES: usize = 16;
 /// Largest image the format accepts (pixels): the program-wide [`crate::bounds::MAX_PIXELS`].
 pub const MAX_PIXELS: u64 = crate::bounds::MAX_PIXELS;
-/// Most sources the format accepts: a coarse and a fine level of at most
-/// [`crate::bounds::MAX_CELLS`] cells each.
-pub const MAX_CELLS: u32 = 2 * crate::bounds::MAX_CELLS as u32;
+/// Most planes per tile (the header's `cells`: sources × channels) the format accepts: a coarse
+/// and a fine level of at most [`crate::bounds::MAX_CELLS`] cells each and a bounce source per
+/// coarse cell, three planes (RGB transport) each.
+pub const MAX_PLANES: u32 = 3 * 3 * crate::bounds::MAX_CELLS as u32;
 
 /// The fixed header.
 #[derive(Debug, Clone, PartialEq)]
@@ -265,8 +266,11 @@ impl Header {
                 h.width, h.height
             )));
         }
-        if h.cells == 0 || h.cells > MAX_CELLS {
-            return Err(bad(format!("{} cells, expected 1..={MAX_CELLS}", h.cells)));
+        if h.cells == 0 || h.cells > MAX_PLANES {
+            return Err(bad(format!(
+                "{} planes per tile, expected 1..={MAX_PLANES}",
+                h.cells
+            )));
         }
         if h.block_width == 0 || h.block_height == 0 {
             return Err(bad(format!(

@@ -20,8 +20,8 @@ pub fn run(pipeline: &Path, output: Option<PathBuf>, shard: Option<Shard>) -> an
     });
     let (frames, bytes) = bake_shard_to(&p, &output, shard)?;
     eprintln!(
-        "baked {} cells over {} object + {} influence pixels{} in {:.1} s -> {} ({:.1} MB)",
-        frames.cells,
+        "baked {} over {} object + {} influence pixels{} in {:.1} s -> {} ({:.1} MB)",
+        sources(&p, frames.cells),
         frames.object_pixels(),
         frames.influence_pixels(),
         shard.map_or(String::new(), |s| format!(" (shard {s})")),
@@ -82,10 +82,30 @@ pub fn cached_bundle(p: &Pipeline, path: &Path) -> anyhow::Result<relight::bundl
             seconds,
             bytes,
         } => eprintln!(
-            "baked {cells} cells in {seconds:.1} s -> {} ({:.1} MB)",
+            "baked {} in {seconds:.1} s -> {} ({:.1} MB)",
+            sources(p, cells),
             path.display(),
             bytes as f64 / 1e6
         ),
     }
     Ok(b)
+}
+
+/// The `n` sources a bake of `p` made, by kind: "400 cells", or on a nested dome "6600 sources
+/// (100 coarse + 6400 fine cells + 100 bounce sources)".
+fn sources(p: &Pipeline, n: usize) -> String {
+    let coarse = p.file.dome.cells as usize;
+    match p.file.bake.fine_split {
+        None => format!("{n} cells"),
+        Some(k) => {
+            let fine = coarse * (k as usize).pow(2);
+            let bounce = n.saturating_sub(coarse + fine);
+            let tail = if bounce > 0 {
+                format!(" + {bounce} bounce sources")
+            } else {
+                String::new()
+            };
+            format!("{n} sources ({coarse} coarse + {fine} fine cells{tail})")
+        }
+    }
 }
