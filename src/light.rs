@@ -165,7 +165,8 @@ pub fn every_source(bundle: &Bundle, r: &[Vec3]) -> (Vec<Vec3>, Vec<u32>) {
 /// Give a nested bundle's bounce sources ([`Bundle::bounce_sources`]) their weights: coarse cell
 /// `P`'s bounced light at its children's mean radiance `r̄_P = Σ_{f ∈ P} r_f / k²` — the whole
 /// cell's light, whatever the cut kept of it as fine sources, since the bounced frames stand for
-/// the cell as a whole. `weights` (one per cell source: coarse, then fine) is extended to one per
+/// the cell as a whole; with a bounce basis ([`Bundle::bounce_basis`]) basis frame `j` at
+/// `Σ_P U_Pj r̄_P`. `weights` (one per cell source: coarse, then fine) is extended to one per
 /// source and `kept` gains the bounce sources. Returns how many were added (0 for a bundle
 /// without them).
 ///
@@ -182,10 +183,17 @@ pub fn bounce_weights(
     };
     assert_eq!(r.len(), nd.fine().len(), "one weight per fine cell");
     assert_eq!(weights.len(), range.start, "one weight per cell source");
-    weights.extend((0..nd.coarse().len() as u32).map(|c| {
-        let kids = nd.children(c);
-        kids.iter().map(|&f| r[f as usize]).sum::<Vec3>() / kids.len() as f32
-    }));
+    let coarse: Vec<Vec3> = (0..nd.coarse().len() as u32)
+        .map(|c| {
+            let kids = nd.children(c);
+            kids.iter().map(|&f| r[f as usize]).sum::<Vec3>() / kids.len() as f32
+        })
+        .collect();
+    match bundle.bounce_basis() {
+        // The basis frames' weights, mixed from the coarse cells' (`BounceBasis::mix`).
+        Some(basis) => weights.extend(basis.mix(&coarse)),
+        None => weights.extend(coarse),
+    }
     kept.extend(range.clone().map(|s| s as u32));
     range.len()
 }

@@ -54,8 +54,10 @@ pub struct PruneReport {
     pub dropped_energy_fraction: f64,
 }
 
-/// `E_i = Σ_{object} T°_i + Σ_{influence} Tˢ_i` for every source (cell): the energy each source's
-/// frames put into the region under unit radiance. Computed once per bundle.
+/// `E_i = Σ_{object} |T°_i| + Σ_{influence} |Tˢ_i|` for every source (cell): the energy each
+/// source's frames put into the region under unit radiance (the L1 norm: a bounce basis frame,
+/// [`crate::bundle::BounceBasis`], has negative values; every other frame is non-negative).
+/// Computed once per bundle.
 pub fn cell_energy(bundle: &Bundle) -> Vec<f64> {
     let cells = bundle.sources();
     // With RGB transport a source's energy is the mean of its three planes'.
@@ -68,12 +70,13 @@ pub fn cell_energy(bundle: &Bundle) -> Vec<f64> {
                 e[p / ch] += (1.0 / ch as f64)
                     * match bundle.plane(set, t, p) {
                         Plane::Zero => 0.0,
-                        Plane::Constant(c) => f64::from(c) * tile.len() as f64,
+                        Plane::Constant(c) => f64::from(c.abs()) * tile.len() as f64,
                         Plane::F16(v, s) => {
-                            v.iter().map(|x| f64::from(x.to_f32())).sum::<f64>() * f64::from(s)
+                            v.iter().map(|x| f64::from(x.to_f32().abs())).sum::<f64>()
+                                * f64::from(s.abs())
                         }
                         Plane::F32(v, s) => {
-                            v.iter().map(|x| f64::from(*x)).sum::<f64>() * f64::from(s)
+                            v.iter().map(|x| f64::from(x.abs())).sum::<f64>() * f64::from(s.abs())
                         }
                     };
             }

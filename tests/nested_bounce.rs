@@ -29,10 +29,11 @@ fn pipeline(f: &common::Fixture) -> relight::config::Pipeline {
         .expect("pipeline")
 }
 
-/// The nested one-bounce bundle, the nested direct-only one and the flat one-bounce one on the
-/// coarse cells, baked once for the tests that share them.
-fn bundles() -> &'static (tempfile::TempDir, [Bundle; 3]) {
-    static BUNDLES: std::sync::OnceLock<(tempfile::TempDir, [Bundle; 3])> =
+/// The nested one-bounce bundle, the nested direct-only one, the flat one-bounce one on the
+/// coarse cells, and the nested one-bounce one with its bounce sources replaced by their basis
+/// (`bounce_basis = 0.03`), baked once for the tests that share them.
+fn bundles() -> &'static (tempfile::TempDir, [Bundle; 4]) {
+    static BUNDLES: std::sync::OnceLock<(tempfile::TempDir, [Bundle; 4])> =
         std::sync::OnceLock::new();
     BUNDLES.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
@@ -45,6 +46,11 @@ fn bundles() -> &'static (tempfile::TempDir, [Bundle; 3]) {
             common::baked(&pipeline(&nested(1)), dir.path(), "nested1.bundle"),
             common::baked(&pipeline(&nested(0)), dir.path(), "nested0.bundle"),
             common::baked(&pipeline(&flat), dir.path(), "flat1.bundle"),
+            common::baked(
+                &pipeline(&nested(1).add("bake.bounce_basis", 0.03)),
+                dir.path(),
+                "nested1-basis.bundle",
+            ),
         ];
         (dir, b)
     })
@@ -60,7 +66,7 @@ fn blend_every(b: &Bundle, r: &[Vec3]) -> BlendSums {
 
 #[test]
 fn the_bundle_has_a_bounce_source_per_coarse_cell_and_blends_as_its_reference() {
-    let (_, [b, b0, _]) = bundles();
+    let (_, [b, b0, _, _]) = bundles();
     let nd = b.nested().expect("nested");
     assert_eq!(b.channels(), 3);
     let (nc, nf) = (nd.coarse().len(), nd.fine().len());
@@ -169,7 +175,7 @@ fn by_pixel(b: &Bundle, set: PlaneSet, plane: usize) -> std::collections::HashMa
 /// sources (the direct-only nested bundle) the object misses its bounced light by far more.
 #[test]
 fn under_coarse_cell_light_it_matches_the_path_traced_truth() {
-    let (_, [b1, b0, _]) = bundles();
+    let (_, [b1, b0, _, basis]) = bundles();
     let nd = b1.nested().unwrap();
     let coarse: Vec<Vec3> = nd
         .coarse()
@@ -187,8 +193,17 @@ fn under_coarse_cell_light_it_matches_the_path_traced_truth() {
     let env = CellsEnv::new(nd.coarse().clone(), coarse);
     let truth = common::one_bounce_truth(&p, &env, 4096);
     let score = |b: &Bundle| relight::eval::accuracy::accuracy(b, &blend_every(b, &r), &truth);
-    let (a0, a1) = (score(b0), score(b1));
-    eprintln!("nested direct only: {a0:?}\nnested one bounce: {a1:?}");
+    let (a0, a1, ab) = (score(b0), score(b1), score(basis));
+    eprintln!("nested direct only: {a0:?}\nnested one bounce: {a1:?}\nits bounce basis: {ab:?}");
+    // The basis's residual (3 % of the bounce frames, themselves a fifth of the object's light)
+    // moves the error against the truth by less than the estimators' noise: within a tenth of the
+    // full bundle's error, or 0.2 % of the light.
+    for (what, b, f) in [
+        ("object", ab.rel_rmse_object, a1.rel_rmse_object),
+        ("shadow", ab.rel_rmse_shadow, a1.rel_rmse_shadow),
+    ] {
+        assert!(b <= f * 1.1 + 0.002, "{what}: basis {b} vs {f}");
+    }
     // The bounds of the flat bundle's test (tests/bounce.rs): the object within 5 % (about 2× the
     // estimators' noise at 32 and 64 paths), the direct-only bundle 3× over that.
     assert!(a1.rel_rmse_object < 0.05, "{a1:?}");
@@ -209,7 +224,7 @@ fn under_coarse_cell_light_it_matches_the_path_traced_truth() {
 fn under_the_sun_the_disk_takes_its_bounced_light_from_the_bounce_sources() {
     use relight::env::{ProceduralSky, WithoutDisks};
     use relight::sun::SunFrames;
-    let (_, [b1, b0, flat]) = bundles();
+    let (_, [b1, b0, flat, basis]) = bundles();
     let sky = ProceduralSky::parse("sunny:40:60").unwrap();
     let sun = sky.sun.unwrap();
     let p = pipeline(&nested(1));
@@ -239,11 +254,140 @@ fn under_the_sun_the_disk_takes_its_bounced_light_from_the_bounce_sources() {
         frames.add_to(sun.radiance.as_vec3(), &mut sums);
         relight::eval::accuracy::accuracy(b, &sums, &truth)
     };
-    let (n1, n0, f1) = (score(b1), score(b0), score(flat));
-    eprintln!("nested one bounce: {n1:?}\nnested direct only: {n0:?}\nflat one bounce: {f1:?}");
+    let (n1, n0, f1, nb) = (score(b1), score(b0), score(flat), score(basis));
+    eprintln!(
+        "nested one bounce: {n1:?}\nnested direct only: {n0:?}\nflat one bounce: {f1:?}\n\
+         with its bounce basis: {nb:?}"
+    );
+    // The disk reads the basis frames mixed for the cells under it: as close to the truth as
+    // the full bounce sources (the bound of the test above).
+    for (what, b, f) in [
+        ("object", nb.rel_rmse_object, n1.rel_rmse_object),
+        ("shadow", nb.rel_rmse_shadow, n1.rel_rmse_shadow),
+    ] {
+        assert!(b <= f * 1.1 + 0.002, "{what}: basis {b} vs {f}");
+    }
     assert!(
         n1.rel_rmse_object < 0.5 * n0.rel_rmse_object,
         "{n1:?} vs direct {n0:?}"
     );
     assert!(n1.rel_rmse_shadow < 0.02, "{n1:?}");
+}
+
+/// `[bake] bounce_basis`: the bounce sources replaced by the fewest frames of their low-rank
+/// basis within the residual asked. The cells' planes are stored as they were (shared planes still
+/// shared), the mix is orthonormal, the blend of every source under real skies is the full
+/// bundle's to within the residual's share of the bounced light, and at full rank it is the full
+/// bundle's to the f16 rounding of the re-encoded frames.
+#[test]
+fn a_bounce_basis_stores_fewer_bounce_frames_within_its_residual() {
+    use relight::bundle::PlaneRef;
+    use relight::env::ProceduralSky;
+    let (dir, [full, _, _, b]) = bundles();
+    let nd = full.nested().unwrap();
+    let (nc, nf) = (nd.coarse().len(), nd.fine().len());
+    let basis = b.bounce_basis().expect("a basis");
+    let k = basis.rank as usize;
+    eprintln!("rank {k} of {nc}, residual {:.4}", basis.residual);
+    assert!(
+        basis.residual <= 0.03 && k < nc,
+        "rank {k}, residual {}",
+        basis.residual
+    );
+    assert_eq!(b.bounce_sources(), Some(nc + nf..nc + nf + k));
+    assert_eq!(b.sources(), nc + nf + k);
+    // The cells' planes: the same entries' kinds and scales and the same values, shared where the
+    // full bundle shares them.
+    let cells = 3 * (nc + nf);
+    for set in [PlaneSet::Object, PlaneSet::Unshadowed, PlaneSet::Shadow] {
+        for t in 0..b.set_layout(set).tiles.len() {
+            for p in 0..cells {
+                let (x, y) = (b.plane_ref(set, t, p), full.plane_ref(set, t, p));
+                match (x, y) {
+                    (PlaneRef::Dense { scale: s1, .. }, PlaneRef::Dense { scale: s2, .. }) => {
+                        assert_eq!(s1, s2);
+                        let (px, py) = (b.plane(set, t, p), full.plane(set, t, p));
+                        let len = b.set_layout(set).tiles[t].len();
+                        assert!((0..len).all(|j| px.get(j).to_bits() == py.get(j).to_bits()));
+                        if p % 3 != 0 {
+                            let shared =
+                                |b: &Bundle| b.plane_ref(set, t, p) == b.plane_ref(set, t, p - 1);
+                            assert_eq!(shared(b), shared(full), "{set:?} tile {t} plane {p}");
+                        }
+                    }
+                    _ => assert_eq!(x, y, "{set:?} tile {t} plane {p}"),
+                }
+            }
+        }
+    }
+    // Orthonormal rows (f32: 1e-5).
+    for i in 0..k {
+        for j in 0..k {
+            let d: f32 = (0..nc)
+                .map(|p| basis.mix[i * nc + p] * basis.mix[j * nc + p])
+                .sum();
+            let want = if i == j { 1.0 } else { 0.0 };
+            assert!((d - want).abs() < 1e-5, "rows {i}, {j}: {d}");
+        }
+    }
+    // Under real skies: the blends of every source differ by the basis's error on the bounced
+    // light alone (the full bundle's blend of its bounce sources).
+    let bounced = |b: &Bundle, r: &[Vec3]| -> BlendSums {
+        let (w, kept) = relight::light::every_source(b, r);
+        let range = b.bounce_sources().unwrap();
+        let only: Vec<u32> = kept
+            .into_iter()
+            .filter(|&s| range.contains(&(s as usize)))
+            .collect();
+        let mut sums = BlendSums::default();
+        tiled::blend_into(b, &w, &only, &mut sums);
+        sums
+    };
+    let rms = |a: &[[f32; 3]], b: Option<&[[f32; 3]]>| -> f64 {
+        let n = a.len().max(1) as f64;
+        let s: f64 = a
+            .iter()
+            .enumerate()
+            .flat_map(|(i, x)| (0..3).map(move |c| (i, c, x[c])))
+            .map(|(i, c, x)| f64::from(x - b.map_or(0.0, |b| b[i][c])).powi(2))
+            .sum();
+        (s / n).sqrt()
+    };
+    let fine = relight::light::sampling_dome(full);
+    for sky in ["sunny:40:60", "overcast", "room"] {
+        let env = ProceduralSky::parse(sky).unwrap();
+        let r = relight::eval::bounces::cell_radiance(&env, fine);
+        let (x, y) = (blend_every(b, &r), blend_every(full, &r));
+        let light = bounced(full, &r);
+        let object = rms(&x.object, Some(&y.object)) / rms(&light.object, None);
+        let shadow = rms(&x.shadow, Some(&y.shadow)) / rms(&light.shadow, None);
+        eprintln!(
+            "{sky}: basis error of the bounced light: object {object:.4}, shadow {shadow:.4}"
+        );
+        // The residual is the frames' relative error over every direction; one sky's blend
+        // weighs some directions more (a sun in one cell): 3x the residual.
+        assert!(
+            object <= 3.0 * f64::from(basis.residual),
+            "{sky}: object {object}"
+        );
+        assert!(
+            shadow <= 3.0 * f64::from(basis.residual),
+            "{sky}: shadow {shadow}"
+        );
+    }
+    // Full rank: the same blend to the re-encoding's f16 rounding.
+    let whole = common::baked(
+        &pipeline(&nested(1).add("bake.bounce_basis", 1e-9)),
+        dir.path(),
+        "nested1-full-rank.bundle",
+    );
+    assert_eq!(whole.bounce_basis().unwrap().rank as usize, nc);
+    let env = ProceduralSky::parse("sunny:40:60").unwrap();
+    let r = relight::eval::bounces::cell_radiance(&env, fine);
+    let (x, y) = (bounced(&whole, &r), bounced(full, &r));
+    let object = rms(&x.object, Some(&y.object)) / rms(&y.object, None);
+    eprintln!("full rank: error of the bounced light {object:.2e}");
+    // Each basis frame rounds to f16 (2^-11 of its tile's largest value) and so did the frames it
+    // was made of: a few 2^-11 of the bounced light.
+    assert!(object < 4.0 / 2048.0, "{object}");
 }

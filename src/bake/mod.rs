@@ -91,10 +91,20 @@ pub struct BakeSpec {
         skip_serializing_if = "BakeSpec::is_default_bounce_tolerance"
     )]
     pub bounce_tolerance: f32,
+    /// With bounces on a nested dome: replace the bounce sources (one per coarse cell) by the
+    /// fewest frames of their low-rank basis whose relative residual is at most this fraction
+    /// ([`crate::bundle::compress_bounce`]; e.g. 0.03), so that an update blends those instead of
+    /// one bounce frame per coarse cell. 0, the default: one per coarse cell.
+    #[serde(default, skip_serializing_if = "is_zero_f32")]
+    pub bounce_basis: f32,
 }
 
 fn is_zero(v: &u32) -> bool {
     *v == 0
+}
+
+fn is_zero_f32(v: &f32) -> bool {
+    *v == 0.0
 }
 
 /// The object's change to a real surface's light (relative, uniform sky) from which a pixel that
@@ -163,6 +173,7 @@ impl Default for BakeSpec {
             bounces: 0,
             bounce_samples: Self::default_bounce_samples(),
             bounce_tolerance: Self::default_bounce_tolerance(),
+            bounce_basis: 0.0,
         }
     }
 }
@@ -382,6 +393,27 @@ pub fn bake_shard(
             spec.bounce_tolerance
         )));
     }
+    if !(0.0..1.0).contains(&spec.bounce_basis) {
+        return Err(BakeError::Settings(format!(
+            "bounce_basis must be a residual fraction in 0..1 (0: off, e.g. 0.03), got {}",
+            spec.bounce_basis
+        )));
+    }
+    if spec.bounce_basis > 0.0 && (spec.bounces == 0 || spec.fine_split.is_none()) {
+        return Err(BakeError::Settings(format!(
+            "bounce_basis = {} compresses the bounce sources of a nested dome: it needs bounces \
+             > 0 and fine_split",
+            spec.bounce_basis
+        )));
+    }
+    if spec.bounce_basis > 0.0 && dome.len() > crate::bundle::MAX_BASIS_CELLS {
+        return Err(BakeError::Settings(format!(
+            "bounce_basis on {} coarse cells: at most {} (the basis is an eigen-decomposition \
+             of their n × n Gram matrix)",
+            dome.len(),
+            crate::bundle::MAX_BASIS_CELLS
+        )));
+    }
     if spec.tile[0] == 0 || spec.tile[1] == 0 {
         return Err(BakeError::Settings(format!(
             "tile sides must be positive, got {:?}",
@@ -598,6 +630,7 @@ pub fn bake_shard(
         sets: Default::default(),
         rays: 0,
         seconds: 0.0,
+        bounce_basis: None,
         refined: nested
             .as_ref()
             .filter(|nd| nd.refined_count() < nd.coarse().len())
@@ -625,6 +658,18 @@ pub fn bake_shard(
             height: h,
             position: camera.position.to_array(),
         });
+    }
+    // The bounce basis needs every block's frames: a part keeps one source per coarse cell and the
+    // merge makes the basis (`crate::bundle::merge`).
+    if coarse_bounce && shard.is_none() && spec.bounce_basis > 0.0 {
+        out.bounce_basis = Some(crate::bundle::compress_bounce(
+            &mut out,
+            (spec.tile[0], spec.tile[1]),
+            n - dome.len(),
+            dome.len(),
+            f64::from(spec.bounce_basis),
+            spec.precision,
+        ));
     }
     out.seconds = start.elapsed().as_secs_f64();
     tracing::info!(

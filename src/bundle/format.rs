@@ -60,6 +60,8 @@ pub struct BakedFrames {
     pub refined: Option<Vec<u32>>,
     /// A part of a sharded bake: the shard its blocks are.
     pub shard: Option<super::Shard>,
+    /// The bounce sources replaced by a low-rank basis ([`super::compress_bounce`]).
+    pub bounce_basis: Option<super::BounceBasis>,
 }
 
 impl BakedFrames {

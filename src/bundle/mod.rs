@@ -7,6 +7,7 @@
 //! The file is memory-mapped and checked on open (sizes, checksums), so a damaged file is an error
 //! and never an out-of-bounds read.
 
+mod basis;
 mod encode;
 mod format;
 mod header;
@@ -16,6 +17,7 @@ mod shard;
 mod stats;
 mod writer;
 
+pub use basis::{BounceBasis, MAX_BASIS_CELLS, compress_bounce};
 pub use encode::{EncodedSet, PlaneEntry};
 pub use format::{BakeRecord, BakedFrames, PixelClass, Precision};
 
@@ -81,7 +83,7 @@ impl Meta {
 }
 
 /// The fine level of a nested bundle.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NestedMeta {
     /// Children per side of a coarse cell.
@@ -97,6 +99,10 @@ pub struct NestedMeta {
     /// its children's mean radiance ([`crate::light::bounce_weights`]).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub bounce: bool,
+    /// The bounce sources replaced by a low-rank basis of theirs (`[bake] bounce_basis`): the
+    /// bundle stores `rank` basis frames after the fine cells, not one frame per coarse cell.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub basis: Option<BounceBasis>,
 }
 
 /// Errors reading or writing a bundle. Every variant names the file.

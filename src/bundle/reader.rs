@@ -167,8 +167,36 @@ impl Bundle {
             )));
         }
         let channels = u64::from(meta.channels);
+        // Bounce sources: one per coarse cell, or the rank of their basis.
+        let basis = meta.nested.as_ref().and_then(|n| n.basis.as_ref());
+        if let Some(b) = basis {
+            let n = meta.dome.cells as usize;
+            let why = if !bounce {
+                Some("a bounce basis without bounce sources".to_string())
+            } else if b.rank == 0 || b.rank as usize > n {
+                Some(format!("bounce basis of rank {}, expected 1..={n}", b.rank))
+            } else if b.mix.len() != b.rank as usize * n {
+                Some(format!(
+                    "bounce basis mix of {} values, expected rank {} x {n} coarse cells",
+                    b.mix.len(),
+                    b.rank
+                ))
+            } else if !b.mix.iter().all(|v| v.is_finite()) || !b.residual.is_finite() {
+                Some("bounce basis with a value that is not finite".to_string())
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(bad(format!("metadata has {why}")));
+            }
+        }
+        let bounce_count = match (bounce, basis) {
+            (false, _) => 0,
+            (true, Some(b)) => u64::from(b.rank),
+            (true, None) => u64::from(meta.dome.cells),
+        };
         let described =
-            u64::from(meta.dome.cells) * (1 + split * split + u64::from(bounce)) * channels;
+            (u64::from(meta.dome.cells) * (1 + split * split) + bounce_count) * channels;
         if described != u64::from(header.cells) {
             return Err(bad(format!(
                 "metadata describes {described} planes ({} cells{}{}), header says {}",
@@ -206,9 +234,8 @@ impl Bundle {
             Some(n) => return Err(bad(format!("fine split {}, expected 1..=64", n.split))),
             None => None,
         };
-        let sources = dome.len()
-            + nested.as_ref().map_or(0, |n| n.fine().len())
-            + if bounce { dome.len() } else { 0 };
+        let sources =
+            dome.len() + nested.as_ref().map_or(0, |n| n.fine().len()) + bounce_count as usize;
         if sources * meta.channels as usize != header.cells as usize || rings != meta.rings {
             return Err(bad(format!(
                 "dome in metadata has {} sources in rings {:?}, header says {} and rings {:?}",
@@ -325,7 +352,8 @@ impl Bundle {
 
     /// Check every stored value: finite everywhere, and not negative where light cannot be (`T°`,
     /// `Tˢ`, albedo). `D` may be negative: an object that brightens the floor (interreflection)
-    /// gives `Tˢ < T°`. A CRC-valid file can still hold such values (a buggy writer, a hand edit),
+    /// gives `Tˢ < T°`; so may a bounce basis frame ([`Bundle::bounce_basis`]), a combination of
+    /// frames with coefficients of either sign. A CRC-valid file can still hold such values (a buggy writer, a hand edit),
     /// and one NaN in a plane would reach every pixel it touches.
     fn check_values(&self) -> Result<(), BundleError> {
         let bad = |why: String| BundleError::Inconsistent {
@@ -340,7 +368,9 @@ impl Bundle {
                 .find_map_first(|t| self.first_bad_value(set, t))
             {
                 return Err(bad(format!(
-                    "plane {set:?} tile {t} source {cell} value {k} is {v}, expected a finite{} number",
+                    "plane set {set:?} tile {t} plane {cell} (source {}) value {k} is {v}, \
+                     expected a finite{} number",
+                    cell / self.channels(),
                     if set == PlaneSet::Shadow {
                         ""
                     } else {
@@ -372,9 +402,14 @@ impl Bundle {
     /// that makes the product with its scale negative), and only a plane the screen flags is
     /// decoded: the screen flags every bad value, so the result is exact.
     fn first_bad_value(&self, set: PlaneSet, t: usize) -> Option<(usize, usize, usize, f32)> {
-        let signed = set == PlaneSet::Shadow;
-        let bad = |v: f32| !v.is_finite() || (!signed && v < 0.0);
+        // The first plane of a bounce basis's frames, which may be negative.
+        let basis_planes = self
+            .bounce_basis()
+            .and(self.bounce_sources())
+            .map_or(usize::MAX, |r| r.start * self.channels());
         (0..self.header.cells as usize).find_map(|cell| {
+            let signed = set == PlaneSet::Shadow || cell >= basis_planes;
+            let bad = |v: f32| !v.is_finite() || (!signed && v < 0.0);
             let found = match self.plane(set, t, cell) {
                 Plane::Zero => None,
                 Plane::Constant(c) => bad(c).then_some((0, c)),
@@ -430,18 +465,26 @@ impl Bundle {
         self.nested.as_ref()
     }
 
-    /// The sources holding a nested bundle's bounced light, one per coarse cell, after the fine
-    /// cells (see [`super::NestedMeta::bounce`]); `None` for a bundle without them.
+    /// The sources holding a nested bundle's bounced light, after the fine cells: one per coarse
+    /// cell (see [`super::NestedMeta::bounce`]), or the frames of their basis
+    /// ([`Bundle::bounce_basis`]); `None` for a bundle without them.
     pub fn bounce_sources(&self) -> Option<std::ops::Range<usize>> {
         let nd = self.nested.as_ref()?;
-        self.meta
-            .nested
-            .as_ref()
-            .is_some_and(|n| n.bounce)
-            .then(|| {
-                let start = nd.coarse().len() + nd.fine().len();
-                start..start + nd.coarse().len()
-            })
+        let meta = self.meta.nested.as_ref()?;
+        meta.bounce.then(|| {
+            let start = nd.coarse().len() + nd.fine().len();
+            let count = meta
+                .basis
+                .as_ref()
+                .map_or(nd.coarse().len(), |b| b.rank as usize);
+            start..start + count
+        })
+    }
+
+    /// The low-rank basis that replaced a nested bundle's bounce sources (`[bake]
+    /// bounce_basis`): their weights are mixed from the coarse cells' ([`super::BounceBasis::mix`]).
+    pub fn bounce_basis(&self) -> Option<&super::BounceBasis> {
+        self.meta.nested.as_ref()?.basis.as_ref()
     }
 
     /// Number of sources (light weights a blend takes): the dome's cells, plus the fine cells of a

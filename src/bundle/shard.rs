@@ -175,7 +175,7 @@ pub fn merge(paths: &[PathBuf], output: &Path) -> Result<u64, BundleError> {
         ));
     }
     let parts: Vec<Bundle> = parts.into_iter().flatten().collect();
-    let frames = join(&parts);
+    let mut frames = join(&parts);
     if frames.object_albedo.is_empty() {
         return Err(inconsistent(
             output,
@@ -190,6 +190,22 @@ pub fn merge(paths: &[PathBuf], output: &Path) -> Result<u64, BundleError> {
         tile: [h.block_width, h.block_height],
         fine_split: meta.nested.as_ref().map(|n| n.split),
     };
+    // The parts keep one bounce source per coarse cell; the basis needs every block's frames, so
+    // the merge makes it, as one process does after its last block.
+    let basis = meta
+        .bake
+        .get("bounce_basis")
+        .and_then(serde_json::Value::as_f64);
+    if let (Some(e), Some(range)) = (basis.filter(|e| *e > 0.0), p0.bounce_sources()) {
+        frames.bounce_basis = Some(super::compress_bounce(
+            &mut frames,
+            (h.block_width, h.block_height),
+            range.start,
+            range.len(),
+            e,
+            h.precision,
+        ));
+    }
     write_bundle(
         output,
         &frames,
@@ -223,6 +239,7 @@ fn join(parts: &[Bundle]) -> BakedFrames {
         seconds: parts.iter().map(|p| p.header().bake_seconds).sum(),
         refined: p0.meta().nested.as_ref().and_then(|m| m.refined.clone()),
         shard: None,
+        bounce_basis: None,
     };
     for p in parts {
         for (o, &c) in out.class_map.iter_mut().zip(p.class_map()) {

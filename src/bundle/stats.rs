@@ -74,6 +74,7 @@ pub fn describe(b: &Bundle) -> serde_json::Value {
             "fine_plane_bytes": fine,
             "bounce_sources": b.bounce_sources().map_or(0, |r| r.len()),
             "bounce_plane_bytes": bounce,
+            "bounce_basis_residual": b.bounce_basis().map(|x| x.residual),
         })
     });
     json!({

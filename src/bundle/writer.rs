@@ -87,6 +87,7 @@ pub fn write_bundle(
             split,
             refined: frames.refined.clone(),
             bounce: frames.channels == 3,
+            basis: frames.bounce_basis.clone(),
         }),
         channels: frames.channels,
         shard: frames.shard,

@@ -12,6 +12,9 @@
 //! I_sun ≈ Σ_c α_c (F_c − T⁰_c),   α_c = |D ∩ c| / |c|   (|D ∩ c| from the disk's samples)
 //! ```
 //!
+//! (over a nested bundle `F_c − T⁰_c` is coarse cell `c`'s bounce source, and with a bounce basis
+//! `Σ_j U_cj V_j`, so the disk reads basis frame `j` at `Σ_c α_c U_cj`).
+//!
 //! `T⁰_c` is the bake's own direct transport, computed again with the bundle's seed and strata
 //! ([`point_transport`] is deterministic), so `F_c − T⁰_c` is the bake's bounced light to the f16
 //! rounding of the planes; where the bake dropped a faint `D` plane
@@ -78,6 +81,17 @@ impl SunBounce {
         if alpha.is_empty() {
             return None;
         }
+        // The bounce sources the disk's bounced light is read from, with their weights: its cells'
+        // (α_c), or with a bounce basis the basis frames at Σ_c α_c U_cj.
+        let reads: Vec<(usize, f64)> = match bundle.bounce_basis() {
+            None => alpha.clone(),
+            Some(b) => b
+                .mix
+                .chunks_exact(dome.len())
+                .enumerate()
+                .map(|(j, row)| (j, alpha.iter().map(|&(c, a)| a * f64::from(row[c])).sum()))
+                .collect(),
+        };
         // The direct transport of those cells as the bake made it: with a penumbra pass a cell's
         // estimate depends on its neighbours' first pass, so they are computed too.
         let mut only = vec![false; dome.len()];
@@ -117,7 +131,7 @@ impl SunBounce {
             let layout = bundle.set_layout(set);
             let mut out = vec![DVec3::ZERO; layout.len()];
             for (t, tile) in layout.tiles.iter().enumerate() {
-                for &(c, a) in &alpha {
+                for &(c, a) in &reads {
                     let [r, g, b] = [0, 1, 2].map(|ch| bundle.plane(set, t, 3 * (first + c) + ch));
                     for (j, k) in tile.clone().enumerate() {
                         let f = DVec3::new(
