@@ -56,10 +56,25 @@ fn four_shards_merged_are_the_one_process_bundle() {
         Path::new("tests/small-demo.toml"),
     )
     .unwrap();
+    // With a bounce basis: the parts keep one bounce source per coarse cell, and the merge makes
+    // the basis from all their blocks, as one process does after its last.
+    let basis = Pipeline::from_str(
+        &common::Fixture::small_demo()
+            .set("dome.cells", 36)
+            .set("bake.strata", 2)
+            .add("bake.fine_split", 4)
+            .add("bake.bounces", 1)
+            .add("bake.bounce_samples", 16)
+            .add("bake.bounce_basis", 0.05)
+            .text(),
+        Path::new("tests/small-demo.toml"),
+    )
+    .unwrap();
     for (name, p) in [
         ("direct", common::small_demo()),
         ("bounced", bounced),
         ("nested-bounced", nested),
+        ("nested-basis", basis),
     ] {
         let whole = dir.path().join(format!("{name}.bundle"));
         bake(&p, &whole, None);
@@ -71,6 +86,7 @@ fn four_shards_merged_are_the_one_process_bundle() {
             // A part is a bundle of its own blocks' pixels.
             let b = Bundle::open(&path).expect("a part opens");
             assert_eq!(b.meta().shard, shard(k, 4));
+            assert!(b.bounce_basis().is_none(), "{name}: a part has no basis");
             parts.push(path);
         }
         let merged = dir.path().join(format!("{name}.merged.bundle"));
@@ -87,6 +103,7 @@ fn four_shards_merged_are_the_one_process_bundle() {
         );
         let b = Bundle::open(&merged).expect("the merged bundle opens");
         assert_eq!(b.meta().shard, None);
+        assert_eq!(b.bounce_basis().is_some(), name == "nested-basis", "{name}");
     }
 }
 
