@@ -66,6 +66,11 @@ pub struct BouncesArgs {
     /// at its own weight.
     #[arg(long)]
     pub adaptive: bool,
+    /// With --adaptive: also bake each bounce bundle with its bounce sources replaced by their
+    /// low-rank basis (`[bake] bounce_basis`, the relative residual), comma-separated, e.g.
+    /// 0.01,0.03: one more row per value, scored on the same truth.
+    #[arg(long, value_delimiter = ',')]
+    pub bounce_basis: Vec<f32>,
 }
 
 /// Run the bench.
@@ -91,21 +96,36 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
     if args.bounces.is_empty() {
         anyhow::bail!("--bounces: give at least one count, e.g. 0,1,2");
     }
+    if !args.bounce_basis.is_empty() && !args.adaptive {
+        anyhow::bail!(
+            "--bounce-basis compresses the bounce sources of a nested dome: add --adaptive"
+        );
+    }
+    if let Some(e) = args.bounce_basis.iter().find(|e| !(**e > 0.0 && **e < 1.0)) {
+        anyhow::bail!("--bounce-basis {e}: expected residual fractions in (0, 1), e.g. 0.03");
+    }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let bake = |b: u32,
                 samples: u32,
+                basis: f32,
                 seed_offset: u64|
      -> anyhow::Result<(Pipeline, relight::bundle::Bundle)> {
         let mut p = Pipeline::from_str(&text, &origin)?;
         p.file.bake.bounces = b;
         p.file.bake.bounce_samples = samples;
+        p.file.bake.bounce_basis = basis;
         p.file.bake.seed += seed_offset;
         if args.penumbra_strata.is_some() {
             p.file.bake.penumbra_strata = args.penumbra_strata;
         }
         eprintln!(
-            "bundle with {b} bounces, {samples} paths a pixel (seed {})",
+            "bundle with {b} bounces, {samples} paths a pixel{} (seed {})",
+            if basis > 0.0 {
+                format!(", bounce basis {basis}")
+            } else {
+                String::new()
+            },
             p.file.bake.seed
         );
         let bundle = cached_bundle(&p, &p.cache_path())
@@ -115,30 +135,33 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
     if args.bounce_samples.is_empty() || args.bounce_samples.contains(&0) {
         anyhow::bail!("--bounce-samples: give path counts of at least 1, e.g. 64,256");
     }
-    // (bounces, samples, bundle); the bake's noise from a second bake with another seed, of
-    // the direct-only bundle and of the first bounce count above 0, per sample count.
+    // (bounces, samples, bounce basis, bundle); the bake's noise from a second bake with another
+    // seed, of the direct-only bundle and of the first bounce count above 0, per sample count.
     let mut bundles = Vec::new();
     let mut twins = Vec::new();
     let first_bounce = args.bounces.iter().copied().find(|&b| b > 0);
     for &b in &args.bounces {
         if b == 0 {
-            bundles.push((b, 0, bake(b, 256, 0)?));
-            twins.push((b, 0, bake(b, 256, 1)?.1));
+            bundles.push((b, 0, 0.0, bake(b, 256, 0.0, 0)?));
+            twins.push((b, 0, bake(b, 256, 0.0, 1)?.1));
             continue;
         }
         for &s in &args.bounce_samples {
-            bundles.push((b, s, bake(b, s, 0)?));
+            bundles.push((b, s, 0.0, bake(b, s, 0.0, 0)?));
             if Some(b) == first_bounce {
-                twins.push((b, s, bake(b, s, 1)?.1));
+                twins.push((b, s, bake(b, s, 0.0, 1)?.1));
+            }
+            for &e in &args.bounce_basis {
+                bundles.push((b, s, e, bake(b, s, e, 0)?));
             }
         }
     }
-    let p = &bundles[0].2.0;
+    let p = &bundles[0].3.0;
     let domain = p.dome.spec().domain;
     let (_, h) = p.camera.size();
     let mut rows = Vec::new();
     // The dome the light is sampled on: the fine level of a nested bundle.
-    let dome = relight::light::sampling_dome(&bundles[0].2.1);
+    let dome = relight::light::sampling_dome(&bundles[0].3.1);
     for (si, (name, sky)) in skies.iter().enumerate() {
         let r = cell_radiance(sky.as_ref(), dome);
         let cells = relight::env::CellsEnv::new(dome.clone(), r.clone());
@@ -165,7 +188,7 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
                 light,
                 bundles
                     .iter()
-                    .map(|(_, _, (_, bundle))| score(bundle, &r, &truth, args.repeats))
+                    .map(|(_, _, _, (_, bundle))| score(bundle, &r, &truth, args.repeats))
                     .collect::<Vec<_>>(),
             )];
             if light == "sky" && !sky.disks().is_empty() {
@@ -174,14 +197,14 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
                     sun_blends(sky.as_ref(), p, &bundles, &truth, args.repeats),
                 ));
             }
-            let t_ratio = truth_ratio(&truth, &bundles[0].2.1);
+            let t_ratio = truth_ratio(&truth, &bundles[0].3.1);
             for (light, scored) in &blends {
                 // One set of floor pixels for every bundle of a blend: where the truth's ratio
                 // or any bundle's is off 1 by over 1 %.
                 let maps: Vec<Vec<f32>> = bundles
                     .iter()
                     .zip(scored)
-                    .map(|((_, _, (_, bundle)), s)| ratio_map(bundle, &s.2))
+                    .map(|((_, _, _, (_, bundle)), s)| ratio_map(bundle, &s.2))
                     .collect();
                 let mask: Vec<bool> = (0..t_ratio.len())
                     .map(|i| {
@@ -190,7 +213,7 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
                     })
                     .collect();
                 let mut composites = Vec::new();
-                for (((b, samples, (_, bundle)), (acc, blend_ms, sums)), map) in
+                for (((b, samples, basis, (_, bundle)), (acc, blend_ms, sums)), map) in
                     bundles.iter().zip(scored).zip(&maps)
                 {
                     let (rel, max, n) = ratio_error(map, &t_ratio, &mask);
@@ -198,7 +221,7 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
                     // bundles).
                     let noise = twins
                         .iter()
-                        .filter(|_| *light != "sun")
+                        .filter(|_| *light != "sun" && *basis == 0.0)
                         .find(|(tb, ts, _)| tb == b && ts == samples)
                         .map(|(_, _, t)| bake_noise(bundle, t, &r));
                     rows.push(BounceRow {
@@ -210,6 +233,8 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
                         light: light.to_string(),
                         bounces: *b,
                         bounce_samples: *samples,
+                        bounce_basis: *basis,
+                        bounce_frames: bundle.bounce_sources().map_or(0, |r| r.len()),
                         truth_bounces: args.truth_bounces,
                         rel_rmse_object: acc.rel_rmse_object,
                         rel_rmse_shadow: rel,
@@ -252,7 +277,7 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
 fn sun_blends(
     sky: &dyn Environment,
     p: &Pipeline,
-    bundles: &[(u32, u32, (Pipeline, relight::bundle::Bundle))],
+    bundles: &[(u32, u32, f32, (Pipeline, relight::bundle::Bundle))],
     truth: &relight::eval::truth::TruthImages,
     repeats: usize,
 ) -> Vec<(
@@ -264,11 +289,11 @@ fn sun_blends(
     let disks = sky.disks();
     let r = cell_radiance(
         &relight::env::WithoutDisks(sky),
-        relight::light::sampling_dome(&bundles[0].2.1),
+        relight::light::sampling_dome(&bundles[0].3.1),
     );
     bundles
         .iter()
-        .map(|(_, _, (_, bundle))| {
+        .map(|(_, _, _, (_, bundle))| {
             let frames: Vec<SunFrames> = disks
                 .iter()
                 .map(|d| SunFrames::render(&p.camera, &p.scene, bundle, d, 16))
@@ -300,12 +325,13 @@ fn half_demo_text() -> anyhow::Result<String> {
 
 fn print_table(rows: &[BounceRow]) {
     println!(
-        "{:<14} {:<6} {:<7} {:>7} {:>6} {:>6} {:>10} {:>10} {:>9} {:>7} {:>9} {:>10} {:>9} {:>8}",
+        "{:<14} {:<6} {:<7} {:>7} {:>6} {:>12} {:>6} {:>10} {:>10} {:>9} {:>7} {:>9} {:>10} {:>9} {:>8}",
         "sky",
         "light",
         "dome",
         "bounces",
         "paths",
+        "bounce frames",
         "truth",
         "object %",
         "shadow %",
@@ -318,12 +344,17 @@ fn print_table(rows: &[BounceRow]) {
     );
     for r in rows {
         println!(
-            "{:<14} {:<6} {:<7} {:>7} {:>6} {:>6} {:>10.2} {:>10.2} {:>9.3} {:>7.3} {:>9.1} {:>10.1} {:>9.2} {:>8}",
+            "{:<14} {:<6} {:<7} {:>7} {:>6} {:>12} {:>6} {:>10.2} {:>10.2} {:>9.3} {:>7.3} {:>9.1} {:>10.1} {:>9.2} {:>8}",
             r.sky,
             r.light,
             r.dome,
             r.bounces,
             r.bounce_samples,
+            if r.bounce_basis > 0.0 {
+                format!("{} ({})", r.bounce_frames, r.bounce_basis)
+            } else {
+                r.bounce_frames.to_string()
+            },
             r.truth_bounces,
             100.0 * r.rel_rmse_object,
             100.0 * r.rel_rmse_shadow,

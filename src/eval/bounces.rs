@@ -30,6 +30,12 @@ pub struct BounceRow {
     pub bounces: u32,
     /// Paths per pixel of its bounces (`[bake] bounce_samples`; 0 without bounces).
     pub bounce_samples: u32,
+    /// `[bake] bounce_basis`: the relative residual its bounce sources were compressed to (0:
+    /// one per coarse cell).
+    pub bounce_basis: f32,
+    /// Bounce sources the bundle stores and an update blends (a nested dome's; 0 on a flat one,
+    /// whose cells carry their bounced light).
+    pub bounce_frames: usize,
     /// Bounces of the truth it is scored against.
     pub truth_bounces: u32,
     /// Relative RMSE of object radiance.
