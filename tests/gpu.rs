@@ -317,20 +317,35 @@ fn gpu_blends_rgb_transport_as_the_cpu() {
 /// the CPU's blend-then-add. An addend of the wrong size is refused by name.
 #[test]
 fn gpu_blends_nested_bounce_sources_and_adds_the_suns_as_the_cpu() {
-    use relight::light::{CutBudget, choose, every_source};
-    use relight::sun::SunFrames;
     let ctx = context();
     let dir = tempfile::tempdir().unwrap();
-    let text = common::Fixture::small_demo()
-        .set("dome.cells", 36)
-        .set("bake.strata", 2)
-        .add("bake.fine_split", 8)
-        .add("bake.bounces", 1)
-        .add("bake.bounce_samples", 8)
-        .text();
-    let p = relight::config::Pipeline::from_str(&text, std::path::Path::new("nb.toml")).unwrap();
-    let b = common::baked(&p, dir.path(), "nb.bundle");
-    assert!(b.bounce_sources().is_some() && b.channels() == 3);
+    // With one bounce source per coarse cell, and with their basis (signed frames and weights).
+    for basis in [0.0, 0.05] {
+        let mut f = common::Fixture::small_demo()
+            .set("dome.cells", 36)
+            .set("bake.strata", 2)
+            .add("bake.fine_split", 8)
+            .add("bake.bounces", 1)
+            .add("bake.bounce_samples", 8);
+        if basis > 0.0 {
+            f = f.add("bake.bounce_basis", basis);
+        }
+        let p = relight::config::Pipeline::from_str(&f.text(), std::path::Path::new("nb.toml"))
+            .unwrap();
+        let b = common::baked(&p, dir.path(), &format!("nb-{basis}.bundle"));
+        assert!(b.bounce_sources().is_some() && b.channels() == 3);
+        assert_eq!(b.bounce_basis().is_some(), basis > 0.0);
+        gpu_nested_bounce_and_suns(&ctx, &p, &b);
+    }
+}
+
+fn gpu_nested_bounce_and_suns(
+    ctx: &GpuContext,
+    p: &relight::config::Pipeline,
+    b: &relight::bundle::Bundle,
+) {
+    use relight::light::{CutBudget, choose, every_source};
+    use relight::sun::SunFrames;
     let (w, h) = (b.header().width, b.header().height);
     let plan = CompositePlan::new(&b);
     let gpu_l = GpuLighting::new(&ctx, &b, &plan).unwrap();

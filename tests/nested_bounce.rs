@@ -391,3 +391,26 @@ fn a_bounce_basis_stores_fewer_bounce_frames_within_its_residual() {
     // was made of: a few 2^-11 of the bounced light.
     assert!(object < 4.0 / 2048.0, "{object}");
 }
+
+/// `[bake] bounce_basis` out of its range, or without bounce sources to compress, is refused by
+/// name before anything is traced.
+#[test]
+fn a_bounce_basis_without_bounce_sources_or_out_of_range_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    for (f, want) in [
+        (nested(1).add("bake.bounce_basis", 1.5), "in 0..1"),
+        (nested(1).add("bake.bounce_basis", -0.1), "in 0..1"),
+        (nested(0).add("bake.bounce_basis", 0.03), "needs bounces"),
+        (
+            common::Fixture::small_demo()
+                .add("bake.bounces", 1)
+                .add("bake.bounce_basis", 0.03),
+            "fine_split",
+        ),
+    ] {
+        let e = relight::cache::bake_to(&pipeline(&f), &dir.path().join("x.bundle"), &|_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bounce_basis") && e.contains(want), "{e}");
+    }
+}

@@ -116,20 +116,32 @@ fn a_hundred_thousand_updates_stay_within_the_drift_bound() {
 /// means, and the cells' white planes share one stored copy, which the incremental blend adds as
 /// the full one does): the stale fraction stays within its bound after every update, and the
 /// incremental sums within the drift bound of a fresh blend of the weights they represent.
+///
+/// With the bounce sources' basis too (`[bake] bounce_basis`): its frames and weights are signed,
+/// and the bound holds with the frames' L1 energy.
 #[test]
 fn temporal_reuse_over_a_nested_bounce_bundle() {
+    temporal_over_nested_bounce(0.0);
+    temporal_over_nested_bounce(0.05);
+}
+
+fn temporal_over_nested_bounce(basis: f64) {
     use relight::light::{CutBudget, choose};
     let dir = tempfile::tempdir().unwrap();
-    let text = common::Fixture::small_demo()
+    let mut f = common::Fixture::small_demo()
         .set("dome.cells", 36)
         .set("bake.strata", 2)
         .add("bake.fine_split", 8)
         .add("bake.bounces", 1)
-        .add("bake.bounce_samples", 8)
-        .text();
-    let p = relight::config::Pipeline::from_str(&text, std::path::Path::new("tb.toml")).unwrap();
+        .add("bake.bounce_samples", 8);
+    if basis > 0.0 {
+        f = f.add("bake.bounce_basis", basis);
+    }
+    let p =
+        relight::config::Pipeline::from_str(&f.text(), std::path::Path::new("tb.toml")).unwrap();
     let b = common::baked(&p, dir.path(), "tb.bundle");
     assert!(b.bounce_sources().is_some());
+    assert_eq!(b.bounce_basis().is_some(), basis > 0.0);
     let fine = relight::light::sampling_dome(&b);
     let nf = fine.len();
     let energy = relight::prune::cell_energy(&b);
@@ -198,7 +210,7 @@ fn temporal_reuse_over_a_nested_bounce_bundle() {
     }
     let mean_cells = cells as f64 / 3000.0;
     eprintln!(
-        "nested bounce: {mean_cells:.1} sources per update, {full} full blends, the kept set \
+        "nested bounce (basis {basis}): {mean_cells:.1} sources per update, {full} full blends, the kept set \
          changed in {kept_changes} updates, worst drift {worst_drift:.2e}"
     );
     // The sun's moves change what the cut keeps: the check covers a changing kept set.
