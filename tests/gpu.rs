@@ -347,19 +347,19 @@ fn gpu_nested_bounce_and_suns(
     use relight::light::{CutBudget, choose, every_source};
     use relight::sun::SunFrames;
     let (w, h) = (b.header().width, b.header().height);
-    let plan = CompositePlan::new(&b);
-    let gpu_l = GpuLighting::new(&ctx, &b, &plan).unwrap();
-    let mut frames = GpuFrames::new(&ctx, &plan);
-    let nf = relight::light::sampling_dome(&b).len();
-    let energy = relight::prune::cell_energy(&b);
-    let variation = relight::cut::fine_variation(&b);
+    let plan = CompositePlan::new(b);
+    let gpu_l = GpuLighting::new(ctx, b, &plan).unwrap();
+    let mut frames = GpuFrames::new(ctx, &plan);
+    let nf = relight::light::sampling_dome(b).len();
+    let energy = relight::prune::cell_energy(b);
+    let variation = relight::cut::fine_variation(b);
     // The sun of `sunny:40:60` and a lamp, with colours of their own.
     let sky_disks = relight::env::ProceduralSky::parse("sunny:40:60").unwrap();
     let lamp = relight::env::ProceduralSky::parse("room").unwrap().lamps[0];
     let sun = sky_disks.sun.unwrap();
     let suns = [
-        SunFrames::render(&p.camera, &p.scene, &b, &sun, 8),
-        SunFrames::render(&p.camera, &p.scene, &b, &lamp, 8),
+        SunFrames::render(&p.camera, &p.scene, b, &sun, 8),
+        SunFrames::render(&p.camera, &p.scene, b, &lamp, 8),
     ];
     assert!(suns.iter().all(|s| s.bounced.is_some()), "bounced disks");
     // At their own radiance: the disks outshine the sky's cells (whose brightest is 50).
@@ -371,26 +371,26 @@ fn gpu_nested_bounce_and_suns(
         shadow: vec![[0.0; 3]; b.region().influence.len()],
         object_radiance: Vec::new(),
     };
-    let mut addend = zero(&b);
+    let mut addend = zero(b);
     SunFrames::add_all(&add, &mut addend);
     for seed in [1u64, 2] {
         let r = sky(nf, seed);
         let c = choose(
-            &b,
+            b,
             &energy,
             &variation,
             relight::prune::Pruning::None,
             CutBudget::Frames(200),
             &r,
         );
-        let (all_w, all_kept) = every_source(&b, &r);
+        let (all_w, all_kept) = every_source(b, &r);
         for (weights, kept, with_suns) in [
             (&c.weights, &c.report.kept, false),
             (&all_w, &all_kept, false),
             (&c.weights, &c.report.kept, true),
         ] {
             let (mut cpu, mut gpu) = (BlendSums::default(), BlendSums::default());
-            blend_into(&b, weights, kept, &mut cpu);
+            blend_into(b, weights, kept, &mut cpu);
             if with_suns {
                 SunFrames::add_all(&add, &mut cpu);
             }
@@ -419,7 +419,7 @@ fn gpu_nested_bounce_and_suns(
             if with_suns {
                 // The disks changed the blend (the check above is not of two plain blends).
                 let mut plain = BlendSums::default();
-                blend_into(&b, weights, kept, &mut plain);
+                blend_into(b, weights, kept, &mut plain);
                 let moved = plain
                     .unshadowed
                     .iter()
@@ -436,13 +436,13 @@ fn gpu_nested_bounce_and_suns(
                 let cam: Vec<u8> = (0..3 * w * h)
                     .map(|i| (hash4(6, u64::from(i), seed, 0) % 200) as u8)
                     .collect();
-                gpu_within_one_code(&mut frames, &map, seed, &cam, (&b, &cpu));
+                gpu_within_one_code(&mut frames, &map, seed, &cam, (b, &cpu));
             }
         }
     }
-    let mut short = zero(&b);
+    let mut short = zero(b);
     short.shadow.pop();
-    let (weights, _) = every_source(&b, &sky(nf, 3));
+    let (weights, _) = every_source(b, &sky(nf, 3));
     let e = gpu_l
         .blend_sums(&weights, &[0], Some(&short), &mut BlendSums::default())
         .unwrap_err()
