@@ -314,6 +314,14 @@ impl GpuLighting {
         addend: Option<&BlendSums>,
     ) -> Result<wgpu::CommandEncoder, GpuError> {
         let sources = self.cells / self.channels;
+        if r.len() != sources || kept.iter().any(|&i| i as usize >= sources) {
+            return Err(GpuError::Mismatch(format!(
+                "{} weights and kept cells up to {:?} for a bundle of {} sources",
+                r.len(),
+                kept.iter().max(),
+                sources
+            )));
+        }
         if let Some(a) = addend {
             let sets = [&a.object, &a.unshadowed, &a.shadow];
             if let Some((set, got)) = self
@@ -335,14 +343,6 @@ impl GpuLighting {
                         .write_buffer(&set.addend, 0, words(values.as_slice()));
                 }
             }
-        }
-        if r.len() != sources || kept.iter().any(|&i| i as usize >= sources) {
-            return Err(GpuError::Mismatch(format!(
-                "{} weights and kept cells up to {:?} for a bundle of {} sources",
-                r.len(),
-                kept.iter().max(),
-                sources
-            )));
         }
         // RGB transport: a weight per plane, masked to its channel (as `Bundle::plane_weights`).
         let expanded = (self.channels == 3).then(|| crate::bundle::rgb_plane_weights(r, kept));
