@@ -55,13 +55,25 @@ pub fn check_cut(bundle: &Bundle, cut: Option<CutBudget>) -> Result<CutBudget, S
 /// One line saying how `bundle` turns light into sources, for the start of a run.
 pub fn describe(bundle: &Bundle, pruning: Pruning, budget: CutBudget) -> String {
     match bundle.nested() {
-        Some(nd) => format!(
-            "light: the cut of {} coarse + {} fine cells ({} refined), {budget:?} per update \
-             ([run] pruning applies to flat bundles only)",
-            nd.coarse().len(),
-            nd.fine().len(),
-            nd.refined_count()
-        ),
+        Some(nd) => {
+            let bounce = match (bundle.bounce_sources(), bundle.bounce_basis()) {
+                (Some(r), Some(b)) => format!(
+                    ", and {} bounce frames (a basis of the coarse cells' bounced light, residual \
+                     {:.1} %)",
+                    r.len(),
+                    100.0 * b.residual
+                ),
+                (Some(r), None) => format!(", and {} bounce frames (one per coarse cell)", r.len()),
+                _ => String::new(),
+            };
+            format!(
+                "light: the cut of {} coarse + {} fine cells ({} refined), {budget:?} per update{bounce} \
+                 ([run] pruning applies to flat bundles only)",
+                nd.coarse().len(),
+                nd.fine().len(),
+                nd.refined_count()
+            )
+        }
         None => format!(
             "light: {} cells pruned by {pruning:?} per update",
             bundle.dome().len()
