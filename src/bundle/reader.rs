@@ -353,8 +353,8 @@ impl Bundle {
     /// Check every stored value: finite everywhere, and not negative where light cannot be (`T°`,
     /// `Tˢ`, albedo). `D` may be negative: an object that brightens the floor (interreflection)
     /// gives `Tˢ < T°`; so may a bounce basis frame ([`Bundle::bounce_basis`]), a combination of
-    /// frames with coefficients of either sign. A CRC-valid file can still hold such values (a buggy writer, a hand edit),
-    /// and one NaN in a plane would reach every pixel it touches.
+    /// frames with coefficients of either sign. A CRC-valid file can still hold such values (a
+    /// buggy writer, a hand edit), and one NaN in a plane would reach every pixel it touches.
     fn check_values(&self) -> Result<(), BundleError> {
         let bad = |why: String| BundleError::Inconsistent {
             path: self.path.clone(),
