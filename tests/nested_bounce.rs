@@ -414,3 +414,29 @@ fn a_bounce_basis_without_bounce_sources_or_out_of_range_is_refused() {
         assert!(e.contains("bounce_basis") && e.contains(want), "{e}");
     }
 }
+
+/// A bounce basis in the metadata that does not fit the bundle is refused by name (checksums
+/// fixed, so only the reader's checks stand between it and a blend): a rank above the coarse cells,
+/// and a rank the mix and the plane count disagree with.
+#[test]
+fn a_bounce_basis_that_does_not_fit_is_refused() {
+    let (dir, [_, _, _, b]) = bundles();
+    let good = std::fs::read(b.path()).unwrap();
+    let rank = b.bounce_basis().unwrap().rank;
+    // Edited in place, two digits for two (the checksums fixed after).
+    assert!((10..100).contains(&rank), "a two-digit rank: {rank}");
+    let key = format!("\"rank\":{rank}");
+    let at = good
+        .windows(key.len())
+        .position(|w| w == key.as_bytes())
+        .expect("the rank in the metadata");
+    for (rank, want) in [("99", "rank 99, expected 1..=36"), ("12", "mix of")] {
+        let mut bytes = good.clone();
+        bytes[at + 7..at + 9].copy_from_slice(rank.as_bytes());
+        relight::fuzz::fix_bundle_checksums(&mut bytes);
+        let p = dir.path().join("bad-basis.bundle");
+        std::fs::write(&p, &bytes).unwrap();
+        let e = Bundle::open(&p).unwrap_err().to_string();
+        assert!(e.contains("bad-basis.bundle") && e.contains(want), "{e}");
+    }
+}
