@@ -127,21 +127,62 @@ pub fn compress_bounce(
     assert_eq!(first + n, frames.cells, "the bounce sources come last");
     assert!(n <= MAX_BASIS_CELLS, "{n} bounce sources");
     let region = Region::from_class_map(&frames.class_map, frames.width, frames.height, tile);
-    let planes = 3 * frames.cells;
-    let layout = |s: usize| match s {
-        0 => &region.object,
-        _ => &region.influence,
+    let at = Bounce {
+        planes: 3 * frames.cells,
+        first,
+        n,
+        prec,
     };
-    // The Gram matrix of each set, over its tiles (in parallel) and channels.
+    let layouts = [&region.object, &region.influence, &region.influence];
     let mut gram = vec![0.0f64; n * n];
-    for (s, set) in frames.sets.iter().enumerate() {
-        let tiles = &layout(s).tiles;
-        let g = (0..tiles.len())
+    for (set, layout) in frames.sets.iter().zip(layouts) {
+        let g = at.gram(set, &layout.tiles);
+        let trace: f64 = (0..n).map(|i| g[i * n + i]).sum();
+        if trace > 0.0 {
+            gram.iter_mut().zip(&g).for_each(|(a, b)| *a += b / trace);
+        }
+    }
+    let basis = truncated_basis(&gram, n, max_residual);
+    for (set, layout) in frames.sets.iter_mut().zip(layouts) {
+        let old = std::mem::take(set);
+        *set = at.reencode(&old, &layout.tiles, &basis);
+    }
+    frames.cells = first + basis.rank as usize;
+    basis
+}
+
+/// Where a bundle's bounce sources are: planes per tile, the first bounce source, how many, and
+/// the precision of the values.
+struct Bounce {
+    planes: usize,
+    first: usize,
+    n: usize,
+    prec: Precision,
+}
+
+impl Bounce {
+    /// The bounce planes of tile `t` (`len` pixels) of `set`.
+    fn tile(&self, set: &EncodedSet, t: usize, len: usize) -> TilePlanes {
+        bounce_planes(
+            set,
+            self.planes,
+            t,
+            self.first..self.first + self.n,
+            len,
+            self.prec,
+        )
+    }
+
+    /// `G_PQ = Σ_{tiles, channels, pixels} B_P B_Q` over one set's `tiles` (in parallel), `n × n`
+    /// row-major, symmetric.
+    fn gram(&self, set: &EncodedSet, tiles: &[std::ops::Range<usize>]) -> Vec<f64> {
+        let n = self.n;
+        let mut g = (0..tiles.len())
             .into_par_iter()
             .fold(
                 || vec![0.0f64; n * n],
                 |mut g, t| {
-                    let b = bounce_planes(set, planes, t, first..first + n, tiles[t].len(), prec);
+                    let b = self.tile(set, t, tiles[t].len());
                     for c in 0..3 {
                         for i in 0..n {
                             let Some(x) = &b[i][c] else { continue };
@@ -162,56 +203,38 @@ pub fn compress_bounce(
                     a
                 },
             );
-        let trace: f64 = (0..n).map(|i| g[i * n + i]).sum();
-        if trace > 0.0 {
-            for i in 0..n {
-                for j in 0..=i {
-                    gram[i * n + j] += g[i * n + j] / trace;
-                }
+        for i in 0..n {
+            for j in 0..i {
+                g[j * n + i] = g[i * n + j];
             }
         }
+        g
     }
-    for i in 0..n {
-        for j in 0..i {
-            gram[j * n + i] = gram[i * n + j];
-        }
-    }
-    let eig = nalgebra::SymmetricEigen::new(nalgebra::DMatrix::from_row_slice(n, n, &gram));
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-    let lambda: Vec<f64> = order.iter().map(|&j| eig.eigenvalues[j].max(0.0)).collect();
-    let total: f64 = lambda.iter().sum();
-    // The fewest k whose discarded share is within the residual asked for.
-    let residual_of = |k: usize| -> f64 {
-        if total <= 0.0 {
-            return 0.0;
-        }
-        (lambda[k..].iter().sum::<f64>() / total).max(0.0).sqrt()
-    };
-    let k = (1..=n)
-        .find(|&k| residual_of(k) <= max_residual)
-        .unwrap_or(n);
-    let mix: Vec<f32> = (0..k)
-        .flat_map(|j| (0..n).map(move |p| (j, p)))
-        .map(|(j, p)| eig.eigenvectors[(p, order[j])] as f32)
-        .collect();
-    let basis = BounceBasis {
-        rank: k as u32,
-        mix,
-        residual: residual_of(k) as f32,
-    };
-    // Re-encode each set: the cells' planes as they were (shared planes still shared), then the
-    // k basis frames.
-    for s in 0..3 {
-        let tiles = layout(s).tiles.clone();
-        let old = std::mem::take(&mut frames.sets[s]);
+
+    /// `old` with its bounce planes replaced by the basis frames `V_j = Σ_P U_Pj B_P`: per tile
+    /// the cells' planes as they were (shared planes still shared), then the `k` frames.
+    fn reencode(
+        &self,
+        old: &EncodedSet,
+        tiles: &[std::ops::Range<usize>],
+        basis: &BounceBasis,
+    ) -> EncodedSet {
+        let (n, k) = (self.n, basis.rank as usize);
         let parts: Vec<EncodedSet> = (0..tiles.len())
             .into_par_iter()
             .map(|t| {
                 let len = tiles[t].len();
                 let mut out = EncodedSet::default();
-                copy_planes(&old, planes, t, 3 * first, len, prec, &mut out);
-                let b = bounce_planes(&old, planes, t, first..first + n, len, prec);
+                copy_planes(
+                    old,
+                    self.planes,
+                    t,
+                    3 * self.first,
+                    len,
+                    self.prec,
+                    &mut out,
+                );
+                let b = self.tile(old, t, len);
                 let mut values = vec![0.0f32; len * 3 * k];
                 for (j, row) in basis.mix.chunks_exact(n).enumerate() {
                     for (p, &u) in row.iter().enumerate() {
@@ -225,16 +248,14 @@ pub fn compress_bounce(
                 }
                 let mut tail = EncodedSet::default();
                 if len > 0 {
-                    tail.push_tile(&values, 3 * k, 3, prec);
+                    tail.push_tile(&values, 3 * k, 3, self.prec);
                 } else {
-                    tail.entries = vec![
-                        PlaneEntry {
-                            kind: PlaneKind::Zero,
-                            scale: 0.0,
-                            offset: 0,
-                        };
-                        3 * k
-                    ];
+                    let zero = PlaneEntry {
+                        kind: PlaneKind::Zero,
+                        scale: 0.0,
+                        offset: 0,
+                    };
+                    tail.entries = vec![zero; 3 * k];
                 }
                 out.append(tail);
                 out
@@ -244,10 +265,36 @@ pub fn compress_bounce(
         for p in parts {
             set.append(p);
         }
-        frames.sets[s] = set;
+        set
     }
-    frames.cells = first + k;
-    basis
+}
+
+/// The basis of the normalized Gram matrix `gram` (`n × n`, symmetric): its eigenvectors in
+/// decreasing eigenvalue, the fewest `k ≥ 1` whose discarded share `√(Σ_{j≥k} λ_j / Σ λ_j)` is at
+/// most `max_residual`.
+fn truncated_basis(gram: &[f64], n: usize, max_residual: f64) -> BounceBasis {
+    let eig = nalgebra::SymmetricEigen::new(nalgebra::DMatrix::from_row_slice(n, n, gram));
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let lambda: Vec<f64> = order.iter().map(|&j| eig.eigenvalues[j].max(0.0)).collect();
+    let total: f64 = lambda.iter().sum();
+    let residual_of = |k: usize| -> f64 {
+        if total <= 0.0 {
+            return 0.0;
+        }
+        (lambda[k..].iter().sum::<f64>() / total).max(0.0).sqrt()
+    };
+    let k = (1..=n)
+        .find(|&k| residual_of(k) <= max_residual)
+        .unwrap_or(n);
+    BounceBasis {
+        rank: k as u32,
+        mix: (0..k)
+            .flat_map(|j| (0..n).map(move |p| (j, p)))
+            .map(|(j, p)| eig.eigenvectors[(p, order[j])] as f32)
+            .collect(),
+        residual: residual_of(k) as f32,
+    }
 }
 
 /// Copy planes `0..count` of tile `t` of `old` into `out`, values included; a plane that shared
@@ -284,5 +331,62 @@ fn copy_planes(
         };
         previous = Some((e.offset, offset));
         out.entries.push(PlaneEntry { offset, ..e });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Frames that span two dimensions exactly: rank 2 at any residual, its residual 0, the rows
+    /// orthonormal and spanning the frames (each frame's projection on them is itself); asking
+    /// for less than the second direction's share keeps one.
+    #[test]
+    fn the_basis_of_frames_of_rank_two() {
+        let n = 5;
+        // B_P = a_P X + b_P Y, X ⊥ Y, |X|² = 4, |Y|² = 1: G = 4 a aᵀ + b bᵀ.
+        let (a, b) = ([1.0, 2.0, 0.5, 0.0, 1.0], [0.0, 1.0, -1.0, 2.0, 0.5]);
+        let gram: Vec<f64> = (0..n * n)
+            .map(|i| 4.0 * a[i / n] * a[i % n] + b[i / n] * b[i % n])
+            .collect();
+        let basis = truncated_basis(&gram, n, 1e-6);
+        assert_eq!(basis.rank, 2);
+        assert!(basis.residual < 1e-6, "{}", basis.residual);
+        // a and b lie in the rows' span: their projections on the two rows keep their norms.
+        let (ra, rb) = (&basis.mix[..n], &basis.mix[n..]);
+        let proj = |v: &[f64]| -> f64 {
+            let x: f64 = ra.iter().zip(v).map(|(u, v)| f64::from(*u) * v).sum();
+            let y: f64 = rb.iter().zip(v).map(|(u, v)| f64::from(*u) * v).sum();
+            x * x + y * y
+        };
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>();
+        assert!((proj(&a) - norm(&a)).abs() < 1e-5);
+        assert!((proj(&b) - norm(&b)).abs() < 1e-5);
+        let dot: f32 = (0..n).map(|p| basis.mix[p] * basis.mix[n + p]).sum();
+        assert!(dot.abs() < 1e-6, "{dot}");
+        // The second direction's share of the energy is small but not zero: a residual above it
+        // keeps one frame, below it two.
+        let lambda2 = {
+            let e = nalgebra::SymmetricEigen::new(nalgebra::DMatrix::from_row_slice(n, n, &gram));
+            let mut v: Vec<f64> = e.eigenvalues.iter().copied().collect();
+            v.sort_by(|x, y| y.total_cmp(x));
+            v[1] / (v[0] + v[1])
+        };
+        assert_eq!(truncated_basis(&gram, n, 1.01 * lambda2.sqrt()).rank, 1);
+        assert_eq!(truncated_basis(&gram, n, 0.99 * lambda2.sqrt()).rank, 2);
+    }
+
+    /// Weights mix as `m_j = Σ_P U_Pj w_P`.
+    #[test]
+    fn weights_mix_through_the_rows() {
+        let basis = BounceBasis {
+            rank: 2,
+            mix: vec![1.0, 0.0, 0.0, 0.6, 0.8, 0.0],
+            residual: 0.0,
+        };
+        assert_eq!(
+            basis.mix(&[2.0f32, 3.0, 5.0]),
+            vec![2.0, 0.6 * 2.0 + 0.8 * 3.0]
+        );
     }
 }
