@@ -309,8 +309,8 @@ pub struct RunSpec {
     /// The sun and lamps as sources of their own ([`crate::sun`]): found in each probe frame,
     /// taken out of the dome, their disks traced (again when one moves by `retrace-deg`) by a
     /// background stage; `sun = { retrace-deg = 0.1, side = 16, max-sources = 8 }`, `sun = {}`
-    /// for the defaults. Off when absent; CPU only, with the probe's light, not with
-    /// `ambient_fill` or `temporal`.
+    /// for the defaults. Off when absent; with the probe's light, on the CPU or the GPU backend
+    /// (whose blend adds the disks' light), not with `ambient_fill` or `temporal`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sun: Option<crate::sun::SunSettings>,
     /// Where the blend and the composite run: `"cpu"` (default), `"gpu"` (a GPU adapter, a CPU one
