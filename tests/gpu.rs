@@ -279,22 +279,8 @@ fn gpu_blends_rgb_transport_as_the_cpu() {
         let (mut cpu, mut gpu) = (BlendSums::default(), BlendSums::default());
         blend_into(&b, &r, &kept, &mut cpu);
         gpu_l.blend_sums(&r, &kept, None, &mut gpu).unwrap();
-        let scale = cpu
-            .unshadowed
-            .iter()
-            .flatten()
-            .fold(0.0f32, |m, v| m.max(v.abs()));
-        for (x, y) in [
-            (&gpu.object, &cpu.object),
-            (&gpu.unshadowed, &cpu.unshadowed),
-            (&gpu.shadow, &cpu.shadow),
-        ]
-        .into_iter()
-        .flat_map(|(a, c)| a.iter().flatten().zip(c.iter().flatten()))
-        {
-            // As for scalar transport: the same f32 sums, fused or not (bound 1e-5).
-            assert!((x - y).abs() <= 1e-5 * scale, "{x} vs {y}");
-        }
+        // As for scalar transport: the same f32 sums, fused or not.
+        assert_sums_within(&gpu, &cpu, "rgb");
         let mut map = GainMap::default();
         gpu_l
             .update(&r, &kept, None, None, &plan, &mut map)
@@ -310,6 +296,26 @@ fn gpu_blends_rgb_transport_as_the_cpu() {
     }
 }
 
+/// Every value of the GPU's sums within 1e-5 of the largest unshadowed sum of the CPU's: the same
+/// f32 sums, fused or in another order (measured 2.1e-7 for scalar transport, a fiftieth).
+fn assert_sums_within(gpu: &BlendSums, cpu: &BlendSums, what: &str) {
+    let scale = cpu
+        .unshadowed
+        .iter()
+        .flatten()
+        .fold(0.0f32, |m, v| m.max(v.abs()));
+    for (x, y) in [
+        (&gpu.object, &cpu.object),
+        (&gpu.unshadowed, &cpu.unshadowed),
+        (&gpu.shadow, &cpu.shadow),
+    ]
+    .into_iter()
+    .flat_map(|(a, c)| a.iter().flatten().zip(c.iter().flatten()))
+    {
+        assert!((x - y).abs() <= 1e-5 * scale, "{what}: {x} vs {y}");
+    }
+}
+
 /// A nested bundle with bounce sources (`[bake] bounces` with `fine_split`: white cells' planes
 /// sharing one stored copy, RGB bounce frames after them) and `[run] sun`'s disks on the GPU: the
 /// cut's sources and every source blend as on the CPU, and the disks' light (direct and bounced,
@@ -321,17 +327,7 @@ fn gpu_blends_nested_bounce_sources_and_adds_the_suns_as_the_cpu() {
     let dir = tempfile::tempdir().unwrap();
     // With one bounce source per coarse cell, and with their basis (signed frames and weights).
     for basis in [0.0, 0.05] {
-        let mut f = common::Fixture::small_demo()
-            .set("dome.cells", 36)
-            .set("bake.strata", 2)
-            .add("bake.fine_split", 8)
-            .add("bake.bounces", 1)
-            .add("bake.bounce_samples", 8);
-        if basis > 0.0 {
-            f = f.add("bake.bounce_basis", basis);
-        }
-        let p = relight::config::Pipeline::from_str(&f.text(), std::path::Path::new("nb.toml"))
-            .unwrap();
+        let p = common::nested_bounce(8, 8, basis);
         let b = common::baked(&p, dir.path(), &format!("nb-{basis}.bundle"));
         assert!(b.bounce_sources().is_some() && b.channels() == 3);
         assert_eq!(b.bounce_basis().is_some(), basis > 0.0);
@@ -396,30 +392,17 @@ fn gpu_nested_bounce_and_suns(
             }
             let a = with_suns.then_some(&addend);
             gpu_l.blend_sums(weights, kept, a, &mut gpu).unwrap();
-            let scale = cpu
-                .unshadowed
-                .iter()
-                .flatten()
-                .fold(0.0f32, |m, v| m.max(v.abs()));
-            for (x, y) in [
-                (&gpu.object, &cpu.object),
-                (&gpu.unshadowed, &cpu.unshadowed),
-                (&gpu.shadow, &cpu.shadow),
-            ]
-            .into_iter()
-            .flat_map(|(a, c)| a.iter().flatten().zip(c.iter().flatten()))
-            {
-                // The same f32 sums in another order (the addend summed from zero, then added
-                // once): 1e-5 of the largest, as for the plain blend.
-                assert!(
-                    (x - y).abs() <= 1e-5 * scale,
-                    "{x} vs {y} (suns: {with_suns})"
-                );
-            }
+            // The same f32 sums in another order (the addend summed from zero, then added once).
+            assert_sums_within(&gpu, &cpu, if with_suns { "suns" } else { "plain" });
             if with_suns {
                 // The disks changed the blend (the check above is not of two plain blends).
                 let mut plain = BlendSums::default();
                 blend_into(b, weights, kept, &mut plain);
+                let scale = cpu
+                    .unshadowed
+                    .iter()
+                    .flatten()
+                    .fold(0.0f32, |m, v| m.max(v.abs()));
                 let moved = plain
                     .unshadowed
                     .iter()

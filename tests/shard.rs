@@ -45,31 +45,10 @@ fn four_shards_merged_are_the_one_process_bundle() {
     .unwrap();
     // A nested dome with bounces: its cells' white planes share their values, which the merge
     // must carry over as they are.
-    let nested = Pipeline::from_str(
-        &common::Fixture::small_demo()
-            .set("dome.cells", 36)
-            .set("bake.strata", 2)
-            .add("bake.fine_split", 4)
-            .add("bake.bounces", 1)
-            .add("bake.bounce_samples", 16)
-            .text(),
-        Path::new("tests/small-demo.toml"),
-    )
-    .unwrap();
+    let nested = common::nested_bounce(4, 16, 0.0);
     // With a bounce basis: the parts keep one bounce source per coarse cell, and the merge makes
     // the basis from all their blocks, as one process does after its last.
-    let basis = Pipeline::from_str(
-        &common::Fixture::small_demo()
-            .set("dome.cells", 36)
-            .set("bake.strata", 2)
-            .add("bake.fine_split", 4)
-            .add("bake.bounces", 1)
-            .add("bake.bounce_samples", 16)
-            .add("bake.bounce_basis", 0.05)
-            .text(),
-        Path::new("tests/small-demo.toml"),
-    )
-    .unwrap();
+    let basis = common::nested_bounce(4, 16, 0.05);
     for (name, p) in [
         ("direct", common::small_demo()),
         ("bounced", bounced),

@@ -64,17 +64,7 @@ fn a_hundred_thousand_updates_stay_within_the_drift_bound() {
         if k % 5000 == 4999 {
             // Drift: the incremental sums against a fresh blend of the weights they represent.
             blend_into(&b, t.represented(), &all, &mut fresh);
-            let sets = [
-                (&t.sums().object, &fresh.object),
-                (&t.sums().unshadowed, &fresh.unshadowed),
-                (&t.sums().shadow, &fresh.shadow),
-            ];
-            for (a, f) in sets {
-                let scale = f.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
-                for (x, y) in a.iter().flatten().zip(f.iter().flatten()) {
-                    worst_drift = worst_drift.max((x - y).abs() / scale);
-                }
-            }
+            worst_drift = worst_drift.max(drift(t.sums(), &fresh));
             // What the compositor shows: temporal blend vs a fresh blend of the true weights.
             blend_into(&b, &r, &all, &mut fresh);
             compositor
@@ -128,17 +118,7 @@ fn temporal_reuse_over_a_nested_bounce_bundle() {
 fn temporal_over_nested_bounce(basis: f64) {
     use relight::light::{CutBudget, choose};
     let dir = tempfile::tempdir().unwrap();
-    let mut f = common::Fixture::small_demo()
-        .set("dome.cells", 36)
-        .set("bake.strata", 2)
-        .add("bake.fine_split", 8)
-        .add("bake.bounces", 1)
-        .add("bake.bounce_samples", 8);
-    if basis > 0.0 {
-        f = f.add("bake.bounce_basis", basis);
-    }
-    let p =
-        relight::config::Pipeline::from_str(&f.text(), std::path::Path::new("tb.toml")).unwrap();
+    let p = common::nested_bounce(8, 8, basis);
     let b = common::baked(&p, dir.path(), "tb.bundle");
     assert!(b.bounce_sources().is_some());
     assert_eq!(b.bounce_basis().is_some(), basis > 0.0);
@@ -195,17 +175,7 @@ fn temporal_over_nested_bounce(basis: f64) {
             // left stale).
             let all: Vec<u32> = (0..b.sources() as u32).collect();
             blend_into(&b, t.represented(), &all, &mut fresh);
-            let sets = [
-                (&t.sums().object, &fresh.object),
-                (&t.sums().unshadowed, &fresh.unshadowed),
-                (&t.sums().shadow, &fresh.shadow),
-            ];
-            for (a, f) in sets {
-                let scale = f.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
-                for (x, y) in a.iter().flatten().zip(f.iter().flatten()) {
-                    worst_drift = worst_drift.max((x - y).abs() / scale);
-                }
-            }
+            worst_drift = worst_drift.max(drift(t.sums(), &fresh));
         }
     }
     let mean_cells = cells as f64 / 3000.0;
@@ -218,4 +188,23 @@ fn temporal_over_nested_bounce(basis: f64) {
     // As for the flat bundle (its measured 1.9e-6, 5x): an alias's plane added twice or not at
     // all would be off by a cell's whole weight.
     assert!(worst_drift < 1e-5, "drift {worst_drift}");
+}
+
+/// The incremental sums' largest difference from a fresh blend, per set relative to the fresh
+/// set's largest value.
+fn drift(sums: &BlendSums, fresh: &BlendSums) -> f32 {
+    [
+        (&sums.object, &fresh.object),
+        (&sums.unshadowed, &fresh.unshadowed),
+        (&sums.shadow, &fresh.shadow),
+    ]
+    .into_iter()
+    .map(|(a, f)| {
+        let scale = f.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+        a.iter()
+            .flatten()
+            .zip(f.iter().flatten())
+            .fold(0.0f32, |m, (x, y)| m.max((x - y).abs() / scale))
+    })
+    .fold(0.0, f32::max)
 }

@@ -101,6 +101,22 @@ pub fn small_demo() -> Pipeline {
     Pipeline::from_str(&small_demo_text(), Path::new("tests/small-demo.toml")).expect("small demo")
 }
 
+/// The small demo on a nested dome with one bounce: 36 coarse cells split `split × split`, 2 × 2
+/// strata per fine cell, `samples` bounce paths a pixel, and its bounce sources as a basis within
+/// residual `basis` (`[bake] bounce_basis`; 0: one per coarse cell).
+pub fn nested_bounce(split: u32, samples: u32, basis: f64) -> Pipeline {
+    let mut f = Fixture::small_demo()
+        .set("dome.cells", 36)
+        .set("bake.strata", 2)
+        .add("bake.fine_split", split)
+        .add("bake.bounces", 1)
+        .add("bake.bounce_samples", samples);
+    if basis > 0.0 {
+        f = f.add("bake.bounce_basis", basis);
+    }
+    Pipeline::from_str(&f.text(), Path::new("tests/nested-bounce.toml")).expect("nested bounce")
+}
+
 /// Bake `p` into `dir/name` and open the bundle.
 pub fn baked(p: &Pipeline, dir: &Path, name: &str) -> relight::bundle::Bundle {
     let frames =
