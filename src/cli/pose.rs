@@ -12,7 +12,8 @@ pub struct PoseArgs {
     /// The pipeline whose camera (lens) took the frame.
     pub pipeline: PathBuf,
     /// The camera frame (PNG or JPEG, sRGB) with the board lying flat on the ground, all of it
-    /// in view.
+    /// in view; or a directory of frames of the still camera (its PNG and JPEG files), for one
+    /// pose averaged over them with its spread.
     pub frame: PathBuf,
     /// The board: `checker:COLSxROWS`, counted in squares (e.g. checker:9x6; one count even, one
     /// odd). `relight calib board` draws one to print.
@@ -57,9 +58,19 @@ pub struct BenchPoseArgs {
 pub fn pose(a: &PoseArgs) -> anyhow::Result<()> {
     let board = Board::parse(&a.marker, a.size).map_err(anyhow::Error::msg)?;
     let p = relight::config::Pipeline::load(&a.pipeline)?;
-    let rgb = super::still::read_photo(&p, &a.frame, &a.pipeline)?;
-    let found = relight::calib::marker::find_pose(&rgb, &p.camera.lens, &board)
-        .map_err(|e| anyhow::anyhow!("{}: no {} board found: {e}", a.frame.display(), a.marker))?;
+    let found = if a.frame.is_dir() {
+        pose_of_frames(&p, a, &board)?
+    } else {
+        let rgb = super::still::read_photo(&p, &a.frame, &a.pipeline)?;
+        let (found, notes) = relight::calib::marker::find_board(&rgb, &p.camera.lens, &board)
+            .map_err(|e| {
+                anyhow::anyhow!("{}: no {} board found: {e}", a.frame.display(), a.marker)
+            })?;
+        for n in notes {
+            eprintln!("{}: {n}", a.frame.display());
+        }
+        found
+    };
     let c = found.camera_position();
     eprintln!(
         "found the {}x{} board ({} corners, RMS reprojection {:.3} px); the camera is at \
@@ -99,6 +110,70 @@ pub fn pose(a: &PoseArgs) -> anyhow::Result<()> {
         eprintln!("wrote {} with this [camera.pose]", out.display());
     }
     Ok(())
+}
+
+/// The pose averaged over the PNG and JPEG frames in the directory `a.frame`, each frame's
+/// outcome and the spread on stderr; frames without the board are named and left out.
+fn pose_of_frames(
+    p: &relight::config::Pipeline,
+    a: &PoseArgs,
+    board: &Board,
+) -> anyhow::Result<relight::calib::marker::MarkerPose> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&a.frame)
+        .with_context(|| format!("reading the directory {}", a.frame.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|f| {
+            f.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                ["png", "jpg", "jpeg"]
+                    .iter()
+                    .any(|x| e.eq_ignore_ascii_case(x))
+            })
+        })
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        anyhow::bail!(
+            "{}: no PNG or JPEG frames in the directory",
+            a.frame.display()
+        );
+    }
+    let bar = super::progress::count("frames", files.len() as u64, "frames");
+    let mut poses = Vec::new();
+    let mut missed = Vec::new();
+    for f in &files {
+        let rgb = super::still::read_photo(p, f, &a.pipeline)?;
+        match relight::calib::marker::find_board(&rgb, &p.camera.lens, board) {
+            Ok((pose, notes)) => {
+                for n in notes {
+                    bar.println(format!("{}: {n}", f.display()));
+                }
+                poses.push(pose);
+            }
+            Err(e) => missed.push(format!("{}: {e}", f.display())),
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    for m in &missed {
+        eprintln!("left out {m}");
+    }
+    let Some(mean) = relight::calib::marker::mean_pose(&poses) else {
+        anyhow::bail!(
+            "{}: no {} board found in any of its {} frames",
+            a.frame.display(),
+            a.marker,
+            files.len()
+        );
+    };
+    eprintln!(
+        "the board in {} of {} frames; their poses spread by {:.2} mm RMS (camera centre) and \
+         {:.3}° at most (rotation) about the mean",
+        mean.frames,
+        files.len(),
+        1e3 * mean.position_rms_m,
+        mean.rotation_max_deg
+    );
+    Ok(mean.pose)
 }
 
 /// `relight calib board`.

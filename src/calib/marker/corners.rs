@@ -14,8 +14,20 @@ use glam::{DMat2, DVec2};
 /// Gaussian σ of the smoothing, pixels.
 pub const SMOOTHING: f64 = 1.2;
 
-/// Half side of the refinement window, pixels.
+/// Half side of the refinement window for a detection, pixels.
 pub const WINDOW: i32 = 4;
+
+/// Radius of the ring a detection's x-junction test reads, pixels.
+pub const RING: f64 = 3.0;
+
+/// Where the lattice knows the squares' size, its window's half side and its ring's radius are
+/// this share of the spacing between corners (in pixels), at least [`WINDOW`] and [`RING`] and
+/// at most [`MAX_WINDOW`]: on a board near the camera a corner's blur and the print's rounding
+/// fill a 3-pixel ring (OpenCV's `cornerSubPix` takes an 11-pixel half window on these photos).
+pub const SPACING_SHARE: f64 = 0.25;
+
+/// The largest half window and ring, pixels.
+pub const MAX_WINDOW: i32 = 9;
 
 /// A luminance image, row-major.
 #[derive(Debug, Clone)]
@@ -49,6 +61,12 @@ impl Gray {
         let x = x.clamp(0, self.width as i64 - 1) as usize;
         let y = y.clamp(0, self.height as i64 - 1) as usize;
         self.v[y * self.width + x]
+    }
+
+    /// Bilinear value at `px` (pixel coordinates: the centre of pixel `x` at `x + 0.5`), the
+    /// nearest edge pixel's beyond the frame.
+    pub fn sample(&self, px: DVec2) -> f64 {
+        bilinear(self, px - DVec2::splat(0.5))
     }
 
     /// Separable Gaussian of σ `sigma`.
@@ -91,7 +109,11 @@ impl Gray {
 /// Subpixel saddle points of `gray` (pixel coordinates, the centre of pixel `x` at `x + 0.5`),
 /// strongest first.
 pub fn find_corners(gray: &Gray) -> Vec<DVec2> {
-    let s = gray.smoothed(SMOOTHING);
+    find_corners_smoothed(&gray.smoothed(SMOOTHING))
+}
+
+/// [`find_corners`] on a frame already smoothed by [`SMOOTHING`].
+pub fn find_corners_smoothed(s: &Gray) -> Vec<DVec2> {
     let (w, h) = (s.width as i64, s.height as i64);
     let mut response = vec![0.0f32; s.v.len()];
     for y in 1..h - 1 {
@@ -131,8 +153,8 @@ pub fn find_corners(gray: &Gray) -> Vec<DVec2> {
             if !is_max {
                 continue;
             }
-            if let Some(q) = refine(&s, DVec2::new(x as f64, y as f64)) {
-                if is_x_junction(&s, q) {
+            if let Some(q) = refine(s, DVec2::new(x as f64, y as f64), WINDOW) {
+                if is_x_junction(s, q, RING, DETECTION_HARMONIC_RATIO) {
                     found.push((v, q + DVec2::splat(0.5)));
                 }
             }
@@ -140,6 +162,20 @@ pub fn find_corners(gray: &Gray) -> Vec<DVec2> {
     }
     found.sort_by(|a, b| b.0.total_cmp(&a.0));
     found.into_iter().map(|(_, q)| q).collect()
+}
+
+/// The x-junction nearest `px` (pixel coordinates, as [`find_corners`] gives them) in `smooth`
+/// (the frame smoothed by [`SMOOTHING`]) on a board whose corners are `spacing` pixels apart:
+/// the refinement started there, kept when it converges within 3 pixels on a point whose ring
+/// alternates as an x-junction's does, window and ring scaled by [`SPACING_SHARE`]. How the
+/// lattice finds a corner the saddle response left out (under a hand's shadow, at low contrast,
+/// blurred) and refines every corner it takes (as `cornerSubPix` after OpenCV's quads).
+pub fn refine_at(smooth: &Gray, px: DVec2, spacing: f64) -> Option<DVec2> {
+    let scaled = SPACING_SHARE * spacing;
+    let window = (scaled.round() as i32).clamp(WINDOW, MAX_WINDOW);
+    let ring = scaled.clamp(RING, f64::from(MAX_WINDOW));
+    let q = refine(smooth, px - DVec2::splat(0.5), window)?;
+    is_x_junction(smooth, q, ring, LATTICE_HARMONIC_RATIO).then(|| q + DVec2::splat(0.5))
 }
 
 /// Bilinear value of `s` at continuous pixel-index coordinates `p`.
@@ -154,20 +190,22 @@ fn bilinear(s: &Gray, p: DVec2) -> f64 {
     a * (1.0 - fx) * (1.0 - fy) + b * fx * (1.0 - fy) + c * (1.0 - fx) * fy + d * fx * fy
 }
 
-/// The gradient-orthogonality refinement from `q0` (pixel-index coordinates).
-fn refine(s: &Gray, q0: DVec2) -> Option<DVec2> {
+/// The gradient-orthogonality refinement from `q0` (pixel-index coordinates) over a window of
+/// half side `window`, Gaussian-weighted with σ of 0.6 of it.
+fn refine(s: &Gray, q0: DVec2, window: i32) -> Option<DVec2> {
+    let sigma = 0.6 * f64::from(window);
     let mut q = q0;
     for _ in 0..20 {
         let (mut a, mut b) = (DMat2::ZERO, DVec2::ZERO);
-        for dy in -WINDOW..=WINDOW {
-            for dx in -WINDOW..=WINDOW {
+        for dy in -window..=window {
+            for dx in -window..=window {
                 let p = q + DVec2::new(f64::from(dx), f64::from(dy));
                 let g = DVec2::new(
                     0.5 * (bilinear(s, p + DVec2::X) - bilinear(s, p - DVec2::X)),
                     0.5 * (bilinear(s, p + DVec2::Y) - bilinear(s, p - DVec2::Y)),
                 );
                 // A Gaussian weight keeps the window's far edges (the next corners) out.
-                let wgt = (-(f64::from(dx * dx + dy * dy)) / (2.0 * 2.5 * 2.5)).exp();
+                let wgt = (-(f64::from(dx * dx + dy * dy)) / (2.0 * sigma * sigma)).exp();
                 let ggt = DMat2::from_cols(g * g.x, g * g.y) * wgt;
                 a += ggt;
                 b += ggt * p;
@@ -189,15 +227,24 @@ fn refine(s: &Gray, q0: DVec2) -> Option<DVec2> {
     Some(q)
 }
 
+/// A detection's ring must have its second angular harmonic this many times its first.
+pub const DETECTION_HARMONIC_RATIO: f64 = 2.0;
+
+/// A corner refined where a lattice predicts one needs its second harmonic only above its first:
+/// the lattice's test of the squares around it is the stronger check, and a board's two light
+/// squares under uneven light (one in a hand's shadow) differ enough in linear luminance to give
+/// a true corner a first harmonic of half its second (measured on OpenCV's `right07.jpg`).
+pub const LATTICE_HARMONIC_RATIO: f64 = 1.0;
+
 /// Whether the ring around `q` alternates dark, light, dark, light (an x-junction): on 16 samples
-/// at 3 pixels, the second angular harmonic (two periods a turn) dominates the first (an edge, or
-/// one square's corner, is one period), with a contrast of at least a tenth of the mean.
-fn is_x_junction(s: &Gray, q: DVec2) -> bool {
+/// at `ring` pixels, the second angular harmonic (two periods a turn) is `ratio` times the first (an
+/// edge, or one square's corner, is one period), with a contrast of at least a tenth of the mean.
+fn is_x_junction(s: &Gray, q: DVec2, ring: f64, ratio: f64) -> bool {
     let n = 16;
     let (mut mean, mut a1, mut a2) = (0.0, DVec2::ZERO, DVec2::ZERO);
     for k in 0..n {
         let a = std::f64::consts::TAU * f64::from(k) / f64::from(n);
-        let v = bilinear(s, q + DVec2::new(a.cos(), a.sin()) * 3.0);
+        let v = bilinear(s, q + DVec2::new(a.cos(), a.sin()) * ring);
         mean += v;
         a1 += DVec2::new(a.cos(), a.sin()) * v;
         a2 += DVec2::new((2.0 * a).cos(), (2.0 * a).sin()) * v;
@@ -207,5 +254,5 @@ fn is_x_junction(s: &Gray, q: DVec2) -> bool {
         a1.length() * 2.0 / f64::from(n),
         a2.length() * 2.0 / f64::from(n),
     );
-    mean > 0.0 && a2 > 2.0 * a1 && a2 > 0.1 * mean
+    mean > 0.0 && a2 > ratio * a1 && a2 > 0.1 * mean
 }

@@ -1,21 +1,58 @@
-//! The detected corners ordered into the board's lattice.
+//! The detected corners ordered into the board's lattice, grown from seeds and checked square by
+//! square (after libcbdetect's growing of a chessboard from seed corners, Geiger et al., ICRA 2012,
+//! with OpenCV's habit of taking a corner only where the squares around it are a checkerboard's).
 //!
 //! In undistorted normalized coordinates (each corner's ray through the pipeline's lens, `x/z`,
-//! `y/z`) the ground plane maps to the image by one homography, so the whole lattice follows from
-//! four corners: a seed (the strongest corners first, then those nearest the detections'
-//! centroid), its nearest neighbour, the
-//! neighbour most across from that one, and the corner that closes their quad. Their homography
-//! predicts every lattice point; the detections within a quarter of the local spacing are
-//! matched, the homography refitted to all matches (DLT, Hartley-normalized), and again until the
-//! matches stop growing. The matched extent must be the board's `(cols − 1) × (rows − 1)` inner
-//! corners (either way round); of its four turns and flips, the two mirror images put the camera
-//! under the ground and are dropped, and of the two turns the board's colours choose: the square
-//! at the lowest `x` and `y` is black (the other turn, by 180°, reads every colour inverted).
+//! `y/z`) a flat board maps to the image by one homography, so a lattice follows from four
+//! corners: a seed, its nearest neighbour, the neighbour most across from that one, and the corner
+//! that closes their quad. Their homography predicts the lattice points around the matched ones;
+//! each is taken from the detections within a quarter of the local spacing or, where the saddle
+//! response left it out (a hand's shadow, low contrast, blur), found by refining from the
+//! prediction ([`super::corners::refine_at`]). A point joins only if the four squares around it
+//! read as the checkerboard says: the two its parity calls dark both darker than the two it calls
+//! light ([`CONTRAST`]). Clutter corners that happen to sit on a predicted point fail that test,
+//! and so does every point past the board's edge (its outer squares border the white margin), so
+//! a lattice stops at the board. The homography is refitted (DLT, Hartley-normalized) after every
+//! ring, until the lattice stops growing.
+//!
+//! Seeds are tried strongest first, each detection at most once in any lattice, so every
+//! checkerboard in view grows its own. A lattice of the board's `(cols − 1) × (rows − 1)` inner
+//! corners (either way round), every one found, is the board; where several are, the largest in
+//! the image is taken and the others are named in [`BoardCorners::notes`]; a lattice of another
+//! count is never taken for the board. Of its four turns and flips, the two mirror images put the
+//! camera under the board and are dropped, and of the two turns the board's colours choose: the
+//! square at the lowest `x` and `y` is black (the other turn, by 180°, reads every colour
+//! inverted).
 
 use super::Board;
-use super::corners::Gray;
+use super::corners::{Gray, SMOOTHING, refine_at};
+use super::homography::{apply, fit_homography, start_from_homography};
 use crate::lens::Lens;
 use glam::{DMat3, DVec2, DVec3};
+
+/// A point joins a lattice when its two dark squares are both below a fraction of its two light
+/// squares' dimmer one (linear luminance at the squares' centres; [`Lattice::contrast`]): at most
+/// this, whatever the board.
+pub const CONTRAST: f64 = 0.8;
+
+/// ... and at most this many times the seed quad's own contrast (its corners' worst): the print's
+/// ink is one ink, and a lit board's dark squares stay within a few times each other over light
+/// that varies across it. Measured on OpenCV's photos: inner corners 0.006–0.012, the points one
+/// row past the board's edge (its margin and the clipboard beyond) 0.45–0.73.
+pub const CONTRAST_SPREAD: f64 = 4.0;
+
+/// ... but a limit of at least this, for a board whose seed reads nearly perfect black on white.
+pub const MIN_CONTRAST_LIMIT: f64 = 0.2;
+
+/// Seeds tried at most (strongest detections first, each at most once in any lattice).
+const MAX_SEEDS: usize = 200;
+
+/// A lattice no longer grows past this many points a side.
+const MAX_SIDE: i32 = 70;
+
+/// Other lattices are named in the notes from this many points (3 × 4) up: smaller ones are the
+/// clutter's chance quads.
+const NOTE_POINTS: usize = 12;
 
 /// The board's inner corners as found: pixel positions and board-frame positions, pairwise.
 #[derive(Debug, Clone)]
@@ -26,6 +63,8 @@ pub struct BoardCorners {
     pub board: Vec<DVec2>,
     /// The homography from board metres to normalized image coordinates.
     pub homography: DMat3,
+    /// What a user should know about how it was found (other boards in view).
+    pub notes: Vec<String>,
 }
 
 /// Why no board was found.
@@ -77,63 +116,8 @@ fn normalized(lens: &Lens, px: DVec2) -> Option<DVec2> {
     (d.z > 1e-9).then(|| DVec2::new(d.x / d.z, d.y / d.z))
 }
 
-fn apply(h: &DMat3, p: DVec2) -> DVec2 {
-    let v = *h * DVec3::new(p.x, p.y, 1.0);
-    DVec2::new(v.x / v.z, v.y / v.z)
-}
-
-/// The homography `H` with `H·(a, 1) ∝ (b, 1)` for pairs `(a, b)`, least squares (DLT, both sides
-/// Hartley-normalized). `None` if degenerate.
-pub fn fit_homography(pairs: &[(DVec2, DVec2)]) -> Option<DMat3> {
-    if pairs.len() < 4 {
-        return None;
-    }
-    let norm = |pts: &mut dyn Iterator<Item = DVec2>| -> DMat3 {
-        let pts: Vec<DVec2> = pts.collect();
-        let c = pts.iter().copied().sum::<DVec2>() / pts.len() as f64;
-        let d = pts.iter().map(|p| (*p - c).length()).sum::<f64>() / pts.len() as f64;
-        let s = if d > 0.0 {
-            std::f64::consts::SQRT_2 / d
-        } else {
-            1.0
-        };
-        DMat3::from_cols(
-            DVec3::new(s, 0.0, 0.0),
-            DVec3::new(0.0, s, 0.0),
-            DVec3::new(-s * c.x, -s * c.y, 1.0),
-        )
-    };
-    let ta = norm(&mut pairs.iter().map(|p| p.0));
-    let tb = norm(&mut pairs.iter().map(|p| p.1));
-    let mut a = nalgebra::DMatrix::<f64>::zeros(2 * pairs.len(), 9);
-    for (k, (p, q)) in pairs.iter().enumerate() {
-        let (p, q) = (apply(&ta, *p), apply(&tb, *q));
-        let r = [p.x, p.y, 1.0];
-        for j in 0..3 {
-            a[(2 * k, j)] = r[j];
-            a[(2 * k, 6 + j)] = -q.x * r[j];
-            a[(2 * k + 1, 3 + j)] = r[j];
-            a[(2 * k + 1, 6 + j)] = -q.y * r[j];
-        }
-    }
-    let svd = (a.transpose() * &a).symmetric_eigen();
-    let (k, _) = svd
-        .eigenvalues
-        .iter()
-        .enumerate()
-        .min_by(|x, y| x.1.total_cmp(y.1))?;
-    let h = svd.eigenvectors.column(k);
-    let hn = DMat3::from_cols(
-        DVec3::new(h[0], h[3], h[6]),
-        DVec3::new(h[1], h[4], h[7]),
-        DVec3::new(h[2], h[5], h[8]),
-    );
-    let full = tb.inverse() * hn * ta;
-    (full.is_finite() && full.determinant().abs() > 1e-300).then_some(full)
-}
-
-/// Order `corners` (pixels) into `board`'s lattice seen through `lens`, its orientation read from
-/// `gray` (the frame's luminance).
+/// Order `corners` (pixels, strongest first) into `board`'s lattice seen through `lens`, checked
+/// and oriented on `gray` (the frame's luminance).
 ///
 /// # Errors
 /// [`LatticeError`]: too few corners, a lattice of another extent, or colours that do not read.
@@ -145,70 +129,124 @@ pub fn order_corners(
 ) -> Result<BoardCorners, LatticeError> {
     let (ic, ir) = board.inner();
     let expected = (ic * ir) as usize;
-    let pts: Vec<(DVec2, DVec2)> = corners
+    let frame = Frame {
+        lens,
+        gray,
+        smooth: gray.smoothed(SMOOTHING),
+    };
+    let dets: Vec<(DVec2, DVec2)> = corners
         .iter()
         .filter_map(|&px| normalized(lens, px).map(|n| (px, n)))
         .collect();
-    if pts.len() < expected {
+    if dets.len() < 4 {
         return Err(LatticeError::TooFew {
-            found: pts.len(),
+            found: dets.len(),
             expected,
         });
     }
-    let n: Vec<DVec2> = pts.iter().map(|p| p.1).collect();
-    // Seeds, until one grows the board's lattice: the strongest corners (a printed board's black
-    // and white outdo a floor's tiles; `corners` comes strongest first), then those nearest the
-    // detections' centroid.
-    let centroid = n.iter().copied().sum::<DVec2>() / n.len() as f64;
-    let mut near: Vec<usize> = (0..n.len()).collect();
-    near.sort_by(|&a, &b| {
-        (n[a] - centroid)
-            .length()
-            .total_cmp(&(n[b] - centroid).length())
-    });
-    let mut order: Vec<usize> = (0..n.len().min(8)).collect();
-    order.extend(near.into_iter().filter(|k| *k >= 8).take(8));
-    let mut best: Option<Grown> = None;
-    for &seed in &order {
-        let Some((matches, h)) = grow(&n, seed) else {
+    let n: Vec<DVec2> = dets.iter().map(|d| d.1).collect();
+    // Every lattice in view, each detection in at most one.
+    let mut taken = vec![false; n.len()];
+    let mut lattices: Vec<Lattice> = Vec::new();
+    for seed in 0..n.len().min(MAX_SEEDS) {
+        if taken[seed] {
+            continue;
+        }
+        let Some(l) = grow(&frame, &dets, &taken, seed) else {
             continue;
         };
-        if best.as_ref().is_none_or(|b| matches.len() > b.0.len()) {
-            let done = matches.len() >= expected;
-            best = Some((matches, h));
-            if done {
-                break;
+        for p in &l.points {
+            if let Some(k) = p.detection {
+                taken[k] = true;
             }
         }
+        lattices.push(l);
     }
-    let Some((matches, _)) = best else {
-        return Err(LatticeError::TooFew { found: 0, expected });
+    let fits = |l: &Lattice| {
+        let (gc, gr) = l.size();
+        ((gc, gr) == (ic, ir) || (gc, gr) == (ir, ic)) && l.points.len() == expected
     };
-    let (i0, i1, j0, j1) = extent(&matches);
-    let (gc, gr) = ((i1 - i0 + 1) as u32, (j1 - j0 + 1) as u32);
-    let transposed = match (gc, gr) {
-        (c, r) if (c, r) == (ic, ir) => false,
-        (c, r) if (c, r) == (ir, ic) => true,
-        _ => {
-            return Err(LatticeError::WrongExtent {
-                got_cols: gc,
-                got_rows: gr,
-                cols: board.cols,
-                rows: board.rows,
-                inner_cols: ic,
-                inner_rows: ir,
+    // Of the lattices with the board's count, the largest in the image; the rest are noted.
+    let chosen = lattices
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| fits(l))
+        .max_by(|a, b| a.1.area().total_cmp(&b.1.area()))
+        .map(|(k, _)| k);
+    let Some(chosen) = chosen else {
+        let Some(best) = lattices.iter().max_by_key(|l| l.points.len()) else {
+            return Err(LatticeError::TooFew {
+                found: n.len(),
+                expected,
+            });
+        };
+        let (gc, gr) = best.size();
+        // The board's shape with holes: corners the squares' test or the refinement lost.
+        if (gc, gr) == (ic, ir) || (gc, gr) == (ir, ic) {
+            return Err(LatticeError::TooFew {
+                found: best.points.len(),
+                expected,
             });
         }
-    };
-    if matches.len() < expected {
-        return Err(LatticeError::TooFew {
-            found: matches.len(),
-            expected,
+        return Err(LatticeError::WrongExtent {
+            got_cols: gc,
+            got_rows: gr,
+            cols: board.cols,
+            rows: board.rows,
+            inner_cols: ic,
+            inner_rows: ir,
         });
+    };
+    let mut notes = Vec::new();
+    let others: Vec<String> = lattices
+        .iter()
+        .enumerate()
+        .filter(|(k, l)| *k != chosen && l.points.len() >= NOTE_POINTS)
+        .map(|(_, l)| {
+            let (gc, gr) = l.size();
+            let kind = if fits(l) {
+                "the board's count too, smaller in view"
+            } else {
+                "another count"
+            };
+            format!("{gc}x{gr} ({kind})")
+        })
+        .collect();
+    let l = &lattices[chosen];
+    let (gc, gr) = l.size();
+    let rivals = lattices.iter().filter(|l| fits(l)).count() - 1;
+    if !others.is_empty() {
+        let took = if rivals > 0 {
+            format!(
+                "took the largest in view of the {} with the board's {ic}x{ir} inner corners",
+                rivals + 1
+            )
+        } else {
+            format!("took the {gc}x{gr} one, the board's count")
+        };
+        notes.push(format!(
+            "{} other checkerboard lattice(s) in view: {}; {took}",
+            others.len(),
+            others.join(", ")
+        ));
     }
+    orient(l, board, &frame, notes)
+}
+
+/// The board's labelling of the lattice `l` (of the board's extent): of its turns and flips, the
+/// one with the camera above the board whose colours agree.
+fn orient(
+    l: &Lattice,
+    board: &Board,
+    frame: &Frame<'_>,
+    notes: Vec<String>,
+) -> Result<BoardCorners, LatticeError> {
+    let (ic, ir) = board.inner();
+    let (i0, _, j0, _) = l.extent();
+    let transposed = l.size() != (ic, ir);
     // Lattice index → board inner-corner index, for each turn and flip that fits the extent.
-    let to_board = |m: &(i32, i32, usize), flip_i: bool, flip_j: bool| -> (u32, u32) {
-        let (a, b) = ((m.0 - i0) as u32, (m.1 - j0) as u32);
+    let to_board = |p: &Point, flip_i: bool, flip_j: bool| -> (u32, u32) {
+        let (a, b) = ((p.i - i0) as u32, (p.j - j0) as u32);
         let (a, b) = if transposed { (b, a) } else { (a, b) };
         (
             if flip_i { ic - 1 - a } else { a },
@@ -218,22 +256,23 @@ pub fn order_corners(
     let mut candidates = Vec::new();
     for flip_i in [false, true] {
         for flip_j in [false, true] {
-            let pairs: Vec<(DVec2, DVec2)> = matches
+            let pairs: Vec<(DVec2, DVec2)> = l
+                .points
                 .iter()
-                .map(|m| {
-                    let (i, j) = to_board(m, flip_i, flip_j);
-                    (DVec2::from(board.corner(i, j)), n[m.2])
+                .map(|p| {
+                    let (i, j) = to_board(p, flip_i, flip_j);
+                    (DVec2::from(board.corner(i, j)), p.norm)
                 })
                 .collect();
             let Some(h) = fit_homography(&pairs) else {
                 continue;
             };
             // A mirrored labelling reads the same colours along a board of odd length, but puts
-            // the camera under the ground: only labellings with the camera above it count.
+            // the camera under the board: only labellings with the camera above it count.
             if !camera_above(&h) {
                 continue;
             }
-            let agree = colour_agreement(board, &h, lens, gray);
+            let agree = colour_agreement(board, &h, frame.lens, frame.gray);
             candidates.push((agree, flip_i, flip_j, h));
         }
     }
@@ -247,45 +286,231 @@ pub fn order_corners(
         });
     }
     let (mut image, mut boardpts) = (Vec::new(), Vec::new());
-    for m in &matches {
-        let (i, j) = to_board(m, flip_i, flip_j);
-        image.push(pts[m.2].0);
+    for p in &l.points {
+        let (i, j) = to_board(p, flip_i, flip_j);
+        image.push(p.px);
         boardpts.push(DVec2::from(board.corner(i, j)));
     }
     Ok(BoardCorners {
         image,
         board: boardpts,
         homography: h,
+        notes,
     })
 }
 
-/// A grown lattice: matches `(i, j, detection)` and the homography (lattice → normalized).
-type Grown = (Vec<(i32, i32, usize)>, DMat3);
-
-/// The lattice indices' extent of `matches`: `(i_min, i_max, j_min, j_max)`.
-fn extent(matches: &[(i32, i32, usize)]) -> (i32, i32, i32, i32) {
-    matches
-        .iter()
-        .fold((i32::MAX, i32::MIN, i32::MAX, i32::MIN), |a, m| {
-            (a.0.min(m.0), a.1.max(m.0), a.2.min(m.1), a.3.max(m.1))
-        })
+/// The frame a lattice grows in.
+struct Frame<'a> {
+    lens: &'a Lens,
+    /// Luminance, for the squares' test.
+    gray: &'a Gray,
+    /// Smoothed by [`SMOOTHING`], for refining corners.
+    smooth: Gray,
 }
 
-/// The homography from lattice indices to the matched detections `n`.
-fn fit_lattice(matches: &[(i32, i32, usize)], n: &[DVec2]) -> Option<DMat3> {
-    fit_homography(
-        &matches
+/// One lattice point found: its lattice index, pixel and normalized positions, and the detection
+/// it came from (`None`: refined from the prediction).
+#[derive(Debug, Clone, Copy)]
+struct Point {
+    i: i32,
+    j: i32,
+    px: DVec2,
+    norm: DVec2,
+    detection: Option<usize>,
+}
+
+/// A grown lattice: its points, the homography from lattice indices to normalized coordinates,
+/// and whether the square with its lowest corner at index `(0, 0)` is the dark one.
+struct Lattice {
+    points: Vec<Point>,
+    h: DMat3,
+    dark0: bool,
+    /// The seed quad's worst [`Lattice::contrast`].
+    seed_contrast: f64,
+}
+
+impl Lattice {
+    /// `(i_min, i_max, j_min, j_max)`.
+    fn extent(&self) -> (i32, i32, i32, i32) {
+        self.points
             .iter()
-            .map(|m| (DVec2::new(f64::from(m.0), f64::from(m.1)), n[m.2]))
-            .collect::<Vec<_>>(),
-    )
+            .fold((i32::MAX, i32::MIN, i32::MAX, i32::MIN), |a, p| {
+                (a.0.min(p.i), a.1.max(p.i), a.2.min(p.j), a.3.max(p.j))
+            })
+    }
+
+    /// Points along `i` and `j`.
+    fn size(&self) -> (u32, u32) {
+        let (i0, i1, j0, j1) = self.extent();
+        ((i1 - i0 + 1) as u32, (j1 - j0 + 1) as u32)
+    }
+
+    /// Its area in the image, square pixels (the quad of its extent's corners, shoelace).
+    fn area(&self) -> f64 {
+        let (i0, i1, j0, j1) = self.extent();
+        let at = |i: i32, j: i32| {
+            self.points
+                .iter()
+                .find(|p| (p.i, p.j) == (i, j))
+                .map_or(DVec2::ZERO, |p| p.px)
+        };
+        let q = [at(i0, j0), at(i1, j0), at(i1, j1), at(i0, j1)];
+        0.5 * (0..4)
+            .map(|k| q[k].perp_dot(q[(k + 1) % 4]))
+            .sum::<f64>()
+            .abs()
+    }
+
+    fn fit(&self) -> Option<DMat3> {
+        fit_homography(
+            &self
+                .points
+                .iter()
+                .map(|p| (DVec2::new(f64::from(p.i), f64::from(p.j)), p.norm))
+                .collect::<Vec<_>>(),
+        )
+    }
+
+    /// Where lattice point `(i, j)` should be: its normalized position, a quarter of the local
+    /// spacing there (the distance a match may be off), and the spacing in pixels.
+    fn predict(&self, frame: &Frame<'_>, i: i32, j: i32) -> Option<(DVec2, f64, f64)> {
+        let at = |x: i32, y: i32| apply(&self.h, DVec2::new(f64::from(x), f64::from(y)));
+        let px = |q: DVec2| frame.lens.project(DVec3::new(q.x, q.y, 1.0));
+        let (p, pi, pj) = (at(i, j), at(i + 1, j), at(i, j + 1));
+        let spacing = (pi - p).length().min((pj - p).length());
+        let (c, ci, cj) = (px(p)?, px(pi)?, px(pj)?);
+        Some((p, 0.25 * spacing, (ci - c).length().min((cj - c).length())))
+    }
+
+    /// Drop the rows and columns at the lattice's edges that hold fewer than half their length
+    /// (a point or two the squares' test let past the board's edge), until none does.
+    fn prune_edges(&mut self) {
+        loop {
+            let (i0, i1, j0, j1) = self.extent();
+            let (along_i, along_j) = ((j1 - j0 + 1) as usize, (i1 - i0 + 1) as usize);
+            // An edge: the index it fixes (`i` or `j`), its value, and its length.
+            let edges = [
+                (true, i0, along_i),
+                (true, i1, along_i),
+                (false, j0, along_j),
+                (false, j1, along_j),
+            ];
+            let on = |p: &Point, fixes_i: bool, v: i32| if fixes_i { p.i == v } else { p.j == v };
+            let sparse = edges.into_iter().find(|&(fixes_i, v, len)| {
+                2 * self.points.iter().filter(|p| on(p, fixes_i, v)).count() < len
+            });
+            match sparse {
+                Some((fixes_i, v, _)) if self.points.len() > 4 => {
+                    self.points.retain(|p| !on(p, fixes_i, v));
+                }
+                _ => return,
+            }
+        }
+    }
+
+    /// Refine every point with the window and ring its squares' size calls for (a detection was
+    /// refined with the small ones), keeping a point where that fails or strays.
+    fn polish(&mut self, frame: &Frame<'_>) {
+        for k in 0..self.points.len() {
+            let p = self.points[k];
+            let Some((q, tolerance, spacing_px)) = self.predict(frame, p.i, p.j) else {
+                continue;
+            };
+            let Some(px) = refine_at(&frame.smooth, p.px, spacing_px) else {
+                continue;
+            };
+            if let Some(norm) = normalized(frame.lens, px) {
+                if (norm - q).length() < tolerance {
+                    self.points[k].px = px;
+                    self.points[k].norm = norm;
+                }
+            }
+        }
+    }
+
+    /// Whether the square whose lowest corner is lattice index `(a, b)` is dark.
+    fn dark(&self, a: i32, b: i32) -> bool {
+        self.dark0 ^ ((a + b).rem_euclid(2) == 1)
+    }
+
+    /// Whether the four squares around lattice point `(i, j)` read as the checkerboard says:
+    /// their [`Lattice::contrast`] within [`CONTRAST_SPREAD`] times the seed's, clamped to
+    /// [`MIN_CONTRAST_LIMIT`]`..=`[`CONTRAST`].
+    fn squares_agree(&self, frame: &Frame<'_>, i: i32, j: i32) -> bool {
+        let limit = (CONTRAST_SPREAD * self.seed_contrast).clamp(MIN_CONTRAST_LIMIT, CONTRAST);
+        self.contrast(frame, i, j).is_some_and(|c| c < limit)
+    }
+
+    /// The brighter of the two squares around lattice point `(i, j)` that its parity calls dark,
+    /// over the dimmer of the two it calls light: about 0.01 at a printed board's inner corner,
+    /// above 1 where the parity is wrong. `None` where a square is off the frame.
+    fn contrast(&self, frame: &Frame<'_>, i: i32, j: i32) -> Option<f64> {
+        let (mut dark, mut light) = (f64::MIN, f64::MAX);
+        for (a, b) in [(i - 1, j - 1), (i, j - 1), (i - 1, j), (i, j)] {
+            let v = square_luminance(frame, &self.h, (i, j), (a, b))?;
+            if self.dark(a, b) {
+                dark = dark.max(v);
+            } else {
+                light = light.min(v);
+            }
+        }
+        Some(dark / light.max(f64::MIN_POSITIVE))
+    }
 }
 
-/// Matches `(i, j, detection)` of the lattice grown from `seed`, and its homography (lattice →
-/// normalized).
-fn grow(n: &[DVec2], seed: usize) -> Option<Grown> {
+/// Where a point's squares are read: this far from the point towards each square's centre, in
+/// lattice units (the centre is 0.5 away diagonally). Near the corner, a board's outer squares
+/// are read on the board even where its print cuts them narrower than the rest (OpenCV's sample
+/// board's first column is half a square wide).
+const SQUARE_READ_AT: f64 = 0.3;
+
+/// The mean luminance of the part of square `(a, b)` (its lowest corner at that lattice index)
+/// next to its corner at lattice point `p`: five samples about [`SQUARE_READ_AT`] from `p`,
+/// through `h` (lattice → normalized) and the lens. `None` off the frame.
+fn square_luminance(
+    frame: &Frame<'_>,
+    h: &DMat3,
+    p: (i32, i32),
+    square: (i32, i32),
+) -> Option<f64> {
+    let toward = |corner: i32, lowest: i32| if lowest == corner { 1.0 } else { -1.0 };
+    let c = DVec2::new(
+        f64::from(p.0) + SQUARE_READ_AT * toward(p.0, square.0),
+        f64::from(p.1) + SQUARE_READ_AT * toward(p.1, square.1),
+    );
+    let mut sum = 0.0;
+    for d in [
+        DVec2::ZERO,
+        DVec2::new(0.08, 0.0),
+        DVec2::new(-0.08, 0.0),
+        DVec2::new(0.0, 0.08),
+        DVec2::new(0.0, -0.08),
+    ] {
+        let q = apply(h, c + d);
+        let px = frame.lens.project(DVec3::new(q.x, q.y, 1.0))?;
+        let inside = px.x >= 0.0
+            && px.y >= 0.0
+            && px.x < frame.gray.width as f64
+            && px.y < frame.gray.height as f64;
+        if !inside {
+            return None;
+        }
+        sum += frame.gray.sample(px);
+    }
+    Some(sum / 5.0)
+}
+
+/// The lattice grown from detection `seed` (of `dets`, pixel and normalized positions, those in
+/// `taken` belonging to another lattice), or `None` if its seed quad is not a checkerboard's.
+fn grow(
+    frame: &Frame<'_>,
+    dets: &[(DVec2, DVec2)],
+    taken: &[bool],
+    seed: usize,
+) -> Option<Lattice> {
+    let n: Vec<DVec2> = dets.iter().map(|d| d.1).collect();
     let s = n[seed];
-    let mut near: Vec<usize> = (0..n.len()).filter(|&k| k != seed).collect();
+    let mut near: Vec<usize> = (0..n.len()).filter(|&k| k != seed && !taken[k]).collect();
     near.sort_by(|&a, &b| (n[a] - s).length().total_cmp(&(n[b] - s).length()));
     near.truncate(8);
     let a = *near.first()?;
@@ -309,51 +534,129 @@ fn grow(n: &[DVec2], seed: usize) -> Option<Grown> {
     }
     let guess = s + u + v;
     let d = (0..n.len())
+        .filter(|&k| !taken[k])
         .min_by(|&x, &y| (n[x] - guess).length().total_cmp(&(n[y] - guess).length()))?;
     if (n[d] - guess).length() > 0.35 * u.length().min(v.length()) {
         return None;
     }
-    let mut matches = vec![(0, 0, seed), (1, 0, a), (0, 1, b), (1, 1, d)];
-    let mut h = fit_lattice(&matches, n)?;
-    for _ in 0..40 {
-        let mut next: Vec<(i32, i32, usize)> = Vec::new();
-        let mut used = vec![false; n.len()];
-        // Search the lattice around the matched extent, one ring further each round.
-        let (i0, i1, j0, j1) = extent(&matches);
+    let point = |i, j, k: usize| Point {
+        i,
+        j,
+        px: dets[k].0,
+        norm: dets[k].1,
+        detection: Some(k),
+    };
+    let mut l = Lattice {
+        points: vec![
+            point(0, 0, seed),
+            point(1, 0, a),
+            point(0, 1, b),
+            point(1, 1, d),
+        ],
+        h: DMat3::IDENTITY,
+        dark0: false,
+        seed_contrast: CONTRAST,
+    };
+    l.h = l.fit()?;
+    // The seed quad's square decides the parity; all four corners must then agree with it.
+    let inside = square_luminance(frame, &l.h, (0, 0), (0, 0))?;
+    let around = [(-1, -1), (0, -1), (-1, 0)]
+        .iter()
+        .map(|&s| square_luminance(frame, &l.h, (0, 0), s))
+        .sum::<Option<f64>>()?
+        / 3.0;
+    l.dark0 = inside < around;
+    let mut worst: f64 = 0.0;
+    for p in &l.points {
+        worst = worst.max(l.contrast(frame, p.i, p.j)?);
+    }
+    if worst >= CONTRAST {
+        return None;
+    }
+    l.seed_contrast = worst;
+    let mut used: Vec<bool> = taken.to_vec();
+    for k in l.points.iter().filter_map(|p| p.detection) {
+        used[k] = true;
+    }
+    loop {
+        let (i0, i1, j0, j1) = l.extent();
+        if i1 - i0 >= MAX_SIDE || j1 - j0 >= MAX_SIDE {
+            break;
+        }
+        let before = l.points.len();
         for i in i0 - 1..=i1 + 1 {
             for j in j0 - 1..=j1 + 1 {
-                let p = apply(&h, DVec2::new(f64::from(i), f64::from(j)));
-                let spacing = (apply(&h, DVec2::new(f64::from(i) + 1.0, f64::from(j))) - p)
-                    .length()
-                    .min((apply(&h, DVec2::new(f64::from(i), f64::from(j) + 1.0)) - p).length());
-                let Some(k) = (0..n.len())
-                    .filter(|&k| !used[k])
-                    .min_by(|&x, &y| (n[x] - p).length().total_cmp(&(n[y] - p).length()))
-                else {
+                if l.points.iter().any(|p| (p.i, p.j) == (i, j)) {
                     continue;
-                };
-                if (n[k] - p).length() < 0.25 * spacing {
-                    used[k] = true;
-                    next.push((i, j, k));
+                }
+                if let Some(p) = find_point(frame, &l, dets, &used, i, j) {
+                    if let Some(k) = p.detection {
+                        used[k] = true;
+                    }
+                    l.points.push(p);
                 }
             }
         }
-        let grew = next.len() > matches.len();
-        if next.len() >= 4 {
-            matches = next;
-            h = fit_lattice(&matches, n)?;
-        }
-        if !grew {
+        if l.points.len() == before {
             break;
         }
+        l.h = l.fit()?;
     }
-    Some((matches, h))
+    l.prune_edges();
+    l.h = l.fit()?;
+    l.polish(frame);
+    l.h = l.fit()?;
+    Some(l)
+}
+
+/// Lattice point `(i, j)` of `l`: the nearest free detection within a quarter of the local
+/// spacing of where `l` predicts it, else the x-junction refined from the prediction; taken if
+/// the squares around it agree.
+fn find_point(
+    frame: &Frame<'_>,
+    l: &Lattice,
+    dets: &[(DVec2, DVec2)],
+    used: &[bool],
+    i: i32,
+    j: i32,
+) -> Option<Point> {
+    let (p, tolerance, spacing_px) = l.predict(frame, i, j)?;
+    let nearest = (0..dets.len()).filter(|&k| !used[k]).min_by(|&x, &y| {
+        (dets[x].1 - p)
+            .length()
+            .total_cmp(&(dets[y].1 - p).length())
+    });
+    let found = match nearest {
+        Some(k) if (dets[k].1 - p).length() < tolerance => Point {
+            i,
+            j,
+            px: dets[k].0,
+            norm: dets[k].1,
+            detection: Some(k),
+        },
+        _ => {
+            let predicted = frame.lens.project(DVec3::new(p.x, p.y, 1.0))?;
+            let px = refine_at(&frame.smooth, predicted, spacing_px)?;
+            let norm = normalized(frame.lens, px)?;
+            if (norm - p).length() >= tolerance {
+                return None;
+            }
+            Point {
+                i,
+                j,
+                px,
+                norm,
+                detection: None,
+            }
+        }
+    };
+    l.squares_agree(frame, i, j).then_some(found)
 }
 
 /// Whether the pose the homography `h` (board metres → normalized) starts from has the camera
 /// above the board (`z > 0` in its frame), as it is above the ground.
 fn camera_above(h: &DMat3) -> bool {
-    let (r, t) = super::pose::start_from_homography(h);
+    let (r, t) = start_from_homography(h);
     (-(r.transpose() * t)).z > 0.0
 }
 

@@ -10,11 +10,14 @@
 //! (the corner where both are lowest) is black, and its neighbours alternate.
 
 pub mod corners;
+pub mod homography;
 pub mod lattice;
 pub mod pose;
+pub mod still;
 
 pub use lattice::{BoardCorners, order_corners};
 pub use pose::{MarkerPose, solve_pose};
+pub use still::{PoseSpread, mean_pose};
 
 /// The board's pose in `rgb` (8-bit sRGB, the lens's size) seen through `lens`.
 ///
@@ -25,10 +28,25 @@ pub fn find_pose(
     lens: &crate::lens::Lens,
     board: &Board,
 ) -> Result<MarkerPose, String> {
+    find_board(rgb, lens, board).map(|(pose, _)| pose)
+}
+
+/// [`find_pose`], with what a user should know about how the board was found
+/// ([`BoardCorners::notes`]: other boards in view).
+///
+/// # Errors
+/// As [`find_pose`].
+pub fn find_board(
+    rgb: &[u8],
+    lens: &crate::lens::Lens,
+    board: &Board,
+) -> Result<(MarkerPose, Vec<String>), String> {
     let gray = corners::Gray::from_srgb8(lens.width as usize, lens.height as usize, rgb);
-    let found = corners::find_corners(&gray);
+    let smooth = gray.smoothed(corners::SMOOTHING);
+    let found = corners::find_corners_smoothed(&smooth);
     let ordered = order_corners(&found, lens, board, &gray).map_err(|e| e.to_string())?;
-    solve_pose(lens, &ordered).ok_or_else(|| "the pose did not converge".to_string())
+    let pose = solve_pose(lens, &ordered).ok_or_else(|| "the pose did not converge".to_string())?;
+    Ok((pose, ordered.notes))
 }
 
 use serde::{Deserialize, Serialize};

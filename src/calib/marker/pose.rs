@@ -1,12 +1,11 @@
 //! The camera's pose in the board's frame from its ordered corners.
 //!
-//! The board is the plane `z = 0`, so its homography to normalized image coordinates is
-//! `H ∝ [r₁ r₂ t]` (Zhang 2000): `λ = 2/(|h₁| + |h₂|)`, `r₁ = λh₁`, `r₂ = λh₂`, `t = λh₃` (the sign
-//! that puts the board in front), `R` the nearest rotation to `[r₁ r₂ r₁×r₂]` (polar decomposition
-//! by SVD). That start is refined by Levenberg–Marquardt on the pixel reprojection error through
+//! The pose starts from the board's homography ([`super::homography::start_from_homography`],
+//! Zhang 2000) and is refined by Levenberg–Marquardt on the pixel reprojection error through
 //! the pipeline's lens, distortion included: six parameters, `R ← exp([ω]ₓ)·R` and `t`, with a
 //! numerical Jacobian.
 
+use super::homography::start_from_homography;
 use super::lattice::BoardCorners;
 use crate::lens::Lens;
 use glam::{DMat3, DVec2, DVec3};
@@ -54,19 +53,6 @@ fn rodrigues(w: DVec3) -> DMat3 {
     DMat3::from_axis_angle(w / a, a)
 }
 
-fn nearest_rotation(m: DMat3) -> DMat3 {
-    let a = nalgebra::Matrix3::from_column_slice(&m.to_cols_array());
-    let svd = a.svd(true, true);
-    let (u, vt) = (svd.u.expect("u"), svd.v_t.expect("v_t"));
-    let mut r = u * vt;
-    if r.determinant() < 0.0 {
-        let mut u = u;
-        u.column_mut(2).neg_mut();
-        r = u * vt;
-    }
-    DMat3::from_cols_slice(r.as_slice())
-}
-
 fn residuals(lens: &Lens, c: &BoardCorners, r: &DMat3, t: DVec3, out: &mut Vec<f64>) -> bool {
     out.clear();
     for (px, b) in c.image.iter().zip(&c.board) {
@@ -79,21 +65,6 @@ fn residuals(lens: &Lens, c: &BoardCorners, r: &DMat3, t: DVec3, out: &mut Vec<f
         out.push(d.y);
     }
     true
-}
-
-/// Zhang's start from a board-to-normalized homography `h`: `(R, t)` with the board in front of
-/// the camera (`R` the nearest rotation to `[r₁ r₂ r₁×r₂]`).
-pub fn start_from_homography(h: &DMat3) -> (DMat3, DVec3) {
-    let (h1, h2, h3) = (h.x_axis, h.y_axis, h.z_axis);
-    let mut lambda = 2.0 / (h1.length() + h2.length());
-    if (h3 * lambda).z < 0.0 {
-        lambda = -lambda;
-    }
-    let (r1, r2) = (h1 * lambda, h2 * lambda);
-    (
-        nearest_rotation(DMat3::from_cols(r1, r2, r1.cross(r2))),
-        h3 * lambda,
-    )
 }
 
 /// Solve the pose of `corners` seen through `lens`. `None` if the start is degenerate or the
