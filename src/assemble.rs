@@ -9,7 +9,10 @@ use crate::calib::{CalibError, DEMO_PROBE, ProbeCalib, load_probe, parse_probe};
 use crate::config::Pipeline;
 use crate::dome::DomeError;
 use crate::eval::synthetic::{SyntheticCamera, SyntheticDay, SyntheticProbe};
-use crate::io::{open_v4l2, open_v4l2_output, open_v4l2_probe};
+use crate::io::{
+    ImagesCamera, ImagesProbe, VideoCamera, VideoProbe, VideoSink, open_v4l2, open_v4l2_output,
+    open_v4l2_probe,
+};
 use crate::pipeline::{
     CameraSource, CameraSpec, ExrSink, NullSink, PngSink, ProbeSource, ProbeSpec, RawStdoutSink,
     ReplayCamera, ReplayProbe, Sink, SinkSpec, SourceError,
@@ -119,6 +122,22 @@ pub fn sources(
         CameraSpec::Replay { path, pace, looped } => {
             Box::new(ReplayCamera::open(&relative(p, path), *pace, *looped)?)
         }
+        CameraSpec::Video { path, pace, looped } => {
+            Box::new(VideoCamera::open(&relative(p, path), *pace, *looped)?)
+        }
+        CameraSpec::Images {
+            path,
+            fps,
+            timestamps,
+            pace,
+            looped,
+        } => Box::new(ImagesCamera::open(
+            &relative(p, path),
+            *fps,
+            timestamps.as_ref().map(|t| relative(p, t)).as_deref(),
+            *pace,
+            *looped,
+        )?),
         CameraSpec::V4l2 {
             device,
             format,
@@ -134,6 +153,22 @@ pub fn sources(
         ProbeSpec::Replay { path, pace, looped } => {
             Box::new(ReplayProbe::open(&relative(p, path), *pace, *looped)?)
         }
+        ProbeSpec::Video { path, pace, looped } => {
+            Box::new(VideoProbe::open(&relative(p, path), *pace, *looped)?)
+        }
+        ProbeSpec::Images {
+            path,
+            fps,
+            timestamps,
+            pace,
+            looped,
+        } => Box::new(ImagesProbe::open(
+            &relative(p, path),
+            *fps,
+            timestamps.as_ref().map(|t| relative(p, t)).as_deref(),
+            *pace,
+            *looped,
+        )?),
         ProbeSpec::V4l2 {
             device,
             format,
@@ -150,6 +185,9 @@ pub fn sources(
             CameraSpec::Replay { path, .. } => {
                 relative(p, path).join("camera.rlr").display().to_string()
             }
+            CameraSpec::Video { path, .. } | CameraSpec::Images { path, .. } => {
+                relative(p, path).display().to_string()
+            }
             CameraSpec::V4l2 { device, .. } => device.clone(),
         };
         return Err(AssembleError::Mismatch(format!(
@@ -165,6 +203,9 @@ pub fn sources(
             ProbeSpec::Synthetic { .. } => "the synthetic probe".to_string(),
             ProbeSpec::Replay { path, .. } => {
                 relative(p, path).join("probe.rlr").display().to_string()
+            }
+            ProbeSpec::Video { path, .. } | ProbeSpec::Images { path, .. } => {
+                relative(p, path).display().to_string()
             }
             ProbeSpec::V4l2 { device, .. } => device.clone(),
         };
@@ -191,6 +232,13 @@ pub fn sink(spec: &SinkSpec, size: (u32, u32)) -> Result<Box<dyn Sink>, SourceEr
         SinkSpec::Exr { dir } => Box::new(ExrSink::new(dir)?),
         SinkSpec::RawStdout => Box::new(RawStdoutSink::default()),
         SinkSpec::V4l2 { device } => open_v4l2_output(device, size.0, size.1)?,
+        SinkSpec::Video { path, fps, quality } => {
+            crate::bounds::fps("[run.sink] fps", *fps).map_err(|e| SourceError::Format {
+                path: path.clone(),
+                why: e.to_string(),
+            })?;
+            Box::new(VideoSink::create(path, size, *fps, quality)?)
+        }
     })
 }
 

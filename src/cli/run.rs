@@ -233,6 +233,10 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         100.0 * report.estimated_error_mean,
         report.dropped
     );
+    eprintln!(
+        "camera: {}; probe: {}",
+        report.camera_source, report.probe_source
+    );
     if let Some(f) = report.flicker {
         eprintln!(
             "flicker: {:.3} % in the shadows ({} pixels), {:.3} % on the object ({} pixels) over \

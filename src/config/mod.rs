@@ -400,7 +400,10 @@ fn check_bounds(f: &PipelineFile) -> Result<(), OutOfBounds> {
                 (*height).into(),
             )?;
         }
-        CameraSpec::Replay { .. } => {}
+        CameraSpec::Images { fps, .. } => {
+            bounds::fps("[run.camera] fps", *fps)?;
+        }
+        CameraSpec::Replay { .. } | CameraSpec::Video { .. } => {}
     }
     match &run.probe {
         ProbeSpec::Synthetic { fps, noise } => {
@@ -422,7 +425,10 @@ fn check_bounds(f: &PipelineFile) -> Result<(), OutOfBounds> {
                 (*height).into(),
             )?;
         }
-        ProbeSpec::Replay { .. } => {}
+        ProbeSpec::Images { fps, .. } => {
+            bounds::fps("[run.probe] fps", *fps)?;
+        }
+        ProbeSpec::Replay { .. } | ProbeSpec::Video { .. } => {}
     }
     bounds::whole("[dome] cells", f.dome.cells.into(), 1, bounds::MAX_CELLS)?;
     bounds::whole("[bake] strata", f.bake.strata.into(), 1, bounds::MAX_STRATA)?;

@@ -149,6 +149,11 @@ impl CameraSource for SyntheticCamera {
         self.day.camera_size
     }
 
+    fn describe(&self) -> String {
+        let (w, h) = self.day.camera_size;
+        format!("the synthetic day's camera ({w}x{h})")
+    }
+
     fn next(&mut self, frame: &mut VideoFrame) -> Result<bool, SourceError> {
         let (seq, t) = self.pacer.wait();
         self.day.camera_at(t, &mut frame.data);
@@ -193,6 +198,11 @@ impl SyntheticProbe {
 impl ProbeSource for SyntheticProbe {
     fn size(&self) -> (u32, u32) {
         self.day.probe_size
+    }
+
+    fn describe(&self) -> String {
+        let (w, h) = self.day.probe_size;
+        format!("the synthetic day's probe ({w}x{h}, HDR)")
     }
 
     fn next(&mut self, img: &mut ProbeImage) -> Result<bool, SourceError> {

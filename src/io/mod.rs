@@ -1,10 +1,16 @@
-//! Camera I/O: pixel formats and their conversion to RGB; the V4L2 source (cargo feature `v4l`).
+//! Camera I/O: pixel formats and their conversion to RGB; the V4L2 source (cargo feature `v4l`);
+//! footage from video files (through ffmpeg) and image sequences, and video files out.
 
 mod convert;
+pub mod ffmpeg;
+mod footage;
+pub mod images;
 #[cfg(feature = "v4l")]
 mod v4l2;
 
 pub use convert::{ConvertError, PixelFormat, mjpeg_to_rgb, yuyv_to_rgb};
+pub use ffmpeg::{VideoInfo, VideoQuality, probe_video};
+pub use footage::{ImagesCamera, ImagesProbe, VideoCamera, VideoProbe, VideoSink};
 #[cfg(feature = "v4l")]
 pub use v4l2::{V4l2Camera, V4l2Output, V4l2Probe};
 

@@ -10,12 +10,10 @@ mod sinks;
 mod stages;
 
 pub use crate::stream::{
-    CameraSource, ProbeData, ProbeImage, ProbeSource, Sink, SourceError, VideoFrame,
+    CameraSource, Pace, ProbeData, ProbeImage, ProbeSource, Sink, SourceError, VideoFrame,
 };
 pub use link::{Receiver, Sender, link};
-pub use recording::{
-    MAGIC as RECORDING_MAGIC, Pace, Recorder, ReplayCamera, ReplayProbe, StreamReader,
-};
+pub use recording::{MAGIC as RECORDING_MAGIC, Recorder, ReplayCamera, ReplayProbe, StreamReader};
 pub use report::{Dropped, Memory, Percentiles, RunReport, Window, rss_kib};
 pub use run::{Lighting, Limits, Method, UpdateState, run};
 pub use sinks::{ExrSink, NullSink, PngSink, RawStdoutSink};
@@ -80,6 +78,36 @@ pub enum CameraSpec {
         /// The recording's directory (relative to the pipeline file).
         path: PathBuf,
         /// `timestamps` or `fast`.
+        #[serde(default)]
+        pace: Pace,
+        /// Start over at the end.
+        #[serde(default, rename = "loop")]
+        looped: bool,
+    },
+    /// A video file, any that ffmpeg reads (decoded by an `ffmpeg` subprocess; Debian's
+    /// `ffmpeg` package): every frame in order, at its own presentation time.
+    Video {
+        /// The file (relative to the pipeline file).
+        path: PathBuf,
+        /// `timestamps` (the file's own times, as live) or `fast`.
+        #[serde(default)]
+        pace: Pace,
+        /// Start over at the end.
+        #[serde(default, rename = "loop")]
+        looped: bool,
+    },
+    /// An image sequence: a directory of PNG, JPEG or EXR frames, or a glob of them
+    /// (`frames/*.png`), in the natural order of their names.
+    Images {
+        /// The directory or glob (relative to the pipeline file).
+        path: PathBuf,
+        /// Frames per second, when there is no `timestamps` file.
+        #[serde(default = "default_fps")]
+        fps: f64,
+        /// A sidecar of one time a frame, seconds, one a line (relative to the pipeline file).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        timestamps: Option<PathBuf>,
+        /// `timestamps` (as live) or `fast`.
         #[serde(default)]
         pace: Pace,
         /// Start over at the end.
@@ -152,6 +180,36 @@ pub enum ProbeSpec {
         #[serde(default, rename = "loop")]
         looped: bool,
     },
+    /// A video file of the probe, any that ffmpeg reads: 8-bit frames, read through the probe
+    /// calibration's radiometry (its response curve, where it has one).
+    Video {
+        /// The file (relative to the pipeline file).
+        path: PathBuf,
+        /// `timestamps` (the file's own times, as live) or `fast`.
+        #[serde(default)]
+        pace: Pace,
+        /// Start over at the end.
+        #[serde(default, rename = "loop")]
+        looped: bool,
+    },
+    /// An image sequence of the probe: PNG and JPEG frames as 8-bit, EXR frames as linear
+    /// radiance; a directory or a glob, in the natural order of the names.
+    Images {
+        /// The directory or glob (relative to the pipeline file).
+        path: PathBuf,
+        /// Frames per second, when there is no `timestamps` file.
+        #[serde(default = "default_probe_fps")]
+        fps: f64,
+        /// A sidecar of one time a frame, seconds, one a line (relative to the pipeline file).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        timestamps: Option<PathBuf>,
+        /// `timestamps` (as live) or `fast`.
+        #[serde(default)]
+        pace: Pace,
+        /// Start over at the end.
+        #[serde(default, rename = "loop")]
+        looped: bool,
+    },
     /// A V4L2 fisheye camera (cargo feature `v4l`) at a fixed exposure.
     V4l2 {
         /// The device, e.g. `/dev/video2`.
@@ -208,6 +266,18 @@ pub enum SinkSpec {
     V4l2 {
         /// The device, e.g. `/dev/video10`.
         device: String,
+    },
+    /// A video file, encoded by an `ffmpeg` subprocess (its container from the extension; the
+    /// exit status is checked when the run ends).
+    Video {
+        /// The file (relative to the current directory).
+        path: PathBuf,
+        /// The frame rate written into the file.
+        #[serde(default = "default_fps")]
+        fps: f64,
+        /// `playable` (H.264 4:2:0 at CRF 18, the default) or `lossless` (RGB at QP 0).
+        #[serde(default)]
+        quality: crate::io::VideoQuality,
     },
 }
 

@@ -7,10 +7,12 @@
 //! appended and flushed one by one, so a recording stopped at any moment holds every complete frame;
 //! a reader ignores (and reports) a trailing partial record.
 
-use crate::stream::{CameraSource, ProbeData, ProbeImage, ProbeSource, SourceError, VideoFrame};
+use crate::stream::{
+    CameraSource, Pace, ProbeData, ProbeImage, ProbeSource, SourceError, StreamClock, VideoFrame,
+};
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// First bytes of a stream file.
 pub const MAGIC: [u8; 8] = *b"RLRECRD1";
@@ -288,17 +290,6 @@ fn read_full(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
     Ok(n)
 }
 
-/// How a replay is paced.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Pace {
-    /// Deliver frames at their recorded times.
-    #[default]
-    Timestamps,
-    /// As fast as the pipeline takes them.
-    Fast,
-}
-
 /// The shortest time one pass of a looped stream may take, 1 ms: a stream of one frame, or of
 /// equal timestamps, still moves stream time forward by at least this per loop, so a lossless
 /// run that waits for a later timestamp gets there (at 1 ms a loop, not 1 ns).
@@ -306,9 +297,8 @@ const MIN_LOOP_STEP_NS: u64 = 1_000_000;
 
 struct Replay {
     reader: StreamReader,
-    pace: Pace,
+    clock: StreamClock,
     looped: bool,
-    start: Option<(Instant, u64)>,
     seq: u64,
     scratch: Vec<u8>,
     offset_ns: u64,
@@ -322,9 +312,8 @@ impl Replay {
     fn open(path: &Path, pace: Pace, looped: bool) -> Result<Self, SourceError> {
         Ok(Self {
             reader: StreamReader::open(path)?,
-            pace,
+            clock: StreamClock::new(pace),
             looped,
-            start: None,
             seq: 0,
             scratch: Vec::new(),
             offset_ns: 0,
@@ -343,6 +332,15 @@ impl Replay {
         let n = self.pass_records.max(1);
         let interval = if n > 1 { span / (n - 1) } else { 0 };
         (span + interval).max(n * MIN_LOOP_STEP_NS)
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "replay {} ({}x{})",
+            self.reader.path.display(),
+            self.reader.width,
+            self.reader.height
+        )
     }
 
     fn warnings(&self) -> Vec<String> {
@@ -381,10 +379,7 @@ impl Replay {
         self.last_ns = ts;
         self.pass_records += 1;
         let ts = ts.saturating_add(self.offset_ns);
-        if self.pace == Pace::Timestamps {
-            let (t0, ts0) = *self.start.get_or_insert((Instant::now(), ts));
-            crate::stream::sleep_until(t0 + Duration::from_nanos(ts.saturating_sub(ts0)));
-        }
+        self.clock.wait(ts);
         self.seq += 1;
         Ok(Some(ts))
     }
@@ -413,6 +408,10 @@ impl ReplayCamera {
 impl CameraSource for ReplayCamera {
     fn size(&self) -> (u32, u32) {
         (self.0.reader.width, self.0.reader.height)
+    }
+
+    fn describe(&self) -> String {
+        self.0.describe()
     }
 
     fn warnings(&self) -> Vec<String> {
@@ -447,6 +446,10 @@ impl ReplayProbe {
 impl ProbeSource for ReplayProbe {
     fn size(&self) -> (u32, u32) {
         (self.0.reader.width, self.0.reader.height)
+    }
+
+    fn describe(&self) -> String {
+        self.0.describe()
     }
 
     fn warnings(&self) -> Vec<String> {

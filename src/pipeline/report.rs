@@ -60,6 +60,10 @@ pub struct RunReport {
     pub warnings: Vec<String>,
     /// `live` or `lossless`.
     pub policy: String,
+    /// What the camera frames came from (a file and its stream, a device, the synthetic day).
+    pub camera_source: String,
+    /// What the probe frames came from.
+    pub probe_source: String,
     /// Where the blend and the composite ran: `cpu`, or `gpu: ` and the adapter's name, type,
     /// backend and driver.
     pub backend: String,
@@ -248,6 +252,8 @@ pub(super) fn summarize(
     RunReport {
         warnings,
         policy: if sh.live { "live" } else { "lossless" }.into(),
+        camera_source: String::new(),
+        probe_source: String::new(),
         backend: "cpu".into(),
         seconds,
         frames_in: fin,

@@ -649,6 +649,8 @@ pub fn run(
         windows,
     );
     report.flicker = comp.flicker;
+    report.camera_source = camera.describe();
+    report.probe_source = probe.describe();
     report.backend = match method.gpu {
         Some(g) => format!("gpu: {}", g.context().describe()),
         None => "cpu".into(),

@@ -693,6 +693,9 @@ pub(super) fn sink_stage(
         }
     }
     close(&mut win, &mut windows);
+    if let Err(e) = sink.finish() {
+        sh.fail(e.into());
+    }
     sh.done.store(true, Ordering::Release);
     (lat, windows)
 }

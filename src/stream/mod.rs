@@ -6,7 +6,7 @@ mod frames;
 mod pace;
 
 pub use frames::{ProbeData, ProbeImage, VideoFrame};
-pub use pace::{Pacer, sleep_until};
+pub use pace::{Pace, Pacer, StreamClock, sleep_until};
 
 use std::path::PathBuf;
 
@@ -25,6 +25,12 @@ pub trait CameraSource: Send {
     fn warnings(&self) -> Vec<String> {
         Vec::new()
     }
+
+    /// What the frames come from, for the run report (a file or device, its size and rate).
+    fn describe(&self) -> String {
+        let (w, h) = self.size();
+        format!("{w}x{h} frames")
+    }
 }
 
 /// A source of light-probe frames.
@@ -40,6 +46,12 @@ pub trait ProbeSource: Send {
     /// As [`CameraSource::warnings`].
     fn warnings(&self) -> Vec<String> {
         Vec::new()
+    }
+
+    /// As [`CameraSource::describe`].
+    fn describe(&self) -> String {
+        let (w, h) = self.size();
+        format!("{w}x{h} frames")
     }
 }
 
@@ -79,4 +91,13 @@ pub trait Sink: Send {
     /// # Errors
     /// An I/O error naming the destination.
     fn write(&mut self, frame: &VideoFrame) -> Result<(), SourceError>;
+
+    /// The stream has ended: flush and close (an encoder's exit status checked). Called once,
+    /// after the last frame, when the run ends without error.
+    ///
+    /// # Errors
+    /// An I/O error naming the destination.
+    fn finish(&mut self) -> Result<(), SourceError> {
+        Ok(())
+    }
 }

@@ -46,3 +46,38 @@ impl Pacer {
         (seq, t)
     }
 }
+
+/// How a file source (a recording, a video file, an image sequence) is paced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Pace {
+    /// Deliver frames at their recorded times (counted from the first frame's), as live.
+    #[default]
+    Timestamps,
+    /// As fast as the pipeline takes them (every frame, deterministic with `policy = "lossless"`).
+    Fast,
+}
+
+/// A file source's clock: under [`Pace::Timestamps`], [`StreamClock::wait`] sleeps until a
+/// frame's stream time, counted from the first frame's, has passed since that frame was asked
+/// for; under [`Pace::Fast`] it returns at once.
+#[derive(Debug, Clone)]
+pub struct StreamClock {
+    pace: Pace,
+    start: Option<(Instant, u64)>,
+}
+
+impl StreamClock {
+    /// A clock that has not started.
+    pub fn new(pace: Pace) -> Self {
+        Self { pace, start: None }
+    }
+
+    /// Wait for the frame of stream time `ts_ns`.
+    pub fn wait(&mut self, ts_ns: u64) {
+        if self.pace == Pace::Timestamps {
+            let (t0, ts0) = *self.start.get_or_insert((Instant::now(), ts_ns));
+            sleep_until(t0 + Duration::from_nanos(ts_ns.saturating_sub(ts0)));
+        }
+    }
+}
