@@ -153,22 +153,36 @@ pub fn sources(
         ProbeSpec::Replay { path, pace, looped } => {
             Box::new(ReplayProbe::open(&relative(p, path), *pace, *looped)?)
         }
-        ProbeSpec::Video { path, pace, looped } => {
-            Box::new(VideoProbe::open(&relative(p, path), *pace, *looped)?)
-        }
+        ProbeSpec::Video {
+            path,
+            pace,
+            looped,
+            exposures,
+        } => bracketed(
+            Box::new(VideoProbe::open(&relative(p, path), *pace, *looped)?),
+            exposures,
+            calib,
+            p,
+        )?,
         ProbeSpec::Images {
             path,
             fps,
             timestamps,
             pace,
             looped,
-        } => Box::new(ImagesProbe::open(
-            &relative(p, path),
-            *fps,
-            timestamps.as_ref().map(|t| relative(p, t)).as_deref(),
-            *pace,
-            *looped,
-        )?),
+            exposures,
+        } => bracketed(
+            Box::new(ImagesProbe::open(
+                &relative(p, path),
+                *fps,
+                timestamps.as_ref().map(|t| relative(p, t)).as_deref(),
+                *pace,
+                *looped,
+            )?),
+            exposures,
+            calib,
+            p,
+        )?,
         ProbeSpec::V4l2 {
             device,
             format,
@@ -219,6 +233,29 @@ pub fn sources(
         )));
     }
     Ok((camera, probe))
+}
+
+/// `probe` as it is, or merged in brackets of `exposures` through the calibration's response.
+fn bracketed(
+    probe: Box<dyn ProbeSource>,
+    exposures: &[f64],
+    calib: &ProbeCalib,
+    p: &Pipeline,
+) -> Result<Box<dyn ProbeSource>, AssembleError> {
+    if exposures.is_empty() {
+        return Ok(probe);
+    }
+    let Some(curve) = calib.response.clone() else {
+        return Err(AssembleError::Mismatch(format!(
+            "{}: [run.probe] exposures = {exposures:?} merges brackets through the probe's \
+             response, but its calibration has no [response]: recover one with `relight calib \
+             response DIR --calib PROBE.toml`",
+            p.path.display()
+        )));
+    };
+    Ok(Box::new(crate::io::bracket::BracketedProbe::new(
+        probe, exposures, curve,
+    )?))
 }
 
 /// The sink of a `[run]` section for frames of `size`.

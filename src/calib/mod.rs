@@ -22,6 +22,7 @@
 
 pub mod marker;
 mod opencv;
+pub mod response;
 
 pub use opencv::{FsValue, OpenCvIntrinsics, read_file_storage, read_intrinsics};
 
@@ -117,6 +118,17 @@ pub struct ProbeCalibFile {
     /// How its pixel values relate to the scene camera's linear units.
     #[serde(default)]
     pub radiometry: Radiometry,
+    /// Its response curve (`relight calib response`); absent: 8-bit frames are sRGB.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub response: Option<ResponseSpec>,
+}
+
+/// `[response]` of a probe calibration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResponseSpec {
+    /// The curve's CSV ([`response::ResponseCurve::write_csv`]), relative to the calibration file.
+    pub file: PathBuf,
 }
 
 /// Probe pixel values → radiance in the scene camera's linear units.
@@ -160,6 +172,8 @@ pub struct ProbeCalib {
     pub to_scene: DMat3,
     /// Radiometric calibration.
     pub radiometry: Radiometry,
+    /// The probe camera's response: how its 8-bit codes linearize (sRGB when it has none).
+    pub response: Option<response::ResponseCurve>,
 }
 
 /// Fill a lens description from the OpenCV file it names, if it names one, and build it.
@@ -239,6 +253,7 @@ pub fn load_probe(path: &Path) -> Result<ProbeCalib, CalibError> {
                 image_up: [0.0, 1.0, 0.0],
             },
             radiometry: Radiometry::default(),
+            response: None,
         };
         build_probe(file, path)
     }
@@ -284,9 +299,21 @@ fn build_probe(file: ProbeCalibFile, path: &Path) -> Result<ProbeCalib, CalibErr
             ),
         });
     }
+    let response = file
+        .response
+        .map(|r| {
+            let csv = path.parent().unwrap_or(Path::new(".")).join(&r.file);
+            response::ResponseCurve::read_csv(&csv).map_err(|e| CalibError::BadValue {
+                path: path.to_path_buf(),
+                key: "response.file".into(),
+                why: e.to_string(),
+            })
+        })
+        .transpose()?;
     Ok(ProbeCalib {
         lens,
         to_scene,
         radiometry: file.radiometry,
+        response,
     })
 }

@@ -228,6 +228,132 @@ pub fn radiometry(
     Ok(fit)
 }
 
+/// What `relight calib response` was asked.
+#[derive(Debug, clap::Args)]
+pub struct ResponseArgs {
+    /// A directory of exposures of one still scene from the probe camera (PNG or JPEG, at least
+    /// two; a scene of widely varied radiance, a lamp, shadows and a window, not the sky alone),
+    /// with their times in `exposures.txt` (`NAME SECONDS` a line) unless --times gives them.
+    pub dir: PathBuf,
+    /// The exposure times in seconds, in the frames' order (names in natural order), e.g.
+    /// `--times 1/30,1/100,1/300,1/1000`.
+    #[arg(long, value_delimiter = ',')]
+    pub times: Option<Vec<String>>,
+    /// Write the curve here (CSV, `code,r,g,b`); default: `response.csv` in DIR.
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// A probe calibration (TOML) to point at the curve: its `[response] file` is set.
+    #[arg(long)]
+    pub calib: Option<PathBuf>,
+    /// Smoothness, relative to the data's weight per code.
+    #[arg(long, default_value_t = relight::calib::response::DEFAULT_LAMBDA)]
+    pub lambda: f64,
+}
+
+/// `relight calib response`: the probe camera's response from a bracket
+/// ([`relight::calib::response::recover`]), written as CSV and named in the calibration.
+pub fn response(a: &ResponseArgs) -> anyhow::Result<relight::calib::response::ResponseCurve> {
+    use relight::calib::response::{
+        Exposure, MERGE_CODES, RecoverSettings, ResponseCurve, ambiguous_ratios, recover,
+    };
+    let times = a
+        .times
+        .as_ref()
+        .map(|t| {
+            t.iter()
+                .map(|s| {
+                    relight::io::bracket::parse_seconds(s).ok_or_else(|| {
+                        anyhow::anyhow!("--times: {s:?} is not a positive time (seconds or 1/30)")
+                    })
+                })
+                .collect::<anyhow::Result<Vec<f64>>>()
+        })
+        .transpose()?;
+    let frames = relight::io::bracket::load_bracket(&a.dir, times.as_deref())?;
+    let seconds: Vec<f64> = frames.iter().map(|f| f.seconds).collect();
+    if let Some(w) = ambiguous_ratios(&seconds) {
+        eprintln!("warning: {w}");
+    }
+    let exposures: Vec<Exposure<'_>> = frames
+        .iter()
+        .map(|f| Exposure {
+            rgb: &f.rgb,
+            seconds: f.seconds,
+        })
+        .collect();
+    let curve = recover(
+        &exposures,
+        RecoverSettings {
+            lambda: a.lambda,
+            stride: 1,
+        },
+    )
+    .with_context(|| format!("the bracket in {}", a.dir.display()))?;
+    let out = a
+        .output
+        .clone()
+        .unwrap_or_else(|| a.dir.join("response.csv"));
+    curve.write_csv(&out)?;
+    // How far from sRGB it is, over the codes a merge takes.
+    let srgb = ResponseCurve::srgb();
+    let off = MERGE_CODES
+        .map(usize::from)
+        .flat_map(|z| (0..3).map(move |c| (c, z)))
+        .map(|(c, z)| (curve.linear[c][z] / srgb.linear[c][z] - 1.0).abs())
+        .fold(0.0f32, f32::max);
+    eprintln!(
+        "recovered the response from {} exposures ({:.3e} to {:.3e} s); it differs from sRGB by \
+         up to {:.1} % over codes {}-{}; wrote {}",
+        frames.len(),
+        seconds.iter().copied().fold(f64::INFINITY, f64::min),
+        seconds.iter().copied().fold(0.0, f64::max),
+        100.0 * off,
+        MERGE_CODES.start(),
+        MERGE_CODES.end(),
+        out.display()
+    );
+    if let Some(calib) = &a.calib {
+        let text = std::fs::read_to_string(calib)
+            .with_context(|| format!("reading {}", calib.display()))?;
+        let base = calib.parent().unwrap_or(std::path::Path::new("."));
+        let rel = relative_to(&out, base);
+        let doc = relight::config::TomlEdit::parse(&text)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", calib.display()))?;
+        let file = toml::Value::String(rel.display().to_string());
+        let edited = if doc.get("response.file").is_some() {
+            doc.set("response.file", file)
+        } else {
+            doc.add(
+                "response",
+                relight::config::edit::value(&format!(
+                    "{{ file = {:?} }}",
+                    rel.display().to_string()
+                )),
+            )
+        }
+        .map_err(|e| anyhow::anyhow!("{}: {e}", calib.display()))?;
+        std::fs::write(calib, edited.text())
+            .with_context(|| format!("writing {}", calib.display()))?;
+        relight::calib::load_probe(calib)
+            .with_context(|| format!("loading what was written, {}", calib.display()))?;
+        eprintln!(
+            "{}: [response] file = {:?}; recalibrate its [radiometry] scale (relight calib \
+             radiometry), which was for the old curve",
+            calib.display(),
+            rel.display().to_string()
+        );
+    }
+    Ok(curve)
+}
+
+/// `path` relative to the directory `base` where it lies under it, else absolute.
+fn relative_to(path: &std::path::Path, base: &std::path::Path) -> PathBuf {
+    let abs = |p: &std::path::Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+    let (p, b) = (abs(path), abs(base));
+    p.strip_prefix(&b)
+        .map_or(p.clone(), std::path::Path::to_path_buf)
+}
+
 /// `relight calib`'s subcommands.
 #[derive(Debug, clap::Subcommand)]
 pub enum CalibCommand {
@@ -246,6 +372,11 @@ pub enum CalibCommand {
     Pose(super::pose::PoseArgs),
     /// Draw a checkerboard to print for `relight calib pose`.
     Board(super::pose::BoardArgs),
+    /// The probe camera's response curve from bracketed exposures of a still scene
+    /// (Debevec–Malik), written as CSV and, with --calib, named in the probe calibration's
+    /// `[response]`: every 8-bit probe frame is then linearized through it, and bracketed probe
+    /// sources merge through it.
+    Response(ResponseArgs),
     /// The levelled probe's turn about the vertical from the sun: the turn that puts a modelled
     /// occluder's shadow, cast by the sun the probe sees, where the camera sees it; prints the
     /// turned `[orientation]`, and with -o writes the probe calibration with it.
@@ -259,6 +390,7 @@ pub fn run(c: &CalibCommand) -> anyhow::Result<()> {
         CalibCommand::Radiometry(a) => radiometry(a).map(|_| ()),
         CalibCommand::Pose(a) => super::pose::pose(a),
         CalibCommand::Board(a) => super::pose::board(a),
+        CalibCommand::Response(a) => response(a).map(|_| ()),
         CalibCommand::Probe(a) => super::pose::probe(a),
     }
 }

@@ -1,6 +1,7 @@
 //! Camera I/O: pixel formats and their conversion to RGB; the V4L2 source (cargo feature `v4l`);
 //! footage from video files (through ffmpeg) and image sequences, and video files out.
 
+pub mod bracket;
 mod convert;
 pub mod ffmpeg;
 mod footage;

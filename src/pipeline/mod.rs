@@ -191,6 +191,11 @@ pub enum ProbeSpec {
         /// Start over at the end.
         #[serde(default, rename = "loop")]
         looped: bool,
+        /// Exposure times, seconds, that the frames cycle through: each complete bracket is
+        /// merged into one HDR frame through the probe calibration's `[response]` (paper §2.1).
+        /// Empty (the default): every frame on its own.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        exposures: Vec<f64>,
     },
     /// An image sequence of the probe: PNG and JPEG frames as 8-bit, EXR frames as linear
     /// radiance; a directory or a glob, in the natural order of the names.
@@ -209,6 +214,11 @@ pub enum ProbeSpec {
         /// Start over at the end.
         #[serde(default, rename = "loop")]
         looped: bool,
+        /// Exposure times, seconds, that the frames cycle through: each complete bracket is
+        /// merged into one HDR frame through the probe calibration's `[response]` (paper §2.1).
+        /// Empty (the default): every frame on its own.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        exposures: Vec<f64>,
     },
     /// A V4L2 fisheye camera (cargo feature `v4l`) at a fixed exposure.
     V4l2 {

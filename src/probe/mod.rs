@@ -5,7 +5,8 @@
 //! r_i = scale ⊙ (Σ_{p ∈ cell i} ω_p L(p)) / (Σ_{p ∈ cell i} ω_p)
 //! ```
 //!
-//! with `ω_p` the pixel's solid angle (from the lens model), `L(p)` the linearized pixel value and
+//! with `ω_p` the pixel's solid angle (from the lens model), `L(p)` the linearized pixel value
+//! (an 8-bit code through the calibration's response curve, sRGB without one) and
 //! `scale` the probe-to-camera radiometric calibration. The table from pixel to (cell, ω_p) is built
 //! once per calibration ([`ProbeSampler::new`]); sampling a frame is one pass over its pixels. A pixel
 //! on a cell border splits its solid angle between the cells by the fraction of its footprint in each
@@ -92,7 +93,8 @@ pub struct ProbeSampler {
     entries: Vec<(u32, u32, f32)>,
     neighbours: Vec<Vec<u32>>,
     radiometry: Radiometry,
-    srgb: [f32; 256],
+    /// 8-bit code → linear value, per channel: the calibration's response, or sRGB.
+    linear: [[f32; 256]; 3],
 }
 
 impl ProbeSampler {
@@ -146,7 +148,10 @@ impl ProbeSampler {
             entries,
             neighbours: dome.cells().iter().map(|c| c.neighbours.clone()).collect(),
             radiometry: calib.radiometry,
-            srgb: srgb8_to_linear_table(),
+            linear: calib
+                .response
+                .as_ref()
+                .map_or([srgb8_to_linear_table(); 3], |r| r.linear),
         }
     }
 
@@ -182,9 +187,9 @@ impl ProbeSampler {
                 ProbeFrame::Srgb8 { data, .. } => {
                     let px = &data[3 * p as usize..3 * p as usize + 3];
                     let v = [
-                        self.srgb[px[0] as usize],
-                        self.srgb[px[1] as usize],
-                        self.srgb[px[2] as usize],
+                        self.linear[0][px[0] as usize],
+                        self.linear[1][px[1] as usize],
+                        self.linear[2][px[2] as usize],
                     ];
                     (v, px.iter().any(|&b| b >= level))
                 }
