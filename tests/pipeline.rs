@@ -342,6 +342,7 @@ fn a_nested_bundle_streams_through_its_cut() {
         light_filter: relight::probe::filter::LightFilterSpec::OFF,
         overlay: false,
         harmonics: None,
+        track_exposure: false,
     };
     let out = Collect::default();
     let r = run(

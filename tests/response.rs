@@ -366,3 +366,41 @@ fn a_bracketed_probe_source_merges_each_bracket() {
             .contains(&format!("brackets of {n} exposures"))
     );
 }
+
+/// With `RELIGHT_BRACKETS_DIR` set, the test's brackets, truths and relight's results are written
+/// there for `benches/opencv_response.py`, which runs OpenCV's `CalibrateDebevec`,
+/// `CalibrateRobertson` and `MergeDebevec` on the same brackets (docs/numbers-response.md).
+#[test]
+fn write_the_brackets_for_opencv_when_asked() {
+    let Some(out) = std::env::var_os("RELIGHT_BRACKETS_DIR") else {
+        return;
+    };
+    let out = Path::new(&out);
+    let (_, wedge_times, wedge_frames) = wedge();
+    write_bracket(&out.join("wedge"), &wedge_frames, &wedge_times, (256, 256));
+    let b = brackets();
+    write_bracket(&out.join("sky"), &b.frames, &b.times, (512, 512));
+    let wedge: Vec<Exposure<'_>> = wedge_frames
+        .iter()
+        .zip(&wedge_times)
+        .map(|(f, t)| Exposure {
+            rgb: f,
+            seconds: *t,
+        })
+        .collect();
+    let curve = recover(&wedge, RecoverSettings::default()).unwrap();
+    curve.write_csv(&out.join("relight-response.csv")).unwrap();
+    let truth: String = (0..256)
+        .map(|z| format!("{z},{}\n", true_inverse(z) / true_inverse(MID_CODE)))
+        .collect();
+    std::fs::write(
+        out.join("true-response.csv"),
+        format!("code,linear\n{truth}"),
+    )
+    .unwrap();
+    let mut merged = Vec::new();
+    merge(&exposures(&b), &curve, &mut merged).unwrap();
+    let raw = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    std::fs::write(out.join("sky-truth.f32"), raw(&b.hdr)).unwrap();
+    std::fs::write(out.join("sky-relight.f32"), raw(&merged)).unwrap();
+}

@@ -188,7 +188,20 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         light_filter: p.file.run.light_filter,
         overlay: args.overlay,
         harmonics: harmonics.as_ref(),
+        track_exposure: p.file.run.camera_gain == relight::pipeline::CameraGainMode::Track,
     };
+    if method.track_exposure {
+        if method.gpu.is_some() {
+            anyhow::bail!(
+                "{}: [run] camera_gain = \"track\" scales the object's pixels on the CPU \
+                 compositor: not with --backend gpu",
+                args.pipeline.display()
+            );
+        }
+        eprintln!(
+            "camera gain: tracked from the unshadowed scene, the object's pixels following it"
+        );
+    }
     let limits = Limits {
         duration: args.duration.map(Duration::from_secs_f64),
         frames: args.frames,
@@ -237,6 +250,22 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         "camera: {}; probe: {}",
         report.camera_source, report.probe_source
     );
+    if let Some(g) = report.camera_gain {
+        eprintln!(
+            "camera gain: last [{:.3}, {:.3}, {:.3}], from [{:.3}, {:.3}, {:.3}] to [{:.3}, {:.3}, \
+             {:.3}] over {} frames",
+            g.last[0],
+            g.last[1],
+            g.last[2],
+            g.min[0],
+            g.min[1],
+            g.min[2],
+            g.max[0],
+            g.max[1],
+            g.max[2],
+            g.estimates
+        );
+    }
     if let Some(f) = report.flicker {
         eprintln!(
             "flicker: {:.3} % in the shadows ({} pixels), {:.3} % on the object ({} pixels) over \

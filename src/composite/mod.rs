@@ -17,6 +17,7 @@
 //! never produces) give ratio 1 on influence pixels and black on object pixels: no NaN reaches an
 //! output pixel.
 
+pub mod exposure;
 mod gain;
 pub mod overlay;
 mod power;

@@ -28,6 +28,8 @@ const CID_EXPOSURE_AUTO: u32 = 0x009a_0901;
 const CID_EXPOSURE_ABSOLUTE: u32 = 0x009a_0902;
 /// `V4L2_EXPOSURE_MANUAL`.
 const EXPOSURE_MANUAL: i64 = 1;
+/// `V4L2_CID_AUTO_WHITE_BALANCE` (user class base + 12).
+const CID_AUTO_WHITE_BALANCE: u32 = 0x0098_090c;
 
 /// Attempts to reopen a device that went away.
 pub const REOPEN_ATTEMPTS: u32 = 8;
@@ -51,6 +53,9 @@ pub struct V4l2Camera {
     pub bad_frames: u64,
     /// Frames in a row that failed to convert (reset by a good one).
     bad_in_a_row: u32,
+    /// What became of the camera's automatic exposure and white balance (a scene camera's are
+    /// locked where the device allows it, so that the object keeps its relation to the scene).
+    pub locked: String,
 }
 
 /// Frames in a row that may fail to convert before the source gives up (10 s at 30 fps): a stream
@@ -115,6 +120,7 @@ impl V4l2Camera {
             negotiated: None,
             bad_frames: 0,
             bad_in_a_row: 0,
+            locked: String::new(),
         };
         cam.stream = Some(cam.connect()?);
         Ok(cam)
@@ -156,13 +162,37 @@ impl V4l2Camera {
         self.negotiated = Some(self.size);
         let params = v4l::video::capture::Parameters::with_fps(self.fps.round().max(1.0) as u32);
         let _ = dev.set_params(&params);
-        if let Some(e) = self.exposure_100us {
-            let set = |id, v| {
-                dev.set_control(v4l::control::Control {
-                    id,
-                    value: v4l::control::Value::Integer(v),
-                })
+        let set = |id, v| {
+            dev.set_control(v4l::control::Control {
+                id,
+                value: v4l::control::Value::Integer(v),
+            })
+        };
+        if self.exposure_100us.is_none() {
+            // A scene camera: hold its exposure and white balance where they are now.
+            let exposure = set(CID_EXPOSURE_AUTO, EXPOSURE_MANUAL);
+            let balance = set(CID_AUTO_WHITE_BALANCE, 0);
+            let both = exposure.is_ok() && balance.is_ok();
+            self.locked = match (&exposure, &balance) {
+                (Ok(()), Ok(())) => "auto exposure and auto white balance locked".into(),
+                _ => format!(
+                    "auto exposure {}, auto white balance {}: set [run] camera_gain = \"track\" \
+                     if it adjusts itself",
+                    exposure
+                        .as_ref()
+                        .map_or_else(|e| format!("not locked ({e})"), |_| "locked".into()),
+                    balance
+                        .as_ref()
+                        .map_or_else(|e| format!("not locked ({e})"), |_| "locked".into()),
+                ),
             };
+            if both {
+                tracing::info!(device = %d, "{}", self.locked);
+            } else {
+                tracing::warn!(device = %d, "{}", self.locked);
+            }
+        }
+        if let Some(e) = self.exposure_100us {
             set(CID_EXPOSURE_AUTO, EXPOSURE_MANUAL)
                 .and_then(|_| set(CID_EXPOSURE_ABSOLUTE, e))
                 .map_err(|err| {
@@ -194,6 +224,13 @@ impl V4l2Camera {
 impl CameraSource for V4l2Camera {
     fn size(&self) -> (u32, u32) {
         self.size
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "V4L2 {} ({}x{} at {} fps; {})",
+            self.device, self.size.0, self.size.1, self.fps, self.locked
+        )
     }
 
     fn warnings(&self) -> Vec<String> {

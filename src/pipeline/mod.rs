@@ -14,7 +14,7 @@ pub use crate::stream::{
 };
 pub use link::{Receiver, Sender, link};
 pub use recording::{MAGIC as RECORDING_MAGIC, Recorder, ReplayCamera, ReplayProbe, StreamReader};
-pub use report::{Dropped, Memory, Percentiles, RunReport, Window, rss_kib};
+pub use report::{CameraGain, Dropped, Memory, Percentiles, RunReport, Window, rss_kib};
 pub use run::{Lighting, Limits, Method, UpdateState, run};
 pub use sinks::{ExrSink, NullSink, PngSink, RawStdoutSink};
 pub use stages::SunLink;
@@ -291,6 +291,17 @@ pub enum SinkSpec {
     },
 }
 
+/// `[run] camera_gain`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CameraGainMode {
+    /// The camera holds its exposure and white balance.
+    #[default]
+    Fixed,
+    /// Track the camera's gain from the unshadowed scene.
+    Track,
+}
+
 /// Where the light comes from (`[run] light`).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
@@ -406,6 +417,12 @@ pub struct RunSpec {
     /// turns it off.
     #[serde(default, skip_serializing_if = "is_default_filter")]
     pub light_filter: crate::probe::filter::LightFilterSpec,
+    /// `fixed` (the default: the camera holds its settings, as calibrated) or `track`: the
+    /// camera's per-channel gain (auto exposure, auto white balance) is tracked from the scene
+    /// the object leaves unshadowed and the object's pixels follow it
+    /// ([`crate::composite::exposure`]; CPU compositor only).
+    #[serde(default)]
+    pub camera_gain: CameraGainMode,
     /// Frames in flight per ring.
     #[serde(default = "default_ring")]
     pub ring: usize,
@@ -451,6 +468,7 @@ impl Default for RunSpec {
             temporal: None,
             sun: None,
             light_filter: Default::default(),
+            camera_gain: CameraGainMode::Fixed,
             backend: crate::gpu::Backend::Cpu,
             ring: default_ring(),
             day_period_s: default_period(),

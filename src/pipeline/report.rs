@@ -62,6 +62,8 @@ pub struct RunReport {
     pub policy: String,
     /// What the camera frames came from (a file and its stream, a device, the synthetic day).
     pub camera_source: String,
+    /// The camera's gain as tracked (`[run] camera_gain = "track"`); none when fixed.
+    pub camera_gain: Option<CameraGain>,
     /// What the probe frames came from.
     pub probe_source: String,
     /// Where the blend and the composite ran: `cpu`, or `gpu: ` and the adapter's name, type,
@@ -114,6 +116,19 @@ pub struct RunReport {
     /// the mean over the shadowed and over the object pixels, after the first 30 frames
     /// (meaningful under a static sky; under a moving one it holds the sky's change).
     pub flicker: Option<super::flicker::Flicker>,
+}
+
+/// The camera's gain as tracked from the unshadowed scene ([`crate::composite::exposure`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CameraGain {
+    /// The last estimate, per channel (1: the camera as calibrated).
+    pub last: [f32; 3],
+    /// The smallest estimate per channel over the run.
+    pub min: [f32; 3],
+    /// The largest.
+    pub max: [f32; 3],
+    /// Frames it was estimated on.
+    pub estimates: u64,
 }
 
 /// What the light-from-shadows solver did over a run.
@@ -253,6 +268,7 @@ pub(super) fn summarize(
         warnings,
         policy: if sh.live { "live" } else { "lossless" }.into(),
         camera_source: String::new(),
+        camera_gain: None,
         probe_source: String::new(),
         backend: "cpu".into(),
         seconds,

@@ -122,6 +122,10 @@ pub struct Method<'a> {
     /// harmonic images at every update, on the CPU, from all cells' radiances and the sources
     /// of `sun`; the bundle's `O_i` are not shown. Not with `gpu`.
     pub harmonics: Option<&'a crate::harmonics::ObjectHarmonics>,
+    /// Track the camera's per-channel gain (auto exposure, auto white balance) from the scene the
+    /// object leaves unshadowed and scale the object's pixels by it
+    /// ([`crate::composite::exposure`]; `[run] camera_gain = "track"`). CPU compositor only.
+    pub track_exposure: bool,
 }
 
 /// What a stage that makes lighting updates keeps between them: the incremental blend of temporal
@@ -214,6 +218,7 @@ impl<'a> Method<'a> {
             light_filter: LightFilterSpec::OFF,
             overlay: false,
             harmonics: None,
+            track_exposure: false,
         }
     }
 }
@@ -618,6 +623,7 @@ pub fn run(
                 lighting: histogram(),
                 probe_dropped: 0,
                 flicker: None,
+                camera_gain: None,
             }
         });
         let sunk =
@@ -649,6 +655,7 @@ pub fn run(
         windows,
     );
     report.flicker = comp.flicker;
+    report.camera_gain = comp.camera_gain;
     report.camera_source = camera.describe();
     report.probe_source = probe.describe();
     report.backend = match method.gpu {

@@ -434,6 +434,8 @@ pub(super) struct CompositorTimes {
     pub(super) probe_dropped: u64,
     /// The composites' flicker.
     pub(super) flicker: Option<super::flicker::Flicker>,
+    /// The camera's tracked gain (`[run] camera_gain = "track"`).
+    pub(super) camera_gain: Option<super::report::CameraGain>,
 }
 
 /// The lossless compositor's own lighting: what it shows, what its updates keep between them, and
@@ -509,6 +511,7 @@ pub(super) fn compositor_stage(
         lighting: histogram(),
         probe_dropped: 0,
         flicker: None,
+        camera_gain: None,
     };
     let mut meter = super::flicker::FlickerMeter::default();
     let mut overlay = method
@@ -526,6 +529,8 @@ pub(super) fn compositor_stage(
         .gpu
         .map(|g| crate::gpu::GpuFrames::new(g.context(), plan));
     let mut spare_out: Option<VideoFrame> = None;
+    let mut exposure = (method.track_exposure && gpu.is_none())
+        .then(|| crate::composite::exposure::ExposureTracker::new(plan));
     if live {
         let t0 = Instant::now();
         while !slot.updated() {
@@ -596,8 +601,21 @@ pub(super) fn compositor_stage(
                 // camera (both rings hold frames of this size): only the active runs are
                 // touched, no copy of the rest.
                 std::mem::swap(&mut frame.data, &mut out.data);
+                let map = match exposure.as_mut() {
+                    Some(x) => {
+                        x.set_lighting(
+                            plan,
+                            method.bundle,
+                            &lighting.sums,
+                            &lighting.gain,
+                            lighting.version,
+                        );
+                        x.observe(&out.data)
+                    }
+                    None => &lighting.gain,
+                };
                 compositor
-                    .apply_in_place(plan, &lighting.gain, &mut out.data, w, h)
+                    .apply_in_place(plan, map, &mut out.data, w, h)
                     .map_err(PipelineError::from)
             }
         } {
@@ -639,6 +657,14 @@ pub(super) fn compositor_stage(
     out_tx.close();
     t.probe_dropped = probe_rx.map_or(0, |r| r.dropped());
     t.flicker = meter.flicker();
+    t.camera_gain = exposure.and_then(|x| {
+        x.range.map(|(min, max)| super::report::CameraGain {
+            last: x.gain(),
+            min,
+            max,
+            estimates: x.estimates,
+        })
+    });
     t
 }
 

@@ -1,0 +1,234 @@
+//! Following a camera that adjusts itself: its per-channel gain, tracked from the scene the
+//! virtual object leaves unshadowed, applied to the object's pixels.
+//!
+//! A webcam's auto exposure and white balance change the relation between the light and the
+//! camera's codes from frame to frame. The real scene in the frame follows (it *is* the camera's
+//! image), and so do the shadows (they multiply the frame by a ratio, which no gain changes), but
+//! the object's pixels, rendered from the light, do not: the object drifts brighter and darker
+//! against its surroundings. Where the object changes nothing (influence pixels whose shadow
+//! ratio is within half a percent of 1, [`UNSHADOWED`]), the camera's linear value over the scene
+//! model's prediction there — its albedo `ρ` times the blended unshadowed light `Σ rᵢ Sᵢ` — is
+//! that gain, per channel:
+//!
+//! ```text
+//! g_c = median over those pixels of decode(camera_c) / (ρ_c (Σ rᵢ Sᵢ)_c)
+//! ```
+//!
+//! over up to [`MAX_REFERENCE`] of them: the mid-tones of the prediction (its 20th to 60th
+//! percentile), a set that does not change with the exposure, leaving out codes at black or full
+//! scale ([`CODES`]). Each frame's estimate is applied at once (a median of thousands of pixels moves by
+//! hundredths of a percent with the sensor's noise); the object's bytes are re-encoded from its
+//! linear radiance times `g` when `g` moves by more than [`DEADBAND`]. With a calibrated
+//! radiometry `g` is 1 while the camera holds its settings.
+
+use super::{CompositePlan, GainMap, SLOT_NONE, SLOT_OBJECT, Srgb8Encoder};
+use crate::blend::BlendSums;
+use crate::bundle::Bundle;
+
+/// Influence pixels whose shadow ratio `1 − D/S` is within `1 − UNSHADOWED` of 1 are the
+/// unshadowed scene.
+pub const UNSHADOWED: f32 = 0.995;
+
+/// Reference pixels at most (evenly spaced over those that qualify).
+pub const MAX_REFERENCE: usize = 4096;
+
+/// Reference pixels at least, for an estimate (fewer: the last gain is kept).
+pub const MIN_REFERENCE: usize = 64;
+
+/// Camera codes an estimate reads: black and full scale say only that the value is below or
+/// above.
+pub const CODES: std::ops::RangeInclusive<u8> = 1..=254;
+
+/// The gain moves the object's bytes when it changes by more than this (relative).
+pub const DEADBAND: f32 = 0.002;
+
+/// The tracker the compositor keeps: the current lighting's reference pixels and object
+/// radiance, the gain, and a copy of the lighting's gain map with the object's bytes scaled.
+#[derive(Debug, Clone)]
+pub struct ExposureTracker {
+    /// Frame pixel of each influence pixel, in the plan's raster order.
+    influence_pixels: Vec<u32>,
+    /// Frame pixel of each object pixel, raster order.
+    object_pixels: Vec<u32>,
+    /// `(frame pixel, Σ rᵢ Sᵢ)` of the reference pixels of the current lighting.
+    reference: Vec<(u32, [f32; 3])>,
+    /// The object's linear radiance per object pixel, raster order.
+    object: Vec<[f32; 3]>,
+    /// The lighting version the above are of.
+    version: u64,
+    /// The gain map composited with: the lighting's, its object bytes at [`Self::encoded`].
+    map: GainMap,
+    /// The gain the map's object bytes hold.
+    encoded: [f32; 3],
+    /// The last estimate.
+    gain: [f32; 3],
+    /// Estimates made.
+    pub estimates: u64,
+    /// The smallest and largest gain estimated (per channel), for the run report.
+    pub range: Option<([f32; 3], [f32; 3])>,
+    scratch: [Vec<f32>; 3],
+    encoder: Srgb8Encoder,
+    decode: [f32; 256],
+}
+
+impl ExposureTracker {
+    /// A tracker for `plan`'s frames, its gain 1.
+    pub fn new(plan: &CompositePlan) -> Self {
+        let slots = plan.pixel_slots();
+        let (mut influence, mut object) = (Vec::new(), Vec::new());
+        for (p, &s) in slots.iter().enumerate() {
+            if s == SLOT_NONE {
+                continue;
+            }
+            if s & SLOT_OBJECT != 0 {
+                object.push((s & !SLOT_OBJECT, p as u32));
+            } else {
+                influence.push((s, p as u32));
+            }
+        }
+        influence.sort_unstable();
+        object.sort_unstable();
+        Self {
+            influence_pixels: influence.into_iter().map(|x| x.1).collect(),
+            object_pixels: object.into_iter().map(|x| x.1).collect(),
+            reference: Vec::new(),
+            object: Vec::new(),
+            version: 0,
+            map: GainMap::default(),
+            encoded: [1.0; 3],
+            gain: [1.0; 3],
+            estimates: 0,
+            range: None,
+            scratch: Default::default(),
+            encoder: Srgb8Encoder::default(),
+            decode: crate::color::srgb8_to_linear_table(),
+        }
+    }
+
+    /// The gain last estimated.
+    pub fn gain(&self) -> [f32; 3] {
+        self.gain
+    }
+
+    /// Take a new lighting (`sums` of `bundle`, composited as `map`, update `version`): its
+    /// reference pixels and its object's radiance.
+    pub fn set_lighting(
+        &mut self,
+        plan: &CompositePlan,
+        bundle: &Bundle,
+        sums: &BlendSums,
+        map: &GainMap,
+        version: u64,
+    ) {
+        if version == self.version && !self.map.object.is_empty() {
+            return;
+        }
+        self.version = version;
+        let order = plan.influence_order();
+        let qualifying: Vec<usize> = (0..order.len().min(self.influence_pixels.len()))
+            .filter(|&i| {
+                let k = order[i] as usize;
+                let (s, d) = (sums.unshadowed[k], sums.shadow[k]);
+                let ls = crate::color::luminance(glam::Vec3::from(s));
+                let ld = crate::color::luminance(glam::Vec3::from(d));
+                // The shadow ratio 1 − D/S within [`UNSHADOWED`] of 1 (D the light the object
+                // takes away, negative where it adds some).
+                ls > 0.0 && ld.abs() <= (1.0 - UNSHADOWED) * ls && s.iter().all(|v| *v > 0.0)
+            })
+            .collect();
+        // Their predicted camera values, the mid-tones kept (the 20th to 60th percentile of
+        // luminance): the set then does not depend on the camera's exposure, which would clip the
+        // bright ones or bury the dark ones, and a set that changed with the exposure would
+        // change the median by the model's mismatch between bright and dark parts of the scene.
+        let mut predicted: Vec<(f32, u32, [f32; 3])> = qualifying
+            .iter()
+            .map(|&i| {
+                let k = order[i] as usize;
+                let (s, a) = (sums.unshadowed[k], bundle.albedo(true, k));
+                let v = [a[0] * s[0], a[1] * s[1], a[2] * s[2]];
+                (
+                    crate::color::luminance(glam::Vec3::from(v)),
+                    self.influence_pixels[i],
+                    v,
+                )
+            })
+            .filter(|(_, _, v)| v.iter().all(|x| *x > 0.0 && x.is_finite()))
+            .collect();
+        predicted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let n = predicted.len();
+        let band = &predicted[n * 2 / 10..n * 6 / 10];
+        let step = band.len().div_ceil(MAX_REFERENCE).max(1);
+        self.reference = band.iter().step_by(step).map(|r| (r.1, r.2)).collect();
+        self.object = plan
+            .object_order()
+            .iter()
+            .map(|&k| sums.object_at(k as usize, bundle.albedo(false, k as usize)))
+            .collect();
+        self.map.clone_from(map);
+        self.encoded = self.gain;
+        self.reencode();
+    }
+
+    /// Estimate the gain from `frame` (RGB8 of the plan's size) and bring the object's bytes to
+    /// it; the map to composite this frame with.
+    pub fn observe(&mut self, frame: &[u8]) -> &GainMap {
+        if self.reference.len() >= MIN_REFERENCE {
+            for s in &mut self.scratch {
+                s.clear();
+            }
+            for &(p, s) in &self.reference {
+                let px = &frame[3 * p as usize..3 * p as usize + 3];
+                for c in 0..3 {
+                    if CODES.contains(&px[c]) {
+                        self.scratch[c].push(self.decode[px[c] as usize] / s[c]);
+                    }
+                }
+            }
+            let mut g = self.gain;
+            for (c, v) in self.scratch.iter_mut().enumerate() {
+                if v.len() >= MIN_REFERENCE {
+                    let mid = v.len() / 2;
+                    let (_, m, _) = v.select_nth_unstable_by(mid, f32::total_cmp);
+                    if m.is_finite() && *m > 0.0 {
+                        g[c] = *m;
+                    }
+                }
+            }
+            self.gain = g;
+            self.estimates += 1;
+            self.range = Some(match self.range {
+                None => (g, g),
+                Some((lo, hi)) => (
+                    std::array::from_fn(|c| lo[c].min(g[c])),
+                    std::array::from_fn(|c| hi[c].max(g[c])),
+                ),
+            });
+            let moved = (0..3).any(|c| (g[c] / self.encoded[c] - 1.0).abs() > DEADBAND);
+            if moved {
+                self.encoded = g;
+                self.reencode();
+            }
+        }
+        &self.map
+    }
+
+    /// The object's bytes: its radiance times the encoded gain.
+    fn reencode(&mut self) {
+        let g = self.encoded;
+        for (b, o) in self.map.object.chunks_exact_mut(3).zip(&self.object) {
+            for c in 0..3 {
+                let v = g[c] * o[c];
+                b[c] = if v.is_finite() {
+                    self.encoder.encode(v)
+                } else {
+                    0
+                };
+            }
+        }
+    }
+
+    /// Frame pixels of the object, raster order (what the tests compare).
+    pub fn object_pixels(&self) -> &[u32] {
+        &self.object_pixels
+    }
+}
