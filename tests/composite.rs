@@ -426,7 +426,7 @@ fn the_vector_lookup_equals_the_portable_one() {
     let levels: Vec<u16> = (0..n as u64)
         .map(|i| {
             let h = relight::rng::hash4(7, i, 0, 0);
-            if h % 4 == 0 {
+            if h.is_multiple_of(4) {
                 (h >> 8) as u16 % (TOP_LEVEL + 3)
             } else {
                 relight::composite::GAIN_ONE - 300 + (h >> 8) as u16 % 500
@@ -436,7 +436,7 @@ fn the_vector_lookup_equals_the_portable_one() {
     let camera: Vec<u8> = (0..n as u64)
         .map(|i| {
             let h = relight::rng::hash4(8, i, 0, 0);
-            if h % 64 == 0 {
+            if h.is_multiple_of(64) {
                 (h >> 8) as u8 % 11
             } else {
                 30 + (h >> 8) as u8 % 226
@@ -495,7 +495,7 @@ fn the_vector_levels_equal_the_portable_ones() {
     let n = 5000usize;
     let value = |i: usize, salt: u64| -> f32 {
         let h = hash4(21, i as u64, salt, 0);
-        if h % 5 == 0 {
+        if h.is_multiple_of(5) {
             special[(h / 5 % special.len() as u64) as usize]
         } else {
             let (a, b) = unit_pair(h);
@@ -510,7 +510,7 @@ fn the_vector_levels_equal_the_portable_ones() {
         .map(|i| {
             [0, 1, 2].map(|c| {
                 let v = value(3 * i + c, 2);
-                if hash4(22, i as u64, c as u64, 0) % 3 == 0 {
+                if hash4(22, i as u64, c as u64, 0).is_multiple_of(3) {
                     v
                 } else {
                     shadow[i][c] * (1.0 + v.abs())

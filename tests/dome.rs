@@ -119,10 +119,10 @@ fn cones_visit_every_cell_they_touch() {
             .for_each_cell_in_cone(axis, half, |i| visited[i as usize] = true);
         for j in 0..2000u64 {
             let dir = random_direction(10 + k, j);
-            if dir.angle_between(axis) <= half {
-                if let Some(i) = d.cell_of_f64(dir) {
-                    assert!(visited[i as usize], "cone {axis:?} {half}: cell {i} missed");
-                }
+            if dir.angle_between(axis) <= half
+                && let Some(i) = d.cell_of_f64(dir)
+            {
+                assert!(visited[i as usize], "cone {axis:?} {half}: cell {i} missed");
             }
         }
     }

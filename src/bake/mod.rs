@@ -367,13 +367,13 @@ pub fn bake_shard(
             spec.strata
         )));
     }
-    if let Some(p) = spec.penumbra_strata {
-        if p <= spec.strata || p > 64 {
-            return Err(BakeError::Settings(format!(
-                "penumbra_strata must be above strata ({}) and at most 64, got {p}",
-                spec.strata
-            )));
-        }
+    if let Some(p) = spec.penumbra_strata
+        && (p <= spec.strata || p > 64)
+    {
+        return Err(BakeError::Settings(format!(
+            "penumbra_strata must be above strata ({}) and at most 64, got {p}",
+            spec.strata
+        )));
     }
     if spec.bounces > 4 {
         return Err(BakeError::Settings(format!(

@@ -254,7 +254,7 @@ fn check_bracket(exposures: &[Exposure<'_>]) -> Result<usize, ResponseError> {
         )));
     }
     let n = exposures[0].rgb.len();
-    if n == 0 || n % 3 != 0 {
+    if n == 0 || !n.is_multiple_of(3) {
         return Err(ResponseError::Input(format!(
             "an exposure of {n} bytes is not RGB"
         )));

@@ -2,7 +2,7 @@
 //! board` (the board to print) and `relight bench pose` (recovery against known poses).
 
 use anyhow::Context;
-use relight::calib::marker::Board;
+use relight::calib::marker::Marker;
 use relight::eval::pose::{PoseRow, cases, recover};
 use std::path::{Path, PathBuf};
 
@@ -16,10 +16,12 @@ pub struct PoseArgs {
     /// pose averaged over them with its spread.
     pub frame: PathBuf,
     /// The board: `checker:COLSxROWS`, counted in squares (e.g. checker:9x6; one count even, one
-    /// odd). `relight calib board` draws one to print.
+    /// odd), or `apriltag:36h11:COLSxROWS`, a board of AprilTags (Kalibr's AprilGrid; found from
+    /// any of its tags in view), or `apriltag:36h11` for one tag. `relight calib board` draws
+    /// one to print.
     #[arg(long)]
     pub marker: String,
-    /// Side of one printed square, metres (measure the print).
+    /// Side of one printed square, or of a tag's black square, metres (measure the print).
     #[arg(long)]
     pub size: f64,
     /// Write a copy of the pipeline file with this `[camera.pose]` here (its scene frame is then
@@ -31,10 +33,10 @@ pub struct PoseArgs {
 /// What `relight calib board` was asked.
 #[derive(Debug, clap::Args)]
 pub struct BoardArgs {
-    /// The board: `checker:COLSxROWS` squares.
+    /// The board: `checker:COLSxROWS` squares, or `apriltag:36h11:COLSxROWS` tags.
     #[arg(long, default_value = "checker:9x6")]
     pub marker: String,
-    /// Pixels per square.
+    /// Pixels per square (a checkerboard) or per tag cell (a tag's black square is 8 cells).
     #[arg(long, default_value_t = 200)]
     pub pixels: u32,
     /// Output PNG.
@@ -56,16 +58,15 @@ pub struct BenchPoseArgs {
 
 /// `relight calib pose`.
 pub fn pose(a: &PoseArgs) -> anyhow::Result<()> {
-    let board = Board::parse(&a.marker, a.size).map_err(anyhow::Error::msg)?;
+    let board = Marker::parse(&a.marker, a.size).map_err(anyhow::Error::msg)?;
     let p = relight::config::Pipeline::load(&a.pipeline)?;
     let found = if a.frame.is_dir() {
         pose_of_frames(&p, a, &board)?
     } else {
         let rgb = super::still::read_photo(&p, &a.frame, &a.pipeline)?;
-        let (found, notes) = relight::calib::marker::find_board(&rgb, &p.camera.lens, &board)
-            .map_err(|e| {
-                anyhow::anyhow!("{}: no {} board found: {e}", a.frame.display(), a.marker)
-            })?;
+        let (found, notes) = board.find(&rgb, &p.camera.lens).map_err(|e| {
+            anyhow::anyhow!("{}: no {} board found: {e}", a.frame.display(), a.marker)
+        })?;
         for n in notes {
             eprintln!("{}: {n}", a.frame.display());
         }
@@ -73,10 +74,9 @@ pub fn pose(a: &PoseArgs) -> anyhow::Result<()> {
     };
     let c = found.camera_position();
     eprintln!(
-        "found the {}x{} board ({} corners, RMS reprojection {:.3} px); the camera is at \
-         [{:.4}, {:.4}, {:.4}] m in its frame, {:.3} m from its centre",
-        board.cols,
-        board.rows,
+        "found {} ({} corners, RMS reprojection {:.3} px); the camera is at [{:.4}, {:.4}, \
+         {:.4}] m in its frame, {:.3} m from its centre",
+        board.describe(),
         found.corners,
         found.rms_px,
         c.x,
@@ -117,7 +117,7 @@ pub fn pose(a: &PoseArgs) -> anyhow::Result<()> {
 fn pose_of_frames(
     p: &relight::config::Pipeline,
     a: &PoseArgs,
-    board: &Board,
+    board: &Marker,
 ) -> anyhow::Result<relight::calib::marker::MarkerPose> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(&a.frame)
         .with_context(|| format!("reading the directory {}", a.frame.display()))?
@@ -142,7 +142,7 @@ fn pose_of_frames(
     let mut missed = Vec::new();
     for f in &files {
         let rgb = super::still::read_photo(p, f, &a.pipeline)?;
-        match relight::calib::marker::find_board(&rgb, &p.camera.lens, board) {
+        match board.find(&rgb, &p.camera.lens) {
             Ok((pose, notes)) => {
                 for n in notes {
                     bar.println(format!("{}: {n}", f.display()));
@@ -178,19 +178,22 @@ fn pose_of_frames(
 
 /// `relight calib board`.
 pub fn board(a: &BoardArgs) -> anyhow::Result<()> {
-    let board = Board::parse(&a.marker, 0.01).map_err(anyhow::Error::msg)?;
+    let board = Marker::parse(&a.marker, 0.01).map_err(anyhow::Error::msg)?;
     if !(8..=1000).contains(&a.pixels) {
         anyhow::bail!("--pixels {}: expected 8..=1000 pixels a square", a.pixels);
     }
     board
         .image(a.pixels)
+        .map_err(anyhow::Error::msg)?
         .save(&a.output)
         .with_context(|| format!("writing {}", a.output.display()))?;
+    let measure = match board {
+        Marker::Checker(_) => "measure a printed square for --size",
+        Marker::Tags(_) => "measure a printed tag's black square for --size",
+    };
     eprintln!(
-        "wrote a {}x{}-square board with a one-square margin to {}; measure a printed square \
-         for --size",
-        board.cols,
-        board.rows,
+        "wrote {} with a white margin to {}; {measure}",
+        board.describe(),
         a.output.display()
     );
     Ok(())

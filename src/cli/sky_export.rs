@@ -12,7 +12,7 @@ use std::path::Path;
 
 /// Write `name` as a `width × width/2` map with `k²` directions per texel.
 pub fn run(name: &str, output: &Path, width: u32, k: u32) -> anyhow::Result<()> {
-    if !(16..=16_384).contains(&width) || width % 2 != 0 {
+    if !(16..=16_384).contains(&width) || !width.is_multiple_of(2) {
         anyhow::bail!("--width {width}: expected an even width in 16..=16384");
     }
     if !(1..=16).contains(&k) {

@@ -168,10 +168,10 @@ impl Dome {
                 cells: spec.cells.into(),
             });
         }
-        if let Domain::AboveElevation { min_elevation_deg } = spec.domain {
-            if !(min_elevation_deg > -90.0 && min_elevation_deg < 90.0) {
-                return Err(DomeError::BadElevation(min_elevation_deg));
-            }
+        if let Domain::AboveElevation { min_elevation_deg } = spec.domain
+            && !(min_elevation_deg > -90.0 && min_elevation_deg < 90.0)
+        {
+            return Err(DomeError::BadElevation(min_elevation_deg));
         }
         let partition = RingPartition::new(spec.cells, spec.domain.z_lo())?;
         Ok(Self::from_partition(spec, partition))

@@ -58,13 +58,12 @@ pub fn board(square: f64) -> Board {
 /// The demo pipeline at `scale`× its resolution, its camera moved to `distance` from the board's
 /// centre along its line of sight, its floor grey with `texture` (the board's image) at the
 /// origin, its object out of view.
-fn scene_text(scale: f64, distance: f64, texture: &Path, board: &Board) -> String {
+fn scene_text(scale: f64, distance: f64, texture: &Path, [w, h]: [f64; 2]) -> String {
     let demo = Pipeline::from_str(DEMO_PIPELINE, Path::new("pipelines/demo.toml"))
         .expect("the embedded demo");
     let pos = demo.camera.position;
     let dir = pos.normalize();
     let p = dir * distance;
-    let [w, h] = board.image_size();
     let e = || -> Result<TomlEdit, crate::config::edit::EditError> {
         let mut e = TomlEdit::parse(DEMO_PIPELINE)?
             .set("camera.lens.width", (640.0 * scale) as i64)?
@@ -114,13 +113,27 @@ pub fn render_case(case: &PoseCase, dir: &Path) -> (Vec<u8>, Camera) {
             .save(&texture)
             .expect("write the board texture");
     }
+    render_texture(&texture, board.image_size(), case, dir)
+}
+
+/// The frame of `case`'s camera over a floor with the image `texture` of `size` metres laid at
+/// the origin (its centre there, its top row towards +y), and the camera that took it.
+///
+/// # Panics
+/// As [`render_case`].
+pub fn render_texture(
+    texture: &Path,
+    size: [f64; 2],
+    case: &PoseCase,
+    dir: &Path,
+) -> (Vec<u8>, Camera) {
     let fine = Pipeline::from_str(
-        &scene_text(3.0, case.distance, &texture, &board),
+        &scene_text(3.0, case.distance, texture, size),
         &dir.join("fine.toml"),
     )
     .expect("the board scene");
     let plain = Pipeline::from_str(
-        &scene_text(1.0, case.distance, &texture, &board),
+        &scene_text(1.0, case.distance, texture, size),
         &dir.join("plain.toml"),
     )
     .expect("the board scene");

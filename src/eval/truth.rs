@@ -395,10 +395,8 @@ fn render_layers(
                         }
                     }
                 };
-                if with_layer {
-                    if let Some(p) = scene.intersect(origin, dir, true) {
-                        with[x as usize] = radiance(&p, true);
-                    }
+                if with_layer && let Some(p) = scene.intersect(origin, dir, true) {
+                    with[x as usize] = radiance(&p, true);
                 }
                 if let Some(p) = scene.intersect(origin, dir, false) {
                     without[x as usize] = radiance(&p, false);

@@ -83,7 +83,7 @@ pub fn supervise(
                 s.spawn(move || {
                     let tick = || {
                         let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                        if n % 256 == 0 || n == cases {
+                        if n.is_multiple_of(256) || n == cases {
                             progress(n);
                         }
                     };
@@ -176,10 +176,10 @@ fn run_range(
         let reader = std::thread::spawn(move || {
             for line in std::io::BufReader::new(stdout).lines() {
                 let Ok(line) = line else { break };
-                if let Some(l) = parse_line(&line) {
-                    if tx.send(l).is_err() {
-                        break;
-                    }
+                if let Some(l) = parse_line(&line)
+                    && tx.send(l).is_err()
+                {
+                    break;
                 }
             }
         });

@@ -301,12 +301,12 @@ mod tests {
         let mut best = (0.0, vec![0.0; n]);
         for mask in 1u32..(1 << n) {
             let passive: Vec<bool> = (0..n).map(|i| mask & (1 << i) != 0).collect();
-            if let Some(z) = solve_on(gram, g, &passive) {
-                if z.iter().all(|v| *v >= 0.0) {
-                    let f = objective(gram, g, &z);
-                    if f < best.0 {
-                        best = (f, z);
-                    }
+            if let Some(z) = solve_on(gram, g, &passive)
+                && z.iter().all(|v| *v >= 0.0)
+            {
+                let f = objective(gram, g, &z);
+                if f < best.0 {
+                    best = (f, z);
                 }
             }
         }

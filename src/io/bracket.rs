@@ -94,20 +94,20 @@ pub fn load_bracket(dir: &Path, times: Option<&[f64]>) -> Result<Vec<BracketFram
             .map_err(|e| bad(&path, e.to_string()))?
             .to_rgb8();
         let size = img.dimensions();
-        if let Some(first) = out.first() {
-            if first.size != size {
-                return Err(bad(
-                    &path,
-                    format!(
-                        "it is {}x{}, but {} is {}x{}: a bracket is one view",
-                        size.0,
-                        size.1,
-                        first.path.display(),
-                        first.size.0,
-                        first.size.1
-                    ),
-                ));
-            }
+        if let Some(first) = out.first()
+            && first.size != size
+        {
+            return Err(bad(
+                &path,
+                format!(
+                    "it is {}x{}, but {} is {}x{}: a bracket is one view",
+                    size.0,
+                    size.1,
+                    first.path.display(),
+                    first.size.0,
+                    first.size.1
+                ),
+            ));
         }
         out.push(BracketFrame {
             path,

@@ -52,7 +52,7 @@ pub fn yuyv_to_rgb(
     out: &mut Vec<u8>,
 ) -> Result<(), ConvertError> {
     let expected = 2 * width as usize * height as usize;
-    if yuyv.len() != expected || width % 2 != 0 {
+    if yuyv.len() != expected || !width.is_multiple_of(2) {
         return Err(ConvertError::Size {
             width,
             height,

@@ -308,15 +308,15 @@ impl VideoDecoder {
                 3 * self.info.width as usize * self.info.height as usize
             ));
         }
-        if let Some(listed) = self.info.frames {
-            if self.frames < listed {
-                self.warnings.push(format!(
-                    "{name}: decoded {} of the {listed} frames its container lists (or its \
+        if let Some(listed) = self.info.frames
+            && self.frames < listed
+        {
+            self.warnings.push(format!(
+                "{name}: decoded {} of the {listed} frames its container lists (or its \
                      duration makes at its rate); the last {} are lost (a file cut short?)",
-                    self.frames,
-                    listed - self.frames
-                ));
-            }
+                self.frames,
+                listed - self.frames
+            ));
         }
         Ok(())
     }

@@ -147,16 +147,16 @@ impl V4l2Camera {
                 format!("does not offer {:?}, offers {}", self.format, got.fourcc),
             ));
         }
-        if let Some(was) = self.negotiated {
-            if (got.width, got.height) != was {
-                return Err(device_err(
-                    d,
-                    format!(
-                        "came back at {}x{} but the stream runs at {}x{}; restart relight for the new size",
-                        got.width, got.height, was.0, was.1
-                    ),
-                ));
-            }
+        if let Some(was) = self.negotiated
+            && (got.width, got.height) != was
+        {
+            return Err(device_err(
+                d,
+                format!(
+                    "came back at {}x{} but the stream runs at {}x{}; restart relight for the new size",
+                    got.width, got.height, was.0, was.1
+                ),
+            ));
         }
         self.size = (got.width, got.height);
         self.negotiated = Some(self.size);

@@ -53,10 +53,10 @@ impl Waiter {
 
     /// Unpark the waiting thread, if one is parked.
     fn wake(&self) {
-        if self.parked.load(Ordering::SeqCst) {
-            if let Some(t) = &*self.thread.lock().unwrap_or_else(|e| e.into_inner()) {
-                t.unpark();
-            }
+        if self.parked.load(Ordering::SeqCst)
+            && let Some(t) = &*self.thread.lock().unwrap_or_else(|e| e.into_inner())
+        {
+            t.unpark();
         }
     }
 }

@@ -52,6 +52,21 @@ impl StreamWriter {
         })
     }
 
+    /// Rewrite the header's pixel format, before any record.
+    fn set_format(&mut self, format: u32) -> Result<(), SourceError> {
+        use std::io::{Seek, SeekFrom};
+        debug_assert_eq!(self.frames, 0);
+        let r = (|| {
+            self.out.flush()?;
+            let f = self.out.get_mut();
+            f.seek(SeekFrom::Start(8))?;
+            f.write_all(&format.to_le_bytes())?;
+            f.seek(SeekFrom::End(0))?;
+            Ok(())
+        })();
+        r.map_err(|e| io_err(&self.path, e))
+    }
+
     fn record(&mut self, timestamp_ns: u64, bytes: &[u8]) -> Result<(), SourceError> {
         let r = (|| {
             self.out.write_all(&timestamp_ns.to_le_bytes())?;
@@ -75,6 +90,8 @@ pub struct Recorder {
     pub camera: StreamWriter,
     /// Probe stream.
     pub probe: StreamWriter,
+    /// Whether the probe stream holds 8-bit frames (its first frame was).
+    probe_8bit: bool,
 }
 
 impl Recorder {
@@ -87,6 +104,7 @@ impl Recorder {
         Ok(Self {
             camera: StreamWriter::create(&dir.join("camera.rlr"), RGB8, camera.0, camera.1)?,
             probe: StreamWriter::create(&dir.join("probe.rlr"), RGBF32, probe.0, probe.1)?,
+            probe_8bit: false,
         })
     }
 
@@ -98,11 +116,26 @@ impl Recorder {
         self.camera.record(f.timestamp_ns, &f.data)
     }
 
-    /// Append a probe frame (stored as linear f32; 8-bit frames are linearized first).
+    /// Append a probe frame. A stream whose first frame is 8-bit is stored as its bytes (so a
+    /// replay linearizes them through the probe calibration's response, as the live run did);
+    /// linear frames as f32, and an 8-bit frame in a linear stream is linearized as sRGB.
     ///
     /// # Errors
-    /// A write error naming the file.
+    /// A write error naming the file; a linear frame in a stream of 8-bit ones.
     pub fn probe(&mut self, p: &ProbeImage) -> Result<(), SourceError> {
+        if self.probe.frames == 0 && matches!(p.data, ProbeData::Srgb8(_)) {
+            self.probe.set_format(RGB8)?;
+            self.probe_8bit = true;
+        }
+        if self.probe_8bit {
+            return match &p.data {
+                ProbeData::Srgb8(v) => self.probe.record(p.timestamp_ns, v),
+                ProbeData::Linear(_) => Err(SourceError::Format {
+                    path: self.probe.path.clone(),
+                    why: "a linear probe frame in a stream of 8-bit ones".into(),
+                }),
+            };
+        }
         let bytes: Vec<u8> = match &p.data {
             ProbeData::Linear(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
             ProbeData::Srgb8(v) => {

@@ -233,10 +233,10 @@ pub(super) fn camera_stage(
             f.captured.duration_since(sh.started).as_nanos() as u64,
             Ordering::Relaxed,
         );
-        if sh.frames_in.fetch_add(1, Ordering::Relaxed) == 0 {
-            if let Ok(mut t) = sh.first_in.lock() {
-                *t = Some(f.captured);
-            }
+        if sh.frames_in.fetch_add(1, Ordering::Relaxed) == 0
+            && let Ok(mut t) = sh.first_in.lock()
+        {
+            *t = Some(f.captured);
         }
         if private {
             sh.cam_drops.fetch_add(1, Ordering::Relaxed);
@@ -246,11 +246,11 @@ pub(super) fn camera_stage(
         if let Some(t) = tee.as_deref_mut() {
             tee_frame(sh, &f, t);
         }
-        if let Err(back) = tx.send_or_wait(f, !sh.live, || sh.stopped()) {
-            if sh.live {
-                sh.cam_drops.fetch_add(1, Ordering::Relaxed);
-                spare = spare.or(Some(back));
-            }
+        if let Err(back) = tx.send_or_wait(f, !sh.live, || sh.stopped())
+            && sh.live
+        {
+            sh.cam_drops.fetch_add(1, Ordering::Relaxed);
+            spare = spare.or(Some(back));
         }
     }
     tx.close();
@@ -647,11 +647,11 @@ pub(super) fn compositor_stage(
         }
         (out.seq, out.timestamp_ns, out.captured) = (frame.seq, frame.timestamp_ns, frame.captured);
         cam_rx.recycle(frame);
-        if let Err(back) = out_tx.send_or_wait(out, !live, || sh.stopped()) {
-            if live {
-                sh.sink_drops.fetch_add(1, Ordering::Relaxed);
-                spare_out = Some(back);
-            }
+        if let Err(back) = out_tx.send_or_wait(out, !live, || sh.stopped())
+            && live
+        {
+            sh.sink_drops.fetch_add(1, Ordering::Relaxed);
+            spare_out = Some(back);
         }
     }
     out_tx.close();

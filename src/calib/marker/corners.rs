@@ -153,10 +153,10 @@ pub fn find_corners_smoothed(s: &Gray) -> Vec<DVec2> {
             if !is_max {
                 continue;
             }
-            if let Some(q) = refine(s, DVec2::new(x as f64, y as f64), WINDOW) {
-                if is_x_junction(s, q, RING, DETECTION_HARMONIC_RATIO) {
-                    found.push((v, q + DVec2::splat(0.5)));
-                }
+            if let Some(q) = refine(s, DVec2::new(x as f64, y as f64), WINDOW)
+                && is_x_junction(s, q, RING, DETECTION_HARMONIC_RATIO)
+            {
+                found.push((v, q + DVec2::splat(0.5)));
             }
         }
     }
@@ -176,6 +176,13 @@ pub fn refine_at(smooth: &Gray, px: DVec2, spacing: f64) -> Option<DVec2> {
     let ring = scaled.clamp(RING, f64::from(MAX_WINDOW));
     let q = refine(smooth, px - DVec2::splat(0.5), window)?;
     is_x_junction(smooth, q, ring, LATTICE_HARMONIC_RATIO).then(|| q + DVec2::splat(0.5))
+}
+
+/// Any corner nearest `px` (pixel coordinates) in `smooth`, an x-junction or a square's corner
+/// against its surround (a tag's): the gradient-orthogonality refinement over a window of half
+/// side `window`, without the x-junction test.
+pub fn refine_corner(smooth: &Gray, px: DVec2, window: i32) -> Option<DVec2> {
+    refine(smooth, px - DVec2::splat(0.5), window).map(|q| q + DVec2::splat(0.5))
 }
 
 /// Bilinear value of `s` at continuous pixel-index coordinates `p`.

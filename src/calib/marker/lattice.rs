@@ -419,11 +419,11 @@ impl Lattice {
             let Some(px) = refine_at(&frame.smooth, p.px, spacing_px) else {
                 continue;
             };
-            if let Some(norm) = normalized(frame.lens, px) {
-                if (norm - q).length() < tolerance {
-                    self.points[k].px = px;
-                    self.points[k].norm = norm;
-                }
+            if let Some(norm) = normalized(frame.lens, px)
+                && (norm - q).length() < tolerance
+            {
+                self.points[k].px = px;
+                self.points[k].norm = norm;
             }
         }
     }

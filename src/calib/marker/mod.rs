@@ -9,6 +9,7 @@
 //! `cols` squares, `y` along its `rows`, `z` up out of the ground; the square at `x, y < 0`
 //! (the corner where both are lowest) is black, and its neighbours alternate.
 
+pub mod apriltag;
 pub mod corners;
 pub mod homography;
 pub mod lattice;
@@ -47,6 +48,69 @@ pub fn find_board(
     let ordered = order_corners(&found, lens, board, &gray).map_err(|e| e.to_string())?;
     let pose = solve_pose(lens, &ordered).ok_or_else(|| "the pose did not converge".to_string())?;
     Ok((pose, ordered.notes))
+}
+
+/// A printed marker: a checkerboard or a board of AprilTags (`--marker`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Marker {
+    /// `checker:COLSxROWS`.
+    Checker(Board),
+    /// `apriltag:36h11[:COLSxROWS]`.
+    Tags(apriltag::TagBoard),
+}
+
+impl Marker {
+    /// Parse `--marker` with `--size` (a checkerboard's square, or a tag's black square, metres).
+    ///
+    /// # Errors
+    /// What is wrong with the text or the numbers.
+    pub fn parse(marker: &str, size: f64) -> Result<Self, String> {
+        if marker.starts_with("apriltag:") {
+            apriltag::TagBoard::parse(marker, size).map(Self::Tags)
+        } else if marker.starts_with("checker:") {
+            Board::parse(marker, size).map(Self::Checker)
+        } else {
+            Err(format!(
+                "--marker {marker:?}: expected checker:COLSxROWS (squares, e.g. checker:9x6) or \
+                 apriltag:36h11[:COLSxROWS] (tags)"
+            ))
+        }
+    }
+
+    /// The marker's pose in `rgb` through `lens`, and what a user should know of how it was
+    /// found.
+    ///
+    /// # Errors
+    /// Why it was not found, as text (the caller names the frame).
+    pub fn find(
+        &self,
+        rgb: &[u8],
+        lens: &crate::lens::Lens,
+    ) -> Result<(MarkerPose, Vec<String>), String> {
+        match self {
+            Self::Checker(b) => find_board(rgb, lens, b),
+            Self::Tags(b) => apriltag::find_tag_pose(rgb, lens, b),
+        }
+    }
+
+    /// The marker to print, `px` pixels a square (checkerboard) or a tag cell (tags).
+    ///
+    /// # Errors
+    /// If a tag family's tables cannot be had.
+    pub fn image(&self, px: u32) -> Result<image::RgbImage, String> {
+        match self {
+            Self::Checker(b) => Ok(b.image(px)),
+            Self::Tags(b) => b.image(px),
+        }
+    }
+
+    /// What it is, in words.
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Checker(b) => format!("the {}x{} checkerboard", b.cols, b.rows),
+            Self::Tags(b) => format!("the {}x{} board of 36h11 tags", b.cols, b.rows),
+        }
+    }
 }
 
 use serde::{Deserialize, Serialize};
@@ -97,7 +161,7 @@ impl Board {
                 self.cols, self.rows
             ));
         }
-        if (self.cols + self.rows) % 2 == 0 {
+        if (self.cols + self.rows).is_multiple_of(2) {
             return Err(format!(
                 "a board of {}x{} squares looks the same turned by 180°: make one count even and \
                  the other odd (e.g. 9x6)",
@@ -128,7 +192,7 @@ impl Board {
 
     /// Whether square `(c, r)` (counted from the board's lowest `x` and `y`) is black.
     pub fn is_black(&self, c: u32, r: u32) -> bool {
-        (c + r) % 2 == 0
+        (c + r).is_multiple_of(2)
     }
 
     /// The board as an sRGB image for printing, `px` pixels a square, with a white margin of one
