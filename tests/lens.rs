@@ -213,3 +213,58 @@ fn bad_lens_descriptions_say_what_is_wrong() {
         .unwrap_err();
     assert!(e.to_string().contains("400"), "{e}");
 }
+
+/// A 360° camera's raw dual-fisheye frame (issue 27): two 190° equidistant lenses back to back,
+/// side by side in a 400 × 200 frame, each image circle filling its half. Every direction of the
+/// sphere round-trips through the lens that faces it, and the frame's pixels see the whole sphere
+/// once: their solid angles add up to 4π (the lenses' overlap counted once).
+#[test]
+fn a_dual_fisheye_frame_sees_the_sphere_once() {
+    let (w, h) = (400u32, 200u32);
+    let half_fov = 95f64.to_radians();
+    let lens = LensSpec {
+        model: LensKind::DualFisheye,
+        opencv: None,
+        width: w,
+        height: h,
+        fx: 100.0 / half_fov,
+        fy: 100.0 / half_fov,
+        cx: 100.0,
+        cy: 100.0,
+        distortion: vec![],
+        fov_deg: Some(190.0),
+    }
+    .build()
+    .unwrap();
+    let mut worst = 0.0f64;
+    for k in 0..4000u64 {
+        let (u, v) = unit_pair(hash4(31, k, 0, 0));
+        let z = 2.0 * u - 1.0;
+        let r = (1.0 - z * z).max(0.0).sqrt();
+        let d = DVec3::new(r * (TAU * v).cos(), r * (TAU * v).sin(), z);
+        let px = lens.project(d).expect("every direction is imaged");
+        assert!(px.x >= 0.0 && px.x <= f64::from(w) && px.y >= 0.0 && px.y <= f64::from(h));
+        assert_eq!(
+            px.x < 200.0,
+            d.z >= 0.0,
+            "the lens that faces it: {d:?} at {px:?}"
+        );
+        let back = lens.unproject(px).unwrap();
+        worst = worst.max((back - d).length());
+    }
+    // Newton's inverse of θ to 1e-13 rad; measured 1e-15.
+    assert!(worst < 1e-9, "{worst}");
+    let mut total = 0.0;
+    for y in 0..h {
+        for x in 0..w {
+            total += lens.pixel_solid_angle(x, y);
+        }
+    }
+    // Pixels on each lens's 90° circle, where its hemisphere ends inside the image, are split
+    // 8 × 8 as the single fisheyes' rims are: measured 1.3e-3 low over the two circles (the
+    // single fisheyes' one rim: within 1e-3); bound 2.5e-3, about 2x.
+    assert!(
+        (total - 2.0 * TAU).abs() / (2.0 * TAU) < 2.5e-3,
+        "{total} sr"
+    );
+}

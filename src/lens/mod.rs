@@ -3,10 +3,12 @@
 //! Camera frame: OpenCV's (x right, y down, z forward). Pixel coordinates are continuous, with pixel
 //! `(i, j)` covering `[i, i+1) × [j, j+1)` and its centre at `(i + 0.5, j + 0.5)`.
 
+mod dual;
 mod equirect;
 mod fisheye;
 mod pinhole;
 
+pub use dual::DualFisheye;
 pub use equirect::Equirect;
 pub use fisheye::{Fisheye, FisheyeModel, THETA_MAX_ITERATIONS, THETA_TOLERANCE};
 pub use pinhole::{Pinhole, UNDISTORT_MAX_ITERATIONS, UNDISTORT_TOLERANCE};
@@ -34,6 +36,8 @@ pub enum LensModel {
     Fisheye(Fisheye),
     /// Latitude–longitude.
     Equirect(Equirect),
+    /// Two back-to-back fisheyes side by side (a consumer 360° camera's raw frame).
+    DualFisheye(DualFisheye),
 }
 
 /// Sub-pixel grid used for pixels that straddle the edge of a fisheye image circle.
@@ -46,6 +50,7 @@ impl Lens {
             LensModel::Pinhole(m) => m.project(p),
             LensModel::Fisheye(m) => m.project(p),
             LensModel::Equirect(m) => m.project(p),
+            LensModel::DualFisheye(m) => m.project(p),
         }
     }
 
@@ -55,6 +60,7 @@ impl Lens {
             LensModel::Pinhole(m) => m.unproject(px),
             LensModel::Fisheye(m) => m.unproject(px),
             LensModel::Equirect(m) => m.unproject(px),
+            LensModel::DualFisheye(m) => m.unproject(px),
         }
     }
 
@@ -148,6 +154,10 @@ pub enum LensKind {
     KannalaBrandt,
     /// Latitude–longitude.
     Equirectangular,
+    /// Two equidistant fisheyes back to back, side by side in one frame (a 360° camera's raw
+    /// frame): `fx`, `fy`, `cx`, `cy` and `fov_deg` of the front lens in the left half, the back
+    /// lens the same in the right half.
+    DualFisheye,
 }
 
 /// A lens description that does not make a usable lens.
@@ -238,16 +248,15 @@ impl LensSpec {
         if !(fov > 0.0 && fov <= 360.0) {
             return Err(LensError::BadFov(fov));
         }
-        let fisheye = |model| {
-            LensModel::Fisheye(Fisheye {
-                model,
-                fx: self.fx,
-                fy: self.fy,
-                cx: self.cx,
-                cy: self.cy,
-                max_theta: (0.5 * fov).to_radians(),
-            })
+        let fisheye_lens = |model| Fisheye {
+            model,
+            fx: self.fx,
+            fy: self.fy,
+            cx: self.cx,
+            cy: self.cy,
+            max_theta: (0.5 * fov).to_radians(),
         };
+        let fisheye = |model| LensModel::Fisheye(fisheye_lens(model));
         let n = self.distortion.len();
         let model = match self.model {
             LensKind::Pinhole => {
@@ -289,6 +298,17 @@ impl LensSpec {
                 k[..n].copy_from_slice(&self.distortion);
                 fisheye(FisheyeModel::KannalaBrandt(k))
             }
+            LensKind::DualFisheye if n != 0 => {
+                return Err(LensError::Distortion {
+                    model: self.model,
+                    expected: "0",
+                    got: n,
+                });
+            }
+            LensKind::DualFisheye => LensModel::DualFisheye(DualFisheye {
+                lens: fisheye_lens(FisheyeModel::Equidistant),
+                half_width: 0.5 * f64::from(self.width),
+            }),
             LensKind::Equirectangular => LensModel::Equirect(Equirect {
                 width: f64::from(self.width),
                 height: f64::from(self.height),
