@@ -190,7 +190,35 @@ pub fn sources(
             height,
             fps,
             exposure_100us,
-        } => open_v4l2_probe(device, *format, *width, *height, *fps, *exposure_100us)?,
+            exposures,
+            settle_frames,
+        } => {
+            if exposures.is_empty() {
+                open_v4l2_probe(device, *format, *width, *height, *fps, *exposure_100us)?
+            } else {
+                if exposure_100us.is_some() {
+                    return Err(AssembleError::Mismatch(format!(
+                        "{}: [run.probe] has both exposure_100us and exposures: give one",
+                        p.path.display()
+                    )));
+                }
+                let units: Vec<i64> = exposures
+                    .iter()
+                    .map(|s| (s * 1e4).round().max(1.0) as i64)
+                    .collect();
+                let cycling = crate::io::open_v4l2_bracketed_probe(
+                    device,
+                    *format,
+                    (*width, *height),
+                    *fps,
+                    &units,
+                    *settle_frames,
+                )?;
+                // The times the device was given (whole units of 100 µs).
+                let times: Vec<f64> = units.iter().map(|u| *u as f64 * 1e-4).collect();
+                bracketed(cycling, &times, calib, p)?
+            }
+        }
     };
     let (cw, ch) = camera.size();
     if (cw, ch) != p.camera.size() {

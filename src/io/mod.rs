@@ -70,6 +70,39 @@ pub fn open_v4l2_probe(
     }
 }
 
+/// Open a V4L2 light probe cycling through a bracket of manual exposures (units of 100 µs),
+/// dropping `settle_frames` frames after each change; its frames are merged by
+/// [`bracket::BracketedProbe`].
+///
+/// # Errors
+/// As [`open_v4l2`], and when the device refuses manual exposure.
+pub fn open_v4l2_bracketed_probe(
+    device: &str,
+    format: PixelFormat,
+    (width, height): (u32, u32),
+    fps: f64,
+    exposures_100us: &[i64],
+    settle_frames: u32,
+) -> Result<Box<dyn crate::stream::ProbeSource>, crate::stream::SourceError> {
+    #[cfg(feature = "v4l")]
+    {
+        Ok(Box::new(V4l2Probe::open_bracketed(
+            device,
+            format,
+            width,
+            height,
+            fps,
+            exposures_100us,
+            settle_frames,
+        )?))
+    }
+    #[cfg(not(feature = "v4l"))]
+    {
+        let _ = (format, width, height, fps, exposures_100us, settle_frames);
+        Err(no_v4l(device))
+    }
+}
+
 /// Open a V4L2 output device (v4l2loopback) for `width × height` RGB24 frames.
 ///
 /// # Errors

@@ -293,10 +293,19 @@ impl CameraSource for V4l2Camera {
     }
 }
 
-/// A V4L2 device as a light probe: 8-bit sRGB frames at a fixed exposure.
+/// A V4L2 device as a light probe: 8-bit sRGB frames at a fixed exposure, or cycling through a
+/// bracket of manual exposures (paper §2.1; [`super::bracket::BracketedProbe`] merges them).
 pub struct V4l2Probe {
     camera: V4l2Camera,
     frame: VideoFrame,
+    /// The bracket's exposures, units of 100 µs, set in turn before each delivered frame.
+    cycle: Vec<i64>,
+    /// Frames dropped after each change of exposure, while the sensor's pipeline still delivers
+    /// frames exposed at the old setting.
+    settle_frames: u32,
+    /// A second handle on the device for its controls while it streams.
+    control: Option<Device>,
+    next_exposure: usize,
 }
 
 impl V4l2Probe {
@@ -318,7 +327,61 @@ impl V4l2Probe {
         Ok(Self {
             camera,
             frame: VideoFrame::new(w, h),
+            cycle: Vec::new(),
+            settle_frames: 0,
+            control: None,
+            next_exposure: 0,
         })
+    }
+
+    /// Open the probe camera cycling through `exposures_100us` (manual exposure, units of
+    /// 100 µs), dropping `settle_frames` frames after each change.
+    ///
+    /// # Errors
+    /// As [`Self::open`], and when the device refuses a manual exposure of the bracket.
+    pub fn open_bracketed(
+        device: &str,
+        format: PixelFormat,
+        width: u32,
+        height: u32,
+        fps: f64,
+        exposures_100us: &[i64],
+        settle_frames: u32,
+    ) -> Result<Self, SourceError> {
+        let first = exposures_100us.first().copied();
+        let mut probe = Self::open(device, format, width, height, fps, first)?;
+        probe.control = Some(
+            Device::with_path(device)
+                .map_err(|e| device_err(device, format!("cannot open for its controls: {e}")))?,
+        );
+        probe.cycle = exposures_100us.to_vec();
+        probe.settle_frames = settle_frames;
+        Ok(probe)
+    }
+
+    /// Set the next exposure of the cycle and let the sensor settle on it.
+    fn advance_exposure(&mut self) -> Result<bool, SourceError> {
+        let Some(dev) = &self.control else {
+            return Ok(true);
+        };
+        let e = self.cycle[self.next_exposure % self.cycle.len()];
+        self.next_exposure += 1;
+        dev.set_control(v4l::control::Control {
+            id: CID_EXPOSURE_ABSOLUTE,
+            value: v4l::control::Value::Integer(e),
+        })
+        .map_err(|err| {
+            device_err(
+                &self.camera.device,
+                format!("cannot set the bracket's exposure {e} x 100 us: {err}"),
+            )
+        })?;
+        for _ in 0..self.settle_frames {
+            if !self.camera.next(&mut self.frame)? {
+                return Ok(false);
+            }
+        }
+        Ok(true)
     }
 }
 
@@ -332,7 +395,7 @@ impl crate::stream::ProbeSource for V4l2Probe {
     }
 
     fn next(&mut self, img: &mut crate::stream::ProbeImage) -> Result<bool, SourceError> {
-        if !self.camera.next(&mut self.frame)? {
+        if !self.advance_exposure()? || !self.camera.next(&mut self.frame)? {
             return Ok(false);
         }
         let mut bytes =

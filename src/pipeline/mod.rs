@@ -220,7 +220,7 @@ pub enum ProbeSpec {
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
         exposures: Vec<f64>,
     },
-    /// A V4L2 fisheye camera (cargo feature `v4l`) at a fixed exposure.
+    /// A V4L2 fisheye camera (cargo feature `v4l`) at a fixed exposure, or cycling a bracket.
     V4l2 {
         /// The device, e.g. `/dev/video2`.
         device: String,
@@ -237,7 +237,19 @@ pub enum ProbeSpec {
         /// Manual exposure, units of 100 µs; absent leaves the camera's setting.
         #[serde(default)]
         exposure_100us: Option<i64>,
+        /// A bracket of manual exposures, seconds, cycled frame by frame and merged into one HDR
+        /// frame per bracket through the probe calibration's `[response]` (paper §2.1). Not with
+        /// `exposure_100us`.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        exposures: Vec<f64>,
+        /// Frames dropped after each change of exposure while the sensor settles.
+        #[serde(default = "default_settle_frames")]
+        settle_frames: u32,
     },
+}
+
+fn default_settle_frames() -> u32 {
+    2
 }
 
 fn default_probe_fps() -> f64 {
