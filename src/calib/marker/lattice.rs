@@ -10,7 +10,8 @@
 //! response left it out (a hand's shadow, low contrast, blur), found by refining from the
 //! prediction ([`super::corners::refine_at`]). A point joins only if the four squares around it
 //! read as the checkerboard says: the two its parity calls dark both darker than the two it calls
-//! light ([`CONTRAST`]). Clutter corners that happen to sit on a predicted point fail that test,
+//! light, by a contrast within a few times the seed quad's ([`CONTRAST_SPREAD`]), each square read
+//! near the point ([`SQUARE_READ_AT`]). Clutter corners that happen to sit on a predicted point fail that test,
 //! and so does every point past the board's edge (its outer squares border the white margin), so
 //! a lattice stops at the board. The homography is refitted (DLT, Hartley-normalized) after every
 //! ring, until the lattice stops growing.
@@ -31,14 +32,15 @@ use crate::lens::Lens;
 use glam::{DMat3, DVec2, DVec3};
 
 /// A point joins a lattice when its two dark squares are both below a fraction of its two light
-/// squares' dimmer one (linear luminance at the squares' centres; [`Lattice::contrast`]): at most
+/// squares' dimmer one (linear luminance, read near the point; [`Lattice::contrast`]): at most
 /// this, whatever the board.
 pub const CONTRAST: f64 = 0.8;
 
 /// ... and at most this many times the seed quad's own contrast (its corners' worst): the print's
 /// ink is one ink, and a lit board's dark squares stay within a few times each other over light
-/// that varies across it. Measured on OpenCV's photos: inner corners 0.006–0.012, the points one
-/// row past the board's edge (its margin and the clipboard beyond) 0.45–0.73.
+/// that varies across it. Measured on OpenCV's photos (read at the squares' centres): inner corners
+/// 0.006–0.012, the points one row past the board's edge (its margin and the clipboard beyond)
+/// 0.45–0.73.
 pub const CONTRAST_SPREAD: f64 = 4.0;
 
 /// ... but a limit of at least this, for a board whose seed reads nearly perfect black on white.
@@ -462,7 +464,7 @@ impl Lattice {
 /// lattice units (the centre is 0.5 away diagonally). Near the corner, a board's outer squares
 /// are read on the board even where its print cuts them narrower than the rest (OpenCV's sample
 /// board's first column is half a square wide).
-const SQUARE_READ_AT: f64 = 0.3;
+pub const SQUARE_READ_AT: f64 = 0.3;
 
 /// The mean luminance of the part of square `(a, b)` (its lowest corner at that lattice index)
 /// next to its corner at lattice point `p`: five samples about [`SQUARE_READ_AT`] from `p`,
