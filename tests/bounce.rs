@@ -402,7 +402,7 @@ fn under_cell_light_the_bounce_bundle_matches_the_path_traced_truth() {
 }
 
 /// `relight bench bounces` end to end, reduced: one sky, few paths. Every row has the fields the
-/// README's table reads, the crop is written, and one bounce takes most of the object's error
+/// docs/interreflection.md's table reads, the crop is written, and one bounce takes most of the object's error
 /// away.
 #[test]
 fn the_bounce_bench_runs_end_to_end() {
@@ -472,7 +472,7 @@ fn the_bounce_bench_runs_end_to_end() {
 
 /// The stopping rule of the bounces spends its paths where the estimate is noisy: most of the
 /// floor stops after two batches, the object (lit by the floor, all of it noisy) runs longer
-/// (the README's figures: `cargo test --release --test bounce stopping -- --nocapture`).
+/// (the docs/interreflection.md's figures: `cargo test --release --test bounce stopping -- --nocapture`).
 #[test]
 fn the_stopping_rule_stops_early_on_the_far_floor() {
     use glam::DVec2;

@@ -139,9 +139,14 @@ fn wedge() -> (Vec<f32>, Vec<f64>, Vec<Vec<u8>>) {
 }
 
 fn exposures(b: &Brackets) -> Vec<Exposure<'_>> {
-    b.frames
+    as_exposures(&b.frames, &b.times)
+}
+
+/// Frames and their times as the recovery and the merge take them.
+fn as_exposures<'a>(frames: &'a [Vec<u8>], times: &[f64]) -> Vec<Exposure<'a>> {
+    frames
         .iter()
-        .zip(&b.times)
+        .zip(times)
         .map(|(f, t)| Exposure {
             rgb: f,
             seconds: *t,
@@ -171,14 +176,7 @@ fn the_response_is_recovered_and_the_bracket_merges_to_the_truth() {
     eprintln!("{} exposures: {:?}", e.len(), b.times);
     assert!(e.len() >= 5, "the sun needs a bracket of its own");
     let (_, wedge_times, wedge_frames) = wedge();
-    let wedge: Vec<Exposure<'_>> = wedge_frames
-        .iter()
-        .zip(&wedge_times)
-        .map(|(f, t)| Exposure {
-            rgb: f,
-            seconds: *t,
-        })
-        .collect();
+    let wedge = as_exposures(&wedge_frames, &wedge_times);
     let curve = recover(&wedge, RecoverSettings::default()).unwrap();
     let err = curve_error(&curve);
     // sRGB read as the response would be off by tens of percent: the test can tell.
@@ -380,14 +378,7 @@ fn write_the_brackets_for_opencv_when_asked() {
     write_bracket(&out.join("wedge"), &wedge_frames, &wedge_times, (256, 256));
     let b = brackets();
     write_bracket(&out.join("sky"), &b.frames, &b.times, (512, 512));
-    let wedge: Vec<Exposure<'_>> = wedge_frames
-        .iter()
-        .zip(&wedge_times)
-        .map(|(f, t)| Exposure {
-            rgb: f,
-            seconds: *t,
-        })
-        .collect();
+    let wedge = as_exposures(&wedge_frames, &wedge_times);
     let curve = recover(&wedge, RecoverSettings::default()).unwrap();
     curve.write_csv(&out.join("relight-response.csv")).unwrap();
     let truth: String = (0..256)

@@ -1,6 +1,6 @@
 //! The soak, at CI length: `relight run` on the small demo for 30 s, as a user runs it, with the
 //! report's memory samples and latency windows. The bench-length soak is the same command on
-//! `pipelines/demo.toml` for 600 s (README, "Soak").
+//! `pipelines/demo.toml` for 600 s (docs/bad-input.md, "Soak").
 
 use assert_cmd::Command;
 

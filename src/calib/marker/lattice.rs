@@ -129,13 +129,24 @@ pub fn order_corners(
     board: &Board,
     gray: &Gray,
 ) -> Result<BoardCorners, LatticeError> {
+    order_smoothed(corners, lens, board, gray, gray.smoothed(SMOOTHING))
+}
+
+/// [`order_corners`] with `gray` already smoothed by [`SMOOTHING`] (`smooth`), as the corners were
+/// found on it.
+///
+/// # Errors
+/// As [`order_corners`].
+pub fn order_smoothed(
+    corners: &[DVec2],
+    lens: &Lens,
+    board: &Board,
+    gray: &Gray,
+    smooth: Gray,
+) -> Result<BoardCorners, LatticeError> {
     let (ic, ir) = board.inner();
     let expected = (ic * ir) as usize;
-    let frame = Frame {
-        lens,
-        gray,
-        smooth: gray.smoothed(SMOOTHING),
-    };
+    let frame = Frame { lens, gray, smooth };
     let dets: Vec<(DVec2, DVec2)> = corners
         .iter()
         .filter_map(|&px| normalized(lens, px).map(|n| (px, n)))

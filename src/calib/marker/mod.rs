@@ -45,7 +45,8 @@ pub fn find_board(
     let gray = corners::Gray::from_srgb8(lens.width as usize, lens.height as usize, rgb);
     let smooth = gray.smoothed(corners::SMOOTHING);
     let found = corners::find_corners_smoothed(&smooth);
-    let ordered = order_corners(&found, lens, board, &gray).map_err(|e| e.to_string())?;
+    let ordered =
+        lattice::order_smoothed(&found, lens, board, &gray, smooth).map_err(|e| e.to_string())?;
     let pose = solve_pose(lens, &ordered).ok_or_else(|| "the pose did not converge".to_string())?;
     Ok((pose, ordered.notes))
 }
