@@ -51,7 +51,7 @@ fn main() {
         ("live, all 400 cells", Pruning::None),
     ] {
         let method = Method {
-            pruning,
+            model: relight::light::LightModel::Pruned(pruning),
             ..Method::plain(&bundle, &sampler, &energy, &plan)
         };
         let r = run(

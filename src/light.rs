@@ -94,6 +94,47 @@ pub struct Choice {
     pub frames: usize,
 }
 
+/// Which sources each update blends, one rule per kind of bundle: a flat bundle's pruning, a
+/// nested bundle's cut (with the per-fine-cell variation it ranks by).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LightModel<'a> {
+    /// Prune a flat bundle's cells by this rule.
+    Pruned(Pruning),
+    /// Cut a nested bundle within `budget`; `variation` is [`crate::cut::fine_variation`].
+    Cut {
+        /// The cut's budget.
+        budget: CutBudget,
+        /// Per fine cell, for the cut's ranking.
+        variation: &'a [f64],
+    },
+}
+
+impl<'a> LightModel<'a> {
+    /// The model `bundle` takes: pruned by `pruning` if flat, cut within `budget` if nested.
+    pub fn for_bundle(
+        bundle: &Bundle,
+        pruning: Pruning,
+        budget: CutBudget,
+        variation: &'a [f64],
+    ) -> Self {
+        match bundle.nested() {
+            None => LightModel::Pruned(pruning),
+            Some(_) => LightModel::Cut { budget, variation },
+        }
+    }
+
+    /// [`choose`] under this model. A nested bundle under [`LightModel::Pruned`] is cut within the
+    /// default budget, without variation.
+    pub fn choose(&self, bundle: &Bundle, energy: &[f64], r: &[Vec3]) -> Choice {
+        match *self {
+            LightModel::Pruned(p) => choose(bundle, energy, &[], p, CutBudget::default(), r),
+            LightModel::Cut { budget, variation } => {
+                choose(bundle, energy, variation, Pruning::None, budget, r)
+            }
+        }
+    }
+}
+
 /// The dome a bundle's weights are sampled on: its fine level if it is nested.
 pub fn sampling_dome(bundle: &Bundle) -> &Dome {
     bundle.nested().map_or(bundle.dome(), |nd| nd.fine())

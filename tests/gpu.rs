@@ -192,8 +192,8 @@ fn the_pipeline_on_the_gpu_backend() {
     };
     let (cpu, cpu_backend) = replay(&method(&s));
     let (gpu, gpu_backend) = replay(&relight::pipeline::Method {
-        gpu: Some(&lighting),
-        sun: None,
+        blend: relight::pipeline::Blend::Gpu(&lighting),
+        light: relight::pipeline::LightInput::Probe,
         light_filter: relight::probe::filter::LightFilterSpec::OFF,
         overlay: false,
         ..method(&s)

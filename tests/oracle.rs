@@ -28,7 +28,7 @@ fn with_ambient_fill_too() {
     let s = setup();
     let fill = relight::blend::ambient::AmbientFill::new(&s.bundle);
     let m = Method {
-        fill: Some(&fill),
+        blend: relight::pipeline::Blend::AmbientFill(&fill),
         ..method(&s)
     };
     let filled = check(&s, &m);
@@ -44,7 +44,7 @@ fn with_ambient_fill_too() {
 fn with_temporal_reuse_too() {
     let s = setup();
     let m = Method {
-        temporal: Some(TemporalSettings {
+        blend: relight::pipeline::Blend::Temporal(TemporalSettings {
             max_error: 1e-3,
             refresh_every: 256,
         }),
@@ -111,14 +111,21 @@ fn check_counting(s: &common::stream::Setup, m: &Method<'_>) -> (Vec<Written>, u
     let compositor = Compositor::default();
     let plan = CompositePlan::new(m.bundle);
     let mut sums: Option<BlendSums> = None;
-    let mut temporal = m.temporal.map(TemporalBlend::new);
+    let mut temporal = match m.blend {
+        relight::pipeline::Blend::Temporal(t) => Some(TemporalBlend::new(t)),
+        _ => None,
+    };
     let mut incremental = 0;
     let mut next_probe = 0;
     for (k, (ts, frame)) in cams.iter().enumerate() {
         while next_probe < probes.len() && (probes[next_probe].0 <= *ts || sums.is_none()) {
             let (_, c) = m.choose(&probes[next_probe].1).unwrap();
             let mut fresh = BlendSums::default();
-            match (m.fill, &mut temporal) {
+            let fill = match m.blend {
+                relight::pipeline::Blend::AmbientFill(f) => Some(f),
+                _ => None,
+            };
+            match (fill, &mut temporal) {
                 (Some(f), _) => {
                     f.blend(m.bundle, &c.weights, m.energy, &c.report.kept, &mut fresh);
                 }

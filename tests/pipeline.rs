@@ -327,22 +327,11 @@ fn a_nested_bundle_streams_through_its_cut() {
     let variation = relight::cut::fine_variation(&nested);
     let plan = relight::composite::CompositePlan::new(&nested);
     let m = relight::pipeline::Method {
-        bundle: &nested,
-        sampler: &sampler,
-        energy: &energy,
-        variation: &variation,
-        pruning: relight::prune::Pruning::None,
-        cut: CutBudget::Frames(150),
-        fill: None,
-        temporal: None,
-        shadows: None,
-        plan: &plan,
-        gpu: None,
-        sun: None,
-        light_filter: relight::probe::filter::LightFilterSpec::OFF,
-        overlay: false,
-        harmonics: None,
-        track_exposure: false,
+        model: relight::light::LightModel::Cut {
+            budget: CutBudget::Frames(150),
+            variation: &variation,
+        },
+        ..relight::pipeline::Method::plain(&nested, &sampler, &energy, &plan)
     };
     let out = Collect::default();
     let r = run(

@@ -367,7 +367,7 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
     let energy = cell_energy(&b);
     let plan = relight::composite::CompositePlan::new(&b);
     let m = Method {
-        shadows: Some(&light),
+        light: relight::pipeline::LightInput::Shadows(&light),
         ..Method::plain(&b, &sampler, &energy, &plan)
     };
     let got = KeepAll::default();
@@ -404,7 +404,7 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
             })
             .collect();
         let est = plain.estimate(&linear);
-        let c = relight::light::choose(&b, &energy, &[], m.pruning, m.cut, &est.radiance);
+        let c = m.model.choose(&b, &energy, &est.radiance);
         let mut sums = BlendSums::default();
         blend_into(&b, &c.weights, &c.report.kept, &mut sums);
         let (mut want, mut map) = (Vec::new(), relight::composite::GainMap::default());

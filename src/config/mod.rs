@@ -116,6 +116,22 @@ pub struct ObjectSpec {
 }
 
 impl Pipeline {
+    /// The run's choices ([`crate::pipeline::RunMode`]), with `relight run --backend` when given:
+    /// the one place a `[run]` section's combinations are checked.
+    ///
+    /// # Errors
+    /// The combination refused, the file named.
+    pub fn mode(
+        &self,
+        backend: Option<crate::gpu::Backend>,
+    ) -> Result<crate::pipeline::RunMode, String> {
+        let from = backend.map_or(
+            crate::pipeline::BackendFrom::File,
+            crate::pipeline::BackendFrom::CommandLine,
+        );
+        run_mode(&self.file, from).map_err(|why| format!("{}: {why}", self.path.display()))
+    }
+
     /// `[object] harmonics`, resolved against the pipeline file's directory.
     pub fn harmonics_path(&self) -> Option<PathBuf> {
         let base = self.path.parent().unwrap_or(Path::new("."));
@@ -236,11 +252,7 @@ impl Pipeline {
             path: path.to_path_buf(),
             source,
         })?;
-        check_object(&file).map_err(|why| ConfigError::Parse {
-            path: path.to_path_buf(),
-            why,
-        })?;
-        check_light_model(&file.run).map_err(|why| ConfigError::Parse {
+        run_mode(&file, crate::pipeline::BackendFrom::File).map_err(|why| ConfigError::Parse {
             path: path.to_path_buf(),
             why,
         })?;
@@ -304,73 +316,17 @@ impl Pipeline {
     }
 }
 
-/// The `[run]` light-model settings that do not depend on the bundle: temporal reuse's values, and
-/// not both temporal reuse and ambient fill (the fill frame's weight changes with every dropped cell,
-/// so an incremental update would have to blend it every time: the two do not combine).
-fn check_light_model(run: &crate::pipeline::RunSpec) -> Result<(), String> {
-    if run.backend != crate::gpu::Backend::Cpu && (run.temporal.is_some() || run.ambient_fill) {
-        return Err(format!(
-            "[run] backend = {:?} runs the plain blend of the kept cells; temporal reuse and \
-             ambient_fill are CPU-only: remove them or use backend = \"cpu\"",
-            run.backend
-        )
-        .to_lowercase());
-    }
-    if let Some(sun) = &run.sun {
-        sun.check()?;
-        let other = [
-            (run.temporal.is_some(), "temporal"),
-            (run.ambient_fill, "ambient_fill"),
-            (
-                run.light != crate::pipeline::LightSpec::Probe,
-                "light = { kind = \"shadows\" }",
-            ),
-        ];
-        if let Some((_, what)) = other.iter().find(|(on, _)| *on) {
-            return Err(format!(
-                "[run] sun runs with the probe's light and the plain blend (CPU or GPU): it \
-                 does not combine with {what}"
-            ));
-        }
-    }
-    run.light_filter.check()?;
-    if let Some(t) = &run.temporal {
-        t.check()?;
-        if run.ambient_fill {
-            return Err(
-                "[run] temporal and ambient_fill = true do not combine: choose one (temporal \
-                 reuse makes updates cheaper, ambient fill more accurate at the same pruning)"
-                    .into(),
-            );
-        }
-    }
-    Ok(())
-}
-
-/// `[object] harmonics` relights the object on the CPU from all cells of a flat dome (and the
-/// sources of `[run] sun`): not with the GPU path (which makes the object's bytes itself) or a
-/// nested dome.
-fn check_object(f: &PipelineFile) -> Result<(), String> {
-    if f.object.harmonics.is_none() {
-        return Ok(());
-    }
-    let other = [
-        (
-            f.run.backend != crate::gpu::Backend::Cpu,
-            "[run] backend = \"gpu\" or \"auto\" (the GPU makes the object's bytes itself)",
-        ),
-        (
-            f.bake.fine_split.is_some(),
-            "[bake] fine_split (harmonics are projected from a flat dome's cells)",
-        ),
-    ];
-    match other.iter().find(|(on, _)| *on) {
-        Some((_, what)) => Err(format!(
-            "[object] harmonics relights the object on the CPU from a flat dome's cells: it does \
-             not combine with {what}"
-        )),
-        None => Ok(()),
-    }
+/// The run's choices of `f` ([`crate::pipeline::RunMode`]), the backend from `backend`.
+fn run_mode(
+    f: &PipelineFile,
+    backend: crate::pipeline::BackendFrom,
+) -> Result<crate::pipeline::RunMode, String> {
+    use crate::pipeline::ObjectChoice;
+    let object = match f.object.harmonics {
+        Some(_) => ObjectChoice::Harmonics,
+        None => ObjectChoice::Bundle,
+    };
+    crate::pipeline::RunMode::new(&f.run, object, f.bake.fine_split.is_some(), backend)
 }
 
 /// Every number of a pipeline file that sizes an allocation or a wait, against [`crate::bounds`],

@@ -3,21 +3,28 @@
 
 pub mod flicker;
 mod link;
+mod mode;
 mod recording;
 mod report;
 mod run;
+mod shared;
 mod sinks;
 mod stages;
+mod update;
 
 pub use crate::stream::{
     CameraSource, Pace, ProbeData, ProbeImage, ProbeSource, Sink, SourceError, VideoFrame,
 };
 pub use link::{Receiver, Sender, link};
+pub use mode::{
+    BackendFrom, BlendChoice, HARMONICS_ON_GPU, LightChoice, ObjectChoice, RunMode, TRACK_ON_GPU,
+};
 pub use recording::{MAGIC as RECORDING_MAGIC, Recorder, ReplayCamera, ReplayProbe, StreamReader};
 pub use report::{CameraGain, Dropped, Memory, Percentiles, RunReport, Window, rss_kib};
-pub use run::{Lighting, Limits, Method, UpdateState, run};
+pub use run::run;
+pub use shared::Limits;
 pub use sinks::{ExrSink, NullSink, PngSink, RawStdoutSink};
-pub use stages::SunLink;
+pub use update::{Blend, LightInput, Lighting, Method, Object, SunLink, UpdateState};
 
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;

@@ -1,6 +1,6 @@
 //! What a run measured: rates, drops per stage, latency and lighting age.
 
-use super::stages::Shared;
+use super::shared::Shared;
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -181,18 +181,6 @@ pub fn rss_kib() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
     line.split_whitespace().nth(1)?.parse().ok()
-}
-
-/// A histogram of microseconds up to an hour, 3 significant digits; allocated once.
-pub fn histogram() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, 3_600_000_000, 3)
-        .unwrap_or_else(|_| Histogram::new(3).unwrap_or_else(|_| unreachable!()))
-}
-
-/// Record a duration in microseconds (clamped into the histogram's range).
-pub fn record(h: &mut Histogram<u64>, d: std::time::Duration) {
-    let us = (d.as_micros() as u64).clamp(1, 3_600_000_000);
-    let _ = h.record(us);
 }
 
 /// Live lighting older than this at a composite (p99), or than three mean update intervals if

@@ -1,178 +1,20 @@
-//! The stages of a run, one function each, and what they share ([`Shared`]). [`super::run`] starts
+//! The stages of a run, one function each (what they share is [`Shared`]). [`super::run`] starts
 //! them on threads and joins them; see its module for the shape and the policies.
 
 use super::PipelineError;
 use super::link::{IDLE, Receiver, Sender};
-use super::report::{Memory, Percentiles, STARTUP, Window, histogram, record, rss_kib};
-use super::run::{Lighting, Limits, Method, UpdateState};
+use super::report::{Memory, Percentiles, STARTUP, Window, rss_kib};
+use super::shared::{OnDrop, Shared, histogram, record};
+use super::update::{Lighting, Method, SunLink, UpdateState};
 use crate::composite::Compositor;
 use crate::stream::{CameraSource, ProbeImage, ProbeSource, Sink, VideoFrame};
 use hdrhistogram::Histogram;
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 /// How long the compositor waits for the first lighting before it composites unlit (pass-through)
 /// frames; a probe stream that ends without a frame ends the wait at once.
 const FIRST_LIGHTING_TIMEOUT: Duration = Duration::from_secs(30);
-
-/// Runs a closure when dropped (also during a panic's unwinding).
-pub(super) struct OnDrop<F: FnMut()>(pub(super) F);
-
-impl<F: FnMut()> Drop for OnDrop<F> {
-    fn drop(&mut self) {
-        (self.0)();
-    }
-}
-
-/// What the stages share: the flags that end a run, its first error, and the counters the report
-/// is made of. Every counter is written with `Relaxed` ordering (each is read only after the
-/// stages are joined); the flags with `Release` / `Acquire`.
-pub(super) struct Shared {
-    pub(super) live: bool,
-    pub(super) limits: Limits,
-    pub(super) started: Instant,
-    /// Any stage sets it to end the run (an error, a limit, a panic).
-    pub(super) stop: AtomicBool,
-    /// The sink has ended (so the timer and the probe stop too).
-    pub(super) done: AtomicBool,
-    /// The live lighting stage has ended (its probe stream finished).
-    pub(super) lighting_ended: AtomicBool,
-    /// Set by the lighting stage when it has published its first update (live): the camera
-    /// starts then, so that no frame is dropped waiting for the first light.
-    pub(super) first_lighting: AtomicBool,
-    /// The first error of any stage.
-    pub(super) error: Mutex<Option<PipelineError>>,
-    pub(super) frames_in: AtomicU64,
-    pub(super) frames_out: AtomicU64,
-    pub(super) cam_drops: AtomicU64,
-    pub(super) probe_drops: AtomicU64,
-    pub(super) sink_drops: AtomicU64,
-    pub(super) updates: AtomicU64,
-    pub(super) kept_sum: AtomicU64,
-    /// Σ sources blended as disks of their own, over updates (`[run] sun`).
-    pub(super) sun_sum: AtomicU64,
-    /// Traces of the sources' frames so far (the most any update reported).
-    pub(super) sun_traces: AtomicU64,
-    /// Microseconds the sun stage spent tracing.
-    pub(super) sun_trace_us: AtomicU64,
-    /// Probe pixels left out as non-finite or negative, over every update.
-    pub(super) invalid_sum: AtomicU64,
-    /// Frames composited before any lighting arrived (passed through as the camera saw them).
-    pub(super) unlit: AtomicU64,
-    /// Declared errors summed in parts per billion (a lock-free f64 sum is not needed for a mean).
-    pub(super) error_sum: AtomicU64,
-    /// Nanoseconds since `started` of the last camera frame, the first and the last sink write.
-    pub(super) last_in: AtomicU64,
-    pub(super) first_out: AtomicU64,
-    pub(super) last_out: AtomicU64,
-    pub(super) first_in: Mutex<Option<Instant>>,
-    /// The light-from-shadows solves (written by the one stage that makes lighting updates).
-    pub(super) shadows: Mutex<ShadowTally>,
-}
-
-/// Sums over the light-from-shadows solves.
-pub(super) struct ShadowTally {
-    pub(super) solve_us: Histogram<u64>,
-    pub(super) observable: u64,
-    pub(super) unobservable: u64,
-    pub(super) residual_sum: f64,
-    pub(super) parameters_sum: f64,
-    pub(super) lambda: f64,
-}
-
-impl Shared {
-    pub(super) fn new(live: bool, limits: Limits) -> Self {
-        Self {
-            live,
-            limits,
-            started: Instant::now(),
-            stop: AtomicBool::new(false),
-            done: AtomicBool::new(false),
-            lighting_ended: AtomicBool::new(false),
-            first_lighting: AtomicBool::new(false),
-            error: Mutex::new(None),
-            frames_in: AtomicU64::new(0),
-            frames_out: AtomicU64::new(0),
-            cam_drops: AtomicU64::new(0),
-            probe_drops: AtomicU64::new(0),
-            sink_drops: AtomicU64::new(0),
-            updates: AtomicU64::new(0),
-            kept_sum: AtomicU64::new(0),
-            sun_sum: AtomicU64::new(0),
-            sun_traces: AtomicU64::new(0),
-            sun_trace_us: AtomicU64::new(0),
-            invalid_sum: AtomicU64::new(0),
-            unlit: AtomicU64::new(0),
-            error_sum: AtomicU64::new(0),
-            last_in: AtomicU64::new(0),
-            first_out: AtomicU64::new(u64::MAX),
-            last_out: AtomicU64::new(0),
-            first_in: Mutex::new(None),
-            shadows: Mutex::new(ShadowTally {
-                solve_us: histogram(),
-                observable: 0,
-                unobservable: 0,
-                residual_sum: 0.0,
-                parameters_sum: 0.0,
-                lambda: 0.0,
-            }),
-        }
-    }
-
-    /// Record `e` (the first one wins) and stop the run.
-    fn fail(&self, e: PipelineError) {
-        if let Ok(mut slot) = self.error.lock() {
-            slot.get_or_insert(e);
-        }
-        self.stop.store(true, Ordering::Release);
-    }
-
-    fn stopped(&self) -> bool {
-        self.stop.load(Ordering::Acquire)
-    }
-
-    fn finished(&self) -> bool {
-        self.done.load(Ordering::Acquire)
-    }
-
-    /// A guard that stops the whole run if its stage unwinds, so no other stage waits for it; the
-    /// panic itself becomes the run's error when the stage is joined.
-    fn stop_on_panic(&self) -> OnDrop<impl FnMut() + '_> {
-        OnDrop(|| {
-            if std::thread::panicking() {
-                self.stop.store(true, Ordering::Release);
-                self.done.store(true, Ordering::Release);
-            }
-        })
-    }
-
-    /// Count one lighting update.
-    fn count_update(&self, l: &Lighting) {
-        let ppb = (l.estimated_error.clamp(0.0, 1e3) * 1e9) as u64;
-        self.updates.fetch_add(1, Ordering::Relaxed);
-        self.kept_sum.fetch_add(l.kept as u64, Ordering::Relaxed);
-        self.sun_sum.fetch_add(l.suns as u64, Ordering::Relaxed);
-        self.sun_traces.fetch_max(l.sun_traces, Ordering::Relaxed);
-        self.invalid_sum
-            .fetch_add(l.invalid_pixels, Ordering::Relaxed);
-        self.error_sum.fetch_add(ppb, Ordering::Relaxed);
-        if let (Some(e), Ok(mut t)) = (&l.shadow, self.shadows.lock()) {
-            record(
-                &mut t.solve_us,
-                Duration::from_secs_f64(e.solve_ms.max(0.0) * 1e-3),
-            );
-            if e.observable {
-                t.observable += 1;
-                t.residual_sum += e.residual;
-                t.parameters_sum += e.effective_parameters;
-            } else {
-                t.unobservable += 1;
-            }
-            t.lambda = e.lambda;
-        }
-    }
-}
 
 /// The camera source's stage: frames into the ring; in live, a frame with no free buffer is read
 /// into a private spare and dropped (counted). With `tee` (the light from shadows), a copy of each
@@ -317,26 +159,6 @@ pub(super) fn probe_stage(sh: &Shared, probe: &mut dyn ProbeSource, tx: &mut Sen
 
 /// The lighting stage (live only): the newest probe frame → the newest blend, published to the
 /// compositor's latest-value slot. Returns the update times and the probe frames it skipped.
-/// The lighting stage's end of the sun stage: disks to trace go one way (at most one request in
-/// flight), their frames come back.
-pub struct SunLink {
-    /// Disks whose frames are wanted.
-    pub requests: crossbeam::channel::Sender<Vec<crate::env::Sun>>,
-    /// Their frames.
-    pub results: crossbeam::channel::Receiver<Vec<crate::sun::SunFrames>>,
-}
-
-/// Both ends of a sun stage's channels: the lighting stage's [`SunLink`], and the stage's own.
-pub(super) fn sun_link() -> (
-    SunLink,
-    crossbeam::channel::Receiver<Vec<crate::env::Sun>>,
-    crossbeam::channel::Sender<Vec<crate::sun::SunFrames>>,
-) {
-    let (requests, rx) = crossbeam::channel::bounded(1);
-    let (tx, results) = crossbeam::channel::bounded(1);
-    (SunLink { requests, results }, rx, tx)
-}
-
 /// The sun stage (`[run] sun`, live): traces the disks the lighting stage asks for, in the
 /// background (seconds; the lighting stage keeps updating meanwhile). Ends when the lighting
 /// stage drops its end, or the run finishes.
@@ -526,7 +348,7 @@ pub(super) fn compositor_stage(
     };
     let plan = method.plan;
     let mut gpu = method
-        .gpu
+        .gpu()
         .map(|g| crate::gpu::GpuFrames::new(g.context(), plan));
     let mut spare_out: Option<VideoFrame> = None;
     let mut exposure = (method.track_exposure && gpu.is_none())

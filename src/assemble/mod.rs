@@ -17,6 +17,10 @@ use crate::pipeline::{
     CameraSource, CameraSpec, ExrSink, NullSink, PngSink, ProbeSource, ProbeSpec, RawStdoutSink,
     ReplayCamera, ReplayProbe, Sink, SinkSpec, SourceError,
 };
+mod method;
+
+pub use method::RunParts;
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -41,6 +45,12 @@ pub enum AssembleError {
     /// A source's frames do not fit its calibration.
     #[error("{0}")]
     Mismatch(String),
+    /// The GPU path cannot start.
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
+    /// The harmonic-image object cannot be read.
+    #[error(transparent)]
+    Harmonics(#[from] crate::harmonics::HarmonicsError),
 }
 
 /// The probe calibration of `p`'s `[run] probe_calib`, or the demo probe's.

@@ -1,0 +1,229 @@
+//! What a run's [`Method`] borrows, built from its pipeline file and its checked [`RunMode`]: the
+//! probe's sampler, the light model's energies, the composite plan, and each choice's own part —
+//! the ambient fill's frame, the shadow solver, the bundle on the GPU, the sun's detector and
+//! tracer, the harmonic-image object. `relight run`, the tests and the benches build a run the
+//! same way: [`RunParts::new`], then [`RunParts::method`].
+
+use super::AssembleError;
+use crate::blend::ambient::AmbientFill;
+use crate::bundle::Bundle;
+use crate::calib::ProbeCalib;
+use crate::composite::CompositePlan;
+use crate::config::Pipeline;
+use crate::gpu::{Backend, GpuContext, GpuLighting};
+use crate::harmonics::ObjectHarmonics;
+use crate::inverse::ShadowLight;
+use crate::light::{CutBudget, LightModel};
+use crate::pipeline::{
+    Blend, BlendChoice, HARMONICS_ON_GPU, LightChoice, LightInput, Method, Object, RunMode,
+    TRACK_ON_GPU,
+};
+use crate::probe::ProbeSampler;
+use crate::sun::{SunDetector, SunLight, SunRule, SunTracer};
+use std::time::Instant;
+
+/// A run's parts: everything its [`Method`] borrows.
+pub struct RunParts<'a> {
+    /// The pipeline.
+    pub pipeline: &'a Pipeline,
+    /// The bundle.
+    pub bundle: &'a Bundle,
+    /// The checked choices.
+    pub mode: RunMode,
+    /// The probe's pixel → cell table.
+    pub sampler: ProbeSampler,
+    /// Per-source energy.
+    pub energy: Vec<f64>,
+    /// Per fine cell of a nested bundle (empty for a flat one).
+    pub variation: Vec<f64>,
+    /// The cut's budget (the default for a flat bundle, which is pruned instead).
+    pub cut: CutBudget,
+    /// The bundle's raster plan.
+    pub plan: CompositePlan,
+    fill: Option<AmbientFill>,
+    shadows: Option<ShadowLight>,
+    gpu: Option<GpuLighting>,
+    sun: Option<SunLight<'a>>,
+    harmonics: Option<ObjectHarmonics>,
+}
+
+impl<'a> RunParts<'a> {
+    /// Build the parts of `mode` for `bundle` (`p`'s, cached or baked) with the probe `calib`;
+    /// `say` is told what each part is, one line each, as `relight run` prints them.
+    ///
+    /// # Errors
+    /// [`AssembleError`] naming the pipeline file, the GPU or the file at fault.
+    pub fn new(
+        p: &'a Pipeline,
+        bundle: &'a Bundle,
+        calib: &ProbeCalib,
+        mode: RunMode,
+        say: &dyn Fn(&str),
+    ) -> Result<Self, AssembleError> {
+        let cut = crate::light::check_cut(bundle, p.file.run.cut)
+            .map_err(|e| AssembleError::Mismatch(format!("{}: {e}", p.path.display())))?;
+        say(&crate::light::describe(bundle, p.file.run.pruning, cut));
+        let fill = (mode.blend == BlendChoice::AmbientFill).then(|| {
+            say("light: ambient fill of the cells pruning drops (one unit frame, blended once)");
+            AmbientFill::new(bundle)
+        });
+        if let BlendChoice::Temporal(t) = mode.blend {
+            say(&format!(
+                "light: temporal reuse, the changed cells blended onto the last blend, changes \
+                 worth {:.2} % of the light left stale, a full blend every {} updates",
+                100.0 * t.max_error,
+                t.refresh_every
+            ));
+        }
+        let shadows = match mode.light {
+            LightChoice::Shadows(settings) => {
+                let t0 = Instant::now();
+                let light = super::shadow_light(p, bundle, settings)?;
+                say(&format!(
+                    "{}; observed in {:.1} s; the probe is not used",
+                    super::describe_shadow_light(&light),
+                    t0.elapsed().as_secs_f64()
+                ));
+                Some(light)
+            }
+            _ => None,
+        };
+        let plan = CompositePlan::new(bundle);
+        let gpu = match mode.blend {
+            BlendChoice::Device(backend) => gpu_lighting(backend, bundle, &plan, say)?,
+            _ => None,
+        };
+        if gpu.is_some() && mode.track_exposure {
+            return Err(AssembleError::Mismatch(format!(
+                "{}: {TRACK_ON_GPU}",
+                p.path.display()
+            )));
+        }
+        let sun = match mode.light {
+            LightChoice::ProbeWithSun(settings) => {
+                say(&format!(
+                    "sun: the probe's dominant small sources (up to {}) as disks of their own, \
+                     traced again when one moves {}°",
+                    settings.max_sources, settings.retrace_deg
+                ));
+                Some(SunLight {
+                    detector: SunDetector::new(calib, SunRule::default()),
+                    tracer: SunTracer {
+                        camera: &p.camera,
+                        scene: &p.scene,
+                        bundle,
+                        side: settings.side,
+                    },
+                    settings,
+                })
+            }
+            _ => None,
+        };
+        let harmonics = super::object_harmonics(p, bundle)?;
+        if harmonics.is_some() && gpu.is_some() {
+            return Err(AssembleError::Mismatch(format!(
+                "{}: {HARMONICS_ON_GPU}",
+                p.path.display()
+            )));
+        }
+        if let Some(h) = &harmonics {
+            say(&format!(
+                "object: relit from {} harmonic images (band {}, window {}) of {}; the bundle \
+                 gives its shadows",
+                crate::harmonics::harmonic_count(h.band()),
+                h.band(),
+                p.file.object.window.name(),
+                p.harmonics_path().unwrap_or_default().display()
+            ));
+        }
+        if mode.track_exposure {
+            say("camera gain: tracked from the unshadowed scene, the object's pixels following it");
+        }
+        Ok(Self {
+            pipeline: p,
+            bundle,
+            mode,
+            sampler: ProbeSampler::new(calib, crate::light::sampling_dome(bundle)),
+            energy: crate::prune::cell_energy(bundle),
+            variation: crate::cut::fine_variation(bundle),
+            cut,
+            plan,
+            fill,
+            shadows,
+            gpu,
+            sun,
+            harmonics,
+        })
+    }
+
+    /// The run's method; `overlay` draws the object's silhouette and its shadow's outline on
+    /// every output frame (`relight run --overlay`).
+    pub fn method(&self, overlay: bool) -> Method<'_> {
+        let light = match (&self.shadows, &self.sun) {
+            (Some(s), _) => LightInput::Shadows(s),
+            (None, Some(s)) => LightInput::ProbeWithSun(s),
+            (None, None) => LightInput::Probe,
+        };
+        let blend = match (&self.gpu, &self.fill, self.mode.blend) {
+            (Some(g), _, _) => Blend::Gpu(g),
+            (None, Some(f), _) => Blend::AmbientFill(f),
+            (None, None, BlendChoice::Temporal(t)) => Blend::Temporal(t),
+            _ => Blend::Plain,
+        };
+        Method {
+            bundle: self.bundle,
+            sampler: &self.sampler,
+            energy: &self.energy,
+            plan: &self.plan,
+            model: LightModel::for_bundle(
+                self.bundle,
+                self.pipeline.file.run.pruning,
+                self.cut,
+                &self.variation,
+            ),
+            light,
+            blend,
+            object: self
+                .harmonics
+                .as_ref()
+                .map_or(Object::Bundle, Object::Harmonics),
+            light_filter: self.pipeline.file.run.light_filter,
+            overlay,
+            track_exposure: self.mode.track_exposure,
+        }
+    }
+
+    /// Whether the sun and lamps are sources of their own.
+    pub fn has_sun(&self) -> bool {
+        self.sun.is_some()
+    }
+}
+
+/// The bundle on a GPU of `backend` (`gpu`, or `auto`: none without a hardware adapter).
+fn gpu_lighting(
+    backend: Backend,
+    bundle: &Bundle,
+    plan: &CompositePlan,
+    say: &dyn Fn(&str),
+) -> Result<Option<GpuLighting>, AssembleError> {
+    match GpuContext::new(backend)? {
+        Some(ctx) => {
+            let t0 = Instant::now();
+            let g = GpuLighting::new(&ctx, bundle, plan)?;
+            say(&format!(
+                "backend: GPU {}; bundle uploaded ({:.0} MB in {} bindings, {:.1} s)",
+                ctx.describe(),
+                g.uploaded_bytes as f64 / 1e6,
+                g.chunks,
+                t0.elapsed().as_secs_f64()
+            ));
+            Ok(Some(g))
+        }
+        None => {
+            if backend == Backend::Auto {
+                say("backend: auto found no hardware GPU adapter; running on the CPU cores");
+            }
+            Ok(None)
+        }
+    }
+}
