@@ -8,7 +8,7 @@ use relight::config::Pipeline;
 use std::path::Path;
 
 fn small_demo(strata: u32) -> Pipeline {
-    let text = relight::config::small_demo()
+    let text = relight::demo::small_demo()
         .set("bake.strata", strata)
         .expect("the demo has [bake] strata")
         .text();

@@ -23,7 +23,9 @@ pub mod color;
 pub mod composite;
 pub mod config;
 pub mod cut;
+pub mod demo;
 pub mod dome;
+pub mod edit;
 pub mod env;
 #[cfg(feature = "eval")]
 pub mod eval;
@@ -42,3 +44,4 @@ pub mod rng;
 pub mod scene;
 pub mod stream;
 pub mod sun;
+pub mod transport;

@@ -57,7 +57,7 @@ fn calib_pose_writes_the_pipeline_and_refuses_what_it_cannot_see() {
     let frame = dir.path().join("frame.png");
     relight::image_io::write_png_bytes(&frame, 640, 480, &rgb).unwrap();
     let pipeline = dir.path().join("demo.toml");
-    std::fs::write(&pipeline, relight::config::DEMO_PIPELINE).unwrap();
+    std::fs::write(&pipeline, relight::demo::DEMO_PIPELINE).unwrap();
     let posed = dir.path().join("posed.toml");
     let out = Command::cargo_bin("relight")
         .unwrap()

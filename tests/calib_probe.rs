@@ -6,7 +6,8 @@
 use assert_cmd::Command;
 use glam::DMat3;
 use relight::calib::{DEMO_PROBE, parse_probe};
-use relight::config::{Pipeline, SHADOWS_PIPELINE};
+use relight::config::Pipeline;
+use relight::demo::SHADOWS_PIPELINE;
 use relight::env::open_environment;
 use relight::eval::synth::{Sensor, expose_to_srgb8, render_probe};
 use relight::eval::truth::{Quadrature, render_without_object};
@@ -78,7 +79,7 @@ fn calib_probe_finds_the_probes_turn_from_the_sun() {
     }
     // No occluder in the scene: nothing to fit to.
     let demo = dir.path().join("demo.toml");
-    std::fs::write(&demo, relight::config::DEMO_PIPELINE).unwrap();
+    std::fs::write(&demo, relight::demo::DEMO_PIPELINE).unwrap();
     let (dw, dh) = Pipeline::load(&demo).unwrap().camera.size();
     let grey = dir.path().join("grey.png");
     relight::image_io::write_png_bytes(&grey, dw, dh, &vec![128u8; (dw * dh * 3) as usize])

@@ -249,7 +249,7 @@ fn every_shipped_pipeline_loads() {
 fn the_reduced_demo_scenes_are_what_they_say() {
     use relight::lens::LensModel;
     let small = Pipeline::from_str(
-        &relight::config::small_demo_text(),
+        &relight::demo::small_demo_text(),
         Path::new("pipelines/small.toml"),
     )
     .unwrap();

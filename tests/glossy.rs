@@ -288,7 +288,7 @@ fn run_composites_the_harmonic_image_object() {
     let stderr = String::from_utf8_lossy(&err.get_output().stderr).into_owned();
     assert!(stderr.contains("nowhere.harm.exr"), "{stderr}");
     // A proxy cannot be glossy: it is the real scene.
-    let text = common::Fixture::parse(relight::config::SHADOWS_PIPELINE)
+    let text = common::Fixture::parse(relight::demo::SHADOWS_PIPELINE)
         .add_toml("scene.proxy.0.specular", LOBE)
         .text();
     let e = Pipeline::from_str(&text, Path::new("shadows.toml")).unwrap_err();

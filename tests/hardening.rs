@@ -30,7 +30,7 @@ fn run_fixture(line: &str) -> Fixture {
     let (key, value) = line.split_once('=').expect("key = value");
     let path = format!("run.{}", key.trim());
     let f = Fixture::small_demo();
-    if relight::config::small_demo().get(&path).is_some() {
+    if relight::demo::small_demo().get(&path).is_some() {
         f.set_toml(&path, value.trim())
     } else {
         f.add_toml(&path, value.trim())
@@ -96,7 +96,7 @@ fn synthetic_fps_is_bounded() {
             let key = format!("run.{src}.fps");
             let demo = Fixture::small_demo();
             assert_eq!(
-                relight::config::small_demo().get(&key),
+                relight::demo::small_demo().get(&key),
                 Some(&relight::config::edit::value(default))
             );
             let e = load_err(&demo.set_toml(&key, v).text());

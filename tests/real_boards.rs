@@ -164,7 +164,7 @@ fn with_a_second_board_in_view_the_right_one_is_taken_and_the_other_named() {
 #[test]
 fn calib_pose_over_a_directory_of_frames_gives_one_pose_and_its_spread() {
     let dir = tempfile::tempdir().unwrap();
-    let demo = relight::config::DEMO_PIPELINE;
+    let demo = relight::demo::DEMO_PIPELINE;
     let (lens_at, pose_at) = (
         demo.find("[camera.lens]").unwrap(),
         demo.find("[camera.pose]").unwrap(),

@@ -7,7 +7,8 @@ use assert_cmd::Command;
 use common::stream::KeepAll;
 use glam::Vec3;
 use relight::blend::{BlendSums, tiled::blend_into};
-use relight::config::{Pipeline, small_shadows_text};
+use relight::config::Pipeline;
+use relight::demo::small_shadows_text;
 use relight::eval::accuracy::relative_l1;
 use relight::inverse::{Observation, ShadowLight, ShadowSettings, observe};
 use std::path::Path;
@@ -460,7 +461,8 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
 /// was seen lit.
 #[test]
 fn albedo_of_a_textured_floor_from_a_clip() {
-    use relight::config::{SHADOWS_PIPELINE, TomlEdit, small_demo};
+    use relight::config::TomlEdit;
+    use relight::demo::{SHADOWS_PIPELINE, small_demo};
     use relight::env::open_environment;
     use relight::eval::synth::{Sensor, expose_to_srgb8};
     use relight::eval::truth::{Quadrature, render_without_object};
@@ -661,7 +663,8 @@ fn shadow_colour_measured_from_a_shifted_photo() {
 /// --albedo` composites with it. A damaged map is refused with a message naming it.
 #[test]
 fn albedo_command_fits_a_clip_that_the_solve_then_uses() {
-    use relight::config::{SHADOWS_PIPELINE, TomlEdit, small_demo};
+    use relight::config::TomlEdit;
+    use relight::demo::{SHADOWS_PIPELINE, small_demo};
     use relight::env::open_environment;
     use relight::eval::synth::{Sensor, expose_to_srgb8};
     use relight::eval::truth::{Quadrature, render_with};

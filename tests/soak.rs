@@ -13,7 +13,7 @@ const GROWTH_KIB: i64 = 1024;
 fn thirty_seconds_of_live_pipeline_hold_memory_flat() {
     let dir = tempfile::tempdir().unwrap();
     let pipeline = dir.path().join("soak.toml");
-    std::fs::write(&pipeline, relight::config::small_demo_text()).unwrap();
+    std::fs::write(&pipeline, relight::demo::small_demo_text()).unwrap();
     let report = dir.path().join("report.json");
     Command::cargo_bin("relight")
         .unwrap()

@@ -29,10 +29,10 @@
 //! where a path does not meet the object, both worlds take the same vertices and share one
 //! evaluation, so `D = Tˢ − T°` carries noise only from paths the object changes.
 
-use super::transport::{PointTransport, point_transport};
 use crate::dome::Dome;
 use crate::rng::{hash4, unit_pair};
 use crate::scene::{Scene, SurfaceKind, SurfacePoint};
+use crate::transport::{PointTransport, point_transport};
 use glam::{DVec3, Vec3};
 use std::f64::consts::{FRAC_1_PI, PI, TAU};
 

@@ -20,11 +20,10 @@
 
 pub mod bounce;
 pub mod fine_where;
-pub mod transport;
 
+pub use crate::transport::{PointTransport, cells_to_trace, cosine_integrals, point_transport};
 pub use bounce::{BounceSettings, RgbTransport, bounced_transport};
 pub use fine_where::{FineRegion, refined_cells};
-pub use transport::{PointTransport, cells_to_trace, cosine_integrals, point_transport};
 
 pub use crate::bundle::{BakedFrames, PixelClass, Precision};
 use crate::bundle::{EncodedSet, Shard};

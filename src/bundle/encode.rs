@@ -1,9 +1,46 @@
 //! Encoding planes: one tile's values of every cell → plane-table entries and dense values.
 //! The bake calls it block by block, so no full set of frames is ever held in memory.
 
-use super::Precision;
-use super::writer::{F16_TARGET, PlaneKind};
 use half::f16;
+use serde::{Deserialize, Serialize};
+
+/// Storage precision of the reference frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Precision {
+    /// IEEE half floats with a scale per (tile, cell), so small values stay in f16's normal range.
+    #[default]
+    F16,
+    /// IEEE single floats.
+    F32,
+}
+
+/// In f16 bundles the largest value of each (tile, cell) is stored as this (2¹⁴, well below f16's
+/// maximum of 65504); the smallest normal f16 (6.1e-5) then stands for 3.7e-9 of the tile's largest
+/// value, so nothing that matters is subnormal.
+pub const F16_TARGET: f32 = 16384.0;
+
+/// How one (tile, cell) plane is stored.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PlaneKind {
+    /// Every value is zero: nothing stored, nothing blended.
+    Zero,
+    /// Every value is the same: only the value is stored, and the blend adds it once per tile.
+    Constant,
+    /// Values stored, times a scale.
+    Dense,
+}
+
+impl PlaneKind {
+    /// Code in the plane table.
+    pub fn code(self) -> u32 {
+        match self {
+            PlaneKind::Zero => 0,
+            PlaneKind::Constant => 1,
+            PlaneKind::Dense => 2,
+        }
+    }
+}
 
 /// One plane-table entry.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,21 +1,10 @@
 //! The bundle's format types: what the bake hands the writer ([`BakedFrames`]), how values are
-//! stored ([`Precision`]), what each pixel is ([`PixelClass`]), and what the bundle needs of the bake
+//! stored ([`Precision`](super::Precision), in `encode.rs`), what each pixel is ([`PixelClass`]), and what the bundle needs of the bake
 //! settings it records ([`BakeRecord`]). They live here so that the bundle depends on nothing of the
 //! bake: the bake produces this format, the bundle stores and reads it.
 
-use super::EncodedSet;
-use serde::{Deserialize, Serialize};
-
-/// Storage precision of the reference frames.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Precision {
-    /// IEEE half floats with a scale per (tile, cell), so small values stay in f16's normal range.
-    #[default]
-    F16,
-    /// IEEE single floats.
-    F32,
-}
+use super::{EncodedSet, Precision};
+use serde::Serialize;
 
 /// Class of a pixel in the region map.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -18,8 +18,8 @@ mod stats;
 mod writer;
 
 pub use basis::{BounceBasis, MAX_BASIS_CELLS, compress_bounce};
-pub use encode::{EncodedSet, PlaneEntry};
-pub use format::{BakeRecord, BakedFrames, PixelClass, Precision};
+pub use encode::{EncodedSet, F16_TARGET, PlaneEntry, PlaneKind, Precision};
+pub use format::{BakeRecord, BakedFrames, PixelClass};
 
 pub use header::{
     ALIGN, BAKE_SECONDS_AT, HEADER_BYTES, HEADER_CRC_END, Header, Layout, MAGIC, PLANE_ENTRY_BYTES,
@@ -29,7 +29,7 @@ pub use reader::{Bundle, Plane, PlaneRef, PlaneSet, rgb_plane_weights};
 pub use region::{Region, SetLayout};
 pub use shard::{MAX_SHARDS, Shard, merge};
 pub use stats::describe;
-pub use writer::{F16_TARGET, PlaneKind, write_bundle};
+pub use writer::write_bundle;
 
 use crate::dome::DomeSpec;
 use serde::{Deserialize, Serialize};

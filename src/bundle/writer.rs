@@ -8,11 +8,6 @@ use crate::dome::Dome;
 use std::io::{Seek, SeekFrom, Write};
 use std::path::Path;
 
-/// In f16 bundles the largest value of each (tile, cell) is stored as this (2¹⁴, well below f16's
-/// maximum of 65504); the smallest normal f16 (6.1e-5) then stands for 3.7e-9 of the tile's largest
-/// value, so nothing that matters is subnormal.
-pub const F16_TARGET: f32 = 16384.0;
-
 struct CrcWriter<W: Write> {
     inner: W,
     crc: crc32fast::Hasher,
@@ -30,28 +25,6 @@ impl<W: Write> CrcWriter<W> {
         let here = HEADER_BYTES as u64 + self.written;
         let zeros = vec![0u8; (offset as u64).saturating_sub(here) as usize];
         self.put(&zeros)
-    }
-}
-
-/// How one (tile, cell) plane is stored.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum PlaneKind {
-    /// Every value is zero: nothing stored, nothing blended.
-    Zero,
-    /// Every value is the same: only the value is stored, and the blend adds it once per tile.
-    Constant,
-    /// Values stored, times a scale.
-    Dense,
-}
-
-impl PlaneKind {
-    /// Code in the plane table.
-    pub fn code(self) -> u32 {
-        match self {
-            PlaneKind::Zero => 0,
-            PlaneKind::Constant => 1,
-            PlaneKind::Dense => 2,
-        }
     }
 }
 

@@ -8,7 +8,8 @@ use super::trade::open_skies;
 use anyhow::Context;
 use relight::color::linear_to_srgb;
 use relight::composite::Compositor;
-use relight::config::{DEMO_PIPELINE, Pipeline, TomlEdit, small_demo_text};
+use relight::config::{Pipeline, TomlEdit};
+use relight::demo::{DEMO_PIPELINE, small_demo_text};
 use relight::env::Environment;
 use relight::eval::accuracy::SHADOW_LEVEL;
 use relight::eval::bounces::{

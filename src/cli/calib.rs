@@ -325,10 +325,7 @@ pub fn response(a: &ResponseArgs) -> anyhow::Result<relight::calib::response::Re
         } else {
             doc.add(
                 "response",
-                relight::config::edit::value(&format!(
-                    "{{ file = {:?} }}",
-                    rel.display().to_string()
-                )),
+                relight::edit::value(&format!("{{ file = {:?} }}", rel.display().to_string())),
             )
         }
         .map_err(|e| anyhow::anyhow!("{}: {e}", calib.display()))?;

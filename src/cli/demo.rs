@@ -85,7 +85,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let mut p = match &args.pipeline {
         Some(file) => Pipeline::load(file)?,
         None if args.shadows => Pipeline::from_str(
-            relight::config::SHADOWS_PIPELINE,
+            relight::demo::SHADOWS_PIPELINE,
             Path::new("pipelines/shadows.toml"),
         )?,
         None => Pipeline::demo_adaptive()?,

@@ -5,7 +5,8 @@
 use super::bake::cached_bundle;
 use anyhow::Context;
 use relight::calib::{DEMO_PROBE, parse_probe};
-use relight::config::{Pipeline, small_demo_text};
+use relight::config::Pipeline;
+use relight::demo::small_demo_text;
 use relight::eval::flicker::{FlickerRow, FlickerSetup, run as run_once};
 use relight::eval::synthetic::SyntheticDay;
 use relight::probe::ProbeSampler;
@@ -51,7 +52,7 @@ pub fn run(args: &FlickerArgs) -> anyhow::Result<Vec<FlickerRow>> {
         ),
         None if args.quick => (small_demo_text(), PathBuf::from("small-demo.toml")),
         None => (
-            relight::config::DEMO_PIPELINE.to_string(),
+            relight::demo::DEMO_PIPELINE.to_string(),
             PathBuf::from("demo.toml"),
         ),
     };

@@ -7,9 +7,8 @@ use super::progress;
 use super::trade::open_skies;
 use anyhow::Context;
 use relight::blend::{BlendSums, tiled::blend_into};
-use relight::config::{
-    DEMO_PIPELINE, GLOSSY_PIPELINE, Pipeline, small_demo_text, small_glossy_text,
-};
+use relight::config::Pipeline;
+use relight::demo::{DEMO_PIPELINE, GLOSSY_PIPELINE, small_demo_text, small_glossy_text};
 use relight::eval::accuracy::accuracy;
 use relight::eval::bounces::cell_radiance;
 use relight::eval::rig::{Rig, cap_eigenvalues, harmonic_images, relight};

@@ -89,7 +89,7 @@ pub fn pose(a: &PoseArgs) -> anyhow::Result<()> {
     if let Some(out) = &a.output {
         let text = std::fs::read_to_string(&a.pipeline)
             .with_context(|| format!("reading {}", a.pipeline.display()))?;
-        let pose = relight::config::edit::value(&format!(
+        let pose = relight::edit::value(&format!(
             "{{ {} }}",
             toml.lines().skip(1).collect::<Vec<_>>().join(", ")
         ));

@@ -17,16 +17,25 @@
 //! never produces) give ratio 1 on influence pixels and black on object pixels: no NaN reaches an
 //! output pixel.
 
+mod apply;
 pub mod exposure;
 mod gain;
+mod kernel;
+mod levels;
 pub mod overlay;
+mod plan;
 mod power;
+mod ratio;
+mod table;
 
-pub use gain::{
-    ApplyTable, BAND_ROWS, CompositePlan, GAIN_ONE, GainMap, LEVELS_PER_OCTAVE, LookupKernel,
-    MAX_GAIN, SLOT_NONE, SLOT_OBJECT, TOP_LEVEL, gain_of_level, level_tables, quantize_gain,
-    ratio_levels,
+pub use gain::GainMap;
+pub use kernel::LookupKernel;
+pub use levels::{
+    GAIN_ONE, LEVELS_PER_OCTAVE, MAX_GAIN, TOP_LEVEL, gain_of_level, level_tables, quantize_gain,
 };
+pub use plan::{BAND_ROWS, CompositePlan, SLOT_NONE, SLOT_OBJECT};
+pub use ratio::ratio_levels;
+pub use table::ApplyTable;
 
 use crate::blend::BlendSums;
 use crate::bundle::Bundle;

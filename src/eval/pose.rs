@@ -6,7 +6,8 @@
 //! pose is compared with the one the frame was rendered from.
 
 use crate::calib::marker::{Board, corners::Gray, find_pose};
-use crate::config::{DEMO_PIPELINE, Pipeline, TomlEdit};
+use crate::config::{Pipeline, TomlEdit};
+use crate::demo::DEMO_PIPELINE;
 use crate::env::open_environment;
 use crate::eval::synth::{PHOTON_NOISE, Sensor, expose_to_srgb8};
 use crate::eval::truth::{Quadrature, render_without_object};
@@ -64,7 +65,7 @@ fn scene_text(scale: f64, distance: f64, texture: &Path, [w, h]: [f64; 2]) -> St
     let pos = demo.camera.position;
     let dir = pos.normalize();
     let p = dir * distance;
-    let e = || -> Result<TomlEdit, crate::config::edit::EditError> {
+    let e = || -> Result<TomlEdit, crate::edit::EditError> {
         let mut e = TomlEdit::parse(DEMO_PIPELINE)?
             .set("camera.lens.width", (640.0 * scale) as i64)?
             .set("camera.lens.height", (480.0 * scale) as i64)?
@@ -82,7 +83,7 @@ fn scene_text(scale: f64, distance: f64, texture: &Path, [w, h]: [f64; 2]) -> St
             )?;
         e = e.set(
             "scene.ground.material",
-            crate::config::edit::value(&format!(
+            crate::edit::value(&format!(
                 "{{ image = {{ path = {:?}, origin = [{}, {}], size = [{w}, {h}] }} }}",
                 texture.display().to_string(),
                 -w / 2.0,
@@ -91,7 +92,7 @@ fn scene_text(scale: f64, distance: f64, texture: &Path, [w, h]: [f64; 2]) -> St
         )?;
         e.set(
             "scene.object",
-            crate::config::edit::value(
+            crate::edit::value(
                 "[{ name = \"away\", shape = { sphere = { radius = 0.01 } }, position = [40.0, 40.0, 0.5], material = { albedo = [0.5, 0.5, 0.5] } }]",
             ),
         )

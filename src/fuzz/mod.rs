@@ -12,7 +12,8 @@ pub mod supervise;
 
 use crate::bundle::Bundle;
 use crate::calib::{DEMO_PROBE, load_probe, parse_probe};
-use crate::config::{DEMO_ADAPTIVE_PIPELINE, DEMO_PIPELINE, Pipeline};
+use crate::config::Pipeline;
+use crate::demo::{DEMO_ADAPTIVE_PIPELINE, DEMO_PIPELINE};
 use crate::env::LatLongEnv;
 use crate::pipeline::{
     CameraSource, Pace, ProbeImage, ProbeSource, Recorder, ReplayCamera, ReplayProbe, VideoFrame,
@@ -102,7 +103,7 @@ fn seed_err(e: impl std::fmt::Display) -> SeedError {
 /// A tiny demo scene (80 × 60, 25 cells, one stratum): a real bundle of ≈ 150 kB that bakes in a
 /// fraction of a second.
 pub fn tiny_pipeline_text() -> String {
-    crate::config::small_demo_text()
+    crate::demo::small_demo_text()
         .replace("cells = 400", "cells = 25")
         .replace("width = 160", "width = 80")
         .replace("height = 120", "height = 60")

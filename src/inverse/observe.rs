@@ -11,9 +11,9 @@
 //! none is *unobservable from these shadows* — only its share of the total light is known, and the
 //! regularizer ([`super::regularize`]) gives it its neighbours' light.
 
-use crate::bake::transport::{cosine_integrals, point_transport};
 use crate::dome::Dome;
 use crate::scene::{Camera, Scene, SurfaceKind};
+use crate::transport::{cosine_integrals, point_transport};
 use glam::{DVec2, DVec3, Vec3};
 use nalgebra::DMatrix;
 use rayon::prelude::*;

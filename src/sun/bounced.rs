@@ -22,11 +22,11 @@
 //! approximation is the cell's resolution of the bounced light only: the disk's direct light and
 //! shadow stay its own. `tests/bounce.rs` measures it against the path-traced truth.
 
-use super::frames::RegionHits;
-use crate::bake::{BakeSpec, cosine_integrals, point_transport};
+use super::region_hits::RegionHits;
 use crate::bundle::{Bundle, PlaneSet};
 use crate::env::Sun;
 use crate::scene::{Scene, SurfacePoint};
+use crate::transport::{TransportSampling, cosine_integrals, point_transport};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -61,7 +61,7 @@ impl SunBounce {
             return None;
         }
         let first = bounce_sources.as_ref().map_or(0, |r| r.start);
-        let spec: BakeSpec = serde_json::from_value(bundle.meta().bake.clone()).ok()?;
+        let spec = TransportSampling::from_record(&bundle.meta().bake)?;
         let dome = bundle.dome();
         // α_c: the disk's solid angle in each cell over the cell's.
         let samples: Vec<DVec3> = disk.disk_samples(side.max(1)).collect();

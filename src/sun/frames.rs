@@ -11,11 +11,12 @@
 //! visible without a ray, so an unshadowed pixel costs `N` dot products.
 
 use super::SunBounce;
+use super::region_hits::RegionHits;
 use crate::blend::BlendSums;
 use crate::bundle::Bundle;
 use crate::env::Sun;
 use crate::scene::{Camera, Scene, SurfacePoint};
-use glam::{DVec2, DVec3, Vec3};
+use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 use std::f64::consts::FRAC_1_PI;
 
@@ -91,34 +92,6 @@ fn point(
         }
     }
     (with * weight, without * weight, rays)
-}
-
-/// The surface point each pixel of a bundle's region sees through the camera (`None`: its ray
-/// hits nothing), in the region's storage order: what a disk's direct and bounced frames are
-/// both computed at, found once.
-pub(super) struct RegionHits {
-    /// Object pixels.
-    pub object: Vec<Option<SurfacePoint>>,
-    /// Influence pixels.
-    pub influence: Vec<Option<SurfacePoint>>,
-}
-
-impl RegionHits {
-    fn new(camera: &Camera, scene: &Scene, bundle: &Bundle) -> Self {
-        let origin = camera.position.as_vec3();
-        let w = camera.size().0;
-        let hit = |&pixel: &u32| {
-            let centre = DVec2::new(f64::from(pixel % w) + 0.5, f64::from(pixel / w) + 0.5);
-            camera
-                .ray(centre)
-                .and_then(|dir| scene.intersect(origin, dir, true))
-        };
-        let region = bundle.region();
-        Self {
-            object: region.object.pixels.par_iter().map(hit).collect(),
-            influence: region.influence.pixels.par_iter().map(hit).collect(),
-        }
-    }
 }
 
 impl SunFrames {

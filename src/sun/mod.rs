@@ -27,6 +27,7 @@ mod detect;
 mod frames;
 mod live;
 mod orient;
+mod region_hits;
 
 pub use bounced::SunBounce;
 pub use detect::{SunDetector, SunRule, SunSighting};

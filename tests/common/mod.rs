@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 /// The demo pipeline at 160×120 (same scene, same field of view): the same math as 640×480 at 1/16
 /// of the cost.
 pub fn small_demo_text() -> String {
-    relight::config::small_demo_text()
+    relight::demo::small_demo_text()
 }
 
 /// A TOML fixture edited by key ([`relight::config::TomlEdit`]): a key that is not where the edit
@@ -21,7 +21,7 @@ pub struct Fixture(relight::config::TomlEdit);
 impl Fixture {
     /// The small demo ([`small_demo_text`]).
     pub fn small_demo() -> Self {
-        Self(relight::config::small_demo())
+        Self(relight::demo::small_demo())
     }
 
     /// Any TOML text.

@@ -25,7 +25,7 @@
 //! square at the lowest `x` and `y` is black (the other turn, by 180°, reads every colour
 //! inverted).
 
-use super::Board;
+use super::board::Board;
 use super::corners::{Gray, SMOOTHING, refine_at};
 use super::homography::{apply, fit_homography, start_from_homography};
 use crate::lens::Lens;

@@ -1,4 +1,7 @@
-//! Light transport from every cell to one surface point, for both reference frames at once.
+//! Light transport from every cell to one surface point, for both reference frames at once: what
+//! the bake integrates for its frames, and what the runtime computes again where it needs the
+//! bake's transport at a point (the light from shadows' observed pixels, `crate::inverse::observe`;
+//! a disk's bounced light, `crate::sun`). It sits below all three.
 //!
 //! For a Lambertian point `p` with normal `n` and albedo `ρ`, the frames are `O_i(p) = ρ·T°_i(p)` and
 //! `S_i(p) = ρ·Tˢ_i(p)` with the scalar transport
@@ -267,4 +270,26 @@ fn visible_fraction(
         v.without_object = sum_s / sum_c;
     }
     v
+}
+
+/// The bake's sampling of the transport, as a bundle records it (its `[bake]` section in the
+/// metadata): what the runtime needs to compute the same transport the bake did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+pub struct TransportSampling {
+    /// Strata per side of each traced cell.
+    pub strata: u32,
+    /// Strata per side where the penumbra is (a second pass), if the bake made one.
+    #[serde(default)]
+    pub penumbra_strata: Option<u32>,
+    /// The jitter's seed.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+impl TransportSampling {
+    /// The sampling a bundle's recorded bake settings name; `None` when they do not (a bundle
+    /// from another baker).
+    pub fn from_record(bake: &serde_json::Value) -> Option<Self> {
+        serde_json::from_value(bake.clone()).ok()
+    }
 }
