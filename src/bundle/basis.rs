@@ -18,49 +18,12 @@
 //! Frobenius error of the approximated frames. The discarded directions hold the bake's noise as
 //! well as signal, which truncation removes with it.
 
-use super::{BakedFrames, EncodedSet, PlaneEntry, PlaneKind, Precision, Region};
+use super::{BakedFrames, BounceBasis, EncodedSet, PlaneEntry, PlaneKind, Precision, Region};
 use half::f16;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 /// Most coarse cells a basis is computed for (an `n × n` eigen-decomposition, `O(n³)`).
 pub const MAX_BASIS_CELLS: usize = 4096;
-
-/// The basis a bundle's bounce sources were replaced by.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BounceBasis {
-    /// Basis frames stored (the bundle's bounce sources), `k`.
-    pub rank: u32,
-    /// `U_Pj` at `mix[j·n + P]`, `k × n` row-major: coarse cell `P`'s coordinate on basis frame
-    /// `j` (orthonormal rows).
-    pub mix: Vec<f32>,
-    /// `√(Σ_{j>k} λ_j / Σ λ_j)` of the normalized Gram matrix: the relative error of the frames.
-    pub residual: f32,
-}
-
-impl BounceBasis {
-    /// The weights of the basis frames for coarse-cell weights `w` (one per coarse cell):
-    /// `m_j = Σ_P U_Pj w_P`.
-    ///
-    /// # Panics
-    /// If `w` does not have one weight per coarse cell.
-    pub fn mix<T>(&self, w: &[T]) -> Vec<T>
-    where
-        T: Copy + Default + std::ops::Add<Output = T> + std::ops::Mul<f32, Output = T>,
-    {
-        let k = self.rank as usize;
-        assert_eq!(w.len() * k, self.mix.len(), "one weight per coarse cell");
-        (0..k)
-            .map(|j| {
-                let row = &self.mix[j * w.len()..(j + 1) * w.len()];
-                row.iter()
-                    .zip(w)
-                    .fold(T::default(), |acc, (&u, &x)| acc + x * u)
-            })
-            .collect()
-    }
-}
 
 /// The values of plane `p` of tile `t` (pixels `len`) of an encoded set, as transport.
 fn decode(

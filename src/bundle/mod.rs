@@ -17,9 +17,9 @@ mod shard;
 mod stats;
 mod writer;
 
-pub use basis::{BounceBasis, MAX_BASIS_CELLS, compress_bounce};
+pub use basis::{MAX_BASIS_CELLS, compress_bounce};
 pub use encode::{EncodedSet, F16_TARGET, PlaneEntry, PlaneKind, Precision};
-pub use format::{BakeRecord, BakedFrames, PixelClass};
+pub use format::{BakeRecord, BakedFrames, BounceBasis, MAX_SHARDS, PixelClass, Shard};
 
 pub use header::{
     ALIGN, BAKE_SECONDS_AT, HEADER_BYTES, HEADER_CRC_END, Header, Layout, MAGIC, PLANE_ENTRY_BYTES,
@@ -27,7 +27,7 @@ pub use header::{
 };
 pub use reader::{Bundle, Plane, PlaneRef, PlaneSet, rgb_plane_weights};
 pub use region::{Region, SetLayout};
-pub use shard::{MAX_SHARDS, Shard, merge};
+pub use shard::merge;
 pub use stats::describe;
 pub use writer::write_bundle;
 

@@ -15,57 +15,8 @@ use super::{
     BakeRecord, BakedFrames, Bundle, BundleError, EncodedSet, Meta, PixelClass, PlaneEntry,
     PlaneKind, PlaneRef, PlaneSet, Precision, write_bundle,
 };
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::path::{Path, PathBuf};
-
-/// Largest shard count (far more than any cluster needs; keeps a typo from making a million
-/// empty parts).
-pub const MAX_SHARDS: u32 = 4096;
-
-/// Shard `index` of `count` (`0 ≤ index < count`): the image blocks on its diagonals.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Shard {
-    /// This shard, from 0 (Kubernetes' `JOB_COMPLETION_INDEX`; Slurm's
-    /// `SLURM_ARRAY_TASK_ID` with `--array=0-(N-1)`).
-    pub index: u32,
-    /// Shards in all.
-    pub count: u32,
-}
-
-impl Shard {
-    /// Whether the image block in column `bx` and row `by` of blocks is this shard's: its
-    /// diagonal, `(bx + by) mod N`, is the shard's index. (Plain `b mod N` in raster order gives
-    /// a whole column to one shard whenever the row of blocks is a multiple of `N` long, and the
-    /// object's columns cost the most; along diagonals any compact patch of `m × N` blocks gives
-    /// each shard `m` of them.)
-    pub fn owns(&self, bx: u32, by: u32) -> bool {
-        (u64::from(bx) + u64::from(by)) % u64::from(self.count) == u64::from(self.index)
-    }
-}
-
-impl std::fmt::Display for Shard {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}/{}", self.index, self.count)
-    }
-}
-
-impl std::str::FromStr for Shard {
-    type Err = String;
-
-    /// `k/N`, e.g. `0/4` … `3/4`.
-    fn from_str(s: &str) -> Result<Self, String> {
-        let bad = || format!("shard {s:?}: expected k/N with 0 ≤ k < N ≤ {MAX_SHARDS}, e.g. 0/4");
-        let (k, n) = s.split_once('/').ok_or_else(bad)?;
-        let (index, count): (u32, u32) = (
-            k.trim().parse().map_err(|_| bad())?,
-            n.trim().parse().map_err(|_| bad())?,
-        );
-        if count == 0 || count > MAX_SHARDS || index >= count {
-            return Err(bad());
-        }
-        Ok(Self { index, count })
-    }
-}
 
 /// The bake settings exactly as a part recorded them (so the merged bundle's metadata is the
 /// one-process bake's, byte for byte).
