@@ -104,30 +104,53 @@ pub fn sources(
     calib: &ProbeCalib,
     progress: &dyn Fn(&str),
 ) -> Result<Sources, AssembleError> {
-    let run = &p.file.run;
-    // Rendered on first use, shared by a synthetic camera and a synthetic probe.
-    let mut day: Option<Arc<SyntheticDay>> = None;
-    let mut the_day = || -> Result<Arc<SyntheticDay>, DomeError> {
-        if let Some(d) = &day {
+    let mut day = Day {
+        p,
+        calib,
+        progress,
+        day: None,
+    };
+    let camera = camera_source(p, &mut day)?;
+    let probe = probe_source(p, calib, &mut day)?;
+    check_sizes(p, calib, camera.as_ref(), probe.as_ref())?;
+    Ok((camera, probe))
+}
+
+/// The synthetic day, rendered on first use and shared by a synthetic camera and probe.
+struct Day<'a> {
+    p: &'a Pipeline,
+    calib: &'a ProbeCalib,
+    progress: &'a dyn Fn(&str),
+    day: Option<Arc<SyntheticDay>>,
+}
+
+impl Day<'_> {
+    fn get(&mut self) -> Result<Arc<SyntheticDay>, DomeError> {
+        if let Some(d) = &self.day {
             return Ok(d.clone());
         }
-        progress(&format!(
+        (self.progress)(&format!(
             "rendering {DAY_KEYFRAMES} keyframes of the synthetic day ..."
         ));
+        let p = self.p;
         let d = Arc::new(SyntheticDay::new(
             &p.camera,
             &p.scene,
             p.dome.spec().domain,
-            calib,
+            self.calib,
             DAY_KEYFRAMES,
-            run.day_period_s,
+            p.file.run.day_period_s,
         )?);
-        day = Some(d.clone());
+        self.day = Some(d.clone());
         Ok(d)
-    };
-    let camera: Box<dyn CameraSource> = match &run.camera {
+    }
+}
+
+/// The camera source `[run.camera]` names.
+fn camera_source(p: &Pipeline, day: &mut Day<'_>) -> Result<Box<dyn CameraSource>, AssembleError> {
+    Ok(match &p.file.run.camera {
         CameraSpec::Synthetic { fps, noise } => {
-            Box::new(SyntheticCamera::new(the_day()?, *fps)?.with_noise(frame_noise(*noise)))
+            Box::new(SyntheticCamera::new(day.get()?, *fps)?.with_noise(frame_noise(*noise)))
         }
         CameraSpec::Replay { path, pace, looped } => {
             Box::new(ReplayCamera::open(&relative(p, path), *pace, *looped)?)
@@ -155,10 +178,18 @@ pub fn sources(
             height,
             fps,
         } => open_v4l2(device, *format, *width, *height, *fps)?,
-    };
-    let probe: Box<dyn ProbeSource> = match &run.probe {
+    })
+}
+
+/// The probe source `[run.probe]` names (its brackets merged, where it has them).
+fn probe_source(
+    p: &Pipeline,
+    calib: &ProbeCalib,
+    day: &mut Day<'_>,
+) -> Result<Box<dyn ProbeSource>, AssembleError> {
+    Ok(match &p.file.run.probe {
         ProbeSpec::Synthetic { fps, noise } => {
-            Box::new(SyntheticProbe::new(the_day()?, *fps)?.with_noise(frame_noise(*noise)))
+            Box::new(SyntheticProbe::new(day.get()?, *fps)?.with_noise(frame_noise(*noise)))
         }
         ProbeSpec::Replay { path, pace, looped } => {
             Box::new(ReplayProbe::open(&relative(p, path), *pace, *looped)?)
@@ -202,34 +233,83 @@ pub fn sources(
             exposure_100us,
             exposures,
             settle_frames,
-        } => {
-            if exposures.is_empty() {
-                open_v4l2_probe(device, *format, *width, *height, *fps, *exposure_100us)?
-            } else {
-                if exposure_100us.is_some() {
-                    return Err(AssembleError::Mismatch(format!(
-                        "{}: [run.probe] has both exposure_100us and exposures: give one",
-                        p.path.display()
-                    )));
-                }
-                let units: Vec<i64> = exposures
-                    .iter()
-                    .map(|s| (s * 1e4).round().max(1.0) as i64)
-                    .collect();
-                let cycling = crate::io::open_v4l2_bracketed_probe(
-                    device,
-                    *format,
-                    (*width, *height),
-                    *fps,
-                    &units,
-                    *settle_frames,
-                )?;
-                // The times the device was given (whole units of 100 µs).
-                let times: Vec<f64> = units.iter().map(|u| *u as f64 * 1e-4).collect();
-                bracketed(cycling, &times, calib, p)?
-            }
+        } => v4l2_probe(
+            p,
+            calib,
+            V4l2Probe {
+                device,
+                format: *format,
+                size: (*width, *height),
+                fps: *fps,
+                exposure_100us: *exposure_100us,
+                exposures,
+                settle_frames: *settle_frames,
+            },
+        )?,
+    })
+}
+
+/// A `[run.probe] kind = "v4l2"` section.
+struct V4l2Probe<'a> {
+    device: &'a str,
+    format: crate::io::PixelFormat,
+    size: (u32, u32),
+    fps: f64,
+    exposure_100us: Option<i64>,
+    exposures: &'a [f64],
+    settle_frames: u32,
+}
+
+/// A V4L2 probe at a fixed exposure, or cycling a bracket merged through the probe's response.
+fn v4l2_probe(
+    p: &Pipeline,
+    calib: &ProbeCalib,
+    w: V4l2Probe<'_>,
+) -> Result<Box<dyn ProbeSource>, AssembleError> {
+    if w.exposures.is_empty() {
+        open_v4l2_probe(
+            w.device,
+            w.format,
+            w.size.0,
+            w.size.1,
+            w.fps,
+            w.exposure_100us,
+        )
+        .map_err(AssembleError::from)
+    } else {
+        if w.exposure_100us.is_some() {
+            return Err(AssembleError::Mismatch(format!(
+                "{}: [run.probe] has both exposure_100us and exposures: give one",
+                p.path.display()
+            )));
         }
-    };
+        let units: Vec<i64> = w
+            .exposures
+            .iter()
+            .map(|s| (s * 1e4).round().max(1.0) as i64)
+            .collect();
+        let cycling = crate::io::open_v4l2_bracketed_probe(
+            w.device,
+            w.format,
+            (w.size.0, w.size.1),
+            w.fps,
+            &units,
+            w.settle_frames,
+        )?;
+        // The times the device was given (whole units of 100 µs).
+        let times: Vec<f64> = units.iter().map(|u| *u as f64 * 1e-4).collect();
+        bracketed(cycling, &times, calib, p)
+    }
+}
+
+/// The sources' frame sizes against the calibrations.
+fn check_sizes(
+    p: &Pipeline,
+    calib: &ProbeCalib,
+    camera: &dyn CameraSource,
+    probe: &dyn ProbeSource,
+) -> Result<(), AssembleError> {
+    let run = &p.file.run;
     let (cw, ch) = camera.size();
     if (cw, ch) != p.camera.size() {
         let from = match &run.camera {
@@ -270,7 +350,7 @@ pub fn sources(
             calib.lens.width, calib.lens.height
         )));
     }
-    Ok((camera, probe))
+    Ok(())
 }
 
 /// `probe` as it is, or merged in brackets of `exposures` through the calibration's response.

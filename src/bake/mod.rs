@@ -327,36 +327,9 @@ struct BlockResult {
     rays: u64,
 }
 
-/// Bake `scene` seen by `camera` under every cell of `dome`. `progress` is called with the number of
-/// image blocks (see [`blocks`]) finished so far, from any thread.
-///
-/// # Errors
-/// [`BakeError`] when the camera sees no part of the object or the settings are unusable.
-pub fn bake(
-    camera: &Camera,
-    scene: &Scene,
-    dome: &Dome,
-    spec: &BakeSpec,
-    progress: &(dyn Fn(u64) + Sync),
-) -> Result<BakedFrames, BakeError> {
-    bake_shard(camera, scene, dome, spec, None, progress)
-}
-
-/// [`bake`] of one shard's image blocks only ([`Shard::owns`]; `None`: all of them): a part for
-/// [`crate::bundle::merge`]. A part may hold no object pixel (the merge checks the whole);
-/// `progress` counts the shard's own blocks.
-///
-/// # Errors
-/// As [`bake`].
-pub fn bake_shard(
-    camera: &Camera,
-    scene: &Scene,
-    dome: &Dome,
-    spec: &BakeSpec,
-    shard: Option<Shard>,
-    progress: &(dyn Fn(u64) + Sync),
-) -> Result<BakedFrames, BakeError> {
-    let _span = tracing::info_span!("bake", cells = dome.len(), shard = ?shard).entered();
+/// The settings a bake can use, and a scene it can bake (no glossy part: a bundle holds diffuse
+/// transport only).
+fn check_spec(scene: &Scene, dome: &Dome, spec: &BakeSpec) -> Result<(), BakeError> {
     if let Some(part) = scene.glossy_part() {
         return Err(BakeError::Glossy { part: part.into() });
     }
@@ -419,6 +392,11 @@ pub fn bake_shard(
             spec.tile
         )));
     }
+    Ok(())
+}
+
+/// The nested dome `spec` asks for (`fine_split`), its fine level kept where `fine_where` says.
+fn nested_dome(dome: &Dome, spec: &BakeSpec) -> Result<Option<NestedDome>, BakeError> {
     let nested = match spec.fine_split {
         Some(k) if (1..=64).contains(&k) => {
             Some(NestedDome::new(dome.spec(), k).map_err(|e| BakeError::Settings(e.to_string()))?)
@@ -440,184 +418,297 @@ pub fn bake_shard(
         r.check()
             .map_err(|why| BakeError::Settings(format!("fine_where: {why}")))?;
     }
-    let nested = nested.map(|nd| {
+    Ok(nested.map(|nd| {
         let refined = refined_cells(&nd, &spec.fine_where);
         nd.with_refined(refined)
-    });
-    // Transport is computed on the finest level; coarse frames of a nested bake are its exact sums.
-    // Where the fine level is not kept, the coarse cell is traced on its own (half the strata per
-    // side of its children's together: a quarter of the rays).
-    let traced = nested.as_ref().map_or(dome, |n| n.fine());
-    let masks = nested
-        .as_ref()
-        .filter(|nd| nd.refined_count() < nd.coarse().len())
-        .map(|nd| {
-            let fine: Vec<bool> = (0..nd.fine().len() as u32)
-                .map(|f| nd.is_refined(nd.parent(f)))
-                .collect();
-            let coarse: Vec<bool> = (0..nd.coarse().len() as u32)
-                .map(|c| !nd.is_refined(c))
-                .collect();
-            let coarse_strata = (spec.strata * nd.split()).div_ceil(2).max(1);
-            (fine, coarse, coarse_strata)
+    }))
+}
+
+/// What every pixel of a bake shares: the scene, the dome traced and its cosine integrals, the
+/// coarse cells traced on their own where the fine level is not kept, and the sources' layout.
+struct BakeContext<'a> {
+    camera: &'a Camera,
+    scene: &'a Scene,
+    dome: &'a Dome,
+    spec: &'a BakeSpec,
+    nested: Option<&'a NestedDome>,
+    /// The finest level, whose transport is computed (coarse frames of a nested bake are its
+    /// exact sums).
+    traced: &'a Dome,
+    ground: Vec<f64>,
+    coarse_ground: Vec<f64>,
+    /// Where the fine level is not kept: the fine cells traced, the coarse cells traced on their
+    /// own, and their strata (half the strata per side of its children's together: a quarter of
+    /// the rays).
+    masks: Option<(Vec<bool>, Vec<bool>, u32)>,
+    /// With bounces on a nested dome: one source of bounced light per coarse cell.
+    coarse_bounce: bool,
+    bounces: BounceSettings,
+    /// Sources: the cells (coarse, then fine), then the bounce sources.
+    sources: usize,
+    /// Planes per source: 3 with bounces (RGB transport), else 1.
+    channels: u32,
+}
+
+impl<'a> BakeContext<'a> {
+    fn new(
+        camera: &'a Camera,
+        scene: &'a Scene,
+        dome: &'a Dome,
+        spec: &'a BakeSpec,
+        nested: Option<&'a NestedDome>,
+    ) -> Self {
+        let traced = nested.map_or(dome, |n| n.fine());
+        let masks = nested
+            .filter(|nd| nd.refined_count() < nd.coarse().len())
+            .map(|nd| {
+                let fine: Vec<bool> = (0..nd.fine().len() as u32)
+                    .map(|f| nd.is_refined(nd.parent(f)))
+                    .collect();
+                let coarse: Vec<bool> = (0..nd.coarse().len() as u32)
+                    .map(|c| !nd.is_refined(c))
+                    .collect();
+                let coarse_strata = (spec.strata * nd.split()).div_ceil(2).max(1);
+                (fine, coarse, coarse_strata)
+            });
+        let coarse_bounce = nested.is_some() && spec.bounces > 0;
+        let sources = dome.len()
+            + nested.map_or(0, |nd| nd.fine().len())
+            + if coarse_bounce { dome.len() } else { 0 };
+        let bounces = spec.bounce_settings();
+        Self {
+            camera,
+            scene,
+            dome,
+            spec,
+            nested,
+            traced,
+            ground: cosine_integrals(traced, DVec3::Z),
+            coarse_ground: cosine_integrals(dome, DVec3::Z),
+            masks,
+            coarse_bounce,
+            channels: if bounces.bounces > 0 { 3 } else { 1 },
+            bounces,
+            sources,
+        }
+    }
+
+    /// The block at `(bx, by)`: its pixels in row order, classified, their transport encoded.
+    fn block(&self, bx: u32, by: u32) -> BlockResult {
+        let spec = self.spec;
+        let (w, h) = self.camera.size();
+        let [bw, bh] = spec.tile;
+        let mut pixels = Vec::new();
+        // The block's transport, pixel-major, `planes` values a pixel: object pixels' `T°`,
+        // influence pixels' `Tˢ` and `T°` (made `D = Tˢ − T°` in place).
+        let (mut object, mut unshadowed, mut shadow) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut object_albedo, mut influence_albedo) = (Vec::new(), Vec::new());
+        let mut rays = 0;
+        for y in by..(by + bh).min(h) {
+            for x in bx..(bx + bw).min(w) {
+                let index = y * w + x;
+                let (seen, r) = self.pixel(index, x, y);
+                rays += r;
+                let Some((class, with_object, without_object, albedo)) = seen else {
+                    continue;
+                };
+                pixels.push((index, class));
+                if class == PixelClass::Object {
+                    object.extend_from_slice(&with_object);
+                    object_albedo.push(albedo);
+                } else {
+                    unshadowed.extend_from_slice(&without_object);
+                    shadow.extend_from_slice(&with_object);
+                    influence_albedo.push(albedo);
+                }
+            }
+        }
+        let (n, channels) = (self.sources, self.channels);
+        let bounces = self.bounces;
+        let mut sets: [EncodedSet; 3] = Default::default();
+        let planes = n * channels as usize;
+        if !object.is_empty() {
+            sets[0].push_tile(&object, planes, channels as usize, spec.precision);
+        }
+        if !unshadowed.is_empty() {
+            sets[1].push_tile(&unshadowed, planes, channels as usize, spec.precision);
+            // Direct light only darkens (D ≥ 0; the max only guards rounding); bounced light
+            // off the object may brighten (D < 0).
+            let floor = if bounces.bounces == 0 {
+                0.0
+            } else {
+                f32::NEG_INFINITY
+            };
+            for (d, s) in shadow.iter_mut().zip(&unshadowed) {
+                *d = (s - *d).max(floor);
+            }
+            if bounces.bounces > 0 {
+                drop_faint_planes(&mut shadow, &unshadowed, planes);
+            }
+            sets[2].push_tile(&shadow, planes, channels as usize, spec.precision);
+        }
+        BlockResult {
+            pixels,
+            object_albedo,
+            influence_albedo,
+            sets,
+            rays,
+        }
+    }
+
+    /// Pixel `index` at `(x, y)`: its class, its transport with and without the object and its
+    /// albedo (`None` where the camera sees nothing or the object changes nothing), and the rays
+    /// traced for it either way.
+    #[allow(clippy::type_complexity)]
+    fn pixel(
+        &self,
+        index: u32,
+        x: u32,
+        y: u32,
+    ) -> (Option<(PixelClass, Vec<f32>, Vec<f32>, [f32; 3])>, u64) {
+        let (camera, scene, dome, spec) = (self.camera, self.scene, self.dome, self.spec);
+        let (traced, masks, bounces) = (self.traced, &self.masks, self.bounces);
+        let (ground, coarse_ground, coarse_bounce) =
+            (&self.ground, &self.coarse_ground, self.coarse_bounce);
+        let origin = camera.position.as_vec3();
+        let centre = DVec2::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
+        let Some(dir) = camera.ray(centre) else {
+            return (None, 0);
+        };
+        let Some(hit) = scene.intersect(origin, dir, true) else {
+            return (None, 0);
+        };
+        let t = point_transport(
+            scene,
+            traced,
+            ground,
+            &hit,
+            (spec.strata, spec.penumbra_strata),
+            spec.seed,
+            u64::from(index),
+            masks.as_ref().map(|m| m.0.as_slice()),
+        );
+        let own = masks.as_ref().map(|(_, coarse, strata)| {
+            point_transport(
+                scene,
+                dome,
+                coarse_ground,
+                &hit,
+                (*strata, spec.penumbra_strata.map(|p| p.max(*strata + 1))),
+                spec.seed ^ COARSE_SEED,
+                u64::from(index),
+                Some(coarse),
+            )
         });
+        let t = match self.nested {
+            Some(nd) => with_coarse_sums(nd, t, own),
+            None => t,
+        };
+        let mut rays = t.rays;
+        let on_object = matches!(hit.kind, SurfaceKind::Object(_));
+        let (class, with_object, without_object) = if bounces.bounces == 0 {
+            let class = match () {
+                _ if on_object => PixelClass::Object,
+                _ if t.influenced => PixelClass::Influence,
+                _ => return (None, rays),
+            };
+            (class, t.with_object, t.without_object)
+        } else {
+            if !on_object
+                && !t.influenced
+                && bounce::object_reflection_bound(scene, &hit) < MIN_BOUNCE_CHANGE
+            {
+                return (None, rays);
+            }
+            // On a nested dome the bounces are estimated over the coarse cells
+            // (`with_bounce_sources`); `change` is the object's change to the point's
+            // light as that transport measures it.
+            let coarse = coarse_bounce.then(|| coarse_part(&t, dome.len()));
+            let (bounce_dome, bounce_ground) = if coarse_bounce {
+                (dome, coarse_ground.as_slice())
+            } else {
+                (traced, ground.as_slice())
+            };
+            let b = bounced_transport(
+                scene,
+                bounce_dome,
+                bounce_ground,
+                &hit,
+                coarse.as_ref().unwrap_or(&t),
+                bounces,
+                spec.seed,
+                u64::from(index),
+                !on_object,
+            );
+            let change = bounce::relative_change(&b);
+            let b = if coarse_bounce {
+                with_bounce_sources(&t, &b)
+            } else {
+                b
+            };
+            rays += b.rays;
+            let class = match () {
+                _ if on_object => PixelClass::Object,
+                _ if t.influenced || change >= MIN_BOUNCE_CHANGE => PixelClass::Influence,
+                _ => return (None, rays),
+            };
+            (class, b.with_object, b.without_object)
+        };
+        (
+            Some((class, with_object, without_object, hit.albedo.to_array())),
+            rays,
+        )
+    }
+}
+
+/// Bake `scene` seen by `camera` under every cell of `dome`. `progress` is called with the number of
+/// image blocks (see [`blocks`]) finished so far, from any thread.
+///
+/// # Errors
+/// [`BakeError`] when the camera sees no part of the object or the settings are unusable.
+pub fn bake(
+    camera: &Camera,
+    scene: &Scene,
+    dome: &Dome,
+    spec: &BakeSpec,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<BakedFrames, BakeError> {
+    bake_shard(camera, scene, dome, spec, None, progress)
+}
+
+/// [`bake`] of one shard's image blocks only ([`Shard::owns`]; `None`: all of them): a part for
+/// [`crate::bundle::merge`]. A part may hold no object pixel (the merge checks the whole);
+/// `progress` counts the shard's own blocks.
+///
+/// # Errors
+/// As [`bake`].
+pub fn bake_shard(
+    camera: &Camera,
+    scene: &Scene,
+    dome: &Dome,
+    spec: &BakeSpec,
+    shard: Option<Shard>,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<BakedFrames, BakeError> {
+    let _span = tracing::info_span!("bake", cells = dome.len(), shard = ?shard).entered();
+    check_spec(scene, dome, spec)?;
+    let nested = nested_dome(dome, spec)?;
     let start = Instant::now();
     let (w, h) = camera.size();
-    let ground = cosine_integrals(traced, DVec3::Z);
-    let coarse_ground = cosine_integrals(dome, DVec3::Z);
-    let origin = camera.position.as_vec3();
+    let ctx = BakeContext::new(camera, scene, dome, spec, nested.as_ref());
     let done = AtomicU64::new(0);
-    // Sources: the cells (coarse, then fine), then with bounces on a nested dome one source of
-    // bounced light per coarse cell (see `bounce_sources`).
-    let coarse_bounce = nested.is_some() && spec.bounces > 0;
-    let n = dome.len()
-        + nested.as_ref().map_or(0, |nd| nd.fine().len())
-        + if coarse_bounce { dome.len() } else { 0 };
     let [bw, bh] = spec.tile;
-    let bounces = spec.bounce_settings();
-    let channels: u32 = if bounces.bounces > 0 { 3 } else { 1 };
     // Blocks in parallel; each block's pixels in row order, classified, then encoded right away.
     let results: Vec<BlockResult> = blocks(w, h, spec.tile)
         .into_par_iter()
         .filter(|&(bx, by)| shard.is_none_or(|s| s.owns(bx / bw.max(1), by / bh.max(1))))
         .map(|(bx, by)| {
-            let mut pixels = Vec::new();
-            // The block's transport, pixel-major, `planes` values a pixel: object pixels' `T°`,
-            // influence pixels' `Tˢ` and `T°` (made `D = Tˢ − T°` in place).
-            let (mut object, mut unshadowed, mut shadow) = (Vec::new(), Vec::new(), Vec::new());
-            let (mut object_albedo, mut influence_albedo) = (Vec::new(), Vec::new());
-            let mut rays = 0;
-            for y in by..(by + bh).min(h) {
-                for x in bx..(bx + bw).min(w) {
-                    let index = y * w + x;
-                    let centre = DVec2::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
-                    let Some(dir) = camera.ray(centre) else {
-                        continue;
-                    };
-                    let Some(hit) = scene.intersect(origin, dir, true) else {
-                        continue;
-                    };
-                    let t = point_transport(
-                        scene,
-                        traced,
-                        &ground,
-                        &hit,
-                        (spec.strata, spec.penumbra_strata),
-                        spec.seed,
-                        u64::from(index),
-                        masks.as_ref().map(|m| m.0.as_slice()),
-                    );
-                    let own = masks.as_ref().map(|(_, coarse, strata)| {
-                        point_transport(
-                            scene,
-                            dome,
-                            &coarse_ground,
-                            &hit,
-                            (*strata, spec.penumbra_strata.map(|p| p.max(*strata + 1))),
-                            spec.seed ^ COARSE_SEED,
-                            u64::from(index),
-                            Some(coarse),
-                        )
-                    });
-                    let t = match &nested {
-                        Some(nd) => with_coarse_sums(nd, t, own),
-                        None => t,
-                    };
-                    rays += t.rays;
-                    let on_object = matches!(hit.kind, SurfaceKind::Object(_));
-                    let (class, with_object, without_object) = if bounces.bounces == 0 {
-                        let class = match () {
-                            _ if on_object => PixelClass::Object,
-                            _ if t.influenced => PixelClass::Influence,
-                            _ => continue,
-                        };
-                        (class, t.with_object, t.without_object)
-                    } else {
-                        if !on_object
-                            && !t.influenced
-                            && bounce::object_reflection_bound(scene, &hit) < MIN_BOUNCE_CHANGE
-                        {
-                            continue;
-                        }
-                        // On a nested dome the bounces are estimated over the coarse cells
-                        // (`with_bounce_sources`); `change` is the object's change to the point's
-                        // light as that transport measures it.
-                        let coarse = coarse_bounce.then(|| coarse_part(&t, dome.len()));
-                        let (bounce_dome, bounce_ground) = if coarse_bounce {
-                            (dome, coarse_ground.as_slice())
-                        } else {
-                            (traced, ground.as_slice())
-                        };
-                        let b = bounced_transport(
-                            scene,
-                            bounce_dome,
-                            bounce_ground,
-                            &hit,
-                            coarse.as_ref().unwrap_or(&t),
-                            bounces,
-                            spec.seed,
-                            u64::from(index),
-                            !on_object,
-                        );
-                        let change = bounce::relative_change(&b);
-                        let b = if coarse_bounce {
-                            with_bounce_sources(&t, &b)
-                        } else {
-                            b
-                        };
-                        rays += b.rays;
-                        let class = match () {
-                            _ if on_object => PixelClass::Object,
-                            _ if t.influenced || change >= MIN_BOUNCE_CHANGE => {
-                                PixelClass::Influence
-                            }
-                            _ => continue,
-                        };
-                        (class, b.with_object, b.without_object)
-                    };
-                    pixels.push((index, class));
-                    if class == PixelClass::Object {
-                        object.extend_from_slice(&with_object);
-                        object_albedo.push(hit.albedo.to_array());
-                    } else {
-                        unshadowed.extend_from_slice(&without_object);
-                        shadow.extend_from_slice(&with_object);
-                        influence_albedo.push(hit.albedo.to_array());
-                    }
-                }
-            }
-            let mut sets: [EncodedSet; 3] = Default::default();
-            let planes = n * channels as usize;
-            if !object.is_empty() {
-                sets[0].push_tile(&object, planes, channels as usize, spec.precision);
-            }
-            if !unshadowed.is_empty() {
-                sets[1].push_tile(&unshadowed, planes, channels as usize, spec.precision);
-                // Direct light only darkens (D ≥ 0; the max only guards rounding); bounced light
-                // off the object may brighten (D < 0).
-                let floor = if bounces.bounces == 0 {
-                    0.0
-                } else {
-                    f32::NEG_INFINITY
-                };
-                for (d, s) in shadow.iter_mut().zip(&unshadowed) {
-                    *d = (s - *d).max(floor);
-                }
-                if bounces.bounces > 0 {
-                    drop_faint_planes(&mut shadow, &unshadowed, planes);
-                }
-                sets[2].push_tile(&shadow, planes, channels as usize, spec.precision);
-            }
+            let r = ctx.block(bx, by);
             progress(done.fetch_add(1, Ordering::Relaxed) + 1);
-            BlockResult {
-                pixels,
-                object_albedo,
-                influence_albedo,
-                sets,
-                rays,
-            }
+            r
         })
         .collect();
+    let (n, channels) = (ctx.sources, ctx.channels);
     let mut out = BakedFrames {
         width: w,
         height: h,
@@ -660,7 +751,7 @@ pub fn bake_shard(
     }
     // The bounce basis needs every block's frames: a part keeps one source per coarse cell and the
     // merge makes the basis (`crate::bundle::merge`).
-    if coarse_bounce && shard.is_none() && spec.bounce_basis > 0.0 {
+    if ctx.coarse_bounce && shard.is_none() && spec.bounce_basis > 0.0 {
         out.bounce_basis = Some(crate::bundle::compress_bounce(
             &mut out,
             (spec.tile[0], spec.tile[1]),

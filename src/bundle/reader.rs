@@ -150,90 +150,10 @@ impl Bundle {
             serde_json::from_slice(&map[HEADER_BYTES..HEADER_BYTES + header.meta_len as usize])
                 .map_err(|e| bad(format!("metadata: {e}")))?;
         // Compare the counts before building anything: a damaged count must not build a huge dome.
-        let split = meta.nested.as_ref().map_or(0, |n| u64::from(n.split));
-        if !matches!(meta.channels, 1 | 3) {
-            return Err(bad(format!(
-                "metadata has {} planes per source, expected 1 or 3",
-                meta.channels
-            )));
-        }
-        let bounce = meta.nested.as_ref().is_some_and(|n| n.bounce);
-        if (meta.channels == 3) != bounce && meta.nested.is_some() {
-            return Err(bad(format!(
-                "metadata has {} planes per source on a nested dome {} bounce sources, expected \
-                 RGB transport exactly when there are bounce sources",
-                meta.channels,
-                if bounce { "with" } else { "without" }
-            )));
-        }
-        let channels = u64::from(meta.channels);
-        // Bounce sources: one per coarse cell, or the rank of their basis.
-        let basis = meta.nested.as_ref().and_then(|n| n.basis.as_ref());
-        if let Some(b) = basis {
-            let n = meta.dome.cells as usize;
-            let why = if !bounce {
-                Some("a bounce basis without bounce sources".to_string())
-            } else if b.rank == 0 || b.rank as usize > n {
-                Some(format!("bounce basis of rank {}, expected 1..={n}", b.rank))
-            } else if b.mix.len() != b.rank as usize * n {
-                Some(format!(
-                    "bounce basis mix of {} values, expected rank {} x {n} coarse cells",
-                    b.mix.len(),
-                    b.rank
-                ))
-            } else if !b.mix.iter().all(|v| v.is_finite()) || !b.residual.is_finite() {
-                Some("bounce basis with a value that is not finite".to_string())
-            } else {
-                None
-            };
-            if let Some(why) = why {
-                return Err(bad(format!("metadata has {why}")));
-            }
-        }
-        let bounce_count = match (bounce, basis) {
-            (false, _) => 0,
-            (true, Some(b)) => u64::from(b.rank),
-            (true, None) => u64::from(meta.dome.cells),
-        };
-        let described =
-            (u64::from(meta.dome.cells) * (1 + split * split) + bounce_count) * channels;
-        if described != u64::from(header.cells) {
-            return Err(bad(format!(
-                "metadata describes {described} planes ({} cells{}{}), header says {}",
-                meta.dome.cells,
-                if split > 0 {
-                    format!(", fine split {split}")
-                } else {
-                    String::new()
-                },
-                if channels > 1 { ", RGB transport" } else { "" },
-                header.cells
-            )));
-        }
+        let bounce_count = check_counts(&meta, &header).map_err(bad)?;
         let dome = Dome::new(meta.dome).map_err(|e| bad(e.to_string()))?;
         let rings: Vec<u32> = dome.partition().rings().iter().map(|r| r.count).collect();
-        let nested = match &meta.nested {
-            Some(n) if (1..=64).contains(&n.split) => {
-                let nd = NestedDome::new(meta.dome, n.split).map_err(|e| bad(e.to_string()))?;
-                match &n.refined {
-                    None => Some(nd),
-                    Some(list) => {
-                        let mut mask = vec![false; nd.coarse().len()];
-                        for &c in list {
-                            *mask.get_mut(c as usize).ok_or_else(|| {
-                                bad(format!(
-                                    "refined coarse cell {c}, expected < {}",
-                                    nd.coarse().len()
-                                ))
-                            })? = true;
-                        }
-                        Some(nd.with_refined(mask))
-                    }
-                }
-            }
-            Some(n) => return Err(bad(format!("fine split {}, expected 1..=64", n.split))),
-            None => None,
-        };
+        let nested = nested_dome(&meta).map_err(bad)?;
         let sources =
             dome.len() + nested.as_ref().map_or(0, |n| n.fine().len()) + bounce_count as usize;
         if sources * meta.channels as usize != header.cells as usize || rings != meta.rings {
@@ -291,10 +211,16 @@ impl Bundle {
         };
         b.entries = b.read_entries()?;
         b.check_values()?;
-        let cells = b.header.cells as usize;
+        b.index_nonzero();
+        Ok(b)
+    }
+
+    /// Per plane set and tile, the planes that are not zero (what the blend visits).
+    fn index_nonzero(&mut self) {
+        let cells = self.header.cells as usize;
         for set in 0..3 {
             let (mut ids, mut offsets) = (Vec::new(), vec![0u32]);
-            for tile in b.entries[set].chunks(cells) {
+            for tile in self.entries[set].chunks(cells) {
                 ids.extend(
                     tile.iter()
                         .enumerate()
@@ -303,9 +229,8 @@ impl Bundle {
                 );
                 offsets.push(ids.len() as u32);
             }
-            b.nonzero[set] = (ids, offsets);
+            self.nonzero[set] = (ids, offsets);
         }
-        Ok(b)
     }
 
     /// Parse and check the plane table: known kinds, finite scales, dense planes inside their section.
@@ -611,4 +536,92 @@ impl Bundle {
     pub fn stored_bytes(&self, set: PlaneSet) -> u64 {
         self.header.stored_values[set as usize] * self.header.precision.bytes() as u64
     }
+}
+
+/// The planes `meta` describes against the header's count, the metadata's own consistency
+/// (planes per source, bounce sources and their basis) checked first; returns the bounce sources.
+fn check_counts(meta: &Meta, header: &Header) -> Result<u64, String> {
+    let split = meta.nested.as_ref().map_or(0, |n| u64::from(n.split));
+    if !matches!(meta.channels, 1 | 3) {
+        return Err(format!(
+            "metadata has {} planes per source, expected 1 or 3",
+            meta.channels
+        ));
+    }
+    let bounce = meta.nested.as_ref().is_some_and(|n| n.bounce);
+    if (meta.channels == 3) != bounce && meta.nested.is_some() {
+        return Err(format!(
+            "metadata has {} planes per source on a nested dome {} bounce sources, expected \
+             RGB transport exactly when there are bounce sources",
+            meta.channels,
+            if bounce { "with" } else { "without" }
+        ));
+    }
+    let channels = u64::from(meta.channels);
+    // Bounce sources: one per coarse cell, or the rank of their basis.
+    let basis = meta.nested.as_ref().and_then(|n| n.basis.as_ref());
+    if let Some(b) = basis {
+        let n = meta.dome.cells as usize;
+        let why = if !bounce {
+            Some("a bounce basis without bounce sources".to_string())
+        } else if b.rank == 0 || b.rank as usize > n {
+            Some(format!("bounce basis of rank {}, expected 1..={n}", b.rank))
+        } else if b.mix.len() != b.rank as usize * n {
+            Some(format!(
+                "bounce basis mix of {} values, expected rank {} x {n} coarse cells",
+                b.mix.len(),
+                b.rank
+            ))
+        } else if !b.mix.iter().all(|v| v.is_finite()) || !b.residual.is_finite() {
+            Some("bounce basis with a value that is not finite".to_string())
+        } else {
+            None
+        };
+        if let Some(why) = why {
+            return Err(format!("metadata has {why}"));
+        }
+    }
+    let bounce_count = match (bounce, basis) {
+        (false, _) => 0,
+        (true, Some(b)) => u64::from(b.rank),
+        (true, None) => u64::from(meta.dome.cells),
+    };
+    let described = (u64::from(meta.dome.cells) * (1 + split * split) + bounce_count) * channels;
+    if described != u64::from(header.cells) {
+        return Err(format!(
+            "metadata describes {described} planes ({} cells{}{}), header says {}",
+            meta.dome.cells,
+            if split > 0 {
+                format!(", fine split {split}")
+            } else {
+                String::new()
+            },
+            if channels > 1 { ", RGB transport" } else { "" },
+            header.cells
+        ));
+    }
+    Ok(bounce_count)
+}
+
+/// The nested dome `meta` describes (with its refined cells), if any.
+fn nested_dome(meta: &Meta) -> Result<Option<NestedDome>, String> {
+    Ok(match &meta.nested {
+        Some(n) if (1..=64).contains(&n.split) => {
+            let nd = NestedDome::new(meta.dome, n.split).map_err(|e| e.to_string())?;
+            match &n.refined {
+                None => Some(nd),
+                Some(list) => {
+                    let mut mask = vec![false; nd.coarse().len()];
+                    for &c in list {
+                        *mask.get_mut(c as usize).ok_or_else(|| {
+                            format!("refined coarse cell {c}, expected < {}", nd.coarse().len())
+                        })? = true;
+                    }
+                    Some(nd.with_refined(mask))
+                }
+            }
+        }
+        Some(n) => return Err(format!("fine split {}, expected 1..=64", n.split)),
+        None => None,
+    })
 }

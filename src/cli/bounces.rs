@@ -74,6 +74,16 @@ pub struct BouncesArgs {
     pub bounce_basis: Vec<f32>,
 }
 
+/// A bundle of the bench: (bounces, paths a pixel, bounce basis residual, its pipeline and bundle).
+type Baked = (u32, u32, f32, (Pipeline, relight::bundle::Bundle));
+
+/// A bundle's blend under one light: its accuracy, its blend's time and the sums.
+type Scored = (
+    relight::eval::accuracy::Accuracy,
+    f64,
+    relight::blend::BlendSums,
+);
+
 /// Run the bench.
 pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
     let skies = open_skies(&args.skies, None)?;
@@ -94,69 +104,10 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
     } else {
         text
     };
-    if args.bounces.is_empty() {
-        anyhow::bail!("--bounces: give at least one count, e.g. 0,1,2");
-    }
-    if !args.bounce_basis.is_empty() && !args.adaptive {
-        anyhow::bail!(
-            "--bounce-basis compresses the bounce sources of a nested dome: add --adaptive"
-        );
-    }
-    if let Some(e) = args.bounce_basis.iter().find(|e| !(**e > 0.0 && **e < 1.0)) {
-        anyhow::bail!("--bounce-basis {e}: expected residual fractions in (0, 1), e.g. 0.03");
-    }
+    check_args(args)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let bake = |b: u32,
-                samples: u32,
-                basis: f32,
-                seed_offset: u64|
-     -> anyhow::Result<(Pipeline, relight::bundle::Bundle)> {
-        let mut p = Pipeline::from_str(&text, &origin)?;
-        p.file.bake.bounces = b;
-        p.file.bake.bounce_samples = samples;
-        p.file.bake.bounce_basis = basis;
-        p.file.bake.seed += seed_offset;
-        if args.penumbra_strata.is_some() {
-            p.file.bake.penumbra_strata = args.penumbra_strata;
-        }
-        eprintln!(
-            "bundle with {b} bounces, {samples} paths a pixel{} (seed {})",
-            if basis > 0.0 {
-                format!(", bounce basis {basis}")
-            } else {
-                String::new()
-            },
-            p.file.bake.seed
-        );
-        let bundle = cached_bundle(&p, &p.cache_path())
-            .with_context(|| format!("baking {} with bounces = {b}", origin.display()))?;
-        Ok((p, bundle))
-    };
-    if args.bounce_samples.is_empty() || args.bounce_samples.contains(&0) {
-        anyhow::bail!("--bounce-samples: give path counts of at least 1, e.g. 64,256");
-    }
-    // (bounces, samples, bounce basis, bundle); the bake's noise from a second bake with another
-    // seed, of the direct-only bundle and of the first bounce count above 0, per sample count.
-    let mut bundles = Vec::new();
-    let mut twins = Vec::new();
-    let first_bounce = args.bounces.iter().copied().find(|&b| b > 0);
-    for &b in &args.bounces {
-        if b == 0 {
-            bundles.push((b, 0, 0.0, bake(b, 256, 0.0, 0)?));
-            twins.push((b, 0, bake(b, 256, 0.0, 1)?.1));
-            continue;
-        }
-        for &s in &args.bounce_samples {
-            bundles.push((b, s, 0.0, bake(b, s, 0.0, 0)?));
-            if Some(b) == first_bounce {
-                twins.push((b, s, bake(b, s, 0.0, 1)?.1));
-            }
-            for &e in &args.bounce_basis {
-                bundles.push((b, s, e, bake(b, s, e, 0)?));
-            }
-        }
-    }
+    let (bundles, twins) = bake_all(args, &text, &origin)?;
     let p = &bundles[0].3.0;
     let domain = p.dome.spec().domain;
     let (_, h) = p.camera.size();
@@ -200,61 +151,14 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
             }
             let t_ratio = truth_ratio(&truth, &bundles[0].3.1);
             for (light, scored) in &blends {
-                // One set of floor pixels for every bundle of a blend: where the truth's ratio
-                // or any bundle's is off 1 by over 1 %.
-                let maps: Vec<Vec<f32>> = bundles
-                    .iter()
-                    .zip(scored)
-                    .map(|((_, _, _, (_, bundle)), s)| ratio_map(bundle, &s.2))
-                    .collect();
-                let mask: Vec<bool> = (0..t_ratio.len())
-                    .map(|i| {
-                        (t_ratio[i] - 1.0).abs() > SHADOW_LEVEL
-                            || maps.iter().any(|m| (m[i] - 1.0).abs() > SHADOW_LEVEL)
-                    })
-                    .collect();
-                let mut composites = Vec::new();
-                for (((b, samples, basis, (_, bundle)), (acc, blend_ms, sums)), map) in
-                    bundles.iter().zip(scored).zip(&maps)
-                {
-                    let (rel, max, n) = ratio_error(map, &t_ratio, &mask);
-                    // The bake's noise under the cells' light (not with the disks: the same
-                    // bundles).
-                    let noise = twins
-                        .iter()
-                        .filter(|_| *light != "sun" && *basis == 0.0)
-                        .find(|(tb, ts, _)| tb == b && ts == samples)
-                        .map(|(_, _, t)| bake_noise(bundle, t, &r));
-                    rows.push(BounceRow {
-                        sky: name.clone(),
-                        dome: match bundle.nested() {
-                            Some(nd) => format!("{}x{}²", nd.coarse().len(), nd.split()),
-                            None => bundle.dome().len().to_string(),
-                        },
-                        light: light.to_string(),
-                        bounces: *b,
-                        bounce_samples: *samples,
-                        bounce_basis: *basis,
-                        bounce_frames: bundle.bounce_sources().map_or(0, |r| r.len()),
-                        truth_bounces: args.truth_bounces,
-                        rel_rmse_object: acc.rel_rmse_object,
-                        rel_rmse_shadow: rel,
-                        max_shadow_error: max,
-                        shadow_pixels: n,
-                        max_ratio: f64::from(map.iter().copied().fold(0.0, f32::max)),
-                        bake_seconds: bundle.header().bake_seconds,
-                        bundle_bytes: bundle.bytes(),
-                        blend_ms: *blend_ms,
-                        bake_noise_object: noise.map(|n| n.0),
-                        bake_noise_shadow: noise.map(|n| n.1),
-                    });
-                    if si == 0
-                        && *light == "sky"
-                        && composites.iter().all(|c: &(u32, _, _)| c.0 != *b)
-                    {
-                        composites.push((*b, bundle, sums.clone()));
-                    }
-                }
+                let blend = Blend {
+                    sky: name,
+                    light,
+                    scored,
+                    radiance: &r,
+                    t_ratio: &t_ratio,
+                };
+                let composites = blend.rows(args, &bundles, &twins, &mut rows);
                 if si == 0 && *light == "sky" {
                     write_ring_crop(&args.out.join("ring.png"), p, &truth, &composites)?;
                 }
@@ -269,6 +173,157 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
         std::fs::write(path, &json).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(rows)
+}
+
+/// The counts and residuals the flags give, before anything is baked.
+fn check_args(args: &BouncesArgs) -> anyhow::Result<()> {
+    if args.bounces.is_empty() {
+        anyhow::bail!("--bounces: give at least one count, e.g. 0,1,2");
+    }
+    if !args.bounce_basis.is_empty() && !args.adaptive {
+        anyhow::bail!(
+            "--bounce-basis compresses the bounce sources of a nested dome: add --adaptive"
+        );
+    }
+    if let Some(e) = args.bounce_basis.iter().find(|e| !(**e > 0.0 && **e < 1.0)) {
+        anyhow::bail!("--bounce-basis {e}: expected residual fractions in (0, 1), e.g. 0.03");
+    }
+    if args.bounce_samples.is_empty() || args.bounce_samples.contains(&0) {
+        anyhow::bail!("--bounce-samples: give path counts of at least 1, e.g. 64,256");
+    }
+    Ok(())
+}
+
+/// Every bundle the flags name, from the cache or baked; and the bake's noise from a second bake
+/// with another seed, of the direct-only bundle and of the first bounce count above 0, per sample
+/// count (bounces, samples, bundle).
+#[allow(clippy::type_complexity)]
+fn bake_all(
+    args: &BouncesArgs,
+    text: &str,
+    origin: &Path,
+) -> anyhow::Result<(Vec<Baked>, Vec<(u32, u32, relight::bundle::Bundle)>)> {
+    let bake = |b: u32,
+                samples: u32,
+                basis: f32,
+                seed_offset: u64|
+     -> anyhow::Result<(Pipeline, relight::bundle::Bundle)> {
+        let mut p = Pipeline::from_str(text, origin)?;
+        p.file.bake.bounces = b;
+        p.file.bake.bounce_samples = samples;
+        p.file.bake.bounce_basis = basis;
+        p.file.bake.seed += seed_offset;
+        if args.penumbra_strata.is_some() {
+            p.file.bake.penumbra_strata = args.penumbra_strata;
+        }
+        eprintln!(
+            "bundle with {b} bounces, {samples} paths a pixel{} (seed {})",
+            if basis > 0.0 {
+                format!(", bounce basis {basis}")
+            } else {
+                String::new()
+            },
+            p.file.bake.seed
+        );
+        let bundle = cached_bundle(&p, &p.cache_path())
+            .with_context(|| format!("baking {} with bounces = {b}", origin.display()))?;
+        Ok((p, bundle))
+    };
+    let mut bundles = Vec::new();
+    let mut twins = Vec::new();
+    let first_bounce = args.bounces.iter().copied().find(|&b| b > 0);
+    for &b in &args.bounces {
+        if b == 0 {
+            bundles.push((b, 0, 0.0, bake(b, 256, 0.0, 0)?));
+            twins.push((b, 0, bake(b, 256, 0.0, 1)?.1));
+            continue;
+        }
+        for &s in &args.bounce_samples {
+            bundles.push((b, s, 0.0, bake(b, s, 0.0, 0)?));
+            if Some(b) == first_bounce {
+                twins.push((b, s, bake(b, s, 0.0, 1)?.1));
+            }
+            for &e in &args.bounce_basis {
+                bundles.push((b, s, e, bake(b, s, e, 0)?));
+            }
+        }
+    }
+    Ok((bundles, twins))
+}
+
+/// Every bundle's blend under one light of one sky, against the truth's shadow ratio.
+struct Blend<'a> {
+    sky: &'a str,
+    light: &'a str,
+    scored: &'a [Scored],
+    /// The cells' radiance.
+    radiance: &'a [glam::Vec3],
+    t_ratio: &'a [f32],
+}
+
+impl Blend<'_> {
+    /// One row per bundle into `rows`; returns the composites of the first bundle of each bounce
+    /// count, for the ring's crop.
+    fn rows<'b>(
+        &self,
+        args: &BouncesArgs,
+        bundles: &'b [Baked],
+        twins: &[(u32, u32, relight::bundle::Bundle)],
+        rows: &mut Vec<BounceRow>,
+    ) -> Vec<(u32, &'b relight::bundle::Bundle, relight::blend::BlendSums)> {
+        // One set of floor pixels for every bundle of a blend: where the truth's ratio or any
+        // bundle's is off 1 by over 1 %.
+        let maps: Vec<Vec<f32>> = bundles
+            .iter()
+            .zip(self.scored)
+            .map(|((_, _, _, (_, bundle)), s)| ratio_map(bundle, &s.2))
+            .collect();
+        let mask: Vec<bool> = (0..self.t_ratio.len())
+            .map(|i| {
+                (self.t_ratio[i] - 1.0).abs() > SHADOW_LEVEL
+                    || maps.iter().any(|m| (m[i] - 1.0).abs() > SHADOW_LEVEL)
+            })
+            .collect();
+        let mut composites = Vec::new();
+        for (((b, samples, basis, (_, bundle)), (acc, blend_ms, sums)), map) in
+            bundles.iter().zip(self.scored).zip(&maps)
+        {
+            let (rel, max, n) = ratio_error(map, self.t_ratio, &mask);
+            // The bake's noise under the cells' light (not with the disks: the same bundles).
+            let noise = twins
+                .iter()
+                .filter(|_| self.light != "sun" && *basis == 0.0)
+                .find(|(tb, ts, _)| tb == b && ts == samples)
+                .map(|(_, _, t)| bake_noise(bundle, t, self.radiance));
+            rows.push(BounceRow {
+                sky: self.sky.to_string(),
+                dome: match bundle.nested() {
+                    Some(nd) => format!("{}x{}²", nd.coarse().len(), nd.split()),
+                    None => bundle.dome().len().to_string(),
+                },
+                light: self.light.to_string(),
+                bounces: *b,
+                bounce_samples: *samples,
+                bounce_basis: *basis,
+                bounce_frames: bundle.bounce_sources().map_or(0, |r| r.len()),
+                truth_bounces: args.truth_bounces,
+                rel_rmse_object: acc.rel_rmse_object,
+                rel_rmse_shadow: rel,
+                max_shadow_error: max,
+                shadow_pixels: n,
+                max_ratio: f64::from(map.iter().copied().fold(0.0, f32::max)),
+                bake_seconds: bundle.header().bake_seconds,
+                bundle_bytes: bundle.bytes(),
+                blend_ms: *blend_ms,
+                bake_noise_object: noise.map(|n| n.0),
+                bake_noise_shadow: noise.map(|n| n.1),
+            });
+            if self.light == "sky" && composites.iter().all(|c: &(u32, _, _)| c.0 != *b) {
+                composites.push((*b, bundle, sums.clone()));
+            }
+        }
+        composites
+    }
 }
 
 /// Light `sun`: the sky's disks as sources of their own (`[run] sun`), each disk's direct light

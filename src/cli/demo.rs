@@ -80,6 +80,19 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
+/// What the demo measured over its frames.
+#[derive(Default)]
+struct Tally {
+    blend_ms: Vec<f64>,
+    composite_ms: Vec<f64>,
+    kept_counts: Vec<f64>,
+    declared: Vec<f64>,
+    /// (segment, method, frames, relative RMSE).
+    accuracy: Vec<(String, String, usize, f64)>,
+    /// camera | composite | truth of each scored frame.
+    sheet_rows: Vec<[Vec<u8>; 3]>,
+}
+
 /// Run the demo.
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let mut p = match &args.pipeline {
@@ -102,135 +115,11 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let bundle = cached_bundle(&p, &p.cache_path())?;
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
-    let (w, h) = p.camera.size();
-    // Cells of the finest level: the "full" blend uses every one of them.
-    let n = relight::light::sampling_dome(&bundle).len();
     let frames = args.frames.max(1);
-    let scored: Vec<usize> = if args.sky == "day" {
-        // Two sunny frames (one under the passing cloud) and two overcast ones, then more evenly.
-        let mut s: Vec<usize> = [0.1, 0.3, 0.8, 0.95]
-            .iter()
-            .map(|t| ((t * (frames - 1) as f64).round() as usize).min(frames - 1))
-            .collect();
-        s.truncate(args.scored);
-        s.dedup();
-        s
-    } else {
-        (0..args.scored.min(frames))
-            .map(|k| k * frames / args.scored.max(1))
-            .collect()
-    };
-
     // The file's `[run] pruning` (an error budget of 1 % when it says nothing), as `relight run`.
     let pruning: Pruning = p.file.run.pruning;
-    let mut world = World::new(&p, &bundle, &calib, args.truth_cells);
-    world.harmonics = relight::assemble::object_harmonics(&p, &bundle)?;
-    if p.file.bake.bounces > 0 {
-        eprintln!(
-            "note: the bundle has [bake] bounces = {}, but the synthetic camera and the truth \
-             renderer's frames here are direct light only, so the scores below count its bounced \
-             light as error; `relight bench bounces` scores bounces against a path-traced truth \
-             with bounces",
-            p.file.bake.bounces
-        );
-    }
-    if let Some(h) = &world.harmonics {
-        eprintln!(
-            "object: relit from the band-{} harmonic images of {} (window {}); scored against the \
-             truth renderer's {} object",
-            h.band(),
-            p.harmonics_path().unwrap_or_default().display(),
-            p.file.object.window.name(),
-            if p.scene.is_glossy() {
-                "glossy"
-            } else {
-                "diffuse"
-            }
-        );
-    }
-    world.cut = relight::light::check_cut(&bundle, p.file.run.cut)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", p.path.display()))?;
-    if args.shadows {
-        let light = relight::assemble::shadow_light(&p, &bundle, Default::default())?;
-        eprintln!(
-            "{}; the probe is not used",
-            relight::assemble::describe_shadow_light(&light)
-        );
-        world.shadows = Some(light);
-    }
-    if world.sun.is_some() {
-        eprintln!(
-            "sun: the probe's dominant small sources as disks of their own ({}'s [run] sun), traced \
-             for each position",
-            p.path.display()
-        );
-    }
-    let (mut blend_ms, mut composite_ms, mut kept_counts) = (Vec::new(), Vec::new(), Vec::new());
-    let mut declared = Vec::new();
-    let mut accuracy: Vec<(String, String, usize, f64)> = Vec::new();
-    let mut sheet_rows: Vec<[Vec<u8>; 3]> = Vec::new();
-    let mut white = None;
-    let bar = progress::rows("frames", frames as u64);
-    for f in 0..frames {
-        let t = if frames > 1 {
-            f as f64 / (frames - 1) as f64
-        } else {
-            0.0
-        };
-        let (env, segment) = sky_at(args, t, f)?;
-        // One exposure for the whole run, from the first frame (a camera with fixed exposure).
-        let white = match white {
-            Some(w) => w,
-            None => {
-                let (_, first) = world.camera_linear(env.as_ref())?;
-                *white.insert(1.1 * percentile_green(&first, 0.99).max(1e-6))
-            }
-        };
-        let frame = world.frame(env.as_ref(), pruning, white, f as u64, scored.contains(&f))?;
-        kept_counts.push(frame.pruning.kept.len() as f64);
-        declared.push(frame.pruning.dropped_energy_fraction);
-        blend_ms.push(frame.blend_ms);
-        composite_ms.push(frame.composite_ms);
-        write_png_bytes(
-            &out.join(format!("frame_{f:04}.png")),
-            w,
-            h,
-            &frame.composite,
-        )?;
-        if args.exr {
-            let lin: Vec<[f32; 3]> = frame
-                .composite
-                .chunks_exact(3)
-                .map(|c| [0, 1, 2].map(|k| srgb_to_linear(f32::from(c[k]) / 255.0) * white))
-                .collect();
-            write_exr_layers(
-                &out.join(format!("frame_{f:04}.exr")),
-                w,
-                h,
-                &[("composite", &lin)],
-            )?;
-        }
-        if let Some(s) = frame.score {
-            accuracy.push((segment.clone(), "full".into(), n, s.full));
-            accuracy.push((
-                segment.clone(),
-                match (bundle.nested().is_some(), world.sun.is_some()) {
-                    (true, false) => "cut",
-                    (false, false) => "pruned",
-                    (true, true) => "cut+sun",
-                    (false, true) => "pruned+sun",
-                }
-                .into(),
-                frame.pruning.kept.len(),
-                s.pruned,
-            ));
-            sheet_rows.push([frame.camera, frame.composite, s.truth]);
-        }
-        bar.set_position(f as u64 + 1);
-    }
-    bar.finish_and_clear();
-    write_sheet(&out.join("sheet.png"), w, h, &sheet_rows)?;
-
+    let mut world = world(args, &p, &bundle, &calib)?;
+    let tally = run_frames(args, &p, &bundle, &mut world, frames)?;
     let light = match bundle.nested() {
         Some(nd) => format!(
             "cut of {} coarse + {} fine cells, {:?}",
@@ -240,6 +129,14 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         ),
         None => format!("{} cells, pruned by {pruning:?}", bundle.sources()),
     };
+    let Tally {
+        mut blend_ms,
+        mut composite_ms,
+        kept_counts,
+        declared,
+        accuracy,
+        ..
+    } = tally;
     let mut report = report_json(
         &bundle,
         frames,
@@ -264,6 +161,157 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     )?;
     print_summary(&report, out);
     Ok(())
+}
+
+/// The frames scored against the truth renderer: on the day two sunny frames (one under the
+/// passing cloud) and two overcast ones, then more evenly; else evenly.
+fn scored_frames(args: &DemoArgs, frames: usize) -> Vec<usize> {
+    if args.sky == "day" {
+        let mut s: Vec<usize> = [0.1, 0.3, 0.8, 0.95]
+            .iter()
+            .map(|t| ((t * (frames - 1) as f64).round() as usize).min(frames - 1))
+            .collect();
+        s.truncate(args.scored);
+        s.dedup();
+        s
+    } else {
+        (0..args.scored.min(frames))
+            .map(|k| k * frames / args.scored.max(1))
+            .collect()
+    }
+}
+
+/// The synthetic world of `p` with what the pipeline and the flags add (its harmonic-image object,
+/// the cut, the light from shadows, the sun), each said on standard error.
+fn world<'a>(
+    args: &DemoArgs,
+    p: &'a Pipeline,
+    bundle: &'a relight::bundle::Bundle,
+    calib: &'a relight::calib::ProbeCalib,
+) -> anyhow::Result<World<'a>> {
+    let mut world = World::new(p, bundle, calib, args.truth_cells);
+    world.harmonics = relight::assemble::object_harmonics(p, bundle)?;
+    if p.file.bake.bounces > 0 {
+        eprintln!(
+            "note: the bundle has [bake] bounces = {}, but the synthetic camera and the truth \
+             renderer's frames here are direct light only, so the scores below count its bounced \
+             light as error; `relight bench bounces` scores bounces against a path-traced truth \
+             with bounces",
+            p.file.bake.bounces
+        );
+    }
+    if let Some(h) = &world.harmonics {
+        eprintln!(
+            "object: relit from the band-{} harmonic images of {} (window {}); scored against the \
+             truth renderer's {} object",
+            h.band(),
+            p.harmonics_path().unwrap_or_default().display(),
+            p.file.object.window.name(),
+            if p.scene.is_glossy() {
+                "glossy"
+            } else {
+                "diffuse"
+            }
+        );
+    }
+    world.cut = relight::light::check_cut(bundle, p.file.run.cut)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", p.path.display()))?;
+    if args.shadows {
+        let light = relight::assemble::shadow_light(p, bundle, Default::default())?;
+        eprintln!(
+            "{}; the probe is not used",
+            relight::assemble::describe_shadow_light(&light)
+        );
+        world.shadows = Some(light);
+    }
+    if world.sun.is_some() {
+        eprintln!(
+            "sun: the probe's dominant small sources as disks of their own ({}'s [run] sun), traced \
+             for each position",
+            p.path.display()
+        );
+    }
+    Ok(world)
+}
+
+/// Every frame of the demo: composited, written (PNG, and EXR with `--exr`), the scored ones
+/// against the truth; the contact sheet of the scored ones.
+fn run_frames(
+    args: &DemoArgs,
+    p: &Pipeline,
+    bundle: &relight::bundle::Bundle,
+    world: &mut World<'_>,
+    frames: usize,
+) -> anyhow::Result<Tally> {
+    let out = &args.out;
+    let (w, h) = p.camera.size();
+    // Cells of the finest level: the "full" blend uses every one of them.
+    let n = relight::light::sampling_dome(bundle).len();
+    let scored = scored_frames(args, frames);
+    let pruning: Pruning = p.file.run.pruning;
+    let mut t = Tally::default();
+    let mut white = None;
+    let bar = progress::rows("frames", frames as u64);
+    for f in 0..frames {
+        let at = if frames > 1 {
+            f as f64 / (frames - 1) as f64
+        } else {
+            0.0
+        };
+        let (env, segment) = sky_at(args, at, f)?;
+        // One exposure for the whole run, from the first frame (a camera with fixed exposure).
+        let white = match white {
+            Some(w) => w,
+            None => {
+                let (_, first) = world.camera_linear(env.as_ref())?;
+                *white.insert(1.1 * percentile_green(&first, 0.99).max(1e-6))
+            }
+        };
+        let frame = world.frame(env.as_ref(), pruning, white, f as u64, scored.contains(&f))?;
+        t.kept_counts.push(frame.pruning.kept.len() as f64);
+        t.declared.push(frame.pruning.dropped_energy_fraction);
+        t.blend_ms.push(frame.blend_ms);
+        t.composite_ms.push(frame.composite_ms);
+        write_png_bytes(
+            &out.join(format!("frame_{f:04}.png")),
+            w,
+            h,
+            &frame.composite,
+        )?;
+        if args.exr {
+            let lin: Vec<[f32; 3]> = frame
+                .composite
+                .chunks_exact(3)
+                .map(|c| [0, 1, 2].map(|k| srgb_to_linear(f32::from(c[k]) / 255.0) * white))
+                .collect();
+            write_exr_layers(
+                &out.join(format!("frame_{f:04}.exr")),
+                w,
+                h,
+                &[("composite", &lin)],
+            )?;
+        }
+        if let Some(s) = frame.score {
+            t.accuracy.push((segment.clone(), "full".into(), n, s.full));
+            t.accuracy.push((
+                segment.clone(),
+                match (bundle.nested().is_some(), world.sun.is_some()) {
+                    (true, false) => "cut",
+                    (false, false) => "pruned",
+                    (true, true) => "cut+sun",
+                    (false, true) => "pruned+sun",
+                }
+                .into(),
+                frame.pruning.kept.len(),
+                s.pruned,
+            ));
+            t.sheet_rows.push([frame.camera, frame.composite, s.truth]);
+        }
+        bar.set_position(f as u64 + 1);
+    }
+    bar.finish_and_clear();
+    write_sheet(&out.join("sheet.png"), w, h, &t.sheet_rows)?;
+    Ok(t)
 }
 
 fn write_sheet(path: &Path, w: u32, h: u32, rows: &[[Vec<u8>; 3]]) -> anyhow::Result<()> {

@@ -198,74 +198,121 @@ pub fn run(args: &HarmonicsArgs) -> anyhow::Result<Vec<HarmonicsRow>> {
                 });
             }
         }
-        // The simulated rig: the object's pixels under point lights and under extended sources
-        // (caps as wide as the plan's elevation step, π/(2B)) at the plan's directions.
         let rig = Rig::new(&po.camera, &po.scene, &object_pixels);
-        for &band in &args.rig_bands {
-            let plan = SamplingPlan::driscoll_healy(band);
-            let radius = std::f64::consts::PI / f64::from(2 * band);
-            for source in ["point", "els"] {
-                let bar = progress::count(
-                    &format!("rig {} {source}, band {band}", object.name()),
-                    plan.images() as u64,
-                    "images",
-                );
-                let images: Vec<_> = plan
-                    .samples
-                    .iter()
-                    .map(|s| {
-                        bar.inc(1);
-                        let d = glam::DVec3::from_array(s.direction);
-                        if source == "point" {
-                            rig.point_image(d)
-                        } else {
-                            rig.els_image(d, radius, 4)
-                        }
-                    })
-                    .collect();
-                bar.finish_and_clear();
-                let eigen = if source == "point" {
-                    vec![1.0; band as usize]
-                } else {
-                    cap_eigenvalues(radius, band)
-                };
-                let h = harmonic_images(&plan, &images, &eigen);
-                drop(images);
-                for ((name, _), (truth, r)) in skies.iter().zip(truths.iter().zip(&radiances)) {
-                    for &window in &args.windows {
-                        let sigma = window.factors(band);
-                        let l: Vec<_> = prefix(&all_rig, band)
-                            .light_coefficients(r)
-                            .iter()
-                            .zip(&sigma)
-                            .map(|(l, s)| *l * *s)
-                            .collect();
-                        let got = relight(&h, &l);
-                        rows.push(HarmonicsRow {
-                            object: object.name().into(),
-                            sky: name.clone(),
-                            source: source.into(),
-                            window: window.name().into(),
-                            band,
-                            images: plan.images(),
-                            harmonic_images: harmonic_count(band),
-                            rel_rmse_object: object_error(&got, &truth.with_object, &object_pixels),
-                            rel_rmse_shadow: None,
-                        });
-                    }
-                }
-            }
-        }
+        let under = Under {
+            skies: &skies,
+            truths: &truths,
+            radiances: &radiances,
+        };
+        rig_rows(
+            args,
+            object,
+            &rig,
+            &all_rig,
+            &under,
+            &object_pixels,
+            &mut rows,
+        );
     }
     rows.sort_by(|a, b| {
         (&a.object, &a.sky, &a.source, &a.window, a.band)
             .cmp(&(&b.object, &b.sky, &b.source, &b.window, b.band))
     });
+    print_rows(&rows);
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&rows)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(rows)
+}
+
+/// The skies a bench row is measured under, with their truth and cell radiance.
+struct Under<'a> {
+    skies: &'a [(String, Box<dyn relight::env::Environment>)],
+    truths: &'a [relight::eval::truth::TruthImages],
+    radiances: &'a [Vec<glam::Vec3>],
+}
+
+/// The simulated rig's rows of `object`: its pixels under point lights and under extended
+/// sources (caps as wide as the plan's elevation step, π/(2B)) at the plan's directions, relit
+/// under every sky through every window.
+fn rig_rows(
+    args: &HarmonicsArgs,
+    object: ObjectKind,
+    rig: &Rig<'_>,
+    all_rig: &CellHarmonics,
+    under: &Under<'_>,
+    object_pixels: &[u32],
+    rows: &mut Vec<HarmonicsRow>,
+) {
+    for &band in &args.rig_bands {
+        let plan = SamplingPlan::driscoll_healy(band);
+        let radius = std::f64::consts::PI / f64::from(2 * band);
+        for source in ["point", "els"] {
+            let bar = progress::count(
+                &format!("rig {} {source}, band {band}", object.name()),
+                plan.images() as u64,
+                "images",
+            );
+            let images: Vec<_> = plan
+                .samples
+                .iter()
+                .map(|s| {
+                    bar.inc(1);
+                    let d = glam::DVec3::from_array(s.direction);
+                    if source == "point" {
+                        rig.point_image(d)
+                    } else {
+                        rig.els_image(d, radius, 4)
+                    }
+                })
+                .collect();
+            bar.finish_and_clear();
+            let eigen = if source == "point" {
+                vec![1.0; band as usize]
+            } else {
+                cap_eigenvalues(radius, band)
+            };
+            let h = harmonic_images(&plan, &images, &eigen);
+            drop(images);
+            for ((name, _), (truth, r)) in under
+                .skies
+                .iter()
+                .zip(under.truths.iter().zip(under.radiances))
+            {
+                for &window in &args.windows {
+                    let sigma = window.factors(band);
+                    let l: Vec<_> = prefix(all_rig, band)
+                        .light_coefficients(r)
+                        .iter()
+                        .zip(&sigma)
+                        .map(|(l, s)| *l * *s)
+                        .collect();
+                    let got = relight(&h, &l);
+                    rows.push(HarmonicsRow {
+                        object: object.name().into(),
+                        sky: name.clone(),
+                        source: source.into(),
+                        window: window.name().into(),
+                        band,
+                        images: plan.images(),
+                        harmonic_images: harmonic_count(band),
+                        rel_rmse_object: object_error(&got, &truth.with_object, object_pixels),
+                        rel_rmse_shadow: None,
+                    });
+                }
+            }
+        }
+    }
+}
+
+/// The rows as a table on standard output.
+fn print_rows(rows: &[HarmonicsRow]) {
     println!(
         "{:<8} {:<16} {:<7} {:<8} {:>5} {:>7} {:>9} {:>10} {:>10}",
         "object", "sky", "source", "window", "band", "images", "harmonic", "object %", "shadow %"
     );
-    for r in &rows {
+    for r in rows {
         println!(
             "{:<8} {:<16} {:<7} {:<8} {:>5} {:>7} {:>9} {:>10.2} {:>10}",
             r.object,
@@ -284,11 +331,6 @@ pub fn run(args: &HarmonicsArgs) -> anyhow::Result<Vec<HarmonicsRow>> {
                 .map_or("-".to_string(), |s| format!("{:.2}", 100.0 * s))
         );
     }
-    if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&rows)?)
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
-    Ok(rows)
 }
 
 /// The harmonics of band `band` out of those of a larger band (the first `band²` per cell).

@@ -3,15 +3,14 @@
 use super::bake::cached_bundle;
 use super::progress;
 use anyhow::Context;
-use relight::bake::FineRegion;
 use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::config::Pipeline;
 use relight::demo::{DEMO_PIPELINE, small_demo_text};
-use relight::dome::Dome;
-use relight::env::{Environment, ProceduralSky, open_environment};
+use relight::env::{Environment, open_environment};
 use relight::eval::synth::{bracketed_hdr, render_probe};
-use relight::eval::trade::{Bundles, LightModel, PRUNED_CELLS, Row, Sky, Trade, plot, write_csv};
+use relight::eval::trade::variants::{bench_regions, strata_for, uniform_cells, variant};
+use relight::eval::trade::{Bundles, LightModel, Row, Sky, Trade, plot, write_csv};
 use relight::eval::truth::{Quadrature, render_with};
 use std::path::{Path, PathBuf};
 
@@ -44,35 +43,6 @@ pub struct TradeArgs {
     /// Quadrature cells of the truth renderer's sky (the sun and lamps are integrated apart).
     #[arg(long, default_value_t = 16_384)]
     pub truth_cells: u32,
-}
-
-/// Shadow-ray strata for a uniform dome of `cells`: the ray density of the base pipeline's dome at
-/// least, and never fewer than 2 × 2 per cell (1 × 1 leaves visible noise in fine cells).
-fn strata_for(base_strata: u32, base_cells: u32, cells: u32) -> u32 {
-    let s = f64::from(base_strata) * (f64::from(base_cells) / f64::from(cells)).sqrt();
-    (s.round() as u32).max(2)
-}
-
-/// The base pipeline with another dome and bake settings.
-fn variant(
-    text: &str,
-    path: &Path,
-    cells: u32,
-    strata: u32,
-    fine_split: Option<u32>,
-) -> anyhow::Result<Pipeline> {
-    let mut p = Pipeline::from_str(text, path)?;
-    p.file.dome.cells = cells;
-    p.dome = Dome::new(p.file.dome).with_context(|| format!("a dome of {cells} cells"))?;
-    // Penumbra strata keep their ratio to the strata (the base's 8 over 4 is 4 over 2 on the
-    // fine cells), and stay above them.
-    let base = p.file.bake.strata.max(1);
-    p.file.bake.penumbra_strata = p.file.bake.penumbra_strata.map(|q| {
-        ((f64::from(q) * f64::from(strata) / f64::from(base)).round() as u32).max(strata + 1)
-    });
-    p.file.bake.strata = strata;
-    p.file.bake.fine_split = fine_split;
-    Ok(p)
 }
 
 /// The skies to run: the named ones, then every .exr in `env_dir` (sorted by name). Shared by the
@@ -130,44 +100,64 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
         ),
     };
     let base = Pipeline::from_str(&text, &path)?;
-    let (base_cells, base_strata) = (base.file.dome.cells, base.file.bake.strata);
     let methods = if args.quick {
         LightModel::quick_set()
     } else {
         LightModel::full_set()
     };
-    // Bundles: every uniform dome the methods name, and the nested one (100 coarse cells split
-    // 8 × 8 = 6400 fine; 4 × 4 = 1600 for --quick).
-    let mut cells: Vec<u32> = methods
-        .iter()
-        .filter_map(|m| match m {
-            LightModel::Uniform(n) => Some(*n),
-            LightModel::Threshold(_) | LightModel::ErrorBudget(_) | LightModel::Ambient(_) => {
-                Some(PRUNED_CELLS)
-            }
-            _ => None,
-        })
-        .collect();
-    cells.sort_unstable();
-    cells.dedup();
-    let mut uniform = Vec::new();
-    for &n in &cells {
-        let p = variant(
-            &text,
-            &path,
-            n,
-            strata_for(base_strata, base_cells, n),
-            None,
+    let bundles = bundles(&text, &path, &base, &methods, args.quick)?;
+    print_bundles(&bundles.nested, bundles.regions.as_ref());
+    let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
+    let trade = Trade::new(&bundles, &probe, args.repeats)
+        .with_sun(&base.camera, &base.scene)
+        .with_harmonics(&methods, |band| {
+            eprintln!("harmonics: projecting the 400-cell bundle on band {band}")
+        });
+    let mut rows = Vec::new();
+    for (k, (name, env)) in skies.into_iter().enumerate() {
+        let sky = sky(
+            &base,
+            &probe,
+            &name,
+            env.as_ref(),
+            args.truth_cells,
+            k as u64,
         )?;
+        print_sightings(&trade, &sky, env.as_ref());
+        let bar = progress::count(&name, methods.len() as u64, "methods");
+        let sky_rows = trade.run(&sky, &methods, |_| bar.inc(1))?;
+        bar.finish_and_clear();
+        print_table(&sky_rows);
+        rows.extend(sky_rows);
+    }
+    print_summary(&rows);
+    write_rows(args, &rows)?;
+    Ok(rows)
+}
+
+/// Every bundle `methods` measure, from the cache or baked: the uniform domes, the nested one
+/// (100 coarse cells split 8 × 8 = 6400 fine; 4 × 4 = 1600 for `quick`), and the nested one with
+/// its fine level only where it can matter (when a method needs it).
+fn bundles(
+    text: &str,
+    path: &Path,
+    base: &Pipeline,
+    methods: &[LightModel],
+    quick: bool,
+) -> anyhow::Result<Bundles> {
+    let (base_cells, base_strata) = (base.file.dome.cells, base.file.bake.strata);
+    let mut uniform = Vec::new();
+    for n in uniform_cells(methods) {
+        let p = variant(text, path, n, strata_for(base_strata, base_cells, n), None)?;
         eprintln!("uniform dome of {n} cells:");
         uniform.push((n, cached_bundle(&p, &p.cache_path())?));
     }
-    let split = if args.quick { 4 } else { 8 };
+    let split = if quick { 4 } else { 8 };
     let fine = 100 * split * split;
     let nested_variant = || {
         variant(
-            &text,
-            &path,
+            text,
+            path,
             100,
             strata_for(base_strata, base_cells, fine),
             Some(split),
@@ -187,81 +177,80 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
     } else {
         None
     };
-    print_bundles(&nested, regions.as_ref());
-    let bundles = Bundles {
+    Ok(Bundles {
         uniform,
         nested,
         regions,
-    };
-    let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
-    let trade = Trade::new(&bundles, &probe, args.repeats)
-        .with_sun(&base.camera, &base.scene)
-        .with_harmonics(&methods, |band| {
-            eprintln!("harmonics: projecting the 400-cell bundle on band {band}")
+    })
+}
+
+/// The truth and the probe of one sky (the `k`th: its probe's noise seed).
+fn sky(
+    base: &Pipeline,
+    probe: &relight::calib::ProbeCalib,
+    name: &str,
+    env: &dyn Environment,
+    truth_cells: u32,
+    k: u64,
+) -> anyhow::Result<Sky> {
+    let q = Quadrature::new(env, base.dome.spec().domain, truth_cells)?;
+    let bar = progress::rows(&format!("truth {name}"), u64::from(base.camera.size().1));
+    let truth = render_with(&base.camera, &base.scene, &q, &|n| bar.set_position(n));
+    bar.finish_and_clear();
+    // The probe's longest exposure saturates at the camera's white, as in the demo.
+    let white = 1.1 * relight::eval::world::percentile_green(&truth.without_object, 0.99);
+    let hdr = bracketed_hdr(&render_probe(env, probe, 2), white, 0.004, k);
+    Ok(Sky {
+        name: name.to_string(),
+        truth,
+        probe: hdr,
+        white,
+    })
+}
+
+/// The sources the sun stage finds in the sky's probe, each against the nearest of the sky's own
+/// disks (a procedural sun or lamp).
+fn print_sightings(trade: &Trade<'_>, sky: &Sky, env: &dyn Environment) {
+    for g in trade.sightings(sky) {
+        let truth = env.disks().into_iter().min_by(|a, b| {
+            a.direction
+                .angle_between(g.sun.direction)
+                .total_cmp(&b.direction.angle_between(g.sun.direction))
         });
-    let mut rows = Vec::new();
-    for (k, (name, env)) in skies.into_iter().enumerate() {
-        let q = Quadrature::new(env.as_ref(), base.dome.spec().domain, args.truth_cells)?;
-        let bar = progress::rows(&format!("truth {name}"), u64::from(base.camera.size().1));
-        let truth = render_with(&base.camera, &base.scene, &q, &|n| bar.set_position(n));
-        bar.finish_and_clear();
-        // The probe's longest exposure saturates at the camera's white, as in the demo.
-        let white = 1.1 * relight::eval::world::percentile_green(&truth.without_object, 0.99);
-        let hdr = bracketed_hdr(
-            &render_probe(env.as_ref(), &probe, 2),
-            white,
-            0.004,
-            k as u64,
+        let off = truth.map_or(String::new(), |t| {
+            format!(
+                "; the sky's nearest: {:.3}° away, radius {:.3}°, radiance {:.4} of it",
+                t.direction.angle_between(g.sun.direction).to_degrees(),
+                t.radius.to_degrees(),
+                g.sun.radiance.y / t.radiance.y
+            )
+        });
+        eprintln!(
+            "{}: source found in the probe, {} pixels, radius {:.3}°{off}",
+            sky.name,
+            g.pixels.len(),
+            g.sun.radius.to_degrees()
         );
-        let sky = Sky {
-            name: name.clone(),
-            truth,
-            probe: hdr,
-            white,
-        };
-        for g in trade.sightings(&sky) {
-            // Against the nearest of the sky's own disks (a procedural sun or lamp).
-            let truth = env.disks().into_iter().min_by(|a, b| {
-                a.direction
-                    .angle_between(g.sun.direction)
-                    .total_cmp(&b.direction.angle_between(g.sun.direction))
-            });
-            let off = truth.map_or(String::new(), |t| {
-                format!(
-                    "; the sky's nearest: {:.3}° away, radius {:.3}°, radiance {:.4} of it",
-                    t.direction.angle_between(g.sun.direction).to_degrees(),
-                    t.radius.to_degrees(),
-                    g.sun.radiance.y / t.radiance.y
-                )
-            });
-            eprintln!(
-                "{name}: source found in the probe, {} pixels, radius {:.3}°{off}",
-                g.pixels.len(),
-                g.sun.radius.to_degrees()
-            );
-        }
-        let bar = progress::count(&name, methods.len() as u64, "methods");
-        let sky_rows = trade.run(&sky, &methods, |_| bar.inc(1))?;
-        bar.finish_and_clear();
-        print_table(&sky_rows);
-        rows.extend(sky_rows);
     }
+}
+
+/// trade.csv, trade.svg and (with `--json`) the JSON rows.
+fn write_rows(args: &TradeArgs, rows: &[Row]) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let csv_path = args.out.join("trade.csv");
     let file = std::fs::File::create(&csv_path)
         .with_context(|| format!("creating {}", csv_path.display()))?;
-    write_csv(file, &rows).with_context(|| format!("writing {}", csv_path.display()))?;
+    write_csv(file, rows).with_context(|| format!("writing {}", csv_path.display()))?;
     let svg_path = args.out.join("trade.svg");
-    plot::write_svg(&svg_path, &rows)?;
+    plot::write_svg(&svg_path, rows)?;
     if let Some(j) = &args.json {
         if let Some(dir) = j.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
-        std::fs::write(j, serde_json::to_string_pretty(&rows)?)
+        std::fs::write(j, serde_json::to_string_pretty(rows)?)
             .with_context(|| format!("writing {}", j.display()))?;
     }
-    print_summary(&rows);
     eprintln!(
         "wrote {} and {}{}",
         csv_path.display(),
@@ -271,25 +260,7 @@ pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
             .map(|j| format!(" and {}", j.display()))
             .unwrap_or_default()
     );
-    Ok(rows)
-}
-
-/// Where the `cut-regions` bundle keeps its fine level: the band a sun crosses over a year at
-/// latitude 48° (north at −y, so the bench's sun at azimuth 60° is on it), and 4° around each lamp
-/// of the `room` sky.
-fn bench_regions() -> Vec<FineRegion> {
-    let mut r = vec![FineRegion::SunPath {
-        latitude_deg: 48.0,
-        north_azimuth_deg: 270.0,
-        declination_deg: [-23.44, 23.44],
-    }];
-    for lamp in ProceduralSky::room(0.0).lamps {
-        r.push(FineRegion::Toward {
-            direction: lamp.direction.to_array(),
-            within_deg: 4.0,
-        });
-    }
-    r
+    Ok(())
 }
 
 /// What keeping the fine level only where it can matter saves: bytes and bake time.

@@ -163,34 +163,19 @@ impl<'a> World<'a> {
         Ok((q, img))
     }
 
-    /// Run one frame under `env`. `white` is the camera's full-scale linear value (its exposure),
-    /// `seed` the sensor noise's; with `score`, the truth renderer draws the scene with the object too.
-    ///
-    /// # Errors
-    /// [`WorldError`] from any stage (wrong sizes cannot happen here; quadrature errors can).
-    pub fn frame(
-        &mut self,
-        env: &dyn Environment,
-        pruning: Pruning,
-        white: f32,
-        seed: u64,
-        score: bool,
-    ) -> Result<Frame, WorldError> {
-        let p = self.pipeline;
-        let (w, h) = p.camera.size();
-        // The probe as a rig sees it: bracketed 8-bit exposures merged to HDR (sensor noise,
-        // quantization and saturation included), full scale of the longest exposure at the
-        // camera's white.
-        let probe = bracketed_hdr(&render_probe(env, self.probe, 2), white, 0.004, seed);
-        // The sun as its own source: out of the probe the dome sees, its frames traced here (the
-        // demo's day moves the sun every frame), its radiance the frames' weight.
+    /// With the sun as its own source: the sources of `probe` out of it, their frames traced here
+    /// (the demo's day moves the sun every frame), each with its radiance, the frames' weight; and
+    /// the probe without them, which the dome sees. Nothing without a sun or with the light from
+    /// shadows.
+    #[allow(clippy::type_complexity)]
+    fn take_out_sources(&mut self, probe: &[f32]) -> (Vec<(usize, Vec3)>, Option<Vec<f32>>) {
         let mut suns: Vec<(usize, Vec3)> = Vec::new();
         let mut dome_probe: Option<Vec<f32>> = None;
         if let (Some(light), None) = (&self.sun, &self.shadows) {
             let mut rest = Vec::new();
             let found = light
                 .detector
-                .detect_all(&probe, light.settings.max_sources, &mut rest);
+                .detect_all(probe, light.settings.max_sources, &mut rest);
             if !found.is_empty() {
                 let disks: Vec<crate::env::Sun> = found.iter().map(|g| g.sun).collect();
                 if !light.fresh(&self.sun_frames, &disks) {
@@ -211,6 +196,51 @@ impl<'a> World<'a> {
                 dome_probe = Some(rest);
             }
         }
+        (suns, dome_probe)
+    }
+
+    /// The composite of every cell of the finest level at its own weight `r` into `composite`,
+    /// and its relative RMSE against `truth` over the region.
+    fn full_error(
+        &mut self,
+        r: &[Vec3],
+        camera: &[u8],
+        truth: &[[f32; 3]],
+        white: f32,
+        composite: &mut Vec<u8>,
+    ) -> Result<f64, WorldError> {
+        let (w, h) = self.pipeline.camera.size();
+        let (every, all) = every_source(self.bundle, r);
+        blend_into(self.bundle, &every, &all, &mut self.sums);
+        self.relight_object(&every);
+        self.compositor
+            .gain_map(&self.plan, self.bundle, &self.sums, &mut self.gain)?;
+        self.compositor
+            .apply(&self.plan, &self.gain, camera, w, h, composite)?;
+        Ok(region_error(self.bundle, composite, truth, white))
+    }
+
+    /// Run one frame under `env`. `white` is the camera's full-scale linear value (its exposure),
+    /// `seed` the sensor noise's; with `score`, the truth renderer draws the scene with the object too.
+    ///
+    /// # Errors
+    /// [`WorldError`] from any stage (wrong sizes cannot happen here; quadrature errors can).
+    pub fn frame(
+        &mut self,
+        env: &dyn Environment,
+        pruning: Pruning,
+        white: f32,
+        seed: u64,
+        score: bool,
+    ) -> Result<Frame, WorldError> {
+        let p = self.pipeline;
+        let (w, h) = p.camera.size();
+        // The probe as a rig sees it: bracketed 8-bit exposures merged to HDR (sensor noise,
+        // quantization and saturation included), full scale of the longest exposure at the
+        // camera's white.
+        let probe = bracketed_hdr(&render_probe(env, self.probe, 2), white, 0.004, seed);
+        // The sun as its own source: out of the probe the dome sees.
+        let (suns, dome_probe) = self.take_out_sources(&probe);
         let weights = self.sampler.sample(&ProbeFrame::Linear {
             width: self.probe.lens.width,
             height: self.probe.lens.height,
@@ -267,18 +297,10 @@ impl<'a> World<'a> {
         let pruned = chosen.report;
         let truth = score.then(|| render_with(&p.camera, &p.scene, &q, &|_| {}).with_object);
         let mut composite = Vec::new();
-        let mut full_error = None;
-        if let Some(truth) = &truth {
-            // Every cell of the finest level.
-            let (every, all) = every_source(self.bundle, &r);
-            blend_into(self.bundle, &every, &all, &mut self.sums);
-            self.relight_object(&every);
-            self.compositor
-                .gain_map(&self.plan, self.bundle, &self.sums, &mut self.gain)?;
-            self.compositor
-                .apply(&self.plan, &self.gain, &camera, w, h, &mut composite)?;
-            full_error = Some(region_error(self.bundle, &composite, truth, white));
-        }
+        let full_error = match &truth {
+            Some(truth) => Some(self.full_error(&r, &camera, truth, white, &mut composite)?),
+            None => None,
+        };
         let t0 = Instant::now();
         let blend_bytes = blend_into(self.bundle, &chosen.weights, &pruned.kept, &mut self.sums);
         let add: Vec<(&crate::sun::SunFrames, Vec3)> = suns

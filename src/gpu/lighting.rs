@@ -61,6 +61,261 @@ fn words<T: bytemuck::NoUninit>(v: &[T]) -> &[u8] {
     bytemuck::cast_slice(v)
 }
 
+/// What uploading a bundle's plane sets shares: the blend's pipeline and the buffers every chunk
+/// binds, and how the values are stored.
+struct Upload<'a> {
+    ctx: &'a GpuContext,
+    bundle: &'a Bundle,
+    blend: wgpu::ComputePipeline,
+    kept: wgpu::Buffer,
+    update: wgpu::Buffer,
+    /// Planes per tile.
+    cells: usize,
+    half: bool,
+    /// Bytes a value.
+    vbytes: u64,
+    /// Bytes of values a chunk may bind.
+    limit: u64,
+}
+
+impl Upload<'_> {
+    /// `set`'s sums and its values in chunks of whole tiles that each fit one binding; the bytes
+    /// uploaded are added to `uploaded`.
+    fn set(&self, set: PlaneSet, uploaded: &mut u64) -> Result<SetOnGpu, GpuError> {
+        let (ctx, bundle, cells) = (self.ctx, self.bundle, self.cells);
+        let layout = bundle.set_layout(set);
+        let sums = ctx.buffer(
+            "sums",
+            12 * layout.len() as u64,
+            U::STORAGE | U::COPY_SRC | U::COPY_DST,
+        );
+        let addend = ctx.buffer("addend", 12 * layout.len() as u64, U::STORAGE | U::COPY_DST);
+        // Dense value range of each tile.
+        let range = |t: usize| -> Option<(usize, usize)> {
+            let len = layout.tiles[t].len();
+            let mut r: Option<(usize, usize)> = None;
+            for c in 0..cells {
+                if let PlaneRef::Dense { offset, .. } = bundle.plane_ref(set, t, c) {
+                    let (lo, hi) = r.unwrap_or((offset, offset + len));
+                    r = Some((lo.min(offset), hi.max(offset + len)));
+                }
+            }
+            r
+        };
+        let ranges: Vec<Option<(usize, usize)>> = (0..layout.tiles.len()).map(range).collect();
+        let mut chunks = Vec::new();
+        let mut t0 = 0;
+        while t0 < layout.tiles.len() {
+            // Grow the chunk while its values fit one binding.
+            let (mut lo, mut hi) = (usize::MAX, 0usize);
+            let mut t1 = t0;
+            while t1 < layout.tiles.len() {
+                if let Some((a, b)) = ranges[t1] {
+                    // f16 pairs: start on a whole word.
+                    let (l, h) = (lo.min(a) & !1, hi.max(b));
+                    if (h - l) as u64 * self.vbytes > self.limit {
+                        break;
+                    }
+                    (lo, hi) = (l, h);
+                }
+                t1 += 1;
+            }
+            if t1 == t0 {
+                let (a, b) = ranges[t0].unwrap_or((0, 0));
+                return Err(GpuError::TooLarge {
+                    what: format!("tile {t0} of the {set:?} planes"),
+                    bytes: (b - a) as u64 * self.vbytes,
+                    limit: self.limit,
+                });
+            }
+            if lo == usize::MAX {
+                (lo, hi) = (0, 0);
+            }
+            chunks.push(self.chunk(set, t0..t1, (lo, hi), (&sums, &addend), uploaded));
+            t0 = t1;
+        }
+        Ok(SetOnGpu {
+            sums,
+            addend,
+            pixels: layout.len() as u32,
+            chunks,
+        })
+    }
+
+    /// Tiles `tiles` of `set`, their dense values `lo..hi`, uploaded with their plane tables and
+    /// bound to the blend with the set's `sums` and `addend`.
+    fn chunk(
+        &self,
+        set: PlaneSet,
+        tiles: std::ops::Range<usize>,
+        (lo, hi): (usize, usize),
+        (sums, addend): (&wgpu::Buffer, &wgpu::Buffer),
+        uploaded: &mut u64,
+    ) -> Chunk {
+        let (ctx, bundle, cells) = (self.ctx, self.bundle, self.cells);
+        let layout = bundle.set_layout(set);
+        let values = bundle.values(set);
+        let (t0, t1) = (tiles.start, tiles.end);
+        let start_px = layout.tiles[t0].start;
+        let end_px = layout.tiles[t1 - 1].end;
+        let mut entries: Vec<u32> = Vec::with_capacity(4 * (t1 - t0) * cells);
+        let mut pixel_tile: Vec<u32> = Vec::with_capacity(end_px - start_px);
+        let mut tile_start: Vec<u32> = Vec::with_capacity(t1 - t0);
+        for t in t0..t1 {
+            let tile = &layout.tiles[t];
+            tile_start.push((tile.start - start_px) as u32);
+            pixel_tile.extend(std::iter::repeat_n((t - t0) as u32, tile.len()));
+            for c in 0..cells {
+                let (kind, offset, scale) = match bundle.plane_ref(set, t, c) {
+                    PlaneRef::Zero => (0, 0, 0.0),
+                    PlaneRef::Constant(v) => (1, 0, v),
+                    PlaneRef::Dense { offset, scale } => (2, (offset - lo) as u32, scale),
+                };
+                entries.extend([kind, offset, scale.to_bits(), 0]);
+            }
+        }
+        let vbytes = self.vbytes as usize;
+        let bytes = &values[lo * vbytes..(hi * vbytes).min(values.len())];
+        // `create_buffer_init` pads a length that is not a whole number of words.
+        *uploaded += bytes.len() as u64 + 4 * entries.len() as u64;
+        let vbuf = ctx.storage("values", bytes);
+        let ebuf = ctx.storage("entries", words(&entries));
+        let pbuf = ctx.storage("pixel_tile", words(&pixel_tile));
+        let tbuf = ctx.storage("tile_start", words(&tile_start));
+        let params: [u32; 4] = [
+            (end_px - start_px) as u32,
+            cells as u32,
+            start_px as u32,
+            u32::from(self.half),
+        ];
+        let cbuf = uniform(ctx, "chunk", words(&params));
+        let bind = ctx.bind(
+            &self.blend,
+            &[
+                &vbuf,
+                &ebuf,
+                &pbuf,
+                &tbuf,
+                &self.kept,
+                sums,
+                &cbuf,
+                &self.update,
+                addend,
+            ],
+        );
+        Chunk {
+            bind,
+            pixels: (end_px - start_px) as u32,
+        }
+    }
+}
+
+/// A uniform buffer holding `contents`.
+fn uniform(ctx: &GpuContext, label: &str, contents: &[u8]) -> wgpu::Buffer {
+    use wgpu::util::DeviceExt;
+    ctx.device
+        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents,
+            usage: U::UNIFORM,
+        })
+}
+
+/// A compute stage after the blend: its pipeline, bind group, output and read-back buffers, and
+/// its parameters.
+struct Stage {
+    pipeline: wgpu::ComputePipeline,
+    bind: wgpu::BindGroup,
+    out: wgpu::Buffer,
+    read: wgpu::Buffer,
+    params: wgpu::Buffer,
+}
+
+/// The gain levels of the influence pixels from the shadow and unshadowed sums.
+fn gain_stage(ctx: &GpuContext, plan: &CompositePlan, sets: &[SetOnGpu; 3]) -> Stage {
+    let influence = plan.influence_order().len() as u32;
+    let gain = ctx.pipeline("gain", include_str!("shaders/gain.wgsl"), "gain");
+    let (below, boundary) = crate::composite::level_tables();
+    let below: Vec<u32> = below.iter().map(|&b| u32::from(b)).collect();
+    let identity: Vec<u32> = ApplyTable::get()
+        .identities()
+        .iter()
+        .map(|&i| u32::from(i))
+        .collect();
+    let gain_params = ctx.buffer("gain params", 48, U::UNIFORM | U::COPY_DST);
+    let gain_words = u64::from(3 * influence).div_ceil(2);
+    let gains = ctx.buffer("gains", 4 * gain_words, U::STORAGE | U::COPY_SRC);
+    let gains_read = ctx.buffer("gains read", 4 * gain_words, U::MAP_READ | U::COPY_DST);
+    let order = ctx.storage("influence order", words(plan.influence_order()));
+    let below_b = ctx.storage("level below", words(&below));
+    let boundary_b = ctx.storage("level boundary", words(boundary));
+    let identity_b = ctx.storage("identity", words(&identity));
+    let bind = ctx.bind(
+        &gain,
+        &[
+            &sets[2].sums,
+            &sets[1].sums,
+            &order,
+            &below_b,
+            &boundary_b,
+            &identity_b,
+            &gains,
+            &gain_params,
+        ],
+    );
+    Stage {
+        pipeline: gain,
+        bind,
+        out: gains,
+        read: gains_read,
+        params: gain_params,
+    }
+}
+
+/// The object pixels' bytes from the object sums and the albedo.
+fn object_stage(
+    ctx: &GpuContext,
+    bundle: &Bundle,
+    plan: &CompositePlan,
+    sets: &[SetOnGpu; 3],
+) -> Stage {
+    let object_pixels = plan.object_order().len() as u32;
+    let object = ctx.pipeline("object", include_str!("shaders/object.wgsl"), "object");
+    let albedo: Vec<f32> = (0..bundle.region().object.len())
+        .flat_map(|k| bundle.albedo(false, k))
+        .collect();
+    let thresholds: Vec<f32> = crate::color::Srgb8Encoder::default()
+        .thresholds()
+        .iter()
+        .map(|t| t.clamp(-3.4e38, 3.4e38))
+        .collect();
+    let object_words = u64::from(3 * object_pixels).div_ceil(4);
+    let object_bytes = ctx.buffer("object bytes", 4 * object_words, U::STORAGE | U::COPY_SRC);
+    let object_read = ctx.buffer("object read", 4 * object_words, U::MAP_READ | U::COPY_DST);
+    let object_params = uniform(ctx, "object params", words(&[object_pixels, 0, 0, 0]));
+    let albedo_b = ctx.storage("albedo", words(&albedo));
+    let oorder = ctx.storage("object order", words(plan.object_order()));
+    let thr = ctx.storage("thresholds", words(&thresholds));
+    let bind = ctx.bind(
+        &object,
+        &[
+            &sets[0].sums,
+            &albedo_b,
+            &oorder,
+            &thr,
+            &object_bytes,
+            &object_params,
+        ],
+    );
+    Stage {
+        pipeline: object,
+        bind,
+        out: object_bytes,
+        read: object_read,
+        params: object_params,
+    }
+}
+
 impl GpuLighting {
     /// Upload `bundle` (flat or nested: its sources are what the weights index) for `plan`.
     ///
@@ -84,214 +339,46 @@ impl GpuLighting {
         let _span = tracing::info_span!("gpu_upload").entered();
         // Planes per tile; with RGB transport three per source.
         let cells = bundle.planes();
-        let channels = bundle.channels();
         let half = bundle.header().precision == Precision::F16;
-        let vbytes: u64 = if half { 2 } else { 4 };
-        let limit = limit.min(ctx.max_binding());
-        let blend = ctx.pipeline("blend", include_str!("shaders/blend.wgsl"), "blend");
-        let kept = ctx.buffer("kept", 16 * cells as u64, U::STORAGE | U::COPY_DST);
-        let update = ctx.buffer("update", 16, U::UNIFORM | U::COPY_DST);
-        let mut uploaded = 0u64;
-        let mut make_set = |set: PlaneSet| -> Result<SetOnGpu, GpuError> {
-            let layout = bundle.set_layout(set);
-            let values = bundle.values(set);
-            let sums = ctx.buffer(
-                "sums",
-                12 * layout.len() as u64,
-                U::STORAGE | U::COPY_SRC | U::COPY_DST,
-            );
-            let addend = ctx.buffer("addend", 12 * layout.len() as u64, U::STORAGE | U::COPY_DST);
-            // Dense value range of each tile.
-            let range = |t: usize| -> Option<(usize, usize)> {
-                let len = layout.tiles[t].len();
-                let mut r: Option<(usize, usize)> = None;
-                for c in 0..cells {
-                    if let PlaneRef::Dense { offset, .. } = bundle.plane_ref(set, t, c) {
-                        let (lo, hi) = r.unwrap_or((offset, offset + len));
-                        r = Some((lo.min(offset), hi.max(offset + len)));
-                    }
-                }
-                r
-            };
-            let ranges: Vec<Option<(usize, usize)>> = (0..layout.tiles.len()).map(range).collect();
-            let mut chunks = Vec::new();
-            let mut t0 = 0;
-            while t0 < layout.tiles.len() {
-                // Grow the chunk while its values fit one binding.
-                let (mut lo, mut hi) = (usize::MAX, 0usize);
-                let mut t1 = t0;
-                while t1 < layout.tiles.len() {
-                    if let Some((a, b)) = ranges[t1] {
-                        // f16 pairs: start on a whole word.
-                        let (l, h) = (lo.min(a) & !1, hi.max(b));
-                        if (h - l) as u64 * vbytes > limit {
-                            break;
-                        }
-                        (lo, hi) = (l, h);
-                    }
-                    t1 += 1;
-                }
-                if t1 == t0 {
-                    let (a, b) = ranges[t0].unwrap_or((0, 0));
-                    return Err(GpuError::TooLarge {
-                        what: format!("tile {t0} of the {set:?} planes"),
-                        bytes: (b - a) as u64 * vbytes,
-                        limit,
-                    });
-                }
-                if lo == usize::MAX {
-                    (lo, hi) = (0, 0);
-                }
-                let start_px = layout.tiles[t0].start;
-                let end_px = layout.tiles[t1 - 1].end;
-                let mut entries: Vec<u32> = Vec::with_capacity(4 * (t1 - t0) * cells);
-                let mut pixel_tile: Vec<u32> = Vec::with_capacity(end_px - start_px);
-                let mut tile_start: Vec<u32> = Vec::with_capacity(t1 - t0);
-                for t in t0..t1 {
-                    let tile = &layout.tiles[t];
-                    tile_start.push((tile.start - start_px) as u32);
-                    pixel_tile.extend(std::iter::repeat_n((t - t0) as u32, tile.len()));
-                    for c in 0..cells {
-                        let (kind, offset, scale) = match bundle.plane_ref(set, t, c) {
-                            PlaneRef::Zero => (0, 0, 0.0),
-                            PlaneRef::Constant(v) => (1, 0, v),
-                            PlaneRef::Dense { offset, scale } => (2, (offset - lo) as u32, scale),
-                        };
-                        entries.extend([kind, offset, scale.to_bits(), 0]);
-                    }
-                }
-                let bytes = &values[lo * vbytes as usize..(hi * vbytes as usize).min(values.len())];
-                // `create_buffer_init` pads a length that is not a whole number of words.
-                uploaded += bytes.len() as u64 + 4 * entries.len() as u64;
-                let vbuf = ctx.storage("values", bytes);
-                let ebuf = ctx.storage("entries", words(&entries));
-                let pbuf = ctx.storage("pixel_tile", words(&pixel_tile));
-                let tbuf = ctx.storage("tile_start", words(&tile_start));
-                let params: [u32; 4] = [
-                    (end_px - start_px) as u32,
-                    cells as u32,
-                    start_px as u32,
-                    u32::from(half),
-                ];
-                let cbuf = {
-                    use wgpu::util::DeviceExt;
-                    ctx.device
-                        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                            label: Some("chunk"),
-                            contents: words(&params),
-                            usage: U::UNIFORM,
-                        })
-                };
-                let bind = ctx.bind(
-                    &blend,
-                    &[
-                        &vbuf, &ebuf, &pbuf, &tbuf, &kept, &sums, &cbuf, &update, &addend,
-                    ],
-                );
-                chunks.push(Chunk {
-                    bind,
-                    pixels: (end_px - start_px) as u32,
-                });
-                t0 = t1;
-            }
-            Ok(SetOnGpu {
-                sums,
-                addend,
-                pixels: layout.len() as u32,
-                chunks,
-            })
+        let up = Upload {
+            ctx,
+            bundle,
+            blend: ctx.pipeline("blend", include_str!("shaders/blend.wgsl"), "blend"),
+            kept: ctx.buffer("kept", 16 * cells as u64, U::STORAGE | U::COPY_DST),
+            update: ctx.buffer("update", 16, U::UNIFORM | U::COPY_DST),
+            cells,
+            half,
+            vbytes: if half { 2 } else { 4 },
+            limit: limit.min(ctx.max_binding()),
         };
+        let mut uploaded = 0u64;
         let sets = [
-            make_set(PlaneSet::Object)?,
-            make_set(PlaneSet::Unshadowed)?,
-            make_set(PlaneSet::Shadow)?,
+            up.set(PlaneSet::Object, &mut uploaded)?,
+            up.set(PlaneSet::Unshadowed, &mut uploaded)?,
+            up.set(PlaneSet::Shadow, &mut uploaded)?,
         ];
         let influence = plan.influence_order().len() as u32;
         let object_pixels = plan.object_order().len() as u32;
-        // The gain levels.
-        let gain = ctx.pipeline("gain", include_str!("shaders/gain.wgsl"), "gain");
-        let (below, boundary) = crate::composite::level_tables();
-        let below: Vec<u32> = below.iter().map(|&b| u32::from(b)).collect();
-        let identity: Vec<u32> = ApplyTable::get()
-            .identities()
-            .iter()
-            .map(|&i| u32::from(i))
-            .collect();
-        let gain_params = ctx.buffer("gain params", 48, U::UNIFORM | U::COPY_DST);
-        let gain_words = u64::from(3 * influence).div_ceil(2);
-        let gains = ctx.buffer("gains", 4 * gain_words, U::STORAGE | U::COPY_SRC);
-        let gains_read = ctx.buffer("gains read", 4 * gain_words, U::MAP_READ | U::COPY_DST);
-        let order = ctx.storage("influence order", words(plan.influence_order()));
-        let below_b = ctx.storage("level below", words(&below));
-        let boundary_b = ctx.storage("level boundary", words(boundary));
-        let identity_b = ctx.storage("identity", words(&identity));
-        let gain_bind = ctx.bind(
-            &gain,
-            &[
-                &sets[2].sums,
-                &sets[1].sums,
-                &order,
-                &below_b,
-                &boundary_b,
-                &identity_b,
-                &gains,
-                &gain_params,
-            ],
-        );
-        // The object bytes.
-        let object = ctx.pipeline("object", include_str!("shaders/object.wgsl"), "object");
-        let albedo: Vec<f32> = (0..bundle.region().object.len())
-            .flat_map(|k| bundle.albedo(false, k))
-            .collect();
-        let thresholds: Vec<f32> = crate::color::Srgb8Encoder::default()
-            .thresholds()
-            .iter()
-            .map(|t| t.clamp(-3.4e38, 3.4e38))
-            .collect();
-        let object_words = u64::from(3 * object_pixels).div_ceil(4);
-        let object_bytes = ctx.buffer("object bytes", 4 * object_words, U::STORAGE | U::COPY_SRC);
-        let object_read = ctx.buffer("object read", 4 * object_words, U::MAP_READ | U::COPY_DST);
-        let object_params = {
-            use wgpu::util::DeviceExt;
-            ctx.device
-                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                    label: Some("object params"),
-                    contents: words(&[object_pixels, 0, 0, 0]),
-                    usage: U::UNIFORM,
-                })
-        };
-        let albedo_b = ctx.storage("albedo", words(&albedo));
-        let oorder = ctx.storage("object order", words(plan.object_order()));
-        let thr = ctx.storage("thresholds", words(&thresholds));
-        let object_bind = ctx.bind(
-            &object,
-            &[
-                &sets[0].sums,
-                &albedo_b,
-                &oorder,
-                &thr,
-                &object_bytes,
-                &object_params,
-            ],
-        );
+        let g = gain_stage(ctx, plan, &sets);
+        let o = object_stage(ctx, bundle, plan, &sets);
         let chunks = sets.iter().map(|s| s.chunks.len()).sum();
         Ok(Self {
             ctx: ctx.clone(),
             cells,
-            channels,
-            blend,
+            channels: bundle.channels(),
+            blend: up.blend,
             sets,
-            kept,
-            update,
-            gain,
-            gain_bind,
-            gain_params,
-            gains,
-            gains_read,
-            object,
-            object_bind,
-            object_bytes,
-            object_read,
+            kept: up.kept,
+            update: up.update,
+            gain: g.pipeline,
+            gain_bind: g.bind,
+            gain_params: g.params,
+            gains: g.out,
+            gains_read: g.read,
+            object: o.pipeline,
+            object_bind: o.bind,
+            object_bytes: o.out,
+            object_read: o.read,
             influence,
             object_pixels,
             uploaded_bytes: uploaded,

@@ -312,6 +312,120 @@ fn apply_due_probes(
     }
 }
 
+/// Live: wait for the lighting stage's first update (the camera starts with it), until the run
+/// stops, the lighting stage ends, or [`FIRST_LIGHTING_TIMEOUT`].
+fn wait_for_first_lighting(sh: &Shared, slot: &mut triple_buffer::Output<Lighting>) {
+    let t0 = Instant::now();
+    while !slot.updated() {
+        if sh.stopped()
+            || t0.elapsed() > FIRST_LIGHTING_TIMEOUT
+            || sh.lighting_ended.load(Ordering::Acquire)
+        {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// A buffer for the next output frame: the spare one, or the ring's; live, none when the ring has
+/// none free (the frame is dropped); lossless, waiting for one.
+fn output_buffer(
+    sh: &Shared,
+    out_tx: &mut Sender<VideoFrame>,
+    spare_out: &mut Option<VideoFrame>,
+) -> Option<VideoFrame> {
+    match spare_out.take().or_else(|| out_tx.take()) {
+        Some(o) => Some(o),
+        None if sh.live => None,
+        None => loop {
+            if let Some(o) = out_tx.take() {
+                break Some(o);
+            }
+            if sh.stopped() {
+                break None;
+            }
+            out_tx.wait_for_free(IDLE);
+        },
+    }
+}
+
+/// What composites each camera frame: the CPU compositor (with the camera's gain tracked, when
+/// it is) or the GPU's.
+struct FrameCompositor<'a> {
+    method: &'a Method<'a>,
+    compositor: Compositor,
+    gpu: Option<crate::gpu::GpuFrames>,
+    exposure: Option<crate::composite::exposure::ExposureTracker>,
+    size: (u32, u32),
+}
+
+impl<'a> FrameCompositor<'a> {
+    fn new(method: &'a Method<'a>, size: (u32, u32)) -> Self {
+        let plan = method.plan;
+        let gpu = method
+            .gpu()
+            .map(|g| crate::gpu::GpuFrames::new(g.context(), plan));
+        let exposure = (method.track_exposure && gpu.is_none())
+            .then(|| crate::composite::exposure::ExposureTracker::new(plan));
+        Self {
+            method,
+            compositor: Compositor::default(),
+            gpu,
+            exposure,
+            size,
+        }
+    }
+
+    /// `frame` composited with `lighting` into `out` (on the CPU, in place: the two buffers are
+    /// swapped); before any lighting, `frame` as the camera saw it (counted for the warnings).
+    fn composite(
+        &mut self,
+        sh: &Shared,
+        lighting: &Lighting,
+        frame: &mut VideoFrame,
+        out: &mut VideoFrame,
+    ) -> Result<(), PipelineError> {
+        let (method, (w, h)) = (self.method, self.size);
+        let plan = method.plan;
+        if lighting.probe_captured.is_none() {
+            // No lighting yet (the probe delivered nothing before the run stopped): the frame
+            // goes out as the camera saw it, counted for the report's warnings.
+            sh.unlit.fetch_add(1, Ordering::Relaxed);
+            out.data.clear();
+            out.data.extend_from_slice(&frame.data);
+            Ok(())
+        } else {
+            match self.gpu.as_mut() {
+                Some(g) => g
+                    .apply(&lighting.gain, lighting.version, &frame.data, &mut out.data)
+                    .map_err(PipelineError::from),
+                None => {
+                    // The camera's buffer goes on as the output and the output's back to the
+                    // camera (both rings hold frames of this size): only the active runs are
+                    // touched, no copy of the rest.
+                    std::mem::swap(&mut frame.data, &mut out.data);
+                    let map = match self.exposure.as_mut() {
+                        Some(x) => {
+                            x.set_lighting(
+                                plan,
+                                method.bundle,
+                                &lighting.sums,
+                                &lighting.gain,
+                                lighting.version,
+                            );
+                            x.observe(&out.data)
+                        }
+                        None => &lighting.gain,
+                    };
+                    self.compositor
+                        .apply_in_place(plan, map, &mut out.data, w, h)
+                        .map_err(PipelineError::from)
+                }
+            }
+        }
+    }
+}
+
 /// The compositor's stage: each camera frame (live: the newest) with the newest lighting (live)
 /// or the lighting due at its time (lossless), into the output ring.
 #[allow(clippy::too_many_arguments)]
@@ -340,30 +454,15 @@ pub(super) fn compositor_stage(
         .overlay
         .then(|| crate::composite::overlay::LiveOverlay::new(method.plan));
     let live = sh.live;
-    let compositor = Compositor::default();
     let mut own = OwnLighting {
         lighting: Lighting::default(),
         state: method.new_state(),
         pending: None,
     };
-    let plan = method.plan;
-    let mut gpu = method
-        .gpu()
-        .map(|g| crate::gpu::GpuFrames::new(g.context(), plan));
+    let mut frames = FrameCompositor::new(method, (w, h));
     let mut spare_out: Option<VideoFrame> = None;
-    let mut exposure = (method.track_exposure && gpu.is_none())
-        .then(|| crate::composite::exposure::ExposureTracker::new(plan));
     if live {
-        let t0 = Instant::now();
-        while !slot.updated() {
-            if sh.stopped()
-                || t0.elapsed() > FIRST_LIGHTING_TIMEOUT
-                || sh.lighting_ended.load(Ordering::Acquire)
-            {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
+        wait_for_first_lighting(sh, slot);
     }
     loop {
         let frame = if live {
@@ -389,58 +488,13 @@ pub(super) fn compositor_stage(
             );
         }
         let lighting: &Lighting = if live { slot.read() } else { &own.lighting };
-        let out = match spare_out.take().or_else(|| out_tx.take()) {
-            Some(o) => Some(o),
-            None if live => None,
-            None => loop {
-                if let Some(o) = out_tx.take() {
-                    break Some(o);
-                }
-                if sh.stopped() {
-                    break None;
-                }
-                out_tx.wait_for_free(IDLE);
-            },
-        };
-        let Some(mut out) = out else {
+        let Some(mut out) = output_buffer(sh, out_tx, &mut spare_out) else {
             sh.sink_drops.fetch_add(1, Ordering::Relaxed);
             cam_rx.recycle(frame);
             continue;
         };
         let t0 = Instant::now();
-        if lighting.probe_captured.is_none() {
-            // No lighting yet (the probe delivered nothing before the run stopped): the frame
-            // goes out as the camera saw it, counted for the report's warnings.
-            sh.unlit.fetch_add(1, Ordering::Relaxed);
-            out.data.clear();
-            out.data.extend_from_slice(&frame.data);
-        } else if let Err(e) = match gpu.as_mut() {
-            Some(g) => g
-                .apply(&lighting.gain, lighting.version, &frame.data, &mut out.data)
-                .map_err(PipelineError::from),
-            None => {
-                // The camera's buffer goes on as the output and the output's back to the
-                // camera (both rings hold frames of this size): only the active runs are
-                // touched, no copy of the rest.
-                std::mem::swap(&mut frame.data, &mut out.data);
-                let map = match exposure.as_mut() {
-                    Some(x) => {
-                        x.set_lighting(
-                            plan,
-                            method.bundle,
-                            &lighting.sums,
-                            &lighting.gain,
-                            lighting.version,
-                        );
-                        x.observe(&out.data)
-                    }
-                    None => &lighting.gain,
-                };
-                compositor
-                    .apply_in_place(plan, map, &mut out.data, w, h)
-                    .map_err(PipelineError::from)
-            }
-        } {
+        if let Err(e) = frames.composite(sh, lighting, &mut frame, &mut out) {
             sh.fail(e);
             break;
         }
@@ -479,7 +533,7 @@ pub(super) fn compositor_stage(
     out_tx.close();
     t.probe_dropped = probe_rx.map_or(0, |r| r.dropped());
     t.flicker = meter.flicker();
-    t.camera_gain = exposure.and_then(|x| {
+    t.camera_gain = frames.exposure.and_then(|x| {
         x.range.map(|(min, max)| super::report::CameraGain {
             last: x.gain(),
             min,

@@ -28,6 +28,7 @@
 //! an update's time is choosing and blending, the sun's frames added.
 
 pub mod plot;
+pub mod variants;
 
 use crate::blend::{BlendSums, ambient::AmbientFill, tiled::blend_into};
 use crate::bundle::Bundle;
