@@ -11,9 +11,8 @@ use relight::composite::Compositor;
 use relight::config::{Pipeline, TomlEdit};
 use relight::demo::{DEMO_PIPELINE, small_demo_text};
 use relight::env::Environment;
-use relight::eval::accuracy::SHADOW_LEVEL;
 use relight::eval::bounces::{
-    BounceRow, bake_noise, cell_radiance, ratio_error, ratio_map, score, truth_ratio,
+    Baked, Blend, BounceRow, cell_radiance, score, sun_blends, truth_ratio,
 };
 use relight::eval::truth::{Quadrature, TruthBounces, render_with_bounces};
 use std::path::{Path, PathBuf};
@@ -73,16 +72,6 @@ pub struct BouncesArgs {
     #[arg(long, value_delimiter = ',')]
     pub bounce_basis: Vec<f32>,
 }
-
-/// A bundle of the bench: (bounces, paths a pixel, bounce basis residual, its pipeline and bundle).
-type Baked = (u32, u32, f32, (Pipeline, relight::bundle::Bundle));
-
-/// A bundle's blend under one light: its accuracy, its blend's time and the sums.
-type Scored = (
-    relight::eval::accuracy::Accuracy,
-    f64,
-    relight::blend::BlendSums,
-);
 
 /// Run the bench.
 pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
@@ -157,8 +146,9 @@ pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
                     scored,
                     radiance: &r,
                     t_ratio: &t_ratio,
+                    truth_bounces: args.truth_bounces,
                 };
-                let composites = blend.rows(args, &bundles, &twins, &mut rows);
+                let composites = blend.rows(&bundles, &twins, &mut rows);
                 if si == 0 && *light == "sky" {
                     write_ring_crop(&args.out.join("ring.png"), p, &truth, &composites)?;
                 }
@@ -249,122 +239,6 @@ fn bake_all(
         }
     }
     Ok((bundles, twins))
-}
-
-/// Every bundle's blend under one light of one sky, against the truth's shadow ratio.
-struct Blend<'a> {
-    sky: &'a str,
-    light: &'a str,
-    scored: &'a [Scored],
-    /// The cells' radiance.
-    radiance: &'a [glam::Vec3],
-    t_ratio: &'a [f32],
-}
-
-impl Blend<'_> {
-    /// One row per bundle into `rows`; returns the composites of the first bundle of each bounce
-    /// count, for the ring's crop.
-    fn rows<'b>(
-        &self,
-        args: &BouncesArgs,
-        bundles: &'b [Baked],
-        twins: &[(u32, u32, relight::bundle::Bundle)],
-        rows: &mut Vec<BounceRow>,
-    ) -> Vec<(u32, &'b relight::bundle::Bundle, relight::blend::BlendSums)> {
-        // One set of floor pixels for every bundle of a blend: where the truth's ratio or any
-        // bundle's is off 1 by over 1 %.
-        let maps: Vec<Vec<f32>> = bundles
-            .iter()
-            .zip(self.scored)
-            .map(|((_, _, _, (_, bundle)), s)| ratio_map(bundle, &s.2))
-            .collect();
-        let mask: Vec<bool> = (0..self.t_ratio.len())
-            .map(|i| {
-                (self.t_ratio[i] - 1.0).abs() > SHADOW_LEVEL
-                    || maps.iter().any(|m| (m[i] - 1.0).abs() > SHADOW_LEVEL)
-            })
-            .collect();
-        let mut composites = Vec::new();
-        for (((b, samples, basis, (_, bundle)), (acc, blend_ms, sums)), map) in
-            bundles.iter().zip(self.scored).zip(&maps)
-        {
-            let (rel, max, n) = ratio_error(map, self.t_ratio, &mask);
-            // The bake's noise under the cells' light (not with the disks: the same bundles).
-            let noise = twins
-                .iter()
-                .filter(|_| self.light != "sun" && *basis == 0.0)
-                .find(|(tb, ts, _)| tb == b && ts == samples)
-                .map(|(_, _, t)| bake_noise(bundle, t, self.radiance));
-            rows.push(BounceRow {
-                sky: self.sky.to_string(),
-                dome: match bundle.nested() {
-                    Some(nd) => format!("{}x{}²", nd.coarse().len(), nd.split()),
-                    None => bundle.dome().len().to_string(),
-                },
-                light: self.light.to_string(),
-                bounces: *b,
-                bounce_samples: *samples,
-                bounce_basis: *basis,
-                bounce_frames: bundle.bounce_sources().map_or(0, |r| r.len()),
-                truth_bounces: args.truth_bounces,
-                rel_rmse_object: acc.rel_rmse_object,
-                rel_rmse_shadow: rel,
-                max_shadow_error: max,
-                shadow_pixels: n,
-                max_ratio: f64::from(map.iter().copied().fold(0.0, f32::max)),
-                bake_seconds: bundle.header().bake_seconds,
-                bundle_bytes: bundle.bytes(),
-                blend_ms: *blend_ms,
-                bake_noise_object: noise.map(|n| n.0),
-                bake_noise_shadow: noise.map(|n| n.1),
-            });
-            if self.light == "sky" && composites.iter().all(|c: &(u32, _, _)| c.0 != *b) {
-                composites.push((*b, bundle, sums.clone()));
-            }
-        }
-        composites
-    }
-}
-
-/// Light `sun`: the sky's disks as sources of their own (`[run] sun`), each disk's direct light
-/// traced and, over a bounce bundle, its bounced light from the cells under it
-/// ([`relight::sun::SunBounce`]); the cells take the sky without the disks. Each bundle's blend,
-/// as [`score`] gives it, scored against `truth` (the sky itself).
-fn sun_blends(
-    sky: &dyn Environment,
-    p: &Pipeline,
-    bundles: &[(u32, u32, f32, (Pipeline, relight::bundle::Bundle))],
-    truth: &relight::eval::truth::TruthImages,
-    repeats: usize,
-) -> Vec<(
-    relight::eval::accuracy::Accuracy,
-    f64,
-    relight::blend::BlendSums,
-)> {
-    use relight::sun::SunFrames;
-    let disks = sky.disks();
-    let r = cell_radiance(
-        &relight::env::WithoutDisks(sky),
-        relight::light::sampling_dome(&bundles[0].3.1),
-    );
-    bundles
-        .iter()
-        .map(|(_, _, _, (_, bundle))| {
-            let frames: Vec<SunFrames> = disks
-                .iter()
-                .map(|d| SunFrames::render(&p.camera, &p.scene, bundle, d, 16))
-                .collect();
-            let (_, blend_ms, mut sums) = score(bundle, &r, truth, repeats);
-            let sources: Vec<(&SunFrames, glam::Vec3)> = frames
-                .iter()
-                .zip(&disks)
-                .map(|(f, d)| (f, d.radiance.as_vec3()))
-                .collect();
-            SunFrames::add_all(&sources, &mut sums);
-            let acc = relight::eval::accuracy::accuracy(bundle, &sums, truth);
-            (acc, blend_ms, sums)
-        })
-        .collect()
 }
 
 /// The embedded demo at 320x240: its lens scaled by 1/2.

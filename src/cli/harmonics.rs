@@ -11,12 +11,12 @@ use relight::config::Pipeline;
 use relight::demo::{DEMO_PIPELINE, GLOSSY_PIPELINE, small_demo_text, small_glossy_text};
 use relight::eval::accuracy::accuracy;
 use relight::eval::bounces::cell_radiance;
+use relight::eval::harmonics::{HarmonicsRow, object_error, prefix};
 use relight::eval::rig::{Rig, cap_eigenvalues, harmonic_images, relight};
 use relight::eval::truth::{Quadrature, render_with};
 use relight::harmonics::{
     CellHarmonics, SamplingPlan, ShWindow, band_limited_weights, harmonic_count,
 };
-use serde::Serialize;
 use std::path::PathBuf;
 
 /// What `relight bench harmonics` was asked.
@@ -54,31 +54,6 @@ pub struct HarmonicsArgs {
     pub env: Option<PathBuf>,
 }
 
-/// One row of the table.
-#[derive(Debug, Clone, Serialize)]
-pub struct HarmonicsRow {
-    /// The object: `diffuse` (the demo's) or `glossy` (`pipelines/demo-glossy.toml`'s).
-    pub object: String,
-    /// The sky.
-    pub sky: String,
-    /// How the harmonic images were made: `cells` (projected from the bundle's cell frames),
-    /// `point` or `els` (from the simulated rig's images under point lights or extended sources).
-    pub source: String,
-    /// Band (0: the cells themselves, no band limit).
-    pub band: u32,
-    /// Input images: the bundle's cell frames, or the rig's captures (4B²).
-    pub images: usize,
-    /// Harmonic images an update relights (`B²`; the cells' count for band 0).
-    pub harmonic_images: usize,
-    /// The window on the light's coefficients (`none` for the cells' rows).
-    pub window: String,
-    /// Relative RMSE of object radiance against the truth.
-    pub rel_rmse_object: f64,
-    /// Relative RMSE of the floor's shadow ratio against the truth (the cells' rows: the rig
-    /// images the object only; its shadows come from the bundle).
-    pub rel_rmse_shadow: Option<f64>,
-}
-
 /// Which object a row scores.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ObjectKind {
@@ -95,19 +70,6 @@ impl ObjectKind {
             Self::Glossy => "glossy",
         }
     }
-}
-
-/// Relative RMSE of `got` against `truth` at `pixels` (`got` in their order).
-fn object_error(got: &[[f32; 3]], truth: &[[f32; 3]], pixels: &[u32]) -> f64 {
-    let (mut num, mut den) = (0.0f64, 0.0f64);
-    for (g, &px) in got.iter().zip(pixels) {
-        for (gc, tc) in g.iter().zip(&truth[px as usize]) {
-            let t = f64::from(*tc);
-            num += (f64::from(*gc) - t).powi(2);
-            den += t * t;
-        }
-    }
-    if den > 0.0 { (num / den).sqrt() } else { 0.0 }
 }
 
 /// Run the bench.
@@ -330,19 +292,5 @@ fn print_rows(rows: &[HarmonicsRow]) {
             r.rel_rmse_shadow
                 .map_or("-".to_string(), |s| format!("{:.2}", 100.0 * s))
         );
-    }
-}
-
-/// The harmonics of band `band` out of those of a larger band (the first `band²` per cell).
-fn prefix(all: &CellHarmonics, band: u32) -> CellHarmonics {
-    let (h_all, h) = (harmonic_count(all.band), harmonic_count(band));
-    CellHarmonics {
-        band,
-        means: all
-            .means
-            .chunks(h_all)
-            .flat_map(|c| c[..h].iter().copied())
-            .collect(),
-        solid_angles: all.solid_angles.clone(),
     }
 }

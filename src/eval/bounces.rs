@@ -7,6 +7,7 @@ use crate::blend::{BlendSums, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::dome::Dome;
 use crate::env::{Environment, WithoutDisks, supersampled_means};
+use crate::eval::accuracy::SHADOW_LEVEL;
 use crate::eval::accuracy::{Accuracy, accuracy};
 use crate::eval::truth::TruthImages;
 use glam::Vec3;
@@ -215,4 +216,145 @@ pub fn ratio_error(estimate: &[f32], truth: &[f32], mask: &[bool]) -> (f64, f64,
         }
     }
     (if den > 0.0 { (num / den).sqrt() } else { 0.0 }, max, n)
+}
+
+/// A bundle of the bench: (bounces, paths a pixel, bounce basis residual, its pipeline and bundle).
+pub type Baked = (
+    u32,
+    u32,
+    f32,
+    (crate::config::Pipeline, crate::bundle::Bundle),
+);
+
+/// A bundle's blend under one light: its accuracy, its blend's time and the sums.
+pub type Scored = (
+    crate::eval::accuracy::Accuracy,
+    f64,
+    crate::blend::BlendSums,
+);
+
+/// Every bundle's blend under one light of one sky, against the truth's shadow ratio.
+pub struct Blend<'a> {
+    /// The sky's name.
+    pub sky: &'a str,
+    /// `sky`, `cells` or `sun`.
+    pub light: &'a str,
+    /// Each bundle's blend, in the bundles' order.
+    pub scored: &'a [Scored],
+    /// The cells' radiance.
+    pub radiance: &'a [glam::Vec3],
+    /// The truth's shadow ratio.
+    pub t_ratio: &'a [f32],
+    /// Bounces of the truth.
+    pub truth_bounces: u32,
+}
+
+impl Blend<'_> {
+    /// One row per bundle into `rows`; returns the composites of the first bundle of each bounce
+    /// count, for the ring's crop.
+    pub fn rows<'b>(
+        &self,
+        bundles: &'b [Baked],
+        twins: &[(u32, u32, crate::bundle::Bundle)],
+        rows: &mut Vec<BounceRow>,
+    ) -> Vec<(u32, &'b crate::bundle::Bundle, crate::blend::BlendSums)> {
+        // One set of floor pixels for every bundle of a blend: where the truth's ratio or any
+        // bundle's is off 1 by over 1 %.
+        let maps: Vec<Vec<f32>> = bundles
+            .iter()
+            .zip(self.scored)
+            .map(|((_, _, _, (_, bundle)), s)| ratio_map(bundle, &s.2))
+            .collect();
+        let mask: Vec<bool> = (0..self.t_ratio.len())
+            .map(|i| {
+                (self.t_ratio[i] - 1.0).abs() > SHADOW_LEVEL
+                    || maps.iter().any(|m| (m[i] - 1.0).abs() > SHADOW_LEVEL)
+            })
+            .collect();
+        let mut composites = Vec::new();
+        for (((b, samples, basis, (_, bundle)), (acc, blend_ms, sums)), map) in
+            bundles.iter().zip(self.scored).zip(&maps)
+        {
+            let (rel, max, n) = ratio_error(map, self.t_ratio, &mask);
+            // The bake's noise under the cells' light (not with the disks: the same bundles).
+            let noise = twins
+                .iter()
+                .filter(|_| self.light != "sun" && *basis == 0.0)
+                .find(|(tb, ts, _)| tb == b && ts == samples)
+                .map(|(_, _, t)| bake_noise(bundle, t, self.radiance));
+            rows.push(BounceRow {
+                sky: self.sky.to_string(),
+                dome: match bundle.nested() {
+                    Some(nd) => format!("{}x{}²", nd.coarse().len(), nd.split()),
+                    None => bundle.dome().len().to_string(),
+                },
+                light: self.light.to_string(),
+                bounces: *b,
+                bounce_samples: *samples,
+                bounce_basis: *basis,
+                bounce_frames: bundle.bounce_sources().map_or(0, |r| r.len()),
+                truth_bounces: self.truth_bounces,
+                rel_rmse_object: acc.rel_rmse_object,
+                rel_rmse_shadow: rel,
+                max_shadow_error: max,
+                shadow_pixels: n,
+                max_ratio: f64::from(map.iter().copied().fold(0.0, f32::max)),
+                bake_seconds: bundle.header().bake_seconds,
+                bundle_bytes: bundle.bytes(),
+                blend_ms: *blend_ms,
+                bake_noise_object: noise.map(|n| n.0),
+                bake_noise_shadow: noise.map(|n| n.1),
+            });
+            if self.light == "sky" && composites.iter().all(|c: &(u32, _, _)| c.0 != *b) {
+                composites.push((*b, bundle, sums.clone()));
+            }
+        }
+        composites
+    }
+}
+
+/// Light `sun`: the sky's disks as sources of their own (`[run] sun`), each disk's direct light
+/// traced and, over a bounce bundle, its bounced light from the cells under it
+/// ([`crate::sun::SunBounce`]); the cells take the sky without the disks. Each bundle's blend,
+/// as [`score`] gives it, scored against `truth` (the sky itself).
+pub fn sun_blends(
+    sky: &dyn Environment,
+    p: &crate::config::Pipeline,
+    bundles: &[(
+        u32,
+        u32,
+        f32,
+        (crate::config::Pipeline, crate::bundle::Bundle),
+    )],
+    truth: &crate::eval::truth::TruthImages,
+    repeats: usize,
+) -> Vec<(
+    crate::eval::accuracy::Accuracy,
+    f64,
+    crate::blend::BlendSums,
+)> {
+    use crate::sun::SunFrames;
+    let disks = sky.disks();
+    let r = cell_radiance(
+        &crate::env::WithoutDisks(sky),
+        crate::light::sampling_dome(&bundles[0].3.1),
+    );
+    bundles
+        .iter()
+        .map(|(_, _, _, (_, bundle))| {
+            let frames: Vec<SunFrames> = disks
+                .iter()
+                .map(|d| SunFrames::render(&p.camera, &p.scene, bundle, d, 16))
+                .collect();
+            let (_, blend_ms, mut sums) = score(bundle, &r, truth, repeats);
+            let sources: Vec<(&SunFrames, glam::Vec3)> = frames
+                .iter()
+                .zip(&disks)
+                .map(|(f, d)| (f, d.radiance.as_vec3()))
+                .collect();
+            SunFrames::add_all(&sources, &mut sums);
+            let acc = crate::eval::accuracy::accuracy(bundle, &sums, truth);
+            (acc, blend_ms, sums)
+        })
+        .collect()
 }

@@ -7,6 +7,7 @@
 pub mod accuracy;
 pub mod bounces;
 pub mod flicker;
+pub mod harmonics;
 pub mod pose;
 pub mod rig;
 pub mod shadows;
