@@ -160,8 +160,9 @@ impl ApplyTable {
             #[cfg(target_arch = "x86_64")]
             Lookup::Avx2(_) => {
                 out.copy_from_slice(camera);
-                // SAFETY: a `LookupKernel` of `Avx2` is only made by `LookupKernel::available`,
-                // after the CPU was found to have AVX2; the slices have one length.
+                // SAFETY: a `Lookup::Avx2` holds the `CpuChecked` token that only
+                // `blend::kernel::Kernel::avx2` makes, after the CPU was found to have AVX2 (with
+                // FMA and F16C); the slices have one length.
                 unsafe { avx2::apply(&self.out, out, levels) }
             }
             #[cfg(target_arch = "x86_64")]
