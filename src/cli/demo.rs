@@ -11,15 +11,14 @@
 
 use super::{bake::cached_bundle, progress};
 use anyhow::Context;
-use relight::bundle::Bundle;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::color::srgb_to_linear;
 use relight::config::Pipeline;
 use relight::env::{Environment, LatLongEnv, MixedSky, open_environment};
+use relight::eval::demo::{Tally, contact_sheet, report, scored_frames};
 use relight::eval::world::{World, percentile_green};
 use relight::image_io::{write_exr_layers, write_png_bytes};
 use relight::prune::Pruning;
-use serde_json::json;
 use std::path::{Path, PathBuf};
 
 /// Demo settings from the command line.
@@ -72,27 +71,6 @@ fn sky_at(args: &DemoArgs, t: f64, frame: usize) -> anyhow::Result<(Box<dyn Envi
     Ok((open_environment(&args.sky)?, seg.into()))
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
-/// What the demo measured over its frames.
-#[derive(Default)]
-struct Tally {
-    blend_ms: Vec<f64>,
-    composite_ms: Vec<f64>,
-    kept_counts: Vec<f64>,
-    declared: Vec<f64>,
-    /// (segment, method, frames, relative RMSE).
-    accuracy: Vec<(String, String, usize, f64)>,
-    /// camera | composite | truth of each scored frame.
-    sheet_rows: Vec<[Vec<u8>; 3]>,
-}
-
 /// Run the demo.
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let mut p = match &args.pipeline {
@@ -119,7 +97,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     // The file's `[run] pruning` (an error budget of 1 % when it says nothing), as `relight run`.
     let pruning: Pruning = p.file.run.pruning;
     let mut world = world(args, &p, &bundle, &calib)?;
-    let tally = run_frames(args, &p, &bundle, &mut world, frames)?;
+    let mut tally = run_frames(args, &p, &bundle, &mut world, frames)?;
     let light = match bundle.nested() {
         Some(nd) => format!(
             "cut of {} coarse + {} fine cells, {:?}",
@@ -129,23 +107,16 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         ),
         None => format!("{} cells, pruned by {pruning:?}", bundle.sources()),
     };
-    let Tally {
-        mut blend_ms,
-        mut composite_ms,
-        kept_counts,
-        declared,
-        accuracy,
-        ..
-    } = tally;
-    let mut report = report_json(
+    let light_source = if args.shadows { "shadows" } else { "probe" };
+    let mut report = report(
         &bundle,
         frames,
-        &kept_counts,
-        &mut blend_ms,
-        &mut composite_ms,
-        &accuracy,
-        args,
+        &mut tally,
+        &args.sky,
+        light_source,
+        args.truth_cells,
     );
+    let declared = &tally.declared;
     // The synthetic camera and the truth renderer's images are direct light only: a bundle with
     // bounces is scored against a truth without them (its bounced light counts as error).
     report["bake_bounces"] = serde_json::json!(p.file.bake.bounces);
@@ -161,24 +132,6 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     )?;
     print_summary(&report, out);
     Ok(())
-}
-
-/// The frames scored against the truth renderer: on the day two sunny frames (one under the
-/// passing cloud) and two overcast ones, then more evenly; else evenly.
-fn scored_frames(args: &DemoArgs, frames: usize) -> Vec<usize> {
-    if args.sky == "day" {
-        let mut s: Vec<usize> = [0.1, 0.3, 0.8, 0.95]
-            .iter()
-            .map(|t| ((t * (frames - 1) as f64).round() as usize).min(frames - 1))
-            .collect();
-        s.truncate(args.scored);
-        s.dedup();
-        s
-    } else {
-        (0..args.scored.min(frames))
-            .map(|k| k * frames / args.scored.max(1))
-            .collect()
-    }
 }
 
 /// The synthetic world of `p` with what the pipeline and the flags add (its harmonic-image object,
@@ -247,7 +200,7 @@ fn run_frames(
     let (w, h) = p.camera.size();
     // Cells of the finest level: the "full" blend uses every one of them.
     let n = relight::light::sampling_dome(bundle).len();
-    let scored = scored_frames(args, frames);
+    let scored = scored_frames(&args.sky, args.scored, frames);
     let pruning: Pruning = p.file.run.pruning;
     let mut t = Tally::default();
     let mut white = None;
@@ -310,73 +263,11 @@ fn run_frames(
         bar.set_position(f as u64 + 1);
     }
     bar.finish_and_clear();
-    write_sheet(&out.join("sheet.png"), w, h, &t.sheet_rows)?;
+    if !t.sheet_rows.is_empty() {
+        let (sw, sh, sheet) = contact_sheet(w, h, &t.sheet_rows);
+        write_png_bytes(&out.join("sheet.png"), sw, sh, &sheet)?;
+    }
     Ok(t)
-}
-
-fn write_sheet(path: &Path, w: u32, h: u32, rows: &[[Vec<u8>; 3]]) -> anyhow::Result<()> {
-    if rows.is_empty() {
-        return Ok(());
-    }
-    let (w, h) = (w as usize, h as usize);
-    let mut sheet = vec![0u8; 3 * 3 * w * h * rows.len()];
-    for (r, row) in rows.iter().enumerate() {
-        for (c, img) in row.iter().enumerate() {
-            for y in 0..h {
-                let src = &img[3 * y * w..3 * (y + 1) * w];
-                let o = 3 * ((r * h + y) * 3 * w + c * w);
-                sheet[o..o + 3 * w].copy_from_slice(src);
-            }
-        }
-    }
-    write_png_bytes(path, (3 * w) as u32, (h * rows.len()) as u32, &sheet)?;
-    Ok(())
-}
-
-fn report_json(
-    bundle: &Bundle,
-    frames: usize,
-    kept: &[f64],
-    blend_ms: &mut [f64],
-    composite_ms: &mut [f64],
-    accuracy: &[(String, String, usize, f64)],
-    args: &DemoArgs,
-) -> serde_json::Value {
-    // Mean error per (segment, method) over the scored frames.
-    let mut rows = Vec::new();
-    for segment in ["sunny", "overcast"] {
-        for method in ["full", "pruned", "cut", "pruned+sun", "cut+sun"] {
-            let hits: Vec<&(String, String, usize, f64)> = accuracy
-                .iter()
-                .filter(|a| a.0 == segment && a.1 == method)
-                .collect();
-            if hits.is_empty() {
-                continue;
-            }
-            let e = hits.iter().map(|a| a.3).sum::<f64>() / hits.len() as f64;
-            let k = hits.iter().map(|a| a.2 as f64).sum::<f64>() / hits.len() as f64;
-            rows.push(json!({
-                "segment": segment,
-                "method": method,
-                "kept": k,
-                "rel_rmse_vs_truth": e,
-                "scored_frames": hits.len(),
-            }));
-        }
-    }
-    json!({
-        "frames": frames,
-        "sources": bundle.sources(),
-        "sky": args.sky,
-        "light_source": if args.shadows { "shadows" } else { "probe" },
-        "kept_mean": kept.iter().sum::<f64>() / kept.len().max(1) as f64,
-        "blend_ms_p50": median(blend_ms),
-        "composite_ms_p50": median(composite_ms),
-        "truth_cells": args.truth_cells,
-        "accuracy": rows,
-        "bundle_bytes": bundle.bytes(),
-        "threads": rayon::current_num_threads(),
-    })
 }
 
 fn print_summary(report: &serde_json::Value, out: &Path) {

@@ -6,6 +6,7 @@
 
 pub mod accuracy;
 pub mod bounces;
+pub mod demo;
 pub mod flicker;
 pub mod harmonics;
 pub mod pose;
