@@ -1,7 +1,7 @@
 //! Diffuse interreflection: light that reaches a point after bouncing off the scene's Lambertian
 //! surfaces (object, ground, proxies), per cell and colour channel.
 //!
-//! With `T⁰_i` the direct transport of [`super::transport`] and `ρ(q)` the albedo of the surface
+//! With `T⁰_i` the direct transport of [`crate::transport`] and `ρ(q)` the albedo of the surface
 //! first hit along `ω`, the transport after `B` bounces is the truncated Neumann series
 //!
 //! ```text

@@ -8,7 +8,7 @@ pub const LEVELS_PER_OCTAVE: u32 = 136;
 /// Octaves below 1 of the lowest non-zero level (2⁻¹³).
 const OCTAVES_BELOW: u32 = 13;
 
-/// Largest gain a [`GainMap`] holds (larger ones clamp to it).
+/// Largest gain a [`GainMap`](super::GainMap) holds (larger ones clamp to it).
 pub const MAX_GAIN: f32 = 4.0;
 
 /// The level of gain 1.
@@ -28,7 +28,7 @@ pub fn gain_of_level(l: u16) -> f32 {
 
 /// The level nearest to `g` on the log scale (the boundary between levels `l` and `l + 1` at
 /// gain `2^((l + ½ − GAIN_ONE)/136)`), clamped to `0..=TOP_LEVEL`; NaN gives [`GAIN_ONE`], as
-/// [`shadow_ratio`] does. Exact and without a logarithm: within an octave (the float's exponent)
+/// [`shadow_ratio`](super::shadow_ratio) does. Exact and without a logarithm: within an octave (the float's exponent)
 /// the level is the number of boundaries below the mantissa, read from a table by the mantissa's
 /// top 12 bits; a bucket (2¹¹ mantissa units) is narrower than the gap between two boundaries
 /// (≥ 2²³·ln 2/136/2 ≈ 21000 units), so at most one boundary falls inside it and one comparison

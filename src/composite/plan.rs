@@ -3,7 +3,7 @@
 
 use crate::bundle::Bundle;
 
-/// Rows per parallel band of [`Compositor::apply`]: bands of a 640-pixel row are 30 KB, big enough
+/// Rows per parallel band of [`Compositor::apply`](super::Compositor::apply): bands of a 640-pixel row are 30 KB, big enough
 /// that a task's overhead (≈ 1 µs) is small against its copy.
 pub const BAND_ROWS: usize = 16;
 

@@ -122,7 +122,7 @@ impl ApplyTable {
         &self.out[..]
     }
 
-    /// The `K` of level `l` (levels above [`TOP_LEVEL`] read as it): what a [`GainMap`] stores
+    /// The `K` of level `l` (levels above [`TOP_LEVEL`] read as it): what a [`GainMap`](super::GainMap) stores
     /// beside each level for the power arithmetic.
     #[inline]
     pub fn scale(&self, l: u16) -> u16 {

@@ -1,6 +1,6 @@
 //! A simulated capture rig for appearance sampling (paper §4): the object in its scene, seen by
 //! the camera, lit by one distant point light — or by an *extended light source* (ELS), a
-//! uniform disk of light — at each direction of a [`SamplingPlan`], and the harmonic images the
+//! uniform disk of light — at each direction of a [`SamplingPlan`](crate::harmonics::SamplingPlan), and the harmonic images the
 //! plan's quadrature makes of those images.
 //!
 //! The image under a point light from `ω` (unit radiance over a unit solid angle) is
