@@ -837,3 +837,41 @@ fn albedo_command_fits_a_clip_that_the_solve_then_uses() {
         .to_string();
     assert!(e.contains("2x2") && e.contains(&format!("{w}x{h}")), "{e}");
 }
+
+/// The solve's reported condition number is the 2-norm condition number of its regularized system
+/// in standard form, `[T C⁻ᵀ; λI]` with `RᵀR = C Cᵀ`, as an SVD computed here from the matrices
+/// themselves finds it (not from the regularizer's eigenvalues): on a random transport and penalty,
+/// within 1e-8 relative (the eigen- and singular-value solvers' rounding on a 12-cell system is
+/// about 1e-12; the bound leaves room for the spread of magnitudes λ spans).
+#[test]
+fn the_condition_number_is_the_regularized_systems() {
+    use nalgebra::DMatrix;
+    use relight::inverse::regularize::Regularizer;
+    let (m, n) = (40usize, 12usize);
+    let rnd = |k: usize| (relight::rng::hash4(7, k as u64, 0, 0) % 10_000) as f64 / 10_000.0;
+    let t = DMatrix::from_fn(m, n, |i, j| rnd(i * n + j));
+    let a = DMatrix::from_fn(n, n, |i, j| rnd(10_000 + i * n + j) - 0.5);
+    let penalty = &a * a.transpose() + DMatrix::identity(n, n) * 0.1;
+    let reg = Regularizer::with_penalty(&(t.transpose() * &t), m, penalty.clone());
+    let c = penalty.cholesky().unwrap().l();
+    // Ã = T C⁻ᵀ: solve C X = Tᵀ, then Ã = Xᵀ.
+    let tilde = c
+        .solve_lower_triangular(&t.transpose())
+        .unwrap()
+        .transpose();
+    let s_max_a = tilde.clone().svd(false, false).singular_values.max();
+    for lambda in [0.0, 1e-3 * s_max_a, 0.1 * s_max_a, s_max_a] {
+        let mut stacked = DMatrix::zeros(m + n, n);
+        stacked.view_mut((0, 0), (m, n)).copy_from(&tilde);
+        stacked
+            .view_mut((m, 0), (n, n))
+            .copy_from(&(DMatrix::identity(n, n) * lambda));
+        let s = stacked.svd(false, false).singular_values;
+        let want = s.max() / s.min();
+        let got = reg.condition(lambda);
+        assert!(
+            (got / want - 1.0).abs() < 1e-8,
+            "lambda {lambda}: condition {got} against the SVD's {want}"
+        );
+    }
+}

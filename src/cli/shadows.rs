@@ -110,7 +110,7 @@ pub fn run(args: &ShadowsArgs) -> anyhow::Result<Vec<ShadowRow>> {
 
 fn print_rows(rows: &[ShadowRow]) {
     println!(
-        "{:<14} {:<8} {:<12} {:>6} {:>9} {:>9} {:>6} {:>6} {:>9} {:>6} {:>8} {:>7} {:>8}",
+        "{:<14} {:<8} {:<12} {:>6} {:>9} {:>9} {:>6} {:>6} {:>9} {:>6} {:>9} {:>8} {:>7} {:>8}",
         "sky",
         "light",
         "case",
@@ -121,13 +121,14 @@ fn print_rows(rows: &[ShadowRow]) {
         "scale",
         "lambda",
         "dof",
+        "condition",
         "residual",
         "solves",
         "ms"
     );
     for r in rows {
         println!(
-            "{:<14} {:<8} {:<12} {:>6.3} {:>8.2}% {:>8.2}% {:>6} {:>6.3} {:>9.2e} {:>6.1} {:>8.4} {:>6}{} {:>8.1}",
+            "{:<14} {:<8} {:<12} {:>6.3} {:>8.2}% {:>8.2}% {:>6} {:>6.3} {:>9.2e} {:>6.1} {:>9.2e} {:>8.4} {:>6}{} {:>8.1}",
             r.sky,
             r.light,
             r.case,
@@ -138,6 +139,7 @@ fn print_rows(rows: &[ShadowRow]) {
             r.light_scale,
             r.lambda,
             r.effective_parameters,
+            r.condition,
             r.residual,
             r.solves,
             if r.converged { " " } else { "!" },

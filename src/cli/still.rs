@@ -173,9 +173,11 @@ pub fn run(a: &StillArgs<'_>) -> anyhow::Result<()> {
         );
     }
     eprintln!(
-        "light: lambda {:.2e} (GCV), {:.1} effective parameters, residual {:.2} %, {} pixels, {:.0} ms",
+        "light: lambda {:.2e} (GCV), {:.1} effective parameters, condition number {:.3e}, residual \
+         {:.2} %, {} pixels, {:.0} ms",
         est.lambda,
         est.effective_parameters,
+        est.condition,
         100.0 * est.residual,
         est.pixels,
         est.solve_ms

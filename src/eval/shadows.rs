@@ -55,6 +55,8 @@ pub struct ShadowRow {
     pub lambda: f64,
     /// Effective parameters the shadows determine.
     pub effective_parameters: f64,
+    /// Condition number of the solve's regularized system (0 for the probe's rows).
+    pub condition: f64,
     /// Relative RMS residual of the solve.
     pub residual: f64,
     /// Pixels solved from.
@@ -259,6 +261,7 @@ fn row(
         light_scale,
         lambda: est.map_or(0.0, |e| e.lambda),
         effective_parameters: est.map_or(0.0, |e| e.effective_parameters),
+        condition: est.map_or(0.0, |e| e.condition),
         residual: est.map_or(0.0, |e| e.residual),
         pixels: est.map_or(0, |e| e.pixels),
         solves: est.map_or(0, |e| e.solves),

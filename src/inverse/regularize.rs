@@ -109,6 +109,24 @@ impl Regularizer {
         s
     }
 
+    /// The 2-norm condition number of the regularized system in standard form at `lambda`, the
+    /// stacked `[Ã; λI]`: `√((s_max² + λ²) / (s_min² + λ²))`, how much the solve can amplify the
+    /// pixels' noise into the light. At `λ = 0` it is `Ã`'s own, infinite when the shadows leave a
+    /// direction of the light undetermined.
+    pub fn condition(&self, lambda: f64) -> f64 {
+        let l2 = lambda * lambda;
+        let (lo, hi) = self
+            .singular_squared
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(lo, hi), s| {
+                (lo.min(*s), hi.max(*s))
+            });
+        if self.singular_squared.is_empty() {
+            return 1.0;
+        }
+        ((hi + l2) / (lo + l2)).sqrt()
+    }
+
     /// The effective number of parameters at `lambda`: `Σ s_k²/(s_k² + λ²)`.
     pub fn effective_parameters(&self, lambda: f64) -> f64 {
         let l2 = lambda * lambda;

@@ -52,6 +52,9 @@ pub struct ShadowEstimate {
     pub lambda: f64,
     /// Effective number of parameters the shadows determine at `lambda` (`Σ f_k`).
     pub effective_parameters: f64,
+    /// The condition number of the regularized system at `lambda`
+    /// ([`crate::inverse::regularize::Regularizer::condition`]); 0 when the frame did not determine the light.
+    pub condition: f64,
     /// Relative RMS residual `‖T L − I/ρ‖ / ‖I/ρ‖` (luminance-weighted mean of the channels).
     pub residual: f64,
     /// Pixels used (of the observation's), green channel.
@@ -270,6 +273,7 @@ impl ShadowLight {
             observable: true,
             lambda,
             effective_parameters: self.reg.effective_parameters(lambda),
+            condition: self.reg.condition(lambda),
             residual: (num / den.max(1e-300)).sqrt(),
             pixels: used,
             usable,
@@ -312,6 +316,7 @@ impl ShadowLight {
             observable: false,
             lambda: self.lambda.unwrap_or(0.0),
             effective_parameters: 0.0,
+            condition: 0.0,
             residual: 0.0,
             pixels: usable[1],
             usable,

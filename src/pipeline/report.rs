@@ -146,6 +146,8 @@ pub struct ShadowStats {
     pub residual_mean: f64,
     /// Mean effective number of parameters (conditioning) of the observable solves.
     pub effective_parameters_mean: f64,
+    /// Mean condition number of the observable solves' regularized systems.
+    pub condition_mean: f64,
     /// The regularization strength of the last solve.
     pub lambda: f64,
 }
@@ -295,6 +297,7 @@ pub(super) fn summarize(
                     solve_ms_p99: p.p99,
                     residual_mean: t.residual_sum / t.observable.max(1) as f64,
                     effective_parameters_mean: t.parameters_sum / t.observable.max(1) as f64,
+                    condition_mean: t.condition_sum / t.observable.max(1) as f64,
                     lambda: t.lambda,
                 }
             })

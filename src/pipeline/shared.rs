@@ -103,6 +103,7 @@ pub(super) struct ShadowTally {
     pub(super) unobservable: u64,
     pub(super) residual_sum: f64,
     pub(super) parameters_sum: f64,
+    pub(super) condition_sum: f64,
     pub(super) lambda: f64,
 }
 
@@ -140,6 +141,7 @@ impl Shared {
                 unobservable: 0,
                 residual_sum: 0.0,
                 parameters_sum: 0.0,
+                condition_sum: 0.0,
                 lambda: 0.0,
             }),
         }
@@ -191,6 +193,7 @@ impl Shared {
                 t.observable += 1;
                 t.residual_sum += e.residual;
                 t.parameters_sum += e.effective_parameters;
+                t.condition_sum += e.condition;
             } else {
                 t.unobservable += 1;
             }
