@@ -875,3 +875,59 @@ fn the_condition_number_is_the_regularized_systems() {
         );
     }
 }
+
+/// `relight bench shadows --quick`, run as a user would (bundle baked into a fresh directory), and
+/// the ratios it measures held: the light from shadows against the probe on the same frames
+/// (`plain` case, camera noise σ = 0.5 %). Measured on this machine (the bench is deterministic:
+/// its seeds are fixed): shadow-ratio error 0.83× the probe's under `sunny:40:60` and 1.12× under
+/// `room`, held to the first goal of 1.5×; object error 1.64× and 1.12×, held to 1.5 × 1.64; the
+/// light's total 1.24× and 1.02× the truth's (`light_scale`), held below 1.35 (too bright, as
+/// docs/shadows.md explains: the solve's known fault, guarded from getting worse); under
+/// `overcast` both errors small (object 2.0 %, shadow ratio 0.51 %), held to 5 % and 2 %. A frame
+/// without shadows is unobservable under every sky, and each observable solve reports its
+/// condition number (1.0e5–1.3e6 here).
+#[test]
+fn the_quick_shadows_bench_holds_its_ratios() {
+    let dir = tempfile::tempdir().unwrap();
+    Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args(["bench", "shadows", "--quick", "--json", "rows.json"])
+        .assert()
+        .success();
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_slice(&std::fs::read(dir.path().join("rows.json")).unwrap()).unwrap();
+    let find = |sky: &str, light: &str, case: &str, noise: Option<f64>| {
+        rows.iter()
+            .find(|r| {
+                r["sky"] == sky
+                    && r["light"] == light
+                    && r["case"] == case
+                    && noise.is_none_or(|n| (r["noise"].as_f64().unwrap() - n).abs() < 1e-9)
+            })
+            .unwrap_or_else(|| panic!("no row {sky} {light} {case} {noise:?}"))
+    };
+    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
+    for (sky, object_ratio) in [("sunny:40:60", 1.5 * 1.64), ("room", 1.5 * 1.12)] {
+        let probe = find(sky, "probe", "plain", None);
+        let shadows = find(sky, "shadows", "plain", Some(0.005));
+        let (so, ss) = (
+            f(shadows, "rel_rmse_object") / f(probe, "rel_rmse_object"),
+            f(shadows, "rel_rmse_shadow") / f(probe, "rel_rmse_shadow"),
+        );
+        eprintln!("{sky}: object {so:.2}x, shadow ratio {ss:.2}x the probe's");
+        assert!(ss <= 1.5, "{sky}: shadow-ratio error {ss:.2}x the probe's");
+        assert!(
+            so <= object_ratio,
+            "{sky}: object error {so:.2}x the probe's"
+        );
+        assert!(f(shadows, "light_scale") < 1.35, "{sky}: {shadows}");
+        assert!(f(shadows, "condition") > 1.0, "{sky}: {shadows}");
+    }
+    let overcast = find("overcast", "shadows", "plain", Some(0.005));
+    assert!(f(overcast, "rel_rmse_object") < 0.05, "{overcast}");
+    assert!(f(overcast, "rel_rmse_shadow") < 0.02, "{overcast}");
+    for sky in ["sunny:40:60", "room", "overcast"] {
+        assert_eq!(find(sky, "shadows", "no-shadow", None)["observable"], false);
+    }
+}
