@@ -290,6 +290,6 @@ impl TransportSampling {
     /// The sampling a bundle's recorded bake settings name; `None` when they do not (a bundle
     /// from another baker).
     pub fn from_record(bake: &serde_json::Value) -> Option<Self> {
-        serde_json::from_value(bake.clone()).ok()
+        <Self as serde::Deserialize>::deserialize(bake).ok()
     }
 }

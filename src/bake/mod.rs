@@ -428,6 +428,8 @@ fn nested_dome(dome: &Dome, spec: &BakeSpec) -> Result<Option<NestedDome>, BakeE
 /// coarse cells traced on their own where the fine level is not kept, and the sources' layout.
 struct BakeContext<'a> {
     camera: &'a Camera,
+    /// The camera's position, where every pixel's ray starts.
+    origin: glam::Vec3,
     scene: &'a Scene,
     dome: &'a Dome,
     spec: &'a BakeSpec,
@@ -478,6 +480,7 @@ impl<'a> BakeContext<'a> {
         let bounces = spec.bounce_settings();
         Self {
             camera,
+            origin: camera.position.as_vec3(),
             scene,
             dome,
             spec,
@@ -570,7 +573,7 @@ impl<'a> BakeContext<'a> {
         let (traced, masks, bounces) = (self.traced, &self.masks, self.bounces);
         let (ground, coarse_ground, coarse_bounce) =
             (&self.ground, &self.coarse_ground, self.coarse_bounce);
-        let origin = camera.position.as_vec3();
+        let origin = self.origin;
         let centre = DVec2::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
         let Some(dir) = camera.ray(centre) else {
             return (None, 0);

@@ -201,11 +201,9 @@ impl std::fmt::Debug for SunState {
     }
 }
 
-impl SunState {
-    /// The frames of `suns`, each with its radiance now.
-    fn sources(&self, suns: &[(usize, Vec3)]) -> Vec<(&SunFrames, Vec3)> {
-        suns.iter().map(|&(k, l)| (&self.frames[k], l)).collect()
-    }
+/// The frames of `suns` (indices into `frames`), each with its radiance now.
+fn sources<'f>(frames: &'f [SunFrames], suns: &[(usize, Vec3)]) -> Vec<(&'f SunFrames, Vec3)> {
+    suns.iter().map(|&(k, l)| (&frames[k], l)).collect()
 }
 
 impl UpdateState {
@@ -436,7 +434,7 @@ impl Method<'_> {
     ) -> Result<(), PipelineError> {
         let addend = match &mut state.sun {
             Some(sun) if !l.suns.is_empty() => {
-                let mut a = std::mem::take(&mut sun.addend);
+                let a = &mut sun.addend;
                 for (set, layout) in [
                     (&mut a.object, &self.bundle.region().object),
                     (&mut a.unshadowed, &self.bundle.region().influence),
@@ -445,9 +443,8 @@ impl Method<'_> {
                     set.clear();
                     set.resize(layout.len(), [0.0; 3]);
                 }
-                SunFrames::add_all(&sun.sources(&l.suns), &mut a);
-                sun.addend = a;
-                Some(&sun.addend)
+                SunFrames::add_all(&sources(&sun.frames, &l.suns), a);
+                Some(&*a)
             }
             _ => None,
         };
@@ -496,7 +493,7 @@ impl Method<'_> {
             (None, None) => {
                 blend_into(self.bundle, &c.weights, &c.report.kept, &mut into.sums);
                 if let Some(sun) = &state.sun {
-                    SunFrames::add_all(&sun.sources(&l.suns), &mut into.sums);
+                    SunFrames::add_all(&sources(&sun.frames, &l.suns), &mut into.sums);
                 }
                 into.kept = c.report.kept.len() + l.suns.len();
                 into.estimated_error = c.report.dropped_energy_fraction;
