@@ -60,8 +60,8 @@ impl Options {
             ),
             (gpu && (self.temporal || self.fill), "cpu-only"),
             (
-                self.sun && (self.temporal || self.fill || self.shadows),
-                "[run] sun runs with the probe's light",
+                self.sun && (self.temporal || self.fill),
+                "[run] sun runs with the plain blend",
             ),
             (self.temporal && self.fill, "do not combine"),
             (self.fill && self.nested, "applies to flat bundles"),
@@ -114,7 +114,8 @@ fn every_combination_is_refused_exactly_when_a_rule_refuses_it() {
             (None, Ok(mode)) => {
                 // One value of each choice, as the options say.
                 let light = match (o.shadows, o.sun) {
-                    (true, _) => matches!(mode.light, LightChoice::Shadows(_)),
+                    (true, true) => matches!(mode.light, LightChoice::ShadowsWithSun(..)),
+                    (true, false) => matches!(mode.light, LightChoice::Shadows(_)),
                     (false, true) => matches!(mode.light, LightChoice::ProbeWithSun(_)),
                     (false, false) => mode.light == LightChoice::Probe,
                 };
@@ -133,8 +134,10 @@ fn every_combination_is_refused_exactly_when_a_rule_refuses_it() {
         }
     }
     // Both kinds of answer occur, many times each (the oracle is not one-sided): of the 384
-    // combinations the rules accept 56.
-    assert_eq!((accepted, refused), (56, 328));
+    // combinations the rules accept 68 (56 before the light from shadows took `[run] sun`: the
+    // 12 more are shadows + sun without temporal reuse or ambient fill, where the other rules
+    // allow them).
+    assert_eq!((accepted, refused), (68, 316));
 }
 
 /// `relight run --backend` over a file that says `cpu`: refused with the flag's own words (the

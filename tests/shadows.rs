@@ -303,6 +303,68 @@ fn still_photograph_against_the_truth_renderer() {
     eprintln!("still with the probe: {:.2} %", 100.0 * e_probe);
     // Measured 2.6 % (the light from shadows above: 2.4 %); 5 % is about twice that.
     assert!(e_probe < 0.05, "probe still error {e_probe}");
+    // `[run] sun` in the pipeline: `relight still` takes it as `relight run` does (one code
+    // path, `assemble::light_still`), from the photo's shadows and from the probe image alike.
+    let with_sun = relight::config::TomlEdit::parse(&text)
+        .unwrap()
+        .add("run.sun", relight::edit::value("{}"))
+        .unwrap()
+        .text();
+    common::write(dir.path(), "shadows-sun.toml", &with_sun);
+    let o = Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args(["still", "shadows-sun.toml", "photo.png", "-o", "sun.png"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    // The room's two lamps, found in the photo's shadows.
+    assert!(err.contains("2 sun(s) from the shadows"), "{err}");
+    let sun = image::open(dir.path().join("sun.png"))
+        .unwrap()
+        .to_rgb8()
+        .into_raw();
+    let e_sun = region_error(&bundle, &sun, &truth.with_object, white);
+    eprintln!(
+        "still with [run] sun: {:.2} % (without: {:.2} %)",
+        100.0 * e_sun,
+        100.0 * e_still
+    );
+    // Measured 0.77 % against 2.42 % without the lamps as disks (0.32×); half is 1.5× that ratio,
+    // and a still that ignored `[run] sun` would be at 1×.
+    assert!(e_sun < 0.5 * e_still, "still error with the sun {e_sun}");
+    let o = Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args([
+            "still",
+            "shadows-sun.toml",
+            "photo.png",
+            "-o",
+            "probe-sun.png",
+            "--probe",
+            "probe.exr",
+            "--probe-scale",
+            &scale,
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("2 as disks of their own"), "{err}");
+    let lit = image::open(dir.path().join("probe-sun.png"))
+        .unwrap()
+        .to_rgb8()
+        .into_raw();
+    let e_probe_sun = region_error(&bundle, &lit, &truth.with_object, white);
+    eprintln!(
+        "still with the probe and [run] sun: {:.2} % (without: {:.2} %)",
+        100.0 * e_probe_sun,
+        100.0 * e_probe
+    );
+    // Measured 0.70 % against 2.60 % (0.27×); half, as above.
+    assert!(e_probe_sun < 0.5 * e_probe, "{e_probe_sun}");
     // A photo of the wrong size names both sizes.
     image::save_buffer(
         dir.path().join("small.png"),
@@ -878,21 +940,40 @@ fn the_condition_number_is_the_regularized_systems() {
 
 /// `relight bench shadows --quick`, run as a user would (bundle baked into a fresh directory), and
 /// the ratios it measures held: the light from shadows against the probe on the same frames
-/// (`plain` case, camera noise σ = 0.5 %). Measured on this machine (the bench is deterministic:
-/// its seeds are fixed): shadow-ratio error 0.83× the probe's under `sunny:40:60` and 1.12× under
-/// `room`, held to the first goal of 1.5×; object error 1.64× and 1.12×, held to 1.5 × 1.64; the
-/// light's total 1.24× and 1.02× the truth's (`light_scale`), held below 1.35 (too bright, as
-/// docs/shadows.md explains: the solve's known fault, guarded from getting worse); under
-/// `overcast` both errors small (object 2.0 %, shadow ratio 0.51 %), held to 5 % and 2 %. A frame
+/// (`plain` case, camera noise σ = 0.5 %, the only noise level run). Measured on this machine (the
+/// bench is deterministic: its seeds are fixed): shadow-ratio error 0.83× the probe's under
+/// `sunny:40:60` and 0.95× under `room`, held to the first goal of 1.5×; object error 1.67× and
+/// 1.04×, held to 1.5 × 1.64 and 1.5 × 1.12 (the figures of the three-noise run these bounds were
+/// first set on); the light's total 1.23× and 1.01× the truth's (`light_scale`), held below 1.35
+/// (too bright, as docs/shadows.md explains: the dome-only solve's known fault, guarded from
+/// getting worse); under `overcast` both errors small (object 0.98 %, shadow ratio 0.20 %), held to
+/// 5 % and 2 %. A frame
 /// without shadows is unobservable under every sky, and each observable solve reports its
-/// condition number (1.0e5–1.3e6 here).
+/// condition number (1.0e5–1.3e6 here). Then the suns found in the shadows (`shadows+sun`) against
+/// the probe's own (`probe+sun`), and the direction they were found in (see the comments below).
 #[test]
 fn the_quick_shadows_bench_holds_its_ratios() {
     let dir = tempfile::tempdir().unwrap();
     Command::cargo_bin("relight")
         .unwrap()
         .current_dir(dir.path())
-        .args(["bench", "shadows", "--quick", "--json", "rows.json"])
+        .args([
+            "bench",
+            "shadows",
+            "--quick",
+            "--sky",
+            "sunny:40:60",
+            "--sky",
+            "sunny:15:200",
+            "--sky",
+            "room",
+            "--sky",
+            "overcast",
+            "--noise",
+            "0.005",
+            "--json",
+            "rows.json",
+        ])
         .assert()
         .success();
     let rows: Vec<serde_json::Value> =
@@ -930,4 +1011,73 @@ fn the_quick_shadows_bench_holds_its_ratios() {
     for sky in ["sunny:40:60", "room", "overcast"] {
         assert_eq!(find(sky, "shadows", "no-shadow", None)["observable"], false);
     }
+    // The suns and lamps found in the shadows (issue 29), at σ = 0.5 %. Measured (160×120):
+    // direction off by 0.37° (sunny:40:60), 0.010° (the sun 15° up), the room's two lamps 0.14°;
+    // with half the shadow hidden 0.68° and 0.004°. The goal is 0.5°; the 40° sun's half-hidden
+    // case misses it (its shadow's tip, which fixes the elevation, is four grid pixels) and is
+    // held to 1.5× its measure.
+    let sun_err = |r: &serde_json::Value| r["sun_error_deg"].as_f64().unwrap();
+    for (sky, case, suns, bound) in [
+        ("sunny:40:60", "plain", 1, 0.5),
+        ("sunny:40:60", "half-hidden", 1, 1.5 * 0.68),
+        ("sunny:15:200", "plain", 1, 0.5),
+        ("sunny:15:200", "half-hidden", 1, 0.5),
+        ("room", "plain", 2, 0.5),
+    ] {
+        let r = find(sky, "shadows+sun", case, Some(0.005));
+        assert_eq!(r["suns"], suns, "{sky} {case}: {r}");
+        assert!(
+            sun_err(r) <= bound,
+            "{sky} {case}: sun {:.3}° off",
+            sun_err(r)
+        );
+    }
+    // Against the probe with its own sun and lamps: measured object / shadow-ratio error ratios
+    // 0.79× / 13.6× (sunny:40:60), 2.64× / 1.48× (sunny:15:200), 1.35× / 1.63× (room). The
+    // issue's goal (object within 2×, shadow within 1.5×) holds for the 15° sun's shadow and the
+    // room's object; the others are held to 1.5× their measure, and every one of them must beat
+    // the light from shadows without the sun (12.5 % / 10.8 %, 17.6 % / 7.7 %, 3.9 % / 7.2 %).
+    for (sky, object, shadow) in [
+        ("sunny:40:60", 2.0, 1.5 * 13.6),
+        // The goal of 1.5× is met (1.46× and 1.48× on two runs of the same seeds: the parallel
+        // sums' order varies); 1.6 leaves room for that variation, not for a regression.
+        ("sunny:15:200", 1.5 * 2.64, 1.6),
+        ("room", 2.0, 1.5 * 1.63),
+    ] {
+        let probe = find(sky, "probe+sun", "plain", None);
+        let plain = find(sky, "shadows", "plain", Some(0.005));
+        let r = find(sky, "shadows+sun", "plain", Some(0.005));
+        let (ro, rs) = (
+            f(r, "rel_rmse_object") / f(probe, "rel_rmse_object"),
+            f(r, "rel_rmse_shadow") / f(probe, "rel_rmse_shadow"),
+        );
+        eprintln!("{sky}: shadows+sun object {ro:.2}x, shadow {rs:.2}x probe+sun's");
+        assert!(
+            ro <= object && rs <= shadow,
+            "{sky}: {ro:.2}x / {rs:.2}x: {r}"
+        );
+        assert!(
+            f(r, "rel_rmse_object") < f(plain, "rel_rmse_object")
+                && f(r, "rel_rmse_shadow") < f(plain, "rel_rmse_shadow"),
+            "{sky}: the sun did not help: {r} against {plain}"
+        );
+        // The light's total within 5 % of the truth's (measured 0.984–0.992).
+        assert!((f(r, "light_scale") - 1.0).abs() < 0.05, "{sky}: {r}");
+    }
+    // Under overcast no source dominates: the search keeps none, and the rows are the light from
+    // shadows' own (the plain case's λ and data alike).
+    for r in rows
+        .iter()
+        .filter(|r| r["sky"] == "overcast" && r["light"] == "shadows+sun")
+    {
+        assert_eq!(r["suns"], 0, "{r}");
+    }
+    let (a, b) = (
+        find("overcast", "shadows+sun", "plain", Some(0.005)),
+        find("overcast", "shadows", "plain", Some(0.005)),
+    );
+    assert!(
+        (f(a, "rel_rmse_object") - f(b, "rel_rmse_object")).abs() < 1e-9,
+        "{a} {b}"
+    );
 }

@@ -15,8 +15,7 @@ use crate::harmonics::ObjectHarmonics;
 use crate::inverse::ShadowLight;
 use crate::light::{CutBudget, LightModel};
 use crate::pipeline::{
-    Blend, BlendChoice, HARMONICS_ON_GPU, LightChoice, LightInput, Method, Object, RunMode,
-    TRACK_ON_GPU,
+    Blend, BlendChoice, HARMONICS_ON_GPU, LightInput, Method, Object, RunMode, TRACK_ON_GPU,
 };
 use crate::probe::ProbeSampler;
 use crate::sun::{SunDetector, SunLight, SunRule, SunTracer};
@@ -75,8 +74,8 @@ impl<'a> RunParts<'a> {
                 t.refresh_every
             ));
         }
-        let shadows = match mode.light {
-            LightChoice::Shadows(settings) => {
+        let shadows = match mode.light.shadow_settings() {
+            Some(settings) => {
                 let t0 = Instant::now();
                 let light = super::shadow_light(p, bundle, settings)?;
                 say(&format!(
@@ -99,12 +98,18 @@ impl<'a> RunParts<'a> {
                 p.path.display()
             )));
         }
-        let sun = match mode.light {
-            LightChoice::ProbeWithSun(settings) => {
+        let sun = match mode.light.sun_settings() {
+            Some(settings) => {
                 say(&format!(
-                    "sun: the probe's dominant small sources (up to {}) as disks of their own, \
+                    "sun: the {} dominant small sources (up to {}) as disks of their own, \
                      traced again when one moves {}°",
-                    settings.max_sources, settings.retrace_deg
+                    if mode.light.shadow_settings().is_some() {
+                        "real shadows'"
+                    } else {
+                        "probe's"
+                    },
+                    settings.max_sources,
+                    settings.retrace_deg
                 ));
                 Some(SunLight {
                     detector: SunDetector::new(calib, SunRule::default()),
@@ -160,7 +165,8 @@ impl<'a> RunParts<'a> {
     /// every output frame (`relight run --overlay`).
     pub fn method(&self, overlay: bool) -> Method<'_> {
         let light = match (&self.shadows, &self.sun) {
-            (Some(s), _) => LightInput::Shadows(s),
+            (Some(s), Some(sun)) => LightInput::ShadowsWithSun(s, sun),
+            (Some(s), None) => LightInput::Shadows(s),
             (None, Some(s)) => LightInput::ProbeWithSun(s),
             (None, None) => LightInput::Probe,
         };
@@ -191,6 +197,16 @@ impl<'a> RunParts<'a> {
             overlay,
             track_exposure: self.mode.track_exposure,
         }
+    }
+
+    /// The light-from-shadows solver, when the light comes from the camera's shadows.
+    pub fn shadow_light(&self) -> Option<&ShadowLight> {
+        self.shadows.as_ref()
+    }
+
+    /// [`RunParts::shadow_light`], to change (another albedo map: `relight still --albedo`).
+    pub fn shadow_light_mut(&mut self) -> Option<&mut ShadowLight> {
+        self.shadows.as_mut()
     }
 
     /// Whether the sun and lamps are sources of their own.

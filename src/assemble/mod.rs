@@ -18,8 +18,10 @@ use crate::pipeline::{
     ReplayCamera, ReplayProbe, Sink, SinkSpec, SourceError,
 };
 mod method;
+mod still;
 
 pub use method::RunParts;
+pub use still::{StillLight, StillLit, light_still};
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

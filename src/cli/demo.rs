@@ -82,11 +82,6 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         None => Pipeline::demo_adaptive()?,
     };
     if args.sun {
-        if args.shadows {
-            anyhow::bail!(
-                "--sun takes the sun out of the probe's light; with --light shadows there is no probe"
-            );
-        }
         p.file.run.sun.get_or_insert_with(Default::default);
     }
     let out = &args.out;
@@ -179,8 +174,13 @@ fn world<'a>(
     }
     if world.sun.is_some() {
         eprintln!(
-            "sun: the probe's dominant small sources as disks of their own ({}'s [run] sun), traced \
+            "sun: the {} dominant small sources as disks of their own ({}'s [run] sun), traced \
              for each position",
+            if args.shadows {
+                "real shadows'"
+            } else {
+                "probe's"
+            },
             p.path.display()
         );
     }

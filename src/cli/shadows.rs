@@ -6,7 +6,7 @@ use anyhow::Context;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::config::Pipeline;
 use relight::demo::{SHADOWS_PIPELINE, small_shadows_text};
-use relight::eval::shadows::{ScoredSky, ShadowRow, rows};
+use relight::eval::shadows::{ScoredSky, ShadowRow, SunRows, rows};
 use relight::inverse::ShadowSettings;
 use relight::probe::ProbeSampler;
 use std::path::{Path, PathBuf};
@@ -44,6 +44,10 @@ pub struct ShadowsArgs {
     /// A fixed regularization strength instead of GCV's choice (to see the trade).
     #[arg(long)]
     pub lambda: Option<f64>,
+    /// Leave out the rows with the sun and lamps as disks of their own (`probe+sun`,
+    /// `shadows+sun`).
+    #[arg(long)]
+    pub no_sun: bool,
 }
 
 /// Run the bench.
@@ -78,6 +82,14 @@ pub fn run(args: &ShadowsArgs) -> anyhow::Result<Vec<ShadowRow>> {
     );
     let probe = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
     let sampler = ProbeSampler::new(&probe, bundle.dome());
+    let detector = relight::sun::SunDetector::new(&probe, relight::sun::SunRule::default());
+    let sun = (!args.no_sun).then(|| SunRows {
+        camera: &p.camera,
+        scene: &p.scene,
+        detector: &detector,
+        sampler: &sampler,
+        settings: relight::sun::SunSettings::default(),
+    });
     let mut all = Vec::new();
     for (k, (name, env)) in skies.iter().enumerate() {
         let bar = progress::rows(&format!("truth {name}"), u64::from(p.camera.size().1));
@@ -93,7 +105,7 @@ pub fn run(args: &ShadowsArgs) -> anyhow::Result<Vec<ShadowRow>> {
         )
         .map_err(|e| anyhow::anyhow!("sky {name}: {e}"))?;
         bar.finish_and_clear();
-        let r = rows(&bundle, &sky, &mut light, &args.noise);
+        let r = rows(&bundle, &sky, &mut light, &args.noise, sun.as_ref());
         print_rows(&r);
         all.extend(r);
     }
@@ -110,7 +122,7 @@ pub fn run(args: &ShadowsArgs) -> anyhow::Result<Vec<ShadowRow>> {
 
 fn print_rows(rows: &[ShadowRow]) {
     println!(
-        "{:<14} {:<8} {:<12} {:>6} {:>9} {:>9} {:>6} {:>6} {:>9} {:>6} {:>9} {:>8} {:>7} {:>8}",
+        "{:<14} {:<11} {:<12} {:>6} {:>9} {:>9} {:>6} {:>6} {:>9} {:>6} {:>9} {:>8} {:>7} {:>8} {:>4} {:>7}",
         "sky",
         "light",
         "case",
@@ -124,11 +136,13 @@ fn print_rows(rows: &[ShadowRow]) {
         "condition",
         "residual",
         "solves",
-        "ms"
+        "ms",
+        "suns",
+        "sun err"
     );
     for r in rows {
         println!(
-            "{:<14} {:<8} {:<12} {:>6.3} {:>8.2}% {:>8.2}% {:>6} {:>6.3} {:>9.2e} {:>6.1} {:>9.2e} {:>8.4} {:>6}{} {:>8.1}",
+            "{:<14} {:<11} {:<12} {:>6.3} {:>8.2}% {:>8.2}% {:>6} {:>6.3} {:>9.2e} {:>6.1} {:>9.2e} {:>8.4} {:>6}{} {:>8.1} {:>4} {:>7}",
             r.sky,
             r.light,
             r.case,
@@ -143,7 +157,10 @@ fn print_rows(rows: &[ShadowRow]) {
             r.residual,
             r.solves,
             if r.converged { " " } else { "!" },
-            r.ms
+            r.ms,
+            r.suns,
+            r.sun_error_deg
+                .map_or("-".to_string(), |e| format!("{e:.2}°"))
         );
     }
 }

@@ -3,7 +3,7 @@
 
 use super::bake::cached_bundle;
 use anyhow::Context;
-use relight::blend::{BlendSums, tiled::blend_into};
+use relight::assemble::StillLight;
 use relight::composite::Compositor;
 use relight::config::Pipeline;
 use relight::inverse::ShadowSettings;
@@ -58,49 +58,6 @@ pub(super) fn read_probe_image(probe: &Path) -> anyhow::Result<relight::stream::
     })
 }
 
-/// `relight still --probe`: the light from a probe image taken with the photo.
-fn with_probe(
-    p: &Pipeline,
-    photo: &Path,
-    output: &Path,
-    probe: &Path,
-    scale: f32,
-) -> anyhow::Result<()> {
-    use relight::probe::ProbeSampler;
-    if !(scale.is_finite() && scale > 0.0) {
-        anyhow::bail!(
-            "--probe-scale {scale}: expected a positive factor (1 when the probe image and the photo were exposed alike)"
-        );
-    }
-    let bytes = read_photo(p, photo, &p.path)?;
-    let bundle = cached_bundle(p, &p.cache_path())?;
-    let calib = relight::assemble::probe_calib(p)?;
-    let sampler = ProbeSampler::new(&calib, relight::light::sampling_dome(&bundle));
-    let image = read_probe_image(probe)?;
-    let frame = image.view();
-    let w = sampler
-        .sample(&frame)
-        .with_context(|| format!("sampling the probe image {}", probe.display()))?;
-    let r: Vec<glam::Vec3> = w.radiance.iter().map(|v| *v * scale).collect();
-    let energy = relight::prune::cell_energy(&bundle);
-    let variation = relight::cut::fine_variation(&bundle);
-    let cut = relight::light::check_cut(&bundle, p.file.run.cut)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", p.path.display()))?;
-    let c = relight::light::choose(&bundle, &energy, &variation, p.file.run.pruning, cut, &r);
-    eprintln!(
-        "light: the probe image {} ({} cells, {} kept)",
-        probe.display(),
-        r.len(),
-        c.report.kept.len()
-    );
-    let mut sums = BlendSums::default();
-    blend_into(&bundle, &c.weights, &c.report.kept, &mut sums);
-    let (cw, chh) = p.camera.size();
-    let mut out = Vec::new();
-    Compositor::default().composite(&bundle, &sums, &bytes, cw, chh, &mut out)?;
-    write_output(output, cw, chh, &out)
-}
-
 fn write_output(output: &Path, w: u32, h: u32, out: &[u8]) -> anyhow::Result<()> {
     if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -131,62 +88,84 @@ pub struct StillArgs<'a> {
 }
 
 pub fn run(a: &StillArgs<'_>) -> anyhow::Result<()> {
-    let (pipeline, photo, output, pixels) = (a.pipeline, a.photo, a.output, a.pixels);
+    let (pipeline, photo, output) = (a.pipeline, a.photo, a.output);
     let p = Pipeline::load(pipeline)?;
-    if let Some((probe, scale)) = a.probe {
-        return with_probe(&p, photo, output, probe, scale);
-    }
-    relight::assemble::check_shadow_scene(&p)?;
+    let light = match a.probe {
+        Some((probe, scale)) => {
+            if !(scale.is_finite() && scale > 0.0) {
+                anyhow::bail!(
+                    "--probe-scale {scale}: expected a positive factor (1 when the probe image and \
+                     the photo were exposed alike)"
+                );
+            }
+            StillLight::Probe {
+                image: read_probe_image(probe)?,
+                scale,
+            }
+        }
+        None => {
+            relight::assemble::check_shadow_scene(&p)?;
+            StillLight::Shadows {
+                settings: ShadowSettings {
+                    max_pixels: a.pixels,
+                    ..p.file.run.light.shadow_settings().unwrap_or_default()
+                },
+                albedo: a.albedo,
+            }
+        }
+    };
+    let from_probe = a.probe.is_some();
     let bytes = read_photo(&p, photo, pipeline)?;
     let (w, h) = p.camera.size();
     let bundle = cached_bundle(&p, &p.cache_path())?;
     let t0 = Instant::now();
-    let mut light = relight::assemble::shadow_light(
-        &p,
-        &bundle,
-        ShadowSettings {
-            max_pixels: pixels,
-            ..Default::default()
-        },
-    )?;
-    if let Some(f) = a.albedo {
-        relight::assemble::apply_albedo_map(&mut light, (w, h), f)?;
-    }
-    eprintln!(
-        "{} ({:.1} s)",
-        relight::assemble::describe_shadow_light(&light),
-        t0.elapsed().as_secs_f64()
-    );
-    let linear = relight::color::decode_srgb8(&bytes);
-    let est = light.estimate(&linear);
-    if !est.observable {
-        anyhow::bail!(
-            "{}: the photo does not determine the light: of its {} observed pixels, {} / {} / {} \
-             are usable (unclipped, finite) in red / green / blue, and each channel needs a tenth \
-             of them, some in the real occluders' shadows; expose it darker (a clipped channel) or \
-             check that the camera calibration matches the photo",
-            photo.display(),
-            light.observation().pixels.len(),
-            est.usable[0],
-            est.usable[1],
-            est.usable[2]
+    let lit =
+        relight::assemble::light_still(&p, &bundle, &bytes, light, &|line| eprintln!("{line}"))
+            .map_err(|e| match a.probe {
+                Some((probe, _)) => anyhow::anyhow!("{}: {e}", probe.display()),
+                None => anyhow::anyhow!(e),
+            })?;
+    let l = &lit.lighting;
+    if let Some(est) = &l.shadow {
+        if !est.observable {
+            anyhow::bail!(
+                "{}: the photo does not determine the light: of its {} observed pixels, {} / {} / {} \
+                 are usable (unclipped, finite) in red / green / blue, and each channel needs a \
+                 fiftieth of them, some in the real occluders' shadows; expose it darker (a clipped \
+                 channel) or check that the camera calibration matches the photo",
+                photo.display(),
+                lit.observation.as_ref().map_or(0, |o| o.pixels.len()),
+                est.usable[0],
+                est.usable[1],
+                est.usable[2]
+            );
+        }
+        eprintln!(
+            "light: lambda {:.2e}, {:.1} effective parameters, condition number {:.3e}, residual \
+             {:.2} %, {} pixels, {} sun(s) from the shadows ({} tried), {:.0} ms",
+            est.lambda,
+            est.effective_parameters,
+            est.condition,
+            100.0 * est.residual,
+            est.pixels,
+            l.suns,
+            est.sun_evaluations,
+            t0.elapsed().as_secs_f64() * 1e3
+        );
+    } else if from_probe {
+        eprintln!(
+            "light: the probe image ({} sources kept, {} as disks of their own)",
+            l.kept, l.suns
         );
     }
-    eprintln!(
-        "light: lambda {:.2e} (GCV), {:.1} effective parameters, condition number {:.3e}, residual \
-         {:.2} %, {} pixels, {:.0} ms",
-        est.lambda,
-        est.effective_parameters,
-        est.condition,
-        100.0 * est.residual,
-        est.pixels,
-        est.solve_ms
-    );
-    let all: Vec<u32> = (0..est.radiance.len() as u32).collect();
-    let mut sums = BlendSums::default();
-    blend_into(&bundle, &est.radiance, &all, &mut sums);
     let compositor = if a.measured_colour {
-        let c = relight::inverse::colour::measure(light.observation(), &linear).ok_or_else(|| {
+        let obs = lit.observation.as_ref().ok_or_else(|| {
+            anyhow::anyhow!(
+                "--shadow-colour measured is measured on the photo's real shadows: not with --probe"
+            )
+        })?;
+        let linear = relight::color::decode_srgb8(&bytes);
+        let c = relight::inverse::colour::measure(obs, &linear).ok_or_else(|| {
             anyhow::anyhow!(
                 "{}: --shadow-colour measured needs at least 16 lit and 16 partly shadowed ground \
                  pixels in the photo to measure the shift from; use --shadow-colour physical",
@@ -203,6 +182,6 @@ pub fn run(a: &StillArgs<'_>) -> anyhow::Result<()> {
         Compositor::default()
     };
     let mut out = Vec::new();
-    compositor.composite(&bundle, &sums, &bytes, w, h, &mut out)?;
+    compositor.composite(&bundle, &l.sums, &bytes, w, h, &mut out)?;
     write_output(output, w, h, &out)
 }

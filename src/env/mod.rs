@@ -12,7 +12,7 @@ mod sky;
 pub use cells::CellsEnv;
 pub use dynamic::MixedSky;
 pub use latlong::{LatLongEnv, LatLongError};
-pub use sky::{ProceduralSky, SkyError, Sun};
+pub use sky::{ProceduralSky, SUN_ANGULAR_RADIUS, SkyError, Sun};
 
 use crate::dome::RingPartition;
 use glam::DVec3;

@@ -6,7 +6,14 @@
 //! - `probe`: the probe frame (bracketed HDR, [`crate::eval::synth`]) sampled on the dome, or
 //! - `shadows`: solved from the camera frame ([`crate::inverse`]),
 //!
-//! blended over every cell and scored by [`accuracy`] (object radiance and shadow ratio). The
+//! blended over every cell and scored by [`accuracy`] (object radiance and shadow ratio). With a
+//! scene to trace disks in ([`SunRows`]) two more lights:
+//! - `probe+sun`: the probe frame's sun and lamps found ([`crate::sun::SunDetector`]) and blended
+//!   as disks of their own beside the rest of the frame on the dome (`[run] sun`), and
+//! - `shadows+sun`: the suns found in the camera frame's shadows and solved beside the cells
+//!   ([`crate::inverse::ShadowLight::estimate_with_suns`]), their disks traced the same way.
+//!
+//! The
 //! cases beside the plain one: `half-hidden` (the shadowed pixels right of their median column
 //! unusable, as if behind the real object), `saturated` (exposed 1.5× brighter: the sunlit floor clips and
 //! is left out), and `no-shadow` (every shadowed pixel unusable: the solver must say the light is
@@ -67,6 +74,13 @@ pub struct ShadowRow {
     pub converged: bool,
     /// Time to sample the probe or solve the frame, ms.
     pub ms: f64,
+    /// Suns (and lamps) blended as disks of their own (the `+sun` rows; 0 in the others).
+    pub suns: usize,
+    /// `shadows+sun`: the angle from each disk found in the shadows to the nearest true source of
+    /// the sky, the largest, degrees (none without a known sky source or a disk).
+    pub sun_error_deg: Option<f64>,
+    /// `shadows+sun`: disks tried by the search in the shadows.
+    pub sun_evaluations: usize,
 }
 
 /// A sky with its truth, ready to score.
@@ -81,6 +95,27 @@ pub struct ScoredSky {
     pub probe_weights: Vec<Vec3>,
     /// Time to sample the probe frame, ms.
     pub probe_ms: f64,
+    /// The probe frame (bracketed HDR), for finding its suns, and its size.
+    pub probe_hdr: Vec<f32>,
+    /// The probe frame's size.
+    pub probe_size: (u32, u32),
+    /// The sky's own disks (a procedural sky's sun and lamps; none for an HDRI).
+    pub true_suns: Vec<crate::env::Sun>,
+}
+
+/// What the rows with suns of their own need: the scene the disks are traced in, the probe's
+/// detector, its sampler (for the frame without its suns) and the search in the shadows.
+pub struct SunRows<'a> {
+    /// The camera.
+    pub camera: &'a crate::scene::Camera,
+    /// The scene model.
+    pub scene: &'a crate::scene::Scene,
+    /// Finds the probe frame's suns.
+    pub detector: &'a crate::sun::SunDetector,
+    /// Samples the frame without them.
+    pub sampler: &'a ProbeSampler,
+    /// `[run] sun`'s settings.
+    pub settings: crate::sun::SunSettings,
 }
 
 impl ScoredSky {
@@ -127,6 +162,9 @@ impl ScoredSky {
             white,
             probe_weights,
             probe_ms,
+            probe_hdr: hdr,
+            probe_size: (probe.lens.width, probe.lens.height),
+            true_suns: env.disks(),
         })
     }
 }
@@ -154,8 +192,45 @@ pub fn score(bundle: &Bundle, sky: &ScoredSky, r: &[Vec3]) -> Accuracy {
     accuracy(bundle, &sums, &sky.truth)
 }
 
+/// Score cell weights `r` and disks `suns` (radiance in truth units) of `bundle` against `sky`,
+/// the disks traced as `[run] sun` traces them.
+pub fn score_with_suns(
+    bundle: &Bundle,
+    sky: &ScoredSky,
+    r: &[Vec3],
+    suns: &[crate::env::Sun],
+    ctx: &SunRows<'_>,
+) -> Accuracy {
+    let all: Vec<u32> = (0..r.len() as u32).collect();
+    let mut sums = BlendSums::default();
+    blend_into(bundle, r, &all, &mut sums);
+    let frames: Vec<crate::sun::SunFrames> = suns
+        .iter()
+        .map(|d| crate::sun::SunFrames::render(ctx.camera, ctx.scene, bundle, d, ctx.settings.side))
+        .collect();
+    let sources: Vec<(&crate::sun::SunFrames, Vec3)> = frames
+        .iter()
+        .zip(suns)
+        .map(|(f, d)| (f, d.radiance.as_vec3()))
+        .collect();
+    crate::sun::SunFrames::add_all(&sources, &mut sums);
+    accuracy(bundle, &sums, &sky.truth)
+}
+
 fn total(r: &[Vec3]) -> f64 {
     crate::inverse::solve::total_luminance(r)
+}
+
+/// The light's total of cells `r` and disks `suns` (each as `L Ω` spread over a mean cell).
+fn total_with_suns(bundle: &Bundle, r: &[Vec3], suns: &[crate::env::Sun]) -> f64 {
+    let cell = bundle.dome().spec().domain.solid_angle() / bundle.dome().len() as f64;
+    total(r)
+        + suns
+            .iter()
+            .map(|s| {
+                f64::from(crate::color::luminance(s.radiance.as_vec3())) * s.solid_angle() / cell
+            })
+            .sum::<f64>()
 }
 
 /// The rows of one sky: the probe, then the light from shadows at each camera noise, then the
@@ -167,8 +242,112 @@ pub fn rows(
     sky: &ScoredSky,
     light: &mut ShadowLight,
     noises: &[f64],
+    sun: Option<&SunRows<'_>>,
+) -> Vec<ShadowRow> {
+    let mut out = shadow_rows(bundle, sky, light, noises, None, &[]);
+    if let Some(ctx) = sun {
+        let (probe_row, probe_suns) = probe_sun_row(bundle, sky, ctx);
+        out.insert(1, probe_row);
+        // Directions against the sky's own disks, or (an HDRI) the probe's.
+        let reference = if sky.true_suns.is_empty() {
+            probe_suns
+        } else {
+            sky.true_suns.clone()
+        };
+        // On a copy: the search adds pixels to its observation, which the next sky's `shadows`
+        // rows must not see.
+        out.extend(
+            shadow_rows(
+                bundle,
+                sky,
+                &mut light.clone(),
+                noises,
+                Some(ctx),
+                &reference,
+            )
+            .into_iter()
+            .skip(1),
+        );
+    }
+    out
+}
+
+/// The largest angle, degrees, from a disk of `found` to the nearest of `reference` (none when
+/// either is empty).
+pub fn sun_error_deg(found: &[crate::env::Sun], reference: &[crate::env::Sun]) -> Option<f64> {
+    if reference.is_empty() || found.is_empty() {
+        return None;
+    }
+    Some(
+        found
+            .iter()
+            .map(|f| {
+                reference
+                    .iter()
+                    .map(|r| f.direction.angle_between(r.direction).to_degrees())
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max),
+    )
+}
+
+/// The `probe+sun` row: the probe frame's suns out of the dome, blended as disks.
+fn probe_sun_row(
+    bundle: &Bundle,
+    sky: &ScoredSky,
+    ctx: &SunRows<'_>,
+) -> (ShadowRow, Vec<crate::env::Sun>) {
+    let t0 = Instant::now();
+    let mut rest = Vec::new();
+    let found = ctx
+        .detector
+        .detect_all(&sky.probe_hdr, ctx.settings.max_sources, &mut rest);
+    let frame = if found.is_empty() {
+        sky.probe_hdr.clone()
+    } else {
+        rest
+    };
+    let (w, h) = sky.probe_size;
+    let r = ctx
+        .sampler
+        .sample(&ProbeFrame::Linear {
+            width: w,
+            height: h,
+            data: &frame,
+        })
+        .map(|w| w.radiance)
+        .unwrap_or_else(|_| sky.probe_weights.clone());
+    let ms = t0.elapsed().as_secs_f64() * 1e3;
+    let suns: Vec<crate::env::Sun> = found.iter().map(|g| g.sun).collect();
+    let a = score_with_suns(bundle, sky, &r, &suns, ctx);
+    let truth_total = total(&sky.probe_weights).max(1e-30);
+    let mut row = row(
+        sky,
+        "probe+sun",
+        "plain",
+        0.004,
+        &a,
+        None,
+        total_with_suns(bundle, &r, &suns) / truth_total,
+        ms,
+    );
+    row.suns = suns.len();
+    row.sun_error_deg = sun_error_deg(&suns, &sky.true_suns);
+    (row, suns)
+}
+
+/// The probe row and the light from shadows' rows of every case, with suns searched for in the
+/// shadows when `sun` is given.
+fn shadow_rows(
+    bundle: &Bundle,
+    sky: &ScoredSky,
+    light: &mut ShadowLight,
+    noises: &[f64],
+    sun: Option<&SunRows<'_>>,
+    reference: &[crate::env::Sun],
 ) -> Vec<ShadowRow> {
     light.reset();
+    let pristine = light.clone();
     let truth_total = total(&sky.probe_weights).max(1e-30);
     let mut out = Vec::new();
     let a = score(bundle, sky, &sky.probe_weights);
@@ -183,15 +362,30 @@ pub fn rows(
         sky.probe_ms,
     ));
     let obs = light.observation().clone();
-    let mut run = |case: &str, gain: f32, noise: f64, hide: &dyn Fn(usize) -> bool, seed: u64| {
+    type Hide<'h> = &'h dyn Fn(&crate::inverse::Observation, usize) -> bool;
+    let mut run = |case: &str, gain: f32, noise: f64, hide: Hide<'_>, seed: u64| {
+        // With suns, each case from the observation of the grid alone (the search adds pixels
+        // along the edges it finds); `no-shadow` keeps the last light, disks included.
+        if sun.is_some() && case != "no-shadow" {
+            *light = pristine.clone();
+        }
         let mut frame = camera_frame(sky, gain, noise as f32, seed);
-        for (j, &p) in obs.pixels.iter().enumerate() {
-            if hide(j) {
+        let now = light.observation();
+        for (j, &p) in now.pixels.iter().enumerate() {
+            if hide(now, j) {
                 frame[p as usize] = [f32::NAN; 3];
             }
         }
         let t0 = Instant::now();
-        let est = light.estimate(&frame);
+        let est = match sun {
+            Some(ctx) => light.estimate_with_suns(
+                &frame,
+                ctx.camera,
+                ctx.scene,
+                &crate::inverse::SunSearch::new(ctx.settings.max_sources, ctx.settings.side),
+            ),
+            None => light.estimate(&frame),
+        };
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         // Camera units → truth units: at this exposure, or, for the last good estimate the solver
         // fell back to, at the plain cases' exposure it was solved at.
@@ -201,20 +395,38 @@ pub fn rows(
             sky.white
         };
         let r: Vec<Vec3> = est.radiance.iter().map(|v| *v * scale).collect();
-        let a = score(bundle, sky, &r);
-        out.push(row(
+        let suns: Vec<crate::env::Sun> = est
+            .suns
+            .iter()
+            .map(|d| crate::env::Sun {
+                radiance: d.radiance * f64::from(scale),
+                ..*d
+            })
+            .collect();
+        let a = match sun {
+            Some(ctx) => score_with_suns(bundle, sky, &r, &suns, ctx),
+            None => score(bundle, sky, &r),
+        };
+        let mut row = row(
             sky,
-            "shadows",
+            if sun.is_some() {
+                "shadows+sun"
+            } else {
+                "shadows"
+            },
             case,
             noise,
             &a,
             Some(&est),
-            total(&r) / truth_total,
+            total_with_suns(bundle, &r, &suns) / truth_total,
             ms,
-        ));
+        );
+        row.suns = suns.len();
+        row.sun_error_deg = sun_error_deg(&suns, reference);
+        out.push(row);
     };
     for (k, &noise) in noises.iter().enumerate() {
-        run("plain", 1.0, noise, &|_| false, k as u64);
+        run("plain", 1.0, noise, &|_, _| false, k as u64);
     }
     let noise = noises.first().copied().unwrap_or(0.0);
     // Half the shadow hidden: shadowed pixels right of their median column.
@@ -228,13 +440,13 @@ pub fn rows(
         "half-hidden",
         1.0,
         noise,
-        &|j| obs.shadowed[j] && obs.pixels[j] % obs.width > median,
+        &|o, j| o.shadowed[j] && o.pixels[j] % o.width > median,
         7,
     );
     // No shadow before the saturated case: its fallback is then the half-hidden light, solved at
     // the plain exposure the row is scored at.
-    run("no-shadow", 1.0, noise, &|j| obs.shadowed[j], 9);
-    run("saturated", SATURATED_GAIN, noise, &|_| false, 8);
+    run("no-shadow", 1.0, noise, &|o, j| o.shadowed[j], 9);
+    run("saturated", SATURATED_GAIN, noise, &|_, _| false, 8);
     out
 }
 
@@ -267,5 +479,8 @@ fn row(
         solves: est.map_or(0, |e| e.solves),
         converged: est.is_none_or(|e| e.converged),
         ms,
+        suns: 0,
+        sun_error_deg: None,
+        sun_evaluations: est.map_or(0, |e| e.sun_evaluations),
     }
 }

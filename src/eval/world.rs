@@ -240,7 +240,7 @@ impl<'a> World<'a> {
         // camera's white.
         let probe = bracketed_hdr(&render_probe(env, self.probe, 2), white, 0.004, seed);
         // The sun as its own source: out of the probe the dome sees.
-        let (suns, dome_probe) = self.take_out_sources(&probe);
+        let (mut suns, dome_probe) = self.take_out_sources(&probe);
         let weights = self.sampler.sample(&ProbeFrame::Linear {
             width: self.probe.lens.width,
             height: self.probe.lens.height,
@@ -258,17 +258,54 @@ impl<'a> World<'a> {
         );
         // The light in the probe's units: the probe's radiance, or the light solved from the camera
         // frame's shadows (camera units, times the camera's full scale).
-        let radiance = match &mut self.shadows {
+        // With `[run] sun` the light from shadows finds the suns in them, solved as disks.
+        let mut shadow_suns: Vec<crate::env::Sun> = Vec::new();
+        let radiance: Vec<Vec3> = match &mut self.shadows {
             Some(light) => {
                 let linear = crate::color::decode_srgb8(&camera);
-                let est = light.estimate(&linear);
+                let est = match &self.sun {
+                    Some(s) => light.estimate_with_suns(
+                        &linear,
+                        &p.camera,
+                        &p.scene,
+                        &crate::inverse::SunSearch::new(s.settings.max_sources, s.settings.side),
+                    ),
+                    None => light.estimate(&linear),
+                };
+                shadow_suns = est
+                    .suns
+                    .iter()
+                    .map(|d| crate::env::Sun {
+                        radiance: d.radiance * f64::from(white),
+                        ..*d
+                    })
+                    .collect();
                 est.radiance.iter().map(|v| *v * white).collect()
             }
             None => weights.radiance.clone(),
         };
+        if let (Some(light), false) = (&self.sun, shadow_suns.is_empty()) {
+            if !light.fresh(&self.sun_frames, &shadow_suns) {
+                self.sun_frames = light.tracer.trace(&shadow_suns);
+            }
+            suns = light
+                .usable(&self.sun_frames, &shadow_suns)
+                .into_iter()
+                .zip(&shadow_suns)
+                .map(|(k, d)| (k.expect("frames for every source"), d.radiance.as_vec3()))
+                .collect();
+        }
         // Blend weights in camera units: radiance divided by the camera's full scale (every
-        // source's blend, the bundle's best, from the whole probe).
-        let r: Vec<Vec3> = radiance.iter().map(|v| *v / white).collect();
+        // source's blend, the bundle's best, from the whole probe; the disks found in the
+        // shadows in their cells).
+        let mut r: Vec<Vec3> = radiance.iter().map(|v| *v / white).collect();
+        for d in &shadow_suns {
+            if let Some(c) = self.bundle.dome().cell_of_f64(d.direction) {
+                let c = c as usize;
+                let cell = self.bundle.dome().cells()[c].solid_angle;
+                r[c] += d.radiance.as_vec3() / white * (d.solid_angle() / cell) as f32;
+            }
+        }
         // With the sun as its own source the dome sees the probe without it.
         let radiance = match &dome_probe {
             Some(rest) => {

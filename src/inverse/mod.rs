@@ -34,6 +34,8 @@ pub mod nnls;
 pub mod observe;
 pub mod regularize;
 pub mod solve;
+pub mod sun;
 
 pub use observe::{Observation, observe};
 pub use solve::{ShadowEstimate, ShadowLight, ShadowSettings};
+pub use sun::SunSearch;

@@ -12,7 +12,7 @@
 //! regularizer ([`super::regularize`]) gives it its neighbours' light.
 
 use crate::dome::Dome;
-use crate::scene::{Camera, Scene, SurfaceKind};
+use crate::scene::{Camera, Scene, SurfaceKind, SurfacePoint};
 use crate::transport::{cosine_integrals, point_transport};
 use glam::{DVec2, DVec3, Vec3};
 use nalgebra::DMatrix;
@@ -40,10 +40,17 @@ pub struct Observation {
     pub shadowed: Vec<bool>,
     /// Whether it is on the ground (else on a real occluder's proxy).
     pub on_ground: Vec<bool>,
+    /// The surface point each observed pixel sees (for the transport of sources off the dome:
+    /// a sun searched for, [`super::ShadowLight::estimate_with_suns`]).
+    pub points: Vec<SurfacePoint>,
     /// `T_ji`, one row per pixel, one column per cell.
     pub transport: DMatrix<f64>,
     /// Per cell: observed pixels from which it is occluded.
     pub shadow_coverage: Vec<u32>,
+    /// Shadow rays per side of each cell's strata, as the bake's.
+    pub strata: u32,
+    /// The bake's seed (the strata's jitter).
+    pub seed: u64,
 }
 
 impl Observation {
@@ -57,6 +64,68 @@ impl Observation {
     /// Observed pixels in a real shadow.
     pub fn shadowed_count(&self) -> usize {
         self.shadowed.iter().filter(|s| **s).count()
+    }
+}
+
+/// A candidate pixel that sees the real scene: its index, albedo, transport row, the cells it is
+/// occluded from, whether it is on the ground, and its surface point.
+type Candidate = (u32, Vec3, Vec<f32>, Vec<u32>, bool, SurfacePoint);
+
+/// How the candidates' transport is computed: the scene and the bake's sampling.
+struct Observer<'a> {
+    camera: &'a Camera,
+    scene: &'a Scene,
+    dome: &'a Dome,
+    ground: Vec<f64>,
+    strata: u32,
+    seed: u64,
+}
+
+impl Observer<'_> {
+    /// Pixel `(x, y)` as a candidate, if it sees the real scene.
+    fn candidate(&self, x: u32, y: u32) -> Option<Candidate> {
+        let (w, _) = self.camera.size();
+        let index = y * w + x;
+        let origin = self.camera.position.as_vec3();
+        let dir = self
+            .camera
+            .ray(DVec2::new(f64::from(x) + 0.5, f64::from(y) + 0.5))?;
+        let hit = self.scene.intersect(origin, dir, false)?;
+        if matches!(hit.kind, SurfaceKind::Object(_)) {
+            return None;
+        }
+        let t = point_transport(
+            self.scene,
+            self.dome,
+            &self.ground,
+            &hit,
+            (self.strata, None),
+            self.seed,
+            u64::from(index),
+            None,
+        );
+        let own;
+        let e = if hit.kind == SurfaceKind::Ground {
+            &self.ground
+        } else {
+            own = cosine_integrals(self.dome, hit.normal.as_dvec3());
+            &own
+        };
+        let occluded: Vec<u32> = (0..self.dome.len())
+            .filter(|&i| {
+                let free = e[i] * FRAC_1_PI;
+                free > 1e-9 && f64::from(t.without_object[i]) < SHADOWED * free
+            })
+            .map(|i| i as u32)
+            .collect();
+        Some((
+            index,
+            hit.albedo,
+            t.without_object,
+            occluded,
+            hit.kind == SurfaceKind::Ground,
+            hit,
+        ))
     }
 }
 
@@ -77,56 +146,21 @@ pub fn observe(
         .sqrt()
         .ceil() as u32)
         .max(1);
-    let ground = cosine_integrals(dome, DVec3::Z);
-    let origin = camera.position.as_vec3();
+    let observer = Observer {
+        camera,
+        scene,
+        dome,
+        ground: cosine_integrals(dome, DVec3::Z),
+        strata,
+        seed,
+    };
     let grid: Vec<(u32, u32)> = (0..h)
         .step_by(stride as usize)
         .flat_map(|y| (0..w).step_by(stride as usize).map(move |x| (x, y)))
         .collect();
-    // (pixel, albedo, transport row, occluded cells, on the ground) of every candidate that sees
-    // the real scene.
-    type Candidate = (u32, Vec3, Vec<f32>, Vec<u32>, bool);
     let candidates: Vec<Candidate> = grid
         .par_iter()
-        .filter_map(|&(x, y)| {
-            let index = y * w + x;
-            let dir = camera.ray(DVec2::new(f64::from(x) + 0.5, f64::from(y) + 0.5))?;
-            let hit = scene.intersect(origin, dir, false)?;
-            if matches!(hit.kind, SurfaceKind::Object(_)) {
-                return None;
-            }
-            let t = point_transport(
-                scene,
-                dome,
-                &ground,
-                &hit,
-                (strata, None),
-                seed,
-                u64::from(index),
-                None,
-            );
-            let own;
-            let e = if hit.kind == SurfaceKind::Ground {
-                &ground
-            } else {
-                own = cosine_integrals(dome, hit.normal.as_dvec3());
-                &own
-            };
-            let occluded: Vec<u32> = (0..n)
-                .filter(|&i| {
-                    let free = e[i] * FRAC_1_PI;
-                    free > 1e-9 && f64::from(t.without_object[i]) < SHADOWED * free
-                })
-                .map(|i| i as u32)
-                .collect();
-            Some((
-                index,
-                hit.albedo,
-                t.without_object,
-                occluded,
-                hit.kind == SurfaceKind::Ground,
-            ))
-        })
+        .filter_map(|&(x, y)| observer.candidate(x, y))
         .collect();
     let shadowed: Vec<usize> = (0..candidates.len())
         .filter(|&k| !candidates[k].3.is_empty())
@@ -140,26 +174,77 @@ pub fn observe(
     keep.extend(thin(&lit, lit_quota));
     keep.sort_unstable();
     let keep = thin(&keep, max_pixels.max(1));
-    let mut coverage = vec![0u32; n];
-    let m = keep.len();
-    let mut transport = DMatrix::zeros(m, n);
-    for (r, &k) in keep.iter().enumerate() {
-        for (c, v) in candidates[k].2.iter().enumerate() {
-            transport[(r, c)] = f64::from(*v);
-        }
-        for &i in &candidates[k].3 {
-            coverage[i as usize] += 1;
-        }
-    }
-    Observation {
+    let mut obs = Observation {
         width: w,
         height: h,
-        pixels: keep.iter().map(|&k| candidates[k].0).collect(),
-        albedo: keep.iter().map(|&k| candidates[k].1).collect(),
-        shadowed: keep.iter().map(|&k| !candidates[k].3.is_empty()).collect(),
-        on_ground: keep.iter().map(|&k| candidates[k].4).collect(),
-        transport,
-        shadow_coverage: coverage,
+        pixels: Vec::new(),
+        albedo: Vec::new(),
+        shadowed: Vec::new(),
+        on_ground: Vec::new(),
+        points: Vec::new(),
+        transport: DMatrix::zeros(0, n),
+        shadow_coverage: vec![0u32; n],
+        strata,
+        seed,
+    };
+    let mut candidates: Vec<Option<Candidate>> = candidates.into_iter().map(Some).collect();
+    obs.push(keep.iter().filter_map(|&k| candidates[k].take()).collect());
+    obs
+}
+
+impl Observation {
+    /// Append `more` candidates' rows.
+    fn push(&mut self, more: Vec<Candidate>) {
+        let (m0, n) = (self.pixels.len(), self.transport.ncols());
+        let mut transport = DMatrix::zeros(m0 + more.len(), n);
+        transport
+            .view_mut((0, 0), (m0, n))
+            .copy_from(&self.transport);
+        for (r, c) in more.into_iter().enumerate() {
+            for (i, v) in c.2.iter().enumerate() {
+                transport[(m0 + r, i)] = f64::from(*v);
+            }
+            for &i in &c.3 {
+                self.shadow_coverage[i as usize] += 1;
+            }
+            self.pixels.push(c.0);
+            self.albedo.push(c.1);
+            self.shadowed.push(!c.3.is_empty());
+            self.on_ground.push(c.4);
+            self.points.push(c.5);
+        }
+        self.transport = transport;
+    }
+
+    /// Observe `pixels` too (image indices; those already observed or not of the real scene are
+    /// skipped), with the sampling the observation was made with: the light from shadows adds the
+    /// pixels along a sun's shadow edge this way, where the grid of [`observe`] is too coarse to
+    /// place it. Returns how many were added.
+    pub fn extend_with(
+        &mut self,
+        camera: &Camera,
+        scene: &Scene,
+        dome: &Dome,
+        pixels: &[u32],
+    ) -> usize {
+        let observer = Observer {
+            camera,
+            scene,
+            dome,
+            ground: cosine_integrals(dome, DVec3::Z),
+            strata: self.strata,
+            seed: self.seed,
+        };
+        let have: std::collections::HashSet<u32> = self.pixels.iter().copied().collect();
+        let w = self.width;
+        let more: Vec<Candidate> = pixels
+            .par_iter()
+            .filter(|p| !have.contains(p))
+            .filter_map(|&p| observer.candidate(p % w, p / w))
+            .collect();
+        let added = more.len();
+        self.push(more);
+        added
     }
 }
 

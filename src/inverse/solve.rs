@@ -44,6 +44,17 @@ pub struct ShadowEstimate {
     /// Radiance per cell in camera units: the blend weights.
     #[serde(skip)]
     pub radiance: Vec<Vec3>,
+    /// Radiance of each extra source solved beside the cells (a sun's disk), camera units.
+    #[serde(skip)]
+    pub extra_radiance: Vec<Vec3>,
+    /// The suns (and lamps) found in the shadows and solved beside the cells
+    /// ([`ShadowLight::estimate_with_suns`]): direction, angular radius and radiance in camera
+    /// units; empty without a search or when the shadows show none.
+    #[serde(skip)]
+    pub suns: Vec<crate::env::Sun>,
+    /// Directions and sizes tried by this frame's search for suns (0: none searched, the last
+    /// ones kept).
+    pub sun_evaluations: usize,
     /// Whether this frame determined the light; false: too few usable pixels (a black, saturated
     /// or broken frame, no shadow in view) and `radiance` is the last good estimate (zero before
     /// the first).
@@ -69,6 +80,37 @@ pub struct ShadowEstimate {
     pub solve_ms: f64,
 }
 
+/// A camera frame's right-hand sides ([`ShadowLight::frame`]).
+#[derive(Debug, Clone)]
+pub(super) struct Frame {
+    /// `I/ρ` per channel, zero where not usable.
+    pub b: [DVector<f64>; 3],
+    /// Which rows each channel can use.
+    pub valid: [Vec<bool>; 3],
+    /// Per channel, `TᵀT` over its usable rows when some are not (made on first use: a search
+    /// for suns solves a channel many times).
+    grams: [std::sync::OnceLock<DMatrix<f64>>; 3],
+    /// Per channel, `Tᵀb`.
+    tb: [std::sync::OnceLock<DVector<f64>>; 3],
+}
+
+/// One channel's solve ([`ShadowLight::solve_channel`]).
+#[derive(Debug, Clone)]
+pub(super) struct ChannelSolve {
+    /// The cells' radiances, then the extra sources'.
+    pub x: Vec<f64>,
+    /// `‖A x − b‖²`.
+    pub rss: f64,
+    /// The penalized objective at `x`: `rss` plus the penalty.
+    pub objective: f64,
+    /// `‖b‖²`.
+    pub bb: f64,
+    /// Cholesky solves.
+    pub solves: usize,
+    /// Whether the NNLS reached its KKT point.
+    pub converged: bool,
+}
+
 /// The light-from-shadows solver of one observation.
 #[derive(Debug, Clone)]
 pub struct ShadowLight {
@@ -80,6 +122,11 @@ pub struct ShadowLight {
     lambda: Option<f64>,
     last: Option<[Vec<f64>; 3]>,
     last_radiance: Vec<Vec3>,
+    /// The dome solved for (its cells' directions for the sun search, its transport for the
+    /// pixels added along a sun's shadow edge).
+    dome: Dome,
+    /// The suns found in the shadows so far ([`ShadowLight::estimate_with_suns`]).
+    pub(super) found: super::sun::FoundSuns,
 }
 
 impl ShadowLight {
@@ -103,12 +150,40 @@ impl ShadowLight {
             reg,
             lambda: settings.lambda,
             last: None,
+            dome: dome.clone(),
+            found: Default::default(),
         }
     }
 
     /// The observation solved from.
     pub fn observation(&self) -> &Observation {
         &self.obs
+    }
+
+    /// The dome's cells it solves for.
+    pub fn dome_cells(&self) -> &[crate::dome::Cell] {
+        self.dome.cells()
+    }
+
+    /// Observe `pixels` too ([`Observation::extend_with`]: the scene model's albedo, the bake's
+    /// sampling) and solve from them from now on; the regularizer's spectrum is computed again
+    /// and the last light kept as the warm start. Returns how many were added.
+    pub fn add_pixels(
+        &mut self,
+        camera: &crate::scene::Camera,
+        scene: &crate::scene::Scene,
+        pixels: &[u32],
+    ) -> usize {
+        let added = self.obs.extend_with(camera, scene, &self.dome, pixels);
+        if added > 0 {
+            self.gram = self.obs.transport.transpose() * &self.obs.transport;
+            self.reg = Regularizer::with_penalty(
+                &self.gram,
+                self.obs.pixels.len(),
+                self.reg.penalty.clone(),
+            );
+        }
+        added
     }
 
     /// The settings it solves with.
@@ -156,7 +231,16 @@ impl ShadowLight {
     /// # Panics
     /// If `linear` is not of the observation's size.
     pub fn estimate(&mut self, linear: &[[f32; 3]]) -> ShadowEstimate {
-        let t0 = Instant::now();
+        self.estimate_with(linear, &[])
+    }
+
+    /// The usable right-hand sides of camera frame `linear`, per channel: `b = I/ρ` on the rows
+    /// that are finite, non-negative and unsaturated (a warm lamp clips red before green: each
+    /// channel keeps the rows it can use), zero elsewhere.
+    ///
+    /// # Panics
+    /// If `linear` is not of the observation's size.
+    pub(super) fn frame(&self, linear: &[[f32; 3]]) -> Frame {
         let obs = &self.obs;
         assert_eq!(
             linear.len(),
@@ -164,9 +248,6 @@ impl ShadowLight {
             "a frame of the camera's size"
         );
         let m = obs.pixels.len();
-        let n = obs.transport.ncols();
-        // Usable values, per channel: finite, non-negative and unsaturated (a warm lamp clips red
-        // before green: each channel keeps the rows it can use).
         let mut valid = [vec![false; m], vec![false; m], vec![false; m]];
         let mut b = [DVector::zeros(m), DVector::zeros(m), DVector::zeros(m)];
         for (j, &p) in obs.pixels.iter().enumerate() {
@@ -178,49 +259,223 @@ impl ShadowLight {
                 }
             }
         }
-        let used = |c: usize| valid[c].iter().filter(|v| **v).count();
-        let shadowed_used = |c: usize| (0..m).filter(|&j| valid[c][j] && obs.shadowed[j]).count();
-        let bright = b.iter().map(|v| v.norm_squared()).sum::<f64>() > 0.0;
-        // A channel is solved from its own pixels when at least 1 in MIN_USABLE_FRACTION of them
-        // is usable, some of them shadowed.
-        let enough = |c: usize| used(c) * MIN_USABLE_FRACTION >= m && shadowed_used(c) > 0;
+        Frame {
+            b,
+            valid,
+            grams: Default::default(),
+            tb: Default::default(),
+        }
+    }
+
+    /// `λ`: the settings' or the one chosen before, else GCV's on green (the channel the light's
+    /// shape is solved in) over its usable rows — when some were left out, on their own spectrum
+    /// (once: `λ` is kept from then on).
+    pub(super) fn lambda_for(&mut self, f: &Frame) -> f64 {
+        if let Some(l) = self.lambda {
+            return l;
+        }
+        let obs = &self.obs;
+        let m = obs.pixels.len();
+        let rows = &f.valid[1];
+        let mut lum = f.b[1].clone();
+        let masked_reg;
+        let reg = if rows.iter().all(|r| *r) {
+            &self.reg
+        } else {
+            for j in 0..m {
+                if !rows[j] {
+                    lum[j] = 0.0;
+                }
+            }
+            let count = rows.iter().filter(|r| **r).count();
+            masked_reg = Regularizer::with_penalty(
+                &masked_gram(&self.gram, &obs.transport, rows),
+                count,
+                self.reg.penalty.clone(),
+            );
+            &masked_reg
+        };
+        let tl = obs.transport.tr_mul(&lum);
+        let (l, _) = reg.gcv(&tl, lum.norm_squared());
+        *self.lambda.insert(l)
+    }
+
+    /// GCV's `λ` for the cells when `extra` sources (unregularized columns, see
+    /// [`ShadowLight::solve_channel`]) are solved beside them, on green's usable rows of `f`: the
+    /// extra unknowns projected out (variable projection), `T' = (I − P_S) T`, `b' = (I − P_S) b`
+    /// with `P_S` the projector on the columns, and GCV on `T'`'s spectrum with `m − k` rows. A
+    /// sun's crisp shadow is then the sun's to explain, not high-frequency cells' (without the
+    /// column GCV keeps nearly every cell free).
+    pub(super) fn lambda_with(&self, f: &Frame, extra: &[DVector<f64>]) -> f64 {
+        let obs = &self.obs;
+        let (m, k) = (obs.pixels.len(), extra.len());
+        let valid = &f.valid[1];
+        let gram = if valid.iter().all(|v| *v) {
+            &self.gram
+        } else {
+            f.grams[1].get_or_init(|| masked_gram(&self.gram, &obs.transport, valid))
+        };
+        let tb = f.tb[1].get_or_init(|| obs.transport.tr_mul(&f.b[1]));
+        let rows = valid.iter().filter(|v| **v).count();
+        let bb = f.b[1].norm_squared();
+        let (g, tb, bb) = if k == 0 {
+            (gram.clone(), tb.clone(), bb)
+        } else {
+            let s = DMatrix::from_fn(m, k, |j, q| if valid[j] { extra[q][j] } else { 0.0 });
+            let cross = obs.transport.tr_mul(&s);
+            let mut ss = s.tr_mul(&s);
+            for q in 0..k {
+                ss[(q, q)] += 1e-12 * ss[(q, q)].max(f64::MIN_POSITIVE);
+            }
+            let Some(ch) = ss.cholesky() else {
+                return self.lambda.unwrap_or(0.0);
+            };
+            let sb = s.tr_mul(&f.b[1]);
+            let w = ch.solve(&cross.transpose());
+            let u = ch.solve(&sb);
+            (
+                gram - &cross * &w,
+                tb - &cross * &u,
+                (bb - sb.dot(&u)).max(0.0),
+            )
+        };
+        let reg =
+            Regularizer::with_penalty(&g, rows.saturating_sub(k).max(1), self.reg.penalty.clone());
+        reg.gcv(&tb, bb).0
+    }
+
+    /// Keep `lambda` from now on (unless the settings fix one).
+    pub(super) fn keep_lambda(&mut self, lambda: f64) {
+        if self.settings.lambda.is_none() {
+            self.lambda = Some(lambda);
+        }
+    }
+
+    /// Channel `c` of `f` solved at `lambda` with the dome's cells and `extra` sources beside
+    /// them (one column of transport per source, one value per observed pixel: a sun's disk),
+    /// each one more non-negative unknown without the cells' smoothness penalty:
+    ///
+    /// ```text
+    /// minimize ‖T L + S σ − b‖² + λ² ‖R L‖² + ε_S ‖σ‖²   over L ≥ 0, σ ≥ 0
+    /// ```
+    ///
+    /// (`ε_S = 10⁻⁹ · SᵀS`'s diagonal: only to keep the system positive definite). `warm` starts
+    /// the NNLS (a shorter one is padded with zeros).
+    pub(super) fn solve_channel(
+        &self,
+        f: &Frame,
+        c: usize,
+        lambda: f64,
+        extra: &[DVector<f64>],
+        warm: Option<&[f64]>,
+    ) -> ChannelSolve {
+        let obs = &self.obs;
+        let (m, n, k) = (obs.pixels.len(), obs.transport.ncols(), extra.len());
+        let valid = &f.valid[c];
+        let gram = if valid.iter().all(|v| *v) {
+            &self.gram
+        } else {
+            f.grams[c].get_or_init(|| masked_gram(&self.gram, &obs.transport, valid))
+        };
+        let tb = f.tb[c]
+            .get_or_init(|| obs.transport.tr_mul(&f.b[c]))
+            .clone();
+        let (data, g) = if k == 0 {
+            (std::borrow::Cow::Borrowed(gram), tb)
+        } else {
+            let s = DMatrix::from_fn(m, k, |j, q| if valid[j] { extra[q][j] } else { 0.0 });
+            let cross = obs.transport.tr_mul(&s);
+            let ss = s.tr_mul(&s);
+            let mut data = DMatrix::zeros(n + k, n + k);
+            data.view_mut((0, 0), (n, n)).copy_from(gram);
+            data.view_mut((0, n), (n, k)).copy_from(&cross);
+            data.view_mut((n, 0), (k, n)).copy_from(&cross.transpose());
+            data.view_mut((n, n), (k, k)).copy_from(&ss);
+            let mut g = DVector::zeros(n + k);
+            g.rows_mut(0, n).copy_from(&tb);
+            g.rows_mut(n, k).copy_from(&s.tr_mul(&f.b[c]));
+            (std::borrow::Cow::Owned(data), g)
+        };
+        let mut system = data.clone().into_owned();
+        {
+            let mut cells = system.view_mut((0, 0), (n, n));
+            cells += &self.reg.penalty * (lambda * lambda);
+        }
+        for q in n..n + k {
+            system[(q, q)] += 1e-9 * data[(q, q)].max(f64::MIN_POSITIVE);
+        }
+        let warm: Option<Vec<f64>> = match warm {
+            Some(w) => Some(
+                (0..n + k)
+                    .map(|i| w.get(i).copied().unwrap_or(0.0))
+                    .collect(),
+            ),
+            None => unconstrained_clipped(&system, &g),
+        };
+        let s = nnls::solve(&system, &g, warm.as_deref());
+        // The residual from the Gram form: ‖Ax − b‖² = xᵀ(AᵀA)x − 2xᵀ(Aᵀb) + ‖b‖² over the rows
+        // used (b is zero on the others); the objective adds the penalty.
+        let x = DVector::from_column_slice(&s.x);
+        let bb = f.b[c].norm_squared();
+        let xgx = (x.transpose() * data.as_ref() * &x)[0];
+        let xsx = (x.transpose() * &system * &x)[0];
+        ChannelSolve {
+            rss: (xgx - 2.0 * x.dot(&g) + bb).max(0.0),
+            objective: (xsx - 2.0 * x.dot(&g) + bb).max(0.0),
+            bb,
+            solves: s.solves,
+            converged: s.converged,
+            x: s.x,
+        }
+    }
+
+    /// [`ShadowLight::estimate`] with `extra` sources beside the dome's cells (see
+    /// [`ShadowLight::solve_channel`]): the estimate's `radiance` is the cells', and
+    /// `extra_radiance` one value per extra source.
+    pub(super) fn estimate_with(
+        &mut self,
+        linear: &[[f32; 3]],
+        extra: &[DVector<f64>],
+    ) -> ShadowEstimate {
+        self.estimate_frame(linear, extra).0
+    }
+
+    /// [`ShadowLight::estimate_with`], and the frame it was solved from.
+    pub(super) fn estimate_frame(
+        &mut self,
+        linear: &[[f32; 3]],
+        extra: &[DVector<f64>],
+    ) -> (ShadowEstimate, Frame) {
+        let t0 = Instant::now();
+        let f = self.frame(linear);
+        let m = self.obs.pixels.len();
+        let n = self.obs.transport.ncols();
+        let (usable, solvable, bright) = {
+            let (valid, b) = (&f.valid, &f.b);
+            let used = |c: usize| valid[c].iter().filter(|v| **v).count();
+            let shadowed_used = |c: usize| {
+                (0..m)
+                    .filter(|&j| valid[c][j] && self.obs.shadowed[j])
+                    .count()
+            };
+            // A channel is solved from its own pixels when at least 1 in MIN_USABLE_FRACTION of
+            // them is usable, some of them shadowed; a channel clipped almost everywhere (blue
+            // under a blue sky, red under a warm lamp, with the exposure set on green) takes
+            // green's light times its ratio to green.
+            let enough = |c: usize| used(c) * MIN_USABLE_FRACTION >= m && shadowed_used(c) > 0;
+            let bright = b.iter().map(|v| v.norm_squared()).sum::<f64>() > 0.0;
+            (
+                [used(0), used(1), used(2)],
+                std::array::from_fn::<bool, 3, _>(enough),
+                bright,
+            )
+        };
         // Too little left in green (the channel the light's shape is solved in), or no light at
         // all: the last good light.
-        if !enough(1) || !bright {
-            return self.fallback(t0, [used(0), used(1), used(2)]);
+        if !solvable[1] || !bright {
+            return (self.fallback(t0, usable), f);
         }
-        // A channel clipped almost everywhere (blue under a blue sky, red under a warm lamp, with
-        // the exposure set on green) takes green's light times its ratio to green.
-        let solvable: [bool; 3] = std::array::from_fn(enough);
-        let lambda = match self.lambda {
-            Some(l) => l,
-            None => {
-                // GCV on green, the channel the light's shape is solved in, over its usable rows;
-                // when some were left out, on their own spectrum (once: λ is kept from then on).
-                let rows = &valid[1];
-                let mut lum = b[1].clone();
-                let masked_reg;
-                let reg = if rows.iter().all(|r| *r) {
-                    &self.reg
-                } else {
-                    for j in 0..m {
-                        if !rows[j] {
-                            lum[j] = 0.0;
-                        }
-                    }
-                    let count = rows.iter().filter(|r| **r).count();
-                    masked_reg = Regularizer::with_penalty(
-                        &masked_gram(&self.gram, &obs.transport, rows),
-                        count,
-                        self.reg.penalty.clone(),
-                    );
-                    &masked_reg
-                };
-                let tl = obs.transport.tr_mul(&lum);
-                let (l, _) = reg.gcv(&tl, lum.norm_squared());
-                *self.lambda.insert(l)
-            }
-        };
+        let lambda = self.lambda_for(&f);
         let mut solves = 0;
         let mut converged = true;
         let mut xs: [Vec<f64>; 3] = Default::default();
@@ -229,58 +484,49 @@ impl ShadowLight {
         // solution), then red and blue warm from green.
         for c in [1usize, 0, 2] {
             if !solvable[c] {
-                let ratio = self.channel_ratio(c, &b, &valid);
+                let ratio = self.channel_ratio(c, &f.b, &f.valid);
                 xs[c] = xs[1].iter().map(|v| v * ratio).collect();
                 continue;
             }
-            let masked;
-            let gram = if used(c) == m {
-                &self.gram
-            } else {
-                masked = masked_gram(&self.gram, &obs.transport, &valid[c]);
-                &masked
-            };
-            let tb = obs.transport.tr_mul(&b[c]);
-            let system = gram + &self.reg.penalty * (lambda * lambda);
             let warm = match (&self.last, c) {
                 (Some(last), _) => Some(last[c].clone()),
-                (None, 1) => unconstrained_clipped(&system, &tb),
+                (None, 1) => None,
                 (None, _) => Some(xs[1].clone()),
             };
-            let s = nnls::solve(&system, &tb, warm.as_deref());
+            let s = self.solve_channel(&f, c, lambda, extra, warm.as_deref());
             solves += s.solves;
             converged &= s.converged;
-            // The residual from the Gram form: ‖TL − b‖² = LᵀGL − 2Lᵀ(Tᵀb) + ‖b‖² over the rows used
-            // (b is zero on the others).
-            let x = DVector::from_column_slice(&s.x);
-            let bb = b[c].norm_squared();
-            let rss = ((x.transpose() * gram * &x)[0] - 2.0 * x.dot(&tb) + bb).max(0.0);
             let w = [0.2126, 0.7152, 0.0722][c];
-            num += w * rss;
-            den += w * bb;
+            num += w * s.rss;
+            den += w * s.bb;
             xs[c] = s.x;
         }
-        let usable = [used(0), used(1), used(2)];
-        let used = usable[1];
         let radiance: Vec<Vec3> = (0..n)
+            .map(|i| Vec3::new(xs[0][i] as f32, xs[1][i] as f32, xs[2][i] as f32))
+            .collect();
+        let extra_radiance: Vec<Vec3> = (n..n + extra.len())
             .map(|i| Vec3::new(xs[0][i] as f32, xs[1][i] as f32, xs[2][i] as f32))
             .collect();
         debug_assert!(radiance.iter().all(|v| v.is_finite()));
         self.last = Some(xs);
         self.last_radiance.clone_from(&radiance);
-        ShadowEstimate {
+        let est = ShadowEstimate {
             radiance,
+            extra_radiance,
+            suns: Vec::new(),
+            sun_evaluations: 0,
             observable: true,
             lambda,
             effective_parameters: self.reg.effective_parameters(lambda),
             condition: self.reg.condition(lambda),
             residual: (num / den.max(1e-300)).sqrt(),
-            pixels: used,
+            pixels: usable[1],
             usable,
             solves,
             converged,
             solve_ms: t0.elapsed().as_secs_f64() * 1e3,
-        }
+        };
+        (est, f)
     }
 
     /// Channel `c`'s light over green's: from the last estimate if there is one, else from the
@@ -308,11 +554,15 @@ impl ShadowLight {
         self.lambda = self.settings.lambda;
         self.last = None;
         self.last_radiance.fill(Vec3::ZERO);
+        self.found = Default::default();
     }
 
     fn fallback(&self, t0: Instant, usable: [usize; 3]) -> ShadowEstimate {
         ShadowEstimate {
             radiance: self.last_radiance.clone(),
+            extra_radiance: Vec::new(),
+            suns: Vec::new(),
+            sun_evaluations: 0,
             observable: false,
             lambda: self.lambda.unwrap_or(0.0),
             effective_parameters: 0.0,

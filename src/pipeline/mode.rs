@@ -8,7 +8,7 @@
 //! what they need built ([`LightInput`](super::LightInput), [`Blend`](super::Blend),
 //! [`Object`](super::Object)).
 
-use super::{CameraGainMode, LightSpec, RunSpec};
+use super::{CameraGainMode, RunSpec};
 use crate::blend::temporal::TemporalSettings;
 use crate::gpu::Backend;
 use crate::inverse::ShadowSettings;
@@ -23,6 +23,27 @@ pub enum LightChoice {
     ProbeWithSun(SunSettings),
     /// The camera frames' shadows (`[run] light = { kind = "shadows" }`).
     Shadows(ShadowSettings),
+    /// The camera frames' shadows, the suns and lamps found in them as sources of their own
+    /// (`[run] light = { kind = "shadows" }` with `[run] sun`).
+    ShadowsWithSun(ShadowSettings, SunSettings),
+}
+
+impl LightChoice {
+    /// The light from shadows' settings, when the light is solved from the camera's shadows.
+    pub fn shadow_settings(&self) -> Option<ShadowSettings> {
+        match self {
+            LightChoice::Shadows(s) | LightChoice::ShadowsWithSun(s, _) => Some(*s),
+            _ => None,
+        }
+    }
+
+    /// `[run] sun`'s settings, when the sun and lamps are sources of their own.
+    pub fn sun_settings(&self) -> Option<SunSettings> {
+        match self {
+            LightChoice::ProbeWithSun(s) | LightChoice::ShadowsWithSun(_, s) => Some(*s),
+            _ => None,
+        }
+    }
 }
 
 /// How the chosen sources are blended.
@@ -175,15 +196,11 @@ fn blend_choice(
         let other = [
             (run.temporal.is_some(), "temporal"),
             (run.ambient_fill, "ambient_fill"),
-            (
-                run.light != LightSpec::Probe,
-                "light = { kind = \"shadows\" }",
-            ),
         ];
         if let Some((_, what)) = other.iter().find(|(on, _)| *on) {
             return Err(format!(
-                "[run] sun runs with the probe's light and the plain blend (CPU or GPU): it \
-                 does not combine with {what}"
+                "[run] sun runs with the plain blend (CPU or GPU), its disks added to the kept \
+                 cells' blend: it does not combine with {what}"
             ));
         }
     }
@@ -219,7 +236,8 @@ fn blend_choice(
 /// The light input `run` asks for (its combinations with the blend checked by [`blend_choice`]).
 fn light_choice(run: &RunSpec) -> LightChoice {
     match (run.light.shadow_settings(), run.sun) {
-        (Some(s), _) => LightChoice::Shadows(s),
+        (Some(s), Some(sun)) => LightChoice::ShadowsWithSun(s, sun),
+        (Some(s), None) => LightChoice::Shadows(s),
         (None, Some(s)) => LightChoice::ProbeWithSun(s),
         (None, None) => LightChoice::Probe,
     }

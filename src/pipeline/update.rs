@@ -15,7 +15,7 @@ use crate::blend::{BlendSums, ambient::AmbientFill, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::composite::{CompositePlan, Compositor, GainMap};
 use crate::env::Sun;
-use crate::inverse::{ShadowEstimate, ShadowLight};
+use crate::inverse::{ShadowEstimate, ShadowLight, SunSearch};
 use crate::light::{Choice, LightModel};
 use crate::probe::filter::{LightFilter, LightFilterSpec};
 use crate::probe::{ProbeSampler, ProbeWeights};
@@ -67,6 +67,11 @@ pub enum LightInput<'a> {
     /// The camera's own frames, the light solved from the real occluders' shadows (`[run] light
     /// = { kind = "shadows" }`) by a copy of this solver per stage. The probe is not read.
     Shadows(&'a ShadowLight),
+    /// The light from shadows with the suns (and lamps) found in them as disks of their own
+    /// (`[run] light = { kind = "shadows" }` with `[run] sun`): the solver searches for them
+    /// ([`ShadowLight::estimate_with_suns`]) and the sun stage traces their frames as for the
+    /// probe's.
+    ShadowsWithSun(&'a ShadowLight, &'a SunLight<'a>),
 }
 
 /// How the chosen sources are blended and composited (`[run] ambient_fill`, `temporal`,
@@ -201,6 +206,43 @@ impl std::fmt::Debug for SunState {
     }
 }
 
+/// Which of the stage's frames serve each of `disks` ([`SunLight::usable`]), after taking what
+/// the background stage traced and asking for (or, without one, tracing here) frames for disks
+/// that none serves afresh.
+fn frames_for(light: &SunLight<'_>, sun: &mut SunState, disks: &[Sun]) -> Vec<Option<usize>> {
+    if let Some(link) = &sun.link {
+        while let Ok(frames) = link.results.try_recv() {
+            sun.frames = frames;
+            sun.pending = false;
+            sun.traces += 1;
+        }
+    }
+    if !light.fresh(&sun.frames, disks) {
+        match &sun.link {
+            Some(link) => {
+                if !sun.pending && link.requests.try_send(disks.to_vec()).is_ok() {
+                    sun.pending = true;
+                }
+            }
+            None => {
+                sun.frames = light.tracer.trace(disks);
+                sun.traces += 1;
+            }
+        }
+    }
+    light.usable(&sun.frames, disks)
+}
+
+/// Add disk `d`'s light to the cell of `dome` it is in: `L Ω_d / Ω_cell` (its energy kept).
+fn deposit(dome: &crate::dome::Dome, d: &Sun, radiance: &mut [Vec3]) {
+    if let Some(c) = dome.cell_of_f64(d.direction) {
+        let c = c as usize;
+        if let (Some(r), Some(cell)) = (radiance.get_mut(c), dome.cells().get(c)) {
+            *r += d.radiance.as_vec3() * (d.solid_angle() / cell.solid_angle) as f32;
+        }
+    }
+}
+
 /// The frames of `suns` (indices into `frames`), each with its radiance now.
 fn sources<'f>(frames: &'f [SunFrames], suns: &[(usize, Vec3)]) -> Vec<(&'f SunFrames, Vec3)> {
     suns.iter().map(|&(k, l)| (&frames[k], l)).collect()
@@ -210,6 +252,11 @@ impl UpdateState {
     /// What the light filter did so far.
     pub fn filter_report(&self) -> crate::probe::filter::LightFilterReport {
         self.filter.report()
+    }
+
+    /// The stage's light-from-shadows solver (its observation grows with a sun's edge pixels).
+    pub fn shadow_light(&self) -> Option<&ShadowLight> {
+        self.shadows.as_ref()
     }
 
     /// Hand the sun's tracing to a background stage (live runs): updates then never wait for it.
@@ -258,14 +305,17 @@ impl Method<'_> {
     /// The sun and lamps as sources of their own, when they are.
     pub fn sun(&self) -> Option<&SunLight<'_>> {
         match self.light {
-            LightInput::ProbeWithSun(s) => Some(s),
+            LightInput::ProbeWithSun(s) | LightInput::ShadowsWithSun(_, s) => Some(s),
             _ => None,
         }
     }
 
     /// Whether the light input is the camera's own frames (the light from shadows).
     pub fn reads_camera(&self) -> bool {
-        matches!(self.light, LightInput::Shadows(_))
+        matches!(
+            self.light,
+            LightInput::Shadows(_) | LightInput::ShadowsWithSun(..)
+        )
     }
 
     /// The probe frame sampled and its sources chosen (pruning or the cut): the first half of a
@@ -300,7 +350,7 @@ impl Method<'_> {
                 _ => None,
             },
             shadows: match self.light {
-                LightInput::Shadows(s) => Some(s.clone()),
+                LightInput::Shadows(s) | LightInput::ShadowsWithSun(s, _) => Some(s.clone()),
                 _ => None,
             },
             linear: Vec::new(),
@@ -327,33 +377,13 @@ impl Method<'_> {
         let found = light
             .detector
             .detect_all(frame, light.settings.max_sources, &mut sun.rest);
-        if let Some(link) = &sun.link {
-            while let Ok(frames) = link.results.try_recv() {
-                sun.frames = frames;
-                sun.pending = false;
-                sun.traces += 1;
-            }
-        }
         if found.is_empty() {
             return Ok(None);
         }
         let disks: Vec<Sun> = found.iter().map(|g| g.sun).collect();
-        if !light.fresh(&sun.frames, &disks) {
-            match &sun.link {
-                Some(link) => {
-                    if !sun.pending && link.requests.try_send(disks.clone()).is_ok() {
-                        sun.pending = true;
-                    }
-                }
-                None => {
-                    sun.frames = light.tracer.trace(&disks);
-                    sun.traces += 1;
-                }
-            }
-        }
         // Each source with frames close enough comes out of the dome and is blended as its disk;
         // one without stays in the dome until its frames are traced.
-        let usable = light.usable(&sun.frames, &disks);
+        let usable = frames_for(light, sun, &disks);
         if usable.iter().all(Option::is_none) {
             return Ok(None);
         }
@@ -395,8 +425,29 @@ impl Method<'_> {
     ) -> Result<UpdateLight, PipelineError> {
         if let Some(solver) = &mut state.shadows {
             decode(input, &mut state.linear);
-            let mut est = solver.estimate(&state.linear);
+            let mut est = match self.sun() {
+                Some(light) => solver.estimate_with_suns(
+                    &state.linear,
+                    light.tracer.camera,
+                    light.tracer.scene,
+                    &SunSearch::new(light.settings.max_sources, light.settings.side),
+                ),
+                None => solver.estimate(&state.linear),
+            };
             state.filter.apply(&mut est.radiance);
+            let mut suns = Vec::new();
+            if let (Some(light), Some(sun)) = (self.sun(), &mut state.sun)
+                && !est.suns.is_empty()
+            {
+                let usable = frames_for(light, sun, &est.suns);
+                for (disk, k) in est.suns.iter().zip(usable) {
+                    match k {
+                        Some(k) => suns.push((k, disk.radiance.as_vec3())),
+                        // Until its frames are traced, the disk's light is its cell's.
+                        None => deposit(self.bundle.dome(), disk, &mut est.radiance),
+                    }
+                }
+            }
             let choice = self.model.choose(self.bundle, self.energy, &est.radiance);
             into.shadow = Some(ShadowEstimate {
                 radiance: Vec::new(),
@@ -406,7 +457,7 @@ impl Method<'_> {
             return Ok(UpdateLight {
                 choice,
                 invalid: 0,
-                suns: Vec::new(),
+                suns,
             });
         }
         if let (Some(light), Some(sun)) = (self.sun(), &mut state.sun)

@@ -38,13 +38,14 @@ pub struct SunFrames {
     pub rays: u64,
 }
 
-/// `(T°, Tˢ, rays)` of the disk at `p`.
+/// `(T°, Tˢ, rays)` of the disk at `p`; without `object`, `T°` is not traced (it is `Tˢ`).
 fn point(
     scene: &Scene,
     p: &SurfacePoint,
     disk: &Sun,
     samples: &[DVec3],
     weight: f64,
+    object: bool,
 ) -> (f64, f64, u64) {
     let n = p.normal.as_dvec3();
     let cones = scene.occluder_cones(p);
@@ -54,7 +55,7 @@ fn point(
         k.axis.angle_between(disk.direction) <= k.half_angle + disk.radius + 1e-9
     };
     let may_block = cones.real.iter().any(reaches)
-        || cones.object.iter().any(reaches)
+        || (object && cones.object.iter().any(reaches))
         || (cones.ground_below && disk.direction.z < disk.radius.sin());
     if !may_block {
         let c: f64 = samples.iter().map(|d| n.dot(*d).max(0.0)).sum();
@@ -70,9 +71,9 @@ fn point(
         let inside = |cones: &[crate::scene::Cone]| {
             cones.iter().any(|k| d.dot(k.axis) >= k.half_angle.cos())
         };
-        let (real, object) = (
+        let (real, object_cone) = (
             inside(&cones.real) || (cones.ground_below && d.z < 0.0),
-            inside(&cones.object),
+            object && inside(&cones.object),
         );
         let df: Vec3 = d.as_vec3();
         let by_real = real && {
@@ -83,7 +84,7 @@ fn point(
             continue;
         }
         without += c;
-        let by_object = object && {
+        let by_object = object_cone && {
             rays += 1;
             scene.blocked_by_object(origin, df)
         };
@@ -92,6 +93,18 @@ fn point(
         }
     }
     (with * weight, without * weight, rays)
+}
+
+/// `Tˢ` of `disk` at each of `points`, on `side²` directions over the disk: the disk's transport
+/// without the virtual object, as [`SunFrames::render`] computes it for the bundle's region (the
+/// light from shadows' column of a sun it searches for, [`crate::inverse::ShadowLight::estimate_with_suns`]).
+pub fn unshadowed_at(scene: &Scene, points: &[SurfacePoint], disk: &Sun, side: u32) -> Vec<f64> {
+    let samples: Vec<DVec3> = disk.disk_samples(side.max(1)).collect();
+    let weight = FRAC_1_PI * disk.solid_angle() / samples.len() as f64;
+    points
+        .par_iter()
+        .map(|p| point(scene, p, disk, &samples, weight, false).1)
+        .collect()
 }
 
 impl SunFrames {
@@ -108,7 +121,7 @@ impl SunFrames {
             .par_iter()
             .map(|h| match h {
                 Some(p) => {
-                    let (t, _, rays) = point(scene, p, disk, &samples, weight);
+                    let (t, _, rays) = point(scene, p, disk, &samples, weight, true);
                     (t as f32, rays)
                 }
                 None => (0.0, 0),
@@ -119,7 +132,7 @@ impl SunFrames {
             .par_iter()
             .map(|h| match h {
                 Some(p) => {
-                    let (with, without, rays) = point(scene, p, disk, &samples, weight);
+                    let (with, without, rays) = point(scene, p, disk, &samples, weight, true);
                     (without as f32, (without - with) as f32, rays)
                 }
                 None => (0.0, 0.0, 0),

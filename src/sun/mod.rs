@@ -31,6 +31,6 @@ mod region_hits;
 
 pub use bounced::SunBounce;
 pub use detect::{SunDetector, SunRule, SunSighting};
-pub use frames::SunFrames;
+pub use frames::{SunFrames, unshadowed_at};
 pub use live::{SunLight, SunSettings, SunTracer};
 pub use orient::{AzimuthFit, OrientError, fit_probe_azimuth};
