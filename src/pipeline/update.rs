@@ -210,13 +210,7 @@ impl std::fmt::Debug for SunState {
 /// the background stage traced and asking for (or, without one, tracing here) frames for disks
 /// that none serves afresh.
 fn frames_for(light: &SunLight<'_>, sun: &mut SunState, disks: &[Sun]) -> Vec<Option<usize>> {
-    if let Some(link) = &sun.link {
-        while let Ok(frames) = link.results.try_recv() {
-            sun.frames = frames;
-            sun.pending = false;
-            sun.traces += 1;
-        }
-    }
+    take_traced(sun);
     if !light.fresh(&sun.frames, disks) {
         match &sun.link {
             Some(link) => {
@@ -239,6 +233,18 @@ fn deposit(dome: &crate::dome::Dome, d: &Sun, radiance: &mut [Vec3]) {
         let c = c as usize;
         if let (Some(r), Some(cell)) = (radiance.get_mut(c), dome.cells().get(c)) {
             *r += d.radiance.as_vec3() * (d.solid_angle() / cell.solid_angle) as f32;
+        }
+    }
+}
+
+/// Install what the background stage traced since the last update (every update, sources or
+/// not: the stage waits on its one-slot channel until its frames are taken).
+fn take_traced(sun: &mut SunState) {
+    if let Some(link) = &sun.link {
+        while let Ok(frames) = link.results.try_recv() {
+            sun.frames = frames;
+            sun.pending = false;
+            sun.traces += 1;
         }
     }
 }
@@ -377,6 +383,7 @@ impl Method<'_> {
         let found = light
             .detector
             .detect_all(frame, light.settings.max_sources, &mut sun.rest);
+        take_traced(sun);
         if found.is_empty() {
             return Ok(None);
         }
@@ -436,6 +443,9 @@ impl Method<'_> {
             };
             state.filter.apply(&mut est.radiance);
             let mut suns = Vec::new();
+            if let Some(sun) = &mut state.sun {
+                take_traced(sun);
+            }
             if let (Some(light), Some(sun)) = (self.sun(), &mut state.sun)
                 && !est.suns.is_empty()
             {
