@@ -220,6 +220,52 @@ impl<'a> World<'a> {
         Ok(region_error(self.bundle, composite, truth, white))
     }
 
+    /// With the light from shadows: the camera frame's light in the probe's units (cells), the
+    /// suns found in its shadows (with `[run] sun`; radiance in the probe's units) and those
+    /// blended as disks (frames index, camera-unit radiance), their frames traced here when they
+    /// moved. `None` without the light from shadows.
+    #[allow(clippy::type_complexity)]
+    fn light_from_shadows(
+        &mut self,
+        camera: &[u8],
+        white: f32,
+    ) -> Option<(Vec<Vec3>, Vec<crate::env::Sun>, Vec<(usize, Vec3)>)> {
+        let p = self.pipeline;
+        let light = self.shadows.as_mut()?;
+        let linear = crate::color::decode_srgb8(camera);
+        let est = match &self.sun {
+            Some(s) => light.estimate_with_suns(
+                &linear,
+                &p.camera,
+                &p.scene,
+                &crate::inverse::SunSearch::new(s.settings.max_sources, s.settings.side),
+            ),
+            None => light.estimate(&linear),
+        };
+        let found: Vec<crate::env::Sun> = est
+            .suns
+            .iter()
+            .map(|d| crate::env::Sun {
+                radiance: d.radiance * f64::from(white),
+                ..*d
+            })
+            .collect();
+        let radiance = est.radiance.iter().map(|v| *v * white).collect();
+        let mut blended = Vec::new();
+        if let (Some(sun), false) = (&self.sun, found.is_empty()) {
+            if !sun.fresh(&self.sun_frames, &found) {
+                self.sun_frames = sun.tracer.trace(&found);
+            }
+            blended = sun
+                .usable(&self.sun_frames, &found)
+                .into_iter()
+                .zip(&found)
+                .map(|(k, d)| (k.expect("frames for every source"), d.radiance.as_vec3()))
+                .collect();
+        }
+        Some((radiance, found, blended))
+    }
+
     /// Run one frame under `env`. `white` is the camera's full-scale linear value (its exposure),
     /// `seed` the sensor noise's; with `score`, the truth renderer draws the scene with the object too.
     ///
@@ -259,42 +305,13 @@ impl<'a> World<'a> {
         // The light in the probe's units: the probe's radiance, or the light solved from the camera
         // frame's shadows (camera units, times the camera's full scale).
         // With `[run] sun` the light from shadows finds the suns in them, solved as disks.
-        let mut shadow_suns: Vec<crate::env::Sun> = Vec::new();
-        let radiance: Vec<Vec3> = match &mut self.shadows {
-            Some(light) => {
-                let linear = crate::color::decode_srgb8(&camera);
-                let est = match &self.sun {
-                    Some(s) => light.estimate_with_suns(
-                        &linear,
-                        &p.camera,
-                        &p.scene,
-                        &crate::inverse::SunSearch::new(s.settings.max_sources, s.settings.side),
-                    ),
-                    None => light.estimate(&linear),
-                };
-                shadow_suns = est
-                    .suns
-                    .iter()
-                    .map(|d| crate::env::Sun {
-                        radiance: d.radiance * f64::from(white),
-                        ..*d
-                    })
-                    .collect();
-                est.radiance.iter().map(|v| *v * white).collect()
+        let (radiance, shadow_suns) = match self.light_from_shadows(&camera, white) {
+            Some((r, found, blended)) => {
+                suns = blended;
+                (r, found)
             }
-            None => weights.radiance.clone(),
+            None => (weights.radiance.clone(), Vec::new()),
         };
-        if let (Some(light), false) = (&self.sun, shadow_suns.is_empty()) {
-            if !light.fresh(&self.sun_frames, &shadow_suns) {
-                self.sun_frames = light.tracer.trace(&shadow_suns);
-            }
-            suns = light
-                .usable(&self.sun_frames, &shadow_suns)
-                .into_iter()
-                .zip(&shadow_suns)
-                .map(|(k, d)| (k.expect("frames for every source"), d.radiance.as_vec3()))
-                .collect();
-        }
         // Blend weights in camera units: radiance divided by the camera's full scale (every
         // source's blend, the bundle's best, from the whole probe; the disks found in the
         // shadows in their cells).

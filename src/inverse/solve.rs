@@ -111,6 +111,27 @@ pub(super) struct ChannelSolve {
     pub converged: bool,
 }
 
+/// The suns a solver has found in the shadows and keeps between frames (the search is
+/// `super::sun`'s).
+#[derive(Debug, Clone, Default)]
+pub(super) struct FoundSuns {
+    /// The disks (radiance unused).
+    pub disks: Vec<crate::env::Sun>,
+    /// Their columns at `SunSearch::side`.
+    pub columns: Vec<DVector<f64>>,
+    /// Whether a search was made.
+    pub searched: bool,
+    /// Updates since.
+    pub since: u32,
+    /// The relative residual right after it.
+    pub residual: f64,
+    /// Whether pixels were added along the disks' shadow edges.
+    pub edges_added: bool,
+    /// The disks' radiance in the last frame that determined the light (what a frame that does
+    /// not keeps, with the cells' last light).
+    pub radiance: Vec<glam::Vec3>,
+}
+
 /// The light-from-shadows solver of one observation.
 #[derive(Debug, Clone)]
 pub struct ShadowLight {
@@ -126,7 +147,7 @@ pub struct ShadowLight {
     /// pixels added along a sun's shadow edge).
     dome: Dome,
     /// The suns found in the shadows so far ([`ShadowLight::estimate_with_suns`]).
-    pub(super) found: super::sun::FoundSuns,
+    pub(super) found: FoundSuns,
 }
 
 impl ShadowLight {

@@ -33,7 +33,7 @@
 
 use super::ShadowEstimate;
 use super::ShadowLight;
-use super::solve::Frame;
+use super::solve::{FoundSuns, Frame};
 use crate::env::{SUN_ANGULAR_RADIUS, Sun};
 use crate::scene::{Camera, Scene, SurfaceKind};
 use glam::DVec3;
@@ -96,26 +96,6 @@ impl Default for SunSearch {
             edge_pixels: 2000,
         }
     }
-}
-
-/// The suns a solver has found and keeps between frames.
-#[derive(Debug, Clone, Default)]
-pub(super) struct FoundSuns {
-    /// The disks (radiance unused).
-    pub disks: Vec<Sun>,
-    /// Their columns at [`SunSearch::side`].
-    pub columns: Vec<DVector<f64>>,
-    /// Whether a search was made.
-    pub searched: bool,
-    /// Updates since.
-    pub since: u32,
-    /// The relative residual right after it.
-    pub residual: f64,
-    /// Whether pixels were added along the disks' shadow edges.
-    pub edges_added: bool,
-    /// The disks' radiance in the last frame that determined the light (what a frame that does
-    /// not keeps, with the cells' last light).
-    pub radiance: Vec<glam::Vec3>,
 }
 
 /// The tangent basis of `d`.
