@@ -24,8 +24,11 @@
 //!    radiance is [`SunSearch::min_contrast`] times the sky's around it (an overcast sky has no
 //!    such source: the search keeps none); then the next source is searched for with the kept
 //!    ones in the system (a room's second lamp), up to [`SunSearch::max_sources`];
-//! 4. the kept disks' columns are traced again on [`SunSearch::side`]² directions and every
-//!    channel is solved with them.
+//! 4. on the first search, the camera pixels along the kept disks' shadow edges (the penumbra of
+//!    a 1° disk about each) join the observation ([`SunSearch::edge_pixels`]: the observation's
+//!    grid is too coarse to place an edge) and each disk is refined again on them, with the
+//!    others in the system, on [`SunSearch::side`]² directions;
+//! 5. every channel is solved with the kept disks' columns.
 //!
 //! A live run searches on its first frame and every [`SunSearch::research_every`] updates after
 //! (or when the residual with the kept disks grows by half): in between, the disks' directions
@@ -33,7 +36,7 @@
 
 use super::ShadowEstimate;
 use super::ShadowLight;
-use super::solve::{FoundSuns, Frame};
+use super::solve::Frame;
 use crate::env::{SUN_ANGULAR_RADIUS, Sun};
 use crate::scene::{Camera, Scene, SurfaceKind};
 use glam::DVec3;
@@ -219,43 +222,6 @@ impl Search<'_> {
 }
 
 impl ShadowLight {
-    /// Forget the suns found so far: the next [`ShadowLight::estimate_with_suns`] searches
-    /// afresh.
-    pub fn forget_suns(&mut self) {
-        self.found = FoundSuns::default();
-    }
-
-    /// The search's objective `F` (see the [module docs](self)) of camera frame `linear` with
-    /// `disks` beside the cells, their columns on `side²` directions, at the `λ` kept (chosen
-    /// on this frame if none is): green's penalized least-squares value at its NNLS minimum.
-    /// For looking at `F`'s landscape; the search evaluates the same.
-    ///
-    /// # Panics
-    /// If `linear` is not of the observation's size.
-    pub fn sun_objective(
-        &mut self,
-        linear: &[[f32; 3]],
-        scene: &Scene,
-        disks: &[Sun],
-        side: u32,
-    ) -> f64 {
-        let frame = self.frame(linear);
-        let lambda = self.lambda_for(&frame);
-        let columns: Vec<DVector<f64>> = disks
-            .iter()
-            .map(|d| {
-                DVector::from_vec(crate::sun::unshadowed_at(
-                    scene,
-                    &self.observation().points,
-                    d,
-                    side,
-                ))
-            })
-            .collect();
-        self.solve_channel(&frame, 1, lambda, &columns, None)
-            .objective
-    }
-
     /// Solve camera frame `linear` for the light with the suns (and lamps) of the real
     /// occluders' shadows as disks of their own beside the cells (see the [module docs](self)),
     /// `scene` the scene model the observation was made in. The estimate's `radiance` is the
