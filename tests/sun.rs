@@ -314,15 +314,40 @@ fn relight_demo_with_sun() {
     );
     // As in tests/accuracy.rs (5.26 % against 0.62 % there): at most half.
     assert!(errors[1] < 0.5 * errors[0], "{errors:?}");
+    // With the light from shadows the suns are found in the camera frame's shadows (issue 29; it
+    // was refused before): the run says so and scores its disks' blend. Its accuracy is held by
+    // tests/shadows.rs (the bench and `relight still`).
     let out = assert_cmd::Command::cargo_bin("relight")
         .unwrap()
         .current_dir(dir.path())
-        .args(["demo", "--sun", "--light", "shadows", "--frames", "1"])
+        .args([
+            "demo",
+            "--sun",
+            "--light",
+            "shadows",
+            "--frames",
+            "1",
+            "--out",
+            "shadows-sun",
+        ])
         .assert()
-        .failure();
+        .success();
     let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
     assert!(
-        stderr.contains("--sun") && stderr.contains("shadows"),
+        stderr.contains("real shadows' dominant small sources"),
         "{stderr}"
+    );
+    let r: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.path().join("shadows-sun").join("report.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(
+        r["accuracy"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|a| a["method"] == "pruned+sun"
+                && a["rel_rmse_vs_truth"].as_f64().unwrap().is_finite()),
+        "{r}"
     );
 }
