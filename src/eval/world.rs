@@ -178,21 +178,7 @@ impl<'a> World<'a> {
                 .detect_all(probe, light.settings.max_sources, &mut rest);
             if !found.is_empty() {
                 let disks: Vec<crate::env::Sun> = found.iter().map(|g| g.sun).collect();
-                if !light.fresh(&self.sun_frames, &disks) {
-                    self.sun_frames = light.tracer.trace(&disks);
-                }
-                // Fresh frames (or just traced): every source has its own.
-                suns = light
-                    .usable(&self.sun_frames, &disks)
-                    .into_iter()
-                    .zip(&found)
-                    .map(|(k, g)| {
-                        (
-                            k.expect("frames for every source"),
-                            g.sun.radiance.as_vec3(),
-                        )
-                    })
-                    .collect();
+                suns = blend_disks(light, &mut self.sun_frames, &disks);
                 dome_probe = Some(rest);
             }
         }
@@ -251,18 +237,10 @@ impl<'a> World<'a> {
             })
             .collect();
         let radiance = est.radiance.iter().map(|v| *v * white).collect();
-        let mut blended = Vec::new();
-        if let (Some(sun), false) = (&self.sun, found.is_empty()) {
-            if !sun.fresh(&self.sun_frames, &found) {
-                self.sun_frames = sun.tracer.trace(&found);
-            }
-            blended = sun
-                .usable(&self.sun_frames, &found)
-                .into_iter()
-                .zip(&found)
-                .map(|(k, d)| (k.expect("frames for every source"), d.radiance.as_vec3()))
-                .collect();
-        }
+        let blended = match &self.sun {
+            Some(sun) if !found.is_empty() => blend_disks(sun, &mut self.sun_frames, &found),
+            _ => Vec::new(),
+        };
         Some((radiance, found, blended))
     }
 
@@ -404,6 +382,24 @@ impl<'a> World<'a> {
             score,
         })
     }
+}
+
+/// Each of `disks` with its frames (traced here when they moved: the demo's day moves the sun
+/// every frame, so every source has its own) and its radiance, the frames' weight.
+fn blend_disks(
+    light: &crate::sun::SunLight<'_>,
+    frames: &mut Vec<crate::sun::SunFrames>,
+    disks: &[crate::env::Sun],
+) -> Vec<(usize, Vec3)> {
+    if !light.fresh(frames, disks) {
+        *frames = light.tracer.trace(disks);
+    }
+    light
+        .usable(frames, disks)
+        .into_iter()
+        .zip(disks)
+        .map(|(k, d)| (k.expect("frames for every source"), d.radiance.as_vec3()))
+        .collect()
 }
 
 /// Relative RMSE over the region (object and influence pixels, all channels) of an 8-bit composite

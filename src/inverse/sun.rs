@@ -132,12 +132,7 @@ impl Search<'_> {
             radius,
             radiance: DVec3::ZERO,
         };
-        let column = DVector::from_vec(crate::sun::unshadowed_at(
-            self.scene,
-            &self.light.observation().points,
-            &disk,
-            self.side,
-        ));
+        let column = self.light.column(self.scene, &disk, self.side);
         self.kept.push(column);
         self.lambda = self.light.lambda_with(self.frame, &self.kept);
         self.kept.pop();
@@ -151,10 +146,7 @@ impl Search<'_> {
             radius,
             radiance: DVec3::ZERO,
         };
-        let points = &self.light.observation().points;
-        let column = DVector::from_vec(crate::sun::unshadowed_at(
-            self.scene, points, &disk, self.side,
-        ));
+        let column = self.light.column(self.scene, &disk, self.side);
         self.kept.push(column);
         let s = self
             .light
@@ -276,17 +268,7 @@ impl ShadowLight {
             // The kept disks' `λ` (see `lambda_with`): the sky beside them is smoother.
             self.keep_lambda(lambda);
         }
-        self.found.columns = disks
-            .iter()
-            .map(|d| {
-                DVector::from_vec(crate::sun::unshadowed_at(
-                    scene,
-                    &self.observation().points,
-                    d,
-                    search.side,
-                ))
-            })
-            .collect();
+        self.found.columns = self.columns(scene, &disks, search.side);
         self.found.disks = disks;
         self.found.searched = true;
         self.found.since = 0;
@@ -427,12 +409,7 @@ impl ShadowLight {
                 radius: r,
                 radiance: DVec3::ZERO,
             };
-            let column = DVector::from_vec(crate::sun::unshadowed_at(
-                scene,
-                &self.observation().points,
-                &disk,
-                search.search_side,
-            ));
+            let column = self.column(scene, &disk, search.search_side);
             s.kept.push(column);
             s.warm.clone_from(&x);
             sky = x[..n].to_vec();
@@ -445,19 +422,20 @@ impl ShadowLight {
 }
 
 impl ShadowLight {
+    /// The transport of `disk` at every observed pixel, on `side²` directions: its column of the
+    /// system ([`crate::sun::unshadowed_at`]).
+    fn column(&self, scene: &Scene, disk: &Sun, side: u32) -> DVector<f64> {
+        DVector::from_vec(crate::sun::unshadowed_at(
+            scene,
+            &self.observation().points,
+            disk,
+            side,
+        ))
+    }
+
     /// The columns of `disks` at the observed pixels, on `side²` directions each.
     fn columns(&self, scene: &Scene, disks: &[Sun], side: u32) -> Vec<DVector<f64>> {
-        disks
-            .iter()
-            .map(|d| {
-                DVector::from_vec(crate::sun::unshadowed_at(
-                    scene,
-                    &self.observation().points,
-                    d,
-                    side,
-                ))
-            })
-            .collect()
+        disks.iter().map(|d| self.column(scene, d, side)).collect()
     }
 
     /// Each of `disks` refined again with the others in the system (after pixels were added):
@@ -488,14 +466,7 @@ impl ShadowLight {
                 .iter()
                 .enumerate()
                 .filter(|(q, _)| *q != k)
-                .map(|(_, d)| {
-                    DVector::from_vec(crate::sun::unshadowed_at(
-                        scene,
-                        &self.observation().points,
-                        d,
-                        search.side,
-                    ))
-                })
+                .map(|(_, d)| self.column(scene, d, search.side))
                 .collect();
             s.warm = vec![0.0; n];
             let (d, r) = (disks[k].direction, disks[k].radius);
@@ -507,17 +478,7 @@ impl ShadowLight {
             disks[k].direction = d;
             disks[k].radius = r;
         }
-        let columns: Vec<DVector<f64>> = disks
-            .iter()
-            .map(|d| {
-                DVector::from_vec(crate::sun::unshadowed_at(
-                    scene,
-                    &self.observation().points,
-                    d,
-                    search.side,
-                ))
-            })
-            .collect();
+        let columns = self.columns(scene, disks, search.side);
         let lambda = match self.settings().lambda {
             Some(l) => l,
             None => self.lambda_with(frame, &columns),
