@@ -418,7 +418,8 @@ pub fn check_shadow_scene(p: &Pipeline) -> Result<(), AssembleError> {
 /// The light-from-shadows solver of `p` on `bundle` (`[run] light = { kind = "shadows" }`,
 /// `relight still`, `relight demo --light shadows`, `relight bench shadows`): the scene must have
 /// a real occluder and the bundle must be flat; then the pixels near the occluders' shadows are
-/// observed ([`crate::inverse::observe`], with the bake's strata and seed).
+/// observed ([`crate::inverse::observe::observe_bounced`], with the bake's strata, seed and
+/// bounces).
 ///
 /// # Errors
 /// [`AssembleError::Mismatch`] naming the pipeline file and what it lacks.
@@ -434,12 +435,16 @@ pub fn shadow_light(
             p.path.display()
         )));
     }
-    let obs = crate::inverse::observe(
+    // The bundle's own bake settings (the pipeline's when it does not record them): the solve's
+    // transport, bounces included, is the one its frames hold.
+    let bake: crate::bake::BakeSpec =
+        serde_json::from_value(bundle.meta().bake.clone()).unwrap_or_else(|_| p.file.bake.clone());
+    let obs = crate::inverse::observe::observe_bounced(
         &p.camera,
         &p.scene,
         bundle.dome(),
-        p.file.bake.strata,
-        p.file.bake.seed,
+        (bake.strata, bake.seed),
+        bake.bounce_settings(),
         settings.max_pixels,
     );
     let mut light = crate::inverse::ShadowLight::new(obs, bundle.dome(), settings);

@@ -18,7 +18,7 @@
 //! (`Σ|Tˢ − T°| / ΣTˢ`). Points whose view of the object is too small for that
 //! ([`bounce::object_reflection_bound`]) are not sampled at all.
 
-pub mod bounce;
+pub use crate::transport::bounce;
 pub mod fine_where;
 
 pub use crate::transport::{PointTransport, cells_to_trace, cosine_integrals, point_transport};

@@ -6,7 +6,7 @@ use anyhow::Context;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::config::Pipeline;
 use relight::demo::{SHADOWS_PIPELINE, small_shadows_text};
-use relight::eval::shadows::{ScoredSky, ShadowRow, SunRows, rows};
+use relight::eval::shadows::{ScoredSky, ShadowRow, SunRows, TruthPaths, rows};
 use relight::inverse::ShadowSettings;
 use relight::probe::ProbeSampler;
 use std::path::{Path, PathBuf};
@@ -48,6 +48,17 @@ pub struct ShadowsArgs {
     /// `shadows+sun`).
     #[arg(long)]
     pub no_sun: bool,
+    /// Bake the bundle with this many bounces of interreflection (`[bake] bounces`; default: the
+    /// pipeline's). The light from shadows solves with the same transport.
+    #[arg(long)]
+    pub bounces: Option<u32>,
+    /// Bounces of the truth renderer (the camera frames and the reference): 0, direct light, as
+    /// the default pipeline's bundle; 2 with `--bounces 2` for photo-like frames.
+    #[arg(long, default_value_t = 0)]
+    pub truth_bounces: u32,
+    /// Paths per pixel of the truth renderer's interreflection.
+    #[arg(long, default_value_t = 256)]
+    pub truth_paths: u32,
 }
 
 /// Run the bench.
@@ -58,7 +69,18 @@ pub fn run(args: &ShadowsArgs) -> anyhow::Result<Vec<ShadowRow>> {
             anyhow::bail!("--noise {n}: expected a fraction of full scale within 0..=0.5");
         }
     }
-    let p = match &args.pipeline {
+    for (flag, v, most) in [
+        ("--bounces", args.bounces.unwrap_or(0), 4),
+        ("--truth-bounces", args.truth_bounces, 4),
+    ] {
+        if v > most {
+            anyhow::bail!("{flag} {v}: expected 0..={most} bounces (as `[bake] bounces`)");
+        }
+    }
+    if args.truth_bounces > 0 && args.truth_paths == 0 {
+        anyhow::bail!("--truth-paths 0: expected at least 1 path per pixel with --truth-bounces");
+    }
+    let mut p = match &args.pipeline {
         Some(path) => Pipeline::load(path)?,
         None if args.quick => {
             Pipeline::from_str(&small_shadows_text(), Path::new("pipelines/shadows.toml"))?
@@ -66,6 +88,9 @@ pub fn run(args: &ShadowsArgs) -> anyhow::Result<Vec<ShadowRow>> {
         None => Pipeline::from_str(SHADOWS_PIPELINE, Path::new("pipelines/shadows.toml"))?,
     };
     relight::assemble::check_shadow_scene(&p)?;
+    if let Some(b) = args.bounces {
+        p.file.bake.bounces = b;
+    }
     let bundle = cached_bundle(&p, &p.cache_path())?;
     eprintln!("observing the real scene's shadows ...");
     let t0 = Instant::now();
@@ -99,7 +124,13 @@ pub fn run(args: &ShadowsArgs) -> anyhow::Result<Vec<ShadowRow>> {
             &p,
             &probe,
             &sampler,
-            args.truth_cells,
+            (
+                args.truth_cells,
+                TruthPaths {
+                    bounces: args.truth_bounces,
+                    paths: args.truth_paths,
+                },
+            ),
             k as u64,
             &|n| bar.set_position(n),
         )

@@ -81,6 +81,20 @@ pub struct ShadowRow {
     pub sun_error_deg: Option<f64>,
     /// `shadows+sun`: disks tried by the search in the shadows.
     pub sun_evaluations: usize,
+    /// Bounces the bundle was baked with (`[bake] bounces`; the light from shadows solves with
+    /// the same transport).
+    pub bounces: u32,
+    /// Bounces of the truth renderer the row is scored against (and the camera frame made from).
+    pub truth_bounces: u32,
+}
+
+/// The truth renderer's interreflection for [`ScoredSky::new`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TruthPaths {
+    /// Bounces after the direct light (0: direct only).
+    pub bounces: u32,
+    /// Paths per pixel.
+    pub paths: u32,
 }
 
 /// A sky with its truth, ready to score.
@@ -101,6 +115,8 @@ pub struct ScoredSky {
     pub probe_size: (u32, u32),
     /// The sky's own disks (a procedural sky's sun and lamps; none for an HDRI).
     pub true_suns: Vec<crate::env::Sun>,
+    /// Bounces of the truth.
+    pub truth_bounces: u32,
 }
 
 /// What the rows with suns of their own need: the scene the disks are traced in, the probe's
@@ -119,7 +135,8 @@ pub struct SunRows<'a> {
 }
 
 impl ScoredSky {
-    /// Render the truth of `env` for `p` and sample its probe frame.
+    /// Render the truth of `env` for `p` (with `bounces`' interreflection, path vertices shaded on
+    /// 1024 quadrature cells as `relight bench bounces` does) and sample its probe frame.
     ///
     /// # Errors
     /// A message if the quadrature or the probe frame cannot be made.
@@ -130,13 +147,24 @@ impl ScoredSky {
         p: &Pipeline,
         probe: &ProbeCalib,
         sampler: &ProbeSampler,
-        truth_cells: u32,
+        (truth_cells, bounces): (u32, TruthPaths),
         seed: u64,
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<Self, String> {
-        let q =
-            Quadrature::new(env, p.dome.spec().domain, truth_cells).map_err(|e| e.to_string())?;
-        let truth = crate::eval::truth::render_with(&p.camera, &p.scene, &q, progress);
+        let domain = p.dome.spec().domain;
+        let q = Quadrature::new(env, domain, truth_cells).map_err(|e| e.to_string())?;
+        let truth = if bounces.bounces == 0 {
+            crate::eval::truth::render_with(&p.camera, &p.scene, &q, progress)
+        } else {
+            let vertex = Quadrature::new(env, domain, 1024).map_err(|e| e.to_string())?;
+            let b = crate::eval::truth::TruthBounces {
+                bounces: bounces.bounces,
+                paths: bounces.paths,
+                seed: 11 ^ seed,
+                vertex: &vertex,
+            };
+            crate::eval::truth::render_with_bounces(&p.camera, &p.scene, &q, &b, progress)
+        };
         // Exposed so that the scene's 99th percentile of its brightest channel is at 1/1.1: a warm
         // lamp's red is not clipped (the `saturated` case clips on purpose).
         let brightest: Vec<[f32; 3]> = truth
@@ -165,6 +193,7 @@ impl ScoredSky {
             probe_hdr: hdr,
             probe_size: (probe.lens.width, probe.lens.height),
             true_suns: env.disks(),
+            truth_bounces: bounces.bounces,
         })
     }
 }
@@ -269,7 +298,18 @@ pub fn rows(
             .skip(1),
         );
     }
+    let bounces = bundle_bounces(bundle);
+    for r in &mut out {
+        r.bounces = bounces;
+    }
     out
+}
+
+/// The bounces `bundle` was baked with (its recorded `[bake] bounces`; 0 when absent).
+pub fn bundle_bounces(bundle: &Bundle) -> u32 {
+    bundle.meta().bake["bounces"]
+        .as_u64()
+        .map_or(0, |b| b as u32)
 }
 
 /// The largest angle, degrees, from a disk of `found` to the nearest of `reference` (none when
@@ -482,5 +522,7 @@ fn row(
         suns: 0,
         sun_error_deg: None,
         sun_evaluations: est.map_or(0, |e| e.sun_evaluations),
+        bounces: 0,
+        truth_bounces: sky.truth_bounces,
     }
 }

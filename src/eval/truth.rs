@@ -18,7 +18,7 @@
 //! adds `ρ(q)·E(q)/π`), continued with one cosine direction per vertex; every vertex is shaded by
 //! the direct sum above on its own quadrature (a coarser grid is enough for light that has bounced
 //! once). None of the bake's estimator — cells, cones to sample towards, common paths — is used;
-//! only the cosine mapping ([`crate::bake::bounce::cosine_direction`]) is shared.
+//! only the cosine mapping ([`crate::transport::bounce::cosine_direction`]) is shared.
 //!
 //! **Glossy parts** ([`crate::scene::brdf`]): `L_out = Σ_k L̄_k f(ω_k, ωo) V max(0, n·ω_k) ΔΩ` with
 //! `ωo` towards the camera, every cell summed per point ([`Quadrature::shade_glossy`]). With
@@ -31,10 +31,10 @@
 //! disk is integrated on its own, on [`DISK_SAMPLES`] stratified directions over the disk, each
 //! standing for `L_disk ΔΩ_disk / DISK_SAMPLES`, so shadows get the disk's true penumbra.
 
-use crate::bake::bounce::cosine_direction;
 use crate::dome::{Domain, Dome, DomeSpec};
 use crate::env::Environment;
 use crate::scene::{Camera, Scene, SurfaceKind, SurfacePoint, reflectance};
+use crate::transport::bounce::cosine_direction;
 use glam::{DVec2, DVec3, Vec3};
 use rayon::prelude::*;
 use std::f64::consts::FRAC_1_PI;

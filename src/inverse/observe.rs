@@ -7,12 +7,19 @@
 //! up to a third of the set (they fix the total light: an unoccluded pixel sees every cell alike);
 //! past `max_pixels` the set is thinned evenly.
 //!
+//! With bounces (`[bake] bounces`, [`observe_bounced`]) each kept pixel's transport is the bake's
+//! own, direct light plus the light bounced off the real scene (`T_ji + I_ji^c`, RGB: a red wall's
+//! bounced light is red), computed by the bake's estimator ([`bounced_transport`]) with the bake's
+//! seed, pixel index and settings: what the solve explains is then the light the bundle's frames
+//! add again in the composite, not more sky light standing in for the bounced part.
+//!
 //! `shadow_coverage[i]` counts the kept pixels from which cell `i` is occluded: a cell covered by
 //! none is *unobservable from these shadows* — only its share of the total light is known, and the
 //! regularizer ([`super::regularize`]) gives it its neighbours' light.
 
 use crate::dome::Dome;
 use crate::scene::{Camera, Scene, SurfaceKind, SurfacePoint};
+use crate::transport::bounce::{BounceSettings, bounced_transport};
 use crate::transport::{cosine_integrals, point_transport};
 use glam::{DVec2, DVec3, Vec3};
 use nalgebra::DMatrix;
@@ -43,8 +50,13 @@ pub struct Observation {
     /// The surface point each observed pixel sees (for the transport of sources off the dome:
     /// a sun searched for, [`super::ShadowLight::estimate_with_suns`]).
     pub points: Vec<SurfacePoint>,
-    /// `T_ji`, one row per pixel, one column per cell.
+    /// `T_ji`, one row per pixel, one column per cell: the direct light.
     pub transport: DMatrix<f64>,
+    /// With bounces: per channel, the whole transport `T_ji + I_ji^c` (direct and bounced), as
+    /// the bundle's frames hold it; `None` for direct light only.
+    pub bounced: Option<Box<[DMatrix<f64>; 3]>>,
+    /// The bounces the transport was computed with (`bounces = 0`: direct only).
+    pub bounce: BounceSettings,
     /// Per cell: observed pixels from which it is occluded.
     pub shadow_coverage: Vec<u32>,
     /// Shadow rays per side of each cell's strata, as the bake's.
@@ -59,6 +71,14 @@ impl Observation {
         (0..self.shadow_coverage.len() as u32)
             .filter(|&i| self.shadow_coverage[i as usize] == 0)
             .collect()
+    }
+
+    /// The transport channel `c` is solved with: the direct `T`, or with bounces `T + I^c`.
+    pub fn transport_of(&self, c: usize) -> &DMatrix<f64> {
+        match &self.bounced {
+            Some(t) => &t[c],
+            None => &self.transport,
+        }
     }
 
     /// Observed pixels in a real shadow.
@@ -79,6 +99,7 @@ struct Observer<'a> {
     ground: Vec<f64>,
     strata: u32,
     seed: u64,
+    bounce: BounceSettings,
 }
 
 impl Observer<'_> {
@@ -129,14 +150,67 @@ impl Observer<'_> {
     }
 }
 
+impl Observer<'_> {
+    /// The whole RGB transport `T + I^c` (index `3i + c`) of candidate `c`'s point, with the
+    /// bake's bounce estimator, seed and pixel index; its direct part computed again (the
+    /// transport is deterministic) so that a candidate need not keep both worlds.
+    fn bounced(&self, c: &Candidate) -> Vec<f32> {
+        let direct = point_transport(
+            self.scene,
+            self.dome,
+            &self.ground,
+            &c.5,
+            (self.strata, None),
+            self.seed,
+            u64::from(c.0),
+            None,
+        );
+        bounced_transport(
+            self.scene,
+            self.dome,
+            &self.ground,
+            &c.5,
+            &direct,
+            self.bounce,
+            self.seed,
+            u64::from(c.0),
+            true,
+        )
+        .without_object
+    }
+}
+
+/// Direct light only: no bounces.
+pub const DIRECT_ONLY: BounceSettings = BounceSettings {
+    bounces: 0,
+    samples: 0,
+    batch: 1,
+    tolerance: 0.0,
+    secondary_strata: 1,
+};
+
 /// Observe the real scene seen by `camera` under `dome`'s cells, with `strata × strata` shadow rays
-/// per traced cell and pixel (`seed` as the bake's), keeping at most `max_pixels`.
+/// per traced cell and pixel (`seed` as the bake's), keeping at most `max_pixels`; direct light
+/// only.
 pub fn observe(
     camera: &Camera,
     scene: &Scene,
     dome: &Dome,
     strata: u32,
     seed: u64,
+    max_pixels: usize,
+) -> Observation {
+    observe_bounced(camera, scene, dome, (strata, seed), DIRECT_ONLY, max_pixels)
+}
+
+/// [`observe`] with the transport of a bundle baked with `bounce` (its `[bake]` settings): each
+/// kept pixel's direct and bounced light per channel ([`Observation::bounced`]).
+pub fn observe_bounced(
+    camera: &Camera,
+    scene: &Scene,
+    dome: &Dome,
+    (strata, seed): (u32, u64),
+    bounce: BounceSettings,
     max_pixels: usize,
 ) -> Observation {
     let _span = tracing::info_span!("observe", cells = dome.len()).entered();
@@ -153,6 +227,7 @@ pub fn observe(
         ground: cosine_integrals(dome, DVec3::Z),
         strata,
         seed,
+        bounce,
     };
     let grid: Vec<(u32, u32)> = (0..h)
         .step_by(stride as usize)
@@ -183,19 +258,38 @@ pub fn observe(
         on_ground: Vec::new(),
         points: Vec::new(),
         transport: DMatrix::zeros(0, n),
+        bounced: (bounce.bounces > 0)
+            .then(|| Box::new(std::array::from_fn(|_| DMatrix::zeros(0, n)))),
+        bounce,
         shadow_coverage: vec![0u32; n],
         strata,
         seed,
     };
     let mut candidates: Vec<Option<Candidate>> = candidates.into_iter().map(Some).collect();
-    obs.push(keep.iter().filter_map(|&k| candidates[k].take()).collect());
+    obs.push(
+        keep.iter().filter_map(|&k| candidates[k].take()).collect(),
+        &observer,
+    );
     obs
 }
 
 impl Observation {
-    /// Append `more` candidates' rows.
-    fn push(&mut self, more: Vec<Candidate>) {
+    /// Append `more` candidates' rows (with bounces, their bounced transport from `observer`).
+    fn push(&mut self, more: Vec<Candidate>, observer: &Observer) {
         let (m0, n) = (self.pixels.len(), self.transport.ncols());
+        if let Some(rgb) = self.bounced.as_deref_mut() {
+            let rows: Vec<Vec<f32>> = more.par_iter().map(|c| observer.bounced(c)).collect();
+            for (ch, t) in rgb.iter_mut().enumerate() {
+                let mut grown = DMatrix::zeros(m0 + more.len(), n);
+                grown.view_mut((0, 0), (m0, n)).copy_from(t);
+                for (r, row) in rows.iter().enumerate() {
+                    for i in 0..n {
+                        grown[(m0 + r, i)] = f64::from(row[3 * i + ch]);
+                    }
+                }
+                *t = grown;
+            }
+        }
         let mut transport = DMatrix::zeros(m0 + more.len(), n);
         transport
             .view_mut((0, 0), (m0, n))
@@ -234,6 +328,7 @@ impl Observation {
             ground: cosine_integrals(dome, DVec3::Z),
             strata: self.strata,
             seed: self.seed,
+            bounce: self.bounce,
         };
         let have: std::collections::HashSet<u32> = self.pixels.iter().copied().collect();
         let w = self.width;
@@ -243,7 +338,7 @@ impl Observation {
             .filter_map(|&p| observer.candidate(p % w, p / w))
             .collect();
         let added = more.len();
-        self.push(more);
+        self.push(more, &observer);
         added
     }
 }

@@ -111,6 +111,19 @@ pub(super) struct ChannelSolve {
     pub converged: bool,
 }
 
+/// One source solved beside the cells (a sun's disk): its transport at every observed pixel, per
+/// channel — the same for all three with direct light only, and with bounces each channel's own
+/// bounced light added.
+#[derive(Debug, Clone)]
+pub(super) struct SourceColumn(pub [DVector<f64>; 3]);
+
+impl SourceColumn {
+    /// Channel `c`'s column.
+    pub fn channel(&self, c: usize) -> &DVector<f64> {
+        &self.0[c]
+    }
+}
+
 /// The suns a solver has found in the shadows and keeps between frames (the search is
 /// `super::sun`'s).
 #[derive(Debug, Clone, Default)]
@@ -118,7 +131,7 @@ pub(super) struct FoundSuns {
     /// The disks (radiance unused).
     pub disks: Vec<crate::env::Sun>,
     /// Their columns at `SunSearch::side`.
-    pub columns: Vec<DVector<f64>>,
+    pub columns: Vec<SourceColumn>,
     /// Whether a search was made.
     pub searched: bool,
     /// Updates since.
@@ -137,8 +150,8 @@ pub(super) struct FoundSuns {
 pub struct ShadowLight {
     obs: Observation,
     settings: ShadowSettings,
-    /// `TᵀT` over every observed pixel.
-    gram: DMatrix<f64>,
+    /// `TᵀT` over every observed pixel: one for all channels, or with bounces one per channel.
+    grams: Vec<DMatrix<f64>>,
     reg: Regularizer,
     lambda: Option<f64>,
     last: Option<[Vec<f64>; 3]>,
@@ -161,13 +174,14 @@ impl ShadowLight {
             dome.len(),
             "an observation of this dome"
         );
-        let gram = obs.transport.transpose() * &obs.transport;
-        let reg = Regularizer::new(&gram, obs.pixels.len(), dome);
+        let grams = grams_of(&obs);
+        // Green's (index 1 of three, or the one for all): the channel the light's shape is solved in.
+        let reg = Regularizer::new(&grams[grams.len() / 2], obs.pixels.len(), dome);
         Self {
             last_radiance: vec![Vec3::ZERO; dome.len()],
             obs,
             settings,
-            gram,
+            grams,
             reg,
             lambda: settings.lambda,
             last: None,
@@ -176,9 +190,19 @@ impl ShadowLight {
         }
     }
 
+    /// Channel `c`'s `TᵀT` over every observed pixel.
+    fn gram(&self, c: usize) -> &DMatrix<f64> {
+        self.grams.get(c).unwrap_or(&self.grams[0])
+    }
+
     /// The observation solved from.
     pub fn observation(&self) -> &Observation {
         &self.obs
+    }
+
+    /// The dome it solves for.
+    pub(super) fn dome(&self) -> &Dome {
+        &self.dome
     }
 
     /// The dome's cells it solves for.
@@ -197,9 +221,9 @@ impl ShadowLight {
     ) -> usize {
         let added = self.obs.extend_with(camera, scene, &self.dome, pixels);
         if added > 0 {
-            self.gram = self.obs.transport.transpose() * &self.obs.transport;
+            self.grams = grams_of(&self.obs);
             self.reg = Regularizer::with_penalty(
-                &self.gram,
+                self.gram(1),
                 self.obs.pixels.len(),
                 self.reg.penalty.clone(),
             );
@@ -227,14 +251,19 @@ impl ShadowLight {
     }
 
     /// What the model predicts at each observed pixel under light `radiance`, before its albedo:
-    /// `Σ_i T_ji L_i` per channel.
+    /// `Σ_i T_ji L_i` per channel (with bounces, each channel's own transport).
     pub fn predict(&self, radiance: &[Vec3]) -> Vec<glam::DVec3> {
-        let t = &self.obs.transport;
-        (0..t.nrows())
+        let t = [0, 1, 2].map(|c| self.obs.transport_of(c));
+        (0..t[0].nrows())
             .map(|j| {
                 let mut s = glam::DVec3::ZERO;
                 for (i, l) in radiance.iter().enumerate() {
-                    s += l.as_dvec3() * t[(j, i)];
+                    let l = l.as_dvec3();
+                    s += glam::DVec3::new(
+                        l.x * t[0][(j, i)],
+                        l.y * t[1][(j, i)],
+                        l.z * t[2][(j, i)],
+                    );
                 }
                 s
             })
@@ -310,13 +339,13 @@ impl ShadowLight {
             }
             let count = rows.iter().filter(|r| **r).count();
             masked_reg = Regularizer::with_penalty(
-                &masked_gram(&self.gram, &obs.transport, rows),
+                &masked_gram(self.gram(1), obs.transport_of(1), rows),
                 count,
                 self.reg.penalty.clone(),
             );
             &masked_reg
         };
-        let tl = obs.transport.tr_mul(&lum);
+        let tl = obs.transport_of(1).tr_mul(&lum);
         let (l, _) = reg.gcv(&tl, lum.norm_squared());
         *self.lambda.insert(l)
     }
@@ -327,23 +356,30 @@ impl ShadowLight {
     /// with `P_S` the projector on the columns, and GCV on `T'`'s spectrum with `m − k` rows. A
     /// sun's crisp shadow is then the sun's to explain, not high-frequency cells' (without the
     /// column GCV keeps nearly every cell free).
-    pub(super) fn lambda_with(&self, f: &Frame, extra: &[DVector<f64>]) -> f64 {
+    pub(super) fn lambda_with(&self, f: &Frame, extra: &[SourceColumn]) -> f64 {
         let obs = &self.obs;
         let (m, k) = (obs.pixels.len(), extra.len());
         let valid = &f.valid[1];
+        let t = obs.transport_of(1);
         let gram = if valid.iter().all(|v| *v) {
-            &self.gram
+            self.gram(1)
         } else {
-            f.grams[1].get_or_init(|| masked_gram(&self.gram, &obs.transport, valid))
+            f.grams[1].get_or_init(|| masked_gram(self.gram(1), t, valid))
         };
-        let tb = f.tb[1].get_or_init(|| obs.transport.tr_mul(&f.b[1]));
+        let tb = f.tb[1].get_or_init(|| t.tr_mul(&f.b[1]));
         let rows = valid.iter().filter(|v| **v).count();
         let bb = f.b[1].norm_squared();
         let (g, tb, bb) = if k == 0 {
             (gram.clone(), tb.clone(), bb)
         } else {
-            let s = DMatrix::from_fn(m, k, |j, q| if valid[j] { extra[q][j] } else { 0.0 });
-            let cross = obs.transport.tr_mul(&s);
+            let s = DMatrix::from_fn(m, k, |j, q| {
+                if valid[j] {
+                    extra[q].channel(1)[j]
+                } else {
+                    0.0
+                }
+            });
+            let cross = t.tr_mul(&s);
             let mut ss = s.tr_mul(&s);
             for q in 0..k {
                 ss[(q, q)] += 1e-12 * ss[(q, q)].max(f64::MIN_POSITIVE);
@@ -387,25 +423,30 @@ impl ShadowLight {
         f: &Frame,
         c: usize,
         lambda: f64,
-        extra: &[DVector<f64>],
+        extra: &[SourceColumn],
         warm: Option<&[f64]>,
     ) -> ChannelSolve {
         let obs = &self.obs;
-        let (m, n, k) = (obs.pixels.len(), obs.transport.ncols(), extra.len());
+        let t = obs.transport_of(c);
+        let (m, n, k) = (obs.pixels.len(), t.ncols(), extra.len());
         let valid = &f.valid[c];
         let gram = if valid.iter().all(|v| *v) {
-            &self.gram
+            self.gram(c)
         } else {
-            f.grams[c].get_or_init(|| masked_gram(&self.gram, &obs.transport, valid))
+            f.grams[c].get_or_init(|| masked_gram(self.gram(c), t, valid))
         };
-        let tb = f.tb[c]
-            .get_or_init(|| obs.transport.tr_mul(&f.b[c]))
-            .clone();
+        let tb = f.tb[c].get_or_init(|| t.tr_mul(&f.b[c])).clone();
         let (data, g) = if k == 0 {
             (std::borrow::Cow::Borrowed(gram), tb)
         } else {
-            let s = DMatrix::from_fn(m, k, |j, q| if valid[j] { extra[q][j] } else { 0.0 });
-            let cross = obs.transport.tr_mul(&s);
+            let s = DMatrix::from_fn(m, k, |j, q| {
+                if valid[j] {
+                    extra[q].channel(c)[j]
+                } else {
+                    0.0
+                }
+            });
+            let cross = t.tr_mul(&s);
             let ss = s.tr_mul(&s);
             let mut data = DMatrix::zeros(n + k, n + k);
             data.view_mut((0, 0), (n, n)).copy_from(gram);
@@ -456,7 +497,7 @@ impl ShadowLight {
     pub(super) fn estimate_with(
         &mut self,
         linear: &[[f32; 3]],
-        extra: &[DVector<f64>],
+        extra: &[SourceColumn],
     ) -> ShadowEstimate {
         self.estimate_frame(linear, extra).0
     }
@@ -465,7 +506,7 @@ impl ShadowLight {
     pub(super) fn estimate_frame(
         &mut self,
         linear: &[[f32; 3]],
-        extra: &[DVector<f64>],
+        extra: &[SourceColumn],
     ) -> (ShadowEstimate, Frame) {
         let t0 = Instant::now();
         let f = self.frame(linear);
@@ -595,6 +636,16 @@ impl ShadowLight {
             converged: true,
             solve_ms: t0.elapsed().as_secs_f64() * 1e3,
         }
+    }
+}
+
+/// Per channel `TᵀT` of `obs`'s transport: one matrix for direct light (the same in every
+/// channel), three with bounces.
+fn grams_of(obs: &Observation) -> Vec<DMatrix<f64>> {
+    let gram = |t: &DMatrix<f64>| t.transpose() * t;
+    match &obs.bounced {
+        Some(t) => t.iter().map(gram).collect(),
+        None => vec![gram(&obs.transport)],
     }
 }
 

@@ -36,7 +36,7 @@
 
 use super::ShadowEstimate;
 use super::ShadowLight;
-use super::solve::Frame;
+use super::solve::{Frame, SourceColumn};
 use crate::env::{SUN_ANGULAR_RADIUS, Sun};
 use crate::scene::{Camera, Scene, SurfaceKind};
 use glam::DVec3;
@@ -115,7 +115,7 @@ struct Search<'a> {
     frame: &'a Frame,
     lambda: f64,
     side: u32,
-    kept: Vec<DVector<f64>>,
+    kept: Vec<SourceColumn>,
     warm: Vec<f64>,
     evaluations: usize,
 }
@@ -423,18 +423,34 @@ impl ShadowLight {
 
 impl ShadowLight {
     /// The transport of `disk` at every observed pixel, on `side²` directions: its column of the
-    /// system ([`crate::sun::unshadowed_at`]).
-    fn column(&self, scene: &Scene, disk: &Sun, side: u32) -> DVector<f64> {
-        DVector::from_vec(crate::sun::unshadowed_at(
-            scene,
-            &self.observation().points,
-            disk,
-            side,
-        ))
+    /// system ([`crate::sun::unshadowed_at`]). With bounces each channel adds the disk's bounced
+    /// light as [`crate::sun`] does for the bundle's region: bounced light varies slowly with the
+    /// light's direction, so it is that of the cells under the disk, each in proportion to the
+    /// disk's solid angle in it, `Σ_c α_c (T_c + I_c − T_c)`, `α_c = |D ∩ c| / |c|`; the direct
+    /// light and its shadow stay the disk's own.
+    fn column(&self, scene: &Scene, disk: &Sun, side: u32) -> SourceColumn {
+        let obs = self.observation();
+        let direct = DVector::from_vec(crate::sun::unshadowed_at(scene, &obs.points, disk, side));
+        let Some(rgb) = obs.bounced.as_deref() else {
+            return SourceColumn([direct.clone(), direct.clone(), direct]);
+        };
+        let samples: Vec<DVec3> = disk.disk_samples(side.max(1)).collect();
+        let per_sample = disk.solid_angle() / samples.len() as f64;
+        let dome = self.dome();
+        let mut alpha = DVector::zeros(dome.len());
+        for d in &samples {
+            if let Some(c) = dome.cell_of_f64(*d) {
+                alpha[c as usize] += per_sample / dome.cells()[c as usize].solid_angle;
+            }
+        }
+        let direct_cells = &obs.transport * &alpha;
+        SourceColumn(std::array::from_fn(|c| {
+            &direct + &rgb[c] * &alpha - &direct_cells
+        }))
     }
 
     /// The columns of `disks` at the observed pixels, on `side²` directions each.
-    fn columns(&self, scene: &Scene, disks: &[Sun], side: u32) -> Vec<DVector<f64>> {
+    fn columns(&self, scene: &Scene, disks: &[Sun], side: u32) -> Vec<SourceColumn> {
         disks.iter().map(|d| self.column(scene, d, side)).collect()
     }
 

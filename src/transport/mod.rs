@@ -17,6 +17,8 @@
 //! (outside every [`Cone`](crate::scene::Cone)), `v_i = 1` and nothing is traced: unoccluded light is
 //! exact, and one pass over a pixel fills all `n` cells.
 
+pub mod bounce;
+
 use crate::dome::{CellBounds, Dome};
 use crate::rng::{hash4, unit_pair};
 use crate::scene::{OccluderCones, PartMask, Scene, SurfaceKind, SurfacePoint};

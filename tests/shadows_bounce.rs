@@ -1,0 +1,151 @@
+//! The light from shadows with bounced light (issue 31): the solve's transport is the bundle's —
+//! direct light plus the bounces it was baked with — so that what the solve explains and what the
+//! composite adds are the same light. Checked against the bundle's own frames (the same estimator,
+//! seed and pixel: equal to the f16 rounding of the planes) and against the truth renderer's
+//! independent path tracer (a uniform sky: the light's total recovered).
+
+mod common;
+
+use glam::Vec3;
+use relight::bundle::PlaneSet;
+use relight::config::{Pipeline, TomlEdit};
+use relight::demo::small_shadows_text;
+use relight::inverse::{ShadowSettings, observe};
+use std::path::Path;
+
+/// The small shadows scene (160×120) baked with one bounce, 32 paths a pixel (the bounce noise
+/// does not matter here: both sides read the same paths).
+fn bounce_pipeline() -> Pipeline {
+    let text = TomlEdit::parse(&small_shadows_text())
+        .unwrap()
+        .add("bake.bounces", 1i64)
+        .unwrap()
+        .add("bake.bounce_samples", 32i64)
+        .unwrap()
+        .text();
+    Pipeline::from_str(&text, Path::new("tests/shadows-bounce.toml")).unwrap()
+}
+
+#[test]
+fn the_solves_transport_is_the_bundles_and_recovers_the_light_of_a_bounced_photo() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = bounce_pipeline();
+    let b = common::baked(&p, dir.path(), "b.bundle");
+    assert_eq!(b.channels(), 3, "a bundle with bounces is RGB");
+    let light = relight::assemble::shadow_light(&p, &b, ShadowSettings::default()).unwrap();
+    let obs = light.observation();
+    assert_eq!(
+        obs.bounce.bounces, 1,
+        "the bundle's bounces, read from its record"
+    );
+    let rgb = obs.bounced.as_deref().expect("an RGB transport");
+    let n = b.dome().len();
+
+    // 1. Where the bundle stores the real scene's transport (its influence pixels), the
+    //    observation's rows are the bundle's `Tˢ` planes.
+    let layout = b.set_layout(PlaneSet::Unshadowed);
+    let mut at = std::collections::HashMap::new();
+    for (t, tile) in layout.tiles.iter().enumerate() {
+        for k in tile.clone() {
+            at.insert(layout.pixels[k], (t, k - tile.start));
+        }
+    }
+    let (mut compared, mut worst, mut bounced_share) = (0usize, 0.0f64, 0.0f64);
+    for (j, px) in obs.pixels.iter().enumerate() {
+        let Some(&(t, k)) = at.get(px) else { continue };
+        compared += 1;
+        let (mut total, mut direct) = (0.0, 0.0);
+        for i in 0..n {
+            for (c, t_c) in rgb.iter().enumerate() {
+                let stored = f64::from(b.plane(PlaneSet::Unshadowed, t, 3 * i + c).get(k));
+                let ours = t_c[(j, i)];
+                worst = worst.max((ours - stored).abs() / stored.abs().max(1e-4));
+            }
+            total += rgb[1][(j, i)];
+            direct += obs.transport[(j, i)];
+        }
+        bounced_share = bounced_share.max((total - direct) / total);
+    }
+    eprintln!(
+        "{compared} observed pixels in the bundle's region: worst relative difference {worst:.2e}, \
+         largest bounced share {bounced_share:.3}"
+    );
+    assert!(compared >= 50, "only {compared} pixels to compare");
+    // f16 planes: a relative rounding of 2⁻¹¹ ≈ 4.9e-4 (values below 1e-4 are compared
+    // absolutely); twice that leaves room for no other difference.
+    assert!(worst < 1e-3, "observation and bundle differ by {worst:.2e}");
+    // The comparison is of bounced light: near the post it is a few percent of the point's light
+    // (a test of direct light alone would pass without the bounces).
+    assert!(
+        bounced_share > 0.01,
+        "largest bounced share {bounced_share}"
+    );
+
+    // 2. Against the truth renderer's own path tracer: a uniform sky of radiance 1, one bounce.
+    //    Its image without the object over the albedo is each pixel's Σ_i T_ji (every cell's
+    //    light 1): the observation's rows must sum to it, and the light solved from that image
+    //    must come out 1 — with the direct transport the bounced light is taken for more sky.
+    let ones = vec![Vec3::ONE; n];
+    let env = relight::env::CellsEnv::new(b.dome().clone(), ones.clone());
+    let truth = common::one_bounce_truth(&p, &env, 4096);
+    let (mut err_bounced, mut err_direct, mut seen) = (0.0f64, 0.0f64, 0usize);
+    for (j, &px) in obs.pixels.iter().enumerate() {
+        let want = f64::from(truth.without_object[px as usize][1] / obs.albedo[j][1]);
+        let sum = |t: &nalgebra::DMatrix<f64>| (0..n).map(|i| t[(j, i)]).sum::<f64>();
+        err_bounced += (sum(&rgb[1]) - want).abs() / want;
+        err_direct += (sum(&obs.transport) - want).abs() / want;
+        seen += 1;
+    }
+    let (err_bounced, err_direct) = (err_bounced / seen as f64, err_direct / seen as f64);
+    eprintln!(
+        "uniform sky, mean |Σ T − truth| / truth: with bounces {:.3} %, direct only {:.3} %",
+        100.0 * err_bounced,
+        100.0 * err_direct
+    );
+    // Rows that sum to the truth's light, by path tracers that share only the cosine mapping:
+    // measured 0.28 % mean difference with bounces (the two estimators' noise: 32 and 64 paths),
+    // 0.76 % for the direct light alone (the bounced light missing, up to 29 % on the post's
+    // faces); half of the direct light's is the bound.
+    assert!(
+        err_bounced < err_direct / 2.0,
+        "{err_bounced} vs {err_direct}"
+    );
+
+    // 3. The light solved from that photo, blended with the bundle's frames, against the truth's
+    //    image with the object: the direct transport explains the bounced light as more sky, and
+    //    the bundle's frames then add it a second time.
+    let linear: Vec<[f32; 3]> = truth.without_object.clone();
+    let score = |solver: &mut relight::inverse::ShadowLight| {
+        let est = solver.estimate(&linear);
+        assert!(est.observable);
+        relight::eval::accuracy::accuracy(&b, &common::blend_all(&b, &est.radiance), &truth)
+    };
+    let direct_obs = observe(
+        &p.camera,
+        &p.scene,
+        b.dome(),
+        p.file.bake.strata,
+        p.file.bake.seed,
+        3000,
+    );
+    let mut direct_only =
+        relight::inverse::ShadowLight::new(direct_obs, b.dome(), ShadowSettings::default());
+    let exact = relight::eval::accuracy::accuracy(&b, &common::blend_all(&b, &ones), &truth);
+    let (a_bounced, a_direct) = (score(&mut light.clone()), score(&mut direct_only));
+    for (name, a) in [
+        ("exact light", &exact),
+        ("with bounces", &a_bounced),
+        ("direct only", &a_direct),
+    ] {
+        eprintln!(
+            "{name}: object {:.2} %, shadow ratio {:.2} %",
+            100.0 * a.rel_rmse_object,
+            100.0 * a.rel_rmse_shadow
+        );
+    }
+    // Measured: object 6.62 % against 17.83 % (2.7×), shadow ratio 1.65 % against 3.51 % (2.1×);
+    // the exact light's own 2.34 % / 0.71 % is the bake's noise against the truth's. 1.5× lower
+    // is the bound: a solve that took bounced light for sky light would fail it.
+    assert!(1.5 * a_bounced.rel_rmse_object < a_direct.rel_rmse_object);
+    assert!(1.5 * a_bounced.rel_rmse_shadow < a_direct.rel_rmse_shadow);
+}
