@@ -149,3 +149,108 @@ fn the_solves_transport_is_the_bundles_and_recovers_the_light_of_a_bounced_photo
     assert!(1.5 * a_bounced.rel_rmse_object < a_direct.rel_rmse_object);
     assert!(1.5 * a_bounced.rel_rmse_shadow < a_direct.rel_rmse_shadow);
 }
+
+/// `relight albedo`'s fit (§3.2) on a clip with bounced light, with the bundle's transport: the
+/// checker floor's albedo within the issue's 2 % where it was seen lit. (Beside the post, where
+/// its bounced light is 2–10 % of the floor's, the error is 3.5 %; the direct transport is no
+/// worse on this scene, 1.00 % / 3.04 %: the post's own albedo is not determined by the clip —
+/// its faces alone see the low cells — and the mean fixed over every pixel hands its drift to the
+/// floor's scale.)
+#[test]
+fn albedo_from_a_clip_with_bounced_light() {
+    use relight::demo::{SHADOWS_PIPELINE, small_demo};
+    use relight::inverse::albedo::fit_albedo;
+    let dir = tempfile::tempdir().unwrap();
+    // The small demo's checker floor (squares of 0.42/0.38/0.33 and 0.30/0.27/0.24: a uniform
+    // start is 15–20 % off everywhere) with the post, baked with one bounce.
+    let post = TomlEdit::parse(SHADOWS_PIPELINE)
+        .unwrap()
+        .get("scene.proxy")
+        .cloned()
+        .unwrap();
+    let text = small_demo()
+        .add("scene.proxy", post)
+        .unwrap()
+        .add("bake.bounces", 1i64)
+        .unwrap()
+        .add("bake.bounce_samples", 32i64)
+        .unwrap()
+        .text();
+    let p = Pipeline::from_str(&text, Path::new("tests/checker-bounce.toml")).unwrap();
+    let b = common::baked(&p, dir.path(), "b.bundle");
+    let light = relight::assemble::shadow_light(&p, &b, ShadowSettings::default()).unwrap();
+    let obs = light.observation().clone();
+    let truth_albedo = obs.albedo.clone();
+    let m = truth_albedo.len();
+    let n = b.dome().len();
+    // Each pixel's bounced share under a uniform sky (green), from its own rows.
+    let rgb = obs.bounced.as_deref().unwrap();
+    let share: Vec<f64> = (0..m)
+        .map(|j| {
+            let (t, d): (f64, f64) = (0..n)
+                .map(|i| (rgb[1][(j, i)], obs.transport[(j, i)]))
+                .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
+            (t - d) / t
+        })
+        .collect();
+    // 5 frames of a sun moving 80° in azimuth, path-traced with one bounce (linear camera units:
+    // the truth's own; the fit's scale is fixed by the mean albedo).
+    let frames: Vec<Vec<[f32; 3]>> = (0..5)
+        .map(|k| {
+            let env = relight::env::open_environment(&format!("sunny:45:{}", 20 + 20 * k)).unwrap();
+            common::one_bounce_truth(&p, env.as_ref(), 2048).without_object
+        })
+        .collect();
+    let mean = truth_albedo.iter().copied().sum::<Vec3>() / m as f32;
+    let direct_obs = observe(
+        &p.camera,
+        &p.scene,
+        b.dome(),
+        p.file.bake.strata,
+        p.file.bake.seed,
+        3000,
+    );
+    let direct =
+        relight::inverse::ShadowLight::new(direct_obs, b.dome(), ShadowSettings::default());
+    let errors = |mut solver: relight::inverse::ShadowLight, name: &str| {
+        let fit = fit_albedo(&mut solver, &frames, mean, 8);
+        assert_eq!(fit.frames_used, 5);
+        // Seen lit: exposure (Σ_t P²) above half the median's.
+        let mut ex = fit.exposure.clone();
+        ex.sort_by(f64::total_cmp);
+        let lit = 0.5 * ex[m / 2];
+        let median = |near: bool| {
+            let mut e: Vec<f32> = (0..m)
+                .filter(|&j| fit.exposure[j] >= lit && obs.on_ground[j])
+                .filter(|&j| (share[j] >= 0.02) == near)
+                .map(|j| ((fit.albedo[j] - truth_albedo[j]).abs() / truth_albedo[j]).max_element())
+                .collect();
+            assert!(e.len() >= 20, "{name}: {} pixels", e.len());
+            e.sort_by(f32::total_cmp);
+            (e[e.len() / 2], e.len())
+        };
+        let ((far, n_far), (near, n_near)) = (median(false), median(true));
+        eprintln!(
+            "{name}: floor albedo median error {:.2} % ({n_far} pixels), beside the post \
+             (bounced share ≥ 2 %) {:.2} % ({n_near} pixels)",
+            100.0 * far,
+            100.0 * near
+        );
+        (far, near)
+    };
+    let start = (0..m)
+        .filter(|&j| obs.on_ground[j])
+        .map(|j| ((mean - truth_albedo[j]).abs() / truth_albedo[j]).max_element())
+        .fold(f32::INFINITY, f32::min);
+    eprintln!(
+        "uniform start: at least {:.1} % off on the floor",
+        100.0 * start
+    );
+    let (far, near) = errors(light, "with bounces");
+    errors(direct, "direct only");
+    // Measured 1.42 % and 3.46 %: the issue's 2 % for the floor, 1.5× the measured value beside
+    // the post; the uniform start (at least 13.7 % off) could pass neither.
+    assert!(far < 0.02, "floor albedo median error {far}");
+    assert!(near < 0.052, "beside the post {near}");
+    assert!(start > 0.1, "{start}");
+}

@@ -502,9 +502,14 @@ pub fn apply_albedo_map(
 /// One line describing a light-from-shadows observation, for the start of a run.
 pub fn describe_shadow_light(light: &crate::inverse::ShadowLight) -> String {
     let obs = light.observation();
+    let transport = match obs.bounce.bounces {
+        0 => "direct light".to_string(),
+        1 => "direct and 1 bounce, as the bundle's".to_string(),
+        b => format!("direct and {b} bounces, as the bundle's"),
+    };
     format!(
-        "light: from the camera's shadows, {} pixels ({} in real shadows), {} of {} cells \
-         unobservable from them",
+        "light: from the camera's shadows, {} pixels ({} in real shadows; transport: {transport}), \
+         {} of {} cells unobservable from them",
         obs.pixels.len(),
         obs.shadowed_count(),
         obs.unobservable().len(),

@@ -231,16 +231,10 @@ impl ShadowLight {
         search: &SunSearch,
     ) -> ShadowEstimate {
         let t0 = Instant::now();
-        let due = !self.found.searched || self.found.since >= search.research_every;
-        if !due {
-            let columns = self.found.columns.clone();
-            let est = self.estimate_with(linear, &columns);
-            if !est.observable {
-                return self.with_last_disks(est, t0);
-            }
-            self.found.since += 1;
-            if est.residual <= 1.5 * self.found.residual + 1e-3 {
-                return self.with_disks(est, 0, t0);
+        if self.found.searched && self.found.since < search.research_every {
+            let (est, wanted) = self.estimate_between_searches(linear, search);
+            if !wanted {
+                return est;
             }
         }
         // The dome alone first: whether the frame determines the light, `λ`, and where to start.
@@ -276,6 +270,37 @@ impl ShadowLight {
         let est = self.estimate_with(linear, &columns);
         self.found.residual = est.residual;
         self.with_disks(est, evaluations, t0)
+    }
+
+    /// The disks found so far (radiance unused).
+    pub fn found_suns(&self) -> &[Sun] {
+        &self.found.disks
+    }
+
+    /// Solve camera frame `linear` with the disks found so far (none before the first search:
+    /// the dome alone), and say whether a search is due: none made yet, `search.research_every`
+    /// updates since the last, or the residual grown by half since it. What the live lighting
+    /// stage runs while a search goes on in the background (the search takes seconds, a frame
+    /// milliseconds); [`ShadowLight::estimate_with_suns`] runs it between its own searches.
+    ///
+    /// # Panics
+    /// If `linear` is not of the observation's size.
+    pub fn estimate_between_searches(
+        &mut self,
+        linear: &[[f32; 3]],
+        search: &SunSearch,
+    ) -> (ShadowEstimate, bool) {
+        let t0 = Instant::now();
+        let columns = self.found.columns.clone();
+        let est = self.estimate_with(linear, &columns);
+        if !est.observable {
+            return (self.with_last_disks(est, t0), false);
+        }
+        self.found.since += 1;
+        let wanted = !self.found.searched
+            || self.found.since >= search.research_every
+            || est.residual > 1.5 * self.found.residual + 1e-3;
+        (self.with_disks(est, 0, t0), wanted)
     }
 
     /// A frame that did not determine the light: the last disks at their last radiance beside

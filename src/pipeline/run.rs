@@ -106,9 +106,9 @@ pub fn run(
         // The sun's background stage (live runs with `[run] sun`).
         let (sun_link, sun_thread) = match (method.sun(), lighting_rx.is_some()) {
             (Some(light), true) => {
-                let (link, requests, results) = sun_link();
+                let (link, ends) = sun_link();
                 let tracer = light.tracer;
-                let t = s.spawn(move || sun_stage(sh, tracer, requests, results));
+                let t = s.spawn(move || sun_stage(sh, tracer, ends));
                 (Some(link), Some(t))
             }
             _ => (None, None),

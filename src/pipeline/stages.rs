@@ -5,7 +5,7 @@ use super::PipelineError;
 use super::link::{IDLE, Receiver, Sender};
 use super::report::{Memory, Percentiles, STARTUP, Window, rss_kib};
 use super::shared::{OnDrop, Shared, histogram, record};
-use super::update::{Lighting, Method, SunLink, UpdateState};
+use super::update::{Lighting, Method, SearchDone, SunLink, SunStageEnds, UpdateState};
 use crate::composite::Compositor;
 use crate::stream::{CameraSource, ProbeImage, ProbeSource, Sink, VideoFrame};
 use hdrhistogram::Histogram;
@@ -159,15 +159,11 @@ pub(super) fn probe_stage(sh: &Shared, probe: &mut dyn ProbeSource, tx: &mut Sen
 
 /// The lighting stage (live only): the newest probe frame → the newest blend, published to the
 /// compositor's latest-value slot. Returns the update times and the probe frames it skipped.
-/// The sun stage (`[run] sun`, live): traces the disks the lighting stage asks for, in the
-/// background (seconds; the lighting stage keeps updating meanwhile). Ends when the lighting
-/// stage drops its end, or the run finishes.
-pub(super) fn sun_stage(
-    sh: &Shared,
-    tracer: crate::sun::SunTracer<'_>,
-    requests: crossbeam::channel::Receiver<Vec<crate::env::Sun>>,
-    results: crossbeam::channel::Sender<Vec<crate::sun::SunFrames>>,
-) {
+/// The sun stage (`[run] sun`, live): traces the disks the lighting stage asks for, and runs its
+/// searches for suns in the shadows (the light from shadows), in the background (seconds; the
+/// lighting stage keeps updating meanwhile). Ends when the lighting stage drops its end, or the
+/// run finishes.
+pub(super) fn sun_stage(sh: &Shared, tracer: crate::sun::SunTracer<'_>, ends: SunStageEnds) {
     let _span = tracing::info_span!("sun").entered();
     let _stop = sh.stop_on_panic();
     // Its own one-thread pool: in rayon's global pool a trace's tasks (seconds of them) would
@@ -185,8 +181,9 @@ pub(super) fn sun_stage(
         }
     };
     loop {
-        match requests.recv_timeout(IDLE) {
-            Ok(disks) => {
+        crossbeam::channel::select! {
+            recv(ends.requests) -> msg => {
+                let Ok(disks) = msg else { break };
                 let t0 = Instant::now();
                 let frames = pool.install(|| tracer.trace(&disks));
                 tracing::info!(
@@ -196,12 +193,31 @@ pub(super) fn sun_stage(
                 );
                 sh.sun_trace_us
                     .fetch_add(t0.elapsed().as_micros() as u64, Ordering::Relaxed);
-                if results.send(frames).is_err() {
+                if ends.results.send(frames).is_err() {
                     break;
                 }
             }
-            Err(crossbeam::channel::RecvTimeoutError::Timeout) if !sh.finished() => {}
-            Err(_) => break,
+            recv(ends.searches) -> msg => {
+                let Ok(mut r) = msg else { break };
+                let t0 = Instant::now();
+                let est = pool.install(|| {
+                    r.solver
+                        .estimate_with_suns(&r.linear, tracer.camera, tracer.scene, &r.search)
+                });
+                let done = SearchDone {
+                    solver: r.solver,
+                    evaluations: est.sun_evaluations,
+                    ms: t0.elapsed().as_secs_f64() * 1e3,
+                };
+                if ends.searched.send(done).is_err() {
+                    break;
+                }
+            }
+            default(IDLE) => {
+                if sh.finished() {
+                    break;
+                }
+            }
         }
     }
 }

@@ -154,23 +154,105 @@ pub struct UpdateState {
 }
 
 /// The lighting stage's end of the sun stage: disks to trace go one way (at most one request in
-/// flight), their frames come back.
+/// flight), their frames come back; with the light from shadows, so do the searches for suns in
+/// the shadows (seconds each: the lighting goes on with the disks it has meanwhile).
 pub struct SunLink {
     /// Disks whose frames are wanted.
     pub requests: crossbeam::channel::Sender<Vec<Sun>>,
     /// Their frames.
     pub results: crossbeam::channel::Receiver<Vec<SunFrames>>,
+    /// Searches for suns in the shadows to run.
+    pub searches: crossbeam::channel::Sender<SearchRequest>,
+    /// Their solvers, searched.
+    pub searched: crossbeam::channel::Receiver<SearchDone>,
+}
+
+/// A search for suns in the shadows for the sun stage: a copy of the solver and the camera frame
+/// it searches ([`ShadowLight::estimate_with_suns`]).
+pub struct SearchRequest {
+    /// The solver (its observation grows by the shadow edges' pixels on the first search).
+    pub solver: Box<ShadowLight>,
+    /// The camera frame, linear.
+    pub linear: Vec<[f32; 3]>,
+    /// How to search.
+    pub search: SunSearch,
+}
+
+/// A search done: the solver with its disks, and what it cost.
+pub struct SearchDone {
+    /// The solver after the search, to replace the lighting stage's.
+    pub solver: Box<ShadowLight>,
+    /// Directions and sizes tried.
+    pub evaluations: usize,
+    /// Wall time, ms.
+    pub ms: f64,
+}
+
+/// The sun stage's ends of its channels: disks to trace in, their frames out, searches in,
+/// searched solvers out.
+pub(super) struct SunStageEnds {
+    pub requests: crossbeam::channel::Receiver<Vec<Sun>>,
+    pub results: crossbeam::channel::Sender<Vec<SunFrames>>,
+    pub searches: crossbeam::channel::Receiver<SearchRequest>,
+    pub searched: crossbeam::channel::Sender<SearchDone>,
 }
 
 /// Both ends of a sun stage's channels: the lighting stage's [`SunLink`], and the stage's own.
-pub(super) fn sun_link() -> (
-    SunLink,
-    crossbeam::channel::Receiver<Vec<Sun>>,
-    crossbeam::channel::Sender<Vec<SunFrames>>,
-) {
+pub(super) fn sun_link() -> (SunLink, SunStageEnds) {
     let (requests, rx) = crossbeam::channel::bounded(1);
     let (tx, results) = crossbeam::channel::bounded(1);
-    (SunLink { requests, results }, rx, tx)
+    let (searches, search_rx) = crossbeam::channel::bounded(1);
+    let (searched_tx, searched) = crossbeam::channel::bounded(1);
+    (
+        SunLink {
+            requests,
+            results,
+            searches,
+            searched,
+        },
+        SunStageEnds {
+            requests: rx,
+            results: tx,
+            searches: search_rx,
+            searched: searched_tx,
+        },
+    )
+}
+
+/// One update of the light from shadows with its suns searched in the background: a search that
+/// came back replaces the solver; the frame is solved with the disks found so far (the dome alone
+/// before the first search); a search that is due goes to the sun stage unless one is running.
+fn estimate_searching_in_background(
+    solver: &mut ShadowLight,
+    sun: &mut SunState,
+    linear: &[[f32; 3]],
+    search: &SunSearch,
+) -> ShadowEstimate {
+    let Some(link) = &sun.link else {
+        unreachable!("called with a background link only")
+    };
+    let mut evaluations = 0;
+    if let Ok(done) = link.searched.try_recv() {
+        *solver = *done.solver;
+        sun.searching = false;
+        evaluations = done.evaluations;
+        tracing::info!(
+            "searched the shadows for suns in {:.2} s: {} kept",
+            done.ms / 1e3,
+            solver.found_suns().len()
+        );
+    }
+    let (mut est, wanted) = solver.estimate_between_searches(linear, search);
+    est.sun_evaluations = evaluations;
+    if wanted && !sun.searching {
+        let request = SearchRequest {
+            solver: Box::new(solver.clone()),
+            linear: linear.to_vec(),
+            search: *search,
+        };
+        sun.searching = link.searches.try_send(request).is_ok();
+    }
+    est
 }
 
 /// An update's light: the choice of sources, the probe pixels left out, and the sources blended as
@@ -187,6 +269,8 @@ struct UpdateLight {
 struct SunState {
     frames: Vec<SunFrames>,
     pending: bool,
+    /// A search for suns in the shadows is running in the sun stage.
+    searching: bool,
     link: Option<SunLink>,
     /// The probe frame without its sources (reused).
     rest: Vec<f32>,
@@ -433,12 +517,20 @@ impl Method<'_> {
         if let Some(solver) = &mut state.shadows {
             decode(input, &mut state.linear);
             let mut est = match self.sun() {
-                Some(light) => solver.estimate_with_suns(
-                    &state.linear,
-                    light.tracer.camera,
-                    light.tracer.scene,
-                    &SunSearch::new(light.settings.max_sources, light.settings.side),
-                ),
+                Some(light) => {
+                    let search = SunSearch::new(light.settings.max_sources, light.settings.side);
+                    match state.sun.as_mut().filter(|s| s.link.is_some()) {
+                        Some(sun) => {
+                            estimate_searching_in_background(solver, sun, &state.linear, &search)
+                        }
+                        None => solver.estimate_with_suns(
+                            &state.linear,
+                            light.tracer.camera,
+                            light.tracer.scene,
+                            &search,
+                        ),
+                    }
+                }
                 None => solver.estimate(&state.linear),
             };
             state.filter.apply(&mut est.radiance);
