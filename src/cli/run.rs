@@ -78,6 +78,12 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
              ({:.1} s in the background)",
             report.sun_sources_mean, report.sun_traces, report.sun_trace_seconds
         );
+        if report.sun_searches > 0 {
+            eprintln!(
+                "sun: searched the shadows for them {} times in the background ({:.1} s)",
+                report.sun_searches, report.sun_search_seconds
+            );
+        }
     }
     if let Some(path) = &args.report {
         std::fs::write(path, serde_json::to_string_pretty(&report)?)

@@ -161,6 +161,9 @@ pub struct ShadowLight {
     dome: Dome,
     /// The suns found in the shadows so far ([`ShadowLight::estimate_with_suns`]).
     pub(super) found: FoundSuns,
+    /// Set: a search for suns under way stops at its next step (its result is then not wanted:
+    /// the run that asked for it has ended).
+    cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl ShadowLight {
@@ -187,6 +190,7 @@ impl ShadowLight {
             last: None,
             dome: dome.clone(),
             found: Default::default(),
+            cancel: None,
         }
     }
 
@@ -198,6 +202,19 @@ impl ShadowLight {
     /// The observation solved from.
     pub fn observation(&self) -> &Observation {
         &self.obs
+    }
+
+    /// Stop a search for suns (in [`ShadowLight::estimate_with_suns`]) at its next step once
+    /// `flag` is set; what it found by then is kept.
+    pub fn cancel_when(&mut self, flag: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>) {
+        self.cancel = flag;
+    }
+
+    /// Whether the flag of [`ShadowLight::cancel_when`] is set.
+    pub(super) fn cancelled(&self) -> bool {
+        self.cancel
+            .as_ref()
+            .is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
     }
 
     /// The dome it solves for.

@@ -167,7 +167,7 @@ impl Search<'_> {
         mut step: f64,
         min_step: f64,
     ) -> (DVec3, f64) {
-        while step >= min_step {
+        while step >= min_step && !self.light.cancelled() {
             let (u, v) = tangents(d);
             let mut best: Option<(DVec3, f64)> = None;
             for t in [u, -u, v, -v] {
@@ -192,7 +192,7 @@ impl Search<'_> {
             SunSearch::MAX_RADIUS_DEG.to_radians(),
         );
         let mut step = 2f64.ln();
-        while step >= 0.05 {
+        while step >= 0.05 && !self.light.cancelled() {
             let mut best: Option<(f64, f64)> = None;
             for k in [-1.0, 1.0] {
                 let c = (r.ln() + k * step).exp().clamp(lo, hi);
@@ -246,7 +246,11 @@ impl ShadowLight {
         let base = self.solve_channel(&frame, 1, lambda, &[], None);
         let (mut disks, mut evaluations, mut lambda) =
             self.search(&frame, lambda, scene, search, base);
-        if !disks.is_empty() && !self.found.edges_added && search.edge_pixels > 0 {
+        if !disks.is_empty()
+            && !self.found.edges_added
+            && search.edge_pixels > 0
+            && !self.cancelled()
+        {
             // The pixels along the disks' shadow edges, then every disk refined again on them.
             let edges = edge_pixels(camera, scene, &disks, search.edge_pixels);
             self.found.edges_added = true;
@@ -367,6 +371,9 @@ impl ShadowLight {
         let r0 = SUN_ANGULAR_RADIUS;
         let mut kept_lambda = lambda;
         for _ in 0..search.max_sources {
+            if self.cancelled() {
+                break;
+            }
             // The brightest cells (radiance × solid angle) away from the disks kept.
             let mut order: Vec<usize> = (0..n)
                 .filter(|&i| {

@@ -102,6 +102,13 @@ pub struct RunReport {
     /// Seconds the background sun stage spent tracing them (live runs).
     #[serde(default)]
     pub sun_trace_seconds: f64,
+    /// Searches for suns in the shadows the background sun stage made (live runs of the light
+    /// from shadows with `[run] sun`), and the seconds they took.
+    #[serde(default)]
+    pub sun_searches: u64,
+    /// Seconds of those searches.
+    #[serde(default)]
+    pub sun_search_seconds: f64,
     /// Mean error bound the light model declared per update (relative L1 of the blend).
     pub estimated_error_mean: f64,
     /// Memory over the run (Linux; absent elsewhere).
@@ -282,6 +289,8 @@ pub(super) fn summarize(
         sun_sources_mean: load(&sh.sun_sum) as f64 / upd.max(1) as f64,
         sun_traces: load(&sh.sun_traces),
         sun_trace_seconds: load(&sh.sun_trace_us) as f64 * 1e-6,
+        sun_searches: load(&sh.sun_searches),
+        sun_search_seconds: load(&sh.sun_search_us) as f64 * 1e-6,
         estimated_error_mean: load(&sh.error_sum) as f64 * 1e-9 / upd.max(1) as f64,
         memory,
         windows,

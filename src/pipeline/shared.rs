@@ -81,6 +81,10 @@ pub(super) struct Shared {
     pub(super) sun_traces: AtomicU64,
     /// Microseconds the sun stage spent tracing.
     pub(super) sun_trace_us: AtomicU64,
+    /// Searches for suns in the shadows the sun stage made.
+    pub(super) sun_searches: AtomicU64,
+    /// Microseconds they took.
+    pub(super) sun_search_us: AtomicU64,
     /// Probe pixels left out as non-finite or negative, over every update.
     pub(super) invalid_sum: AtomicU64,
     /// Frames composited before any lighting arrived (passed through as the camera saw them).
@@ -128,6 +132,8 @@ impl Shared {
             sun_sum: AtomicU64::new(0),
             sun_traces: AtomicU64::new(0),
             sun_trace_us: AtomicU64::new(0),
+            sun_searches: AtomicU64::new(0),
+            sun_search_us: AtomicU64::new(0),
             invalid_sum: AtomicU64::new(0),
             unlit: AtomicU64::new(0),
             error_sum: AtomicU64::new(0),

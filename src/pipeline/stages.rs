@@ -180,35 +180,52 @@ pub(super) fn sun_stage(sh: &Shared, tracer: crate::sun::SunTracer<'_>, ends: Su
             return;
         }
     };
+    // A trace; false when the lighting stage has gone.
+    let trace = |disks: Vec<crate::env::Sun>| {
+        let t0 = Instant::now();
+        let frames = pool.install(|| tracer.trace(&disks));
+        tracing::info!(
+            "traced {} sources in {:.2} s",
+            disks.len(),
+            t0.elapsed().as_secs_f64()
+        );
+        sh.sun_trace_us
+            .fetch_add(t0.elapsed().as_micros() as u64, Ordering::Relaxed);
+        ends.results.send(frames).is_ok()
+    };
     loop {
+        // A trace waiting goes before a search: the disks found are of no use until traced, and
+        // a search (seconds) would hold them back.
+        if let Ok(disks) = ends.requests.try_recv() {
+            if !trace(disks) {
+                break;
+            }
+            continue;
+        }
         crossbeam::channel::select! {
             recv(ends.requests) -> msg => {
                 let Ok(disks) = msg else { break };
-                let t0 = Instant::now();
-                let frames = pool.install(|| tracer.trace(&disks));
-                tracing::info!(
-                    "traced {} sources in {:.2} s",
-                    disks.len(),
-                    t0.elapsed().as_secs_f64()
-                );
-                sh.sun_trace_us
-                    .fetch_add(t0.elapsed().as_micros() as u64, Ordering::Relaxed);
-                if ends.results.send(frames).is_err() {
+                if !trace(disks) {
                     break;
                 }
             }
             recv(ends.searches) -> msg => {
                 let Ok(mut r) = msg else { break };
+                r.solver.cancel_when(Some(ends.gone.clone()));
                 let t0 = Instant::now();
                 let est = pool.install(|| {
                     r.solver
                         .estimate_with_suns(&r.linear, tracer.camera, tracer.scene, &r.search)
                 });
+                r.solver.cancel_when(None);
                 let done = SearchDone {
                     solver: r.solver,
                     evaluations: est.sun_evaluations,
                     ms: t0.elapsed().as_secs_f64() * 1e3,
                 };
+                sh.sun_searches.fetch_add(1, Ordering::Relaxed);
+                sh.sun_search_us
+                    .fetch_add(t0.elapsed().as_micros() as u64, Ordering::Relaxed);
                 if ends.searched.send(done).is_err() {
                     break;
                 }

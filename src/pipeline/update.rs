@@ -165,6 +165,14 @@ pub struct SunLink {
     pub searches: crossbeam::channel::Sender<SearchRequest>,
     /// Their solvers, searched.
     pub searched: crossbeam::channel::Receiver<SearchDone>,
+    /// Set when this end is dropped (the lighting stage has ended): a search under way stops.
+    pub gone: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl Drop for SunLink {
+    fn drop(&mut self) {
+        self.gone.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
 }
 
 /// A search for suns in the shadows for the sun stage: a copy of the solver and the camera frame
@@ -195,6 +203,8 @@ pub(super) struct SunStageEnds {
     pub results: crossbeam::channel::Sender<Vec<SunFrames>>,
     pub searches: crossbeam::channel::Receiver<SearchRequest>,
     pub searched: crossbeam::channel::Sender<SearchDone>,
+    /// The lighting stage's end is gone ([`SunLink::gone`]).
+    pub gone: std::sync::Arc<std::sync::atomic::AtomicBool>,
 }
 
 /// Both ends of a sun stage's channels: the lighting stage's [`SunLink`], and the stage's own.
@@ -203,18 +213,21 @@ pub(super) fn sun_link() -> (SunLink, SunStageEnds) {
     let (tx, results) = crossbeam::channel::bounded(1);
     let (searches, search_rx) = crossbeam::channel::bounded(1);
     let (searched_tx, searched) = crossbeam::channel::bounded(1);
+    let gone = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     (
         SunLink {
             requests,
             results,
             searches,
             searched,
+            gone: gone.clone(),
         },
         SunStageEnds {
             requests: rx,
             results: tx,
             searches: search_rx,
             searched: searched_tx,
+            gone,
         },
     )
 }
