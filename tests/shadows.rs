@@ -523,19 +523,12 @@ fn the_pipeline_lights_each_frame_from_its_own_shadows() {
 /// was seen lit.
 #[test]
 fn albedo_of_a_textured_floor_from_a_clip() {
-    use relight::config::TomlEdit;
-    use relight::demo::{SHADOWS_PIPELINE, small_demo};
     use relight::env::open_environment;
     use relight::eval::synth::{Sensor, expose_to_srgb8};
     use relight::eval::truth::{Quadrature, render_without_object};
     use relight::eval::world::percentile_green;
     use relight::inverse::albedo::fit_albedo;
-    let post = TomlEdit::parse(SHADOWS_PIPELINE)
-        .unwrap()
-        .get("scene.proxy")
-        .cloned()
-        .unwrap();
-    let text = small_demo().add("scene.proxy", post).unwrap().text();
+    let text = common::checker_with_post().text();
     let p = Pipeline::from_str(&text, Path::new("tests/checker-post.toml")).unwrap();
     let obs = observe(
         &p.camera,
@@ -725,19 +718,12 @@ fn shadow_colour_measured_from_a_shifted_photo() {
 /// --albedo` composites with it. A damaged map is refused with a message naming it.
 #[test]
 fn albedo_command_fits_a_clip_that_the_solve_then_uses() {
-    use relight::config::TomlEdit;
-    use relight::demo::{SHADOWS_PIPELINE, small_demo};
     use relight::env::open_environment;
     use relight::eval::synth::{Sensor, expose_to_srgb8};
     use relight::eval::truth::{Quadrature, render_with};
     use relight::eval::world::{percentile_green, region_error};
     let dir = tempfile::tempdir().unwrap();
-    let post = TomlEdit::parse(SHADOWS_PIPELINE)
-        .unwrap()
-        .get("scene.proxy")
-        .cloned()
-        .unwrap();
-    let real = small_demo().add("scene.proxy", post).unwrap();
+    let real = common::checker_with_post();
     let real_p = Pipeline::from_str(&real.text(), Path::new("real.toml")).unwrap();
     // The user's model: the checker's mean grey (a = [0.42, 0.38, 0.33], b = [0.30, 0.27, 0.24]).
     let model = common::Fixture::parse(&real.text())

@@ -26,6 +26,31 @@ fn bounce_pipeline() -> Pipeline {
     Pipeline::from_str(&text, Path::new("tests/shadows-bounce.toml")).unwrap()
 }
 
+/// Each observed pixel's bounced share of its light under a uniform sky (green):
+/// `(Σ_i (T + I)_ji − Σ_i T_ji) / Σ_i (T + I)_ji`, from its own rows.
+fn bounced_share(obs: &relight::inverse::Observation) -> Vec<f64> {
+    let rgb = obs.bounced.as_deref().expect("an RGB transport");
+    (0..obs.pixels.len())
+        .map(|j| {
+            let total = rgb[1].row(j).sum();
+            (total - obs.transport.row(j).sum()) / total
+        })
+        .collect()
+}
+
+/// The solver of `b`'s scene with the direct transport alone (what the solve was before bounces).
+fn direct_only(p: &Pipeline, b: &relight::bundle::Bundle) -> relight::inverse::ShadowLight {
+    let obs = observe(
+        &p.camera,
+        &p.scene,
+        b.dome(),
+        p.file.bake.strata,
+        p.file.bake.seed,
+        3000,
+    );
+    relight::inverse::ShadowLight::new(obs, b.dome(), ShadowSettings::default())
+}
+
 #[test]
 fn the_solves_transport_is_the_bundles_and_recovers_the_light_of_a_bounced_photo() {
     let dir = tempfile::tempdir().unwrap();
@@ -50,25 +75,23 @@ fn the_solves_transport_is_the_bundles_and_recovers_the_light_of_a_bounced_photo
             at.insert(layout.pixels[k], (t, k - tile.start));
         }
     }
-    let (mut compared, mut worst, mut bounced_share) = (0usize, 0.0f64, 0.0f64);
+    let share = bounced_share(obs);
+    let (mut compared, mut worst, mut largest_share) = (0usize, 0.0f64, 0.0f64);
     for (j, px) in obs.pixels.iter().enumerate() {
         let Some(&(t, k)) = at.get(px) else { continue };
         compared += 1;
-        let (mut total, mut direct) = (0.0, 0.0);
         for i in 0..n {
             for (c, t_c) in rgb.iter().enumerate() {
                 let stored = f64::from(b.plane(PlaneSet::Unshadowed, t, 3 * i + c).get(k));
                 let ours = t_c[(j, i)];
                 worst = worst.max((ours - stored).abs() / stored.abs().max(1e-4));
             }
-            total += rgb[1][(j, i)];
-            direct += obs.transport[(j, i)];
         }
-        bounced_share = bounced_share.max((total - direct) / total);
+        largest_share = largest_share.max(share[j]);
     }
     eprintln!(
         "{compared} observed pixels in the bundle's region: worst relative difference {worst:.2e}, \
-         largest bounced share {bounced_share:.3}"
+         largest bounced share {largest_share:.3}"
     );
     assert!(compared >= 50, "only {compared} pixels to compare");
     // f16 planes: a relative rounding of 2⁻¹¹ ≈ 4.9e-4 (values below 1e-4 are compared
@@ -77,8 +100,8 @@ fn the_solves_transport_is_the_bundles_and_recovers_the_light_of_a_bounced_photo
     // The comparison is of bounced light: near the post it is a few percent of the point's light
     // (a test of direct light alone would pass without the bounces).
     assert!(
-        bounced_share > 0.01,
-        "largest bounced share {bounced_share}"
+        largest_share > 0.01,
+        "largest bounced share {largest_share}"
     );
 
     // 2. Against the truth renderer's own path tracer: a uniform sky of radiance 1, one bounce.
@@ -120,18 +143,9 @@ fn the_solves_transport_is_the_bundles_and_recovers_the_light_of_a_bounced_photo
         assert!(est.observable);
         relight::eval::accuracy::accuracy(&b, &common::blend_all(&b, &est.radiance), &truth)
     };
-    let direct_obs = observe(
-        &p.camera,
-        &p.scene,
-        b.dome(),
-        p.file.bake.strata,
-        p.file.bake.seed,
-        3000,
-    );
-    let mut direct_only =
-        relight::inverse::ShadowLight::new(direct_obs, b.dome(), ShadowSettings::default());
+    let mut direct = direct_only(&p, &b);
     let exact = relight::eval::accuracy::accuracy(&b, &common::blend_all(&b, &ones), &truth);
-    let (a_bounced, a_direct) = (score(&mut light.clone()), score(&mut direct_only));
+    let (a_bounced, a_direct) = (score(&mut light.clone()), score(&mut direct));
     for (name, a) in [
         ("exact light", &exact),
         ("with bounces", &a_bounced),
@@ -158,19 +172,11 @@ fn the_solves_transport_is_the_bundles_and_recovers_the_light_of_a_bounced_photo
 /// floor's scale.)
 #[test]
 fn albedo_from_a_clip_with_bounced_light() {
-    use relight::demo::{SHADOWS_PIPELINE, small_demo};
     use relight::inverse::albedo::fit_albedo;
     let dir = tempfile::tempdir().unwrap();
     // The small demo's checker floor (squares of 0.42/0.38/0.33 and 0.30/0.27/0.24: a uniform
     // start is 15–20 % off everywhere) with the post, baked with one bounce.
-    let post = TomlEdit::parse(SHADOWS_PIPELINE)
-        .unwrap()
-        .get("scene.proxy")
-        .cloned()
-        .unwrap();
-    let text = small_demo()
-        .add("scene.proxy", post)
-        .unwrap()
+    let text = common::checker_with_post()
         .add("bake.bounces", 1i64)
         .unwrap()
         .add("bake.bounce_samples", 32i64)
@@ -182,17 +188,7 @@ fn albedo_from_a_clip_with_bounced_light() {
     let obs = light.observation().clone();
     let truth_albedo = obs.albedo.clone();
     let m = truth_albedo.len();
-    let n = b.dome().len();
-    // Each pixel's bounced share under a uniform sky (green), from its own rows.
-    let rgb = obs.bounced.as_deref().unwrap();
-    let share: Vec<f64> = (0..m)
-        .map(|j| {
-            let (t, d): (f64, f64) = (0..n)
-                .map(|i| (rgb[1][(j, i)], obs.transport[(j, i)]))
-                .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
-            (t - d) / t
-        })
-        .collect();
+    let share = bounced_share(&obs);
     // 5 frames of a sun moving 80° in azimuth, path-traced with one bounce (linear camera units:
     // the truth's own; the fit's scale is fixed by the mean albedo).
     let frames: Vec<Vec<[f32; 3]>> = (0..5)
@@ -202,16 +198,7 @@ fn albedo_from_a_clip_with_bounced_light() {
         })
         .collect();
     let mean = truth_albedo.iter().copied().sum::<Vec3>() / m as f32;
-    let direct_obs = observe(
-        &p.camera,
-        &p.scene,
-        b.dome(),
-        p.file.bake.strata,
-        p.file.bake.seed,
-        3000,
-    );
-    let direct =
-        relight::inverse::ShadowLight::new(direct_obs, b.dome(), ShadowSettings::default());
+    let direct = direct_only(&p, &b);
     let errors = |mut solver: relight::inverse::ShadowLight, name: &str| {
         let fit = fit_albedo(&mut solver, &frames, mean, 8);
         assert_eq!(fit.frames_used, 5);

@@ -235,19 +235,17 @@ pub(super) fn sun_link() -> (SunLink, SunStageEnds) {
 /// One update of the light from shadows with its suns searched in the background: a search that
 /// came back replaces the solver; the frame is solved with the disks found so far (the dome alone
 /// before the first search); a search that is due goes to the sun stage unless one is running.
+/// `searching` says whether a search is running in the sun stage.
 fn estimate_searching_in_background(
     solver: &mut ShadowLight,
-    sun: &mut SunState,
+    (link, searching): (&SunLink, &mut bool),
     linear: &[[f32; 3]],
     search: &SunSearch,
 ) -> ShadowEstimate {
-    let Some(link) = &sun.link else {
-        unreachable!("called with a background link only")
-    };
     let mut evaluations = 0;
     if let Ok(done) = link.searched.try_recv() {
         *solver = *done.solver;
-        sun.searching = false;
+        *searching = false;
         evaluations = done.evaluations;
         tracing::info!(
             "searched the shadows for suns in {:.2} s: {} kept",
@@ -257,13 +255,13 @@ fn estimate_searching_in_background(
     }
     let (mut est, wanted) = solver.estimate_between_searches(linear, search);
     est.sun_evaluations = evaluations;
-    if wanted && !sun.searching {
+    if wanted && !*searching {
         let request = SearchRequest {
             solver: Box::new(solver.clone()),
             linear: linear.to_vec(),
             search: *search,
         };
-        sun.searching = link.searches.try_send(request).is_ok();
+        *searching = link.searches.try_send(request).is_ok();
     }
     est
 }
@@ -532,9 +530,15 @@ impl Method<'_> {
             let mut est = match self.sun() {
                 Some(light) => {
                     let search = SunSearch::new(light.settings.max_sources, light.settings.side);
-                    match state.sun.as_mut().filter(|s| s.link.is_some()) {
-                        Some(sun) => {
-                            estimate_searching_in_background(solver, sun, &state.linear, &search)
+                    let background = state.sun.as_mut().and_then(|s| {
+                        let SunState {
+                            link, searching, ..
+                        } = s;
+                        link.as_ref().map(|l| (l, searching))
+                    });
+                    match background {
+                        Some(link) => {
+                            estimate_searching_in_background(solver, link, &state.linear, &search)
                         }
                         None => solver.estimate_with_suns(
                             &state.linear,

@@ -96,6 +96,19 @@ pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     p
 }
 
+/// The small demo's checker floor with the real post of `pipelines/shadows.toml` beside the
+/// stool (the scene of the textured-floor albedo tests), as TOML to edit further.
+pub fn checker_with_post() -> relight::config::TomlEdit {
+    let post = relight::config::TomlEdit::parse(relight::demo::SHADOWS_PIPELINE)
+        .expect("shadows.toml is TOML")
+        .get("scene.proxy")
+        .cloned()
+        .expect("shadows.toml has a proxy");
+    relight::demo::small_demo()
+        .add("scene.proxy", post)
+        .expect("the small demo has no proxy")
+}
+
 /// The small demo, loaded.
 pub fn small_demo() -> Pipeline {
     Pipeline::from_str(&small_demo_text(), Path::new("tests/small-demo.toml")).expect("small demo")
