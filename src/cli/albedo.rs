@@ -57,6 +57,7 @@ fn frame_files(frames: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
 
 pub fn run(a: &AlbedoArgs<'_>) -> anyhow::Result<()> {
     let p = Pipeline::load(a.pipeline)?;
+    super::check::output_file("-o", a.output)?;
     if let Some(m) = a.mean
         && !(m > 0.0 && m <= relight::inverse::albedo::MAX_ALBEDO)
     {

@@ -38,7 +38,7 @@ pub struct BouncesArgs {
     #[arg(long, default_value_t = 256)]
     pub truth_paths: u32,
     /// Quadrature cells of the truth renderer's sky at the pixels (path vertices use 1024).
-    #[arg(long, default_value_t = 16_384)]
+    #[arg(long, default_value_t = 16_384, value_parser = super::check::at_least_one_u32)]
     pub truth_cells: u32,
     /// The 160x120 demo (a few minutes) instead of the 320x240 one.
     #[arg(long)]
@@ -75,6 +75,7 @@ pub struct BouncesArgs {
 
 /// Run the bench.
 pub fn run(args: &BouncesArgs) -> anyhow::Result<Vec<BounceRow>> {
+    super::check::outputs(args.json.as_deref(), Some(&args.out))?;
     let skies = open_skies(&args.skies, None)?;
     let (text, origin) = match &args.pipeline {
         Some(p) => (

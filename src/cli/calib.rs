@@ -40,10 +40,11 @@ pub fn check(args: &CheckArgs) -> anyhow::Result<()> {
         );
     }
     let p = Pipeline::load(&args.pipeline)?;
+    super::check::output_file("-o", &args.output)?;
     let mut frame = read_photo(&p, &args.frame, &args.pipeline)?;
-    let bundle = cached_bundle(&p, &p.cache_path())?;
     let env =
         relight::env::open_environment(&args.sky).with_context(|| format!("--sky {}", args.sky))?;
+    let bundle = cached_bundle(&p, &p.cache_path())?;
     // The sky's disks (a sun, lamps) as sources of their own, traced for their direction and
     // size as `[run] sun` does, so that their shadows' edges are not a cell's blur; the rest of
     // the sky through the dome.

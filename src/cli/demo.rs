@@ -71,6 +71,36 @@ fn sky_at(args: &DemoArgs, t: f64, frame: usize) -> anyhow::Result<(Box<dyn Envi
     Ok((open_environment(&args.sky)?, seg.into()))
 }
 
+/// The demo's arguments that can be wrong, checked before the bake: the sky (a name, a readable
+/// EXR, `--rotate` only with an EXR), the frame count, and a scene with real occluders for the
+/// light from shadows.
+fn check_args(args: &DemoArgs, p: &Pipeline) -> anyhow::Result<()> {
+    if args.frames == 0 {
+        anyhow::bail!("--frames 0: expected 1 or more frames to run");
+    }
+    if args.sky != "day" {
+        super::check::sky("--sky", &args.sky)?;
+        if args.rotate != 0.0 && !args.sky.to_ascii_lowercase().ends_with(".exr") {
+            anyhow::bail!(
+                "--rotate {}: --rotate works with lat-long .exr skies; procedural skies take an \
+                 azimuth in their name (--sky {})",
+                args.rotate,
+                args.sky
+            );
+        }
+    }
+    if !args.rotate.is_finite() {
+        anyhow::bail!(
+            "--rotate {}: expected a finite number of degrees",
+            args.rotate
+        );
+    }
+    if args.shadows {
+        relight::assemble::check_shadow_scene(p)?;
+    }
+    super::check::output_dir("--out", &args.out)
+}
+
 /// Run the demo.
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let mut p = match &args.pipeline {
@@ -84,11 +114,12 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     if args.sun {
         p.file.run.sun.get_or_insert_with(Default::default);
     }
+    check_args(args, &p)?;
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let bundle = cached_bundle(&p, &p.cache_path())?;
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml"))?;
-    let frames = args.frames.max(1);
+    let frames = args.frames;
     // The file's `[run] pruning` (an error budget of 1 % when it says nothing), as `relight run`.
     let pruning: Pruning = p.file.run.pruning;
     let mut world = world(args, &p, &bundle, &calib)?;

@@ -45,6 +45,7 @@ pub struct FlickerArgs {
 
 /// Run the bench; prints the table.
 pub fn run(args: &FlickerArgs) -> anyhow::Result<Vec<FlickerRow>> {
+    super::check::outputs(args.json.as_deref(), None)?;
     let (text, origin) = match &args.pipeline {
         Some(p) => (
             std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,

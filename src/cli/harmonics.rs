@@ -39,7 +39,7 @@ pub struct HarmonicsArgs {
     #[arg(long, value_delimiter = ',', default_value = "2,4,8,12,16")]
     pub rig_bands: Vec<u32>,
     /// Quadrature cells of the truth renderer's sky.
-    #[arg(long, default_value_t = 16_384)]
+    #[arg(long, default_value_t = 16_384, value_parser = super::check::at_least_one_u32)]
     pub truth_cells: u32,
     /// Objects to score, comma-separated.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = [ObjectKind::Diffuse, ObjectKind::Glossy])]
@@ -74,6 +74,7 @@ impl ObjectKind {
 
 /// Run the bench.
 pub fn run(args: &HarmonicsArgs) -> anyhow::Result<Vec<HarmonicsRow>> {
+    super::check::outputs(args.json.as_deref(), None)?;
     let skies = open_skies(&args.skies, args.env.as_deref())?;
     if let Some(b) = args.bands.iter().find(|&&b| !(1..=32).contains(&b)) {
         anyhow::bail!("--bands: {b} is not a band in 1..=32");

@@ -4,6 +4,7 @@ mod albedo;
 mod bake;
 mod bounces;
 mod calib;
+mod check;
 mod demo;
 mod flicker;
 mod harmonics;
@@ -137,8 +138,8 @@ enum Command {
         /// Output EXR with layers `with_object` and `without_object` (linear radiance).
         #[arg(short, long)]
         output: PathBuf,
-        /// Quadrature cells over the dome's domain (more: finer shadows, slower).
-        #[arg(long, default_value_t = relight::eval::truth::DEFAULT_QUADRATURE_CELLS)]
+        /// Quadrature cells over the dome's domain (more: finer shadows, slower; 1 or more).
+        #[arg(long, default_value_t = relight::eval::truth::DEFAULT_QUADRATURE_CELLS, value_parser = check::at_least_one_u32)]
         cells: u32,
         /// Also write an sRGB PNG of each layer beside the EXR.
         #[arg(long)]
@@ -152,8 +153,8 @@ enum Command {
         /// Stop after this many seconds (a number in (0, 1e7]).
         #[arg(long, value_parser = parse_duration, allow_negative_numbers = true)]
         duration: Option<f64>,
-        /// Stop after this many camera frames.
-        #[arg(long)]
+        /// Stop after this many camera frames (1 or more).
+        #[arg(long, value_parser = check::at_least_one_u64)]
         frames: Option<u64>,
         /// Write the report as JSON.
         #[arg(long)]
@@ -185,8 +186,8 @@ enum Command {
         /// Stop after this many seconds (a number in (0, 1e7]).
         #[arg(long, value_parser = parse_duration, allow_negative_numbers = true)]
         duration: Option<f64>,
-        /// Stop after this many camera frames.
-        #[arg(long)]
+        /// Stop after this many camera frames (1 or more).
+        #[arg(long, value_parser = check::at_least_one_u64)]
         frames: Option<u64>,
     },
     /// Benchmarks that users run: `bench trade` measures speed against accuracy of the light models.
@@ -218,8 +219,8 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
-        /// Frames to run.
-        #[arg(long, default_value_t = 24)]
+        /// Frames to run (1 or more).
+        #[arg(long, default_value_t = 24, value_parser = check::at_least_one)]
         frames: usize,
         /// `day` (sun moving, a cloud, then overcast), a procedural sky (sunny[:ELEV[:AZ]],
         /// sunset[:AZ], overcast) or a lat-long .exr file (its `chromaticities` honoured:
@@ -232,8 +233,8 @@ enum Command {
         /// Frames scored against the truth renderer (the slow part).
         #[arg(long, default_value_t = 4)]
         scored: usize,
-        /// Quadrature cells of the truth renderer.
-        #[arg(long, default_value_t = 4096)]
+        /// Quadrature cells of the truth renderer (1 or more).
+        #[arg(long, default_value_t = 4096, value_parser = check::at_least_one_u32)]
         truth_cells: u32,
         /// Also write linear EXR composites.
         #[arg(long)]

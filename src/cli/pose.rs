@@ -201,6 +201,7 @@ pub fn board(a: &BoardArgs) -> anyhow::Result<()> {
 
 /// `relight bench pose`.
 pub fn bench(a: &BenchPoseArgs) -> anyhow::Result<Vec<PoseRow>> {
+    super::check::outputs(a.json.as_deref(), None)?;
     let dir = std::env::temp_dir().join(format!("relight-pose-{}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let cases = cases();

@@ -51,11 +51,19 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         .unwrap_or_default()
         .to_string_lossy()
         .to_string();
+    // Everything that can be wrong without the bundle is opened first (the report's path, the
+    // albedo map, the probe's calibration, the sources and the sink): a wrong device or file
+    // fails before minutes of baking.
+    if let Some(path) = &args.report {
+        super::check::output_file("--report", path)?;
+    }
+    super::check::pipeline_inputs(&p)?;
+    let calib = relight::assemble::probe_calib(&p)?;
+    let (camera, probe) = sources(&p, &calib)?;
+    let sink = relight::assemble::sink(&p.file.run.sink, p.camera.size())?;
     let bundle = cached_bundle(&p, &p.cache_path())
         .with_context(|| format!("preparing the bundle for {stem}"))?;
-    let calib = relight::assemble::probe_calib(&p)?;
     let parts = RunParts::new(&p, &bundle, &calib, mode, &|m| eprintln!("{m}"))?;
-    let (camera, probe) = sources(&p, &calib)?;
     let method = parts.method(args.overlay);
     let limits = Limits {
         duration: args.duration.map(Duration::from_secs_f64),
@@ -67,7 +75,7 @@ pub fn run_pipeline(args: &RunArgs) -> anyhow::Result<RunReport> {
         &method,
         camera,
         probe,
-        relight::assemble::sink(&p.file.run.sink, p.camera.size())?,
+        sink,
         policy,
         limits,
         p.file.run.ring,

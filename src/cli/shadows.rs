@@ -36,7 +36,7 @@ pub struct ShadowsArgs {
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// Quadrature cells of the truth renderer's sky.
-    #[arg(long, default_value_t = 16_384)]
+    #[arg(long, default_value_t = 16_384, value_parser = super::check::at_least_one_u32)]
     pub truth_cells: u32,
     /// Pixels the light is solved from.
     #[arg(long, default_value_t = ShadowSettings::default().max_pixels)]
@@ -63,6 +63,7 @@ pub struct ShadowsArgs {
 
 /// Run the bench.
 pub fn run(args: &ShadowsArgs) -> anyhow::Result<Vec<ShadowRow>> {
+    super::check::outputs(args.json.as_deref(), None)?;
     let skies = super::trade::open_skies(&args.skies, args.env_dir.as_deref())?;
     for &n in &args.noise {
         if !(0.0..=0.5).contains(&n) {

@@ -90,6 +90,12 @@ pub struct StillArgs<'a> {
 pub fn run(a: &StillArgs<'_>) -> anyhow::Result<()> {
     let (pipeline, photo, output) = (a.pipeline, a.photo, a.output);
     let p = Pipeline::load(pipeline)?;
+    super::check::output_file("-o", output)?;
+    match a.albedo {
+        Some(f) => super::check::albedo_map(f, p.camera.size())?,
+        None if a.probe.is_none() => super::check::pipeline_inputs(&p)?,
+        None => {}
+    }
     let light = match a.probe {
         Some((probe, scale)) => {
             if !(scale.is_finite() && scale > 0.0) {

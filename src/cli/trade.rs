@@ -41,7 +41,7 @@ pub struct TradeArgs {
     #[arg(long, default_value_t = 7)]
     pub repeats: usize,
     /// Quadrature cells of the truth renderer's sky (the sun and lamps are integrated apart).
-    #[arg(long, default_value_t = 16_384)]
+    #[arg(long, default_value_t = 16_384, value_parser = super::check::at_least_one_u32)]
     pub truth_cells: u32,
 }
 
@@ -87,6 +87,7 @@ pub(super) fn open_skies(
 /// Run the bench.
 pub fn run(args: &TradeArgs) -> anyhow::Result<Vec<Row>> {
     // Every sky is opened first: a wrong name or file fails before minutes of baking.
+    super::check::outputs(args.json.as_deref(), Some(&args.out))?;
     let skies = open_skies(&args.skies, args.env_dir.as_deref())?;
     let (text, path) = match &args.pipeline {
         Some(p) => (

@@ -11,6 +11,7 @@ use std::path::Path;
 pub fn run(pipeline: &Path, env: &str, output: &Path, cells: u32, png: bool) -> anyhow::Result<()> {
     let p = Pipeline::load(pipeline)?;
     let environment = open_environment(env)?;
+    super::check::output_file("-o", output)?;
     let (w, h) = p.camera.size();
     let bar = progress::rows("truth", u64::from(h));
     let t = render_truth(
