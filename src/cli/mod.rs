@@ -72,6 +72,11 @@ enum Command {
         /// (or of the pipeline's [run] light albedo).
         #[arg(long, value_name = "EXR")]
         albedo: Option<PathBuf>,
+        /// Composite even a photo that does not fit the modelled scene (the light from shadows
+        /// checks that the solved light explains the photo: a photo of another scene, a moved
+        /// camera or occluder is refused without it).
+        #[arg(long)]
+        force: bool,
     },
     /// Fit a textured shadow surface's albedo per pixel from a clip of the camera under changing
     /// light (paper §3.2): the shadows of the real occluders move over the floor, which separates
@@ -465,7 +470,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             probe,
             probe_scale,
             albedo,
+            force,
         } => still::run(&still::StillArgs {
+            force,
             pipeline: &pipeline,
             photo: &photo,
             output: &output,

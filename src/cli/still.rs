@@ -85,6 +85,8 @@ pub struct StillArgs<'a> {
     pub probe: Option<(&'a Path, f32)>,
     /// An albedo map in place of the scene model's (or the pipeline's).
     pub albedo: Option<&'a Path>,
+    /// Composite a photo that does not fit the modelled scene anyway.
+    pub force: bool,
 }
 
 pub fn run(a: &StillArgs<'_>) -> anyhow::Result<()> {
@@ -163,6 +165,23 @@ pub fn run(a: &StillArgs<'_>) -> anyhow::Result<()> {
             "light: the probe image ({} sources kept, {} as disks of their own)",
             l.kept, l.suns
         );
+    }
+    if let Some(fit) = &l.fit
+        && !fit.fits()
+    {
+        if a.force {
+            eprintln!(
+                "warning: {}: {}; composited anyway (--force)",
+                photo.display(),
+                fit.explain()
+            );
+        } else {
+            anyhow::bail!(
+                "{}: {}. Nothing was written; --force composites it anyway",
+                photo.display(),
+                fit.explain()
+            );
+        }
     }
     let compositor = if a.measured_colour {
         let obs = lit.observation.as_ref().ok_or_else(|| {

@@ -30,6 +30,7 @@
 
 pub mod albedo;
 pub mod colour;
+pub mod fit;
 pub mod nnls;
 pub mod observe;
 pub mod regularize;

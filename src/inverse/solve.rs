@@ -287,6 +287,31 @@ impl ShadowLight {
             .collect()
     }
 
+    /// What estimate `est` (of the last frame solved) predicts at each observed pixel, albedo
+    /// included: `ρ_j (Σ_i T_ji L_i + Σ_k s_jk σ_k)` per channel, the suns' disks found in the
+    /// shadows (`s_k`, their columns) among them: the frame the solve explains, for
+    /// [`super::fit`].
+    pub fn fitted(&self, est: &ShadowEstimate) -> Vec<glam::DVec3> {
+        let mut v = self.predict(&est.radiance);
+        let columns = &self.found.columns;
+        if columns.len() == est.extra_radiance.len() {
+            for (col, sigma) in columns.iter().zip(&est.extra_radiance) {
+                let sigma = sigma.as_dvec3();
+                for (j, p) in v.iter_mut().enumerate() {
+                    *p += glam::DVec3::new(
+                        col.channel(0)[j] * sigma.x,
+                        col.channel(1)[j] * sigma.y,
+                        col.channel(2)[j] * sigma.z,
+                    );
+                }
+            }
+        }
+        for (p, a) in v.iter_mut().zip(&self.obs.albedo) {
+            *p *= a.as_dvec3();
+        }
+        v
+    }
+
     /// The regularizer (singular values, effective parameters).
     pub fn regularizer(&self) -> &Regularizer {
         &self.reg

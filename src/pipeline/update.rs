@@ -42,6 +42,9 @@ pub struct Lighting {
     pub invalid_pixels: u64,
     /// The solve of a light from shadows (none with a probe).
     pub shadow: Option<ShadowEstimate>,
+    /// How well that solve explains the camera frame: whether the frame is of the modelled scene
+    /// ([`crate::inverse::fit`]; none with a probe).
+    pub fit: Option<crate::inverse::fit::SceneFit>,
     /// The lighting-rate half of the composite of `sums` ([`crate::composite::GainMap`]): what
     /// each camera frame is composited with.
     pub gain: GainMap,
@@ -550,6 +553,8 @@ impl Method<'_> {
                 }
                 None => solver.estimate(&state.linear),
             };
+            // The fit of the solve itself, before the light filter smooths it over frames.
+            into.fit = Some(crate::inverse::fit::scene_fit(solver, &est, &state.linear));
             state.filter.apply(&mut est.radiance);
             let mut suns = Vec::new();
             if let Some(sun) = &mut state.sun {
