@@ -148,7 +148,13 @@ fn cases(dir: &Path, p: &Pipeline) -> Vec<Case> {
             );
         }
     }
-    for name in ["sunny:35:120", "room:45", "sunset:80", "sunny:50:250", "overcast"] {
+    for name in [
+        "sunny:35:120",
+        "room:45",
+        "sunset:80",
+        "sunny:50:250",
+        "overcast",
+    ] {
         let s = sigmas[k % 3];
         k += 1;
         let env = latlong(dir, name);

@@ -177,6 +177,8 @@ enum Command {
         backend: Option<BackendArg>,
         /// Draw the object's silhouette (cyan) and its shadow's outline under the current light
         /// (magenta) on every output frame: misregistration live (see `relight calib check`).
+        /// With the light from shadows, a frame that does not fit the modelled scene also shows
+        /// the observed pixels the solved light misses (amber).
         #[arg(long)]
         overlay: bool,
     },
@@ -422,24 +424,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             cells,
             png,
         } => truth::run(&pipeline, &env, &output, cells, png),
-        Command::Bench {
-            command: BenchCommand::Trade(args),
-        } => trade::run(&args).map(|_| ()),
-        Command::Bench {
-            command: BenchCommand::Shadows(args),
-        } => shadows::run(&args).map(|_| ()),
-        Command::Bench {
-            command: BenchCommand::Bounces(args),
-        } => bounces::run(&args).map(|_| ()),
-        Command::Bench {
-            command: BenchCommand::Harmonics(args),
-        } => harmonics::run(&args).map(|_| ()),
-        Command::Bench {
-            command: BenchCommand::Flicker(args),
-        } => flicker::run(&args).map(|_| ()),
-        Command::Bench {
-            command: BenchCommand::Pose(args),
-        } => pose::bench(&args).map(|_| ()),
+        Command::Bench { command } => bench(command),
         Command::Sample {
             command: SampleCommand::Plan(args),
         } => sample::plan(&args),
@@ -537,6 +522,18 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             truth_cells,
             exr,
         }),
+    }
+}
+
+/// Run one benchmark.
+fn bench(command: BenchCommand) -> anyhow::Result<()> {
+    match command {
+        BenchCommand::Trade(args) => trade::run(&args).map(|_| ()),
+        BenchCommand::Shadows(args) => shadows::run(&args).map(|_| ()),
+        BenchCommand::Bounces(args) => bounces::run(&args).map(|_| ()),
+        BenchCommand::Harmonics(args) => harmonics::run(&args).map(|_| ()),
+        BenchCommand::Flicker(args) => flicker::run(&args).map(|_| ()),
+        BenchCommand::Pose(args) => pose::bench(&args).map(|_| ()),
     }
 }
 

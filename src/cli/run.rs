@@ -166,13 +166,15 @@ fn print_report(r: &RunReport, window: f64) {
     if let Some(s) = &r.shadows {
         eprintln!(
             "shadows: {} solves ({} unobservable: the last good light kept), solve p50 {:.1} ms, \
-             residual {:.2} %, {:.1} effective parameters, condition number {:.3e}",
+             residual {:.2} %, {:.1} effective parameters, condition number {:.3e}; {} frames \
+             did not fit the modelled scene",
             s.solves,
             s.unobservable,
             s.solve_ms_p50,
             100.0 * s.residual_mean,
             s.effective_parameters_mean,
-            s.condition_mean
+            s.condition_mean,
+            s.misfit_solves
         );
     }
     for w in &r.warnings {

@@ -24,6 +24,10 @@ pub const SILHOUETTE: [u8; 3] = [0, 255, 255];
 /// Colour of the shadow's outline (magenta).
 pub const SHADOW_OUTLINE: [u8; 3] = [255, 0, 255];
 
+/// Colour of the observed pixels the solved light does not explain, on a frame that does not fit
+/// the modelled scene (amber; the light from shadows' scene-fit check).
+pub const MISFIT: [u8; 3] = [255, 176, 0];
+
 /// What [`draw`] drew, in pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Drawn {
@@ -135,6 +139,9 @@ pub struct LiveOverlay {
     shadow: Vec<usize>,
     version: Option<u64>,
     mask: Vec<bool>,
+    /// The misfitting observed pixels of the last update that did not fit the scene (none when
+    /// it fit).
+    misfit: Vec<usize>,
 }
 
 impl LiveOverlay {
@@ -153,7 +160,20 @@ impl LiveOverlay {
             shadow: Vec::new(),
             version: None,
             mask: Vec::new(),
+            misfit: Vec::new(),
         }
+    }
+
+    /// The region that does not fit the modelled scene in update `version`'s frame: its
+    /// misfitting pixels (frame indices, `crate::inverse::fit::SceneFit::misfit_pixels`) when the
+    /// frame does not fit, none when it does (or with a probe). Call before
+    /// [`LiveOverlay::update`] of the same version.
+    pub fn update_misfit(&mut self, misfit: &[u32], version: u64) {
+        if self.version == Some(version) {
+            return;
+        }
+        self.misfit.clear();
+        self.misfit.extend(misfit.iter().map(|&p| p as usize));
     }
 
     /// The shadow's outline from `map` (update `version`, of the plan the overlay was made for),
@@ -181,6 +201,7 @@ impl LiveOverlay {
     /// Draw it on `frame` (RGB8 of the plan's size).
     pub fn draw(&self, frame: &mut [u8]) {
         for (set, colour) in [
+            (&self.misfit, MISFIT),
             (&self.shadow, SHADOW_OUTLINE),
             (&self.silhouette, SILHOUETTE),
         ] {

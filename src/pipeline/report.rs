@@ -157,6 +157,11 @@ pub struct ShadowStats {
     pub condition_mean: f64,
     /// The regularization strength of the last solve.
     pub lambda: f64,
+    /// Solves whose camera frame did not fit the modelled scene ([`crate::inverse::fit`]).
+    pub misfit_solves: u64,
+    /// Seconds into the run when the first sustained mismatch began (that many updates in a row
+    /// that did not fit: [`super::shared::SUSTAINED_MISFIT`]), if there was one.
+    pub mismatch_since_s: Option<f64>,
 }
 
 /// Resident memory over a run, KiB (`VmRSS` of `/proc/self/status`).
@@ -248,6 +253,14 @@ pub(super) fn summarize(
              out of their cells' means (cells with none left took their neighbours' light)"
         ));
     }
+    if let Some((since, fit)) = sh.shadows.lock().ok().and_then(|t| t.mismatch.clone()) {
+        warnings.push(format!(
+            "the camera frames did not fit the modelled scene from {since:.1} s into the run on \
+             ({} updates in a row or more): {}",
+            super::shared::SUSTAINED_MISFIT,
+            fit.explain()
+        ));
+    }
     let age_p = Percentiles::of(&hist.age);
     // A slow probe is not stale lighting: the bound is a second or three update intervals.
     let stale_ms = (STALE_LIGHTING.as_secs_f64() * 1e3).max(3e3 * seconds / upd.max(1) as f64);
@@ -308,6 +321,8 @@ pub(super) fn summarize(
                     effective_parameters_mean: t.parameters_sum / t.observable.max(1) as f64,
                     condition_mean: t.condition_sum / t.observable.max(1) as f64,
                     lambda: t.lambda,
+                    misfit_solves: t.misfits,
+                    mismatch_since_s: t.mismatch.as_ref().map(|m| m.0),
                 }
             })
         }),

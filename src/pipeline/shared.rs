@@ -109,7 +109,19 @@ pub(super) struct ShadowTally {
     pub(super) parameters_sum: f64,
     pub(super) condition_sum: f64,
     pub(super) lambda: f64,
+    /// Updates whose frame did not fit the modelled scene ([`crate::inverse::fit`]).
+    pub(super) misfits: u64,
+    /// Consecutive ones up to the last update, and when the first of them was (seconds into the
+    /// run).
+    pub(super) misfit_streak: (u64, f64),
+    /// The start of the first sustained mismatch ([`SUSTAINED_MISFIT`] updates in a row), and the
+    /// fit that made it sustained.
+    pub(super) mismatch: Option<(f64, crate::inverse::fit::SceneFit)>,
 }
+
+/// Updates in a row that do not fit the modelled scene before the run warns (a single frame can
+/// miss: a person walking through, a flash; a bumped camera misses every frame from then on).
+pub const SUSTAINED_MISFIT: u64 = 10;
 
 impl Shared {
     pub(super) fn new(live: bool, limits: Limits) -> Self {
@@ -149,6 +161,9 @@ impl Shared {
                 parameters_sum: 0.0,
                 condition_sum: 0.0,
                 lambda: 0.0,
+                misfits: 0,
+                misfit_streak: (0, 0.0),
+                mismatch: None,
             }),
         }
     }
@@ -204,6 +219,99 @@ impl Shared {
                 t.unobservable += 1;
             }
             t.lambda = e.lambda;
+            if let Some(fit) = &l.fit {
+                self.count_fit(&mut t, fit);
+            }
         }
+    }
+
+    /// Track whether the frames fit the modelled scene; warn once when they stop doing so for
+    /// [`SUSTAINED_MISFIT`] updates in a row.
+    fn count_fit(&self, t: &mut ShadowTally, fit: &crate::inverse::fit::SceneFit) {
+        if fit.fits() {
+            t.misfit_streak = (0, 0.0);
+            return;
+        }
+        t.misfits += 1;
+        if t.misfit_streak.0 == 0 {
+            t.misfit_streak.1 = self.started.elapsed().as_secs_f64();
+        }
+        t.misfit_streak.0 += 1;
+        if t.misfit_streak.0 == SUSTAINED_MISFIT && t.mismatch.is_none() {
+            tracing::warn!(
+                "the camera frames have not fit the modelled scene since {:.1} s into the run: {}",
+                t.misfit_streak.1,
+                fit.explain()
+            );
+            t.mismatch = Some((t.misfit_streak.1, fit.clone()));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::inverse::ShadowEstimate;
+    use crate::inverse::fit::SceneFit;
+
+    fn update(broad: f64) -> Lighting {
+        Lighting {
+            shadow: Some(ShadowEstimate {
+                radiance: Vec::new(),
+                extra_radiance: Vec::new(),
+                suns: Vec::new(),
+                sun_evaluations: 0,
+                observable: true,
+                lambda: 1e-3,
+                effective_parameters: 10.0,
+                condition: 1e3,
+                residual: 0.02,
+                pixels: 3000,
+                usable: [3000; 3],
+                solves: 1,
+                converged: true,
+                solve_ms: 1.0,
+            }),
+            fit: Some(SceneFit {
+                residual: 0.02,
+                broad,
+                local: 0.0,
+                misfit_pixels: Vec::new(),
+                pixels: 3000,
+            }),
+            ..Default::default()
+        }
+    }
+
+    /// A mismatch is sustained after `SUSTAINED_MISFIT` updates in a row, and dated from the first
+    /// of them; fewer in a row (a passer-by) are counted but not warned about.
+    #[test]
+    fn a_sustained_mismatch_is_reported_from_its_start() {
+        let sh = Shared::new(true, Limits::default());
+        let (fits, misfits) = (update(0.0), update(0.9));
+        for _ in 0..3 {
+            sh.count_update(&fits);
+        }
+        for _ in 0..SUSTAINED_MISFIT - 1 {
+            sh.count_update(&misfits);
+        }
+        sh.count_update(&fits);
+        assert!(
+            sh.shadows.lock().unwrap().mismatch.is_none(),
+            "9 in a row are not sustained"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+        let start = sh.started.elapsed().as_secs_f64();
+        for _ in 0..SUSTAINED_MISFIT + 5 {
+            sh.count_update(&misfits);
+        }
+        let t = sh.shadows.lock().unwrap();
+        let (since, fit) = t.mismatch.clone().expect("sustained");
+        assert!(
+            since >= start && since < start + 0.5,
+            "dated {since} s, streak began {start} s"
+        );
+        assert!(!fit.fits());
+        assert_eq!(t.misfits, 2 * SUSTAINED_MISFIT - 1 + 5);
     }
 }
