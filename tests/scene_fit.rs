@@ -341,3 +341,103 @@ fn still_refuses_a_photo_of_another_scene(dir: &Path, cases: &[Case]) {
         .assert()
         .success();
 }
+
+/// Live (`[run] light = { kind = "shadows" }`, lossless replay with the overlay): 5 frames of the
+/// scene, then 15 of the real office photo (the camera turned onto another scene). The report
+/// counts the 15 misfits and dates the sustained mismatch, warns, and the overlay paints the
+/// misfitting pixels amber on the office frames only.
+#[test]
+fn a_live_run_reports_a_sustained_mismatch_and_draws_it() {
+    use common::stream::KeepAll;
+    use relight::composite::overlay::MISFIT;
+    use relight::pipeline::{
+        Limits, Method, Pace, Policy, ProbeImage, Recorder, ReplayCamera, ReplayProbe, VideoFrame,
+        run,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let p = Pipeline::from_str(
+        &relight::demo::small_shadows_text(),
+        Path::new("tests/shadows.toml"),
+    )
+    .unwrap();
+    let bundle = common::baked(&p, dir.path(), "s.bundle");
+    let (w, h) = p.camera.size();
+    let scene = photo(
+        &p,
+        relight::env::open_environment("room").unwrap().as_ref(),
+        false,
+        0.005,
+        1,
+    );
+    let office = real_photo("right01.jpg", w, h);
+    let calib = relight::calib::parse_probe(
+        relight::calib::DEMO_PROBE,
+        Path::new("calib/demo-probe.toml"),
+    )
+    .unwrap();
+    // A recording of the camera (the probe's frames are there because a recording has them; the
+    // light from shadows does not read them).
+    let rec = dir.path().join("rec");
+    let probe_size = (calib.lens.width, calib.lens.height);
+    let mut r = Recorder::create(&rec, (w, h), probe_size).unwrap();
+    let mut f = VideoFrame::new(w, h);
+    let mut img = ProbeImage::new(probe_size.0, probe_size.1);
+    for k in 0..20u64 {
+        f.seq = k;
+        f.timestamp_ns = k * 33_333_333;
+        f.data.clone_from(if k < 5 { &scene } else { &office });
+        r.camera(&f).unwrap();
+        img.timestamp_ns = f.timestamp_ns;
+        r.probe(&img).unwrap();
+    }
+    drop(r);
+    let light =
+        relight::assemble::shadow_light(&p, &bundle, Default::default()).expect("a shadow scene");
+    let sampler = relight::probe::ProbeSampler::new(&calib, bundle.dome());
+    let energy = relight::prune::cell_energy(&bundle);
+    let plan = relight::composite::CompositePlan::new(&bundle);
+    let m = Method {
+        light: relight::pipeline::LightInput::Shadows(&light),
+        overlay: true,
+        ..Method::plain(&bundle, &sampler, &energy, &plan)
+    };
+    let got = KeepAll::default();
+    let report = run(
+        &m,
+        Box::new(ReplayCamera::open(&rec, Pace::Fast, false).unwrap()),
+        Box::new(ReplayProbe::open(&rec, Pace::Fast, false).unwrap()),
+        Box::new(got.clone()),
+        Policy::Lossless,
+        Limits::default(),
+        2,
+    )
+    .unwrap();
+    let s = report.shadows.clone().expect("solves reported");
+    eprintln!(
+        "{} solves, {} did not fit, mismatch since {:?} s; warnings: {:?}",
+        s.solves, s.misfit_solves, s.mismatch_since_s, report.warnings
+    );
+    assert_eq!((s.solves, s.misfit_solves), (20, 15));
+    // From the first office frame, the sixth: its recorded time.
+    let since = s.mismatch_since_s.expect("a sustained mismatch");
+    assert!(
+        (since - 5.0 * 0.033_333_333).abs() < 1e-6,
+        "since {since} s"
+    );
+    assert!(
+        report
+            .warnings
+            .iter()
+            .any(|w| w.contains("did not fit the modelled scene")),
+        "{:?}",
+        report.warnings
+    );
+    let amber = |frame: &[u8]| frame.chunks_exact(3).filter(|c| *c == MISFIT).count();
+    let frames = got.frames();
+    assert_eq!(frames.len(), 20);
+    for (k, fr) in frames.iter().enumerate() {
+        let n = amber(fr);
+        // The office frames: most of the ~3000 observed pixels misfit (92 % measured above).
+        assert_eq!(n == 0, k < 5, "frame {k}: {n} amber pixels");
+    }
+}

@@ -159,8 +159,9 @@ pub struct ShadowStats {
     pub lambda: f64,
     /// Solves whose camera frame did not fit the modelled scene ([`crate::inverse::fit`]).
     pub misfit_solves: u64,
-    /// Seconds into the run when the first sustained mismatch began (that many updates in a row
-    /// that did not fit: [`super::shared::SUSTAINED_MISFIT`]), if there was one.
+    /// The stream time (seconds: a replay's recorded time, a live source's since its start) of the
+    /// frame where the first sustained mismatch began (10 updates in a row that did not fit), if
+    /// there was one.
     pub mismatch_since_s: Option<f64>,
 }
 
@@ -255,7 +256,7 @@ pub(super) fn summarize(
     }
     if let Some((since, fit)) = sh.shadows.lock().ok().and_then(|t| t.mismatch.clone()) {
         warnings.push(format!(
-            "the camera frames did not fit the modelled scene from {since:.1} s into the run on \
+            "the camera frames did not fit the modelled scene from {since:.2} s (stream time) on \
              ({} updates in a row or more): {}",
             super::shared::SUSTAINED_MISFIT,
             fit.explain()

@@ -220,31 +220,32 @@ impl Shared {
             }
             t.lambda = e.lambda;
             if let Some(fit) = &l.fit {
-                self.count_fit(&mut t, fit);
+                count_fit(&mut t, fit, l.probe_timestamp_ns as f64 * 1e-9);
             }
         }
     }
+}
 
-    /// Track whether the frames fit the modelled scene; warn once when they stop doing so for
-    /// [`SUSTAINED_MISFIT`] updates in a row.
-    fn count_fit(&self, t: &mut ShadowTally, fit: &crate::inverse::fit::SceneFit) {
-        if fit.fits() {
-            t.misfit_streak = (0, 0.0);
-            return;
-        }
-        t.misfits += 1;
-        if t.misfit_streak.0 == 0 {
-            t.misfit_streak.1 = self.started.elapsed().as_secs_f64();
-        }
-        t.misfit_streak.0 += 1;
-        if t.misfit_streak.0 == SUSTAINED_MISFIT && t.mismatch.is_none() {
-            tracing::warn!(
-                "the camera frames have not fit the modelled scene since {:.1} s into the run: {}",
-                t.misfit_streak.1,
-                fit.explain()
-            );
-            t.mismatch = Some((t.misfit_streak.1, fit.clone()));
-        }
+/// Track whether the frames fit the modelled scene (`at`: the solved frame's stream time, seconds:
+/// a replay's recorded time, a live source's time since its start); warn once when they stop
+/// doing so for [`SUSTAINED_MISFIT`] updates in a row.
+fn count_fit(t: &mut ShadowTally, fit: &crate::inverse::fit::SceneFit, at: f64) {
+    if fit.fits() {
+        t.misfit_streak = (0, 0.0);
+        return;
+    }
+    t.misfits += 1;
+    if t.misfit_streak.0 == 0 {
+        t.misfit_streak.1 = at;
+    }
+    t.misfit_streak.0 += 1;
+    if t.misfit_streak.0 == SUSTAINED_MISFIT && t.mismatch.is_none() {
+        tracing::warn!(
+            "the camera frames have not fit the modelled scene since {:.2} s (stream time): {}",
+            t.misfit_streak.1,
+            fit.explain()
+        );
+        t.mismatch = Some((t.misfit_streak.1, fit.clone()));
     }
 }
 
@@ -254,8 +255,9 @@ mod tests {
     use crate::inverse::ShadowEstimate;
     use crate::inverse::fit::SceneFit;
 
-    fn update(broad: f64) -> Lighting {
+    fn update(broad: f64, at_ms: u64) -> Lighting {
         Lighting {
+            probe_timestamp_ns: at_ms * 1_000_000,
             shadow: Some(ShadowEstimate {
                 radiance: Vec::new(),
                 extra_radiance: Vec::new(),
@@ -288,29 +290,29 @@ mod tests {
     #[test]
     fn a_sustained_mismatch_is_reported_from_its_start() {
         let sh = Shared::new(true, Limits::default());
-        let (fits, misfits) = (update(0.0), update(0.9));
+        let mut ms = 0;
+        let mut next = |broad: f64| {
+            ms += 100;
+            sh.count_update(&update(broad, ms));
+        };
         for _ in 0..3 {
-            sh.count_update(&fits);
+            next(0.0);
         }
         for _ in 0..SUSTAINED_MISFIT - 1 {
-            sh.count_update(&misfits);
+            next(0.9);
         }
-        sh.count_update(&fits);
+        next(0.0);
         assert!(
             sh.shadows.lock().unwrap().mismatch.is_none(),
             "9 in a row are not sustained"
         );
-        std::thread::sleep(Duration::from_millis(20));
-        let start = sh.started.elapsed().as_secs_f64();
+        // The streak that is: from the update at 1.4 s on.
         for _ in 0..SUSTAINED_MISFIT + 5 {
-            sh.count_update(&misfits);
+            next(0.9);
         }
         let t = sh.shadows.lock().unwrap();
         let (since, fit) = t.mismatch.clone().expect("sustained");
-        assert!(
-            since >= start && since < start + 0.5,
-            "dated {since} s, streak began {start} s"
-        );
+        assert!((since - 1.4).abs() < 1e-9, "dated {since} s");
         assert!(!fit.fits());
         assert_eq!(t.misfits, 2 * SUSTAINED_MISFIT - 1 + 5);
     }
