@@ -142,4 +142,51 @@ fn the_object_follows_a_camera_whose_exposure_doubles() {
         assert!((jump - 2.0).abs() < 0.2, "channel {c}: {gain:?}");
     }
     assert!(gain.estimates >= FRAMES - 1, "{gain:?}");
+    assert!(gain.tracked && !gain.holds_calibration);
+}
+
+/// The probe path's check (issue 32): with the gain fixed, the run still measures it. At the
+/// calibrated exposure it stays within `GAIN_DRIFT` of 1 and nothing is said; a camera at half
+/// its exposure for the first second is reported and warned about, and its object is left as
+/// the light says.
+#[test]
+fn a_fixed_gain_is_measured_and_a_drift_warned_about() {
+    use relight::composite::exposure::{GAIN_DRIFT, SUSTAINED_DRIFT};
+    let s = setup();
+    let (_, steady) = composites(&s, 1.0, false);
+    let g = steady.camera_gain.expect("measured with the gain fixed");
+    let spread = (0..3)
+        .map(|c| (g.min[c] - 1.0).abs().max((g.max[c] - 1.0).abs()))
+        .fold(0.0f32, f32::max);
+    eprintln!("calibrated camera, gain fixed: {g:?}, largest distance from 1: {spread:.4}");
+    assert!(!g.tracked && g.holds_calibration, "{g:?}");
+    let steady_min = g.min[1];
+    // Off by up to 12 % for a few frames (the light a probe frame late under the 2-second day),
+    // never for `SUSTAINED_DRIFT` in a row.
+    assert!(
+        spread < 2.0 * GAIN_DRIFT && g.longest_drift < SUSTAINED_DRIFT,
+        "{g:?}"
+    );
+    assert!(
+        !steady.warnings.iter().any(|w| w.contains("camera's gain")),
+        "{:?}",
+        steady.warnings
+    );
+    let (_, dim) = composites(&s, 0.5, false);
+    let g = dim.camera_gain.expect("measured");
+    eprintln!("half exposure for a second, gain fixed: {g:?}");
+    assert!(
+        !g.holds_calibration && g.drift_since_frame == Some(0),
+        "{g:?}"
+    );
+    // The dim second reads half of what the calibrated camera read at its lowest (measured
+    // 0.4696 against 0.5 × 0.9433: 0.4 % apart; the 2 % bound is the tracked test's).
+    assert!((g.min[1] / (0.5 * steady_min) - 1.0).abs() < 0.02, "{g:?}");
+    assert!(
+        dim.warnings
+            .iter()
+            .any(|w| w.contains("camera's gain") && w.contains("camera_gain = \"track\"")),
+        "{:?}",
+        dim.warnings
+    );
 }

@@ -221,7 +221,20 @@ fn footage_replays_to_the_same_composites_as_the_recording() {
             && report.probe_source.contains("probe-lossless.mkv"),
         "{report:?}"
     );
-    assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+    // The one warning is the probe path's check (issue 32): the probe's 8-bit frames clip the sun,
+    // so its light misses most of the sunlight the camera sees (measured: the camera reads 2.2–4.5×
+    // the light's prediction on the unshadowed floor). The composites are the recording's all
+    // the same.
+    assert!(
+        report.warnings.len() == 1 && report.warnings[0].contains("camera's gain"),
+        "{:?}",
+        report.warnings
+    );
+    let g = report.camera_gain.expect("measured");
+    assert!(
+        !g.tracked && !g.holds_calibration && g.min[1] > 2.0,
+        "{g:?}"
+    );
     assert_eq!(
         lossless, replayed,
         "a lossless video gives the recording's composites"

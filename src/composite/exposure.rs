@@ -69,7 +69,29 @@ pub struct ExposureTracker {
     scratch: [Vec<f32>; 3],
     encoder: Srgb8Encoder,
     decode: [f32; 256],
+    /// Whether the gain scales the object's bytes ([`ExposureTracker::new`]) or is only measured
+    /// ([`ExposureTracker::measuring`]: the probe path's check that the camera still holds its
+    /// calibration).
+    applies: bool,
+    /// Estimates in a row further than [`GAIN_DRIFT`] from 1, up to the last.
+    drift_streak: u64,
+    /// The longest such run so far.
+    pub longest_drift: u64,
+    /// The first sustained drift ([`SUSTAINED_DRIFT`] estimates in a row): the estimate it began
+    /// at (counting from 0).
+    pub drift_since: Option<u64>,
 }
+
+/// A measured gain further than this from 1 (relative, any channel) for [`SUSTAINED_DRIFT`]
+/// frames in a row says the camera no longer holds the radiometric calibration the probe's light
+/// is composited with. A webcam's smallest auto-exposure step is a third of a stop (26 %); a
+/// calibrated camera under the fast synthetic day (`tests/exposure.rs`, its sky turning in 2 s)
+/// reads 0.94–1.12, the light a probe frame late, but never for long: see [`SUSTAINED_DRIFT`].
+pub const GAIN_DRIFT: f32 = 0.1;
+
+/// Frames in a row beyond [`GAIN_DRIFT`] that make a drift: half a second at 30 fps (a light
+/// changing faster than the probe's rate reads off for a few frames; an exposure step stays).
+pub const SUSTAINED_DRIFT: u64 = 15;
 
 impl ExposureTracker {
     /// A tracker for `plan`'s frames, its gain 1.
@@ -102,7 +124,25 @@ impl ExposureTracker {
             scratch: Default::default(),
             encoder: Srgb8Encoder::default(),
             decode: crate::color::srgb8_to_linear_table(),
+            applies: true,
+            drift_streak: 0,
+            longest_drift: 0,
+            drift_since: None,
         }
+    }
+
+    /// A tracker that measures the gain and applies none: the object is composited as the light
+    /// says, and the run reports how far the camera has moved from its calibration.
+    pub fn measuring(plan: &CompositePlan) -> Self {
+        Self {
+            applies: false,
+            ..Self::new(plan)
+        }
+    }
+
+    /// Whether the gain scales the object's bytes.
+    pub fn applies(&self) -> bool {
+        self.applies
     }
 
     /// The gain last estimated.
@@ -124,41 +164,7 @@ impl ExposureTracker {
             return;
         }
         self.version = version;
-        let order = plan.influence_order();
-        let qualifying: Vec<usize> = (0..order.len().min(self.influence_pixels.len()))
-            .filter(|&i| {
-                let k = order[i] as usize;
-                let (s, d) = (sums.unshadowed[k], sums.shadow[k]);
-                let ls = crate::color::luminance(glam::Vec3::from(s));
-                let ld = crate::color::luminance(glam::Vec3::from(d));
-                // The shadow ratio 1 − D/S within [`UNSHADOWED`] of 1 (D the light the object
-                // takes away, negative where it adds some).
-                ls > 0.0 && ld.abs() <= (1.0 - UNSHADOWED) * ls && s.iter().all(|v| *v > 0.0)
-            })
-            .collect();
-        // Their predicted camera values, the mid-tones kept (the 20th to 60th percentile of
-        // luminance): the set then does not depend on the camera's exposure, which would clip the
-        // bright ones or bury the dark ones, and a set that changed with the exposure would
-        // change the median by the model's mismatch between bright and dark parts of the scene.
-        let mut predicted: Vec<(f32, u32, [f32; 3])> = qualifying
-            .iter()
-            .map(|&i| {
-                let k = order[i] as usize;
-                let (s, a) = (sums.unshadowed[k], bundle.albedo(true, k));
-                let v = [a[0] * s[0], a[1] * s[1], a[2] * s[2]];
-                (
-                    crate::color::luminance(glam::Vec3::from(v)),
-                    self.influence_pixels[i],
-                    v,
-                )
-            })
-            .filter(|(_, _, v)| v.iter().all(|x| *x > 0.0 && x.is_finite()))
-            .collect();
-        predicted.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let n = predicted.len();
-        let band = &predicted[n * 2 / 10..n * 6 / 10];
-        let step = band.len().div_ceil(MAX_REFERENCE).max(1);
-        self.reference = band.iter().step_by(step).map(|r| (r.1, r.2)).collect();
+        self.reference = reference_pixels(plan, bundle, sums, &self.influence_pixels);
         self.object = plan
             .object_order()
             .iter()
@@ -169,9 +175,34 @@ impl ExposureTracker {
         self.reencode();
     }
 
+    /// A measuring tracker's new lighting (update `version`): the reference pixels the lighting
+    /// stage chose for it ([`reference_pixels`], [`crate::pipeline::Lighting::exposure_reference`]),
+    /// so that the compositor's thread does no lighting-rate work.
+    pub fn set_reference(&mut self, reference: &[(u32, [f32; 3])], version: u64) {
+        if version != self.version {
+            self.version = version;
+            self.reference.clear();
+            self.reference.extend_from_slice(reference);
+        }
+    }
+
     /// Estimate the gain from `frame` (RGB8 of the plan's size) and bring the object's bytes to
     /// it; the map to composite this frame with.
     pub fn observe(&mut self, frame: &[u8]) -> &GainMap {
+        if self.measure(frame) && self.applies {
+            let g = self.gain;
+            let moved = (0..3).any(|c| (g[c] / self.encoded[c] - 1.0).abs() > DEADBAND);
+            if moved {
+                self.encoded = g;
+                self.reencode();
+            }
+        }
+        &self.map
+    }
+
+    /// Estimate the gain from `frame` (RGB8 of the plan's size); whether there were enough
+    /// reference pixels to.
+    pub fn measure(&mut self, frame: &[u8]) -> bool {
         if self.reference.len() >= MIN_REFERENCE {
             for s in &mut self.scratch {
                 s.clear();
@@ -195,6 +226,7 @@ impl ExposureTracker {
                 }
             }
             self.gain = g;
+            self.count_drift(g);
             self.estimates += 1;
             self.range = Some(match self.range {
                 None => (g, g),
@@ -203,13 +235,27 @@ impl ExposureTracker {
                     std::array::from_fn(|c| hi[c].max(g[c])),
                 ),
             });
-            let moved = (0..3).any(|c| (g[c] / self.encoded[c] - 1.0).abs() > DEADBAND);
-            if moved {
-                self.encoded = g;
-                self.reencode();
-            }
+            return true;
         }
-        &self.map
+        false
+    }
+
+    /// Whether the camera has held its calibration: no sustained drift so far.
+    pub fn holds_calibration(&self) -> bool {
+        self.drift_since.is_none()
+    }
+
+    /// Count estimate `g` (the one numbered [`Self::estimates`]) towards a drift.
+    fn count_drift(&mut self, g: [f32; 3]) {
+        if g.iter().all(|v| (v - 1.0).abs() <= GAIN_DRIFT) {
+            self.drift_streak = 0;
+            return;
+        }
+        self.drift_streak += 1;
+        self.longest_drift = self.longest_drift.max(self.drift_streak);
+        if self.drift_streak == SUSTAINED_DRIFT && self.drift_since.is_none() {
+            self.drift_since = Some(self.estimates + 1 - SUSTAINED_DRIFT);
+        }
     }
 
     /// The object's bytes: its radiance times the encoded gain.
@@ -231,4 +277,85 @@ impl ExposureTracker {
     pub fn object_pixels(&self) -> &[u32] {
         &self.object_pixels
     }
+}
+
+/// Frame pixel of each of `plan`'s influence pixels, in the plan's raster order (what
+/// [`reference_pixels`] takes).
+pub fn influence_pixels(plan: &CompositePlan) -> Vec<u32> {
+    let mut influence: Vec<(u32, u32)> = plan
+        .pixel_slots()
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| **s != SLOT_NONE && **s & SLOT_OBJECT == 0)
+        .map(|(p, &s)| (s, p as u32))
+        .collect();
+    influence.sort_unstable();
+    influence.into_iter().map(|x| x.1).collect()
+}
+
+/// The reference pixels of lighting `sums` (of `bundle`): `(frame pixel, ρ Σ rᵢ Sᵢ)` of the
+/// unshadowed influence pixels (ratio within [`UNSHADOWED`] of 1), the mid-tones of the prediction
+/// (its 20th to 60th percentile of luminance), about [`MAX_REFERENCE`] of them spread over the
+/// region.
+/// `influence` is [`influence_pixels`] of `plan`.
+pub fn reference_pixels(
+    plan: &CompositePlan,
+    bundle: &Bundle,
+    sums: &BlendSums,
+    influence: &[u32],
+) -> Vec<(u32, [f32; 3])> {
+    let order = plan.influence_order();
+    // Candidates: every `stride`-th influence pixel, about 8× the reference it ends with (a
+    // 640×480 frame has 288 000 influence pixels: all of them took 5–9 ms an update).
+    let n = order.len().min(influence.len());
+    let stride = (n / (8 * MAX_REFERENCE)).max(1);
+    let qualifying: Vec<usize> = (0..n)
+        .step_by(stride)
+        .filter(|&i| {
+            let k = order[i] as usize;
+            let (s, d) = (sums.unshadowed[k], sums.shadow[k]);
+            let ls = crate::color::luminance(glam::Vec3::from(s));
+            let ld = crate::color::luminance(glam::Vec3::from(d));
+            // The shadow ratio 1 − D/S within [`UNSHADOWED`] of 1 (D the light the object
+            // takes away, negative where it adds some).
+            ls > 0.0 && ld.abs() <= (1.0 - UNSHADOWED) * ls && s.iter().all(|v| *v > 0.0)
+        })
+        .collect();
+    // Their predicted camera values, the mid-tones kept (the 20th to 60th percentile of
+    // luminance): the set then does not depend on the camera's exposure, which would clip the
+    // bright ones or bury the dark ones, and a set that changed with the exposure would
+    // change the median by the model's mismatch between bright and dark parts of the scene.
+    let mut predicted: Vec<(f32, u32, [f32; 3])> = qualifying
+        .iter()
+        .map(|&i| {
+            let k = order[i] as usize;
+            let (s, a) = (sums.unshadowed[k], bundle.albedo(true, k));
+            let v = [a[0] * s[0], a[1] * s[1], a[2] * s[2]];
+            (
+                crate::color::luminance(glam::Vec3::from(v)),
+                influence[i],
+                v,
+            )
+        })
+        .filter(|(_, _, v)| v.iter().all(|x| *x > 0.0 && x.is_finite()))
+        .collect();
+    // The band by two selections, not a sort (linear time: this runs at every lighting update),
+    // and its pixels thinned by a hash of their index, not their order (which the selections
+    // leave arbitrary): a fixed, evenly spread subset.
+    let n = predicted.len();
+    let (lo, hi) = (n * 2 / 10, n * 6 / 10);
+    if hi > lo {
+        predicted.select_nth_unstable_by(lo, |a, b| a.0.total_cmp(&b.0));
+        predicted[lo..].select_nth_unstable_by(hi - lo, |a, b| a.0.total_cmp(&b.0));
+    }
+    let band = &predicted[lo..hi];
+    let step = band.len().div_ceil(MAX_REFERENCE).max(1) as u64;
+    let mut reference: Vec<(u32, [f32; 3])> = band
+        .iter()
+        .filter(|r| crate::rng::mix64(u64::from(r.1) ^ 0x6a1e_5eed).is_multiple_of(step))
+        .map(|r| (r.1, r.2))
+        .collect();
+    // In raster order: the camera frame is read in one pass.
+    reference.sort_unstable_by_key(|r| r.0);
+    reference
 }

@@ -62,7 +62,8 @@ pub struct RunReport {
     pub policy: String,
     /// What the camera frames came from (a file and its stream, a device, the synthetic day).
     pub camera_source: String,
-    /// The camera's gain as tracked (`[run] camera_gain = "track"`); none when fixed.
+    /// The camera's gain against the probe's light: tracked (`[run] camera_gain = "track"`) or
+    /// measured (the probe's light on the CPU); none with the light from shadows or on the GPU.
     pub camera_gain: Option<CameraGain>,
     /// What the probe frames came from.
     pub probe_source: String,
@@ -125,9 +126,22 @@ pub struct RunReport {
     pub flicker: Option<super::flicker::Flicker>,
 }
 
-/// The camera's gain as tracked from the unshadowed scene ([`crate::composite::exposure`]).
+/// The camera's gain against the light, read from the unshadowed scene
+/// ([`crate::composite::exposure`]): tracked and applied (`[run] camera_gain = "track"`), or only
+/// measured (the probe's light on the CPU path), the check that the camera still holds its
+/// radiometric calibration.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct CameraGain {
+    /// Whether it scaled the object's pixels (`track`) or was only measured.
+    pub tracked: bool,
+    /// Whether it held the calibration: never further than
+    /// [`crate::composite::exposure::GAIN_DRIFT`] from 1 for
+    /// [`crate::composite::exposure::SUSTAINED_DRIFT`] frames in a row.
+    pub holds_calibration: bool,
+    /// The most frames in a row it was further than that.
+    pub longest_drift: u64,
+    /// The frame (counting the estimates from 0) where the first sustained drift began.
+    pub drift_since_frame: Option<u64>,
     /// The last estimate, per channel (1: the camera as calibrated).
     pub last: [f32; 3],
     /// The smallest estimate per channel over the run.

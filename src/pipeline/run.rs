@@ -175,6 +175,33 @@ pub fn run(
     );
     report.flicker = comp.flicker;
     report.camera_gain = comp.camera_gain;
+    if let Some(g) = report.camera_gain.filter(|g| !g.holds_calibration) {
+        let w = format!(
+            "the camera's gain against the probe's light, read from the scene the object leaves \
+             unshadowed, was more than {:.0} % from the calibration's 1 for {} frames in a row \
+             from frame {} on (it ranged from [{:.3}, {:.3}, {:.3}] to [{:.3}, {:.3}, {:.3}], red, \
+             green, blue): the camera's exposure or white balance changed, the probe's exposure \
+             did, or the probe clips the sun (an 8-bit probe: bracket its exposures or use \
+             HDR){}",
+            100.0 * crate::composite::exposure::GAIN_DRIFT,
+            g.longest_drift,
+            g.drift_since_frame.unwrap_or(0),
+            g.min[0],
+            g.min[1],
+            g.min[2],
+            g.max[0],
+            g.max[1],
+            g.max[2],
+            if g.tracked {
+                " (tracked: the object followed it)"
+            } else {
+                "; the object kept the calibrated exposure ([run] camera_gain = \"track\" follows \
+                 the camera)"
+            }
+        );
+        tracing::warn!("{w}");
+        report.warnings.push(w);
+    }
     report.camera_source = camera.describe();
     report.probe_source = probe.describe();
     report.backend = match method.gpu() {

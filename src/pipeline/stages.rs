@@ -398,8 +398,15 @@ impl<'a> FrameCompositor<'a> {
         let gpu = method
             .gpu()
             .map(|g| crate::gpu::GpuFrames::new(g.context(), plan));
-        let exposure = (method.track_exposure && gpu.is_none())
-            .then(|| crate::composite::exposure::ExposureTracker::new(plan));
+        // Tracked and applied when asked; else, with the probe's light, measured: the check that
+        // the camera still holds the calibration the probe's light is composited with.
+        let exposure = if method.track_exposure && gpu.is_none() {
+            Some(crate::composite::exposure::ExposureTracker::new(plan))
+        } else if method.measures_exposure() {
+            Some(crate::composite::exposure::ExposureTracker::measuring(plan))
+        } else {
+            None
+        };
         Self {
             method,
             compositor: Compositor::default(),
@@ -438,7 +445,7 @@ impl<'a> FrameCompositor<'a> {
                     // touched, no copy of the rest.
                     std::mem::swap(&mut frame.data, &mut out.data);
                     let map = match self.exposure.as_mut() {
-                        Some(x) => {
+                        Some(x) if x.applies() => {
                             x.set_lighting(
                                 plan,
                                 method.bundle,
@@ -447,6 +454,12 @@ impl<'a> FrameCompositor<'a> {
                                 lighting.version,
                             );
                             x.observe(&out.data)
+                        }
+                        Some(x) => {
+                            // Measured only, on the reference the lighting stage chose.
+                            x.set_reference(&lighting.exposure_reference, lighting.version);
+                            x.measure(&out.data);
+                            &lighting.gain
                         }
                         None => &lighting.gain,
                     };
@@ -570,6 +583,10 @@ pub(super) fn compositor_stage(
     t.flicker = meter.flicker();
     t.camera_gain = frames.exposure.and_then(|x| {
         x.range.map(|(min, max)| super::report::CameraGain {
+            tracked: x.applies(),
+            holds_calibration: x.holds_calibration(),
+            longest_drift: x.longest_drift,
+            drift_since_frame: x.drift_since,
             last: x.gain(),
             min,
             max,

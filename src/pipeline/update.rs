@@ -56,6 +56,11 @@ pub struct Lighting {
     pub suns: usize,
     /// Times the sources' frames were traced so far in this run.
     pub sun_traces: u64,
+    /// The unshadowed scene's reference pixels of this lighting, `(frame pixel, ρ Σ rᵢ Sᵢ)`
+    /// ([`crate::composite::exposure::reference_pixels`]), for the compositor's check that the
+    /// camera still holds its calibration against the probe's light
+    /// ([`Method::measures_exposure`]; empty otherwise).
+    pub exposure_reference: Vec<(u32, [f32; 3])>,
 }
 
 /// Where each update's light comes from (`[run] light`, `[run] sun`).
@@ -154,6 +159,9 @@ pub struct UpdateState {
     /// The temporal filter of the light (`[run] light_filter`; its window 1 passes the light
     /// unchanged). Here, not in the probe source, so that a source that reconnects keeps it.
     filter: LightFilter,
+    /// The plan's influence pixels' frame pixels, for the exposure check's reference (made at the
+    /// first update that needs them).
+    influence: Vec<u32>,
 }
 
 /// The lighting stage's end of the sun stage: disks to trace go one way (at most one request in
@@ -462,7 +470,18 @@ impl Method<'_> {
             updates: 0,
             sun: self.sun().map(|_| SunState::default()),
             filter: LightFilter::new(self.light_filter),
+            influence: Vec::new(),
         }
+    }
+
+    /// Whether the compositor measures the camera's gain against the light without applying it:
+    /// the probe's light on the CPU with `[run] camera_gain` fixed (the check that the camera
+    /// still holds the radiometric calibration the probe's light is composited with). The light
+    /// from shadows is solved from the camera itself, and the GPU composites without a tracker.
+    pub fn measures_exposure(&self) -> bool {
+        !self.track_exposure
+            && self.gpu().is_none()
+            && matches!(self.light, LightInput::Probe | LightInput::ProbeWithSun(_))
     }
 
     /// With `[run] sun`: the sources of `probe` out of the dome. Returns the choice of dome
@@ -713,6 +732,17 @@ impl Method<'_> {
             state
                 .compositor
                 .gain_map(self.plan, self.bundle, &into.sums, &mut into.gain)?;
+            if self.measures_exposure() {
+                if state.influence.is_empty() {
+                    state.influence = crate::composite::exposure::influence_pixels(self.plan);
+                }
+                into.exposure_reference = crate::composite::exposure::reference_pixels(
+                    self.plan,
+                    self.bundle,
+                    &into.sums,
+                    &state.influence,
+                );
+            }
         }
         state.updates += 1;
         into.suns = l.suns.len();
