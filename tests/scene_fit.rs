@@ -340,6 +340,36 @@ fn still_refuses_a_photo_of_another_scene(dir: &Path, cases: &[Case]) {
         .args(["scene.png", "-o", "scene-out.png"])
         .assert()
         .success();
+    // `relight calib check` points at the region that does not fit: amber on most of the office
+    // photo's observed pixels (92.7 % of 2987 misfit, measured above: 2684 drawn), on few of the
+    // scene's (sunny:40:60, 1.5 %: 45 drawn, along the sun's shadow edge smeared by its cell).
+    let check = |photo: &str| -> (String, usize) {
+        let out = assert_cmd::Command::cargo_bin("relight")
+            .unwrap()
+            .current_dir(dir)
+            .args(["calib", "check", "shadows.toml", photo, "-o", "check.png"])
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        let img = image::open(dir.join("check.png")).unwrap().to_rgb8();
+        let amber = img
+            .pixels()
+            .filter(|p| p.0 == relight::composite::overlay::MISFIT)
+            .count();
+        (String::from_utf8_lossy(&out.stderr).into_owned(), amber)
+    };
+    let (said, amber) = check("office.png");
+    eprintln!("calib check, office: {amber} amber pixels: {said}");
+    assert!(
+        said.contains("does not fit") && amber > 2000,
+        "{amber}: {said}"
+    );
+    let (said, amber) = check("scene.png");
+    eprintln!("calib check, scene: {amber} amber pixels: {said}");
+    assert!(
+        said.contains("fits the scene model") && amber < 100,
+        "{amber}: {said}"
+    );
 }
 
 /// Live (`[run] light = { kind = "shadows" }`, lossless replay with the overlay): 5 frames of the

@@ -6,7 +6,7 @@ use super::still::read_photo;
 use anyhow::Context;
 use glam::DVec3;
 use relight::blend::{BlendSums, tiled::blend_into};
-use relight::composite::overlay::{SHADOW_OUTLINE, SILHOUETTE, draw};
+use relight::composite::overlay::{MISFIT, SHADOW_OUTLINE, SILHOUETTE, draw};
 use relight::config::Pipeline;
 use std::path::PathBuf;
 
@@ -18,7 +18,9 @@ pub struct CheckArgs {
     /// A frame of that camera (PNG or JPEG, sRGB, uncropped).
     pub frame: PathBuf,
     /// Output PNG: the frame with the object's silhouette (cyan), its predicted shadow's outline
-    /// (magenta) and the ground frame's axes (x red, y green, z blue) drawn on it.
+    /// (magenta) and the ground frame's axes (x red, y green, z blue) drawn on it; in a scene with
+    /// real occluders, the observed pixels that the light solved from the frame's own shadows
+    /// misses (amber: where the model does not fit the frame).
     #[arg(short, long)]
     pub output: PathBuf,
     /// The light the shadow is predicted under: a procedural sky (sunny[:ELEV[:AZ]],
@@ -75,6 +77,9 @@ pub fn check(args: &CheckArgs) -> anyhow::Result<()> {
     } else {
         Vec::new()
     };
+    if !p.file.scene.proxy.is_empty() {
+        frame_fit(&p, &bundle, &args.frame, &mut frame)?;
+    }
     let drawn = draw(&bundle, &sums, &axes, &mut frame);
     let (fw, fh) = p.camera.size();
     relight::image_io::write_png_bytes(&args.output, fw, fh, &frame)
@@ -92,6 +97,45 @@ pub fn check(args: &CheckArgs) -> anyhow::Result<()> {
         axes.len(),
         args.output.display()
     );
+    Ok(())
+}
+
+/// A scene with real occluders: the light solved from `frame`'s own shadows, and the observed
+/// pixels it misses by more than the broad level painted amber on `frame` (before the outlines are
+/// drawn over them), with the scene fit said: where the model does not fit the frame.
+fn frame_fit(
+    p: &Pipeline,
+    bundle: &relight::bundle::Bundle,
+    path: &std::path::Path,
+    frame: &mut [u8],
+) -> anyhow::Result<()> {
+    let mut light = relight::assemble::shadow_light(p, bundle, Default::default())?;
+    let linear = relight::color::decode_srgb8(frame);
+    let est = light.estimate(&linear);
+    let fit = relight::inverse::fit::scene_fit(&light, &est, &linear);
+    for &j in &fit.misfit_pixels {
+        let j = 3 * j as usize;
+        frame[j..j + 3].copy_from_slice(&MISFIT);
+    }
+    if fit.fits() {
+        eprintln!(
+            "{}: the light solved from its shadows fits the scene model: {} of {} observed pixels \
+             ({:?}) off by more than {:.0} % of the scene's level, residual {:.1} %",
+            path.display(),
+            fit.misfit_pixels.len(),
+            fit.pixels,
+            MISFIT,
+            100.0 * relight::inverse::fit::BROAD_LEVEL,
+            100.0 * fit.residual
+        );
+    } else {
+        eprintln!(
+            "{}: does not fit the scene model ({:?}: the pixels off): {}",
+            path.display(),
+            MISFIT,
+            fit.explain()
+        );
+    }
     Ok(())
 }
 
