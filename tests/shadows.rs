@@ -303,6 +303,45 @@ fn still_photograph_against_the_truth_renderer() {
     eprintln!("still with the probe: {:.2} %", 100.0 * e_probe);
     // Measured 2.6 % (the light from shadows above: 2.4 %); 5 % is about twice that.
     assert!(e_probe < 0.05, "probe still error {e_probe}");
+    // The probe path's check (issue 32): the photo's gain against the probe's light. At the right
+    // `--probe-scale` it holds (no warning); at twice it (the exposure ratio wrong) it reads ½.
+    let probe_run = |scale: f32| {
+        let o = Command::cargo_bin("relight")
+            .unwrap()
+            .current_dir(dir.path())
+            .args([
+                "still",
+                "shadows.toml",
+                "photo.png",
+                "-o",
+                "p.png",
+                "--probe",
+                "probe.exr",
+            ])
+            .args(["--probe-scale", &format!("{scale}")])
+            .output()
+            .unwrap();
+        assert!(o.status.success());
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let right = probe_run(1.0 / white);
+    assert!(
+        right.contains("camera gain against the probe's light") && !right.contains("warning"),
+        "{right}"
+    );
+    let wrong = probe_run(2.0 / white);
+    eprintln!(
+        "{}",
+        wrong
+            .lines()
+            .filter(|l| l.contains("gain") || l.contains("warning"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    assert!(
+        wrong.contains("warning") && wrong.contains("--probe-scale"),
+        "{wrong}"
+    );
     // `[run] sun` in the pipeline: `relight still` takes it as `relight run` does (one code
     // path, `assemble::light_still`), from the photo's shadows and from the probe image alike.
     let with_sun = relight::config::TomlEdit::parse(&text)

@@ -58,6 +58,45 @@ pub(super) fn read_probe_image(probe: &Path) -> anyhow::Result<relight::stream::
     })
 }
 
+/// The photo's gain against the probe image's light, read on the scene the object leaves
+/// unshadowed (as `relight run` measures it): said, and warned about when it is further from 1
+/// than the calibration allows ([`relight::composite::exposure::GAIN_DRIFT`]).
+fn probe_gain(
+    bundle: &relight::bundle::Bundle,
+    l: &relight::pipeline::Lighting,
+    bytes: &[u8],
+    photo: &Path,
+) {
+    use relight::composite::exposure::{
+        ExposureTracker, GAIN_DRIFT, influence_pixels, reference_pixels,
+    };
+    let plan = relight::composite::CompositePlan::new(bundle);
+    let reference = reference_pixels(&plan, bundle, &l.sums, &influence_pixels(&plan));
+    let mut tracker = ExposureTracker::measuring(&plan);
+    tracker.set_reference(&reference, 1);
+    if !tracker.measure(bytes) {
+        return;
+    }
+    let g = tracker.gain();
+    eprintln!(
+        "camera gain against the probe's light: [{:.3}, {:.3}, {:.3}] (1: as calibrated)",
+        g[0], g[1], g[2]
+    );
+    if g.iter().any(|v| (v - 1.0).abs() > GAIN_DRIFT) {
+        eprintln!(
+            "warning: {}: the photo reads [{:.3}, {:.3}, {:.3}] times the probe image's light on \
+             the scene the object leaves unshadowed (more than {:.0} % from 1): --probe-scale \
+             (the ratio of their exposures) is off, the photo's white balance differs, or the \
+             probe clips the sun; the object is composited at the probe's light",
+            photo.display(),
+            g[0],
+            g[1],
+            g[2],
+            100.0 * GAIN_DRIFT
+        );
+    }
+}
+
 fn write_output(output: &Path, w: u32, h: u32, out: &[u8]) -> anyhow::Result<()> {
     if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -165,6 +204,7 @@ pub fn run(a: &StillArgs<'_>) -> anyhow::Result<()> {
             "light: the probe image ({} sources kept, {} as disks of their own)",
             l.kept, l.suns
         );
+        probe_gain(&bundle, l, &bytes, photo);
     }
     if let Some(fit) = &l.fit
         && !fit.fits()
