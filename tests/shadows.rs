@@ -870,12 +870,23 @@ fn albedo_command_fits_a_clip_that_the_solve_then_uses() {
     // 16.6 % (0.17x); the map must at least halve it.
     assert!(e_map.residual < 0.5 * e_grey.residual);
 
-    // relight still --albedo: the composite against the truth, with and without the map.
-    for (out, extra) in [("grey.png", None), ("map.png", Some("albedo.exr"))] {
-        let mut args = vec!["still", "model.toml", "photo.png", "-o", out];
-        if let Some(f) = extra {
-            args.extend(["--albedo", f]);
-        }
+    // The grey model does not fit a photo of the checker floor (the scene-fit check, issue 32:
+    // 91 % of the pixels off by more than 15 %, measured): `relight still` refuses it.
+    let refused = Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args(["still", "model.toml", "photo.png", "-o", "grey.png"])
+        .output()
+        .unwrap();
+    assert!(
+        !refused.status.success()
+            && String::from_utf8_lossy(&refused.stderr).contains("does not match"),
+        "the grey model was not refused"
+    );
+    // relight still --albedo: the composite against the truth, with the map (which fits) and
+    // with the grey (composited anyway, to compare).
+    for (out, extra) in [("grey.png", "--force"), ("map.png", "--albedo=albedo.exr")] {
+        let args = vec!["still", "model.toml", "photo.png", "-o", out, extra];
         Command::cargo_bin("relight")
             .unwrap()
             .current_dir(dir.path())

@@ -27,7 +27,7 @@
 //! lat-long maps, with and without bounced light) the broad misfit is at most 2.0 % and the local
 //! at most 0.1 %; on 20 that are not (another scene, real photographs of an office, the post moved
 //! 30 cm, the camera moved 5 cm or turned 2°) the broad misfit is at least 90 % where the local is
-//! below 0.3 %, and the local at least 0.3 % elsewhere.
+//! below 0.27 %, and the local at least 0.27 % elsewhere.
 
 use super::{ShadowEstimate, ShadowLight};
 
@@ -35,7 +35,7 @@ use super::{ShadowEstimate, ShadowLight};
 pub const BROAD_LEVEL: f64 = 0.15;
 
 /// The most broad misfit a photo of the modelled scene has: 10× the largest measured on matching
-/// photos (2.0 %), and below a tenth of the smallest on other scenes (90 %).
+/// photos (2.0 %), and below a quarter of the smallest on other scenes (90 %).
 pub const MAX_BROAD: f64 = 0.2;
 
 /// The local misfit's level: a pixel off by more than this fraction of the frame's mean.
@@ -43,8 +43,8 @@ pub const LOCAL_LEVEL: f64 = 0.4;
 
 /// The most local misfit a photo of the modelled scene has: twice the largest measured on
 /// matching photos (0.1 %, a sun's shadow edge smeared by its cell), below the smallest of a
-/// camera moved 5 cm or turned 2° (0.3 %). At 3000 observed pixels that is 6 pixels: the margin is
-/// thin (3 against 9 pixels), see docs/shadows.md.
+/// camera moved 5 cm or turned 2° (0.27 %). At 3000 observed pixels that is 6 pixels: the margin
+/// is thin (3 against 8 pixels), see docs/shadows.md.
 pub const MAX_LOCAL: f64 = 0.002;
 
 /// How well one frame's solved light explains its observed pixels.
