@@ -84,8 +84,9 @@ impl SceneFit {
             100.0 * MAX_LOCAL,
             100.0 * self.residual,
             if self.broad > MAX_BROAD {
-                "a photo of another scene or from another camera, the wrong pipeline, or an \
-                 exposure far off (clipped)"
+                "a photo of another scene or from another camera, the wrong pipeline, a \
+                 textured floor that the scene model calls one colour (fit its albedo with \
+                 `relight albedo` and give the map), or an exposure far off (clipped)"
             } else {
                 "the camera moved or turned since its pose was measured (`relight calib pose`, \
                  then `relight calib check` to see the model drawn on the photo), or a real \
