@@ -235,15 +235,21 @@ fn cases(dir: &Path, p: &Pipeline) -> Vec<Case> {
     out
 }
 
-#[test]
-fn the_fit_check_separates_photos_of_the_scene_from_others() {
-    let dir = tempfile::tempdir().unwrap();
+/// The small shadows scene (`pipelines/shadows.toml` at 160×120) and its bundle, baked into `dir`.
+fn shadow_scene(dir: &Path) -> (Pipeline, relight::bundle::Bundle) {
     let p = Pipeline::from_str(
         &relight::demo::small_shadows_text(),
         Path::new("tests/shadows.toml"),
     )
     .unwrap();
-    let bundle = common::baked(&p, dir.path(), "s.bundle");
+    let bundle = common::baked(&p, dir, "s.bundle");
+    (p, bundle)
+}
+
+#[test]
+fn the_fit_check_separates_photos_of_the_scene_from_others() {
+    let dir = tempfile::tempdir().unwrap();
+    let (p, bundle) = shadow_scene(dir.path());
     let t0 = Instant::now();
     let cases = cases(dir.path(), &p);
     eprintln!(
@@ -385,12 +391,7 @@ fn a_live_run_reports_a_sustained_mismatch_and_draws_it() {
         run,
     };
     let dir = tempfile::tempdir().unwrap();
-    let p = Pipeline::from_str(
-        &relight::demo::small_shadows_text(),
-        Path::new("tests/shadows.toml"),
-    )
-    .unwrap();
-    let bundle = common::baked(&p, dir.path(), "s.bundle");
+    let (p, bundle) = shadow_scene(dir.path());
     let (w, h) = p.camera.size();
     let scene = photo(
         &p,

@@ -278,23 +278,21 @@ fn still_photograph_against_the_truth_renderer() {
         &[("probe", &px)],
     )
     .unwrap();
+    // Each probe run's standard error: it says the photo's gain against the probe's light (the
+    // probe path's check, issue 32).
+    let probe_run = |scale: f32, out: &str| {
+        let o = Command::cargo_bin("relight")
+            .unwrap()
+            .current_dir(dir.path())
+            .args(["still", "shadows.toml", "photo.png", "-o", out])
+            .args(["--probe", "probe.exr", "--probe-scale", &format!("{scale}")])
+            .output()
+            .unwrap();
+        assert!(o.status.success());
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let right = probe_run(1.0 / white, "probe.png");
     let scale = format!("{}", 1.0 / white);
-    Command::cargo_bin("relight")
-        .unwrap()
-        .current_dir(dir.path())
-        .args([
-            "still",
-            "shadows.toml",
-            "photo.png",
-            "-o",
-            "probe.png",
-            "--probe",
-            "probe.exr",
-            "--probe-scale",
-            &scale,
-        ])
-        .assert()
-        .success();
     let lit = image::open(dir.path().join("probe.png"))
         .unwrap()
         .to_rgb8()
@@ -303,33 +301,13 @@ fn still_photograph_against_the_truth_renderer() {
     eprintln!("still with the probe: {:.2} %", 100.0 * e_probe);
     // Measured 2.6 % (the light from shadows above: 2.4 %); 5 % is about twice that.
     assert!(e_probe < 0.05, "probe still error {e_probe}");
-    // The probe path's check (issue 32): the photo's gain against the probe's light. At the right
-    // `--probe-scale` it holds (no warning); at twice it (the exposure ratio wrong) it reads ½.
-    let probe_run = |scale: f32| {
-        let o = Command::cargo_bin("relight")
-            .unwrap()
-            .current_dir(dir.path())
-            .args([
-                "still",
-                "shadows.toml",
-                "photo.png",
-                "-o",
-                "p.png",
-                "--probe",
-                "probe.exr",
-            ])
-            .args(["--probe-scale", &format!("{scale}")])
-            .output()
-            .unwrap();
-        assert!(o.status.success());
-        String::from_utf8_lossy(&o.stderr).into_owned()
-    };
-    let right = probe_run(1.0 / white);
+    // The probe path's check (issue 32): at the right `--probe-scale` the gain holds (no
+    // warning); at twice it (the exposure ratio wrong) it reads ½.
     assert!(
         right.contains("camera gain against the probe's light") && !right.contains("warning"),
         "{right}"
     );
-    let wrong = probe_run(2.0 / white);
+    let wrong = probe_run(2.0 / white, "p.png");
     eprintln!(
         "{}",
         wrong

@@ -58,26 +58,19 @@ fn sky_at(args: &DemoArgs, t: f64, frame: usize) -> anyhow::Result<(Box<dyn Envi
         let env = LatLongEnv::open(Path::new(&args.sky))?.rotated(angle);
         return Ok((Box::new(env), "sunny".into()));
     }
+    // (`--rotate` with a procedural sky was refused before the bake: `check_args`.)
     let seg = if args.sky.starts_with("overcast") {
         "overcast"
     } else {
         "sunny"
     };
-    if angle != 0.0 {
-        anyhow::bail!(
-            "--rotate works with lat-long .exr skies; procedural skies take an azimuth in their name"
-        );
-    }
     Ok((open_environment(&args.sky)?, seg.into()))
 }
 
 /// The demo's arguments that can be wrong, checked before the bake: the sky (a name, a readable
-/// EXR, `--rotate` only with an EXR), the frame count, and a scene with real occluders for the
-/// light from shadows.
+/// EXR, `--rotate` only with an EXR), the output folder, and a scene with real occluders for the
+/// light from shadows (`--frames` ≥ 1 is the argument parser's, `check::at_least_one`).
 fn check_args(args: &DemoArgs, p: &Pipeline) -> anyhow::Result<()> {
-    if args.frames == 0 {
-        anyhow::bail!("--frames 0: expected 1 or more frames to run");
-    }
     if args.sky != "day" {
         super::check::sky("--sky", &args.sky)?;
         if args.rotate != 0.0 && !args.sky.to_ascii_lowercase().ends_with(".exr") {

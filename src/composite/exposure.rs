@@ -97,22 +97,9 @@ impl ExposureTracker {
     /// A tracker for `plan`'s frames, its gain 1.
     pub fn new(plan: &CompositePlan) -> Self {
         let slots = plan.pixel_slots();
-        let (mut influence, mut object) = (Vec::new(), Vec::new());
-        for (p, &s) in slots.iter().enumerate() {
-            if s == SLOT_NONE {
-                continue;
-            }
-            if s & SLOT_OBJECT != 0 {
-                object.push((s & !SLOT_OBJECT, p as u32));
-            } else {
-                influence.push((s, p as u32));
-            }
-        }
-        influence.sort_unstable();
-        object.sort_unstable();
         Self {
-            influence_pixels: influence.into_iter().map(|x| x.1).collect(),
-            object_pixels: object.into_iter().map(|x| x.1).collect(),
+            influence_pixels: frame_pixels(&slots, false),
+            object_pixels: frame_pixels(&slots, true),
             reference: Vec::new(),
             object: Vec::new(),
             version: 0,
@@ -282,15 +269,20 @@ impl ExposureTracker {
 /// Frame pixel of each of `plan`'s influence pixels, in the plan's raster order (what
 /// [`reference_pixels`] takes).
 pub fn influence_pixels(plan: &CompositePlan) -> Vec<u32> {
-    let mut influence: Vec<(u32, u32)> = plan
-        .pixel_slots()
+    frame_pixels(&plan.pixel_slots(), false)
+}
+
+/// Frame pixel of each object pixel (`object`) or influence pixel of `slots`
+/// ([`CompositePlan::pixel_slots`]), in the plan's raster order of that kind.
+fn frame_pixels(slots: &[u32], object: bool) -> Vec<u32> {
+    let mut pixels: Vec<(u32, u32)> = slots
         .iter()
         .enumerate()
-        .filter(|(_, s)| **s != SLOT_NONE && **s & SLOT_OBJECT == 0)
-        .map(|(p, &s)| (s, p as u32))
+        .filter(|(_, s)| **s != SLOT_NONE && (**s & SLOT_OBJECT != 0) == object)
+        .map(|(p, &s)| (s & !SLOT_OBJECT, p as u32))
         .collect();
-    influence.sort_unstable();
-    influence.into_iter().map(|x| x.1).collect()
+    pixels.sort_unstable();
+    pixels.into_iter().map(|x| x.1).collect()
 }
 
 /// The reference pixels of lighting `sums` (of `bundle`): `(frame pixel, ρ Σ rᵢ Sᵢ)` of the

@@ -164,26 +164,18 @@ impl LiveOverlay {
         }
     }
 
-    /// The region that does not fit the modelled scene in update `version`'s frame: its
-    /// misfitting pixels (frame indices, `crate::inverse::fit::SceneFit::misfit_pixels`) when the
-    /// frame does not fit, none when it does (or with a probe). Call before
-    /// [`LiveOverlay::update`] of the same version.
-    pub fn update_misfit(&mut self, misfit: &[u32], version: u64) {
-        if self.version == Some(version) {
-            return;
-        }
-        self.misfit.clear();
-        self.misfit.extend(misfit.iter().map(|&p| p as usize));
-    }
-
     /// The shadow's outline from `map` (update `version`, of the plan the overlay was made for),
     /// unless it is the one drawn already: influence pixels whose green gain is below
-    /// [`SHADOW_EDGE`].
-    pub fn update(&mut self, map: &super::GainMap, version: u64) {
+    /// [`SHADOW_EDGE`]; and the region that does not fit the modelled scene, `misfit` (frame
+    /// indices, `crate::inverse::fit::SceneFit::misfit_pixels` of a frame that does not fit; empty
+    /// when it fits or with a probe).
+    pub fn update(&mut self, map: &super::GainMap, misfit: &[u32], version: u64) {
         if self.version == Some(version) {
             return;
         }
         self.version = Some(version);
+        self.misfit.clear();
+        self.misfit.extend(misfit.iter().map(|&p| p as usize));
         let below = super::quantize_gain(SHADOW_EDGE);
         let (w, h) = self.size;
         self.mask.clear();

@@ -550,8 +550,8 @@ pub(super) fn compositor_stage(
             meter.observe(method.plan, &lighting.gain, &out.data);
             if let Some(o) = &mut overlay {
                 let misfit = lighting.fit.as_ref().filter(|f| !f.fits());
-                o.update_misfit(misfit.map_or(&[], |f| &f.misfit_pixels), lighting.version);
-                o.update(&lighting.gain, lighting.version);
+                let misfit = misfit.map_or(&[][..], |f| &f.misfit_pixels);
+                o.update(&lighting.gain, misfit, lighting.version);
                 o.draw(&mut out.data);
             }
         }
