@@ -9,7 +9,11 @@
 //!
 //! - **Read bandwidth**: a parallel sum over a buffer of 2× the last-level cache (at least
 //!   1 GiB), so that it streams from memory; the blend's bytes read over its time, as a fraction
-//!   of it. The blend reads each kept non-zero plane once.
+//!   of it, taken pair by pair (a blend, then a read of the buffer, 11 times; the median of the
+//!   fractions), since this shared machine's bandwidth drifts. The blend reads each kept non-zero
+//!   plane once.
+//! - **Update**: blend then gain map as the lighting stage runs them, and the gain map's share
+//!   (its time over the blend's in the same update, median).
 //! - **Composite**: [`Compositor::apply`] of a gain map (on rayon's pool, and serial as the
 //!   pipeline's compositor thread runs it) against `copy_from_slice` of the same frame into a
 //!   buffer of its size, and against the oracle [`Compositor::composite`]; the lookups alone per
@@ -55,13 +59,24 @@ struct Row {
     influence_pixels: usize,
     object_pixels: usize,
     blend_ms: f64,
+    /// Bytes of plane data one blend of every cell reads.
+    blend_bytes: u64,
     blend_gb_s: f64,
+    /// The blend's GB/s over the read bandwidth, median over pairs of a blend and a read of the
+    /// buffer measured one after the other.
     blend_fraction_of_read_bandwidth: f64,
+    /// The read bandwidth those pairs saw (the blend's GB/s over that median fraction).
+    read_bandwidth_gb_s: f64,
     /// A parallel sum over the bundle's own mapped value sections, GB/s: what the mapping
     /// delivers (page-cache pages, 4 KiB each), against the anonymous buffer's bandwidth.
     bundle_read_gb_s: f64,
     blend_fraction_of_bundle_read: f64,
     gain_map_ms: f64,
+    /// The gain map's time over the blend's, median over updates timed as the lighting stage
+    /// runs them (blend, then gain map).
+    gain_map_over_blend: f64,
+    /// One update, blend and gain map, median.
+    update_ms: f64,
     composite_ms: f64,
     /// The same on the calling thread alone, as the pipeline's compositor runs it.
     composite_serial_ms: f64,
@@ -147,17 +162,55 @@ fn last_level_cache_bytes() -> usize {
         .unwrap_or(64 << 20)
 }
 
-/// GB/s of a parallel read of `bytes` (summing u64 words), median of 5.
-fn read_bandwidth(bytes: usize) -> f64 {
-    let buf: Vec<u64> = (0..bytes / 8).map(|i| i as u64).collect();
-    let s = time(5, || {
-        let sum: u64 = buf
+/// A buffer of 2× the last-level cache (at least 1 GiB) and a parallel read of it (summing u64
+/// words): what this machine's memory delivers, measured beside each blend.
+struct ReadBuffer(Vec<u64>);
+
+impl ReadBuffer {
+    fn new(bytes: usize) -> Self {
+        Self((0..bytes / 8).map(|i| i as u64).collect())
+    }
+
+    fn bytes(&self) -> usize {
+        8 * self.0.len()
+    }
+
+    /// GB/s of one read of the buffer.
+    fn read_gb_s(&self) -> f64 {
+        let t = Instant::now();
+        let sum: u64 = self
+            .0
             .par_chunks(1 << 16)
             .map(|c| c.iter().fold(0u64, |a, &b| a.wrapping_add(b)))
             .reduce(|| 0, u64::wrapping_add);
         std::hint::black_box(sum);
-    });
-    bytes as f64 / s / 1e9
+        self.bytes() as f64 / t.elapsed().as_secs_f64() / 1e9
+    }
+
+    /// GB/s, median of 5 reads after one.
+    fn bandwidth(&self) -> f64 {
+        self.read_gb_s();
+        median((0..5).map(|_| self.read_gb_s()).collect())
+    }
+}
+
+/// `f` timed in pairs with a read of `buffer`, one after the other, `reps` times after one call:
+/// the median seconds of `f`, and the median over pairs of `bytes / seconds` over the read's
+/// GB/s (this shared machine's bandwidth drifts between runs, so a fraction is taken pair by
+/// pair, not against a figure measured once).
+fn paired(buffer: &ReadBuffer, reps: usize, mut f: impl FnMut() -> u64) -> (f64, f64) {
+    f();
+    let mut times = Vec::with_capacity(reps);
+    let mut fractions = Vec::with_capacity(reps);
+    for _ in 0..reps {
+        let t = Instant::now();
+        let bytes = f();
+        let s = t.elapsed().as_secs_f64();
+        let read = buffer.read_gb_s();
+        times.push(s);
+        fractions.push(bytes as f64 / s / 1e9 / read);
+    }
+    (median(times), median(fractions))
 }
 
 /// The light every row blends: the synthetic day at 0.3 (a sun and sky), through the probe.
@@ -243,7 +296,8 @@ fn main() {
     let threads = rayon::current_num_threads();
     let llc = last_level_cache_bytes();
     let bw_bytes = (2 * llc).max(1 << 30);
-    let bandwidth = read_bandwidth(bw_bytes);
+    let buffer = ReadBuffer::new(bw_bytes);
+    let bandwidth = buffer.bandwidth();
     let machine = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|c| {
@@ -268,10 +322,10 @@ fn main() {
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).expect("probe");
     let mut rows = Vec::new();
     println!(
-        "| size | bake s | bundle MB | blend ms | blend GB/s | of read bw | of bundle read | gain map ms | composite ms (pool) | serial ms | in place ms | random codes ms | memcpy ms | serial / memcpy | in place / memcpy | oracle ms | fps_out | p99 ms | dropped | GPU update ms | GPU composite ms |"
+        "| size | bake s | bundle MB | blend MB | blend ms | blend GB/s | of read bw | of bundle read | gain map ms | gain map / blend | update ms | composite ms (pool) | serial ms | in place ms | random codes ms | memcpy ms | serial / memcpy | in place / memcpy | oracle ms | fps_out | p99 ms | dropped | GPU update ms | GPU composite ms |"
     );
     println!(
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for (w, h) in sizes {
         let p = pipeline_of(w, h);
@@ -293,8 +347,10 @@ fn main() {
         let weights = day_light(&sampler, &calib);
         let all: Vec<u32> = (0..bundle.sources() as u32).collect();
         let mut sums = BlendSums::default();
-        let mut read = 0;
-        let blend_s = time(7, || read = blend_into(&bundle, &weights, &all, &mut sums));
+        let read = blend_into(&bundle, &weights, &all, &mut sums);
+        let (blend_s, blend_fraction) = paired(&buffer, 11, || {
+            blend_into(&bundle, &weights, &all, &mut sums)
+        });
         let blend_gb_s = read as f64 / blend_s / 1e9;
         let mapped: u64 = [PlaneSet::Object, PlaneSet::Unshadowed, PlaneSet::Shadow]
             .iter()
@@ -322,6 +378,23 @@ fn main() {
                 .gain_map(&plan, &bundle, &sums, &mut map)
                 .expect("gain map")
         });
+        // The update as the lighting stage runs it, blend then gain map, timed as one and
+        // against the blend alone in the same pairs.
+        let mut update_over_blend = Vec::new();
+        let mut update_times = Vec::new();
+        for _ in 0..11 {
+            let t = Instant::now();
+            blend_into(&bundle, &weights, &all, &mut sums);
+            let b = t.elapsed().as_secs_f64();
+            compositor
+                .gain_map(&plan, &bundle, &sums, &mut map)
+                .expect("gain map");
+            let u = t.elapsed().as_secs_f64();
+            update_times.push(u);
+            update_over_blend.push((u - b) / b);
+        }
+        let update_s = median(update_times);
+        let gain_over_blend = median(update_over_blend);
         let index_s = time(7, || map.index_active(&plan));
         eprintln!(
             "{w}x{h}: indexing the active runs {:.2} ms of the gain map",
@@ -475,10 +548,14 @@ fn main() {
             object_pixels: bundle.region().object.len(),
             blend_ms: 1e3 * blend_s,
             blend_gb_s,
-            blend_fraction_of_read_bandwidth: blend_gb_s / bandwidth,
+            blend_bytes: read,
+            blend_fraction_of_read_bandwidth: blend_fraction,
+            read_bandwidth_gb_s: read as f64 / blend_s / 1e9 / blend_fraction,
             bundle_read_gb_s,
             blend_fraction_of_bundle_read: blend_gb_s / bundle_read_gb_s,
             gain_map_ms: 1e3 * gain_s,
+            gain_map_over_blend: gain_over_blend,
+            update_ms: 1e3 * update_s,
             composite_ms: 1e3 * apply_s,
             composite_serial_ms: 1e3 * serial_s,
             composite_random_serial_ms: 1e3 * random_s,
@@ -500,14 +577,17 @@ fn main() {
         };
         let opt = |v: Option<f64>, d: usize| v.map_or("—".into(), |v| format!("{v:.d$}"));
         println!(
-            "| {w}×{h} | {:.0} | {:.0} | {:.2} | {:.1} | {:.0} % | {:.0} % | {:.2} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}× | {:.1}× | {:.2} | {} | {} | {} | {} | {} |",
+            "| {w}×{h} | {:.0} | {:.0} | {:.1} | {:.2} | {:.1} | {:.0} % | {:.0} % | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}× | {:.1}× | {:.2} | {} | {} | {} | {} | {} |",
             row.bake_s,
             row.bundle_bytes as f64 / 1e6,
+            row.blend_bytes as f64 / 1e6,
             row.blend_ms,
             row.blend_gb_s,
             100.0 * row.blend_fraction_of_read_bandwidth,
             100.0 * row.blend_fraction_of_bundle_read,
             row.gain_map_ms,
+            row.gain_map_over_blend,
+            row.update_ms,
             row.composite_ms,
             row.composite_serial_ms,
             row.composite_in_place_ms,
@@ -553,16 +633,16 @@ fn main() {
             ("every source", &every, every.len()),
         ] {
             let mut sums = BlendSums::default();
-            let mut read = 0;
-            let t = time(7, || {
-                read = blend_into(&bundle, &choice.weights, kept, &mut sums)
+            let read = blend_into(&bundle, &choice.weights, kept, &mut sums);
+            let (t, fraction) = paired(&buffer, 7, || {
+                blend_into(&bundle, &choice.weights, kept, &mut sums)
             });
             let gb_s = read as f64 / t / 1e9;
             println!(
                 "| {what} | {frames} | {:.2} | {:.0} | {gb_s:.1} | {:.0} % |",
                 1e3 * t,
                 read as f64 / 1e6,
-                100.0 * gb_s / bandwidth
+                100.0 * fraction
             );
             fine.push(FineRow {
                 what: what.into(),
@@ -572,7 +652,7 @@ fn main() {
                 blend_ms: 1e3 * t,
                 read_bytes: read,
                 blend_gb_s: gb_s,
-                blend_fraction_of_read_bandwidth: gb_s / bandwidth,
+                blend_fraction_of_read_bandwidth: fraction,
             });
         }
     }

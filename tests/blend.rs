@@ -140,9 +140,23 @@ fn pruning_reports_what_it_dropped() {
 #[test]
 fn every_kernel_matches_the_portable_one() {
     use half::f16;
-    use relight::blend::kernel::{GROUP, Kernel, portable};
-    for n in [0usize, 1, 7, 8, 9, 63, 2048] {
-        for count in 0..=GROUP {
+    use relight::blend::kernel::{BLOCK, Kernel, portable};
+    // Lengths around the kernel's blocks (BLOCK pixels, then 8, then single pixels) and a tile's
+    // size; plane counts from none to more than a block's registers would hold.
+    for n in [
+        0usize,
+        1,
+        7,
+        8,
+        9,
+        BLOCK - 1,
+        BLOCK,
+        BLOCK + 1,
+        BLOCK + 9,
+        63,
+        2048,
+    ] {
+        for count in [0usize, 1, 2, 3, 7, 8, 9, 17, 40] {
             let planes: Vec<Vec<f16>> = (0..count)
                 .map(|g| {
                     (0..n)
@@ -156,28 +170,39 @@ fn every_kernel_matches_the_portable_one() {
                 .collect();
             let refs: Vec<&[f16]> = planes.iter().map(|p| p.as_slice()).collect();
             let weights: Vec<[f32; 3]> = (0..count).map(|g| [0.5 + g as f32, 1e-3, 7.0]).collect();
-            let start: [Vec<f32>; 3] =
-                std::array::from_fn(|c| (0..n).map(|j| (j * (c + 1)) as f32).collect());
+            let start: Vec<[f32; 3]> = (0..n)
+                .map(|j| std::array::from_fn(|c| (j * (c + 1)) as f32))
+                .collect();
             let mut want = start.clone();
             portable(&mut want, &refs, &weights);
             // Both kernels forced, whatever the process would pick: the portable path through the
-            // dispatch must equal the oracle exactly, the AVX2 one (where the CPU has it) within FMA
-            // rounding.
+            // dispatch must equal the oracle exactly, the AVX2 one (where the CPU has it) within
+            // the rounding of the sum.
             let mut forced = start.clone();
-            Kernel::Portable.accumulate_f16(&mut forced, &refs, &weights);
+            Kernel::Portable.add_f16(&mut forced, &refs, &weights);
             assert_eq!(forced, want, "portable dispatch, n {n} count {count}");
             let Some(fast) = Kernel::avx2() else {
                 continue;
             };
             let mut got = start.clone();
-            fast.accumulate_f16(&mut got, &refs, &weights);
-            for c in 0..3 {
-                for j in 0..n {
-                    // FMA rounds once where the portable kernel rounds twice: a few ulps.
-                    let tol = 1e-6 * want[c][j].abs().max(1.0);
+            fast.add_f16(&mut got, &refs, &weights);
+            for j in 0..n {
+                for c in 0..3 {
+                    // Each of the count + 1 additions rounds (once with FMA, twice without) by at
+                    // most an f32 epsilon of a partial sum, itself at most the sum of the terms'
+                    // magnitudes: that bounds the difference (2× for the unfused rounding); a
+                    // wrong plane, weight or pixel moves the sum by a whole term, which is
+                    // thousands of epsilons of the sum for all but near-zero values.
+                    let terms: f32 = (0..count)
+                        .map(|g| (weights[g][c] * refs[g][j].to_f32()).abs())
+                        .sum::<f32>()
+                        + start[j][c].abs();
+                    let tol = 2.0 * (count + 1) as f32 * f32::EPSILON * terms;
                     assert!(
-                        (got[c][j] - want[c][j]).abs() <= tol,
-                        "{fast:?} n {n} count {count} c {c} j {j}"
+                        (got[j][c] - want[j][c]).abs() <= tol,
+                        "{fast:?} n {n} count {count} pixel {j} channel {c}: {} vs {}",
+                        got[j][c],
+                        want[j][c]
                     );
                 }
             }

@@ -465,9 +465,9 @@ fn the_vector_lookup_equals_the_portable_one() {
     );
 }
 
-/// The gain map's levels as the compositor computes them (AVX2: eight pixels' channel at a time)
-/// equal the portable ratio-then-level, bit for bit: on random sums, and on every extreme the
-/// guard handles (NaN, ±∞, 0, negative and tiny denominators, huge quotients, exact 1), at every
+/// The gain map's levels as the compositor computes them (AVX2: eight pixels at a time, a group
+/// that changes no code at once) equal the portable ratio-then-level, bit for bit: on random sums,
+/// on lit stretches near 1, and on every extreme the guard handles (NaN, ±∞, 0, negative and tiny denominators, huge quotients, exact 1), at every
 /// remainder of 8.
 #[test]
 fn the_vector_levels_equal_the_portable_ones() {
@@ -518,6 +518,16 @@ fn the_vector_levels_equal_the_portable_ones() {
             })
         })
         .collect();
+    // A lit stretch: ratios within a few tenths of a percent of 1, where whole groups of eight
+    // pixels change no code (the vector path's shortcut) and groups that straddle the identity
+    // band's edges (about ±0.44 %) do not.
+    let (mut shadow, mut unshadowed) = (shadow, unshadowed);
+    for i in 1000..2000 {
+        let s = 0.5 + (i % 7) as f32 * 0.1;
+        let d = s * (i / 40 % 10) as f32 * 1e-3;
+        shadow[i] = [d, d * 0.9, d * 1.1];
+        unshadowed[i] = [s; 3];
+    }
     // Where each pixel's levels go: a permutation (rows of blocks are written out of order).
     let mut order: Vec<u32> = (0..n as u32).collect();
     order.sort_by_key(|&i| hash4(23, u64::from(i), 0, 0));

@@ -1,16 +1,21 @@
-//! The blend's inner kernel: `acc_c[j] += Σ_g w[g]_c · x_g[j]` over up to [`GROUP`] f16 planes, for the
-//! three colour channels of a tile's accumulators.
+//! The blend's inner kernel: `out[j]_c += Σ_g w[g]_c · x_g[j]` over all of a tile's dense f16 planes,
+//! for the three colour channels, in one pass.
+//!
+//! The sum is register-blocked: [`BLOCK`] pixels (one 64-byte cache line of each f16 plane) are held
+//! as `3 × BLOCK` f32 accumulators for the whole walk over the planes, so each plane value is loaded
+//! once, converted once and multiply-added into registers, and the tile's output is touched once at
+//! the end. Every plane line is read exactly once; no accumulator goes through memory between planes.
 //!
 //! One place decides which kernel runs: [`Kernel::detect`] probes the CPU once, [`Kernel::get`] returns
-//! the cached choice, and every call goes through [`Kernel::accumulate_f16`]. The portable kernel is
-//! plain Rust (the oracle); the AVX2 kernel converts 8 halves at a time with F16C and multiply-adds
-//! with FMA, reading the planes in place.
+//! the cached choice, and every call goes through [`Kernel::add_f16`]. The portable kernel is plain
+//! Rust (the oracle), summing in the same order; the AVX2 kernel converts 8 halves at a time with F16C
+//! and multiply-adds with FMA, reading the planes in place.
 
 use half::f16;
 use std::sync::OnceLock;
 
-/// Planes added per call.
-pub const GROUP: usize = 8;
+/// Pixels summed in registers at once: 32 halves are one 64-byte line of a plane.
+pub const BLOCK: usize = 24;
 
 /// Which implementation of the kernel runs.
 ///
@@ -57,101 +62,149 @@ impl Kernel {
         *KERNEL.get_or_init(Self::detect)
     }
 
-    /// `acc[c][j] += Σ_{g < planes.len()} weights[g][c] · planes[g][j]`.
+    /// `out[j][c] += Σ_g weights[g][c] · planes[g][j]`, the sum formed from zero in plane order and
+    /// then added to `out[j]`.
     ///
     /// # Panics
-    /// If more than [`GROUP`] planes are given or any plane's length differs from the accumulators'.
-    pub fn accumulate_f16(self, acc: &mut [Vec<f32>; 3], planes: &[&[f16]], weights: &[[f32; 3]]) {
-        let n = acc[0].len();
-        assert!(planes.len() <= GROUP && planes.len() == weights.len());
-        assert!(acc.iter().all(|a| a.len() == n) && planes.iter().all(|p| p.len() == n));
+    /// If `planes` and `weights` differ in length or any plane's length differs from `out`'s.
+    pub fn add_f16(self, out: &mut [[f32; 3]], planes: &[&[f16]], weights: &[[f32; 3]]) {
+        assert_eq!(planes.len(), weights.len(), "one weight per plane");
+        assert!(
+            planes.iter().all(|p| p.len() == out.len()),
+            "every plane covers the tile"
+        );
         if planes.is_empty() {
             return;
         }
         match self {
             #[cfg(target_arch = "x86_64")]
-            Kernel::Avx2(CpuChecked(())) => {
-                // Fewer than GROUP planes: repeat the first with zero weight (same cost, still vector).
-                let p: [&[f16]; GROUP] =
-                    std::array::from_fn(|g| planes.get(g).copied().unwrap_or(planes[0]));
-                let w: [[f32; 3]; GROUP] =
-                    std::array::from_fn(|g| weights.get(g).copied().unwrap_or([0.0; 3]));
-                let [a0, a1, a2] = acc;
-                // SAFETY: an `Avx2` value holds a `CpuChecked` token, which only `Kernel::avx2` makes,
-                // after `is_x86_feature_detected!` confirmed AVX2, FMA and F16C; the asserts above guarantee that every slice holds exactly `n` values, which
-                // is all the kernel reads and writes.
-                unsafe { avx2::accumulate(a0, a1, a2, &p, &w) }
-            }
-            _ => portable(acc, planes, weights),
+            // SAFETY: an `Avx2` value holds a `CpuChecked` token, which only `Kernel::avx2` makes,
+            // after `is_x86_feature_detected!` confirmed AVX2, FMA and F16C; the assert above
+            // guarantees that every plane holds exactly `out.len()` values, all the kernel reads.
+            Kernel::Avx2(CpuChecked(())) => unsafe { avx2::add(out, planes, weights) },
+            _ => portable(out, planes, weights),
         }
     }
 }
 
-/// The plain kernel.
-pub fn portable(acc: &mut [Vec<f32>; 3], planes: &[&[f16]], weights: &[[f32; 3]]) {
-    for (g, plane) in planes.iter().enumerate() {
-        for (c, a) in acc.iter_mut().enumerate() {
-            let w = weights[g][c];
-            for (x, v) in a.iter_mut().zip(plane.iter()) {
-                *x += w * v.to_f32();
+/// The plain kernel: per block of [`BLOCK`] pixels, `acc = 0`, `acc += w_g · x_g` for each plane in
+/// order, `out += acc`.
+pub fn portable(out: &mut [[f32; 3]], planes: &[&[f16]], weights: &[[f32; 3]]) {
+    let mut start = 0;
+    while start < out.len() {
+        let len = BLOCK.min(out.len() - start);
+        let mut acc = [[0.0f32; 3]; BLOCK];
+        for (plane, w) in planes.iter().zip(weights) {
+            for (a, v) in acc[..len].iter_mut().zip(&plane[start..start + len]) {
+                let x = v.to_f32();
+                for c in 0..3 {
+                    a[c] += w[c] * x;
+                }
             }
         }
+        for (o, a) in out[start..start + len].iter_mut().zip(&acc) {
+            for c in 0..3 {
+                o[c] += a[c];
+            }
+        }
+        start += len;
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::GROUP;
+    use super::BLOCK;
     use half::f16;
     use std::arch::x86_64::*;
 
-    /// [`GROUP`] planes at once, 8 pixels per step; the last `n % 8` pixels in scalar code.
+    /// How far ahead of the block each plane is prefetched, in values: four 64-byte lines. A block
+    /// walks every plane of the tile (tens to hundreds, a few kilobytes apart), so no hardware
+    /// prefetcher follows the reads; one plane's line costs a few cycles of multiply-adds and a
+    /// line from memory a few hundred, so the next block's lines are asked for a block early.
+    const AHEAD: usize = 128;
+
+    /// Blocks of [`BLOCK`] pixels, then of 8, then the last `n % 8` pixels in scalar code; each
+    /// block's `3 × BLOCK` sums in registers for the walk over every plane, then added to `out`.
     ///
     /// # Safety
-    /// The CPU must support AVX2, FMA and F16C, and every slice must have the length of `a0`.
+    /// The CPU must support AVX2, FMA and F16C, and every plane must have the length of `out`.
     #[target_feature(enable = "avx2,fma,f16c")]
-    pub unsafe fn accumulate(
-        a0: &mut [f32],
-        a1: &mut [f32],
-        a2: &mut [f32],
-        planes: &[&[f16]],
-        weights: &[[f32; 3]],
-    ) {
-        let n = a0.len();
-        assert!(planes.len() == GROUP && a1.len() == n && a2.len() == n);
-        assert!(planes.iter().all(|p| p.len() == n));
-        let w = |c: usize| -> [__m256; GROUP] {
-            std::array::from_fn(|g| _mm256_set1_ps(weights[g][c]))
-        };
-        let (w0, w1, w2) = (w(0), w(1), w(2));
-        let body = n - n % 8;
-        let mut j = 0;
-        while j < body {
-            // SAFETY: j + 8 <= body <= n, so every load and store below stays inside its slice of
-            // length n; unaligned loads and stores are used throughout.
-            unsafe {
-                let x: [__m256; GROUP] = std::array::from_fn(|g| {
-                    _mm256_cvtph_ps(_mm_loadu_si128(planes[g].as_ptr().add(j).cast::<__m128i>()))
-                });
-                for (acc, wc) in [
-                    (a0.as_mut_ptr(), &w0),
-                    (a1.as_mut_ptr(), &w1),
-                    (a2.as_mut_ptr(), &w2),
-                ] {
-                    let mut s = _mm256_loadu_ps(acc.add(j));
-                    for g in 0..GROUP {
-                        s = _mm256_fmadd_ps(wc[g], x[g], s);
+    pub unsafe fn add(out: &mut [[f32; 3]], planes: &[&[f16]], weights: &[[f32; 3]]) {
+        let n = out.len();
+        assert!(planes.iter().all(|p| p.len() == n) && planes.len() == weights.len());
+        {
+            let mut j = 0;
+            while j + BLOCK <= n {
+                // SAFETY: j + BLOCK <= n, the length of every plane and of `out`.
+                unsafe { block::<{ BLOCK / 8 }>(out, planes, weights, j) };
+                j += BLOCK;
+            }
+            while j + 8 <= n {
+                // SAFETY: j + 8 <= n.
+                unsafe { block::<1>(out, planes, weights, j) };
+                j += 8;
+            }
+            for (k, o) in out.iter_mut().enumerate().skip(j) {
+                let mut acc = [0.0f32; 3];
+                for (p, w) in planes.iter().zip(weights) {
+                    let x = p[k].to_f32();
+                    for c in 0..3 {
+                        acc[c] = w[c].mul_add(x, acc[c]);
                     }
-                    _mm256_storeu_ps(acc.add(j), s);
+                }
+                for c in 0..3 {
+                    o[c] += acc[c];
                 }
             }
-            j += 8;
         }
-        for k in body..n {
-            for (c, acc) in [&mut *a0, &mut *a1, &mut *a2].into_iter().enumerate() {
-                for g in 0..GROUP {
-                    acc[k] += weights[g][c] * planes[g][k].to_f32();
+    }
+
+    /// `out[j .. j + 8V] += Σ_g w_g · x_g[j .. j + 8V]` with `3V` accumulators in registers;
+    /// prefetches each plane [`AHEAD`] values on.
+    ///
+    /// # Safety
+    /// AVX2, FMA and F16C; `j + 8V` at most the length of `out` and of every plane.
+    #[target_feature(enable = "avx2,fma,f16c")]
+    #[inline]
+    unsafe fn block<const V: usize>(
+        out: &mut [[f32; 3]],
+        planes: &[&[f16]],
+        weights: &[[f32; 3]],
+        j: usize,
+    ) {
+        let mut acc = [[_mm256_setzero_ps(); V]; 3];
+        for (p, w) in planes.iter().zip(weights) {
+            if j + AHEAD < p.len() {
+                // SAFETY: the address is inside the plane (a prefetch never faults anyway).
+                unsafe { _mm_prefetch::<_MM_HINT_T0>(p.as_ptr().add(j + AHEAD).cast::<i8>()) };
+            }
+            // SAFETY: j + 8V <= p.len() (the caller's contract), so the V loads of 8 halves stay
+            // inside the plane. Unaligned loads throughout.
+            unsafe {
+                let src = p.as_ptr().add(j).cast::<__m128i>();
+                let wc = [
+                    _mm256_set1_ps(w[0]),
+                    _mm256_set1_ps(w[1]),
+                    _mm256_set1_ps(w[2]),
+                ];
+                for v in 0..V {
+                    let x = _mm256_cvtph_ps(_mm_loadu_si128(src.add(v)));
+                    for (a, w) in acc.iter_mut().zip(&wc) {
+                        a[v] = _mm256_fmadd_ps(*w, x, a[v]);
+                    }
                 }
+            }
+        }
+        let mut soa = [[[0.0f32; 8]; V]; 3];
+        for c in 0..3 {
+            for v in 0..V {
+                // SAFETY: `soa[c][v]` is 8 f32s; an unaligned store.
+                unsafe { _mm256_storeu_ps(soa[c][v].as_mut_ptr(), acc[c][v]) };
+            }
+        }
+        for (k, o) in out[j..j + 8 * V].iter_mut().enumerate() {
+            for c in 0..3 {
+                o[c] += soa[c][k / 8][k % 8];
             }
         }
     }

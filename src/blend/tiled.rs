@@ -1,5 +1,6 @@
 //! The fast CPU blend: tiles in parallel (rayon), kept non-zero planes only, f16 planes read in place by
-//! the [`super::kernel`] (F16C + FMA where the CPU has them), f32 accumulation into a tile-sized buffer.
+//! the [`super::kernel`] (F16C + FMA where the CPU has them), each block of pixels summed over all of
+//! the tile's planes in registers and written once.
 //!
 //! Per tile and kept cell `i` with weight `r_i`: a zero plane is skipped, a constant plane adds
 //! `r_i·c` once for the whole tile, a dense plane adds `(r_i·scale)·v_j` to every pixel `j` (planes
@@ -7,7 +8,7 @@
 //! summed). Tested against [`super::reference`].
 
 use super::BlendSums;
-use super::kernel::{GROUP, Kernel};
+use super::kernel::Kernel;
 use crate::bundle::{Bundle, Plane, PlaneSet};
 use glam::Vec3;
 use half::f16;
@@ -100,42 +101,37 @@ struct Cells<'a> {
     kept: &'a [u32],
 }
 
-/// Per-thread buffers: the tile's accumulators, one array per channel.
+/// Per-thread buffers: the tile's dense f16 planes and their weights, gathered before one kernel
+/// pass.
 #[derive(Default)]
-struct Scratch {
-    acc: [Vec<f32>; 3],
+struct Scratch<'a> {
+    planes: Vec<&'a [f16]>,
+    weights: Vec<[f32; 3]>,
 }
 
 /// Blend one tile of one set into `out`; returns the plane bytes read.
+///
+/// The tile's kept planes are gathered first (constants summed, planes that share stored values
+/// joined), then the dense f16 ones go to the kernel in one call: each of their values is read once
+/// and `out` is written once.
 #[allow(clippy::too_many_arguments)]
-fn blend_tile(
-    bundle: &Bundle,
+fn blend_tile<'a>(
+    bundle: &'a Bundle,
     set: PlaneSet,
     t: usize,
     r: &[Vec3],
     cells: Cells<'_>,
     kernel: Kernel,
-    scratch: &mut Scratch,
+    scratch: &mut Scratch<'a>,
     out: &mut [[f32; 3]],
     add: bool,
 ) -> u64 {
-    let n = out.len();
-    let acc = &mut scratch.acc;
-    for (c, a) in acc.iter_mut().enumerate() {
-        a.clear();
-        if add {
-            a.extend(out.iter().map(|o| o[c]));
-        } else {
-            a.resize(n, 0.0);
-        }
-    }
+    let (planes, weights) = (&mut scratch.planes, &mut scratch.weights);
+    planes.clear();
+    weights.clear();
     let mut constant = Vec3::ZERO;
+    let mut wide: Vec<(&[f32], Vec3)> = Vec::new();
     let mut bytes = 0u64;
-    // Dense f16 planes go to the kernel GROUP at a time, read in place: each pass over the
-    // accumulators serves GROUP planes.
-    let mut group: [&[f16]; GROUP] = [&[]; GROUP];
-    let mut weights = [[0.0f32; 3]; GROUP];
-    let mut pending = 0usize;
     // Walk the shorter list: the tile's non-zero planes filtered by the mask, or the kept cells
     // (a few hundred frames of a 6500-source nested bundle, whose unoccluded ground makes nearly
     // every plane of a tile non-zero). Both are ascending: the same sum either way.
@@ -150,11 +146,13 @@ fn blend_tile(
         let w = r[i as usize];
         let plane = bundle.plane(set, t, i as usize);
         if let Plane::F16(v, s) = plane {
-            // A plane sharing the values of the one just queued (an RGB bundle's white light:
+            // A plane sharing the values of the one just gathered (an RGB bundle's white light:
             // a source's three planes, one stored copy) joins its weight: one pass, not three.
-            if pending > 0 && std::ptr::eq(group[pending - 1], v) && last_scale == s {
-                let joined = Vec3::from(weights[pending - 1]) + w * s;
-                weights[pending - 1] = joined.to_array();
+            if let (Some(last), Some(lw)) = (planes.last(), weights.last_mut())
+                && std::ptr::eq(*last, v)
+                && last_scale == s
+            {
+                *lw = (Vec3::from(*lw) + w * s).to_array();
                 continue;
             }
             last_scale = s;
@@ -164,33 +162,27 @@ fn blend_tile(
             Plane::Zero => {}
             Plane::Constant(c) => constant += w * c,
             Plane::F16(v, s) => {
-                // Flushed when the next plane comes, so that a plane sharing the last one's values
-                // always finds it queued.
-                if pending == GROUP {
-                    kernel.accumulate_f16(acc, &group, &weights);
-                    pending = 0;
-                }
-                group[pending] = v;
-                weights[pending] = (w * s).to_array();
-                pending += 1;
+                planes.push(v);
+                weights.push((w * s).to_array());
             }
-            Plane::F32(v, s) => {
-                let ws = w * s;
-                for (c, weight) in [ws.x, ws.y, ws.z].into_iter().enumerate() {
-                    for (a, &x) in acc[c].iter_mut().zip(v) {
-                        *a += weight * x;
-                    }
-                }
-            }
+            Plane::F32(v, s) => wide.push((v, w * s)),
         }
     }
-    kernel.accumulate_f16(acc, &group[..pending], &weights[..pending]);
-    for (j, o) in out.iter_mut().enumerate() {
-        *o = [
-            acc[0][j] + constant.x,
-            acc[1][j] + constant.y,
-            acc[2][j] + constant.z,
-        ];
+    let c = constant.to_array();
+    for o in out.iter_mut() {
+        *o = if add {
+            [o[0] + c[0], o[1] + c[1], o[2] + c[2]]
+        } else {
+            c
+        };
+    }
+    kernel.add_f16(out, planes, weights);
+    for (v, ws) in wide {
+        for (o, &x) in out.iter_mut().zip(v) {
+            for (c, weight) in [ws.x, ws.y, ws.z].into_iter().enumerate() {
+                o[c] += weight * x;
+            }
+        }
     }
     bytes
 }

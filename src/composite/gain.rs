@@ -102,35 +102,7 @@ impl GainMap {
                         continue;
                     }
                     let px = &gains[3 * r.data as usize..3 * (r.data + r.len) as usize];
-                    // A stretch runs on across up to BRIDGE_PIXELS identity pixels: the
-                    // arithmetic gives them their own bytes back (GAIN_ONE's row is the
-                    // identity) for less than a run's own cost.
-                    let mut open: Option<Run> = None;
-                    let mut idle = 0;
-                    for (i, g) in (0..r.len).zip(px.chunks_exact(3)) {
-                        let on = g[0] != GAIN_ONE || g[1] != GAIN_ONE || g[2] != GAIN_ONE;
-                        match (&mut open, on) {
-                            (Some(o), true) => {
-                                o.len += idle + 1;
-                                idle = 0;
-                            }
-                            (None, true) => {
-                                open = Some(Run {
-                                    start: r.start + i,
-                                    len: 1,
-                                    data: r.data + i,
-                                    object: false,
-                                })
-                            }
-                            (Some(_), false) if idle < BRIDGE_PIXELS => idle += 1,
-                            (Some(_), false) => {
-                                active.extend(open.take());
-                                idle = 0;
-                            }
-                            (None, false) => {}
-                        }
-                    }
-                    active.extend(open);
+                    stretches(r, px, active);
                 }
             });
     }
@@ -150,6 +122,79 @@ impl GainMap {
             .map(|r| r.len as usize)
             .sum()
     }
+}
+
+/// The stretches of influence run `r` (levels `px`, three per pixel) with some level other than
+/// [`GAIN_ONE`], appended to `active`. A stretch runs on across up to [`BRIDGE_PIXELS`] identity
+/// pixels: the arithmetic gives them their own bytes back (GAIN_ONE's row is the identity) for
+/// less than a run's own cost. Eight identity pixels are taken at once (most of a lit floor);
+/// the same stretches as [`stretches_one_by_one`].
+fn stretches(r: &Run, px: &[u16], active: &mut Vec<Run>) {
+    let identity = |g: &[u16]| g.iter().fold(true, |all, &l| all & (l == GAIN_ONE));
+    let mut open: Option<Run> = None;
+    let mut idle = 0;
+    let mut i = 0;
+    while i < r.len {
+        let at = 3 * i as usize;
+        if i + 8 <= r.len && identity(&px[at..at + 24]) {
+            // No stretch to extend; or one they bridge; or one whose bridge runs out among them.
+            if open.is_some() {
+                if idle + 8 <= BRIDGE_PIXELS {
+                    idle += 8;
+                } else {
+                    active.extend(open.take());
+                    idle = 0;
+                }
+            }
+            i += 8;
+            continue;
+        }
+        step(
+            r,
+            i,
+            !identity(&px[at..at + 3]),
+            &mut open,
+            &mut idle,
+            active,
+        );
+        i += 1;
+    }
+    active.extend(open);
+}
+
+/// One pixel `i` of run `r` (`on`: some level other than one) against the open stretch.
+fn step(r: &Run, i: u32, on: bool, open: &mut Option<Run>, idle: &mut u32, active: &mut Vec<Run>) {
+    match (open.as_mut(), on) {
+        (Some(o), true) => {
+            o.len += *idle + 1;
+            *idle = 0;
+        }
+        (None, true) => {
+            *open = Some(Run {
+                start: r.start + i,
+                len: 1,
+                data: r.data + i,
+                object: false,
+            })
+        }
+        (Some(_), false) if *idle < BRIDGE_PIXELS => *idle += 1,
+        (Some(_), false) => {
+            active.extend(open.take());
+            *idle = 0;
+        }
+        (None, false) => {}
+    }
+}
+
+/// [`stretches`] a pixel at a time: the plain rule, the oracle of its tests.
+#[cfg(test)]
+fn stretches_one_by_one(r: &Run, px: &[u16], active: &mut Vec<Run>) {
+    let (mut open, mut idle) = (None, 0);
+    for (i, g) in (0..r.len).zip(px.chunks_exact(3)) {
+        let on = g.iter().any(|&l| l != GAIN_ONE);
+        step(r, i, on, &mut open, &mut idle, active);
+    }
+    active.extend(open);
 }
 
 impl Compositor {
@@ -237,5 +282,41 @@ impl Compositor {
             });
         map.index_active(plan);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{hash4, unit_pair};
+
+    #[test]
+    fn stretches_eight_at_a_time_are_the_plain_rules() {
+        // Runs of identity pixels with active pixels scattered at densities from none to all,
+        // and in clusters separated by gaps around the bridge (BRIDGE_PIXELS ± a few), at
+        // lengths around multiples of eight.
+        for seed in 0..400u64 {
+            let len = 1 + (hash4(seed, 0, 0, 9) % 300) as u32;
+            let density = unit_pair(hash4(seed, 1, 0, 9)).0;
+            let period = 8 + (hash4(seed, 2, 0, 9) % 60) as u32;
+            let mut px = vec![GAIN_ONE; 3 * len as usize];
+            for i in 0..len {
+                let (u, v) = unit_pair(hash4(seed, 3, u64::from(i), 9));
+                let clustered = (i % period) < 3 && seed % 2 == 0;
+                if u < density || clustered {
+                    px[3 * i as usize + (v * 3.0) as usize % 3] = GAIN_ONE - 5;
+                }
+            }
+            let r = Run {
+                start: 1000 + seed as u32,
+                len,
+                data: 7,
+                object: false,
+            };
+            let (mut fast, mut plain) = (Vec::new(), Vec::new());
+            stretches(&r, &px, &mut fast);
+            stretches_one_by_one(&r, &px, &mut plain);
+            assert_eq!(fast, plain, "seed {seed}: len {len} density {density}");
+        }
     }
 }

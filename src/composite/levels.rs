@@ -55,8 +55,6 @@ pub fn quantize_gain(g: f32) -> u16 {
 pub(super) struct LevelIndex {
     /// Boundaries at or below each bucket's first mantissa.
     pub(super) below: Vec<u16>,
-    /// The same as 32-bit words (for gathers).
-    pub(super) below32: Vec<u32>,
     /// The mantissa of the boundary inside the bucket (`u32::MAX`: none).
     pub(super) boundary: Vec<u32>,
 }
@@ -86,12 +84,7 @@ impl LevelIndex {
                     *inside = x;
                 }
             }
-            let below32 = below.iter().map(|&b| u32::from(b)).collect();
-            Self {
-                below,
-                below32,
-                boundary,
-            }
+            Self { below, boundary }
         })
     }
 }

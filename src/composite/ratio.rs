@@ -3,14 +3,13 @@
 //! with the composite's kernel.
 
 use super::kernel::{Lookup, LookupKernel};
-use super::levels::LevelIndex;
 use super::shadow_ratio;
 use super::table::ApplyTable;
 
 /// `gains[3 slots[j] + c] = level(shadow_ratio(shadow[j][c], unshadowed[j][c]))` for every `j`:
 /// the gain map's levels of pixels read in order and written where `slots` says, with `kernel`
-/// (AVX2: eight pixels' channel at a time, the ratio, its guard and the exact quantization as
-/// selects and gathers; bit for bit the portable one).
+/// (AVX2: eight pixels at a time, the ratio and its guard in vector code, the quantization per
+/// channel only where some gain changes a code; bit for bit the portable one).
 ///
 /// # Panics
 /// If `shadow` or `unshadowed` is shorter than `slots`, or a slot is outside `gains`.
@@ -39,16 +38,14 @@ pub fn ratio_levels(
         #[cfg(target_arch = "x86_64")]
         Lookup::Avx2(_) | Lookup::Avx2Power(_) => {
             let body = slots.len() - slots.len() % 8;
-            let t = LevelIndex::get();
             // SAFETY: an `Avx2` kernel exists only after the CPU was found to have AVX2; the
-            // slots were checked against `gains` above, the sums are at least `body` long, and
-            // the tables' bounds are the function's own asserts.
+            // slots were checked against `gains` above and the sums are at least `body` long.
             unsafe {
                 avx2_levels::levels(
                     gains,
                     &slots[..body],
                     (&shadow[..body], &unshadowed[..body]),
-                    (&t.below32, &t.boundary, &table.stored32),
+                    table,
                 )
             };
             portable(gains, body);
@@ -59,31 +56,31 @@ pub fn ratio_levels(
 
 #[cfg(target_arch = "x86_64")]
 mod avx2_levels {
-    use super::super::levels::{GAIN_ONE, LEVELS_PER_OCTAVE, LevelIndex, MAX_GAIN, TOP_LEVEL};
+    use super::super::levels::{GAIN_ONE, MAX_GAIN};
+    use super::super::table::ApplyTable;
     use crate::composite::MIN_UNSHADOWED;
     use std::arch::x86_64::*;
 
-    /// [`super::ratio_levels`] on 8 pixels at a time, channel by channel: `d` and `s` gathered
-    /// (index `3k + c`), `r = clamp(1 − d/s, 0, MAX_GAIN)` where `s > MIN_UNSHADOWED` and both are
-    /// finite, else 1; the level from the exponent and the mantissa bucket's tables, clamped;
-    /// 0 below the smallest normal; then the stored level.
+    /// [`super::ratio_levels`] on 8 pixels (24 channels, read as three contiguous vectors: no
+    /// gathers) at a time: `r = clamp(1 − d/s, 0, MAX_GAIN)` where `s > MIN_UNSHADOWED` and both
+    /// are finite, else 1, in vector code (the same IEEE operations as [`super::shadow_ratio`]);
+    /// eight pixels whose every `r` lies in the table's unit range (its gains quantize to levels
+    /// that change no code) are stored as [`GAIN_ONE`] at once, the others channel by channel by
+    /// [`ApplyTable::level`].
     ///
     /// # Safety
     /// The CPU must support AVX2; `slots.len()` is a multiple of 8 and at most the sums' length,
-    /// every slot's three levels lie inside `gains`, `below` and `boundary` have one entry per
-    /// mantissa bucket and `stored` one per level up to [`TOP_LEVEL`].
+    /// and every slot's three levels lie inside `gains`.
     #[target_feature(enable = "avx2")]
     pub unsafe fn levels(
         gains: &mut [u16],
         slots: &[u32],
         (shadow, unshadowed): (&[[f32; 3]], &[[f32; 3]]),
-        (below, boundary, stored): (&[u32], &[u32], &[u32]),
+        table: &ApplyTable,
     ) {
         assert_eq!(slots.len() % 8, 0);
         assert!(shadow.len() >= slots.len() && unshadowed.len() >= slots.len());
         assert!(slots.iter().all(|&i| 3 * i as usize + 2 < gains.len()));
-        assert!(below.len() == 1 << (23 - LevelIndex::SHIFT) && boundary.len() == below.len());
-        assert!(stored.len() > usize::from(TOP_LEVEL));
         let (dp, sp) = (
             shadow.as_ptr().cast::<f32>(),
             unshadowed.as_ptr().cast::<f32>(),
@@ -93,23 +90,18 @@ mod avx2_levels {
         let inf = _mm256_set1_ps(f32::INFINITY);
         let abs = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
         let min_s = _mm256_set1_ps(MIN_UNSHADOWED);
-        let min_pos = _mm256_set1_ps(f32::MIN_POSITIVE);
         let max_gain = _mm256_set1_ps(MAX_GAIN);
-        let mant = _mm256_set1_epi32(0x7f_ffff);
-        let base = _mm256_set1_epi32(i32::from(GAIN_ONE) - 127 * LEVELS_PER_OCTAVE as i32);
-        let per_octave = _mm256_set1_epi32(LEVELS_PER_OCTAVE as i32);
-        let top = _mm256_set1_epi32(i32::from(TOP_LEVEL));
-        let lane = _mm256_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21);
+        let (lo, hi) = table.unit();
+        let (lo, hi) = (_mm256_set1_ps(lo), _mm256_set1_ps(hi));
         for (b, chunk) in slots.chunks_exact(8).enumerate() {
-            // SAFETY: the asserts above keep every gather inside its slice (`3(8b + lane) + c`
-            // below `3 · slots.len()`, buckets below `below.len()`, levels clamped to
-            // `0..=TOP_LEVEL`) and every write inside `gains`.
-            unsafe {
-                let k = _mm256_add_epi32(_mm256_set1_epi32(24 * b as i32), lane);
-                for c in 0..3 {
-                    let idx = _mm256_add_epi32(k, _mm256_set1_epi32(c));
-                    let d = _mm256_i32gather_ps::<4>(dp, idx);
-                    let s = _mm256_i32gather_ps::<4>(sp, idx);
+            let mut r = [0.0f32; 24];
+            let mut unit = true;
+            for v in 0..3 {
+                // SAFETY: 24 (b + 1) <= 3 · slots.len() <= 3 · the sums' length (asserted above),
+                // so the 8 floats at 24 b + 8 v are inside both sums; unaligned loads.
+                unsafe {
+                    let d = _mm256_loadu_ps(dp.add(24 * b + 8 * v));
+                    let s = _mm256_loadu_ps(sp.add(24 * b + 8 * v));
                     // Finite: |x| < ∞ (false for NaN).
                     let fin = |x| _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_and_ps(x, abs), inf);
                     let usable = _mm256_and_ps(
@@ -119,32 +111,24 @@ mod avx2_levels {
                     let q = _mm256_sub_ps(one, _mm256_div_ps(d, s));
                     // clamp(q, 0, MAX_GAIN) as `f32::clamp` (q is finite where it is used).
                     let q = _mm256_min_ps(_mm256_max_ps(q, zero), max_gain);
-                    let r = _mm256_blendv_ps(one, q, usable);
-                    // quantize_gain(r): r is in [0, MAX_GAIN] here.
-                    let x = _mm256_min_ps(_mm256_max_ps(r, min_pos), max_gain);
-                    let bits = _mm256_castps_si256(x);
-                    let exp = _mm256_srli_epi32::<23>(bits);
-                    let m = _mm256_and_si256(bits, mant);
-                    let bucket = _mm256_srli_epi32::<{ LevelIndex::SHIFT as i32 }>(m);
-                    let lo = _mm256_i32gather_epi32::<4>(below.as_ptr().cast(), bucket);
-                    let bd = _mm256_i32gather_epi32::<4>(boundary.as_ptr().cast(), bucket);
-                    // m >= boundary (unsigned; boundary may be u32::MAX): !(boundary > m).
-                    let flip = _mm256_set1_epi32(i32::MIN);
-                    let gt =
-                        _mm256_cmpgt_epi32(_mm256_xor_si256(bd, flip), _mm256_xor_si256(m, flip));
-                    let inside = _mm256_andnot_si256(gt, _mm256_set1_epi32(1));
-                    let l = _mm256_add_epi32(
-                        _mm256_add_epi32(base, _mm256_mullo_epi32(exp, per_octave)),
-                        _mm256_add_epi32(lo, inside),
+                    let rv = _mm256_blendv_ps(one, q, usable);
+                    let inside = _mm256_and_ps(
+                        _mm256_cmp_ps::<_CMP_GE_OQ>(rv, lo),
+                        _mm256_cmp_ps::<_CMP_LE_OQ>(rv, hi),
                     );
-                    let l = _mm256_min_epi32(_mm256_max_epi32(l, _mm256_setzero_si256()), top);
-                    let tiny = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LT_OQ>(r, min_pos));
-                    let l = _mm256_andnot_si256(tiny, l);
-                    let out = _mm256_i32gather_epi32::<4>(stored.as_ptr().cast(), l);
-                    let mut lanes = [0i32; 8];
-                    _mm256_storeu_si256(lanes.as_mut_ptr().cast(), out);
-                    for (&i, v) in chunk.iter().zip(&lanes) {
-                        *gains.get_unchecked_mut(3 * i as usize + c as usize) = *v as u16;
+                    unit &= _mm256_movemask_ps(inside) == 0xff;
+                    _mm256_storeu_ps(r.as_mut_ptr().add(8 * v), rv);
+                }
+            }
+            for (k, &i) in chunk.iter().enumerate() {
+                let at = 3 * i as usize;
+                // SAFETY: every slot's three levels lie inside `gains` (asserted above).
+                let g = unsafe { gains.get_unchecked_mut(at..at + 3) };
+                if unit {
+                    g.copy_from_slice(&[GAIN_ONE; 3]);
+                } else {
+                    for c in 0..3 {
+                        g[c] = table.level(r[3 * k + c]);
                     }
                 }
             }

@@ -21,8 +21,6 @@ pub struct ApplyTable {
     /// The gains, `lo..=hi`, that [`quantize_gain`] maps to identity levels around 1: a gain
     /// there is [`GAIN_ONE`] without quantizing it.
     unit: (f32, f32),
-    /// Per level, the level a map stores (GAIN_ONE for an identity level), as 32-bit words.
-    pub(super) stored32: Vec<u32>,
     /// Per level, `K = round(2¹⁵·g_l^(1/2.4))` ([`super::power`]).
     scales: Vec<u16>,
     /// The power arithmetic's constants.
@@ -75,24 +73,19 @@ impl ApplyTable {
             let lo = first(&|g| quantize_gain(g) >= a);
             let above = first(&|g| quantize_gain(g) > b);
             let hi = f32::from_bits(above.to_bits() - 1);
-            let stored32 = (0..=TOP_LEVEL)
-                .map(|l| {
-                    u32::from(if identity[usize::from(l)] {
-                        GAIN_ONE
-                    } else {
-                        l
-                    })
-                })
-                .collect();
             Self {
                 out,
                 identity,
                 unit: (lo, hi),
-                stored32,
                 scales,
                 power,
             }
         })
+    }
+
+    /// The gains, `lo..=hi`, that [`ApplyTable::level`] stores as [`GAIN_ONE`] without quantizing.
+    pub(super) fn unit(&self) -> (f32, f32) {
+        self.unit
     }
 
     /// The level a gain is stored as: [`GAIN_ONE`] for a level that changes no code, else its
