@@ -92,10 +92,6 @@ impl GainMap {
             .for_each(|(b, (active, scales))| {
                 active.clear();
                 let first = 3 * plan.band_influence[b] as usize;
-                let band_gains = &gains[first..first + scales.len()];
-                for (k, &l) in scales.iter_mut().zip(band_gains) {
-                    *k = table.scale(l);
-                }
                 for r in &plan.runs[plan.band_runs[b] as usize..plan.band_runs[b + 1] as usize] {
                     if r.object {
                         active.push(*r);
@@ -103,6 +99,15 @@ impl GainMap {
                     }
                     let px = &gains[3 * r.data as usize..3 * (r.data + r.len) as usize];
                     stretches(r, px, active);
+                }
+                // Each level's K: outside the stretches every level is GAIN_ONE's.
+                scales.fill(table.scale(GAIN_ONE));
+                for r in active.iter().filter(|r| !r.object) {
+                    let at = 3 * r.data as usize;
+                    let range = at - first..at - first + 3 * r.len as usize;
+                    for (k, &l) in scales[range.clone()].iter_mut().zip(&gains[at..]) {
+                        *k = table.scale(l);
+                    }
                 }
             });
     }

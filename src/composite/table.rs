@@ -2,7 +2,9 @@
 //! `encode(decode(c)·g_l)`, computed once by the fixed-point power arithmetic of [`super::power`].
 
 use super::kernel::{Lookup, LookupKernel};
-use super::levels::{GAIN_ONE, MAX_GAIN, TOP_LEVEL, gain_of_level, quantize_gain};
+use super::levels::{
+    GAIN_ONE, LevelIndex, MAX_GAIN, TOP_LEVEL, gain_of_level, quantize_gain, quantize_with,
+};
 use super::power;
 
 /// Bytes of the [`ApplyTable`]: 256 codes per level, and 4 of padding so that a 4-byte gather
@@ -57,6 +59,15 @@ impl ApplyTable {
             while b < TOP_LEVEL && identity[usize::from(b + 1)] {
                 b += 1;
             }
+            // `level` relies on it: no identity level outside that run (the rows change more
+            // codes the further a gain is from 1).
+            assert!(
+                identity
+                    .iter()
+                    .enumerate()
+                    .all(|(l, &id)| id == (a as usize..=b as usize).contains(&l)),
+                "identity levels outside the run around 1"
+            );
             let first = |pred: &dyn Fn(f32) -> bool| {
                 // The smallest positive float (by bits) for which `pred` holds; `pred` monotone.
                 let (mut lo, mut hi) = (0u32, MAX_GAIN.to_bits());
@@ -90,13 +101,22 @@ impl ApplyTable {
 
     /// The level a gain is stored as: [`GAIN_ONE`] for a level that changes no code, else its
     /// [`quantize_gain`] level.
+    ///
+    /// The identity levels are exactly those of the gains `unit.0..=unit.1` (checked when the
+    /// table is built), so a gain outside them keeps its level.
     #[inline]
     pub fn level(&self, g: f32) -> u16 {
+        self.level_with(LevelIndex::get(), g)
+    }
+
+    /// [`ApplyTable::level`] with the quantizer's index in hand (a loop takes it once).
+    #[inline]
+    pub(super) fn level_with(&self, index: &LevelIndex, g: f32) -> u16 {
         if g >= self.unit.0 && g <= self.unit.1 {
-            return GAIN_ONE;
+            GAIN_ONE
+        } else {
+            quantize_with(index, g)
         }
-        let q = quantize_gain(g);
-        if self.is_identity(q) { GAIN_ONE } else { q }
     }
 
     /// The output byte of camera code `c` at level `l`.
