@@ -132,8 +132,9 @@ impl GainMap {
 /// The stretches of influence run `r` (levels `px`, three per pixel) with some level other than
 /// [`GAIN_ONE`], appended to `active`. A stretch runs on across up to [`BRIDGE_PIXELS`] identity
 /// pixels: the arithmetic gives them their own bytes back (GAIN_ONE's row is the identity) for
-/// less than a run's own cost. Eight identity pixels are taken at once (most of a lit floor);
-/// the same stretches as [`stretches_one_by_one`].
+/// less than a run's own cost. Eight identity pixels are taken at once (most of a lit floor), and
+/// eight that all change a code (most of a shadow); the same stretches as
+/// [`stretches_one_by_one`].
 fn stretches(r: &Run, px: &[u16], active: &mut Vec<Run>) {
     let identity = |g: &[u16]| g.iter().fold(true, |all, &l| all & (l == GAIN_ONE));
     let mut open: Option<Run> = None;
@@ -151,6 +152,24 @@ fn stretches(r: &Run, px: &[u16], active: &mut Vec<Run>) {
                     idle = 0;
                 }
             }
+            i += 8;
+            continue;
+        }
+        if i + 8 <= r.len && px[at..at + 24].chunks_exact(3).all(|g| !identity(g)) {
+            // Eight pixels that all change some code (most of a shadow): one stretch goes on
+            // across them, or starts at the first.
+            match open.as_mut() {
+                Some(o) => o.len += idle + 8,
+                None => {
+                    open = Some(Run {
+                        start: r.start + i,
+                        len: 8,
+                        data: r.data + i,
+                        object: false,
+                    })
+                }
+            }
+            idle = 0;
             i += 8;
             continue;
         }
