@@ -84,13 +84,18 @@ fn blend_impl(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums, ad
     }
     let kernel = Kernel::get();
     jobs.into_par_iter()
-        .map_init(Scratch::default, |scratch, (set, t, out)| {
-            let cells = Cells {
-                keep: &keep,
-                kept: &sorted,
-            };
-            blend_tile(bundle, set, t, r, cells, kernel, scratch, out, add)
-        })
+        // Sized once per worker for the most planes a tile can gather (every kept plane), so that
+        // a blend allocates a fixed two buffers per worker task, not one per doubling.
+        .map_init(
+            || Scratch::with_capacity(sorted.len()),
+            |scratch, (set, t, out)| {
+                let cells = Cells {
+                    keep: &keep,
+                    kept: &sorted,
+                };
+                blend_tile(bundle, set, t, r, cells, kernel, scratch, out, add)
+            },
+        )
         .sum()
 }
 
@@ -103,10 +108,21 @@ struct Cells<'a> {
 
 /// Per-thread buffers: the tile's dense f16 planes and their weights, gathered before one kernel
 /// pass.
-#[derive(Default)]
 struct Scratch<'a> {
     planes: Vec<&'a [f16]>,
     weights: Vec<[f32; 3]>,
+    /// An f32 bundle's dense planes and their weights.
+    wide: Vec<(&'a [f32], Vec3)>,
+}
+
+impl Scratch<'_> {
+    fn with_capacity(planes: usize) -> Self {
+        Self {
+            planes: Vec::with_capacity(planes),
+            weights: Vec::with_capacity(planes),
+            wide: Vec::new(),
+        }
+    }
 }
 
 /// Blend one tile of one set into `out`; returns the plane bytes read.
@@ -126,11 +142,11 @@ fn blend_tile<'a>(
     out: &mut [[f32; 3]],
     add: bool,
 ) -> u64 {
-    let (planes, weights) = (&mut scratch.planes, &mut scratch.weights);
+    let (planes, weights, wide) = (&mut scratch.planes, &mut scratch.weights, &mut scratch.wide);
     planes.clear();
     weights.clear();
+    wide.clear();
     let mut constant = Vec3::ZERO;
-    let mut wide: Vec<(&[f32], Vec3)> = Vec::new();
     let mut bytes = 0u64;
     // Walk the shorter list: the tile's non-zero planes filtered by the mask, or the kept cells
     // (a few hundred frames of a 6500-source nested bundle, whose unoccluded ground makes nearly
@@ -177,7 +193,7 @@ fn blend_tile<'a>(
         };
     }
     kernel.add_f16(out, planes, weights);
-    for (v, ws) in wide {
+    for &(v, ws) in wide.iter() {
         for (o, &x) in out.iter_mut().zip(v) {
             for (c, weight) in [ws.x, ws.y, ws.z].into_iter().enumerate() {
                 o[c] += weight * x;
