@@ -1,10 +1,10 @@
 //! The blend's inner kernel: `out[j]_c += Σ_g w[g]_c · x_g[j]` over all of a tile's dense f16 planes,
 //! for the three colour channels, in one pass.
 //!
-//! The sum is register-blocked: [`BLOCK`] pixels (one 64-byte cache line of each f16 plane) are held
-//! as `3 × BLOCK` f32 accumulators for the whole walk over the planes, so each plane value is loaded
-//! once, converted once and multiply-added into registers, and the tile's output is touched once at
-//! the end. Every plane line is read exactly once; no accumulator goes through memory between planes.
+//! The sum is register-blocked: [`BLOCK`] pixels are held as `3 × BLOCK` f32 accumulators for the
+//! whole walk over the planes, so each plane value is loaded once, converted once and multiply-added
+//! into registers, and the tile's output is touched once at the end. No accumulator goes through
+//! memory between planes.
 //!
 //! One place decides which kernel runs: [`Kernel::detect`] probes the CPU once, [`Kernel::get`] returns
 //! the cached choice, and every call goes through [`Kernel::add_f16`]. The portable kernel is plain
@@ -14,7 +14,9 @@
 use half::f16;
 use std::sync::OnceLock;
 
-/// Pixels summed in registers at once: 32 halves are one 64-byte line of a plane.
+/// Pixels summed in registers at once: 3 × 24 sums fill nine of AVX2's sixteen registers, leaving
+/// three for the broadcast weights and one for a plane's values (at 32 pixels the compiler spilled
+/// an accumulator, and its store-to-load chain took half the time).
 pub const BLOCK: usize = 24;
 
 /// Which implementation of the kernel runs.
@@ -120,7 +122,8 @@ mod avx2 {
     /// How far ahead of the block each plane is prefetched, in values: four 64-byte lines. A block
     /// walks every plane of the tile (tens to hundreds, a few kilobytes apart), so no hardware
     /// prefetcher follows the reads; one plane's line costs a few cycles of multiply-adds and a
-    /// line from memory a few hundred, so the next block's lines are asked for a block early.
+    /// line from memory a few hundred, so each plane's lines are asked for about five blocks early
+    /// (two lines ahead did as well within this machine's noise, none at all half as well).
     const AHEAD: usize = 128;
 
     /// Blocks of [`BLOCK`] pixels, then of 8, then the last `n % 8` pixels in scalar code; each

@@ -134,7 +134,7 @@ impl GainMap {
 /// pixels: the arithmetic gives them their own bytes back (GAIN_ONE's row is the identity) for
 /// less than a run's own cost. Eight identity pixels are taken at once (most of a lit floor), and
 /// eight that all change a code (most of a shadow); the same stretches as
-/// [`stretches_one_by_one`].
+/// `stretches_one_by_one` (the tests' oracle).
 fn stretches(r: &Run, px: &[u16], active: &mut Vec<Run>) {
     let identity = |g: &[u16]| g.iter().fold(true, |all, &l| all & (l == GAIN_ONE));
     let mut open: Option<Run> = None;
