@@ -195,11 +195,11 @@ impl ReadBuffer {
 }
 
 /// `f` timed in pairs with a read of `buffer`, one after the other, `reps` times after one call:
-/// the median seconds of `f`, and the median over pairs of `bytes / seconds` over the read's
-/// GB/s (this shared machine's bandwidth drifts between runs, so a fraction is taken pair by
-/// pair, not against a figure measured once).
-fn paired(buffer: &ReadBuffer, reps: usize, mut f: impl FnMut() -> u64) -> (f64, f64) {
-    f();
+/// the bytes `f` says it read, the median seconds of `f`, and the median over pairs of
+/// `bytes / seconds` over the read's GB/s (this shared machine's bandwidth drifts between runs,
+/// so a fraction is taken pair by pair, not against a figure measured once).
+fn paired(buffer: &ReadBuffer, reps: usize, mut f: impl FnMut() -> u64) -> (u64, f64, f64) {
+    let first = f();
     let mut times = Vec::with_capacity(reps);
     let mut fractions = Vec::with_capacity(reps);
     for _ in 0..reps {
@@ -210,7 +210,7 @@ fn paired(buffer: &ReadBuffer, reps: usize, mut f: impl FnMut() -> u64) -> (f64,
         times.push(s);
         fractions.push(bytes as f64 / s / 1e9 / read);
     }
-    (median(times), median(fractions))
+    (first, median(times), median(fractions))
 }
 
 /// The light every row blends: the synthetic day at 0.3 (a sun and sky), through the probe.
@@ -347,8 +347,7 @@ fn main() {
         let weights = day_light(&sampler, &calib);
         let all: Vec<u32> = (0..bundle.sources() as u32).collect();
         let mut sums = BlendSums::default();
-        let read = blend_into(&bundle, &weights, &all, &mut sums);
-        let (blend_s, blend_fraction) = paired(&buffer, 11, || {
+        let (read, blend_s, blend_fraction) = paired(&buffer, 11, || {
             blend_into(&bundle, &weights, &all, &mut sums)
         });
         let blend_gb_s = read as f64 / blend_s / 1e9;
@@ -633,8 +632,7 @@ fn main() {
             ("every source", &every, every.len()),
         ] {
             let mut sums = BlendSums::default();
-            let read = blend_into(&bundle, &choice.weights, kept, &mut sums);
-            let (t, fraction) = paired(&buffer, 7, || {
+            let (read, t, fraction) = paired(&buffer, 7, || {
                 blend_into(&bundle, &choice.weights, kept, &mut sums)
             });
             let gb_s = read as f64 / t / 1e9;

@@ -135,29 +135,27 @@ mod avx2 {
     pub unsafe fn add(out: &mut [[f32; 3]], planes: &[&[f16]], weights: &[[f32; 3]]) {
         let n = out.len();
         assert!(planes.iter().all(|p| p.len() == n) && planes.len() == weights.len());
-        {
-            let mut j = 0;
-            while j + BLOCK <= n {
-                // SAFETY: j + BLOCK <= n, the length of every plane and of `out`.
-                unsafe { block::<{ BLOCK / 8 }>(out, planes, weights, j) };
-                j += BLOCK;
-            }
-            while j + 8 <= n {
-                // SAFETY: j + 8 <= n.
-                unsafe { block::<1>(out, planes, weights, j) };
-                j += 8;
-            }
-            for (k, o) in out.iter_mut().enumerate().skip(j) {
-                let mut acc = [0.0f32; 3];
-                for (p, w) in planes.iter().zip(weights) {
-                    let x = p[k].to_f32();
-                    for c in 0..3 {
-                        acc[c] = w[c].mul_add(x, acc[c]);
-                    }
-                }
+        let mut j = 0;
+        while j + BLOCK <= n {
+            // SAFETY: j + BLOCK <= n, the length of every plane and of `out`.
+            unsafe { block::<{ BLOCK / 8 }>(out, planes, weights, j) };
+            j += BLOCK;
+        }
+        while j + 8 <= n {
+            // SAFETY: j + 8 <= n.
+            unsafe { block::<1>(out, planes, weights, j) };
+            j += 8;
+        }
+        for (k, o) in out.iter_mut().enumerate().skip(j) {
+            let mut acc = [0.0f32; 3];
+            for (p, w) in planes.iter().zip(weights) {
+                let x = p[k].to_f32();
                 for c in 0..3 {
-                    o[c] += acc[c];
+                    acc[c] = w[c].mul_add(x, acc[c]);
                 }
+            }
+            for c in 0..3 {
+                o[c] += acc[c];
             }
         }
     }

@@ -105,7 +105,7 @@ impl GainMap {
                 for r in active.iter().filter(|r| !r.object) {
                     let at = 3 * r.data as usize;
                     let range = at - first..at - first + 3 * r.len as usize;
-                    for (k, &l) in scales[range.clone()].iter_mut().zip(&gains[at..]) {
+                    for (k, &l) in scales[range].iter_mut().zip(&gains[at..]) {
                         *k = table.scale(l);
                     }
                 }

@@ -35,18 +35,13 @@ pub fn gain_of_level(l: u16) -> f32 {
 /// finishes the job.
 #[inline]
 pub fn quantize_gain(g: f32) -> u16 {
-    quantize_with(LevelIndex::get(), g)
-}
-
-/// [`quantize_gain`] with the index in hand (a loop takes it once).
-#[inline]
-pub(super) fn quantize_with(t: &LevelIndex, g: f32) -> u16 {
     if g.is_nan() {
         return GAIN_ONE;
     }
     if g < f32::MIN_POSITIVE {
         return 0;
     }
+    let t = LevelIndex::get();
     let bits = g.min(MAX_GAIN).to_bits();
     let octave = (bits >> 23) as i32 - 127;
     let m = bits & 0x7f_ffff;

@@ -56,7 +56,7 @@ pub fn ratio_levels(
 
 #[cfg(target_arch = "x86_64")]
 mod avx2_levels {
-    use super::super::levels::{GAIN_ONE, LevelIndex, MAX_GAIN};
+    use super::super::levels::{GAIN_ONE, MAX_GAIN};
     use super::super::table::ApplyTable;
     use crate::composite::MIN_UNSHADOWED;
     use std::arch::x86_64::*;
@@ -91,7 +91,6 @@ mod avx2_levels {
         let abs = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
         let min_s = _mm256_set1_ps(MIN_UNSHADOWED);
         let max_gain = _mm256_set1_ps(MAX_GAIN);
-        let index = LevelIndex::get();
         let (lo, hi) = table.unit();
         let (lo, hi) = (_mm256_set1_ps(lo), _mm256_set1_ps(hi));
         for (b, chunk) in slots.chunks_exact(8).enumerate() {
@@ -129,7 +128,7 @@ mod avx2_levels {
                     g.copy_from_slice(&[GAIN_ONE; 3]);
                 } else {
                     for c in 0..3 {
-                        g[c] = table.level_with(index, r[3 * k + c]);
+                        g[c] = table.level(r[3 * k + c]);
                     }
                 }
             }

@@ -2,9 +2,7 @@
 //! `encode(decode(c)·g_l)`, computed once by the fixed-point power arithmetic of [`super::power`].
 
 use super::kernel::{Lookup, LookupKernel};
-use super::levels::{
-    GAIN_ONE, LevelIndex, MAX_GAIN, TOP_LEVEL, gain_of_level, quantize_gain, quantize_with,
-};
+use super::levels::{GAIN_ONE, MAX_GAIN, TOP_LEVEL, gain_of_level, quantize_gain};
 use super::power;
 
 /// Bytes of the [`ApplyTable`]: 256 codes per level, and 4 of padding so that a 4-byte gather
@@ -106,16 +104,10 @@ impl ApplyTable {
     /// table is built), so a gain outside them keeps its level.
     #[inline]
     pub fn level(&self, g: f32) -> u16 {
-        self.level_with(LevelIndex::get(), g)
-    }
-
-    /// [`ApplyTable::level`] with the quantizer's index in hand (a loop takes it once).
-    #[inline]
-    pub(super) fn level_with(&self, index: &LevelIndex, g: f32) -> u16 {
         if g >= self.unit.0 && g <= self.unit.1 {
             GAIN_ONE
         } else {
-            quantize_with(index, g)
+            quantize_gain(g)
         }
     }
 
