@@ -289,3 +289,51 @@ fn a_cells_cosine_integral_equals_the_boundary_scan_bit_for_bit() {
         }
     }
 }
+
+#[test]
+fn the_bake_sampler_is_the_cell_parametrization_to_a_few_ulps() {
+    // The bake's directions (`CellSampler`: the azimuth's sine and cosine by the angle sum about
+    // the cell's middle, fdlibm's kernels for the offset) against `CellBounds::direction`
+    // (`sin_cos` per sample). Both round the azimuth itself, which reaches 2π + Δφ, where half an
+    // ulp is 4.4·10⁻¹⁶: once in `φ₀ + v·Δφ` (the reference), once in the middle `φ_m` (the
+    // sampler); with an ulp or two of the angle sum's products, 6ε = 1.3·10⁻¹⁵ bounds the two
+    // (measured 8.9·10⁻¹⁶). A wrong coefficient or sign is off by 10⁻⁸ or more. The 400-cell
+    // cap (2π wide) takes `sin_cos` itself.
+    let (mut worst, mut polynomial) = (0.0f64, 0usize);
+    for (domain, cells) in [
+        (Domain::UpperHemisphere, 400),
+        (Domain::Sphere, 6500),
+        (Domain::UpperHemisphere, 3),
+    ] {
+        let d = dome(cells, domain);
+        for (i, cell) in d.cells().iter().enumerate() {
+            polynomial += usize::from(cell.bounds.phi_width <= std::f64::consts::FRAC_PI_2);
+            for j in 0..16 {
+                let (u, v) = unit_pair(hash4(5, i as u64, j, 0));
+                let (u, v) = match j {
+                    0 => (0.0, 0.0),
+                    1 => (1.0, 1.0),
+                    _ => (u, v),
+                };
+                let e = (cell.sampler.direction(u, v) - cell.bounds.direction(u, v)).abs();
+                worst = worst.max(e.max_element());
+            }
+        }
+    }
+    eprintln!("largest component difference {worst:e}; {polynomial} cells by the polynomials");
+    assert!(
+        polynomial > 6000,
+        "only {polynomial} cells took the polynomials"
+    );
+    assert!(worst <= 6.0 * f64::EPSILON, "sampler off by {worst:e}");
+    // The kernels themselves over their range, against libm.
+    for k in 0..=1000 {
+        let x = std::f64::consts::FRAC_PI_4 * (f64::from(k) / 500.0 - 1.0);
+        let (s, c) = relight::dome::sin_cos_small(x);
+        assert!(
+            (s - x.sin()).abs() <= f64::EPSILON * x.abs().max(1e-300),
+            "sin {x}"
+        );
+        assert!((c - x.cos()).abs() <= f64::EPSILON, "cos {x}");
+    }
+}

@@ -42,6 +42,12 @@ fn check(name: &str, m: &Mesh, expect: &str) -> (usize, usize) {
         let fast = occ.occludes(o, d);
         let truth = occ.occludes_by_triangles(o, d);
         assert_eq!(fast, truth, "{name}: ray from {o:?} along {d:?}");
+        // The bake's form: the test prepared for the ray's origin.
+        let prepared = occ.from_origin(o).occludes(d);
+        assert_eq!(
+            prepared, truth,
+            "{name}: prepared, ray from {o:?} along {d:?}"
+        );
         if let Some(s) = occ.settled(o, d) {
             assert_eq!(s, truth, "{name}: settled wrongly from {o:?} along {d:?}");
             settled += 1;
@@ -281,8 +287,10 @@ fn the_bake_transport_equals_tracing_every_ray_against_every_triangle() {
             for j in 0..strata * strata {
                 let (a, b) = (f64::from(j / strata), f64::from(j % strata));
                 let (ju, jv) = unit_pair(hash4(seed, k, i as u64, u64::from(j)));
+                // The bake's directions (`CellSampler`, held to the cell's parametrization by
+                // tests/dome.rs): this test is of what is traced, not of where.
                 let d = cell
-                    .bounds
+                    .sampler
                     .direction((a + ju) / f64::from(strata), (b + jv) / f64::from(strata));
                 let c = n.dot(d);
                 if c <= 0.0 {

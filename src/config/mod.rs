@@ -220,12 +220,14 @@ impl Pipeline {
 
     /// A stable 64-bit hash of everything that determines the baked frames: the camera as resolved
     /// (the values of an OpenCV file it points to, not its name), the dome, the bake settings, the
-    /// scene description, and the scene's meshes as loaded (vertices, normals, triangles: an edited
-    /// OBJ changes it).
+    /// scene description, the scene's meshes as loaded (vertices, normals, triangles: an edited
+    /// OBJ changes it), and the version of the bake's sampling code
+    /// ([`crate::transport::SAMPLING_VERSION`]).
     pub fn scene_hash(&self) -> u64 {
         // FNV-1a, 64-bit (the `fnv` crate): stable across Rust releases, unlike std's hashers.
         use std::hash::Hasher;
         let mut h = fnv::FnvHasher::default();
+        h.write(&crate::transport::SAMPLING_VERSION.to_le_bytes());
         // `Debug` prints every f64 in its shortest round-trip form: the resolved lens and pose, bit
         // for bit.
         h.write(format!("{:?}", self.camera).as_bytes());

@@ -6,9 +6,11 @@
 
 mod nested;
 mod partition;
+mod sampler;
 
 pub use nested::NestedDome;
 pub use partition::{CellBounds, PartitionError, Ring, RingPartition};
+pub use sampler::{CellSampler, sin_cos_small};
 
 use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
@@ -111,6 +113,8 @@ pub struct Cell {
     /// [`CellBounds::clipped_cosine_integral`] checks: a normal whose horizon stays farther than
     /// `ρ` from the axis sees the cell whole or not at all ([`Cell::cosine_integral`]).
     pub spread: (f64, f64),
+    /// The cell's sample directions for the bake ([`CellBounds::sampler`]).
+    pub sampler: CellSampler,
 }
 
 impl Cell {
@@ -196,6 +200,7 @@ impl Dome {
                     axis,
                     moment: bounds.moment(),
                     spread: (rho.cos(), rho.sin()),
+                    sampler: bounds.sampler(),
                     bounds,
                     neighbours: neighbours_of(&partition, i),
                 }

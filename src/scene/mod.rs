@@ -19,8 +19,8 @@ pub use material::{Material, MaterialError, MaterialSpec};
 pub use mesh::{
     Mesh, MeshError, ShapeSpec, TorusFrame, cuboid, cylinder, load_obj, sphere, torus, write_obj,
 };
-pub use occluder::PartOccluder;
-pub use tracer::{PartMask, RAY_EPSILON, SetHit, Sphere, TriangleSet, plane_hit};
+pub use occluder::{PartFrom, PartOccluder};
+pub use tracer::{PartMask, RAY_EPSILON, SetFrom, SetHit, Sphere, TriangleSet, plane_hit};
 pub use visibility::{Cone, DirectionBox, OccluderCones};
 
 use glam::{Mat3, Vec3};
@@ -154,6 +154,23 @@ impl SurfacePoint {
     /// Origin for rays leaving the surface on its visible side.
     pub fn ray_origin(&self) -> Vec3 {
         self.position + self.geometric_normal * RAY_EPSILON
+    }
+}
+
+/// The scene's shadow-ray tests prepared for one origin ([`Scene::rays_from`]).
+#[derive(Debug, Clone)]
+pub struct RaysFrom<'a> {
+    scene: &'a Scene,
+    origin: Vec3,
+    proxies: SetFrom<'a>,
+    /// The object's parts.
+    pub object: SetFrom<'a>,
+}
+
+impl RaysFrom<'_> {
+    /// [`Scene::blocked_by_real`] from the prepared origin.
+    pub fn blocked_by_real(&self, dir: Vec3) -> bool {
+        self.scene.ground_hit(self.origin, dir).is_some() || self.proxies.occludes(dir)
     }
 }
 
@@ -417,6 +434,18 @@ impl Scene {
     /// (ground and proxies) — the visibility used for `S_i`.
     pub fn blocked_by_real(&self, origin: Vec3, dir: Vec3) -> bool {
         self.ground_hit(origin, dir).is_some() || self.proxies.occludes(origin, dir)
+    }
+
+    /// The shadow-ray tests of the real scene and of the object, prepared for rays leaving
+    /// `origin` (one surface point's rays): [`blocked_by_real`](Self::blocked_by_real) and the
+    /// object's [`TriangleSet::occludes_parts`], answered the same.
+    pub fn rays_from(&self, origin: Vec3) -> RaysFrom<'_> {
+        RaysFrom {
+            scene: self,
+            origin,
+            proxies: self.proxies.from_origin(origin),
+            object: self.object.from_origin(origin),
+        }
     }
 
     /// Whether the virtual object blocks direction `dir` at `origin` (the extra term in `O_i`).

@@ -2,7 +2,7 @@
 //! compressed wide BVH (`obvhs`): the virtual object and the proxies of real occluders.
 
 use super::Mesh;
-use super::occluder::{PartOccluder, ShadowRay};
+use super::occluder::{PartFrom, PartOccluder, RayDir, ShadowRay};
 use glam::{Vec3, Vec3A};
 use obvhs::{
     BvhBuildParams,
@@ -198,6 +198,18 @@ impl TriangleSet {
         })
     }
 
+    /// The parts' tests prepared for rays leaving `origin` ([`PartOccluder::from_origin`]): for
+    /// the many rays of one surface point.
+    pub fn from_origin(&self, origin: Vec3) -> SetFrom<'_> {
+        SetFrom {
+            parts: self
+                .occluders
+                .iter()
+                .map(|p| p.as_ref().map(|p| p.from_origin(origin)))
+                .collect(),
+        }
+    }
+
     /// Whether every vertex of part `k` lies behind the plane through `origin` with normal `n`
     /// (by a tenth of [`SHELL_MARGIN`](super::occluder::SHELL_MARGIN) at least): then no ray
     /// from `origin` with `dir·n ≥ 0` can reach it. True of a shadow ray's origin
@@ -219,6 +231,30 @@ impl TriangleSet {
         !bvh.ray_traverse_miss(ray, |r, id| {
             self.triangles[bvh.primitive_indices[id] as usize].intersect(r)
         })
+    }
+}
+
+/// A [`TriangleSet`]'s part tests prepared for one ray origin ([`TriangleSet::from_origin`]).
+#[derive(Debug, Clone)]
+pub struct SetFrom<'a> {
+    parts: Vec<Option<PartFrom<'a>>>,
+}
+
+impl SetFrom<'_> {
+    /// [`TriangleSet::occludes_parts`] for a ray from the prepared origin: the same answer.
+    pub fn occludes_parts(&self, dir: Vec3, parts: PartMask, leaving: Option<(u32, Vec3)>) -> bool {
+        let ray = RayDir::new(dir);
+        self.parts.iter().enumerate().any(|(k, p)| {
+            let Some(p) = p else { return false };
+            parts.contains(k as u32)
+                && !leaving.is_some_and(|(own, n)| own == k as u32 && dir.dot(n) >= 0.0)
+                && p.occludes_ray(&ray)
+        })
+    }
+
+    /// Whether any part blocks the ray ([`TriangleSet::occludes`]).
+    pub fn occludes(&self, dir: Vec3) -> bool {
+        self.occludes_parts(dir, PartMask::ALL, None)
     }
 }
 

@@ -19,9 +19,9 @@
 
 pub mod bounce;
 
-use crate::dome::{CellBounds, Dome};
+use crate::dome::{CellSampler, Dome};
 use crate::rng::{hash4, unit_pair};
-use crate::scene::{OccluderCones, PartMask, Scene, SurfaceKind, SurfacePoint};
+use crate::scene::{OccluderCones, PartMask, RaysFrom, Scene, SurfaceKind, SurfacePoint};
 use glam::{DVec3, Vec3};
 use std::f64::consts::FRAC_1_PI;
 
@@ -107,6 +107,8 @@ pub fn point_transport(
     let cones = scene.occluder_cones(point);
     let (trace, mut object_cells) = cells_to_trace(dome, &cones);
     let origin = point.ray_origin();
+    // Every ray of the point leaves `origin`: the tests are prepared for it once.
+    let rays = scene.rays_from(origin);
     // A point's own part: tested wherever another part may block (as the whole object was), but
     // rays that leave it (most of them) settle at once.
     let mut leaving = None;
@@ -128,9 +130,8 @@ pub fn point_transport(
     let first_pass = |i: usize| -> Option<Visibility> {
         (trace[i] && integrals[i] > 0.0 && only.is_none_or(|m| m[i])).then(|| {
             visible_fraction(
-                scene,
-                &dome.cells()[i].bounds,
-                origin,
+                &rays,
+                &dome.cells()[i].sampler,
                 n,
                 strata,
                 [seed, pixel, i as u64],
@@ -190,9 +191,8 @@ pub fn point_transport(
                 let v = match penumbra.filter(|_| edges[i]) {
                     Some(p) => {
                         let fine = visible_fraction(
-                            scene,
-                            &cell.bounds,
-                            origin,
+                            &rays,
+                            &cell.sampler,
                             n,
                             p,
                             [seed ^ PENUMBRA_SEED, pixel, i as u64],
@@ -218,6 +218,12 @@ pub fn point_transport(
     out
 }
 
+/// The version of the transport's sampling code: raised whenever a change can alter the baked
+/// bytes of an unchanged pipeline (the scene hash, which keys the bundle cache, mixes it in, so a
+/// cached bundle of older code is baked again). 2: each stratum's direction from
+/// [`CellSampler`] (the azimuth's sine and cosine by the angle sum, a few ulps from `sin_cos`).
+pub const SAMPLING_VERSION: u32 = 2;
+
 /// Mixed into the seed of a cell's penumbra pass, so that its jitter is not the first pass's.
 const PENUMBRA_SEED: u64 = 0x9e37_79b9_7f4a_7c15;
 
@@ -230,9 +236,8 @@ struct Visibility {
 }
 
 fn visible_fraction(
-    scene: &Scene,
-    bounds: &CellBounds,
-    origin: Vec3,
+    rays: &RaysFrom<'_>,
+    cell: &CellSampler,
     n: DVec3,
     strata: u32,
     key: [u64; 3],
@@ -249,7 +254,7 @@ fn visible_fraction(
     for j in 0..strata.max(1) * strata.max(1) {
         let (a, b) = (f64::from(j / strata.max(1)), f64::from(j % strata.max(1)));
         let (ju, jv) = unit_pair(hash4(key[0], key[1], key[2], u64::from(j)));
-        let d = bounds.direction((a + ju) / k, (b + jv) / k);
+        let d = cell.direction((a + ju) / k, (b + jv) / k);
         let c = n.dot(d);
         if c <= 0.0 {
             continue;
@@ -257,11 +262,11 @@ fn visible_fraction(
         let df = d.as_vec3();
         v.rays += 1;
         sum_c += c;
-        if scene.blocked_by_real(origin, df) {
+        if rays.blocked_by_real(df) {
             continue;
         }
         sum_s += c;
-        if !parts.is_empty() && scene.object().occludes_parts(origin, df, parts, leaving) {
+        if !parts.is_empty() && rays.object.occludes_parts(df, parts, leaving) {
             v.object_blocked = true;
             continue;
         }

@@ -24,6 +24,10 @@
 //! decide one way is decided the other way by the solids. `tests/occluder.rs` checks every
 //! answer against the part's triangles alone, grazing rays included.
 
+mod from_origin;
+
+pub use from_origin::{PartFrom, RayDir};
+
 use super::TorusFrame;
 use glam::{DVec3, Vec3, Vec3A};
 use obvhs::{
