@@ -569,3 +569,32 @@ fn the_vector_levels_equal_the_portable_ones() {
         }
     }
 }
+
+#[test]
+fn every_kernel_looks_up_the_scales_of_levels_as_the_table() {
+    // Every level, levels above the top one (read as it), at lengths around multiples of eight
+    // (the vector body and its tail), against `ApplyTable::scale` one by one.
+    use relight::composite::{ApplyTable, LookupKernel};
+    let table = ApplyTable::get();
+    let levels: Vec<u16> = (0..5000u64)
+        .map(|i| match i % 7 {
+            0 => u16::MAX - (i % 3) as u16,
+            _ => (hash4(41, i, 0, 0) % 2200) as u16,
+        })
+        .chain(0..=2100)
+        .collect();
+    for kernel in LookupKernel::available() {
+        for len in [0usize, 1, 7, 8, 9, 15, 16, 17, levels.len()] {
+            let mut out = vec![0u16; len];
+            table.scales_of(kernel, &levels[..len], &mut out);
+            for (i, (&k, &l)) in out.iter().zip(&levels).enumerate() {
+                assert_eq!(
+                    k,
+                    table.scale(l),
+                    "{}: level {l} at {i} of {len}",
+                    kernel.name()
+                );
+            }
+        }
+    }
+}

@@ -102,12 +102,11 @@ impl GainMap {
                 }
                 // Each level's K: outside the stretches every level is GAIN_ONE's.
                 scales.fill(table.scale(GAIN_ONE));
+                let kernel = LookupKernel::get();
                 for r in active.iter().filter(|r| !r.object) {
                     let at = 3 * r.data as usize;
-                    let range = at - first..at - first + 3 * r.len as usize;
-                    for (k, &l) in scales[range].iter_mut().zip(&gains[at..]) {
-                        *k = table.scale(l);
-                    }
+                    let n = 3 * r.len as usize;
+                    table.scales_of(kernel, &gains[at..at + n], &mut scales[at - first..][..n]);
                 }
             });
     }

@@ -57,6 +57,10 @@ pub(super) struct LevelIndex {
     pub(super) below: Vec<u16>,
     /// The mantissa of the boundary inside the bucket (`u32::MAX`: none).
     pub(super) boundary: Vec<u32>,
+    /// Both in one word per bucket, for a vector quantizer's single gather:
+    /// `below << 12 | offset`, the boundary's offset in the bucket's 2¹¹ mantissas (`0x800`, which
+    /// no offset reaches, for none).
+    pub(super) packed: Vec<u32>,
 }
 
 impl LevelIndex {
@@ -84,7 +88,24 @@ impl LevelIndex {
                     *inside = x;
                 }
             }
-            Self { below, boundary }
+            let packed = below
+                .iter()
+                .zip(&boundary)
+                .enumerate()
+                .map(|(b, (&lo, &x))| {
+                    let offset = if x == u32::MAX {
+                        1 << Self::SHIFT
+                    } else {
+                        x - ((b as u32) << Self::SHIFT)
+                    };
+                    (u32::from(lo) << 12) | offset
+                })
+                .collect();
+            Self {
+                below,
+                boundary,
+                packed,
+            }
         })
     }
 }

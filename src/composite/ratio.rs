@@ -20,11 +20,8 @@ pub fn ratio_levels(
     shadow: &[[f32; 3]],
     unshadowed: &[[f32; 3]],
 ) {
+    // (A slot outside `gains` panics: the portable path indexes it, the vector one asserts.)
     assert!(shadow.len() >= slots.len() && unshadowed.len() >= slots.len());
-    assert!(
-        slots.iter().all(|&i| 3 * i as usize + 2 < gains.len()),
-        "slot outside the map"
-    );
     let table = ApplyTable::get();
     let portable = |gains: &mut [u16], from: usize| {
         for j in from..slots.len() {
@@ -39,7 +36,8 @@ pub fn ratio_levels(
         Lookup::Avx2(_) | Lookup::Avx2Power(_) => {
             let body = slots.len() - slots.len() % 8;
             // SAFETY: an `Avx2` kernel exists only after the CPU was found to have AVX2; the
-            // slots were checked against `gains` above and the sums are at least `body` long.
+            // sums are at least `body` long (asserted above), and `levels` checks the slots
+            // against `gains` itself.
             unsafe {
                 avx2_levels::levels(
                     gains,
@@ -56,7 +54,7 @@ pub fn ratio_levels(
 
 #[cfg(target_arch = "x86_64")]
 mod avx2_levels {
-    use super::super::levels::{GAIN_ONE, MAX_GAIN};
+    use super::super::levels::{GAIN_ONE, LEVELS_PER_OCTAVE, LevelIndex, MAX_GAIN, TOP_LEVEL};
     use super::super::table::ApplyTable;
     use crate::composite::MIN_UNSHADOWED;
     use std::arch::x86_64::*;
@@ -80,7 +78,10 @@ mod avx2_levels {
     ) {
         assert_eq!(slots.len() % 8, 0);
         assert!(shadow.len() >= slots.len() && unshadowed.len() >= slots.len());
-        assert!(slots.iter().all(|&i| 3 * i as usize + 2 < gains.len()));
+        assert!(
+            slots.iter().all(|&i| 3 * i as usize + 2 < gains.len()),
+            "slot outside the map"
+        );
         let (dp, sp) = (
             shadow.as_ptr().cast::<f32>(),
             unshadowed.as_ptr().cast::<f32>(),
@@ -93,6 +94,7 @@ mod avx2_levels {
         let max_gain = _mm256_set1_ps(MAX_GAIN);
         let (lo, hi) = table.unit();
         let (lo, hi) = (_mm256_set1_ps(lo), _mm256_set1_ps(hi));
+        let consts = Quantize::new(table);
         for (b, chunk) in slots.chunks_exact(8).enumerate() {
             let mut r = [0.0f32; 24];
             let mut unit = true;
@@ -120,15 +122,166 @@ mod avx2_levels {
                     _mm256_storeu_ps(r.as_mut_ptr().add(8 * v), rv);
                 }
             }
-            for (k, &i) in chunk.iter().enumerate() {
-                let at = 3 * i as usize;
-                // SAFETY: every slot's three levels lie inside `gains` (asserted above).
-                let g = unsafe { gains.get_unchecked_mut(at..at + 3) };
-                if unit {
-                    g.copy_from_slice(&[GAIN_ONE; 3]);
-                } else {
-                    for c in 0..3 {
-                        g[c] = table.level(r[3 * k + c]);
+            if unit {
+                for &i in chunk {
+                    let at = 3 * i as usize;
+                    // SAFETY: every slot's three levels lie inside `gains` (asserted above).
+                    unsafe { gains.get_unchecked_mut(at..at + 3) }.copy_from_slice(&[GAIN_ONE; 3]);
+                }
+                continue;
+            }
+            // The 24 levels, in the channel order of the map.
+            let mut l = [0u16; 24];
+            // SAFETY: AVX2 is enabled in this function; `r` holds 24 floats; `l` 24 u16s.
+            unsafe {
+                let rp = r.as_ptr();
+                let q = |v: usize| quantize8(_mm256_loadu_ps(rp.add(8 * v)), &consts);
+                let (l0, l1, l2) = (q(0), q(1), q(2));
+                // packus interleaves the 128-bit lanes; the permutes put them back in order.
+                let p01 = _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_packus_epi32(l0, l1));
+                let p2 = _mm256_permute4x64_epi64::<0b00_00_10_00>(_mm256_packus_epi32(l2, l2));
+                _mm256_storeu_si256(l.as_mut_ptr().cast(), p01);
+                _mm_storeu_si128(l.as_mut_ptr().add(16).cast(), _mm256_castsi256_si128(p2));
+            }
+            let first = chunk[0] as usize;
+            if chunk.iter().zip(first as u32..).all(|(&i, j)| i == j) {
+                // SAFETY: every slot's three levels lie inside `gains`, and these eight
+                // slots are consecutive.
+                unsafe { gains.get_unchecked_mut(3 * first..3 * first + 24) }.copy_from_slice(&l);
+            } else {
+                for (k, &i) in chunk.iter().enumerate() {
+                    let at = 3 * i as usize;
+                    // SAFETY: as above.
+                    unsafe { gains.get_unchecked_mut(at..at + 3) }
+                        .copy_from_slice(&l[3 * k..3 * k + 3]);
+                }
+            }
+        }
+    }
+
+    /// The constants of [`quantize8`].
+    pub struct Quantize {
+        packed: *const i32,
+        unit: (__m256, __m256),
+        max_gain: __m256,
+        min_positive: __m256,
+    }
+
+    impl Quantize {
+        /// For `table`'s unit range.
+        #[target_feature(enable = "avx2")]
+        pub fn new(table: &ApplyTable) -> Self {
+            let (lo, hi) = table.unit();
+            Self {
+                packed: LevelIndex::get().packed.as_ptr().cast(),
+                unit: (_mm256_set1_ps(lo), _mm256_set1_ps(hi)),
+                max_gain: _mm256_set1_ps(MAX_GAIN),
+                min_positive: _mm256_set1_ps(f32::MIN_POSITIVE),
+            }
+        }
+    }
+
+    /// [`ApplyTable::level`] of eight gains at once, each in `[0, MAX_GAIN]` (not NaN): the unit
+    /// range to [`GAIN_ONE`], below the smallest normal float to 0, else [`quantize_gain`]'s
+    /// level — the octave from the exponent, the level within it from the mantissa's bucket in
+    /// one gather of [`LevelIndex`]'s packed words (the boundaries below the bucket, and the one
+    /// inside it, compared with the mantissa's low bits). Bit for bit the scalar functions
+    /// (`quantize8_is_the_scalar_level`).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn quantize8(g: __m256, c: &Quantize) -> __m256i {
+        let bits = _mm256_castps_si256(_mm256_min_ps(g, c.max_gain));
+        let octave = _mm256_sub_epi32(_mm256_srli_epi32::<23>(bits), _mm256_set1_epi32(127));
+        let m = _mm256_and_si256(bits, _mm256_set1_epi32(0x7f_ffff));
+        let bucket = _mm256_srli_epi32::<{ LevelIndex::SHIFT as i32 }>(m);
+        // SAFETY: `bucket` < 2¹², the packed table's length (one word per bucket).
+        let entry = unsafe { _mm256_i32gather_epi32::<4>(c.packed, bucket) };
+        let below = _mm256_srli_epi32::<12>(entry);
+        let offset = _mm256_and_si256(entry, _mm256_set1_epi32(0xfff));
+        let low = _mm256_and_si256(m, _mm256_set1_epi32((1 << LevelIndex::SHIFT) - 1));
+        // within = below + (low ≥ offset): the compare is −1 where offset > low.
+        let past = _mm256_andnot_si256(_mm256_cmpgt_epi32(offset, low), _mm256_set1_epi32(1));
+        let level = _mm256_add_epi32(
+            _mm256_add_epi32(
+                _mm256_set1_epi32(i32::from(GAIN_ONE)),
+                _mm256_mullo_epi32(octave, _mm256_set1_epi32(LEVELS_PER_OCTAVE as i32)),
+            ),
+            _mm256_add_epi32(below, past),
+        );
+        let level = _mm256_min_epi32(
+            _mm256_max_epi32(level, _mm256_setzero_si256()),
+            _mm256_set1_epi32(i32::from(TOP_LEVEL)),
+        );
+        let tiny = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LT_OQ>(g, c.min_positive));
+        let level = _mm256_andnot_si256(tiny, level);
+        let unit = _mm256_castps_si256(_mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_GE_OQ>(g, c.unit.0),
+            _mm256_cmp_ps::<_CMP_LE_OQ>(g, c.unit.1),
+        ));
+        _mm256_blendv_epi8(level, _mm256_set1_epi32(i32::from(GAIN_ONE)), unit)
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::super::super::levels::quantize_gain;
+        use super::*;
+
+        #[test]
+        fn quantize8_is_the_scalar_level() {
+            if !is_x86_feature_detected!("avx2") {
+                return;
+            }
+            let table = ApplyTable::get();
+            let index = LevelIndex::get();
+            // Every boundary of every octave ± 2 ulps, the unit range's ends, zero, the
+            // smallest normals and subnormals, MAX_GAIN and a sweep of random gains.
+            let mut gains = vec![0.0f32, f32::MIN_POSITIVE, 1e-39, 1e-45, MAX_GAIN, 1.0];
+            let (lo, hi) = table.unit();
+            for x in [lo, hi] {
+                gains.extend([x, x.next_down(), x.next_up()]);
+            }
+            for octave in -14i32..2 {
+                for (b, &x) in index.boundary.iter().enumerate() {
+                    let m = if x == u32::MAX {
+                        (b as u32) << LevelIndex::SHIFT
+                    } else {
+                        x
+                    };
+                    for dm in [-2i64, -1, 0, 1, 2] {
+                        let mm = (i64::from(m) + dm).clamp(0, 0x7f_ffff) as u32;
+                        let bits = (((octave + 127) as u32) << 23) | mm;
+                        gains.push(f32::from_bits(bits));
+                    }
+                }
+            }
+            for k in 0..100_000u64 {
+                let (a, b) = crate::rng::unit_pair(crate::rng::hash4(31, k, 0, 0));
+                gains.push((a * 4.0 * 2f64.powf(-20.0 * b)) as f32);
+            }
+            gains.retain(|g| (0.0..=MAX_GAIN).contains(g));
+            while gains.len() % 8 != 0 {
+                gains.push(0.5);
+            }
+            // SAFETY: AVX2 was detected above.
+            let c = unsafe { Quantize::new(table) };
+            for chunk in gains.chunks_exact(8) {
+                let mut out = [0i32; 8];
+                // SAFETY: AVX2; `chunk` and `out` hold eight values.
+                unsafe {
+                    let l = quantize8(_mm256_loadu_ps(chunk.as_ptr()), &c);
+                    _mm256_storeu_si256(out.as_mut_ptr().cast(), l);
+                }
+                for (&g, &l) in chunk.iter().zip(&out) {
+                    assert_eq!(
+                        l,
+                        i32::from(table.level(g)),
+                        "gain {g:e} ({:#x})",
+                        g.to_bits()
+                    );
+                    if !(lo..=hi).contains(&g) {
+                        assert_eq!(l, i32::from(quantize_gain(g)), "gain {g:e}");
                     }
                 }
             }

@@ -23,6 +23,8 @@ pub struct ApplyTable {
     unit: (f32, f32),
     /// Per level, `K = round(2¹⁵·g_l^(1/2.4))` ([`super::power`]).
     scales: Vec<u16>,
+    /// The same widened to 32 bits, for a vector gather ([`ApplyTable::scales_of`]).
+    scales32: Vec<i32>,
     /// The power arithmetic's constants.
     power: &'static power::PowerTables,
 }
@@ -86,6 +88,7 @@ impl ApplyTable {
                 out,
                 identity,
                 unit: (lo, hi),
+                scales32: scales.iter().map(|&k| i32::from(k)).collect(),
                 scales,
                 power,
             }
@@ -132,6 +135,27 @@ impl ApplyTable {
     #[inline]
     pub fn scale(&self, l: u16) -> u16 {
         self.scales[usize::from(l.min(TOP_LEVEL))]
+    }
+
+    /// `out[i] = scale(levels[i])` for every `i`, with `kernel` (AVX2: eight levels a gather).
+    ///
+    /// # Panics
+    /// If the slices' lengths differ.
+    pub fn scales_of(&self, kernel: LookupKernel, levels: &[u16], out: &mut [u16]) {
+        assert_eq!(levels.len(), out.len(), "levels and scales");
+        let body = match kernel.0 {
+            #[cfg(target_arch = "x86_64")]
+            Lookup::Avx2(_) | Lookup::Avx2Power(_) => {
+                let body = levels.len() - levels.len() % 8;
+                // SAFETY: an `Avx2` kernel exists only after the CPU was found to have AVX2.
+                unsafe { avx2_scales(&self.scales32, &levels[..body], &mut out[..body]) };
+                body
+            }
+            Lookup::Portable => 0,
+        };
+        for (k, &l) in out[body..].iter_mut().zip(&levels[body..]) {
+            *k = self.scale(l);
+        }
     }
 
     /// `out[i] = T[levels[i]][camera[i]]` for every `i`, with the fastest [`LookupKernel`] this
@@ -272,6 +296,33 @@ pub(super) mod avx2 {
         for k in body..n {
             let l = usize::from(levels[k].min(TOP_LEVEL));
             bytes[k] = table[(l << 8) | usize::from(bytes[k])];
+        }
+    }
+}
+
+/// [`ApplyTable::scales_of`]'s vector body: eight levels widened, clamped to [`TOP_LEVEL`],
+/// gathered from the widened table and packed back.
+///
+/// # Safety
+/// The CPU must support AVX2; `levels` and `out` have the same length, a multiple of 8, and
+/// `scales32` has `TOP_LEVEL + 1` entries.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn avx2_scales(scales32: &[i32], levels: &[u16], out: &mut [u16]) {
+    use std::arch::x86_64::*;
+    assert!(levels.len() == out.len() && levels.len() % 8 == 0);
+    assert_eq!(scales32.len(), usize::from(TOP_LEVEL) + 1);
+    let top = _mm256_set1_epi32(i32::from(TOP_LEVEL));
+    for (l, k) in levels.chunks_exact(8).zip(out.chunks_exact_mut(8)) {
+        // SAFETY: eight u16s in each chunk (unaligned 16-byte load and store); every index is
+        // clamped to TOP_LEVEL, inside the table (asserted above).
+        unsafe {
+            let wide = _mm256_cvtepu16_epi32(_mm_loadu_si128(l.as_ptr().cast()));
+            let idx = _mm256_min_epi32(wide, top);
+            let v = _mm256_i32gather_epi32::<4>(scales32.as_ptr(), idx);
+            let packed = _mm256_packus_epi32(v, v);
+            let packed = _mm256_permute4x64_epi64::<0b00_00_10_00>(packed);
+            _mm_storeu_si128(k.as_mut_ptr().cast(), _mm256_castsi256_si128(packed));
         }
     }
 }
