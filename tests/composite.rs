@@ -533,10 +533,10 @@ fn the_vector_levels_equal_the_portable_ones() {
     order.sort_by_key(|&i| hash4(23, u64::from(i), 0, 0));
     {
         // Not a trivial map: many levels, the zero level and one among them.
-        let mut all = vec![0u16; 3 * n];
+        let (mut all, mut scales) = (vec![0u16; 3 * n], vec![0u16; 3 * n]);
         ratio_levels(
             LookupKernel::available()[0],
-            &mut all,
+            (&mut all, &mut scales),
             &order,
             &shadow,
             &unshadowed,
@@ -548,24 +548,35 @@ fn the_vector_levels_equal_the_portable_ones() {
             distinct.len() > 500 && all.contains(&0) && all.contains(&relight::composite::GAIN_ONE)
         );
     }
-    for len in [n, n - 3, 17, 8, 7, 0] {
-        let slots: Vec<u32> = order
-            .iter()
-            .copied()
-            .filter(|&i| (i as usize) < len)
-            .collect();
-        let mut want = vec![0u16; 3 * len];
-        ratio_levels(
-            LookupKernel::available()[0],
-            &mut want,
-            &slots,
-            &shadow,
-            &unshadowed,
-        );
-        for &k in &LookupKernel::available() {
-            let mut got = vec![7u16; 3 * len];
-            ratio_levels(k, &mut got, &slots, &shadow, &unshadowed);
-            assert!(got == want, "{} at length {len}", k.name());
+    // Scattered slots (each pixel's own three levels) and consecutive ones (eight pixels' 24
+    // levels stored at once).
+    let in_order: Vec<u32> = (0..n as u32).collect();
+    let table = relight::composite::ApplyTable::get();
+    for order in [&order, &in_order] {
+        for len in [n, n - 3, 17, 8, 7, 0] {
+            let slots: Vec<u32> = order
+                .iter()
+                .copied()
+                .filter(|&i| (i as usize) < len)
+                .collect();
+            let (mut want, mut want_k) = (vec![0u16; 3 * len], vec![0u16; 3 * len]);
+            ratio_levels(
+                LookupKernel::available()[0],
+                (&mut want, &mut want_k),
+                &slots,
+                &shadow,
+                &unshadowed,
+            );
+            assert!(
+                want.iter().zip(&want_k).all(|(&l, &k)| k == table.scale(l)),
+                "portable scales at length {len}"
+            );
+            for &k in &LookupKernel::available() {
+                let (mut got, mut got_k) = (vec![7u16; 3 * len], vec![7u16; 3 * len]);
+                ratio_levels(k, (&mut got, &mut got_k), &slots, &shadow, &unshadowed);
+                assert!(got == want, "{} at length {len}", k.name());
+                assert!(got_k == want_k, "{}: scales at length {len}", k.name());
+            }
         }
     }
 }

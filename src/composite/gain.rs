@@ -64,12 +64,27 @@ pub struct GainMap {
 impl GainMap {
     /// List the runs a frame must be computed on from `gains` and `object` (filled in `plan`'s
     /// order): every object run, and each influence run's stretches of pixels with a level other
-    /// than [`GAIN_ONE`]; and fill `scales` from `gains`. [`Compositor::gain_map`] calls it; so
-    /// does the GPU path, on the levels it read back.
+    /// than [`GAIN_ONE`]; and fill `scales` from `gains`. The GPU path calls it on the levels it
+    /// read back; [`Compositor::gain_map`] writes the scales with the levels and indexes the runs
+    /// alone ([`GainMap::index_runs`]).
     ///
     /// # Panics
     /// If `gains` does not hold three levels per influence pixel of `plan`.
     pub fn index_active(&mut self, plan: &CompositePlan) {
+        self.index(plan, true);
+    }
+
+    /// [`index_active`](Self::index_active) without the scales (`scales` already holds
+    /// [`ApplyTable::scale`] of every level).
+    ///
+    /// # Panics
+    /// As [`index_active`](Self::index_active), and if `scales` is not as long as `gains`.
+    pub fn index_runs(&mut self, plan: &CompositePlan) {
+        assert_eq!(self.scales.len(), self.gains.len(), "levels and scales");
+        self.index(plan, false);
+    }
+
+    fn index(&mut self, plan: &CompositePlan, with_scales: bool) {
         assert_eq!(self.gains.len(), 3 * plan.influence_order.len());
         // Per band in parallel: the runs split into their stretches of pixels with some gain
         // other than one (the buffers are kept from update to update).
@@ -99,6 +114,9 @@ impl GainMap {
                     }
                     let px = &gains[3 * r.data as usize..3 * (r.data + r.len) as usize];
                     stretches(r, px, active);
+                }
+                if !with_scales {
+                    return;
                 }
                 // Each level's K: outside the stretches every level is GAIN_ONE's.
                 scales.fill(table.scale(GAIN_ONE));
@@ -275,21 +293,23 @@ impl Compositor {
         // written to its own range of the raster-ordered map: a division and the level per
         // channel.
         map.gains.resize(3 * ni, 0);
+        map.scales.resize(3 * ni, 0);
         let mut jobs = Vec::with_capacity(plan.influence_rows.len());
-        let mut rest: &mut [u16] = &mut map.gains;
+        let (mut rest, mut rest_k): (&mut [u16], &mut [u16]) = (&mut map.gains, &mut map.scales);
         for (storage, raster) in &plan.influence_rows {
             let (head, tail) = rest.split_at_mut(3 * raster.len());
-            jobs.push((storage.clone(), raster.start, head));
-            rest = tail;
+            let (head_k, tail_k) = rest_k.split_at_mut(3 * raster.len());
+            jobs.push((storage.clone(), raster.start, head, head_k));
+            (rest, rest_k) = (tail, tail_k);
         }
         let slot = &plan.influence_slot;
         jobs.into_par_iter()
-            .for_each_init(Vec::new, |slots, (storage, first, gains)| {
+            .for_each_init(Vec::new, |slots, (storage, first, gains, scales)| {
                 slots.clear();
                 slots.extend(slot[storage.clone()].iter().map(|&i| i - first as u32));
                 let (d, s) = (&sums.shadow[storage.clone()], &sums.unshadowed[storage]);
                 match self.shadow_colour {
-                    None => ratio_levels(LookupKernel::get(), gains, slots, d, s),
+                    None => ratio_levels(LookupKernel::get(), (gains, scales), slots, d, s),
                     Some(gamma) => {
                         for ((&i, d), s) in slots.iter().zip(d).zip(s) {
                             let q = shadow_ratio(
@@ -297,13 +317,16 @@ impl Compositor {
                                 crate::color::luminance(glam::Vec3::from(*s)),
                             );
                             for c in 0..3 {
-                                gains[3 * i as usize + c] = table.level(q.powf(gamma[c]));
+                                let l = table.level(q.powf(gamma[c]));
+                                gains[3 * i as usize + c] = l;
+                                scales[3 * i as usize + c] = table.scale(l);
                             }
                         }
                     }
                 }
             });
-        map.index_active(plan);
+        // The levels' scales are written beside them: the runs alone are left to index.
+        map.index_runs(plan);
         Ok(())
     }
 }

@@ -6,28 +6,33 @@ use super::kernel::{Lookup, LookupKernel};
 use super::shadow_ratio;
 use super::table::ApplyTable;
 
-/// `gains[3 slots[j] + c] = level(shadow_ratio(shadow[j][c], unshadowed[j][c]))` for every `j`:
-/// the gain map's levels of pixels read in order and written where `slots` says, with `kernel`
-/// (AVX2: eight pixels at a time, the ratio and its guard in vector code, the quantization per
-/// channel only where some gain changes a code; bit for bit the portable one).
+/// `gains[3 slots[j] + c] = level(shadow_ratio(shadow[j][c], unshadowed[j][c]))` for every `j`,
+/// and `scales[…]` its [`ApplyTable::scale`] at the same place: the gain map's levels of pixels
+/// read in order and written where `slots` says, with `kernel` (AVX2: eight pixels at a time, the
+/// ratio, its guard and the quantization in vector code, a group that changes no code stored at
+/// once; bit for bit the portable one).
 ///
 /// # Panics
-/// If `shadow` or `unshadowed` is shorter than `slots`, or a slot is outside `gains`.
+/// If `shadow` or `unshadowed` is shorter than `slots`, `scales` is not as long as `gains`, or a
+/// slot is outside `gains`.
 pub fn ratio_levels(
     kernel: LookupKernel,
-    gains: &mut [u16],
+    (gains, scales): (&mut [u16], &mut [u16]),
     slots: &[u32],
     shadow: &[[f32; 3]],
     unshadowed: &[[f32; 3]],
 ) {
     // (A slot outside `gains` panics: the portable path indexes it, the vector one asserts.)
     assert!(shadow.len() >= slots.len() && unshadowed.len() >= slots.len());
+    assert_eq!(gains.len(), scales.len(), "levels and scales");
     let table = ApplyTable::get();
-    let portable = |gains: &mut [u16], from: usize| {
+    let portable = |gains: &mut [u16], scales: &mut [u16], from: usize| {
         for j in from..slots.len() {
             let (d, s, i) = (shadow[j], unshadowed[j], 3 * slots[j] as usize);
             for c in 0..3 {
-                gains[i + c] = table.level(shadow_ratio(d[c], s[c]));
+                let l = table.level(shadow_ratio(d[c], s[c]));
+                gains[i + c] = l;
+                scales[i + c] = table.scale(l);
             }
         }
     };
@@ -40,15 +45,15 @@ pub fn ratio_levels(
             // against `gains` itself.
             unsafe {
                 avx2_levels::levels(
-                    gains,
+                    (gains, scales),
                     &slots[..body],
                     (&shadow[..body], &unshadowed[..body]),
                     table,
                 )
             };
-            portable(gains, body);
+            portable(gains, scales, body);
         }
-        Lookup::Portable => portable(gains, 0),
+        Lookup::Portable => portable(gains, scales, 0),
     }
 }
 
@@ -63,15 +68,15 @@ mod avx2_levels {
     /// gathers) at a time: `r = clamp(1 − d/s, 0, MAX_GAIN)` where `s > MIN_UNSHADOWED` and both
     /// are finite, else 1, in vector code (the same IEEE operations as [`super::shadow_ratio`]);
     /// eight pixels whose every `r` lies in the table's unit range (its gains quantize to levels
-    /// that change no code) are stored as [`GAIN_ONE`] at once, the others channel by channel by
-    /// [`ApplyTable::level`].
+    /// that change no code) are stored as [`GAIN_ONE`] at once, the others by [`quantize8`] and
+    /// their scales by a gather of the widened table.
     ///
     /// # Safety
     /// The CPU must support AVX2; `slots.len()` is a multiple of 8 and at most the sums' length,
-    /// and every slot's three levels lie inside `gains`.
+    /// `scales` is as long as `gains`, and every slot's three levels lie inside `gains`.
     #[target_feature(enable = "avx2")]
     pub unsafe fn levels(
-        gains: &mut [u16],
+        (gains, scales): (&mut [u16], &mut [u16]),
         slots: &[u32],
         (shadow, unshadowed): (&[[f32; 3]], &[[f32; 3]]),
         table: &ApplyTable,
@@ -82,6 +87,7 @@ mod avx2_levels {
             slots.iter().all(|&i| 3 * i as usize + 2 < gains.len()),
             "slot outside the map"
         );
+        assert_eq!(gains.len(), scales.len());
         let (dp, sp) = (
             shadow.as_ptr().cast::<f32>(),
             unshadowed.as_ptr().cast::<f32>(),
@@ -122,46 +128,67 @@ mod avx2_levels {
                     _mm256_storeu_ps(r.as_mut_ptr().add(8 * v), rv);
                 }
             }
-            if unit {
-                for &i in chunk {
-                    let at = 3 * i as usize;
-                    // SAFETY: every slot's three levels lie inside `gains` (asserted above).
-                    unsafe { gains.get_unchecked_mut(at..at + 3) }.copy_from_slice(&[GAIN_ONE; 3]);
+            // The 24 levels and their scales, in the channel order of the map.
+            let (mut l, mut k) = ([GAIN_ONE; 24], [table.scale(GAIN_ONE); 24]);
+            if !unit {
+                // SAFETY: AVX2 is enabled in this function; `r` holds 24 floats, `l` and `k` 24
+                // u16s; every level is at most TOP_LEVEL, inside the widened table.
+                unsafe {
+                    let rp = r.as_ptr();
+                    let q = |v: usize| quantize8(_mm256_loadu_ps(rp.add(8 * v)), &consts);
+                    let (l0, l1, l2) = (q(0), q(1), q(2));
+                    let scale = |l| _mm256_i32gather_epi32::<4>(consts.scales, l);
+                    store24(&mut l, l0, l1, l2);
+                    store24(&mut k, scale(l0), scale(l1), scale(l2));
                 }
-                continue;
-            }
-            // The 24 levels, in the channel order of the map.
-            let mut l = [0u16; 24];
-            // SAFETY: AVX2 is enabled in this function; `r` holds 24 floats; `l` 24 u16s.
-            unsafe {
-                let rp = r.as_ptr();
-                let q = |v: usize| quantize8(_mm256_loadu_ps(rp.add(8 * v)), &consts);
-                let (l0, l1, l2) = (q(0), q(1), q(2));
-                // packus interleaves the 128-bit lanes; the permutes put them back in order.
-                let p01 = _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_packus_epi32(l0, l1));
-                let p2 = _mm256_permute4x64_epi64::<0b00_00_10_00>(_mm256_packus_epi32(l2, l2));
-                _mm256_storeu_si256(l.as_mut_ptr().cast(), p01);
-                _mm_storeu_si128(l.as_mut_ptr().add(16).cast(), _mm256_castsi256_si128(p2));
             }
             let first = chunk[0] as usize;
             if chunk.iter().zip(first as u32..).all(|(&i, j)| i == j) {
-                // SAFETY: every slot's three levels lie inside `gains`, and these eight
-                // slots are consecutive.
-                unsafe { gains.get_unchecked_mut(3 * first..3 * first + 24) }.copy_from_slice(&l);
+                // SAFETY: every slot's three levels lie inside `gains` (and `scales`, as long),
+                // and these eight slots are consecutive.
+                unsafe {
+                    gains
+                        .get_unchecked_mut(3 * first..3 * first + 24)
+                        .copy_from_slice(&l);
+                    scales
+                        .get_unchecked_mut(3 * first..3 * first + 24)
+                        .copy_from_slice(&k);
+                }
             } else {
-                for (k, &i) in chunk.iter().enumerate() {
+                for (j, &i) in chunk.iter().enumerate() {
                     let at = 3 * i as usize;
                     // SAFETY: as above.
-                    unsafe { gains.get_unchecked_mut(at..at + 3) }
-                        .copy_from_slice(&l[3 * k..3 * k + 3]);
+                    unsafe {
+                        gains
+                            .get_unchecked_mut(at..at + 3)
+                            .copy_from_slice(&l[3 * j..3 * j + 3]);
+                        scales
+                            .get_unchecked_mut(at..at + 3)
+                            .copy_from_slice(&k[3 * j..3 * j + 3]);
+                    }
                 }
             }
+        }
+    }
+
+    /// Three vectors of eight 32-bit values (each below 2¹⁶) as 24 u16s, in order.
+    #[target_feature(enable = "avx2")]
+    fn store24(out: &mut [u16; 24], a: __m256i, b: __m256i, c: __m256i) {
+        // packus interleaves the 128-bit lanes; the permutes put them back in order.
+        let ab = _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_packus_epi32(a, b));
+        let cc = _mm256_permute4x64_epi64::<0b00_00_10_00>(_mm256_packus_epi32(c, c));
+        // SAFETY: 32 bytes at `out`, then 16 at `out + 16` (48 in all, the array's size).
+        unsafe {
+            _mm256_storeu_si256(out.as_mut_ptr().cast(), ab);
+            _mm_storeu_si128(out.as_mut_ptr().add(16).cast(), _mm256_castsi256_si128(cc));
         }
     }
 
     /// The constants of [`quantize8`].
     pub struct Quantize {
         packed: *const i32,
+        /// [`ApplyTable::scale`] of every level, widened (`TOP_LEVEL + 1` words).
+        scales: *const i32,
         unit: (__m256, __m256),
         max_gain: __m256,
         min_positive: __m256,
@@ -174,6 +201,7 @@ mod avx2_levels {
             let (lo, hi) = table.unit();
             Self {
                 packed: LevelIndex::get().packed.as_ptr().cast(),
+                scales: table.scales32().as_ptr(),
                 unit: (_mm256_set1_ps(lo), _mm256_set1_ps(hi)),
                 max_gain: _mm256_set1_ps(MAX_GAIN),
                 min_positive: _mm256_set1_ps(f32::MIN_POSITIVE),

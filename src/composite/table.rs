@@ -137,6 +137,11 @@ impl ApplyTable {
         self.scales[usize::from(l.min(TOP_LEVEL))]
     }
 
+    /// [`ApplyTable::scale`] of every level `0..=TOP_LEVEL`, widened to 32 bits (for a gather).
+    pub(super) fn scales32(&self) -> &[i32] {
+        &self.scales32
+    }
+
     /// `out[i] = scale(levels[i])` for every `i`, with `kernel` (AVX2: eight levels a gather).
     ///
     /// # Panics
@@ -310,7 +315,7 @@ pub(super) mod avx2 {
 #[target_feature(enable = "avx2")]
 unsafe fn avx2_scales(scales32: &[i32], levels: &[u16], out: &mut [u16]) {
     use std::arch::x86_64::*;
-    assert!(levels.len() == out.len() && levels.len() % 8 == 0);
+    assert!(levels.len() == out.len() && levels.len().is_multiple_of(8));
     assert_eq!(scales32.len(), usize::from(TOP_LEVEL) + 1);
     let top = _mm256_set1_epi32(i32::from(TOP_LEVEL));
     for (l, k) in levels.chunks_exact(8).zip(out.chunks_exact_mut(8)) {

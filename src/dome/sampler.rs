@@ -67,6 +67,8 @@ impl CellSampler {
 /// `(sin x, cos x)` for `|x| ≤ π/4`: fdlibm's `__kernel_sin` and `__kernel_cos` (tail `y = 0`),
 /// whose minimax coefficients hold the error under one ulp on that range.
 #[inline]
+// The coefficients as fdlibm publishes them, digit for digit (they round to the same doubles).
+#[allow(clippy::excessive_precision)]
 pub fn sin_cos_small(x: f64) -> (f64, f64) {
     const S1: f64 = -1.666_666_666_666_663_243_48e-1;
     const S2: f64 = 8.333_333_333_322_489_461_24e-3;
