@@ -394,7 +394,7 @@ fn main() {
         }
         let update_s = median(update_times);
         let gain_over_blend = median(update_over_blend);
-        let index_s = time(7, || map.index_active(&plan));
+        let index_s = time(7, || map.index_runs(&plan));
         eprintln!(
             "{w}x{h}: indexing the active runs {:.2} ms of the gain map",
             1e3 * index_s
