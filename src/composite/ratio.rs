@@ -210,7 +210,7 @@ mod avx2_levels {
     }
 
     /// [`ApplyTable::level`] of eight gains at once, each in `[0, MAX_GAIN]` (not NaN): the unit
-    /// range to [`GAIN_ONE`], below the smallest normal float to 0, else [`quantize_gain`]'s
+    /// range to [`GAIN_ONE`], below the smallest normal float to 0, else [`quantize_gain`](super::super::levels::quantize_gain)'s
     /// level — the octave from the exponent, the level within it from the mantissa's bucket in
     /// one gather of [`LevelIndex`]'s packed words (the boundaries below the bucket, and the one
     /// inside it, compared with the mantissa's low bits). Bit for bit the scalar functions

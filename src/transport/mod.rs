@@ -11,7 +11,7 @@
 //! ```
 //!
 //! (`V` with the object for `T°`, without it for `Tˢ`). It is estimated as `(1/π)·E_i(n)·v_i`:
-//! `E_i(n) = ∫_cell max(0, n·ω) dω` exactly ([`CellBounds::clipped_cosine_integral`]) times the
+//! `E_i(n) = ∫_cell max(0, n·ω) dω` exactly ([`CellBounds::clipped_cosine_integral`](crate::dome::CellBounds::clipped_cosine_integral)) times the
 //! cosine-weighted visible fraction `v_i = Σ_j V(ω_j) c_j / Σ_j c_j` over `k×k` jittered strata of the
 //! cell's equal-area parametrization, `c_j = max(0, n·ω_j)`. Where no occluder can reach the cell
 //! (outside every [`Cone`](crate::scene::Cone)), `v_i = 1` and nothing is traced: unoccluded light is
