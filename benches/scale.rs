@@ -98,6 +98,8 @@ struct Row {
     fps_out: Option<f64>,
     latency_p99_ms: Option<f64>,
     dropped: Option<u64>,
+    /// Lighting updates per second of the live run.
+    lighting_hz: Option<f64>,
     gpu_update_ms: Option<f64>,
     gpu_composite_ms: Option<f64>,
 }
@@ -322,10 +324,10 @@ fn main() {
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).expect("probe");
     let mut rows = Vec::new();
     println!(
-        "| size | bake s | bundle MB | blend MB | blend ms | blend GB/s | of read bw | of bundle read | gain map ms | gain map / blend | update ms | composite ms (pool) | serial ms | in place ms | random codes ms | memcpy ms | serial / memcpy | in place / memcpy | oracle ms | fps_out | p99 ms | dropped | GPU update ms | GPU composite ms |"
+        "| size | bake s | bundle MB | blend MB | blend ms | blend GB/s | of read bw | of bundle read | gain map ms | gain map / blend | update ms | composite ms (pool) | serial ms | in place ms | random codes ms | memcpy ms | serial / memcpy | in place / memcpy | oracle ms | fps_out | p99 ms | dropped | lighting Hz | GPU update ms | GPU composite ms |"
     );
     println!(
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for (w, h) in sizes {
         let p = pipeline_of(w, h);
@@ -537,6 +539,20 @@ fn main() {
             )
             .expect("run")
         });
+        if let Some(r) = &live {
+            eprintln!(
+                "{w}x{h}: live {} in, {} out, dropped: camera source {}, compositor {}, sink {}; \
+                 {} lighting updates (p50 {:.1} ms), latency p99 {:.1} ms",
+                r.frames_in,
+                r.frames_out,
+                r.dropped.camera_source,
+                r.dropped.compositor,
+                r.dropped.sink,
+                r.lighting_updates,
+                r.lighting_ms.p50,
+                r.latency_ms.p99
+            );
+        }
         let row = Row {
             width: w,
             height: h,
@@ -571,12 +587,15 @@ fn main() {
             dropped: live
                 .as_ref()
                 .map(|r| r.dropped.camera_source + r.dropped.compositor + r.dropped.sink),
+            lighting_hz: live
+                .as_ref()
+                .map(|r| r.lighting_updates as f64 / run_seconds),
             gpu_update_ms,
             gpu_composite_ms,
         };
         let opt = |v: Option<f64>, d: usize| v.map_or("—".into(), |v| format!("{v:.d$}"));
         println!(
-            "| {w}×{h} | {:.0} | {:.0} | {:.1} | {:.2} | {:.1} | {:.0} % | {:.0} % | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}× | {:.1}× | {:.2} | {} | {} | {} | {} | {} |",
+            "| {w}×{h} | {:.0} | {:.0} | {:.1} | {:.2} | {:.1} | {:.0} % | {:.0} % | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}× | {:.1}× | {:.2} | {} | {} | {} | {} | {} | {} |",
             row.bake_s,
             row.bundle_bytes as f64 / 1e6,
             row.blend_bytes as f64 / 1e6,
@@ -598,6 +617,7 @@ fn main() {
             opt(row.fps_out, 2),
             opt(row.latency_p99_ms, 1),
             row.dropped.map_or("—".into(), |d| d.to_string()),
+            opt(row.lighting_hz, 1),
             opt(row.gpu_update_ms, 1),
             opt(row.gpu_composite_ms, 2),
         );
