@@ -97,10 +97,8 @@ mod avx2_levels {
         let inf = _mm256_set1_ps(f32::INFINITY);
         let abs = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
         let min_s = _mm256_set1_ps(MIN_UNSHADOWED);
-        let max_gain = _mm256_set1_ps(MAX_GAIN);
-        let (lo, hi) = table.unit();
-        let (lo, hi) = (_mm256_set1_ps(lo), _mm256_set1_ps(hi));
         let consts = Quantize::new(table);
+        let (max_gain, (lo, hi)) = (consts.max_gain, consts.unit);
         for (b, chunk) in slots.chunks_exact(8).enumerate() {
             let mut r = [0.0f32; 24];
             let mut unit = true;

@@ -4,18 +4,19 @@
 //! its traced cells: hundreds of rays), so what depends on `o` alone is computed once: each face
 //! plane's distance `h − n·o`, the sphere's or torus's centre relative to `o`, the bounding box
 //! relative to `o`. A ray then costs only what depends on its direction: its inverse once for all
-//! parts ([`RayDir`]), the box test, and one dot product and one division per face plane where the
-//! reference, [`PartOccluder::occludes_ray`], takes two of each (and out at the first plane that
-//! leaves the outer polytope empty). The box test stays first: most rays that reach a part miss
-//! its box (86 % of a floor point's rays in the seat's direction range), and it is cheaper than
-//! any solid.
+//! parts ([`RayDir`]), the box test, and one dot product per face plane where the reference,
+//! [`PartOccluder::occludes_ray`], takes two (both share the solids' tests themselves). The box
+//! test stays first: it is cheaper than any solid and turns away the rays that pass the part by
+//! (a version that skipped it for boxes and spheres was slower).
 //!
 //! The answers are the reference's: where the solids settle a ray they are right by the margin
 //! argument of the parent module whatever rounding the two orders of operations differ by (≈ 10⁻¹⁶
 //! of a ray parameter against a margin of 2.5·10⁻⁵ m), and where they do not the part's triangles
 //! decide, as there. `tests/occluder.rs` checks the two against the triangles ray by ray.
 
-use super::{PartOccluder, SHELL_MARGIN, Shell, Verdict, torus_verdict};
+use super::{
+    PartOccluder, Shell, Verdict, meets_box_relative, planes_verdict, sphere_verdict, torus_verdict,
+};
 use glam::{DVec3, Vec3};
 
 /// Face planes held inline per origin; a part with more takes the reference's solids per ray.
@@ -120,20 +121,9 @@ impl PartFrom<'_> {
                 let Shell::Planes(planes) = &self.part.shell else {
                     unreachable!("prepared from the part's planes")
                 };
-                planes_verdict(planes, &dist[..planes.len()], d)
+                planes_verdict(planes.iter().zip(&dist).map(|(&(n, _), &h)| (n, h)), d)
             }
-            ShellFrom::Spheres { oc, inner, outer } => {
-                let along = oc.dot(d) / d.length_squared();
-                // Nearest point of the ray (t ≥ 0) to the centre, relative to the centre.
-                let near = (d * along.max(0.0) - oc).length();
-                if near <= inner {
-                    Verdict::Blocked
-                } else if near > outer {
-                    Verdict::Clear
-                } else {
-                    Verdict::Unknown
-                }
-            }
+            ShellFrom::Spheres { oc, inner, outer } => sphere_verdict(oc, d, inner, outer),
             ShellFrom::Torus { q } => {
                 let Shell::Torus {
                     axis,
@@ -156,60 +146,8 @@ impl PartFrom<'_> {
         }
     }
 
-    /// The bounding box's slab test, relative to the origin (the reference's
-    /// [`ShadowRay::meets_box`](super::ShadowRay)).
+    /// The bounding box's slab test, relative to the origin.
     fn meets_box(&self, d: DVec3, inv: DVec3) -> bool {
-        let (mut enter, mut exit) = (0.0f64, f64::INFINITY);
-        for k in 0..3 {
-            if d[k] == 0.0 {
-                if self.lo[k] > 0.0 || self.hi[k] < 0.0 {
-                    return false;
-                }
-                continue;
-            }
-            let (a, b) = (self.lo[k] * inv[k], self.hi[k] * inv[k]);
-            enter = enter.max(a.min(b));
-            exit = exit.min(a.max(b));
-        }
-        enter <= exit
-    }
-}
-
-/// Cyrus–Beck on `t ∈ (0, ∞)` against the inner and outer polytopes at once, each plane's
-/// distance from the origin given (`dist[i] = h_i − n_i·o`): one division per plane, and out as
-/// soon as the outer polytope is missed (the inner one, inside it, is then missed too).
-fn planes_verdict(planes: &[(DVec3, f64)], dist: &[f64], d: DVec3) -> Verdict {
-    let (mut enter, mut exit) = ([0.0f64; 2], [f64::INFINITY; 2]);
-    for (&(n, _), &dist) in planes.iter().zip(dist) {
-        let den = n.dot(d);
-        let (inner, outer) = (dist - SHELL_MARGIN, dist + SHELL_MARGIN);
-        // A ray moving less than 10⁻³⁰⁸ of its length along `n` is parallel to the plane for
-        // every `t` a scene holds (and `1/den` would overflow).
-        if den.abs() < f64::MIN_POSITIVE {
-            if inner < 0.0 {
-                exit[0] = f64::NEG_INFINITY;
-            }
-            if outer < 0.0 {
-                return Verdict::Clear;
-            }
-            continue;
-        }
-        let inv = 1.0 / den;
-        let (t_in, t_out) = (inner * inv, outer * inv);
-        if den < 0.0 {
-            enter[0] = enter[0].max(t_in);
-            enter[1] = enter[1].max(t_out);
-        } else {
-            exit[0] = exit[0].min(t_in);
-            exit[1] = exit[1].min(t_out);
-        }
-        if enter[1] > exit[1] {
-            return Verdict::Clear;
-        }
-    }
-    if enter[0] <= exit[0] {
-        Verdict::Blocked
-    } else {
-        Verdict::Unknown
+        meets_box_relative(self.lo, self.hi, d, inv)
     }
 }

@@ -215,48 +215,13 @@ impl PartOccluder {
         match &self.shell {
             Shell::None => Verdict::Unknown,
             Shell::Planes(planes) => {
-                // Cyrus–Beck on t ∈ (0, ∞) against both shifted polytopes at once.
-                let (mut enter, mut exit) = ([0.0f64; 2], [f64::INFINITY; 2]);
-                for &(n, h) in planes {
-                    let (den, dist) = (n.dot(d), h - n.dot(o));
-                    for (k, slack) in [(0, -SHELL_MARGIN), (1, SHELL_MARGIN)] {
-                        let num = dist + slack;
-                        if den == 0.0 {
-                            if num < 0.0 {
-                                exit[k] = f64::NEG_INFINITY;
-                            }
-                        } else if den < 0.0 {
-                            enter[k] = enter[k].max(num / den);
-                        } else {
-                            exit[k] = exit[k].min(num / den);
-                        }
-                    }
-                }
-                if enter[0] <= exit[0] {
-                    Verdict::Blocked
-                } else if enter[1] > exit[1] {
-                    Verdict::Clear
-                } else {
-                    Verdict::Unknown
-                }
+                planes_verdict(planes.iter().map(|&(n, h)| (n, h - n.dot(o))), d)
             }
             &Shell::Spheres {
                 centre,
                 inner,
                 outer,
-            } => {
-                let oc = centre - o;
-                let along = oc.dot(d) / d.length_squared();
-                // Nearest point of the ray (t ≥ 0) to the centre.
-                let near = (o + d * along.max(0.0)).distance(centre);
-                if near <= inner {
-                    Verdict::Blocked
-                } else if near > outer {
-                    Verdict::Clear
-                } else {
-                    Verdict::Unknown
-                }
-            }
+            } => sphere_verdict(centre - o, d, inner, outer),
             &Shell::Torus {
                 centre,
                 axis,
@@ -525,21 +490,77 @@ impl ShadowRay {
     /// Whether the ray meets the box `[lo, hi]` (slabs; an axis the ray runs along must hold
     /// the origin).
     fn meets_box(&self, lo: DVec3, hi: DVec3) -> bool {
-        let (mut enter, mut exit) = (0.0f64, f64::INFINITY);
-        for k in 0..3 {
-            if self.d[k] == 0.0 {
-                if self.o[k] < lo[k] || self.o[k] > hi[k] {
-                    return false;
-                }
-                continue;
-            }
-            let (a, b) = (
-                (lo[k] - self.o[k]) * self.inv[k],
-                (hi[k] - self.o[k]) * self.inv[k],
-            );
-            enter = enter.max(a.min(b));
-            exit = exit.min(a.max(b));
-        }
-        enter <= exit
+        meets_box_relative(lo - self.o, hi - self.o, self.d, self.inv)
     }
+}
+
+/// Cyrus–Beck on `t ∈ (0, ∞)` against the inner and outer polytopes at once, from each face
+/// plane's outward normal `n` and distance from the origin `h − n·o`: one division per plane, and
+/// out as soon as the outer polytope is missed (the inner one, inside it, is then missed too).
+fn planes_verdict(planes: impl Iterator<Item = (DVec3, f64)>, d: DVec3) -> Verdict {
+    let (mut enter, mut exit) = ([0.0f64; 2], [f64::INFINITY; 2]);
+    for (n, dist) in planes {
+        let den = n.dot(d);
+        let (inner, outer) = (dist - SHELL_MARGIN, dist + SHELL_MARGIN);
+        // A ray moving less than 10⁻³⁰⁸ of its length along `n` is parallel to the plane for
+        // every `t` a scene holds (and `1/den` would overflow).
+        if den.abs() < f64::MIN_POSITIVE {
+            if inner < 0.0 {
+                exit[0] = f64::NEG_INFINITY;
+            }
+            if outer < 0.0 {
+                return Verdict::Clear;
+            }
+            continue;
+        }
+        let inv = 1.0 / den;
+        let (t_in, t_out) = (inner * inv, outer * inv);
+        if den < 0.0 {
+            enter[0] = enter[0].max(t_in);
+            enter[1] = enter[1].max(t_out);
+        } else {
+            exit[0] = exit[0].min(t_in);
+            exit[1] = exit[1].min(t_out);
+        }
+        if enter[1] > exit[1] {
+            return Verdict::Clear;
+        }
+    }
+    if enter[0] <= exit[0] {
+        Verdict::Blocked
+    } else {
+        Verdict::Unknown
+    }
+}
+
+/// The spheres' verdict on the ray `o + t·d` from `oc = centre − o`: the nearest point of the ray
+/// (`t ≥ 0`) to the centre inside the inner sphere, outside the outer one, or between.
+fn sphere_verdict(oc: DVec3, d: DVec3, inner: f64, outer: f64) -> Verdict {
+    let along = oc.dot(d) / d.length_squared();
+    let near = (d * along.max(0.0) - oc).length();
+    if near <= inner {
+        Verdict::Blocked
+    } else if near > outer {
+        Verdict::Clear
+    } else {
+        Verdict::Unknown
+    }
+}
+
+/// Whether the ray `o + t·d`, `t ≥ 0`, meets the box `[lo, hi]` given relative to `o` (slabs, with
+/// `inv = 1/d`; an axis the ray runs along must hold the origin).
+fn meets_box_relative(lo: DVec3, hi: DVec3, d: DVec3, inv: DVec3) -> bool {
+    let (mut enter, mut exit) = (0.0f64, f64::INFINITY);
+    for k in 0..3 {
+        if d[k] == 0.0 {
+            if lo[k] > 0.0 || hi[k] < 0.0 {
+                return false;
+            }
+            continue;
+        }
+        let (a, b) = (lo[k] * inv[k], hi[k] * inv[k]);
+        enter = enter.max(a.min(b));
+        exit = exit.min(a.max(b));
+    }
+    enter <= exit
 }
