@@ -37,6 +37,7 @@ pub mod inverse;
 pub mod io;
 pub mod lens;
 pub mod light;
+pub mod near;
 pub mod pipeline;
 pub mod probe;
 pub mod prune;

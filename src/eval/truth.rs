@@ -26,6 +26,11 @@
 //! reflected by its diffuse lobe only: a path tracer's glossy bounces are not built (the bake
 //! refuses glossy parts, so no bounce comparison has one).
 //!
+//! **Near sources** ([`Quadrature::with_near`], [`crate::near::Patch`]): a lamp at a finite
+//! distance adds `Σ L ∫ V max(0, n·ω) dω` over its area, exactly by Lambert's contour formula
+//! where no occluder's cone reaches it, else on `4^levels` sub-triangles each exact and visible
+//! or not by the segment to its centroid.
+//!
 //! Small bright disks ([`Environment::disks`]: the sun, lamps) are not put on the grid — a grid cell
 //! would turn a 0.53° sun into a point light at the cell's centre, moved by up to half a cell. Each
 //! disk is integrated on its own, on [`DISK_SAMPLES`] stratified directions over the disk, each
@@ -33,6 +38,7 @@
 
 use crate::dome::{Domain, Dome, DomeSpec};
 use crate::env::Environment;
+use crate::near::{Patch, projected_solid_angle};
 use crate::scene::{Camera, Scene, SurfaceKind, SurfacePoint, reflectance};
 use crate::transport::bounce::cosine_direction;
 use glam::{DVec2, DVec3, Vec3};
@@ -68,6 +74,8 @@ pub struct Quadrature {
     disk_directions: Vec<DVec3>,
     disk_weights: Vec<DVec3>,
     ground_unoccluded: DVec3,
+    /// Near sources ([`Quadrature::with_near`]): each patch and its sub-triangles.
+    near: Vec<(Patch, Vec<Patch>)>,
 }
 
 impl Quadrature {
@@ -113,9 +121,69 @@ impl Quadrature {
             disk_directions,
             disk_weights,
             ground_unoccluded: DVec3::ZERO,
+            near: Vec::new(),
         };
         q.ground_unoccluded = q.unoccluded(DVec3::Z);
         Ok(q)
+    }
+
+    /// Light `patches` (near sources, [`crate::near`]) beside the distant light: each is integrated
+    /// exactly where no occluder's cone reaches it ([`crate::near::projected_solid_angle`]), else
+    /// on its `4^levels` sub-triangles, each exact and visible or not by the ray to its centroid
+    /// (a segment: the ray stops at the patch). None of the bake's sampling is used.
+    pub fn with_near(mut self, patches: &[Patch], levels: u32) -> Self {
+        self.near = patches.iter().map(|p| (*p, p.subdivided(levels))).collect();
+        self
+    }
+
+    /// `Σ_patches L ∫ V f max(0, n·ω) dω` at `p` over the near sources, `f(ω)` the reflectance
+    /// (`1` for irradiance).
+    fn near_light(
+        &self,
+        scene: &Scene,
+        p: &SurfacePoint,
+        with_object: bool,
+        f: impl Fn(DVec3) -> DVec3,
+    ) -> DVec3 {
+        if self.near.is_empty() {
+            return DVec3::ZERO;
+        }
+        let n = p.normal.as_dvec3();
+        let origin = p.ray_origin();
+        let o = origin.as_dvec3();
+        let cones = scene.occluder_cones(p);
+        let ground = f64::from(scene.ground().0);
+        let mut sum = DVec3::ZERO;
+        for (patch, pieces) in &self.near {
+            let cone = patch.cone_from(o);
+            let meets = |k: &crate::scene::Cone| {
+                k.axis.angle_between(cone.axis) <= k.half_angle + cone.half_angle
+            };
+            let may_block = cones.real.iter().any(meets)
+                || (with_object && cones.object.iter().any(meets))
+                || (cones.ground_below && patch.corners.iter().any(|c| c.z < ground));
+            let whole = [*patch];
+            let parts: &[Patch] = if may_block { pieces } else { &whole };
+            for piece in parts {
+                let psa = projected_solid_angle(o, n, &piece.corners);
+                if psa <= 0.0 {
+                    continue;
+                }
+                let to = piece.centroid() - o;
+                let r = to.length();
+                let d = to / r;
+                if may_block {
+                    let (df, t_max) = (d.as_vec3(), r as f32);
+                    if scene.blocked_by_real_within(origin, df, t_max)
+                        || (with_object && scene.blocked_by_object_within(origin, df, t_max))
+                    {
+                        continue;
+                    }
+                }
+                sum += piece.radiance * f(d) * psa;
+            }
+        }
+        sum
     }
 
     /// Irradiance on an unoccluded face looking up (`n = +z`): `Σ_k L̄_k max(0, ω_k·z) ΔΩ` plus the
@@ -207,7 +275,9 @@ impl Quadrature {
             }
             sum += *w * reflectance(p.albedo, spec, n, d, wo) * c;
         }
-        sum
+        sum + self.near_light(scene, p, with_object, |d| {
+            reflectance(p.albedo, spec, n, d, wo)
+        })
     }
 
     /// Irradiance / π at `p` (multiply by albedo for radiance), with or without the object as occluder.
@@ -250,7 +320,9 @@ impl Quadrature {
                 blocked += *w * c;
             }
         }
-        (total - blocked).max(DVec3::ZERO) * FRAC_1_PI
+        ((total - blocked).max(DVec3::ZERO)
+            + self.near_light(scene, p, with_object, |_| DVec3::ONE))
+            * FRAC_1_PI
     }
 }
 

@@ -448,6 +448,19 @@ impl Scene {
         }
     }
 
+    /// Whether the real scene (ground, proxies) blocks the segment `origin + t·dir`,
+    /// `t ∈ (0, t_max)`: the visibility of a near source's point at distance `t_max`
+    /// ([`crate::near`]).
+    pub fn blocked_by_real_within(&self, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
+        self.ground_hit(origin, dir).is_some_and(|t| t < t_max)
+            || self.proxies.closest(origin, dir, t_max).is_some()
+    }
+
+    /// Whether the virtual object blocks the segment `origin + t·dir`, `t ∈ (0, t_max)`.
+    pub fn blocked_by_object_within(&self, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
+        self.object.closest(origin, dir, t_max).is_some()
+    }
+
     /// Whether the virtual object blocks direction `dir` at `origin` (the extra term in `O_i`).
     pub fn blocked_by_object(&self, origin: Vec3, dir: Vec3) -> bool {
         self.object.occludes(origin, dir)

@@ -34,3 +34,4 @@ pub use detect::{SunDetector, SunRule, SunSighting};
 pub use frames::{SunFrames, unshadowed_at};
 pub use live::{SunLight, SunSettings, SunTracer};
 pub use orient::{AzimuthFit, OrientError, fit_probe_azimuth};
+pub use region_hits::RegionHits;

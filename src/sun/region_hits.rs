@@ -1,5 +1,6 @@
 //! Where each pixel of a bundle's region looks: found once per trace, shared by a disk's direct
-//! frames (`frames.rs`) and its bounced light (`bounced.rs`).
+//! frames (`frames.rs`) and its bounced light (`bounced.rs`), and a near source's frames
+//! ([`crate::near::NearFrames`]).
 
 use crate::bundle::Bundle;
 use crate::scene::{Camera, Scene, SurfacePoint};
@@ -9,7 +10,7 @@ use rayon::prelude::*;
 /// The surface point each pixel of a bundle's region sees through the camera (`None`: its ray
 /// hits nothing), in the region's storage order: what a disk's direct and bounced frames are
 /// both computed at, found once.
-pub(super) struct RegionHits {
+pub struct RegionHits {
     /// Object pixels.
     pub object: Vec<Option<SurfacePoint>>,
     /// Influence pixels.
@@ -17,7 +18,8 @@ pub(super) struct RegionHits {
 }
 
 impl RegionHits {
-    pub(super) fn new(camera: &Camera, scene: &Scene, bundle: &Bundle) -> Self {
+    /// The surface points of `bundle`'s region as `camera` sees `scene` (the object included).
+    pub fn new(camera: &Camera, scene: &Scene, bundle: &Bundle) -> Self {
         let origin = camera.position.as_vec3();
         let w = camera.size().0;
         let hit = |&pixel: &u32| {

@@ -1,0 +1,32 @@
+//! Near light (paper §2.1): area sources at a finite distance — a room's lamps, a lit wall —
+//! beside the dome's distant cells.
+//!
+//! A distant source is a direction: its light is the same at every point of the scene. A near
+//! one is a surface: the light it sends to a point `p` with normal `n` depends on where `p` is,
+//! through the directions and the inverse square of the distances to the source's points `q`
+//! (normal `n_q`, `ω = (q − p)/r`, `r = |q − p|`):
+//!
+//! ```text
+//! T(p) = (1/π) ∫_patch V(p, q) max(0, n·ω) |n_q·ω| / r² dA_q        (dω = |n_q·ω| dA_q / r²)
+//! ```
+//!
+//! the transport of a [`Patch`] of unit radiance, in the bake's convention (a Lambertian point of
+//! albedo `ρ` under patches of radiance `L_i` has radiance `ρ Σ_i L_i T_i`, as under cells).
+//! Patches are triangles — the faces of a room mesh, whose winding a reconstruction does not
+//! know — and emit from both faces (`|n_q·ω|`).
+//!
+//! Two estimators, which share nothing but the geometry:
+//! - [`polygon`]: the exact unoccluded integral by Lambert's contour formula (the polygon clipped
+//!   to the point's hemisphere); with [`Patch::subdivided`], the truth renderer's: sub-triangles
+//!   each exact, shadowed by the visibility of their centroid.
+//! - [`Patch::transport`]: the bake's, stratified samples over the patch's area, each traced;
+//!   [`NearFrames`] holds it for every pixel of a bundle's region, added to the blend's sums
+//!   beside the dome's cells as a sun's disk is.
+
+pub mod frames;
+pub mod patch;
+pub mod polygon;
+
+pub use frames::NearFrames;
+pub use patch::{NearTransport, Patch};
+pub use polygon::{clip_to_hemisphere, projected_solid_angle};
