@@ -22,11 +22,16 @@
 //! - [`Patch::transport`]: the bake's, stratified samples over the patch's area, each traced;
 //!   [`NearFrames`] holds it for every pixel of a bundle's region, added to the blend's sums
 //!   beside the dome's cells as a sun's disk is.
+//!
+//! [`RadianceMap`] gives each patch its radiance from a probe frame: the probe's pixels that see
+//! it from where the probe stands.
 
 pub mod frames;
+pub mod map;
 pub mod patch;
 pub mod polygon;
 
 pub use frames::NearFrames;
+pub use map::{RadianceMap, first_patch};
 pub use patch::{NearTransport, Patch};
 pub use polygon::{clip_to_hemisphere, projected_solid_angle};

@@ -6,7 +6,7 @@
 mod probe;
 mod sensor;
 
-pub use probe::render_probe;
+pub use probe::{render_probe, render_probe_near};
 pub use sensor::{
     BRACKET, FrameNoise, PHOTON_NOISE, READ_NOISE, Sensor, bracketed_hdr, expose_to_srgb8,
 };
