@@ -5,15 +5,14 @@
 
 mod common;
 
-use glam::{DVec3, Vec3};
+use glam::DVec3;
 use relight::calib::load_probe;
 use relight::config::Pipeline;
 use relight::demo::small_shadows_text;
 use relight::env::Environment;
+use relight::eval::near::{NearRow, NearSampling, PROBE_POSITION, measure, synthetic_room};
 use relight::eval::synth::render_probe_near;
-use relight::eval::truth::{Quadrature, render_with};
-use relight::near::{NearFrames, Patch, RadianceMap};
-use relight::probe::{ProbeFrame, ProbeSampler};
+use relight::near::{Patch, RadianceMap};
 use std::path::Path;
 
 /// No light from beyond the room.
@@ -30,142 +29,103 @@ fn quad(a: DVec3, b: DVec3, c: DVec3, d: DVec3, l: DVec3) -> [Patch; 2] {
     [Patch::new(a, b, c, l), Patch::new(a, c, d, l)]
 }
 
-/// A closed room around the small shadows scene (4 × 4.8 m, 2.5 m high; the floor is the scene's
-/// ground): four walls of different colours, a ceiling, and two 20 cm lamps 1.3 and 1.6 m up,
-/// 1.0–1.1 m from the stool.
-fn room() -> Vec<Patch> {
-    let (x0, x1, y0, y1, z1) = (-2.0, 2.0, -2.6, 2.2, 2.5);
-    let c = |x: f64, y: f64, z: f64| DVec3::new(x, y, z);
-    let mut out = Vec::new();
-    out.extend(quad(
-        c(x0, y0, 0.0),
-        c(x1, y0, 0.0),
-        c(x1, y0, z1),
-        c(x0, y0, z1),
-        DVec3::new(0.30, 0.28, 0.25),
-    ));
-    out.extend(quad(
-        c(x0, y1, 0.0),
-        c(x1, y1, 0.0),
-        c(x1, y1, z1),
-        c(x0, y1, z1),
-        DVec3::new(0.20, 0.30, 0.45),
-    ));
-    out.extend(quad(
-        c(x0, y0, 0.0),
-        c(x0, y1, 0.0),
-        c(x0, y1, z1),
-        c(x0, y0, z1),
-        DVec3::new(0.45, 0.30, 0.20),
-    ));
-    out.extend(quad(
-        c(x1, y0, 0.0),
-        c(x1, y1, 0.0),
-        c(x1, y1, z1),
-        c(x1, y0, z1),
-        DVec3::new(0.25, 0.35, 0.25),
-    ));
-    out.extend(quad(
-        c(x0, y0, z1),
-        c(x1, y0, z1),
-        c(x1, y1, z1),
-        c(x0, y1, z1),
-        DVec3::splat(0.5),
-    ));
-    for (centre, l) in [
-        (c(0.8, 0.5, 1.6), DVec3::new(40.0, 36.0, 30.0)),
-        (c(-0.9, -0.6, 1.3), DVec3::new(30.0, 30.0, 34.0)),
-    ] {
-        let h = 0.1;
-        out.extend(quad(
-            centre + c(-h, -h, 0.0),
-            centre + c(h, -h, 0.0),
-            centre + c(h, h, 0.0),
-            centre + c(-h, h, 0.0),
-            l,
-        ));
-    }
-    out
-}
-
 #[test]
-fn a_room_lit_through_its_radiance_map_matches_the_truth_where_the_distant_probe_does_not() {
-    // The probe (the demo's 512² upward fisheye) stands 0.8 m up, 0.6 m from the stool; the
-    // camera frame is the small shadows scene's. Three lights of the same probe frame, each
-    // blended with the bundle and scored against the truth renderer lit by the room's patches
-    // (4³ exact sub-triangles each):
-    // - `distant`: the probe frame sampled on the dome's 400 cells (every pixel at infinity);
-    // - `map`: each patch's radiance from the pixels that see it (`RadianceMap`), its frames
-    //   (`NearFrames`, 8² samples a pixel) beside the dome, which gets the pixels beyond the map
-    //   (none: the room is closed).
-    // Measured: map 0.96 % / 0.53 % (object / shadow ratio), distant 47.3 % / 9.45 %. The bounds:
-    // the map at most 2× what was measured (the object's is then the 2 %), the distant
-    // model at least 3× worse in both (the goal).
-    let p = Pipeline::from_str(&small_shadows_text(), Path::new("tests/near-map.toml")).unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let bundle = common::baked(&p, dir.path(), "near-map.bundle");
+fn the_map_gives_each_patch_of_the_room_its_radiance() {
+    // The synthetic room of `relight bench near` (walls, ceiling, two 20 cm lamps) seen by the
+    // demo's 512² upward fisheye 0.8 m up. Each patch's radiance is what it emits: the probe's
+    // pixels along its edges also see the patch beside it, and the map unmixes them by their
+    // footprints' fractions on 4² rays (the probe frame is rendered on 2² others): measured at
+    // most 0.64 % off for the lamps (a 20 cm lamp is 8 pixels across here, ringed by ceiling;
+    // 6.5 % with each pixel given to the patch its centre sees) and 1.2 % for the walls (the one
+    // behind a lamp); bounds 2× those.
     let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
-    let patches = room();
-    let position = DVec3::new(0.35, 0.55, 0.8);
-    let probe = render_probe_near(&Dark, &patches, &calib, position, 2);
-    let q = Quadrature::new(&Dark, relight::dome::Domain::UpperHemisphere, 64)
-        .unwrap()
-        .with_near(&patches, 3);
-    let truth = render_with(&p.camera, &p.scene, &q, &|_| {});
-    let sampler = ProbeSampler::new(&calib, &p.dome);
-    let sample = |frame: &[f32]| {
-        sampler
-            .sample(&ProbeFrame::Linear {
-                width: calib.lens.width,
-                height: calib.lens.height,
-                data: frame,
-            })
-            .unwrap()
-            .radiance
-    };
-    let distant = common::blend_all(&bundle, &sample(&probe));
-    let distant = relight::eval::accuracy::accuracy(&bundle, &distant, &truth);
-
-    let map = RadianceMap::new(patches.clone(), &calib, position);
+    let patches = synthetic_room();
+    let probe = render_probe_near(&Dark, &patches, &calib, PROBE_POSITION, 2);
+    let map = RadianceMap::new(patches.clone(), &calib, PROBE_POSITION);
     assert_eq!(map.unseen(), 0, "the probe sees every patch of the room");
     let radiance = map.radiance(&probe);
-    // Each patch's radiance is what it emits: the probe's pixels along its edges also see the
-    // patch beside it, and the map unmixes them by their footprints' fractions on 4² rays (the
-    // probe frame was rendered on 2² others): measured at most 0.64 % off for the lamps (a 20 cm
-    // lamp is 8 pixels across here, ringed by ceiling; 6.5 % with each pixel given to the patch
-    // its centre sees) and 1.2 % for the walls (the one behind a lamp); bounds 2× those.
     for (i, (got, patch)) in radiance.iter().zip(&patches).enumerate() {
         let rel = ((*got - patch.radiance).abs() / patch.radiance).max_element();
         let bound = if i >= 10 { 0.013 } else { 0.025 };
         eprintln!("patch {i}: {:.1} pixels, {rel:.2e} off", map.coverage(i));
         assert!(rel < bound, "patch {i}: {got} vs {}", patch.radiance);
     }
-    let beyond = sample(&map.beyond(&probe));
+    let beyond = map.beyond(&probe);
     assert!(
-        beyond.iter().all(|r| *r == Vec3::ZERO),
-        "a closed room leaves the dome dark"
+        beyond.iter().all(|v| *v == 0.0),
+        "a closed room leaves nothing beyond the map"
     );
-    let mut sums = common::blend_all(&bundle, &beyond);
-    for (k, (patch, l)) in patches.iter().zip(&radiance).enumerate() {
-        NearFrames::render(&p.camera, &p.scene, &bundle, patch, 8, k as u64)
-            .add_to(l.as_vec3(), &mut sums);
+}
+
+#[test]
+fn a_room_lit_through_its_radiance_map_matches_the_truth_where_the_distant_probe_does_not() {
+    // `relight bench near --quick --offsets 0,1`: the small shadows scene (160×120) in the
+    // synthetic room, the probe frame lighting it two ways, each blended with the bundle and
+    // scored against the truth renderer lit by the room's patches (4³ exact sub-triangles
+    // each): `distant` (the frame on the dome's 400 cells, every pixel at infinity) and `map`
+    // (each patch's radiance from the frame through the map, its frames at 8² samples a pixel
+    // beside the dome). Then the object moved 1 m across the room (the probe staying).
+    // Measured: at 0 m map 0.96 % / 0.53 % (object / shadow ratio), distant 47.3 % / 9.45 %;
+    // at 1 m map 1.72 % / 0.70 % (the frames' 8² samples of a lamp now 0.8 m away: 0.55 % /
+    // 0.31 % at 16²), distant 64.1 % / 11.6 %. The bounds: the map's object within the issue's
+    // 2 % and both its errors within 2× of what was measured; the distant model at least 3×
+    // worse in both (the goal), and its object error grows as the object moves away
+    // from the probe while the map's stays within its sampling noise.
+    let p = Pipeline::from_str(&small_shadows_text(), Path::new("tests/near-map.toml")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let bundle = common::baked(&p, dir.path(), "near-map.bundle");
+    let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
+    let room = synthetic_room();
+    let sampling = NearSampling {
+        side: 8,
+        truth_levels: 3,
+    };
+    let rows: Vec<[NearRow; 2]> = [0.0, 1.0]
+        .map(|x| {
+            measure(
+                &p,
+                &bundle,
+                &calib,
+                (&room, PROBE_POSITION),
+                DVec3::new(x, 0.0, 0.0),
+                sampling,
+                &|_| {},
+            )
+        })
+        .into();
+    for [distant, map] in &rows {
+        eprintln!(
+            "moved {:.1} m: map {:.2} % / {:.2} %, distant {:.2} % / {:.2} % (object / shadow ratio)",
+            map.offset_m,
+            100.0 * map.rel_rmse_object,
+            100.0 * map.rel_rmse_shadow,
+            100.0 * distant.rel_rmse_object,
+            100.0 * distant.rel_rmse_shadow
+        );
+        assert_eq!(
+            (distant.model.as_str(), map.model.as_str()),
+            ("distant", "map")
+        );
+        assert!(map.rel_rmse_object < 0.02, "{map:?}");
+        assert!(
+            distant.rel_rmse_object > 3.0 * map.rel_rmse_object
+                && distant.rel_rmse_shadow > 3.0 * map.rel_rmse_shadow,
+            "map {map:?}, distant {distant:?}"
+        );
+        assert_eq!(map.sources, distant.sources + room.len());
     }
-    let mapped = relight::eval::accuracy::accuracy(&bundle, &sums, &truth);
-    eprintln!(
-        "a room of near patches: map {:.2} % / {:.2} %, distant {:.2} % / {:.2} % (object / shadow ratio)",
-        100.0 * mapped.rel_rmse_object,
-        100.0 * mapped.rel_rmse_shadow,
-        100.0 * distant.rel_rmse_object,
-        100.0 * distant.rel_rmse_shadow
+    let ([d0, m0], [d1, m1]) = (&rows[0], &rows[1]);
+    assert!(
+        m0.rel_rmse_object < 0.0192 && m0.rel_rmse_shadow < 0.0106,
+        "{m0:?}"
     );
     assert!(
-        mapped.rel_rmse_object < 0.02 && mapped.rel_rmse_shadow < 0.011,
-        "{mapped:?}"
+        m1.rel_rmse_object < 0.02 && m1.rel_rmse_shadow < 0.014,
+        "{m1:?}"
     );
     assert!(
-        distant.rel_rmse_object > 3.0 * mapped.rel_rmse_object
-            && distant.rel_rmse_shadow > 3.0 * mapped.rel_rmse_shadow,
-        "map {mapped:?}, distant {distant:?}"
+        d1.rel_rmse_object > 1.2 * d0.rel_rmse_object,
+        "{d0:?} {d1:?}"
     );
 }
 

@@ -9,6 +9,7 @@ mod demo;
 mod flicker;
 mod harmonics;
 mod inspect;
+mod near;
 mod pose;
 mod progress;
 mod run;
@@ -325,6 +326,13 @@ enum BenchCommand {
     /// shadows and on the object, its response to a step of the sky's light, and the camera's
     /// own noise through the composite. Bakes on first use; --quick on the 160x120 demo.
     Flicker(flicker::FlickerArgs),
+    /// Near light (paper §2.1): a room's lamps and walls as patches at a finite distance, each
+    /// patch's radiance from the probe frame through the radiance map, against the distant model
+    /// of the same frame (every probe pixel at infinity), with the object moved across the room;
+    /// object and shadow-ratio error against the truth renderer's near sources, the patches'
+    /// trace time and bytes beside the bundle's. The synthetic room around the shadows scene;
+    /// --quick at 160x120.
+    Near(near::NearArgs),
     /// Camera pose from a checkerboard against the known pose, on frames the truth renderer draws
     /// with the board on the ground: board sizes, distances, sensor noise and blur.
     Pose(pose::BenchPoseArgs),
@@ -534,6 +542,7 @@ fn bench(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Harmonics(args) => harmonics::run(&args).map(|_| ()),
         BenchCommand::Flicker(args) => flicker::run(&args).map(|_| ()),
         BenchCommand::Pose(args) => pose::bench(&args).map(|_| ()),
+        BenchCommand::Near(args) => near::run(&args).map(|_| ()),
     }
 }
 

@@ -9,6 +9,7 @@ pub mod bounces;
 pub mod demo;
 pub mod flicker;
 pub mod harmonics;
+pub mod near;
 pub mod pose;
 pub mod rig;
 pub mod shadows;
