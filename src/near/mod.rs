@@ -24,14 +24,17 @@
 //!   beside the dome's cells as a sun's disk is.
 //!
 //! [`RadianceMap`] gives each patch its radiance from a probe frame: the probe's pixels that see
-//! it from where the probe stands.
+//! it from where the probe stands. [`locate_lamps`] finds a room's lamps in space from two probe
+//! views ([`triangulate`]).
 
 pub mod frames;
 pub mod map;
 pub mod patch;
 pub mod polygon;
+pub mod triangulate;
 
 pub use frames::NearFrames;
 pub use map::{RadianceMap, first_patch};
 pub use patch::{NearTransport, Patch};
 pub use polygon::{clip_to_hemisphere, projected_solid_angle};
+pub use triangulate::{LampFix, LocateError, locate_lamps, triangulate};
