@@ -10,7 +10,10 @@ use relight::calib::load_probe;
 use relight::config::Pipeline;
 use relight::demo::small_shadows_text;
 use relight::env::Environment;
-use relight::eval::near::{NearRow, NearSampling, PROBE_POSITION, measure, synthetic_room};
+use relight::eval::near::{
+    NearRow, NearSampling, PROBE_POSITION, SYNTHETIC_LAMP_PATCHES, TwoViews, measure,
+    synthetic_room,
+};
 use relight::eval::synth::render_probe_near;
 use relight::near::{Patch, RadianceMap};
 use std::path::Path;
@@ -79,8 +82,12 @@ fn a_room_lit_through_its_radiance_map_matches_the_truth_where_the_distant_probe
     let sampling = NearSampling {
         side: 8,
         truth_levels: 3,
+        two_views: Some(TwoViews {
+            step: DVec3::new(0.5, 0.0, 0.0),
+            lamp_patches: SYNTHETIC_LAMP_PATCHES,
+        }),
     };
-    let rows: Vec<[NearRow; 2]> = [0.0, 1.0]
+    let rows: Vec<Vec<NearRow>> = [0.0, 1.0]
         .map(|x| {
             measure(
                 &p,
@@ -93,7 +100,25 @@ fn a_room_lit_through_its_radiance_map_matches_the_truth_where_the_distant_probe
             )
         })
         .into();
-    for [distant, map] in &rows {
+    for r in &rows {
+        let [distant, map, located] = &r[..] else {
+            panic!("three rows: {r:?}")
+        };
+        assert_eq!(located.model, "map-located");
+        // Located from two views 0.5 m apart: the lamps 1.4 cm off, the object 3.2–3.4 % and
+        // the shadow ratio 0.8–1.0 % from the truth (the lamps' shape and orientation are
+        // guessed: a horizontal square of the area the probe saw); bounds 2× those, and still
+        // 3× better than the distant model.
+        assert!(located.lamp_error_m < 0.028, "{located:?}");
+        assert!(
+            located.rel_rmse_object < 0.068 && located.rel_rmse_shadow < 0.02,
+            "{located:?}"
+        );
+        assert!(
+            distant.rel_rmse_object > 3.0 * located.rel_rmse_object
+                && distant.rel_rmse_shadow > 3.0 * located.rel_rmse_shadow,
+            "{located:?}"
+        );
         eprintln!(
             "moved {:.1} m: map {:.2} % / {:.2} %, distant {:.2} % / {:.2} % (object / shadow ratio)",
             map.offset_m,
@@ -114,7 +139,7 @@ fn a_room_lit_through_its_radiance_map_matches_the_truth_where_the_distant_probe
         );
         assert_eq!(map.sources, distant.sources + room.len());
     }
-    let ([d0, m0], [d1, m1]) = (&rows[0], &rows[1]);
+    let (d0, m0, d1, m1) = (&rows[0][0], &rows[0][1], &rows[1][0], &rows[1][1]);
     assert!(
         m0.rel_rmse_object < 0.0192 && m0.rel_rmse_shadow < 0.0106,
         "{m0:?}"

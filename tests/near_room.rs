@@ -40,13 +40,7 @@ fn room_with_small_lamps() -> Vec<relight::near::Patch> {
 fn locate(a: DVec3, b: DVec3, told_b: DVec3, sigma: f64) -> Vec<LampFix> {
     let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
     let room = room_with_small_lamps();
-    // A lamp 80× its surroundings: the sun's rule for contrast (100×) would pass it over, and
-    // its blob threshold (10⁻³ of the peak, for a sun 10⁵× the sky) would flood the ceiling.
-    let rule = SunRule {
-        min_contrast: 20.0,
-        blob_fraction: 0.05,
-        ..SunRule::default()
-    };
+    let rule = SunRule::lamps();
     let detector = SunDetector::new(&calib, rule);
     let views: Vec<_> = [(a, a, 1u64), (b, told_b, 2)]
         .into_iter()

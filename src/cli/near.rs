@@ -6,7 +6,10 @@ use super::progress;
 use anyhow::Context;
 use relight::config::Pipeline;
 use relight::demo::{SHADOWS_PIPELINE, small_shadows_text};
-use relight::eval::near::{NearRow, NearSampling, PROBE_POSITION, measure, synthetic_room};
+use relight::eval::near::{
+    NearRow, NearSampling, PROBE_POSITION, SYNTHETIC_LAMP_PATCHES, TwoViews, measure,
+    synthetic_room,
+};
 use std::path::{Path, PathBuf};
 
 /// What `relight bench near` was asked.
@@ -25,6 +28,10 @@ pub struct NearArgs {
     /// Midpoint subdivisions of each patch in the truth renderer (4^N exact sub-triangles).
     #[arg(long, default_value_t = 3)]
     pub truth_levels: u32,
+    /// The second probe view's offset along +x (m) from which the `map-located` row finds the
+    /// lamps in space (with the first view); 0: no such row.
+    #[arg(long, default_value_t = 0.5)]
+    pub second_view: f64,
     /// Write the rows as a JSON list of objects.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
@@ -39,6 +46,12 @@ pub fn run(args: &NearArgs) -> anyhow::Result<Vec<NearRow>> {
                 "--offsets {o}: expected 0..=1.5 m (the object and its camera stay inside the room)"
             );
         }
+    }
+    if !(-1.5..=1.5).contains(&args.second_view) {
+        anyhow::bail!(
+            "--second-view {}: expected -1.5..=1.5 m (the probe stays inside the room)",
+            args.second_view
+        );
     }
     if args.truth_levels > 6 {
         anyhow::bail!("--truth-levels {}: expected 0..=6", args.truth_levels);
@@ -55,6 +68,10 @@ pub fn run(args: &NearArgs) -> anyhow::Result<Vec<NearRow>> {
     let sampling = NearSampling {
         side: args.samples,
         truth_levels: args.truth_levels,
+        two_views: (args.second_view != 0.0).then_some(TwoViews {
+            step: glam::DVec3::new(args.second_view, 0.0, 0.0),
+            lamp_patches: SYNTHETIC_LAMP_PATCHES,
+        }),
     };
     let (_, h) = p.camera.size();
     let mut rows = Vec::new();
@@ -73,7 +90,7 @@ pub fn run(args: &NearArgs) -> anyhow::Result<Vec<NearRow>> {
         rows.extend(pair);
     }
     println!(
-        "{:<8} {:>7} {:>8} {:>8} {:>8} {:>10} {:>8} {:>10} {:>10} {:>7}",
+        "{:<12} {:>7} {:>8} {:>8} {:>8} {:>10} {:>8} {:>10} {:>10} {:>7} {:>9}",
         "model",
         "moved",
         "object",
@@ -83,11 +100,12 @@ pub fn run(args: &NearArgs) -> anyhow::Result<Vec<NearRow>> {
         "trace s",
         "near MB",
         "bundle MB",
-        "unseen"
+        "unseen",
+        "lamp err"
     );
     for r in &rows {
         println!(
-            "{:<8} {:>6.2}m {:>7.2}% {:>7.2}% {:>8} {:>10.2} {:>8.2} {:>10.1} {:>10.1} {:>7}",
+            "{:<12} {:>6.2}m {:>7.2}% {:>7.2}% {:>8} {:>10.2} {:>8.2} {:>10.1} {:>10.1} {:>7} {:>8.3}m",
             r.model,
             r.offset_m,
             100.0 * r.rel_rmse_object,
@@ -97,7 +115,8 @@ pub fn run(args: &NearArgs) -> anyhow::Result<Vec<NearRow>> {
             r.trace_s,
             r.near_bytes as f64 / 1e6,
             r.bundle_bytes as f64 / 1e6,
-            r.unseen
+            r.unseen,
+            r.lamp_error_m
         );
     }
     if let Some(j) = &args.json {

@@ -8,7 +8,10 @@
 //! - `distant`: the frame sampled on the dome's cells, as relight does without a map (every
 //!   probe pixel a direction at infinity);
 //! - `map`: each patch's radiance from the frame ([`RadianceMap::radiance`]) times its frames
-//!   ([`NearFrames`]) beside the dome, which gets the frame's pixels beyond the map.
+//!   ([`NearFrames`]) beside the dome, which gets the frame's pixels beyond the map;
+//! - `map-located` (with [`TwoViews`]): the same, but the lamps are not given: they are found
+//!   in space from this frame and a second one taken `step` away ([`locate_lamps`]), each a
+//!   horizontal square of the area the probe saw, beside the room's given surfaces.
 //!
 //! Moving the object across the room is the room and the probe moved the other way (the camera
 //! stays on the object): each row's `offset_m`.
@@ -20,9 +23,10 @@ use crate::config::Pipeline;
 use crate::env::Environment;
 use crate::eval::accuracy::accuracy;
 use crate::eval::synth::render_probe_near;
-use crate::eval::truth::{Quadrature, render_with};
-use crate::near::{NearFrames, Patch, RadianceMap};
+use crate::eval::truth::{Quadrature, TruthImages, render_with};
+use crate::near::{NearFrames, Patch, RadianceMap, locate_lamps};
 use crate::probe::{ProbeFrame, ProbeSampler};
+use crate::sun::{SunDetector, SunRule};
 use glam::{DVec3, Vec3};
 use serde::Serialize;
 use std::time::Instant;
@@ -51,6 +55,19 @@ pub struct NearRow {
     pub bundle_bytes: u64,
     /// Patches the probe does not see (filled from neighbours).
     pub unseen: usize,
+    /// `map-located`: the largest distance from a true lamp's centre to the nearest located one
+    /// (m); 0 otherwise.
+    pub lamp_error_m: f64,
+}
+
+/// The lamps located from two probe views instead of given (`map-located` rows).
+#[derive(Debug, Clone, Copy)]
+pub struct TwoViews {
+    /// The second view's position, from the first (m).
+    pub step: DVec3,
+    /// The room's last patches that are lamps, two triangles (a parallelogram) each: they are
+    /// left out of the map and located instead.
+    pub lamp_patches: usize,
 }
 
 /// No light from beyond the room.
@@ -107,6 +124,9 @@ pub fn synthetic_room() -> Vec<Patch> {
     out
 }
 
+/// The synthetic room's lamps: its last patches, two triangles each.
+pub const SYNTHETIC_LAMP_PATCHES: usize = 4;
+
 /// Where the probe stands in the synthetic room: 0.8 m up, 0.6 m from the stool.
 pub const PROBE_POSITION: DVec3 = DVec3::new(0.35, 0.55, 0.8);
 
@@ -118,6 +138,8 @@ pub struct NearSampling {
     pub side: u32,
     /// Midpoint subdivisions of each patch for the truth.
     pub truth_levels: u32,
+    /// Also the `map-located` row.
+    pub two_views: Option<TwoViews>,
 }
 
 /// The `distant` and `map` rows of `room` (probe at `probe_at`) moved by `−offset` (the object
@@ -130,7 +152,7 @@ pub fn measure(
     offset: DVec3,
     sampling: NearSampling,
     progress: &(dyn Fn(u64) + Sync),
-) -> [NearRow; 2] {
+) -> Vec<NearRow> {
     let room: Vec<Patch> = room
         .iter()
         .map(|t| Patch {
@@ -168,6 +190,7 @@ pub fn measure(
         near_bytes: 0,
         bundle_bytes: bytes,
         unseen: 0,
+        lamp_error_m: 0.0,
     };
     // Distant: the frame on the dome.
     let t0 = Instant::now();
@@ -177,18 +200,101 @@ pub fn measure(
     let distant_ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut distant = row("distant", accuracy(bundle, &sums, &truth));
     distant.update_ms = distant_ms;
-    // Map: the patches' frames, traced once.
-    let map = RadianceMap::new(room.clone(), calib, probe_at);
+    let mut rows = vec![distant];
+    rows.push(through_map(
+        p,
+        bundle,
+        calib,
+        (&room, probe_at),
+        (&probe, &truth),
+        sampling,
+        "map",
+        &row,
+    ));
+    if let Some(two) = sampling.two_views {
+        let (given, lamps) = room.split_at(room.len() - two.lamp_patches);
+        let centres: Vec<DVec3> = lamps
+            .chunks(2)
+            .map(|q| q.iter().map(Patch::centroid).sum::<DVec3>() / q.len() as f64)
+            .collect();
+        let second = render_probe_near(&Dark, &room, calib, probe_at + two.step, 2);
+        let detector = SunDetector::new(calib, SunRule::lamps());
+        let mut rest = Vec::new();
+        let mut views = Vec::new();
+        for (frame, at) in [(&probe, probe_at), (&second, probe_at + two.step)] {
+            let found = detector.detect_all(frame, 2 * centres.len().max(1), &mut rest);
+            views.push((found.into_iter().map(|s| s.sun).collect(), at));
+        }
+        let fixes = locate_lamps(&views).expect("two views from different positions");
+        let mut mapped: Vec<Patch> = given.to_vec();
+        for f in &fixes {
+            // A horizontal square of the disk's area the probe saw.
+            let h = 0.5 * f.radius_m * std::f64::consts::PI.sqrt();
+            let c = |x: f64, y: f64| f.position + DVec3::new(x, y, 0.0);
+            let l = f.radiance;
+            mapped.push(Patch::new(c(-h, -h), c(h, -h), c(h, h), l));
+            mapped.push(Patch::new(c(-h, -h), c(h, h), c(-h, h), l));
+        }
+        let mut located = through_map(
+            p,
+            bundle,
+            calib,
+            (&mapped, probe_at),
+            (&probe, &truth),
+            sampling,
+            "map-located",
+            &row,
+        );
+        located.lamp_error_m = centres
+            .iter()
+            .map(|c| {
+                fixes
+                    .iter()
+                    .map(|f| f.position.distance(*c))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max);
+        rows.push(located);
+    }
+    rows
+}
+
+/// The `model` row of lighting `probe` (taken at `probe_at`) through the map of `patches`: their
+/// frames traced once, each frame's radiances, the dome given what lies beyond the map.
+#[allow(clippy::too_many_arguments)]
+fn through_map(
+    p: &Pipeline,
+    bundle: &Bundle,
+    calib: &ProbeCalib,
+    (patches, probe_at): (&[Patch], DVec3),
+    (probe, truth): (&[f32], &TruthImages),
+    sampling: NearSampling,
+    model: &str,
+    row: &dyn Fn(&str, crate::eval::accuracy::Accuracy) -> NearRow,
+) -> NearRow {
+    let sampler = ProbeSampler::new(calib, &p.dome);
+    let sample = |data: &[f32]| {
+        sampler
+            .sample(&ProbeFrame::Linear {
+                width: calib.lens.width,
+                height: calib.lens.height,
+                data,
+            })
+            .expect("a frame of the probe's size")
+            .radiance
+    };
+    let kept: Vec<u32> = (0..bundle.sources() as u32).collect();
+    let map = RadianceMap::new(patches.to_vec(), calib, probe_at);
     let t0 = Instant::now();
-    let frames: Vec<NearFrames> = room
+    let frames: Vec<NearFrames> = patches
         .iter()
         .enumerate()
         .map(|(k, t)| NearFrames::render(&p.camera, &p.scene, bundle, t, sampling.side, k as u64))
         .collect();
     let trace_s = t0.elapsed().as_secs_f64();
     let t0 = Instant::now();
-    let radiance = map.radiance(&probe);
-    let beyond = sample(&map.beyond(&probe));
+    let radiance = map.radiance(probe);
+    let beyond = sample(&map.beyond(probe));
     let mut sums = BlendSums::default();
     blend_into(bundle, &beyond, &kept, &mut sums);
     let sources: Vec<(&NearFrames, Vec3)> = frames
@@ -198,14 +304,14 @@ pub fn measure(
         .collect();
     NearFrames::add_all(&sources, &mut sums);
     let map_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let mut mapped = row("map", accuracy(bundle, &sums, &truth));
-    mapped.sources += room.len();
-    mapped.update_ms = map_ms;
-    mapped.trace_s = trace_s;
-    mapped.near_bytes = frames
+    let mut out = row(model, accuracy(bundle, &sums, truth));
+    out.sources += patches.len();
+    out.update_ms = map_ms;
+    out.trace_s = trace_s;
+    out.near_bytes = frames
         .iter()
         .map(|f| 4 * (f.object.len() + f.unshadowed.len() + f.shadow.len()) as u64)
         .sum();
-    mapped.unseen = map.unseen();
-    [distant, mapped]
+    out.unseen = map.unseen();
+    out
 }

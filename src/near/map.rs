@@ -170,6 +170,11 @@ impl RadianceMap {
                 }
             }
         }
+        // A ridge of 10⁻⁹ of each diagonal: two patches the probe sees only together (the same
+        // fractions in every pixel) split their light evenly instead of failing the factor.
+        for c in 0..solved.len() {
+            gram[(c, c)] += 1e-9 * gram[(c, c)].max(f64::MIN_POSITIVE);
+        }
         Self {
             patches,
             position,

@@ -15,6 +15,9 @@ pub struct SunRule {
     /// Largest angular radius, degrees, of a source handled on its own: a larger one the dome's
     /// cells resolve (a 400-cell dome's cells are about 7° across, a 6400-cell one's 1.8°).
     pub max_radius_deg: f64,
+    /// The ring around the brightest pixel, degrees from it, whose median is the first guess of
+    /// the local sky: outside the source (a sun's 0.27°; a lamp a metre away is several degrees).
+    pub sky_ring_deg: [f64; 2],
 }
 
 impl Default for SunRule {
@@ -23,6 +26,22 @@ impl Default for SunRule {
             min_contrast: 100.0,
             blob_fraction: 1e-3,
             max_radius_deg: 4.0,
+            sky_ring_deg: [3.0, 6.0],
+        }
+    }
+}
+
+impl SunRule {
+    /// The rule for a room's lamps seen from a metre or two ([`crate::near::locate_lamps`]): a
+    /// lamp stands some 20–100× above the walls round it (a sun 10⁵× above its sky), so the
+    /// contrast is 20×, the blob the pixels above 5 % of the peak's excess (10⁻³ would flood the
+    /// ceiling), up to 10° in radius, the sky from a ring 11°–16° out.
+    pub fn lamps() -> Self {
+        Self {
+            min_contrast: 20.0,
+            blob_fraction: 0.05,
+            max_radius_deg: 10.0,
+            sky_ring_deg: [11.0, 16.0],
         }
     }
 }
@@ -92,7 +111,7 @@ impl SunDetector {
     ///
     /// The source's pixels are those connected to the brightest whose excess over the sky is at
     /// least [`SunRule::blob_fraction`] of its; the sky is the per-channel median of a ring just
-    /// outside them (first around the brightest pixel, 3°–6°, then around the blob, from its
+    /// outside them (first around the brightest pixel, [`SunRule::sky_ring_deg`], then around the blob, from its
     /// radius + 1° to twice that + 2°).
     ///
     /// # Panics
@@ -139,9 +158,9 @@ impl SunDetector {
                 v[v.len() / 2]
             })
         };
-        let none = vec![false; n];
         let centre = self.directions[peak];
-        let sky = sky_around(centre, 3f64.to_radians(), 6f64.to_radians(), &none);
+        let [from, to] = self.rule.sky_ring_deg.map(f64::to_radians);
+        let sky = sky_around(centre, from, to, &vec![false; n]);
         let sky_y = luminance(sky);
         if peak_y < self.rule.min_contrast * sky_y.max(1e-30) {
             return None;
