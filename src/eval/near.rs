@@ -45,7 +45,7 @@ pub struct NearRow {
     /// Light sources blended: the dome's cells, and for `map` the patches beside them.
     pub sources: usize,
     /// Per lighting update: the probe frame to light (sampling, or the map's solve) and the
-    /// blend with the patches' frames added, ms.
+    /// blend with the patches' frames added, ms (the median of 7).
     pub update_ms: f64,
     /// Time to trace the patches' frames (once per scene), s; 0 for `distant`.
     pub trace_s: f64,
@@ -193,11 +193,11 @@ pub fn measure(
         lamp_error_m: 0.0,
     };
     // Distant: the frame on the dome.
-    let t0 = Instant::now();
-    let weights = sample(&probe);
     let mut sums = BlendSums::default();
-    blend_into(bundle, &weights, &kept, &mut sums);
-    let distant_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let distant_ms = median_ms(|| {
+        let weights = sample(&probe);
+        blend_into(bundle, &weights, &kept, &mut sums);
+    });
     let mut distant = row("distant", accuracy(bundle, &sums, &truth));
     distant.update_ms = distant_ms;
     let mut rows = vec![distant];
@@ -259,6 +259,22 @@ pub fn measure(
     rows
 }
 
+/// Updates timed per row; the median is reported.
+const TIMED_UPDATES: usize = 7;
+
+/// The median wall time of [`TIMED_UPDATES`] runs of `update`, ms.
+fn median_ms(mut update: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..TIMED_UPDATES)
+        .map(|_| {
+            let t0 = Instant::now();
+            update();
+            t0.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
 /// The `model` row of lighting `probe` (taken at `probe_at`) through the map of `patches`: their
 /// frames traced once, each frame's radiances, the dome given what lies beyond the map.
 #[allow(clippy::too_many_arguments)]
@@ -292,18 +308,18 @@ fn through_map(
         .map(|(k, t)| NearFrames::render(&p.camera, &p.scene, bundle, t, sampling.side, k as u64))
         .collect();
     let trace_s = t0.elapsed().as_secs_f64();
-    let t0 = Instant::now();
-    let radiance = map.radiance(probe);
-    let beyond = sample(&map.beyond(probe));
     let mut sums = BlendSums::default();
-    blend_into(bundle, &beyond, &kept, &mut sums);
-    let sources: Vec<(&NearFrames, Vec3)> = frames
-        .iter()
-        .zip(&radiance)
-        .map(|(f, l)| (f, l.as_vec3()))
-        .collect();
-    NearFrames::add_all(&sources, &mut sums);
-    let map_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let map_ms = median_ms(|| {
+        let radiance = map.radiance(probe);
+        let beyond = sample(&map.beyond(probe));
+        blend_into(bundle, &beyond, &kept, &mut sums);
+        let sources: Vec<(&NearFrames, Vec3)> = frames
+            .iter()
+            .zip(&radiance)
+            .map(|(f, l)| (f, l.as_vec3()))
+            .collect();
+        NearFrames::add_all(&sources, &mut sums);
+    });
     let mut out = row(model, accuracy(bundle, &sums, truth));
     out.sources += patches.len();
     out.update_ms = map_ms;

@@ -41,8 +41,9 @@ pub struct RadianceMap {
     patches: Vec<Patch>,
     position: DVec3,
     size: (u32, u32),
-    /// Per probe pixel wholly on patches, its fractions `(patch, f_pi)` (each row sums to 1).
-    rows: Vec<(u32, Vec<(u32, f64)>)>,
+    /// `F`'s entries over the seen patches, pixel by pixel: `(pixel, unknown, f_pi)`, the unknown
+    /// the patch's index among [`Self::solved`] (one flat array: a frame's pass reads it in order).
+    entries: Vec<(u32, u32, f32)>,
     /// Per patch, `Σ_p f_pi`: how many pixels' worth of the probe sees it.
     coverage: Vec<f64>,
     /// Per probe pixel, whether it sees past every patch (or is outside the lens).
@@ -175,11 +176,20 @@ impl RadianceMap {
         for c in 0..solved.len() {
             gram[(c, c)] += 1e-9 * gram[(c, c)].max(f64::MIN_POSITIVE);
         }
+        let entries = rows
+            .iter()
+            .flat_map(|(px, on)| {
+                on.iter()
+                    .filter(|&&(i, _)| column[i as usize] != usize::MAX)
+                    .map(|&(i, f)| (*px, column[i as usize] as u32, f as f32))
+                    .collect::<Vec<_>>()
+            })
+            .collect();
         Self {
             patches,
             position,
             size: (w, h),
-            rows,
+            entries,
             coverage,
             beyond,
             neighbours,
@@ -229,24 +239,15 @@ impl RadianceMap {
             f64::from(self.scale[2]),
         );
         let n = self.patches.len();
-        let mut column = vec![usize::MAX; n];
-        for (c, &i) in self.solved.iter().enumerate() {
-            column[i as usize] = c;
-        }
         let mut seen: Vec<Option<DVec3>> = vec![None; n];
         if let Some(factor) = &self.factor {
             // Fᵀv per channel, then (FᵀF)⁻¹ of it.
             let mut rhs = nalgebra::DMatrix::<f64>::zeros(self.solved.len(), 3);
-            for (px, on) in &self.rows {
-                let k = 3 * *px as usize;
-                let v = [linear[k], linear[k + 1], linear[k + 2]].map(f64::from);
-                for &(i, f) in on {
-                    let c = column[i as usize];
-                    if c != usize::MAX {
-                        for ch in 0..3 {
-                            rhs[(c, ch)] += f * v[ch];
-                        }
-                    }
+            for &(px, c, f) in &self.entries {
+                let k = 3 * px as usize;
+                let f = f64::from(f);
+                for ch in 0..3 {
+                    rhs[(c as usize, ch)] += f * f64::from(linear[k + ch]);
                 }
             }
             let l = factor.solve(&rhs);
