@@ -105,13 +105,13 @@ fn a_room_lit_through_its_radiance_map_matches_the_truth_where_the_distant_probe
             panic!("three rows: {r:?}")
         };
         assert_eq!(located.model, "map-located");
-        // Located from two views 0.5 m apart: the lamps 1.4 cm off, the object 3.2–3.4 % and
-        // the shadow ratio 0.8–1.0 % from the truth (the lamps' shape and orientation are
-        // guessed: a horizontal square of the area the probe saw); bounds 2× those, and still
-        // 3× better than the distant model.
+        // Located from two views 0.5 m apart: the lamps 1.4 cm off, the object 2.4 % (0 m) and
+        // 3.0 % (1 m), the shadow ratio 0.60 % and 0.80 % from the truth (a lamp's shape is
+        // guessed: a horizontal square of the area the two views saw); bounds 2× the worse, and
+        // still 3× better than the distant model.
         assert!(located.lamp_error_m < 0.028, "{located:?}");
         assert!(
-            located.rel_rmse_object < 0.068 && located.rel_rmse_shadow < 0.02,
+            located.rel_rmse_object < 0.061 && located.rel_rmse_shadow < 0.016,
             "{located:?}"
         );
         assert!(

@@ -11,7 +11,7 @@
 //!   ([`NearFrames`]) beside the dome, which gets the frame's pixels beyond the map;
 //! - `map-located` (with [`TwoViews`]): the same, but the lamps are not given: they are found
 //!   in space from this frame and a second one taken `step` away ([`locate_lamps`]), each a
-//!   horizontal square of the area the probe saw, beside the room's given surfaces.
+//!   horizontal square of the area the two views saw, beside the room's given surfaces.
 //!
 //! Moving the object across the room is the room and the probe moved the other way (the camera
 //! stays on the object): each row's `offset_m`.
@@ -221,15 +221,24 @@ pub fn measure(
         let detector = SunDetector::new(calib, SunRule::lamps());
         let mut rest = Vec::new();
         let mut views = Vec::new();
+        let mut sightings = Vec::new();
         for (frame, at) in [(&probe, probe_at), (&second, probe_at + two.step)] {
             let found = detector.detect_all(frame, 2 * centres.len().max(1), &mut rest);
-            views.push((found.into_iter().map(|s| s.sun).collect(), at));
+            views.push((found.iter().map(|s| s.sun).collect(), at));
+            sightings.push((found, frame, at));
         }
         let fixes = locate_lamps(&views).expect("two views from different positions");
         let mut mapped: Vec<Patch> = given.to_vec();
         for f in &fixes {
-            // A horizontal square of the disk's area the probe saw.
-            let h = 0.5 * f.radius_m * std::f64::consts::PI.sqrt();
+            // A horizontal square of the area both views saw (their mean).
+            let area = (0..2)
+                .map(|v| {
+                    let (found, frame, at) = &sightings[v];
+                    seen_area(&found[f.sources[v]], frame, calib, *at, f.position)
+                })
+                .sum::<f64>()
+                / 2.0;
+            let h = 0.5 * area.sqrt();
             let c = |x: f64, y: f64| f.position + DVec3::new(x, y, 0.0);
             let l = f.radiance;
             mapped.push(Patch::new(c(-h, -h), c(h, -h), c(h, h), l));
@@ -257,6 +266,42 @@ pub fn measure(
         rows.push(located);
     }
     rows
+}
+
+/// The area (m²) of a horizontal lamp at `lamp` that probe frame `frame`, taken at `at`, saw as
+/// `s`: the blob's solid angle `Ω = Σ_p f_p ω_p`, each pixel's fraction `f_p` of the lamp its
+/// luminance's excess over the local sky against the brightest pixel's, times `r² / |cos θ|`
+/// with `θ` the view's angle to the vertical.
+fn seen_area(
+    s: &crate::sun::SunSighting,
+    frame: &[f32],
+    calib: &ProbeCalib,
+    at: DVec3,
+    lamp: DVec3,
+) -> f64 {
+    let w = calib.lens.width;
+    let lum = |i: usize| {
+        f64::from(0.2126 * frame[3 * i] + 0.7152 * frame[3 * i + 1] + 0.0722 * frame[3 * i + 2])
+    };
+    let sky = f64::from(0.2126 * s.sky[0] + 0.7152 * s.sky[1] + 0.0722 * s.sky[2]);
+    let peak = s
+        .pixels
+        .iter()
+        .map(|&p| lum(p as usize))
+        .fold(0.0, f64::max);
+    if peak <= sky {
+        return 0.0;
+    }
+    let omega: f64 = s
+        .pixels
+        .iter()
+        .map(|&p| {
+            let f = ((lum(p as usize) - sky) / (peak - sky)).clamp(0.0, 1.0);
+            f * calib.lens.pixel_solid_angle(p % w, p / w)
+        })
+        .sum();
+    let to = lamp - at;
+    omega * to.length_squared() / (to.z.abs() / to.length()).max(1e-3)
 }
 
 /// Updates timed per row; the median is reported.

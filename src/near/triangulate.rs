@@ -30,6 +30,8 @@ pub struct LampFix {
     pub radius_m: f64,
     /// Its radiance (the first view's, camera units).
     pub radiance: DVec3,
+    /// Which source of each view it is (indices into the views' lists).
+    pub sources: [usize; 2],
 }
 
 /// Why lamps cannot be located.
@@ -89,7 +91,7 @@ pub fn locate_lamps(views: &[(Vec<Sun>, DVec3)]) -> Result<Vec<LampFix>, LocateE
     }
     let mut out = Vec::new();
     let mut taken = vec![false; lamps_b.len()];
-    for la in lamps_a {
+    for (i, la) in lamps_a.iter().enumerate() {
         let best = lamps_b
             .iter()
             .enumerate()
@@ -107,6 +109,7 @@ pub fn locate_lamps(views: &[(Vec<Sun>, DVec3)]) -> Result<Vec<LampFix>, LocateE
                 gap,
                 radius_m,
                 radiance: la.radiance,
+                sources: [i, j],
             });
         }
     }

@@ -111,8 +111,8 @@ impl SunDetector {
     ///
     /// The source's pixels are those connected to the brightest whose excess over the sky is at
     /// least [`SunRule::blob_fraction`] of its; the sky is the per-channel median of a ring just
-    /// outside them (first around the brightest pixel, [`SunRule::sky_ring_deg`], then around the blob, from its
-    /// radius + 1° to twice that + 2°).
+    /// outside them (first around the brightest pixel, [`SunRule::sky_ring_deg`], then around the
+    /// blob, from its radius + 1° to twice that + 2°).
     ///
     /// # Panics
     /// If `frame` is not 3 values per pixel of the calibration.
