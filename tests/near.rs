@@ -11,24 +11,12 @@ mod common;
 use glam::{DVec3, Vec3};
 use relight::config::Pipeline;
 use relight::demo::small_shadows_text;
-use relight::env::Environment;
+use relight::env::Dark;
 use relight::eval::truth::Quadrature;
 use relight::near::{Patch, projected_solid_angle};
-use relight::scene::{Scene, SurfaceKind, SurfacePoint};
+use relight::scene::{Scene, SurfacePoint};
 use std::f64::consts::{PI, TAU};
 use std::path::Path;
-
-fn ground_point(x: f64, y: f64) -> SurfacePoint {
-    SurfacePoint {
-        position: Vec3::new(x as f32, y as f32, 0.0),
-        normal: Vec3::Z,
-        geometric_normal: Vec3::Z,
-        albedo: Vec3::ONE,
-        specular: None,
-        kind: SurfaceKind::Ground,
-        t: 1.0,
-    }
-}
 
 /// The small shadows scene: the grey floor, the real post (12 × 12 × 60 cm at (−0.55, −0.35)), the
 /// virtual stool at the origin.
@@ -38,13 +26,11 @@ fn shadows_scene() -> Scene {
         .scene
 }
 
-/// No distant light at all: what the near sources alone give.
-struct Dark;
-
-impl Environment for Dark {
-    fn radiance(&self, _: DVec3) -> DVec3 {
-        DVec3::ZERO
-    }
+/// The truth renderer lit by `patches` alone, each on `4^levels` exact sub-triangles.
+fn near_truth(patches: &[Patch], levels: u32) -> Quadrature {
+    Quadrature::new(&Dark, relight::dome::Domain::UpperHemisphere, 64)
+        .unwrap()
+        .with_near(patches, levels)
 }
 
 /// A square lamp of side `s` centred on `c`, facing down (two triangles).
@@ -56,8 +42,7 @@ fn square_lamp(c: DVec3, s: f64, radiance: f64) -> [Patch; 2] {
         c + DVec3::new(h, h, 0.0),
         c + DVec3::new(-h, h, 0.0),
     );
-    let l = DVec3::splat(radiance);
-    [Patch::new(a, b, d, l), Patch::new(a, d, e, l)]
+    Patch::quad(a, b, d, e, DVec3::splat(radiance))
 }
 
 /// `∫ cos_p |cos_q| / r² dA` over `patch` by a `k × k` midpoint rule on the patch's own area
@@ -237,7 +222,7 @@ fn the_bake_estimate_delivers_a_lamps_power_to_the_floor() {
         let area = PI * (r1 * r1 - r0 * r0) / f64::from(sectors);
         for k in 0..sectors {
             let a = TAU * (f64::from(k) + 0.5) / f64::from(sectors);
-            let g = ground_point(centre.x + r * a.cos(), centre.y + r * a.sin());
+            let g = common::ground_point(centre.x + r * a.cos(), centre.y + r * a.sin());
             let t: f64 = lamp
                 .iter()
                 .map(|p| {
@@ -268,15 +253,13 @@ fn a_post_hides_a_small_lamp_where_similar_triangles_say() {
     let lamp = square_lamp(light, 0.02, 5.0);
     let post = DVec3::new(-0.55, -0.35, 0.3);
     let umbra = light + (post - light) * (light.z / (light.z - post.z));
-    let q = Quadrature::new(&Dark, relight::dome::Domain::UpperHemisphere, 64)
-        .unwrap()
-        .with_near(&lamp, 4);
+    let q = near_truth(&lamp, 4);
     let bake = |g: &SurfacePoint| -> f64 {
         lamp.iter()
             .map(|p| p.transport(&scene, g, 4, (1, 2), true).without_object * 5.0)
             .sum()
     };
-    let shadowed = ground_point(umbra.x, umbra.y);
+    let shadowed = common::ground_point(umbra.x, umbra.y);
     assert_eq!(
         bake(&shadowed),
         0.0,
@@ -289,7 +272,7 @@ fn a_post_hides_a_small_lamp_where_similar_triangles_say() {
     );
     // Sideways, across the shadow's line.
     let across = (post - light).cross(DVec3::Z).normalize() * 0.25;
-    let lit = ground_point(umbra.x + across.x, umbra.y + across.y);
+    let lit = common::ground_point(umbra.x + across.x, umbra.y + across.y);
     let exact: f64 = lamp
         .iter()
         .map(|p| p.unoccluded_transport(lit.ray_origin().as_dvec3(), DVec3::Z) * 5.0)
@@ -329,7 +312,7 @@ fn a_lamp_between_the_point_and_the_post_is_not_hidden_by_it() {
     let scene = shadows_scene();
     let light = DVec3::new(-0.30, -0.35, 0.3);
     let lamp = square_lamp(light, 0.02, 1.0);
-    let g = ground_point(0.2, -0.35);
+    let g = common::ground_point(0.2, -0.35);
     let o = g.ray_origin();
     let beyond = (light - o.as_dvec3()).normalize().as_vec3();
     assert!(
@@ -344,9 +327,7 @@ fn a_lamp_between_the_point_and_the_post_is_not_hidden_by_it() {
         .iter()
         .map(|p| p.transport(&scene, &g, 4, (1, 9), true).with_object)
         .sum();
-    let q = Quadrature::new(&Dark, relight::dome::Domain::UpperHemisphere, 64)
-        .unwrap()
-        .with_near(&lamp, 4);
+    let q = near_truth(&lamp, 4);
     let truth = q.shade(&scene, &g, true).y;
     eprintln!(
         "lamp before the post: bake {:e}, truth {:e} relative",
@@ -377,15 +358,13 @@ fn the_bake_and_the_truth_agree_in_a_lamps_penumbra() {
     let lamp = square_lamp(light, 0.4, 1.0);
     let post = DVec3::new(-0.55, -0.35, 0.55);
     let centre = light + (post - light) * (light.z / (light.z - post.z));
-    let q = Quadrature::new(&Dark, relight::dome::Domain::UpperHemisphere, 64)
-        .unwrap()
-        .with_near(&lamp, 5);
+    let q = near_truth(&lamp, 5);
     let across = (post - light).cross(DVec3::Z).normalize();
     let (mut worst, mut mean, mut partial) = (0.0f64, 0.0, 0);
     let steps = 41;
     for s in 0..steps {
         let x = -0.4 + 0.8 * f64::from(s) / f64::from(steps - 1);
-        let g = ground_point(centre.x + across.x * x, centre.y + across.y * x);
+        let g = common::ground_point(centre.x + across.x * x, centre.y + across.y * x);
         let (mut with, mut without) = (0.0, 0.0);
         for (i, p) in lamp.iter().enumerate() {
             let t = p.transport(&scene, &g, 16, (3, (s * 2 + i as u32).into()), true);
@@ -432,9 +411,7 @@ fn a_lamps_frames_beside_the_blend_match_the_truth_where_a_distant_disk_does_not
     let light = DVec3::new(0.3, -0.5, 1.3);
     let radiance = 6.0;
     let lamp = square_lamp(light, 0.3, radiance);
-    let q = Quadrature::new(&Dark, relight::dome::Domain::UpperHemisphere, 64)
-        .unwrap()
-        .with_near(&lamp, 4);
+    let q = near_truth(&lamp, 4);
     let truth = relight::eval::truth::render_with(&p.camera, &p.scene, &q, &|_| {});
     let dark = vec![Vec3::ZERO; bundle.sources()];
     let mut near = common::blend_all(&bundle, &dark);

@@ -9,7 +9,7 @@ use glam::DVec3;
 use relight::calib::load_probe;
 use relight::config::Pipeline;
 use relight::demo::small_shadows_text;
-use relight::env::Environment;
+use relight::env::Dark;
 use relight::eval::near::{
     NearRow, NearSampling, PROBE_POSITION, SYNTHETIC_LAMP_PATCHES, TwoViews, measure,
     synthetic_room,
@@ -18,20 +18,6 @@ use relight::eval::synth::render_probe_near;
 use relight::near::{Patch, RadianceMap};
 use std::path::Path;
 
-/// No light from beyond the room.
-struct Dark;
-
-impl Environment for Dark {
-    fn radiance(&self, _: DVec3) -> DVec3 {
-        DVec3::ZERO
-    }
-}
-
-/// The two triangles of the quad `a b c d` (corners in order), of radiance `l`.
-fn quad(a: DVec3, b: DVec3, c: DVec3, d: DVec3, l: DVec3) -> [Patch; 2] {
-    [Patch::new(a, b, c, l), Patch::new(a, c, d, l)]
-}
-
 #[test]
 fn the_map_gives_each_patch_of_the_room_its_radiance() {
     // The synthetic room of `relight bench near` (walls, ceiling, two 20 cm lamps) seen by the
@@ -39,7 +25,7 @@ fn the_map_gives_each_patch_of_the_room_its_radiance() {
     // pixels along its edges also see the patch beside it, and the map unmixes them by their
     // footprints' fractions on 4² rays (the probe frame is rendered on 2² others): measured at
     // most 0.64 % off for the lamps (a 20 cm lamp is 8 pixels across here, ringed by ceiling;
-    // 6.5 % with each pixel given to the patch its centre sees) and 1.2 % for the walls (the one
+    // 6.5 % in a first version that gave each pixel to the patch its centre sees) and 1.2 % for the walls (the one
     // behind a lamp); bounds 2× those.
     let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
     let patches = synthetic_room();
@@ -162,7 +148,7 @@ fn a_patch_the_probe_cannot_see_takes_its_neighbours_light() {
     let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
     let z = 2.5;
     let c = |x: f64, y: f64, z: f64| DVec3::new(x, y, z);
-    let mut patches = quad(
+    let mut patches = Patch::quad(
         c(-2.0, -2.0, z),
         c(2.0, -2.0, z),
         c(2.0, 2.0, z),

@@ -4,20 +4,12 @@
 
 use glam::DVec3;
 use relight::calib::load_probe;
-use relight::env::Environment;
+use relight::env::Dark;
 use relight::eval::near::synthetic_room;
 use relight::eval::synth::render_probe_near;
 use relight::near::{LampFix, LocateError, locate_lamps};
 use relight::sun::{SunDetector, SunRule};
 use std::path::Path;
-
-struct Dark;
-
-impl Environment for Dark {
-    fn radiance(&self, _: DVec3) -> DVec3 {
-        DVec3::ZERO
-    }
-}
 
 /// The true lamp centres of the synthetic room (patches 10–13, two squares).
 const LAMPS: [DVec3; 2] = [DVec3::new(0.8, 0.5, 1.6), DVec3::new(-0.9, -0.6, 1.3)];

@@ -7,20 +7,7 @@ use glam::{DVec3, Vec3};
 use relight::dome::{Domain, Dome, DomeSpec};
 use relight::env::{Environment, ProceduralSky};
 use relight::eval::truth::Quadrature;
-use relight::scene::{SurfaceKind, SurfacePoint};
 use std::f64::consts::FRAC_1_PI;
-
-fn ground_point(x: f32, y: f32) -> SurfacePoint {
-    SurfacePoint {
-        position: Vec3::new(x, y, 0.0),
-        normal: Vec3::Z,
-        geometric_normal: Vec3::Z,
-        albedo: Vec3::ONE,
-        specular: None,
-        kind: SurfaceKind::Ground,
-        t: 1.0,
-    }
-}
 
 /// `∫_disk L max(0, n·ω) dω` for a disk wholly above the plane: the mean direction over a spherical
 /// cap of radius `r` is its axis times `(1 + cos r)/2`.
@@ -34,7 +21,7 @@ fn lamps_light_the_open_floor_as_their_closed_form() {
     let env = ProceduralSky::parse("room:20").unwrap();
     let q = Quadrature::new(&env, Domain::UpperHemisphere, 16_384).unwrap();
     // Far from the stool nothing occludes: sky by a finer independent quadrature, lamps in closed form.
-    let got = q.shade(&p.scene, &ground_point(40.0, -30.0), true);
+    let got = q.shade(&p.scene, &common::ground_point(40.0, -30.0), true);
     let fine = Dome::new(DomeSpec {
         cells: 1 << 18,
         domain: Domain::UpperHemisphere,
@@ -75,7 +62,7 @@ fn an_object_between_a_point_and_a_lamp_takes_the_whole_lamp() {
     let ball = DVec3::new(0.06, 0.03, 0.555);
     let t = ball.z / floor_lamp.direction.z;
     let at = ball - floor_lamp.direction * t;
-    let pt = ground_point(at.x as f32, at.y as f32);
+    let pt = common::ground_point(at.x as f32, at.y as f32);
     let without = q.shade(&p.scene, &pt, false);
     let with = q.shade(&p.scene, &pt, true);
     let lamp = disk_irradiance(&floor_lamp, DVec3::Z) * FRAC_1_PI;
@@ -103,7 +90,7 @@ fn a_glossy_point_reflects_the_sky_through_its_brdf() {
     }
     .build()
     .unwrap();
-    let mut point = ground_point(40.0, -30.0);
+    let mut point = common::ground_point(40.0, -30.0);
     point.albedo = Vec3::new(0.5, 0.4, 0.3);
     point.specular = Some(lobe);
     let fine = Dome::new(DomeSpec {
@@ -157,7 +144,7 @@ fn a_shaded_glossy_point_under_the_sun_matches_an_independent_sum() {
     let omega = fine.partition().cell_solid_angle();
     // Points under and beside the seat, seen from the camera's side.
     for (x, y) in [(0.05f32, 0.05f32), (-0.3, 0.25)] {
-        let mut point = ground_point(x, y);
+        let mut point = common::ground_point(x, y);
         point.albedo = Vec3::new(0.5, 0.4, 0.3);
         point.specular = Some(lobe);
         let wo = (p.camera.position - point.position.as_dvec3()).normalize();

@@ -3,6 +3,8 @@
 //! [`reference`](mod@reference) is the plain loop, the oracle every fast path is tested against; [`tiled`] is the
 //! CPU fast path.
 
+use glam::Vec3;
+
 pub mod ambient;
 pub mod kernel;
 pub mod reference;
@@ -37,6 +39,62 @@ impl BlendSums {
                 let s = self.object[k];
                 [albedo[0] * s[0], albedo[1] * s[1], albedo[2] * s[2]]
             }
+        }
+    }
+
+    /// `self += Σ_s L_s · T_s` for sources that are not planes of the bundle (a sun's disk, a
+    /// near patch): `scalar` gives each source's transport on the three sets (object,
+    /// unshadowed, shadow) and its radiance, `rgb` a per-channel transport (a disk's bounced
+    /// light, `L_s ⊙ I_s`). One pass over each set however many sources, in parallel over chunks
+    /// of pixels; per pixel the scalar sources are added in order, then the RGB ones. A scalar
+    /// plane all zero in a chunk (outside a source's shadow, most of the shadow set) is read, not
+    /// added.
+    ///
+    /// # Panics
+    /// If a source's plane is not of its set's length (frames of another bundle).
+    pub fn add_sources(
+        &mut self,
+        scalar: &[([&[f32]; 3], Vec3)],
+        rgb: &[([&[[f32; 3]]; 3], Vec3)],
+    ) {
+        let sets = [&mut self.object, &mut self.unshadowed, &mut self.shadow];
+        for (k, set) in sets.into_iter().enumerate() {
+            for (t, _) in scalar {
+                assert_eq!(t[k].len(), set.len(), "a blend of this bundle");
+            }
+            for (t, _) in rgb {
+                assert_eq!(t[k].len(), set.len(), "a blend of this bundle");
+            }
+            if scalar.is_empty() && rgb.is_empty() {
+                continue;
+            }
+            // At 640×480 three sets of 0.3 M pixels, a blend's worth of one frame (one thread
+            // took 2–5 ms per source).
+            const CHUNK: usize = 8192;
+            use rayon::prelude::*;
+            set.par_chunks_mut(CHUNK).enumerate().for_each(|(c, s)| {
+                let (at, len) = (c * CHUNK, s.len());
+                for (t, l) in scalar {
+                    let t = &t[k][at..at + len];
+                    if t.iter().all(|&t| t == 0.0) {
+                        continue;
+                    }
+                    let l = l.to_array();
+                    for (s, &t) in s.iter_mut().zip(t) {
+                        s[0] += l[0] * t;
+                        s[1] += l[1] * t;
+                        s[2] += l[2] * t;
+                    }
+                }
+                for (t, l) in rgb {
+                    let (l, t) = (l.to_array(), &t[k][at..at + len]);
+                    for (s, t) in s.iter_mut().zip(t) {
+                        for c in 0..3 {
+                            s[c] += l[c] * t[c];
+                        }
+                    }
+                }
+            });
         }
     }
 }

@@ -118,6 +118,19 @@ pub fn outputs(json: Option<&Path>, out: Option<&Path>) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Write a bench's rows to `--json FILE` as pretty JSON, creating its folder.
+///
+/// # Errors
+/// The path and what failed.
+pub fn write_json<T: serde::Serialize + ?Sized>(path: &Path, rows: &T) -> anyhow::Result<()> {
+    use anyhow::Context;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    std::fs::write(path, serde_json::to_string_pretty(rows)?)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
 /// `file` is an EXR of the camera's `size` (an albedo map, as `relight albedo` writes): its header
 /// read, its pixels left for the solver.
 ///

@@ -3,7 +3,6 @@
 
 use super::bake::cached_bundle;
 use super::progress;
-use anyhow::Context;
 use relight::config::Pipeline;
 use relight::demo::{SHADOWS_PIPELINE, small_shadows_text};
 use relight::eval::near::{
@@ -120,11 +119,7 @@ pub fn run(args: &NearArgs) -> anyhow::Result<Vec<NearRow>> {
         );
     }
     if let Some(j) = &args.json {
-        if let Some(dir) = j.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
-        std::fs::write(j, serde_json::to_string_pretty(&rows)?)
-            .with_context(|| format!("writing {}", j.display()))?;
+        super::check::write_json(j, &rows)?;
         eprintln!("wrote {}", j.display());
     }
     Ok(rows)

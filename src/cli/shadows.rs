@@ -2,7 +2,6 @@
 
 use super::bake::cached_bundle;
 use super::progress;
-use anyhow::Context;
 use relight::calib::{DEMO_PROBE, parse_probe};
 use relight::config::Pipeline;
 use relight::demo::{SHADOWS_PIPELINE, small_shadows_text};
@@ -142,11 +141,7 @@ pub fn run(args: &ShadowsArgs) -> anyhow::Result<Vec<ShadowRow>> {
         all.extend(r);
     }
     if let Some(j) = &args.json {
-        if let Some(dir) = j.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
-        std::fs::write(j, serde_json::to_string_pretty(&all)?)
-            .with_context(|| format!("writing {}", j.display()))?;
+        super::check::write_json(j, &all)?;
         eprintln!("wrote {}", j.display());
     }
     Ok(all)

@@ -246,11 +246,7 @@ fn write_rows(args: &TradeArgs, rows: &[Row]) -> anyhow::Result<()> {
     let svg_path = args.out.join("trade.svg");
     plot::write_svg(&svg_path, rows)?;
     if let Some(j) = &args.json {
-        if let Some(dir) = j.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
-        std::fs::write(j, serde_json::to_string_pretty(rows)?)
-            .with_context(|| format!("writing {}", j.display()))?;
+        super::check::write_json(j, rows)?;
     }
     eprintln!(
         "wrote {} and {}{}",

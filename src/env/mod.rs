@@ -47,6 +47,16 @@ pub trait Environment: Sync {
     }
 }
 
+/// No distant light at all: what a closed room's near sources ([`crate::near`]) are lit beside.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Dark;
+
+impl Environment for Dark {
+    fn radiance(&self, _: DVec3) -> DVec3 {
+        DVec3::ZERO
+    }
+}
+
 /// An environment without its small bright disks ([`Environment::radiance_without_disks`]):
 /// the sky that a grid averages while the disks are integrated apart.
 pub struct WithoutDisks<'a>(pub &'a dyn Environment);

@@ -19,8 +19,9 @@
 use crate::blend::{BlendSums, tiled::blend_into};
 use crate::bundle::Bundle;
 use crate::calib::ProbeCalib;
+use crate::color::luminance;
 use crate::config::Pipeline;
-use crate::env::Environment;
+use crate::env::Dark;
 use crate::eval::accuracy::accuracy;
 use crate::eval::synth::render_probe_near;
 use crate::eval::truth::{Quadrature, TruthImages, render_with};
@@ -70,20 +71,6 @@ pub struct TwoViews {
     pub lamp_patches: usize,
 }
 
-/// No light from beyond the room.
-struct Dark;
-
-impl Environment for Dark {
-    fn radiance(&self, _: DVec3) -> DVec3 {
-        DVec3::ZERO
-    }
-}
-
-/// The two triangles of the quad `a b c d` (corners in order), of radiance `l`.
-fn quad(a: DVec3, b: DVec3, c: DVec3, d: DVec3, l: DVec3) -> [Patch; 2] {
-    [Patch::new(a, b, c, l), Patch::new(a, c, d, l)]
-}
-
 /// The synthetic room around the shadows scene (`pipelines/shadows.toml`): 4 × 4.8 m, 2.5 m
 /// high (the floor is the scene's ground), four walls of different colours, a ceiling, and two
 /// 20 cm lamps facing down 1.3 and 1.6 m up, 1.0–1.1 m from the stool (patches 10–13).
@@ -99,9 +86,9 @@ pub fn synthetic_room() -> Vec<Patch> {
     ];
     let up = c(0.0, 0.0, z1);
     for ([a, b], l) in walls {
-        out.extend(quad(a, b, b + up, a + up, l));
+        out.extend(Patch::quad(a, b, b + up, a + up, l));
     }
-    out.extend(quad(
+    out.extend(Patch::quad(
         c(x0, y0, z1),
         c(x1, y0, z1),
         c(x1, y1, z1),
@@ -113,7 +100,7 @@ pub fn synthetic_room() -> Vec<Patch> {
         (c(-0.9, -0.6, 1.3), c(30.0, 30.0, 34.0)),
     ] {
         let h = 0.1;
-        out.extend(quad(
+        out.extend(Patch::quad(
             centre + c(-h, -h, 0.0),
             centre + c(h, -h, 0.0),
             centre + c(h, h, 0.0),
@@ -142,8 +129,9 @@ pub struct NearSampling {
     pub two_views: Option<TwoViews>,
 }
 
-/// The `distant` and `map` rows of `room` (probe at `probe_at`) moved by `−offset` (the object
-/// moved by `offset` across it), on `p`'s bundle `bundle`, the probe calibrated by `calib`.
+/// The `distant` and `map` rows (and with [`NearSampling::two_views`] the `map-located` one) of
+/// `room` (probe at `probe_at`) moved by `−offset` (the object moved by `offset` across it), on
+/// `p`'s bundle `bundle`, the probe calibrated by `calib`.
 pub fn measure(
     p: &Pipeline,
     bundle: &Bundle,
@@ -161,100 +149,168 @@ pub fn measure(
         })
         .collect();
     let probe_at = probe_at - offset;
-    let probe = render_probe_near(&Dark, &room, calib, probe_at, 2);
     let q = Quadrature::new(&Dark, p.dome.spec().domain, 64)
         .expect("64 cells")
         .with_near(&room, sampling.truth_levels);
-    let truth = render_with(&p.camera, &p.scene, &q, progress);
-    let sampler = ProbeSampler::new(calib, &p.dome);
-    let sample = |data: &[f32]| {
-        sampler
+    let lit = Lit {
+        p,
+        bundle,
+        calib,
+        sampler: ProbeSampler::new(calib, &p.dome),
+        kept: (0..bundle.sources() as u32).collect(),
+        truth: render_with(&p.camera, &p.scene, &q, progress),
+        probe: render_probe_near(&Dark, &room, calib, probe_at, 2),
+        probe_at,
+        offset: offset.length(),
+        side: sampling.side,
+    };
+    let mut rows = vec![lit.distant(), lit.through_map(&room, "map")];
+    if let Some(two) = sampling.two_views {
+        rows.push(lit.located(&room, two));
+    }
+    rows
+}
+
+/// One position of the room: the truth, the probe frame and what scoring a light needs.
+struct Lit<'a> {
+    p: &'a Pipeline,
+    bundle: &'a Bundle,
+    calib: &'a ProbeCalib,
+    sampler: ProbeSampler,
+    /// Every source of the bundle (all cells blended).
+    kept: Vec<u32>,
+    truth: TruthImages,
+    /// The probe frame at `probe_at`.
+    probe: Vec<f32>,
+    probe_at: DVec3,
+    /// How far the object moved (m).
+    offset: f64,
+    /// Samples per side of a patch in its frames.
+    side: u32,
+}
+
+impl Lit<'_> {
+    /// A linear probe frame on the dome's cells.
+    fn sample(&self, data: &[f32]) -> Vec<Vec3> {
+        self.sampler
             .sample(&ProbeFrame::Linear {
-                width: calib.lens.width,
-                height: calib.lens.height,
+                width: self.calib.lens.width,
+                height: self.calib.lens.height,
                 data,
             })
             .expect("a frame of the probe's size")
             .radiance
-    };
-    let kept: Vec<u32> = (0..bundle.sources() as u32).collect();
-    let bytes = bundle.bytes();
-    let row = |model: &str, acc: crate::eval::accuracy::Accuracy| NearRow {
-        model: model.into(),
-        offset_m: offset.length(),
-        rel_rmse_object: acc.rel_rmse_object,
-        rel_rmse_shadow: acc.rel_rmse_shadow,
-        sources: kept.len(),
-        update_ms: 0.0,
-        trace_s: 0.0,
-        near_bytes: 0,
-        bundle_bytes: bytes,
-        unseen: 0,
-        lamp_error_m: 0.0,
-    };
-    // Distant: the frame on the dome.
-    let mut sums = BlendSums::default();
-    let distant_ms = median_ms(|| {
-        let weights = sample(&probe);
-        blend_into(bundle, &weights, &kept, &mut sums);
-    });
-    let mut distant = row("distant", accuracy(bundle, &sums, &truth));
-    distant.update_ms = distant_ms;
-    let mut rows = vec![distant];
-    rows.push(through_map(
-        p,
-        bundle,
-        calib,
-        (&room, probe_at),
-        (&probe, &truth),
-        sampling,
-        "map",
-        &row,
-    ));
-    if let Some(two) = sampling.two_views {
+    }
+
+    /// The row of `model` whose update made `sums` in `update_ms`.
+    fn row(&self, model: &str, sums: &BlendSums, update_ms: f64) -> NearRow {
+        let acc = accuracy(self.bundle, sums, &self.truth);
+        NearRow {
+            model: model.into(),
+            offset_m: self.offset,
+            rel_rmse_object: acc.rel_rmse_object,
+            rel_rmse_shadow: acc.rel_rmse_shadow,
+            sources: self.kept.len(),
+            update_ms,
+            trace_s: 0.0,
+            near_bytes: 0,
+            bundle_bytes: self.bundle.bytes(),
+            unseen: 0,
+            lamp_error_m: 0.0,
+        }
+    }
+
+    /// The frame on the dome, every probe pixel at infinity.
+    fn distant(&self) -> NearRow {
+        let mut sums = BlendSums::default();
+        let ms = median_ms(|| {
+            let weights = self.sample(&self.probe);
+            blend_into(self.bundle, &weights, &self.kept, &mut sums);
+        });
+        self.row("distant", &sums, ms)
+    }
+
+    /// The `model` row of lighting the probe frame through the map of `patches`: their frames
+    /// traced once, each frame's radiances, the dome given what lies beyond the map.
+    fn through_map(&self, patches: &[Patch], model: &str) -> NearRow {
+        let (p, bundle) = (self.p, self.bundle);
+        let map = RadianceMap::new(patches.to_vec(), self.calib, self.probe_at);
+        let t0 = Instant::now();
+        let frames: Vec<NearFrames> = patches
+            .iter()
+            .enumerate()
+            .map(|(k, t)| NearFrames::render(&p.camera, &p.scene, bundle, t, self.side, k as u64))
+            .collect();
+        let trace_s = t0.elapsed().as_secs_f64();
+        let mut sums = BlendSums::default();
+        let ms = median_ms(|| {
+            let radiance = map.radiance(&self.probe);
+            let beyond = self.sample(&map.beyond(&self.probe));
+            blend_into(bundle, &beyond, &self.kept, &mut sums);
+            let sources: Vec<(&NearFrames, Vec3)> = frames
+                .iter()
+                .zip(&radiance)
+                .map(|(f, l)| (f, l.as_vec3()))
+                .collect();
+            NearFrames::add_all(&sources, &mut sums);
+        });
+        NearRow {
+            sources: self.kept.len() + patches.len(),
+            trace_s,
+            near_bytes: frames
+                .iter()
+                .map(|f| 4 * (f.object.len() + f.unshadowed.len() + f.shadow.len()) as u64)
+                .sum(),
+            unseen: map.unseen(),
+            ..self.row(model, &sums, ms)
+        }
+    }
+
+    /// The `map-located` row: `room`'s last `two.lamp_patches` patches (its lamps) left out of
+    /// the map and found from the probe frame and a second one `two.step` away instead, each a
+    /// horizontal square of the area both views saw.
+    fn located(&self, room: &[Patch], two: TwoViews) -> NearRow {
         let (given, lamps) = room.split_at(room.len() - two.lamp_patches);
         let centres: Vec<DVec3> = lamps
             .chunks(2)
             .map(|q| q.iter().map(Patch::centroid).sum::<DVec3>() / q.len() as f64)
             .collect();
-        let second = render_probe_near(&Dark, &room, calib, probe_at + two.step, 2);
-        let detector = SunDetector::new(calib, SunRule::lamps());
+        let second_at = self.probe_at + two.step;
+        let second = render_probe_near(&Dark, room, self.calib, second_at, 2);
+        let detector = SunDetector::new(self.calib, SunRule::lamps());
         let mut rest = Vec::new();
-        let mut views = Vec::new();
-        let mut sightings = Vec::new();
-        for (frame, at) in [(&probe, probe_at), (&second, probe_at + two.step)] {
-            let found = detector.detect_all(frame, 2 * centres.len().max(1), &mut rest);
-            views.push((found.iter().map(|s| s.sun).collect(), at));
-            sightings.push((found, frame, at));
-        }
+        let sightings: Vec<_> = [(&self.probe, self.probe_at), (&second, second_at)]
+            .into_iter()
+            .map(|(frame, at)| {
+                let found = detector.detect_all(frame, 2 * centres.len().max(1), &mut rest);
+                (found, frame, at)
+            })
+            .collect();
+        let views: Vec<_> = sightings
+            .iter()
+            .map(|(found, _, at)| (found.iter().map(|s| s.sun).collect(), *at))
+            .collect();
         let fixes = locate_lamps(&views).expect("two views from different positions");
         let mut mapped: Vec<Patch> = given.to_vec();
         for f in &fixes {
-            // A horizontal square of the area both views saw (their mean).
             let area = (0..2)
                 .map(|v| {
                     let (found, frame, at) = &sightings[v];
-                    seen_area(&found[f.sources[v]], frame, calib, *at, f.position)
+                    seen_area(&found[f.sources[v]], frame, self.calib, *at, f.position)
                 })
                 .sum::<f64>()
                 / 2.0;
             let h = 0.5 * area.sqrt();
             let c = |x: f64, y: f64| f.position + DVec3::new(x, y, 0.0);
-            let l = f.radiance;
-            mapped.push(Patch::new(c(-h, -h), c(h, -h), c(h, h), l));
-            mapped.push(Patch::new(c(-h, -h), c(h, h), c(-h, h), l));
+            mapped.extend(Patch::quad(
+                c(-h, -h),
+                c(h, -h),
+                c(h, h),
+                c(-h, h),
+                f.radiance,
+            ));
         }
-        let mut located = through_map(
-            p,
-            bundle,
-            calib,
-            (&mapped, probe_at),
-            (&probe, &truth),
-            sampling,
-            "map-located",
-            &row,
-        );
-        located.lamp_error_m = centres
+        let lamp_error_m = centres
             .iter()
             .map(|c| {
                 fixes
@@ -263,9 +319,11 @@ pub fn measure(
                     .fold(f64::INFINITY, f64::min)
             })
             .fold(0.0, f64::max);
-        rows.push(located);
+        NearRow {
+            lamp_error_m,
+            ..self.through_map(&mapped, "map-located")
+        }
     }
-    rows
 }
 
 /// The area (m²) of a horizontal lamp at `lamp` that probe frame `frame`, taken at `at`, saw as
@@ -280,10 +338,8 @@ fn seen_area(
     lamp: DVec3,
 ) -> f64 {
     let w = calib.lens.width;
-    let lum = |i: usize| {
-        f64::from(0.2126 * frame[3 * i] + 0.7152 * frame[3 * i + 1] + 0.0722 * frame[3 * i + 2])
-    };
-    let sky = f64::from(0.2126 * s.sky[0] + 0.7152 * s.sky[1] + 0.0722 * s.sky[2]);
+    let lum = |i: usize| f64::from(luminance(Vec3::from_slice(&frame[3 * i..3 * i + 3])));
+    let sky = f64::from(luminance(Vec3::from(s.sky)));
     let peak = s
         .pixels
         .iter()
@@ -316,63 +372,5 @@ fn median_ms(mut update: impl FnMut()) -> f64 {
             t0.elapsed().as_secs_f64() * 1e3
         })
         .collect();
-    t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
-}
-
-/// The `model` row of lighting `probe` (taken at `probe_at`) through the map of `patches`: their
-/// frames traced once, each frame's radiances, the dome given what lies beyond the map.
-#[allow(clippy::too_many_arguments)]
-fn through_map(
-    p: &Pipeline,
-    bundle: &Bundle,
-    calib: &ProbeCalib,
-    (patches, probe_at): (&[Patch], DVec3),
-    (probe, truth): (&[f32], &TruthImages),
-    sampling: NearSampling,
-    model: &str,
-    row: &dyn Fn(&str, crate::eval::accuracy::Accuracy) -> NearRow,
-) -> NearRow {
-    let sampler = ProbeSampler::new(calib, &p.dome);
-    let sample = |data: &[f32]| {
-        sampler
-            .sample(&ProbeFrame::Linear {
-                width: calib.lens.width,
-                height: calib.lens.height,
-                data,
-            })
-            .expect("a frame of the probe's size")
-            .radiance
-    };
-    let kept: Vec<u32> = (0..bundle.sources() as u32).collect();
-    let map = RadianceMap::new(patches.to_vec(), calib, probe_at);
-    let t0 = Instant::now();
-    let frames: Vec<NearFrames> = patches
-        .iter()
-        .enumerate()
-        .map(|(k, t)| NearFrames::render(&p.camera, &p.scene, bundle, t, sampling.side, k as u64))
-        .collect();
-    let trace_s = t0.elapsed().as_secs_f64();
-    let mut sums = BlendSums::default();
-    let map_ms = median_ms(|| {
-        let radiance = map.radiance(probe);
-        let beyond = sample(&map.beyond(probe));
-        blend_into(bundle, &beyond, &kept, &mut sums);
-        let sources: Vec<(&NearFrames, Vec3)> = frames
-            .iter()
-            .zip(&radiance)
-            .map(|(f, l)| (f, l.as_vec3()))
-            .collect();
-        NearFrames::add_all(&sources, &mut sums);
-    });
-    let mut out = row(model, accuracy(bundle, &sums, truth));
-    out.sources += patches.len();
-    out.update_ms = map_ms;
-    out.trace_s = trace_s;
-    out.near_bytes = frames
-        .iter()
-        .map(|f| 4 * (f.object.len() + f.unshadowed.len() + f.shadow.len()) as u64)
-        .sum();
-    out.unseen = map.unseen();
-    out
+    crate::eval::demo::median(&mut t)
 }

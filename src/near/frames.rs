@@ -83,35 +83,15 @@ impl NearFrames {
     }
 
     /// `sums += Σ_s L_s · T_s` for every patch at once: one pass over each set of sums however
-    /// many patches (a room's are tens to hundreds), in parallel over chunks of pixels.
+    /// many patches (a room's are tens to hundreds; [`BlendSums::add_sources`]).
     ///
     /// # Panics
     /// If `sums` is not of the bundle the frames were traced for.
     pub fn add_all(sources: &[(&NearFrames, Vec3)], sums: &mut BlendSums) {
-        for (f, _) in sources {
-            assert_eq!(sums.object.len(), f.object.len(), "a blend of this bundle");
-            assert_eq!(sums.unshadowed.len(), f.unshadowed.len());
-            assert_eq!(sums.shadow.len(), f.shadow.len());
-        }
-        const CHUNK: usize = 8192;
-        type Pick = fn(&NearFrames) -> &[f32];
-        let sets: [(&mut Vec<[f32; 3]>, Pick); 3] = [
-            (&mut sums.object, |f| &f.object),
-            (&mut sums.unshadowed, |f| &f.unshadowed),
-            (&mut sums.shadow, |f| &f.shadow),
-        ];
-        for (set, pick) in sets {
-            set.par_chunks_mut(CHUNK).enumerate().for_each(|(c, s)| {
-                let (at, len) = (c * CHUNK, s.len());
-                for (f, l) in sources {
-                    let l = l.to_array();
-                    for (s, &t) in s.iter_mut().zip(&pick(f)[at..at + len]) {
-                        s[0] += l[0] * t;
-                        s[1] += l[1] * t;
-                        s[2] += l[2] * t;
-                    }
-                }
-            });
-        }
+        let scalar: Vec<([&[f32]; 3], Vec3)> = sources
+            .iter()
+            .map(|(f, l)| ([&f.object[..], &f.unshadowed, &f.shadow], *l))
+            .collect();
+        sums.add_sources(&scalar, &[]);
     }
 }

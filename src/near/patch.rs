@@ -37,6 +37,12 @@ impl Patch {
         }
     }
 
+    /// The two triangles `a b c` and `a c d` of the planar quad `a b c d` (corners in order), of
+    /// radiance `radiance`.
+    pub fn quad(a: DVec3, b: DVec3, c: DVec3, d: DVec3, radiance: DVec3) -> [Self; 2] {
+        [Self::new(a, b, c, radiance), Self::new(a, c, d, radiance)]
+    }
+
     /// The unit normal (by the corners' winding; the patch emits from both faces).
     pub fn normal(&self) -> DVec3 {
         let [a, b, c] = self.corners;

@@ -173,51 +173,17 @@ impl SunFrames {
     /// # Panics
     /// If `sums` is not of the bundle the frames were traced for.
     pub fn add_all(sources: &[(&SunFrames, Vec3)], sums: &mut BlendSums) {
-        for (f, _) in sources {
-            assert_eq!(sums.object.len(), f.object.len(), "a blend of this bundle");
-            assert_eq!(sums.unshadowed.len(), f.unshadowed.len());
-            assert_eq!(sums.shadow.len(), f.shadow.len());
-        }
-        if sources.is_empty() {
-            return;
-        }
-        // In parallel over chunks: at 640×480 three sets of 0.3 M pixels, a blend's worth of one
-        // frame (one thread took 2–5 ms per source).
-        const CHUNK: usize = 8192;
-        type Pick = fn(&SunFrames) -> &[f32];
-        type PickRgb = fn(&SunBounce) -> &[[f32; 3]];
-        let sets: [(&mut Vec<[f32; 3]>, Pick, PickRgb); 3] = [
-            (&mut sums.object, |f| &f.object, |b| &b.object),
-            (&mut sums.unshadowed, |f| &f.unshadowed, |b| &b.unshadowed),
-            (&mut sums.shadow, |f| &f.shadow, |b| &b.shadow),
-        ];
-        for (set, pick, pick_rgb) in sets {
-            set.par_chunks_mut(CHUNK).enumerate().for_each(|(c, s)| {
-                let at = c * CHUNK;
-                for (f, l) in sources {
-                    let t = &pick(f)[at..at + s.len()];
-                    // Outside a source's shadow its `D` is 0: read, not written (most of the
-                    // shadow set).
-                    if t.iter().all(|&t| t == 0.0) {
-                        continue;
-                    }
-                    let l = l.to_array();
-                    for (s, &t) in s.iter_mut().zip(t) {
-                        s[0] += l[0] * t;
-                        s[1] += l[1] * t;
-                        s[2] += l[2] * t;
-                    }
-                }
-                for (f, l) in sources {
-                    let Some(b) = &f.bounced else { continue };
-                    let (l, t) = (l.to_array(), &pick_rgb(b)[at..at + s.len()]);
-                    for (s, t) in s.iter_mut().zip(t) {
-                        for c in 0..3 {
-                            s[c] += l[c] * t[c];
-                        }
-                    }
-                }
-            });
-        }
+        let scalar: Vec<([&[f32]; 3], Vec3)> = sources
+            .iter()
+            .map(|(f, l)| ([&f.object[..], &f.unshadowed, &f.shadow], *l))
+            .collect();
+        let rgb: Vec<([&[[f32; 3]]; 3], Vec3)> = sources
+            .iter()
+            .filter_map(|(f, l)| {
+                let b = f.bounced.as_ref()?;
+                Some(([&b.object[..], &b.unshadowed, &b.shadow], *l))
+            })
+            .collect();
+        sums.add_sources(&scalar, &rgb);
     }
 }

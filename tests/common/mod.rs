@@ -181,3 +181,16 @@ pub fn blend_all(b: &relight::bundle::Bundle, r: &[glam::Vec3]) -> relight::blen
     relight::blend::tiled::blend_into(b, r, &kept, &mut sums);
     sums
 }
+
+/// A point of the ground at `(x, y)`, white, looking up (as a camera ray finds it).
+pub fn ground_point(x: impl Into<f64>, y: impl Into<f64>) -> relight::scene::SurfacePoint {
+    relight::scene::SurfacePoint {
+        position: glam::Vec3::new(x.into() as f32, y.into() as f32, 0.0),
+        normal: glam::Vec3::Z,
+        geometric_normal: glam::Vec3::Z,
+        albedo: glam::Vec3::ONE,
+        specular: None,
+        kind: relight::scene::SurfaceKind::Ground,
+        t: 1.0,
+    }
+}
