@@ -17,6 +17,7 @@ use crate::light::{CutBudget, LightModel};
 use crate::pipeline::{
     Blend, BlendChoice, HARMONICS_ON_GPU, LightInput, Method, Object, RunMode, TRACK_ON_GPU,
 };
+use crate::near::{FramesFrom, NearLight, NearTrace};
 use crate::probe::ProbeSampler;
 use crate::sun::{SunDetector, SunLight, SunRule, SunTracer};
 use std::time::Instant;
@@ -44,6 +45,7 @@ pub struct RunParts<'a> {
     gpu: Option<GpuLighting>,
     sun: Option<SunLight<'a>>,
     harmonics: Option<ObjectHarmonics>,
+    near: Option<NearLight>,
 }
 
 impl<'a> RunParts<'a> {
@@ -141,6 +143,7 @@ impl<'a> RunParts<'a> {
                 p.harmonics_path().unwrap_or_default().display()
             ));
         }
+        let near = near_light(p, bundle, calib, &mode, say)?;
         if mode.track_exposure {
             say("camera gain: tracked from the unshadowed scene, the object's pixels following it");
         }
@@ -158,6 +161,7 @@ impl<'a> RunParts<'a> {
             gpu,
             sun,
             harmonics,
+            near,
         })
     }
 
@@ -165,6 +169,9 @@ impl<'a> RunParts<'a> {
     /// every output frame (`relight run --overlay`).
     pub fn method(&self, overlay: bool) -> Method<'_> {
         let light = match (&self.shadows, &self.sun) {
+            _ if self.near.is_some() => {
+                LightInput::ProbeWithNear(self.near.as_ref().expect("checked"))
+            }
             (Some(s), Some(sun)) => LightInput::ShadowsWithSun(s, sun),
             (Some(s), None) => LightInput::Shadows(s),
             (None, Some(s)) => LightInput::ProbeWithSun(s),
@@ -213,6 +220,77 @@ impl<'a> RunParts<'a> {
     pub fn has_sun(&self) -> bool {
         self.sun.is_some()
     }
+}
+
+/// The `[near]` room's light for `bundle`: the map from the probe `calib` and every patch's
+/// frames, from the cache beside the pipeline's bundle or traced (a bar over the patches).
+fn near_light(
+    p: &Pipeline,
+    bundle: &Bundle,
+    calib: &ProbeCalib,
+    mode: &RunMode,
+    say: &dyn Fn(&str),
+) -> Result<Option<NearLight>, AssembleError> {
+    let (Some(room), Some(spec)) = (&p.room, &p.file.near) else {
+        return Ok(None);
+    };
+    crate::config::check_near(mode)
+        .map_err(|why| AssembleError::Mismatch(format!("{}: {why}", p.path.display())))?;
+    if spec.model == crate::near::NearModel::Distant {
+        say(&format!(
+            "near: the room of {} taken as distant ([near] model = \"distant\"): the whole probe \
+             frame on the dome's cells",
+            spec.room.display()
+        ));
+        return Ok(None);
+    }
+    let cache = p.cache_path().with_extension("near");
+    let bar = indicatif::ProgressBar::new(room.patches.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "    near [{bar:40}] {pos}/{len} patches traced, {elapsed} (eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    let trace = NearTrace {
+        camera: &p.camera,
+        scene: &p.scene,
+        bundle,
+        scene_hash: bundle.header().scene_hash,
+        samples: spec.samples,
+    };
+    let (light, from) = crate::near::near_light(
+        room,
+        calib,
+        spec.probe_at(),
+        &trace,
+        &cache,
+        &|k| bar.set_position(k),
+    );
+    bar.finish_and_clear();
+    let lamps = room.lamps(crate::near::LAMP_FACTOR).len();
+    say(&format!(
+        "near: {} patches of {} ({} seen by the probe at {:?} m, {} filled from their \
+         neighbours), their frames {} ({:.1} MB) beside the dome's cells, which take the probe's \
+         pixels beyond the room{}",
+        room.patches.len(),
+        p.file.near.as_ref().map_or_else(String::new, |n| n.room.display().to_string()),
+        room.patches.len() - light.map.unseen(),
+        spec.probe_position,
+        light.map.unseen(),
+        match from {
+            FramesFrom::Cache => format!("read from {}", cache.display()),
+            FramesFrom::Traced(s) => format!("traced in {s:.1} s"),
+        },
+        light.bytes() as f64 / 1e6,
+        if lamps > 0 {
+            format!("; {lamps} lamps glow in the mesh's materials (the synthetic sources' only)")
+        } else {
+            String::new()
+        }
+    ));
+    Ok(Some(light))
 }
 
 /// The bundle on a GPU of `backend` (`gpu`, or `auto`: none without a hardware adapter).

@@ -131,18 +131,34 @@ impl Day<'_> {
         if let Some(d) = &self.day {
             return Ok(d.clone());
         }
-        (self.progress)(&format!(
-            "rendering {DAY_KEYFRAMES} keyframes of the synthetic day ..."
-        ));
+        (self.progress)(&match &self.p.room {
+            Some(r) => format!(
+                "rendering the room's light ({} patches, {} lamps) for {DAY_KEYFRAMES} keyframes \
+                 of the synthetic day ...",
+                r.patches.len(),
+                r.lamps(crate::near::LAMP_FACTOR).len()
+            ),
+            None => format!("rendering {DAY_KEYFRAMES} keyframes of the synthetic day ..."),
+        });
         let p = self.p;
-        let d = Arc::new(SyntheticDay::new(
-            &p.camera,
-            &p.scene,
-            p.dome.spec().domain,
-            self.calib,
-            DAY_KEYFRAMES,
-            p.file.run.day_period_s,
-        )?);
+        let d = Arc::new(match (&p.room, &p.file.near) {
+            (Some(room), Some(near)) => SyntheticDay::room(
+                (&p.camera, &p.scene),
+                p.dome.spec().domain,
+                (room, near.probe_at()),
+                self.calib,
+                DAY_KEYFRAMES,
+                p.file.run.day_period_s,
+            )?,
+            _ => SyntheticDay::new(
+                &p.camera,
+                &p.scene,
+                p.dome.spec().domain,
+                self.calib,
+                DAY_KEYFRAMES,
+                p.file.run.day_period_s,
+            )?,
+        });
         self.day = Some(d.clone());
         Ok(d)
     }

@@ -35,6 +35,10 @@ pub struct PipelineFile {
     /// How the virtual object's own pixels are made (default: from the bundle's cell frames).
     #[serde(default)]
     pub object: ObjectSpec,
+    /// A room's near sources beside the dome (`[near]`, paper §2.1): its mesh and where the probe
+    /// stands in it. None: all light is distant.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub near: Option<crate::near::NearSpec>,
 }
 
 /// The `[object]` section: where the object's appearance comes from.
@@ -111,6 +115,9 @@ pub enum ConfigError {
         /// The key, the value and the allowed range.
         source: OutOfBounds,
     },
+    /// The `[near]` room's mesh is unusable.
+    #[error(transparent)]
+    Room(#[from] crate::near::RoomError),
     /// The dome is unusable.
     #[error("pipeline file {path}: {source}")]
     Dome {
@@ -134,6 +141,8 @@ pub struct Pipeline {
     pub scene: Scene,
     /// The dome.
     pub dome: Dome,
+    /// The `[near]` room, loaded.
+    pub room: Option<crate::near::Room>,
 }
 
 impl Pipeline {
@@ -201,12 +210,19 @@ impl Pipeline {
             path: path.to_path_buf(),
             source,
         })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let room = file
+            .near
+            .as_ref()
+            .map(|n| crate::near::Room::load(&base.join(&n.room)))
+            .transpose()?;
         Ok(Self {
             path: path.to_path_buf(),
             file,
             camera,
             scene,
             dome,
+            room,
         })
     }
 
@@ -267,7 +283,38 @@ fn run_mode(
         Some(_) => ObjectChoice::Harmonics,
         None => ObjectChoice::Bundle,
     };
-    crate::pipeline::RunMode::new(&f.run, object, f.bake.fine_split.is_some(), backend)
+    let mode = crate::pipeline::RunMode::new(&f.run, object, f.bake.fine_split.is_some(), backend)?;
+    if let Some(near) = &f.near {
+        near.check()?;
+        check_near(&mode)?;
+    }
+    Ok(mode)
+}
+
+/// What `[near]` does not combine with (yet): its light comes from the probe's pixels through
+/// the map, so not from the camera's shadows; the map takes the lamps out of the probe frame, so
+/// the sun stage would find none; a harmonic-image object is relit from the dome's cells alone.
+pub fn check_near(mode: &crate::pipeline::RunMode) -> Result<(), String> {
+    use crate::pipeline::{LightChoice, ObjectChoice};
+    let why = match mode.light {
+        LightChoice::Probe => None,
+        LightChoice::ProbeWithSun(_) => Some(
+            "[run] sun: the room's lamps are patches of the map, measured where they are;              remove [run] sun (a sun through a window stays on the dome's cells)",
+        ),
+        LightChoice::Shadows(_) | LightChoice::ShadowsWithSun(..) => Some(
+            "[run] light = { kind = \"shadows\" }: the near sources' radiances come from the \
+             probe through the map; use light = { kind = \"probe\" }",
+        ),
+    };
+    if let Some(why) = why {
+        return Err(format!("[near] with {why}"));
+    }
+    if mode.object == ObjectChoice::Harmonics {
+        return Err("[near] with [object] harmonics: the harmonic images are relit from the \
+                    dome's cells alone; remove one"
+            .into());
+    }
+    Ok(())
 }
 
 /// Every number of a pipeline file that sizes an allocation or a wait, against [`crate::bounds`],

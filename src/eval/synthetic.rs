@@ -5,8 +5,10 @@ use crate::bounds::OutOfBounds;
 use crate::calib::ProbeCalib;
 use crate::composite::Srgb8Encoder;
 use crate::dome::Domain;
-use crate::env::MixedSky;
-use crate::eval::synth::{FrameNoise, bracketed_hdr, render_probe};
+use crate::env::{Dark, MixedSky};
+use crate::near::{Patch, Room};
+use glam::DVec3;
+use crate::eval::synth::{FrameNoise, bracketed_hdr, render_probe, render_probe_near};
 use crate::eval::truth::{Quadrature, render_without_object};
 use crate::eval::world::percentile_green;
 use crate::scene::{Camera, Scene};
@@ -24,6 +26,11 @@ pub fn keyframe_quadrature((w, h): (u32, u32)) -> u32 {
     let pixels = f64::from(w) * f64::from(h);
     (4096.0 * (640.0 * 480.0 / pixels).min(1.0)).max(256.0) as u32
 }
+
+/// Midpoint subdivisions of each patch in a room day's camera frames ([`Quadrature::with_near`]):
+/// 16 exact sub-triangles, each shadowed by its centroid, where an occluder's cone reaches it
+/// (`relight bench near` scores against 3 levels; 2 starts a 320×240 room in seconds).
+pub const NEAR_TRUTH_LEVELS: u32 = 2;
 
 /// The day, precomputed: camera frames (scaled so that 1 is the camera's full scale) and probe frames
 /// (in the same units) at evenly spaced times over one period.
@@ -79,6 +86,100 @@ impl SyntheticDay {
             period_s,
             camera: frames,
             probe: probes,
+            camera_size: camera.size(),
+            probe_size: (probe.lens.width, probe.lens.height),
+            white: white.unwrap_or(1.0),
+        })
+    }
+
+    /// The day of a room's near sources (`[near]`): its lamps ([`Room::lamps`]) dimmed and
+    /// brightened in turn over the period, lamp `j` of `n` at `0.55 + 0.45 cos 2π(t − j/n)` of its
+    /// emission, the rest of the room at its own; the camera frames from the truth renderer's
+    /// near sources ([`Quadrature::with_near`], [`NEAR_TRUTH_LEVELS`]), the probe's as a fisheye at
+    /// `at` sees the room ([`render_probe_near`]), bracketed as the sky's are. The light is
+    /// linear in the emissions: each group (the room, each lamp) is rendered once and the
+    /// keyframes mix them.
+    ///
+    /// # Errors
+    /// If the truth renderer's quadrature cannot be built over `domain`.
+    pub fn room(
+        (camera, scene): (&Camera, &Scene),
+        domain: Domain,
+        (room, at): (&Room, DVec3),
+        probe: &ProbeCalib,
+        keyframes: usize,
+        period_s: f64,
+    ) -> Result<Self, crate::dome::DomeError> {
+        let keyframes = keyframes.max(2);
+        let lamps = room.lamps(crate::near::LAMP_FACTOR);
+        let mut group = vec![0usize; room.patches.len()];
+        for (j, g) in lamps.iter().enumerate() {
+            for &i in g {
+                group[i] = j + 1;
+            }
+        }
+        let mut cams = Vec::new();
+        let mut probes = Vec::new();
+        for g in 0..=lamps.len() {
+            let only: Vec<Patch> = room
+                .patches
+                .iter()
+                .zip(&group)
+                .map(|(p, &k)| Patch {
+                    radiance: if k == g { p.radiance } else { DVec3::ZERO },
+                    ..*p
+                })
+                .collect();
+            let lit: Vec<Patch> = only
+                .iter()
+                .zip(&group)
+                .filter(|&(_, &k)| k == g)
+                .map(|(p, _)| *p)
+                .collect();
+            let q = Quadrature::new(&Dark, domain, 64)?.with_near(&lit, NEAR_TRUTH_LEVELS);
+            cams.push(render_without_object(camera, scene, &q));
+            // Every patch in the probe's view (a lamp hides the wall behind it), only the group's lit.
+            probes.push(render_probe_near(&Dark, &only, probe, at, 1));
+        }
+        let dimmer = |g: usize, t: f64| -> f32 {
+            if g == 0 {
+                return 1.0;
+            }
+            let phase = (g - 1) as f64 / lamps.len() as f64;
+            (0.55 + 0.45 * (std::f64::consts::TAU * (t - phase)).cos()) as f32
+        };
+        let encoder = Srgb8Encoder::default();
+        let mut white = None;
+        let (mut frames, mut probe_frames) = (Vec::new(), Vec::new());
+        for k in 0..keyframes {
+            let t = k as f64 / keyframes as f64;
+            let mut img = vec![[0.0f32; 3]; cams[0].len()];
+            let mut hdr = vec![0.0f32; probes[0].len()];
+            for g in 0..cams.len() {
+                let d = dimmer(g, t);
+                for (o, v) in img.iter_mut().zip(&cams[g]) {
+                    for c in 0..3 {
+                        o[c] += d * v[c];
+                    }
+                }
+                for (o, v) in hdr.iter_mut().zip(&probes[g]) {
+                    *o += d * v;
+                }
+            }
+            let w = *white.get_or_insert_with(|| 1.1 * percentile_green(&img, 0.99).max(1e-6));
+            frames.push(
+                img.iter()
+                    .flatten()
+                    .map(|v| encoder.encode(v / w))
+                    .collect(),
+            );
+            let hdr = bracketed_hdr(&hdr, w, 0.004, k as u64);
+            probe_frames.push(hdr.iter().map(|v| v / w).collect());
+        }
+        Ok(Self {
+            period_s,
+            camera: frames,
+            probe: probe_frames,
             camera_size: camera.size(),
             probe_size: (probe.lens.width, probe.lens.height),
             white: white.unwrap_or(1.0),

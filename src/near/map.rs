@@ -284,15 +284,27 @@ impl RadianceMap {
     /// # Panics
     /// If `linear` is not of the probe's size.
     pub fn beyond(&self, linear: &[f32]) -> Vec<f32> {
+        let mut out = Vec::new();
+        self.beyond_into(linear, &mut out);
+        out
+    }
+
+    /// [`RadianceMap::beyond`] into `out` (its buffer reused from update to update).
+    ///
+    /// # Panics
+    /// If `linear` is not of the probe's size.
+    pub fn beyond_into(&self, linear: &[f32], out: &mut Vec<f32>) {
         assert_eq!(
             linear.len(),
             self.beyond.len() * 3,
             "a frame of the probe's size"
         );
-        linear
-            .chunks_exact(3)
-            .zip(&self.beyond)
-            .flat_map(|(v, &b)| if b { [v[0], v[1], v[2]] } else { [0.0; 3] })
-            .collect()
+        out.clear();
+        out.extend(
+            linear
+                .chunks_exact(3)
+                .zip(&self.beyond)
+                .flat_map(|(v, &b)| if b { [v[0], v[1], v[2]] } else { [0.0; 3] }),
+        );
     }
 }

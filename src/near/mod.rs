@@ -26,15 +26,22 @@
 //! [`RadianceMap`] gives each patch its radiance from a probe frame: the probe's pixels that see
 //! it from where the probe stands. [`locate_lamps`] finds a room's lamps in space from two probe
 //! views ([`triangulate`]).
+//!
+//! A pipeline's `[near]` section ([`NearSpec`]) puts a room's mesh ([`Room`], an OBJ file) in
+//! `relight run` and `relight still`: [`NearLight`] per lighting update.
 
 pub mod frames;
+pub mod live;
 pub mod map;
 pub mod patch;
 pub mod polygon;
+pub mod room;
 pub mod triangulate;
 
 pub use frames::NearFrames;
+pub use live::{FramesFrom, NearLight, NearModel, NearSpec, NearTrace, near_light};
 pub use map::{RadianceMap, first_patch};
 pub use patch::{NearTransport, Patch};
+pub use room::{LAMP_FACTOR, MAX_PATCHES, Room, RoomError};
 pub use polygon::{clip_to_hemisphere, projected_solid_angle};
 pub use triangulate::{LampFix, LocateError, locate_lamps, triangulate};

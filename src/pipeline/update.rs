@@ -20,6 +20,7 @@ use crate::light::{Choice, LightModel};
 use crate::probe::filter::{LightFilter, LightFilterSpec};
 use crate::probe::{ProbeSampler, ProbeWeights};
 use crate::stream::{ProbeData, ProbeImage};
+use crate::near::NearLight;
 use crate::sun::{SunFrames, SunLight};
 use glam::Vec3;
 use std::time::Instant;
@@ -80,6 +81,10 @@ pub enum LightInput<'a> {
     /// ([`ShadowLight::estimate_with_suns`]) and the sun stage traces their frames as for the
     /// probe's.
     ShadowsWithSun(&'a ShadowLight, &'a SunLight<'a>),
+    /// The probe's frames through a room's radiance map (`[near]`): each patch's radiance from
+    /// the pixels that see it, blended with its frames beside the dome, which gets the pixels
+    /// beyond the map.
+    ProbeWithNear(&'a NearLight),
 }
 
 /// How the chosen sources are blended and composited (`[run] ambient_fill`, `temporal`,
@@ -162,6 +167,17 @@ pub struct UpdateState {
     /// The plan's influence pixels' frame pixels, for the exposure check's reference (made at the
     /// first update that needs them).
     influence: Vec<u32>,
+    /// With `[near]`: the probe frame beyond the map, the patches' light filter (the dome's is
+    /// `filter`), and the patches' sums handed to the GPU.
+    near: Option<NearState>,
+}
+
+/// What a stage keeps for `[near]` between updates.
+#[derive(Debug)]
+struct NearState {
+    rest: Vec<f32>,
+    filter: LightFilter,
+    addend: crate::blend::BlendSums,
 }
 
 /// The lighting stage's end of the sun stage: disks to trace go one way (at most one request in
@@ -283,6 +299,8 @@ struct UpdateLight {
     choice: Choice,
     invalid: u64,
     suns: Vec<(usize, Vec3)>,
+    /// With `[near]`: each patch's radiance.
+    near: Vec<Vec3>,
 }
 
 /// What a stage keeps of the sun between updates: the frames traced last, whether a trace is
@@ -471,6 +489,11 @@ impl Method<'_> {
             sun: self.sun().map(|_| SunState::default()),
             filter: LightFilter::new(self.light_filter),
             influence: Vec::new(),
+            near: matches!(self.light, LightInput::ProbeWithNear(_)).then(|| NearState {
+                rest: Vec::new(),
+                filter: LightFilter::new(self.light_filter),
+                addend: crate::blend::BlendSums::default(),
+            }),
         }
     }
 
@@ -481,7 +504,10 @@ impl Method<'_> {
     pub fn measures_exposure(&self) -> bool {
         !self.track_exposure
             && self.gpu().is_none()
-            && matches!(self.light, LightInput::Probe | LightInput::ProbeWithSun(_))
+            && matches!(
+                self.light,
+                LightInput::Probe | LightInput::ProbeWithSun(_) | LightInput::ProbeWithNear(_)
+            )
     }
 
     /// With `[run] sun`: the sources of `probe` out of the dome. Returns the choice of dome
@@ -536,6 +562,7 @@ impl Method<'_> {
             choice,
             invalid: w.invalid_pixels,
             suns,
+            near: Vec::new(),
         }))
     }
 
@@ -601,6 +628,26 @@ impl Method<'_> {
                 choice,
                 invalid: 0,
                 suns,
+                near: Vec::new(),
+            });
+        }
+        if let (LightInput::ProbeWithNear(near), Some(ns)) = (self.light, &mut state.near) {
+            decode(input, &mut state.linear);
+            let mut radiance = near.split(bytemuck::cast_slice(&state.linear), &mut ns.rest);
+            ns.filter.apply(&mut radiance);
+            let (w, choice) = self.choose_frame(
+                &crate::probe::ProbeFrame::Linear {
+                    width: input.width,
+                    height: input.height,
+                    data: &ns.rest,
+                },
+                Some(&mut state.filter),
+            )?;
+            return Ok(UpdateLight {
+                choice,
+                invalid: w.invalid_pixels,
+                suns: Vec::new(),
+                near: radiance,
             });
         }
         if let (Some(light), Some(sun)) = (self.sun(), &mut state.sun)
@@ -614,6 +661,7 @@ impl Method<'_> {
             choice,
             invalid: w.invalid_pixels,
             suns: Vec::new(),
+            near: Vec::new(),
         })
     }
 
@@ -626,17 +674,16 @@ impl Method<'_> {
         state: &mut UpdateState,
         into: &mut Lighting,
     ) -> Result<(), PipelineError> {
-        let addend = match &mut state.sun {
-            Some(sun) if !l.suns.is_empty() => {
+        let addend = match (&mut state.sun, &mut state.near, self.light) {
+            (_, Some(ns), LightInput::ProbeWithNear(near)) => {
+                let a = &mut ns.addend;
+                clear_to_region(a, self.bundle);
+                near.add(&l.near, a);
+                Some(&*a)
+            }
+            (Some(sun), _, _) if !l.suns.is_empty() => {
                 let a = &mut sun.addend;
-                for (set, layout) in [
-                    (&mut a.object, &self.bundle.region().object),
-                    (&mut a.unshadowed, &self.bundle.region().influence),
-                    (&mut a.shadow, &self.bundle.region().influence),
-                ] {
-                    set.clear();
-                    set.resize(layout.len(), [0.0; 3]);
-                }
+                clear_to_region(a, self.bundle);
                 SunFrames::add_all(&sources(&sun.frames, &l.suns), a);
                 Some(&*a)
             }
@@ -651,7 +698,7 @@ impl Method<'_> {
             self.plan,
             &mut into.gain,
         )?;
-        into.kept = c.report.kept.len() + l.suns.len();
+        into.kept = c.report.kept.len() + l.suns.len() + l.near.len();
         into.estimated_error = c.report.dropped_energy_fraction;
         Ok(())
     }
@@ -659,6 +706,15 @@ impl Method<'_> {
     /// The CPU's blend of the chosen sources into `into.sums` (filled, incremental or plain, the
     /// sun's disks added to the plain one), with the kept count and declared error.
     fn blend_on_cpu(&self, l: &UpdateLight, state: &mut UpdateState, into: &mut Lighting) {
+        self.blend_dome_on_cpu(l, state, into);
+        if let LightInput::ProbeWithNear(near) = self.light {
+            near.add(&l.near, &mut into.sums);
+            into.kept += l.near.len();
+        }
+    }
+
+    /// [`Method::blend_on_cpu`]'s dome (and sun) part.
+    fn blend_dome_on_cpu(&self, l: &UpdateLight, state: &mut UpdateState, into: &mut Lighting) {
         let c = &l.choice;
         let fill = match self.blend {
             Blend::AmbientFill(f) if self.bundle.nested().is_none() => Some(f),
@@ -752,6 +808,18 @@ impl Method<'_> {
         into.probe_timestamp_ns = probe.timestamp_ns;
         into.invalid_pixels = l.invalid;
         Ok(())
+    }
+}
+
+/// `sums` zeroed at `bundle`'s region's sizes (an addend for the GPU's blend).
+fn clear_to_region(sums: &mut crate::blend::BlendSums, bundle: &Bundle) {
+    for (set, layout) in [
+        (&mut sums.object, &bundle.region().object),
+        (&mut sums.unshadowed, &bundle.region().influence),
+        (&mut sums.shadow, &bundle.region().influence),
+    ] {
+        set.clear();
+        set.resize(layout.len(), [0.0; 3]);
     }
 }
 

@@ -1,0 +1,318 @@
+//! A room's near sources in a running pipeline (`[near]`, issue 30): the room's mesh from an OBJ
+//! file, the synthetic room day, the map in every lighting update (`Method::update`), the frames'
+//! cache, `relight run` on the CPU and GPU backends, and what `[near]` refuses.
+//!
+//! The room is `pipelines/room-near.obj` (written from `relight::eval::near::synthetic_room`, a
+//! test below holds them equal), all synthetic: no real room is in `../shared/data`.
+
+mod common;
+
+use glam::DVec3;
+use relight::assemble::{RunParts, probe_calib};
+use relight::blend::BlendSums;
+use relight::config::Pipeline;
+use relight::env::Dark;
+use relight::eval::accuracy::accuracy;
+use relight::eval::near::{PROBE_POSITION, synthetic_room};
+use relight::eval::synthetic::SyntheticDay;
+use relight::eval::truth::{Quadrature, render_with};
+use relight::near::{Patch, Room};
+use relight::pipeline::Lighting;
+use relight::stream::{ProbeData, ProbeImage};
+use std::cell::RefCell;
+use std::path::Path;
+
+/// The small shadows scene (160×120) with the shipped room as `[near]`, `model` its model, as if
+/// read from `pipelines/` (where the room's OBJ is).
+fn small_room(model: &str) -> Pipeline {
+    let text = common::Fixture::parse(&relight::demo::small_shadows_text())
+        .add_toml(
+            "near",
+            &format!(
+                "{{ room = \"room-near.obj\", probe-position = [0.35, 0.55, 0.8], model = \
+                 \"{model}\" }}"
+            ),
+        )
+        .text();
+    Pipeline::from_str(&text, Path::new("pipelines/room-near-test.toml")).unwrap()
+}
+
+#[test]
+fn the_shipped_room_is_the_synthetic_room() {
+    // pipelines/room-near.obj and .mtl hold relight bench near's room: the same corners and
+    // emissions, named per part. The OBJ reader (tobj) parses f32: a corner is within half an
+    // f32 ulp of the decimal written (1.2e-7 m at 2.6 m; bound 1e-6 m).
+    let room = Room::load(Path::new("pipelines/room-near.obj")).unwrap();
+    let want = synthetic_room();
+    assert_eq!(room.patches.len(), want.len());
+    for (got, want) in room.patches.iter().zip(&want) {
+        for (a, b) in got.corners.iter().zip(&want.corners) {
+            assert!(a.distance(*b) < 1e-6, "{a} vs {b}");
+        }
+        let off = (got.radiance - want.radiance).abs() / want.radiance;
+        assert!(off.max_element() < 1e-6, "{} vs {}", got.radiance, want.radiance);
+    }
+    assert_eq!(room.names[0], "wall-south");
+    assert_eq!(room.names[13], "lamp-2");
+    // The lamps: the two parts glowing more than 10× the room's mean, two triangles each.
+    assert_eq!(room.lamps(relight::near::LAMP_FACTOR), vec![vec![10, 11], vec![12, 13]]);
+    // Written back and read again: the same room.
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("copy.obj");
+    room.write(&copy).unwrap();
+    assert_eq!(Room::load(&copy).unwrap(), room);
+}
+
+#[test]
+fn a_bad_room_file_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let f = dir.path().join(name);
+        std::fs::write(&f, text).unwrap();
+        f
+    };
+    let cases = [
+        ("empty.obj", "# nothing\n", "no triangles"),
+        (
+            "flat.obj",
+            "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n",
+            "triangle 1",
+        ),
+        (
+            "nomtl.obj",
+            "mtllib missing.mtl\no lamp\nusemtl glow\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+            "",
+        ),
+    ];
+    for (name, text, says) in cases {
+        let f = write(name, text);
+        match Room::load(&f) {
+            Err(e) => {
+                let e = e.to_string();
+                assert!(e.contains(name) && e.contains(says), "{name}: {e}");
+            }
+            // tobj leaves a face whose .mtl is missing without a material: a dark patch.
+            Ok(r) => {
+                assert_eq!(name, "nomtl.obj", "{name} loaded");
+                assert_eq!(r.patches[0].radiance, DVec3::ZERO);
+            }
+        }
+    }
+    let neg = write("neg.mtl", "newmtl glow\nKe -1 0 0\n");
+    let _ = neg;
+    let f = write(
+        "neg.obj",
+        "mtllib neg.mtl\no lamp\nusemtl glow\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    );
+    let e = Room::load(&f).unwrap_err().to_string();
+    assert!(e.contains("neg.obj") && e.contains("Ke"), "{e}");
+    let missing = Room::load(&dir.path().join("absent.obj")).unwrap_err().to_string();
+    assert!(missing.contains("absent.obj"), "{missing}");
+}
+
+#[test]
+fn near_refuses_what_it_does_not_combine_with() {
+    // The map's light comes from the probe: not with the light from shadows, the sun stage or a
+    // harmonic-image object; the message names [near] and the other choice.
+    let base = || {
+        common::Fixture::parse(&relight::demo::small_shadows_text()).add_toml(
+            "near",
+            "{ room = \"room-near.obj\", probe-position = [0.35, 0.55, 0.8] }",
+        )
+    };
+    for (fixture, says) in [
+        (
+            base().add_toml("run.sun", "{ retrace-deg = 0.1, side = 8 }"),
+            "[run] sun",
+        ),
+        (
+            base().add_toml("run.light", "{ kind = \"shadows\" }"),
+            "shadows",
+        ),
+        (
+            base().add_toml("near.samples", "0"),
+            "[near] samples = 0",
+        ),
+        (
+            base().set_toml("near.probe-position", "[0.0, 0.0, nan]"),
+            "probe-position",
+        ),
+    ] {
+        let e = Pipeline::from_str(&fixture.text(), Path::new("pipelines/near-refused.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("near-refused.toml") && e.contains(says), "{e}");
+    }
+    let e = Pipeline::from_str(
+        &common::Fixture::parse(&relight::demo::small_shadows_text())
+            .add_toml("near", "{ room = \"nowhere.obj\", probe-position = [0, 0, 1] }")
+            .text(),
+        Path::new("pipelines/near-refused.toml"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("nowhere.obj"), "{e}");
+}
+
+/// The lighting update of `p` (its bundle `bundle`) of probe frame `frame`, through the run's own
+/// parts; `said` gets what the parts say.
+fn update(
+    p: &Pipeline,
+    bundle: &relight::bundle::Bundle,
+    frame: &[f32],
+    said: &RefCell<Vec<String>>,
+) -> Lighting {
+    let calib = probe_calib(p).unwrap();
+    let mode = p.mode(None).unwrap();
+    let parts = RunParts::new(p, bundle, &calib, mode, &|m| said.borrow_mut().push(m.into()))
+        .unwrap();
+    let method = parts.method(false);
+    let mut state = method.new_state();
+    let mut lighting = Lighting::default();
+    let input = ProbeImage {
+        data: ProbeData::Linear(frame.to_vec()),
+        ..ProbeImage::new(calib.lens.width, calib.lens.height)
+    };
+    method.update(&input, &mut state, &mut lighting).unwrap();
+    lighting
+}
+
+#[test]
+fn a_run_lights_the_room_through_its_map_as_the_truth_does() {
+    // The synthetic room day's first keyframe (lamp 1 at its full emission, lamp 2 at 0.1 of it:
+    // `0.55 + 0.45 cos 2π(t − j/n)` at t = 0), its probe frame bracketed and noisy as a rig's,
+    // lit by the run's own update (`RunParts`, `Method::update`): `[near] model = "map"` against
+    // `"distant"`, scored against the truth renderer lit by the room at those emissions (3
+    // levels of sub-triangles; the day's camera frames use 2, the sources' only).
+    // Measured: map 1.12 % / 0.57 % (object / shadow ratio; the frames' 8² samples and the
+    // probe's bracketed noise set them), distant 57.2 % / 9.07 %: the map's bounds are the
+    // issue's 2 % for the object and 2× the measured shadow error, the distant model at least
+    // 3× worse in both (the issue's goal).
+    let p = small_room("map");
+    let distant = small_room("distant");
+    let dir = tempfile::tempdir().unwrap();
+    let bundle = common::baked(&p, dir.path(), "room.bundle");
+    let calib = probe_calib(&p).unwrap();
+    let room = p.room.clone().unwrap();
+    let domain = p.dome.spec().domain;
+    let day = SyntheticDay::room(
+        (&p.camera, &p.scene),
+        domain,
+        (&room, PROBE_POSITION),
+        &calib,
+        16,
+        20.0,
+    )
+    .unwrap();
+    let mut frame = vec![0.0; 3 * (calib.lens.width * calib.lens.height) as usize];
+    day.probe_at(0.0, &mut frame);
+    let lit: Vec<Patch> = room
+        .patches
+        .iter()
+        .enumerate()
+        .map(|(i, t)| Patch {
+            radiance: t.radiance * if i >= 12 { 0.1 } else { 1.0 },
+            ..*t
+        })
+        .collect();
+    let q = Quadrature::new(&Dark, domain, 64).unwrap().with_near(&lit, 3);
+    let truth = render_with(&p.camera, &p.scene, &q, &|_| {});
+    // The day's frames are in units of the camera's white; the truth in the room's.
+    let scaled = |s: &BlendSums| {
+        let k = day.white;
+        let f = |v: &Vec<[f32; 3]>| v.iter().map(|x| x.map(|c| c * k)).collect();
+        BlendSums {
+            object: f(&s.object),
+            unshadowed: f(&s.unshadowed),
+            shadow: f(&s.shadow),
+            object_radiance: Vec::new(),
+        }
+    };
+    let said = RefCell::new(Vec::new());
+    let map = update(&p, &bundle, &frame, &said);
+    let far = update(&distant, &bundle, &frame, &said);
+    let (a, b) = (
+        accuracy(&bundle, &scaled(&map.sums), &truth),
+        accuracy(&bundle, &scaled(&far.sums), &truth),
+    );
+    eprintln!(
+        "map {:.2} % / {:.2} %, distant {:.2} % / {:.2} % (kept {} / {})",
+        100.0 * a.rel_rmse_object,
+        100.0 * a.rel_rmse_shadow,
+        100.0 * b.rel_rmse_object,
+        100.0 * b.rel_rmse_shadow,
+        map.kept,
+        far.kept
+    );
+    assert!(a.rel_rmse_object < 0.02, "map object {}", a.rel_rmse_object);
+    assert!(a.rel_rmse_shadow < 0.0115, "map shadow {}", a.rel_rmse_shadow);
+    assert!(b.rel_rmse_object > 3.0 * a.rel_rmse_object);
+    assert!(b.rel_rmse_shadow > 3.0 * a.rel_rmse_shadow);
+    // The map's update blends the 14 patches beside whatever dome cells pruning keeps.
+    assert!(map.kept >= 14, "{} sources", map.kept);
+    let said = said.into_inner();
+    assert!(
+        said.iter().any(|m| m.starts_with("near: 14 patches")),
+        "{said:?}"
+    );
+    assert!(
+        said.iter().any(|m| m.contains("taken as distant")),
+        "{said:?}"
+    );
+    // The frames were cached beside the pipeline's bundle: a second run's parts read them, and
+    // its update is the same to the bit.
+    let again = RefCell::new(Vec::new());
+    let second = update(&p, &bundle, &frame, &again);
+    assert!(
+        again.borrow().iter().any(|m| m.contains("read from")),
+        "{:?}",
+        again.borrow()
+    );
+    assert_eq!(second.sums, map.sums);
+}
+
+#[test]
+fn relight_run_with_near_light_on_the_gpu_equals_the_cpu() {
+    // `relight run` of the small room, lossless, on both backends: every frame within one code
+    // of the CPU backend's (the patches' light summed on the CPU and added to the GPU's blend),
+    // 14 patches blended per update on both.
+    let dir = tempfile::tempdir().unwrap();
+    for f in ["room-near.obj", "room-near.mtl"] {
+        std::fs::copy(Path::new("pipelines").join(f), dir.path().join(f)).unwrap();
+    }
+    let text = common::Fixture::parse(&relight::demo::small_shadows_text())
+        .add_toml(
+            "near",
+            "{ room = \"room-near.obj\", probe-position = [0.35, 0.55, 0.8] }",
+        )
+        .set("run.day_period_s", 600.0)
+        .set_toml("run.sink", "{ kind = \"raw-stdout\" }")
+        .text();
+    common::write(dir.path(), "room.toml", &text);
+    let frames = 12;
+    let run = |backend: &str| {
+        let report = dir.path().join(format!("{backend}.json"));
+        let out = assert_cmd::Command::cargo_bin("relight")
+            .unwrap()
+            .current_dir(dir.path())
+            .args(["run", "room.toml", "--policy", "lossless", "--backend", backend])
+            .args(["--frames", &frames.to_string()])
+            .args(["--report", report.to_str().unwrap()])
+            .assert()
+            .success();
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        (out.get_output().stdout.clone(), r)
+    };
+    let (cpu, cpu_r) = run("cpu");
+    let (gpu, gpu_r) = run("gpu");
+    assert!(gpu_r["backend"].as_str().unwrap().starts_with("gpu: "));
+    assert_eq!(cpu.len(), frames * 3 * 160 * 120);
+    assert_eq!(gpu.len(), cpu.len());
+    let worst = gpu.iter().zip(&cpu).map(|(a, b)| a.abs_diff(*b)).max();
+    assert!(worst <= Some(1), "{worst:?} codes from the CPU backend");
+    for r in [&cpu_r, &gpu_r] {
+        let kept = r["kept_mean"].as_f64().unwrap();
+        assert!(kept >= 14.0, "{kept} sources per update: {r}");
+    }
+}
