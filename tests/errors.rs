@@ -229,6 +229,14 @@ fn every_shipped_pipeline_loads() {
                 assert_eq!(p.scene_hash(), demo.scene_hash());
                 assert!(p.file.run.sun.is_some() && p.file.run.day_period_s == 600.0);
             }
+            if path.ends_with("room-distant.toml") {
+                let near = Pipeline::load(Path::new("pipelines/room-near.toml")).unwrap();
+                assert_eq!(p.scene_hash(), near.scene_hash());
+                assert_eq!(p.room, near.room);
+                let model = |p: &Pipeline| p.file.near.as_ref().map(|n| n.model);
+                assert_eq!(model(&near), Some(relight::near::NearModel::Map));
+                assert_eq!(model(&p), Some(relight::near::NearModel::Distant));
+            }
             if path.ends_with("demo-adaptive-sun.toml") {
                 let adaptive = Pipeline::load(Path::new("pipelines/demo-adaptive.toml")).unwrap();
                 assert_eq!(p.scene_hash(), adaptive.scene_hash());

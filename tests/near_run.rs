@@ -50,12 +50,20 @@ fn the_shipped_room_is_the_synthetic_room() {
             assert!(a.distance(*b) < 1e-6, "{a} vs {b}");
         }
         let off = (got.radiance - want.radiance).abs() / want.radiance;
-        assert!(off.max_element() < 1e-6, "{} vs {}", got.radiance, want.radiance);
+        assert!(
+            off.max_element() < 1e-6,
+            "{} vs {}",
+            got.radiance,
+            want.radiance
+        );
     }
     assert_eq!(room.names[0], "wall-south");
     assert_eq!(room.names[13], "lamp-2");
     // The lamps: the two parts glowing more than 10× the room's mean, two triangles each.
-    assert_eq!(room.lamps(relight::near::LAMP_FACTOR), vec![vec![10, 11], vec![12, 13]]);
+    assert_eq!(
+        room.lamps(relight::near::LAMP_FACTOR),
+        vec![vec![10, 11], vec![12, 13]]
+    );
     // Written back and read again: the same room.
     let dir = tempfile::tempdir().unwrap();
     let copy = dir.path().join("copy.obj");
@@ -106,7 +114,9 @@ fn a_bad_room_file_is_refused_by_name() {
     );
     let e = Room::load(&f).unwrap_err().to_string();
     assert!(e.contains("neg.obj") && e.contains("Ke"), "{e}");
-    let missing = Room::load(&dir.path().join("absent.obj")).unwrap_err().to_string();
+    let missing = Room::load(&dir.path().join("absent.obj"))
+        .unwrap_err()
+        .to_string();
     assert!(missing.contains("absent.obj"), "{missing}");
 }
 
@@ -129,10 +139,7 @@ fn near_refuses_what_it_does_not_combine_with() {
             base().add_toml("run.light", "{ kind = \"shadows\" }"),
             "shadows",
         ),
-        (
-            base().add_toml("near.samples", "0"),
-            "[near] samples = 0",
-        ),
+        (base().add_toml("near.samples", "0"), "[near] samples = 0"),
         (
             base().set_toml("near.probe-position", "[0.0, 0.0, nan]"),
             "probe-position",
@@ -145,7 +152,10 @@ fn near_refuses_what_it_does_not_combine_with() {
     }
     let e = Pipeline::from_str(
         &common::Fixture::parse(&relight::demo::small_shadows_text())
-            .add_toml("near", "{ room = \"nowhere.obj\", probe-position = [0, 0, 1] }")
+            .add_toml(
+                "near",
+                "{ room = \"nowhere.obj\", probe-position = [0, 0, 1] }",
+            )
             .text(),
         Path::new("pipelines/near-refused.toml"),
     )
@@ -164,8 +174,10 @@ fn update(
 ) -> Lighting {
     let calib = probe_calib(p).unwrap();
     let mode = p.mode(None).unwrap();
-    let parts = RunParts::new(p, bundle, &calib, mode, &|m| said.borrow_mut().push(m.into()))
-        .unwrap();
+    let parts = RunParts::new(p, bundle, &calib, mode, &|m| {
+        said.borrow_mut().push(m.into())
+    })
+    .unwrap();
     let method = parts.method(false);
     let mut state = method.new_state();
     let mut lighting = Lighting::default();
@@ -215,7 +227,9 @@ fn a_run_lights_the_room_through_its_map_as_the_truth_does() {
             ..*t
         })
         .collect();
-    let q = Quadrature::new(&Dark, domain, 64).unwrap().with_near(&lit, 3);
+    let q = Quadrature::new(&Dark, domain, 64)
+        .unwrap()
+        .with_near(&lit, 3);
     let truth = render_with(&p.camera, &p.scene, &q, &|_| {});
     // The day's frames are in units of the camera's white; the truth in the room's.
     let scaled = |s: &BlendSums| {
@@ -245,7 +259,11 @@ fn a_run_lights_the_room_through_its_map_as_the_truth_does() {
         far.kept
     );
     assert!(a.rel_rmse_object < 0.02, "map object {}", a.rel_rmse_object);
-    assert!(a.rel_rmse_shadow < 0.0115, "map shadow {}", a.rel_rmse_shadow);
+    assert!(
+        a.rel_rmse_shadow < 0.0115,
+        "map shadow {}",
+        a.rel_rmse_shadow
+    );
     assert!(b.rel_rmse_object > 3.0 * a.rel_rmse_object);
     assert!(b.rel_rmse_shadow > 3.0 * a.rel_rmse_shadow);
     // The map's update blends the 14 patches beside whatever dome cells pruning keeps.
@@ -295,7 +313,14 @@ fn relight_run_with_near_light_on_the_gpu_equals_the_cpu() {
         let out = assert_cmd::Command::cargo_bin("relight")
             .unwrap()
             .current_dir(dir.path())
-            .args(["run", "room.toml", "--policy", "lossless", "--backend", backend])
+            .args([
+                "run",
+                "room.toml",
+                "--policy",
+                "lossless",
+                "--backend",
+                backend,
+            ])
             .args(["--frames", &frames.to_string()])
             .args(["--report", report.to_str().unwrap()])
             .assert()

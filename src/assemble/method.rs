@@ -14,10 +14,10 @@ use crate::gpu::{Backend, GpuContext, GpuLighting};
 use crate::harmonics::ObjectHarmonics;
 use crate::inverse::ShadowLight;
 use crate::light::{CutBudget, LightModel};
+use crate::near::{FramesFrom, NearLight, NearTrace};
 use crate::pipeline::{
     Blend, BlendChoice, HARMONICS_ON_GPU, LightInput, Method, Object, RunMode, TRACK_ON_GPU,
 };
-use crate::near::{FramesFrom, NearLight, NearTrace};
 use crate::probe::ProbeSampler;
 use crate::sun::{SunDetector, SunLight, SunRule, SunTracer};
 use std::time::Instant;
@@ -260,14 +260,10 @@ fn near_light(
         scene_hash: bundle.header().scene_hash,
         samples: spec.samples,
     };
-    let (light, from) = crate::near::near_light(
-        room,
-        calib,
-        spec.probe_at(),
-        &trace,
-        &cache,
-        &|k| bar.set_position(k),
-    );
+    let (light, from) =
+        crate::near::near_light(room, calib, spec.probe_at(), &trace, &cache, &|k| {
+            bar.set_position(k)
+        });
     bar.finish_and_clear();
     let lamps = room.lamps(crate::near::LAMP_FACTOR).len();
     say(&format!(
@@ -275,7 +271,10 @@ fn near_light(
          neighbours), their frames {} ({:.1} MB) beside the dome's cells, which take the probe's \
          pixels beyond the room{}",
         room.patches.len(),
-        p.file.near.as_ref().map_or_else(String::new, |n| n.room.display().to_string()),
+        p.file
+            .near
+            .as_ref()
+            .map_or_else(String::new, |n| n.room.display().to_string()),
         room.patches.len() - light.map.unseen(),
         spec.probe_position,
         light.map.unseen(),

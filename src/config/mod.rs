@@ -310,9 +310,11 @@ pub fn check_near(mode: &crate::pipeline::RunMode) -> Result<(), String> {
         return Err(format!("[near] with {why}"));
     }
     if mode.object == ObjectChoice::Harmonics {
-        return Err("[near] with [object] harmonics: the harmonic images are relit from the \
+        return Err(
+            "[near] with [object] harmonics: the harmonic images are relit from the \
                     dome's cells alone; remove one"
-            .into());
+                .into(),
+        );
     }
     Ok(())
 }

@@ -6,14 +6,14 @@ use crate::calib::ProbeCalib;
 use crate::composite::Srgb8Encoder;
 use crate::dome::Domain;
 use crate::env::{Dark, MixedSky};
-use crate::near::{Patch, Room};
-use glam::DVec3;
 use crate::eval::synth::{FrameNoise, bracketed_hdr, render_probe, render_probe_near};
 use crate::eval::truth::{Quadrature, render_without_object};
 use crate::eval::world::percentile_green;
+use crate::near::{Patch, Room};
 use crate::scene::{Camera, Scene};
 use crate::stream::Pacer;
 use crate::stream::{CameraSource, ProbeData, ProbeImage, ProbeSource, SourceError, VideoFrame};
+use glam::DVec3;
 use std::sync::Arc;
 use std::time::Instant;
 

@@ -109,7 +109,8 @@ impl NearLight {
 
     /// `sums += Σ_i L_i T_i` over the patches (`radiance` from [`NearLight::split`]).
     pub fn add(&self, radiance: &[Vec3], sums: &mut BlendSums) {
-        let sources: Vec<(&NearFrames, Vec3)> = self.frames.iter().zip(radiance.iter().copied()).collect();
+        let sources: Vec<(&NearFrames, Vec3)> =
+            self.frames.iter().zip(radiance.iter().copied()).collect();
         NearFrames::add_all(&sources, sums);
     }
 
@@ -224,14 +225,26 @@ fn write_frames(path: &Path, key: u64, frames: &[NearFrames]) -> std::io::Result
 }
 
 /// The frames in `path` if it holds `key`'s, each set of the bundle's lengths; `None` otherwise.
-fn read_frames(path: &Path, key: u64, patches: &[Patch], bundle: &Bundle) -> Option<Vec<NearFrames>> {
+fn read_frames(
+    path: &Path,
+    key: u64,
+    patches: &[Patch],
+    bundle: &Bundle,
+) -> Option<Vec<NearFrames>> {
     let bytes = std::fs::read(path).ok()?;
-    let mut r = Reader { bytes: &bytes, at: 0 };
+    let mut r = Reader {
+        bytes: &bytes,
+        at: 0,
+    };
     if r.take(8)? != MAGIC || r.word()? != key || r.word()? != patches.len() as u64 {
         return None;
     }
     let region = bundle.region();
-    let lengths = [region.object.len(), region.influence.len(), region.influence.len()];
+    let lengths = [
+        region.object.len(),
+        region.influence.len(),
+        region.influence.len(),
+    ];
     let mut frames = Vec::with_capacity(patches.len());
     for patch in patches {
         let mut sets: [Vec<f32>; 3] = Default::default();

@@ -42,6 +42,6 @@ pub use frames::NearFrames;
 pub use live::{FramesFrom, NearLight, NearModel, NearSpec, NearTrace, near_light};
 pub use map::{RadianceMap, first_patch};
 pub use patch::{NearTransport, Patch};
-pub use room::{LAMP_FACTOR, MAX_PATCHES, Room, RoomError};
 pub use polygon::{clip_to_hemisphere, projected_solid_angle};
+pub use room::{LAMP_FACTOR, MAX_PATCHES, Room, RoomError};
 pub use triangulate::{LampFix, LocateError, locate_lamps, triangulate};

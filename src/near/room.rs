@@ -121,7 +121,9 @@ impl Room {
                 let n = room.patches.len() + 1;
                 let corners = [at(t[0]), at(t[1]), at(t[2])];
                 let [Some(a), Some(b), Some(c)] = corners else {
-                    return Err(refuse(format!("triangle {n}: a vertex index beyond the file's")));
+                    return Err(refuse(format!(
+                        "triangle {n}: a vertex index beyond the file's"
+                    )));
                 };
                 if ![a, b, c].iter().all(|v| v.is_finite()) {
                     return Err(refuse(format!("triangle {n}: a coordinate is not finite")));
@@ -163,7 +165,9 @@ impl Room {
     pub fn write(&self, obj: &Path) -> Result<(), RoomError> {
         use std::fmt::Write as _;
         let mtl = obj.with_extension("mtl");
-        let mtl_name = mtl.file_name().map_or_else(String::new, |n| n.to_string_lossy().into());
+        let mtl_name = mtl
+            .file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into());
         let (mut o, mut m) = (format!("mtllib {mtl_name}\n"), String::new());
         let mut last: Option<&str> = None;
         let mut v = 0;
