@@ -111,6 +111,45 @@ pub fn synthetic_room() -> Vec<Patch> {
     out
 }
 
+/// [`synthetic_room`] with texture for the two-view reconstruction (`near::room_points`): its
+/// walls and ceiling cut into cells of about `cell` m, each of its surface's colour times
+/// `0.55 + 0.9 u` (`u` a hash of the cell in [0, 1)), so that where four cells meet the probe sees
+/// a corner; the two lamps as in the plain room (its last [`SYNTHETIC_LAMP_PATCHES`] patches).
+pub fn textured_room(cell: f64) -> Vec<Patch> {
+    let plain = synthetic_room();
+    let (surfaces, lamps) = plain.split_at(plain.len() - SYNTHETIC_LAMP_PATCHES);
+    let mut out = Vec::new();
+    for (k, q) in surfaces.chunks(2).enumerate() {
+        // Each surface is the quad a b c d: triangles (a, b, c) and (a, c, d).
+        let [a, b, _] = q[0].corners;
+        let d = q[1].corners[2];
+        let (u, v) = (b - a, d - a);
+        let (nu, nv) = (
+            (u.length() / cell).round().max(1.0) as u32,
+            (v.length() / cell).round().max(1.0) as u32,
+        );
+        for i in 0..nu {
+            for j in 0..nv {
+                let at = |x: u32, y: u32| {
+                    a + u * (f64::from(x) / f64::from(nu)) + v * (f64::from(y) / f64::from(nv))
+                };
+                let (h, _) =
+                    crate::rng::unit_pair(crate::rng::hash4(30, k as u64, i.into(), j.into()));
+                let l = q[0].radiance * (0.55 + 0.9 * h);
+                out.extend(Patch::quad(
+                    at(i, j),
+                    at(i + 1, j),
+                    at(i + 1, j + 1),
+                    at(i, j + 1),
+                    l,
+                ));
+            }
+        }
+    }
+    out.extend_from_slice(lamps);
+    out
+}
+
 /// The synthetic room's lamps: its last patches, two triangles each.
 pub const SYNTHETIC_LAMP_PATCHES: usize = 4;
 

@@ -36,6 +36,7 @@ pub mod map;
 pub mod patch;
 pub mod polygon;
 pub mod room;
+pub mod stereo;
 pub mod triangulate;
 
 pub use frames::NearFrames;
@@ -44,4 +45,8 @@ pub use map::{RadianceMap, first_patch};
 pub use patch::{NearTransport, Patch};
 pub use polygon::{clip_to_hemisphere, projected_solid_angle};
 pub use room::{LAMP_FACTOR, MAX_PATCHES, Room, RoomError};
+pub use stereo::{
+    Corner, RoomPoint, StereoError, StereoReport, StereoSettings, View, mesh_from_points,
+    room_points,
+};
 pub use triangulate::{LampFix, LocateError, locate_lamps, triangulate};

@@ -1,0 +1,435 @@
+//! A room's geometry from two probe views (paper §2.1, steps 1–3): corner features in each
+//! fisheye frame, matched across the views, triangulated, and a triangle mesh over them.
+//!
+//! 1. **Features**: Shi–Tomasi corners — the smaller eigenvalue of the structure tensor
+//!    `Σ_w ∇I ∇Iᵀ` of the log-luminance `I = ln(Y + ε)` (an HDR frame's lamps and shadowed walls on
+//!    one scale) over a 5×5 window (`kornia_imgproc::features::gftt_response`), local maxima above
+//!    [`StereoSettings::quality`] of the strongest, at least [`StereoSettings::min_distance_px`]
+//!    apart, strongest first.
+//! 2. **Matching along the epipolar curves**: in ray space the epipolar constraint of two
+//!    calibrated fisheyes is that the two rays meet. A corner `a` of view A (ray `A + s·dₐ`) may
+//!    match a corner `b` of view B (`B + t·d_b`) only if their closest approach is in front of
+//!    both (`s, t > 0`), their gap is below [`StereoSettings::max_gap`] of the distance, and they
+//!    part by at least [`StereoSettings::min_parallax_deg`] (else the depth is not determined).
+//!    Among those, the one whose 7×7 log-luminance window correlates best (normalized
+//!    cross-correlation) is the match, if it correlates at least [`StereoSettings::min_ncc`], is
+//!    clearly better than the second ([`StereoSettings::ratio`]), and `a` is in turn the best of
+//!    `b`'s candidates (mutual).
+//! 3. **Triangulation** at the midpoint of the closest approach, with the depth's uncertainty
+//!    `σ_r ≈ r² δ / (b sin γ)` (`δ` the pixel's angular size, `b` the baseline, `γ` the angle
+//!    between the baseline and the view): a matched point with `σ_r` above
+//!    [`StereoSettings::max_sigma`] of its distance is refused as an outlier.
+//! 4. **Mesh** ([`mesh_from_points`]): the Delaunay triangulation of the points in view A's
+//!    fisheye image, each triangle lifted to 3D; a triangle across a depth discontinuity (its
+//!    corners' distances from A differing by more than [`StereoSettings::max_depth_ratio`]) or
+//!    with an edge longer than [`StereoSettings::max_edge_m`] is left out: the map then leaves its
+//!    pixels to the dome rather than invent a surface.
+
+use super::Patch;
+use super::triangulate::closest_points;
+use crate::calib::ProbeCalib;
+use crate::color::luminance;
+use glam::{DVec2, DVec3, Vec3};
+
+/// What [`room_points`] and [`mesh_from_points`] take.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StereoSettings {
+    /// Most corners per view.
+    pub max_corners: usize,
+    /// A corner's response at least this fraction of the strongest.
+    pub quality: f32,
+    /// Corners at least this many pixels apart.
+    pub min_distance_px: f64,
+    /// The largest gap between two matched rays, a fraction of the distance.
+    pub max_gap: f64,
+    /// The smallest angle between two matched rays (degrees).
+    pub min_parallax_deg: f64,
+    /// The smallest normalized cross-correlation of a match.
+    pub min_ncc: f64,
+    /// The best candidate's `1 − ncc` at most this fraction of the second's.
+    pub ratio: f64,
+    /// The largest depth uncertainty `σ_r / r` of a kept point.
+    pub max_sigma: f64,
+    /// A mesh triangle's corners' distances from view A within this ratio.
+    pub max_depth_ratio: f64,
+    /// A mesh triangle's longest edge (m).
+    pub max_edge_m: f64,
+}
+
+impl Default for StereoSettings {
+    fn default() -> Self {
+        Self {
+            max_corners: 600,
+            quality: 0.001,
+            min_distance_px: 5.0,
+            max_gap: 0.01,
+            min_parallax_deg: 2.0,
+            min_ncc: 0.8,
+            ratio: 0.6,
+            max_sigma: 0.08,
+            max_depth_ratio: 1.25,
+            max_edge_m: 1.5,
+        }
+    }
+}
+
+/// One probe view: its linear frame (RGB interleaved, the calibration's size) and where the
+/// probe stood (scene frame, m).
+#[derive(Debug, Clone, Copy)]
+pub struct View<'a> {
+    /// The frame.
+    pub frame: &'a [f32],
+    /// The probe's position.
+    pub position: DVec3,
+}
+
+/// A corner of one view: its pixel position (pixel centres at `+0.5`) and response.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Corner {
+    /// Pixel coordinates.
+    pub at: DVec2,
+    /// Shi–Tomasi response.
+    pub response: f32,
+}
+
+/// A point of the room found in both views.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoomPoint {
+    /// Where, scene frame (m).
+    pub position: DVec3,
+    /// The corner in view A.
+    pub in_a: DVec2,
+    /// The gap between the two rays at their closest approach (m).
+    pub gap: f64,
+    /// The depth's standard uncertainty from one pixel's direction error (m).
+    pub sigma: f64,
+    /// The windows' normalized cross-correlation.
+    pub ncc: f64,
+}
+
+/// What [`room_points`] found, and what it refused.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StereoReport {
+    /// Corners per view.
+    pub corners: [usize; 2],
+    /// The points matched and kept.
+    pub points: Vec<RoomPoint>,
+    /// Corners of A with no candidate on their epipolar curve, or none that correlates.
+    pub unmatched: usize,
+    /// Matches refused as ambiguous (a second candidate nearly as good: the ratio test).
+    pub ambiguous: usize,
+    /// Matches refused because the corner of B prefers another of A.
+    pub not_mutual: usize,
+    /// Matches refused as too uncertain in depth (`σ_r / r` above the settings').
+    pub uncertain: usize,
+}
+
+/// Why two views give no geometry.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StereoError {
+    /// The probe did not move.
+    #[error(
+        "the two probe views are {0:.3} m apart: the room's depth needs a baseline (move the \
+         probe by at least a tenth of the room's size between the two frames)"
+    )]
+    NoBaseline(f64),
+    /// A frame is not of the calibration's size.
+    #[error("a probe frame holds {got} values where the calibration's {w}x{h} needs {want}")]
+    FrameSize {
+        /// Values given.
+        got: usize,
+        /// Values needed.
+        want: usize,
+        /// Width.
+        w: u32,
+        /// Height.
+        h: u32,
+    },
+}
+
+/// Half the side of the correlation window (7×7).
+const WINDOW: i64 = 3;
+
+/// The log-luminance of `frame`.
+fn log_luminance(frame: &[f32]) -> Vec<f32> {
+    frame
+        .chunks_exact(3)
+        .map(|c| (luminance(Vec3::new(c[0], c[1], c[2])).max(0.0) + 1e-4).ln())
+        .collect()
+}
+
+/// Shi–Tomasi corners of `image` (`w × h`) inside the lens.
+pub fn corners(image: &[f32], calib: &ProbeCalib, s: &StereoSettings) -> Vec<Corner> {
+    use kornia_image::{Image, ImageSize};
+    let (w, h) = (calib.lens.width as usize, calib.lens.height as usize);
+    let size = ImageSize {
+        width: w,
+        height: h,
+    };
+    let (Ok(src), Ok(mut dst)) = (
+        Image::<f32, 1>::new(size, image.to_vec()),
+        Image::<f32, 1>::new(size, vec![0.0; w * h]),
+    ) else {
+        return Vec::new();
+    };
+    if kornia_imgproc::features::gftt_response(&src, &mut dst, 3, 5, false).is_err() {
+        return Vec::new();
+    }
+    let r = dst.as_slice();
+    // A corner needs its correlation window and its 5×5 tensor window inside the lens.
+    let margin = (WINDOW + 3) as usize;
+    let inside = |x: usize, y: usize| {
+        let corners = [
+            (x - margin, y - margin),
+            (x + margin, y - margin),
+            (x - margin, y + margin),
+            (x + margin, y + margin),
+        ];
+        corners.iter().all(|&(cx, cy)| {
+            calib
+                .lens
+                .unproject(DVec2::new(cx as f64 + 0.5, cy as f64 + 0.5))
+                .is_some()
+        })
+    };
+    let best = r.iter().copied().fold(0.0f32, f32::max);
+    let mut found: Vec<Corner> = (margin..h.saturating_sub(margin))
+        .flat_map(|y| (margin..w.saturating_sub(margin)).map(move |x| (x, y)))
+        .filter(|&(x, y)| r[y * w + x] > s.quality * best && best > 0.0)
+        // A local maximum of its 3×3 neighbourhood.
+        .filter(|&(x, y)| {
+            let c = r[y * w + x];
+            (0..9).all(|k| {
+                let (dx, dy) = (k % 3, k / 3);
+                k == 4 || r[(y + dy - 1) * w + x + dx - 1] < c
+            })
+        })
+        .filter(|&(x, y)| inside(x, y))
+        .map(|(x, y)| {
+            // The response's parabola through the maximum and its neighbours, per axis: the
+            // corner to a fraction of a pixel (a pixel is 0.35° of this fisheye: 1.2 cm at 2 m).
+            let v = |dx: i64, dy: i64| {
+                f64::from(r[(y as i64 + dy) as usize * w + (x as i64 + dx) as usize])
+            };
+            let peak = |m: f64, c: f64, p: f64| {
+                let den = m - 2.0 * c + p;
+                if den < 0.0 {
+                    (0.5 * (m - p) / den).clamp(-0.5, 0.5)
+                } else {
+                    0.0
+                }
+            };
+            let c = v(0, 0);
+            Corner {
+                at: DVec2::new(
+                    x as f64 + 0.5 + peak(v(-1, 0), c, v(1, 0)),
+                    y as f64 + 0.5 + peak(v(0, -1), c, v(0, 1)),
+                ),
+                response: r[y * w + x],
+            }
+        })
+        .collect();
+    found.sort_by(|a, b| b.response.total_cmp(&a.response));
+    let mut kept: Vec<Corner> = Vec::new();
+    for c in found {
+        if kept.len() == s.max_corners {
+            break;
+        }
+        if kept
+            .iter()
+            .all(|k| k.at.distance(c.at) >= s.min_distance_px)
+        {
+            kept.push(c);
+        }
+    }
+    kept
+}
+
+/// The normalized cross-correlation of the 7×7 windows of `a` at `pa` and `b` at `pb`.
+fn ncc(a: &[f32], pa: DVec2, b: &[f32], pb: DVec2, w: usize) -> f64 {
+    let (ax, ay) = (pa.x as i64, pa.y as i64);
+    let (bx, by) = (pb.x as i64, pb.y as i64);
+    let n = ((2 * WINDOW + 1) * (2 * WINDOW + 1)) as f64;
+    let (mut sa, mut sb, mut saa, mut sbb, mut sab) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for dy in -WINDOW..=WINDOW {
+        for dx in -WINDOW..=WINDOW {
+            let u = f64::from(a[((ay + dy) as usize) * w + (ax + dx) as usize]);
+            let v = f64::from(b[((by + dy) as usize) * w + (bx + dx) as usize]);
+            sa += u;
+            sb += v;
+            saa += u * u;
+            sbb += v * v;
+            sab += u * v;
+        }
+    }
+    let cov = sab - sa * sb / n;
+    let va = saa - sa * sa / n;
+    let vb = sbb - sb * sb / n;
+    if va <= 1e-12 || vb <= 1e-12 {
+        return 0.0;
+    }
+    cov / (va * vb).sqrt()
+}
+
+/// The room's points seen by both views, matched as the [module docs](self) say.
+///
+/// # Errors
+/// [`StereoError`] when the views are at one place or a frame is not of the calibration's size.
+pub fn room_points(
+    a: View<'_>,
+    b: View<'_>,
+    calib: &ProbeCalib,
+    s: &StereoSettings,
+) -> Result<StereoReport, StereoError> {
+    let (w, h) = (calib.lens.width, calib.lens.height);
+    let want = (3 * w * h) as usize;
+    for v in [&a, &b] {
+        if v.frame.len() != want {
+            return Err(StereoError::FrameSize {
+                got: v.frame.len(),
+                want,
+                w,
+                h,
+            });
+        }
+    }
+    let baseline = b.position - a.position;
+    if baseline.length() < 1e-3 {
+        return Err(StereoError::NoBaseline(baseline.length()));
+    }
+    let (la, lb) = (log_luminance(a.frame), log_luminance(b.frame));
+    let (ca, cb) = (corners(&la, calib, s), corners(&lb, calib, s));
+    let ray = |p: DVec2| {
+        calib
+            .lens
+            .unproject(p)
+            .map(|d| (calib.to_scene * d).normalize())
+    };
+    let ra: Vec<Option<DVec3>> = ca.iter().map(|c| ray(c.at)).collect();
+    let rb: Vec<Option<DVec3>> = cb.iter().map(|c| ray(c.at)).collect();
+    let min_parallax = s.min_parallax_deg.to_radians();
+    // Per pair on each other's epipolar curve: its correlation.
+    let candidates = |i: usize| -> Vec<(usize, f64)> {
+        let Some(da) = ra[i] else { return Vec::new() };
+        rb.iter()
+            .enumerate()
+            .filter_map(|(j, db)| {
+                let db = (*db)?;
+                if da.angle_between(db) < min_parallax {
+                    return None;
+                }
+                let (sa, tb) = closest_points(a.position, da, b.position, db)?;
+                if sa <= 0.0 || tb <= 0.0 {
+                    return None;
+                }
+                let gap = (a.position + da * sa).distance(b.position + db * tb);
+                (gap <= s.max_gap * sa).then(|| (j, ncc(&la, ca[i].at, &lb, cb[j].at, w as usize)))
+            })
+            .collect()
+    };
+    let best_of = |c: &[(usize, f64)]| -> Option<(usize, f64, f64)> {
+        let mut sorted = c.to_vec();
+        sorted.sort_by(|x, y| y.1.total_cmp(&x.1));
+        let first = *sorted.first()?;
+        let second = sorted.get(1).map_or(-1.0, |x| x.1);
+        Some((first.0, first.1, second))
+    };
+    let per_a: Vec<Vec<(usize, f64)>> = (0..ca.len()).map(candidates).collect();
+    // B's candidates, for the mutual check: every A corner that listed it.
+    let mut per_b: Vec<Vec<(usize, f64)>> = vec![Vec::new(); cb.len()];
+    for (i, c) in per_a.iter().enumerate() {
+        for &(j, v) in c {
+            per_b[j].push((i, v));
+        }
+    }
+    let pixel_angle = |p: DVec2| {
+        let (x, y) = (p.x as u32, p.y as u32);
+        calib
+            .lens
+            .pixel_solid_angle(x.min(w - 1), y.min(h - 1))
+            .sqrt()
+    };
+    let (mut points, mut unmatched) = (Vec::new(), 0);
+    let (mut ambiguous_n, mut not_mutual, mut uncertain) = (0, 0, 0);
+    for (i, c) in per_a.iter().enumerate() {
+        let Some((j, v, second)) = best_of(c) else {
+            unmatched += 1;
+            continue;
+        };
+        if v < s.min_ncc {
+            unmatched += 1;
+            continue;
+        }
+        let ambiguous = second > -1.0 && (1.0 - v) > s.ratio * (1.0 - second);
+        let mutual = best_of(&per_b[j]).is_some_and(|(k, _, _)| k == i);
+        let (Some(da), Some(db)) = (ra[i], rb[j]) else {
+            continue;
+        };
+        let Some((sa, tb)) = closest_points(a.position, da, b.position, db) else {
+            continue;
+        };
+        let (pa, pb) = (a.position + da * sa, b.position + db * tb);
+        let position = (pa + pb) / 2.0;
+        let r = position.distance(a.position);
+        let gamma = da.angle_between(baseline.normalize());
+        let sigma = r * r * pixel_angle(ca[i].at) / (baseline.length() * gamma.sin().max(1e-6));
+        if ambiguous {
+            ambiguous_n += 1;
+            continue;
+        }
+        if !mutual {
+            not_mutual += 1;
+            continue;
+        }
+        if sigma > s.max_sigma * r {
+            uncertain += 1;
+            continue;
+        }
+        points.push(RoomPoint {
+            position,
+            in_a: ca[i].at,
+            gap: pa.distance(pb),
+            sigma,
+            ncc: v,
+        });
+    }
+    Ok(StereoReport {
+        corners: [ca.len(), cb.len()],
+        points,
+        unmatched,
+        ambiguous: ambiguous_n,
+        not_mutual,
+        uncertain,
+    })
+}
+
+/// The mesh over `points` (from [`room_points`], view A at `a`): their Delaunay triangulation in
+/// view A's image, each triangle lifted to 3D, those across a depth step or too long left out
+/// (the [module docs](self)). Radiance zero: the map measures it.
+pub fn mesh_from_points(points: &[RoomPoint], a: DVec3, s: &StereoSettings) -> Vec<Patch> {
+    let at: Vec<delaunator::Point> = points
+        .iter()
+        .map(|p| delaunator::Point {
+            x: p.in_a.x,
+            y: p.in_a.y,
+        })
+        .collect();
+    let t = delaunator::triangulate(&at);
+    t.triangles
+        .chunks_exact(3)
+        .filter_map(|tri| {
+            let c = [tri[0], tri[1], tri[2]].map(|k| points[k].position);
+            let depth = c.map(|p| p.distance(a));
+            let (lo, hi) = (
+                depth.iter().copied().fold(f64::INFINITY, f64::min),
+                depth.iter().copied().fold(0.0, f64::max),
+            );
+            let edge = (0..3)
+                .map(|k| c[k].distance(c[(k + 1) % 3]))
+                .fold(0.0, f64::max);
+            let patch = Patch::new(c[0], c[1], c[2], DVec3::ZERO);
+            (hi <= s.max_depth_ratio * lo && edge <= s.max_edge_m && patch.area() > 1e-8)
+                .then_some(patch)
+        })
+        .collect()
+}

@@ -1,0 +1,163 @@
+//! A room's geometry from two probe views (issue 30, paper §2.1 steps 1–3): Shi–Tomasi corners in
+//! each fisheye frame, matched where their rays meet, triangulated, meshed in view A's image —
+//! on the synthetic room with textured walls (`relight::eval::near::textured_room`), rendered by
+//! the synthetic probe at two positions. All synthetic: no real room pair is in `../shared/data`.
+
+use glam::DVec3;
+use relight::calib::load_probe;
+use relight::env::Dark;
+use relight::eval::near::{PROBE_POSITION, textured_room};
+use relight::eval::synth::render_probe_near;
+use relight::near::{
+    Patch, RoomPoint, StereoError, StereoSettings, View, mesh_from_points, room_points,
+};
+use std::path::Path;
+
+/// The probe frame at `at` with multiplicative noise `sigma` (seeded).
+fn frame(room: &[Patch], at: DVec3, sigma: f64, seed: u64) -> Vec<f32> {
+    let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
+    let mut f = render_probe_near(&Dark, room, &calib, at, 2);
+    for (k, v) in f.iter_mut().enumerate() {
+        let g = relight::rng::gaussian(relight::rng::hash4(seed, k as u64, 7, 0));
+        *v *= (1.0 + sigma * g) as f32;
+    }
+    f
+}
+
+/// The distance from `p` to the triangle `t` (Ericson, *Real-Time Collision Detection* §5.1.5,
+/// by the point's region: a vertex, an edge or the face).
+fn distance_to_triangle(p: DVec3, t: &Patch) -> f64 {
+    let [a, b, c] = t.corners;
+    let on_segment = |u: DVec3, v: DVec3| {
+        let d = v - u;
+        let s = ((p - u).dot(d) / d.length_squared()).clamp(0.0, 1.0);
+        p.distance(u + d * s)
+    };
+    let n = (b - a).cross(c - a).normalize();
+    let q = p - n * (p - a).dot(n);
+    // Inside the face: the barycentric signs agree.
+    let inside = [(a, b), (b, c), (c, a)]
+        .iter()
+        .all(|&(u, v)| (v - u).cross(q - u).dot(n) >= 0.0);
+    if inside {
+        p.distance(q)
+    } else {
+        on_segment(a, b).min(on_segment(b, c)).min(on_segment(c, a))
+    }
+}
+
+/// `p`'s distance to the nearest surface of `room`.
+fn off_the_room(p: DVec3, room: &[Patch]) -> f64 {
+    room.iter()
+        .map(|t| distance_to_triangle(p, t))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The points of the textured room from the probe at `PROBE_POSITION` and `step` from there.
+fn reconstruct(step: DVec3, sigma: f64) -> (Vec<Patch>, relight::near::StereoReport) {
+    let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
+    let room = textured_room(0.8);
+    let (a, b) = (PROBE_POSITION, PROBE_POSITION + step);
+    let (fa, fb) = (frame(&room, a, sigma, 1), frame(&room, b, sigma, 2));
+    let rep = room_points(
+        View {
+            frame: &fa,
+            position: a,
+        },
+        View {
+            frame: &fb,
+            position: b,
+        },
+        &calib,
+        &StereoSettings::default(),
+    )
+    .unwrap();
+    (room, rep)
+}
+
+#[test]
+fn the_rooms_points_from_two_views_lie_on_the_room_within_their_uncertainty() {
+    // The textured room (0.8 m cells, the lamps as in the plain room), the demo's 512² upward
+    // fisheye at the bench's position and 0.5 m along +x, 0.4 % noise a pixel. Measured: 64 / 58
+    // corners, 48 points kept (15 corners unmatched, 1 refused as uncertain), each within 1.27
+    // of its own σ of the room's nearest surface (σ 1–18 cm: one pixel is 0.35° here, and the
+    // baseline is an eighth of the farthest distances); the median distance 1.5 cm, the largest
+    // 7.2 cm. The bounds: at least 40 points; every point within 2σ + 2 cm of the room (about
+    // 1.5× the worst measured); the median within 3 cm (2×).
+    let (room, rep) = reconstruct(DVec3::new(0.5, 0.0, 0.0), 0.004);
+    let mut off: Vec<(f64, &RoomPoint)> = rep
+        .points
+        .iter()
+        .map(|p| (off_the_room(p.position, &room), p))
+        .collect();
+    off.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let worst_in_sigma = off.iter().map(|(d, p)| d / p.sigma).fold(0.0, f64::max);
+    let median = off[off.len() / 2].0;
+    eprintln!(
+        "corners {:?}, points {}, unmatched {}, ambiguous {}, not mutual {}, uncertain {}; \
+         off the room: median {:.4} m, max {:.4} m, worst {:.2} σ",
+        rep.corners,
+        rep.points.len(),
+        rep.unmatched,
+        rep.ambiguous,
+        rep.not_mutual,
+        rep.uncertain,
+        median,
+        off.last().unwrap().0,
+        worst_in_sigma
+    );
+    assert!(rep.points.len() >= 40, "{} points", rep.points.len());
+    for (d, p) in &off {
+        assert!(
+            *d <= 2.0 * p.sigma + 0.02,
+            "{} is {d:.3} m off the room (σ {:.3})",
+            p.position,
+            p.sigma
+        );
+    }
+    assert!(median < 0.03, "median {median}");
+    // The lamps' corners are the best determined (0.9 m away, σ 1.0–1.4 cm): measured within
+    // 1.3 cm of the lamp; bound 2 cm.
+    let near: Vec<&(f64, &RoomPoint)> = off
+        .iter()
+        .filter(|(_, p)| p.position.distance(PROBE_POSITION) < 1.2)
+        .collect();
+    assert!(!near.is_empty(), "no lamp corner");
+    assert!(near.iter().all(|(d, _)| *d < 0.02), "{near:?}");
+}
+
+#[test]
+fn the_rooms_mesh_lies_on_the_room_and_one_view_is_refused() {
+    // The mesh over the points (Delaunay in view A's image, no triangle across a depth step or
+    // longer than 1.5 m). Measured: 18 triangles, 16 of them with centroids within 7.1 cm of the
+    // room (their corners' σ), two 0.30 m off: they span an edge where two surfaces meet (a
+    // wall and the ceiling) and cut it, which three corners cannot tell from a slanted plane.
+    // The bounds: at least 10 triangles, four in five within 10 cm, none beyond 0.6 m (2× the
+    // cut measured).
+    let (room, rep) = reconstruct(DVec3::new(0.5, 0.0, 0.0), 0.004);
+    let mesh = mesh_from_points(&rep.points, PROBE_POSITION, &StereoSettings::default());
+    let mut off: Vec<f64> = mesh
+        .iter()
+        .map(|t| off_the_room(t.centroid(), &room))
+        .collect();
+    off.sort_by(f64::total_cmp);
+    let close = off.iter().filter(|d| **d < 0.10).count();
+    eprintln!(
+        "mesh: {} triangles, {close} with centroids within 10 cm of the room, the worst {:.3} m off",
+        mesh.len(),
+        off.last().unwrap()
+    );
+    assert!(mesh.len() >= 10, "{} triangles", mesh.len());
+    assert!(5 * close >= 4 * mesh.len(), "{off:?}");
+    assert!(*off.last().unwrap() < 0.6, "{off:?}");
+    // The probe did not move: no depth, said so.
+    let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
+    let f = frame(&room, PROBE_POSITION, 0.0, 1);
+    let v = View {
+        frame: &f,
+        position: PROBE_POSITION,
+    };
+    let e = room_points(v, v, &calib, &StereoSettings::default()).unwrap_err();
+    assert!(matches!(e, StereoError::NoBaseline(_)), "{e}");
+    assert!(e.to_string().contains("baseline"), "{e}");
+}
