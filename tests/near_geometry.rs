@@ -161,3 +161,62 @@ fn the_rooms_mesh_lies_on_the_room_and_one_view_is_refused() {
     assert!(matches!(e, StereoError::NoBaseline(_)), "{e}");
     assert!(e.to_string().contains("baseline"), "{e}");
 }
+
+#[test]
+fn relight_calib_room_writes_the_mesh_for_near() {
+    // The two textured-room frames as a user would have them (linear EXR), through `relight
+    // calib room`: the OBJ it writes loads as a `[near] room` with the triangles and points its
+    // report counts (the first view's position from pipelines/room-near.toml's `[near]`).
+    let dir = tempfile::tempdir().unwrap();
+    let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
+    let room = textured_room(0.8);
+    let (w, h) = (calib.lens.width, calib.lens.height);
+    let mut files = Vec::new();
+    for (k, at) in [PROBE_POSITION, PROBE_POSITION + DVec3::new(0.5, 0.0, 0.0)]
+        .into_iter()
+        .enumerate()
+    {
+        let f = frame(&room, at, 0.004, k as u64 + 1);
+        let px: Vec<[f32; 3]> = f.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let path = dir.path().join(format!("probe-{k}.exr"));
+        relight::image_io::write_exr_layers(&path, w, h, &[("rgb", &px)]).unwrap();
+        files.push(path);
+    }
+    let obj = dir.path().join("room.obj");
+    let report = dir.path().join("room.json");
+    let out = assert_cmd::Command::cargo_bin("relight")
+        .unwrap()
+        .args(["calib", "room", "pipelines/room-near.toml"])
+        .args([&files[0], &files[1]])
+        .args(["--baseline", "0.5,0,0", "-o"])
+        .arg(&obj)
+        .arg("--report")
+        .arg(&report)
+        .assert()
+        .success();
+    let said = String::from_utf8_lossy(&out.get_output().stdout).to_string();
+    assert!(
+        said.contains("points") && said.contains("triangles"),
+        "{said}"
+    );
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let loaded = relight::near::Room::load(&obj).unwrap();
+    assert_eq!(
+        loaded.patches.len() as u64,
+        r["triangles"].as_u64().unwrap()
+    );
+    assert!(r["points"].as_u64().unwrap() >= 40, "{r}");
+    // No baseline: refused by name, nothing written.
+    let again = dir.path().join("none.obj");
+    let e = assert_cmd::Command::cargo_bin("relight")
+        .unwrap()
+        .args(["calib", "room", "pipelines/room-near.toml"])
+        .args([&files[0], &files[0]])
+        .args(["--baseline", "0,0,0", "-o"])
+        .arg(&again)
+        .assert()
+        .failure();
+    let msg = String::from_utf8_lossy(&e.get_output().stderr).to_string();
+    assert!(msg.contains("baseline"), "{msg}");
+    assert!(!again.exists());
+}

@@ -423,6 +423,10 @@ pub enum CalibCommand {
     /// occluder's shadow, cast by the sun the probe sees, where the camera sees it; prints the
     /// turned `[orientation]`, and with -o writes the probe calibration with it.
     Probe(super::pose::ProbeArgs),
+    /// A room's mesh from two probe frames taken at two known positions (paper §2.1): corner
+    /// features matched where their rays meet, triangulated with their depth's uncertainty, a
+    /// mesh over them; writes the OBJ for `[near] room` and, with --report, the points as JSON.
+    Room(super::room::RoomArgs),
 }
 
 /// Run a `relight calib` subcommand.
@@ -434,5 +438,6 @@ pub fn run(c: &CalibCommand) -> anyhow::Result<()> {
         CalibCommand::Board(a) => super::pose::board(a),
         CalibCommand::Response(a) => response(a).map(|_| ()),
         CalibCommand::Probe(a) => super::pose::probe(a),
+        CalibCommand::Room(a) => super::room::run(a).map(|_| ()),
     }
 }

@@ -12,6 +12,7 @@ mod inspect;
 mod near;
 mod pose;
 mod progress;
+mod room;
 mod run;
 mod sample;
 mod scene_export;
