@@ -220,3 +220,53 @@ fn relight_calib_room_writes_the_mesh_for_near() {
     assert!(msg.contains("baseline"), "{msg}");
     assert!(!again.exists());
 }
+
+#[test]
+fn a_room_reconstructed_from_two_views_lights_the_scene_better_than_the_distant_probe() {
+    // `relight bench near --quick --offsets 0 --room textured --reconstruct 0.5 --second-view 0
+    // --truth-levels 2`: the small shadows scene in the textured room, no geometry given: the
+    // corners' mesh and the lamps located from their blobs, through the map, the rest of the
+    // probe frame on the dome. Measured: map-reconstructed 5.96 % / 1.02 % (object / shadow
+    // ratio) against distant 49.3 % / 9.54 % and the map of the given room 0.19 % / 0.15 %. The
+    // bounds: the reconstructed map within 2× of what was measured, and at least 3× better than
+    // the distant model in both (the goal; 8× / 9× measured).
+    let p = relight::config::Pipeline::from_str(
+        &relight::demo::small_shadows_text(),
+        Path::new("tests/near-geometry.toml"),
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let bundle = relight::cache::cached(&p, &dir.path().join("g.bundle"), &|_| {})
+        .unwrap()
+        .0;
+    let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
+    let room = textured_room(0.8);
+    let rows = relight::eval::near::measure(
+        &p,
+        &bundle,
+        &calib,
+        (&room, PROBE_POSITION),
+        DVec3::ZERO,
+        relight::eval::near::NearSampling {
+            side: 8,
+            truth_levels: 2,
+            two_views: None,
+            reconstruct: Some(DVec3::new(0.5, 0.0, 0.0)),
+        },
+        &|_| {},
+    );
+    let row = |m: &str| rows.iter().find(|r| r.model == m).unwrap();
+    let (far, got) = (row("distant"), row("map-reconstructed"));
+    for r in &rows {
+        eprintln!(
+            "{}: {:.2} % / {:.2} %",
+            r.model,
+            100.0 * r.rel_rmse_object,
+            100.0 * r.rel_rmse_shadow
+        );
+    }
+    assert!(got.rel_rmse_object < 0.12, "{got:?}");
+    assert!(got.rel_rmse_shadow < 0.021, "{got:?}");
+    assert!(far.rel_rmse_object > 3.0 * got.rel_rmse_object);
+    assert!(far.rel_rmse_shadow > 3.0 * got.rel_rmse_shadow);
+}

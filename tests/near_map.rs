@@ -72,6 +72,7 @@ fn a_room_lit_through_its_radiance_map_matches_the_truth_where_the_distant_probe
             step: DVec3::new(0.5, 0.0, 0.0),
             lamp_patches: SYNTHETIC_LAMP_PATCHES,
         }),
+        reconstruct: None,
     };
     let rows: Vec<Vec<NearRow>> = [0.0, 1.0]
         .map(|x| {

@@ -7,7 +7,7 @@ use relight::config::Pipeline;
 use relight::demo::{SHADOWS_PIPELINE, small_shadows_text};
 use relight::eval::near::{
     NearRow, NearSampling, PROBE_POSITION, SYNTHETIC_LAMP_PATCHES, TwoViews, measure,
-    synthetic_room,
+    synthetic_room, textured_room,
 };
 use std::path::{Path, PathBuf};
 
@@ -31,6 +31,15 @@ pub struct NearArgs {
     /// lamps in space (with the first view); 0: no such row.
     #[arg(long, default_value_t = 0.5)]
     pub second_view: f64,
+    /// The room: `plain` (uniform walls) or `textured` (walls and ceiling in 0.8 m cells of
+    /// varied brightness: corners for `--reconstruct`).
+    #[arg(long, default_value = "plain", value_parser = ["plain", "textured"])]
+    pub room: String,
+    /// The `map-reconstructed` row: the whole room's geometry from the probe frame and a second
+    /// one this far along +x (m), nothing given (`relight calib room`'s reconstruction; wants
+    /// `--room textured`); 0: no such row.
+    #[arg(long, default_value_t = 0.0)]
+    pub reconstruct: f64,
     /// Write the rows as a JSON list of objects.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
@@ -63,7 +72,17 @@ pub fn run(args: &NearArgs) -> anyhow::Result<Vec<NearRow>> {
     let p = Pipeline::from_str(&text, Path::new("pipelines/shadows.toml"))?;
     let bundle = cached_bundle(&p, &p.cache_path())?;
     let calib = relight::assemble::probe_calib(&p)?;
-    let room = synthetic_room();
+    if !(-1.5..=1.5).contains(&args.reconstruct) {
+        anyhow::bail!(
+            "--reconstruct {}: expected -1.5..=1.5 m (the probe stays inside the room)",
+            args.reconstruct
+        );
+    }
+    let room = if args.room == "textured" {
+        textured_room(0.8)
+    } else {
+        synthetic_room()
+    };
     let sampling = NearSampling {
         side: args.samples,
         truth_levels: args.truth_levels,
@@ -71,6 +90,11 @@ pub fn run(args: &NearArgs) -> anyhow::Result<Vec<NearRow>> {
             step: glam::DVec3::new(args.second_view, 0.0, 0.0),
             lamp_patches: SYNTHETIC_LAMP_PATCHES,
         }),
+        reconstruct: (args.reconstruct != 0.0).then_some(glam::DVec3::new(
+            args.reconstruct,
+            0.0,
+            0.0,
+        )),
     };
     let (_, h) = p.camera.size();
     let mut rows = Vec::new();

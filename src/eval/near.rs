@@ -25,7 +25,10 @@ use crate::env::Dark;
 use crate::eval::accuracy::accuracy;
 use crate::eval::synth::render_probe_near;
 use crate::eval::truth::{Quadrature, TruthImages, render_with};
-use crate::near::{NearFrames, Patch, RadianceMap, locate_lamps};
+use crate::near::{
+    NearFrames, Patch, RadianceMap, StereoSettings, View, first_patch, locate_lamps,
+    mesh_from_points, room_points,
+};
 use crate::probe::{ProbeFrame, ProbeSampler};
 use crate::sun::{SunDetector, SunRule};
 use glam::{DVec3, Vec3};
@@ -166,6 +169,9 @@ pub struct NearSampling {
     pub truth_levels: u32,
     /// Also the `map-located` row.
     pub two_views: Option<TwoViews>,
+    /// Also the `map-reconstructed` row: the whole room's geometry from the probe frame and a
+    /// second one taken this far away ([`room_points`], [`mesh_from_points`]), nothing given.
+    pub reconstruct: Option<DVec3>,
 }
 
 /// The `distant` and `map` rows (and with [`NearSampling::two_views`] the `map-located` one) of
@@ -206,6 +212,9 @@ pub fn measure(
     let mut rows = vec![lit.distant(), lit.through_map(&room, "map")];
     if let Some(two) = sampling.two_views {
         rows.push(lit.located(&room, two));
+    }
+    if let Some(step) = sampling.reconstruct {
+        rows.push(lit.reconstructed(&room, step));
     }
     rows
 }
@@ -316,39 +325,9 @@ impl Lit<'_> {
             .collect();
         let second_at = self.probe_at + two.step;
         let second = render_probe_near(&Dark, room, self.calib, second_at, 2);
-        let detector = SunDetector::new(self.calib, SunRule::lamps());
-        let mut rest = Vec::new();
-        let sightings: Vec<_> = [(&self.probe, self.probe_at), (&second, second_at)]
-            .into_iter()
-            .map(|(frame, at)| {
-                let found = detector.detect_all(frame, 2 * centres.len().max(1), &mut rest);
-                (found, frame, at)
-            })
-            .collect();
-        let views: Vec<_> = sightings
-            .iter()
-            .map(|(found, _, at)| (found.iter().map(|s| s.sun).collect(), *at))
-            .collect();
-        let fixes = locate_lamps(&views).expect("two views from different positions");
+        let (squares, fixes) = self.lamp_squares(&second, second_at, 2 * centres.len().max(1));
         let mut mapped: Vec<Patch> = given.to_vec();
-        for f in &fixes {
-            let area = (0..2)
-                .map(|v| {
-                    let (found, frame, at) = &sightings[v];
-                    seen_area(&found[f.sources[v]], frame, self.calib, *at, f.position)
-                })
-                .sum::<f64>()
-                / 2.0;
-            let h = 0.5 * area.sqrt();
-            let c = |x: f64, y: f64| f.position + DVec3::new(x, y, 0.0);
-            mapped.extend(Patch::quad(
-                c(-h, -h),
-                c(h, -h),
-                c(h, h),
-                c(-h, h),
-                f.radiance,
-            ));
-        }
+        mapped.extend(squares);
         let lamp_error_m = centres
             .iter()
             .map(|c| {
@@ -361,6 +340,104 @@ impl Lit<'_> {
         NearRow {
             lamp_error_m,
             ..self.through_map(&mapped, "map-located")
+        }
+    }
+
+    /// The lamps found in this frame and `second` (taken at `second_at`; at most `max` sources a
+    /// view), each a horizontal square of the area the two views saw, and the fixes.
+    fn lamp_squares(
+        &self,
+        second: &[f32],
+        second_at: DVec3,
+        max: usize,
+    ) -> (Vec<Patch>, Vec<crate::near::LampFix>) {
+        let detector = SunDetector::new(self.calib, SunRule::lamps());
+        let mut rest = Vec::new();
+        let sightings: Vec<_> = [(&self.probe[..], self.probe_at), (second, second_at)]
+            .into_iter()
+            .map(|(frame, at)| {
+                let found = detector.detect_all(frame, max, &mut rest);
+                (found, frame, at)
+            })
+            .collect();
+        let views: Vec<_> = sightings
+            .iter()
+            .map(|(found, _, at)| (found.iter().map(|s| s.sun).collect(), *at))
+            .collect();
+        let fixes = locate_lamps(&views).expect("two views from different positions");
+        let mut squares = Vec::new();
+        for f in &fixes {
+            let area = (0..2)
+                .map(|v| {
+                    let (found, frame, at) = &sightings[v];
+                    seen_area(&found[f.sources[v]], frame, self.calib, *at, f.position)
+                })
+                .sum::<f64>()
+                / 2.0;
+            let h = 0.5 * area.sqrt();
+            let c = |x: f64, y: f64| f.position + DVec3::new(x, y, 0.0);
+            squares.extend(Patch::quad(
+                c(-h, -h),
+                c(h, -h),
+                c(h, h),
+                c(-h, h),
+                f.radiance,
+            ));
+        }
+        (squares, fixes)
+    }
+}
+
+impl Lit<'_> {
+    /// The `map-reconstructed` row: the map over the room that two views of `room` (this frame's
+    /// and one taken `step` away) give, no geometry given: the corners' mesh ([`room_points`],
+    /// [`mesh_from_points`]) and the lamps located from their blobs ([`locate_lamps`]) in place of
+    /// the mesh's triangles at them; its pixels beyond go to the dome. `lamp_error_m` is the
+    /// median depth error of the mesh's points along the first view's rays.
+    fn reconstructed(&self, room: &[Patch], step: DVec3) -> NearRow {
+        let second_at = self.probe_at + step;
+        let second = render_probe_near(&Dark, room, self.calib, second_at, 2);
+        let s = StereoSettings::default();
+        let found = room_points(
+            View {
+                frame: &self.probe,
+                position: self.probe_at,
+            },
+            View {
+                frame: &second,
+                position: second_at,
+            },
+            self.calib,
+            &s,
+        )
+        .expect("two views from different positions, frames of the probe's size");
+        // The lamps as the two views' blobs place them (a corner mesh catches a lamp's corners,
+        // not always all four); the mesh's triangles at a lamp give way to its square.
+        let (squares, fixes) = self.lamp_squares(&second, second_at, 8);
+        let mut mesh: Vec<Patch> = mesh_from_points(&found.points, self.probe_at, &s)
+            .into_iter()
+            .filter(|t| {
+                fixes.iter().zip(squares.chunks(2)).all(|(f, q)| {
+                    let reach = q[0].bounding_sphere().1 + 0.05;
+                    t.corners.iter().all(|c| c.distance(f.position) > reach)
+                })
+            })
+            .collect();
+        mesh.extend(squares);
+        let mut off: Vec<f64> = found
+            .points
+            .iter()
+            .map(|p| {
+                let d = (p.position - self.probe_at).normalize();
+                first_patch(room, self.probe_at, d).map_or(f64::INFINITY, |(_, t)| {
+                    (p.position.distance(self.probe_at) - t).abs()
+                })
+            })
+            .collect();
+        off.sort_by(f64::total_cmp);
+        NearRow {
+            lamp_error_m: off.get(off.len() / 2).copied().unwrap_or(f64::NAN),
+            ..self.through_map(&mesh, "map-reconstructed")
         }
     }
 }
