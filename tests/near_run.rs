@@ -122,8 +122,8 @@ fn a_bad_room_file_is_refused_by_name() {
 
 #[test]
 fn near_refuses_what_it_does_not_combine_with() {
-    // The map's light comes from the probe: not with the light from shadows, the sun stage or a
-    // harmonic-image object; the message names [near] and the other choice.
+    // The room's lamps are patches (through the map, or solved from the shadows): not also the
+    // sun stage's disks; the message names [near] and the other choice.
     let base = || {
         common::Fixture::parse(&relight::demo::small_shadows_text()).add_toml(
             "near",
@@ -136,8 +136,10 @@ fn near_refuses_what_it_does_not_combine_with() {
             "[run] sun",
         ),
         (
-            base().add_toml("run.light", "{ kind = \"shadows\" }"),
-            "shadows",
+            base()
+                .add_toml("run.light", "{ kind = \"shadows\" }")
+                .add_toml("run.sun", "{ retrace-deg = 0.1, side = 8 }"),
+            "[run] sun",
         ),
         (base().add_toml("near.samples", "0"), "[near] samples = 0"),
         (

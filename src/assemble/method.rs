@@ -169,6 +169,9 @@ impl<'a> RunParts<'a> {
     /// every output frame (`relight run --overlay`).
     pub fn method(&self, overlay: bool) -> Method<'_> {
         let light = match (&self.shadows, &self.sun) {
+            (Some(s), _) if self.near.is_some() => {
+                LightInput::ShadowsWithNear(s, self.near.as_ref().expect("checked"))
+            }
             _ if self.near.is_some() => {
                 LightInput::ProbeWithNear(self.near.as_ref().expect("checked"))
             }
@@ -266,18 +269,28 @@ fn near_light(
         });
     bar.finish_and_clear();
     let lamps = room.lamps(crate::near::LAMP_FACTOR).len();
+    let how = if mode.light.shadow_settings().is_some() {
+        format!(
+            "their {} objects' radiances solved from the shadows beside the cells the room does \
+             not hide",
+            light.groups.len()
+        )
+    } else {
+        format!(
+            "{} seen by the probe at {:?} m, {} filled from their neighbours; the dome's cells \
+             take the probe's pixels beyond the room",
+            room.patches.len() - light.map.unseen(),
+            spec.probe_position,
+            light.map.unseen()
+        )
+    };
     say(&format!(
-        "near: {} patches of {} ({} seen by the probe at {:?} m, {} filled from their \
-         neighbours), their frames {} ({:.1} MB) beside the dome's cells, which take the probe's \
-         pixels beyond the room{}",
+        "near: {} patches of {} ({how}), their frames {} ({:.1} MB){}",
         room.patches.len(),
         p.file
             .near
             .as_ref()
             .map_or_else(String::new, |n| n.room.display().to_string()),
-        room.patches.len() - light.map.unseen(),
-        spec.probe_position,
-        light.map.unseen(),
         match from {
             FramesFrom::Cache => format!("read from {}", cache.display()),
             FramesFrom::Traced(s) => format!("traced in {s:.1} s"),

@@ -463,7 +463,21 @@ pub fn shadow_light(
         bake.bounce_settings(),
         settings.max_pixels,
     );
+    // With a room (`[near]`, its map model): the cells it hides carry no light of their own, and
+    // its objects are solved beside the others.
+    let room = match (&p.room, &p.file.near) {
+        (Some(r), Some(n)) if n.model == crate::near::NearModel::Map => Some((r, n.samples)),
+        _ => None,
+    };
+    let mut obs = obs;
+    if let Some((r, _)) = room {
+        crate::inverse::near::hide_cells_behind(&mut obs, bundle.dome(), &r.patches);
+    }
     let mut light = crate::inverse::ShadowLight::new(obs, bundle.dome(), settings);
+    if let Some((r, samples)) = room {
+        let columns = light.near_columns(&p.scene, &r.patches, &r.groups(), samples);
+        light = light.with_near(columns);
+    }
     if let Some(f) = p.file.run.light.albedo_map() {
         apply_albedo_map(&mut light, p.camera.size(), &relative(p, f))?;
     }

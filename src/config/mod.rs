@@ -291,9 +291,9 @@ fn run_mode(
     Ok(mode)
 }
 
-/// What `[near]` does not combine with (yet): its light comes from the probe's pixels through
-/// the map, so not from the camera's shadows; the map takes the lamps out of the probe frame, so
-/// the sun stage would find none; a harmonic-image object is relit from the dome's cells alone.
+/// What `[near]` does not combine with (yet): the room's lamps are patches (measured through the
+/// map, or solved from the shadows), so not also the sun stage's disks; a harmonic-image object
+/// is relit from the dome's cells alone.
 pub fn check_near(mode: &crate::pipeline::RunMode) -> Result<(), String> {
     use crate::pipeline::{LightChoice, ObjectChoice};
     let why = match mode.light {
@@ -301,9 +301,10 @@ pub fn check_near(mode: &crate::pipeline::RunMode) -> Result<(), String> {
         LightChoice::ProbeWithSun(_) => Some(
             "[run] sun: the room's lamps are patches of the map, measured where they are;              remove [run] sun (a sun through a window stays on the dome's cells)",
         ),
-        LightChoice::Shadows(_) | LightChoice::ShadowsWithSun(..) => Some(
-            "[run] light = { kind = \"shadows\" }: the near sources' radiances come from the \
-             probe through the map; use light = { kind = \"probe\" }",
+        LightChoice::Shadows(_) => None,
+        LightChoice::ShadowsWithSun(..) => Some(
+            "[run] light = { kind = \"shadows\" } and [run] sun: the room's lamps are patches \
+             solved from the shadows; remove [run] sun",
         ),
     };
     if let Some(why) = why {

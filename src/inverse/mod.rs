@@ -31,6 +31,7 @@
 pub mod albedo;
 pub mod colour;
 pub mod fit;
+pub mod near;
 pub mod nnls;
 pub mod observe;
 pub mod regularize;

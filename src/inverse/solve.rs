@@ -164,6 +164,8 @@ pub struct ShadowLight {
     /// Set: a search for suns under way stops at its next step (its result is then not wanted:
     /// the run that asked for it has ended).
     cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    /// A room's near sources solved beside the cells ([`ShadowLight::with_near`]).
+    pub(super) near: Option<Vec<SourceColumn>>,
 }
 
 impl ShadowLight {
@@ -191,6 +193,7 @@ impl ShadowLight {
             dome: dome.clone(),
             found: Default::default(),
             cancel: None,
+            near: None,
         }
     }
 
@@ -323,7 +326,11 @@ impl ShadowLight {
     /// # Panics
     /// If `linear` is not of the observation's size.
     pub fn estimate(&mut self, linear: &[[f32; 3]]) -> ShadowEstimate {
-        self.estimate_with(linear, &[])
+        // A room's near sources, when it has them, are extra sources of every solve.
+        let near = self.near.take();
+        let est = self.estimate_with(linear, near.as_deref().unwrap_or(&[]));
+        self.near = near;
+        est
     }
 
     /// The usable right-hand sides of camera frame `linear`, per channel: `b = I/ρ` on the rows

@@ -93,6 +93,9 @@ pub struct NearLight {
     pub map: RadianceMap,
     /// Per patch, its frames over the bundle's region.
     pub frames: Vec<NearFrames>,
+    /// The patches that share one radiance (the room's objects, [`Room::groups`]): the light
+    /// from shadows solves one unknown per group.
+    pub groups: Vec<Vec<usize>>,
 }
 
 impl NearLight {
@@ -112,6 +115,17 @@ impl NearLight {
         let sources: Vec<(&NearFrames, Vec3)> =
             self.frames.iter().zip(radiance.iter().copied()).collect();
         NearFrames::add_all(&sources, sums);
+    }
+
+    /// Per patch, its group's radiance of `per_group` (one per [`NearLight::groups`]).
+    pub fn per_patch(&self, per_group: &[Vec3]) -> Vec<Vec3> {
+        let mut out = vec![Vec3::ZERO; self.frames.len()];
+        for (g, l) in self.groups.iter().zip(per_group) {
+            for &i in g {
+                out[i] = *l;
+            }
+        }
+        out
     }
 
     /// Bytes of the patches' frames (f32).
@@ -159,8 +173,16 @@ pub fn near_light(
 ) -> (NearLight, FramesFrom) {
     let map = RadianceMap::new(room.patches.clone(), calib, probe_at);
     let key = frames_key(&room.patches, t);
+    let groups = room.groups();
     if let Some(frames) = read_frames(cache, key, &room.patches, t.bundle) {
-        return (NearLight { map, frames }, FramesFrom::Cache);
+        return (
+            NearLight {
+                map,
+                frames,
+                groups,
+            },
+            FramesFrom::Cache,
+        );
     }
     let t0 = std::time::Instant::now();
     let frames: Vec<NearFrames> = room
@@ -177,7 +199,14 @@ pub fn near_light(
     if let Err(e) = write_frames(cache, key, &frames) {
         tracing::warn!("near frames not cached at {}: {e}", cache.display());
     }
-    (NearLight { map, frames }, FramesFrom::Traced(seconds))
+    (
+        NearLight {
+            map,
+            frames,
+            groups,
+        },
+        FramesFrom::Traced(seconds),
+    )
 }
 
 /// The frames' cache key: FNV-1a of the format, the scene hash, the samples and every corner.

@@ -190,6 +190,18 @@ impl Room {
         Ok(())
     }
 
+    /// The patches of each object (by name), in the order of their first patch.
+    pub fn groups(&self) -> Vec<Vec<usize>> {
+        let mut groups: Vec<(String, Vec<usize>)> = Vec::new();
+        for (i, name) in self.names.iter().enumerate() {
+            match groups.iter_mut().find(|(n, _)| n == name) {
+                Some((_, g)) => g.push(i),
+                None => groups.push((name.clone(), vec![i])),
+            }
+        }
+        groups.into_iter().map(|(_, g)| g).collect()
+    }
+
     /// The patches whose object glows brighter than `factor` times the room's area-weighted mean
     /// luminance (its lamps), grouped by object name, in the order of their first patch.
     pub fn lamps(&self, factor: f64) -> Vec<Vec<usize>> {

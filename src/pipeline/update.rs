@@ -85,6 +85,11 @@ pub enum LightInput<'a> {
     /// the pixels that see it, blended with its frames beside the dome, which gets the pixels
     /// beyond the map.
     ProbeWithNear(&'a NearLight),
+    /// The camera's frames, the light solved from the real occluders' shadows with the room's
+    /// patches (one radiance per object of its mesh) as unknowns beside the cells (`[near]` with
+    /// `[run] light = { kind = "shadows" }`; the solver holds their columns), blended with the
+    /// patches' frames.
+    ShadowsWithNear(&'a ShadowLight, &'a NearLight),
 }
 
 /// How the chosen sources are blended and composited (`[run] ambient_fill`, `temporal`,
@@ -176,6 +181,8 @@ pub struct UpdateState {
 #[derive(Debug)]
 struct NearState {
     rest: Vec<f32>,
+    /// With the light from shadows: each patch's radiance from the last solve that gave it.
+    last: Vec<Vec3>,
     filter: LightFilter,
     addend: crate::blend::BlendSums,
 }
@@ -444,7 +451,9 @@ impl Method<'_> {
     pub fn reads_camera(&self) -> bool {
         matches!(
             self.light,
-            LightInput::Shadows(_) | LightInput::ShadowsWithSun(..)
+            LightInput::Shadows(_)
+                | LightInput::ShadowsWithSun(..)
+                | LightInput::ShadowsWithNear(..)
         )
     }
 
@@ -480,7 +489,9 @@ impl Method<'_> {
                 _ => None,
             },
             shadows: match self.light {
-                LightInput::Shadows(s) | LightInput::ShadowsWithSun(s, _) => Some(s.clone()),
+                LightInput::Shadows(s)
+                | LightInput::ShadowsWithSun(s, _)
+                | LightInput::ShadowsWithNear(s, _) => Some(s.clone()),
                 _ => None,
             },
             linear: Vec::new(),
@@ -489,11 +500,20 @@ impl Method<'_> {
             sun: self.sun().map(|_| SunState::default()),
             filter: LightFilter::new(self.light_filter),
             influence: Vec::new(),
-            near: matches!(self.light, LightInput::ProbeWithNear(_)).then(|| NearState {
+            near: self.near().map(|_| NearState {
                 rest: Vec::new(),
+                last: Vec::new(),
                 filter: LightFilter::new(self.light_filter),
                 addend: crate::blend::BlendSums::default(),
             }),
+        }
+    }
+
+    /// The room's near light (`[near]`), with the probe's map or the light from shadows.
+    pub fn near(&self) -> Option<&NearLight> {
+        match self.light {
+            LightInput::ProbeWithNear(n) | LightInput::ShadowsWithNear(_, n) => Some(n),
+            _ => None,
         }
     }
 
@@ -618,6 +638,21 @@ impl Method<'_> {
                     }
                 }
             }
+            let near = match (self.near(), &mut state.near) {
+                (Some(n), Some(ns)) => {
+                    // A frame that does not determine the light keeps the last patches' light.
+                    if est.extra_radiance.len() == n.groups.len() {
+                        ns.last = n.per_patch(&est.extra_radiance);
+                    }
+                    if ns.last.len() != n.frames.len() {
+                        ns.last = vec![Vec3::ZERO; n.frames.len()];
+                    }
+                    let mut r = ns.last.clone();
+                    ns.filter.apply(&mut r);
+                    r
+                }
+                _ => Vec::new(),
+            };
             let choice = self.model.choose(self.bundle, self.energy, &est.radiance);
             into.shadow = Some(ShadowEstimate {
                 radiance: Vec::new(),
@@ -628,7 +663,7 @@ impl Method<'_> {
                 choice,
                 invalid: 0,
                 suns,
-                near: Vec::new(),
+                near,
             });
         }
         if let (LightInput::ProbeWithNear(near), Some(ns)) = (self.light, &mut state.near) {
@@ -675,7 +710,11 @@ impl Method<'_> {
         into: &mut Lighting,
     ) -> Result<(), PipelineError> {
         let addend = match (&mut state.sun, &mut state.near, self.light) {
-            (_, Some(ns), LightInput::ProbeWithNear(near)) => {
+            (
+                _,
+                Some(ns),
+                LightInput::ProbeWithNear(near) | LightInput::ShadowsWithNear(_, near),
+            ) => {
                 let a = &mut ns.addend;
                 clear_to_region(a, self.bundle);
                 near.add(&l.near, a);
@@ -707,7 +746,7 @@ impl Method<'_> {
     /// sun's disks added to the plain one), with the kept count and declared error.
     fn blend_on_cpu(&self, l: &UpdateLight, state: &mut UpdateState, into: &mut Lighting) {
         self.blend_dome_on_cpu(l, state, into);
-        if let LightInput::ProbeWithNear(near) = self.light {
+        if let Some(near) = self.near() {
             near.add(&l.near, &mut into.sums);
             into.kept += l.near.len();
         }
