@@ -343,3 +343,79 @@ fn relight_run_with_near_light_on_the_gpu_equals_the_cpu() {
         assert!(kept >= 14.0, "{kept} sources per update: {r}");
     }
 }
+
+#[test]
+fn relight_still_lights_a_photo_of_the_room_through_its_map() {
+    // `relight still` of one photo of the room (the synthetic room day's first camera keyframe,
+    // 8-bit) with the probe frame taken with it (linear EXR): the same RunParts as `relight run`,
+    // so the map and the patches' frames light it. Its check of the photo against the probe's
+    // light on the unshadowed scene (as `relight run` measures it) measured 1.003 in every channel
+    // through the map and 0.511 / 0.545 / 0.565 with `model = "distant"` (its light 1.8–2× too
+    // bright). The bounds: every channel within 3 % of 1 through the map (10× what was measured:
+    // the photo's 8-bit quantization and the probe's bracket noise), the distant model's below 0.8.
+    let dir = tempfile::tempdir().unwrap();
+    for f in ["room-near.obj", "room-near.mtl"] {
+        std::fs::copy(Path::new("pipelines").join(f), dir.path().join(f)).unwrap();
+    }
+    let p = small_room("map");
+    let calib = probe_calib(&p).unwrap();
+    let room = p.room.clone().unwrap();
+    let day = SyntheticDay::room(
+        (&p.camera, &p.scene),
+        p.dome.spec().domain,
+        (&room, PROBE_POSITION),
+        &calib,
+        16,
+        20.0,
+    )
+    .unwrap();
+    let (w, h) = p.camera.size();
+    let mut photo = vec![0u8; 3 * (w * h) as usize];
+    day.camera_at(0.0, &mut photo);
+    relight::image_io::write_png_bytes(&dir.path().join("photo.png"), w, h, &photo).unwrap();
+    let mut probe = vec![0.0; 3 * (calib.lens.width * calib.lens.height) as usize];
+    day.probe_at(0.0, &mut probe);
+    let px: Vec<[f32; 3]> = probe.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    relight::image_io::write_exr_layers(
+        &dir.path().join("probe.exr"),
+        calib.lens.width,
+        calib.lens.height,
+        &[("rgb", &px)],
+    )
+    .unwrap();
+    let gain = |model: &str| -> [f64; 3] {
+        let text = common::Fixture::parse(&relight::demo::small_shadows_text())
+            .add_toml(
+                "near",
+                &format!(
+                    "{{ room = \"room-near.obj\", probe-position = [0.35, 0.55, 0.8], model = \
+                     \"{model}\" }}"
+                ),
+            )
+            .text();
+        common::write(dir.path(), "room.toml", &text);
+        let out = assert_cmd::Command::cargo_bin("relight")
+            .unwrap()
+            .current_dir(dir.path())
+            .args(["still", "room.toml", "photo.png", "-o", "out.png"])
+            .args(["--probe", "probe.exr"])
+            .assert()
+            .success();
+        let said = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+        assert!(dir.path().join("out.png").exists(), "{said}");
+        let line = said
+            .lines()
+            .find(|l| l.starts_with("camera gain against the probe's light"))
+            .unwrap_or_else(|| panic!("{said}"));
+        eprintln!("{model}: {line}");
+        let nums: Vec<f64> = line
+            .split(['[', ']', ','])
+            .filter_map(|t| t.trim().parse().ok())
+            .collect();
+        [nums[0], nums[1], nums[2]]
+    };
+    let map = gain("map");
+    assert!(map.iter().all(|g| (g - 1.0).abs() < 0.03), "{map:?}");
+    let far = gain("distant");
+    assert!(far.iter().all(|g| *g < 0.8), "{far:?}");
+}
