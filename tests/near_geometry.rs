@@ -63,12 +63,14 @@ fn reconstruct(step: DVec3, sigma: f64) -> (Vec<Patch>, relight::near::StereoRep
         View {
             frame: &fa,
             position: a,
+            to_scene: calib.to_scene,
         },
         View {
             frame: &fb,
             position: b,
+            to_scene: calib.to_scene,
         },
-        &calib,
+        &calib.lens,
         &StereoSettings::default(),
     )
     .unwrap();
@@ -78,12 +80,14 @@ fn reconstruct(step: DVec3, sigma: f64) -> (Vec<Patch>, relight::near::StereoRep
 #[test]
 fn the_rooms_points_from_two_views_lie_on_the_room_within_their_uncertainty() {
     // The textured room (0.8 m cells, the lamps as in the plain room), the demo's 512² upward
-    // fisheye at the bench's position and 0.5 m along +x, 0.4 % noise a pixel. Measured: 64 / 58
-    // corners, 48 points kept (15 corners unmatched, 1 refused as uncertain), each within 1.27
-    // of its own σ of the room's nearest surface (σ 1–18 cm: one pixel is 0.35° here, and the
-    // baseline is an eighth of the farthest distances); the median distance 1.5 cm, the largest
-    // 7.2 cm. The bounds: at least 40 points; every point within 2σ + 2 cm of the room (about
-    // 1.5× the worst measured); the median within 3 cm (2×).
+    // fisheye at the bench's position and 0.5 m along +x, 0.4 % noise a pixel. Measured: 59 / 52
+    // corners, 45 points kept (12 corners unmatched, 1 ambiguous, 1 off its neighbours' depth),
+    // each within 0.37 of its own σ of the room's nearest surface (σ 1–19 cm: one pixel is 0.35°
+    // here, and the baseline is an eighth of the farthest distances); the median distance
+    // 0.39 cm, the largest 3.6 cm. (Before the corners' gradient-orthogonality refinement: 48
+    // points, within 1.27 σ, median 1.5 cm: the Shi–Tomasi peak sits beside the corner.) The
+    // bounds: at least 40 points; every point within 2σ + 2 cm of the room; the median within
+    // 1 cm (2.5×, and below the unrefined corners' 1.5 cm).
     let (room, rep) = reconstruct(DVec3::new(0.5, 0.0, 0.0), 0.004);
     let mut off: Vec<(f64, &RoomPoint)> = rep
         .points
@@ -94,14 +98,15 @@ fn the_rooms_points_from_two_views_lie_on_the_room_within_their_uncertainty() {
     let worst_in_sigma = off.iter().map(|(d, p)| d / p.sigma).fold(0.0, f64::max);
     let median = off[off.len() / 2].0;
     eprintln!(
-        "corners {:?}, points {}, unmatched {}, ambiguous {}, not mutual {}, uncertain {}; \
-         off the room: median {:.4} m, max {:.4} m, worst {:.2} σ",
+        "corners {:?}, points {}, unmatched {}, ambiguous {}, not mutual {}, uncertain {}, \
+         inconsistent {}; off the room: median {:.4} m, max {:.4} m, worst {:.2} σ",
         rep.corners,
         rep.points.len(),
         rep.unmatched,
         rep.ambiguous,
         rep.not_mutual,
         rep.uncertain,
+        rep.inconsistent,
         median,
         off.last().unwrap().0,
         worst_in_sigma
@@ -115,7 +120,7 @@ fn the_rooms_points_from_two_views_lie_on_the_room_within_their_uncertainty() {
             p.sigma
         );
     }
-    assert!(median < 0.03, "median {median}");
+    assert!(median < 0.01, "median {median}");
     // The lamps' corners are the best determined (0.9 m away, σ 1.0–1.4 cm): measured within
     // 1.3 cm of the lamp; bound 2 cm.
     let near: Vec<&(f64, &RoomPoint)> = off
@@ -129,11 +134,13 @@ fn the_rooms_points_from_two_views_lie_on_the_room_within_their_uncertainty() {
 #[test]
 fn the_rooms_mesh_lies_on_the_room_and_one_view_is_refused() {
     // The mesh over the points (Delaunay in view A's image, no triangle across a depth step or
-    // longer than 1.5 m). Measured: 18 triangles, 16 of them with centroids within 7.1 cm of the
-    // room (their corners' σ), two 0.30 m off: they span an edge where two surfaces meet (a
-    // wall and the ceiling) and cut it, which three corners cannot tell from a slanted plane.
-    // The bounds: at least 10 triangles, four in five within 10 cm, none beyond 0.6 m (2× the
-    // cut measured).
+    // longer than 1.5 m). Measured: 25 triangles, 18 of them with centroids within 3.6 cm of the
+    // room, seven 0.26–0.28 m off: they span an edge where two surfaces meet (a wall and the
+    // ceiling) and cut it, which three corners cannot tell from a slanted plane (a plane fit
+    // does not either: each wall holds one row of corners and its ceiling edge, and a
+    // horizontal plane through every wall's row explains them as well). With the corners
+    // refined, more points sit on those edges than before (18 triangles, two cut). The bounds:
+    // at least 10 triangles, two in three within 10 cm, none beyond 0.6 m (2× the cut measured).
     let (room, rep) = reconstruct(DVec3::new(0.5, 0.0, 0.0), 0.004);
     let mesh = mesh_from_points(&rep.points, PROBE_POSITION, &StereoSettings::default());
     let mut off: Vec<f64> = mesh
@@ -148,7 +155,7 @@ fn the_rooms_mesh_lies_on_the_room_and_one_view_is_refused() {
         off.last().unwrap()
     );
     assert!(mesh.len() >= 10, "{} triangles", mesh.len());
-    assert!(5 * close >= 4 * mesh.len(), "{off:?}");
+    assert!(3 * close >= 2 * mesh.len(), "{off:?}");
     assert!(*off.last().unwrap() < 0.6, "{off:?}");
     // The probe did not move: no depth, said so.
     let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
@@ -156,8 +163,9 @@ fn the_rooms_mesh_lies_on_the_room_and_one_view_is_refused() {
     let v = View {
         frame: &f,
         position: PROBE_POSITION,
+        to_scene: calib.to_scene,
     };
-    let e = room_points(v, v, &calib, &StereoSettings::default()).unwrap_err();
+    let e = room_points(v, v, &calib.lens, &StereoSettings::default()).unwrap_err();
     assert!(matches!(e, StereoError::NoBaseline(_)), "{e}");
     assert!(e.to_string().contains("baseline"), "{e}");
 }
@@ -226,10 +234,11 @@ fn a_room_reconstructed_from_two_views_lights_the_scene_better_than_the_distant_
     // `relight bench near --quick --offsets 0 --room textured --reconstruct 0.5 --second-view 0
     // --truth-levels 2`: the small shadows scene in the textured room, no geometry given: the
     // corners' mesh and the lamps located from their blobs, through the map, the rest of the
-    // probe frame on the dome. Measured: map-reconstructed 5.96 % / 1.02 % (object / shadow
-    // ratio) against distant 49.3 % / 9.54 % and the map of the given room 0.19 % / 0.15 %. The
-    // bounds: the reconstructed map within 2× of what was measured, and at least 3× better than
-    // the distant model in both (the issue's goal; 8× / 9× measured).
+    // probe frame on the dome. Measured: map-reconstructed 5.85 % / 1.30 % (object / shadow
+    // ratio; 5.96 % / 1.02 % before the corners were refined and the look-alikes refused)
+    // against distant 49.3 % / 9.54 % and the map of the given room 0.19 % / 0.15 %. The
+    // bounds: the reconstructed map within 2× of 5.96 % / 1.02 %, and at least 3× better than
+    // the distant model in both (the issue's goal; 8× / 7× measured).
     let p = relight::config::Pipeline::from_str(
         &relight::demo::small_shadows_text(),
         Path::new("tests/near-geometry.toml"),

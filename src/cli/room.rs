@@ -46,8 +46,9 @@ pub struct RoomReport {
     pub points: usize,
     /// Corners of the first view without a match.
     pub unmatched: usize,
-    /// Matches refused as ambiguous, not mutual, or too uncertain in depth.
-    pub refused: [usize; 3],
+    /// Matches refused as ambiguous, not mutual, too uncertain in depth, or off their
+    /// neighbours' depth.
+    pub refused: [usize; 4],
     /// The median and largest depth uncertainty σ of the kept points (m).
     pub sigma_m: [f64; 2],
     /// Triangles of the mesh.
@@ -106,12 +107,14 @@ pub fn run(a: &RoomArgs) -> anyhow::Result<RoomReport> {
         View {
             frame: &fa,
             position: first,
+            to_scene: calib.to_scene,
         },
         View {
             frame: &fb,
             position: first + step,
+            to_scene: calib.to_scene,
         },
-        &calib,
+        &calib.lens,
         &s,
     )?;
     let mesh: Vec<Patch> = mesh_from_points(&rep.points, first, &s);
@@ -138,7 +141,12 @@ pub fn run(a: &RoomArgs) -> anyhow::Result<RoomReport> {
         corners: rep.corners,
         points: rep.points.len(),
         unmatched: rep.unmatched,
-        refused: [rep.ambiguous, rep.not_mutual, rep.uncertain],
+        refused: [
+            rep.ambiguous,
+            rep.not_mutual,
+            rep.uncertain,
+            rep.inconsistent,
+        ],
         sigma_m: [
             sigmas.get(sigmas.len() / 2).copied().unwrap_or(0.0),
             sigmas.last().copied().unwrap_or(0.0),
@@ -152,7 +160,8 @@ pub fn run(a: &RoomArgs) -> anyhow::Result<RoomReport> {
     };
     println!(
         "corners {} / {}; {} points (unmatched {}, refused: {} ambiguous, {} not mutual, {} \
-         uncertain in depth); depth σ median {:.3} m, largest {:.3} m; {} triangles -> {}",
+         uncertain in depth, {} off their neighbours' depth); depth σ median {:.3} m, largest \
+         {:.3} m; {} triangles -> {}",
         report.corners[0],
         report.corners[1],
         report.points,
@@ -160,6 +169,7 @@ pub fn run(a: &RoomArgs) -> anyhow::Result<RoomReport> {
         report.refused[0],
         report.refused[1],
         report.refused[2],
+        report.refused[3],
         report.sigma_m[0],
         report.sigma_m[1],
         report.triangles,

@@ -402,12 +402,14 @@ impl Lit<'_> {
             View {
                 frame: &self.probe,
                 position: self.probe_at,
+                to_scene: self.calib.to_scene,
             },
             View {
                 frame: &second,
                 position: second_at,
+                to_scene: self.calib.to_scene,
             },
-            self.calib,
+            &self.calib.lens,
             &s,
         )
         .expect("two views from different positions, frames of the probe's size");

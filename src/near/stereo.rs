@@ -5,11 +5,14 @@
 //!    `Σ_w ∇I ∇Iᵀ` of the log-luminance `I = ln(Y + ε)` (an HDR frame's lamps and shadowed walls on
 //!    one scale) over a 5×5 window (`kornia_imgproc::features::gftt_response`), local maxima above
 //!    [`StereoSettings::quality`] of the strongest, at least [`StereoSettings::min_distance_px`]
-//!    apart, strongest first.
+//!    apart, strongest first. The response peaks beside a corner, not on it (about two pixels
+//!    off on a real photo's board corners): each is refined to where every gradient `g(p)` in a
+//!    window around it is orthogonal to `p − q`, `q = (Σ g gᵀ)⁻¹ Σ g gᵀ p` (OpenCV's
+//!    `cornerSubPix`, the board detector's refinement, kept within its window of the peak).
 //! 2. **Matching along the epipolar curves**: in ray space the epipolar constraint of two
 //!    calibrated fisheyes is that the two rays meet. A corner `a` of view A (ray `A + s·dₐ`) may
 //!    match a corner `b` of view B (`B + t·d_b`) only if their closest approach is in front of
-//!    both (`s, t > 0`), their gap is below [`StereoSettings::max_gap`] of the distance, and they
+//!    both (`s, t > 0`), their gap is below [`StereoSettings::max_gap_px`] pixels there, and they
 //!    part by at least [`StereoSettings::min_parallax_deg`] (else the depth is not determined).
 //!    Among those, the one whose 7×7 log-luminance window correlates best (normalized
 //!    cross-correlation) is the match, if it correlates at least [`StereoSettings::min_ncc`], is
@@ -18,7 +21,11 @@
 //! 3. **Triangulation** at the midpoint of the closest approach, with the depth's uncertainty
 //!    `σ_r ≈ r² δ / (b sin γ)` (`δ` the pixel's angular size, `b` the baseline, `γ` the angle
 //!    between the baseline and the view): a matched point with `σ_r` above
-//!    [`StereoSettings::max_sigma`] of its distance is refused as an outlier.
+//!    [`StereoSettings::max_sigma`] of its distance is refused as an outlier, and so is one whose
+//!    distance fewer than [`SUPPORT`] of its [`NEIGHBOURS`] nearest share (within
+//!    [`StereoSettings::max_depth_ratio`]): a corner matched to a look-alike further along its
+//!    epipolar curve (a checkerboard's, a tiled wall's next repeat) meets the other ray at a
+//!    depth nothing around it has.
 //! 4. **Mesh** ([`mesh_from_points`]): the Delaunay triangulation of the points in view A's
 //!    fisheye image, each triangle lifted to 3D; a triangle across a depth discontinuity (its
 //!    corners' distances from A differing by more than [`StereoSettings::max_depth_ratio`]) or
@@ -27,9 +34,10 @@
 
 use super::Patch;
 use super::triangulate::closest_points;
-use crate::calib::ProbeCalib;
+use crate::calib::marker::corners::{Gray, SMOOTHING, refine_within};
 use crate::color::luminance;
-use glam::{DVec2, DVec3, Vec3};
+use crate::lens::Lens;
+use glam::{DMat3, DVec2, DVec3, Vec3};
 
 /// What [`room_points`] and [`mesh_from_points`] take.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,8 +48,10 @@ pub struct StereoSettings {
     pub quality: f32,
     /// Corners at least this many pixels apart.
     pub min_distance_px: f64,
-    /// The largest gap between two matched rays, a fraction of the distance.
-    pub max_gap: f64,
+    /// The largest gap between two matched rays, in view A's pixels at the point's distance
+    /// (`gap ≤ max_gap_px · δ · r`, `δ` the pixel's angular size): what the corners' sub-pixel
+    /// error and the views' calibration leave, in the lens's own units.
+    pub max_gap_px: f64,
     /// The smallest angle between two matched rays (degrees).
     pub min_parallax_deg: f64,
     /// The smallest normalized cross-correlation of a match.
@@ -50,7 +60,8 @@ pub struct StereoSettings {
     pub ratio: f64,
     /// The largest depth uncertainty `σ_r / r` of a kept point.
     pub max_sigma: f64,
-    /// A mesh triangle's corners' distances from view A within this ratio.
+    /// A mesh triangle's corners' distances from view A within this ratio; and a point's
+    /// distance within it of the median of its [`NEIGHBOURS`] nearest in view A's image.
     pub max_depth_ratio: f64,
     /// A mesh triangle's longest edge (m).
     pub max_edge_m: f64,
@@ -62,7 +73,7 @@ impl Default for StereoSettings {
             max_corners: 600,
             quality: 0.001,
             min_distance_px: 5.0,
-            max_gap: 0.01,
+            max_gap_px: 2.0,
             min_parallax_deg: 2.0,
             min_ncc: 0.8,
             ratio: 0.6,
@@ -73,14 +84,18 @@ impl Default for StereoSettings {
     }
 }
 
-/// One probe view: its linear frame (RGB interleaved, the calibration's size) and where the
-/// probe stood (scene frame, m).
+/// One view: its linear frame (RGB interleaved, the lens's size), where the camera stood (scene
+/// frame, m) and how it was turned (its camera frame → the scene's). A probe moved between two
+/// marked spots keeps its calibration's `to_scene`; two probes, or a camera turned between the
+/// shots, give each view its own.
 #[derive(Debug, Clone, Copy)]
 pub struct View<'a> {
     /// The frame.
     pub frame: &'a [f32],
-    /// The probe's position.
+    /// The camera's position.
     pub position: DVec3,
+    /// Camera frame → scene frame.
+    pub to_scene: DMat3,
 }
 
 /// A corner of one view: its pixel position (pixel centres at `+0.5`) and response.
@@ -122,7 +137,18 @@ pub struct StereoReport {
     pub not_mutual: usize,
     /// Matches refused as too uncertain in depth (`σ_r / r` above the settings').
     pub uncertain: usize,
+    /// Points refused because their distance disagrees with their neighbours' (a corner matched
+    /// to a look-alike on its epipolar curve: a board's or a tiled wall's repeated pattern).
+    pub inconsistent: usize,
 }
+
+/// How many of a point's nearest (in view A's image) judge its distance.
+pub const NEIGHBOURS: usize = 6;
+
+/// How many of them must agree with it: two, so that a point at a room's edge, whose nearest
+/// lie partly on the other wall, keeps the support of its own wall's (measured: the synthetic
+/// room keeps 45 of its 46 points, the real board's look-alike matches go).
+pub const SUPPORT: usize = 2;
 
 /// Why two views give no geometry.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -150,18 +176,23 @@ pub enum StereoError {
 /// Half the side of the correlation window (7×7).
 const WINDOW: i64 = 3;
 
-/// The log-luminance of `frame`.
-fn log_luminance(frame: &[f32]) -> Vec<f32> {
+/// Half the side of a corner's refinement window (pixels): the board detector's
+/// ([`crate::calib::marker::corners::WINDOW`]).
+const REFINE_WINDOW: i32 = crate::calib::marker::corners::WINDOW;
+
+/// The log-luminance `ln(Y + 10⁻⁴)` of a linear RGB `frame`, one value per pixel: what
+/// [`corners`] and the matching's correlation work on.
+pub fn log_luminance(frame: &[f32]) -> Vec<f32> {
     frame
         .chunks_exact(3)
         .map(|c| (luminance(Vec3::new(c[0], c[1], c[2])).max(0.0) + 1e-4).ln())
         .collect()
 }
 
-/// Shi–Tomasi corners of `image` (`w × h`) inside the lens.
-pub fn corners(image: &[f32], calib: &ProbeCalib, s: &StereoSettings) -> Vec<Corner> {
+/// Shi–Tomasi corners of `image` (one value per pixel, the lens's size) inside the lens.
+pub fn corners(image: &[f32], lens: &Lens, s: &StereoSettings) -> Vec<Corner> {
     use kornia_image::{Image, ImageSize};
-    let (w, h) = (calib.lens.width as usize, calib.lens.height as usize);
+    let (w, h) = (lens.width as usize, lens.height as usize);
     let size = ImageSize {
         width: w,
         height: h,
@@ -176,6 +207,12 @@ pub fn corners(image: &[f32], calib: &ProbeCalib, s: &StereoSettings) -> Vec<Cor
         return Vec::new();
     }
     let r = dst.as_slice();
+    let smooth = Gray {
+        width: w,
+        height: h,
+        v: image.to_vec(),
+    }
+    .smoothed(SMOOTHING);
     // A corner needs its correlation window and its 5×5 tensor window inside the lens.
     let margin = (WINDOW + 3) as usize;
     let inside = |x: usize, y: usize| {
@@ -186,9 +223,7 @@ pub fn corners(image: &[f32], calib: &ProbeCalib, s: &StereoSettings) -> Vec<Cor
             (x + margin, y + margin),
         ];
         corners.iter().all(|&(cx, cy)| {
-            calib
-                .lens
-                .unproject(DVec2::new(cx as f64 + 0.5, cy as f64 + 0.5))
+            lens.unproject(DVec2::new(cx as f64 + 0.5, cy as f64 + 0.5))
                 .is_some()
         })
     };
@@ -205,28 +240,16 @@ pub fn corners(image: &[f32], calib: &ProbeCalib, s: &StereoSettings) -> Vec<Cor
             })
         })
         .filter(|&(x, y)| inside(x, y))
-        .map(|(x, y)| {
-            // The response's parabola through the maximum and its neighbours, per axis: the
-            // corner to a fraction of a pixel (a pixel is 0.35° of this fisheye: 1.2 cm at 2 m).
-            let v = |dx: i64, dy: i64| {
-                f64::from(r[(y as i64 + dy) as usize * w + (x as i64 + dx) as usize])
-            };
-            let peak = |m: f64, c: f64, p: f64| {
-                let den = m - 2.0 * c + p;
-                if den < 0.0 {
-                    (0.5 * (m - p) / den).clamp(-0.5, 0.5)
-                } else {
-                    0.0
-                }
-            };
-            let c = v(0, 0);
-            Corner {
-                at: DVec2::new(
-                    x as f64 + 0.5 + peak(v(-1, 0), c, v(1, 0)),
-                    y as f64 + 0.5 + peak(v(0, -1), c, v(0, 1)),
-                ),
+        .filter_map(|(x, y)| {
+            // The response peaks up to two pixels off the corner (at a checkerboard's
+            // x-junction four peaks surround the saddle, where the gradient vanishes): the
+            // corner is where every gradient around it is orthogonal to the way to it.
+            let start = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
+            let at = refine_within(&smooth, start, REFINE_WINDOW, f64::from(REFINE_WINDOW))?;
+            Some(Corner {
+                at,
                 response: r[y * w + x],
-            }
+            })
         })
         .collect();
     found.sort_by(|a, b| b.response.total_cmp(&a.response));
@@ -274,14 +297,14 @@ fn ncc(a: &[f32], pa: DVec2, b: &[f32], pb: DVec2, w: usize) -> f64 {
 /// The room's points seen by both views, matched as the [module docs](self) say.
 ///
 /// # Errors
-/// [`StereoError`] when the views are at one place or a frame is not of the calibration's size.
+/// [`StereoError`] when the views are at one place or a frame is not of the lens's size.
 pub fn room_points(
     a: View<'_>,
     b: View<'_>,
-    calib: &ProbeCalib,
+    lens: &Lens,
     s: &StereoSettings,
 ) -> Result<StereoReport, StereoError> {
-    let (w, h) = (calib.lens.width, calib.lens.height);
+    let (w, h) = (lens.width, lens.height);
     let want = (3 * w * h) as usize;
     for v in [&a, &b] {
         if v.frame.len() != want {
@@ -298,16 +321,15 @@ pub fn room_points(
         return Err(StereoError::NoBaseline(baseline.length()));
     }
     let (la, lb) = (log_luminance(a.frame), log_luminance(b.frame));
-    let (ca, cb) = (corners(&la, calib, s), corners(&lb, calib, s));
-    let ray = |p: DVec2| {
-        calib
-            .lens
-            .unproject(p)
-            .map(|d| (calib.to_scene * d).normalize())
-    };
-    let ra: Vec<Option<DVec3>> = ca.iter().map(|c| ray(c.at)).collect();
-    let rb: Vec<Option<DVec3>> = cb.iter().map(|c| ray(c.at)).collect();
+    let (ca, cb) = (corners(&la, lens, s), corners(&lb, lens, s));
+    let ray = |v: &View<'_>, p: DVec2| lens.unproject(p).map(|d| (v.to_scene * d).normalize());
+    let ra: Vec<Option<DVec3>> = ca.iter().map(|c| ray(&a, c.at)).collect();
+    let rb: Vec<Option<DVec3>> = cb.iter().map(|c| ray(&b, c.at)).collect();
     let min_parallax = s.min_parallax_deg.to_radians();
+    let pixel_angle = |p: DVec2| {
+        let (x, y) = (p.x as u32, p.y as u32);
+        lens.pixel_solid_angle(x.min(w - 1), y.min(h - 1)).sqrt()
+    };
     // Per pair on each other's epipolar curve: its correlation.
     let candidates = |i: usize| -> Vec<(usize, f64)> {
         let Some(da) = ra[i] else { return Vec::new() };
@@ -323,7 +345,8 @@ pub fn room_points(
                     return None;
                 }
                 let gap = (a.position + da * sa).distance(b.position + db * tb);
-                (gap <= s.max_gap * sa).then(|| (j, ncc(&la, ca[i].at, &lb, cb[j].at, w as usize)))
+                (gap <= s.max_gap_px * pixel_angle(ca[i].at) * sa)
+                    .then(|| (j, ncc(&la, ca[i].at, &lb, cb[j].at, w as usize)))
             })
             .collect()
     };
@@ -342,13 +365,6 @@ pub fn room_points(
             per_b[j].push((i, v));
         }
     }
-    let pixel_angle = |p: DVec2| {
-        let (x, y) = (p.x as u32, p.y as u32);
-        calib
-            .lens
-            .pixel_solid_angle(x.min(w - 1), y.min(h - 1))
-            .sqrt()
-    };
     let (mut points, mut unmatched) = (Vec::new(), 0);
     let (mut ambiguous_n, mut not_mutual, mut uncertain) = (0, 0, 0);
     for (i, c) in per_a.iter().enumerate() {
@@ -393,6 +409,7 @@ pub fn room_points(
             ncc: v,
         });
     }
+    let (points, inconsistent) = consistent(points, a.position, s.max_depth_ratio);
     Ok(StereoReport {
         corners: [ca.len(), cb.len()],
         points,
@@ -400,7 +417,44 @@ pub fn room_points(
         ambiguous: ambiguous_n,
         not_mutual,
         uncertain,
+        inconsistent,
     })
+}
+
+/// `points` without those whose distance from `a` is within `ratio` (either way) of fewer than
+/// [`SUPPORT`] of their [`NEIGHBOURS`] nearest in view A's image, and how many went. With fewer
+/// than four points all stay: there is nothing to judge them by.
+fn consistent(points: Vec<RoomPoint>, a: DVec3, ratio: f64) -> (Vec<RoomPoint>, usize) {
+    if points.len() < 4 {
+        return (points, 0);
+    }
+    let depth: Vec<f64> = points.iter().map(|p| p.position.distance(a)).collect();
+    let keep: Vec<bool> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let mut by: Vec<(f64, f64)> = points
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .map(|(j, q)| (q.in_a.distance_squared(p.in_a), depth[j]))
+                .collect();
+            by.sort_by(|x, y| x.0.total_cmp(&y.0));
+            let support = by
+                .iter()
+                .take(NEIGHBOURS)
+                .filter(|&&(_, d)| depth[i] <= ratio * d && d <= ratio * depth[i])
+                .count();
+            support >= SUPPORT
+        })
+        .collect();
+    let refused = keep.iter().filter(|&&k| !k).count();
+    let kept = points
+        .into_iter()
+        .zip(keep)
+        .filter_map(|(p, k)| k.then_some(p))
+        .collect();
+    (kept, refused)
 }
 
 /// The mesh over `points` (from [`room_points`], view A at `a`): their Delaunay triangulation in

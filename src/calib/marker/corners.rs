@@ -153,7 +153,7 @@ pub fn find_corners_smoothed(s: &Gray) -> Vec<DVec2> {
             if !is_max {
                 continue;
             }
-            if let Some(q) = refine(s, DVec2::new(x as f64, y as f64), WINDOW)
+            if let Some(q) = refine(s, DVec2::new(x as f64, y as f64), WINDOW, MAX_MOVE)
                 && is_x_junction(s, q, RING, DETECTION_HARMONIC_RATIO)
             {
                 found.push((v, q + DVec2::splat(0.5)));
@@ -174,7 +174,7 @@ pub fn refine_at(smooth: &Gray, px: DVec2, spacing: f64) -> Option<DVec2> {
     let scaled = SPACING_SHARE * spacing;
     let window = (scaled.round() as i32).clamp(WINDOW, MAX_WINDOW);
     let ring = scaled.clamp(RING, f64::from(MAX_WINDOW));
-    let q = refine(smooth, px - DVec2::splat(0.5), window)?;
+    let q = refine(smooth, px - DVec2::splat(0.5), window, MAX_MOVE)?;
     is_x_junction(smooth, q, ring, LATTICE_HARMONIC_RATIO).then(|| q + DVec2::splat(0.5))
 }
 
@@ -182,8 +182,16 @@ pub fn refine_at(smooth: &Gray, px: DVec2, spacing: f64) -> Option<DVec2> {
 /// against its surround (a tag's): the gradient-orthogonality refinement over a window of half
 /// side `window`, without the x-junction test.
 pub fn refine_corner(smooth: &Gray, px: DVec2, window: i32) -> Option<DVec2> {
-    refine(smooth, px - DVec2::splat(0.5), window).map(|q| q + DVec2::splat(0.5))
+    refine_within(smooth, px, window, MAX_MOVE)
 }
+
+/// [`refine_corner`], kept when it converges within `max_move` pixels of `px`.
+pub fn refine_within(smooth: &Gray, px: DVec2, window: i32, max_move: f64) -> Option<DVec2> {
+    refine(smooth, px - DVec2::splat(0.5), window, max_move).map(|q| q + DVec2::splat(0.5))
+}
+
+/// How far (pixels) a refinement may move from where it started and be kept.
+pub const MAX_MOVE: f64 = 3.0;
 
 /// Bilinear value of `s` at continuous pixel-index coordinates `p`.
 fn bilinear(s: &Gray, p: DVec2) -> f64 {
@@ -198,8 +206,9 @@ fn bilinear(s: &Gray, p: DVec2) -> f64 {
 }
 
 /// The gradient-orthogonality refinement from `q0` (pixel-index coordinates) over a window of
-/// half side `window`, Gaussian-weighted with σ of 0.6 of it.
-fn refine(s: &Gray, q0: DVec2, window: i32) -> Option<DVec2> {
+/// half side `window`, Gaussian-weighted with σ of 0.6 of it; `None` when it moves further than
+/// `max_move` or the window's gradients leave the corner undetermined.
+fn refine(s: &Gray, q0: DVec2, window: i32, max_move: f64) -> Option<DVec2> {
     let sigma = 0.6 * f64::from(window);
     let mut q = q0;
     for _ in 0..20 {
@@ -224,7 +233,7 @@ fn refine(s: &Gray, q0: DVec2, window: i32) -> Option<DVec2> {
         let next = a.inverse() * b;
         let step = (next - q).length();
         q = next;
-        if (q - q0).length() > 3.0 {
+        if (q - q0).length() > max_move {
             return None;
         }
         if step < 1e-3 {
