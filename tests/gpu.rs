@@ -445,36 +445,7 @@ fn relight_run_with_the_sun_on_the_gpu() {
         .set_toml("run.sink", "{ kind = \"raw-stdout\" }")
         .text();
     common::write(dir.path(), "sun.toml", &text);
-    let frames = 24;
-    let run = |backend: &str| {
-        let report = dir.path().join(format!("{backend}.json"));
-        let out = assert_cmd::Command::cargo_bin("relight")
-            .unwrap()
-            .current_dir(dir.path())
-            .args([
-                "run",
-                "sun.toml",
-                "--policy",
-                "lossless",
-                "--backend",
-                backend,
-            ])
-            .args(["--frames", &frames.to_string()])
-            .args(["--report", report.to_str().unwrap()])
-            .assert()
-            .success();
-        let r: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
-        (out.get_output().stdout.clone(), r)
-    };
-    let (cpu, cpu_r) = run("cpu");
-    let (gpu, gpu_r) = run("gpu");
-    assert!(gpu_r["backend"].as_str().unwrap().starts_with("gpu: "));
-    let (w, h) = (160usize, 120usize);
-    assert_eq!(cpu.len(), frames * 3 * w * h);
-    assert_eq!(gpu.len(), cpu.len());
-    let worst = gpu.iter().zip(&cpu).map(|(a, b)| a.abs_diff(*b)).max();
-    assert!(worst <= Some(1), "{worst:?} codes from the CPU backend");
+    let [cpu_r, gpu_r] = common::cpu_and_gpu_runs(dir.path(), "sun.toml", 24, (160, 120));
     for r in [&cpu_r, &gpu_r] {
         let mean = r["sun_sources_mean"].as_f64().unwrap();
         assert!(mean > 0.3, "{mean} sources per update: {r}");

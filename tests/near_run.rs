@@ -25,15 +25,11 @@ use std::path::Path;
 /// The small shadows scene (160×120) with the shipped room as `[near]`, `model` its model, as if
 /// read from `pipelines/` (where the room's OBJ is).
 fn small_room(model: &str) -> Pipeline {
-    let text = common::Fixture::parse(&relight::demo::small_shadows_text())
-        .add_toml(
-            "near",
-            &format!(
-                "{{ room = \"room-near.obj\", probe-position = [0.35, 0.55, 0.8], model = \
-                 \"{model}\" }}"
-            ),
-        )
-        .text();
+    let text = common::in_the_shipped_room(
+        common::Fixture::parse(&relight::demo::small_shadows_text()),
+        model,
+    )
+    .text();
     Pipeline::from_str(&text, Path::new("pipelines/room-near-test.toml")).unwrap()
 }
 
@@ -234,16 +230,7 @@ fn a_run_lights_the_room_through_its_map_as_the_truth_does() {
         .with_near(&lit, 3);
     let truth = render_with(&p.camera, &p.scene, &q, &|_| {});
     // The day's frames are in units of the camera's white; the truth in the room's.
-    let scaled = |s: &BlendSums| {
-        let k = day.white;
-        let f = |v: &Vec<[f32; 3]>| v.iter().map(|x| x.map(|c| c * k)).collect();
-        BlendSums {
-            object: f(&s.object),
-            unshadowed: f(&s.unshadowed),
-            shadow: f(&s.shadow),
-            object_radiance: Vec::new(),
-        }
-    };
+    let scaled = |s: &BlendSums| common::scaled_sums(s, day.white);
     let said = RefCell::new(Vec::new());
     let map = update(&p, &bundle, &frame, &said);
     let far = update(&distant, &bundle, &frame, &said);
@@ -300,44 +287,15 @@ fn relight_run_with_near_light_on_the_gpu_equals_the_cpu() {
     for f in ["room-near.obj", "room-near.mtl"] {
         std::fs::copy(Path::new("pipelines").join(f), dir.path().join(f)).unwrap();
     }
-    let text = common::Fixture::parse(&relight::demo::small_shadows_text())
-        .add_toml(
-            "near",
-            "{ room = \"room-near.obj\", probe-position = [0.35, 0.55, 0.8] }",
-        )
-        .set("run.day_period_s", 600.0)
-        .set_toml("run.sink", "{ kind = \"raw-stdout\" }")
-        .text();
+    let text = common::in_the_shipped_room(
+        common::Fixture::parse(&relight::demo::small_shadows_text()),
+        "map",
+    )
+    .set("run.day_period_s", 600.0)
+    .set_toml("run.sink", "{ kind = \"raw-stdout\" }")
+    .text();
     common::write(dir.path(), "room.toml", &text);
-    let frames = 12;
-    let run = |backend: &str| {
-        let report = dir.path().join(format!("{backend}.json"));
-        let out = assert_cmd::Command::cargo_bin("relight")
-            .unwrap()
-            .current_dir(dir.path())
-            .args([
-                "run",
-                "room.toml",
-                "--policy",
-                "lossless",
-                "--backend",
-                backend,
-            ])
-            .args(["--frames", &frames.to_string()])
-            .args(["--report", report.to_str().unwrap()])
-            .assert()
-            .success();
-        let r: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
-        (out.get_output().stdout.clone(), r)
-    };
-    let (cpu, cpu_r) = run("cpu");
-    let (gpu, gpu_r) = run("gpu");
-    assert!(gpu_r["backend"].as_str().unwrap().starts_with("gpu: "));
-    assert_eq!(cpu.len(), frames * 3 * 160 * 120);
-    assert_eq!(gpu.len(), cpu.len());
-    let worst = gpu.iter().zip(&cpu).map(|(a, b)| a.abs_diff(*b)).max();
-    assert!(worst <= Some(1), "{worst:?} codes from the CPU backend");
+    let [cpu_r, gpu_r] = common::cpu_and_gpu_runs(dir.path(), "room.toml", 12, (160, 120));
     for r in [&cpu_r, &gpu_r] {
         let kept = r["kept_mean"].as_f64().unwrap();
         assert!(kept >= 14.0, "{kept} sources per update: {r}");

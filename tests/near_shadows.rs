@@ -18,16 +18,12 @@ use std::path::Path;
 
 /// The small shadows scene in the shipped room, its light from the shadows, `model` the room's.
 fn small_room_from_shadows(model: &str) -> Pipeline {
-    let text = common::Fixture::parse(&relight::demo::small_shadows_text())
-        .add_toml(
-            "near",
-            &format!(
-                "{{ room = \"room-near.obj\", probe-position = [0.35, 0.55, 0.8], model = \
-                 \"{model}\" }}"
-            ),
-        )
-        .add_toml("run.light", "{ kind = \"shadows\", max-pixels = 3000 }")
-        .text();
+    let text = common::in_the_shipped_room(
+        common::Fixture::parse(&relight::demo::small_shadows_text()),
+        model,
+    )
+    .add_toml("run.light", "{ kind = \"shadows\", max-pixels = 3000 }")
+    .text();
     Pipeline::from_str(&text, Path::new("pipelines/room-shadows-test.toml")).unwrap()
 }
 
@@ -75,15 +71,7 @@ fn the_rooms_light_solved_from_the_shadows_with_its_patches() {
         method.update(&input, &mut state, &mut lighting).unwrap();
         lighting
     };
-    let unscaled = |s: &BlendSums| {
-        let f = |v: &Vec<[f32; 3]>| v.iter().map(|x| x.map(|c| c / k)).collect();
-        BlendSums {
-            object: f(&s.object),
-            unshadowed: f(&s.unshadowed),
-            shadow: f(&s.shadow),
-            object_radiance: Vec::new(),
-        }
-    };
+    let unscaled = |s: &BlendSums| common::scaled_sums(s, 1.0 / k);
     let (with_room, dome) = (update(&p), update(&far));
     let a = accuracy(&bundle, &unscaled(&with_room.sums), &truth);
     let b = accuracy(&bundle, &unscaled(&dome.sums), &truth);

@@ -49,6 +49,46 @@ pub struct SyntheticDay {
     pub white: f32,
 }
 
+/// A day's keyframes as they are encoded: the camera's white from the first keyframe (1.1× its
+/// 99th-percentile green), each camera frame 8-bit sRGB of it, each probe frame bracketed
+/// ([`bracketed_hdr`], its seed the keyframe's index) and in units of the same white.
+#[derive(Default)]
+struct Keyframes {
+    encoder: Srgb8Encoder,
+    white: Option<f32>,
+    camera: Vec<Vec<u8>>,
+    probe: Vec<Vec<f32>>,
+}
+
+impl Keyframes {
+    /// Encode one keyframe: the camera's linear frame and the probe's.
+    fn push(&mut self, img: &[[f32; 3]], probe: &[f32]) {
+        let w = *self
+            .white
+            .get_or_insert_with(|| 1.1 * percentile_green(img, 0.99).max(1e-6));
+        self.camera.push(
+            img.iter()
+                .flatten()
+                .map(|v| self.encoder.encode(v / w))
+                .collect(),
+        );
+        let hdr = bracketed_hdr(probe, w, 0.004, self.probe.len() as u64);
+        self.probe.push(hdr.iter().map(|v| v / w).collect());
+    }
+
+    /// The day of these keyframes.
+    fn day(self, period_s: f64, camera_size: (u32, u32), probe: &ProbeCalib) -> SyntheticDay {
+        SyntheticDay {
+            period_s,
+            camera: self.camera,
+            probe: self.probe,
+            camera_size,
+            probe_size: (probe.lens.width, probe.lens.height),
+            white: self.white.unwrap_or(1.0),
+        }
+    }
+}
+
 impl SyntheticDay {
     /// Render `keyframes` keyframes of the demo's day as `camera` sees `scene` (sky over `domain`)
     /// and as `probe` sees the sky.
@@ -64,32 +104,16 @@ impl SyntheticDay {
         period_s: f64,
     ) -> Result<Self, crate::dome::DomeError> {
         let keyframes = keyframes.max(2);
-        let encoder = Srgb8Encoder::default();
-        let mut frames = Vec::new();
-        let mut probes = Vec::new();
-        let mut white = None;
+        let mut keys = Keyframes::default();
         for k in 0..keyframes {
             let sky = MixedSky::day(k as f64 / keyframes as f64);
             let q = Quadrature::new(&sky, domain, keyframe_quadrature(camera.size()))?;
-            let img = render_without_object(camera, scene, &q);
-            let w = *white.get_or_insert_with(|| 1.1 * percentile_green(&img, 0.99).max(1e-6));
-            frames.push(
-                img.iter()
-                    .flatten()
-                    .map(|v| encoder.encode(v / w))
-                    .collect(),
+            keys.push(
+                &render_without_object(camera, scene, &q),
+                &render_probe(&sky, probe, 1),
             );
-            let hdr = bracketed_hdr(&render_probe(&sky, probe, 1), w, 0.004, k as u64);
-            probes.push(hdr.iter().map(|v| v / w).collect());
         }
-        Ok(Self {
-            period_s,
-            camera: frames,
-            probe: probes,
-            camera_size: camera.size(),
-            probe_size: (probe.lens.width, probe.lens.height),
-            white: white.unwrap_or(1.0),
-        })
+        Ok(keys.day(period_s, camera.size(), probe))
     }
 
     /// The day of a room's near sources (`[near]`): its lamps ([`Room::lamps`]) dimmed and
@@ -148,9 +172,7 @@ impl SyntheticDay {
             let phase = (g - 1) as f64 / lamps.len() as f64;
             (0.55 + 0.45 * (std::f64::consts::TAU * (t - phase)).cos()) as f32
         };
-        let encoder = Srgb8Encoder::default();
-        let mut white = None;
-        let (mut frames, mut probe_frames) = (Vec::new(), Vec::new());
+        let mut keys = Keyframes::default();
         for k in 0..keyframes {
             let t = k as f64 / keyframes as f64;
             let mut img = vec![[0.0f32; 3]; cams[0].len()];
@@ -166,24 +188,9 @@ impl SyntheticDay {
                     *o += d * v;
                 }
             }
-            let w = *white.get_or_insert_with(|| 1.1 * percentile_green(&img, 0.99).max(1e-6));
-            frames.push(
-                img.iter()
-                    .flatten()
-                    .map(|v| encoder.encode(v / w))
-                    .collect(),
-            );
-            let hdr = bracketed_hdr(&hdr, w, 0.004, k as u64);
-            probe_frames.push(hdr.iter().map(|v| v / w).collect());
+            keys.push(&img, &hdr);
         }
-        Ok(Self {
-            period_s,
-            camera: frames,
-            probe: probe_frames,
-            camera_size: camera.size(),
-            probe_size: (probe.lens.width, probe.lens.height),
-            white: white.unwrap_or(1.0),
-        })
+        Ok(keys.day(period_s, camera.size(), probe))
     }
 
     /// Keyframes around time `t` seconds and the interpolation weight.

@@ -62,26 +62,7 @@ impl Room {
             path: path.to_path_buf(),
             why,
         };
-        let meta = std::fs::metadata(path).map_err(|e| refuse(e.to_string()))?;
-        if !meta.is_file() {
-            return Err(refuse(
-                "not a regular file (a device, pipe or directory)".into(),
-            ));
-        }
-        if meta.len() > crate::bounds::MAX_MESH_FILE {
-            return Err(refuse(format!(
-                "is {} bytes, more than the {} allowed",
-                meta.len(),
-                crate::bounds::MAX_MESH_FILE
-            )));
-        }
-        let options = tobj::LoadOptions {
-            triangulate: true,
-            single_index: true,
-            ..Default::default()
-        };
-        let (models, materials) =
-            tobj::load_obj(path, &options).map_err(|e| refuse(e.to_string()))?;
+        let (models, materials) = crate::scene::open_obj(path).map_err(refuse)?;
         // A missing or broken .mtl is an error only if a face uses a material.
         let materials = materials.unwrap_or_default();
         let mut room = Room {

@@ -369,37 +369,44 @@ pub fn torus(major: f32, minor: f32, segments: u32) -> Mesh {
     m
 }
 
-/// Load a Wavefront OBJ file (all its models, triangulated). Faces without normals get flat ones.
-///
-/// # Errors
-/// [`MeshError::Load`] naming the file.
-pub fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
-    // A regular file of bounded size: `/dev/zero` or a pipe must not make the load unbounded.
-    let refuse = |why: String| MeshError::Load {
-        path: path.to_path_buf(),
-        why,
-    };
-    let meta = std::fs::metadata(path).map_err(|e| refuse(e.to_string()))?;
+/// What an OBJ file holds as tobj reads it: its models, and its materials or why they failed.
+pub type ObjContents = (
+    Vec<tobj::Model>,
+    Result<Vec<tobj::Material>, tobj::LoadError>,
+);
+
+/// Read an OBJ file as tobj does, triangulated, one index per vertex, after checking that it is
+/// a regular file of at most [`crate::bounds::MAX_MESH_FILE`] bytes (`/dev/zero` or a pipe must
+/// not make the load unbounded); the error says why, for the caller to name the file. The
+/// materials are tobj's result: a missing `.mtl` matters only to a caller that uses one.
+pub fn open_obj(path: &Path) -> Result<ObjContents, String> {
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
     if !meta.is_file() {
-        return Err(refuse(
-            "not a regular file (a device, pipe or directory)".into(),
-        ));
+        return Err("not a regular file (a device, pipe or directory)".into());
     }
     if meta.len() > crate::bounds::MAX_MESH_FILE {
-        return Err(refuse(format!(
+        return Err(format!(
             "is {} bytes, more than the {} allowed",
             meta.len(),
             crate::bounds::MAX_MESH_FILE
-        )));
+        ));
     }
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: true,
         ..Default::default()
     };
-    let (models, _) = tobj::load_obj(path, &options).map_err(|e| MeshError::Load {
+    tobj::load_obj(path, &options).map_err(|e| e.to_string())
+}
+
+/// Load a Wavefront OBJ file (all its models, triangulated). Faces without normals get flat ones.
+///
+/// # Errors
+/// [`MeshError::Load`] naming the file.
+pub fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
+    let (models, _) = open_obj(path).map_err(|why| MeshError::Load {
         path: path.to_path_buf(),
-        why: e.to_string(),
+        why,
     })?;
     let mut out = Mesh::default();
     for model in models {

@@ -17,7 +17,8 @@ pub use brdf::{Specular, SpecularSpec, reflectance};
 pub use camera::{Camera, CameraSpec, PoseSpec};
 pub use material::{Material, MaterialError, MaterialSpec};
 pub use mesh::{
-    Mesh, MeshError, ShapeSpec, TorusFrame, cuboid, cylinder, load_obj, sphere, torus, write_obj,
+    Mesh, MeshError, ObjContents, ShapeSpec, TorusFrame, cuboid, cylinder, load_obj, open_obj,
+    sphere, torus, write_obj,
 };
 pub use occluder::{PartFrom, PartOccluder};
 pub use tracer::{PartMask, RAY_EPSILON, SetFrom, SetHit, Sphere, TriangleSet, plane_hit};

@@ -194,3 +194,66 @@ pub fn ground_point(x: impl Into<f64>, y: impl Into<f64>) -> relight::scene::Sur
         t: 1.0,
     }
 }
+
+/// `fixture` with the shipped room (`pipelines/room-near.obj`) as its `[near]`, the probe where
+/// `pipelines/room-near.toml` has it, `model` the room's model ("map" or "distant").
+pub fn in_the_shipped_room(fixture: Fixture, model: &str) -> Fixture {
+    fixture.add_toml(
+        "near",
+        &format!(
+            "{{ room = \"room-near.obj\", probe-position = [0.35, 0.55, 0.8], model = \
+             \"{model}\" }}"
+        ),
+    )
+}
+
+/// `s` with every sum multiplied by `k` (the object radiances left out).
+pub fn scaled_sums(s: &relight::blend::BlendSums, k: f32) -> relight::blend::BlendSums {
+    let f = |v: &Vec<[f32; 3]>| v.iter().map(|x| x.map(|c| c * k)).collect();
+    relight::blend::BlendSums {
+        object: f(&s.object),
+        unshadowed: f(&s.unshadowed),
+        shadow: f(&s.shadow),
+        object_radiance: Vec::new(),
+    }
+}
+
+/// `relight run PIPELINE --policy lossless --backend B --frames N` in `dir` on the CPU and the
+/// GPU backends (its sink raw stdout): the two outputs, every frame within one code of each
+/// other, and the two reports. The GPU half needs a Vulkan adapter (lavapipe in CI).
+pub fn cpu_and_gpu_runs(
+    dir: &Path,
+    pipeline: &str,
+    frames: usize,
+    (w, h): (usize, usize),
+) -> [serde_json::Value; 2] {
+    let run = |backend: &str| {
+        let report = dir.join(format!("{backend}.json"));
+        let out = assert_cmd::Command::cargo_bin("relight")
+            .unwrap()
+            .current_dir(dir)
+            .args([
+                "run",
+                pipeline,
+                "--policy",
+                "lossless",
+                "--backend",
+                backend,
+            ])
+            .args(["--frames", &frames.to_string()])
+            .args(["--report", report.to_str().unwrap()])
+            .assert()
+            .success();
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        (out.get_output().stdout.clone(), r)
+    };
+    let (cpu, cpu_r) = run("cpu");
+    let (gpu, gpu_r) = run("gpu");
+    assert!(gpu_r["backend"].as_str().unwrap().starts_with("gpu: "));
+    assert_eq!(cpu.len(), frames * 3 * w * h);
+    assert_eq!(gpu.len(), cpu.len());
+    let worst = gpu.iter().zip(&cpu).map(|(a, b)| a.abs_diff(*b)).max();
+    assert!(worst <= Some(1), "{worst:?} codes from the CPU backend");
+    [cpu_r, gpu_r]
+}
