@@ -377,3 +377,42 @@ fn relight_still_lights_a_photo_of_the_room_through_its_map() {
     let far = gain("distant");
     assert!(far.iter().all(|g| *g < 0.8), "{far:?}");
 }
+
+#[test]
+fn two_rooms_in_one_scene_keep_their_frames_cached_each() {
+    // The shipped room and the same room with its second lamp 10 cm lower, traced in turn for one
+    // bundle: each traces once and is read back after the other was traced (a cache keyed by
+    // the scene alone held the last room's frames only, and the first room traced again).
+    let p = small_room("map");
+    let dir = tempfile::tempdir().unwrap();
+    let bundle = common::baked(&p, dir.path(), "room.bundle");
+    let calib = probe_calib(&p).unwrap();
+    let shipped = p.room.clone().unwrap();
+    let mut lower = shipped.clone();
+    for t in &mut lower.patches[12..] {
+        for c in &mut t.corners {
+            c.z -= 0.1;
+        }
+    }
+    let trace = relight::near::NearTrace {
+        camera: &p.camera,
+        scene: &p.scene,
+        bundle: &bundle,
+        scene_hash: bundle.header().scene_hash,
+        samples: 4,
+    };
+    let cache = dir.path().join("room.bundle");
+    let from = |room: &Room| {
+        relight::near::near_light(room, &calib, PROBE_POSITION, &trace, &cache, &|_| {}).1
+    };
+    use relight::near::FramesFrom;
+    assert!(matches!(from(&shipped), FramesFrom::Traced(_)));
+    assert!(matches!(from(&lower), FramesFrom::Traced(_)));
+    assert_eq!(from(&shipped), FramesFrom::Cache);
+    assert_eq!(from(&lower), FramesFrom::Cache);
+    let files = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension() == Some("near".as_ref()))
+        .count();
+    assert_eq!(files, 2, "a cache file per room");
+}

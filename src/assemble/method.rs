@@ -247,7 +247,7 @@ fn near_light(
         ));
         return Ok(None);
     }
-    let cache = p.cache_path().with_extension("near");
+    let cache = p.cache_path();
     let bar = indicatif::ProgressBar::new(room.patches.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(

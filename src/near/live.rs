@@ -5,7 +5,7 @@
 //! its patches made ([`RadianceMap::new`]), and every patch's frames traced over the bundle's
 //! region ([`NearFrames::render`]) or read from the cache beside the bundle (keyed by the bundle's
 //! scene hash, the room's corners and the samples, which are all the frames depend on: any change
-//! traces them again). Per update ([`NearLight::split`]): each patch's radiance from the probe frame, and the
+//! traces them again; the key is in the file's name, so two rooms in one scene keep one each). Per update ([`NearLight::split`]): each patch's radiance from the probe frame, and the
 //! frame without the map's pixels for the dome; the blend adds `Σ L_i T_i` of the patches to the
 //! dome's sums ([`NearLight::add`]) and the composite is unchanged.
 
@@ -160,19 +160,21 @@ pub enum FramesFrom {
     Traced(f64),
 }
 
-/// The near light of `room` seen by the probe `calib` at `probe_at`, its frames from `cache` when
-/// they were traced for the same key, else traced (`progress` told the patches done) and written
-/// there (a cache that cannot be written is only a warning's matter: the frames are returned).
+/// The near light of `room` seen by the probe `calib` at `probe_at`, its frames from the cache
+/// beside the bundle cached at `bundle_cache` ([`frames_file`]) when they were traced for the
+/// same key, else traced (`progress` told the patches done) and written there (a cache that
+/// cannot be written is only a warning's matter: the frames are returned).
 pub fn near_light(
     room: &Room,
     calib: &ProbeCalib,
     probe_at: DVec3,
     t: &NearTrace<'_>,
-    cache: &Path,
+    bundle_cache: &Path,
     progress: &(dyn Fn(u64) + Sync),
 ) -> (NearLight, FramesFrom) {
     let map = RadianceMap::new(room.patches.clone(), calib, probe_at);
     let key = frames_key(&room.patches, t);
+    let cache = &frames_file(bundle_cache, key);
     let groups = room.groups();
     if let Some(frames) = read_frames(cache, key, &room.patches, t.bundle) {
         return (
@@ -207,6 +209,12 @@ pub fn near_light(
         },
         FramesFrom::Traced(seconds),
     )
+}
+
+/// Where frames of key `key` are cached beside the bundle cached at `bundle_cache`:
+/// `<bundle's stem>.<key, 16 hex digits>.near`.
+pub fn frames_file(bundle_cache: &Path, key: u64) -> PathBuf {
+    bundle_cache.with_extension(format!("{key:016x}.near"))
 }
 
 /// The frames' cache key: FNV-1a of the format, the scene hash, the samples and every corner.
