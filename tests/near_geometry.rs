@@ -81,10 +81,10 @@ fn reconstruct(step: DVec3, sigma: f64) -> (Vec<Patch>, relight::near::StereoRep
 fn the_rooms_points_from_two_views_lie_on_the_room_within_their_uncertainty() {
     // The textured room (0.8 m cells, the lamps as in the plain room), the demo's 512² upward
     // fisheye at the bench's position and 0.5 m along +x, 0.4 % noise a pixel. Measured: 59 / 52
-    // corners, 45 points kept (12 corners unmatched, 1 ambiguous, 1 off its neighbours' depth),
-    // each within 0.37 of its own σ of the room's nearest surface (σ 1–19 cm: one pixel is 0.35°
-    // here, and the baseline is an eighth of the farthest distances); the median distance
-    // 0.39 cm, the largest 3.6 cm. (Before the corners' gradient-orthogonality refinement: 48
+    // corners, 47 points kept (9 corners unmatched, 3 off their neighbours' depth), each within
+    // 0.37 of its own σ of the room's nearest surface (σ 1–19 cm: one pixel is 0.35° here, and
+    // the baseline is an eighth of the farthest distances); the median distance 0.42 cm, the
+    // largest 3.6 cm. (Before the corners' gradient-orthogonality refinement: 48
     // points, within 1.27 σ, median 1.5 cm: the Shi–Tomasi peak sits beside the corner.) The
     // bounds: at least 40 points; every point within 2σ + 2 cm of the room; the median within
     // 1 cm (2.5×, and below the unrefined corners' 1.5 cm).
@@ -134,8 +134,8 @@ fn the_rooms_points_from_two_views_lie_on_the_room_within_their_uncertainty() {
 #[test]
 fn the_rooms_mesh_lies_on_the_room_and_one_view_is_refused() {
     // The mesh over the points (Delaunay in view A's image, no triangle across a depth step or
-    // longer than 1.5 m). Measured: 25 triangles, 18 of them with centroids within 3.6 cm of the
-    // room, seven 0.26–0.28 m off: they span an edge where two surfaces meet (a wall and the
+    // longer than 1.5 m). Measured: 25 triangles, 20 of them with centroids within 3.6 cm of the
+    // room, five 0.26–0.28 m off: they span an edge where two surfaces meet (a wall and the
     // ceiling) and cut it, which three corners cannot tell from a slanted plane (a plane fit
     // does not either: each wall holds one row of corners and its ceiling edge, and a
     // horizontal plane through every wall's row explains them as well). With the corners
@@ -234,11 +234,11 @@ fn a_room_reconstructed_from_two_views_lights_the_scene_better_than_the_distant_
     // `relight bench near --quick --offsets 0 --room textured --reconstruct 0.5 --second-view 0
     // --truth-levels 2`: the small shadows scene in the textured room, no geometry given: the
     // corners' mesh and the lamps located from their blobs, through the map, the rest of the
-    // probe frame on the dome. Measured: map-reconstructed 5.85 % / 1.30 % (object / shadow
+    // probe frame on the dome. Measured: map-reconstructed 5.97 % / 1.25 % (object / shadow
     // ratio; 5.96 % / 1.02 % before the corners were refined and the look-alikes refused)
     // against distant 49.3 % / 9.54 % and the map of the given room 0.19 % / 0.15 %. The
     // bounds: the reconstructed map within 2× of 5.96 % / 1.02 %, and at least 3× better than
-    // the distant model in both (the goal; 8× / 7× measured).
+    // the distant model in both (the goal; 8× / 8× measured).
     let p = relight::config::Pipeline::from_str(
         &relight::demo::small_shadows_text(),
         Path::new("tests/near-geometry.toml"),

@@ -183,19 +183,21 @@ fn board_points(a: &str, b: &str, lens: &Lens) -> (BoardPoints, relight::near::S
 
 #[test]
 fn two_real_photos_give_the_boards_plane_within_the_points_uncertainty() {
-    // `near::stereo::room_points` as `relight calib room` runs it, on the six pairs of photos
-    // whose views turn by at most 16° (7x7 windows are compared unrotated), with OpenCV's poses
-    // as the two views' positions and orientations. Truth: the board's plane z = 0 and its inner
-    // corners on a 25 mm grid. Measured: 72-93 points on the board a pair, 94.4-98.8 % of them
-    // within 3σ of its plane (σ: one pixel's depth error, 2.1-4.6 mm median), 39-49 of the 54
-    // inner corners triangulated, each a median 0.26-0.70 mm from its place on the grid; the
-    // rest are look-alikes (the next corner of the same polarity on the epipolar line) that
-    // the ratio, mutual and neighbour tests did not catch. Before the neighbour test, and with
-    // the gap bound at 1 % of the distance instead of 2 px, pairs had points 0.2-1.3 m off the
-    // board. Bounds: 90 % within 3σ in every pair (the worst measured 94.4 %; a broken match
-    // gives a few per cent at best); the grid's median within 1 mm (1.4x the worst measured,
-    // about 2 px at 0.3 m); at least 60 points and 30 inner corners a pair (a fifth below the
-    // fewest measured).
+    // `near::stereo::room_points` as `relight calib room` runs it, on the twelve pairs of photos
+    // whose views turn by 13-34° (a probe set down again by hand), with OpenCV's poses as the
+    // two views' positions and orientations. Truth: the board's plane z = 0 and its inner
+    // corners on a 25 mm grid. Measured: 87-105 points on the board a pair, 94.6-100 % of them
+    // within 3σ of its plane (σ: one pixel's depth error, 1.3-4.7 mm median), 43-54 of the 54
+    // inner corners triangulated, each a median 0.29-0.75 mm from its place on the grid; the
+    // rest are look-alikes (the next corner of the same polarity on the epipolar line) that the
+    // ratio, mutual and neighbour tests did not catch. Before B's window was warped through the
+    // plane facing A (unrotated 7x7 windows), the six pairs turned by at most 16° gave 39-49
+    // inner corners, the others few; without the neighbour test, 89.8 % of right05 + right12's
+    // points are within 3σ; before it, with the gap bound at 1 % of the distance instead of
+    // 2 px, pairs had points 0.2-1.3 m off the board. Bounds: 90 % within 3σ in every pair (the
+    // worst measured 94.6 %); the grid's median within 1 mm (1.3x the worst measured, about 2 px
+    // at 0.3 m); at least 70 points and 35 inner corners a pair (a fifth below the fewest
+    // measured).
     let lens = lens();
     let pairs = [
         ("right01.jpg", "right04.jpg"),
@@ -204,6 +206,12 @@ fn two_real_photos_give_the_boards_plane_within_the_points_uncertainty() {
         ("right07.jpg", "right08.jpg"),
         ("right08.jpg", "right12.jpg"),
         ("right11.jpg", "right14.jpg"),
+        ("right03.jpg", "right04.jpg"),
+        ("right05.jpg", "right08.jpg"),
+        ("right06.jpg", "right08.jpg"),
+        ("right07.jpg", "right12.jpg"),
+        ("right01.jpg", "right03.jpg"),
+        ("right06.jpg", "right12.jpg"),
     ];
     for (a, b) in pairs {
         let (pts, rep) = board_points(a, b, &lens);
@@ -234,13 +242,13 @@ fn two_real_photos_give_the_boards_plane_within_the_points_uncertainty() {
             rep.uncertain,
             rep.inconsistent,
         );
-        assert!(n >= 60, "{a} + {b}: {n} points on the board");
+        assert!(n >= 70, "{a} + {b}: {n} points on the board");
         assert!(
             10 * within >= 9 * n,
             "{a} + {b}: {within} of {n} within 3σ of the board"
         );
         assert!(
-            grid_mm.len() >= 30,
+            grid_mm.len() >= 35,
             "{a} + {b}: {} inner corners",
             grid_mm.len()
         );

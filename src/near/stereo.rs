@@ -15,7 +15,9 @@
 //!    both (`s, t > 0`), their gap is below [`StereoSettings::max_gap_px`] pixels there, and they
 //!    part by at least [`StereoSettings::min_parallax_deg`] (else the depth is not determined).
 //!    Among those, the one whose 7×7 log-luminance window correlates best (normalized
-//!    cross-correlation) is the match, if it correlates at least [`StereoSettings::min_ncc`], is
+//!    cross-correlation, B's window warped by the plane through the two rays' meeting point that
+//!    faces A: a view turned, or a fisheye's image turned with the azimuth, compares as the
+//!    surface would look) is the match, if it correlates at least [`StereoSettings::min_ncc`], is
 //!    clearly better than the second ([`StereoSettings::ratio`]), and `a` is in turn the best of
 //!    `b`'s candidates (mutual).
 //! 3. **Triangulation** at the midpoint of the closest approach, with the depth's uncertainty
@@ -268,22 +270,77 @@ pub fn corners(image: &[f32], lens: &Lens, s: &StereoSettings) -> Vec<Corner> {
     kept
 }
 
-/// The normalized cross-correlation of the 7×7 windows of `a` at `pa` and `b` at `pb`.
-fn ncc(a: &[f32], pa: DVec2, b: &[f32], pb: DVec2, w: usize) -> f64 {
+/// The rays (scene frame) through view `v`'s 7×7 window around `at`: the window's pixel
+/// centres, row by row; `None` if one is outside the lens.
+fn window_rays(v: &View<'_>, lens: &Lens, at: DVec2) -> Option<Vec<DVec3>> {
+    let (x, y) = (at.x.floor(), at.y.floor());
+    (-WINDOW..=WINDOW)
+        .flat_map(|dy| (-WINDOW..=WINDOW).map(move |dx| (dx, dy)))
+        .map(|(dx, dy)| {
+            let px = DVec2::new(x + dx as f64 + 0.5, y + dy as f64 + 0.5);
+            lens.unproject(px).map(|d| (v.to_scene * d).normalize())
+        })
+        .collect()
+}
+
+/// `image`'s value at pixel position `p` (centres at `+0.5`), bilinear; `None` off the image.
+fn bilinear(image: &[f32], w: usize, h: usize, p: DVec2) -> Option<f64> {
+    let (x, y) = (p.x - 0.5, p.y - 0.5);
+    let (x0, y0) = (x.floor(), y.floor());
+    if x0 < 0.0 || y0 < 0.0 || x0 + 1.0 >= w as f64 || y0 + 1.0 >= h as f64 {
+        return None;
+    }
+    let (fx, fy) = (x - x0, y - y0);
+    let (i, j) = (x0 as usize, y0 as usize);
+    let v = |i: usize, j: usize| f64::from(image[j * w + i]);
+    Some(
+        v(i, j) * (1.0 - fx) * (1.0 - fy)
+            + v(i + 1, j) * fx * (1.0 - fy)
+            + v(i, j + 1) * (1.0 - fx) * fy
+            + v(i + 1, j + 1) * fx * fy,
+    )
+}
+
+/// The normalized cross-correlation of view A's 7×7 window at `pa` (its rays `rays`) with what
+/// view B sees of the same patch of surface, if that patch is the plane through `x` facing A:
+/// each of A's rays meets the plane, and B's image is read (bilinear) where that point falls.
+/// So a view turned, or a corner seen from another side (a fisheye's image turns with the
+/// azimuth), is compared as the surface would look, not as two unrotated windows.
+fn ncc_through_plane(
+    (a, la, pa, rays): (&View<'_>, &[f32], DVec2, &[DVec3]),
+    (b, lb): (&View<'_>, &[f32]),
+    x: DVec3,
+    lens: &Lens,
+) -> f64 {
+    let (w, h) = (lens.width as usize, lens.height as usize);
+    let normal = (x - a.position).normalize();
+    let depth = normal.dot(x - a.position);
+    let to_b = b.to_scene.transpose();
     let (ax, ay) = (pa.x as i64, pa.y as i64);
-    let (bx, by) = (pb.x as i64, pb.y as i64);
     let n = ((2 * WINDOW + 1) * (2 * WINDOW + 1)) as f64;
     let (mut sa, mut sb, mut saa, mut sbb, mut sab) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for dy in -WINDOW..=WINDOW {
-        for dx in -WINDOW..=WINDOW {
-            let u = f64::from(a[((ay + dy) as usize) * w + (ax + dx) as usize]);
-            let v = f64::from(b[((by + dy) as usize) * w + (bx + dx) as usize]);
-            sa += u;
-            sb += v;
-            saa += u * u;
-            sbb += v * v;
-            sab += u * v;
+    for (k, r) in rays.iter().enumerate() {
+        let (dx, dy) = (
+            k as i64 % (2 * WINDOW + 1) - WINDOW,
+            k as i64 / (2 * WINDOW + 1) - WINDOW,
+        );
+        let along = normal.dot(*r);
+        if along <= 1e-6 {
+            return 0.0;
         }
+        let y = a.position + *r * (depth / along);
+        let Some(v) = lens
+            .project(to_b * (y - b.position))
+            .and_then(|q| bilinear(lb, w, h, q))
+        else {
+            return 0.0;
+        };
+        let u = f64::from(la[((ay + dy) as usize) * w + (ax + dx) as usize]);
+        sa += u;
+        sb += v;
+        saa += u * u;
+        sbb += v * v;
+        sab += u * v;
     }
     let cov = sab - sa * sb / n;
     let va = saa - sa * sa / n;
@@ -324,6 +381,7 @@ pub fn room_points(
     let (ca, cb) = (corners(&la, lens, s), corners(&lb, lens, s));
     let ray = |v: &View<'_>, p: DVec2| lens.unproject(p).map(|d| (v.to_scene * d).normalize());
     let ra: Vec<Option<DVec3>> = ca.iter().map(|c| ray(&a, c.at)).collect();
+    let windows: Vec<Option<Vec<DVec3>>> = ca.iter().map(|c| window_rays(&a, lens, c.at)).collect();
     let rb: Vec<Option<DVec3>> = cb.iter().map(|c| ray(&b, c.at)).collect();
     let min_parallax = s.min_parallax_deg.to_radians();
     let pixel_angle = |p: DVec2| {
@@ -344,9 +402,15 @@ pub fn room_points(
                 if sa <= 0.0 || tb <= 0.0 {
                     return None;
                 }
-                let gap = (a.position + da * sa).distance(b.position + db * tb);
-                (gap <= s.max_gap_px * pixel_angle(ca[i].at) * sa)
-                    .then(|| (j, ncc(&la, ca[i].at, &lb, cb[j].at, w as usize)))
+                let (pa, pb) = (a.position + da * sa, b.position + db * tb);
+                let rays = windows[i].as_deref()?;
+                (pa.distance(pb) <= s.max_gap_px * pixel_angle(ca[i].at) * sa).then(|| {
+                    let x = (pa + pb) / 2.0;
+                    (
+                        j,
+                        ncc_through_plane((&a, &la, ca[i].at, rays), (&b, &lb), x, lens),
+                    )
+                })
             })
             .collect()
     };
