@@ -16,7 +16,18 @@ use std::path::Path;
 /// The probe frame at `at` with multiplicative noise `sigma` (seeded).
 fn frame(room: &[Patch], at: DVec3, sigma: f64, seed: u64) -> Vec<f32> {
     let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
-    let mut f = render_probe_near(&Dark, room, &calib, at, 2);
+    frame_by(&calib, room, at, sigma, seed)
+}
+
+/// [`frame`] as the probe `calib` takes it.
+fn frame_by(
+    calib: &relight::calib::ProbeCalib,
+    room: &[Patch],
+    at: DVec3,
+    sigma: f64,
+    seed: u64,
+) -> Vec<f32> {
+    let mut f = render_probe_near(&Dark, room, calib, at, 2);
     for (k, v) in f.iter_mut().enumerate() {
         let g = relight::rng::gaussian(relight::rng::hash4(seed, k as u64, 7, 0));
         *v *= (1.0 + sigma * g) as f32;
@@ -62,15 +73,16 @@ fn reconstruct(step: DVec3, sigma: f64) -> (Vec<Patch>, relight::near::StereoRep
     let rep = room_points(
         View {
             frame: &fa,
+            lens: &calib.lens,
             position: a,
             to_scene: calib.to_scene,
         },
         View {
             frame: &fb,
+            lens: &calib.lens,
             position: b,
             to_scene: calib.to_scene,
         },
-        &calib.lens,
         &StereoSettings::default(),
     )
     .unwrap();
@@ -162,10 +174,11 @@ fn the_rooms_mesh_lies_on_the_room_and_one_view_is_refused() {
     let f = frame(&room, PROBE_POSITION, 0.0, 1);
     let v = View {
         frame: &f,
+        lens: &calib.lens,
         position: PROBE_POSITION,
         to_scene: calib.to_scene,
     };
-    let e = room_points(v, v, &calib.lens, &StereoSettings::default()).unwrap_err();
+    let e = room_points(v, v, &StereoSettings::default()).unwrap_err();
     assert!(matches!(e, StereoError::NoBaseline(_)), "{e}");
     assert!(e.to_string().contains("baseline"), "{e}");
 }
@@ -278,4 +291,101 @@ fn a_room_reconstructed_from_two_views_lights_the_scene_better_than_the_distant_
     assert!(got.rel_rmse_shadow < 0.021, "{got:?}");
     assert!(far.rel_rmse_object > 3.0 * got.rel_rmse_object);
     assert!(far.rel_rmse_shadow > 3.0 * got.rel_rmse_shadow);
+}
+
+#[test]
+fn a_second_probe_turned_about_the_vertical_is_given_its_own_calibration() {
+    // The second frame from a probe turned 40° about the vertical (its `[orientation]
+    // image_up`), through `relight calib room --calib-b`: the views are matched through their
+    // own orientations, and the points lie on the room as with one probe (the first test: 47
+    // points, within 0.37 σ). Without `--calib-b` the second frame's rays are 40° off: its
+    // corners' rays meet A's nowhere near the room. Measured: 46 points, every one within 2σ +
+    // 2 cm of the room, with `--calib-b`; none without (the command refuses: too few points for a
+    // mesh). Bounds: at least 40 points, all on the room, as the first test's; without, fewer
+    // than 10.
+    let dir = tempfile::tempdir().unwrap();
+    let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
+    let turned_text = std::fs::read_to_string("calib/demo-probe.toml")
+        .unwrap()
+        .replace(
+            "image_up = [0.0, 1.0, 0.0]",
+            &format!(
+                "image_up = [{}, {}, 0.0]",
+                40f64.to_radians().sin(),
+                40f64.to_radians().cos()
+            ),
+        );
+    let turned_path = dir.path().join("turned-probe.toml");
+    std::fs::write(&turned_path, &turned_text).unwrap();
+    let turned = load_probe(&turned_path).unwrap();
+    assert!(
+        !turned.to_scene.abs_diff_eq(calib.to_scene, 0.1),
+        "the second probe is turned"
+    );
+    let room = textured_room(0.8);
+    let (w, h) = (calib.lens.width, calib.lens.height);
+    let mut files = Vec::new();
+    for (k, (c, at)) in [
+        (&calib, PROBE_POSITION),
+        (&turned, PROBE_POSITION + DVec3::new(0.5, 0.0, 0.0)),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let f = frame_by(c, &room, at, 0.004, k as u64 + 1);
+        let px: Vec<[f32; 3]> = f.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let path = dir.path().join(format!("probe-{k}.exr"));
+        relight::image_io::write_exr_layers(&path, w, h, &[("rgb", &px)]).unwrap();
+        files.push(path);
+    }
+    let points = |second: Option<&Path>| {
+        let report = dir.path().join("room.json");
+        let mut cmd = assert_cmd::Command::cargo_bin("relight").unwrap();
+        cmd.args(["calib", "room", "pipelines/room-near.toml"])
+            .args([&files[0], &files[1]])
+            .args(["--baseline", "0.5,0,0", "-o"])
+            .arg(dir.path().join("room.obj"))
+            .arg("--report")
+            .arg(&report);
+        if let Some(c) = second {
+            cmd.arg("--calib-b").arg(c);
+        }
+        let ok = cmd.output().unwrap().status.success();
+        if !ok {
+            return Vec::new();
+        }
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        r["point_list"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| {
+                let x: Vec<f64> = p[0]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect();
+                (DVec3::new(x[0], x[1], x[2]), p[1].as_f64().unwrap())
+            })
+            .collect::<Vec<_>>()
+    };
+    let given = points(Some(&turned_path));
+    let assumed = points(None);
+    let on_room = |pts: &[(DVec3, f64)]| {
+        pts.iter()
+            .filter(|(x, sigma)| off_the_room(*x, &room) <= 2.0 * sigma + 0.02)
+            .count()
+    };
+    eprintln!(
+        "with --calib-b: {} points, {} on the room; without: {} points, {} on the room",
+        given.len(),
+        on_room(&given),
+        assumed.len(),
+        on_room(&assumed)
+    );
+    assert!(given.len() >= 40, "{} points", given.len());
+    assert_eq!(on_room(&given), given.len());
+    assert!(on_room(&assumed) < 10, "{assumed:?}");
 }

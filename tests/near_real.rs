@@ -46,9 +46,10 @@ impl Pose {
     fn camera_position(&self) -> DVec3 {
         -(self.r.transpose() * self.t)
     }
-    fn view<'a>(&self, frame: &'a [f32]) -> View<'a> {
+    fn view<'a>(&self, frame: &'a [f32], lens: &'a Lens) -> View<'a> {
         View {
             frame,
+            lens,
             position: self.camera_position(),
             to_scene: self.r.transpose(),
         }
@@ -156,7 +157,12 @@ struct BoardPoints {
 fn board_points(a: &str, b: &str, lens: &Lens) -> (BoardPoints, relight::near::StereoReport) {
     let (pa, pb) = (pose(a), pose(b));
     let (fa, fb) = (linear(a), linear(b));
-    let rep = room_points(pa.view(&fa), pb.view(&fb), lens, &StereoSettings::default()).unwrap();
+    let rep = room_points(
+        pa.view(&fa, lens),
+        pb.view(&fb, lens),
+        &StereoSettings::default(),
+    )
+    .unwrap();
     let grid = inner_corners();
     let mut out = BoardPoints {
         on_board: Vec::new(),

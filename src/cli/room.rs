@@ -35,6 +35,10 @@ pub struct RoomArgs {
     /// Write the points and counts as JSON.
     #[arg(long, value_name = "FILE")]
     pub report: Option<PathBuf>,
+    /// The second frame's probe calibration (a probe TOML, as `[run] probe_calib` names): for a
+    /// second probe, or the probe set down turned; default the pipeline's probe, as for the first.
+    #[arg(long, value_name = "FILE")]
+    pub calib_b: Option<PathBuf>,
 }
 
 /// The report of `relight calib room`.
@@ -81,11 +85,15 @@ pub fn run(a: &RoomArgs) -> anyhow::Result<RoomReport> {
     if !first.is_finite() || !step.is_finite() {
         anyhow::bail!("--at {first} / --baseline {step}: expected finite coordinates (m)");
     }
-    let read = |f: &PathBuf| -> anyhow::Result<Vec<f32>> {
+    let calib_b = match &a.calib_b {
+        Some(f) => relight::calib::load_probe(f)?,
+        None => calib.clone(),
+    };
+    let read = |f: &PathBuf, calib: &relight::calib::ProbeCalib| -> anyhow::Result<Vec<f32>> {
         let img = super::still::read_probe_image(f)?;
         if (img.width, img.height) != (calib.lens.width, calib.lens.height) {
             anyhow::bail!(
-                "{} is {}x{}, but the probe calibration is {}x{}",
+                "{} is {}x{}, but its probe calibration is {}x{}",
                 f.display(),
                 img.width,
                 img.height,
@@ -101,20 +109,21 @@ pub fn run(a: &RoomArgs) -> anyhow::Result<RoomReport> {
                 .collect(),
         })
     };
-    let (fa, fb) = (read(&a.probe_a)?, read(&a.probe_b)?);
+    let (fa, fb) = (read(&a.probe_a, &calib)?, read(&a.probe_b, &calib_b)?);
     let s = StereoSettings::default();
     let rep = room_points(
         View {
             frame: &fa,
+            lens: &calib.lens,
             position: first,
             to_scene: calib.to_scene,
         },
         View {
             frame: &fb,
+            lens: &calib_b.lens,
             position: first + step,
-            to_scene: calib.to_scene,
+            to_scene: calib_b.to_scene,
         },
-        &calib.lens,
         &s,
     )?;
     let mesh: Vec<Patch> = mesh_from_points(&rep.points, first, &s);

@@ -401,15 +401,16 @@ impl Lit<'_> {
         let found = room_points(
             View {
                 frame: &self.probe,
+                lens: &self.calib.lens,
                 position: self.probe_at,
                 to_scene: self.calib.to_scene,
             },
             View {
                 frame: &second,
+                lens: &self.calib.lens,
                 position: second_at,
                 to_scene: self.calib.to_scene,
             },
-            &self.calib.lens,
             &s,
         )
         .expect("two views from different positions, frames of the probe's size");

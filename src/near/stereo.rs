@@ -86,14 +86,16 @@ impl Default for StereoSettings {
     }
 }
 
-/// One view: its linear frame (RGB interleaved, the lens's size), where the camera stood (scene
-/// frame, m) and how it was turned (its camera frame → the scene's). A probe moved between two
-/// marked spots keeps its calibration's `to_scene`; two probes, or a camera turned between the
-/// shots, give each view its own.
+/// One view: its linear frame (RGB interleaved, the lens's size), its lens, where the camera
+/// stood (scene frame, m) and how it was turned (its camera frame → the scene's). A probe moved
+/// between two marked spots keeps its calibration's lens and `to_scene`; two probes, or a camera
+/// turned between the shots, give each view its own.
 #[derive(Debug, Clone, Copy)]
 pub struct View<'a> {
     /// The frame.
     pub frame: &'a [f32],
+    /// The lens that took it.
+    pub lens: &'a Lens,
     /// The camera's position.
     pub position: DVec3,
     /// Camera frame → scene frame.
@@ -272,13 +274,13 @@ pub fn corners(image: &[f32], lens: &Lens, s: &StereoSettings) -> Vec<Corner> {
 
 /// The rays (scene frame) through view `v`'s 7×7 window around `at`: the window's pixel
 /// centres, row by row; `None` if one is outside the lens.
-fn window_rays(v: &View<'_>, lens: &Lens, at: DVec2) -> Option<Vec<DVec3>> {
+fn window_rays(v: &View<'_>, at: DVec2) -> Option<Vec<DVec3>> {
     let (x, y) = (at.x.floor(), at.y.floor());
     (-WINDOW..=WINDOW)
         .flat_map(|dy| (-WINDOW..=WINDOW).map(move |dx| (dx, dy)))
         .map(|(dx, dy)| {
             let px = DVec2::new(x + dx as f64 + 0.5, y + dy as f64 + 0.5);
-            lens.unproject(px).map(|d| (v.to_scene * d).normalize())
+            v.lens.unproject(px).map(|d| (v.to_scene * d).normalize())
         })
         .collect()
 }
@@ -310,9 +312,9 @@ fn ncc_through_plane(
     (a, la, pa, rays): (&View<'_>, &[f32], DVec2, &[DVec3]),
     (b, lb): (&View<'_>, &[f32]),
     x: DVec3,
-    lens: &Lens,
 ) -> f64 {
-    let (w, h) = (lens.width as usize, lens.height as usize);
+    let wa = a.lens.width as usize;
+    let (wb, hb) = (b.lens.width as usize, b.lens.height as usize);
     let normal = (x - a.position).normalize();
     let depth = normal.dot(x - a.position);
     let to_b = b.to_scene.transpose();
@@ -329,13 +331,14 @@ fn ncc_through_plane(
             return 0.0;
         }
         let y = a.position + *r * (depth / along);
-        let Some(v) = lens
+        let Some(v) = b
+            .lens
             .project(to_b * (y - b.position))
-            .and_then(|q| bilinear(lb, w, h, q))
+            .and_then(|q| bilinear(lb, wb, hb, q))
         else {
             return 0.0;
         };
-        let u = f64::from(la[((ay + dy) as usize) * w + (ax + dx) as usize]);
+        let u = f64::from(la[((ay + dy) as usize) * wa + (ax + dx) as usize]);
         sa += u;
         sb += v;
         saa += u * u;
@@ -354,16 +357,15 @@ fn ncc_through_plane(
 /// The room's points seen by both views, matched as the [module docs](self) say.
 ///
 /// # Errors
-/// [`StereoError`] when the views are at one place or a frame is not of the lens's size.
+/// [`StereoError`] when the views are at one place or a frame is not of its lens's size.
 pub fn room_points(
     a: View<'_>,
     b: View<'_>,
-    lens: &Lens,
     s: &StereoSettings,
 ) -> Result<StereoReport, StereoError> {
-    let (w, h) = (lens.width, lens.height);
-    let want = (3 * w * h) as usize;
     for v in [&a, &b] {
+        let (w, h) = (v.lens.width, v.lens.height);
+        let want = (3 * w * h) as usize;
         if v.frame.len() != want {
             return Err(StereoError::FrameSize {
                 got: v.frame.len(),
@@ -378,15 +380,16 @@ pub fn room_points(
         return Err(StereoError::NoBaseline(baseline.length()));
     }
     let (la, lb) = (log_luminance(a.frame), log_luminance(b.frame));
-    let (ca, cb) = (corners(&la, lens, s), corners(&lb, lens, s));
-    let ray = |v: &View<'_>, p: DVec2| lens.unproject(p).map(|d| (v.to_scene * d).normalize());
+    let (ca, cb) = (corners(&la, a.lens, s), corners(&lb, b.lens, s));
+    let ray = |v: &View<'_>, p: DVec2| v.lens.unproject(p).map(|d| (v.to_scene * d).normalize());
     let ra: Vec<Option<DVec3>> = ca.iter().map(|c| ray(&a, c.at)).collect();
-    let windows: Vec<Option<Vec<DVec3>>> = ca.iter().map(|c| window_rays(&a, lens, c.at)).collect();
+    let windows: Vec<Option<Vec<DVec3>>> = ca.iter().map(|c| window_rays(&a, c.at)).collect();
     let rb: Vec<Option<DVec3>> = cb.iter().map(|c| ray(&b, c.at)).collect();
     let min_parallax = s.min_parallax_deg.to_radians();
     let pixel_angle = |p: DVec2| {
         let (x, y) = (p.x as u32, p.y as u32);
-        lens.pixel_solid_angle(x.min(w - 1), y.min(h - 1)).sqrt()
+        let (w, h) = (a.lens.width, a.lens.height);
+        a.lens.pixel_solid_angle(x.min(w - 1), y.min(h - 1)).sqrt()
     };
     // Per pair on each other's epipolar curve: its correlation.
     let candidates = |i: usize| -> Vec<(usize, f64)> {
@@ -408,7 +411,7 @@ pub fn room_points(
                     let x = (pa + pb) / 2.0;
                     (
                         j,
-                        ncc_through_plane((&a, &la, ca[i].at, rays), (&b, &lb), x, lens),
+                        ncc_through_plane((&a, &la, ca[i].at, rays), (&b, &lb), x),
                     )
                 })
             })
