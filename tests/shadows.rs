@@ -585,7 +585,7 @@ fn albedo_of_a_textured_floor_from_a_clip() {
         })
         .collect();
     let m = truth.len();
-    let mean = truth.iter().copied().sum::<Vec3>() / m as f32;
+    let mean = obs.scale_albedo();
     let mut light = ShadowLight::new(obs, &p.dome, ShadowSettings::default());
     let fit = fit_albedo(&mut light, &frames, mean, 8);
     assert_eq!(fit.frames_used, 7);
@@ -611,10 +611,12 @@ fn albedo_of_a_textured_floor_from_a_clip() {
         100.0 * start,
         fit.last_change
     );
-    // The goal is 2 %: measured 1.4 % median (6 and 12 rounds alike: the floor is the
-    // frames' 0.5 % noise and 8-bit steps) and 3.3–3.5 % at the 90th percentile (bound 1.5x).
-    assert!(median < 0.02, "median albedo error {median}");
-    assert!(p90 < 0.05, "p90 albedo error {p90}");
+    // The goal is 2 %: measured 0.57 % median and 2.30 % at the 90th percentile with
+    // the scale fixed by the ground's pixels (1.4 % and 3.3–3.5 % when it was fixed over every
+    // pixel, the post's faces included, whose albedo the clip does not determine). Bounds: the
+    // median within 1 % (1.75x, below the whole-pixel scale's 1.4 %), the p90 1.5x.
+    assert!(median < 0.01, "median albedo error {median}");
+    assert!(p90 < 0.035, "p90 albedo error {p90}");
     // The uniform start is off by the checker's contrast at every pixel (each square's albedo is
     // 15–20 % from the mean): a fit that did nothing could not pass the median bound above.
     assert!(start > 0.3, "{start}");
@@ -842,8 +844,10 @@ fn albedo_command_fits_a_clip_that_the_solve_then_uses() {
         100.0 * e_grey.residual
     );
     // Over all solved pixels (also those in the post's umbra in every frame, which the clip
-    // cannot separate): measured 1.21 % against 15–20 % for the grey; 2.5x the measured value.
-    assert!(median < 0.03, "median albedo error {median}");
+    // cannot separate): measured 0.69 % against 15–20 % for the grey (1.21 % with the scale fixed
+    // over every pixel, the post's faces included); bound 1.21 %, the old scale's, which a fit
+    // handing the post's drift to the floor would not pass.
+    assert!(median < 0.0121, "median albedo error {median}");
     // The checker the grey model cannot explain is most of its residual: measured 2.86 % and
     // 16.6 % (0.17x); the map must at least halve it.
     assert!(e_map.residual < 0.5 * e_grey.residual);
@@ -885,7 +889,7 @@ fn albedo_command_fits_a_clip_that_the_solve_then_uses() {
         100.0 * s_map,
         100.0 * s_grey
     );
-    // Measured 5.53 % against 7.35 % (0.75x: the rest is the 400 cells' own error under the
+    // Measured 5.31 % against 7.42 % (0.72x: the rest is the 400 cells' own error under the
     // sun, which no albedo removes); bound 0.9x.
     assert!(s_map < 0.9 * s_grey, "{s_map} vs {s_grey}");
 

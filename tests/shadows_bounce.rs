@@ -165,11 +165,12 @@ fn the_solves_transport_is_the_bundles_and_recovers_the_light_of_a_bounced_photo
 }
 
 /// `relight albedo`'s fit (§3.2) on a clip with bounced light, with the bundle's transport: the
-/// checker floor's albedo within the 2 % where it was seen lit. (Beside the post, where
-/// its bounced light is 2–10 % of the floor's, the error is 3.5 %; the direct transport is no
-/// worse on this scene, 1.00 % / 3.04 %: the post's own albedo is not determined by the clip —
-/// its faces alone see the low cells — and the mean fixed over every pixel hands its drift to the
-/// floor's scale.)
+/// checker floor's albedo within the 2 % where it was seen lit, the scale fixed by the
+/// ground's mean albedo. (Beside the post, where its bounced light is 2–10 % of the floor's, the
+/// error is 4.1 % with bounces and 1.8 % direct: the bounced light there is the bake's 32-path
+/// estimate per pixel. With the scale fixed over every observed pixel instead, the post's faces
+/// included, whose albedo the clip does not determine — they alone see the low cells — the floor
+/// was 1.42 % off with bounces and 1.00 % direct: the post's drift went into the floor's scale.)
 #[test]
 fn albedo_from_a_clip_with_bounced_light() {
     use relight::inverse::albedo::fit_albedo;
@@ -197,7 +198,7 @@ fn albedo_from_a_clip_with_bounced_light() {
             common::one_bounce_truth(&p, env.as_ref(), 2048).without_object
         })
         .collect();
-    let mean = truth_albedo.iter().copied().sum::<Vec3>() / m as f32;
+    let mean = obs.scale_albedo();
     let direct = direct_only(&p, &b);
     let errors = |mut solver: relight::inverse::ShadowLight, name: &str| {
         let fit = fit_albedo(&mut solver, &frames, mean, 8);
@@ -235,9 +236,10 @@ fn albedo_from_a_clip_with_bounced_light() {
     );
     let (far, near) = errors(light, "with bounces");
     errors(direct, "direct only");
-    // Measured 1.42 % and 3.46 %: the 2 % for the floor, 1.5× the measured value beside
-    // the post; the uniform start (at least 13.7 % off) could pass neither.
-    assert!(far < 0.02, "floor albedo median error {far}");
-    assert!(near < 0.052, "beside the post {near}");
+    // Measured 0.16 % and 4.10 %: 3× the measured value for the floor (below the 1.42 % of a
+    // scale fixed over every pixel, and the 2 %), 1.5× beside the post; the uniform
+    // start (at least 14.6 % off) could pass neither.
+    assert!(far < 0.005, "floor albedo median error {far}");
+    assert!(near < 0.062, "beside the post {near}");
     assert!(start > 0.1, "{start}");
 }

@@ -18,7 +18,7 @@ pub struct AlbedoArgs<'a> {
     pub frames: &'a [PathBuf],
     pub output: &'a Path,
     pub rounds: usize,
-    /// The mean albedo over the fitted pixels (absent: the scene model's mean there).
+    /// The mean albedo over the fitted ground pixels (absent: the scene model's mean there).
     pub mean: Option<f32>,
 }
 
@@ -90,7 +90,7 @@ pub fn run(a: &AlbedoArgs<'_>) -> anyhow::Result<()> {
     let m = obs.pixels.len();
     let mean = match a.mean {
         Some(v) => Vec3::splat(v),
-        None => obs.albedo.iter().copied().sum::<Vec3>() / m.max(1) as f32,
+        None => obs.scale_albedo(),
     };
     let bar = super::progress::count("fitting the albedo", a.rounds as u64, "rounds");
     let fit = fit_albedo_with(&mut light, &frames, mean, a.rounds, |r| {

@@ -97,8 +97,9 @@ enum Command {
         /// Alternations of light and albedo.
         #[arg(long, default_value_t = 8)]
         rounds: usize,
-        /// The mean albedo of the fitted pixels, which fixes the scale the light and albedo share
-        /// (a grey card's 0.18, or the floor's known value). Default: the scene model's.
+        /// The mean albedo of the fitted ground pixels, which fixes the scale the light and
+        /// albedo share (a grey card's 0.18, or the floor's known value). Default: the scene
+        /// model's ground there.
         #[arg(long)]
         mean: Option<f32>,
     },

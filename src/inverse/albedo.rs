@@ -11,7 +11,9 @@
 //! usable. A shadow that moves across the surface is what separates the two: a dark pixel that is
 //! dark in every frame could be dark paint or a permanent shadow, one that is dark only while a
 //! shadow crosses it is lit paint. `ρ` and `L` share one scale (`ρ·s`, `L/s` fit alike), fixed here
-//! by the mean albedo the caller gives (a grey card's, or the setting of a uniform floor).
+//! by the mean albedo the caller gives the ground's pixels (a grey card's, or the setting of a
+//! uniform floor): not the real occluders' faces, whose albedo a clip does not determine (only
+//! they see the low cells), and which would hand their drift to the floor's scale.
 
 use super::observe::Observation;
 use super::solve::ShadowLight;
@@ -40,7 +42,8 @@ pub struct AlbedoFit {
 
 /// Fit the albedo of `light`'s observed pixels to `frames` (linear camera frames of the
 /// observation's size) over `rounds` alternations, starting from a uniform `mean` (which also
-/// fixes the scale: the fitted albedo's mean over the pixels is `mean`, per channel). Leaves
+/// fixes the scale: the fitted albedo's mean over the ground's pixels,
+/// [`Observation::scale_pixels`], is `mean`, per channel). Leaves
 /// `light` solving with the fitted albedo.
 pub fn fit_albedo(
     light: &mut ShadowLight,
@@ -100,9 +103,10 @@ pub fn fit_albedo_with(
                 }))
             })
             .collect();
-        // The scale: the mean albedo is the caller's.
-        let sum: DVec3 = next.iter().copied().sum();
-        let scale = mean.as_dvec3() * m as f64 / sum.max(DVec3::splat(1e-300));
+        // The scale: the mean albedo over the ground's pixels is the caller's.
+        let anchors = light.observation().scale_pixels();
+        let sum: DVec3 = anchors.iter().map(|&j| next[j]).sum();
+        let scale = mean.as_dvec3() * anchors.len() as f64 / sum.max(DVec3::splat(1e-300));
         for v in &mut next {
             *v *= scale;
         }

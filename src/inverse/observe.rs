@@ -66,6 +66,26 @@ pub struct Observation {
 }
 
 impl Observation {
+    /// The observed pixels that fix an albedo fit's scale ([`super::albedo::fit_albedo`]): those
+    /// on the ground, or every one when none is. Not the proxies': their faces alone see the low
+    /// cells, so a clip leaves their albedo to drift with those cells' light.
+    pub fn scale_pixels(&self) -> Vec<usize> {
+        let ground: Vec<usize> = (0..self.pixels.len())
+            .filter(|&j| self.on_ground[j])
+            .collect();
+        if ground.is_empty() {
+            (0..self.pixels.len()).collect()
+        } else {
+            ground
+        }
+    }
+
+    /// The scene model's mean albedo over [`Self::scale_pixels`].
+    pub fn scale_albedo(&self) -> Vec3 {
+        let at = self.scale_pixels();
+        at.iter().map(|&j| self.albedo[j]).sum::<Vec3>() / at.len().max(1) as f32
+    }
+
     /// Cells no observed pixel sees occluded.
     pub fn unobservable(&self) -> Vec<u32> {
         (0..self.shadow_coverage.len() as u32)
