@@ -92,8 +92,8 @@ fn reconstruct(step: DVec3, sigma: f64) -> (Vec<Patch>, relight::near::StereoRep
 #[test]
 fn the_rooms_points_from_two_views_lie_on_the_room_within_their_uncertainty() {
     // The textured room (0.8 m cells, the lamps as in the plain room), the demo's 512² upward
-    // fisheye at the bench's position and 0.5 m along +x, 0.4 % noise a pixel. Measured: 59 / 52
-    // corners, 47 points kept (9 corners unmatched, 3 off their neighbours' depth), each within
+    // fisheye at the bench's position and 0.5 m along +x, 0.4 % noise a pixel. Measured: 58 / 51
+    // corners, 47 points kept (8 corners unmatched, 3 off their neighbours' depth), each within
     // 0.37 of its own σ of the room's nearest surface (σ 1–19 cm: one pixel is 0.35° here, and
     // the baseline is an eighth of the farthest distances); the median distance 0.42 cm, the
     // largest 3.6 cm. (Before the corners' gradient-orthogonality refinement: 48

@@ -5,8 +5,9 @@
 //! its patches made ([`RadianceMap::new`]), and every patch's frames traced over the bundle's
 //! region ([`NearFrames::render`]) or read from the cache beside the bundle (keyed by the bundle's
 //! scene hash, the room's corners and the samples, which are all the frames depend on: any change
-//! traces them again; the key is in the file's name, so two rooms in one scene keep one each). Per update ([`NearLight::split`]): each patch's radiance from the probe frame, and the
-//! frame without the map's pixels for the dome; the blend adds `Σ L_i T_i` of the patches to the
+//! traces them again; the key is in the file's name, so two rooms in one scene keep one each).
+//! Per update ([`NearLight::split`]): each patch's radiance from the probe frame, and the frame
+//! without the map's pixels for the dome; the blend adds `Σ L_i T_i` of the patches to the
 //! dome's sums ([`NearLight::add`]) and the composite is unchanged.
 
 use super::{NearFrames, Patch, RadianceMap, Room};

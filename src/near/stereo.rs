@@ -63,7 +63,8 @@ pub struct StereoSettings {
     /// The largest depth uncertainty `σ_r / r` of a kept point.
     pub max_sigma: f64,
     /// A mesh triangle's corners' distances from view A within this ratio; and a point's
-    /// distance within it of the median of its [`NEIGHBOURS`] nearest in view A's image.
+    /// distance within it of at least [`SUPPORT`] of its [`NEIGHBOURS`] nearest in view A's
+    /// image.
     pub max_depth_ratio: f64,
     /// A mesh triangle's longest edge (m).
     pub max_edge_m: f64,
@@ -151,7 +152,9 @@ pub const NEIGHBOURS: usize = 6;
 
 /// How many of them must agree with it: two, so that a point at a room's edge, whose nearest
 /// lie partly on the other wall, keeps the support of its own wall's (measured: the synthetic
-/// room keeps 45 of its 46 points, the real board's look-alike matches go).
+/// room's test loses 3 of 50 points to it, every real board pair 6–17 look-alikes; with three
+/// the synthetic room lost 6 of 46 before the warped windows, with one the look-alikes stay).
+/// Judged in one pass, by neighbours that may themselves go.
 pub const SUPPORT: usize = 2;
 
 /// Why two views give no geometry.
@@ -243,13 +246,19 @@ pub fn corners(image: &[f32], lens: &Lens, s: &StereoSettings) -> Vec<Corner> {
                 k == 4 || r[(y + dy - 1) * w + x + dx - 1] < c
             })
         })
-        .filter(|&(x, y)| inside(x, y))
         .filter_map(|(x, y)| {
             // The response peaks up to two pixels off the corner (at a checkerboard's
             // x-junction four peaks surround the saddle, where the gradient vanishes): the
             // corner is where every gradient around it is orthogonal to the way to it.
             let start = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
             let at = refine_within(&smooth, start, REFINE_WINDOW, f64::from(REFINE_WINDOW))?;
+            // The refined corner's windows inside the image and the lens.
+            let (fx, fy) = (at.x.floor(), at.y.floor());
+            let m = margin as f64;
+            if fx < m || fy < m || fx + m >= w as f64 || fy + m >= h as f64 {
+                return None;
+            }
+            inside(fx as usize, fy as usize).then_some(())?;
             Some(Corner {
                 at,
                 response: r[y * w + x],
