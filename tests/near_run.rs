@@ -408,8 +408,18 @@ fn two_rooms_in_one_scene_keep_their_frames_cached_each() {
     use relight::near::FramesFrom;
     assert!(matches!(from(&shipped), FramesFrom::Traced(_)));
     assert!(matches!(from(&lower), FramesFrom::Traced(_)));
-    assert_eq!(from(&shipped), FramesFrom::Cache);
-    assert_eq!(from(&lower), FramesFrom::Cache);
+    let cached = [&shipped, &lower].map(|room| match from(room) {
+        FramesFrom::Cache(file) => file,
+        other => panic!("traced again: {other:?}"),
+    });
+    assert_ne!(cached[0], cached[1], "a cache file per room");
+    for f in &cached {
+        assert!(
+            f.extension() == Some("near".as_ref()) && f.starts_with(dir.path()),
+            "{}",
+            f.display()
+        );
+    }
     let files = std::fs::read_dir(dir.path())
         .unwrap()
         .filter(|e| e.as_ref().unwrap().path().extension() == Some("near".as_ref()))

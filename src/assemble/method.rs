@@ -292,7 +292,7 @@ fn near_light(
             .as_ref()
             .map_or_else(String::new, |n| n.room.display().to_string()),
         match from {
-            FramesFrom::Cache => format!("read from {}", cache.display()),
+            FramesFrom::Cache(file) => format!("read from {}", file.display()),
             FramesFrom::Traced(s) => format!("traced in {s:.1} s"),
         },
         light.bytes() as f64 / 1e6,

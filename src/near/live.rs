@@ -153,10 +153,10 @@ pub struct NearTrace<'a> {
 }
 
 /// How [`near_light`] got the frames.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum FramesFrom {
-    /// Read from the cache file.
-    Cache,
+    /// Read from this cache file ([`frames_file`]).
+    Cache(PathBuf),
     /// Traced, in this many seconds (and written to the cache).
     Traced(f64),
 }
@@ -184,7 +184,7 @@ pub fn near_light(
                 frames,
                 groups,
             },
-            FramesFrom::Cache,
+            FramesFrom::Cache(cache.clone()),
         );
     }
     let t0 = std::time::Instant::now();
