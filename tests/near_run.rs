@@ -403,7 +403,14 @@ fn two_rooms_in_one_scene_keep_their_frames_cached_each() {
     };
     let cache = dir.path().join("room.bundle");
     let from = |room: &Room| {
-        relight::near::near_light(room, &calib, PROBE_POSITION, &trace, &cache, &|_| {}).1
+        relight::near::near_light(
+            room,
+            Some((&calib, PROBE_POSITION)),
+            &trace,
+            &cache,
+            &|_| {},
+        )
+        .1
     };
     use relight::near::FramesFrom;
     assert!(matches!(from(&shipped), FramesFrom::Traced(_)));

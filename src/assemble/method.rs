@@ -263,26 +263,25 @@ fn near_light(
         scene_hash: bundle.header().scene_hash,
         samples: spec.samples,
     };
+    let shadows = mode.light.shadow_settings().is_some();
+    let probe = (!shadows).then(|| (calib, spec.probe_at()));
     let (light, from) =
-        crate::near::near_light(room, calib, spec.probe_at(), &trace, &cache, &|k| {
-            bar.set_position(k)
-        });
+        crate::near::near_light(room, probe, &trace, &cache, &|k| bar.set_position(k));
     bar.finish_and_clear();
     let lamps = room.lamps(crate::near::LAMP_FACTOR).len();
-    let how = if mode.light.shadow_settings().is_some() {
-        format!(
+    let how = match &light.map {
+        None => format!(
             "their {} objects' radiances solved from the shadows beside the cells the room does \
              not hide",
             light.groups.len()
-        )
-    } else {
-        format!(
+        ),
+        Some(map) => format!(
             "{} seen by the probe at {:?} m, {} filled from their neighbours; the dome's cells \
              take the probe's pixels beyond the room",
-            room.patches.len() - light.map.unseen(),
+            room.patches.len() - map.unseen(),
             spec.probe_position,
-            light.map.unseen()
-        )
+            map.unseen()
+        ),
     };
     say(&format!(
         "near: {} patches of {} ({how}), their frames {} ({:.1} MB){}",

@@ -90,8 +90,9 @@ impl NearSpec {
 /// The near light of a run: the map and every patch's frames.
 #[derive(Debug)]
 pub struct NearLight {
-    /// The probe's pixels → patches.
-    pub map: RadianceMap,
+    /// The probe's pixels → patches; `None` where the light comes from the shadows (no probe
+    /// frame is split).
+    pub map: Option<RadianceMap>,
     /// Per patch, its frames over the bundle's region.
     pub frames: Vec<NearFrames>,
     /// The patches that share one radiance (the room's objects, [`Room::groups`]): the light
@@ -102,13 +103,16 @@ pub struct NearLight {
 impl NearLight {
     /// Each patch's radiance from `linear` (a linear probe frame), and into `rest` the frame
     /// without the pixels that see a patch (the dome's light: windows, an open sky).
+    ///
+    /// # Panics
+    /// Without a map (a near light made for the light from shadows, which splits no frame).
     pub fn split(&self, linear: &[f32], rest: &mut Vec<f32>) -> Vec<Vec3> {
-        self.map.beyond_into(linear, rest);
-        self.map
-            .radiance(linear)
-            .iter()
-            .map(|l| l.as_vec3())
-            .collect()
+        let map = self
+            .map
+            .as_ref()
+            .expect("a probe's near light is made with its map");
+        map.beyond_into(linear, rest);
+        map.radiance(linear).iter().map(|l| l.as_vec3()).collect()
     }
 
     /// `sums += Σ_i L_i T_i` over the patches (`radiance` from [`NearLight::split`]).
@@ -161,19 +165,19 @@ pub enum FramesFrom {
     Traced(f64),
 }
 
-/// The near light of `room` seen by the probe `calib` at `probe_at`, its frames from the cache
+/// The near light of `room`, its map from the probe `probe` (its calibration and position;
+/// `None` for light from the shadows, which splits no probe frame), its frames from the cache
 /// beside the bundle cached at `bundle_cache` ([`frames_file`]) when they were traced for the
 /// same key, else traced (`progress` told the patches done) and written there (a cache that
 /// cannot be written is only a warning's matter: the frames are returned).
 pub fn near_light(
     room: &Room,
-    calib: &ProbeCalib,
-    probe_at: DVec3,
+    probe: Option<(&ProbeCalib, DVec3)>,
     t: &NearTrace<'_>,
     bundle_cache: &Path,
     progress: &(dyn Fn(u64) + Sync),
 ) -> (NearLight, FramesFrom) {
-    let map = RadianceMap::new(room.patches.clone(), calib, probe_at);
+    let map = probe.map(|(calib, at)| RadianceMap::new(room.patches.clone(), calib, at));
     let key = frames_key(&room.patches, t);
     let cache = &frames_file(bundle_cache, key);
     let groups = room.groups();
