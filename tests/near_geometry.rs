@@ -35,6 +35,37 @@ fn frame_by(
     f
 }
 
+/// The room's frames from two probe positions, each through its own calibration (σ 0.4 %), as
+/// the linear EXRs a user hands `relight calib room`: `probe-0.exr`, `probe-1.exr` in `dir`.
+fn write_probe_frames(
+    dir: &Path,
+    room: &[Patch],
+    views: [(&relight::calib::ProbeCalib, DVec3); 2],
+) -> Vec<std::path::PathBuf> {
+    let mut files = Vec::new();
+    for (k, (calib, at)) in views.into_iter().enumerate() {
+        let (w, h) = (calib.lens.width, calib.lens.height);
+        let f = frame_by(calib, room, at, 0.004, k as u64 + 1);
+        let px: Vec<[f32; 3]> = f.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let path = dir.join(format!("probe-{k}.exr"));
+        relight::image_io::write_exr_layers(&path, w, h, &[("rgb", &px)]).unwrap();
+        files.push(path);
+    }
+    files
+}
+
+/// `relight calib room pipelines/room-near.toml A B --baseline 0.5,0,0 -o OBJ --report REPORT`.
+fn calib_room(files: &[std::path::PathBuf], obj: &Path, report: &Path) -> assert_cmd::Command {
+    let mut cmd = assert_cmd::Command::cargo_bin("relight").unwrap();
+    cmd.args(["calib", "room", "pipelines/room-near.toml"])
+        .args([&files[0], &files[1]])
+        .args(["--baseline", "0.5,0,0", "-o"])
+        .arg(obj)
+        .arg("--report")
+        .arg(report);
+    cmd
+}
+
 /// The distance from `p` to the triangle `t` (Ericson, *Real-Time Collision Detection* §5.1.5,
 /// by the point's region: a vertex, an edge or the face).
 fn distance_to_triangle(p: DVec3, t: &Patch) -> f64 {
@@ -152,7 +183,8 @@ fn the_rooms_mesh_lies_on_the_room_and_one_view_is_refused() {
     // does not either: each wall holds one row of corners and its ceiling edge, and a
     // horizontal plane through every wall's row explains them as well). With the corners
     // refined, more points sit on those edges than before (18 triangles, two cut). The bounds:
-    // at least 10 triangles, two in three within 10 cm, none beyond 0.6 m (2× the cut measured).
+    // at least 10 triangles, four in five within 10 cm (met exactly at 20 of 25: one more
+    // triangle across an edge fails it), none beyond 0.6 m (2× the cut measured).
     let (room, rep) = reconstruct(DVec3::new(0.5, 0.0, 0.0), 0.004);
     let mesh = mesh_from_points(&rep.points, PROBE_POSITION, &StereoSettings::default());
     let mut off: Vec<f64> = mesh
@@ -167,7 +199,7 @@ fn the_rooms_mesh_lies_on_the_room_and_one_view_is_refused() {
         off.last().unwrap()
     );
     assert!(mesh.len() >= 10, "{} triangles", mesh.len());
-    assert!(3 * close >= 2 * mesh.len(), "{off:?}");
+    assert!(5 * close >= 4 * mesh.len(), "{off:?}");
     assert!(*off.last().unwrap() < 0.6, "{off:?}");
     // The probe did not move: no depth, said so.
     let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
@@ -191,30 +223,17 @@ fn relight_calib_room_writes_the_mesh_for_near() {
     let dir = tempfile::tempdir().unwrap();
     let calib = load_probe(Path::new("calib/demo-probe.toml")).unwrap();
     let room = textured_room(0.8);
-    let (w, h) = (calib.lens.width, calib.lens.height);
-    let mut files = Vec::new();
-    for (k, at) in [PROBE_POSITION, PROBE_POSITION + DVec3::new(0.5, 0.0, 0.0)]
-        .into_iter()
-        .enumerate()
-    {
-        let f = frame(&room, at, 0.004, k as u64 + 1);
-        let px: Vec<[f32; 3]> = f.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        let path = dir.path().join(format!("probe-{k}.exr"));
-        relight::image_io::write_exr_layers(&path, w, h, &[("rgb", &px)]).unwrap();
-        files.push(path);
-    }
+    let files = write_probe_frames(
+        dir.path(),
+        &room,
+        [
+            (&calib, PROBE_POSITION),
+            (&calib, PROBE_POSITION + DVec3::new(0.5, 0.0, 0.0)),
+        ],
+    );
     let obj = dir.path().join("room.obj");
     let report = dir.path().join("room.json");
-    let out = assert_cmd::Command::cargo_bin("relight")
-        .unwrap()
-        .args(["calib", "room", "pipelines/room-near.toml"])
-        .args([&files[0], &files[1]])
-        .args(["--baseline", "0.5,0,0", "-o"])
-        .arg(&obj)
-        .arg("--report")
-        .arg(&report)
-        .assert()
-        .success();
+    let out = calib_room(&files, &obj, &report).assert().success();
     let said = String::from_utf8_lossy(&out.get_output().stdout).to_string();
     assert!(
         said.contains("points") && said.contains("triangles"),
@@ -323,30 +342,17 @@ fn a_second_probe_turned_about_the_vertical_is_given_its_own_calibration() {
         "the second probe is turned"
     );
     let room = textured_room(0.8);
-    let (w, h) = (calib.lens.width, calib.lens.height);
-    let mut files = Vec::new();
-    for (k, (c, at)) in [
-        (&calib, PROBE_POSITION),
-        (&turned, PROBE_POSITION + DVec3::new(0.5, 0.0, 0.0)),
-    ]
-    .into_iter()
-    .enumerate()
-    {
-        let f = frame_by(c, &room, at, 0.004, k as u64 + 1);
-        let px: Vec<[f32; 3]> = f.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        let path = dir.path().join(format!("probe-{k}.exr"));
-        relight::image_io::write_exr_layers(&path, w, h, &[("rgb", &px)]).unwrap();
-        files.push(path);
-    }
+    let files = write_probe_frames(
+        dir.path(),
+        &room,
+        [
+            (&calib, PROBE_POSITION),
+            (&turned, PROBE_POSITION + DVec3::new(0.5, 0.0, 0.0)),
+        ],
+    );
     let points = |second: Option<&Path>| {
         let report = dir.path().join("room.json");
-        let mut cmd = assert_cmd::Command::cargo_bin("relight").unwrap();
-        cmd.args(["calib", "room", "pipelines/room-near.toml"])
-            .args([&files[0], &files[1]])
-            .args(["--baseline", "0.5,0,0", "-o"])
-            .arg(dir.path().join("room.obj"))
-            .arg("--report")
-            .arg(&report);
+        let mut cmd = calib_room(&files, &dir.path().join("room.obj"), &report);
         if let Some(c) = second {
             cmd.arg("--calib-b").arg(c);
         }

@@ -65,10 +65,16 @@ fn rotation(rvec: DVec3) -> DMat3 {
     DMat3::from_axis_angle(rvec / angle, angle)
 }
 
+/// OpenCV's `solvePnP` poses of the 13 photos (`opencv_poses.json`), read once.
+fn opencv_poses() -> &'static serde_json::Value {
+    static POSES: std::sync::OnceLock<serde_json::Value> = std::sync::OnceLock::new();
+    POSES.get_or_init(|| {
+        serde_json::from_slice(&std::fs::read(data().join("opencv_poses.json")).unwrap()).unwrap()
+    })
+}
+
 fn pose(image: &str) -> Pose {
-    let j: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(data().join("opencv_poses.json")).unwrap()).unwrap();
-    let p = j["poses"]
+    let p = opencv_poses()["poses"]
         .as_array()
         .unwrap()
         .iter()
@@ -204,7 +210,6 @@ fn two_real_photos_give_the_boards_plane_within_the_points_uncertainty() {
     // worst measured 94.6 %); the grid's median within 1 mm (1.3x the worst measured, about 2 px
     // at 0.3 m); at least 70 points and 35 inner corners a pair (a fifth below the fewest
     // measured).
-    let lens = lens();
     let pairs = [
         ("right01.jpg", "right04.jpg"),
         ("right05.jpg", "right12.jpg"),
@@ -219,7 +224,31 @@ fn two_real_photos_give_the_boards_plane_within_the_points_uncertainty() {
         ("right01.jpg", "right03.jpg"),
         ("right06.jpg", "right12.jpg"),
     ];
-    for (a, b) in pairs {
+    check_pairs(
+        &pairs,
+        Bounds {
+            within_3_sigma: 0.90,
+            points: 70,
+            inner_corners: 35,
+        },
+    );
+}
+
+/// What every pair of [`check_pairs`] must give.
+struct Bounds {
+    /// Fraction of the points on the board within 3σ of its plane.
+    within_3_sigma: f64,
+    /// Points on the board.
+    points: usize,
+    /// Inner corners triangulated (each within 5 mm of its place on the grid).
+    inner_corners: usize,
+}
+
+/// Each pair as two views of the still board through `room_points`, its figures printed, held
+/// to `bounds` and to a grid median within 1 mm.
+fn check_pairs(pairs: &[(&str, &str)], bounds: Bounds) {
+    let lens = lens();
+    for &(a, b) in pairs {
         let (pts, rep) = board_points(a, b, &lens);
         let n = pts.on_board.len();
         let within = pts.on_board.iter().filter(|p| p.0 <= 3.0 * p.1).count();
@@ -248,17 +277,49 @@ fn two_real_photos_give_the_boards_plane_within_the_points_uncertainty() {
             rep.uncertain,
             rep.inconsistent,
         );
-        assert!(n >= 70, "{a} + {b}: {n} points on the board");
+        assert!(n >= bounds.points, "{a} + {b}: {n} points on the board");
         assert!(
-            10 * within >= 9 * n,
+            within as f64 >= bounds.within_3_sigma * n as f64,
             "{a} + {b}: {within} of {n} within 3σ of the board"
         );
         assert!(
-            grid_mm.len() >= 35,
+            grid_mm.len() >= bounds.inner_corners,
             "{a} + {b}: {} inner corners",
             grid_mm.len()
         );
         let median = grid_mm[grid_mm.len() / 2];
         assert!(median <= 1.0, "{a} + {b}: the grid's median {median:.2} mm");
     }
+}
+
+#[test]
+fn real_photos_turned_by_38_to_50_degrees_still_give_the_board() {
+    // The same as above on the twelve pairs turned further, 38.6-50.3° (baselines 0.10-0.29 m),
+    // where B's warped window sees the board foreshortened and σ falls below a millimetre in
+    // most (OpenCV's poses, at 0.46 px RMS, are then no better than the points). Measured:
+    // 78-102 points on the board a pair, 82.1-100 % within 3σ (the worst right05 + right07, σ
+    // 0.50 mm), 42-54 inner corners, grid medians 0.18-0.52 mm. Bounds: 75 % within 3σ (below
+    // the worst measured by a tenth of it: the pose's error is a fraction of σ there), at least
+    // 62 points and 34 inner corners (a fifth below the fewest), the grid's median within 1 mm.
+    check_pairs(
+        &[
+            ("right06.jpg", "right13.jpg"),
+            ("right05.jpg", "right07.jpg"),
+            ("right01.jpg", "right09.jpg"),
+            ("right05.jpg", "right06.jpg"),
+            ("right04.jpg", "right09.jpg"),
+            ("right12.jpg", "right14.jpg"),
+            ("right03.jpg", "right09.jpg"),
+            ("right11.jpg", "right12.jpg"),
+            ("right05.jpg", "right14.jpg"),
+            ("right11.jpg", "right13.jpg"),
+            ("right05.jpg", "right11.jpg"),
+            ("right07.jpg", "right13.jpg"),
+        ],
+        Bounds {
+            within_3_sigma: 0.75,
+            points: 62,
+            inner_corners: 34,
+        },
+    );
 }
