@@ -132,6 +132,146 @@ fn the_bakes_bounces_match_the_walls_closed_form() {
     }
 }
 
+/// A post (0.12 × 0.12 × 0.6 m, albedo 0.5) standing on the ground, the virtual object a small
+/// ball far away: the real occluder beside a floor that the light from shadows observes.
+fn post_scene() -> Scene {
+    let text = r#"
+ground = { material = { albedo = [0.5, 0.5, 0.5] } }
+[[object]]
+shape = { sphere = { radius = 0.05 } }
+position = [0.0, -60.0, 0.5]
+material = { albedo = [0.5, 0.5, 0.5] }
+[[proxy]]
+shape = { box = { size = [0.12, 0.12, 0.6] } }
+position = [0.0, 0.0, 0.3]
+material = { albedo = [0.5, 0.5, 0.5] }
+"#;
+    let spec: SceneSpec = toml::from_str(text).expect("scene");
+    Scene::build(&spec, std::path::Path::new("tests/bounce.rs")).expect("build")
+}
+
+/// The form factor from a ground point `p` (normal +z) to a face of the post, `∫ cosθ_p cosθ_q /
+/// (π r²) dA`, by the midpoint rule on 300² patches (the face is convex and nothing stands
+/// between: exact but for the rule's O(h²), far below the bounds): centre `c`, half-extent
+/// vectors `u` (horizontal) and `v` (vertical), outward normal `n`.
+fn face_form_factor(p: DVec3, c: DVec3, u: DVec3, v: DVec3, n: DVec3) -> f64 {
+    let k = 300;
+    let da = 4.0 * u.length() * v.length() / f64::from(k * k);
+    let mut f = 0.0;
+    for a in 0..k {
+        for b in 0..k {
+            let s = (f64::from(a) + 0.5) / f64::from(k) * 2.0 - 1.0;
+            let t = (f64::from(b) + 0.5) / f64::from(k) * 2.0 - 1.0;
+            let d = c + u * s + v * t - p;
+            let r2 = d.length_squared();
+            let (cp, cq) = (d.z, -n.dot(d));
+            if cp > 0.0 && cq > 0.0 {
+                f += cp * cq / (std::f64::consts::PI * r2 * r2) * da;
+            }
+        }
+    }
+    f
+}
+
+#[test]
+fn a_posts_bounced_light_on_the_floor_is_its_faces_form_factor() {
+    // Closed form under a uniform unit sky, one bounce: every face of the post sees the sky over
+    // its upper quarter-sphere and the (unlit, after one bounce) ground below, so its radiance is
+    // ρ/2 everywhere on it; a ground point's bounced transport is then `ρ/2 · Σ F` over the faces
+    // it is in front of (a convex box: those are wholly in view). 48 points 1–30 cm from the
+    // post's faces, on all four sides and at its corners.
+    let scene = post_scene();
+    let dome = Dome::new(DomeSpec {
+        cells: 100,
+        domain: Domain::UpperHemisphere,
+    })
+    .unwrap();
+    let ground = cosine_integrals(&dome, DVec3::Z);
+    let h = DVec3::new(0.06, 0.06, 0.3);
+    for tolerance in [
+        0.0,
+        relight::bake::BakeSpec::default()
+            .bounce_settings()
+            .tolerance,
+    ] {
+        let settings = BounceSettings {
+            bounces: 1,
+            samples: 256,
+            batch: 16,
+            tolerance,
+            secondary_strata: 2,
+        };
+        let faces = [DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y];
+        let (mut baked, mut exact) = (0.0f64, 0.0f64);
+        let mut relative = Vec::new();
+        for k in 0..48u32 {
+            let angle = f64::from(k) * std::f64::consts::TAU / 48.0 * 7.0;
+            let gap = 0.01 + 0.29 * f64::from(k % 12) / 11.0;
+            let dir = DVec3::new(angle.cos(), angle.sin(), 0.0);
+            // Out of the post's footprint along `dir` by `gap` past its boundary.
+            let exit = (0.06 / dir.x.abs().max(1e-9)).min(0.06 / dir.y.abs().max(1e-9));
+            let at = dir * (exit + gap);
+            let p = ground_point(at.x as f32, at.y as f32);
+            let q = p.position.as_dvec3();
+            let want: f64 = faces
+                .iter()
+                .filter(|n| (q - **n * h.dot(n.abs())).dot(**n) > 0.0)
+                .map(|&n| {
+                    let c = DVec3::new(0.0, 0.0, 0.3) + n * h.dot(n.abs());
+                    let u = DVec3::Z.cross(n) * h.dot(DVec3::Z.cross(n).abs());
+                    face_form_factor(q, c, u, DVec3::Z * h.z, n)
+                })
+                .sum::<f64>()
+                * 0.25;
+            let direct =
+                point_transport(&scene, &dome, &ground, &p, (4, None), 7, u64::from(k), None);
+            let t = bounced_transport(
+                &scene,
+                &dome,
+                &ground,
+                &p,
+                &direct,
+                settings,
+                7,
+                u64::from(k),
+                true,
+            );
+            let got: f64 = (0..dome.len())
+                .map(|i| f64::from(t.without_object[3 * i + 1] - direct.without_object[i]))
+                .sum();
+            baked += got;
+            exact += want;
+            relative.push((got - want) / want);
+        }
+        let rms = (relative.iter().map(|r| r * r).sum::<f64>() / relative.len() as f64).sqrt();
+        eprintln!(
+            "post's bounced light on 48 ground points, tolerance {tolerance}: baked / form factor \
+         {:.4}, per point RMS {:.2} %",
+            baked / exact,
+            100.0 * rms
+        );
+        // Measured, every path (tolerance 0) / the bake's stopping rule (its default tolerance):
+        // the sum 1.006× / 1.015× the form factors', per point RMS 9.0 % / 27.4 %; with the paths
+        // drawn only towards the object's cones and cosine-weighted (before), 1.006× / 1.020× and
+        // 16.0 % / 46.8 %: the post is a small solid angle that few cosine paths meet, so its light
+        // came from a handful of them (and the stopping rule, which judges a plane by its whole
+        // light, ends such a pixel early). Bounds: the sum within 2 % / 4 % (the estimator is
+        // unbiased; a wrong albedo factor or a missing face is 25–50 % off), the RMS within 1.33×
+        // the measured (12 % / 36 %), which the paths of before fail.
+        let (sum_bound, rms_bound) = if tolerance == 0.0 {
+            (0.02, 0.12)
+        } else {
+            (0.04, 0.36)
+        };
+        assert!(
+            (baked / exact - 1.0).abs() < sum_bound,
+            "tolerance {tolerance}: {}",
+            baked / exact
+        );
+        assert!(rms < rms_bound, "tolerance {tolerance}: RMS {rms}");
+    }
+}
+
 #[test]
 fn the_truth_renderers_path_tracer_matches_the_walls_closed_form() {
     let scene = wall_scene();

@@ -13,10 +13,15 @@
 //!
 //! **Estimator.** Per pixel, `samples` paths. The first direction of each is drawn from one of
 //! two strategies and weighted by the multi-sample balance heuristic (unbiased for any mix):
-//! half from the cones around the object's parts ([`Scene::occluder_cones`]; uniform within a
-//! cone chosen by solid angle), half cosine-weighted over the hemisphere; a sample's weight is
-//! `(n·ω/π) / (n_cone·p_cone(ω) + n_cos·p_cos(ω))`. Cone samples are what make the object's
-//! light on the floor smooth: it comes from a small solid angle that cosine samples rarely hit.
+//! half from the cones around the object's parts and the real occluders' ([`Scene::occluder_cones`];
+//! uniform within a cone chosen by solid angle), half cosine-weighted over the hemisphere; a
+//! sample's weight is `(n·ω/π) / (n_cone·p_cone(ω) + n_cos·p_cos(ω))`. Cone samples are what make
+//! the object's light on the floor smooth: it comes from a small solid angle that cosine samples
+//! rarely hit. The same holds for a real post's light on the floor beside it (what the light from
+//! shadows observes there, and what an albedo fit beside it takes as paint): against its faces'
+//! form factors (`ρ/2 · Σ F` under a uniform sky), 256 paths with its cones scatter 9.0 % RMS
+//! per floor point, 27 % with the stopping rule; without them 16.0 % and 46.8 %
+//! (`tests/bounce.rs`, `a_posts_bounced_light_on_the_floor_is_its_faces_form_factor`).
 //! Points on 2-D rank-1 lattices with a random shift (quasi-random, seeded), one per strategy and
 //! batch of paths. **Progressive:** batches of `batch` paths until the estimate's standard error
 //! — from the spread of the independent batch estimates — is within `tolerance` of the light
@@ -103,7 +108,12 @@ pub fn bounced_transport(
     }
     let normal = point.normal.as_dvec3();
     let origin = point.ray_origin();
-    let cones = scene.occluder_cones(point).object;
+    // The cones around the object's parts and the real occluders' (a post beside a floor pixel
+    // is a small solid angle too: its bounced light from cosine samples alone is a handful of
+    // paths).
+    let around = scene.occluder_cones(point);
+    let cones: Vec<crate::scene::Cone> =
+        around.object.iter().chain(&around.real).copied().collect();
     let omegas: Vec<f64> = cones
         .iter()
         .map(|c| TAU * (1.0 - c.half_angle.cos()))
