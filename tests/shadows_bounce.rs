@@ -166,21 +166,23 @@ fn the_solves_transport_is_the_bundles_and_recovers_the_light_of_a_bounced_photo
 
 /// `relight albedo`'s fit (§3.2) on a clip with bounced light, with the bundle's transport: the
 /// checker floor's albedo within the 2 % where it was seen lit, the scale fixed by the
-/// ground's mean albedo. (Beside the post, where its bounced light is 2–10 % of the floor's, the
-/// error is 4.1 % with bounces and 1.8 % direct: the bounced light there is the bake's 32-path
-/// estimate per pixel. With the scale fixed over every observed pixel instead, the post's faces
-/// included, whose albedo the clip does not determine — they alone see the low cells — the floor
-/// was 1.42 % off with bounces and 1.00 % direct: the post's drift went into the floor's scale.)
+/// ground's mean albedo. Beside the post, where its bounced light is 2–27 % of the floor's, what
+/// is left is each pixel's misfit, which its albedo takes: the bake's bounced light there is a
+/// 256-path estimate stopped by its rule (27 % RMS of the post's light per point,
+/// `tests/bounce.rs`), the truth's own a 64-path one, and without the sun's disk the cells' soft
+/// penumbra at the post's base, where its shadow starts in every frame (one round from the true
+/// albedo: 1.4 % there on the cells, 0.46 % with the disks). With the scale fixed over every
+/// observed pixel instead, the post's faces included, whose albedo the clip does not determine —
+/// they alone see the low cells — the floor was 1.42 % off with bounces and 1.00 % direct: the
+/// post's drift went into the floor's scale.
 #[test]
 fn albedo_from_a_clip_with_bounced_light() {
-    use relight::inverse::albedo::fit_albedo;
+    use relight::inverse::albedo::fit_albedo_with;
     let dir = tempfile::tempdir().unwrap();
     // The small demo's checker floor (squares of 0.42/0.38/0.33 and 0.30/0.27/0.24: a uniform
     // start is 15–20 % off everywhere) with the post, baked with one bounce.
     let text = common::checker_with_post()
         .add("bake.bounces", 1i64)
-        .unwrap()
-        .add("bake.bounce_samples", 32i64)
         .unwrap()
         .text();
     let p = Pipeline::from_str(&text, Path::new("tests/checker-bounce.toml")).unwrap();
@@ -200,8 +202,13 @@ fn albedo_from_a_clip_with_bounced_light() {
         .collect();
     let mean = obs.scale_albedo();
     let direct = direct_only(&p, &b);
-    let errors = |mut solver: relight::inverse::ShadowLight, name: &str| {
-        let fit = fit_albedo(&mut solver, &frames, mean, 8);
+    let errors = |mut solver: relight::inverse::ShadowLight, name: &str, sun: bool| {
+        let suns = sun.then(|| relight::inverse::albedo::AlbedoSuns {
+            camera: &p.camera,
+            scene: &p.scene,
+            search: relight::inverse::SunSearch::default(),
+        });
+        let fit = fit_albedo_with(&mut solver, &frames, mean, 8, suns, |_| {});
         assert_eq!(fit.frames_used, 5);
         // Seen lit: exposure (Σ_t P²) above half the median's.
         let mut ex = fit.exposure.clone();
@@ -234,12 +241,26 @@ fn albedo_from_a_clip_with_bounced_light() {
         "uniform start: at least {:.1} % off on the floor",
         100.0 * start
     );
-    let (far, near) = errors(light, "with bounces");
-    errors(direct, "direct only");
-    // Measured 0.16 % and 4.10 %: 3× the measured value for the floor (below the 1.42 % of a
-    // scale fixed over every pixel, and the 2 %), 1.5× beside the post; the uniform
-    // start (at least 14.6 % off) could pass neither.
-    assert!(far < 0.005, "floor albedo median error {far}");
-    assert!(near < 0.062, "beside the post {near}");
+    let (far, near) = errors(light.clone(), "with bounces", false);
+    errors(direct.clone(), "direct only", false);
+    let (far_sun, near_sun) = errors(light, "with bounces and the sun", true);
+    errors(direct, "direct only and the sun", true);
+    // Measured (the bake's default 256 paths, the post's cones among the paths' strategies):
+    // floor 0.21 %, beside the post 3.47 % on the cells alone and 2.76 % with each frame's sun
+    // found in its shadows (direct transport: 2.74 % / 2.23 %). Before the post's cones, with 32
+    // paths: 0.16 % and 4.10 %. Bounds: 3× the measured value for the floor (below the 1.42 % of
+    // a scale fixed over every pixel, and the 2 %), 1.5× beside the post, and with the
+    // sun no worse than without; the uniform start (at least 14.6 % off) could pass none.
+    assert!(far < 0.0065, "floor albedo median error {far}");
+    assert!(
+        far_sun < 0.0065,
+        "floor albedo median error with the sun {far_sun}"
+    );
+    assert!(near < 0.052, "beside the post {near}");
+    assert!(near_sun < 0.042, "beside the post with the sun {near_sun}");
+    assert!(
+        near_sun <= near,
+        "the sun made it worse: {near_sun} vs {near}"
+    );
     assert!(start > 0.1, "{start}");
 }

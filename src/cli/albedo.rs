@@ -93,7 +93,18 @@ pub fn run(a: &AlbedoArgs<'_>) -> anyhow::Result<()> {
         None => obs.scale_albedo(),
     };
     let bar = super::progress::count("fitting the albedo", a.rounds as u64, "rounds");
-    let fit = fit_albedo_with(&mut light, &frames, mean, a.rounds, |r| {
+    // With `[run] sun` each frame's sun is found in its shadows (as `relight still` and a run
+    // find it) and solved as a disk of its own beside the cells.
+    let suns = p
+        .file
+        .run
+        .sun
+        .map(|sun| relight::inverse::albedo::AlbedoSuns {
+            camera: &p.camera,
+            scene: &p.scene,
+            search: relight::inverse::SunSearch::new(sun.max_sources, sun.side),
+        });
+    let fit = fit_albedo_with(&mut light, &frames, mean, a.rounds, suns, |r| {
         bar.set_position(r as u64)
     });
     bar.finish_and_clear();

@@ -14,10 +14,32 @@
 //! by the mean albedo the caller gives the ground's pixels (a grey card's, or the setting of a
 //! uniform floor): not the real occluders' faces, whose albedo a clip does not determine (only
 //! they see the low cells), and which would hand their drift to the floor's scale.
+//!
+//! With a sun ([`AlbedoSuns`], the pipeline's `[run] sun`), each frame's light is the cells and
+//! the suns found in that frame's shadows ([`super::sun`]): a 0.53° sun on a 7° cell casts the
+//! cell's soft penumbra, and beside an occluder's base — where its shadow starts in every frame —
+//! that misfit is the pixel's albedo error (measured on the checker floor with a post and one
+//! bounce, one round from the true albedo: 1.4 % there on the cells alone, 0.46 % with the
+//! disks; `tests/shadows_bounce.rs`).
 
 use super::observe::Observation;
-use super::solve::ShadowLight;
+use super::solve::{ShadowLight, SourceColumn};
+use super::sun::SunSearch;
+use crate::scene::{Camera, Scene};
 use glam::{DVec3, Vec3};
+
+/// The suns of an albedo fit: searched for in each frame's shadows in the first round, their
+/// disks (and so their columns, which the albedo does not change) kept for the later rounds.
+/// No pixels are added along their edges: the fit is of the observation's pixels.
+#[derive(Debug, Clone, Copy)]
+pub struct AlbedoSuns<'a> {
+    /// The camera the observation was made with.
+    pub camera: &'a Camera,
+    /// The scene model (the disks' shadows are traced in it).
+    pub scene: &'a Scene,
+    /// How they are searched for (`[run] sun`'s sources and directions per side).
+    pub search: SunSearch,
+}
 
 /// Largest albedo an albedo map may hold: a surface reflects at most what reaches it; the margin
 /// is for a fit's noise on white paint.
@@ -51,18 +73,26 @@ pub fn fit_albedo(
     mean: Vec3,
     rounds: usize,
 ) -> AlbedoFit {
-    fit_albedo_with(light, frames, mean, rounds, |_| {})
+    fit_albedo_with(light, frames, mean, rounds, None, |_| {})
 }
 
-/// [`fit_albedo`], calling `on_round` with the number of each round done (a progress bar).
+/// [`fit_albedo`], each frame's light with the suns of `suns` when given, calling `on_round` with
+/// the number of each round done (a progress bar).
 pub fn fit_albedo_with(
     light: &mut ShadowLight,
     frames: &[Vec<[f32; 3]>],
     mean: Vec3,
     rounds: usize,
+    suns: Option<AlbedoSuns<'_>>,
     mut on_round: impl FnMut(usize),
 ) -> AlbedoFit {
     let m = light.observation().pixels.len();
+    // Per frame, the columns of the suns found in its shadows (first round).
+    let mut disks: Vec<Option<Vec<SourceColumn>>> = vec![None; frames.len()];
+    let search = suns.map(|s| SunSearch {
+        edge_pixels: 0,
+        ..s.search
+    });
     let mut albedo = vec![mean; m];
     let mut fit = AlbedoFit {
         albedo: albedo.clone(),
@@ -75,13 +105,35 @@ pub fn fit_albedo_with(
         light.reset();
         let (mut num, mut den) = (vec![DVec3::ZERO; m], vec![DVec3::ZERO; m]);
         let mut used = 0;
-        for frame in frames {
-            let est = light.estimate(frame);
+        for (frame, found) in frames.iter().zip(&mut disks) {
+            let est = match (suns, &search, found.as_ref()) {
+                (Some(_), Some(_), Some(columns)) => light.estimate_with(frame, columns),
+                (Some(s), Some(search), None) => {
+                    light.forget_suns();
+                    let est = light.estimate_with_suns(frame, s.camera, s.scene, search);
+                    if est.observable && !est.suns.is_empty() {
+                        *found = Some(light.found.columns.clone());
+                    }
+                    est
+                }
+                _ => light.estimate(frame),
+            };
             if !est.observable {
                 continue;
             }
             used += 1;
-            let p = light.predict(&est.radiance);
+            let mut p = light.predict(&est.radiance);
+            // The suns' light: `Σ_k s_jk σ_k` per channel.
+            for (col, sigma) in found.iter().flatten().zip(&est.extra_radiance) {
+                let sigma = sigma.as_dvec3();
+                for (j, pj) in p.iter_mut().enumerate() {
+                    *pj += DVec3::new(
+                        col.channel(0)[j] * sigma.x,
+                        col.channel(1)[j] * sigma.y,
+                        col.channel(2)[j] * sigma.z,
+                    );
+                }
+            }
             for (j, &px) in light.observation().pixels.iter().enumerate() {
                 let v = frame[px as usize];
                 for c in 0..3 {

@@ -659,6 +659,16 @@ impl ShadowLight {
         if sg > 0.0 { sc / sg } else { 1.0 }
     }
 
+    /// Forget the suns found so far: the next [`ShadowLight::estimate_with_suns`] searches
+    /// afresh (another frame of a clip, its sun elsewhere), keeping `λ` and the warm start.
+    pub fn forget_suns(&mut self) {
+        let edges_added = self.found.edges_added;
+        self.found = FoundSuns {
+            edges_added,
+            ..Default::default()
+        };
+    }
+
     /// Forget the last estimate and the chosen `λ` (a new scene or sky: the next frame chooses
     /// again and starts cold).
     pub fn reset(&mut self) {
