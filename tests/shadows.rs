@@ -852,6 +852,52 @@ fn albedo_command_fits_a_clip_that_the_solve_then_uses() {
     // 16.6 % (0.17x); the map must at least halve it.
     assert!(e_map.residual < 0.5 * e_grey.residual);
 
+    // With `[run] sun` in the pipeline each frame's sun is found in its shadows and solved as a
+    // disk: the same clip, the same pixels. Measured: median 0.64 %, 90th percentile 2.37 %
+    // (without: 0.69 %, 3.23 %; the tail is the pixels beside the post's shadow edges). Bounds:
+    // the median as without, the 90th percentile below 0.9× the one without (0.73× measured; a
+    // fit that kept no disk gives 1×).
+    common::write(
+        dir.path(),
+        "model-sun.toml",
+        &model.clone().add_toml("run.sun", "{}").text(),
+    );
+    Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args(["albedo", "model-sun.toml", "clip", "-o", "albedo-sun.exr"])
+        .assert()
+        .success();
+    let (_, _, sun_map) =
+        relight::image_io::read_exr_rgb(&dir.path().join("albedo-sun.exr")).unwrap();
+    let mut sun_errs: Vec<f32> = real_obs
+        .pixels
+        .iter()
+        .zip(&real_obs.albedo)
+        .map(|(&px, t)| ((Vec3::from_array(sun_map[px as usize]) - *t).abs() / *t).max_element())
+        .collect();
+    sun_errs.sort_by(f32::total_cmp);
+    let sun_median = sun_errs[sun_errs.len() / 2];
+    let p90 = |e: &[f32]| e[e.len() * 9 / 10];
+    eprintln!(
+        "albedo command with [run] sun: median {:.2} %, 90th percentile {:.2} % (without: {:.2} %, \
+         {:.2} %)",
+        100.0 * sun_median,
+        100.0 * p90(&sun_errs),
+        100.0 * median,
+        100.0 * p90(&errs)
+    );
+    assert!(
+        sun_median < 0.0121,
+        "median albedo error with the sun {sun_median}"
+    );
+    assert!(
+        p90(&sun_errs) < 0.9 * p90(&errs),
+        "with the sun {} against {}",
+        p90(&sun_errs),
+        p90(&errs)
+    );
+
     // The grey model does not fit a photo of the checker floor (the scene-fit check, issue 32:
     // 91 % of the pixels off by more than 15 %, measured): `relight still` refuses it.
     let refused = Command::cargo_bin("relight")
