@@ -170,8 +170,7 @@ fn the_solves_transport_is_the_bundles_and_recovers_the_light_of_a_bounced_photo
 /// is left is each pixel's misfit, which its albedo takes: the bake's bounced light there is a
 /// 256-path estimate stopped by its rule (27 % RMS of the post's light per point,
 /// `tests/bounce.rs`), the truth's own a 64-path one, and without the sun's disk the cells' soft
-/// penumbra at the post's base, where its shadow starts in every frame (one round from the true
-/// albedo: 1.4 % there on the cells, 0.46 % with the disks). With the scale fixed over every
+/// penumbra at the post's base, where its shadow starts in every frame. With the scale fixed over every
 /// observed pixel instead, the post's faces included, whose albedo the clip does not determine —
 /// they alone see the low cells — the floor was 1.42 % off with bounces and 1.00 % direct: the
 /// post's drift went into the floor's scale.

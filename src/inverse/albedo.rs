@@ -18,9 +18,8 @@
 //! With a sun ([`AlbedoSuns`], the pipeline's `[run] sun`), each frame's light is the cells and
 //! the suns found in that frame's shadows ([`super::sun`]): a 0.53° sun on a 7° cell casts the
 //! cell's soft penumbra, and beside an occluder's base — where its shadow starts in every frame —
-//! that misfit is the pixel's albedo error (measured on the checker floor with a post and one
-//! bounce, one round from the true albedo: 1.4 % there on the cells alone, 0.46 % with the
-//! disks; `tests/shadows_bounce.rs`).
+//! that misfit is the pixel's albedo error (on the checker floor with a post and one bounce,
+//! beside the post 3.47 % on the cells alone, 2.76 % with the disks; `tests/shadows_bounce.rs`).
 
 use super::observe::Observation;
 use super::solve::{ShadowLight, SourceColumn};
@@ -28,9 +27,10 @@ use super::sun::SunSearch;
 use crate::scene::{Camera, Scene};
 use glam::{DVec3, Vec3};
 
-/// The suns of an albedo fit: searched for in each frame's shadows in the first round, their
-/// disks (and so their columns, which the albedo does not change) kept for the later rounds.
-/// No pixels are added along their edges: the fit is of the observation's pixels.
+/// The suns of an albedo fit: searched for in each frame's shadows in every round until one is
+/// found (from a uniform start the albedo's misfit can hide it), its disks (and so their columns,
+/// which the albedo does not change) then kept for the later rounds. No pixels are added along
+/// their edges: the fit is of the observation's pixels.
 #[derive(Debug, Clone, Copy)]
 pub struct AlbedoSuns<'a> {
     /// The camera the observation was made with.
@@ -87,11 +87,14 @@ pub fn fit_albedo_with(
     mut on_round: impl FnMut(usize),
 ) -> AlbedoFit {
     let m = light.observation().pixels.len();
-    // Per frame, the columns of the suns found in its shadows (first round).
+    // Per frame, the columns of the suns found in its shadows (once found).
     let mut disks: Vec<Option<Vec<SourceColumn>>> = vec![None; frames.len()];
-    let search = suns.map(|s| SunSearch {
-        edge_pixels: 0,
-        ..s.search
+    let suns = suns.map(|s| AlbedoSuns {
+        search: SunSearch {
+            edge_pixels: 0,
+            ..s.search
+        },
+        ..s
     });
     let mut albedo = vec![mean; m];
     let mut fit = AlbedoFit {
@@ -106,11 +109,11 @@ pub fn fit_albedo_with(
         let (mut num, mut den) = (vec![DVec3::ZERO; m], vec![DVec3::ZERO; m]);
         let mut used = 0;
         for (frame, found) in frames.iter().zip(&mut disks) {
-            let est = match (suns, &search, found.as_ref()) {
-                (Some(_), Some(_), Some(columns)) => light.estimate_with(frame, columns),
-                (Some(s), Some(search), None) => {
+            let est = match (&suns, found.as_ref()) {
+                (Some(_), Some(columns)) => light.estimate_with(frame, columns),
+                (Some(s), None) => {
                     light.forget_suns();
-                    let est = light.estimate_with_suns(frame, s.camera, s.scene, search);
+                    let est = light.estimate_with_suns(frame, s.camera, s.scene, &s.search);
                     if est.observable && !est.suns.is_empty() {
                         *found = Some(light.found.columns.clone());
                     }
