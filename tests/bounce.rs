@@ -251,17 +251,18 @@ fn a_posts_bounced_light_on_the_floor_is_its_faces_form_factor() {
             100.0 * rms
         );
         // Measured, every path (tolerance 0) / the bake's stopping rule (its default tolerance):
-        // the sum 1.006× / 1.015× the form factors', per point RMS 9.0 % / 27.4 %; with the paths
+        // the sum 1.006× / 1.001× the form factors', per point RMS 9.0 % / 12.8 %; with the paths
         // drawn only towards the object's cones and cosine-weighted (before), 1.006× / 1.020× and
         // 16.0 % / 46.8 %: the post is a small solid angle that few cosine paths meet, so its light
-        // came from a handful of them (and the stopping rule, which judges a plane by its whole
-        // light, ends such a pixel early). Bounds: the sum within 2 % / 4 % (the estimator is
-        // unbiased; a wrong albedo factor or a missing face is 25–50 % off), the RMS within 1.33×
-        // the measured (12 % / 36 %), which the paths of before fail.
+        // came from a handful of them. With the stopping rule judging `D` alone (before `Tˢ` was
+        // held to it too: the post's light is in both worlds, so `D` never saw its noise)
+        // 1.015× and 27.4 %. Bounds: the sum within 2 % (the estimator is unbiased; a wrong
+        // albedo factor or a missing face is 25–50 % off), the RMS within 1.33× the measured
+        // (12 % / 17 %), which the paths and the rule of before fail.
         let (sum_bound, rms_bound) = if tolerance == 0.0 {
             (0.02, 0.12)
         } else {
-            (0.04, 0.36)
+            (0.02, 0.17)
         };
         assert!(
             (baked / exact - 1.0).abs() < sum_bound,

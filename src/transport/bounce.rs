@@ -20,13 +20,15 @@
 //! rarely hit. The same holds for a real post's light on the floor beside it (what the light from
 //! shadows observes there, and what an albedo fit beside it takes as paint): against its faces'
 //! form factors (`ρ/2 · Σ F` under a uniform sky), 256 paths with its cones scatter 9.0 % RMS
-//! per floor point, 27 % with the stopping rule; without them 16.0 % and 46.8 %
+//! per floor point, 12.8 % with the stopping rule; without them 16.0 % and 46.8 %
 //! (`tests/bounce.rs`, `a_posts_bounced_light_on_the_floor_is_its_faces_form_factor`).
 //! Points on 2-D rank-1 lattices with a random shift (quasi-random, seeded), one per strategy and
 //! batch of paths. **Progressive:** batches of `batch` paths until the estimate's standard error
 //! — from the spread of the independent batch estimates — is within `tolerance` of the light
-//! it estimates, in every plane ([`converged`]), or `samples` paths are spent: far floor that the
-//! object barely changes stops after two batches, its shadow and the object run longer. Further bounces continue each path with one cosine-weighted direction. At every
+//! it estimates, in every plane ([`converged`]: on a real surface both the object's shadow `D`
+//! and the light `Tˢ` the light from shadows observes), or `samples` paths are spent: far floor
+//! that the object barely changes stops after two batches, its shadow, the floor beside a real
+//! occluder and the object run longer. Further bounces continue each path with one cosine-weighted direction. At every
 //! vertex `q` the direct transport `T⁰_i(q)` of *every* cell is added (next-event estimation on the
 //! whole dome at once), on `secondary_strata²` strata per traced cell.
 //!
@@ -142,8 +144,7 @@ pub fn bounced_transport(
         vec![0.0f32; planes],
         vec![0.0f32; if both { planes } else { 0 }],
     );
-    let (mut sum_o, mut sum_s) = (vec![0.0f64; planes], vec![0.0f64; bs.len()]);
-    let mut sq = vec![0.0f64; planes];
+    let mut sums = BatchSums::new(planes, both);
     let batches = settings.samples.div_ceil(batch).max(1);
     let mut done = 0u32;
     for b in 0..batches {
@@ -197,47 +198,82 @@ pub fn bounced_transport(
                 n,
             );
         }
-        for p in 0..planes {
-            sum_o[p] += f64::from(bo[p]);
-            let x = if both { bs[p] - bo[p] } else { bo[p] };
-            if both {
-                sum_s[p] += f64::from(bs[p]);
-            }
-            sq[p] += f64::from(x) * f64::from(x);
-        }
+        sums.add(&bo, &bs);
         done = b + 1;
-        if done >= 2
-            && settings.tolerance > 0.0
-            && converged(&out, (&sum_o, &sum_s), &sq, done, settings.tolerance)
-        {
+        if done >= 2 && settings.tolerance > 0.0 && converged(&out, &sums, settings.tolerance) {
             break;
         }
     }
     let k = 1.0 / f64::from(done);
-    for (t, s) in out.with_object.iter_mut().zip(&sum_o) {
+    for (t, s) in out.with_object.iter_mut().zip(&sums.o) {
         *t += (s * k) as f32;
     }
-    for (t, s) in out.without_object.iter_mut().zip(&sum_s) {
+    for (t, s) in out.without_object.iter_mut().zip(&sums.s) {
         *t += (s * k) as f32;
     }
     out.paths = done * batch;
     out
 }
 
-/// Whether the bounces' estimate is good enough after `batches` batches: for every plane `p`, the
-/// standard error of the stored value's mean (`T°` on the object, `D` on real surfaces, from the
-/// spread of the batch estimates) is at most `tolerance · (V_p + V̄)`, with `V` the plane's
-/// transport so far (`T°`, or `Tˢ` for `D`: a ratio's error under light from that cell alone)
-/// and `V̄` its mean over planes (so that planes of cells that barely light the point need not
-/// be resolved finer than the light as a whole).
-fn converged(
-    out: &RgbTransport,
-    (sum_o, sum_s): (&[f64], &[f64]),
-    sq: &[f64],
+/// Over the batches of one point so far: the sums of their estimates (`T°`, and `Tˢ` on a real
+/// surface) and of the squares of what the stopping rule holds (`T°` on the object; `D = Tˢ − T°`
+/// and `Tˢ` on a real surface).
+struct BatchSums {
+    o: Vec<f64>,
+    s: Vec<f64>,
+    sq: Vec<f64>,
+    sq_s: Vec<f64>,
     batches: u32,
-    tolerance: f32,
-) -> bool {
-    let nb = f64::from(batches);
+}
+
+impl BatchSums {
+    fn new(planes: usize, both: bool) -> Self {
+        let real = if both { planes } else { 0 };
+        Self {
+            o: vec![0.0; planes],
+            s: vec![0.0; real],
+            sq: vec![0.0; planes],
+            sq_s: vec![0.0; real],
+            batches: 0,
+        }
+    }
+
+    /// One batch's estimates, `bo` (`T°`) and `bs` (`Tˢ`, empty on the object).
+    fn add(&mut self, bo: &[f32], bs: &[f32]) {
+        let both = !bs.is_empty();
+        for p in 0..self.o.len() {
+            self.o[p] += f64::from(bo[p]);
+            let x = if both {
+                self.s[p] += f64::from(bs[p]);
+                self.sq_s[p] += f64::from(bs[p]).powi(2);
+                bs[p] - bo[p]
+            } else {
+                bo[p]
+            };
+            self.sq[p] += f64::from(x) * f64::from(x);
+        }
+        self.batches += 1;
+    }
+}
+
+/// Whether the bounces' estimate is good enough after `sums.batches` batches: for every plane `p`, the
+/// standard error of each stored value's mean (from the spread of the batch estimates) is at most
+/// `tolerance · (V_p + V̄)`, with `V` the plane's transport so far (`T°`, or `Tˢ` on a real
+/// surface: a ratio's error under light from that cell alone) and `V̄` its mean over planes (so
+/// that planes of cells that barely light the point need not be resolved finer than the light as
+/// a whole). On the object the stored value is `T°`; on a real surface both `D = Tˢ − T°` (the
+/// object's shadow) and `Tˢ` itself: `Tˢ` is what the light from shadows and `relight albedo`
+/// observe, and beside a real occluder its bounced light (the post's faces lighting the floor)
+/// is in `Tˢ` and `T°` alike, so `D` alone never sees its noise.
+fn converged(out: &RgbTransport, sums: &BatchSums, tolerance: f32) -> bool {
+    let BatchSums {
+        o: sum_o,
+        s: sum_s,
+        sq,
+        sq_s,
+        batches,
+    } = sums;
+    let nb = f64::from(*batches);
     let both = !sum_s.is_empty();
     let level = |p: usize| -> f64 {
         if both {
@@ -248,14 +284,18 @@ fn converged(
     };
     let mean_level = (0..sq.len()).map(level).sum::<f64>() / sq.len().max(1) as f64;
     let tol = f64::from(tolerance);
+    // The standard error of a mean over the batches, from its sum and sum of squares.
+    let error = |sum: f64, sq: f64| -> f64 {
+        let mean = sum / nb;
+        (((sq / nb - mean * mean) * nb / (nb - 1.0)).max(0.0) / nb).sqrt()
+    };
     (0..sq.len()).all(|p| {
-        let mean = if both {
-            (sum_s[p] - sum_o[p]) / nb
+        let bound = tol * (level(p) + mean_level);
+        if both {
+            error(sum_s[p] - sum_o[p], sq[p]) <= bound && error(sum_s[p], sq_s[p]) <= bound
         } else {
-            sum_o[p] / nb
-        };
-        let var = ((sq[p] / nb - mean * mean) * nb / (nb - 1.0)).max(0.0);
-        (var / nb).sqrt() <= tol * (level(p) + mean_level)
+            error(sum_o[p], sq[p]) <= bound
+        }
     })
 }
 

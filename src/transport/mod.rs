@@ -223,7 +223,8 @@ pub fn point_transport(
 /// cached bundle of older code is baked again). 2: each stratum's direction from
 /// [`CellSampler`] (the azimuth's sine and cosine by the angle sum, a few ulps from `sin_cos`).
 /// 3: bounce paths also drawn towards the real occluders' cones ([`bounce`]).
-pub const SAMPLING_VERSION: u32 = 3;
+/// 4: the bounces' stopping rule also holds a real surface's `Tˢ` (not only `D`) to its tolerance.
+pub const SAMPLING_VERSION: u32 = 4;
 
 /// Mixed into the seed of a cell's penumbra pass, so that its jitter is not the first pass's.
 const PENUMBRA_SEED: u64 = 0x9e37_79b9_7f4a_7c15;
