@@ -611,7 +611,8 @@ fn albedo_of_a_textured_floor_from_a_clip() {
         100.0 * start,
         fit.last_change
     );
-    // The goal is 2 %: measured 0.57 % median and 2.30 % at the 90th percentile with
+    // The goal is 2 %: measured 0.56 % median and 2.34 % at the 90th percentile (8
+    // accelerated rounds; 0.57 % and 2.30 % plain) with
     // the scale fixed by the ground's pixels (1.4 % and 3.3–3.5 % when it was fixed over every
     // pixel, the post's faces included, whose albedo the clip does not determine). Bounds: the
     // median within 1 % (1.75x, below the whole-pixel scale's 1.4 %), the p90 1.5x.
@@ -844,8 +845,9 @@ fn albedo_command_fits_a_clip_that_the_solve_then_uses() {
         100.0 * e_grey.residual
     );
     // Over all solved pixels (also those in the post's umbra in every frame, which the clip
-    // cannot separate): measured 0.69 % against 15–20 % for the grey (1.21 % with the scale fixed
-    // over every pixel, the post's faces included); bound 1.21 %, the old scale's, which a fit
+    // cannot separate): measured 0.69 % against 15–20 % for the grey at the command's default 24
+    // accelerated rounds (0.69 % at 8 plain ones; 1.21 % with the scale fixed over every pixel,
+    // the post's faces included); bound 1.21 %, the old scale's, which a fit
     // handing the post's drift to the floor would not pass.
     assert!(median < 0.0121, "median albedo error {median}");
     // The checker the grey model cannot explain is most of its residual: measured 2.86 % and
@@ -853,10 +855,10 @@ fn albedo_command_fits_a_clip_that_the_solve_then_uses() {
     assert!(e_map.residual < 0.5 * e_grey.residual);
 
     // With `[run] sun` in the pipeline each frame's sun is found in its shadows and solved as a
-    // disk: the same clip, the same pixels. Measured: median 0.64 %, 90th percentile 2.37 %
-    // (without: 0.69 %, 3.23 %; the tail is the pixels beside the post's shadow edges). Bounds:
-    // the median as without, the 90th percentile below 0.9× the one without (0.73× measured; a
-    // fit that kept no disk gives 1×).
+    // disk: the same clip, the same pixels. Measured: median 0.56 %, 90th percentile 1.97 %
+    // (without: 0.69 %, 2.78 %; the tail is the pixels beside the post's shadow edges; at 8 plain
+    // rounds 0.64 / 2.37 % and 0.69 / 3.23 %). Bounds: the median as without, the 90th percentile
+    // below 0.9× the one without (0.71× measured; a fit that kept no disk gives 1×).
     common::write(
         dir.path(),
         "model-sun.toml",

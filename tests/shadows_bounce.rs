@@ -164,16 +164,19 @@ fn the_solves_transport_is_the_bundles_and_recovers_the_light_of_a_bounced_photo
     assert!(1.5 * a_bounced.rel_rmse_shadow < a_direct.rel_rmse_shadow);
 }
 
+/// `relight albedo`'s default alternations.
+const ROUNDS: usize = 24;
+
 /// `relight albedo`'s fit (§3.2) on a clip with bounced light, with the bundle's transport: the
 /// checker floor's albedo within the issue's 2 % where it was seen lit, the scale fixed by the
-/// ground's mean albedo. Beside the post, where its bounced light is 2–27 % of the floor's, what
-/// is left is each pixel's misfit, which its albedo takes: the bake's bounced light there is a
-/// 256-path estimate stopped by its rule (27 % RMS of the post's light per point,
-/// `tests/bounce.rs`), the truth's own a 64-path one, and without the sun's disk the cells' soft
-/// penumbra at the post's base, where its shadow starts in every frame. With the scale fixed over every
-/// observed pixel instead, the post's faces included, whose albedo the clip does not determine —
-/// they alone see the low cells — the floor was 1.42 % off with bounces and 1.00 % direct: the
-/// post's drift went into the floor's scale.
+/// ground's mean albedo, and beside the post, where its bounced light is 2–27 % of the floor's,
+/// within 2 % too once each frame's sun is a disk of its own (without it the cells' soft
+/// penumbra at the post's base, where its shadow starts in every frame, is a misfit its albedo
+/// takes). Beside the post the albedo and the light the post hides from there trade slowly
+/// over the rounds (`inverse::anderson`). With the scale fixed over every observed pixel
+/// instead, the post's faces included, whose albedo the clip does not determine — they alone
+/// see the low cells — the floor was 1.42 % off with bounces and 1.00 % direct: the post's drift
+/// went into the floor's scale.
 #[test]
 fn albedo_from_a_clip_with_bounced_light() {
     use relight::inverse::albedo::fit_albedo_with;
@@ -207,7 +210,7 @@ fn albedo_from_a_clip_with_bounced_light() {
             scene: &p.scene,
             search: relight::inverse::SunSearch::default(),
         });
-        let fit = fit_albedo_with(&mut solver, &frames, mean, 8, suns, |_| {});
+        let fit = fit_albedo_with(&mut solver, &frames, mean, ROUNDS, suns, |_| {});
         assert_eq!(fit.frames_used, 5);
         // Seen lit: exposure (Σ_t P²) above half the median's.
         let mut ex = fit.exposure.clone();
@@ -243,23 +246,34 @@ fn albedo_from_a_clip_with_bounced_light() {
     let (far, near) = errors(light.clone(), "with bounces", false);
     errors(direct.clone(), "direct only", false);
     let (far_sun, near_sun) = errors(light, "with bounces and the sun", true);
-    errors(direct, "direct only and the sun", true);
-    // Measured (the bake's default 256 paths, the post's cones among the paths' strategies):
-    // floor 0.21 %, beside the post 3.47 % on the cells alone and 2.76 % with each frame's sun
-    // found in its shadows (direct transport: 2.74 % / 2.23 %). Before the post's cones, with 32
-    // paths: 0.16 % and 4.10 %. Bounds: 3× the measured value for the floor (below the 1.42 % of
-    // a scale fixed over every pixel, and the issue's 2 %), 1.5× beside the post, and with the
-    // sun no worse than without; the uniform start (at least 14.6 % off) could pass none.
+    let (_, near_direct_sun) = errors(direct, "direct only and the sun", true);
+    // Measured (the bake's default 256 paths, the post's cones among the paths' strategies and
+    // `Tˢ` held to the stopping rule, 24 accelerated rounds): floor 0.19 % / 0.16 % (cells / with
+    // the sun), beside the post **1.76 %** with each frame's sun found in its shadows, against
+    // 2.30 % with the direct transport and the sun. On the cells alone 5.17 % (direct 3.00 %):
+    // there the cells' soft penumbra at the post's base is a misfit the joint fit's minimum
+    // hands to the albedo (from the true albedo, 32 plain rounds drift to 4.3 %). At 8 plain
+    // rounds: 3.45 % / 3.04 % (cells / sun; 3.47 / 2.76 % before `Tˢ` was held to the bake's
+    // stopping rule). Bounds: 3× the measured value for the floor (below
+    // the 1.42 % of a scale fixed over every pixel), the issue's 2 % beside the post with the
+    // sun (1.14× measured; 8 plain rounds fail it), 1.25× on the cells alone, and with the sun
+    // no worse than without and than the direct transport's; the uniform start (at least
+    // 14.6 % off) could pass none.
     assert!(far < 0.0065, "floor albedo median error {far}");
     assert!(
         far_sun < 0.0065,
         "floor albedo median error with the sun {far_sun}"
     );
-    assert!(near < 0.052, "beside the post {near}");
-    assert!(near_sun < 0.042, "beside the post with the sun {near_sun}");
+    assert!(near < 0.065, "beside the post {near}");
+    assert!(near_sun < 0.02, "beside the post with the sun {near_sun}");
     assert!(
         near_sun <= near,
         "the sun made it worse: {near_sun} vs {near}"
+    );
+    assert!(
+        near_sun < near_direct_sun,
+        "bounces no better than the direct transport beside the post: {near_sun} vs \
+         {near_direct_sun}"
     );
     assert!(start > 0.1, "{start}");
 }

@@ -18,9 +18,19 @@
 //! With a sun ([`AlbedoSuns`], the pipeline's `[run] sun`), each frame's light is the cells and
 //! the suns found in that frame's shadows ([`super::sun`]): a 0.53° sun on a 7° cell casts the
 //! cell's soft penumbra, and beside an occluder's base — where its shadow starts in every frame —
-//! that misfit is the pixel's albedo error (on the checker floor with a post and one bounce,
-//! beside the post 3.47 % on the cells alone, 2.76 % with the disks; `tests/shadows_bounce.rs`).
+//! that misfit is the pixel's albedo error.
+//!
+//! **Accelerated.** Beside an occluder a pixel's albedo and the light of the cells the occluder
+//! hides from it trade against each other: from the true albedo one round lands 0.33 % from it
+//! beside the post, but from a uniform start the plain alternation shrinks that error by about
+//! 1 % a round (3.0 % after 8 rounds, 2.6 % after 24). Each round's albedo is therefore the
+//! Anderson combination of the last four ([`super::anderson`]), rescaled to the mean: on the
+//! checker floor with a post and one bounce, with the disks, beside the post 2.72 % after 8
+//! rounds, 2.14 % after 16 and 1.76 % after 24 (`relight albedo`'s default); on the cells alone
+//! 5.17 %, the cells' penumbra misfit being where the joint fit's minimum is
+//! (`tests/shadows_bounce.rs`).
 
+use super::anderson::Anderson;
 use super::observe::Observation;
 use super::solve::{ShadowLight, SourceColumn};
 use super::sun::SunSearch;
@@ -103,6 +113,7 @@ pub fn fit_albedo_with(
         frames_used: 0,
         last_change: f64::INFINITY,
     };
+    let mut anderson = Anderson::new(4);
     for round in 0..rounds.max(1) {
         light.set_albedo(albedo.clone());
         light.reset();
@@ -164,6 +175,23 @@ pub fn fit_albedo_with(
         let scale = mean.as_dvec3() * anchors.len() as f64 / sum.max(DVec3::splat(1e-300));
         for v in &mut next {
             *v *= scale;
+        }
+        // The alternation crawls along the mode where an albedo beside an occluder and the
+        // light of the cells it hides from there trade against each other: accelerated.
+        let x: Vec<f64> = albedo
+            .iter()
+            .flat_map(|v| v.as_dvec3().to_array())
+            .collect();
+        let g: Vec<f64> = next.iter().flat_map(|v| v.to_array()).collect();
+        if let Some(y) = anderson.step(&x, &g) {
+            for (j, v) in next.iter_mut().enumerate() {
+                *v = DVec3::new(y[3 * j], y[3 * j + 1], y[3 * j + 2]);
+            }
+            let sum: DVec3 = anchors.iter().map(|&j| next[j]).sum();
+            let scale = mean.as_dvec3() * anchors.len() as f64 / sum.max(DVec3::splat(1e-300));
+            for v in &mut next {
+                *v *= scale;
+            }
         }
         let change = next
             .iter()

@@ -29,6 +29,7 @@
 //! A textured surface's albedo is fitted from a clip under changing light ([`albedo`]).
 
 pub mod albedo;
+mod anderson;
 pub mod colour;
 pub mod fit;
 pub mod near;
