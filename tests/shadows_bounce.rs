@@ -252,9 +252,10 @@ fn albedo_from_a_clip_with_bounced_light() {
     // the sun), beside the post **1.76 %** with each frame's sun found in its shadows, against
     // 2.30 % with the direct transport and the sun. On the cells alone 5.17 % (direct 3.00 %):
     // there the cells' soft penumbra at the post's base is a misfit the joint fit's minimum
-    // hands to the albedo (from the true albedo, 32 plain rounds drift to 4.3 %). At 8 plain
-    // rounds: 3.45 % / 3.04 % (cells / sun; 3.47 / 2.76 % before `Tˢ` was held to the bake's
-    // stopping rule). Bounds: 3× the measured value for the floor (below
+    // hands to the albedo (from the true albedo, 32 plain rounds drift to 4.3 %: a one-off
+    // driver). At 8 plain rounds (commit 1b89e5b): 3.45 % / 3.04 % (cells / sun; 3.47 / 2.76 %
+    // at 74b8396, before `Tˢ` was held to the bake's stopping rule). Bounds: 3.4× / 4× the
+    // measured value for the floor (below
     // the 1.42 % of a scale fixed over every pixel), the 2 % beside the post with the
     // sun (1.14× measured; 8 plain rounds fail it), 1.25× on the cells alone, and with the sun
     // no worse than without and than the direct transport's; the uniform start (at least

@@ -22,9 +22,11 @@
 //!
 //! **Accelerated.** Beside an occluder a pixel's albedo and the light of the cells the occluder
 //! hides from it trade against each other: from the true albedo one round lands 0.33 % from it
-//! beside the post, but from a uniform start the plain alternation shrinks that error by about
-//! 1 % a round (3.0 % after 8 rounds, 2.6 % after 24). Each round's albedo is therefore the
-//! Anderson combination of the last four ([`super::anderson`]), rescaled to the mean: on the
+//! beside the post (measured with a one-off driver that started the fit there), but from a
+//! uniform start the plain alternation (commit 1b89e5b) shrinks that error by about 1 % a round
+//! (3.0 % after 8 rounds, 2.6 % after 24). Each round's albedo is therefore the Anderson
+//! combination of the last four steps (five iterates, [`super::anderson`]), rescaled to the
+//! mean: on the
 //! checker floor with a post and one bounce, with the disks, beside the post 2.72 % after 8
 //! rounds, 2.14 % after 16 and 1.76 % after 24 (`relight albedo`'s default); on the cells alone
 //! 5.17 %, the cells' penumbra misfit being where the joint fit's minimum is
@@ -187,6 +189,8 @@ pub fn fit_albedo_with(
             for (j, v) in next.iter_mut().enumerate() {
                 *v = DVec3::new(y[3 * j], y[3 * j + 1], y[3 * j + 2]);
             }
+            // An affine combination of steps that each have the mean has it too; rescaled
+            // against rounding only.
             let sum: DVec3 = anchors.iter().map(|&j| next[j]).sum();
             let scale = mean.as_dvec3() * anchors.len() as f64 / sum.max(DVec3::splat(1e-300));
             for v in &mut next {

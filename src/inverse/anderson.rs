@@ -129,6 +129,7 @@ mod tests {
             plain = g(&plain);
             let gx = g(&fast);
             fast = acc.step(&fast, &gx).unwrap_or(gx);
+            assert!(acc.xs.len() <= 5, "a history of depth + 1 iterates");
         }
         let (ep, ea) = (error(&plain, &star) / e0, error(&fast, &star) / e0);
         // The plain iteration keeps 0.99¹² ≈ 0.89 of the slow mode's share of the start (1/√40):

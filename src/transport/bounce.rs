@@ -28,9 +28,10 @@
 //! it estimates, in every plane ([`converged`]: on a real surface both the object's shadow `D`
 //! and the light `Tˢ` the light from shadows observes), or `samples` paths are spent: far floor
 //! that the object barely changes stops after two batches, its shadow, the floor beside a real
-//! occluder and the object run longer. Further bounces continue each path with one cosine-weighted direction. At every
-//! vertex `q` the direct transport `T⁰_i(q)` of *every* cell is added (next-event estimation on the
-//! whole dome at once), on `secondary_strata²` strata per traced cell.
+//! occluder and the object run longer. Further bounces continue each path with one
+//! cosine-weighted direction. At every vertex `q` the direct transport `T⁰_i(q)` of *every* cell
+//! is added (next-event estimation on the whole dome at once), on `secondary_strata²` strata per
+//! traced cell.
 //!
 //! **With and without the object** are estimated on the same paths (common random numbers):
 //! where a path does not meet the object, both worlds take the same vertices and share one
@@ -139,7 +140,8 @@ pub fn bounced_transport(
     };
     let planes = 3 * n;
     // Per batch: its estimate of the bounced light (both worlds); over batches: their sums and
-    // the sums of squares of what is stored (T° on the object, D = Tˢ − T° on real surfaces).
+    // the sums of squares of what the stopping rule holds (T° on the object; D = Tˢ − T° and Tˢ
+    // on real surfaces).
     let (mut bo, mut bs) = (
         vec![0.0f32; planes],
         vec![0.0f32; if both { planes } else { 0 }],
@@ -240,7 +242,7 @@ impl BatchSums {
 
     /// One batch's estimates, `bo` (`T°`) and `bs` (`Tˢ`, empty on the object).
     fn add(&mut self, bo: &[f32], bs: &[f32]) {
-        let both = !bs.is_empty();
+        let both = !self.s.is_empty();
         for p in 0..self.o.len() {
             self.o[p] += f64::from(bo[p]);
             let x = if both {
@@ -256,8 +258,8 @@ impl BatchSums {
     }
 }
 
-/// Whether the bounces' estimate is good enough after `sums.batches` batches: for every plane `p`, the
-/// standard error of each stored value's mean (from the spread of the batch estimates) is at most
+/// Whether the bounces' estimate is good enough after `sums.batches` batches: for every plane
+/// `p`, the standard error of each stored value's mean (from the spread of the batch estimates) is at most
 /// `tolerance · (V_p + V̄)`, with `V` the plane's transport so far (`T°`, or `Tˢ` on a real
 /// surface: a ratio's error under light from that cell alone) and `V̄` its mean over planes (so
 /// that planes of cells that barely light the point need not be resolved finer than the light as
