@@ -856,7 +856,7 @@ fn albedo_command_fits_a_clip_that_the_solve_then_uses() {
 
     // With `[run] sun` in the pipeline each frame's sun is found in its shadows and solved as a
     // disk: the same clip, the same pixels. Measured: median 0.56 %, 90th percentile 1.97 %
-    // (without: 0.69 %, 2.78 %; the tail is the pixels beside the post's shadow edges; at 8 plain
+    // (without: 0.69 %, 2.81 %; the tail is the pixels beside the post's shadow edges; at 8 plain
     // rounds 0.64 / 2.37 % and 0.69 / 3.23 %). Bounds: the median as without, the 90th percentile
     // below 0.9× the one without (0.71× measured; a fit that kept no disk gives 1×).
     common::write(
@@ -937,8 +937,9 @@ fn albedo_command_fits_a_clip_that_the_solve_then_uses() {
         100.0 * s_map,
         100.0 * s_grey
     );
-    // Measured 5.31 % against 7.42 % (0.72x: the rest is the 400 cells' own error under the
-    // sun, which no albedo removes); bound 0.9x.
+    // Measured 5.93 % against 7.42 % (0.80x; 5.31 %, 0.72x, against the truth's earlier 8 × 8
+    // disks: the rest is the 400 cells' own error under the sun, which no albedo removes);
+    // bound 0.9x.
     assert!(s_map < 0.9 * s_grey, "{s_map} vs {s_grey}");
 
     // A damaged map: a zero albedo where the light is solved, and a map of another size.
@@ -1077,15 +1078,15 @@ fn the_quick_shadows_bench_holds_its_ratios() {
     for sky in ["sunny:40:60", "room", "overcast"] {
         assert_eq!(find(sky, "shadows", "no-shadow", None)["observable"], false);
     }
-    // The suns and lamps found in the shadows (issue 29), at σ = 0.5 %. Measured (160×120):
-    // direction off by 0.37° (sunny:40:60), 0.010° (the sun 15° up), the room's two lamps 0.14°;
-    // with half the shadow hidden 0.68° and 0.004°. The goal is 0.5°; the 40° sun's half-hidden
-    // case misses it (its shadow's tip, which fixes the elevation, is four grid pixels) and is
-    // held to 1.5× its measure.
+    // The suns and lamps found in the shadows (issue 29), at σ = 0.5 %. Measured (160×120, the
+    // truth's disks on 32 × 32 directions): direction off by 0.27° (sunny:40:60), 0.010° (the
+    // sun 15° up), the room's two lamps 0.05°; with half the shadow hidden 0.23° and 0.00°. The
+    // goal is 0.5° (with the truth's old 8 × 8 disks the 40° sun's half-hidden case was 0.68°:
+    // the search fitted the truth's penumbra staircase).
     let sun_err = |r: &serde_json::Value| r["sun_error_deg"].as_f64().unwrap();
     for (sky, case, suns, bound) in [
         ("sunny:40:60", "plain", 1, 0.5),
-        ("sunny:40:60", "half-hidden", 1, 1.5 * 0.68),
+        ("sunny:40:60", "half-hidden", 1, 0.5),
         ("sunny:15:200", "plain", 1, 0.5),
         ("sunny:15:200", "half-hidden", 1, 0.5),
         ("room", "plain", 2, 0.5),
@@ -1099,16 +1100,17 @@ fn the_quick_shadows_bench_holds_its_ratios() {
         );
     }
     // Against the probe with its own sun and lamps: measured object / shadow-ratio error ratios
-    // 0.79× / 13.6× (sunny:40:60), 2.64× / 1.48× (sunny:15:200), 1.35× / 1.63× (room). The
-    // issue's goal (object within 2×, shadow within 1.5×) holds for the 15° sun's shadow and the
-    // room's object; the others are held to 1.5× their measure, and every one of them must beat
-    // the light from shadows without the sun (12.5 % / 10.8 %, 17.6 % / 7.7 %, 3.9 % / 7.2 %).
+    // 0.68× / 13.3× (sunny:40:60), 3.45× / 1.94× (sunny:15:200), 1.39× / 1.32× (room). The
+    // issue's goal (object within 2×, shadow within 1.5×) holds for the room and the 40° sun's
+    // object; the others are held to 1.5× their measure, and every one of them must beat the
+    // light from shadows without the sun (12.5 % / 10.8 %, 17.6 % / 7.7 %, 3.8 % / 7.2 %). With
+    // the truth's disks on 8 × 8 directions they were 0.79× / 13.6×, 2.64× / 1.48×, 1.35× /
+    // 1.63×: the finer truth lowered the probe's own errors (0.25 / 0.23 → 0.20 / 0.16 % at 15°,
+    // 0.49 / 0.56 → 0.18 / 0.22 % in the room) more than the light from shadows'.
     for (sky, object, shadow) in [
-        ("sunny:40:60", 2.0, 1.5 * 13.6),
-        // The goal of 1.5× is met (1.46× and 1.48× on two runs of the same seeds: the parallel
-        // sums' order varies); 1.6 leaves room for that variation, not for a regression.
-        ("sunny:15:200", 1.5 * 2.64, 1.6),
-        ("room", 2.0, 1.5 * 1.63),
+        ("sunny:40:60", 2.0, 1.5 * 13.3),
+        ("sunny:15:200", 1.5 * 3.45, 1.5 * 1.94),
+        ("room", 2.0, 1.5),
     ] {
         let probe = find(sky, "probe+sun", "plain", None);
         let plain = find(sky, "shadows", "plain", Some(0.005));
@@ -1127,7 +1129,7 @@ fn the_quick_shadows_bench_holds_its_ratios() {
                 && f(r, "rel_rmse_shadow") < f(plain, "rel_rmse_shadow"),
             "{sky}: the sun did not help: {r} against {plain}"
         );
-        // The light's total within 5 % of the truth's (measured 0.984–0.992).
+        // The light's total within 5 % of the truth's (measured 0.982–0.997).
         assert!((f(r, "light_scale") - 1.0).abs() < 0.05, "{sky}: {r}");
     }
     // Under overcast no source dominates: the search keeps none, and the rows are the light from

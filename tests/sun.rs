@@ -97,7 +97,7 @@ fn suns_and_lamps_are_found_where_they_are() {
 /// The disk's transport is physics: nothing above a disk's unoccluded light (`|D| cos θ / π`
 /// on the ground), shadow only where light was (`0 ≤ D ≤ Tˢ`), the ground's open pixels at that
 /// value, umbra and penumbra present; and against the truth renderer under a sky that holds the
-/// disk alone, the same image (its 64 directions against our 256: penumbra steps, bounded).
+/// disk alone, the same image (its 32² directions against our 16²: penumbra steps, bounded).
 #[test]
 fn a_disks_frames_are_its_transport() {
     let dir = tempfile::tempdir().unwrap();
@@ -198,8 +198,8 @@ fn a_disks_frames_are_its_transport() {
     }
     let rel = (se / ss).sqrt();
     eprintln!("against the truth renderer: relative RMSE {rel:.4}, worst pixel {worst:.3}");
-    // Measured 0.13 %, bound 7x: penumbra pixels, where 64 directions step by 1/64 and ours
-    // by 1/256.
+    // Measured 0.06 % (0.13 % against the truth's earlier 8 × 8 directions), bound 16×, kept
+    // from then: penumbra pixels, where the truth's directions step by 1/1024 and ours by 1/256.
     assert!(rel < 0.01, "{rel}");
 }
 

@@ -122,8 +122,9 @@ fn a_glossy_point_reflects_the_sky_through_its_brdf() {
 }
 
 /// A glossy point that the stool shades, under a sun: the truth renderer's glossy sum (its grid
-/// cells inside occluder cones traced, the sun's disk on its own directions) against an
-/// independent sum that traces every one of 2¹⁸ cells and 32² directions over the disk.
+/// cells inside occluder cones traced, the sun's disk on its own directions) against an independent
+/// sum that traces every one of 2¹⁸ cells and 48² directions over the disk (not the truth's own
+/// 32²).
 #[test]
 fn a_shaded_glossy_point_under_the_sun_matches_an_independent_sum() {
     let p = common::small_demo();
@@ -168,7 +169,7 @@ fn a_shaded_glossy_point_under_the_sun_matches_an_independent_sum() {
             .sum();
         let mut disks = DVec3::ZERO;
         for disk in env.disks() {
-            let dirs: Vec<DVec3> = disk.disk_samples(32).collect();
+            let dirs: Vec<DVec3> = disk.disk_samples(48).collect();
             let w = disk.radiance * (disk.solid_angle() / dirs.len() as f64);
             for d in dirs {
                 if d.z > 0.0 && !hidden(d) {
@@ -184,5 +185,117 @@ fn a_shaded_glossy_point_under_the_sun_matches_an_independent_sum() {
         // cells) and 1.7e-5 beside it (the sun seen); bound 4× the worse. Missing the hidden sun
         // would be off 4×, shading the lobe by ρ/π tens of percent.
         assert!(rel < 2e-3, "({x}, {y}): {got} vs {want}");
+    }
+}
+
+/// Only one disk: no sky at all, so a point's light is the disk's visible part.
+struct DiskOnly(relight::env::Sun);
+
+impl Environment for DiskOnly {
+    fn radiance(&self, _: DVec3) -> DVec3 {
+        DVec3::ZERO
+    }
+    fn disks(&self) -> Vec<relight::env::Sun> {
+        vec![self.0]
+    }
+}
+
+/// The visible fraction of `disk` from `p` past the axis-aligned box `lo..hi`, on an `n × n`
+/// Cartesian grid over the disk's tangent plane (none of relight's disk sampling or tracing):
+/// each direction tested against the box by the slab method.
+fn visible_fraction(disk: &relight::env::Sun, p: DVec3, lo: DVec3, hi: DVec3, n: u32) -> f64 {
+    let up = if disk.direction.z.abs() < 0.9 {
+        DVec3::Z
+    } else {
+        DVec3::X
+    };
+    let t1 = disk.direction.cross(up).normalize();
+    let t2 = disk.direction.cross(t1);
+    let r = disk.radius.tan();
+    let (mut seen, mut all) = (0u64, 0u64);
+    for i in 0..n {
+        for j in 0..n {
+            let a = r * (2.0 * (f64::from(i) + 0.5) / f64::from(n) - 1.0);
+            let b = r * (2.0 * (f64::from(j) + 0.5) / f64::from(n) - 1.0);
+            if a * a + b * b > r * r {
+                continue;
+            }
+            let d = (disk.direction + t1 * a + t2 * b).normalize();
+            let (mut t0, mut t9) = (0.0f64, f64::INFINITY);
+            for k in 0..3 {
+                let (o, v) = (p[k], d[k]);
+                if v.abs() < 1e-15 {
+                    if o < lo[k] || o > hi[k] {
+                        t9 = -1.0;
+                    }
+                    continue;
+                }
+                let (ta, tb) = ((lo[k] - o) / v, (hi[k] - o) / v);
+                t0 = t0.max(ta.min(tb));
+                t9 = t9.min(ta.max(tb));
+            }
+            all += 1;
+            if t0 > t9 {
+                seen += 1;
+            }
+        }
+    }
+    seen as f64 / all as f64
+}
+
+/// The penumbra a disk casts past a box's vertical edges: the truth renderer's visible fraction
+/// against an independent count on a 400 × 400 grid over the disk, on 241 floor points across
+/// the post's shadow 45 cm behind it, for a lamp 2° in radius (its penumbra 3.6 cm wide) and the sun.
+/// The truth's disk samples' staircase is the error: 8 × 8 directions left up to 0.070 of the
+/// disk wrong in a penumbra (measured: 0.070 for the lamp, 0.060 for the sun), and the sun's
+/// direction and radius searched in the shadows fitted that staircase; `DISK_SAMPLES` = 32 × 32
+/// leaves 0.0135 / 0.0150. The bound is 1.7× the latter, under half the 8 × 8 error; the
+/// reference grid's own error (its rim cells) is about 0.3 %.
+#[test]
+fn a_disk_behind_an_edge_casts_the_penumbra_of_its_visible_area() {
+    let text = common::checker_with_post().text();
+    let p = relight::config::Pipeline::from_str(&text, std::path::Path::new("post.toml"))
+        .expect("checker with post");
+    // The post of pipelines/shadows.toml: 12 × 12 × 60 cm at (-0.55, -0.35).
+    let (lo, hi) = (DVec3::new(-0.61, -0.41, 0.0), DVec3::new(-0.49, -0.29, 0.6));
+    let centre = DVec3::new(-0.55, -0.35, 0.0);
+    for radius_deg in [2.0f64, 0.265] {
+        let disk = relight::env::Sun {
+            direction: {
+                let (e, a) = (30f64.to_radians(), 200f64.to_radians());
+                DVec3::new(e.cos() * a.cos(), e.cos() * a.sin(), e.sin())
+            },
+            radius: radius_deg.to_radians(),
+            radiance: DVec3::splat(1000.0),
+        };
+        let env = DiskOnly(disk);
+        let q = Quadrature::new(&env, Domain::UpperHemisphere, 1024).unwrap();
+        let free = q.unoccluded_ground().y * FRAC_1_PI;
+        let h = DVec3::new(disk.direction.x, disk.direction.y, 0.0).normalize();
+        let u = DVec3::new(-h.y, h.x, 0.0);
+        let (mut worst, mut in_penumbra) = (0.0f64, 0);
+        for k in 0..241 {
+            let t = -0.12 + 0.24 * f64::from(k) / 240.0;
+            let at = centre - h * 0.45 + u * t;
+            let pt = common::ground_point(at.x, at.y);
+            let got = q.shade(&p.scene, &pt, false).y / free;
+            let want = visible_fraction(&disk, pt.ray_origin().as_dvec3(), lo, hi, 400);
+            if want > 0.01 && want < 0.99 {
+                in_penumbra += 1;
+            }
+            worst = worst.max((got - want).abs());
+        }
+        eprintln!(
+            "disk {radius_deg}°: worst |truth − exact| {worst:.4} \
+             ({in_penumbra} points in the penumbra)"
+        );
+        assert!(
+            in_penumbra >= 6,
+            "the scan crosses the penumbra: {in_penumbra} points in it"
+        );
+        assert!(
+            worst < 0.025,
+            "disk {radius_deg}°: worst |truth − exact| {worst}"
+        );
     }
 }

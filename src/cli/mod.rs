@@ -95,8 +95,8 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
         /// Alternations of light and albedo (accelerated; beside an occluder the albedo and the
-        /// light it hides trade slowly: a checker floor beside a post, 2.7 % off after 8, 1.8 %
-        /// after 24).
+        /// light it hides trade slowly: a checker floor beside a post in sun, 2.6 % off after
+        /// 24).
         #[arg(long, default_value_t = 24)]
         rounds: usize,
         /// The mean albedo of the fitted ground pixels, which fixes the scale the light and

@@ -49,8 +49,13 @@ use std::sync::atomic::{AtomicU64, Ordering};
 /// Default number of quadrature cells.
 pub const DEFAULT_QUADRATURE_CELLS: u32 = 65_536;
 
-/// Directions per disk (an 8 × 8 stratified grid): a sun's 0.53° penumbra in 8 steps.
-pub const DISK_SAMPLES: u32 = 64;
+/// Directions per disk (a 32 × 32 stratified grid, rings of equal area × azimuths): a sun's
+/// 0.53° penumbra in 32 steps, within 0.015 of the disk's exact visible area behind an edge
+/// (`tests/truth.rs`). An 8 × 8 grid left 0.07: a staircase that a fit of the sun's direction and
+/// radius to the truth's shadows fitted (the radius found 0.13–0.24° for 0.265°), and that made a
+/// room's 3° lamp 64 point lights; finer than the 16 × 16 of `[run] sun`'s columns, so the truth
+/// does not share their steps.
+pub const DISK_SAMPLES: u32 = 1024;
 
 /// Ground-truth images, linear RGB, row-major. Pixels that see nothing are zero.
 #[derive(Debug, Clone, PartialEq)]

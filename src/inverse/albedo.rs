@@ -22,15 +22,15 @@
 //!
 //! **Accelerated.** Beside an occluder a pixel's albedo and the light of the cells the occluder
 //! hides from it trade against each other: from the true albedo one round lands 0.33 % from it
-//! beside the post (measured with a one-off driver that started the fit there), but from a
-//! uniform start the plain alternation (commit 1b89e5b) shrinks that error by about 1 % a round
-//! (3.0 % after 8 rounds, 2.6 % after 24). Each round's albedo is therefore the Anderson
-//! combination of the last four steps (five iterates, [`super::anderson`]), rescaled to the
-//! mean: on the
-//! checker floor with a post and one bounce, with the disks, beside the post 2.72 % after 8
-//! rounds, 2.14 % after 16 and 1.76 % after 24 (`relight albedo`'s default); on the cells alone
-//! 5.17 %, the cells' penumbra misfit being where the joint fit's minimum is
-//! (`tests/shadows_bounce.rs`).
+//! beside the post (measured with a one-off driver that started the fit there), but from a uniform
+//! start the plain alternation shrinks that error by about 1 % a round (3.0 % after 8 rounds,
+//! `tests/shadows_bounce.rs` at commit 1b89e5b; 2.6 % after 24, the driver). Each round's albedo is
+//! therefore the Anderson combination of the last four steps (five iterates, [`super::anderson`]),
+//! rescaled to the mean: on the checker floor with a post and one bounce, with the disks, beside
+//! the post 2.59 % after 24 rounds (`relight albedo`'s default), 1.76 % against the truth
+//! renderer's earlier 8 × 8 disks (a one-off driver measured 2.72 % after 8 and 2.14 % after 16
+//! then); on the cells alone 5.13 %, the cells' penumbra misfit being where the joint fit's
+//! minimum is (`tests/shadows_bounce.rs`).
 
 use super::anderson::Anderson;
 use super::observe::Observation;
@@ -173,11 +173,7 @@ pub fn fit_albedo_with(
             .collect();
         // The scale: the mean albedo over the ground's pixels is the caller's.
         let anchors = light.observation().scale_pixels();
-        let sum: DVec3 = anchors.iter().map(|&j| next[j]).sum();
-        let scale = mean.as_dvec3() * anchors.len() as f64 / sum.max(DVec3::splat(1e-300));
-        for v in &mut next {
-            *v *= scale;
-        }
+        rescale_to_mean(&mut next, &anchors, mean);
         // The alternation crawls along the mode where an albedo beside an occluder and the
         // light of the cells it hides from there trade against each other: accelerated.
         let x: Vec<f64> = albedo
@@ -191,11 +187,7 @@ pub fn fit_albedo_with(
             }
             // An affine combination of steps that each have the mean has it too; rescaled
             // against rounding only.
-            let sum: DVec3 = anchors.iter().map(|&j| next[j]).sum();
-            let scale = mean.as_dvec3() * anchors.len() as f64 / sum.max(DVec3::splat(1e-300));
-            for v in &mut next {
-                *v *= scale;
-            }
+            rescale_to_mean(&mut next, &anchors, mean);
         }
         let change = next
             .iter()
@@ -215,6 +207,16 @@ pub fn fit_albedo_with(
     }
     light.set_albedo(albedo);
     fit
+}
+
+/// `albedo` scaled per channel so that its mean over the pixels `anchors` is `mean` (the fit's
+/// one scale, shared with the light).
+fn rescale_to_mean(albedo: &mut [DVec3], anchors: &[usize], mean: Vec3) {
+    let sum: DVec3 = anchors.iter().map(|&j| albedo[j]).sum();
+    let scale = mean.as_dvec3() * anchors.len() as f64 / sum.max(DVec3::splat(1e-300));
+    for v in albedo {
+        *v *= scale;
+    }
 }
 
 /// `fit` (of `obs`'s pixels) as a row-major map of the camera frame: the fitted albedo, clamped

@@ -11,13 +11,13 @@
 //! — RGB, because light reflected off the red ring is red. It is linear in the light, so a bundle
 //! of such frames still blends exactly.
 //!
-//! **Estimator.** Per pixel, `samples` paths. The first direction of each is drawn from one of
-//! two strategies and weighted by the multi-sample balance heuristic (unbiased for any mix):
-//! half from the cones around the object's parts and the real occluders' ([`Scene::occluder_cones`];
-//! uniform within a cone chosen by solid angle), half cosine-weighted over the hemisphere; a
-//! sample's weight is `(n·ω/π) / (n_cone·p_cone(ω) + n_cos·p_cos(ω))`. Cone samples are what make
-//! the object's light on the floor smooth: it comes from a small solid angle that cosine samples
-//! rarely hit. The same holds for a real post's light on the floor beside it (what the light from
+//! **Estimator.** Per pixel, `samples` paths. The first direction of each is drawn from one of two
+//! strategies and weighted by the multi-sample balance heuristic (unbiased for any mix): half from
+//! the cones around the object's parts and the real occluders' ([`Scene::occluder_cones`]; uniform
+//! within a cone chosen by solid angle), half cosine-weighted over the hemisphere; a sample's
+//! weight is `(n·ω/π) / (n_cone·p_cone(ω) + n_cos·p_cos(ω))`. Cone samples are what make the
+//! object's light on the floor smooth: it comes from a small solid angle that cosine samples rarely
+//! hit. The same holds for a real post's light on the floor beside it (what the light from
 //! shadows observes there, and what an albedo fit beside it takes as paint): against its faces'
 //! form factors (`ρ/2 · Σ F` under a uniform sky), 256 paths with its cones scatter 9.0 % RMS
 //! per floor point, 12.8 % with the stopping rule; without them 16.0 % and 46.8 %
@@ -258,12 +258,12 @@ impl BatchSums {
     }
 }
 
-/// Whether the bounces' estimate is good enough after `sums.batches` batches: for every plane
-/// `p`, the standard error of each stored value's mean (from the spread of the batch estimates) is at most
-/// `tolerance · (V_p + V̄)`, with `V` the plane's transport so far (`T°`, or `Tˢ` on a real
+/// Whether the bounces' estimate is good enough after `sums.batches` batches: for every plane `p`,
+/// the standard error of each stored value's mean (from the spread of the batch estimates) is at
+/// most `tolerance · (V_p + V̄)`, with `V` the plane's transport so far (`T°`, or `Tˢ` on a real
 /// surface: a ratio's error under light from that cell alone) and `V̄` its mean over planes (so
-/// that planes of cells that barely light the point need not be resolved finer than the light as
-/// a whole). On the object the stored value is `T°`; on a real surface both `D = Tˢ − T°` (the
+/// that planes of cells that barely light the point need not be resolved finer than the light as a
+/// whole). On the object the stored value is `T°`; on a real surface both `D = Tˢ − T°` (the
 /// object's shadow) and `Tˢ` itself: `Tˢ` is what the light from shadows and `relight albedo`
 /// observe, and beside a real occluder its bounced light (the post's faces lighting the floor)
 /// is in `Tˢ` and `T°` alike, so `D` alone never sees its noise.
@@ -395,7 +395,8 @@ fn trace_paths(
     rays
 }
 
-/// A direction with density `max(0, n·ω)/π` (Malley: a uniform disk point lifted to the hemisphere).
+/// A direction with density `max(0, n·ω)/π` (Malley: a uniform disk point lifted to the
+/// hemisphere).
 pub fn cosine_direction(n: DVec3, (u, v): (f64, f64)) -> DVec3 {
     let r = u.sqrt();
     let phi = TAU * v;
