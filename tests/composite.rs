@@ -609,3 +609,159 @@ fn every_kernel_looks_up_the_scales_of_levels_as_the_table() {
         }
     }
 }
+
+/// The blend and gain map in one pass ([`Compositor::blend_gain_map`], what the live lighting
+/// stage runs) against the three steps it replaces — the tiled blend, each addend's
+/// `add_sources` in order, the gain map — bit for bit: the sums, the levels and scales, the
+/// object's bytes and the active runs' composite. A mono bundle and a nested RGB bundle with
+/// bounce sources; every cell and a pruned third; no addends, and two lists (a sun's disks with
+/// their bounced light, then a room's patches, as the update adds them) whose planes are zero
+/// over most rows (the skipped additions); a harmonic object's radiance; both compositors; a
+/// black and a broken sky (NaN and ∞ in the weights).
+#[test]
+fn the_one_pass_blend_and_map_are_the_three_steps_bit_for_bit() {
+    use relight::blend::Addends;
+    use relight::composite::{CompositePlan, GainMap};
+    let dir = tempfile::tempdir().unwrap();
+    let bundles = [
+        setup(dir.path()),
+        common::baked(&common::nested_bounce(2, 16, 0.0), dir.path(), "rgb.bundle"),
+    ];
+    assert_eq!(bundles[1].channels(), 3, "the second bundle is RGB");
+    let bits = |v: &[[f32; 3]]| -> Vec<u32> { v.iter().flatten().map(|x| x.to_bits()).collect() };
+    let mut cases = 0;
+    for b in &bundles {
+        let (w, h) = (b.header().width, b.header().height);
+        let n = b.sources();
+        let plan = CompositePlan::new(b);
+        let (no, ni) = (b.region().object.len(), b.region().influence.len());
+        // A plane zero but for a stretch of `len` pixels from `at` (a disk's shadow).
+        let plane = |len_of: usize, seed: u64, at: usize, len: usize| -> Vec<f32> {
+            (0..len_of)
+                .map(|i| {
+                    let inside = i >= at && i < at + len;
+                    if inside {
+                        unit_pair(hash4(seed, i as u64, 1, 0)).0 as f32
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        };
+        let sets = |seed: u64, at: usize, len: usize| -> [Vec<f32>; 3] {
+            [
+                plane(no, seed, 0, no),
+                plane(ni, seed + 1, 0, ni),
+                plane(ni, seed + 2, at, len),
+            ]
+        };
+        let disk = sets(20, ni / 3, ni / 10);
+        let patch = sets(30, ni / 2, 40);
+        let rgb_of = |len_of: usize, seed: u64| -> Vec<[f32; 3]> {
+            (0..len_of)
+                .map(|i| {
+                    let (a, c) = unit_pair(hash4(seed, i as u64, 2, 0));
+                    [a as f32, c as f32, 0.25]
+                })
+                .collect()
+        };
+        let bounced = [rgb_of(no, 40), rgb_of(ni, 41), rgb_of(ni, 42)];
+        fn with(t: &[Vec<f32>; 3]) -> [&[f32]; 3] {
+            [&t[0][..], &t[1][..], &t[2][..]]
+        }
+        let lists = [
+            Addends {
+                scalar: vec![(with(&disk), Vec3::new(30.0, 28.0, 25.0))],
+                rgb: vec![(
+                    [&bounced[0][..], &bounced[1][..], &bounced[2][..]],
+                    Vec3::new(3.0, 2.8, 2.5),
+                )],
+            },
+            Addends {
+                scalar: vec![(with(&patch), Vec3::new(0.5, 0.4, 0.3))],
+                rgb: Vec::new(),
+            },
+        ];
+        let random: Vec<Vec3> = (0..n)
+            .map(|i| {
+                let (a, c) = unit_pair(hash4(8, i as u64, 0, 0));
+                Vec3::new(a as f32, c as f32, 0.5)
+            })
+            .collect();
+        let mut broken = vec![Vec3::splat(0.1); n];
+        broken[3] = Vec3::new(f32::NAN, f32::INFINITY, 0.1);
+        let radiance: Vec<[f32; 3]> = rgb_of(no, 50);
+        let all: Vec<u32> = (0..n as u32).collect();
+        let third: Vec<u32> = (0..n as u32).filter(|i| i % 3 == 1).collect();
+        for compositor in [
+            Compositor::default(),
+            Compositor::with_shadow_colour([0.8, 1.0, 1.3]),
+        ] {
+            for (what, r) in [
+                ("random", &random),
+                ("black", &vec![Vec3::ZERO; n]),
+                ("broken", &broken),
+            ] {
+                for kept in [&all, &third] {
+                    for addends in [&lists[..0], &lists[..]] {
+                        for object_radiance in [Vec::new(), radiance.clone()] {
+                            let mut want = BlendSums {
+                                object_radiance: object_radiance.clone(),
+                                ..BlendSums::default()
+                            };
+                            blend_into(b, r, kept, &mut want);
+                            for a in addends {
+                                want.add_sources(a);
+                            }
+                            let mut want_map = GainMap::default();
+                            compositor.gain_map(&plan, b, &want, &mut want_map).unwrap();
+                            // Reused buffers, as the lighting stage's: last case's sums in them.
+                            let mut got = BlendSums {
+                                object_radiance,
+                                ..BlendSums::default()
+                            };
+                            let mut got_map = GainMap::default();
+                            let bytes = compositor
+                                .blend_gain_map(&plan, b, r, kept, addends, &mut got, &mut got_map)
+                                .unwrap();
+                            let at = format!(
+                                "{w}x{h} {} channels, {what}, {} kept, {} addend lists",
+                                b.channels(),
+                                kept.len(),
+                                addends.len()
+                            );
+                            assert_eq!(bytes, blend_into(b, r, kept, &mut BlendSums::default()));
+                            assert!(bits(&got.object) == bits(&want.object), "{at}: object");
+                            assert!(bits(&got.shadow) == bits(&want.shadow), "{at}: shadow");
+                            assert!(
+                                bits(&got.unshadowed) == bits(&want.unshadowed),
+                                "{at}: unshadowed"
+                            );
+                            assert!(got_map == want_map, "{at}: the gain map");
+                            cases += 1;
+                        }
+                    }
+                }
+            }
+        }
+        // An object radiance of another bundle is refused before anything is blended.
+        let mut sums = BlendSums {
+            object_radiance: vec![[0.0; 3]; no + 1],
+            ..BlendSums::default()
+        };
+        let e = Compositor::default()
+            .blend_gain_map(
+                &plan,
+                b,
+                &random,
+                &all,
+                &[],
+                &mut sums,
+                &mut GainMap::default(),
+            )
+            .unwrap_err();
+        assert!(matches!(e, CompositeError::WrongBlend { .. }), "{e}");
+        assert!(sums.object.is_empty(), "nothing blended");
+    }
+    assert_eq!(cases, 2 * 2 * 3 * 2 * 2 * 2);
+}

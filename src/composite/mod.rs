@@ -19,6 +19,7 @@
 
 mod apply;
 pub mod exposure;
+mod fused;
 mod gain;
 mod kernel;
 mod levels;
