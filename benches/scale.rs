@@ -12,10 +12,8 @@
 //!   of it, taken pair by pair (a blend, then a read of the buffer, 11 times; the median of the
 //!   fractions), since this shared machine's bandwidth drifts. The blend reads each kept non-zero
 //!   plane once.
-//! - **Update**: blend then gain map, and the gain map's share (its time over the blend's in the
-//!   same update, median); then the one pass the lighting stage runs (`blend_gain_map`: each row
-//!   of blocks' levels while its sums are in cache), and what the gain map adds to the blend
-//!   there (its time over the same update's blend alone, less one, median).
+//! - **Update**: blend then gain map as the lighting stage runs them, and the gain map's share
+//!   (its time over the blend's in the same update, median).
 //! - **Composite**: [`Compositor::apply`] of a gain map (on rayon's pool, and serial as the
 //!   pipeline's compositor thread runs it) against `copy_from_slice` of the same frame into a
 //!   buffer of its size, and against the oracle [`Compositor::composite`]; the lookups alone per
@@ -79,12 +77,6 @@ struct Row {
     gain_map_over_blend: f64,
     /// One update, blend and gain map, median.
     update_ms: f64,
-    /// One update as the lighting stage runs it now: the blend and the gain map in one pass
-    /// (`Compositor::blend_gain_map`), median.
-    one_pass_update_ms: f64,
-    /// What the gain map adds to the blend in the one pass, over the blend's time: median over
-    /// updates of (one pass − blend alone) / blend alone, timed one after the other.
-    one_pass_map_over_blend: f64,
     composite_ms: f64,
     /// The same on the calling thread alone, as the pipeline's compositor runs it.
     composite_serial_ms: f64,
@@ -332,10 +324,10 @@ fn main() {
     let calib = parse_probe(DEMO_PROBE, Path::new("calib/demo-probe.toml")).expect("probe");
     let mut rows = Vec::new();
     println!(
-        "| size | bake s | bundle MB | blend MB | blend ms | blend GB/s | of read bw | of bundle read | gain map ms | gain map / blend | update ms | one pass ms | one-pass map / blend | composite ms (pool) | serial ms | in place ms | random codes ms | memcpy ms | serial / memcpy | in place / memcpy | oracle ms | fps_out | p99 ms | dropped | lighting Hz | GPU update ms | GPU composite ms |"
+        "| size | bake s | bundle MB | blend MB | blend ms | blend GB/s | of read bw | of bundle read | gain map ms | gain map / blend | update ms | composite ms (pool) | serial ms | in place ms | random codes ms | memcpy ms | serial / memcpy | in place / memcpy | oracle ms | fps_out | p99 ms | dropped | lighting Hz | GPU update ms | GPU composite ms |"
     );
     println!(
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for (w, h) in sizes {
         let p = pipeline_of(w, h);
@@ -389,9 +381,8 @@ fn main() {
         });
         // The update as the lighting stage runs it, blend then gain map, timed as one and
         // against the blend alone in the same pairs.
-        // And the one pass the lighting stage runs now, right after, against the same blend.
-        let (mut update_over_blend, mut update_times) = (Vec::new(), Vec::new());
-        let (mut one_pass_over_blend, mut one_pass_times) = (Vec::new(), Vec::new());
+        let mut update_over_blend = Vec::new();
+        let mut update_times = Vec::new();
         for _ in 0..11 {
             let t = Instant::now();
             blend_into(&bundle, &weights, &all, &mut sums);
@@ -402,18 +393,9 @@ fn main() {
             let u = t.elapsed().as_secs_f64();
             update_times.push(u);
             update_over_blend.push((u - b) / b);
-            let t = Instant::now();
-            compositor
-                .blend_gain_map(&plan, &bundle, &weights, &all, &[], &mut sums, &mut map)
-                .expect("one pass");
-            let f = t.elapsed().as_secs_f64();
-            one_pass_times.push(f);
-            one_pass_over_blend.push((f - b) / b);
         }
         let update_s = median(update_times);
         let gain_over_blend = median(update_over_blend);
-        let one_pass_s = median(one_pass_times);
-        let one_pass_map_over_blend = median(one_pass_over_blend);
         let index_s = time(7, || map.index_runs(&plan));
         eprintln!(
             "{w}x{h}: indexing the active runs {:.2} ms of the gain map",
@@ -589,8 +571,6 @@ fn main() {
             gain_map_ms: 1e3 * gain_s,
             gain_map_over_blend: gain_over_blend,
             update_ms: 1e3 * update_s,
-            one_pass_update_ms: 1e3 * one_pass_s,
-            one_pass_map_over_blend,
             composite_ms: 1e3 * apply_s,
             composite_serial_ms: 1e3 * serial_s,
             composite_random_serial_ms: 1e3 * random_s,
@@ -615,7 +595,7 @@ fn main() {
         };
         let opt = |v: Option<f64>, d: usize| v.map_or("—".into(), |v| format!("{v:.d$}"));
         println!(
-            "| {w}×{h} | {:.0} | {:.0} | {:.1} | {:.2} | {:.1} | {:.0} % | {:.0} % | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}× | {:.1}× | {:.2} | {} | {} | {} | {} | {} | {} |",
+            "| {w}×{h} | {:.0} | {:.0} | {:.1} | {:.2} | {:.1} | {:.0} % | {:.0} % | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}× | {:.1}× | {:.2} | {} | {} | {} | {} | {} | {} |",
             row.bake_s,
             row.bundle_bytes as f64 / 1e6,
             row.blend_bytes as f64 / 1e6,
@@ -626,8 +606,6 @@ fn main() {
             row.gain_map_ms,
             row.gain_map_over_blend,
             row.update_ms,
-            row.one_pass_update_ms,
-            row.one_pass_map_over_blend,
             row.composite_ms,
             row.composite_serial_ms,
             row.composite_in_place_ms,

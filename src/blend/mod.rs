@@ -42,95 +42,59 @@ impl BlendSums {
         }
     }
 
-    /// `self += Σ_s L_s · T_s` for sources that are not planes of the bundle (a sun's disks and
-    /// their bounced light, a room's near patches): one pass over each set however many sources,
-    /// in parallel over chunks of pixels ([`Addends::add_to`] on each).
+    /// `self += Σ_s L_s · T_s` for sources that are not planes of the bundle (a sun's disk, a
+    /// near patch): `scalar` gives each source's transport on the three sets (object,
+    /// unshadowed, shadow) and its radiance, `rgb` a per-channel transport (a disk's bounced
+    /// light, `L_s ⊙ I_s`). One pass over each set however many sources, in parallel over chunks
+    /// of pixels; per pixel the scalar sources are added in order, then the RGB ones. A scalar
+    /// plane all zero in a chunk (outside a source's shadow, most of the shadow set) is read, not
+    /// added.
     ///
     /// # Panics
     /// If a source's plane is not of its set's length (frames of another bundle).
-    pub fn add_sources(&mut self, addends: &Addends<'_>) {
-        if addends.is_empty() {
-            return;
-        }
+    pub fn add_sources(
+        &mut self,
+        scalar: &[([&[f32]; 3], Vec3)],
+        rgb: &[([&[[f32; 3]]; 3], Vec3)],
+    ) {
         let sets = [&mut self.object, &mut self.unshadowed, &mut self.shadow];
         for (k, set) in sets.into_iter().enumerate() {
-            add_to_set(addends, k, set);
-        }
-    }
-}
-
-/// [`Addends::add_to`] over the whole of set `k`'s sums `set`, in parallel over chunks of
-/// pixels.
-///
-/// # Panics
-/// If a source's plane is not `set`'s length.
-pub(crate) fn add_to_set(addends: &Addends<'_>, k: usize, set: &mut [[f32; 3]]) {
-    addends.check(k, set.len());
-    // At 640×480 three sets of 0.3 M pixels, a blend's worth of one frame (one thread took
-    // 2–5 ms per source).
-    const CHUNK: usize = 8192;
-    use rayon::prelude::*;
-    set.par_chunks_mut(CHUNK)
-        .enumerate()
-        .for_each(|(c, s)| addends.add_to(k, c * CHUNK, s));
-}
-
-/// Sources that are not planes of the bundle, to be added to its blend: per source its
-/// transport on the three sets (object, unshadowed, shadow, full length each) and its radiance
-/// `L_s`. `scalar`: one transport for all channels (a sun's disk, a near patch); `rgb`: one per
-/// channel (a disk's bounced light, `L_s ⊙ I_s`).
-#[derive(Debug, Clone, Default)]
-pub struct Addends<'a> {
-    /// Scalar transports and their radiances.
-    pub scalar: Vec<([&'a [f32]; 3], Vec3)>,
-    /// Per-channel transports and their radiances.
-    pub rgb: Vec<([&'a [[f32; 3]]; 3], Vec3)>,
-}
-
-impl Addends<'_> {
-    /// No source at all.
-    pub fn is_empty(&self) -> bool {
-        self.scalar.is_empty() && self.rgb.is_empty()
-    }
-
-    /// `s += Σ_s L_s · T_s` over pixels `at..at + s.len()` of set `k` (0 object, 1 unshadowed,
-    /// 2 shadow): per pixel the scalar sources in order, then the RGB ones. A scalar plane all
-    /// zero over the range (outside a source's shadow, most of the shadow set) is read, not
-    /// added: adding `L·0` (`L` finite) to a sum other than −0 changes no bit of it.
-    ///
-    /// # Panics
-    /// If the range is outside a source's plane.
-    pub fn add_to(&self, k: usize, at: usize, s: &mut [[f32; 3]]) {
-        let len = s.len();
-        for (t, l) in &self.scalar {
-            let t = &t[k][at..at + len];
-            if t.iter().all(|&t| t == 0.0) {
+            for (t, _) in scalar {
+                assert_eq!(t[k].len(), set.len(), "a blend of this bundle");
+            }
+            for (t, _) in rgb {
+                assert_eq!(t[k].len(), set.len(), "a blend of this bundle");
+            }
+            if scalar.is_empty() && rgb.is_empty() {
                 continue;
             }
-            let l = l.to_array();
-            for (s, &t) in s.iter_mut().zip(t) {
-                s[0] += l[0] * t;
-                s[1] += l[1] * t;
-                s[2] += l[2] * t;
-            }
-        }
-        for (t, l) in &self.rgb {
-            let (l, t) = (l.to_array(), &t[k][at..at + len]);
-            for (s, t) in s.iter_mut().zip(t) {
-                for c in 0..3 {
-                    s[c] += l[c] * t[c];
+            // At 640×480 three sets of 0.3 M pixels, a blend's worth of one frame (one thread
+            // took 2–5 ms per source).
+            const CHUNK: usize = 8192;
+            use rayon::prelude::*;
+            set.par_chunks_mut(CHUNK).enumerate().for_each(|(c, s)| {
+                let (at, len) = (c * CHUNK, s.len());
+                for (t, l) in scalar {
+                    let t = &t[k][at..at + len];
+                    if t.iter().all(|&t| t == 0.0) {
+                        continue;
+                    }
+                    let l = l.to_array();
+                    for (s, &t) in s.iter_mut().zip(t) {
+                        s[0] += l[0] * t;
+                        s[1] += l[1] * t;
+                        s[2] += l[2] * t;
+                    }
                 }
-            }
-        }
-    }
-
-    /// Panics unless every source's plane of set `k` is `len` long (a blend of its bundle).
-    pub(crate) fn check(&self, k: usize, len: usize) {
-        for (t, _) in &self.scalar {
-            assert_eq!(t[k].len(), len, "a blend of this bundle");
-        }
-        for (t, _) in &self.rgb {
-            assert_eq!(t[k].len(), len, "a blend of this bundle");
+                for (t, l) in rgb {
+                    let (l, t) = (l.to_array(), &t[k][at..at + len]);
+                    for (s, t) in s.iter_mut().zip(t) {
+                        for c in 0..3 {
+                            s[c] += l[c] * t[c];
+                        }
+                    }
+                }
+            });
         }
     }
 }

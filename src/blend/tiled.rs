@@ -13,7 +13,6 @@ use crate::bundle::{Bundle, Plane, PlaneSet};
 use glam::Vec3;
 use half::f16;
 use rayon::prelude::*;
-use std::ops::Range;
 
 /// Blend the kept cells of `bundle` with weights `r` into `out` (resized as needed; reuse it across
 /// frames so that steady state allocates only the per-thread scratch). Returns the bytes of plane data
@@ -46,7 +45,25 @@ pub fn blend_add(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums)
 
 fn blend_impl(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums, add: bool) -> u64 {
     let _span = tracing::debug_span!("blend", kept = kept.len(), add).entered();
-    let chosen = Chosen::new(bundle, r, kept);
+    assert_eq!(r.len(), bundle.sources(), "one weight per source");
+    assert!(
+        kept.iter().all(|&i| (i as usize) < r.len()),
+        "kept cell out of range"
+    );
+    // RGB transport: one weight per plane, masked to its channel (scalar transport: as given).
+    let expanded = bundle.plane_weights(r, kept);
+    let (r, kept) = match &expanded {
+        Some((w, k)) => (w.as_slice(), k.as_slice()),
+        None => (r, kept),
+    };
+    let mut keep = vec![false; r.len()];
+    for &i in kept {
+        keep[i as usize] = true;
+    }
+    // Ascending, like the tiles' non-zero lists, so both walks sum in the same order.
+    let mut sorted = kept.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
     // One job per (set, tile), all three sets in one parallel pass (one barrier, better balance);
     // each job owns its tile's slice of the output.
     let mut jobs = Vec::new();
@@ -55,159 +72,38 @@ fn blend_impl(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums, ad
         (PlaneSet::Unshadowed, &mut out.unshadowed),
         (PlaneSet::Shadow, &mut out.shadow),
     ] {
-        tile_jobs(bundle, set, buf, &mut jobs);
+        let layout = bundle.set_layout(set);
+        // Every element is overwritten (the tiles cover the set), so only the length matters.
+        buf.resize(layout.len(), [0.0; 3]);
+        let mut rest: &mut [[f32; 3]] = buf;
+        for (t, tile) in layout.tiles.iter().enumerate() {
+            let (head, tail) = rest.split_at_mut(tile.len());
+            jobs.push((set, t, head));
+            rest = tail;
+        }
     }
     let kernel = Kernel::get();
     jobs.into_par_iter()
         // Sized once per worker for the most planes a tile can gather (every kept plane), so that
         // a blend allocates a fixed two buffers per worker task, not one per doubling.
         .map_init(
-            || Scratch::with_capacity(chosen.sorted.len()),
-            |scratch, (set, t, out)| blend_tile(bundle, set, t, &chosen, kernel, scratch, out, add),
+            || Scratch::with_capacity(sorted.len()),
+            |scratch, (set, t, out)| {
+                let cells = Cells {
+                    keep: &keep,
+                    kept: &sorted,
+                };
+                blend_tile(bundle, set, t, r, cells, kernel, scratch, out, add)
+            },
         )
         .sum()
 }
 
-/// One row of tiles of the influence set for [`blend_rows_into`]: its tiles, its stretch of each
-/// of the two sums, and what `after` is handed with them.
-type RowJob<'o, C> = (Range<usize>, &'o mut [[f32; 3]], &'o mut [[f32; 3]], C);
-
-/// [`blend_into`], the influence set's two sums made a row of tiles at a time: each row's
-/// shadow (`D`) and unshadowed (`S`) tiles are blended, then `after(ctx, storage, d, s)` is
-/// called on them while they are still in cache (`storage`: the row's pixels in storage order;
-/// `ctx`: what `rows` gave with it). The object set's tiles go in the same parallel pass, one
-/// job each. The sums are [`blend_into`]'s bit for bit, before `after` changes them.
-///
-/// `rows`: ranges of the influence set's tile indices, in order, covering every tile once.
-///
-/// # Panics
-/// As [`blend_into`], and if `rows` does not cover the influence set's tiles in order.
-pub fn blend_rows_into<C: Send>(
-    bundle: &Bundle,
-    r: &[Vec3],
-    kept: &[u32],
-    out: &mut BlendSums,
-    rows: Vec<(Range<usize>, C)>,
-    after: impl Fn(C, Range<usize>, &mut [[f32; 3]], &mut [[f32; 3]]) + Sync,
-) -> u64 {
-    let _span = tracing::debug_span!("blend_rows", kept = kept.len()).entered();
-    let chosen = Chosen::new(bundle, r, kept);
-    let mut tiles = Vec::new();
-    tile_jobs(bundle, PlaneSet::Object, &mut out.object, &mut tiles);
-    let layout = bundle.set_layout(PlaneSet::Shadow);
-    out.shadow.resize(layout.len(), [0.0; 3]);
-    out.unshadowed.resize(layout.len(), [0.0; 3]);
-    let mut row_jobs: Vec<RowJob<'_, C>> = Vec::with_capacity(rows.len());
-    let (mut d, mut s): (&mut [[f32; 3]], &mut [[f32; 3]]) = (&mut out.shadow, &mut out.unshadowed);
-    let mut next = 0;
-    for (range, ctx) in rows {
-        assert!(
-            range.start == next && range.end > range.start && range.end <= layout.tiles.len(),
-            "rows cover the influence tiles in order"
-        );
-        next = range.end;
-        let len = layout.tiles[range.end - 1].end - layout.tiles[range.start].start;
-        let (row_d, rest_d) = d.split_at_mut(len);
-        let (row_s, rest_s) = s.split_at_mut(len);
-        row_jobs.push((range, row_d, row_s, ctx));
-        (d, s) = (rest_d, rest_s);
-    }
-    assert_eq!(next, layout.tiles.len(), "rows cover the influence tiles");
-    let kernel = Kernel::get();
-    let tiles_bytes = || -> u64 {
-        tiles
-            .into_par_iter()
-            .map_init(
-                || Scratch::with_capacity(chosen.sorted.len()),
-                |scratch, (set, t, out)| {
-                    blend_tile(bundle, set, t, &chosen, kernel, scratch, out, false)
-                },
-            )
-            .sum()
-    };
-    let rows_bytes = || -> u64 {
-        row_jobs
-            .into_par_iter()
-            .map_init(
-                || Scratch::with_capacity(chosen.sorted.len()),
-                |scratch, (range, d, s, ctx)| {
-                    let first = layout.tiles[range.start].start;
-                    let mut bytes = 0;
-                    for t in range.clone() {
-                        let at = layout.tiles[t].start - first..layout.tiles[t].end - first;
-                        for (set, out) in
-                            [(PlaneSet::Shadow, &mut *d), (PlaneSet::Unshadowed, &mut *s)]
-                        {
-                            let out = &mut out[at.clone()];
-                            bytes +=
-                                blend_tile(bundle, set, t, &chosen, kernel, scratch, out, false);
-                        }
-                    }
-                    after(ctx, first..first + d.len(), d, s);
-                    bytes
-                },
-            )
-            .sum()
-    };
-    let (a, b) = rayon::join(rows_bytes, tiles_bytes);
-    a + b
-}
-
-/// One job per tile of `set` into `jobs`, each with its tile's slice of `buf` (resized to the set).
-fn tile_jobs<'o>(
-    bundle: &Bundle,
-    set: PlaneSet,
-    buf: &'o mut Vec<[f32; 3]>,
-    jobs: &mut Vec<(PlaneSet, usize, &'o mut [[f32; 3]])>,
-) {
-    let layout = bundle.set_layout(set);
-    // Every element is overwritten (the tiles cover the set), so only the length matters.
-    buf.resize(layout.len(), [0.0; 3]);
-    let mut rest: &mut [[f32; 3]] = buf;
-    for (t, tile) in layout.tiles.iter().enumerate() {
-        let (head, tail) = rest.split_at_mut(tile.len());
-        jobs.push((set, t, head));
-        rest = tail;
-    }
-}
-
-/// The kept cells as every tile walks them: one weight per plane (an RGB bundle's masked to
-/// their channels), the kept planes as a mask and as an ascending list (like the tiles'
-/// non-zero lists, so both walks sum in the same order).
-struct Chosen<'r> {
-    weights: std::borrow::Cow<'r, [Vec3]>,
-    keep: Vec<bool>,
-    sorted: Vec<u32>,
-}
-
-impl<'r> Chosen<'r> {
-    fn new(bundle: &Bundle, r: &'r [Vec3], kept: &[u32]) -> Self {
-        assert_eq!(r.len(), bundle.sources(), "one weight per source");
-        assert!(
-            kept.iter().all(|&i| (i as usize) < r.len()),
-            "kept cell out of range"
-        );
-        // RGB transport: one weight per plane, masked to its channel (scalar transport: as given).
-        let (weights, kept) = match bundle.plane_weights(r, kept) {
-            Some((w, k)) => (std::borrow::Cow::Owned(w), std::borrow::Cow::Owned(k)),
-            None => (
-                std::borrow::Cow::Borrowed(r),
-                std::borrow::Cow::Borrowed(kept),
-            ),
-        };
-        let mut keep = vec![false; weights.len()];
-        for &i in kept.iter() {
-            keep[i as usize] = true;
-        }
-        let mut sorted = kept.into_owned();
-        sorted.sort_unstable();
-        sorted.dedup();
-        Self {
-            weights,
-            keep,
-            sorted,
-        }
-    }
+/// The kept cells, as a mask and as an ascending list.
+#[derive(Clone, Copy)]
+struct Cells<'a> {
+    keep: &'a [bool],
+    kept: &'a [u32],
 }
 
 /// Per-thread buffers: the tile's dense f16 planes and their weights, gathered before one kernel
@@ -239,13 +135,13 @@ fn blend_tile<'a>(
     bundle: &'a Bundle,
     set: PlaneSet,
     t: usize,
-    chosen: &Chosen<'_>,
+    r: &[Vec3],
+    cells: Cells<'_>,
     kernel: Kernel,
     scratch: &mut Scratch<'a>,
     out: &mut [[f32; 3]],
     add: bool,
 ) -> u64 {
-    let (r, keep, kept) = (&chosen.weights[..], &chosen.keep, &chosen.sorted);
     let (planes, weights, wide) = (&mut scratch.planes, &mut scratch.weights, &mut scratch.wide);
     planes.clear();
     weights.clear();
@@ -256,10 +152,10 @@ fn blend_tile<'a>(
     // (a few hundred frames of a 6500-source nested bundle, whose unoccluded ground makes nearly
     // every plane of a tile non-zero). Both are ascending: the same sum either way.
     let nonzero = bundle.nonzero_cells(set, t);
-    let walk: &mut dyn Iterator<Item = u32> = if kept.len() < nonzero.len() {
-        &mut kept.iter().copied()
+    let walk: &mut dyn Iterator<Item = u32> = if cells.kept.len() < nonzero.len() {
+        &mut cells.kept.iter().copied()
     } else {
-        &mut nonzero.iter().copied().filter(|&i| keep[i as usize])
+        &mut nonzero.iter().copied().filter(|&i| cells.keep[i as usize])
     };
     let mut last_scale = 0.0f32;
     for i in walk {

@@ -241,8 +241,7 @@ fn stretches_one_by_one(r: &Run, px: &[u16], active: &mut Vec<Run>) {
 impl Compositor {
     /// The lighting-rate half of the composite: `sums` (a blend of `bundle`) into `map`, in
     /// `plan`'s order. Object bytes are exactly [`Compositor::composite`]'s; gains are its ratios
-    /// quantized (module docs). [`Compositor::blend_gain_map`] gives the same map from the
-    /// blend's own pass.
+    /// quantized (module docs).
     ///
     /// # Errors
     /// [`CompositeError::WrongBlend`] when `sums` or `plan` is not of this bundle.
@@ -254,40 +253,24 @@ impl Compositor {
         map: &mut GainMap,
     ) -> Result<(), CompositeError> {
         let _span = tracing::debug_span!("gain_map").entered();
-        let ni = bundle.region().influence.len();
-        check_plan(plan, bundle, sums)?;
-        if sums.unshadowed.len() != ni || sums.shadow.len() != ni {
-            return Err(wrong_blend(bundle, sums));
+        let table = ApplyTable::get();
+        let region = bundle.region();
+        let (no, ni) = (region.object.len(), region.influence.len());
+        if sums.object.len() != no
+            || !(sums.object_radiance.is_empty() || sums.object_radiance.len() == no)
+            || sums.unshadowed.len() != ni
+            || sums.shadow.len() != ni
+            || plan.object_order.len() != no
+            || plan.influence_order.len() != ni
+        {
+            return Err(CompositeError::WrongBlend {
+                got: sums.object.len(),
+                got_influence: sums.unshadowed.len().min(sums.shadow.len()),
+                expected: no,
+                expected_influence: ni,
+            });
         }
-        self.object_bytes(plan, bundle, sums, map);
-        // In parallel over rows of blocks, each read in storage order (its tiles are contiguous:
-        // the sums stream instead of jumping from tile to tile along each raster row) and
-        // written to its own range of the raster-ordered map: a division and the level per
-        // channel.
-        row_levels(plan, map).into_par_iter().for_each(|row| {
-            let storage = row.storage.clone();
-            self.levels(
-                plan,
-                row,
-                &sums.shadow[storage.clone()],
-                &sums.unshadowed[storage],
-            );
-        });
-        // The levels' scales are written beside them: the runs alone are left to index.
-        map.index_runs(plan);
-        Ok(())
-    }
-
-    /// The object pixels' encoded bytes into `map.object`, in `plan`'s raster order, in
-    /// parallel over chunks of pixels (half a million at 4K).
-    pub(super) fn object_bytes(
-        &self,
-        plan: &CompositePlan,
-        bundle: &Bundle,
-        sums: &BlendSums,
-        map: &mut GainMap,
-    ) {
-        let no = plan.object_order.len();
+        // The object's bytes, in parallel over chunks of pixels (half a million at 4K).
         map.object.resize(3 * no, 0);
         map.object
             .par_chunks_mut(3 * 4096)
@@ -305,92 +288,46 @@ impl Compositor {
                     }
                 }
             });
-    }
-
-    /// One row of blocks' levels and scales from its sums `d` (shadow) and `s` (unshadowed), in
-    /// storage order.
-    pub(super) fn levels(
-        &self,
-        plan: &CompositePlan,
-        row: RowLevels<'_>,
-        d: &[[f32; 3]],
-        s: &[[f32; 3]],
-    ) {
-        let slots = &plan.influence_slot[row.storage];
-        let (gains, scales) = (row.gains, row.scales);
-        match self.shadow_colour {
-            None => ratio_levels(LookupKernel::get(), (gains, scales), slots, d, s),
-            Some(gamma) => {
-                let table = ApplyTable::get();
-                for ((&i, d), s) in slots.iter().zip(d).zip(s) {
-                    let q = shadow_ratio(
-                        crate::color::luminance(glam::Vec3::from(*d)),
-                        crate::color::luminance(glam::Vec3::from(*s)),
-                    );
-                    for c in 0..3 {
-                        let l = table.level(q.powf(gamma[c]));
-                        gains[3 * i as usize + c] = l;
-                        scales[3 * i as usize + c] = table.scale(l);
+        // In parallel over rows of blocks, each read in storage order (its tiles are contiguous:
+        // the sums stream instead of jumping from tile to tile along each raster row) and
+        // written to its own range of the raster-ordered map: a division and the level per
+        // channel.
+        map.gains.resize(3 * ni, 0);
+        map.scales.resize(3 * ni, 0);
+        let mut jobs = Vec::with_capacity(plan.influence_rows.len());
+        let (mut rest, mut rest_k): (&mut [u16], &mut [u16]) = (&mut map.gains, &mut map.scales);
+        for (storage, raster) in &plan.influence_rows {
+            let (head, tail) = rest.split_at_mut(3 * raster.len());
+            let (head_k, tail_k) = rest_k.split_at_mut(3 * raster.len());
+            jobs.push((storage.clone(), raster.start, head, head_k));
+            (rest, rest_k) = (tail, tail_k);
+        }
+        let slot = &plan.influence_slot;
+        jobs.into_par_iter()
+            .for_each_init(Vec::new, |slots, (storage, first, gains, scales)| {
+                slots.clear();
+                slots.extend(slot[storage.clone()].iter().map(|&i| i - first as u32));
+                let (d, s) = (&sums.shadow[storage.clone()], &sums.unshadowed[storage]);
+                match self.shadow_colour {
+                    None => ratio_levels(LookupKernel::get(), (gains, scales), slots, d, s),
+                    Some(gamma) => {
+                        for ((&i, d), s) in slots.iter().zip(d).zip(s) {
+                            let q = shadow_ratio(
+                                crate::color::luminance(glam::Vec3::from(*d)),
+                                crate::color::luminance(glam::Vec3::from(*s)),
+                            );
+                            for c in 0..3 {
+                                let l = table.level(q.powf(gamma[c]));
+                                gains[3 * i as usize + c] = l;
+                                scales[3 * i as usize + c] = table.scale(l);
+                            }
+                        }
                     }
                 }
-            }
-        }
-    }
-}
-
-/// One row of blocks of the influence set: its storage range and its own stretch of the map's
-/// raster-ordered levels and scales.
-pub(super) struct RowLevels<'m> {
-    pub(super) storage: std::ops::Range<usize>,
-    gains: &'m mut [u16],
-    scales: &'m mut [u16],
-}
-
-/// `map`'s levels and scales (sized for `plan`) split into the plan's rows of blocks.
-pub(super) fn row_levels<'m>(plan: &CompositePlan, map: &'m mut GainMap) -> Vec<RowLevels<'m>> {
-    let ni = plan.influence_order.len();
-    map.gains.resize(3 * ni, 0);
-    map.scales.resize(3 * ni, 0);
-    let mut rows = Vec::with_capacity(plan.influence_rows.len());
-    let (mut rest, mut rest_k): (&mut [u16], &mut [u16]) = (&mut map.gains, &mut map.scales);
-    for (storage, raster) in &plan.influence_rows {
-        let (gains, tail) = rest.split_at_mut(3 * raster.len());
-        let (scales, tail_k) = rest_k.split_at_mut(3 * raster.len());
-        rows.push(RowLevels {
-            storage: storage.clone(),
-            gains,
-            scales,
-        });
-        (rest, rest_k) = (tail, tail_k);
-    }
-    rows
-}
-
-/// [`CompositeError::WrongBlend`] unless `plan` and the object's sums (`sums.object`, and
-/// `sums.object_radiance` where set) are of `bundle`.
-pub(super) fn check_plan(
-    plan: &CompositePlan,
-    bundle: &Bundle,
-    sums: &BlendSums,
-) -> Result<(), CompositeError> {
-    let region = bundle.region();
-    let (no, ni) = (region.object.len(), region.influence.len());
-    if sums.object.len() != no
-        || !(sums.object_radiance.is_empty() || sums.object_radiance.len() == no)
-        || plan.object_order.len() != no
-        || plan.influence_order.len() != ni
-    {
-        return Err(wrong_blend(bundle, sums));
-    }
-    Ok(())
-}
-
-fn wrong_blend(bundle: &Bundle, sums: &BlendSums) -> CompositeError {
-    CompositeError::WrongBlend {
-        got: sums.object.len(),
-        got_influence: sums.unshadowed.len().min(sums.shadow.len()),
-        expected: bundle.region().object.len(),
-        expected_influence: bundle.region().influence.len(),
+            });
+        // The levels' scales are written beside them: the runs alone are left to index.
+        map.index_runs(plan);
+        Ok(())
     }
 }
 

@@ -19,7 +19,6 @@
 
 mod apply;
 pub mod exposure;
-mod fused;
 mod gain;
 mod kernel;
 mod levels;

@@ -46,14 +46,11 @@ pub struct CompositePlan {
     pub(super) object_order: Vec<u32>,
     /// Storage index of each influence pixel, in raster order.
     pub(super) influence_order: Vec<u32>,
-    /// Per influence pixel, in storage order: its raster index among the influence pixels,
-    /// counted from the first of its row of blocks ([`Self::influence_rows`]' raster start).
+    /// Raster index (among influence pixels) of each influence pixel, in storage order.
     pub(super) influence_slot: Vec<u32>,
     /// The influence set's rows of blocks: a contiguous storage range (its tiles) and the
     /// contiguous raster range holding the same pixels; together they cover both orders.
     pub(super) influence_rows: Vec<(std::ops::Range<usize>, std::ops::Range<usize>)>,
-    /// The tiles (indices into the influence set's layout) of each of [`Self::influence_rows`].
-    pub(super) influence_row_tiles: Vec<std::ops::Range<usize>>,
 }
 
 impl CompositePlan {
@@ -125,22 +122,17 @@ impl CompositePlan {
             influence_order.partition_point(|&k| (pixels[k as usize] as usize) < b * row_pixels)
         };
         let tiles = &region.influence.tiles;
-        let (mut influence_rows, mut influence_row_tiles) = (Vec::new(), Vec::new());
+        let mut influence_rows = Vec::new();
         let mut t = 0;
         while t < tiles.len() {
             let (t0, b) = (t, row_of(tiles[t].start));
             while t < tiles.len() && row_of(tiles[t].start) == b {
                 t += 1;
             }
-            let (storage, raster) = (
+            influence_rows.push((
                 tiles[t0].start..tiles[t - 1].end,
                 first_at(b)..first_at(b + 1),
-            );
-            for k in storage.clone() {
-                influence_slot[k] -= raster.start as u32;
-            }
-            influence_rows.push((storage, raster));
-            influence_row_tiles.push(t0..t);
+            ));
         }
         Self {
             width: w,
@@ -152,7 +144,6 @@ impl CompositePlan {
             influence_order,
             influence_slot,
             influence_rows,
-            influence_row_tiles,
         }
     }
 

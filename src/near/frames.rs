@@ -6,7 +6,7 @@
 //! radiance `L` adds `L·T` to the sums and the composite is unchanged.
 
 use super::Patch;
-use crate::blend::{Addends, BlendSums};
+use crate::blend::BlendSums;
 use crate::bundle::Bundle;
 use crate::scene::{Camera, Scene};
 use crate::sun::RegionHits;
@@ -88,17 +88,10 @@ impl NearFrames {
     /// # Panics
     /// If `sums` is not of the bundle the frames were traced for.
     pub fn add_all(sources: &[(&NearFrames, Vec3)], sums: &mut BlendSums) {
-        sums.add_sources(&Self::addends(sources));
-    }
-
-    /// `sources` as a blend's addends.
-    pub fn addends<'a>(sources: &[(&'a NearFrames, Vec3)]) -> Addends<'a> {
-        Addends {
-            scalar: sources
-                .iter()
-                .map(|(f, l)| ([&f.object[..], &f.unshadowed, &f.shadow], *l))
-                .collect(),
-            rgb: Vec::new(),
-        }
+        let scalar: Vec<([&[f32]; 3], Vec3)> = sources
+            .iter()
+            .map(|(f, l)| ([&f.object[..], &f.unshadowed, &f.shadow], *l))
+            .collect();
+        sums.add_sources(&scalar, &[]);
     }
 }

@@ -122,13 +122,6 @@ impl NearLight {
         NearFrames::add_all(&sources, sums);
     }
 
-    /// [`NearLight::add`]'s patches as a blend's addends.
-    pub fn addends(&self, radiance: &[Vec3]) -> crate::blend::Addends<'_> {
-        let sources: Vec<(&NearFrames, Vec3)> =
-            self.frames.iter().zip(radiance.iter().copied()).collect();
-        NearFrames::addends(&sources)
-    }
-
     /// Per patch, its group's radiance of `per_group` (one per [`NearLight::groups`]).
     pub fn per_patch(&self, per_group: &[Vec3]) -> Vec<Vec3> {
         let mut out = vec![Vec3::ZERO; self.frames.len()];

@@ -790,50 +790,6 @@ impl Method<'_> {
         }
     }
 
-    /// The CPU's blend and gain map. A plain blend (no fill, not incremental) is one pass with
-    /// its gain map ([`crate::composite::Compositor::blend_gain_map`]: each row's levels while
-    /// its sums are in cache), the sun's disks and the room's patches as its addends; the others
-    /// are blended, then mapped.
-    fn blend_and_map_on_cpu(
-        &self,
-        l: &UpdateLight,
-        state: &mut UpdateState,
-        into: &mut Lighting,
-    ) -> Result<(), PipelineError> {
-        let fill = matches!(self.blend, Blend::AmbientFill(_)) && self.bundle.nested().is_none();
-        if fill || state.temporal.is_some() {
-            self.blend_on_cpu(l, state, into);
-            self.relight_object(l, state, into);
-            state
-                .compositor
-                .gain_map(self.plan, self.bundle, &into.sums, &mut into.gain)?;
-            return Ok(());
-        }
-        // The harmonic object's radiance first: the one pass reads it for the object's bytes.
-        self.relight_object(l, state, into);
-        let c = &l.choice;
-        let mut addends = Vec::new();
-        if let Some(sun) = &state.sun {
-            addends.push(SunFrames::addends(&sources(&sun.frames, &l.suns)));
-        }
-        into.kept = c.report.kept.len() + l.suns.len();
-        if let Some(near) = self.near() {
-            addends.push(near.addends(&l.near));
-            into.kept += l.near.len();
-        }
-        state.compositor.blend_gain_map(
-            self.plan,
-            self.bundle,
-            &c.weights,
-            &c.report.kept,
-            &addends,
-            &mut into.sums,
-            &mut into.gain,
-        )?;
-        into.estimated_error = c.report.dropped_energy_fraction;
-        Ok(())
-    }
-
     /// The object's radiance of a harmonic-image object (cleared for the bundle's object).
     fn relight_object(&self, l: &UpdateLight, state: &UpdateState, into: &mut Lighting) {
         let weights = &l.choice.weights;
@@ -866,7 +822,11 @@ impl Method<'_> {
         if let Some(gpu) = self.gpu() {
             self.update_on_gpu(gpu, &l, state, into)?;
         } else {
-            self.blend_and_map_on_cpu(&l, state, into)?;
+            self.blend_on_cpu(&l, state, into);
+            self.relight_object(&l, state, into);
+            state
+                .compositor
+                .gain_map(self.plan, self.bundle, &into.sums, &mut into.gain)?;
             if self.measures_exposure() {
                 if state.influence.is_empty() {
                     state.influence = crate::composite::exposure::influence_pixels(self.plan);

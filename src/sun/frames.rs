@@ -12,7 +12,7 @@
 
 use super::SunBounce;
 use super::region_hits::RegionHits;
-use crate::blend::{Addends, BlendSums};
+use crate::blend::BlendSums;
 use crate::bundle::Bundle;
 use crate::env::Sun;
 use crate::scene::{Camera, Scene, SurfacePoint};
@@ -173,23 +173,17 @@ impl SunFrames {
     /// # Panics
     /// If `sums` is not of the bundle the frames were traced for.
     pub fn add_all(sources: &[(&SunFrames, Vec3)], sums: &mut BlendSums) {
-        sums.add_sources(&Self::addends(sources));
-    }
-
-    /// `sources` as a blend's addends: each disk's transport, then each one's bounced light.
-    pub fn addends<'a>(sources: &[(&'a SunFrames, Vec3)]) -> Addends<'a> {
-        Addends {
-            scalar: sources
-                .iter()
-                .map(|(f, l)| ([&f.object[..], &f.unshadowed, &f.shadow], *l))
-                .collect(),
-            rgb: sources
-                .iter()
-                .filter_map(|(f, l)| {
-                    let b = f.bounced.as_ref()?;
-                    Some(([&b.object[..], &b.unshadowed, &b.shadow], *l))
-                })
-                .collect(),
-        }
+        let scalar: Vec<([&[f32]; 3], Vec3)> = sources
+            .iter()
+            .map(|(f, l)| ([&f.object[..], &f.unshadowed, &f.shadow], *l))
+            .collect();
+        let rgb: Vec<([&[[f32; 3]]; 3], Vec3)> = sources
+            .iter()
+            .filter_map(|(f, l)| {
+                let b = f.bounced.as_ref()?;
+                Some(([&b.object[..], &b.unshadowed, &b.shadow], *l))
+            })
+            .collect();
+        sums.add_sources(&scalar, &rgb);
     }
 }
