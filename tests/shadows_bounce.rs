@@ -255,8 +255,8 @@ fn albedo_from_a_clip_with_bounced_light() {
     // a misfit the joint fit's minimum hands to the albedo (from the true albedo, 32 plain rounds
     // drift to 4.3 %: a one-off driver). Against the truth's earlier 8 × 8 disks, whose penumbra
     // staircase this clip's frames carried, beside the post was 1.76 % (direct 2.30 %); the
-    // search's columns on 32² directions instead of 16² leave it at 2.61 %, so it is not their
-    // steps. Bounds: 3.4× / 3.2× the measured value for the floor (below the 1.42 % of a scale
+    // search's columns on 32² directions instead of 16² leave it at 2.61 % (a one-off driver),
+    // so it is not their steps. Bounds: 3.4× / 3.2× the measured value for the floor (below the 1.42 % of a scale
     // fixed over every pixel); beside the post 1.16× with the sun (the 2 % is not met)
     // and 1.27× on the cells alone; with the sun no worse than without, and within 1.2× of the
     // direct transport's (1.07× measured); the uniform start (at least 14.6 % off) could pass none.

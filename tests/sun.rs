@@ -198,9 +198,10 @@ fn a_disks_frames_are_its_transport() {
     }
     let rel = (se / ss).sqrt();
     eprintln!("against the truth renderer: relative RMSE {rel:.4}, worst pixel {worst:.3}");
-    // Measured 0.06 % (0.13 % against the truth's earlier 8 × 8 directions), bound 16×, kept
-    // from then: penumbra pixels, where the truth's directions step by 1/1024 and ours by 1/256.
-    assert!(rel < 0.01, "{rel}");
+    // Measured 0.06 % (0.13 % against the truth's earlier 8 × 8 directions): penumbra pixels,
+    // where the truth's directions step by 1/1024 and ours by 1/256. Bound 3.3× that, the
+    // earlier truth's error and a half: the steps' share moves with the disk's jitter.
+    assert!(rel < 0.002, "{rel}");
 }
 
 /// `[run] sun` from the command line on the small demo: lossless (traced on the updating thread)

@@ -53,7 +53,7 @@ pub const DEFAULT_QUADRATURE_CELLS: u32 = 65_536;
 /// 0.53° penumbra in 32 steps, within 0.015 of the disk's exact visible area behind an edge
 /// (`tests/truth.rs`). An 8 × 8 grid left 0.07: a staircase that a fit of the sun's direction and
 /// radius to the truth's shadows fitted (the radius found 0.13–0.24° for 0.265°), and that made a
-/// room's 3° lamp 64 point lights; finer than the 16 × 16 of `[run] sun`'s columns, so the truth
+/// lamp 3° in radius 64 point lights; finer than the 16 × 16 of `[run] sun`'s columns, so the truth
 /// does not share their steps.
 pub const DISK_SAMPLES: u32 = 1024;
 
