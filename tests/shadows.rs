@@ -1036,6 +1036,9 @@ fn the_quick_shadows_bench_holds_its_ratios() {
             "room",
             "--sky",
             "overcast",
+            // Last, so that the skies before keep their probes' noise draws (seeded by position).
+            "--sky",
+            "sunny:40:240",
             "--noise",
             "0.005",
             "--json",
@@ -1087,6 +1090,8 @@ fn the_quick_shadows_bench_holds_its_ratios() {
     for (sky, case, suns, bound) in [
         ("sunny:40:60", "plain", 1, 0.5),
         ("sunny:40:60", "half-hidden", 1, 0.5),
+        ("sunny:40:240", "plain", 1, 0.5),
+        ("sunny:40:240", "half-hidden", 1, 0.5),
         ("sunny:15:200", "plain", 1, 0.5),
         ("sunny:15:200", "half-hidden", 1, 0.5),
         ("room", "plain", 2, 0.5),
@@ -1107,8 +1112,18 @@ fn the_quick_shadows_bench_holds_its_ratios() {
     // the truth's disks on 8 × 8 directions they were 0.79× / 13.6×, 2.64× / 1.48×, 1.35× /
     // 1.63×: the finer truth lowered the probe's own errors (0.25 / 0.23 → 0.20 / 0.16 % at 15°,
     // 0.49 / 0.56 → 0.18 / 0.22 % in the room) more than the light from shadows'.
+    //
+    // The 40° sun's shadow misses because its elevation is not in the picture: from azimuth 60°
+    // the post's shadow runs out of the frame's left edge, and only its tip (a longer or shorter
+    // shadow) tells elevation from strength on the floor. The same sun from azimuth 240° lays the
+    // shadow across the floor in view, tip and all: found 0.00° off (half hidden too), object /
+    // shadow ratio 0.29 / 0.28 %, 0.85× / 1.51× the probe's in this run (with the sky first,
+    // another draw of the probe's noise, 1.53× / 1.33×: the probe's own 0.2 % moves by a tenth
+    // with its draw). Held to the object goal (2×) and to 1.2× the shadow's measure, that tenth
+    // and a margin; the 60° sun's 13× could pass neither.
     for (sky, object, shadow) in [
         ("sunny:40:60", 2.0, 1.5 * 13.3),
+        ("sunny:40:240", 2.0, 1.2 * 1.51),
         ("sunny:15:200", 1.5 * 3.45, 1.5 * 1.94),
         ("room", 2.0, 1.5),
     ] {
