@@ -278,3 +278,61 @@ fn albedo_from_a_clip_with_bounced_light() {
     );
     assert!(start > 0.1, "{start}");
 }
+
+/// Issue 31's bench: `relight bench shadows --quick` with a 2-bounce bundle against a 2-bounce
+/// truth, under the 40° sun from the side whose shadow lies in the frame, tip and all
+/// (`sunny:40:240`; from azimuth 60° the tip is out of the picture and the elevation with it:
+/// `tests/shadows.rs`, docs/shadows.md). Measured (160×120, σ = 0.5 %): `shadows+sun` 0.94 % /
+/// 1.05 % (object / shadow ratio) against `probe+sun`'s 0.97 % / 1.05 %, 0.96× / 0.99×; the sun
+/// 0.00° off; the light's total 0.995. Held to the issue's 1.5× (a solve with the direct rows
+/// explains the bounced light as more sky: 12.7–26 % object error in the issue's own trial) and
+/// the sun to 0.5°; the total within 5 %.
+#[test]
+fn the_bounced_bench_meets_the_probe_under_a_sun_whose_shadow_is_in_view() {
+    use assert_cmd::Command;
+    let dir = tempfile::tempdir().unwrap();
+    Command::cargo_bin("relight")
+        .unwrap()
+        .current_dir(dir.path())
+        .args([
+            "bench",
+            "shadows",
+            "--quick",
+            "--sky",
+            "sunny:40:240",
+            "--noise",
+            "0.005",
+            "--bounces",
+            "2",
+            "--truth-bounces",
+            "2",
+            "--json",
+            "rows.json",
+        ])
+        .assert()
+        .success();
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_slice(&std::fs::read(dir.path().join("rows.json")).unwrap()).unwrap();
+    let find = |light: &str| {
+        rows.iter()
+            .find(|r| r["light"] == light && r["case"] == "plain")
+            .unwrap_or_else(|| panic!("no plain {light} row"))
+    };
+    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
+    let (probe, shadows) = (find("probe+sun"), find("shadows+sun"));
+    for r in [probe, shadows] {
+        assert_eq!(
+            (r["bounces"].as_u64(), r["truth_bounces"].as_u64()),
+            (Some(2), Some(2))
+        );
+    }
+    let (ro, rs) = (
+        f(shadows, "rel_rmse_object") / f(probe, "rel_rmse_object"),
+        f(shadows, "rel_rmse_shadow") / f(probe, "rel_rmse_shadow"),
+    );
+    eprintln!("sunny:40:240, 2 / 2 bounces: shadows+sun {ro:.2}x / {rs:.2}x probe+sun's");
+    assert!(ro <= 1.5 && rs <= 1.5, "{ro:.2}x / {rs:.2}x: {shadows}");
+    assert_eq!(shadows["suns"], 1, "{shadows}");
+    assert!(f(shadows, "sun_error_deg") <= 0.5, "{shadows}");
+    assert!((f(shadows, "light_scale") - 1.0).abs() < 0.05, "{shadows}");
+}
