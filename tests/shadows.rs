@@ -1118,9 +1118,9 @@ fn the_quick_shadows_bench_holds_its_ratios() {
     // shadow) tells elevation from strength on the floor. The same sun from azimuth 240° lays the
     // shadow across the floor in view, tip and all: found 0.00° off (half hidden too), object /
     // shadow ratio 0.29 / 0.28 %, 0.85× / 1.51× the probe's in this run (with the sky first,
-    // another draw of the probe's noise, 1.53× / 1.35×: the probe's own 0.2 % moves by a tenth
-    // with its draw). Held to the object goal (2×) and to 1.2× the shadow's measure, that tenth
-    // and a margin; the 60° sun's 13× could pass neither.
+    // another draw of the probe's noise, 1.53× / 1.35×: `probe+sun`'s 0.34 / 0.19 % here were
+    // 0.19 / 0.21 % there). Held to the object goal (2×) and to 1.2× the shadow's measure, the
+    // 10 % its draw moved it and a margin; the 60° sun's 13× could pass neither.
     for (sky, object, shadow) in [
         ("sunny:40:60", 2.0, 1.5 * 13.3),
         ("sunny:40:240", 2.0, 1.2 * 1.51),
