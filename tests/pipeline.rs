@@ -377,3 +377,91 @@ fn a_nested_bundle_streams_through_its_cut() {
         "the cut and the 400-cell blend give the same bytes"
     );
 }
+
+/// The nice values of this process's threads whose names start with `prefix` (`/proc`, Linux).
+#[cfg(target_os = "linux")]
+fn nice_of_threads(prefix: &str) -> Vec<i32> {
+    let mut out = Vec::new();
+    for task in std::fs::read_dir("/proc/self/task").unwrap().flatten() {
+        let comm = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
+        if !comm.starts_with(prefix) {
+            continue;
+        }
+        let stat = std::fs::read_to_string(task.path().join("stat")).unwrap_or_default();
+        // After the name's closing parenthesis: field 3 (state) on; the nice value is field 19.
+        let after = &stat[stat.rfind(')').unwrap() + 1..];
+        out.push(after.split_whitespace().nth(16).unwrap().parse().unwrap());
+    }
+    out
+}
+
+/// Records, per frame written, the lighting pool's nice values and the sink thread's own.
+#[cfg(target_os = "linux")]
+#[derive(Clone, Default)]
+struct Priorities(Arc<Mutex<Vec<(Vec<i32>, i32)>>>);
+#[cfg(target_os = "linux")]
+impl Sink for Priorities {
+    fn write(&mut self, _: &VideoFrame) -> Result<(), SourceError> {
+        // (Thread names are cut to 15 bytes: `relight-lighting-0` reads `relight-lightin`.)
+        let lighting = nice_of_threads("relight-lightin");
+        let own = relight::pipeline::priority::this_thread_nice().unwrap();
+        self.0.lock().unwrap().push((lighting, own));
+        Ok(())
+    }
+}
+
+/// Live, the lighting's updates run on threads `BACKGROUND_NICE` steps nicer than the stages
+/// that carry frames (so a 4K update, several frame times long on two cores, cannot delay a
+/// frame): seen from the sink's thread during a run, in `/proc`, as the scheduler sees them.
+#[cfg(target_os = "linux")]
+#[test]
+fn the_lighting_runs_below_the_frames_priority() {
+    use relight::pipeline::priority::BACKGROUND_NICE;
+    let _serial = serial();
+    let s = setup();
+    let seen = Priorities::default();
+    let r = run(
+        &method(&s),
+        Box::new(SyntheticCamera::new(s.day.clone(), 60.0).unwrap()),
+        Box::new(SyntheticProbe::new(s.day.clone(), 10.0).unwrap()),
+        Box::new(seen.clone()),
+        Policy::Live,
+        Limits {
+            duration: Some(Duration::from_secs(1)),
+            frames: None,
+            ..Default::default()
+        },
+        2,
+    )
+    .unwrap();
+    assert!(r.lighting_updates > 0, "{r:?}");
+    let seen = seen.0.lock().unwrap();
+    assert!(seen.len() > 10, "{} frames written", seen.len());
+    // The pool lives while the lighting stage runs: not yet at the first frames' writes (the
+    // camera starts once the first update is out, but the sink may see its first frame before
+    // the scan), nor after the stage has ended at the run's stop.
+    let during: Vec<_> = seen.iter().filter(|(l, _)| !l.is_empty()).collect();
+    assert!(
+        2 * during.len() > seen.len(),
+        "the lighting pool seen in {} of {} frames",
+        during.len(),
+        seen.len()
+    );
+    let base = relight::pipeline::priority::this_thread_nice().unwrap();
+    for (lighting, own) in during {
+        assert_eq!(
+            lighting.len(),
+            rayon::current_num_threads(),
+            "the lighting pool's threads: {lighting:?}"
+        );
+        for &n in lighting {
+            assert_eq!(
+                n,
+                (own + BACKGROUND_NICE).min(19),
+                "a lighting thread's nice value"
+            );
+        }
+        // The frames' own threads keep the process's priority (the test's is the same process's).
+        assert_eq!(*own, base, "the sink thread was lowered");
+    }
+}

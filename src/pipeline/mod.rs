@@ -4,6 +4,7 @@
 pub mod flicker;
 mod link;
 mod mode;
+pub mod priority;
 mod recording;
 mod report;
 mod run;

@@ -169,11 +169,8 @@ pub(super) fn sun_stage(sh: &Shared, tracer: crate::sun::SunTracer<'_>, ends: Su
     // Its own one-thread pool: in rayon's global pool a trace's tasks (seconds of them) would
     // queue the lighting stage's blend behind them; on a thread of its own the operating system
     // shares the cores instead.
-    let pool = match rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .thread_name(|_| "relight-sun".into())
-        .build()
-    {
+    // Below the compositor's priority, as the lighting's pool (`priority.rs`).
+    let pool = match super::priority::background_pool("sun", 1) {
         Ok(p) => p,
         Err(e) => {
             tracing::error!("the sun stage could not start its thread: {e}");
@@ -257,11 +254,25 @@ pub(super) fn lighting_stage(
     if let Some(link) = sun {
         state.trace_in_background(link);
     }
+    // The updates run on a pool of their own, below the compositor's priority
+    // (`priority.rs`): a frame is never held up by an update. Its width is the global pool's.
+    // (Without its threads, on rayon's global pool at the process's priority.)
+    let pool = super::priority::background_pool("lighting", rayon::current_num_threads())
+        .inspect_err(|e| {
+            tracing::warn!("the lighting stage runs at the compositor's priority: {e}")
+        })
+        .ok();
     loop {
         match rx.recv_newest() {
             Some(p) => {
                 let t0 = Instant::now();
-                if let Err(e) = method.update(&p, &mut state, slot.input_buffer_mut()) {
+                let light = slot.input_buffer_mut();
+                let mut update = || method.update(&p, &mut state, light);
+                let done = match &pool {
+                    Some(pool) => pool.install(update),
+                    None => update(),
+                };
+                if let Err(e) = done {
                     sh.fail(e);
                     break;
                 }
