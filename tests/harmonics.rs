@@ -261,32 +261,21 @@ fn harmonic_images_from_the_cells_relight_as_the_band_limited_light() {
 /// diffuse one, and extended sources alias less than point lights where its lobe exceeds the band.
 #[test]
 fn the_harmonics_bench_runs_end_to_end() {
-    use assert_cmd::Command;
-    let dir = tempfile::tempdir().unwrap();
-    Command::cargo_bin("relight")
-        .unwrap()
-        .current_dir(dir.path())
-        .args([
-            "bench",
-            "harmonics",
-            "--quick",
-            "--sky",
-            "overcast",
-            "--bands",
-            "2,8",
-            "--truth-cells",
-            "4096",
-            "--rig-bands",
-            "2",
-            "--windows",
-            "none,hann",
-            "--json",
-            "rows.json",
-        ])
-        .assert()
-        .success();
-    let rows: Vec<serde_json::Value> =
-        serde_json::from_slice(&std::fs::read(dir.path().join("rows.json")).unwrap()).unwrap();
+    let rows = common::bench_rows(&[
+        "bench",
+        "harmonics",
+        "--quick",
+        "--sky",
+        "overcast",
+        "--bands",
+        "2,8",
+        "--truth-cells",
+        "4096",
+        "--rig-bands",
+        "2",
+        "--windows",
+        "none,hann",
+    ]);
     // Diffuse: the cells and bands 2 and 8 (3), the rig's point and ELS at band 2 under two
     // windows (4); glossy: the cells (1) and the same 4.
     assert_eq!(rows.len(), 12, "{rows:?}");

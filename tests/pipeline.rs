@@ -395,10 +395,14 @@ fn nice_of_threads(prefix: &str) -> Vec<i32> {
     out
 }
 
-/// Records, per frame written, the lighting pool's nice values and the sink thread's own.
+/// Per frame written: the lighting pool's threads' nice values, and the sink thread's own.
+#[cfg(target_os = "linux")]
+type NiceSeen = (Vec<i32>, i32);
+
+/// Records a [`NiceSeen`] per frame written.
 #[cfg(target_os = "linux")]
 #[derive(Clone, Default)]
-struct Priorities(Arc<Mutex<Vec<(Vec<i32>, i32)>>>);
+struct Priorities(Arc<Mutex<Vec<NiceSeen>>>);
 #[cfg(target_os = "linux")]
 impl Sink for Priorities {
     fn write(&mut self, _: &VideoFrame) -> Result<(), SourceError> {

@@ -1020,34 +1020,24 @@ fn the_condition_number_is_the_regularized_systems() {
 /// the probe's own (`probe+sun`), and the direction they were found in (see the comments below).
 #[test]
 fn the_quick_shadows_bench_holds_its_ratios() {
-    let dir = tempfile::tempdir().unwrap();
-    Command::cargo_bin("relight")
-        .unwrap()
-        .current_dir(dir.path())
-        .args([
-            "bench",
-            "shadows",
-            "--quick",
-            "--sky",
-            "sunny:40:60",
-            "--sky",
-            "sunny:15:200",
-            "--sky",
-            "room",
-            "--sky",
-            "overcast",
-            // Last, so that the skies before keep their probes' noise draws (seeded by position).
-            "--sky",
-            "sunny:40:240",
-            "--noise",
-            "0.005",
-            "--json",
-            "rows.json",
-        ])
-        .assert()
-        .success();
-    let rows: Vec<serde_json::Value> =
-        serde_json::from_slice(&std::fs::read(dir.path().join("rows.json")).unwrap()).unwrap();
+    let rows = common::bench_rows(&[
+        "bench",
+        "shadows",
+        "--quick",
+        "--sky",
+        "sunny:40:60",
+        "--sky",
+        "sunny:15:200",
+        "--sky",
+        "room",
+        "--sky",
+        "overcast",
+        // Last, so that the skies before keep their probes' noise draws (seeded by position).
+        "--sky",
+        "sunny:40:240",
+        "--noise",
+        "0.005",
+    ]);
     let find = |sky: &str, light: &str, case: &str, noise: Option<f64>| {
         rows.iter()
             .find(|r| {
@@ -1058,7 +1048,7 @@ fn the_quick_shadows_bench_holds_its_ratios() {
             })
             .unwrap_or_else(|| panic!("no row {sky} {light} {case} {noise:?}"))
     };
-    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
+    let f = common::row_f64;
     for (sky, object_ratio) in [("sunny:40:60", 1.5 * 1.64), ("room", 1.5 * 1.12)] {
         let probe = find(sky, "probe", "plain", None);
         let shadows = find(sky, "shadows", "plain", Some(0.005));

@@ -289,36 +289,25 @@ fn albedo_from_a_clip_with_bounced_light() {
 /// the sun to 0.5°; the total within 5 %.
 #[test]
 fn the_bounced_bench_meets_the_probe_under_a_sun_whose_shadow_is_in_view() {
-    use assert_cmd::Command;
-    let dir = tempfile::tempdir().unwrap();
-    Command::cargo_bin("relight")
-        .unwrap()
-        .current_dir(dir.path())
-        .args([
-            "bench",
-            "shadows",
-            "--quick",
-            "--sky",
-            "sunny:40:240",
-            "--noise",
-            "0.005",
-            "--bounces",
-            "2",
-            "--truth-bounces",
-            "2",
-            "--json",
-            "rows.json",
-        ])
-        .assert()
-        .success();
-    let rows: Vec<serde_json::Value> =
-        serde_json::from_slice(&std::fs::read(dir.path().join("rows.json")).unwrap()).unwrap();
+    let rows = common::bench_rows(&[
+        "bench",
+        "shadows",
+        "--quick",
+        "--sky",
+        "sunny:40:240",
+        "--noise",
+        "0.005",
+        "--bounces",
+        "2",
+        "--truth-bounces",
+        "2",
+    ]);
     let find = |light: &str| {
         rows.iter()
             .find(|r| r["light"] == light && r["case"] == "plain")
             .unwrap_or_else(|| panic!("no plain {light} row"))
     };
-    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
+    let f = common::row_f64;
     let (probe, shadows) = (find("probe+sun"), find("shadows+sun"));
     for r in [probe, shadows] {
         assert_eq!(

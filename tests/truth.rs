@@ -256,9 +256,20 @@ fn a_disk_behind_an_edge_casts_the_penumbra_of_its_visible_area() {
     let text = common::checker_with_post().text();
     let p = relight::config::Pipeline::from_str(&text, std::path::Path::new("post.toml"))
         .expect("checker with post");
-    // The post of pipelines/shadows.toml: 12 × 12 × 60 cm at (-0.55, -0.35).
-    let (lo, hi) = (DVec3::new(-0.61, -0.41, 0.0), DVec3::new(-0.49, -0.29, 0.6));
-    let centre = DVec3::new(-0.55, -0.35, 0.0);
+    // The post (pipelines/shadows.toml: 12 × 12 × 60 cm at (-0.55, -0.35)), the fixture's one
+    // proxy: its box from the scene's own triangles, so the check follows the file.
+    assert_eq!(p.file.scene.proxy.len(), 1, "the fixture's proxies");
+    let corners = &p.scene.proxies().mesh().positions;
+    let (lo, hi) = corners.iter().fold(
+        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+        |(lo, hi), v| (lo.min(v.as_dvec3()), hi.max(v.as_dvec3())),
+    );
+    assert!(
+        (hi - lo - DVec3::new(0.12, 0.12, 0.6)).abs().max_element() < 1e-6 && lo.z.abs() < 1e-6,
+        "the post is no longer the 12 × 12 × 60 cm box on the floor these bounds were set for: \
+         {lo} .. {hi}"
+    );
+    let centre = DVec3::new(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), 0.0);
     for radius_deg in [2.0f64, 0.265] {
         let disk = relight::env::Sun {
             direction: {

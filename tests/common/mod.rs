@@ -257,3 +257,27 @@ pub fn cpu_and_gpu_runs(
     assert!(worst <= Some(1), "{worst:?} codes from the CPU backend");
     [cpu_r, gpu_r]
 }
+
+/// `relight ARGS… --json rows.json`, run as a user runs it in a fresh directory (it must
+/// succeed), and the rows it wrote: the benches' JSON tables (`bench shadows`, `bench harmonics`).
+#[track_caller]
+pub fn bench_rows(args: &[&str]) -> Vec<serde_json::Value> {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    assert_cmd::Command::cargo_bin("relight")
+        .expect("the relight binary")
+        .current_dir(dir.path())
+        .args(args)
+        .args(["--json", "rows.json"])
+        .assert()
+        .success();
+    let bytes = std::fs::read(dir.path().join("rows.json")).expect("the bench wrote rows.json");
+    serde_json::from_slice(&bytes).expect("rows.json is a JSON array of rows")
+}
+
+/// Field `key` of a bench row as a number (the test fails naming the row where it is not one).
+#[track_caller]
+pub fn row_f64(row: &serde_json::Value, key: &str) -> f64 {
+    row[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("row has no number {key}: {row}"))
+}
