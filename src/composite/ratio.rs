@@ -83,8 +83,11 @@ mod avx2_levels {
     ) {
         assert_eq!(slots.len() % 8, 0);
         assert!(shadow.len() >= slots.len() && unshadowed.len() >= slots.len());
+        // The largest slot, not a test per slot: `max` compiles to vector code (a short-circuit
+        // per slot was a sixth of this function's time at 1080p).
+        let top = slots.iter().copied().max().unwrap_or(0);
         assert!(
-            slots.iter().all(|&i| 3 * i as usize + 2 < gains.len()),
+            slots.is_empty() || 3 * top as usize + 2 < gains.len(),
             "slot outside the map"
         );
         assert_eq!(gains.len(), scales.len());
@@ -141,7 +144,17 @@ mod avx2_levels {
                 }
             }
             let first = chunk[0] as usize;
-            if chunk.iter().zip(first as u32..).all(|(&i, j)| i == j) {
+            // Consecutive: the eight slots equal `first + 0..8`, in one compare.
+            // SAFETY: AVX2 is enabled here; `chunk` holds eight u32s (an unaligned load).
+            let consecutive = unsafe {
+                let v = _mm256_loadu_si256(chunk.as_ptr().cast());
+                let iota = _mm256_add_epi32(
+                    _mm256_set1_epi32(first as i32),
+                    _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+                );
+                _mm256_movemask_epi8(_mm256_cmpeq_epi32(v, iota)) == -1
+            };
+            if consecutive {
                 // SAFETY: every slot's three levels lie inside `gains` (and `scales`, as long),
                 // and these eight slots are consecutive.
                 unsafe {
