@@ -29,6 +29,9 @@ pub const MAX_DOME_CELLS: u64 = 1 << 20;
 /// and every slot holds a full frame (a 4K RGB frame is 25 MB).
 pub const MAX_RING: u64 = 64;
 
+/// Most keyframes of a synthetic day (`[run] day_keyframes`): each is a truth-rendered frame.
+pub const MAX_DAY_KEYFRAMES: u64 = 256;
+
 /// Largest sensor noise of the synthetic sources, in multiples of the stated sensor's (100×:
 /// 100 % of full scale, nothing left to see).
 pub const MAX_NOISE: f64 = 100.0;

@@ -237,6 +237,14 @@ fn every_shipped_pipeline_loads() {
                 assert_eq!(model(&near), Some(relight::near::NearModel::Map));
                 assert_eq!(model(&p), Some(relight::near::NearModel::Distant));
             }
+            if path.ends_with("demo-4k.toml") {
+                // Fewer keyframes of the day than the demo's, so that a 4K run starts sooner.
+                assert_eq!(p.camera.size(), (3840, 2160));
+                assert_eq!(
+                    (p.file.run.day_keyframes, demo.file.run.day_keyframes),
+                    (4, relight::pipeline::DAY_KEYFRAMES)
+                );
+            }
             if path.ends_with("demo-adaptive-sun.toml") {
                 let adaptive = Pipeline::load(Path::new("pipelines/demo-adaptive.toml")).unwrap();
                 assert_eq!(p.scene_hash(), adaptive.scene_hash());

@@ -575,3 +575,14 @@ fn errors_say_each_cause_once_and_name_the_line() {
     let e = load_err(&with_run("ring = \"two\""));
     assert!(e.contains("line") && e.contains("ring"), "{e}");
 }
+
+#[test]
+fn day_keyframes_are_bounded() {
+    for v in ["0", "1", "257", "100000000"] {
+        let e = load_err(&with_run(&format!("day_keyframes = {v}")));
+        assert!(
+            e.contains("[run] day_keyframes") && e.contains("2..=256"),
+            "{v}: {e}"
+        );
+    }
+}

@@ -26,8 +26,8 @@ pub use still::{StillLight, StillLit, light_still};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-/// Keyframes of the synthetic day.
-pub const DAY_KEYFRAMES: usize = 16;
+/// Keyframes of the synthetic day by default (`[run] day_keyframes`).
+pub use crate::pipeline::DAY_KEYFRAMES;
 
 /// Errors assembling a run.
 #[derive(Debug, thiserror::Error)]
@@ -131,14 +131,15 @@ impl Day<'_> {
         if let Some(d) = &self.day {
             return Ok(d.clone());
         }
+        let keys = self.p.file.run.day_keyframes;
         (self.progress)(&match &self.p.room {
             Some(r) => format!(
-                "rendering the room's light ({} patches, {} lamps) for {DAY_KEYFRAMES} keyframes \
+                "rendering the room's light ({} patches, {} lamps) for {keys} keyframes \
                  of the synthetic day ...",
                 r.patches.len(),
                 r.lamps(crate::near::LAMP_FACTOR).len()
             ),
-            None => format!("rendering {DAY_KEYFRAMES} keyframes of the synthetic day ..."),
+            None => format!("rendering {keys} keyframes of the synthetic day ..."),
         });
         let p = self.p;
         let d = Arc::new(match (&p.room, &p.file.near) {
@@ -147,7 +148,7 @@ impl Day<'_> {
                 p.dome.spec().domain,
                 (room, near.probe_at()),
                 self.calib,
-                DAY_KEYFRAMES,
+                keys,
                 p.file.run.day_period_s,
             )?,
             _ => SyntheticDay::new(
@@ -155,7 +156,7 @@ impl Day<'_> {
                 &p.scene,
                 p.dome.spec().domain,
                 self.calib,
-                DAY_KEYFRAMES,
+                keys,
                 p.file.run.day_period_s,
             )?,
         });

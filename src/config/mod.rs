@@ -327,6 +327,12 @@ fn check_bounds(f: &PipelineFile) -> Result<(), OutOfBounds> {
     let run = &f.run;
     bounds::whole("[run] ring", run.ring as u64, 1, bounds::MAX_RING)?;
     bounds::seconds("[run] day_period_s", run.day_period_s)?;
+    bounds::whole(
+        "[run] day_keyframes",
+        run.day_keyframes as u64,
+        2,
+        bounds::MAX_DAY_KEYFRAMES,
+    )?;
     match &run.camera {
         CameraSpec::Synthetic { fps, noise } => {
             bounds::fps("[run.camera] fps", *fps)?;

@@ -449,6 +449,11 @@ pub struct RunSpec {
     /// Seconds of the synthetic day.
     #[serde(default = "default_period")]
     pub day_period_s: f64,
+    /// Keyframes the synthetic day is rendered at (the truth renderer, before the run starts;
+    /// the camera and probe cross-fade between them). Each is a full frame of the truth
+    /// renderer: fewer start a large camera sooner (`pipelines/demo-4k.toml` uses 4).
+    #[serde(default = "default_keyframes")]
+    pub day_keyframes: usize,
 }
 
 fn is_cpu(b: &crate::gpu::Backend) -> bool {
@@ -472,6 +477,12 @@ fn default_ring() -> usize {
 fn default_period() -> f64 {
     20.0
 }
+fn default_keyframes() -> usize {
+    DAY_KEYFRAMES
+}
+
+/// The synthetic day's keyframes by default (`[run] day_keyframes`).
+pub const DAY_KEYFRAMES: usize = 16;
 
 impl Default for RunSpec {
     fn default() -> Self {
@@ -492,6 +503,7 @@ impl Default for RunSpec {
             backend: crate::gpu::Backend::Cpu,
             ring: default_ring(),
             day_period_s: default_period(),
+            day_keyframes: default_keyframes(),
         }
     }
 }

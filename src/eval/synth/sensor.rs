@@ -1,5 +1,6 @@
 //! Sensor effects: exposure, photon-like noise, 8-bit quantization with saturation, sRGB encoding.
 
+use crate::blend::kernel::Kernel;
 use crate::rng::{gaussian, hash4};
 use crate::scene::linear_to_srgb;
 
@@ -163,17 +164,38 @@ impl FrameNoise {
 
     /// An 8-bit sRGB frame (the synthetic camera's) with this frame's noise, in place:
     /// `c ← round(c + σ_code(c)·z)`, clamped to `0..=255`.
+    ///
+    /// With the process's kernel ([`Kernel::get`]): a 4K frame is 25 million channels, which
+    /// the portable loop (a lookup per channel) took about 35 ms over on this project's 2-core
+    /// machine, more than the synthetic camera's frame time by itself.
     pub fn apply_srgb8(&self, bytes: &mut [u8], seed: u64) {
+        self.apply_srgb8_with(Kernel::get(), bytes, seed);
+    }
+
+    /// [`FrameNoise::apply_srgb8`] with `kernel` (AVX2: eight channels at a time, the codes'
+    /// standard deviations gathered from the table; bit for bit the portable loop, the same
+    /// multiply, add and truncation in the same order).
+    pub fn apply_srgb8_with(&self, kernel: Kernel, bytes: &mut [u8], seed: u64) {
         if self.level <= 0.0 {
             return;
         }
         let sigma = &self.code_sigma;
-        let n = bytes.len();
-        self.for_each(n, seed, |i, z| {
-            let c = bytes[i];
-            let v = f32::from(c) + sigma[usize::from(c)] * z;
-            bytes[i] = (v + 0.5).clamp(0.0, 255.0) as u8;
-        });
+        let mut at = (hash4(seed, 0x0ff5e7, 0, 0) as usize) % NOISE_TABLE;
+        let mut rest = bytes;
+        while !rest.is_empty() {
+            let run = (NOISE_TABLE - at).min(rest.len());
+            let (b, tail) = rest.split_at_mut(run);
+            let z = &self.z[at..at + run];
+            match kernel {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: an `Avx2` kernel exists only on a CPU found to have AVX2; `b` and `z`
+                // have the same length.
+                Kernel::Avx2(_) => unsafe { avx2_noise::srgb8(b, z, sigma) },
+                _ => noise_srgb8(b, z, sigma),
+            }
+            rest = tail;
+            at = 0;
+        }
     }
 
     /// A bracketed HDR probe frame (linear RGB, in units of the longest exposure's full scale,
@@ -204,5 +226,85 @@ impl FrameNoise {
             let code = self.encoder.encode(x + self.sigma(x) * z);
             values[i] = self.decode[usize::from(code)] / exposure;
         });
+    }
+}
+
+/// `c ← trunc(clamp(c + σ_c·z + ½, 0, 255))` for each code `c` and its `z` (the portable loop).
+fn noise_srgb8(bytes: &mut [u8], z: &[f32], sigma: &[f32; 256]) {
+    for (b, &z) in bytes.iter_mut().zip(z) {
+        let v = f32::from(*b) + sigma[usize::from(*b)] * z;
+        *b = (v + 0.5).clamp(0.0, 255.0) as u8;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2_noise {
+    use std::arch::x86_64::*;
+
+    /// [`super::noise_srgb8`] eight channels at a time, the rest by it.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2; `z` at least as long as `bytes`.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn srgb8(bytes: &mut [u8], z: &[f32], sigma: &[f32; 256]) {
+        assert!(z.len() >= bytes.len());
+        let body = bytes.len() - bytes.len() % 8;
+        let (half, lo, hi) = (
+            _mm256_set1_ps(0.5),
+            _mm256_setzero_ps(),
+            _mm256_set1_ps(255.0),
+        );
+        for j in (0..body).step_by(8) {
+            // SAFETY: j + 8 <= body <= both lengths: the 8 bytes and 8 floats at j are inside;
+            // every code indexes the 256-entry table.
+            unsafe {
+                let c8 = _mm_loadl_epi64(bytes.as_ptr().add(j).cast());
+                let c = _mm256_cvtepu8_epi32(c8);
+                let s = _mm256_i32gather_ps::<4>(sigma.as_ptr(), c);
+                let zv = _mm256_loadu_ps(z.as_ptr().add(j));
+                // Multiply, then add (not fused), then + ½: the portable loop's roundings.
+                let v = _mm256_add_ps(_mm256_cvtepi32_ps(c), _mm256_mul_ps(s, zv));
+                let w = _mm256_min_ps(_mm256_max_ps(_mm256_add_ps(v, half), lo), hi);
+                // Truncation toward zero, as `as u8` of a value in [0, 255].
+                let q = _mm256_cvttps_epi32(w);
+                let p16 =
+                    _mm_packus_epi32(_mm256_castsi256_si128(q), _mm256_extracti128_si256::<1>(q));
+                let p8 = _mm_packus_epi16(p16, p16);
+                _mm_storel_epi64(bytes.as_mut_ptr().add(j).cast(), p8);
+            }
+        }
+        super::noise_srgb8(&mut bytes[body..], &z[body..], sigma);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every kernel's noisy frame equals the portable one byte for byte: 1.5 million channels
+    /// (past the table's end, so the wrap to its start is crossed), every code, at the stated
+    /// noise and at 20× it (most channels near 0 and 255 clamped), over several frames' seeds.
+    #[test]
+    fn every_kernel_adds_the_portable_noise() {
+        let frame: Vec<u8> = (0..1_500_003u64)
+            .map(|i| (hash4(9, i, 0, 0) % 256) as u8)
+            .collect();
+        for level in [1.0f32, 20.0] {
+            let noise = FrameNoise::new(level);
+            for seed in [0u64, 7, 123_456] {
+                let mut want = frame.clone();
+                noise.apply_srgb8_with(Kernel::Portable, &mut want, seed);
+                assert_ne!(want, frame, "level {level}: no noise added");
+                for kernel in [Kernel::detect(), Kernel::avx2().unwrap_or(Kernel::Portable)] {
+                    let mut got = frame.clone();
+                    noise.apply_srgb8_with(kernel, &mut got, seed);
+                    let bad = got.iter().zip(&want).position(|(a, b)| a != b);
+                    assert!(
+                        bad.is_none(),
+                        "{kernel:?} level {level} seed {seed}: first differs at {bad:?}"
+                    );
+                }
+            }
+        }
     }
 }
