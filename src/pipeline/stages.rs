@@ -254,9 +254,9 @@ pub(super) fn lighting_stage(
     if let Some(link) = sun {
         state.trace_in_background(link);
     }
-    // The updates run on a pool of their own, below the compositor's priority
-    // (`priority.rs`): a frame is never held up by an update. Its width is the global pool's.
-    // (Without its threads, on rayon's global pool at the process's priority.)
+    // The updates run on a pool of their own, below the frames' stages (`priority.rs`): an
+    // update takes what the camera, compositor and sink leave of the cores. As wide as rayon's
+    // global pool; if its threads cannot be made, the updates run there, at the same priority.
     let pool = super::priority::background_pool("lighting", rayon::current_num_threads())
         .inspect_err(|e| {
             tracing::warn!("the lighting stage runs at the compositor's priority: {e}")
