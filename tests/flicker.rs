@@ -305,3 +305,38 @@ fn the_filter_state_survives_a_probe_reconnect() {
         "the reconnect looked like a change of the sky"
     );
 }
+
+/// The live meter's watched pixels (`pipeline::flicker::watched_pixels`, two counting passes)
+/// are the shadowed and object sets of `pixel_sets`, strided by `strided`, as byte offsets: on
+/// the small demo's gain map under a sunny sky (shadows and object both present), with a cap
+/// above both sets (every pixel kept) and caps that stride them (7, 100, 1000).
+#[test]
+fn the_watched_pixels_are_the_strided_sets() {
+    use relight::composite::{CompositePlan, Compositor, GainMap};
+    use relight::pipeline::flicker::{pixel_sets, strided, watched_pixels};
+    let dir = tempfile::tempdir().unwrap();
+    let p = common::small_demo();
+    let b = common::baked(&p, dir.path(), "demo.bundle");
+    let sky = relight::env::open_environment("sunny:40:60").unwrap();
+    let r = relight::eval::bounces::cell_radiance(sky.as_ref(), b.dome());
+    let sums = common::blend_all(&b, &r);
+    let plan = CompositePlan::new(&b);
+    let mut map = GainMap::default();
+    Compositor::default()
+        .gain_map(&plan, &b, &sums, &mut map)
+        .unwrap();
+    let sets = pixel_sets(&plan, &map);
+    assert!(
+        sets.shadowed.len() > 100 && sets.object.len() > 100,
+        "{} shadowed, {} object pixels",
+        sets.shadowed.len(),
+        sets.object.len()
+    );
+    for cap in [7usize, 100, 1000, 1 << 20] {
+        let bytes = |v: &Vec<usize>| -> Vec<usize> {
+            strided(v.clone(), cap).into_iter().map(|p| 3 * p).collect()
+        };
+        let want = [bytes(&sets.shadowed), bytes(&sets.object)];
+        assert_eq!(watched_pixels(&plan, &map, cap), want, "cap {cap}");
+    }
+}

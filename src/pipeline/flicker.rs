@@ -89,7 +89,9 @@ impl FlickerMeter {
     /// Count one composite `frame` (RGB8 of `plan`'s size) made with `map`.
     pub fn observe(&mut self, plan: &CompositePlan, map: &GainMap, frame: &[u8]) {
         self.seen += 1;
-        let sets = self.sets.get_or_insert_with(|| choose_sets(plan, map));
+        let sets = self
+            .sets
+            .get_or_insert_with(|| watched_pixels(plan, map, MAX_PIXELS));
         if self.seen <= SKIP_FRAMES {
             return;
         }
@@ -164,9 +166,45 @@ pub fn strided<T>(v: Vec<T>, cap: usize) -> Vec<T> {
     v.into_iter().step_by(k).collect()
 }
 
-/// The shadowed and object pixels of `map` (byte offsets), each strided down to [`MAX_PIXELS`].
-fn choose_sets(plan: &CompositePlan, map: &GainMap) -> [Vec<usize>; 2] {
-    let sets = pixel_sets(plan, map);
-    let bytes = |v: Vec<usize>| strided(v, MAX_PIXELS).into_iter().map(|p| 3 * p).collect();
-    [bytes(sets.shadowed), bytes(sets.object)]
+/// The shadowed and object pixels of `map` (byte offsets `3·p`), each strided down to `cap`: what
+/// [`pixel_sets`] then [`strided`] give, without collecting the sets whole. That took about
+/// 200 ms at 3840×2160 (eight million unshadowed pixels pushed, then dropped) on the compositor's
+/// thread at the first lit frame, long enough to drop frames; now one pass counts the two sets
+/// and a second keeps every `k`-th (`tests/flicker.rs::the_watched_pixels_are_the_strided_sets`).
+pub fn watched_pixels(plan: &CompositePlan, map: &GainMap, cap: usize) -> [Vec<usize>; 2] {
+    let below = quantize_gain(SHADOWED_BELOW);
+    // 0: neither (unshadowed, or a gain between); 1: shadowed; 2: the object.
+    let class = |slot: u32| -> usize {
+        if slot == SLOT_NONE {
+            0
+        } else if slot & SLOT_OBJECT != 0 {
+            2
+        } else {
+            match map.gains.get(3 * slot as usize..3 * slot as usize + 3) {
+                Some(g) if g.iter().all(|&l| l < below) => 1,
+                _ => 0,
+            }
+        }
+    };
+    let slots = plan.pixel_slots();
+    let mut count = [0usize; 3];
+    for &slot in &slots {
+        count[class(slot)] += 1;
+    }
+    let step = |n: usize| n.div_ceil(cap.max(1)).max(1);
+    let (k, mut seen) = ([0, step(count[1]), step(count[2])], [0usize; 3]);
+    let mut sets: [Vec<usize>; 2] = [
+        Vec::with_capacity(count[1].div_ceil(k[1])),
+        Vec::with_capacity(count[2].div_ceil(k[2])),
+    ];
+    for (p, &slot) in slots.iter().enumerate() {
+        let c = class(slot);
+        if c != 0 {
+            if seen[c] % k[c] == 0 {
+                sets[c - 1].push(3 * p);
+            }
+            seen[c] += 1;
+        }
+    }
+    sets
 }
