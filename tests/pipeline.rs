@@ -63,6 +63,34 @@ fn replay(s: &Setup, dir: &Path, sink: Box<dyn Sink>) -> relight::pipeline::RunR
     .unwrap()
 }
 
+/// A live run of `s`'s method for `secs` seconds: the synthetic camera at 60 fps, `probe`, `sink`.
+fn live_run(
+    s: &Setup,
+    probe: Box<dyn ProbeSource>,
+    sink: Box<dyn Sink>,
+    secs: u64,
+) -> relight::pipeline::RunReport {
+    run(
+        &method(s),
+        Box::new(SyntheticCamera::new(s.day.clone(), 60.0).unwrap()),
+        probe,
+        sink,
+        Policy::Live,
+        Limits {
+            duration: Some(Duration::from_secs(secs)),
+            frames: None,
+            ..Default::default()
+        },
+        2,
+    )
+    .unwrap()
+}
+
+/// The synthetic probe of `s`'s day at `fps`.
+fn probe_at(s: &Setup, fps: f64) -> Box<SyntheticProbe> {
+    Box::new(SyntheticProbe::new(s.day.clone(), fps).unwrap())
+}
+
 #[test]
 fn lossless_replay_is_deterministic_and_keeps_every_frame() {
     let _serial = serial();
@@ -149,20 +177,12 @@ fn record_then_replay_round_trips_frames_and_timestamps() {
 fn a_slow_sink_costs_frames_not_latency_or_memory() {
     let _serial = serial();
     let s = setup();
-    let r = run(
-        &method(&s),
-        Box::new(SyntheticCamera::new(s.day.clone(), 60.0).unwrap()),
-        Box::new(SyntheticProbe::new(s.day.clone(), 10.0).unwrap()),
+    let r = live_run(
+        &s,
+        probe_at(&s, 10.0),
         Box::new(Slow(Duration::from_millis(40))),
-        Policy::Live,
-        Limits {
-            duration: Some(Duration::from_secs(2)),
-            frames: None,
-            ..Default::default()
-        },
         2,
-    )
-    .unwrap();
+    );
     eprintln!("slow sink: {r:?}");
     assert!(r.frames_in >= 100, "{}", r.frames_in);
     assert!(
@@ -264,23 +284,13 @@ impl ProbeSource for SlowProbe {
 fn slow_lighting_never_holds_video_back() {
     let _serial = serial();
     let s = setup();
-    let r = run(
-        &method(&s),
-        Box::new(SyntheticCamera::new(s.day.clone(), 60.0).unwrap()),
-        Box::new(SlowProbe(
-            SyntheticProbe::new(s.day.clone(), 1000.0).unwrap(),
-            Duration::from_millis(300),
-        )),
+    let probe = SlowProbe(*probe_at(&s, 1000.0), Duration::from_millis(300));
+    let r = live_run(
+        &s,
+        Box::new(probe),
         Box::new(relight::pipeline::NullSink),
-        Policy::Live,
-        Limits {
-            duration: Some(Duration::from_secs(2)),
-            frames: None,
-            ..Default::default()
-        },
         2,
-    )
-    .unwrap();
+    );
     eprintln!("slow lighting: {r:?}");
     // Video keeps its rate: only the frames before the first lighting (300 ms, 18 frames at 60 fps)
     // are dropped, plus a few at start-up. The bounds are set by the probe's 300 ms, not by this
@@ -424,20 +434,7 @@ fn the_lighting_runs_below_the_frames_priority() {
     let _serial = serial();
     let s = setup();
     let seen = Priorities::default();
-    let r = run(
-        &method(&s),
-        Box::new(SyntheticCamera::new(s.day.clone(), 60.0).unwrap()),
-        Box::new(SyntheticProbe::new(s.day.clone(), 10.0).unwrap()),
-        Box::new(seen.clone()),
-        Policy::Live,
-        Limits {
-            duration: Some(Duration::from_secs(1)),
-            frames: None,
-            ..Default::default()
-        },
-        2,
-    )
-    .unwrap();
+    let r = live_run(&s, probe_at(&s, 10.0), Box::new(seen.clone()), 1);
     assert!(r.lighting_updates > 0, "{r:?}");
     let seen = seen.0.lock().unwrap();
     assert!(seen.len() > 10, "{} frames written", seen.len());

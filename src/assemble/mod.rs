@@ -26,9 +26,6 @@ pub use still::{StillLight, StillLit, light_still};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-/// Keyframes of the synthetic day by default (`[run] day_keyframes`).
-pub use crate::pipeline::DAY_KEYFRAMES;
-
 /// Errors assembling a run.
 #[derive(Debug, thiserror::Error)]
 pub enum AssembleError {

@@ -139,22 +139,49 @@ pub struct PixelSets {
     pub unshadowed: Vec<usize>,
 }
 
+/// What a gain map does to one pixel: the rule [`pixel_sets`] and [`watched_pixels`] share.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PixelClass {
+    /// An influence pixel with every channel's gain below [`SHADOWED_BELOW`].
+    Shadowed,
+    /// An object pixel.
+    Object,
+    /// Outside the region, or an influence pixel with every gain at least 0.99.
+    Unshadowed,
+    /// An influence pixel whose gains lie between (or a slot past the map).
+    Between,
+}
+
+/// The gain levels that bound the classes: `[shadowed below, unshadowed from]`.
+fn class_levels() -> [u16; 2] {
+    [quantize_gain(SHADOWED_BELOW), quantize_gain(0.99)]
+}
+
+/// The class of the pixel whose plan slot is `slot`, with `levels` from [`class_levels`].
+fn class_of(slot: u32, map: &GainMap, [below, unit]: [u16; 2]) -> PixelClass {
+    if slot == SLOT_NONE {
+        PixelClass::Unshadowed
+    } else if slot & SLOT_OBJECT != 0 {
+        PixelClass::Object
+    } else {
+        match map.gains.get(3 * slot as usize..3 * slot as usize + 3) {
+            Some(g) if g.iter().all(|&l| l < below) => PixelClass::Shadowed,
+            Some(g) if g.iter().all(|&l| l >= unit) => PixelClass::Unshadowed,
+            _ => PixelClass::Between,
+        }
+    }
+}
+
 /// [`PixelSets`] of `map` (of `plan`'s region).
 pub fn pixel_sets(plan: &CompositePlan, map: &GainMap) -> PixelSets {
-    let below = quantize_gain(SHADOWED_BELOW);
-    let unit = quantize_gain(0.99);
+    let levels = class_levels();
     let mut sets = PixelSets::default();
     for (p, &slot) in plan.pixel_slots().iter().enumerate() {
-        if slot == SLOT_NONE {
-            sets.unshadowed.push(p);
-        } else if slot & SLOT_OBJECT != 0 {
-            sets.object.push(p);
-        } else if let Some(g) = map.gains.get(3 * slot as usize..3 * slot as usize + 3) {
-            if g.iter().all(|&l| l < below) {
-                sets.shadowed.push(p);
-            } else if g.iter().all(|&l| l >= unit) {
-                sets.unshadowed.push(p);
-            }
+        match class_of(slot, map, levels) {
+            PixelClass::Shadowed => sets.shadowed.push(p),
+            PixelClass::Object => sets.object.push(p),
+            PixelClass::Unshadowed => sets.unshadowed.push(p),
+            PixelClass::Between => {}
         }
     }
     sets
@@ -172,18 +199,13 @@ pub fn strided<T>(v: Vec<T>, cap: usize) -> Vec<T> {
 /// thread at the first lit frame, long enough to drop frames; now one pass counts the two sets
 /// and a second keeps every `k`-th (`tests/flicker.rs::the_watched_pixels_are_the_strided_sets`).
 pub fn watched_pixels(plan: &CompositePlan, map: &GainMap, cap: usize) -> [Vec<usize>; 2] {
-    let below = quantize_gain(SHADOWED_BELOW);
+    let levels = class_levels();
     // 0: neither (unshadowed, or a gain between); 1: shadowed; 2: the object.
     let class = |slot: u32| -> usize {
-        if slot == SLOT_NONE {
-            0
-        } else if slot & SLOT_OBJECT != 0 {
-            2
-        } else {
-            match map.gains.get(3 * slot as usize..3 * slot as usize + 3) {
-                Some(g) if g.iter().all(|&l| l < below) => 1,
-                _ => 0,
-            }
+        match class_of(slot, map, levels) {
+            PixelClass::Shadowed => 1,
+            PixelClass::Object => 2,
+            PixelClass::Unshadowed | PixelClass::Between => 0,
         }
     };
     let slots = plan.pixel_slots();
