@@ -82,8 +82,14 @@ pub fn run(
         (None, Some(&mut probe_tx))
     };
     let (mut out_tx, mut out_rx) = link(ring, 3, || VideoFrame::new(w, h));
-    let (mut light_in, mut light_out) =
-        triple_buffer::TripleBuffer::new(&Lighting::default()).split();
+    // Three lightings at the bundle's sizes, so that no update faults in a fresh buffer.
+    let first = if live {
+        method.presized_lighting()
+    } else {
+        Lighting::default()
+    };
+    let (mut light_in, mut light_out) = triple_buffer::TripleBuffer::new(&first).split();
+    drop(first);
     let sh = Shared::new(live, limits);
     // Live: a lighting stage of its own; lossless: the compositor applies probe frames itself.
     let (lighting_rx, compositor_rx) = if live {

@@ -481,6 +481,25 @@ impl Method<'_> {
         Ok((w, c))
     }
 
+    /// A [`Lighting`] whose buffers the updates write (the blend's sums, the gain map's levels,
+    /// scales and object bytes) already hold this bundle's lengths, every page written once.
+    ///
+    /// The live run's triple buffer is made of three copies of it: built from an empty lighting,
+    /// each of the first three updates wrote a buffer for the first time, and at 3840×2160
+    /// (about 300 MB a buffer, allocated and faulted in during the blend) those took 272, 445
+    /// and 715 ms instead of 70–90, the run's largest latencies (`docs/gpu.md`).
+    pub fn presized_lighting(&self) -> Lighting {
+        let mut l = Lighting::default();
+        clear_to_region(&mut l.sums, self.bundle);
+        let region = self.bundle.region();
+        let (no, ni) = (region.object.len(), region.influence.len());
+        // `resize` writes each element (an allocation from zeroed pages would not fault them in).
+        l.gain.object.resize(3 * no, 0);
+        l.gain.gains.resize(3 * ni, 0);
+        l.gain.scales.resize(3 * ni, 0);
+        l
+    }
+
     /// The state a stage keeps between its updates.
     pub fn new_state(&self) -> UpdateState {
         UpdateState {
