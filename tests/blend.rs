@@ -137,6 +137,62 @@ fn pruning_reports_what_it_dropped() {
     assert_eq!(rep.kept.len() + rep.dropped, 400);
 }
 
+/// The blocked copy of the planes (`blend::blocked`) summed by the AVX2 kernel gives the same
+/// bits as the same kernel on the file's planes, tile by tile, for all three sets, every kept
+/// cell or a random half: the copy puts every value of every plane where the kernel reads it
+/// (a value in the wrong block, slot or lane changes its pixel's sum by a whole term), and the
+/// sum is formed in the same order. On a CPU without AVX2 there is no blocked path to test.
+#[test]
+fn the_blocked_planes_sum_as_the_files_planes() {
+    use relight::blend::blocked::{BlockedPlanes, NO_SLOT};
+    use relight::blend::kernel::Kernel;
+    use relight::bundle::Plane;
+    let Some(fast) = Kernel::avx2() else {
+        eprintln!("no AVX2: the blocked path does not run here");
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let b = small_bundle(dir.path(), "f16");
+    let blocked = BlockedPlanes::new(&b);
+    let mut tiles_checked = 0;
+    for seed in 0..2u64 {
+        let r = random_weights(seed + 10, b.planes());
+        for set in [PlaneSet::Object, PlaneSet::Unshadowed, PlaneSet::Shadow] {
+            for t in 0..b.set_layout(set).tiles.len() {
+                let n = b.set_layout(set).tiles[t].len();
+                let tile = blocked.tile(set, t);
+                let (mut planes, mut slots, mut weights) = (Vec::new(), Vec::new(), Vec::new());
+                for &cell in b.nonzero_cells(set, t) {
+                    let keep = seed == 0 || unit_pair(hash4(seed, u64::from(cell), 3, 0)).0 < 0.5;
+                    match b.plane(set, t, cell as usize) {
+                        Plane::F16(v, sc) if keep => {
+                            planes.push(v);
+                            slots.push(tile.slot(cell as usize));
+                            weights.push((r[cell as usize] * sc).to_array());
+                        }
+                        Plane::F16(..) => {}
+                        _ => assert_eq!(tile.slot(cell as usize), NO_SLOT, "cell {cell}"),
+                    }
+                }
+                let start: Vec<[f32; 3]> = (0..n).map(|j| [j as f32, 1.0, -2.0]).collect();
+                let (mut want, mut got) = (start.clone(), start);
+                fast.add_f16(&mut want, &planes, &weights);
+                fast.add_blocked(&mut got, tile.values, tile.slots, &slots, &weights)
+                    .unwrap();
+                assert_eq!(got, want, "{set:?} tile {t} seed {seed}");
+                tiles_checked += usize::from(!planes.is_empty());
+            }
+        }
+    }
+    assert!(tiles_checked > 10, "{tiles_checked} tiles with planes");
+    // The portable kernel reads the file's planes.
+    assert!(
+        Kernel::Portable
+            .add_blocked(&mut [], &[], 0, &[], &[])
+            .is_none()
+    );
+}
+
 #[test]
 fn every_kernel_matches_the_portable_one() {
     use half::f16;

@@ -87,6 +87,43 @@ impl Kernel {
             _ => portable(out, planes, weights),
         }
     }
+
+    /// [`add_f16`](Self::add_f16) over the blocked values of one tile ([`super::blocked`]):
+    /// `out[j][c] += Σ_g weights[g][c] · x_{slots[g]}[j]`, the sum formed in the same order (so the
+    /// same bits as `add_f16` on the same planes). `None` from the portable kernel, which reads
+    /// the bundle's own planes.
+    ///
+    /// # Panics
+    /// If `slots` and `weights` differ in length, a slot is not below `tile_slots`, or `values`
+    /// holds fewer than `⌈out.len() / BLOCK⌉ · tile_slots · BLOCK` values.
+    pub fn add_blocked(
+        self,
+        out: &mut [[f32; 3]],
+        values: &[f16],
+        tile_slots: usize,
+        slots: &[u32],
+        weights: &[[f32; 3]],
+    ) -> Option<()> {
+        assert_eq!(slots.len(), weights.len(), "one weight per slot");
+        assert!(
+            slots.iter().all(|&k| (k as usize) < tile_slots),
+            "a slot of the tile"
+        );
+        assert!(
+            values.len() >= out.len().div_ceil(BLOCK) * tile_slots * BLOCK,
+            "the tile's blocks"
+        );
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as `add_f16`: the token proves AVX2, FMA and F16C; the asserts above bound
+            // every read (block `b`, slot `k`: values `(b · tile_slots + k) · BLOCK ..` + BLOCK).
+            Kernel::Avx2(CpuChecked(())) => {
+                unsafe { avx2::add_blocked(out, values, tile_slots, slots, weights) };
+                Some(())
+            }
+            _ => None,
+        }
+    }
 }
 
 /// The plain kernel: per block of [`BLOCK`] pixels, `acc = 0`, `acc += w_g · x_g` for each plane in
@@ -156,6 +193,68 @@ mod avx2 {
             }
             for c in 0..3 {
                 o[c] += acc[c];
+            }
+        }
+    }
+
+    /// How far ahead of each read the blocked walk prefetches, in bytes. The walk is one forward
+    /// stream, which the hardware prefetcher follows too; in five alternated runs of the scale
+    /// bench at 1080p, 4 KiB ahead read the tiles at a median 57 % of the read bandwidth against
+    /// 54 % without (1, 2 and 8 KiB within the noise of 4).
+    const BLOCKED_AHEAD: usize = 4096;
+
+    /// Blocked values ([`super::super::blocked`]): per block of [`BLOCK`] pixels (the last one
+    /// padded with zeros in `values`), its `3 × BLOCK` sums in registers over the slots in order,
+    /// then the block's pixels of `out` added to; each read prefetches [`BLOCKED_AHEAD`] on.
+    ///
+    /// # Safety
+    /// AVX2, FMA and F16C; every slot below `tile_slots`, and `values` at least
+    /// `⌈out.len() / BLOCK⌉ · tile_slots · BLOCK` long.
+    #[target_feature(enable = "avx2,fma,f16c")]
+    pub unsafe fn add_blocked(
+        out: &mut [[f32; 3]],
+        values: &[f16],
+        tile_slots: usize,
+        slots: &[u32],
+        weights: &[[f32; 3]],
+    ) {
+        const V: usize = BLOCK / 8;
+        for (b, out) in out.chunks_mut(BLOCK).enumerate() {
+            // SAFETY: block b's slots lie at (b · tile_slots + k) · BLOCK .. + BLOCK, inside
+            // `values` (the caller's contract).
+            let base = unsafe { values.as_ptr().add(b * tile_slots * BLOCK) };
+            let mut acc = [[_mm256_setzero_ps(); V]; 3];
+            for (&k, w) in slots.iter().zip(weights) {
+                // SAFETY: as above; unaligned loads.
+                unsafe {
+                    let at = base.add(k as usize * BLOCK);
+                    // A prefetch never faults (the address may lie past the tile).
+                    _mm_prefetch::<_MM_HINT_T0>(at.cast::<i8>().wrapping_add(BLOCKED_AHEAD));
+                    let src = at.cast::<__m128i>();
+                    let wc = [
+                        _mm256_set1_ps(w[0]),
+                        _mm256_set1_ps(w[1]),
+                        _mm256_set1_ps(w[2]),
+                    ];
+                    for v in 0..V {
+                        let x = _mm256_cvtph_ps(_mm_loadu_si128(src.add(v)));
+                        for (a, w) in acc.iter_mut().zip(&wc) {
+                            a[v] = _mm256_fmadd_ps(*w, x, a[v]);
+                        }
+                    }
+                }
+            }
+            let mut soa = [[[0.0f32; 8]; V]; 3];
+            for c in 0..3 {
+                for v in 0..V {
+                    // SAFETY: `soa[c][v]` is 8 f32s; an unaligned store.
+                    unsafe { _mm256_storeu_ps(soa[c][v].as_mut_ptr(), acc[c][v]) };
+                }
+            }
+            for (k, o) in out.iter_mut().enumerate() {
+                for c in 0..3 {
+                    o[c] += soa[c][k / 8][k % 8];
+                }
             }
         }
     }

@@ -6,6 +6,7 @@
 use glam::Vec3;
 
 pub mod ambient;
+pub mod blocked;
 pub mod kernel;
 pub mod reference;
 pub mod temporal;

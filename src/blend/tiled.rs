@@ -83,6 +83,10 @@ fn blend_impl(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums, ad
         }
     }
     let kernel = Kernel::get();
+    if let Kernel::Avx2(_) = kernel {
+        // Made here, before the tiles' jobs, which would wait on it one by one.
+        bundle.blocked();
+    }
     jobs.into_par_iter()
         // Sized once per worker for the most planes a tile can gather (every kept plane), so that
         // a blend allocates a fixed two buffers per worker task, not one per doubling.
@@ -111,6 +115,8 @@ struct Cells<'a> {
 struct Scratch<'a> {
     planes: Vec<&'a [f16]>,
     weights: Vec<[f32; 3]>,
+    /// The planes' slots in the tile's blocked values ([`super::blocked`]), when there are some.
+    slots: Vec<u32>,
     /// An f32 bundle's dense planes and their weights.
     wide: Vec<(&'a [f32], Vec3)>,
 }
@@ -120,6 +126,7 @@ impl Scratch<'_> {
         Self {
             planes: Vec::with_capacity(planes),
             weights: Vec::with_capacity(planes),
+            slots: Vec::with_capacity(planes),
             wide: Vec::new(),
         }
     }
@@ -143,9 +150,17 @@ fn blend_tile<'a>(
     add: bool,
 ) -> u64 {
     let (planes, weights, wide) = (&mut scratch.planes, &mut scratch.weights, &mut scratch.wide);
+    let slots = &mut scratch.slots;
     planes.clear();
     weights.clear();
+    slots.clear();
     wide.clear();
+    // The blocked copy where the kernel reads it (the AVX2 kernel; an f16 bundle without a
+    // nested dome).
+    let blocked = match kernel {
+        Kernel::Avx2(_) => bundle.blocked().map(|b| b.tile(set, t)),
+        Kernel::Portable => None,
+    };
     let mut constant = Vec3::ZERO;
     let mut bytes = 0u64;
     // Walk the shorter list: the tile's non-zero planes filtered by the mask, or the kept cells
@@ -180,6 +195,9 @@ fn blend_tile<'a>(
             Plane::F16(v, s) => {
                 planes.push(v);
                 weights.push((w * s).to_array());
+                if let Some(b) = &blocked {
+                    slots.push(b.slot(i as usize));
+                }
             }
             Plane::F32(v, s) => wide.push((v, w * s)),
         }
@@ -192,7 +210,16 @@ fn blend_tile<'a>(
             c
         };
     }
-    kernel.add_f16(out, planes, weights);
+    // Blocked where at least half the tile's planes are read: a forward stream over the tile.
+    // Fewer (a few of many, as a cut's), the file's planes, each read on its own.
+    match blocked {
+        Some(b) if 2 * planes.len() >= b.slots => {
+            kernel
+                .add_blocked(out, b.values, b.slots, slots, weights)
+                .expect("the blocked copy exists only for the AVX2 kernel");
+        }
+        _ => kernel.add_f16(out, planes, weights),
+    }
     for &(v, ws) in wide.iter() {
         for (o, &x) in out.iter_mut().zip(v) {
             for (c, weight) in [ws.x, ws.y, ws.z].into_iter().enumerate() {

@@ -95,6 +95,8 @@ pub struct Bundle {
     /// Per set, the cells whose plane is not zero in each tile: `cells[offsets[t]..offsets[t+1]]`,
     /// increasing. Lets a blend skip zero planes without looking at them.
     nonzero: [(Vec<u32>, Vec<u32>); 3],
+    /// The dense planes blocked for the blend, made at the first [`Bundle::blocked`].
+    blocked: std::sync::OnceLock<Option<crate::blend::blocked::BlockedPlanes>>,
 }
 
 /// Source weights and kept sources → the weights and kept planes of RGB transport (three planes
@@ -208,6 +210,7 @@ impl Bundle {
             region,
             entries: [Vec::new(), Vec::new(), Vec::new()],
             nonzero: Default::default(),
+            blocked: std::sync::OnceLock::new(),
         };
         b.entries = b.read_entries()?;
         b.check_values()?;
@@ -523,6 +526,22 @@ impl Bundle {
     /// precision; 64-byte aligned).
     pub fn values(&self, set: PlaneSet) -> &[u8] {
         &self.map[self.layout.values[set as usize].clone()]
+    }
+
+    /// The dense planes blocked for the blend ([`crate::blend::blocked`]), made at the first call
+    /// (a pass over the planes: about 0.3 s a 280 MB bundle): none for an f32 bundle, a nested
+    /// one, where the AVX2 kernel does not run, or with `RELIGHT_BLOCKED=0` (for comparisons).
+    pub fn blocked(&self) -> Option<&crate::blend::blocked::BlockedPlanes> {
+        use crate::blend::kernel::Kernel;
+        self.blocked
+            .get_or_init(|| {
+                let wanted = self.header.precision == Precision::F16
+                    && self.nested.is_none()
+                    && matches!(Kernel::get(), Kernel::Avx2(_))
+                    && std::env::var("RELIGHT_BLOCKED").map_or(true, |v| v != "0");
+                wanted.then(|| crate::blend::blocked::BlockedPlanes::new(self))
+            })
+            .as_ref()
     }
 
     /// Planes (cells, with scalar transport) that are not zero in tile `t` of `set`, in increasing
