@@ -539,9 +539,42 @@ impl Bundle {
                     && self.nested.is_none()
                     && matches!(Kernel::get(), Kernel::Avx2(_))
                     && std::env::var("RELIGHT_BLOCKED").map_or(true, |v| v != "0");
-                wanted.then(|| crate::blend::blocked::BlockedPlanes::new(self))
+                wanted.then(|| {
+                    let blocked = crate::blend::blocked::BlockedPlanes::new(self);
+                    self.release_values();
+                    blocked
+                })
             })
             .as_ref()
+    }
+
+    /// Let the kernel drop this process's pages of the value sections (`MADV_DONTNEED`): once the
+    /// planes are blocked the blend reads its copy, and the file's pages (all read by the checks
+    /// at open) would count twice in the run's memory. A later read of a plane faults its bytes
+    /// back from the file.
+    fn release_values(&self) {
+        #[cfg(unix)]
+        {
+            const PAGE: usize = 4096;
+            for r in &self.layout.values {
+                let (start, end) = (r.start.next_multiple_of(PAGE), r.end / PAGE * PAGE);
+                if end > start {
+                    // SAFETY: the map is read-only and of a file that relight never writes in
+                    // place (see `open`), so dropping its pages changes no byte a borrow can
+                    // see: a read after it faults the same bytes back from the file.
+                    let done = unsafe {
+                        self.map.unchecked_advise_range(
+                            memmap2::UncheckedAdvice::DontNeed,
+                            start,
+                            end - start,
+                        )
+                    };
+                    if let Err(e) = done {
+                        tracing::debug!("madvise of {}: {e}", self.path.display());
+                    }
+                }
+            }
+        }
     }
 
     /// Planes (cells, with scalar transport) that are not zero in tile `t` of `set`, in increasing
