@@ -529,8 +529,9 @@ impl Bundle {
     }
 
     /// The dense planes blocked for the blend ([`crate::blend::blocked`]), made at the first call
-    /// (a pass over the planes: 1.6 s for the 942 MB 4K demo bundle): none for an f32 bundle, a nested
-    /// one, where the AVX2 kernel does not run, or with `RELIGHT_BLOCKED=0` (for comparisons).
+    /// (a pass over the planes: 1.6 s for the 942 MB 4K demo bundle): none for an f32 bundle, a
+    /// nested one, where the AVX2 kernel does not run, or with `RELIGHT_BLOCKED=0` (for
+    /// comparisons).
     pub fn blocked(&self) -> Option<&crate::blend::blocked::BlockedPlanes> {
         use crate::blend::kernel::Kernel;
         self.blocked
