@@ -29,7 +29,7 @@
 //! sparsely) and only where the AVX2 kernel runs.
 
 use super::kernel::BLOCK;
-use crate::bundle::{Bundle, Plane, PlaneSet};
+use crate::bundle::{Bundle, Plane, PlaneSet, Precision};
 use half::f16;
 use rayon::prelude::*;
 
@@ -71,6 +71,25 @@ impl BlockedTile<'_> {
     }
 }
 
+/// `bundle`'s planes blocked, made at the first call and kept with the bundle
+/// ([`Bundle::derived`]; the file's pages are then released, [`Bundle::release_values`]): none for
+/// an f32 bundle, a nested one, or with `RELIGHT_BLOCKED=0` (for comparisons). The copy takes
+/// one pass over the planes: 1.6 s for the 942 MB 4K demo bundle.
+pub fn blocked_planes(bundle: &Bundle) -> Option<&BlockedPlanes> {
+    bundle
+        .derived(|| {
+            let wanted = bundle.header().precision == Precision::F16
+                && bundle.nested().is_none()
+                && std::env::var("RELIGHT_BLOCKED").map_or(true, |v| v != "0");
+            wanted.then(|| {
+                let blocked = BlockedPlanes::new(bundle);
+                bundle.release_values();
+                blocked
+            })
+        })?
+        .as_ref()
+}
+
 impl BlockedPlanes {
     /// Block every f16 plane of `bundle` (all three sets, in parallel over tiles).
     pub fn new(bundle: &Bundle) -> Self {
@@ -107,11 +126,7 @@ impl BlockedPlanes {
 
 /// The distinct f16 planes of tile `t` (by their first value's address, ascending) and each
 /// nonzero cell's slot among them.
-fn tile_slots<'a>(
-    bundle: &'a Bundle,
-    set: PlaneSet,
-    t: usize,
-) -> (Vec<&'a [f16]>, Vec<(u32, u32)>) {
+fn tile_slots(bundle: &Bundle, set: PlaneSet, t: usize) -> (Vec<&[f16]>, Vec<(u32, u32)>) {
     let mut planes: Vec<&[f16]> = Vec::new();
     let mut cells = Vec::new();
     for &cell in bundle.nonzero_cells(set, t) {

@@ -85,7 +85,7 @@ fn blend_impl(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums, ad
     let kernel = Kernel::get();
     if let Kernel::Avx2(_) = kernel {
         // Made here, before the tiles' jobs, which would wait on it one by one.
-        bundle.blocked();
+        super::blocked::blocked_planes(bundle);
     }
     jobs.into_par_iter()
         // Sized once per worker for the most planes a tile can gather (every kept plane), so that
@@ -158,7 +158,7 @@ fn blend_tile<'a>(
     // The blocked copy where the kernel reads it (the AVX2 kernel; an f16 bundle without a
     // nested dome).
     let blocked = match kernel {
-        Kernel::Avx2(_) => bundle.blocked().map(|b| b.tile(set, t)),
+        Kernel::Avx2(_) => super::blocked::blocked_planes(bundle).map(|b| b.tile(set, t)),
         Kernel::Portable => None,
     };
     let mut constant = Vec3::ZERO;

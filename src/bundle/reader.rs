@@ -95,8 +95,8 @@ pub struct Bundle {
     /// Per set, the cells whose plane is not zero in each tile: `cells[offsets[t]..offsets[t+1]]`,
     /// increasing. Lets a blend skip zero planes without looking at them.
     nonzero: [(Vec<u32>, Vec<u32>); 3],
-    /// The dense planes blocked for the blend, made at the first [`Bundle::blocked`].
-    blocked: std::sync::OnceLock<Option<crate::blend::blocked::BlockedPlanes>>,
+    /// Data derived from the bundle by its first user ([`Bundle::derived`]).
+    derived: std::sync::OnceLock<Box<dyn std::any::Any + Send + Sync>>,
 }
 
 /// Source weights and kept sources → the weights and kept planes of RGB transport (three planes
@@ -210,7 +210,7 @@ impl Bundle {
             region,
             entries: [Vec::new(), Vec::new(), Vec::new()],
             nonzero: Default::default(),
-            blocked: std::sync::OnceLock::new(),
+            derived: std::sync::OnceLock::new(),
         };
         b.entries = b.read_entries()?;
         b.check_values()?;
@@ -528,32 +528,20 @@ impl Bundle {
         &self.map[self.layout.values[set as usize].clone()]
     }
 
-    /// The dense planes blocked for the blend ([`crate::blend::blocked`]), made at the first call
-    /// (a pass over the planes: 1.6 s for the 942 MB 4K demo bundle): none for an f32 bundle, a
-    /// nested one, where the AVX2 kernel does not run, or with `RELIGHT_BLOCKED=0` (for
-    /// comparisons).
-    pub fn blocked(&self) -> Option<&crate::blend::blocked::BlockedPlanes> {
-        use crate::blend::kernel::Kernel;
-        self.blocked
-            .get_or_init(|| {
-                let wanted = self.header.precision == Precision::F16
-                    && self.nested.is_none()
-                    && matches!(Kernel::get(), Kernel::Avx2(_))
-                    && std::env::var("RELIGHT_BLOCKED").map_or(true, |v| v != "0");
-                wanted.then(|| {
-                    let blocked = crate::blend::blocked::BlockedPlanes::new(self);
-                    self.release_values();
-                    blocked
-                })
-            })
-            .as_ref()
+    /// One structure derived from this bundle and kept with it, made by `make` at the first call
+    /// (the blend's blocked copy of the planes, `blend::blocked`); `None` if a structure of
+    /// another type was made first.
+    pub fn derived<T: std::any::Any + Send + Sync>(&self, make: impl FnOnce() -> T) -> Option<&T> {
+        self.derived
+            .get_or_init(|| Box::new(make()))
+            .downcast_ref::<T>()
     }
 
     /// Let the kernel drop this process's pages of the value sections (`MADV_DONTNEED`): once the
-    /// planes are blocked the blend reads its copy, and the file's pages (all read by the checks
-    /// at open) would count twice in the run's memory. A later read of a plane faults its bytes
-    /// back from the file.
-    fn release_values(&self) {
+    /// blend has copied the planes (`blend::blocked`) it reads its copy, and the file's pages (all
+    /// read by the checks at open) would count twice in the run's memory. A later read of a plane
+    /// faults its bytes back from the file.
+    pub fn release_values(&self) {
         #[cfg(unix)]
         {
             const PAGE: usize = 4096;

@@ -55,6 +55,24 @@ fn joined<T>(
     }
 }
 
+/// The lighting stage's triple buffer: live, three lightings at the bundle's sizes
+/// ([`Method::presized_lighting`]), so that no update faults in a fresh buffer; lossless, empty
+/// ones (the compositor applies the probe frames into its own).
+fn lighting_buffer(
+    method: &Method<'_>,
+    live: bool,
+) -> (
+    triple_buffer::Input<Lighting>,
+    triple_buffer::Output<Lighting>,
+) {
+    let first = if live {
+        method.presized_lighting()
+    } else {
+        Lighting::default()
+    };
+    triple_buffer::TripleBuffer::new(&first).split()
+}
+
 /// Run the stages until a source ends or a limit is reached.
 ///
 /// # Errors
@@ -82,14 +100,7 @@ pub fn run(
         (None, Some(&mut probe_tx))
     };
     let (mut out_tx, mut out_rx) = link(ring, 3, || VideoFrame::new(w, h));
-    // Three lightings at the bundle's sizes, so that no update faults in a fresh buffer.
-    let first = if live {
-        method.presized_lighting()
-    } else {
-        Lighting::default()
-    };
-    let (mut light_in, mut light_out) = triple_buffer::TripleBuffer::new(&first).split();
-    drop(first);
+    let (mut light_in, mut light_out) = lighting_buffer(method, live);
     let sh = Shared::new(live, limits);
     // Live: a lighting stage of its own; lossless: the compositor applies probe frames itself.
     let (lighting_rx, compositor_rx) = if live {
