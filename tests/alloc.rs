@@ -53,6 +53,11 @@ fn camera_frames_allocate_nothing_in_steady_state() {
         let _ = before;
         ALLOCATIONS.load(Ordering::Relaxed) - recorded
     };
+    // A first run makes what a bundle builds once and keeps (the blend's blocked copy of its
+    // planes, `blend::blocked`: without this run the 50-frame run counted 550 allocations and
+    // the 250-frame one 329, the copy's ~220 in the first), so the two runs compared both start
+    // from it. Measured after: 316 and 319.
+    count(10);
     let (a, b) = (count(50), count(250));
     eprintln!("allocations: 50 frames {a}, 250 frames {b}");
     // Same lighting updates (one probe recording), five times the camera frames: the difference is
