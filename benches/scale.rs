@@ -345,6 +345,8 @@ fn main() {
             path.display(),
             t0.elapsed().as_secs_f64()
         );
+        // As a run does: the blend reads the planes blocked (`blend::blocked`).
+        relight::blend::blocked::prepare(&bundle);
         let sampler = ProbeSampler::new(&calib, bundle.dome());
         let weights = day_light(&sampler, &calib);
         let all: Vec<u32> = (0..bundle.sources() as u32).collect();

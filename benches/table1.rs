@@ -88,6 +88,8 @@ fn main() {
     let energy = cell_energy(&b);
     let mut sums = BlendSums::default();
     let all: Vec<u32> = (0..r.len() as u32).collect();
+    // As a run does: the blend reads the planes blocked (`blend::blocked`).
+    relight::blend::blocked::prepare(&b);
     blend_into(&b, &r, &all, &mut sums);
     let reference = image(&sums);
 

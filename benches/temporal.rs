@@ -42,6 +42,8 @@ fn main() {
         })
         .collect();
     let all: Vec<u32> = (0..400).collect();
+    // As a run does: the blend reads the planes blocked (`blend::blocked`).
+    relight::blend::blocked::prepare(&bundle);
     let mut sums = BlendSums::default();
     let t0 = Instant::now();
     let mut full_bytes = 0;

@@ -33,8 +33,18 @@ fn random_weights(seed: u64, n: usize) -> Vec<Vec3> {
 #[test]
 fn tiled_blend_matches_the_reference() {
     let dir = tempfile::tempdir().unwrap();
-    for precision in ["f16", "f32"] {
+    // f16 twice: from the file's planes, then from their blocked copy (`blend::blocked`, made by
+    // `prepare` where the AVX2 kernel runs); f32 has no copy.
+    for (precision, blocked) in [("f16", false), ("f16", true), ("f32", false)] {
         let b = small_bundle(dir.path(), precision);
+        if blocked {
+            relight::blend::blocked::prepare(&b);
+            assert_eq!(
+                relight::blend::blocked::made_blocked_planes(&b).is_some(),
+                relight::blend::kernel::Kernel::get() != relight::blend::kernel::Kernel::Portable,
+                "the copy is made where the AVX2 kernel runs"
+            );
+        }
         let mut sums = BlendSums::default();
         for seed in 0..4u64 {
             let r = random_weights(seed, b.dome().len());

@@ -23,12 +23,13 @@
 //! the gather's order, one fused multiply-add per value, then added to the output), so the two
 //! give the same bits (`tests/blend.rs`).
 //!
-//! The copy costs the dense planes' bytes once more in memory (the bundle's own pages stay mapped
-//! and are not read again by the blend); it is made only for f16 bundles without a nested dome
-//! (a cut blends a few hundred of thousands of planes, which the file's order already serves
-//! sparsely) and only where the AVX2 kernel runs.
+//! The copy holds the dense planes' bytes once more (the file's pages are released once it is made,
+//! [`Bundle::release_values`]); it is made only for f16 bundles without a nested dome (a cut
+//! blends a few hundred of a tile's thousands of planes, which the file's order serves as well),
+//! only where the AVX2 kernel runs, and only when asked for ([`prepare`]): a run and the benches
+//! ask, a single blend does not.
 
-use super::kernel::BLOCK;
+use super::kernel::{BLOCK, Kernel};
 use crate::bundle::{Bundle, Plane, PlaneSet, Precision};
 use half::f16;
 use rayon::prelude::*;
@@ -74,7 +75,9 @@ impl BlockedTile<'_> {
 /// `bundle`'s planes blocked, made at the first call and kept with the bundle
 /// ([`Bundle::derived`]; the file's pages are then released, [`Bundle::release_values`]): none for
 /// an f32 bundle, a nested one, or with `RELIGHT_BLOCKED=0` (for comparisons). The copy takes
-/// one pass over the planes: 1.6 s for the 942 MB 4K demo bundle.
+/// one pass over the planes (1.6 s for the 942 MB 4K demo bundle), so it is made by what blends
+/// a bundle many times — a run, the benches, through [`prepare`] — and not by a blend itself: a
+/// photograph's one blend would pay more for the copy than it saves.
 pub fn blocked_planes(bundle: &Bundle) -> Option<&BlockedPlanes> {
     bundle
         .derived(|| {
@@ -88,6 +91,19 @@ pub fn blocked_planes(bundle: &Bundle) -> Option<&BlockedPlanes> {
             })
         })?
         .as_ref()
+}
+
+/// Make `bundle`'s blocked planes if this process's blend kernel reads them (the AVX2 one): what
+/// a user that blends a bundle many times calls once first.
+pub fn prepare(bundle: &Bundle) {
+    if let Kernel::Avx2(_) = Kernel::get() {
+        blocked_planes(bundle);
+    }
+}
+
+/// The blocked planes of `bundle` if [`blocked_planes`] made them (what the blend reads).
+pub fn made_blocked_planes(bundle: &Bundle) -> Option<&BlockedPlanes> {
+    bundle.derived_if_made::<Option<BlockedPlanes>>()?.as_ref()
 }
 
 impl BlockedPlanes {

@@ -83,10 +83,6 @@ fn blend_impl(bundle: &Bundle, r: &[Vec3], kept: &[u32], out: &mut BlendSums, ad
         }
     }
     let kernel = Kernel::get();
-    if let Kernel::Avx2(_) = kernel {
-        // Made here, before the tiles' jobs, which would wait on it one by one.
-        super::blocked::blocked_planes(bundle);
-    }
     jobs.into_par_iter()
         // Sized once per worker for the most planes a tile can gather (every kept plane), so that
         // a blend allocates a fixed two buffers per worker task, not one per doubling.
@@ -155,10 +151,9 @@ fn blend_tile<'a>(
     weights.clear();
     slots.clear();
     wide.clear();
-    // The blocked copy where the kernel reads it (the AVX2 kernel; an f16 bundle without a
-    // nested dome).
+    // The blocked copy where one was made and the kernel reads it (the AVX2 kernel).
     let blocked = match kernel {
-        Kernel::Avx2(_) => super::blocked::blocked_planes(bundle).map(|b| b.tile(set, t)),
+        Kernel::Avx2(_) => super::blocked::made_blocked_planes(bundle).map(|b| b.tile(set, t)),
         Kernel::Portable => None,
     };
     let mut constant = Vec3::ZERO;

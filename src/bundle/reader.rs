@@ -537,6 +537,11 @@ impl Bundle {
             .downcast_ref::<T>()
     }
 
+    /// The structure [`Bundle::derived`] made, if it was made and is a `T`.
+    pub fn derived_if_made<T: std::any::Any + Send + Sync>(&self) -> Option<&T> {
+        self.derived.get()?.downcast_ref::<T>()
+    }
+
     /// Let the kernel drop this process's pages of the value sections (`MADV_DONTNEED`): once the
     /// blend has copied the planes (`blend::blocked`) it reads its copy, and the file's pages (all
     /// read by the checks at open) would count twice in the run's memory. A later read of a plane

@@ -57,7 +57,8 @@ fn joined<T>(
 
 /// The lighting stage's triple buffer: live, three lightings at the bundle's sizes
 /// ([`Method::presized_lighting`]), so that no update faults in a fresh buffer; lossless, empty
-/// ones (the compositor applies the probe frames into its own).
+/// ones (the compositor applies the probe frames into its own). Either way the blend is prepared
+/// for the run's many updates first ([`Method::prepare_blend`]).
 fn lighting_buffer(
     method: &Method<'_>,
     live: bool,
@@ -65,6 +66,7 @@ fn lighting_buffer(
     triple_buffer::Input<Lighting>,
     triple_buffer::Output<Lighting>,
 ) {
+    method.prepare_blend();
     let first = if live {
         method.presized_lighting()
     } else {

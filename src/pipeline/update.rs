@@ -481,6 +481,14 @@ impl Method<'_> {
         Ok((w, c))
     }
 
+    /// Make what the CPU blend reads faster over a run's many updates: the bundle's blocked planes
+    /// ([`crate::blend::blocked::prepare`]; nothing with a GPU).
+    pub fn prepare_blend(&self) {
+        if self.gpu().is_none() {
+            crate::blend::blocked::prepare(self.bundle);
+        }
+    }
+
     /// A [`Lighting`] whose buffers the updates write (the blend's sums, the gain map's levels,
     /// scales and object bytes) already hold this bundle's lengths, every page written once.
     ///

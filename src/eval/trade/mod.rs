@@ -273,7 +273,11 @@ impl<'a> Trade<'a> {
     /// If the nested bundle is not nested.
     pub fn new(bundles: &'a Bundles, probe: &'a ProbeCalib, repeats: usize) -> Self {
         let prep = |b: &'a Bundle, dome: &crate::dome::Dome, fill: bool| Prepared {
-            bundle: b,
+            // Timed as a run blends: the planes blocked (`blend::blocked`).
+            bundle: {
+                crate::blend::blocked::prepare(b);
+                b
+            },
             energy: cell_energy(b),
             variation: crate::cut::fine_variation(b),
             sampler: ProbeSampler::new(probe, dome),
