@@ -205,10 +205,14 @@ fn blend_tile<'a>(
             c
         };
     }
-    // Blocked where at least half the tile's planes are read: a forward stream over the tile.
-    // Fewer (a few of many, as a cut's), the file's planes, each read on its own.
+    // Blocked where at least three quarters of the tile's planes are read. The blocked walk
+    // fetches every line of the tile (a skipped plane is a 48-byte gap inside the lines it
+    // shares), the file's walk only the kept planes; with the blocked walk at 54–65 % of the
+    // read bandwidth and the file's at 41–46 % (docs/gpu.md), the blocked one is faster when
+    // more than about 0.44 / 0.6 ≈ 0.73 of the planes are kept. Fewer (a pruned light, a cut's
+    // few of many): the file's planes, each read on its own.
     match blocked {
-        Some(b) if 2 * planes.len() >= b.slots => {
+        Some(b) if 4 * planes.len() >= 3 * b.slots => {
             kernel
                 .add_blocked(out, b.values, b.slots, slots, weights)
                 .expect("the blocked copy exists only for the AVX2 kernel");
